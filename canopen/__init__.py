@@ -1,0 +1,1 @@
+"""Mobile Robot Studio: canopen."""

@@ -1,0 +1,141 @@
+"""CiA 305 layer setting services (LSS; the thesis's "LMT").
+
+The master sends on COB-ID 0x7E5, slaves answer on 0x7E4.  Frames are 8 bytes; byte 0 is the
+command specifier.
+"""
+from __future__ import annotations
+
+import struct
+
+CS_SWITCH_GLOBAL = 0x04
+CS_SWITCH_SELECTIVE_VENDOR = 0x40
+CS_SWITCH_SELECTIVE_PRODUCT = 0x41
+CS_SWITCH_SELECTIVE_REVISION = 0x42
+CS_SWITCH_SELECTIVE_SERIAL = 0x43
+CS_SWITCH_SELECTIVE_RESPONSE = 0x44
+CS_CONFIGURE_NODE_ID = 0x11
+CS_CONFIGURE_BIT_TIMING = 0x13
+CS_ACTIVATE_BIT_TIMING = 0x15
+CS_STORE_CONFIGURATION = 0x17
+CS_INQUIRE_VENDOR = 0x5A
+CS_INQUIRE_PRODUCT = 0x5B
+CS_INQUIRE_REVISION = 0x5C
+CS_INQUIRE_SERIAL = 0x5D
+CS_INQUIRE_NODE_ID = 0x5E
+CS_IDENTIFY_NON_CONFIGURED = 0x4C
+CS_IDENTIFY_NON_CONFIGURED_RESPONSE = 0x50
+
+MODE_WAITING = 0
+MODE_CONFIGURATION = 1
+
+# CiA 301 / 305 bit timing table (table selector 0)
+BIT_TIMING_TABLE = {0: 1_000_000, 1: 800_000, 2: 500_000, 3: 250_000, 4: 125_000,
+                    5: 100_000, 6: 50_000, 7: 20_000, 8: 10_000}
+BITRATE_TO_INDEX = {v: k for k, v in BIT_TIMING_TABLE.items()}
+
+COMMAND_NAMES = {
+    CS_SWITCH_GLOBAL: "switch state global",
+    CS_SWITCH_SELECTIVE_VENDOR: "switch selective vendor",
+    CS_SWITCH_SELECTIVE_PRODUCT: "switch selective product",
+    CS_SWITCH_SELECTIVE_REVISION: "switch selective revision",
+    CS_SWITCH_SELECTIVE_SERIAL: "switch selective serial",
+    CS_SWITCH_SELECTIVE_RESPONSE: "switch selective response",
+    CS_CONFIGURE_NODE_ID: "configure node-ID",
+    CS_CONFIGURE_BIT_TIMING: "configure bit timing",
+    CS_ACTIVATE_BIT_TIMING: "activate bit timing",
+    CS_STORE_CONFIGURATION: "store configuration",
+    CS_INQUIRE_VENDOR: "inquire vendor-ID",
+    CS_INQUIRE_PRODUCT: "inquire product code",
+    CS_INQUIRE_REVISION: "inquire revision number",
+    CS_INQUIRE_SERIAL: "inquire serial number",
+    CS_INQUIRE_NODE_ID: "inquire node-ID",
+    CS_IDENTIFY_NON_CONFIGURED: "identify non-configured slave",
+    CS_IDENTIFY_NON_CONFIGURED_RESPONSE: "non-configured slave",
+}
+
+CONFIG_ERRORS = {
+    CS_CONFIGURE_NODE_ID: {0: "success", 1: "node-ID out of range"},
+    CS_CONFIGURE_BIT_TIMING: {0: "success", 1: "bit timing not supported"},
+    CS_STORE_CONFIGURATION: {0: "success", 1: "store configuration not supported",
+                             2: "storage media access error"},
+}
+
+
+def frame(cs: int, payload: bytes = b"") -> bytes:
+    return (bytes([cs]) + bytes(payload)).ljust(8, b"\x00")
+
+
+def switch_global(mode: int) -> bytes:
+    return frame(CS_SWITCH_GLOBAL, bytes([mode]))
+
+
+def switch_selective(cs: int, value: int) -> bytes:
+    return frame(cs, struct.pack("<I", value))
+
+
+def configure_node_id(node_id: int) -> bytes:
+    return frame(CS_CONFIGURE_NODE_ID, bytes([node_id]))
+
+
+def configure_bit_timing(index: int, table: int = 0) -> bytes:
+    return frame(CS_CONFIGURE_BIT_TIMING, bytes([table, index]))
+
+
+def activate_bit_timing(delay_ms: int) -> bytes:
+    return frame(CS_ACTIVATE_BIT_TIMING, struct.pack("<H", delay_ms))
+
+
+def store_configuration() -> bytes:
+    return frame(CS_STORE_CONFIGURATION)
+
+
+def inquire(cs: int) -> bytes:
+    return frame(cs)
+
+
+def config_response(cs: int, error: int = 0, spec_error: int = 0) -> bytes:
+    return frame(cs, bytes([error, spec_error]))
+
+
+def inquire_response(cs: int, value: int) -> bytes:
+    if cs == CS_INQUIRE_NODE_ID:
+        return frame(cs, bytes([value]))
+    return frame(cs, struct.pack("<I", value))
+
+
+def parse_mode(value) -> int:
+    from .errors import CanOpenError
+
+    if isinstance(value, int) and not isinstance(value, bool) and value in (0, 1):
+        return value
+    key = str(value).strip().lower()
+    if key in ("configuration", "config", "1"):
+        return MODE_CONFIGURATION
+    if key in ("waiting", "operation", "0"):
+        return MODE_WAITING
+    raise CanOpenError(f"unknown LSS mode {value!r}: use 'configuration' or 'waiting'")
+
+
+def describe(data: bytes, from_slave: bool) -> str:
+    data = bytes(data).ljust(8, b"\x00")
+    cs = data[0]
+    name = COMMAND_NAMES.get(cs, f"command 0x{cs:02X}")
+    if cs == CS_SWITCH_GLOBAL:
+        return f"{name} {'configuration' if data[1] == 1 else 'waiting'}"
+    if cs == CS_CONFIGURE_NODE_ID and not from_slave:
+        return f"{name} {data[1]}"
+    if cs == CS_CONFIGURE_BIT_TIMING and not from_slave:
+        rate = BIT_TIMING_TABLE.get(data[2])
+        return f"{name} index {data[2]}" + (f" ({rate // 1000} kbit/s)" if rate else "")
+    if cs in CONFIG_ERRORS and from_slave:
+        return f"{name}: {CONFIG_ERRORS[cs].get(data[1], f'error {data[1]}')}"
+    if cs == CS_INQUIRE_NODE_ID and from_slave:
+        return f"{name}: {data[1]}"
+    if from_slave and cs in (CS_INQUIRE_VENDOR, CS_INQUIRE_PRODUCT, CS_INQUIRE_REVISION, CS_INQUIRE_SERIAL):
+        return f"{name}: 0x{struct.unpack_from('<I', data, 1)[0]:08X}"
+    if cs in (CS_SWITCH_SELECTIVE_VENDOR, CS_SWITCH_SELECTIVE_PRODUCT, CS_SWITCH_SELECTIVE_REVISION,
+              CS_SWITCH_SELECTIVE_SERIAL):
+        return f"{name} 0x{struct.unpack_from('<I', data, 1)[0]:08X}"
+    if cs == CS_ACTIVATE_BIT_TIMING:
+        return f"{name} delay {struct.unpack_from('<H', data, 1)[0]} ms"
+    return name

@@ -1,0 +1,97 @@
+"""``mrs check PROJECT`` and ``mrs info PROJECT [--json]``."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from ..geometry import area
+from ..model import Project
+from ..project import ProjectError, read_project
+
+
+def register(sub) -> None:
+    p = sub.add_parser("check", help="check a project: format and meaning (exit 0 valid, 2 invalid)")
+    p.add_argument("project", metavar="PROJECT", help=".mrp file or unpacked project folder")
+    p.set_defaults(func=run_check)
+    p = sub.add_parser("info", help="what a project holds: world, robot, resources")
+    p.add_argument("project", metavar="PROJECT")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_info)
+
+
+def load_or_report(location: str, *, check: bool = True) -> Project | None:
+    """The project, or None after printing every problem to stderr."""
+    try:
+        return read_project(location, check=check)
+    except ProjectError as e:
+        for issue in e.issues:
+            print(issue, file=sys.stderr)
+        return None
+
+
+def run_check(args) -> int:
+    project = load_or_report(args.project)
+    if project is None:
+        return 2
+    print(f"{args.project}: ok ({project.name}: {len(project.world.blocks)} blocks, "
+          f"{project.world.vertex_count()} vertices)")
+    return 0
+
+
+def describe(project: Project) -> dict:
+    w, r, res = project.world, project.robot, project.resources
+
+    def pose(p):
+        return {"x": p.x, "y": p.y, "theta": round(math.degrees(p.theta), 9)}
+
+    return {
+        "name": project.name,
+        "description": project.description,
+        "wall": {"name": w.wall.name, "area_m2": round(area(w.wall.points), 6), "vertices": len(w.wall.points),
+                 "height": w.wall.height, "bounds": list(w.bounds())},
+        "blocks": [{"name": b.name, "vertices": len(b.points), "area_m2": round(area(b.points), 6),
+                    "height": b.height} for b in w.blocks],
+        "robot": {"name": r.name, "vertices": len(r.shape), "kinematics": r.kinematics.type,
+                  "max_turn_deg": None if r.kinematics.max_turn is None else round(math.degrees(r.kinematics.max_turn), 9),
+                  "drives": [d.node for d in r.drives], "model": r.model},
+        "start": pose(r.start),
+        "goal": pose(r.goal),
+        "path": None if project.path is None else {"configurations": len(project.path),
+                                                   "length_m": round(project.path.length(), 6),
+                                                   "planner": project.path.planner},
+        "resources": {"materials": [m.name for m in res.materials], "textures": [t.name for t in res.textures],
+                      "models": [m.name for m in res.models],
+                      "mappings": {m.object: (m.model or m.material or m.texture) for m in res.mappings}},
+        "scripts": project.scripts,
+        "files": sorted(project.files),
+    }
+
+
+def run_info(args) -> int:
+    project = load_or_report(args.project, check=False)
+    if project is None:
+        return 2
+    info = describe(project)
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    print(f"Project   {info['name']}" + (f" - {info['description']}" if info["description"] else ""))
+    wall = info["wall"]
+    print(f"Wall      {wall['name']}: {wall['vertices']} vertices, {wall['area_m2']:g} m², height {wall['height']:g} m")
+    print(f"Blocks    {len(info['blocks'])}" + "".join(
+        f"\n          {b['name']}: {b['vertices']} vertices, {b['area_m2']:g} m², height {b['height']:g} m"
+        for b in info["blocks"]))
+    rb = info["robot"]
+    kin = rb["kinematics"] + (f" (max turn {rb['max_turn_deg']:g}°)" if rb["max_turn_deg"] else "")
+    print(f"Robot     {rb['name']}: {rb['vertices']}-vertex footprint, {kin}"
+          + (f", drives {rb['drives']}" if rb["drives"] else ""))
+    for tag in ("start", "goal"):
+        p = info[tag]
+        print(f"{tag.capitalize():<9} x={p['x']:g} y={p['y']:g} theta={p['theta']:g}°")
+    if info["path"]:
+        print(f"Path      {info['path']['configurations']} configurations, {info['path']['length_m']:.3f} m")
+    res = info["resources"]
+    print(f"Resources {len(res['materials'])} materials, {len(res['textures'])} textures, {len(res['models'])} models;"
+          f" mappings {res['mappings'] or '-'}")
+    return 0

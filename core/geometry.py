@@ -1,0 +1,258 @@
+"""Plane geometry on shapely 2: polygons, transforms, primitives and collision tests.
+
+The thesis builds its collision detection from five primitive tests (figures 15-19): point and
+segment, segment and segment, point and polygon, segment and polygon, polygon and polygon.  They
+are kept here under those names, on top of shapely's exact predicates, so that convex and
+non-convex polygons are handled alike.
+
+Conventions: a *point* is an ``(x, y)`` tuple of floats in metres; a *polygon* is a sequence of
+points (either orientation, first point not repeated); angles are in radians unless a name says
+``_deg``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable, Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point as ShapelyPoint, Polygon as ShapelyPolygon
+from shapely.validation import explain_validity
+
+Point = tuple[float, float]
+Points = list[Point]
+
+EPS = 1e-9
+
+
+# --------------------------------------------------------------------------- conversions
+
+def to_shapely(points: Sequence[Point]) -> ShapelyPolygon:
+    """A shapely polygon from a list of points (no validity repair)."""
+    return ShapelyPolygon([(float(x), float(y)) for x, y in points])
+
+
+def from_shapely(poly: ShapelyPolygon) -> Points:
+    """The exterior ring of a shapely polygon as a list of points, without the closing point."""
+    coords = list(poly.exterior.coords)
+    if len(coords) > 1 and coords[0] == coords[-1]:
+        coords = coords[:-1]
+    return [(float(x), float(y)) for x, y in coords]
+
+
+def polygon_problem(points: Sequence[Point]) -> str | None:
+    """Why ``points`` is not a usable simple polygon, or ``None`` when it is.
+
+    A polygon needs at least 3 points, finite coordinates, a non-zero area and no
+    self-intersection.
+    """
+    if len(points) < 3:
+        return f"polygon needs at least 3 points, has {len(points)}"
+    for x, y in points:
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return "polygon has a coordinate that is not a finite number"
+    poly = to_shapely(points)
+    if abs(poly.area) < EPS:
+        return "polygon has zero area"
+    if not poly.is_valid:
+        reason = explain_validity(poly)
+        if "Self-intersection" in reason or "Ring Self-intersection" in reason:
+            return f"polygon intersects itself ({_where(reason)})"
+        return f"polygon is not simple ({reason})"
+    if len(set(points)) != len(points):
+        return "polygon repeats a vertex"
+    return None
+
+
+def _where(reason: str) -> str:
+    # shapely says e.g. "Self-intersection[5 5]"
+    if "[" in reason and reason.endswith("]"):
+        coords = reason[reason.index("[") + 1 : -1].split()
+        try:
+            return "at x=%g y=%g" % (float(coords[0]), float(coords[1]))
+        except (ValueError, IndexError):
+            pass
+    return reason
+
+
+def is_simple(points: Sequence[Point]) -> bool:
+    return polygon_problem(points) is None
+
+
+def area(points: Sequence[Point]) -> float:
+    return float(abs(to_shapely(points).area))
+
+
+def signed_area(points: Sequence[Point]) -> float:
+    """Shoelace area: positive for counter-clockwise polygons."""
+    a = np.asarray(points, dtype=float)
+    x, y = a[:, 0], a[:, 1]
+    return float(0.5 * (np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def is_convex(points: Sequence[Point]) -> bool:
+    a = np.asarray(points, dtype=float)
+    d1 = np.roll(a, -1, axis=0) - a
+    d2 = np.roll(d1, -1, axis=0)
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    cross = cross[np.abs(cross) > EPS]
+    return bool(np.all(cross > 0) or np.all(cross < 0))
+
+
+def centroid(points: Sequence[Point]) -> Point:
+    c = to_shapely(points).centroid
+    return (float(c.x), float(c.y))
+
+
+def bounds(points: Sequence[Point]) -> tuple[float, float, float, float]:
+    a = np.asarray(points, dtype=float)
+    return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 0].max()), float(a[:, 1].max()))
+
+
+# --------------------------------------------------------------------------- transforms
+
+def translate(points: Sequence[Point], dx: float, dy: float) -> Points:
+    return [(x + dx, y + dy) for x, y in points]
+
+
+def rotate(points: Sequence[Point], angle: float, origin: Point | None = None) -> Points:
+    """Rotate counter-clockwise by ``angle`` radians about ``origin`` (default: the centroid)."""
+    ox, oy = centroid(points) if origin is None else origin
+    c, s = math.cos(angle), math.sin(angle)
+    return [(ox + c * (x - ox) - s * (y - oy), oy + s * (x - ox) + c * (y - oy)) for x, y in points]
+
+
+def scale(points: Sequence[Point], sx: float, sy: float | None = None, origin: Point | None = None) -> Points:
+    """Scale by ``sx`` (and ``sy``, default ``sx``) about ``origin`` (default: the centroid)."""
+    sy = sx if sy is None else sy
+    ox, oy = centroid(points) if origin is None else origin
+    return [(ox + sx * (x - ox), oy + sy * (y - oy)) for x, y in points]
+
+
+def place(points: Sequence[Point], x: float, y: float, theta: float) -> Points:
+    """A footprint given in the robot frame, placed at pose (x, y, theta)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return [(x + c * px - s * py, y + s * px + c * py) for px, py in points]
+
+
+def offset(points: Sequence[Point], distance: float, *, join: str = "mitre") -> Points:
+    """The equidistant polygon: grown outwards by ``distance`` (shrunk when negative).
+
+    ``join`` is ``"mitre"`` (sharp corners, as the thesis's equidistant), ``"round"`` or
+    ``"bevel"``.  A shrink that makes the polygon vanish raises ``ValueError``.
+    """
+    grown = to_shapely(points).buffer(distance, join_style=join, mitre_limit=10.0)
+    if grown.is_empty:
+        raise ValueError("offset polygon is empty")
+    if grown.geom_type == "MultiPolygon":
+        grown = max(grown.geoms, key=lambda g: g.area)
+    return from_shapely(grown)
+
+
+# --------------------------------------------------------------------------- primitives
+
+def regular_polygon(n: int, radius: float, center: Point = (0.0, 0.0), rotation: float = 0.0) -> Points:
+    """A regular n-gon inscribed in a circle of ``radius``; the first vertex at angle ``rotation``."""
+    if n < 3:
+        raise ValueError("a regular polygon needs at least 3 sides")
+    if radius <= 0:
+        raise ValueError("radius must be positive")
+    cx, cy = center
+    return [
+        (cx + radius * math.cos(rotation + 2 * math.pi * k / n), cy + radius * math.sin(rotation + 2 * math.pi * k / n))
+        for k in range(n)
+    ]
+
+
+def triangle(size: float, center: Point = (0.0, 0.0)) -> Points:
+    """An equilateral triangle with side ``size``, pointing up."""
+    return regular_polygon(3, size / math.sqrt(3), center, math.pi / 2)
+
+
+def square(size: float, center: Point = (0.0, 0.0)) -> Points:
+    """An axis-aligned square with side ``size``."""
+    h = size / 2
+    cx, cy = center
+    return [(cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h), (cx - h, cy + h)]
+
+
+def rectangle(width: float, height: float, center: Point = (0.0, 0.0)) -> Points:
+    w, h = width / 2, height / 2
+    cx, cy = center
+    return [(cx - w, cy - h), (cx + w, cy - h), (cx + w, cy + h), (cx - w, cy + h)]
+
+
+def circle(radius: float, center: Point = (0.0, 0.0), segments: int = 32) -> Points:
+    """A circle approximated by a regular polygon of ``segments`` sides."""
+    return regular_polygon(max(8, segments), radius, center)
+
+
+def star(points_count: int, outer: float, inner: float, center: Point = (0.0, 0.0)) -> Points:
+    """A star with ``points_count`` tips on radius ``outer`` and notches on radius ``inner``."""
+    if points_count < 3:
+        raise ValueError("a star needs at least 3 tips")
+    if not 0 < inner < outer:
+        raise ValueError("a star needs 0 < inner radius < outer radius")
+    cx, cy = center
+    out: Points = []
+    for k in range(2 * points_count):
+        r = outer if k % 2 == 0 else inner
+        a = math.pi / 2 + math.pi * k / points_count
+        out.append((cx + r * math.cos(a), cy + r * math.sin(a)))
+    return out
+
+
+# --------------------------------------------------------------------------- collision tests
+# Each takes plain points; "touching" counts as a collision for these primitives, as in the
+# thesis (the robot may touch the wall from inside, which World handles with `covers`).
+
+def point_segment(p: Point, a: Point, b: Point, tol: float = EPS) -> bool:
+    """True when point ``p`` lies on segment ``ab`` (within ``tol``)."""
+    return LineString([a, b]).distance(ShapelyPoint(p)) <= tol
+
+
+def segment_segment(a: Point, b: Point, c: Point, d: Point) -> bool:
+    """True when segments ``ab`` and ``cd`` share at least one point."""
+    return LineString([a, b]).intersects(LineString([c, d]))
+
+
+def point_polygon(p: Point, poly: Sequence[Point]) -> bool:
+    """True when ``p`` is inside the polygon or on its boundary."""
+    return to_shapely(poly).covers(ShapelyPoint(p))
+
+
+def segment_polygon(a: Point, b: Point, poly: Sequence[Point]) -> bool:
+    """True when segment ``ab`` touches or crosses the (filled) polygon."""
+    return to_shapely(poly).intersects(LineString([a, b]))
+
+
+def polygon_polygon(p: Sequence[Point], q: Sequence[Point]) -> bool:
+    """True when the two (filled) polygons share at least one point."""
+    return to_shapely(p).intersects(to_shapely(q))
+
+
+def polygons_overlap(p: Sequence[Point], q: Sequence[Point]) -> bool:
+    """True when the interiors overlap (touching along an edge or a corner is not overlap)."""
+    a, b = to_shapely(p), to_shapely(q)
+    return a.intersects(b) and a.intersection(b).area > EPS
+
+
+def points_in_polygon(xy: np.ndarray, poly: Sequence[Point]) -> np.ndarray:
+    """Vectorised ``point_polygon`` over an (N, 2) array."""
+    xy = np.asarray(xy, dtype=float)
+    return shapely.covers(to_shapely(poly), shapely.points(xy))
+
+
+def angle_diff(a: float, b: float) -> float:
+    """``b - a`` wrapped into [-pi, pi): the shorter way round from a to b."""
+    d = (b - a + math.pi) % (2 * math.pi) - math.pi
+    return d
+
+
+def wrap_angle(a: float) -> float:
+    """An angle wrapped into [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def as_points(values: Iterable[Iterable[float]]) -> Points:
+    return [(float(x), float(y)) for x, y in values]

@@ -1,0 +1,84 @@
+"""The one small interface every planner sits behind (OMPL's shape: a problem, a validity
+checker, a termination condition; the path simplifier RRPC is separate).
+
+The studio's *Build RRT* window and ``mrs plan`` use only this module's names:
+
+    problem = PlanningProblem.from_project(project, seed=7, step=0.5)
+    result = plan(problem, "rrt", progress=callback, abort=threading.Event())
+    if result.found:
+        optimised = rrpc(problem, result.path, e_max=30)
+"""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from ..model import Path, Pose, Project, Robot, World
+
+STOP_FOUND = "found"
+STOP_TIMEOUT = "timeout"
+STOP_MAX_ITERATIONS = "max-iterations"
+STOP_ABORTED = "aborted"
+STOP_REASONS = (STOP_FOUND, STOP_TIMEOUT, STOP_MAX_ITERATIONS, STOP_ABORTED)
+
+
+@dataclass
+class PlanningProblem:
+    """What to plan: a world, a robot (footprint, kinematics), start, goal and the limits."""
+
+    world: World
+    robot: Robot
+    start: Pose
+    goal: Pose
+    seed: int = 0
+    step: float = 0.5  # metres: the RRT step (Delta q)
+    goal_bias: float = 0.1  # probability of steering towards the goal (the thesis's bent random vector)
+    goal_tolerance: float | None = None  # metres; None = the step
+    max_iterations: int = 20_000
+    timeout: float = 10.0  # seconds
+    options: dict = field(default_factory=dict)  # planner-specific extras (e.g. gaussian sigma, rewire radius)
+
+    @classmethod
+    def from_project(cls, project: Project, **kwargs) -> "PlanningProblem":
+        return cls(world=project.world, robot=project.robot, start=project.robot.start, goal=project.robot.goal,
+                   **kwargs)
+
+
+@dataclass
+class Progress:
+    """What a planner reports while it grows its tree (at a bounded rate)."""
+
+    iterations: int
+    tree_size: int
+    elapsed: float
+    #: the edges added since the previous report, shape (K, 2, 2): [[x0, y0], [x1, y1]] per edge
+    new_edges: np.ndarray
+    #: which tree the new edges belong to (0 = from start, 1 = from goal for bidirectional planners)
+    tree: int = 0
+
+
+ProgressCallback = Callable[[Progress], None]
+
+
+@dataclass
+class PlanResult:
+    found: bool
+    stop_reason: str  # one of STOP_REASONS
+    path: Path | None
+    iterations: int
+    tree_size: int
+    plan_time: float
+    planner: str
+    seed: int
+    #: every tree edge, shape (E, 2, 2), for drawing the final tree
+    edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+
+
+class Planner(Protocol):
+    name: str
+
+    def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
+              abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult: ...

@@ -1,0 +1,811 @@
+"""Load and save projects: ``NAME.mrp`` (a ZIP of XML documents) or an unpacked folder.
+
+The format is ``shared/spec/project-format.md``, version 1.  Reading is safe for untrusted
+files: no DTDs or entities (``core.safexml``), no member outside the archive, a bound on the
+unpacked size.  Every problem found is collected and reported as ``ENTRY:LINE: message``
+(:class:`ProjectError` holds them all).  Saving is atomic: the new file is written beside the
+old one and then moved over it.
+"""
+from __future__ import annotations
+
+import io
+import math
+import os
+import posixpath
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Callable, Iterable
+from xml.etree.ElementTree import Element, SubElement
+
+from . import safexml
+from .model import (
+    KINEMATICS,
+    Block,
+    Drive,
+    Extras,
+    Kinematics,
+    Limits,
+    Mapping,
+    Material,
+    Model,
+    Path,
+    Pose,
+    Project,
+    Resources,
+    Robot,
+    Shape,
+    Texture,
+    Wall,
+    World,
+)
+
+FORMAT_VERSION = 1
+MAX_ENTRY_BYTES = 64 * 1024 * 1024  # one entry, unpacked
+MAX_TOTAL_BYTES = 256 * 1024 * 1024  # the whole archive, unpacked
+MAX_ENTRIES = 10_000
+MAX_XML_BYTES = 32 * 1024 * 1024
+
+
+@dataclass(frozen=True)
+class ProjectIssue:
+    entry: str
+    line: int | None
+    message: str
+
+    def __str__(self) -> str:
+        if self.line:
+            return f"{self.entry}:{self.line}: {self.message}"
+        return f"{self.entry}: {self.message}"
+
+
+class ProjectError(Exception):
+    """A project could not be read (or written); ``issues`` lists every problem found."""
+
+    def __init__(self, issues: Iterable[ProjectIssue] | str, entry: str = "project"):
+        if isinstance(issues, str):
+            issues = [ProjectIssue(entry, None, issues)]
+        self.issues = list(issues)
+        super().__init__("\n".join(str(i) for i in self.issues))
+
+
+# ============================================================================ reading
+
+class _Doc:
+    """Reads one XML entry, collecting issues with line numbers."""
+
+    def __init__(self, entry: str, issues: list[ProjectIssue]):
+        self.entry = entry
+        self.issues = issues
+
+    def issue(self, el: Element | None, message: str) -> None:
+        self.issues.append(ProjectIssue(self.entry, getattr(el, "line", None) or None, message))
+
+    @staticmethod
+    def label(el: Element) -> str:
+        name = el.get("name")
+        return f'{el.tag} "{name}"' if name else el.tag
+
+    def num(self, el: Element, attr: str, default: float | None = None, *, required: bool = False,
+            positive: bool = False) -> float | None:
+        raw = el.get(attr)
+        if raw is None:
+            if required:
+                self.issue(el, f"{self.label(el)}: attribute {attr} is missing")
+            return default
+        try:
+            value = float(raw.strip())
+        except ValueError:
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a number")
+            return default
+        if not math.isfinite(value):
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a finite number")
+            return default
+        if positive and value <= 0:
+            self.issue(el, f"{self.label(el)}: {attr} must be positive, is {raw}")
+            return default
+        return value
+
+    def integer(self, el: Element, attr: str, default: int | None = None, *, required: bool = False) -> int | None:
+        raw = el.get(attr)
+        if raw is None:
+            if required:
+                self.issue(el, f"{self.label(el)}: attribute {attr} is missing")
+            return default
+        try:
+            return int(raw.strip(), 0)
+        except ValueError:
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a whole number")
+            return default
+
+    def version(self, root: Element) -> None:
+        raw = root.get("version")
+        if raw is None:
+            return  # version 1 is assumed
+        try:
+            v = int(raw)
+        except ValueError:
+            self.issue(root, f"version={raw!r} is not a whole number")
+            return
+        if v > FORMAT_VERSION:
+            self.issue(root, f"format version {v} is newer than this program reads (version {FORMAT_VERSION}); "
+                             "open it with a newer Mobile Robot Studio")
+        elif v < 1:
+            self.issue(root, f"version={raw!r} is not a valid format version")
+
+    def points(self, el: Element, tag: str = "point") -> tuple[list[tuple[float, float]], list[Element]]:
+        """The ``<point>`` children of ``el`` and its other (unknown) children."""
+        pts: list[tuple[float, float]] = []
+        others: list[Element] = []
+        for child in el:
+            if child.tag == tag:
+                x = self.num(child, "x", required=True)
+                y = self.num(child, "y", required=True)
+                if x is not None and y is not None:
+                    pts.append((x, y))
+            else:
+                others.append(child)
+        return pts, others
+
+
+def _extras(el: Element, known_attrs: Iterable[str], known_children: Iterable[str] = ()) -> Extras:
+    ka, kc = set(known_attrs), set(known_children)
+    return Extras(
+        extra_attrs={k: v for k, v in el.attrib.items() if k not in ka},
+        extra_children=[c for c in el if c.tag not in kc],
+        line=getattr(el, "line", 0),
+    )
+
+
+def _apply(obj: Extras, extras: Extras) -> None:
+    obj.extra_attrs = extras.extra_attrs
+    obj.extra_children = extras.extra_children
+    obj.line = extras.line
+
+
+def _read_shape(doc: _Doc, el: Element, cls: type[Shape], default_height: float) -> Shape:
+    pts, others = doc.points(el)
+    height = doc.num(el, "height", default_height, positive=True)
+    shape = cls(name=el.get("name", ""), points=pts, height=height, material=el.get("material"))
+    shape.extra_attrs = {k: v for k, v in el.attrib.items() if k not in {"name", "height", "material"}}
+    shape.extra_children = others
+    shape.line = getattr(el, "line", 0)
+    return shape
+
+
+def _read_world(doc: _Doc, root: Element) -> World:
+    world = World()
+    if root.tag != "world":
+        doc.issue(root, f"root element is <{root.tag}>, expected <world>")
+        return world
+    doc.version(root)
+    world.units = root.get("units", "m")
+    if world.units != "m":
+        doc.issue(root, f"units={world.units!r}: only metres (\"m\") are supported")
+    _apply(world, _extras(root, {"version", "units"}, {"wall", "block"}))
+    walls = [c for c in root if c.tag == "wall"]
+    if not walls:
+        doc.issue(root, "no <wall> element: the world needs a wall polygon")
+    elif len(walls) > 1:
+        doc.issue(walls[1], "more than one <wall> element")
+    if walls:
+        world.wall = _read_shape(doc, walls[0], Wall, 0.6)  # type: ignore[assignment]
+    for c in root:
+        if c.tag == "block":
+            world.blocks.append(_read_shape(doc, c, Block, 0.4))  # type: ignore[arg-type]
+    return world
+
+
+def _read_pose(doc: _Doc, el: Element, known=("x", "y", "theta")) -> Pose:
+    pose = Pose(
+        doc.num(el, "x", 0.0, required=True) or 0.0,
+        doc.num(el, "y", 0.0, required=True) or 0.0,
+        math.radians(doc.num(el, "theta", 0.0) or 0.0),
+    )
+    _apply(pose, _extras(el, known))
+    pose.line = getattr(el, "line", 0)
+    return pose
+
+
+def _read_robot(doc: _Doc, root: Element) -> Robot:
+    robot = Robot()
+    if root.tag != "robot":
+        doc.issue(root, f"root element is <{root.tag}>, expected <robot>")
+        return robot
+    doc.version(root)
+    robot.name = root.get("name", "robot")
+    robot.height = doc.num(root, "height", 0.3, positive=True) or 0.3
+    known = {"shape", "start", "goal", "kinematics", "drives", "limits", "model"}
+    _apply(robot, _extras(root, {"version", "name", "height"}, known))
+    shape = root.find("shape")
+    if shape is None:
+        doc.issue(root, "robot: no <shape> element (the footprint polygon)")
+    else:
+        pts, others = doc.points(shape)
+        robot.shape = pts
+        robot.shape_extras = Extras(extra_attrs=dict(shape.attrib), extra_children=others,
+                                    line=getattr(shape, "line", 0))
+    for tag in ("start", "goal"):
+        el = root.find(tag)
+        if el is None:
+            doc.issue(root, f"robot: no <{tag}> element")
+        else:
+            setattr(robot, tag, _read_pose(doc, el))
+    kin = root.find("kinematics")
+    if kin is not None:
+        ktype = kin.get("type", "omnidirectional")
+        if ktype not in KINEMATICS:
+            doc.issue(kin, f"kinematics: type={ktype!r} is not one of {', '.join(KINEMATICS)}")
+            ktype = "omnidirectional"
+        mt = doc.num(kin, "max-turn", None, positive=True)
+        robot.kinematics = Kinematics(type=ktype, max_turn=math.radians(mt) if mt is not None else None)
+        _apply(robot.kinematics, _extras(kin, {"type", "max-turn"}))
+    drives = root.find("drives")
+    if drives is not None:
+        robot.drives_extras = _extras(drives, (), {"drive"})
+        for d in drives:
+            if d.tag != "drive":
+                continue
+            drive = Drive(
+                node=doc.integer(d, "node", 1, required=True) or 1,
+                angle=math.radians(doc.num(d, "angle", 0.0) or 0.0),
+                distance=doc.num(d, "distance", 0.2, positive=True) or 0.2,
+                radius=doc.num(d, "radius", 0.05, positive=True) or 0.05,
+                counts_per_rev=doc.integer(d, "counts-per-rev", 4096) or 4096,
+                name=d.get("name", ""),
+            )
+            if not 1 <= drive.node <= 127:
+                doc.issue(d, f"drive: node={drive.node} is not a CANopen node id (1 ... 127)")
+            _apply(drive, _extras(d, {"node", "angle", "distance", "radius", "counts-per-rev", "name"}))
+            robot.drives.append(drive)
+    lim = root.find("limits")
+    if lim is not None:
+        robot.limits = Limits(
+            max_velocity=doc.num(lim, "max-velocity", 0.5, positive=True) or 0.5,
+            max_acceleration=doc.num(lim, "max-acceleration", 0.5, positive=True) or 0.5,
+            max_angular_velocity=math.radians(doc.num(lim, "max-angular-velocity", 90, positive=True) or 90),
+            max_angular_acceleration=math.radians(doc.num(lim, "max-angular-acceleration", 180, positive=True) or 180),
+        )
+        _apply(robot.limits, _extras(lim, {"max-velocity", "max-acceleration", "max-angular-velocity",
+                                           "max-angular-acceleration"}))
+    model = root.find("model")
+    if model is not None:
+        robot.model = model.get("href") or model.get("name")
+        robot.model_extras = _extras(model, {"href"})
+    return robot
+
+
+def _read_resources(doc: _Doc, root: Element) -> Resources:
+    res = Resources()
+    if root.tag != "resources":
+        doc.issue(root, f"root element is <{root.tag}>, expected <resources>")
+        return res
+    doc.version(root)
+    _apply(res, _extras(root, {"version"}, {"material", "texture", "model", "mapping"}))
+    for c in root:
+        if c.tag == "material":
+            m = Material(name=c.get("name", ""), color=c.get("color", "#a0a0a0"), texture=c.get("texture"))
+            if not _is_color(m.color):
+                doc.issue(c, f'material "{m.name}": color={m.color!r} is not #rrggbb or #rrggbbaa')
+            _apply(m, _extras(c, {"name", "color", "texture"}))
+            res.materials.append(m)
+        elif c.tag == "texture":
+            t = Texture(name=c.get("name", ""), href=c.get("href", ""))
+            if not t.href:
+                doc.issue(c, f'texture "{t.name}": attribute href is missing')
+            _apply(t, _extras(c, {"name", "href"}))
+            res.textures.append(t)
+        elif c.tag == "model":
+            m2 = Model(name=c.get("name", ""), href=c.get("href", ""), scale=doc.num(c, "scale", 1.0, positive=True) or 1.0)
+            if not m2.href:
+                doc.issue(c, f'model "{m2.name}": attribute href is missing')
+            _apply(m2, _extras(c, {"name", "href", "scale"}))
+            res.models.append(m2)
+        elif c.tag == "mapping":
+            mp = Mapping(object=c.get("object", ""), material=c.get("material"), texture=c.get("texture"),
+                         model=c.get("model"))
+            if not mp.object:
+                doc.issue(c, "mapping: attribute object is missing (wall, block, robot or floor)")
+            _apply(mp, _extras(c, {"object", "material", "texture", "model"}))
+            res.mappings.append(mp)
+    return res
+
+
+def _is_color(s: str) -> bool:
+    if not s.startswith("#") or len(s) not in (7, 9):
+        return False
+    try:
+        int(s[1:], 16)
+    except ValueError:
+        return False
+    return True
+
+
+def _read_path(doc: _Doc, root: Element) -> Path:
+    path = Path()
+    if root.tag != "path":
+        doc.issue(root, f"root element is <{root.tag}>, expected <path>")
+        return path
+    doc.version(root)
+    path.robot = root.get("robot")
+    path.kinematics = root.get("kinematics")
+    path.planner = root.get("planner")
+    path.seed = doc.integer(root, "seed", None)
+    _apply(path, _extras(root, {"version", "robot", "kinematics", "planner", "seed"}, {"configuration"}))
+    for c in root:
+        if c.tag == "configuration":
+            path.configurations.append(_read_pose(doc, c))
+    return path
+
+
+def _safe_name(name: str) -> str | None:
+    """The normalised member name, or None when it would leave the archive."""
+    if not name or name.startswith(("/", "\\")) or "\\" in name or (len(name) > 1 and name[1] == ":"):
+        return None
+    norm = posixpath.normpath(name)
+    if norm.startswith("..") or norm.startswith("/") or norm == ".":
+        return None
+    if any(part == ".." for part in name.split("/")):
+        return None
+    return norm
+
+
+class _Source:
+    """The entries of an archive or a folder, read lazily with size limits."""
+
+    def __init__(self, location: FsPath):
+        self.location = location
+        self.label = location.name
+        self.entries: dict[str, Callable[[], bytes]] = {}
+        self.sizes: dict[str, int] = {}
+
+    @classmethod
+    def open(cls, location: FsPath, issues: list[ProjectIssue]) -> "_Source | None":
+        src = cls(location)
+        if location.is_dir():
+            total = 0
+            for p in sorted(location.rglob("*")):
+                if p.is_symlink():
+                    issues.append(ProjectIssue(str(p.relative_to(location)), None, "symbolic links are not followed"))
+                    continue
+                if not p.is_file():
+                    continue
+                rel = p.relative_to(location).as_posix()
+                if rel.startswith(".") or "/." in rel:
+                    continue  # .git and friends
+                size = p.stat().st_size
+                total += size
+                src.sizes[rel] = size
+                src.entries[rel] = (lambda p=p: p.read_bytes())
+                if len(src.entries) > MAX_ENTRIES:
+                    issues.append(ProjectIssue(src.label, None, f"more than {MAX_ENTRIES} files"))
+                    return None
+            if total > MAX_TOTAL_BYTES:
+                issues.append(ProjectIssue(src.label, None, "the project folder is larger than "
+                                           f"{MAX_TOTAL_BYTES // 2**20} MiB"))
+                return None
+            return src
+        if not location.exists():
+            issues.append(ProjectIssue(src.label, None, "no such file or folder"))
+            return None
+        try:
+            zf = zipfile.ZipFile(location)
+        except zipfile.BadZipFile:
+            issues.append(ProjectIssue(src.label, None, "not a project file: a .mrp must be a ZIP archive"))
+            return None
+        except OSError as e:
+            issues.append(ProjectIssue(src.label, None, f"cannot read: {e.strerror or e}"))
+            return None
+        infos = zf.infolist()
+        if len(infos) > MAX_ENTRIES:
+            issues.append(ProjectIssue(src.label, None, f"the archive has more than {MAX_ENTRIES} entries"))
+            return None
+        total = 0
+        ok = True
+        for info in infos:
+            if info.is_dir():
+                continue
+            name = _safe_name(info.filename)
+            if name is None:
+                issues.append(ProjectIssue(info.filename, None, "archive member would unpack outside the project "
+                                           "(absolute name or '..'); refused"))
+                ok = False
+                continue
+            if info.file_size > MAX_ENTRY_BYTES:
+                issues.append(ProjectIssue(name, None, f"entry unpacks to {info.file_size // 2**20} MiB, more than "
+                                           f"the limit of {MAX_ENTRY_BYTES // 2**20} MiB; refused"))
+                ok = False
+                continue
+            total += info.file_size
+            src.sizes[name] = info.file_size
+            src.entries[name] = (lambda info=info, name=name: _read_member(zf, info, name))
+        if total > MAX_TOTAL_BYTES:
+            issues.append(ProjectIssue(src.label, None, f"the archive unpacks to more than {MAX_TOTAL_BYTES // 2**20} MiB; refused"))
+            return None
+        return src if ok or src.entries else None
+
+
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, name: str) -> bytes:
+    """Read a member, never more than the limit even when its header lies about the size."""
+    with zf.open(info) as f:
+        data = f.read(MAX_ENTRY_BYTES + 1)
+    if len(data) > MAX_ENTRY_BYTES:
+        raise ProjectError([ProjectIssue(name, None, f"entry unpacks to more than {MAX_ENTRY_BYTES // 2**20} MiB; refused")])
+    return data
+
+
+def _parse_entry(src: _Source, name: str, issues: list[ProjectIssue]) -> Element | None:
+    try:
+        data = src.entries[name]()
+    except ProjectError as e:
+        issues.extend(e.issues)
+        return None
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError) as e:
+        issues.append(ProjectIssue(name, None, f"cannot unpack: {e}"))
+        return None
+    if len(data) > MAX_XML_BYTES:
+        issues.append(ProjectIssue(name, None, f"XML entry is larger than {MAX_XML_BYTES // 2**20} MiB; refused"))
+        return None
+    try:
+        return safexml.parse(data)
+    except safexml.XmlError as e:
+        issues.append(ProjectIssue(name, e.line, e.message))
+        return None
+
+
+def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
+    """Read a project from a ``.mrp`` archive or an unpacked folder.
+
+    Raises :class:`ProjectError` with every problem found: format errors and, when ``check``
+    is true, the semantic checks of :func:`core.validate.validate` too.
+    """
+    location = FsPath(location)
+    issues: list[ProjectIssue] = []
+    src = _Source.open(location, issues)
+    if src is None:
+        raise ProjectError(issues)
+    project = Project(source=str(location))
+    manifest_name = "project.xml"
+    if manifest_name not in src.entries:
+        issues.append(ProjectIssue(manifest_name, None, "missing: every project needs a project.xml manifest"))
+        raise ProjectError(issues)
+    root = _parse_entry(src, manifest_name, issues)
+    if root is None:
+        raise ProjectError(issues)
+    doc = _Doc(manifest_name, issues)
+    if root.tag != "project":
+        doc.issue(root, f"root element is <{root.tag}>, expected <project>")
+        raise ProjectError(issues)
+    if root.get("format", "mrp") != "mrp":
+        doc.issue(root, f"format={root.get('format')!r} is not a Mobile Robot project (expected \"mrp\")")
+    doc.version(root)
+    project.name = root.get("name", location.stem)
+    desc = root.find("description")
+    project.description = desc.text if desc is not None else None
+    known_children = {"description", "world", "robot", "resources", "path", "script"}
+    _apply(project, _extras(root, {"format", "version", "name"}, known_children))
+
+    hrefs: dict[str, str] = {}
+    for tag in ("world", "robot", "resources", "path"):
+        el = root.find(tag)
+        if el is None:
+            continue
+        href = el.get("href")
+        if not href:
+            doc.issue(el, f"<{tag}>: attribute href is missing")
+            continue
+        safe = _safe_name(href)
+        if safe is None:
+            doc.issue(el, f"<{tag}>: href={href!r} points outside the project; refused")
+            continue
+        hrefs[tag] = safe
+        project.doc_extras["ref:" + tag] = _extras(el, {"href"})
+    for tag, default in (("world", "world.xml"), ("robot", "robot.xml")):
+        hrefs.setdefault(tag, default)
+    project.hrefs = hrefs
+    for el in root.findall("script"):
+        href = el.get("href")
+        if href and _safe_name(href):
+            project.scripts.append(_safe_name(href))  # type: ignore[arg-type]
+            if _safe_name(href) not in src.entries:
+                doc.issue(el, f"script {href!r} is named but not in the project")
+        else:
+            doc.issue(el, f"<script>: href={href!r} is missing or points outside the project")
+
+    readers = {"world": _read_world, "robot": _read_robot, "resources": _read_resources, "path": _read_path}
+    for tag, reader in readers.items():
+        name = hrefs.get(tag)
+        if name is None:
+            continue
+        if name not in src.entries:
+            if tag in ("world", "robot"):
+                issues.append(ProjectIssue(name, None, f"missing: the project has no {name} (its {tag})"))
+            else:
+                issues.append(ProjectIssue(name, None, f"missing: project.xml names {name} as its {tag}"))
+            continue
+        el = _parse_entry(src, name, issues)
+        if el is None:
+            continue
+        d = _Doc(name, issues)
+        value = reader(d, el)
+        setattr(project, tag, value)
+
+    xml_names = set(hrefs.values()) | {manifest_name}
+    for name in src.entries:
+        if name in xml_names:
+            continue
+        try:
+            project.files[name] = src.entries[name]()
+        except ProjectError as e:
+            issues.extend(e.issues)
+        except (zipfile.BadZipFile, OSError, EOFError, RuntimeError) as e:
+            issues.append(ProjectIssue(name, None, f"cannot unpack: {e}"))
+
+    if issues:
+        raise ProjectError(issues)
+    if check:
+        from .validate import validate
+
+        problems = validate(project)
+        if problems:
+            raise ProjectError(problems)
+    return project
+
+
+load_project = read_project
+
+
+# ============================================================================ writing
+
+def _fmt(v: float) -> str:
+    """Numbers as short as they can be without losing a bit."""
+    if v == 0:
+        return "0"
+    r = repr(float(v))
+    if r.endswith(".0"):
+        r = r[:-2]
+    return r
+
+
+def _deg(rad: float) -> str:
+    d = math.degrees(rad)
+    r = round(d, 9)
+    if math.isclose(r, d, rel_tol=0, abs_tol=1e-9):
+        d = r
+    return _fmt(d)
+
+
+def _put_extras(el: Element, obj: Extras) -> Element:
+    for k, v in obj.extra_attrs.items():
+        if k not in el.attrib:
+            el.set(k, v)
+    for c in obj.extra_children:
+        el.append(_clone(c))
+    return el
+
+
+def _clone(el: Element) -> Element:
+    new = Element(el.tag, dict(el.attrib))
+    new.text, new.tail = el.text, el.tail
+    for c in el:
+        new.append(_clone(c))
+    return new
+
+
+def _pose_el(parent: Element, tag: str, pose: Pose) -> Element:
+    el = SubElement(parent, tag, {"x": _fmt(pose.x), "y": _fmt(pose.y), "theta": _deg(pose.theta)})
+    return _put_extras(el, pose)
+
+
+def _points_el(el: Element, points) -> None:
+    for x, y in points:
+        SubElement(el, "point", {"x": _fmt(x), "y": _fmt(y)})
+
+
+def world_xml(world: World) -> Element:
+    root = Element("world", {"version": "1", "units": world.units})
+    for shape in [world.wall, *world.blocks]:
+        tag = "wall" if isinstance(shape, Wall) else "block"
+        attrs = {"name": shape.name, "height": _fmt(shape.height)}
+        if shape.material:
+            attrs["material"] = shape.material
+        el = SubElement(root, tag, attrs)
+        _points_el(el, shape.points)
+        _put_extras(el, shape)
+    return _put_extras(root, world)
+
+
+def robot_xml(robot: Robot) -> Element:
+    root = Element("robot", {"version": "1", "name": robot.name})
+    if not math.isclose(robot.height, 0.3):
+        root.set("height", _fmt(robot.height))
+    shape = SubElement(root, "shape", dict(robot.shape_extras.extra_attrs))
+    _points_el(shape, robot.shape)
+    for c in robot.shape_extras.extra_children:
+        shape.append(_clone(c))
+    _pose_el(root, "start", robot.start)
+    _pose_el(root, "goal", robot.goal)
+    kin = SubElement(root, "kinematics", {"type": robot.kinematics.type})
+    if robot.kinematics.max_turn is not None:
+        kin.set("max-turn", _deg(robot.kinematics.max_turn))
+    _put_extras(kin, robot.kinematics)
+    if robot.drives or robot.drives_extras.extra_attrs or robot.drives_extras.extra_children:
+        drives = SubElement(root, "drives")
+        for d in robot.drives:
+            attrs = {"node": str(d.node), "angle": _deg(d.angle), "distance": _fmt(d.distance),
+                     "radius": _fmt(d.radius), "counts-per-rev": str(d.counts_per_rev)}
+            if d.name:
+                attrs = {"name": d.name, **attrs}
+            _put_extras(SubElement(drives, "drive", attrs), d)
+        _put_extras(drives, robot.drives_extras)
+    if robot.limits is not None:
+        lim = robot.limits
+        el = SubElement(root, "limits", {
+            "max-velocity": _fmt(lim.max_velocity), "max-acceleration": _fmt(lim.max_acceleration),
+            "max-angular-velocity": _deg(lim.max_angular_velocity),
+            "max-angular-acceleration": _deg(lim.max_angular_acceleration)})
+        _put_extras(el, lim)
+    if robot.model:
+        el = SubElement(root, "model", {"href": robot.model})
+        _put_extras(el, robot.model_extras)
+    return _put_extras(root, robot)
+
+
+def resources_xml(res: Resources) -> Element:
+    root = Element("resources", {"version": "1"})
+    for m in res.materials:
+        attrs = {"name": m.name, "color": m.color}
+        if m.texture:
+            attrs["texture"] = m.texture
+        _put_extras(SubElement(root, "material", attrs), m)
+    for t in res.textures:
+        _put_extras(SubElement(root, "texture", {"name": t.name, "href": t.href}), t)
+    for md in res.models:
+        attrs = {"name": md.name, "href": md.href}
+        if md.scale != 1.0:
+            attrs["scale"] = _fmt(md.scale)
+        _put_extras(SubElement(root, "model", attrs), md)
+    for mp in res.mappings:
+        attrs = {"object": mp.object}
+        for k in ("material", "texture", "model"):
+            if getattr(mp, k):
+                attrs[k] = getattr(mp, k)
+        _put_extras(SubElement(root, "mapping", attrs), mp)
+    return _put_extras(root, res)
+
+
+def path_xml(path: Path) -> Element:
+    root = Element("path", {"version": "1"})
+    for k in ("robot", "kinematics", "planner"):
+        if getattr(path, k):
+            root.set(k, getattr(path, k))
+    if path.seed is not None:
+        root.set("seed", str(path.seed))
+    for c in path.configurations:
+        _pose_el(root, "configuration", c)
+    return _put_extras(root, path)
+
+
+def project_entries(project: Project) -> dict[str, bytes]:
+    """Every entry of the project as bytes, ready to be zipped or written to a folder."""
+    hrefs = dict(project.hrefs)
+    hrefs.setdefault("world", "world.xml")
+    hrefs.setdefault("robot", "robot.xml")
+    has_resources = bool(project.resources.materials or project.resources.textures or project.resources.models
+                         or project.resources.mappings or project.resources.extra_children
+                         or project.resources.extra_attrs or "resources" in project.hrefs)
+    if has_resources:
+        hrefs.setdefault("resources", "resources.xml")
+    else:
+        hrefs.pop("resources", None)
+    if project.path is not None:
+        hrefs.setdefault("path", "path.xml")
+    else:
+        hrefs.pop("path", None)
+
+    manifest = Element("project", {"format": "mrp", "version": "1", "name": project.name})
+    if project.description is not None:
+        SubElement(manifest, "description").text = project.description
+    for tag in ("world", "robot", "resources", "path"):
+        if tag in hrefs:
+            el = SubElement(manifest, tag, {"href": hrefs[tag]})
+            ref_extras = project.doc_extras.get("ref:" + tag)
+            if ref_extras:
+                _put_extras(el, ref_extras)
+    for s in project.scripts:
+        SubElement(manifest, "script", {"href": s})
+    _put_extras(manifest, project)
+
+    out: dict[str, bytes] = {"project.xml": safexml.to_bytes(manifest)}
+    out[hrefs["world"]] = safexml.to_bytes(world_xml(project.world))
+    out[hrefs["robot"]] = safexml.to_bytes(robot_xml(project.robot))
+    if "resources" in hrefs:
+        out[hrefs["resources"]] = safexml.to_bytes(resources_xml(project.resources))
+    if project.path is not None:
+        out[hrefs["path"]] = safexml.to_bytes(path_xml(project.path))
+    for name, data in project.files.items():
+        out.setdefault(name, data)
+    project.hrefs = hrefs
+    return out
+
+
+def save_project(project: Project, location: str | os.PathLike, *, folder: bool | None = None) -> None:
+    """Write ``project`` atomically to a ``.mrp`` archive or (``folder=True``, or an existing
+    folder, or a name without ``.mrp``) an unpacked folder."""
+    location = FsPath(location)
+    if folder is None:
+        folder = location.is_dir() or location.suffix.lower() != ".mrp"
+    entries = project_entries(project)
+    try:
+        if folder:
+            _write_folder(location, entries)
+        else:
+            _write_zip(location, entries)
+    except OSError as e:
+        raise ProjectError(f"cannot save: {e.strerror or e}", entry=str(location)) from None
+    project.source = str(location)
+
+
+def _write_zip(location: FsPath, entries: dict[str, bytes]) -> None:
+    location.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + location.name + ".", suffix=".tmp", dir=location.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            buf = io.BytesIO()
+            with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+                for name, data in entries.items():
+                    info = zipfile.ZipInfo(name, date_time=(2008, 1, 1, 0, 0, 0))
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.external_attr = 0o644 << 16
+                    zf.writestr(info, data)
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, location)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
+    location.mkdir(parents=True, exist_ok=True)
+    for name, data in entries.items():
+        target = location / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(target, data)
+
+
+def atomic_write(target: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``target`` so that a crash leaves either the old or the new file."""
+    target = FsPath(target)
+    fd, tmp = tempfile.mkstemp(prefix="." + target.name + ".", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def path_from_xml(data: bytes, entry: str = "path.xml") -> Path:
+    """Read a standalone ``path.xml`` (e.g. one exported by ``mrs plan --out``)."""
+    issues: list[ProjectIssue] = []
+    try:
+        root = safexml.parse(data)
+    except safexml.XmlError as e:
+        raise ProjectError([ProjectIssue(entry, e.line, e.message)]) from None
+    path = _read_path(_Doc(entry, issues), root)
+    if issues:
+        raise ProjectError(issues)
+    return path
+
+
+def path_to_xml(path: Path) -> bytes:
+    return safexml.to_bytes(path_xml(path))
+

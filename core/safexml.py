@@ -1,0 +1,95 @@
+"""A small, safe XML reader that remembers line numbers.
+
+Project files come from anyone, so this parser refuses every DTD (``<!DOCTYPE``) and entity
+declaration outright -- nothing is expanded, nothing external is fetched -- and it records the
+line each element starts on, so that errors can say ``world.xml:12: ...``.  It builds ordinary
+``xml.etree.ElementTree`` elements (a subclass with a ``line`` attribute), which the standard
+library then serialises.
+"""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from xml.parsers import expat
+
+
+class XmlError(Exception):
+    def __init__(self, line: int, message: str):
+        super().__init__(message)
+        self.line = line
+        self.message = message
+
+
+class LElement(ET.Element):
+    """An element that knows the line it started on."""
+
+    line: int = 0
+
+
+def parse(data: bytes) -> LElement:
+    """Parse ``data`` into an element tree; raise :class:`XmlError` with a line number."""
+    parser = expat.ParserCreate(namespace_separator=None)
+    stack: list[LElement] = []
+    root: list[LElement] = []
+    text: list[str] = []
+
+    def flush_text() -> None:
+        if not stack:
+            text.clear()
+            return
+        s = "".join(text)
+        text.clear()
+        cur = stack[-1]
+        if len(cur):
+            last = cur[-1]
+            last.tail = (last.tail or "") + s
+        else:
+            cur.text = (cur.text or "") + s
+
+    def start(tag: str, attrs: dict[str, str]) -> None:
+        flush_text()
+        el = LElement(tag, attrs)
+        el.line = parser.CurrentLineNumber
+        if stack:
+            stack[-1].append(el)
+        else:
+            root.append(el)
+        stack.append(el)
+
+    def end(tag: str) -> None:
+        flush_text()
+        stack.pop()
+
+    def chars(data: str) -> None:
+        text.append(data)
+
+    def refuse_doctype(*_args) -> None:
+        raise XmlError(parser.CurrentLineNumber, "DTDs and entity declarations are not allowed in project files")
+
+    def refuse_entity(*_args) -> None:
+        raise XmlError(parser.CurrentLineNumber, "XML entities are not allowed in project files")
+
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    parser.CharacterDataHandler = chars
+    parser.StartDoctypeDeclHandler = refuse_doctype
+    parser.EntityDeclHandler = refuse_entity
+    parser.UnparsedEntityDeclHandler = refuse_entity
+    parser.ExternalEntityRefHandler = refuse_entity
+    parser.SkippedEntityHandler = refuse_entity
+    parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
+    try:
+        parser.Parse(data, True)
+    except XmlError:
+        raise
+    except expat.ExpatError as e:
+        raise XmlError(e.lineno, f"malformed XML: {expat.ErrorString(e.code)} (column {e.offset + 1})") from None
+    if not root:
+        raise XmlError(1, "no XML element found")
+    return root[0]
+
+
+def to_bytes(root: ET.Element) -> bytes:
+    """Serialise with an XML declaration and two-space indentation."""
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True) + b"\n"
+
