@@ -52,13 +52,16 @@ def polygon_problem(points: Sequence[Point]) -> str | None:
         if not (math.isfinite(x) and math.isfinite(y)):
             return "polygon has a coordinate that is not a finite number"
     poly = to_shapely(points)
-    if abs(poly.area) < EPS:
+    if poly.convex_hull.area < EPS:
         return "polygon has zero area"
     if not poly.is_valid:
         reason = explain_validity(poly)
-        if "Self-intersection" in reason or "Ring Self-intersection" in reason:
+        if "Self-intersection" in reason:
             return f"polygon intersects itself ({_where(reason)})"
-        return f"polygon is not simple ({reason})"
+        if abs(poly.area) >= EPS:
+            return f"polygon is not simple ({reason})"
+    if abs(poly.area) < EPS:
+        return "polygon has zero area"
     if len(set(points)) != len(points):
         return "polygon repeats a vertex"
     return None

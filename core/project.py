@@ -571,7 +571,9 @@ def _fmt(v: float) -> str:
 def _deg(rad: float) -> str:
     d = math.degrees(rad)
     r = round(d, 9)
-    if math.isclose(r, d, rel_tol=0, abs_tol=1e-9):
+    # 90 degrees comes back from radians as 90.00000000000001: write 90, but never round
+    # away a real digit (the value must survive the round trip to the last bit)
+    if abs(r - d) <= 4 * math.ulp(d) and math.radians(r) == rad:
         d = r
     return _fmt(d)
 
