@@ -1,0 +1,982 @@
+"""The CANopen master: :class:`CanOpenServer`.
+
+One python-can bus, one background receiver thread.  Requests (SDO transfers, LSS services,
+node guarding, waits for boot-up or a state) register a *waiter* before they send, the
+receiver thread hands every matching frame to it, and the request waits with a time-out.
+Every public method is thread-safe; SDO transfers to one node are serialised, transfers to
+different nodes may run in parallel.
+"""
+from __future__ import annotations
+
+import collections
+import contextlib
+import datetime as _dt
+import logging
+import queue
+import struct
+import threading
+import time
+from typing import Callable, Iterable
+
+import can
+
+from . import lss as _lss
+from . import sdo as _sdo
+from .emcy import Emergency
+from .errors import (BusError, CanFrameError, CanOpenError, CanOpenTimeoutError, LssError,
+                     NotConnectedError, SdoAbortError, SdoTimeoutError)
+from .messages import (COB_EMCY, COB_HEARTBEAT, COB_LSS_MASTER, COB_LSS_SLAVE, COB_NMT, COB_RPDO,
+                       COB_SDO_RX, COB_SDO_TX, COB_SYNC, COB_TIME, COB_TPDO, CanMessage, check_node_id)
+from .nmt import NmtCommand, NodeState, nmt_frame
+
+log = logging.getLogger(__name__)
+
+#: bit rates a CANopen bus may use (CiA 301 bit timing table)
+VALID_BITRATES = tuple(sorted(_lss.BIT_TIMING_TABLE.values()))
+
+_CLOSED = object()   # sentinel put into waiters' queues when the bus closes
+
+
+def check_bitrate(bitrate) -> int:
+    if isinstance(bitrate, bool) or not isinstance(bitrate, int):
+        raise CanOpenError(f"bit rate must be an integer number of bit/s, got {bitrate!r}")
+    if bitrate not in VALID_BITRATES:
+        allowed = ", ".join(f"{b // 1000}k" for b in VALID_BITRATES)
+        raise CanOpenError(f"bit rate {bitrate} bit/s is not a CANopen bit rate (use one of {allowed})")
+    return bitrate
+
+
+def _check_index(index, sub):
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= 0xFFFF:
+        raise CanFrameError(f"object index must be 0 to 0xFFFF, got {index!r}")
+    if isinstance(sub, bool) or not isinstance(sub, int) or not 0 <= sub <= 0xFF:
+        raise CanFrameError(f"sub-index must be 0 to 255, got {sub!r}")
+
+
+def _as_bytes(data, what="data") -> bytes:
+    if isinstance(data, str):
+        raise CanFrameError(f"{what} must be bytes, not text {data!r}")
+    if isinstance(data, int) and not isinstance(data, bool):
+        raise CanFrameError(f"{what} must be bytes (e.g. b'\\x03' or a list of byte values), got the integer {data}")
+    try:
+        return bytes(data)
+    except (TypeError, ValueError) as exc:
+        raise CanFrameError(f"{what} must be bytes or a list of 0..255 integers ({exc})") from None
+
+
+class _Waiter:
+    __slots__ = ("match", "queue")
+
+    def __init__(self, match: Callable[[CanMessage], bool]):
+        self.match = match
+        self.queue: queue.Queue = queue.Queue()
+
+
+class CanOpenServer:
+    """CANopen master on a python-can bus.
+
+    >>> server = CanOpenServer()
+    >>> server.open("virtual", "robot", bitrate=500_000)   # doctest: +SKIP
+    """
+
+    def __init__(self, sdo_timeout: float = 1.0, timeout: float = 1.0):
+        #: default time-out of one SDO request/response step, in seconds
+        self.sdo_timeout = float(sdo_timeout)
+        #: default time-out of other waits (LSS, guarding), in seconds
+        self.timeout = float(timeout)
+        self.interface: str | None = None
+        self.channel = None
+        self.bitrate: int | None = None
+        self._bus_kwargs: dict = {}
+        self._bus: can.BusABC | None = None
+        self._owns_bus = True
+        self._rx_thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._lock = threading.RLock()          # open/close/init
+        self._send_lock = threading.Lock()
+        self._waiters_lock = threading.Lock()
+        self._waiters: list[_Waiter] = []
+        self._listeners: list[Callable[[CanMessage], None]] = []
+        self._sdo_locks: dict[int, threading.Lock] = collections.defaultdict(threading.Lock)
+        self._sdo_locks_guard = threading.Lock()
+        self._lss_lock = threading.Lock()
+        self._state_cond = threading.Condition()
+        self._states: dict[int, NodeState] = {}
+        self._state_times: dict[int, float] = {}      # monotonic time of the last state report
+        self._bootup_times: dict[int, float] = {}     # monotonic time of the last boot-up
+        self._nmt_times: dict[int, float] = {}        # monotonic time of the last NMT command per node
+        self._heartbeat_seen: dict[int, float] = {}
+        self._guard_toggle: dict[int, int] = {}
+        self._emcy_cond = threading.Condition()
+        self.emergencies: collections.deque[Emergency] = collections.deque(maxlen=256)
+        self._emcy_count = 0
+        self._emcy_callbacks: list[Callable[[Emergency], None]] = []
+        self._pdo_cond = threading.Condition()
+        self._pdo_last: dict[int, tuple[float, bytes]] = {}   # COB-ID -> (time, data)
+        self._pdo_callbacks: list[Callable[[CanMessage], None]] = []
+        self._pdo_maps: dict[int, object] = {}               # COB-ID -> pdo.PdoMap (decoders)
+        self._sync_thread: threading.Thread | None = None
+        self._sync_stop = threading.Event()
+        self._sync_counter = 0
+        #: last bus problem seen by the receiver (error frame, bus-off, failing recv), or None
+        self.bus_error: str | None = None
+        self.frames_sent = 0
+        self.frames_received = 0
+        self.nodes: dict[int, object] = {}     # node id -> ObjectDictionary (see add_node)
+
+    # ------------------------------------------------------------------ connection
+    @property
+    def is_open(self) -> bool:
+        return self._bus is not None
+
+    @property
+    def bus(self) -> can.BusABC | None:
+        return self._bus
+
+    def open(self, interface: str, channel=None, bitrate: int | None = None, **kwargs) -> None:
+        """Open a python-can bus (``interface`` as python-can names it, e.g. ``virtual``,
+        ``socketcan``, ``slcan``, ``pcan``, ``kvaser``, ``ixxat``) and start the receiver.
+
+        If the server is already open, the old bus is closed first.  Raises
+        :class:`~canopen.errors.BusError` (a CanOpenError) when the bus cannot be opened;
+        the server then stays closed and usable.
+        """
+        if not isinstance(interface, str) or not interface.strip():
+            raise BusError(f"CAN interface must be a name such as 'virtual' or 'socketcan', got {interface!r}")
+        if bitrate is not None:
+            check_bitrate(bitrate)
+        with self._lock:
+            self.close()
+            bus = self._make_bus(interface.strip(), channel, bitrate, kwargs)
+            self.interface, self.channel, self._bus_kwargs = interface.strip(), channel, dict(kwargs)
+            if bitrate is not None:
+                self.bitrate = bitrate
+            self._start(bus, owns=True)
+
+    def attach(self, bus: can.BusABC, bitrate: int | None = None) -> None:
+        """Use an already opened python-can bus (the server will not shut it down)."""
+        with self._lock:
+            self.close()
+            self.interface = getattr(bus, "interface", None) or type(bus).__name__
+            self.channel = getattr(bus, "channel_info", None)
+            self.bitrate = bitrate
+            self._start(bus, owns=False)
+
+    def _make_bus(self, interface, channel, bitrate, kwargs) -> can.BusABC:
+        args = dict(kwargs)
+        if bitrate is not None:
+            args["bitrate"] = bitrate
+        where = f"{interface}:{channel}" if channel is not None else interface
+        try:
+            return can.Bus(interface=interface, channel=channel, **args)
+        except can.CanInterfaceNotImplementedError as exc:
+            raise BusError(f"cannot open CAN bus {where}: {exc} (python-can interfaces: "
+                           f"{', '.join(sorted(can.interfaces.VALID_INTERFACES))})") from None
+        except Exception as exc:  # python-can raises OSError, CanError, ValueError, ImportError ...
+            detail = str(exc) or type(exc).__name__
+            raise BusError(f"cannot open CAN bus {where}: {detail}") from None
+
+    def _start(self, bus, owns):
+        self._bus = bus
+        self._owns_bus = owns
+        self.bus_error = None
+        self._stop.clear()
+        now = time.monotonic()
+        with self._state_cond:
+            self._opened_at = now
+        self._rx_thread = threading.Thread(target=self._receive_loop, args=(bus,),
+                                           name="canopen-receiver", daemon=True)
+        self._rx_thread.start()
+
+    def init(self, bitrate: int) -> None:
+        """Set the bit rate.  On an open bus it is re-opened at the new rate (python-can sets
+        the rate when a bus is created); otherwise the rate is used by the next :meth:`open`."""
+        check_bitrate(bitrate)
+        with self._lock:
+            if self._bus is not None and bitrate != self.bitrate and self._owns_bus:
+                interface, channel, kwargs = self.interface, self.channel, self._bus_kwargs
+                self.close()
+                self.open(interface, channel, bitrate, **kwargs)
+            self.bitrate = bitrate
+
+    def close(self) -> None:
+        """Stop the receiver and shut the bus down.  Closing a closed server does nothing."""
+        with self._lock:
+            self.stop_sync()
+            bus, self._bus = self._bus, None
+            if bus is None:
+                return
+            self._stop.set()
+            if self._rx_thread is not None and self._rx_thread is not threading.current_thread():
+                self._rx_thread.join(timeout=2.0)
+            self._rx_thread = None
+            with self._waiters_lock:
+                for w in self._waiters:
+                    w.queue.put(_CLOSED)
+            if self._owns_bus:
+                try:
+                    bus.shutdown()
+                except Exception as exc:  # pragma: no cover - driver specific
+                    log.warning("shutting down the CAN bus failed: %s", exc)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------------ listeners
+    def add_listener(self, callback: Callable[[CanMessage], None]) -> None:
+        """Call ``callback(frame)`` for every frame sent (``frame.direction == 'tx'``) and
+        received (``'rx'``).  Called from the sending thread / the receiver thread: keep it
+        short and thread-safe (e.g. put the frame into a queue)."""
+        with self._waiters_lock:
+            self._listeners = self._listeners + [callback]
+
+    def remove_listener(self, callback) -> None:
+        with self._waiters_lock:
+            self._listeners = [c for c in self._listeners if c is not callback]
+
+    def _notify(self, frame: CanMessage):
+        for callback in self._listeners:
+            try:
+                callback(frame)
+            except Exception:  # a broken listener must not kill the receiver
+                log.exception("CAN listener %r failed", callback)
+
+    # ------------------------------------------------------------------ sending
+    def _require_bus(self) -> can.BusABC:
+        bus = self._bus
+        if bus is None:
+            raise NotConnectedError("the CAN bus is not open: call open() (script: Open INTERFACE:CHANNEL) first")
+        return bus
+
+    def send_frame(self, frame: CanMessage) -> None:
+        bus = self._require_bus()
+        msg = frame.to_can()
+        with self._send_lock:
+            try:
+                bus.send(msg, timeout=0.5)
+            except Exception as exc:
+                detail = str(exc) or type(exc).__name__
+                hint = f" (the bus reported {self.bus_error})" if self.bus_error else ""
+                raise BusError(f"sending frame {frame} failed: {detail}{hint}") from None
+            self.frames_sent += 1
+        if self._listeners:
+            self._notify(CanMessage(frame.can_id, frame.data, frame.rtr, frame.dlc, time.time(), "tx"))
+
+    def send(self, cob_id: int, data=b"", rtr: bool = False) -> None:
+        """Send one raw CAN 2.0A frame (COB-ID 0..0x7FF, 0..8 data bytes)."""
+        if rtr:
+            self.send_frame(CanMessage(cob_id, b"", True, len(_as_bytes(data)) if data else 0))
+        else:
+            self.send_frame(CanMessage(cob_id, _as_bytes(data)))
+
+    # ------------------------------------------------------------------ receiving
+    def _receive_loop(self, bus):
+        failures = 0
+        while not self._stop.is_set():
+            try:
+                msg = bus.recv(timeout=0.05)
+            except Exception as exc:
+                failures += 1
+                self.bus_error = f"receive error: {exc}"
+                if failures == 1:
+                    log.warning("CAN receive failed: %s", exc)
+                self._stop.wait(min(0.5, 0.01 * failures))
+                continue
+            failures = 0
+            if msg is None:
+                continue
+            if msg.is_error_frame:
+                self._on_error_frame(msg)
+                continue
+            try:
+                frame = CanMessage.from_can(msg, "rx")
+            except CanFrameError:
+                continue   # 29-bit or FD frames are not ours
+            self.frames_received += 1
+            try:
+                self._dispatch(frame)
+            except Exception:
+                log.exception("dispatching %s failed", frame)
+
+    def _on_error_frame(self, msg):
+        # SocketCAN error classes (linux/can/error.h): 0x40 bus-off, 0x04 controller problems
+        cls = msg.arbitration_id
+        if cls & 0x40:
+            self.bus_error = "bus-off"
+        elif cls & 0x04:
+            self.bus_error = "controller error (error passive / warning)"
+        else:
+            self.bus_error = f"error frame 0x{cls:X}"
+        log.warning("CAN %s", self.bus_error)
+
+    def _dispatch(self, frame: CanMessage):
+        if self._listeners:
+            self._notify(frame)
+        cob = frame.can_id
+        if 0x701 <= cob <= 0x77F:
+            if not frame.rtr and frame.data:
+                self._on_state(cob - COB_HEARTBEAT, frame.data[0])
+        elif 0x081 <= cob <= 0x0FF:
+            if not frame.rtr:
+                self._on_emcy(cob - COB_EMCY, frame)
+        elif 0x181 <= cob <= 0x4FF and not frame.rtr and (cob & 0x7F) and (cob >> 7) in (3, 5, 7, 9):
+            self._on_pdo(frame)
+        if self._waiters:
+            with self._waiters_lock:
+                waiters = list(self._waiters)
+            for w in waiters:
+                if w.match(frame):
+                    w.queue.put(frame)
+
+    @contextlib.contextmanager
+    def _subscribe(self, match: Callable[[CanMessage], bool]):
+        w = _Waiter(match)
+        with self._waiters_lock:
+            self._waiters.append(w)
+        try:
+            yield w
+        finally:
+            with self._waiters_lock:
+                try:
+                    self._waiters.remove(w)
+                except ValueError:
+                    pass
+
+    def _get(self, waiter: _Waiter, deadline: float):
+        """Next frame for ``waiter`` or None at the deadline; BusError if the bus closed."""
+        remaining = deadline - time.monotonic()
+        try:
+            item = waiter.queue.get(timeout=max(0.0, remaining))
+        except queue.Empty:
+            return None
+        if item is _CLOSED:
+            raise NotConnectedError("the CAN bus was closed while waiting for an answer")
+        return item
+
+    def wait_frame(self, match: Callable[[CanMessage], bool] | int, timeout: float | None = None,
+                   send: Callable[[], None] | None = None) -> CanMessage:
+        """Wait for the next received frame that matches (a COB-ID or a predicate).
+        ``send`` (optional) is called after subscribing, so an answer cannot be missed."""
+        if isinstance(match, int):
+            cob = match
+            match = lambda f: f.can_id == cob  # noqa: E731
+        self._require_bus()
+        timeout = self.timeout if timeout is None else timeout
+        with self._subscribe(match) as w:
+            if send is not None:
+                send()
+            frame = self._get(w, time.monotonic() + timeout)
+        if frame is None:
+            raise CanOpenTimeoutError(f"no matching CAN frame within {timeout * 1000:.0f} ms")
+        return frame
+
+    # ------------------------------------------------------------------ NMT
+    def nmt(self, command: int | NmtCommand, node: int = 0) -> None:
+        """Send an NMT command to ``node`` (0 = all nodes)."""
+        check_node_id(node, allow_broadcast=True)
+        command = NmtCommand(command)
+        now = time.monotonic()
+        with self._state_cond:
+            if node == 0:
+                for n in set(self._states) | set(self._nmt_times) | set(self._bootup_times):
+                    self._nmt_times[n] = now
+                self._nmt_times[0] = now
+            else:
+                self._nmt_times[node] = now
+        self.send(COB_NMT, nmt_frame(command, node))
+
+    def nmt_start(self, node: int = 0) -> None:
+        self.nmt(NmtCommand.START, node)
+
+    def nmt_stop(self, node: int = 0) -> None:
+        self.nmt(NmtCommand.STOP, node)
+
+    def nmt_pre_operational(self, node: int = 0) -> None:
+        self.nmt(NmtCommand.PRE_OPERATIONAL, node)
+
+    def nmt_reset_node(self, node: int = 0) -> None:
+        self.nmt(NmtCommand.RESET_NODE, node)
+
+    def nmt_reset_communication(self, node: int = 0) -> None:
+        self.nmt(NmtCommand.RESET_COMMUNICATION, node)
+
+    def _on_state(self, node: int, byte: int):
+        now = time.monotonic()
+        raw = byte & 0x7F
+        try:
+            state = NodeState(raw)
+        except ValueError:
+            return
+        with self._state_cond:
+            if state is NodeState.INITIALISING:
+                self._bootup_times[node] = now
+                state = NodeState.PRE_OPERATIONAL   # a node enters pre-operational after boot-up
+            self._states[node] = state
+            self._state_times[node] = now
+            self._state_cond.notify_all()
+
+    def node_state(self, node: int) -> NodeState | None:
+        """Last NMT state reported by ``node`` (boot-up, heartbeat or guarding), or None."""
+        check_node_id(node)
+        with self._state_cond:
+            return self._states.get(node)
+
+    def known_nodes(self) -> dict[int, NodeState]:
+        with self._state_cond:
+            return dict(self._states)
+
+    def _since(self, node):
+        return max(self._nmt_times.get(node, 0.0), self._nmt_times.get(0, 0.0),
+                   getattr(self, "_opened_at", 0.0))
+
+    def wait_bootup(self, node: int, timeout: float = 5.0) -> None:
+        """Wait until ``node`` has sent a boot-up message since the last NMT command to it
+        (or since the bus was opened).  Raises CanOpenTimeoutError."""
+        check_node_id(node)
+        self._require_bus()
+        deadline = time.monotonic() + timeout
+        with self._state_cond:
+            while self._bootup_times.get(node, -1.0) < self._since(node):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise CanOpenTimeoutError(
+                        f"node {node} sent no boot-up message within {timeout * 1000:.0f} ms")
+                if self._bus is None:
+                    raise NotConnectedError("the CAN bus was closed while waiting for a boot-up")
+                self._state_cond.wait(min(remaining, 0.1))
+
+    def wait_state(self, node: int, state, timeout: float = 5.0, guard_interval: float = 0.1) -> None:
+        """Wait until ``node`` reports ``state`` ('pre-operational', 'operational', 'stopped').
+
+        Only reports newer than the last NMT command to the node count.  If no heartbeat
+        arrives, the node is polled with node-guarding remote frames every ``guard_interval``.
+        """
+        check_node_id(node)
+        want = NodeState.parse(state)
+        self._require_bus()
+        deadline = time.monotonic() + timeout
+        last_guard = time.monotonic()
+        while True:
+            with self._state_cond:
+                since = self._since(node)
+                if self._states.get(node) == want and self._state_times.get(node, -1.0) >= since:
+                    return
+                now = time.monotonic()
+                if now >= deadline:
+                    seen = self._states.get(node)
+                    raise CanOpenTimeoutError(
+                        f"node {node} did not report state {want.label} within {timeout * 1000:.0f} ms"
+                        + (f" (last reported: {seen.label})" if seen is not None else " (no report at all)"))
+                self._state_cond.wait(min(deadline - now, guard_interval / 2))
+            now = time.monotonic()
+            if now - last_guard >= guard_interval and now - self._state_times.get(node, 0.0) >= guard_interval:
+                last_guard = now
+                try:
+                    self.send(COB_HEARTBEAT + node, rtr=True, data=b"\x00")
+                except BusError:
+                    if self._bus is None:
+                        raise
+
+    def guard(self, node: int, timeout: float | None = None) -> NodeState:
+        """Node guarding: send a remote frame to 0x700+node and return the reported state.
+        The toggle bit is checked; a repeated toggle raises CanOpenError."""
+        check_node_id(node)
+        timeout = self.timeout if timeout is None else timeout
+        cob = COB_HEARTBEAT + node
+        frame = self.wait_frame(lambda f: f.can_id == cob and not f.rtr and len(f.data) == 1,
+                                timeout, send=lambda: self.send(cob, rtr=True, data=b"\x00"))
+        toggle = frame.data[0] >> 7
+        prev = self._guard_toggle.get(node)
+        self._guard_toggle[node] = toggle
+        state = NodeState.parse(frame.data[0] & 0x7F)
+        if prev is not None and prev == toggle:
+            raise CanOpenError(f"node guarding of node {node}: toggle bit did not alternate")
+        return state
+
+    def heartbeat_age(self, node: int) -> float | None:
+        """Seconds since ``node`` last reported its state, or None if it never did."""
+        with self._state_cond:
+            t = self._state_times.get(node)
+        return None if t is None else time.monotonic() - t
+
+    def lost_nodes(self, consumer_time: float) -> list[int]:
+        """Heartbeat consumer: nodes whose last report is older than ``consumer_time`` seconds."""
+        now = time.monotonic()
+        with self._state_cond:
+            return sorted(n for n, t in self._state_times.items() if now - t > consumer_time)
+
+    # ------------------------------------------------------------------ SDO client
+    def _sdo_lock(self, node) -> threading.Lock:
+        with self._sdo_locks_guard:
+            return self._sdo_locks[node]
+
+    def _sdo_exchange(self, w: _Waiter, node, payload: bytes, index, sub, timeout, what="response"):
+        self.send(COB_SDO_RX + node, payload)
+        resp = self._get(w, time.monotonic() + timeout)
+        if resp is None:
+            with contextlib.suppress(CanOpenError):
+                self.send(COB_SDO_RX + node, _sdo.abort(index, sub, _sdo.ABORT_TIMEOUT))
+            raise SdoTimeoutError(node, index, sub, timeout, what)
+        data = resp.data
+        if len(data) != 8:
+            self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
+        if data[0] >> 5 == _sdo.CS_ABORT:
+            raise SdoAbortError(_sdo.parse_abort_code(data), node=node, index=index, subindex=sub)
+        return data
+
+    def _client_abort(self, node, index, sub, code):
+        with contextlib.suppress(CanOpenError):
+            self.send(COB_SDO_RX + node, _sdo.abort(index, sub, code))
+        raise SdoAbortError(code, node=node, index=index, subindex=sub, sent_by_client=True)
+
+    def _check_mux(self, node, data, index, sub):
+        if _sdo.parse_mux(data) != (index, sub):
+            self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
+
+    def sdo_read(self, node: int, index: int, subindex: int = 0, timeout: float | None = None,
+                 block: bool = False) -> bytes:
+        """SDO upload of object ``index:subindex`` from ``node``; expedited or segmented as the
+        server chooses (``block=True`` asks for a block upload).  Returns the raw bytes.
+
+        Raises SdoAbortError (code and CiA 301 meaning) or SdoTimeoutError.
+        """
+        check_node_id(node)
+        _check_index(index, subindex)
+        if block:
+            return self.sdo_block_read(node, index, subindex, timeout)
+        timeout = self.sdo_timeout if timeout is None else timeout
+        cob = COB_SDO_TX + node
+        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+            data = self._sdo_exchange(w, node, _sdo.upload_initiate(index, subindex), index, subindex, timeout)
+            if data[0] >> 5 != _sdo.SCS_UPLOAD_INITIATE:
+                self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+            self._check_mux(node, data, index, subindex)
+            cmd = data[0]
+            if cmd & 0x02:   # expedited
+                n = 4 - ((cmd >> 2) & 3) if cmd & 0x01 else 4
+                return bytes(data[4:4 + n])
+            size = struct.unpack_from("<I", data, 4)[0] if cmd & 0x01 else None
+            buf = bytearray()
+            toggle = 0
+            while True:
+                seg = self._sdo_exchange(w, node, _sdo.upload_segment_request(toggle), index, subindex,
+                                         timeout, "upload segment")
+                if seg[0] >> 5 != _sdo.SCS_UPLOAD_SEGMENT:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+                if (seg[0] >> 4) & 1 != toggle:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_TOGGLE)
+                n = 7 - ((seg[0] >> 1) & 7)
+                buf += seg[1:1 + n]
+                if size is not None and len(buf) > size:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_HIGH)
+                if seg[0] & 0x01:
+                    break
+                toggle ^= 1
+            if size is not None and len(buf) != size:
+                self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_LOW)
+            return bytes(buf)
+
+    def sdo_write(self, node: int, index: int, subindex: int, data, timeout: float | None = None,
+                  segmented: bool | None = None, block: bool = False) -> None:
+        """SDO download of ``data`` (bytes) to ``node``'s object ``index:subindex``.
+
+        Up to 4 bytes go expedited, longer data segmented (``segmented=True`` forces the
+        segmented protocol, ``block=True`` uses block download).
+        Raises SdoAbortError (code and CiA 301 meaning) or SdoTimeoutError.
+        """
+        check_node_id(node)
+        _check_index(index, subindex)
+        data = _as_bytes(data, "SDO data")
+        if len(data) > 0xFFFFFFFF:
+            raise CanFrameError("SDO data longer than 4 GiB")
+        if block:
+            return self.sdo_block_write(node, index, subindex, data, timeout)
+        timeout = self.sdo_timeout if timeout is None else timeout
+        cob = COB_SDO_TX + node
+        expedited = 1 <= len(data) <= 4 and not segmented
+        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+            if expedited:
+                init = _sdo.download_initiate(index, subindex, data)
+            else:
+                init = _sdo._mux(0x21, index, subindex, struct.pack("<I", len(data)))
+            resp = self._sdo_exchange(w, node, init, index, subindex, timeout)
+            if resp[0] >> 5 != _sdo.SCS_DOWNLOAD_INITIATE:
+                self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+            self._check_mux(node, resp, index, subindex)
+            if expedited:
+                return
+            toggle = 0
+            pos = 0
+            while True:
+                chunk = data[pos:pos + 7]
+                pos += len(chunk)
+                last = pos >= len(data)
+                resp = self._sdo_exchange(w, node, _sdo.download_segment(toggle, chunk, last), index,
+                                          subindex, timeout, "segment acknowledgement")
+                if resp[0] >> 5 != _sdo.SCS_DOWNLOAD_SEGMENT:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+                if (resp[0] >> 4) & 1 != toggle:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_TOGGLE)
+                if last:
+                    return
+                toggle ^= 1
+
+    # -- block transfer ---------------------------------------------------------------------
+    def sdo_block_write(self, node: int, index: int, subindex: int, data, timeout: float | None = None) -> None:
+        """SDO block download (CiA 301 7.2.4.3.9) with CRC."""
+        check_node_id(node)
+        _check_index(index, subindex)
+        data = _as_bytes(data, "SDO data")
+        timeout = self.sdo_timeout if timeout is None else timeout
+        cob = COB_SDO_TX + node
+        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+            resp = self._sdo_exchange(w, node, _sdo.block_download_initiate(index, subindex, len(data)),
+                                      index, subindex, timeout)
+            if resp[0] >> 5 != _sdo.SCS_BLOCK_DOWNLOAD or resp[0] & 0x03 != 0:
+                self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+            self._check_mux(node, resp, index, subindex)
+            server_crc = bool(resp[0] & 0x04)
+            blksize = resp[4]
+            if not 1 <= blksize <= 127:
+                self._client_abort(node, index, subindex, _sdo.ABORT_BLOCK_SIZE)
+            pos = 0
+            last_len = 0
+            done = False
+            while not done:
+                seqno = 0
+                block_start = pos
+                while seqno < blksize and not done:
+                    seqno += 1
+                    chunk = data[pos:pos + 7]
+                    pos += len(chunk)
+                    done = pos >= len(data)
+                    last_len = len(chunk)
+                    self.send(COB_SDO_RX + node, bytes([(0x80 if done else 0) | seqno]) + chunk.ljust(7, b"\x00"))
+                resp = self._get(w, time.monotonic() + timeout)
+                if resp is None:
+                    self._timeout_abort(node, index, subindex, timeout, "block acknowledgement")
+                if resp.data[0] >> 5 == _sdo.CS_ABORT:
+                    raise SdoAbortError(_sdo.parse_abort_code(resp.data), node=node, index=index, subindex=subindex)
+                if resp.data[0] != 0xA2:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+                ackseq, blksize = resp.data[1], resp.data[2]
+                if ackseq != seqno:   # resend from the first lost segment
+                    pos = block_start + 7 * ackseq
+                    done = False
+                if not 1 <= blksize <= 127:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_BLOCK_SIZE)
+            crc = _sdo.crc16_ccitt(data) if server_crc else 0
+            resp = self._sdo_exchange(w, node, _sdo.block_download_end(7 - last_len if data else 7, crc),
+                                      index, subindex, timeout)
+            if resp[0] != 0xA1:
+                self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+
+    def _timeout_abort(self, node, index, sub, timeout, what):
+        with contextlib.suppress(CanOpenError):
+            self.send(COB_SDO_RX + node, _sdo.abort(index, sub, _sdo.ABORT_TIMEOUT))
+        raise SdoTimeoutError(node, index, sub, timeout, what)
+
+    def sdo_block_read(self, node: int, index: int, subindex: int = 0, timeout: float | None = None,
+                       blksize: int = 127) -> bytes:
+        """SDO block upload (CiA 301 7.2.4.3.13) with CRC.  Falls back to a normal upload if
+        the server answers the initiate with a segmented/expedited upload (protocol switch)."""
+        check_node_id(node)
+        _check_index(index, subindex)
+        timeout = self.sdo_timeout if timeout is None else timeout
+        cob = COB_SDO_TX + node
+        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+            resp = self._sdo_exchange(w, node, _sdo.block_upload_initiate(index, subindex, blksize),
+                                      index, subindex, timeout)
+            if resp[0] >> 5 != _sdo.SCS_BLOCK_UPLOAD or resp[0] & 0x01 != 0:
+                self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+            self._check_mux(node, resp, index, subindex)
+            server_crc = bool(resp[0] & 0x04)
+            size = struct.unpack_from("<I", resp, 4)[0] if resp[0] & 0x02 else None
+            buf = bytearray()
+            self.send(COB_SDO_RX + node, _sdo.block_upload_start())
+            while True:
+                expected = 1
+                last_seg = False
+                block_bytes = bytearray()
+                while True:
+                    seg = self._get(w, time.monotonic() + timeout)
+                    if seg is None:
+                        self._timeout_abort(node, index, subindex, timeout, "block segment")
+                    d = seg.data
+                    if d[0] == 0x80 and _sdo.parse_mux(d) == (index, subindex) and len(d) == 8 \
+                            and (d[0] >> 5) == _sdo.CS_ABORT:
+                        raise SdoAbortError(_sdo.parse_abort_code(d), node=node, index=index, subindex=subindex)
+                    seqno = d[0] & 0x7F
+                    if seqno == expected:
+                        block_bytes += d[1:8]
+                        last_seg = bool(d[0] & 0x80)
+                        expected += 1
+                    if last_seg or seqno >= blksize:
+                        break
+                buf += block_bytes
+                self.send(COB_SDO_RX + node, _sdo.block_upload_ack(expected - 1, blksize))
+                if last_seg:
+                    break
+            end = self._get(w, time.monotonic() + timeout)
+            if end is None:
+                self._timeout_abort(node, index, subindex, timeout, "block end")
+            d = end.data
+            if d[0] >> 5 == _sdo.CS_ABORT:
+                raise SdoAbortError(_sdo.parse_abort_code(d), node=node, index=index, subindex=subindex)
+            if d[0] & 0xE3 != 0xC1:
+                self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+            unused = (d[0] >> 2) & 7
+            if unused:
+                del buf[-unused:]
+            if size is not None and len(buf) != size:
+                self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH)
+            if server_crc and struct.unpack_from("<H", d, 1)[0] != _sdo.crc16_ccitt(buf):
+                self._client_abort(node, index, subindex, _sdo.ABORT_CRC)
+            self.send(COB_SDO_RX + node, _sdo.block_upload_end_response())
+            return bytes(buf)
+
+    # -- typed / named access through an object dictionary ----------------------------------
+    def add_node(self, node: int, od) -> None:
+        """Register an object dictionary (``canopen.od.ObjectDictionary`` or an EDS/DCF path)
+        for ``node``, so its objects can be addressed by name with :meth:`read` / :meth:`write`
+        and its TPDOs decoded."""
+        check_node_id(node)
+        if not hasattr(od, "find"):
+            from .eds import load_eds
+            od = load_eds(od)
+        self.nodes[node] = od
+
+    def _var(self, node, key, subindex=None):
+        od = self.nodes.get(node)
+        if od is None:
+            from .errors import ObjectDictionaryError
+            if isinstance(key, int) and subindex is not None:
+                return None
+            raise ObjectDictionaryError(f"node {node} has no object dictionary: call add_node() first")
+        return od.find(key, subindex)
+
+    def read(self, node: int, key, subindex: int | None = None, timeout: float | None = None):
+        """Read an object by name (``'Statusword'``, ``'Identity object.Vendor-ID'``) or index,
+        decoded with its data type from the node's object dictionary."""
+        var = self._var(node, key, subindex)
+        raw = self.sdo_read(node, var.index, var.subindex, timeout)
+        return var.decode(raw)
+
+    def write(self, node: int, key, value, subindex: int | None = None, timeout: float | None = None) -> None:
+        var = self._var(node, key, subindex)
+        self.sdo_write(node, var.index, var.subindex, var.encode(value), timeout)
+
+    # ------------------------------------------------------------------ SYNC / TIME
+    def sync(self, counter: int | None = None) -> None:
+        """Send one SYNC object (COB-ID 0x080), optionally with a counter byte (1..240)."""
+        if counter is None:
+            self.send(COB_SYNC, b"")
+        else:
+            if not 1 <= counter <= 240:
+                raise CanFrameError(f"SYNC counter must be 1 to 240, got {counter}")
+            self.send(COB_SYNC, bytes([counter]))
+
+    def start_sync(self, period: float, counter_overflow: int = 0) -> None:
+        """Produce SYNC every ``period`` seconds in a background thread until :meth:`stop_sync`."""
+        if period <= 0:
+            raise CanOpenError(f"SYNC period must be positive, got {period}")
+        self._require_bus()
+        self.stop_sync()
+        self._sync_stop.clear()
+
+        def run():
+            nxt = time.monotonic()
+            counter = 0
+            while not self._sync_stop.is_set():
+                try:
+                    if counter_overflow >= 2:
+                        counter = counter % counter_overflow + 1
+                        self.sync(counter)
+                    else:
+                        self.sync()
+                except CanOpenError:
+                    break
+                nxt += period
+                self._sync_stop.wait(max(0.0, nxt - time.monotonic()))
+
+        self._sync_thread = threading.Thread(target=run, name="canopen-sync", daemon=True)
+        self._sync_thread.start()
+
+    def stop_sync(self) -> None:
+        self._sync_stop.set()
+        t, self._sync_thread = self._sync_thread, None
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=1.0)
+
+    def send_time(self, when: _dt.datetime | None = None) -> None:
+        """Send the TIME object (0x100): milliseconds after midnight and days since 1984-01-01."""
+        from .timeobj import encode_time
+        self.send(COB_TIME, encode_time(when))
+
+    # ------------------------------------------------------------------ EMCY
+    def _on_emcy(self, node, frame):
+        emcy = Emergency.from_data(node, frame.data, frame.timestamp)
+        with self._emcy_cond:
+            self.emergencies.append(emcy)
+            self._emcy_count += 1
+            self._emcy_cond.notify_all()
+        for cb in list(self._emcy_callbacks):
+            try:
+                cb(emcy)
+            except Exception:
+                log.exception("EMCY callback failed")
+
+    def on_emergency(self, callback: Callable[[Emergency], None]) -> None:
+        self._emcy_callbacks.append(callback)
+
+    def wait_emergency(self, node: int | None = None, timeout: float = 1.0) -> Emergency:
+        """Wait for the next EMCY (from ``node`` or any node) received after this call."""
+        deadline = time.monotonic() + timeout
+        with self._emcy_cond:
+            seen = self._emcy_count
+            while True:
+                fresh = self._emcy_count - seen
+                if fresh:
+                    recent = list(self.emergencies)[-fresh:] if fresh <= len(self.emergencies) else list(self.emergencies)
+                    seen = self._emcy_count
+                    for e in recent:
+                        if node is None or e.node_id == node:
+                            return e
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise CanOpenTimeoutError(
+                        f"no emergency message{'' if node is None else f' from node {node}'} within "
+                        f"{timeout * 1000:.0f} ms")
+                self._emcy_cond.wait(remaining)
+
+    # ------------------------------------------------------------------ PDO
+    @staticmethod
+    def _pdo_cob(node: int, n: int, receive: bool) -> int:
+        check_node_id(node)
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 4:
+            raise CanFrameError(f"PDO number must be 1 to 4, got {n!r}")
+        return (COB_RPDO if receive else COB_TPDO)[n - 1] + node
+
+    def pdo_write(self, node: int, n: int, data) -> None:
+        """Send RPDO ``n`` (1..4) of ``node`` at its default COB-ID (0x200/0x300/0x400/0x500 + node)."""
+        self.send(self._pdo_cob(node, n, True), data)
+
+    def _on_pdo(self, frame):
+        with self._pdo_cond:
+            self._pdo_last[frame.can_id] = (time.monotonic(), frame.data)
+            self._pdo_cond.notify_all()
+        for cb in list(self._pdo_callbacks):
+            try:
+                cb(frame)
+            except Exception:
+                log.exception("PDO callback failed")
+
+    def on_pdo(self, callback: Callable[[CanMessage], None]) -> None:
+        self._pdo_callbacks.append(callback)
+
+    def last_pdo(self, node: int, n: int) -> bytes | None:
+        """Data of the last TPDO ``n`` received from ``node`` (default COB-IDs), or None."""
+        with self._pdo_cond:
+            item = self._pdo_last.get(self._pdo_cob(node, n, False))
+        return None if item is None else item[1]
+
+    def wait_pdo(self, node: int, n: int, timeout: float = 1.0) -> bytes:
+        """Wait for the next TPDO ``n`` from ``node``; return its data."""
+        cob = self._pdo_cob(node, n, False)
+        frame = self.wait_frame(lambda f: f.can_id == cob and not f.rtr, timeout)
+        return frame.data
+
+    # ------------------------------------------------------------------ LSS
+    def _lss_request(self, payload: bytes, expect_cs: int | None, timeout: float | None):
+        timeout = self.timeout if timeout is None else timeout
+        if expect_cs is None:
+            self.send(COB_LSS_MASTER, payload)
+            return None
+        with self._lss_lock:
+            try:
+                frame = self.wait_frame(lambda f: f.can_id == COB_LSS_SLAVE and f.data[:1] == bytes([expect_cs]),
+                                        timeout, send=lambda: self.send(COB_LSS_MASTER, payload))
+            except CanOpenTimeoutError:
+                name = _lss.COMMAND_NAMES.get(expect_cs, f"0x{expect_cs:02X}")
+                raise CanOpenTimeoutError(f"no LSS slave answered '{name}' within {timeout * 1000:.0f} ms "
+                                          f"(is a slave in configuration state?)") from None
+            return frame.data
+
+    def _lss_config(self, payload, cs, timeout):
+        data = self._lss_request(payload, cs, timeout)
+        if data[1] != 0:
+            meaning = _lss.CONFIG_ERRORS.get(cs, {}).get(data[1], f"error code {data[1]}")
+            raise LssError(f"LSS {_lss.COMMAND_NAMES[cs]} failed: {meaning}")
+
+    def lss_switch_global(self, mode) -> None:
+        """Switch all LSS slaves to 'configuration' or 'waiting' mode (no answer expected)."""
+        self._lss_request(_lss.switch_global(_lss.parse_mode(mode)), None, None)
+
+    def lss_switch_selective(self, vendor: int, product: int, revision: int, serial: int,
+                             timeout: float | None = None) -> None:
+        """Switch the one slave with this identity (1018h) to configuration mode."""
+        with self._lss_lock:
+            self.send(COB_LSS_MASTER, _lss.switch_selective(_lss.CS_SWITCH_SELECTIVE_VENDOR, vendor))
+            self.send(COB_LSS_MASTER, _lss.switch_selective(_lss.CS_SWITCH_SELECTIVE_PRODUCT, product))
+            self.send(COB_LSS_MASTER, _lss.switch_selective(_lss.CS_SWITCH_SELECTIVE_REVISION, revision))
+        self._lss_request(_lss.switch_selective(_lss.CS_SWITCH_SELECTIVE_SERIAL, serial),
+                          _lss.CS_SWITCH_SELECTIVE_RESPONSE, timeout)
+
+    def lss_set_node_id(self, node_id: int, timeout: float | None = None) -> None:
+        """Configure the node-ID of the slave in configuration mode (1..127, or 255 = unconfigured)."""
+        if node_id != 0xFF:
+            check_node_id(node_id)
+        self._lss_config(_lss.configure_node_id(node_id), _lss.CS_CONFIGURE_NODE_ID, timeout)
+
+    def lss_set_bit_timing(self, index: int, timeout: float | None = None) -> None:
+        """Configure the bit timing (CiA 301 table index: 0 = 1M, 1 = 800k, 2 = 500k, 3 = 250k,
+        4 = 125k, 6 = 50k, 7 = 20k, 8 = 10k)."""
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= 255:
+            raise CanOpenError(f"LSS bit timing index must be 0 to 8, got {index!r}")
+        self._lss_config(_lss.configure_bit_timing(index), _lss.CS_CONFIGURE_BIT_TIMING, timeout)
+
+    def lss_activate_bit_timing(self, delay_ms: int = 100) -> None:
+        self._lss_request(_lss.activate_bit_timing(delay_ms), None, None)
+
+    def lss_store(self, timeout: float | None = None) -> None:
+        """Store the configured node-ID and bit timing in the slave's non-volatile memory."""
+        self._lss_config(_lss.store_configuration(), _lss.CS_STORE_CONFIGURATION, timeout)
+
+    def lss_inquire_node_id(self, timeout: float | None = None) -> int:
+        return self._lss_request(_lss.inquire(_lss.CS_INQUIRE_NODE_ID), _lss.CS_INQUIRE_NODE_ID, timeout)[1]
+
+    def lss_inquire_identity(self, timeout: float | None = None) -> tuple[int, int, int, int]:
+        out = []
+        for cs in (_lss.CS_INQUIRE_VENDOR, _lss.CS_INQUIRE_PRODUCT, _lss.CS_INQUIRE_REVISION,
+                   _lss.CS_INQUIRE_SERIAL):
+            out.append(struct.unpack_from("<I", self._lss_request(_lss.inquire(cs), cs, timeout), 1)[0])
+        return tuple(out)
+
+    # ------------------------------------------------------------------ misc
+    def scan(self, nodes: Iterable[int] = range(1, 128), timeout: float = 0.05) -> list[int]:
+        """Nodes that answer an SDO read of 1000h (device type)."""
+        found = []
+        for n in nodes:
+            try:
+                self.sdo_read(n, 0x1000, 0, timeout=timeout)
+            except SdoTimeoutError:
+                continue
+            except SdoAbortError:
+                pass
+            found.append(n)
+        return found
+
+    def __repr__(self) -> str:
+        if not self.is_open:
+            return "<CanOpenServer closed>"
+        rate = f" {self.bitrate} bit/s" if self.bitrate else ""
+        return f"<CanOpenServer {self.interface}:{self.channel}{rate}>"
