@@ -1,0 +1,767 @@
+"""The *Build RRT* window (thesis chapter 4.4.4, figure 26): plan, optimise, inspect, save.
+
+Left: the start and goal configurations (validated against the world at once), the planner's
+parameters and the buttons *Generate*, *Abort*, *Optimise*, *Save path*, *Export path.xml*,
+*Simulate*.  Middle: two pictures side by side, the growing RRT tree with the found (raw) path,
+and the optimised path over the raw one, with configuration counts and the RRPC reduction
+(thesis figures 27 and 28).  Right: the numeric table of the path; selecting a row shows the
+robot's footprint at that configuration.  Bottom: the SimulationControl.
+
+Planning and RRPC run in worker threads (:mod:`app.rrt_worker`).  The planner's progress
+callback only stores new edges in a locked buffer; a GUI ``QTimer`` (30 Hz) drains it into one
+pyqtgraph item per tree and polls for the end of the job.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import time
+from typing import Any, Callable
+
+from PySide6.QtCore import QItemSelectionModel, Qt, QTimer, Signal
+from PySide6.QtGui import QCloseEvent, QColor
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QComboBox,
+    QDoubleSpinBox,
+    QFileDialog,
+    QFormLayout,
+    QGridLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QMainWindow,
+    QMessageBox,
+    QPushButton,
+    QSizePolicy,
+    QSpinBox,
+    QSplitter,
+    QTableWidget,
+    QTableWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
+
+from core.collision import ConfigurationChecker
+from core.engine import MobileRobotEngine
+from core.model import Path, Pose
+from core.planning.base import PlanningProblem, PlanResult
+from core.project import atomic_write, path_to_xml
+
+from .bridge import bridge_for
+from .rrt_plot import WorldPlot
+from .rrt_worker import EdgeBuffer, Job
+
+REFRESH_HZ = 30
+CLOSE_JOIN_TIMEOUT = 2.0
+INVALID_STYLE = "QDoubleSpinBox { background: #ffd6d6; color: #a00000; }"
+
+
+def _load_planning() -> tuple[Callable | None, Callable | None, tuple[str, ...], str]:
+    """``core.planning``'s plan, rrpc and PLANNERS, or a message when it is not available."""
+    try:
+        from core import planning
+    except Exception as e:  # pragma: no cover - only while the package is missing / broken
+        return None, None, ("rrt",), f"the planner is not available ({e})"
+    plan = getattr(planning, "plan", None)
+    rrpc = getattr(planning, "rrpc", None)
+    names = tuple(getattr(planning, "PLANNERS", ("rrt",)))
+    if plan is None:
+        return None, rrpc, names or ("rrt",), "the planner is not available (core.planning has no plan())"
+    return plan, rrpc, names or ("rrt",), ""
+
+
+def _new_simulation_control(parent: QWidget):
+    try:
+        from .simulation_control import SimulationControl
+    except ImportError:
+        return None
+    return SimulationControl(parent)
+
+
+class PoseEditor(QGroupBox):
+    """x [m], y [m], theta [deg] of one configuration, with a validity message."""
+
+    changed = Signal()
+
+    def __init__(self, title: str, parent: QWidget | None = None):
+        super().__init__(title, parent)
+        lay = QGridLayout(self)
+        lay.setContentsMargins(6, 4, 6, 4)
+        self.x = self._spin(-1e4, 1e4, 3, 0.1, " m")
+        self.y = self._spin(-1e4, 1e4, 3, 0.1, " m")
+        self.theta = self._spin(-360, 360, 1, 5, " °")
+        self.theta.setWrapping(True)
+        for col, (name, w) in enumerate((("x", self.x), ("y", self.y), ("θ", self.theta))):
+            lay.addWidget(QLabel(name), 0, 2 * col)
+            lay.addWidget(w, 0, 2 * col + 1)
+        self.message = QLabel("")
+        self.message.setWordWrap(True)
+        self.message.setStyleSheet("color: #b00000;")
+        self.message.setVisible(False)
+        lay.addWidget(self.message, 1, 0, 1, 6)
+        self.valid = True
+
+    def _spin(self, lo, hi, decimals, step, suffix) -> QDoubleSpinBox:
+        s = QDoubleSpinBox()
+        s.setRange(lo, hi)
+        s.setDecimals(decimals)
+        s.setSingleStep(step)
+        s.setSuffix(suffix)
+        s.setKeyboardTracking(False)
+        s.valueChanged.connect(lambda *_: self.changed.emit())
+        return s
+
+    def pose(self) -> Pose:
+        return Pose(self.x.value(), self.y.value(), math.radians(self.theta.value()))
+
+    def set_pose(self, pose: Pose) -> None:
+        for w in (self.x, self.y, self.theta):
+            w.blockSignals(True)
+        self.x.setValue(pose.x)
+        self.y.setValue(pose.y)
+        deg = math.degrees(pose.theta)
+        self.theta.setValue(((deg + 180.0) % 360.0) - 180.0 if abs(deg) > 360 else deg)
+        for w in (self.x, self.y, self.theta):
+            w.blockSignals(False)
+
+    def set_problem(self, message: str | None) -> None:
+        self.valid = message is None
+        style = "" if self.valid else INVALID_STYLE
+        for w in (self.x, self.y, self.theta):
+            w.setStyleSheet(style)
+        self.message.setText(message or "")
+        self.message.setVisible(not self.valid)
+
+
+class BuildRRTWindow(QMainWindow):
+    """Plan a path for the engine's robot in the engine's world, optimise it and save it."""
+
+    #: emitted on the GUI thread when a plan ends (the PlanResult, or None on an error)
+    planFinished = Signal(object)
+    #: emitted on the GUI thread when RRPC ends (the RrpcResult, or None on an error)
+    optimiseFinished = Signal(object)
+    #: a status text (also shown in the status bar)
+    message = Signal(str)
+
+    def __init__(self, engine: MobileRobotEngine, sim_control=None, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.setWindowTitle("Build RRT")
+        self.resize(1500, 820)
+        self.engine = engine
+        self.plan_fn, self.rrpc_fn, self.planners, self._planning_problem_text = _load_planning()
+
+        self.plan_result: PlanResult | None = None
+        self.rrpc_result: Any = None
+        self._job: Job | None = None
+        self._job_kind = ""
+        self._buffer: EdgeBuffer | None = None
+        self._sim = None
+        self._abort_clicked_at: float | None = None
+        self.last_abort_latency: float | None = None  # seconds from the Abort click to the end
+
+        self._build_ui()
+        self.sim_control = sim_control
+        self._own_sim_control = False
+        if self.sim_control is None:
+            self.sim_control = _new_simulation_control(self)
+            self._own_sim_control = self.sim_control is not None
+        if self.sim_control is not None:
+            self.sim_control.frameChanged.connect(self._on_frame)
+            if self._own_sim_control:
+                self._sim_box.layout().addWidget(self.sim_control)
+        else:
+            note = QLabel("Simulation control not available.")
+            note.setStyleSheet("color: #777;")
+            self._sim_box.layout().addWidget(note)
+
+        self._timer = QTimer(self)
+        self._timer.setInterval(int(1000 / REFRESH_HZ))
+        self._timer.timeout.connect(self._poll)
+
+        self._bridge = bridge_for(engine)
+        self._bridge.changed.connect(self._on_engine_event)
+        self._load_from_engine()
+
+    # ================================================================== UI
+    def _build_ui(self) -> None:
+        central = QWidget()
+        self.setCentralWidget(central)
+        root = QHBoxLayout(central)
+        root.setContentsMargins(6, 6, 6, 6)
+        splitter = QSplitter(Qt.Orientation.Horizontal)
+        root.addWidget(splitter)
+
+        # ---- left: configurations, parameters, buttons
+        left = QWidget()
+        lv = QVBoxLayout(left)
+        lv.setContentsMargins(0, 0, 0, 0)
+        self.start_editor = PoseEditor("Start configuration")
+        self.goal_editor = PoseEditor("Goal configuration")
+        self.start_editor.changed.connect(self._validate_endpoints)
+        self.goal_editor.changed.connect(self._validate_endpoints)
+        lv.addWidget(self.start_editor)
+        lv.addWidget(self.goal_editor)
+
+        params = QGroupBox("Parameters")
+        form = QFormLayout(params)
+        self.planner_combo = QComboBox()
+        self.planner_combo.addItems(list(self.planners))
+        self.step_spin = QDoubleSpinBox()
+        self.step_spin.setRange(0.01, 100.0)
+        self.step_spin.setDecimals(3)
+        self.step_spin.setSingleStep(0.05)
+        self.step_spin.setSuffix(" m")
+        self.step_spin.setValue(PlanningProblem.step)
+        self.bias_spin = QDoubleSpinBox()
+        self.bias_spin.setRange(0.0, 1.0)
+        self.bias_spin.setDecimals(2)
+        self.bias_spin.setSingleStep(0.05)
+        self.bias_spin.setValue(PlanningProblem.goal_bias)
+        self.iter_spin = QSpinBox()
+        self.iter_spin.setRange(1, 10_000_000)
+        self.iter_spin.setSingleStep(1000)
+        self.iter_spin.setValue(PlanningProblem.max_iterations)
+        self.time_spin = QDoubleSpinBox()
+        self.time_spin.setRange(0.1, 3600.0)
+        self.time_spin.setDecimals(1)
+        self.time_spin.setSuffix(" s")
+        self.time_spin.setValue(PlanningProblem.timeout)
+        self.seed_spin = QSpinBox()
+        self.seed_spin.setRange(0, 2_147_483_647)
+        self.seed_spin.setValue(1)
+        self.emax_spin = QSpinBox()
+        self.emax_spin.setRange(1, 1_000_000)
+        self.emax_spin.setValue(30)
+        form.addRow("Planner", self.planner_combo)
+        form.addRow("Step Δq", self.step_spin)
+        form.addRow("Goal bias", self.bias_spin)
+        form.addRow("Max iterations", self.iter_spin)
+        form.addRow("Time limit", self.time_spin)
+        form.addRow("Seed", self.seed_spin)
+        form.addRow("RRPC E_max", self.emax_spin)
+        lv.addWidget(params)
+
+        buttons = QGridLayout()
+        self.generate_button = QPushButton("Generate")
+        self.abort_button = QPushButton("Abort")
+        self.optimise_button = QPushButton("Optimise")
+        self.save_button = QPushButton("Save path")
+        self.export_button = QPushButton("Export path.xml…")
+        self.simulate_button = QPushButton("Simulate")
+        self.generate_button.setToolTip("Grow the tree from the start until the goal is reached")
+        self.abort_button.setToolTip("Stop the running planner or optimiser")
+        self.optimise_button.setToolTip("Shorten the path with RRPC (random removal of configurations)")
+        self.save_button.setToolTip("Store the path in the project (and save the project file)")
+        self.export_button.setToolTip("Write the path alone to a path.xml file")
+        self.simulate_button.setToolTip("Move the robot along the path")
+        for i, b in enumerate((self.generate_button, self.abort_button, self.optimise_button,
+                               self.save_button, self.export_button, self.simulate_button)):
+            buttons.addWidget(b, i // 2, i % 2)
+        self.generate_button.clicked.connect(self.generate)
+        self.abort_button.clicked.connect(self.abort)
+        self.optimise_button.clicked.connect(self.optimise)
+        self.save_button.clicked.connect(self.save_path)
+        self.export_button.clicked.connect(self.export_path_dialog)
+        self.simulate_button.clicked.connect(self.simulate)
+        lv.addLayout(buttons)
+
+        self.status_label = QLabel("")
+        self.status_label.setWordWrap(True)
+        self.status_label.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Minimum)
+        lv.addWidget(self.status_label)
+        # the numeric table of the path (thesis figure 26, item 4)
+        row = QHBoxLayout()
+        row.addWidget(QLabel("Path"))
+        self.path_choice = QComboBox()
+        self.path_choice.addItems(["Raw (RRT)", "Optimised (RRPC)"])
+        self.path_choice.setToolTip("Which path the table, Save, Export and Simulate use")
+        self.path_choice.currentIndexChanged.connect(self._on_path_choice)
+        row.addWidget(self.path_choice, 1)
+        lv.addLayout(row)
+        self.table = QTableWidget(0, 4)
+        self.table.setHorizontalHeaderLabels(["#", "x [m]", "y [m]", "θ [°]"])
+        self.table.verticalHeader().setVisible(False)
+        self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        self.table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
+        self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
+        self.table.itemSelectionChanged.connect(self._on_row_selected)
+        lv.addWidget(self.table, 1)
+        left.setMinimumWidth(320)
+        left.setMaximumWidth(400)
+        splitter.addWidget(left)
+
+        # ---- middle: the two pictures and the simulation control
+        middle = QWidget()
+        mv = QVBoxLayout(middle)
+        mv.setContentsMargins(0, 0, 0, 0)
+        plots = QSplitter(Qt.Orientation.Horizontal)
+        self.tree_plot = WorldPlot("RRT", show_tree=True)
+        self.opt_plot = WorldPlot("Optimised path", show_tree=False)
+        plots.addWidget(self.tree_plot)
+        plots.addWidget(self.opt_plot)
+        mv.addWidget(plots, 1)
+        self.plots = (self.tree_plot, self.opt_plot)
+        self._sim_box = QWidget()
+        sl = QHBoxLayout(self._sim_box)
+        sl.setContentsMargins(0, 0, 0, 0)
+        mv.addWidget(self._sim_box)
+        splitter.addWidget(middle)
+
+        splitter.setStretchFactor(1, 1)
+        splitter.setSizes([360, 1140])
+        self.message.connect(lambda text: self.statusBar().showMessage(text))
+
+    # ================================================================== model
+    def _load_from_engine(self) -> None:
+        """(Re)load the world, robot, start and goal from the engine; drop old results."""
+        self.abort()
+        robot = self.engine.robot
+        self.start_editor.set_pose(robot.start)
+        self.goal_editor.set_pose(robot.goal)
+        self._show_world()
+        self._set_plan_result(None)
+        self._set_rrpc_result(None)
+        if self.engine.path is not None and self.engine.path.configurations:
+            # the project's stored path: show it as the raw path
+            self._stored_path = self.engine.path
+            for p in self.plots:
+                p.set_raw_path(self._stored_path)
+            self._fill_table()
+        self._validate_endpoints()
+        if self._planning_problem_text:
+            self._status(self._planning_problem_text, error=True)
+
+    _stored_path: Path | None = None
+
+    def _show_world(self) -> None:
+        for p in self.plots:
+            p.set_world(self.engine.world)
+            p.hide_robot()
+        self._update_endpoints()
+
+    def _update_endpoints(self) -> None:
+        for p in self.plots:
+            p.set_endpoints(self.engine.robot, self.start_editor.pose(), self.goal_editor.pose())
+
+    def _on_engine_event(self, event: str) -> None:
+        if event == "project":
+            self._stored_path = None
+            self._load_from_engine()
+        elif event == "world":
+            self._show_world()
+            self._validate_endpoints()
+
+    def _check_pose(self, checker: ConfigurationChecker | None, pose: Pose) -> str | None:
+        if checker is None:
+            return "the world or the robot shape is not usable"
+        try:
+            if not checker.inside_wall(pose):
+                return "the robot is not inside the wall here"
+            hits = checker.colliding_blocks(pose)
+        except Exception as e:  # a broken polygon: say so, no traceback
+            return f"cannot check this configuration ({e})"
+        if hits:
+            names = ", ".join(repr(self.engine.world.blocks[i].name or f"block {i + 1}") for i in hits)
+            return f"the robot collides with {names}"
+        return None
+
+    def _validate_endpoints(self) -> bool:
+        try:
+            checker = ConfigurationChecker(self.engine.world, self.engine.robot)
+        except Exception:
+            checker = None
+        s = self._check_pose(checker, self.start_editor.pose())
+        g = self._check_pose(checker, self.goal_editor.pose())
+        self.start_editor.set_problem(None if s is None else f"Start: {s}.")
+        self.goal_editor.set_problem(None if g is None else f"Goal: {g}.")
+        self._update_endpoints()
+        self._update_buttons()
+        return s is None and g is None
+
+    # ================================================================== state
+    @property
+    def busy(self) -> bool:
+        """True from the start of a job until the GUI has taken its result."""
+        return self._job is not None
+
+    @property
+    def raw_path(self) -> Path | None:
+        if self.plan_result is not None and self.plan_result.found:
+            return self.plan_result.path
+        return self._stored_path
+
+    @property
+    def optimised_path(self) -> Path | None:
+        return self.rrpc_result.path if self.rrpc_result is not None else None
+
+    @property
+    def path(self) -> Path | None:
+        """The path the table, Save, Export and Simulate use (chosen in the combo box)."""
+        if self.path_choice.currentIndex() == 1 and self.optimised_path is not None:
+            return self.optimised_path
+        return self.raw_path
+
+    def _update_buttons(self) -> None:
+        busy = self.busy
+        valid = self.start_editor.valid and self.goal_editor.valid
+        has_path = self.path is not None and bool(self.path.configurations)
+        self.generate_button.setEnabled(not busy and valid and self.plan_fn is not None)
+        self.abort_button.setEnabled(busy)
+        self.optimise_button.setEnabled(not busy and self.raw_path is not None and self.rrpc_fn is not None)
+        self.save_button.setEnabled(not busy and has_path)
+        self.export_button.setEnabled(not busy and has_path)
+        self.simulate_button.setEnabled(not busy and has_path and self.sim_control_available)
+        for w in (self.start_editor, self.goal_editor, self.planner_combo, self.step_spin, self.bias_spin,
+                  self.iter_spin, self.time_spin, self.seed_spin, self.emax_spin):
+            w.setEnabled(not busy)
+
+    @property
+    def sim_control_available(self) -> bool:
+        return getattr(self, "sim_control", None) is not None
+
+    def _status(self, text: str, *, error: bool = False) -> None:
+        self.status_label.setStyleSheet("color: #b00000;" if error else "color: #222;")
+        self.status_label.setText(text)
+        self.message.emit(text)
+
+    def problem(self) -> PlanningProblem:
+        """The planning problem of the current inputs (a copy of world and robot)."""
+        return PlanningProblem(
+            world=copy.deepcopy(self.engine.world), robot=copy.deepcopy(self.engine.robot),
+            start=self.start_editor.pose(), goal=self.goal_editor.pose(), seed=self.seed_spin.value(),
+            step=self.step_spin.value(), goal_bias=self.bias_spin.value(),
+            max_iterations=self.iter_spin.value(), timeout=self.time_spin.value())
+
+    # ================================================================== generate / abort
+    def generate(self) -> bool:
+        """Start planning in a worker thread; False (with a message) when it cannot start."""
+        if self.busy:
+            return False
+        if self.plan_fn is None:
+            self._status(self._planning_problem_text or "no planner available", error=True)
+            return False
+        if not self._validate_endpoints():
+            self._status("Fix the start / goal configuration first.", error=True)
+            return False
+        problem = self.problem()
+        planner = self.planner_combo.currentText()
+        self._stop_simulation()
+        self._stored_path = None
+        self._set_plan_result(None)
+        self._set_rrpc_result(None)
+        for p in self.plots:
+            p.hide_robot()
+        buffer = EdgeBuffer()
+        plan_fn = self.plan_fn
+
+        def work(abort):
+            return plan_fn(problem, planner, progress=buffer.progress_callback, abort=abort)
+
+        self._buffer = buffer
+        self._abort_clicked_at = None
+        self._start_job(Job(work, "plan"), "plan")
+        self._status(f"Planning with {planner} (seed {problem.seed})…")
+        return True
+
+    def abort(self) -> None:
+        """Ask the running planner / optimiser to stop (it ends within one iteration)."""
+        if self._job is not None and not self._job.done.is_set():
+            self._abort_clicked_at = time.monotonic()
+            self._job.abort()
+            self._status("Aborting…")
+
+    def _start_job(self, job: Job, kind: str) -> None:
+        self._job = job
+        self._job_kind = kind
+        job.start()
+        self._timer.start()
+        self._update_buttons()
+
+    def _poll(self) -> None:
+        """GUI timer: move new edges into the picture and notice the end of the job."""
+        job = self._job
+        if self._buffer is not None:
+            self._drain()
+        if job is None:
+            self._timer.stop()
+            return
+        if not job.done.is_set():
+            if self._job_kind == "plan" and self._buffer is not None:
+                b = self._buffer
+                self.tree_plot.setTitle(f"RRT: {self.tree_plot.edge_count()} edges, {b.iterations} iterations, "
+                                        f"{b.elapsed:.1f} s", color="#222", size="10pt")
+            return
+        self._timer.stop()
+        self._job = None
+        if self._abort_clicked_at is not None:
+            self.last_abort_latency = time.monotonic() - self._abort_clicked_at
+            self._abort_clicked_at = None
+        if self._job_kind == "plan":
+            self._plan_done(job)
+        else:
+            self._rrpc_done(job)
+
+    def _drain(self) -> None:
+        for tree, edges in self._buffer.drain().items():
+            self.tree_plot.trees[min(tree, 1)].append_edges(edges)
+
+    def _plan_done(self, job: Job) -> None:
+        self._buffer = None
+        if job.error is not None:
+            self._status(f"Planning failed: {job.error_text}", error=True)
+            self._update_buttons()
+            self.planFinished.emit(None)
+            return
+        result: PlanResult = job.result
+        if result.edges is not None and len(result.edges):
+            # the exact final tree (the progress reports may thin out the last edges)
+            self.tree_plot.trees[0].set_edges(result.edges)
+            self.tree_plot.trees[1].clear_edges()
+        self._set_plan_result(result)
+        if result.found:
+            self.path_choice.setCurrentIndex(0)
+            self._status(f"Path found by {result.planner}: {len(result.path)} configurations, "
+                         f"length {result.path.length():.2f} m, {result.iterations} iterations, "
+                         f"{result.plan_time:.2f} s.")
+        else:
+            why = {"aborted": "aborted", "timeout": "time limit reached",
+                   "max-iterations": "maximum iterations reached"}.get(result.stop_reason, result.stop_reason)
+            self._status(f"No path: {why} after {result.iterations} iterations "
+                         f"({result.tree_size} configurations, {result.plan_time:.2f} s).",
+                         error=result.stop_reason != "aborted")
+        self._update_buttons()
+        self.planFinished.emit(result)
+
+    def _set_plan_result(self, result: PlanResult | None) -> None:
+        self.plan_result = result
+        if result is None:
+            self.tree_plot.clear_tree()
+        path = self.raw_path
+        for p in self.plots:
+            p.set_raw_path(path)
+        if result is None:
+            self.tree_plot.setTitle("RRT", color="#222", size="10pt")
+        else:
+            n_edges = self.tree_plot.edge_count()
+            found = (f"found path: {len(result.path)} configurations" if result.found
+                     else f"no path ({result.stop_reason})")
+            self.tree_plot.setTitle(f"RRT ({result.planner}): {n_edges} edges, {found}", color="#222", size="10pt")
+        self._fill_table()
+        self._update_buttons()
+
+    # ================================================================== optimise
+    def optimise(self) -> bool:
+        """Run RRPC on the raw path in a worker thread."""
+        raw = self.raw_path
+        if self.busy or raw is None or self.rrpc_fn is None:
+            return False
+        problem = self.problem()
+        e_max = self.emax_spin.value()
+        seed = self.seed_spin.value()
+        rrpc_fn = self.rrpc_fn
+
+        def work(abort):
+            return rrpc_fn(problem, raw, e_max=e_max, seed=seed)
+
+        self._buffer = None
+        self._start_job(Job(work, "rrpc"), "rrpc")
+        self._status(f"Optimising with RRPC (E_max {e_max})…")
+        return True
+
+    def _rrpc_done(self, job: Job) -> None:
+        if job.error is not None:
+            self._status(f"Optimisation failed: {job.error_text}", error=True)
+            self._update_buttons()
+            self.optimiseFinished.emit(None)
+            return
+        self._set_rrpc_result(job.result)
+        r = job.result
+        self.path_choice.setCurrentIndex(1)
+        self._status(f"RRPC: {r.raw_count} → {r.count} configurations ({self.reduction_percent():.0f} % fewer), "
+                     f"length {r.raw_length:.2f} → {r.length:.2f} m, {r.time:.2f} s.")
+        self._update_buttons()
+        self.optimiseFinished.emit(r)
+
+    def reduction_percent(self) -> float | None:
+        r = self.rrpc_result
+        if r is None or not r.raw_count:
+            return None
+        return 100.0 * (r.raw_count - r.count) / r.raw_count
+
+    def _set_rrpc_result(self, result) -> None:
+        self.rrpc_result = result
+        self.opt_plot.set_optimised_path(result.path if result is not None else None)
+        raw = self.raw_path
+        if result is None:
+            title = "Optimised path" + (f" — raw: {len(raw)} configurations" if raw is not None else "")
+        else:
+            title = (f"RRPC: {result.raw_count} → {result.count} configurations, "
+                     f"reduction {self.reduction_percent():.0f} %")
+        self.opt_plot.setTitle(title, color="#222", size="10pt")
+        self._fill_table()
+        self._update_buttons()
+
+    # ================================================================== table
+    def _on_path_choice(self, *_):
+        self._fill_table()
+        self._update_buttons()
+
+    def _fill_table(self) -> None:
+        path = self.path
+        self.table.blockSignals(True)
+        self.table.clearSelection()
+        confs = path.configurations if path is not None else []
+        self.table.setRowCount(len(confs))
+        for i, c in enumerate(confs):
+            vals = (str(i), f"{c.x:.3f}", f"{c.y:.3f}", f"{math.degrees(c.theta):.1f}")
+            for col, v in enumerate(vals):
+                item = QTableWidgetItem(v)
+                item.setTextAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
+                self.table.setItem(i, col, item)
+        self.table.blockSignals(False)
+
+    def table_rows(self) -> list[tuple[int, float, float, float]]:
+        """The table's contents as numbers (index, x, y, theta in degrees)."""
+        out = []
+        for r in range(self.table.rowCount()):
+            out.append((int(self.table.item(r, 0).text()), float(self.table.item(r, 1).text()),
+                        float(self.table.item(r, 2).text()), float(self.table.item(r, 3).text())))
+        return out
+
+    def select_row(self, row: int) -> None:
+        self.table.selectRow(row)
+
+    def _on_row_selected(self) -> None:
+        rows = {i.row() for i in self.table.selectedIndexes()}
+        path = self.path
+        if not rows or path is None:
+            return
+        row = min(rows)
+        if 0 <= row < len(path.configurations):
+            self.show_robot(path.configurations[row])
+
+    def show_robot(self, pose: Pose) -> None:
+        for p in self.plots:
+            p.show_robot(self.engine.robot, pose)
+
+    # ================================================================== simulate
+    def simulate(self) -> bool:
+        path = self.path
+        if path is None or not path.configurations or self.sim_control is None:
+            return False
+        from core.simulation import Simulation
+
+        try:
+            sim = Simulation(path, self.engine.robot.kinematics.type)
+        except ValueError as e:
+            self._status(f"Cannot simulate: {e}", error=True)
+            return False
+        self._sim = sim
+        self.sim_control.set_simulation(sim)
+        self.sim_control.set_frame(0)
+        self._on_frame(0)
+        self.sim_control.run()
+        self._status(f"Simulating {len(sim)} frames.")
+        return True
+
+    def _on_frame(self, i: int) -> None:
+        sim = self.sim_control.simulation() if self.sim_control is not None else None
+        if sim is None or sim is not self._sim:
+            return
+        frame = sim.frame(i)
+        self.show_robot(frame.pose)
+        if 0 <= frame.segment < self.table.rowCount():
+            sm = self.table.selectionModel()
+            self.table.blockSignals(True)
+            sm.blockSignals(True)
+            sm.select(self.table.model().index(frame.segment, 0),
+                      QItemSelectionModel.SelectionFlag.ClearAndSelect | QItemSelectionModel.SelectionFlag.Rows)
+            sm.blockSignals(False)
+            self.table.blockSignals(False)
+            self.table.viewport().update()
+
+    def _stop_simulation(self) -> None:
+        if self.sim_control is not None and self._sim is not None and self.sim_control.simulation() is self._sim:
+            self.sim_control.stop()
+            if self._own_sim_control:
+                self.sim_control.set_simulation(None)
+        self._sim = None
+
+    # ================================================================== save / export
+    def _path_for_project(self) -> Path | None:
+        path = self.path
+        if path is None:
+            return None
+        out = copy.deepcopy(path)
+        robot = self.engine.robot
+        out.robot = out.robot or robot.name
+        out.kinematics = out.kinematics or robot.kinematics.type
+        if self.plan_result is not None:
+            out.planner = out.planner or self.plan_result.planner
+            out.seed = out.seed if out.seed is not None else self.plan_result.seed
+        return out
+
+    def save_path(self) -> bool:
+        """Put the path into the project (``engine.set_path``) and save the project file if it
+        has one.  The robot's start/goal follow the window's, since a path starts at the start."""
+        path = self._path_for_project()
+        if path is None:
+            return False
+        robot = self.engine.robot
+        first, last = path.configurations[0], path.configurations[-1]
+        if (first.as_tuple(), last.as_tuple()) != (robot.start.as_tuple(), robot.goal.as_tuple()):
+            robot.start = Pose(first.x, first.y, first.theta)
+            robot.goal = Pose(last.x, last.y, last.theta)
+            self.engine.world_changed()
+        self.engine.set_path(path)
+        if not self.engine.location:
+            self._status(f"Path of {len(path)} configurations stored in the project (not saved to a file yet).")
+            return True
+        try:
+            target = self.engine.save()
+        except Exception as e:
+            self._status(f"Could not save the project {self.engine.location}: {e}", error=True)
+            return False
+        self._status(f"Path of {len(path)} configurations saved in {os.path.basename(target)}.")
+        return True
+
+    def export_path(self, filename: str | os.PathLike) -> bool:
+        """Write the path alone as a ``path.xml`` file."""
+        path = self._path_for_project()
+        if path is None:
+            return False
+        try:
+            atomic_write(filename, path_to_xml(path))
+        except OSError as e:
+            self._status(f"Could not write {filename}: {e.strerror or e}", error=True)
+            return False
+        self._status(f"Path exported to {filename}.")
+        return True
+
+    def export_path_dialog(self) -> bool:
+        start = os.path.join(os.path.dirname(self.engine.location or ""), "path.xml")
+        name, _ = QFileDialog.getSaveFileName(self, "Export path", start, "Path XML (*.xml);;All files (*)")
+        return self.export_path(name) if name else False
+
+    # ================================================================== closing
+    def shutdown(self, timeout: float = CLOSE_JOIN_TIMEOUT) -> bool:
+        """Abort a running job and wait for its thread (bounded); True when it has ended."""
+        job = self._job
+        self._timer.stop()
+        ok = True
+        if job is not None:
+            job.abort()
+            ok = job.join(timeout)
+            self._job = None
+            self._buffer = None
+        self._stop_simulation()
+        return ok
+
+    def closeEvent(self, event: QCloseEvent) -> None:
+        if not self.shutdown():
+            QMessageBox.warning(self, "Build RRT", "The planner did not stop in time; it ends in the background.")
+        super().closeEvent(event)

@@ -1,0 +1,240 @@
+"""The 2D picture of the *Build RRT* window: world, start/goal, tree, path, robot footprint.
+
+Drawn with pyqtgraph in a ``PlotWidget`` with equal aspect.  The tree is ONE
+``PlotCurveItem`` per tree (``connect="pairs"``) fed from a growing numpy array, so ten
+thousand edges cost one item and one ``QPainterPath`` rebuild per refresh, never one
+graphics item per edge.  Blocks are ``QGraphicsPathItem`` polygons, which fill non-convex
+shapes correctly.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import QPointF, Qt
+from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QPolygonF
+from PySide6.QtWidgets import QGraphicsPathItem
+
+from core.model import Path, Pose, Robot, World
+
+TREE_COLORS = ("#3b78c2", "#2e9e5b")  # tree from the start, tree from the goal
+PATH_COLOR = "#d62728"
+OPTIMISED_COLOR = "#e07b00"
+RAW_FAINT_COLOR = "#d6272866"
+START_COLOR = "#1f9d3a"
+GOAL_COLOR = "#b8269a"
+ROBOT_COLOR = "#111111"
+
+
+def polygon_path(points: Sequence[tuple[float, float]]) -> QPainterPath:
+    path = QPainterPath()
+    path.addPolygon(QPolygonF([QPointF(float(x), float(y)) for x, y in points]))
+    path.closeSubpath()
+    return path
+
+
+def closed_xy(points: Sequence[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """x and y of a polygon with the first point repeated at the end (for an outline curve)."""
+    pts = np.asarray(list(points) + [points[0]], dtype=float).reshape(-1, 2)
+    return pts[:, 0].copy(), pts[:, 1].copy()
+
+
+def _cosmetic_pen(color: str, width: float = 1.0) -> QPen:
+    pen = QPen(QColor(color))
+    pen.setWidthF(width)
+    pen.setCosmetic(True)
+    return pen
+
+
+class TreeItem(pg.PlotCurveItem):
+    """All edges of one tree in one item, appended from numpy arrays.
+
+    ``paint_count`` counts the repaints (the benchmark's frame rate of the tree drawing).
+    """
+
+    def __init__(self, color: str):
+        super().__init__(pen=pg.mkPen(color, width=1), connect="pairs", antialias=False)
+        self._x = np.zeros(2048)
+        self._y = np.zeros(2048)
+        self._n = 0  # points in use (two per edge)
+        self.paint_count = 0
+        self.setZValue(1)
+
+    @property
+    def edge_count(self) -> int:
+        return self._n // 2
+
+    def clear_edges(self) -> None:
+        self._n = 0
+        self.setData(np.zeros(0), np.zeros(0))
+
+    def append_edges(self, edges: np.ndarray) -> None:
+        pts = np.asarray(edges, dtype=float).reshape(-1, 2)
+        if not len(pts):
+            return
+        need = self._n + len(pts)
+        if need > len(self._x):
+            cap = max(need, 2 * len(self._x))
+            self._x = np.resize(self._x, cap)
+            self._y = np.resize(self._y, cap)
+        self._x[self._n:need] = pts[:, 0]
+        self._y[self._n:need] = pts[:, 1]
+        self._n = need
+        self._refresh()
+
+    def set_edges(self, edges: np.ndarray) -> None:
+        self._n = 0
+        pts = np.asarray(edges, dtype=float).reshape(-1, 2)
+        if len(pts):
+            self.append_edges(edges)
+        else:
+            self.clear_edges()
+
+    def _refresh(self) -> None:
+        self.setData(self._x[:self._n], self._y[:self._n], connect="pairs", skipFiniteCheck=True)
+
+    def edges(self) -> np.ndarray:
+        return np.stack([self._x[:self._n], self._y[:self._n]], axis=1).reshape(-1, 2, 2)
+
+    def paint(self, p, opt, widget):  # noqa: D401 - Qt override
+        self.paint_count += 1
+        super().paint(p, opt, widget)
+
+
+class WorldPlot(pg.PlotWidget):
+    """One picture of the world with the planning overlays.
+
+    ``show_tree``: the left picture shows the RRT tree and the raw path; the right one shows
+    the raw path faintly and the optimised path boldly.
+    """
+
+    def __init__(self, title: str = "", parent=None, *, show_tree: bool = True):
+        super().__init__(parent=parent, background="w")
+        self.setAspectLocked(True)
+        self.showGrid(x=True, y=True, alpha=0.15)
+        self.setMenuEnabled(False)
+        self.getPlotItem().hideButtons()
+        for ax in ("left", "bottom"):
+            self.getAxis(ax).setTextPen("#333")
+            self.getAxis(ax).setPen("#888")
+        self.setLabel("bottom", "x [m]")
+        self.setLabel("left", "y [m]")
+        if title:
+            self.setTitle(title, color="#222", size="10pt")
+        self._world_items: list = []
+        self.trees = [TreeItem(TREE_COLORS[0]), TreeItem(TREE_COLORS[1])]
+        for t in self.trees:
+            t.setVisible(show_tree)
+            self.addItem(t)
+        self.raw_path_item = pg.PlotDataItem(
+            pen=pg.mkPen(PATH_COLOR if show_tree else RAW_FAINT_COLOR, width=2.5 if show_tree else 1.5,
+                         style=Qt.PenStyle.SolidLine if show_tree else Qt.PenStyle.DashLine),
+            symbol="o", symbolSize=5 if show_tree else 4, symbolPen=None,
+            symbolBrush=PATH_COLOR if show_tree else RAW_FAINT_COLOR)
+        self.raw_path_item.setZValue(5)
+        self.addItem(self.raw_path_item)
+        self.optimised_item = pg.PlotDataItem(pen=pg.mkPen(OPTIMISED_COLOR, width=3), symbol="s",
+                                              symbolSize=8, symbolPen=pg.mkPen("#000"),
+                                              symbolBrush=OPTIMISED_COLOR)
+        self.optimised_item.setZValue(6)
+        self.addItem(self.optimised_item)
+        self.start_item = pg.PlotCurveItem(pen=pg.mkPen(START_COLOR, width=2))
+        self.goal_item = pg.PlotCurveItem(pen=pg.mkPen(GOAL_COLOR, width=2))
+        self.start_heading = pg.PlotCurveItem(pen=pg.mkPen(START_COLOR, width=2))
+        self.goal_heading = pg.PlotCurveItem(pen=pg.mkPen(GOAL_COLOR, width=2))
+        for it in (self.start_item, self.goal_item, self.start_heading, self.goal_heading):
+            it.setZValue(7)
+            self.addItem(it)
+        #: the robot footprint at the selected / simulated configuration
+        self.robot_item = pg.PlotCurveItem(pen=pg.mkPen(ROBOT_COLOR, width=2.5))
+        self.robot_heading = pg.PlotCurveItem(pen=pg.mkPen(ROBOT_COLOR, width=2.5))
+        self.robot_fill = QGraphicsPathItem()
+        self.robot_fill.setBrush(QBrush(QColor(255, 215, 0, 150)))
+        self.robot_fill.setPen(QPen(Qt.PenStyle.NoPen))
+        for z, it in ((8, self.robot_fill), (9, self.robot_item), (9, self.robot_heading)):
+            it.setZValue(z)
+            self.addItem(it)
+        self.robot_pose: Pose | None = None
+        self.hide_robot()
+
+    # ------------------------------------------------------------------ world
+    def set_world(self, world: World) -> None:
+        for it in self._world_items:
+            self.removeItem(it)
+        self._world_items = []
+        if world.wall.points:
+            wall = QGraphicsPathItem(polygon_path(world.wall.points))
+            wall.setBrush(QBrush(QColor("#fbfaf5")))
+            wall.setPen(_cosmetic_pen("#202020", 2.5))
+            wall.setZValue(-10)
+            self.addItem(wall)
+            self._world_items.append(wall)
+        for b in world.blocks:
+            if len(b.points) < 3:
+                continue
+            item = QGraphicsPathItem(polygon_path(b.points))
+            item.setBrush(QBrush(QColor("#8d8d8d")))
+            item.setPen(_cosmetic_pen("#3a3a3a", 1.2))
+            item.setZValue(-5)
+            item.setToolTip(b.name)
+            self.addItem(item)
+            self._world_items.append(item)
+        self.fit(world)
+
+    def fit(self, world: World) -> None:
+        try:
+            x0, y0, x1, y1 = world.bounds()
+        except Exception:  # an empty world: keep the view
+            return
+        pad = 0.03 * max(x1 - x0, y1 - y0, 1e-6)
+        self.setRange(xRange=(x0 - pad, x1 + pad), yRange=(y0 - pad, y1 + pad), padding=0)
+
+    # ------------------------------------------------------------------ start / goal / robot
+    @staticmethod
+    def _heading_xy(robot: Robot, pose: Pose) -> tuple[list[float], list[float]]:
+        r = max(robot.radius, 1e-3) if robot.shape else 0.3
+        return [pose.x, pose.x + r * math.cos(pose.theta)], [pose.y, pose.y + r * math.sin(pose.theta)]
+
+    def set_endpoints(self, robot: Robot, start: Pose, goal: Pose) -> None:
+        for item, head, pose in ((self.start_item, self.start_heading, start),
+                                 (self.goal_item, self.goal_heading, goal)):
+            if robot.shape:
+                item.setData(*closed_xy(robot.footprint_at(pose)))
+                head.setData(*self._heading_xy(robot, pose))
+
+    def show_robot(self, robot: Robot, pose: Pose) -> None:
+        fp = robot.footprint_at(pose)
+        self.robot_item.setData(*closed_xy(fp))
+        self.robot_heading.setData(*self._heading_xy(robot, pose))
+        self.robot_fill.setPath(polygon_path(fp))
+        for it in (self.robot_item, self.robot_heading, self.robot_fill):
+            it.setVisible(True)
+        self.robot_pose = pose
+
+    def hide_robot(self) -> None:
+        for it in (self.robot_item, self.robot_heading, self.robot_fill):
+            it.setVisible(False)
+        self.robot_pose = None
+
+    # ------------------------------------------------------------------ tree and paths
+    def clear_tree(self) -> None:
+        for t in self.trees:
+            t.clear_edges()
+
+    def edge_count(self) -> int:
+        return sum(t.edge_count for t in self.trees)
+
+    @staticmethod
+    def _path_xy(path: Path | None) -> tuple[np.ndarray, np.ndarray]:
+        if path is None or not path.configurations:
+            return np.zeros(0), np.zeros(0)
+        a = path.as_array()
+        return a[:, 0].copy(), a[:, 1].copy()
+
+    def set_raw_path(self, path: Path | None) -> None:
+        self.raw_path_item.setData(*self._path_xy(path))
+
+    def set_optimised_path(self, path: Path | None) -> None:
+        self.optimised_item.setData(*self._path_xy(path))
