@@ -1,0 +1,551 @@
+"""The studio's main window (the thesis's figures 22, 23 and 25).
+
+The central widget is the 3D view (:class:`app.view3d.View3D`); the *SimulationControl* is a
+dock.  The window listens to the model only through ``app.bridge.bridge_for(engine).changed``
+and rebuilds the scene on ``"project"``, ``"world"`` and ``"path"``.
+
+Dialogs that would block (error messages, the unsaved-changes question, file choosers) go
+through small methods (:meth:`MainWindow.show_error`, :meth:`MainWindow.ask_discard`,
+:meth:`MainWindow.choose_open_file` ...) so that tests can replace them.
+"""
+from __future__ import annotations
+
+import importlib
+import os
+from pathlib import Path as FsPath
+
+from PySide6.QtCore import QSettings, QSize, Qt, Slot
+from PySide6.QtGui import QAction, QCloseEvent, QDragEnterEvent, QDropEvent, QIcon, QKeySequence
+from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMenu,
+                               QMessageBox, QStyle, QToolBar, QWidget)
+
+from core.engine import MobileRobotEngine
+from core.project import ProjectError
+from core.simulation import Simulation
+
+from .bridge import bridge_for
+from .simulation_control import SimulationControl
+from .view3d import View3D
+
+ORGANIZATION = "MobileRobotStudio"
+APPLICATION = "Mobile Robot Studio"
+MAX_RECENT = 8
+ICON_DIR = FsPath(__file__).resolve().parent.parent / "resources" / "icons"
+
+#: the windows the main window opens lazily: key -> (module, class, title)
+TOOLS = {
+    "build_rrt": ("app.build_rrt", "BuildRRTWindow", "Build RRT"),
+    "world_editor": ("app.world_editor", "WorldEditor", "World editor"),
+    "command_editor": ("app.command_editor", "CommandEditor", "Command editor"),
+}
+
+
+def default_settings() -> QSettings:
+    return QSettings(ORGANIZATION, APPLICATION)
+
+
+def is_project_location(path: str) -> bool:
+    """A ``.mrp`` file or a folder holding ``project.xml`` (an unpacked project)."""
+    p = FsPath(path)
+    if p.is_dir():
+        return (p / "project.xml").is_file()
+    return p.suffix.lower() == ".mrp"
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, engine: MobileRobotEngine | None = None, settings: QSettings | None = None,
+                 parent: QWidget | None = None, *, auto_rotate: bool = True):
+        super().__init__(parent)
+        self.engine = engine or MobileRobotEngine()
+        self.settings = settings if settings is not None else default_settings()
+        self.setObjectName("MainWindow")
+        self.setAcceptDrops(True)
+        self.errors: list[tuple[str, str]] = []  # every error shown, (title, message)
+        self.windows: dict[str, QWidget] = {}
+
+        self.view = View3D(self.engine, self, auto_rotate=auto_rotate)
+        self.setCentralWidget(self.view)
+        self.sim_control = SimulationControl(self)
+        self.sim_dock = QDockWidget("SimulationControl", self)
+        self.sim_dock.setObjectName("SimulationControlDock")
+        self.sim_dock.setWidget(self.sim_control)
+        self.addDockWidget(Qt.DockWidgetArea.BottomDockWidgetArea, self.sim_dock)
+        self.sim_control.frameChanged.connect(self._on_frame)
+
+        self._make_actions()
+        self._make_menus()
+        self._make_toolbar()
+        self._make_status_bar()
+        self.view.autoRotateChanged.connect(self._sync_auto_rotate)
+        self._sync_auto_rotate(self.view.auto_rotate())
+        self.auto_rotate_on_open = auto_rotate
+
+        self.bridge = bridge_for(self.engine)
+        self.bridge.changed.connect(self._on_engine_event)
+
+        self.resize(1280, 860)
+        self._restore_settings()
+        self._update_simulation()
+        self._update_title()
+
+    # ------------------------------------------------------------------ building the window
+    def _icon(self, name: str, fallback: QStyle.StandardPixmap | None = None) -> QIcon:
+        f = ICON_DIR / f"{name}.svg"
+        if f.is_file():
+            return QIcon(str(f))
+        return self.style().standardIcon(fallback) if fallback is not None else QIcon()
+
+    def _action(self, text: str, slot, shortcut=None, icon: str | None = None, tip: str = "",
+                checkable: bool = False, fallback=None) -> QAction:
+        a = QAction(text, self)
+        if icon:
+            a.setIcon(self._icon(icon, fallback))
+        if shortcut is not None:
+            a.setShortcut(QKeySequence(shortcut))
+        a.setStatusTip(tip or text.replace("&", ""))
+        a.setToolTip((tip or text.replace("&", "")) + (f" ({a.shortcut().toString()})" if shortcut else ""))
+        a.setCheckable(checkable)
+        (a.toggled if checkable else a.triggered).connect(slot)
+        self.addAction(a)
+        return a
+
+    def _make_actions(self) -> None:
+        SP = QStyle.StandardPixmap
+        K = QKeySequence.StandardKey
+        self.act_new = self._action("&New project", self.new_project, K.New, tip="Start a new project")
+        self.act_open = self._action("&Open project...", self.open_dialog, K.Open, "open", "Open a project (.mrp)")
+        self.act_open_folder = self._action("Open &unpacked project folder...", self.open_folder_dialog,
+                                            "Ctrl+Shift+O", tip="Open a project stored as a folder")
+        self.act_save = self._action("&Save", self.save, K.Save, "save", "Save the project")
+        self.act_save_as = self._action("Save &as...", self.save_as, K.SaveAs, tip="Save the project to a new file")
+        self.act_project_info = self._action("Project &information...", self.show_project_info, "Ctrl+I", "info",
+                                             "The entities of the open project")
+        self.act_quit = self._action("&Quit", self.close, K.Quit, tip="Quit the studio")
+
+        self.act_refresh = self._action("&Refresh scene", self.refresh_scene, K.Refresh, "refresh",
+                                        "Rebuild the 3D scene from the project", fallback=SP.SP_BrowserReload)
+        self.act_wireframe = self._action("&Wireframe", self.view.set_wireframe, "Ctrl+Shift+W", "wireframe",
+                                          "Show the scene as a wireframe", checkable=True)
+        self.act_auto_rotate = self._action("&Auto-rotation", self.view.set_auto_rotate, "Ctrl+R", "rotate",
+                                            "Rotate the camera around the world; off: manual camera "
+                                            "(drag to orbit, middle-drag to pan, wheel to zoom)", checkable=True)
+        self.act_zoom_in = self._action("Zoom &in", self.view.zoom_in, K.ZoomIn, "zoom-in", "Zoom in")
+        self.act_zoom_out = self._action("Zoom &out", self.view.zoom_out, K.ZoomOut, "zoom-out", "Zoom out")
+        self.act_reset_camera = self._action("Reset &camera", self.view.reset_camera, "Ctrl+0",
+                                             tip="Look at the whole world")
+        self.act_hardware = self._action("&Hardware information...", self.show_hardware_info, "Ctrl+Shift+H",
+                                         "hardware", "OpenGL and library versions")
+
+        self.act_build_rrt = self._action("&Build RRT...", lambda: self.open_tool("build_rrt"), "Ctrl+B",
+                                          "build-rrt", "Plan the robot's path (RRT, RRPC)")
+        self.act_world_editor = self._action("&World editor...", lambda: self.open_tool("world_editor"), "Ctrl+E",
+                                             "world-editor", "Edit the wall and the blocks")
+        self.act_command_editor = self._action("&Command editor...", lambda: self.open_tool("command_editor"),
+                                               "Ctrl+K", "command-editor", "Edit and run CANopen command scripts")
+        self.act_sim_control = self.sim_dock.toggleViewAction()
+        self.act_sim_control.setText("&SimulationControl")
+        self.act_sim_control.setIcon(self._icon("simulation"))
+        self.act_sim_control.setShortcut(QKeySequence("F9"))
+        self.act_sim_control.setToolTip("Show or hide the SimulationControl panel (F9)")
+
+        sc = self.sim_control
+        self.act_run = self._action("&Run", sc.run, "F6", tip="Run the simulation")
+        self.act_pause = self._action("&Pause", sc.pause, "F7", tip="Pause the simulation")
+        self.act_stop = self._action("&Stop", sc.stop, "F8", tip="Stop and go back to the first frame")
+        self.act_first = self._action("&First frame", sc.first, "Ctrl+Home")
+        self.act_previous = self._action("Pre&vious frame", sc.previous, "Ctrl+Left")
+        self.act_next = self._action("&Next frame", sc.next, "Ctrl+Right")
+        self.act_last = self._action("&Last frame", sc.last, "Ctrl+End")
+        self.act_about = self._action("&About", self.show_about)
+
+    def _make_menus(self) -> None:
+        mb = self.menuBar()
+        m = mb.addMenu("&Project")
+        m.addActions([self.act_new, self.act_open, self.act_open_folder])
+        self.recent_menu = QMenu("Open &recent", self)
+        self.recent_menu.aboutToShow.connect(self._fill_recent_menu)
+        m.addMenu(self.recent_menu)
+        m.addSeparator()
+        m.addActions([self.act_save, self.act_save_as])
+        m.addSeparator()
+        m.addAction(self.act_project_info)
+        m.addSeparator()
+        m.addAction(self.act_quit)
+        v = mb.addMenu("&View")
+        v.addActions([self.act_refresh, self.act_wireframe, self.act_auto_rotate])
+        v.addSeparator()
+        v.addActions([self.act_zoom_in, self.act_zoom_out, self.act_reset_camera])
+        v.addSeparator()
+        v.addActions([self.act_sim_control, self.act_hardware])
+        t = mb.addMenu("&Tools")
+        t.addActions([self.act_build_rrt, self.act_world_editor, self.act_command_editor])
+        s = mb.addMenu("&Simulation")
+        s.addActions([self.act_run, self.act_pause, self.act_stop])
+        s.addSeparator()
+        s.addActions([self.act_first, self.act_previous, self.act_next, self.act_last])
+        h = mb.addMenu("&Help")
+        h.addAction(self.act_about)
+        self._fill_recent_menu()
+
+    def _make_toolbar(self) -> None:
+        tb = QToolBar("Main toolbar", self)
+        tb.setObjectName("MainToolbar")
+        tb.setIconSize(QSize(24, 24))
+        tb.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextUnderIcon)
+        # the order of the thesis's figure 25
+        short = {self.act_open: "Open", self.act_refresh: "Refresh", self.act_project_info: "Project info",
+                 self.act_auto_rotate: "Auto-rotate", self.act_build_rrt: "Build RRT", self.act_world_editor: "World editor",
+                 self.act_command_editor: "Commands", self.act_sim_control: "Simulation", self.act_hardware: "Hardware"}
+        for a, text in short.items():
+            a.setIconText(text)
+        for a in (self.act_open, self.act_save, None, self.act_refresh, self.act_project_info, self.act_wireframe,
+                  self.act_auto_rotate, None, self.act_build_rrt, self.act_world_editor, self.act_command_editor,
+                  self.act_sim_control, None, self.act_zoom_in, self.act_zoom_out, None, self.act_hardware):
+            if a is None:
+                tb.addSeparator()
+            else:
+                tb.addAction(a)
+        self.toolbar = tb
+        self.addToolBar(Qt.ToolBarArea.TopToolBarArea, tb)
+
+    def _make_status_bar(self) -> None:
+        sb = self.statusBar()
+        self.location_label = QLabel(self)
+        self.renderer_label = QLabel(self)
+        sb.addPermanentWidget(self.location_label)
+        sb.addPermanentWidget(self.renderer_label)
+        sb.showMessage("Ready", 3000)
+
+    # ------------------------------------------------------------------ settings
+    def _restore_settings(self) -> None:
+        s = self.settings
+        geo = s.value("window/geometry")
+        if geo is not None:
+            self.restoreGeometry(geo)
+        state = s.value("window/state")
+        if state is not None:
+            self.restoreState(state)
+
+    def save_settings(self) -> None:
+        s = self.settings
+        s.setValue("window/geometry", self.saveGeometry())
+        s.setValue("window/state", self.saveState())
+        s.sync()
+
+    def recent_files(self) -> list[str]:
+        v = self.settings.value("recent/files", [])
+        if v is None:
+            return []
+        if isinstance(v, str):
+            v = [v]
+        return [str(x) for x in v if x]
+
+    def add_recent(self, location: str) -> None:
+        loc = os.path.abspath(location)
+        files = [f for f in self.recent_files() if os.path.abspath(f) != loc]
+        files.insert(0, loc)
+        self.settings.setValue("recent/files", files[:MAX_RECENT])
+        self.settings.sync()
+        self._fill_recent_menu()
+
+    def _fill_recent_menu(self) -> None:
+        self.recent_menu.clear()
+        files = self.recent_files()
+        for i, f in enumerate(files):
+            a = self.recent_menu.addAction(f"&{i + 1} {f}")
+            a.setData(f)
+            a.triggered.connect(lambda _=False, f=f: self.open_project(f))
+        if not files:
+            a = self.recent_menu.addAction("(no recent projects)")
+            a.setEnabled(False)
+        else:
+            self.recent_menu.addSeparator()
+            self.recent_menu.addAction("Clear the list", self._clear_recent)
+
+    def _clear_recent(self) -> None:
+        self.settings.setValue("recent/files", [])
+        self._fill_recent_menu()
+
+    # ------------------------------------------------------------------ dialogs (replaceable in tests)
+    def show_error(self, title: str, message: str) -> None:
+        """Show an error in a dialog; the studio keeps running."""
+        self.errors.append((title, message))
+        self.statusBar().showMessage(f"{title}: {message.splitlines()[0] if message else ''}", 8000)
+        QMessageBox.critical(self, title, message)
+
+    def show_message(self, title: str, message: str) -> None:
+        QMessageBox.information(self, title, message)
+
+    def ask_discard(self) -> str:
+        """Ask what to do with unsaved changes: ``"save"``, ``"discard"`` or ``"cancel"``."""
+        B = QMessageBox.StandardButton
+        ans = QMessageBox.question(
+            self, "Unsaved changes",
+            f"The project \u201c{self.engine.project.name}\u201d has unsaved changes. Save them first?",
+            B.Save | B.Discard | B.Cancel, B.Save)
+        return {B.Save: "save", B.Discard: "discard"}.get(ans, "cancel")
+
+    def choose_open_file(self) -> str | None:
+        f, _ = QFileDialog.getOpenFileName(self, "Open project", self._start_dir(),
+                                           "Mobile robot projects (*.mrp);;All files (*)")
+        return f or None
+
+    def choose_open_folder(self) -> str | None:
+        f = QFileDialog.getExistingDirectory(self, "Open an unpacked project folder", self._start_dir())
+        return f or None
+
+    def choose_save_file(self) -> str | None:
+        f, _ = QFileDialog.getSaveFileName(self, "Save project as", self.engine.location or self._start_dir(),
+                                           "Mobile robot projects (*.mrp)")
+        return f or None
+
+    def _start_dir(self) -> str:
+        files = self.recent_files()
+        return os.path.dirname(files[0]) if files else os.getcwd()
+
+    # ------------------------------------------------------------------ project operations
+    def confirm_discard(self) -> bool:
+        """True when the open project may be replaced (no unsaved changes, or the user saved
+        or discarded them)."""
+        if not self.engine.dirty:
+            return True
+        choice = self.ask_discard()
+        if choice == "save":
+            return self.save()
+        return choice == "discard"
+
+    @Slot()
+    def new_project(self) -> bool:
+        if not self.confirm_discard():
+            return False
+        self.engine.new()
+        self.statusBar().showMessage("New project", 3000)
+        return True
+
+    def open_project(self, location: str | os.PathLike, *, confirm: bool = True) -> bool:
+        """Open a .mrp file or an unpacked folder; on an error show it and keep the old project."""
+        location = str(location)
+        if confirm and not self.confirm_discard():
+            return False
+        try:
+            self.engine.open(location)
+        except ProjectError as e:
+            self.show_error("Cannot open the project", f"{location}\n\n{e}")
+            return False
+        except OSError as e:
+            self.show_error("Cannot open the project", f"{location}: {e.strerror or e}")
+            return False
+        self.add_recent(location)
+        self.statusBar().showMessage(f"Opened {location}", 5000)
+        return True
+
+    @Slot()
+    def open_dialog(self) -> bool:
+        f = self.choose_open_file()
+        return self.open_project(f) if f else False
+
+    @Slot()
+    def open_folder_dialog(self) -> bool:
+        f = self.choose_open_folder()
+        return self.open_project(f) if f else False
+
+    @Slot()
+    def save(self) -> bool:
+        if not self.engine.location or not is_project_location(self.engine.location):
+            return self.save_as()
+        return self._save_to(self.engine.location)
+
+    @Slot()
+    def save_as(self, location: str | None = None) -> bool:
+        target = location or self.choose_save_file()
+        if not target:
+            return False
+        if not os.path.isdir(target) and not target.lower().endswith(".mrp"):
+            target += ".mrp"
+        return self._save_to(target)
+
+    def _save_to(self, target: str) -> bool:
+        try:
+            self.engine.save(target)
+        except (ProjectError, OSError, ValueError) as e:
+            self.show_error("Cannot save the project", f"{target}\n\n{e}")
+            return False
+        self.add_recent(target)
+        self.statusBar().showMessage(f"Saved {target}", 5000)
+        self._update_title()
+        return True
+
+    # ------------------------------------------------------------------ the model's events
+    @Slot(str)
+    def _on_engine_event(self, event: str) -> None:
+        if event == "project":
+            self.sim_control.set_simulation(None)
+            problems = self.view.rebuild()
+            self._update_simulation()
+            if problems:
+                self.show_error("Problems in the project's resources", "\n".join(problems))
+            if self.auto_rotate_on_open:
+                self.view.set_auto_rotate(True)
+        elif event == "world":
+            self.view.rebuild(reset_camera=False)
+            self._update_simulation()
+        elif event == "path":
+            self.view.update_path()
+            self._update_simulation()
+        self._update_title()
+
+    def _update_simulation(self) -> None:
+        path = self.engine.path
+        sim = None
+        if path is not None and path.configurations:
+            try:
+                sim = Simulation(path, self.engine.robot.kinematics.type)
+            except ValueError as e:
+                self.show_error("Cannot simulate the path", str(e))
+        self.sim_control.set_simulation(sim)
+        if sim is None:
+            self.view.set_frame(None, pose=self.engine.robot.start)
+
+    @Slot(int)
+    def _on_frame(self, i: int) -> None:
+        sim = self.sim_control.simulation()
+        if sim is None:
+            return
+        self.view.set_frame(i, len(sim), sim.progress(i), sim.pose(i))
+
+    def _update_title(self) -> None:
+        p = self.engine.project
+        self.setWindowTitle(f"{p.name}[*] \u2014 {APPLICATION}")
+        self.setWindowModified(self.engine.dirty)
+        self.location_label.setText(self.engine.location or "(not saved)")
+
+    @Slot(bool)
+    def _sync_auto_rotate(self, on: bool) -> None:
+        if self.act_auto_rotate.isChecked() != on:
+            self.act_auto_rotate.blockSignals(True)
+            self.act_auto_rotate.setChecked(on)
+            self.act_auto_rotate.blockSignals(False)
+
+    @Slot()
+    def refresh_scene(self) -> None:
+        problems = self.view.rebuild(reset_camera=False)
+        self.statusBar().showMessage("Scene rebuilt", 3000)
+        if problems:
+            self.show_error("Problems in the project's resources", "\n".join(problems))
+
+    # ------------------------------------------------------------------ other windows
+    def open_tool(self, key: str) -> QWidget | None:
+        """Open (or raise) Build RRT, the World editor or the Command editor."""
+        module_name, class_name, title = TOOLS[key]
+        w = self.windows.get(key)
+        if w is not None:
+            try:
+                w.show()
+                w.raise_()
+                w.activateWindow()
+                return w
+            except RuntimeError:  # the C++ object was deleted
+                self.windows.pop(key, None)
+        try:
+            module = importlib.import_module(module_name)
+            cls = getattr(module, class_name)
+        except ImportError as e:
+            self.show_message(title, f"{title} is not available in this build: cannot import {module_name} ({e}).")
+            return None
+        except AttributeError:
+            self.show_message(title, f"{title} is not available in this build: {module_name} has no {class_name}.")
+            return None
+        try:
+            if key == "build_rrt":
+                w = cls(self.engine, self.sim_control, self)
+            else:
+                w = cls(self.engine, self)
+        except Exception as e:  # a broken tool must not take the studio down
+            self.show_error(title, f"{title} could not be opened: {type(e).__name__}: {e}")
+            return None
+        if not w.isWindow():
+            w.setWindowFlag(Qt.WindowType.Window, True)
+        w.destroyed.connect(lambda *_, k=key: self.windows.pop(k, None))
+        self.windows[key] = w
+        w.show()
+        w.raise_()
+        return w
+
+    @Slot()
+    def show_project_info(self):
+        from .info_dialogs import ProjectInfoDialog
+
+        d = ProjectInfoDialog(self.engine.project, self.engine.location, self)
+        d.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        d.show()
+        return d
+
+    @Slot()
+    def show_hardware_info(self):
+        from .info_dialogs import HardwareInfoDialog
+
+        d = HardwareInfoDialog(self.view, self)
+        d.setAttribute(Qt.WidgetAttribute.WA_DeleteOnClose)
+        d.show()
+        return d
+
+    @Slot()
+    def show_about(self) -> None:
+        self.show_message("About Mobile Robot Studio",
+                          "Mobile Robot Studio: plan a mobile robot's path with RRT and RRPC in a pseudo-3D "
+                          "world, simulate it and drive the robot's CANopen drives.")
+
+    # ------------------------------------------------------------------ Qt events
+    def showEvent(self, ev) -> None:
+        super().showEvent(ev)
+        if not self.renderer_label.text():
+            info = self.view.gl_info()
+            self.renderer_label.setText(info.get("OpenGL renderer", ""))
+
+    def closeEvent(self, ev: QCloseEvent) -> None:
+        if not self.confirm_discard():
+            ev.ignore()
+            return
+        self.save_settings()
+        self.sim_control.pause()
+        self.view.set_auto_rotate(False)
+        for w in list(self.windows.values()):
+            try:
+                w.close()
+            except RuntimeError:
+                pass
+        ev.accept()
+
+    @staticmethod
+    def dropped_location(mime) -> str | None:
+        if not mime.hasUrls():
+            return None
+        for url in mime.urls():
+            if url.isLocalFile() and is_project_location(url.toLocalFile()):
+                return url.toLocalFile()
+        return None
+
+    def dragEnterEvent(self, ev: QDragEnterEvent) -> None:
+        if self.dropped_location(ev.mimeData()):
+            ev.acceptProposedAction()
+        else:
+            ev.ignore()
+
+    def dragMoveEvent(self, ev) -> None:
+        if self.dropped_location(ev.mimeData()):
+            ev.acceptProposedAction()
+
+    def dropEvent(self, ev: QDropEvent) -> None:
+        loc = self.dropped_location(ev.mimeData())
+        if loc:
+            ev.acceptProposedAction()
+            self.open_project(loc)
+
+
+def application_icon() -> QIcon:
+    f = ICON_DIR / "build-rrt.svg"
+    return QIcon(str(f)) if f.is_file() else QIcon()
+
+
+__all__ = ["MainWindow", "ORGANIZATION", "APPLICATION", "default_settings", "is_project_location",
+           "application_icon", "QApplication"]

@@ -1,0 +1,277 @@
+"""Triangle meshes of the pseudo-3D scene, built from the 2D model (numpy + shapely, no Qt).
+
+The world is planned in 2D and shown in 3D: every polygon is extruded to its height.  Caps of
+non-convex polygons (and of the wall band, which has a hole) are triangulated with shapely's
+constrained Delaunay triangulation, so an L-shaped block gets an L-shaped roof.
+
+Shading is done here, per face, with a fixed "sun" (``LIGHT``), so that the scene reads as 3D
+whatever shader draws it and the same face always has the same colour.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon as ShapelyPolygon
+from shapely.geometry.polygon import orient
+
+Points = Sequence[tuple[float, float]]
+
+#: direction towards the light (world frame), normalised below
+LIGHT = np.array([0.45, 0.3, 0.85])
+LIGHT = LIGHT / np.linalg.norm(LIGHT)
+AMBIENT = 0.45
+
+
+@dataclass
+class Mesh:
+    """Triangles with one colour per face: ``vertices`` (N,3), ``faces`` (M,3) int, ``colors`` (M,4)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray
+
+    @property
+    def face_count(self) -> int:
+        return int(len(self.faces))
+
+    def normals(self) -> np.ndarray:
+        return face_normals(self.vertices, self.faces)
+
+
+def parse_color(text: str | None, default=(0.63, 0.63, 0.63, 1.0)) -> tuple[float, float, float, float]:
+    """``#rrggbb`` or ``#rrggbbaa`` as RGBA floats in 0..1 (``default`` when missing or bad)."""
+    if not text or not text.startswith("#") or len(text) not in (7, 9):
+        return tuple(default)  # type: ignore[return-value]
+    try:
+        v = [int(text[i:i + 2], 16) / 255.0 for i in range(1, len(text), 2)]
+    except ValueError:
+        return tuple(default)  # type: ignore[return-value]
+    if len(v) == 3:
+        v.append(1.0)
+    return tuple(v)  # type: ignore[return-value]
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    if len(faces) == 0:
+        return np.zeros((0, 3))
+    v = vertices[faces]
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    length[length == 0] = 1.0
+    return n / length
+
+
+def shade(vertices: np.ndarray, faces: np.ndarray, rgba: Sequence[float], *, ambient: float = AMBIENT) -> np.ndarray:
+    """Per-face colours lit by ``LIGHT``: ambient + diffuse (faces seen from both sides)."""
+    n = face_normals(vertices, faces)
+    diffuse = np.abs(n @ LIGHT)
+    k = ambient + (1.0 - ambient) * diffuse
+    base = np.asarray(rgba, dtype=float)
+    out = np.empty((len(faces), 4))
+    out[:, :3] = np.clip(base[:3][None, :] * k[:, None], 0.0, 1.0)
+    out[:, 3] = base[3]
+    return out
+
+
+# --------------------------------------------------------------------------- triangulation
+
+def triangulate(poly: ShapelyPolygon) -> np.ndarray:
+    """Triangles (K,3,2) covering ``poly`` (holes and non-convex outlines respected), CCW."""
+    if poly.is_empty or poly.area <= 0:
+        return np.zeros((0, 3, 2))
+    if not poly.is_valid:
+        poly = shapely.make_valid(poly)
+    parts = [g for g in shapely.get_parts(poly) if isinstance(g, ShapelyPolygon) and g.area > 0]
+    tris = []
+    for part in parts:
+        cdt = shapely.constrained_delaunay_triangles(part)
+        t = shapely.get_parts(cdt)
+        if len(t) == 0:
+            continue
+        coords = shapely.get_coordinates(t).reshape(len(t), 4, 2)[:, :3, :]
+        tris.append(coords)
+    if not tris:
+        return np.zeros((0, 3, 2))
+    tri = np.concatenate(tris)
+    # make every triangle counter-clockwise (normal +z)
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    flip = cross < 0
+    tri[flip] = tri[flip][:, ::-1]
+    return tri[np.abs(cross) > 1e-15]
+
+
+def _as_polygon(points_or_poly) -> ShapelyPolygon:
+    if isinstance(points_or_poly, shapely.Geometry):
+        return points_or_poly
+    return ShapelyPolygon([(float(x), float(y)) for x, y in points_or_poly])
+
+
+def flat(points_or_poly, z: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """A flat polygon at height ``z`` (facing up): vertices, faces."""
+    tri = triangulate(_as_polygon(points_or_poly))
+    k = len(tri)
+    verts = np.zeros((k * 3, 3))
+    verts[:, :2] = tri.reshape(-1, 2)
+    verts[:, 2] = z
+    return verts, np.arange(k * 3).reshape(k, 3)
+
+
+def prism(points_or_poly, height: float, z0: float = 0.0, *, bottom: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """A polygon (or a shapely polygon with holes / a multipolygon) extruded from ``z0`` to
+    ``z0 + height``: roof, sides (outward normals) and, when ``bottom``, a floor."""
+    geom = _as_polygon(points_or_poly)
+    if not geom.is_valid:
+        geom = shapely.make_valid(geom)
+    verts: list[np.ndarray] = []
+    z1 = z0 + height
+    tri = triangulate(geom)
+    if len(tri):
+        top = np.concatenate([tri.reshape(-1, 2), np.full((len(tri) * 3, 1), z1)], axis=1)
+        verts.append(top)
+        if bottom:
+            bot = np.concatenate([tri[:, ::-1].reshape(-1, 2), np.full((len(tri) * 3, 1), z0)], axis=1)
+            verts.append(bot)
+    for part in shapely.get_parts(geom):
+        if not isinstance(part, ShapelyPolygon) or part.is_empty:
+            continue
+        part = orient(part, 1.0)  # exterior CCW, holes CW: edge normals point out of the solid
+        for ring in [part.exterior, *part.interiors]:
+            c = np.asarray(ring.coords)[:, :2]
+            a, b = c[:-1], c[1:]
+            n = len(a)
+            if n == 0:
+                continue
+            q = np.empty((n, 6, 3))
+            q[:, 0, :2], q[:, 0, 2] = a, z0
+            q[:, 1, :2], q[:, 1, 2] = b, z0
+            q[:, 2, :2], q[:, 2, 2] = b, z1
+            q[:, 3, :2], q[:, 3, 2] = a, z0
+            q[:, 4, :2], q[:, 4, 2] = b, z1
+            q[:, 5, :2], q[:, 5, 2] = a, z1
+            verts.append(q.reshape(-1, 3))
+    if not verts:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=int)
+    v = np.concatenate(verts)
+    return v, np.arange(len(v)).reshape(-1, 3)
+
+
+def solid(points_or_poly, height: float, rgba, z0: float = 0.0) -> Mesh:
+    v, f = prism(points_or_poly, height, z0)
+    return Mesh(v, f, shade(v, f, rgba))
+
+
+def wall_band(points: Points, thickness: float) -> ShapelyPolygon:
+    """The wall as a band of ``thickness`` just outside the wall polygon's boundary: the
+    simulation area inside stays free, and the band's inner face is the boundary itself."""
+    poly = _as_polygon(points)
+    if not poly.is_valid:
+        poly = shapely.make_valid(poly)
+    outer = poly.buffer(thickness, join_style="mitre", mitre_limit=3.0)
+    return outer.difference(poly)
+
+
+def wall_thickness(points: Points) -> float:
+    xs = [p[0] for p in points] or [0.0]
+    ys = [p[1] for p in points] or [0.0]
+    extent = max(max(xs) - min(xs), max(ys) - min(ys), 1e-6)
+    return float(min(max(0.01 * extent, 0.05), 0.3))
+
+
+def place(vertices: np.ndarray, x: float, y: float, theta: float, z: float = 0.0) -> np.ndarray:
+    """Vertices rotated by ``theta`` about z and moved to (x, y, z)."""
+    c, s = math.cos(theta), math.sin(theta)
+    out = vertices.copy()
+    out[:, 0] = c * vertices[:, 0] - s * vertices[:, 1] + x
+    out[:, 1] = s * vertices[:, 0] + c * vertices[:, 1] + y
+    out[:, 2] = vertices[:, 2] + z
+    return out
+
+
+def robot_mesh(shape: Points, height: float, rgba, front_rgba=(0.85, 0.15, 0.1, 1.0)) -> Mesh:
+    """The robot's footprint extruded to ``height`` in the robot frame, with a flat arrow on
+    its roof pointing along +x (the heading)."""
+    body = solid(shape, height, rgba)
+    xs = [p[0] for p in shape]
+    ys = [p[1] for p in shape]
+    r = max(1e-3, min(max(xs) - min(xs), max(ys) - min(ys)) * 0.35)
+    cx = (max(xs) + min(xs)) / 2
+    cy = (max(ys) + min(ys)) / 2
+    arrow = [(cx + r * 1.2, cy), (cx - r * 0.6, cy + r * 0.7), (cx - r * 0.3, cy), (cx - r * 0.6, cy - r * 0.7)]
+    av, af = flat(arrow, height + 0.003)
+    return merge([body, Mesh(av, af, np.tile(np.asarray(front_rgba, float), (len(af), 1)))])
+
+
+def marker(pose_xy_theta, size: float, rgba, z: float = 0.004) -> Mesh:
+    """A flat arrow on the floor at a configuration (start / goal marker)."""
+    x, y, theta = pose_xy_theta
+    s = size
+    arrow = [(s, 0.0), (-0.6 * s, 0.6 * s), (-0.25 * s, 0.0), (-0.6 * s, -0.6 * s)]
+    v, f = flat(arrow, 0.0)
+    v = place(v, x, y, theta, z)
+    return Mesh(v, f, np.tile(np.asarray(rgba, float), (len(f), 1)))
+
+
+def merge(meshes: Iterable[Mesh]) -> Mesh:
+    meshes = [m for m in meshes if m.face_count]
+    if not meshes:
+        return Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int), np.zeros((0, 4)))
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return Mesh(
+        np.concatenate([m.vertices for m in meshes]),
+        np.concatenate([m.faces + o for m, o in zip(meshes, offsets)]),
+        np.concatenate([m.colors for m in meshes]),
+    )
+
+
+def outline_segments(polygons: Iterable[tuple[Points, float]], z0: float = 0.0) -> np.ndarray:
+    """Line segments (pairs of points, for GL 'lines' mode) of the top and bottom edges and the
+    vertical corner edges of extruded polygons: (2K, 3)."""
+    segs = []
+    for points, h in polygons:
+        c = np.asarray(points, dtype=float).reshape(-1, 2)
+        if len(c) < 2:
+            continue
+        a, b = c, np.roll(c, -1, axis=0)
+        for z in (z0 + h + 0.0015,):
+            s = np.empty((len(c), 2, 3))
+            s[:, 0, :2], s[:, 1, :2] = a, b
+            s[:, :, 2] = z
+            segs.append(s)
+        v = np.empty((len(c), 2, 3))
+        v[:, 0, :2] = v[:, 1, :2] = c
+        v[:, 0, 2], v[:, 1, 2] = z0, z0 + h + 0.0015
+        segs.append(v)
+    if not segs:
+        return np.zeros((0, 3))
+    return np.concatenate(segs).reshape(-1, 3)
+
+
+def mesh_from_trimesh(tm, rgba, scale: float = 1.0) -> Mesh:
+    """A ``trimesh.Trimesh`` as a shaded :class:`Mesh` (scaled; its own colours are ignored)."""
+    v = np.asarray(tm.vertices, dtype=float) * scale
+    f = np.asarray(tm.faces, dtype=int)
+    return Mesh(v, f, shade(v, f, rgba))
+
+
+def load_model(data: bytes, name: str):
+    """Load an OBJ/STL/PLY/OFF mesh from bytes with trimesh; raises ``ValueError`` with a
+    readable message."""
+    import io
+
+    import trimesh
+
+    ext = name.rsplit(".", 1)[-1].lower() if "." in name else ""
+    if ext not in ("obj", "stl", "ply", "off", "glb", "gltf"):
+        raise ValueError(f"{name}: unsupported model format {ext!r} (use OBJ or STL)")
+    try:
+        tm = trimesh.load(io.BytesIO(data), file_type=ext, force="mesh", process=False)
+    except Exception as e:  # trimesh raises many kinds
+        raise ValueError(f"{name}: cannot read the model: {e}") from None
+    if tm is None or not hasattr(tm, "faces") or len(tm.faces) == 0:
+        raise ValueError(f"{name}: the model has no triangles")
+    return tm

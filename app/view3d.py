@@ -1,0 +1,483 @@
+"""The pseudo-3D view of the open project (pyqtgraph's OpenGL ``GLViewWidget``).
+
+What it shows, all built from the model in ``engine.project``:
+
+- the floor: the wall polygon, textured where ``resources.xml`` maps a texture to ``floor``,
+  else in the floor material's colour;
+- the wall: a band extruded to the wall's height along the wall polygon's boundary;
+- every block extruded from its polygon to its height: ONE ``GLMeshItem`` per block
+  (``view.block_items[i]`` belongs to ``world.blocks[i]``); for big worlds the blocks are also
+  drawn as one merged mesh (``merge_threshold``) and the per-block items stay addressable, hidden;
+- the robot: its footprint extruded to ``robot.height`` (with a heading arrow on top) or the
+  mesh model mapped to it (OBJ/STL via trimesh);
+- start and goal markers, the planned path as a red curve;
+- an overlay with the project's name, the robot's position and heading and the simulation
+  frame ``i/N`` and percent.
+
+The camera auto-rotates around the world after a project opens (as in the thesis); any mouse
+or key input on the view switches to the manual camera (orbit: left drag or arrow keys; pan:
+middle drag, Ctrl+left drag or W/A/S/D; zoom: wheel or +/-; Home: reset).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyqtgraph.opengl as gl
+import shapely
+from PySide6.QtCore import QPoint, Qt, QTimer, Signal
+from PySide6.QtGui import QImage, QVector3D
+from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
+
+from core.engine import MobileRobotEngine
+from core.model import Pose, Project
+
+from . import scene
+
+FLOOR_DEFAULT = (0.85, 0.85, 0.82, 1.0)
+WALL_DEFAULT = (0.72, 0.69, 0.63, 1.0)
+BLOCK_DEFAULT = (0.31, 0.5, 0.75, 1.0)
+ROBOT_DEFAULT = (0.88, 0.63, 0.13, 1.0)
+START_COLOR = (0.1, 0.7, 0.2, 1.0)
+GOAL_COLOR = (0.85, 0.1, 0.55, 1.0)
+PATH_COLOR = (1.0, 0.0, 0.0, 1.0)
+BACKGROUND = (38, 42, 50)
+EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
+
+MAX_TEXTURE = 1024
+
+
+def _mesh_item(mesh: scene.Mesh, *, visible: bool = True) -> gl.GLMeshItem:
+    item = gl.GLMeshItem(
+        vertexes=mesh.vertices.astype(np.float32),
+        faces=mesh.faces.astype(np.int32),
+        faceColors=mesh.colors.astype(np.float32),
+        smooth=False,
+        computeNormals=False,
+        drawEdges=False,
+        edgeColor=EDGE_COLOR,
+        glOptions="opaque",
+    )
+    item.setVisible(visible)
+    return item
+
+
+def image_to_array(img: QImage) -> np.ndarray:
+    """A QImage as a (height, width, 4) RGBA uint8 array (row 0 = top of the image)."""
+    img = img.convertToFormat(QImage.Format.Format_RGBA8888)
+    w, h = img.width(), img.height()
+    buf = np.frombuffer(img.constBits(), dtype=np.uint8, count=img.sizeInBytes())
+    return buf.reshape(h, img.bytesPerLine())[:, : w * 4].reshape(h, w, 4).copy()
+
+
+class GLView(gl.GLViewWidget):
+    """``GLViewWidget`` with extra keys (zoom, pan, reset) and a signal on manual input."""
+
+    userInput = Signal()
+    zoomRequested = Signal(float)
+    resetRequested = Signal()
+
+    def mousePressEvent(self, ev):
+        self.userInput.emit()
+        super().mousePressEvent(ev)
+
+    def wheelEvent(self, ev):
+        self.userInput.emit()
+        super().wheelEvent(ev)
+
+    def keyPressEvent(self, ev):
+        key = ev.key()
+        step = 0.05 * self.opts["distance"]
+        if key in (Qt.Key.Key_Plus, Qt.Key.Key_Equal):
+            self.zoomRequested.emit(1 / 1.2)
+        elif key == Qt.Key.Key_Minus:
+            self.zoomRequested.emit(1.2)
+        elif key == Qt.Key.Key_Home:
+            self.resetRequested.emit()
+        elif key in (Qt.Key.Key_W, Qt.Key.Key_S, Qt.Key.Key_A, Qt.Key.Key_D):
+            self.userInput.emit()
+            dx = {Qt.Key.Key_A: -step, Qt.Key.Key_D: step}.get(key, 0.0)
+            dy = {Qt.Key.Key_W: step, Qt.Key.Key_S: -step}.get(key, 0.0)
+            self.pan(dx, dy, 0, relative="view-upright")
+        else:
+            if key in self.noRepeatKeys:
+                self.userInput.emit()
+            super().keyPressEvent(ev)
+            return
+        ev.accept()
+
+
+class View3D(QWidget):
+    """The 3D scene of ``engine.project``; call :meth:`rebuild` after the project changed."""
+
+    #: the camera went manual (mouse or key input, or :meth:`set_auto_rotate(False)`)
+    autoRotateChanged = Signal(bool)
+
+    def __init__(self, engine: MobileRobotEngine | None = None, parent: QWidget | None = None, *,
+                 merge_threshold: int = 150, auto_rotate: bool = True):
+        super().__init__(parent)
+        self.engine = engine or MobileRobotEngine()
+        self.merge_threshold = merge_threshold
+        self.gl = GLView(self)
+        self.gl.setBackgroundColor(BACKGROUND)
+        self.gl.setMinimumSize(320, 240)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        lay.addWidget(self.gl)
+
+        self.overlay = QLabel(self.gl)
+        self.overlay.setObjectName("overlay")
+        self.overlay.setAttribute(Qt.WidgetAttribute.WA_TransparentForMouseEvents)
+        self.overlay.setStyleSheet(
+            "QLabel#overlay { color: #f4f4f4; background: rgba(0, 0, 0, 150); border-radius: 4px;"
+            " padding: 6px 9px; font-family: monospace; font-size: 12px; }")
+        self.overlay.move(QPoint(10, 10))
+
+        # scene items (None until built)
+        self.floor_item: gl.GLGraphicsItem | None = None
+        self.grid_item: gl.GLGridItem | None = None
+        self.wall_item: gl.GLMeshItem | None = None
+        self.block_items: list[gl.GLMeshItem] = []
+        self.merged_blocks_item: gl.GLMeshItem | None = None
+        self.outline_item: gl.GLLinePlotItem | None = None
+        self.robot_item: gl.GLMeshItem | None = None
+        self.robot_uses_model = False
+        self.start_item: gl.GLMeshItem | None = None
+        self.goal_item: gl.GLMeshItem | None = None
+        self.path_item: gl.GLLinePlotItem | None = None
+        self.problems: list[str] = []  # problems met by the last rebuild (missing texture, model ...)
+
+        self._wireframe = False
+        self._pose = Pose()
+        self._frame: tuple[int, int, float] | None = None
+        self._rotate_timer = QTimer(self)
+        self._rotate_timer.setInterval(40)
+        self._rotate_timer.timeout.connect(self._rotate_step)
+        self._auto_rotate = False
+        self.gl.userInput.connect(lambda: self.set_auto_rotate(False))
+        self.gl.zoomRequested.connect(self.zoom)
+        self.gl.resetRequested.connect(self.reset_camera)
+        self.rebuild()
+        self.set_auto_rotate(auto_rotate)
+
+    # ------------------------------------------------------------------ building
+    @property
+    def project(self) -> Project:
+        return self.engine.project
+
+    def scene_items(self) -> list:
+        return list(self.gl.items)
+
+    def rebuild(self, *, reset_camera: bool = True) -> list[str]:
+        """Build the whole scene from the model; returns (and keeps in ``problems``) the
+        problems met, e.g. a texture or model named in resources.xml but not in the project."""
+        self.problems = []
+        for it in list(self.gl.items):
+            self.gl.removeItem(it)
+        self.floor_item = self.grid_item = self.wall_item = self.merged_blocks_item = None
+        self.outline_item = self.robot_item = self.start_item = self.goal_item = self.path_item = None
+        self.block_items = []
+        p = self.project
+        res = p.resources
+        world = p.world
+
+        self._build_floor()
+        wall = world.wall
+        wall_rgba = self._color("wall", wall.material, WALL_DEFAULT)
+        try:
+            if len(wall.points) >= 3:
+                band = scene.wall_band(wall.points, scene.wall_thickness(wall.points))
+                self.wall_item = _mesh_item(scene.solid(band, wall.height, wall_rgba))
+                self.gl.addItem(self.wall_item)
+        except Exception as e:  # a broken polygon must not break the view
+            self.problems.append(f'wall "{wall.name}": cannot be drawn: {e}')
+
+        meshes = []
+        for b in world.blocks:
+            rgba = self._color("block", b.material, BLOCK_DEFAULT)
+            try:
+                m = scene.solid(b.points, b.height, rgba) if len(b.points) >= 3 else scene.merge([])
+            except Exception as e:
+                self.problems.append(f'block "{b.name}": cannot be drawn: {e}')
+                m = scene.merge([])
+            meshes.append(m)
+        merged = len(meshes) > self.merge_threshold
+        for m in meshes:
+            item = _mesh_item(m, visible=not merged)
+            self.block_items.append(item)
+            self.gl.addItem(item)
+        if merged:
+            self.merged_blocks_item = _mesh_item(scene.merge(meshes))
+            self.gl.addItem(self.merged_blocks_item)
+        segs = scene.outline_segments([(s.points, s.height) for s in world.blocks if len(s.points) >= 2])
+        if len(segs):
+            self.outline_item = gl.GLLinePlotItem(pos=segs.astype(np.float32), mode="lines",
+                                                  color=(0.08, 0.1, 0.15, 1.0), width=1.0, antialias=False,
+                                                  glOptions="opaque")
+            self.gl.addItem(self.outline_item)
+
+        self._build_markers()
+        self._build_robot()
+        self.update_path()
+        self.set_wireframe(self._wireframe)
+        if reset_camera:
+            self.reset_camera()
+        del res
+        return self.problems
+
+    def _color(self, obj: str, own: str | None, default) -> tuple:
+        m = self.project.resources.material_for(obj, own)
+        return scene.parse_color(m.color, default) if m else default
+
+    def _floor_texture(self) -> tuple[str, str] | None:
+        """(texture name, href) mapped to the floor, if any."""
+        res = self.project.resources
+        mp = res.mapping("floor")
+        name = mp.texture if mp and mp.texture else None
+        if name is None:
+            m = res.material_for("floor")
+            name = m.texture if m else None
+        if name is None:
+            return None
+        t = res.texture(name)
+        if t is None:
+            self.problems.append(f'resources.xml: floor: texture "{name}" is not defined')
+            return None
+        return name, t.href
+
+    def _build_floor(self) -> None:
+        p = self.project
+        pts = p.world.wall.points
+        if len(pts) < 3:
+            return
+        poly = scene._as_polygon(pts)
+        tex = self._floor_texture()
+        if tex is not None:
+            name, href = tex
+            data = p.files.get(href)
+            img = QImage.fromData(data) if data is not None else QImage()
+            if data is None:
+                self.problems.append(f'resources.xml: texture "{name}": file {href} is not in the project')
+            elif img.isNull():
+                self.problems.append(f'resources.xml: texture "{name}": {href} is not a readable image')
+            else:
+                self.floor_item = self._texture_item(img, poly)
+                self.gl.addItem(self.floor_item)
+        if self.floor_item is None:
+            rgba = self._color("floor", None, FLOOR_DEFAULT)
+            v, f = scene.flat(poly, 0.0)
+            self.floor_item = _mesh_item(scene.Mesh(v, f, np.tile(np.asarray(rgba), (len(f), 1))))
+            self.gl.addItem(self.floor_item)
+        x0, y0, x1, y1 = poly.bounds
+        grid = gl.GLGridItem(color=(0, 0, 0, 40))
+        grid.setSize(x=math.ceil(x1 - x0), y=math.ceil(y1 - y0))
+        grid.setSpacing(1, 1)
+        grid.translate(x0 + math.ceil(x1 - x0) / 2, y0 + math.ceil(y1 - y0) / 2, 0.002)
+        self.grid_item = grid
+        self.gl.addItem(grid)
+
+    def _texture_item(self, img: QImage, poly) -> gl.GLImageItem:
+        if max(img.width(), img.height()) > MAX_TEXTURE:
+            img = img.scaled(MAX_TEXTURE, MAX_TEXTURE, Qt.AspectRatioMode.KeepAspectRatio,
+                             Qt.TransformationMode.SmoothTransformation)
+        arr = image_to_array(img)  # (h, w, 4), row 0 on top
+        h, w = arr.shape[:2]
+        data = np.ascontiguousarray(arr[::-1].transpose(1, 0, 2))  # (x, y, 4), y up
+        x0, y0, x1, y1 = poly.bounds
+        sx, sy = (x1 - x0) / w, (y1 - y0) / h
+        # clear the pixels outside the wall polygon
+        xs = x0 + (np.arange(w) + 0.5) * sx
+        ys = y0 + (np.arange(h) + 0.5) * sy
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        inside = shapely.contains_xy(poly, X, Y)
+        data[~inside, 3] = 0
+        item = gl.GLImageItem(data, smooth=True, glOptions="translucent")
+        item.scale(sx, sy, 1)
+        item.translate(x0, y0, 0.0)
+        return item
+
+    def _build_markers(self) -> None:
+        r = self.project.robot
+        size = max(0.15, r.radius * 0.9) if r.shape else 0.3
+        self.start_item = _mesh_item(scene.marker((r.start.x, r.start.y, r.start.theta), size, START_COLOR))
+        self.goal_item = _mesh_item(scene.marker((r.goal.x, r.goal.y, r.goal.theta), size, GOAL_COLOR))
+        self.gl.addItem(self.start_item)
+        self.gl.addItem(self.goal_item)
+
+    def _robot_model(self):
+        """(href, scale) of the robot's mesh model: the robot mapping's model, else robot.model."""
+        res = self.project.resources
+        mp = res.mapping("robot")
+        if mp and mp.model:
+            m = res.model(mp.model)
+            if m is None:
+                self.problems.append(f'resources.xml: robot mapping: model "{mp.model}" is not defined')
+            else:
+                return m.href, m.scale
+        if self.project.robot.model:
+            href = self.project.robot.model
+            m = next((m for m in res.models if m.href == href or m.name == href), None)
+            return (m.href, m.scale) if m else (href, 1.0)
+        return None
+
+    def _build_robot(self) -> None:
+        r = self.project.robot
+        rgba = self._color("robot", None, ROBOT_DEFAULT)
+        mesh = None
+        self.robot_uses_model = False
+        model = self._robot_model()
+        if model is not None:
+            href, sc = model
+            data = self.project.files.get(href)
+            if data is None:
+                self.problems.append(f"robot model {href} is not in the project; showing the footprint")
+            else:
+                try:
+                    mesh = scene.mesh_from_trimesh(scene.load_model(data, href), rgba, sc)
+                    self.robot_uses_model = True
+                except ValueError as e:
+                    self.problems.append(f"robot model {e}; showing the footprint")
+        if mesh is None and len(r.shape) >= 3:
+            try:
+                mesh = scene.robot_mesh(r.shape, r.height, rgba)
+            except Exception as e:
+                self.problems.append(f'robot "{r.name}": cannot be drawn: {e}')
+        if mesh is None:
+            return
+        self.robot_item = _mesh_item(mesh)
+        self.gl.addItem(self.robot_item)
+        self.set_robot_pose(self._pose if self._frame else r.start)
+
+    def update_path(self) -> None:
+        """Show (or remove) the red curve of ``project.path``."""
+        if self.path_item is not None:
+            self.gl.removeItem(self.path_item)
+            self.path_item = None
+        path = self.project.path
+        if path is None or len(path.configurations) < 1:
+            return
+        arr = path.as_array()
+        pos = np.zeros((len(arr), 3), dtype=np.float32)
+        pos[:, :2] = arr[:, :2]
+        pos[:, 2] = 0.03
+        self.path_item = gl.GLLinePlotItem(pos=pos, color=PATH_COLOR, width=3.0, antialias=True, mode="line_strip",
+                                          glOptions="translucent")
+        self.gl.addItem(self.path_item)
+
+    # ------------------------------------------------------------------ robot and overlay
+    def robot_pose(self) -> Pose:
+        return self._pose
+
+    def set_robot_pose(self, pose: Pose) -> None:
+        self._pose = Pose(pose.x, pose.y, pose.theta)
+        if self.robot_item is not None:
+            self.robot_item.resetTransform()
+            self.robot_item.rotate(math.degrees(pose.theta), 0, 0, 1)
+            self.robot_item.translate(pose.x, pose.y, 0.0)
+        self._update_overlay()
+
+    def set_frame(self, index: int | None, count: int = 0, percent: float = 0.0, pose: Pose | None = None) -> None:
+        """The simulation's current frame for the overlay (``None``: no simulation)."""
+        self._frame = None if index is None else (index, count, percent)
+        if pose is not None:
+            self.set_robot_pose(pose)
+        else:
+            self._update_overlay()
+
+    def overlay_text(self) -> str:
+        p = self._pose
+        lines = [f"Project: {self.project.name}",
+                 f"Robot:   x = {p.x:7.3f} m   y = {p.y:7.3f} m   \u03b8 = {math.degrees(p.theta):7.2f}\u00b0"]
+        if self._frame is None:
+            lines.append("Frame:   no path")
+        else:
+            i, n, pct = self._frame
+            lines.append(f"Frame:   {i}/{max(n - 1, 0)}   ({pct:5.1f} %)")
+        return "\n".join(lines)
+
+    def _update_overlay(self) -> None:
+        self.overlay.setText(self.overlay_text())
+        self.overlay.adjustSize()
+
+    # ------------------------------------------------------------------ display modes
+    def mesh_items(self) -> list[gl.GLMeshItem]:
+        return [i for i in self.gl.items if isinstance(i, gl.GLMeshItem)]
+
+    def wireframe(self) -> bool:
+        return self._wireframe
+
+    def set_wireframe(self, on: bool) -> None:
+        self._wireframe = bool(on)
+        for item in self.mesh_items():
+            if item.opts["drawEdges"] != self._wireframe:
+                item.opts["drawEdges"] = self._wireframe
+                item.opts["drawFaces"] = not self._wireframe
+                item.opts["edgeColor"] = (0.9, 0.9, 0.9, 1.0) if self._wireframe else EDGE_COLOR
+                item.meshDataChanged()
+        if self.floor_item is not None and not isinstance(self.floor_item, gl.GLMeshItem):
+            self.floor_item.setVisible(not self._wireframe)
+        self.gl.update()
+
+    def auto_rotate(self) -> bool:
+        return self._auto_rotate
+
+    def set_auto_rotate(self, on: bool) -> None:
+        on = bool(on)
+        if on:
+            self._rotate_timer.start()
+        else:
+            self._rotate_timer.stop()
+        if on != self._auto_rotate:
+            self._auto_rotate = on
+            self.autoRotateChanged.emit(on)
+
+    def _rotate_step(self) -> None:
+        self.gl.orbit(0.4, 0)
+
+    def camera(self) -> dict:
+        o = self.gl.opts
+        c = o["center"]
+        return {"center": (c.x(), c.y(), c.z()), "distance": o["distance"], "elevation": o["elevation"],
+                "azimuth": o["azimuth"]}
+
+    def reset_camera(self) -> None:
+        pts = list(self.project.world.wall.points) or [(0.0, 0.0), (10.0, 8.0)]
+        xs = [q[0] for q in pts]
+        ys = [q[1] for q in pts]
+        cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
+        extent = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+        self.gl.setCameraPosition(pos=QVector3D(cx, cy, 0.0), distance=extent * 1.3, elevation=38, azimuth=-75)
+
+    def zoom(self, factor: float) -> None:
+        self.gl.opts["distance"] = max(0.2, self.gl.opts["distance"] * factor)
+        self.gl.update()
+
+    def zoom_in(self) -> None:
+        self.zoom(1 / 1.2)
+
+    def zoom_out(self) -> None:
+        self.zoom(1.2)
+
+    # ------------------------------------------------------------------ OpenGL facts
+    def gl_info(self) -> dict[str, str]:
+        """OpenGL vendor, renderer, version and shading language of the view's context."""
+        from OpenGL import GL
+
+        if self.gl.context() is None or not self.gl.isValid():
+            return {"OpenGL": "no context yet (the view has not been shown)"}
+        self.gl.makeCurrent()
+        try:
+            out = {}
+            for key, enum in (("OpenGL vendor", GL.GL_VENDOR), ("OpenGL renderer", GL.GL_RENDERER),
+                              ("OpenGL version", GL.GL_VERSION),
+                              ("GLSL version", GL.GL_SHADING_LANGUAGE_VERSION)):
+                try:
+                    v = GL.glGetString(enum)
+                    out[key] = v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
+                except Exception as e:  # pragma: no cover - driver specific
+                    out[key] = f"unavailable ({e})"
+            fmt = self.gl.format()
+            out["Context profile"] = f"{fmt.majorVersion()}.{fmt.minorVersion()} {fmt.profile().name}"
+            return out
+        finally:
+            self.gl.doneCurrent()
