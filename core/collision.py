@@ -42,3 +42,310 @@ class ConfigurationChecker:
 
     def is_free(self, pose: Pose) -> bool:
         return self.inside_wall(pose) and not self.colliding_blocks(pose)
+
+
+# =========================================================================== exact motion checks
+#
+# A *motion* moves the robot from pose a to pose b with x, y and theta changing together,
+# linearly (theta the shorter way round).  ``MotionChecker`` answers whether every pose along it
+# is free -- continuously, not at samples:
+#
+# * The footprint and every obstacle are split into convex pieces (a non-convex polygon is
+#   triangulated and the triangles merged greedily while the union stays convex).
+# * Pure translation: the area swept by a convex piece is exactly the convex hull of the piece
+#   at both ends, so the check is exact.
+# * Rotation (alone or with translation): the motion is cut into S sub-motions of rotation
+#   dtheta each.  Along a sub-motion every vertex v deviates from the chord between its two end
+#   positions by at most |v| * dtheta**2 / 8 (interpolation error bound: f(0) = f(1) = 0 and
+#   |f''| = dtheta**2 |v|), so the convex piece stays inside its end hull grown by
+#   delta = r * dtheta**2 / 8 (r = the piece's largest vertex radius).  S is chosen so that
+#   delta <= ``rotation_tolerance``.  This is provably conservative.
+# * Convex hull vs convex obstacle: separating axis test (exact for two convex polygons) over
+#   the hull's candidate edge normals (every edge of both end pieces and every vertex-to-vertex
+#   bridge, a superset of the hull's edges) and the obstacle's edge normals, with the margin
+#   delta.  Touching a block is a collision (gap must exceed delta + EPS); touching the wall is
+#   allowed.
+# * Wall containment: a convex wall is a set of half-planes; a non-convex wall is checked
+#   through the convex pieces of (bounding box minus wall), where touching is allowed.
+#
+# Everything is numpy-vectorised over sub-motions, footprint pieces and obstacle pieces, with an
+# axis-aligned bounding-box broad phase (an STRtree for many obstacle pieces).
+
+import math as _math
+
+import numpy as _np
+
+#: numeric tolerance (metres) of the motion checks: a gap smaller than this counts as touching
+MOTION_EPS = 1e-9
+#: default bound (metres) of the conservative margin used for rotations
+DEFAULT_ROTATION_TOLERANCE = 0.005
+
+
+def convex_pieces(points) -> list[list[tuple[float, float]]]:
+    """A simple polygon as a list of convex polygons whose union it is (the polygon itself when
+    convex; otherwise its constrained Delaunay triangles merged greedily while convex)."""
+    pts = [(float(x), float(y)) for x, y in points]
+    if geo.is_convex(pts):
+        return [pts]
+    return _convex_decomposition(geo.to_shapely(pts))
+
+
+def _convex_decomposition(poly) -> list[list[tuple[float, float]]]:
+    tris = [g for g in shapely.get_parts(shapely.constrained_delaunay_triangles(poly)) if g.area > 1e-15]
+    pieces = list(tris)
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(pieces)):
+            for j in range(i + 1, len(pieces)):
+                a, b = pieces[i], pieces[j]
+                shared = a.boundary.intersection(b.boundary)
+                if shared.length <= 1e-12:
+                    continue
+                u = shapely.union(a, b)
+                if u.geom_type == "Polygon" and abs(u.convex_hull.area - u.area) <= 1e-12 * max(1.0, u.area):
+                    pieces[i] = shapely.simplify(u.convex_hull, 0.0)
+                    del pieces[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return [geo.from_shapely(p) for p in pieces]
+
+
+def _pad(polys: list[list[tuple[float, float]]]) -> _np.ndarray:
+    """Polygons as an (N, K, 2) array, shorter ones padded by repeating their last vertex (a
+    repeated vertex changes no projection)."""
+    k = max(len(p) for p in polys)
+    out = _np.empty((len(polys), k, 2))
+    for i, p in enumerate(polys):
+        a = _np.asarray(p, dtype=float)
+        out[i, : len(a)] = a
+        out[i, len(a):] = a[-1]
+    return out
+
+
+def _unit_normals(edges: _np.ndarray) -> _np.ndarray:
+    """Unit normals of edge vectors (..., 2); a zero edge gets the axis (1, 0) (any unit axis is a
+    valid separating-axis candidate, so this never makes a check unsafe)."""
+    n = _np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+    norm = _np.sqrt(n[..., 0] ** 2 + n[..., 1] ** 2)
+    bad = norm < 1e-300
+    norm = _np.where(bad, 1.0, norm)
+    n = n / norm[..., None]
+    if bad.any():
+        n[bad] = (1.0, 0.0)
+    return n
+
+
+class MotionChecker(ConfigurationChecker):
+    """Exact (translation) / provably conservative (rotation) continuous collision checks of
+    robot motions, vectorised with numpy.
+
+    ``motion_free(a, b)`` for one omnidirectional motion between poses (tuples or ``Pose``),
+    ``motions_free(A, B)`` for many at once ((N, 3) arrays).
+    """
+
+    def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE):
+        super().__init__(world, robot)
+        self.rotation_tolerance = float(rotation_tolerance)
+        # --- the robot's convex pieces (robot frame)
+        pieces = convex_pieces(robot.shape)
+        self.robot_pieces = _pad(pieces)  # (R, K, 2)
+        self.piece_radius = _np.sqrt((self.robot_pieces ** 2).sum(-1)).max(-1)  # (R,)
+        self.radius = float(self.piece_radius.max())
+        # largest rotation per sub-motion so that r * dtheta^2 / 8 <= tolerance
+        self.max_dtheta = min(_math.pi / 4, _math.sqrt(8.0 * self.rotation_tolerance / max(self.radius, 1e-12)))
+        # --- obstacles: blocks (strict) and, for a non-convex wall, the pieces outside it (touching allowed)
+        obs: list[list[tuple[float, float]]] = []
+        strict: list[bool] = []
+        for b in world.blocks:
+            for p in convex_pieces(b.points):
+                obs.append(p)
+                strict.append(True)
+        wall_pts = [(float(x), float(y)) for x, y in world.wall.points]
+        wa = _np.asarray(wall_pts)
+        self.wall_box = (wa[:, 0].min(), wa[:, 1].min(), wa[:, 0].max(), wa[:, 1].max())
+        self.wall_convex = geo.is_convex(wall_pts)
+        if self.wall_convex:
+            ring = wa if geo.signed_area(wall_pts) > 0 else wa[::-1]
+            e = _np.roll(ring, -1, axis=0) - ring
+            # outward normals of a counter-clockwise ring: (ey, -ex)
+            n = _np.stack([e[:, 1], -e[:, 0]], axis=1)
+            keep = _np.hypot(n[:, 0], n[:, 1]) > 1e-15
+            n, ring = n[keep], ring[keep]
+            n = n / _np.hypot(n[:, 0], n[:, 1])[:, None]
+            self.wall_normals = n  # (E, 2): inside means n . p <= c
+            self.wall_offsets = (n * ring).sum(1)  # (E,)
+        else:
+            margin = 2.0 * self.radius + 1.0
+            x0, y0, x1, y1 = self.wall_box
+            outside = shapely.box(x0 - margin, y0 - margin, x1 + margin, y1 + margin).difference(self.wall)
+            for part in shapely.get_parts(outside):
+                for p in _convex_decomposition(part):
+                    obs.append(p)
+                    strict.append(False)
+        self.n_obstacles = len(obs)
+        if obs:
+            self.obs = _pad(obs)  # (B, M, 2)
+            self.obs_axes = _unit_normals(_np.roll(self.obs, -1, axis=1) - self.obs)  # (B, M, 2)
+            proj = _np.einsum("bmj,bkj->bmk", self.obs_axes, self.obs)
+            self.obs_self_min = proj.min(-1)  # (B, M)
+            self.obs_self_max = proj.max(-1)
+            self.obs_strict = _np.asarray(strict, dtype=bool)
+            self.obs_box = _np.stack([self.obs[..., 0].min(1), self.obs[..., 1].min(1),
+                                      self.obs[..., 0].max(1), self.obs[..., 1].max(1)], axis=1)
+            self.obs_tree = shapely.STRtree(shapely.box(*self.obs_box.T)) if len(obs) > 256 else None
+        self.checks = 0  # motions checked (statistics)
+
+    # ------------------------------------------------------------------ configurations
+    def poses_free(self, poses) -> _np.ndarray:
+        """Vectorised ``is_free`` over an (N, 3) array of (x, y, theta)."""
+        p = _np.asarray(poses, dtype=float).reshape(-1, 3)
+        return self.motions_free(p, p)
+
+    def pose_free(self, pose) -> bool:
+        q = _as3(pose)
+        return bool(self.motions_free(q[None], q[None])[0])
+
+    # ------------------------------------------------------------------ motions
+    def motion_free(self, a, b) -> bool:
+        """Is the omnidirectional motion from pose ``a`` to pose ``b`` free (continuously)?"""
+        return bool(self.motions_free(_as3(a)[None], _as3(b)[None])[0])
+
+    def rotation_free(self, x: float, y: float, theta0: float, theta1: float) -> bool:
+        """Turning in place at (x, y) from ``theta0`` to ``theta1`` the shorter way round."""
+        return self.motion_free((x, y, theta0), (x, y, theta1))
+
+    def motions_free(self, A, B) -> _np.ndarray:
+        """For (N, 3) arrays of start and end poses: which motions are free (bool (N,))."""
+        A = _np.asarray(A, dtype=float).reshape(-1, 3)
+        B = _np.asarray(B, dtype=float).reshape(-1, 3)
+        n = len(A)
+        self.checks += n
+        if n == 0:
+            return _np.zeros(0, dtype=bool)
+        dth = (B[:, 2] - A[:, 2] + _math.pi) % (2 * _math.pi) - _math.pi
+        S = _np.maximum(1, _np.ceil(_np.abs(dth) / self.max_dtheta - 1e-12)).astype(int)
+        # sub-motions: motion index, t0, t1
+        if S.max() == 1:
+            mi = _np.arange(n)
+            P0, P1, sub_dth = A, _np.column_stack([B[:, :2], A[:, 2] + dth]), dth
+        else:
+            mi = _np.repeat(_np.arange(n), S)
+            first = _np.cumsum(S) - S
+            k = _np.arange(len(mi)) - first[mi]
+            t0 = k / S[mi]
+            t1 = (k + 1) / S[mi]
+            D = _np.column_stack([B[:, :2] - A[:, :2], dth])[mi]
+            P0 = A[mi] + D * t0[:, None]
+            P1 = A[mi] + D * t1[:, None]
+            sub_dth = D[:, 2] / S[mi]
+        return ~_np.bincount(mi, weights=self._sub_collides(P0, P1, sub_dth), minlength=n).astype(bool)
+
+    # ------------------------------------------------------------------ the core
+    def _place(self, P: _np.ndarray) -> _np.ndarray:
+        """Robot pieces at poses P (T, 3) -> (T, R, K, 2)."""
+        c, s = _np.cos(P[:, 2]), _np.sin(P[:, 2])
+        px, py = self.robot_pieces[None, :, :, 0], self.robot_pieces[None, :, :, 1]
+        x = P[:, 0, None, None] + c[:, None, None] * px - s[:, None, None] * py
+        y = P[:, 1, None, None] + s[:, None, None] * px + c[:, None, None] * py
+        return _np.stack([x, y], axis=-1)
+
+    def _sub_collides(self, P0: _np.ndarray, P1: _np.ndarray, sub_dth: _np.ndarray) -> _np.ndarray:
+        """Per sub-motion: 1.0 when it may collide, else 0.0."""
+        T = len(P0)
+        V0 = self._place(P0)  # (T, R, K, 2)
+        V1 = self._place(P1)
+        R, K = V0.shape[1], V0.shape[2]
+        H = _np.concatenate([V0, V1], axis=2)  # (T, R, 2K, 2): the hull's points
+        delta = (self.piece_radius[None, :] * (sub_dth[:, None] ** 2) / 8.0)  # (T, R)
+        out = _np.zeros(T)
+        # --- wall
+        hx, hy = H[..., 0], H[..., 1]
+        x0, y0, x1, y1 = self.wall_box
+        d = delta[..., None] - MOTION_EPS
+        outside = ((hx - x0 < d) | (x1 - hx < d) | (hy - y0 < d) | (y1 - hy < d)).any(axis=(1, 2))
+        if self.wall_convex:
+            # every hull point at least delta inside every wall half-plane
+            slack = self.wall_offsets[None, None, None, :] - _np.einsum("trvj,ej->trve", H, self.wall_normals)
+            outside |= (slack < d[..., None]).any(axis=(1, 2, 3))
+        out[outside] = 1.0
+        if self.n_obstacles == 0:
+            return out
+        # --- broad phase: hull boxes (grown by delta) against obstacle boxes
+        hb = _np.stack([hx.min(-1) - delta, hy.min(-1) - delta, hx.max(-1) + delta, hy.max(-1) + delta], axis=-1)
+        hb = hb.reshape(T * R, 4)
+        if self.obs_tree is not None:
+            hi, bi = self.obs_tree.query(shapely.box(*hb.T), predicate="intersects")
+        else:
+            ob = self.obs_box
+            hit = ((hb[:, None, 0] <= ob[None, :, 2]) & (ob[None, :, 0] <= hb[:, None, 2])
+                   & (hb[:, None, 1] <= ob[None, :, 3]) & (ob[None, :, 1] <= hb[:, None, 3]))
+            hi, bi = _np.nonzero(hit)
+        if len(hi) == 0:
+            return out
+        keep = out[hi // R] == 0
+        hi, bi = hi[keep], bi[keep]
+        if len(hi) == 0:
+            return out
+        # --- narrow phase: separating axes on the candidate pairs
+        ti = hi // R
+        Hf = H.reshape(T * R, 2 * K, 2)
+        V0f, V1f = V0.reshape(T * R, K, 2), V1.reshape(T * R, K, 2)
+        uniq, inv = _np.unique(hi, return_inverse=True)
+        # candidate axes of each hull: end-piece edges; for moving hulls also every bridge
+        e0 = _np.roll(V0f[uniq], -1, axis=1) - V0f[uniq]
+        # (the bridges V1[j] - V0[i] include every hull edge that joins the two ends; for a pure
+        # translation they include the motion direction itself, so the test is exact)
+        bridges = (V1f[uniq][:, None, :, :] - V0f[uniq][:, :, None, :]).reshape(len(uniq), K * K, 2)
+        e1 = _np.roll(V1f[uniq], -1, axis=1) - V1f[uniq]
+        edges = _np.concatenate([e0, e1, bridges], axis=1)
+        axes = _unit_normals(edges)  # (U, A, 2)
+        hp = _np.einsum("uaj,uvj->uav", axes, Hf[uniq])
+        h_min, h_max = hp.min(-1), hp.max(-1)  # (U, A)
+        ax = axes[inv]  # (P, A, 2)
+        op = _np.einsum("paj,pmj->pam", ax, self.obs[bi])
+        gap1 = _np.maximum(op.min(-1) - h_max[inv], h_min[inv] - op.max(-1)).max(-1)  # (P,)
+        hp2 = _np.einsum("pmj,pvj->pmv", self.obs_axes[bi], Hf[hi])
+        gap2 = _np.maximum(self.obs_self_min[bi] - hp2.max(-1), hp2.min(-1) - self.obs_self_max[bi]).max(-1)
+        gap = _np.maximum(gap1, gap2)
+        dl = delta.reshape(T * R)[hi]
+        strict = self.obs_strict[bi]
+        bad = _np.where(strict, gap <= dl + MOTION_EPS, gap < dl - MOTION_EPS)
+        if bad.any():
+            out[_np.unique(ti[bad])] = 1.0
+        return out
+
+
+def _as3(p) -> _np.ndarray:
+    if isinstance(p, Pose):
+        return _np.array([p.x, p.y, p.theta], dtype=float)
+    return _np.asarray(p, dtype=float).reshape(3)
+
+
+def motion_free_reference(world: World, robot: Robot, a, b, *, samples_per_radian: float = 200.0) -> bool:
+    """A slow, independent cross-check with shapely (used by the tests): translations by the
+    exact swept hull of each convex piece; rotations by hulls of many small sub-motions grown by
+    the arc bound."""
+    a, b = _as3(a), _as3(b)
+    wall = geo.to_shapely(world.wall.points)
+    blocks = [geo.to_shapely(x.points) for x in world.blocks]
+    dth = (b[2] - a[2] + _math.pi) % (2 * _math.pi) - _math.pi
+    n = max(1, int(_math.ceil(abs(dth) * samples_per_radian)))
+    pieces = convex_pieces(robot.shape)
+    for k in range(n):
+        p0 = a + (_np.array([*(b[:2] - a[:2]), dth])) * (k / n)
+        p1 = a + (_np.array([*(b[:2] - a[:2]), dth])) * ((k + 1) / n)
+        for piece in pieces:
+            r = max(_math.hypot(x, y) for x, y in piece)
+            delta = r * (dth / n) ** 2 / 8.0
+            pts = geo.place(piece, *p0) + geo.place(piece, *p1)
+            hull = shapely.MultiPoint(pts).convex_hull
+            if delta > 0:
+                hull = hull.buffer(delta * 1.01, join_style="mitre", mitre_limit=10.0)
+            if not wall.covers(hull):
+                return False
+            if any(hull.intersects(blk) for blk in blocks):
+                return False
+    return True

@@ -1,0 +1,54 @@
+"""Path planning: the RRT family behind one interface (``base``), exact continuous collision
+checks of motions (``core.collision.MotionChecker``) and the RRPC path optimisation.
+
+    from core.planning import PlanningProblem, plan, rrpc, path_is_valid, PLANNERS
+    problem = PlanningProblem.from_project(project, seed=7, step=0.5)
+    result = plan(problem, "rrt", progress=callback, abort=threading.Event())
+    if result.found:
+        optimised = rrpc(problem, result.path, e_max=50)
+        assert path_is_valid(project.world, project.robot, optimised.path)
+"""
+from __future__ import annotations
+
+import threading
+
+from .base import (STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATIONS, STOP_REASONS, STOP_TIMEOUT, Planner,
+                   PlanningProblem, PlanResult, Progress, ProgressCallback)
+from .rrpc import RrpcResult, rrpc
+from .rrt import RRT
+from .validity import path_is_valid, path_length
+
+_PLANNERS: dict[str, type] = {"rrt": RRT}
+try:  # the other planners (added step by step)
+    from .rrt_connect import RRTConnect
+
+    _PLANNERS["rrt-connect"] = RRTConnect
+except ImportError:  # pragma: no cover
+    pass
+try:
+    from .rrt_star import RRTStar
+
+    _PLANNERS["rrt-star"] = RRTStar
+except ImportError:  # pragma: no cover
+    pass
+
+#: the planner names ``plan`` accepts
+PLANNERS: tuple[str, ...] = tuple(_PLANNERS)
+
+
+def get_planner(name: str) -> Planner:
+    try:
+        return _PLANNERS[name]()
+    except KeyError:
+        raise ValueError(f"unknown planner {name!r} (one of {', '.join(PLANNERS)})") from None
+
+
+def plan(problem: PlanningProblem, planner_name: str = "rrt", progress: ProgressCallback | None = None,
+         abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
+    """Plan with the named planner; see ``PlanResult`` for what comes back."""
+    return get_planner(planner_name).solve(problem, progress=progress, abort=abort, report_interval=report_interval)
+
+
+__all__ = ["PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
+           "path_length", "get_planner", "STOP_FOUND", "STOP_TIMEOUT", "STOP_MAX_ITERATIONS", "STOP_ABORTED",
+           "STOP_REASONS"]

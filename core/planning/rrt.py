@@ -1,0 +1,86 @@
+"""RRT as the thesis builds it (BUILD_TREE, chapter 4.3.3):
+
+    while not abort:
+        p_rand  <- GET_RANDOM_POINT()            # uniform / goal bias / Gaussian around a region
+        c_near  <- GET_NEAREST_CONF(p_rand)
+        c_new   <- CREATE_NEW_CONF(c_near, p_rand)   # step dq (bent towards the goal, variable)
+        if not IS_COLLISION(c_near -> c_new):        # the whole motion, continuously
+            G.add_new_conf(c_new)
+            if CHECK_END_CONF(c_new):                # in the goal region and the exact motion
+                found; break                         # to the goal is free
+    P <- the branch from the goal back to the start
+
+Stop conditions: found, abort flag, maximum iterations, time limit (``stop_reason``).
+The variable step: when the full step collides, the step is halved (option ``min_step``,
+default a quarter of the step) before the iteration gives up.
+"""
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+
+from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
+from .space import Sampler, make_space
+from .tree import Run, Tree
+from .validity import to_path
+
+
+def start_goal(problem: PlanningProblem):
+    s, g = problem.start, problem.goal
+    return np.array([s.x, s.y, s.theta]), np.array([g.x, g.y, g.theta])
+
+
+def failed_endpoints(space, start, goal) -> bool:
+    return not (space.checker.pose_free(start) and space.checker.pose_free(goal))
+
+
+class RRT:
+    name = "rrt"
+
+    def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
+              abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
+        run = Run(problem, progress, abort, report_interval)
+        rng = np.random.default_rng(problem.seed)
+        space = make_space(problem)
+        sampler = Sampler(problem, rng)
+        start, goal = start_goal(problem)
+        tree = Tree(start, space)
+        run.watch(tree)
+        step = float(problem.step)
+        min_step = float(problem.options.get("min_step", step / 4))
+        tol = float(problem.goal_tolerance if problem.goal_tolerance is not None else step)
+        found_at = -1
+        reason = None
+        if failed_endpoints(space, start, goal):
+            reason = "max-iterations" if problem.max_iterations == 0 else None
+        elif space.goal_connect(start, goal):
+            found_at = tree.add(goal, 0)
+        while found_at < 0:
+            reason = run.stop_reason()
+            if reason is not None:
+                break
+            run.iterations += 1
+            q_rand = sampler.sample()
+            i_near = tree.nearest(q_rand)
+            q_near = tree.nodes[i_near]
+            s = step
+            q_new = None
+            while s >= min_step - 1e-12:
+                cand = space.steer(q_near, q_rand, s)
+                if space.motion_free(q_near, cand):
+                    q_new = cand
+                    break
+                s *= 0.5
+            if q_new is None or space.distance(q_near, q_new) <= 1e-12:
+                continue
+            i_new = tree.add(q_new, i_near)
+            if math.hypot(q_new[0] - goal[0], q_new[1] - goal[1]) <= tol and space.goal_connect(q_new, goal):
+                found_at = tree.add(goal, i_new)
+        run.finish()
+        found = found_at >= 0
+        path = to_path(tree.branch(found_at), problem.robot, self.name, problem.seed) if found else None
+        return PlanResult(found=found, stop_reason=STOP_FOUND if found else (reason or "max-iterations"),
+                          path=path, iterations=run.iterations, tree_size=len(tree), plan_time=run.elapsed(),
+                          planner=self.name, seed=problem.seed, edges=tree.edges())

@@ -1,0 +1,198 @@
+"""The configuration spaces the planners grow their trees in: what a sample is, how far two
+configurations are, how to step from one towards another and whether that step is free.
+
+* :class:`OmniSpace` -- (x, y, theta); a motion changes all three together, linearly.
+* :class:`DiffSpace` -- (x, y, heading); a step turns in place (at most max-turn) and then drives
+  straight; a node's theta is the heading it arrived with.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..collision import MotionChecker
+from ..model import DIFFERENTIAL
+from .base import PlanningProblem
+from .validity import TURN_EPS
+
+TWO_PI = 2 * math.pi
+
+
+def _wrap(a):
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+class Sampler:
+    """RAND_CONF with the thesis's modifications: uniform over the wall's bounding box, the goal
+    with probability ``goal_bias``, and Gaussian samples around a region (option
+    ``gaussian_probability`` / ``gaussian_sigma`` / ``gaussian_center``, default centre the goal)."""
+
+    def __init__(self, problem: PlanningProblem, rng: np.random.Generator):
+        self.rng = rng
+        x0, y0, x1, y1 = problem.world.bounds() if not problem.world.wall.points else _box(problem.world.wall.points)
+        self.lo = np.array([x0, y0, -math.pi])
+        self.hi = np.array([x1, y1, math.pi])
+        self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
+        self.goal_bias = float(problem.goal_bias)
+        o = problem.options
+        self.gauss_p = float(o.get("gaussian_probability", 0.0))
+        self.gauss_sigma = float(o.get("gaussian_sigma", 1.0))
+        c = o.get("gaussian_center")
+        self.gauss_center = np.array(c[:2], dtype=float) if c is not None else self.goal[:2].copy()
+
+    def sample(self) -> np.ndarray:
+        r = self.rng.random()
+        if r < self.goal_bias:
+            return self.goal.copy()
+        q = self.lo + (self.hi - self.lo) * self.rng.random(3)
+        if r < self.goal_bias + self.gauss_p:
+            q[:2] = self.gauss_center + self.rng.normal(0.0, self.gauss_sigma, 2)
+        return q
+
+
+def _box(points):
+    a = np.asarray(points, dtype=float)
+    return a[:, 0].min(), a[:, 1].min(), a[:, 0].max(), a[:, 1].max()
+
+
+class OmniSpace:
+    differential = False
+
+    def __init__(self, problem: PlanningProblem, checker: MotionChecker):
+        self.checker = checker
+        # theta weighs like the arc the farthest footprint vertex travels
+        self.w = float(problem.options.get("angle_weight", checker.radius))
+        self.bend = float(problem.options.get("bend", 0.0))
+        self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
+
+    def distances(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Squared weighted distances from every node (N, 3) to q."""
+        d = nodes - q
+        dt = (d[:, 2] + math.pi) % TWO_PI - math.pi
+        return d[:, 0] ** 2 + d[:, 1] ** 2 + (self.w * dt) ** 2
+
+    def distance(self, a: np.ndarray, b: np.ndarray) -> float:
+        dt = _wrap(b[2] - a[2])
+        return math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (self.w * dt) ** 2)
+
+    def delta(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """b - a in the weighted space (theta the shorter way round, scaled by w)."""
+        return np.array([b[0] - a[0], b[1] - a[1], self.w * _wrap(b[2] - a[2])])
+
+    def steer(self, a: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
+        """NEW_CONF: ``step`` from a towards target (the random vector, bent towards the goal by
+        ``bend``)."""
+        d = self.delta(a, target)
+        n = math.sqrt(d @ d)
+        if self.bend > 0.0:
+            e = self.delta(a, self.goal)
+            ne = math.sqrt(e @ e)
+            if n > 0 and ne > 0:
+                s = d / n + self.bend * e / ne
+                ns = math.sqrt(s @ s)
+                if ns > 0:
+                    d, n = s / ns * min(n, step), min(n, step)
+        if n <= step:
+            return self._add(a, d)
+        return self._add(a, d * (step / n))
+
+    def _add(self, a, d):
+        return np.array([a[0] + d[0], a[1] + d[1], _wrap(a[2] + d[2] / self.w)])
+
+    def motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        return self.checker.motion_free(a, b)
+
+    def motions_free(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        return self.checker.motions_free(A, B)
+
+    def goal_connect(self, q: np.ndarray, goal: np.ndarray) -> bool:
+        return self.checker.motion_free(q, goal)
+
+    def interpolate(self, a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
+        return np.array([a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, _wrap(a[2] + _wrap(b[2] - a[2]) * t)])
+
+
+class DiffSpace:
+    """Forward motion and rotation: a node (x, y, h) holds the heading it arrived with."""
+
+    differential = True
+
+    def __init__(self, problem: PlanningProblem, checker: MotionChecker):
+        self.checker = checker
+        mt = problem.robot.kinematics.max_turn
+        self.max_turn = math.pi if mt is None else float(mt)
+        # metres of distance one radian of turn beyond max-turn costs in the nearest-vertex search
+        self.turn_penalty = float(problem.options.get("turn_penalty", 1.0))
+        self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
+
+    def distances(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
+        dx = q[0] - nodes[:, 0]
+        dy = q[1] - nodes[:, 1]
+        d = np.sqrt(dx * dx + dy * dy)
+        turn = np.abs((np.arctan2(dy, dx) - nodes[:, 2] + math.pi) % TWO_PI - math.pi)
+        return (d + self.turn_penalty * np.maximum(0.0, turn - self.max_turn)) ** 2
+
+    def distance(self, a, b) -> float:
+        return math.hypot(b[0] - a[0], b[1] - a[1])
+
+    def steer(self, a: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
+        dx, dy = target[0] - a[0], target[1] - a[1]
+        n = math.hypot(dx, dy)
+        if n <= 1e-12:
+            return a.copy()
+        turn = _wrap(math.atan2(dy, dx) - a[2])
+        turn = max(-self.max_turn, min(self.max_turn, turn))
+        h = _wrap(a[2] + turn)
+        s = min(step, n)
+        return np.array([a[0] + s * math.cos(h), a[1] + s * math.sin(h), h])
+
+    def _motions(self, a: np.ndarray, b: np.ndarray, final_theta: float | None = None):
+        """The rotation at a and the straight drive to b (b's position) as motion arrays, and
+        whether the turn respects max-turn."""
+        dx, dy = b[0] - a[0], b[1] - a[1]
+        A, B = [], []
+        h = a[2]
+        ok = True
+        if math.hypot(dx, dy) > 1e-12:
+            h = math.atan2(dy, dx)
+            turn = _wrap(h - a[2])
+            ok = abs(turn) <= self.max_turn + TURN_EPS
+            A.append((a[0], a[1], a[2]))
+            B.append((a[0], a[1], a[2] + turn))
+            A.append((a[0], a[1], h))
+            B.append((b[0], b[1], h))
+        if final_theta is not None:
+            A.append((b[0], b[1], h))
+            B.append((b[0], b[1], h + _wrap(final_theta - h)))
+        if not A:
+            A.append(tuple(a))
+            B.append(tuple(a))
+        return np.asarray(A), np.asarray(B), ok
+
+    def motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        A, B, ok = self._motions(a, b)
+        return ok and bool(self.checker.motions_free(A, B).all())
+
+    def goal_connect(self, q: np.ndarray, goal: np.ndarray) -> bool:
+        """Drive from q to the goal's position (turn within max-turn), then the exempt final turn."""
+        A, B, ok = self._motions(q, goal, final_theta=goal[2])
+        return ok and bool(self.checker.motions_free(A, B).all())
+
+    def interpolate(self, a, b, t):
+        h = math.atan2(b[1] - a[1], b[0] - a[0]) if math.hypot(b[0] - a[0], b[1] - a[1]) > 1e-12 else b[2]
+        return np.array([a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, h])
+
+
+def make_space(problem: PlanningProblem, checker: MotionChecker | None = None):
+    checker = checker or make_checker(problem)
+    if problem.robot.kinematics.type == DIFFERENTIAL:
+        return DiffSpace(problem, checker)
+    return OmniSpace(problem, checker)
+
+
+def make_checker(problem: PlanningProblem) -> MotionChecker:
+    tol = problem.options.get("rotation_tolerance")
+    if tol is None:
+        return MotionChecker(problem.world, problem.robot)
+    return MotionChecker(problem.world, problem.robot, rotation_tolerance=float(tol))

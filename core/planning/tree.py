@@ -1,0 +1,122 @@
+"""A growing tree of configurations (numpy arrays with doubling capacity), its nearest-vertex
+search, and the bookkeeping shared by the planners: stop conditions and progress reports."""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+
+from .base import (STOP_ABORTED, STOP_MAX_ITERATIONS, STOP_TIMEOUT, Progress, ProgressCallback)
+
+
+class Tree:
+    """Configurations (N, 3), parent indices (-1 for the root) and path costs."""
+
+    def __init__(self, root: np.ndarray, space, capacity: int = 1024):
+        self.space = space
+        self.nodes = np.empty((capacity, 3))
+        self.parent = np.empty(capacity, dtype=np.int64)
+        self.cost = np.empty(capacity)
+        self.nodes[0] = root
+        self.parent[0] = -1
+        self.cost[0] = 0.0
+        self.n = 1
+
+    def __len__(self) -> int:
+        return self.n
+
+    def add(self, q: np.ndarray, parent: int, cost: float = 0.0) -> int:
+        if self.n == len(self.nodes):
+            cap = 2 * len(self.nodes)
+            for name in ("nodes", "parent", "cost"):
+                old = getattr(self, name)
+                new = np.empty((cap,) + old.shape[1:], dtype=old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+        i = self.n
+        self.nodes[i] = q
+        self.parent[i] = parent
+        self.cost[i] = cost
+        self.n += 1
+        return i
+
+    def nearest(self, q: np.ndarray) -> int:
+        """NEAREST_VERTEX: the index of the node closest to q (vectorised over all nodes)."""
+        return int(np.argmin(self.space.distances(self.nodes[: self.n], q)))
+
+    def near(self, q: np.ndarray, radius: float) -> np.ndarray:
+        """Indices of the nodes within ``radius`` of q."""
+        d2 = self.space.distances(self.nodes[: self.n], q)
+        return np.nonzero(d2 <= radius * radius)[0]
+
+    def branch(self, i: int) -> np.ndarray:
+        """The configurations from the root to node i."""
+        out = []
+        while i >= 0:
+            out.append(self.nodes[i])
+            i = int(self.parent[i])
+        return np.array(out[::-1])
+
+    def edges(self, start: int = 1, stop: int | None = None) -> np.ndarray:
+        """Edges (K, 2, 2) from each node's parent to the node, for nodes [start, stop)."""
+        stop = self.n if stop is None else stop
+        if stop <= start:
+            return np.zeros((0, 2, 2))
+        idx = np.arange(max(1, start), stop)
+        p = self.parent[idx]
+        return np.stack([self.nodes[p, :2], self.nodes[idx, :2]], axis=1)
+
+
+class Run:
+    """Stop conditions (abort flag, max iterations, time limit) and bounded-rate progress."""
+
+    def __init__(self, problem, progress: ProgressCallback | None, abort: threading.Event | None,
+                 report_interval: float):
+        self.t0 = time.perf_counter()
+        self.deadline = self.t0 + float(problem.timeout) if problem.timeout and problem.timeout > 0 else math.inf
+        self.max_iterations = int(problem.max_iterations) if problem.max_iterations else 2 ** 62
+        self.progress = progress
+        self.abort = abort
+        self.interval = max(0.0, float(report_interval))
+        self.next_report = self.t0 + self.interval
+        self.iterations = 0
+        self.reported: dict[int, int] = {}  # tree id -> nodes already reported
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def stop_reason(self) -> str | None:
+        """Checked once per iteration (cheap)."""
+        if self.abort is not None and self.abort.is_set():
+            return STOP_ABORTED
+        if self.iterations >= self.max_iterations:
+            return STOP_MAX_ITERATIONS
+        now = time.perf_counter()
+        if now >= self.deadline:
+            return STOP_TIMEOUT
+        if self.progress is not None and now >= self.next_report:
+            self.next_report = now + self.interval
+            self._report_all()
+        return None
+
+    def watch(self, *trees: Tree) -> None:
+        self.trees = trees
+        for k in range(len(trees)):
+            self.reported[k] = 1
+
+    def _report_all(self, final: bool = False) -> None:
+        size = sum(len(t) for t in self.trees)
+        for k, t in enumerate(self.trees):
+            start = self.reported.get(k, 1)
+            edges = t.edges(start)
+            self.reported[k] = len(t)
+            if len(edges) or (k == 0 and final):
+                self.progress(Progress(iterations=self.iterations, tree_size=size, elapsed=self.elapsed(),
+                                       new_edges=edges, tree=k))
+
+    def finish(self) -> None:
+        """A last report with whatever was not reported yet."""
+        if self.progress is not None:
+            self._report_all(final=True)
