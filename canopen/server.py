@@ -109,7 +109,7 @@ class CanOpenServer:
         self._guard_toggle: dict[int, int] = {}
         self._emcy_cond = threading.Condition()
         self.emergencies: collections.deque[Emergency] = collections.deque(maxlen=256)
-        self._emcy_count = 0
+        self._emcy_unread: collections.deque[Emergency] = collections.deque(maxlen=256)
         self._emcy_callbacks: list[Callable[[Emergency], None]] = []
         self._pdo_cond = threading.Condition()
         self._pdo_last: dict[int, tuple[float, bytes]] = {}   # COB-ID -> (time, data)
@@ -266,6 +266,8 @@ class CanOpenServer:
             except Exception as exc:
                 detail = str(exc) or type(exc).__name__
                 hint = f" (the bus reported {self.bus_error})" if self.bus_error else ""
+                if self.bus_error is None:
+                    self.bus_error = f"send failed: {detail}"
                 raise BusError(f"sending frame {frame} failed: {detail}{hint}") from None
             self.frames_sent += 1
         if self._listeners:
@@ -827,7 +829,7 @@ class CanOpenServer:
         emcy = Emergency.from_data(node, frame.data, frame.timestamp)
         with self._emcy_cond:
             self.emergencies.append(emcy)
-            self._emcy_count += 1
+            self._emcy_unread.append(emcy)
             self._emcy_cond.notify_all()
         for cb in list(self._emcy_callbacks):
             try:
@@ -839,24 +841,26 @@ class CanOpenServer:
         self._emcy_callbacks.append(callback)
 
     def wait_emergency(self, node: int | None = None, timeout: float = 1.0) -> Emergency:
-        """Wait for the next EMCY (from ``node`` or any node) received after this call."""
+        """Return the oldest not yet taken EMCY (from ``node`` or any node), waiting up to
+        ``timeout`` for one.  Every received EMCY is also kept in :attr:`emergencies`."""
         deadline = time.monotonic() + timeout
         with self._emcy_cond:
-            seen = self._emcy_count
             while True:
-                fresh = self._emcy_count - seen
-                if fresh:
-                    recent = list(self.emergencies)[-fresh:] if fresh <= len(self.emergencies) else list(self.emergencies)
-                    seen = self._emcy_count
-                    for e in recent:
-                        if node is None or e.node_id == node:
-                            return e
+                for e in list(self._emcy_unread):
+                    if node is None or e.node_id == node:
+                        self._emcy_unread.remove(e)
+                        return e
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     raise CanOpenTimeoutError(
                         f"no emergency message{'' if node is None else f' from node {node}'} within "
                         f"{timeout * 1000:.0f} ms")
                 self._emcy_cond.wait(remaining)
+
+    def clear_emergencies(self) -> None:
+        with self._emcy_cond:
+            self._emcy_unread.clear()
+            self.emergencies.clear()
 
     # ------------------------------------------------------------------ PDO
     @staticmethod

@@ -1,0 +1,320 @@
+"""Client and simulated CiA 402 drive talking over python-can's virtual bus."""
+import struct
+import threading
+
+import pytest
+
+from canopen import (BusError, CanFrameError, CanOpenError, CanOpenServer, CanOpenTimeoutError, NodeState,
+                     NotConnectedError, SdoAbortError, SdoTimeoutError)
+from canopen.devices import SimulatedDrive, SimulatedRobot
+from co_helpers import enable, i32, u16
+
+
+def test_full_402_enable_sequence(server, drive):
+    states = []
+    server.sdo_write(1, 0x6060, 0, b"\x03")
+    assert u16(server.sdo_read(1, 0x6041, 0)) == 0x0250          # switch on disabled
+    for cw, want, name in ((0x06, 0x0231, "ready to switch on"), (0x07, 0x0233, "switched on"),
+                           (0x0F, 0x0237, "operation enabled")):
+        server.sdo_write(1, 0x6040, 0, cw.to_bytes(2, "little"))
+        assert u16(server.sdo_read(1, 0x6041, 0)) == want
+        states.append(drive.state)
+        assert drive.state == name
+    assert server.sdo_read(1, 0x6061, 0) == b"\x03"
+    # disable operation, shutdown, disable voltage walk back down
+    server.sdo_write(1, 0x6040, 0, b"\x07\x00")
+    assert drive.state == "switched on"
+    server.sdo_write(1, 0x6040, 0, b"\x06\x00")
+    assert drive.state == "ready to switch on"
+    server.sdo_write(1, 0x6040, 0, b"\x00\x00")
+    assert drive.state == "switch on disabled"
+
+
+def test_profile_velocity_move(server, drive):
+    enable(server, mode=3)
+    server.sdo_write(1, 0x6083, 0, struct.pack("<I", 10_000))      # 10 000 inc/s^2
+    server.sdo_write(1, 0x60FF, 0, struct.pack("<i", 1000))        # 1000 inc/s
+    drive.advance(0.05)                                             # accelerating: 0.05 s * 10 000 = 500
+    assert i32(server.sdo_read(1, 0x606C, 0)) == 500
+    assert not u16(server.sdo_read(1, 0x6041, 0)) & 0x0400          # target not reached yet
+    drive.advance(0.05)                                             # reaches 1000 inc/s at t = 0.1 s
+    assert i32(server.sdo_read(1, 0x606C, 0)) == 1000
+    assert u16(server.sdo_read(1, 0x6041, 0)) == 0x0637             # target reached
+    assert i32(server.sdo_read(1, 0x6064, 0)) == 50                 # 1/2 a t^2 = 50 increments
+    drive.advance(1.0)
+    assert i32(server.sdo_read(1, 0x6064, 0)) == 1050
+    server.sdo_write(1, 0x60FF, 0, struct.pack("<i", -1000))
+    drive.advance(0.2)
+    assert i32(server.sdo_read(1, 0x606C, 0)) == -1000
+
+
+def test_profile_position_move_reaches_target(server, drive):
+    enable(server, mode=1)
+    server.sdo_write(1, 0x6081, 0, struct.pack("<I", 2000))
+    server.sdo_write(1, 0x6083, 0, struct.pack("<I", 4000))
+    server.sdo_write(1, 0x6084, 0, struct.pack("<I", 4000))
+    server.sdo_write(1, 0x607A, 0, struct.pack("<i", 5000))
+    server.sdo_write(1, 0x6040, 0, b"\x1f\x00")                    # new set-point
+    sw = u16(server.sdo_read(1, 0x6041, 0))
+    assert sw & 0x1000 and not sw & 0x0400                          # acknowledged, not reached
+    server.sdo_write(1, 0x6040, 0, b"\x0f\x00")
+    drive.advance(1.0)
+    assert 0 < drive.position < 5000
+    used = drive.run_until(lambda d: d.target_reached, max_time=10, step=0.05)
+    assert drive.position == 5000 and i32(server.sdo_read(1, 0x6064, 0)) == 5000
+    assert u16(server.sdo_read(1, 0x6041, 0)) & 0x0400
+    # trapezoid: 0.5 s accelerating, 2 s at 2000 inc/s, 0.5 s braking -> 3 s in all
+    assert 1.0 + used == pytest.approx(3.0, abs=0.06)
+    # relative move back
+    server.sdo_write(1, 0x607A, 0, struct.pack("<i", -1500))
+    server.sdo_write(1, 0x6040, 0, b"\x5f\x00")
+    server.sdo_write(1, 0x6040, 0, b"\x4f\x00")
+    drive.run_until(lambda d: d.target_reached, max_time=10)
+    assert drive.position == 3500
+
+
+def test_sync_time_mode_moves_on_each_sync(channel):
+    server = CanOpenServer()
+    server.open("virtual", channel)
+    drive = SimulatedDrive(2, "virtual", channel, time_mode="sync", heartbeat_ms=0)
+    drive.start()
+    try:
+        enable(server, node=2, mode=3)
+        server.sdo_write(2, 0x1006, 0, struct.pack("<I", 100_000))   # 100 ms per SYNC
+        server.sdo_write(2, 0x6083, 0, struct.pack("<I", 1_000_000))
+        server.sdo_write(2, 0x60FF, 0, struct.pack("<i", 100))
+        for _ in range(10):
+            server.sync()
+        server.sdo_read(2, 0x1000, 0)                                 # SDO after the SYNCs: all handled
+        assert drive.sim_time == pytest.approx(1.0)
+        assert i32(server.sdo_read(2, 0x6064, 0)) == 100
+    finally:
+        drive.stop()
+        server.close()
+
+
+def test_quick_stop_and_fault_reset(server, drive):
+    enable(server, mode=3)
+    server.sdo_write(1, 0x60FF, 0, struct.pack("<i", 1000))
+    drive.advance(0.5)
+    server.sdo_write(1, 0x6040, 0, b"\x02\x00")                    # quick stop
+    assert drive.state == "quick stop active"
+    drive.advance(0.1)                                              # 200 000 inc/s^2 ramp: stopped
+    assert drive.velocity == 0 and drive.state == "switch on disabled"
+    drive.inject_fault(0x4310)
+    assert drive.state == "fault" and u16(server.sdo_read(1, 0x6041, 0)) == 0x0218
+    assert server.sdo_read(1, 0x603F, 0) == struct.pack("<H", 0x4310)
+    server.sdo_write(1, 0x6040, 0, b"\x80\x00")                    # fault reset
+    assert drive.state == "switch on disabled"
+    fault = server.wait_emergency(1, timeout=1)
+    assert fault.error_code == 0x4310 and fault.meaning == "drive excess temperature"
+    emcy = server.wait_emergency(1, timeout=1)
+    assert emcy.is_reset and server.sdo_read(1, 0x1001, 0) == b"\x00"
+
+
+def test_sdo_abort_for_missing_object_and_subindex(server, drive):
+    with pytest.raises(SdoAbortError) as info:
+        server.sdo_read(1, 0x5555, 0)
+    assert info.value.code == 0x06020000
+    assert info.value.meaning == "object does not exist in the object dictionary"
+    assert "0x06020000 object does not exist" in str(info.value)
+    with pytest.raises(SdoAbortError) as info:
+        server.sdo_read(1, 0x1018, 9)
+    assert info.value.code == 0x06090011
+    with pytest.raises(SdoAbortError) as info:
+        server.sdo_write(1, 0x6041, 0, b"\x00\x00")
+    assert info.value.code == 0x06010002 and "read only" in str(info.value)
+    # the server is still usable
+    assert server.sdo_read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
+
+
+def test_wrong_data_length_and_bad_values(server, drive):
+    with pytest.raises(SdoAbortError) as info:
+        server.sdo_write(1, 0x6040, 0, b"\x0f")                     # u16 written with 1 byte
+    assert info.value.code == 0x06070013
+    with pytest.raises(SdoAbortError) as info:
+        server.sdo_write(1, 0x6040, 0, b"\x0f\x00\x00")
+    assert info.value.code == 0x06070012
+    with pytest.raises(SdoAbortError) as info:
+        server.sdo_write(1, 0x6060, 0, b"\x07")                     # unsupported mode
+    assert info.value.code == 0x06090030
+    with pytest.raises(CanFrameError, match="bytes"):
+        server.sdo_write(1, 0x6060, 0, 3)
+    with pytest.raises(CanFrameError, match="index"):
+        server.sdo_read(1, 0x10000, 0)
+    with pytest.raises(CanFrameError, match="node id 0"):
+        server.sdo_read(0, 0x1000, 0)
+    assert server.sdo_read(1, 0x6060, 0) == b"\x00"
+
+
+def test_timeout_when_node_is_silent(server):
+    with pytest.raises(SdoTimeoutError) as info:
+        server.sdo_read(9, 0x1000, 0, timeout=0.1)
+    assert "node 9" in str(info.value) and "100 ms" in str(info.value)
+    assert isinstance(info.value, CanOpenError)
+    with pytest.raises(CanOpenTimeoutError, match="boot-up"):
+        server.wait_bootup(9, timeout=0.1)
+    with pytest.raises(CanOpenTimeoutError, match="no report at all"):
+        server.wait_state(9, "operational", timeout=0.2)
+
+
+def test_segmented_transfer_of_1kib_domain(server, drive):
+    original = server.sdo_read(1, 0x2000, 0)
+    assert original == bytes(range(256)) * 4
+    blob = bytes((i * 7 + 3) & 0xFF for i in range(1024))
+    server.sdo_write(1, 0x2000, 0, blob)
+    assert drive.od.get(0x2000).value == blob
+    assert server.sdo_read(1, 0x2000, 0) == blob
+
+
+def test_block_transfer_of_1kib_domain(server, drive):
+    blob = bytes((i * 13 + 1) & 0xFF for i in range(1024))
+    server.sdo_write(1, 0x2000, 0, blob, block=True)
+    assert drive.od.get(0x2000).value == blob
+    assert server.sdo_read(1, 0x2000, 0, block=True) == blob
+    for size in (0, 1, 6, 7, 8, 889, 890):                         # edge sizes around 7 and 127 x 7
+        data = bytes(range(size % 256)) * (size // 256) + bytes(range(size % 256))
+        data = data[:size]
+        server.sdo_block_write(1, 0x2000, 0, data)
+        assert server.sdo_block_read(1, 0x2000, 0) == data
+
+
+def test_parallel_sdo_to_three_drives(channel):
+    server = CanOpenServer()
+    server.open("virtual", channel)
+    with SimulatedRobot((1, 2, 3), "virtual", channel, time_mode="manual", heartbeat_ms=0) as robot:
+        errors = []
+
+        def worker(node):
+            try:
+                for i in range(30):
+                    server.sdo_write(node, 0x607A, 0, struct.pack("<i", node * 1000 + i))
+                    assert i32(server.sdo_read(node, 0x607A, 0)) == node * 1000 + i
+                assert server.sdo_read(node, 0x2000, 0) == bytes(range(256)) * 4
+            except Exception as exc:   # pragma: no cover - reported below
+                errors.append(exc)
+
+        threads = [threading.Thread(target=worker, args=(n,)) for n in (1, 2, 3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=30)
+        assert not errors
+        assert [d.target_position for d in robot] == [1029, 2029, 3029]
+    server.close()
+
+
+def test_nmt_states_seen_by_server(server, drive):
+    server.nmt_reset_node(1)
+    server.wait_bootup(1, timeout=2)
+    assert server.node_state(1) is NodeState.PRE_OPERATIONAL
+    server.nmt_start(1)
+    server.wait_state(1, "operational", timeout=2)      # by node guarding (heartbeat is off)
+    assert drive.nmt_state is NodeState.OPERATIONAL
+    server.nmt_stop(1)
+    server.wait_state(1, NodeState.STOPPED, timeout=2)
+    with pytest.raises(SdoTimeoutError):                 # no SDO in stopped
+        server.sdo_read(1, 0x1000, 0, timeout=0.1)
+    server.nmt_start(0)
+    server.wait_state(1, "operational", timeout=2)
+    with pytest.raises(CanOpenError, match="unknown NMT state"):
+        server.wait_state(1, "running", timeout=0.1)
+
+
+def test_reset_node_restores_defaults(server, drive):
+    server.sdo_write(1, 0x607A, 0, struct.pack("<i", 42))
+    server.nmt_reset_node(1)
+    server.wait_bootup(1, timeout=2)
+    assert i32(server.sdo_read(1, 0x607A, 0)) == 0
+
+
+def test_bus_that_cannot_be_opened_leaves_server_usable(channel, drive):
+    server = CanOpenServer()
+    with pytest.raises(BusError, match="cannot open CAN bus socketcan:nope"):
+        server.open("socketcan", "nope")
+    assert not server.is_open
+    with pytest.raises(BusError, match="cannot open CAN bus nosuchthing:x"):
+        server.open("nosuchthing", "x")
+    with pytest.raises(NotConnectedError, match="not open"):
+        server.sdo_read(1, 0x1000, 0)
+    with pytest.raises(CanOpenError, match="not a CANopen bit rate"):
+        server.open("virtual", channel, bitrate=123_456)
+    server.open("virtual", channel, bitrate=250_000)
+    assert server.sdo_read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    server.init(500_000)                     # re-opens at the new rate
+    assert server.bitrate == 500_000 and server.is_open
+    assert server.sdo_read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    server.close()
+    server.close()
+
+
+class _BusOffBus:
+    """A python-can bus whose controller went bus-off: every send fails."""
+
+    import can as _can
+
+    def __init__(self):
+        self.channel_info = "fake"
+        self.sent = 0
+
+    def send(self, msg, timeout=None):
+        self.sent += 1
+        raise self._can.CanOperationError("Transmit buffer full / controller is bus-off")
+
+    def recv(self, timeout=None):
+        import time
+        time.sleep(timeout or 0)
+        return self._can.Message(arbitration_id=0x40, is_error_frame=True, is_extended_id=False)
+
+    def shutdown(self):
+        pass
+
+
+def test_bus_off_gives_clear_error_and_server_recovers(channel, drive):
+    server = CanOpenServer()
+    server.attach(_BusOffBus())
+    with pytest.raises(BusError, match="bus-off"):
+        server.sdo_read(1, 0x1000, 0)
+    with pytest.raises(BusError):
+        server.nmt_start(1)
+    assert "bus-off" in server.bus_error
+    server.open("virtual", channel)           # recover on a working bus
+    assert server.bus_error is None
+    assert server.sdo_read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    server.close()
+
+
+def test_close_wakes_up_waiting_requests(channel):
+    server = CanOpenServer(sdo_timeout=5.0)
+    server.open("virtual", channel)
+    result = {}
+
+    def reader():
+        try:
+            server.sdo_read(3, 0x1000, 0)
+        except CanOpenError as exc:
+            result["error"] = exc
+
+    t = threading.Thread(target=reader)
+    t.start()
+    import time
+    deadline = time.monotonic() + 2
+    while not server._waiters and time.monotonic() < deadline:
+        time.sleep(0.005)
+    server.close()
+    t.join(timeout=2)
+    assert isinstance(result.get("error"), NotConnectedError)
+
+
+def test_send_raw_frames_and_listener(server, sniffer):
+    seen = []
+    server.add_listener(seen.append)
+    server.send(0x201, b"\x01\x02")
+    server.send(0x7FF, [])
+    with pytest.raises(CanFrameError, match="got 9"):
+        server.send(0x201, bytes(9))
+    with pytest.raises(CanFrameError, match="0x800"):
+        server.send(0x800, b"")
+    assert sniffer.frames(0.1) == [(0x201, b"\x01\x02", False), (0x7FF, b"", False)]
+    assert [(f.can_id, f.data, f.direction) for f in seen] == [(0x201, b"\x01\x02", "tx"), (0x7FF, b"", "tx")]
+    server.remove_listener(seen.append)
