@@ -51,8 +51,12 @@ from core.planning.base import PlanningProblem, PlanResult
 from core.project import atomic_write, path_to_xml
 
 from .bridge import bridge_for
-from .rrt_plot import WorldPlot
-from .rrt_worker import EdgeBuffer, Job
+from .rrt_refguard import protect as _protect_singletons
+
+_protect_singletons()  # PySide6 6.12 + Python 3.11 leaks references of None: see app/rrt_refguard.py
+
+from .rrt_plot import WorldPlot  # noqa: E402
+from .rrt_worker import EdgeBuffer, Job  # noqa: E402
 
 REFRESH_HZ = 30
 CLOSE_JOIN_TIMEOUT = 2.0

@@ -1,0 +1,351 @@
+"""The Build RRT window: plan, watch the tree grow, abort, optimise, table, robot pose, save."""
+from __future__ import annotations
+
+import math
+import shutil
+import threading
+import time
+from pathlib import Path as FsPath
+
+import numpy as np
+import pytest
+from PySide6.QtCore import Qt
+
+from app.build_rrt import BuildRRTWindow
+from app.rrt_plot import closed_xy
+from core.collision import ConfigurationChecker
+from core.engine import MobileRobotEngine
+from core.model import Block, Pose
+from core.project import path_from_xml, read_project
+from core.simulation import Simulation
+
+ROOT = FsPath(__file__).resolve().parents[2]
+ROOM = ROOT / "projects" / "room.mrp"
+PLAN_TIMEOUT_MS = 60_000
+
+
+def _path_valid(world, robot, path) -> bool:
+    from core.planning import path_is_valid
+
+    return path_is_valid(world, robot, path)
+
+
+@pytest.fixture
+def room_copy(tmp_path) -> FsPath:
+    target = tmp_path / "room.mrp"
+    shutil.copyfile(ROOM, target)
+    return target
+
+
+@pytest.fixture
+def engine(room_copy) -> MobileRobotEngine:
+    e = MobileRobotEngine()
+    e.open(room_copy)
+    return e
+
+
+@pytest.fixture
+def window(qtbot, engine):
+    w = BuildRRTWindow(engine)
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    yield w
+    assert w.shutdown(timeout=5.0)
+
+
+def _configure(w: BuildRRTWindow, *, seed=3, step=0.4, iterations=20_000, timeout=30.0, planner="rrt") -> None:
+    w.planner_combo.setCurrentText(planner)
+    w.seed_spin.setValue(seed)
+    w.step_spin.setValue(step)
+    w.iter_spin.setValue(iterations)
+    w.time_spin.setValue(timeout)
+
+
+def _plan(qtbot, w: BuildRRTWindow):
+    with qtbot.waitSignal(w.planFinished, timeout=PLAN_TIMEOUT_MS) as blocker:
+        qtbot.mouseClick(w.generate_button, Qt.MouseButton.LeftButton)
+    return blocker.args[0]
+
+
+def _enclose_goal(engine: MobileRobotEngine) -> None:
+    """Make the room unsolvable: the goal corner (9, 7) is cut off by two blocks that, with the
+    wall, form a closed ring around it (the goal itself stays free)."""
+    world = engine.world
+    world.blocks.append(Block(name="ring-bottom", points=[(7.8, 5.8), (10.5, 5.8), (10.5, 6.0), (7.8, 6.0)]))
+    world.blocks.append(Block(name="ring-left", points=[(7.8, 5.8), (8.0, 5.8), (8.0, 8.5), (7.8, 8.5)]))
+    engine.world_changed()
+
+
+# ---------------------------------------------------------------------------- planning
+
+def test_generate_plans_a_valid_path_and_draws_tree_and_path(qtbot, window, engine):
+    _configure(window, seed=3)
+    assert window.generate_button.isEnabled()
+    result = _plan(qtbot, window)
+    assert result is not None and result.found, window.status_label.text()
+    path = window.raw_path
+    c = path.configurations
+    assert (c[0].x, c[0].y) == pytest.approx((engine.robot.start.x, engine.robot.start.y))
+    assert (c[-1].x, c[-1].y) == pytest.approx((engine.robot.goal.x, engine.robot.goal.y))
+    assert _path_valid(engine.world, engine.robot, path)
+    # the whole final tree is drawn in the tree item(s), the path over it
+    assert window.tree_plot.edge_count() == len(result.edges) > 0
+    x, y = window.tree_plot.raw_path_item.getData()
+    assert np.allclose(np.c_[x, y], path.as_array()[:, :2])
+    assert f"{len(path)} configurations" in window.tree_plot.plotItem.titleLabel.text
+    assert window.optimise_button.isEnabled() and window.save_button.isEnabled()
+
+
+def test_same_seed_gives_the_same_path(qtbot, window):
+    _configure(window, seed=11)
+    first = _plan(qtbot, window).path.as_array()
+    second = _plan(qtbot, window).path.as_array()
+    assert np.array_equal(first, second)
+
+
+def test_invalid_start_is_shown_in_red_and_blocks_generate(qtbot, window, engine):
+    block = engine.world.blocks[0]
+    bx = sum(p[0] for p in block.points) / len(block.points)
+    by = sum(p[1] for p in block.points) / len(block.points)
+    window.start_editor.x.setValue(bx)
+    window.start_editor.y.setValue(by)
+    assert not window.start_editor.valid
+    assert window.start_editor.message.isVisible()
+    assert block.name in window.start_editor.message.text()
+    assert "background" in window.start_editor.x.styleSheet()
+    assert not window.generate_button.isEnabled()
+    assert window.generate() is False
+    # outside the wall
+    window.start_editor.x.setValue(-3.0)
+    assert "wall" in window.start_editor.message.text()
+    # and back to a free configuration
+    window.start_editor.x.setValue(1.0)
+    window.start_editor.y.setValue(1.0)
+    assert window.start_editor.valid and not window.start_editor.message.isVisible()
+    assert window.start_editor.x.styleSheet() == ""
+    assert window.generate_button.isEnabled()
+
+
+def test_abort_on_an_unsolvable_world_ends_within_one_second(qtbot, window, engine):
+    _enclose_goal(engine)
+    qtbot.waitUntil(lambda: len(window.tree_plot._world_items) == 1 + len(engine.world.blocks), timeout=5000)
+    assert window.goal_editor.valid  # the goal itself is free, just unreachable
+    _configure(window, seed=5, iterations=10_000_000, timeout=600.0)
+    qtbot.mouseClick(window.generate_button, Qt.MouseButton.LeftButton)
+    assert window.busy and window.abort_button.isEnabled() and not window.generate_button.isEnabled()
+    # the tree grows on screen while the planner is still running
+    qtbot.waitUntil(lambda: window.tree_plot.edge_count() > 50, timeout=20_000)
+    assert window.busy
+    grown = window.tree_plot.edge_count()
+    qtbot.waitUntil(lambda: window.tree_plot.edge_count() > grown, timeout=20_000)
+    with qtbot.waitSignal(window.planFinished, timeout=5000) as blocker:
+        clicked = time.monotonic()
+        qtbot.mouseClick(window.abort_button, Qt.MouseButton.LeftButton)
+    latency = time.monotonic() - clicked
+    result = blocker.args[0]
+    assert latency < 1.0
+    assert result.stop_reason == "aborted" and not result.found
+    assert window.last_abort_latency is not None and window.last_abort_latency < 1.0
+    assert not window.busy and window.generate_button.isEnabled()
+    assert "aborted" in window.status_label.text()
+
+
+def test_time_limit_stops_an_unsolvable_plan_with_a_message(qtbot, window, engine):
+    _enclose_goal(engine)
+    _configure(window, seed=5, iterations=10_000_000, timeout=0.5)
+    result = _plan(qtbot, window)
+    assert result.stop_reason == "timeout"
+    assert "time limit" in window.status_label.text()
+    assert not window.save_button.isEnabled()
+
+
+def test_closing_the_window_aborts_and_joins_the_worker(qtbot, engine):
+    _enclose_goal(engine)
+    w = BuildRRTWindow(engine)
+    qtbot.addWidget(w)
+    w.show()
+    _configure(w, seed=5, iterations=10_000_000, timeout=600.0)
+    assert w.generate()
+    job = w._job
+    qtbot.waitUntil(lambda: w.tree_plot.edge_count() > 0, timeout=20_000)
+    before = time.monotonic()
+    w.close()
+    assert time.monotonic() - before < 3.0
+    assert job.done.is_set() and job.result.stop_reason == "aborted"
+    assert not any(t.name == "build-rrt-plan" and t.is_alive() for t in threading.enumerate())
+
+
+# ---------------------------------------------------------------------------- optimise, table, robot
+
+def test_optimise_reduces_the_path_and_shows_both(qtbot, window, engine):
+    _configure(window, seed=3)
+    raw = _plan(qtbot, window).path
+    window.emax_spin.setValue(30)
+    with qtbot.waitSignal(window.optimiseFinished, timeout=PLAN_TIMEOUT_MS) as blocker:
+        qtbot.mouseClick(window.optimise_button, Qt.MouseButton.LeftButton)
+    r = blocker.args[0]
+    assert r is not None, window.status_label.text()
+    opt = r.path
+    assert r.raw_count == len(raw) and r.count == len(opt) < len(raw)
+    assert opt.configurations[0] == raw.configurations[0] and opt.configurations[-1] == raw.configurations[-1]
+    assert _path_valid(engine.world, engine.robot, opt)
+    expected = 100.0 * (len(raw) - len(opt)) / len(raw)
+    assert window.reduction_percent() == pytest.approx(expected)
+    title = window.opt_plot.plotItem.titleLabel.text
+    assert f"{len(raw)} → {len(opt)} configurations" in title and f"{expected:.0f} %" in title
+    # raw (faint) and optimised both drawn in the right picture
+    x, y = window.opt_plot.optimised_item.getData()
+    assert np.allclose(np.c_[x, y], opt.as_array()[:, :2])
+    x, y = window.opt_plot.raw_path_item.getData()
+    assert len(x) == len(raw)
+    # the table now shows the optimised path
+    assert window.path is opt and window.table.rowCount() == len(opt)
+
+
+def test_table_matches_the_path_and_a_selected_row_shows_the_robot(qtbot, window, engine):
+    _configure(window, seed=3)
+    path = _plan(qtbot, window).path
+    rows = window.table_rows()
+    assert len(rows) == len(path)
+    for (i, x, y, th), c in zip(rows, path.configurations):
+        assert (x, y) == pytest.approx((c.x, c.y), abs=5e-4)
+        assert th == pytest.approx(math.degrees(c.theta), abs=0.05)
+    assert [r[0] for r in rows] == list(range(len(path)))
+    row = len(path) // 2
+    window.table.setFocus()
+    window.select_row(row)
+    pose = path.configurations[row]
+    ex, ey = closed_xy(engine.robot.footprint_at(pose))
+    for plot in window.plots:
+        assert plot.robot_item.isVisible()
+        x, y = plot.robot_item.getData()
+        assert np.allclose(x, ex) and np.allclose(y, ey)
+        assert plot.robot_pose == pose
+    # a click on another row moves it at once
+    rect = window.table.visualRect(window.table.model().index(0, 1))
+    qtbot.mouseClick(window.table.viewport(), Qt.MouseButton.LeftButton, pos=rect.center())
+    x, y = window.tree_plot.robot_item.getData()
+    sx, sy = closed_xy(engine.robot.footprint_at(path.configurations[0]))
+    assert np.allclose(x, sx) and np.allclose(y, sy)
+
+
+def test_simulate_moves_the_robot_along_the_path(qtbot, window, engine):
+    _configure(window, seed=3)
+    path = _plan(qtbot, window).path
+    sc = window.sim_control
+    assert sc is not None
+    sc.set_speed(5)
+    qtbot.mouseClick(window.simulate_button, Qt.MouseButton.LeftButton)
+    sim = sc.simulation()
+    assert isinstance(sim, Simulation) and sim.path is path
+    qtbot.waitUntil(lambda: sc.current_frame() > 3, timeout=10_000)
+    sc.pause()
+    i = sc.current_frame()
+    pose = sim.pose(i)
+    x, y = window.tree_plot.robot_item.getData()
+    ex, ey = closed_xy(engine.robot.footprint_at(pose))
+    assert np.allclose(x, ex) and np.allclose(y, ey)
+    # stepping with the control moves the drawn robot too
+    sc.next()
+    x, y = window.tree_plot.robot_item.getData()
+    ex, ey = closed_xy(engine.robot.footprint_at(sim.pose(i + 1)))
+    assert np.allclose(x, ex) and np.allclose(y, ey)
+
+
+# ---------------------------------------------------------------------------- save / export
+
+def test_save_writes_the_path_into_the_project_and_it_reloads(qtbot, window, engine, room_copy):
+    _configure(window, seed=3)
+    _plan(qtbot, window)
+    with qtbot.waitSignal(window.optimiseFinished, timeout=PLAN_TIMEOUT_MS):
+        window.optimise()
+    events: list[str] = []
+    engine.subscribe(events.append)
+    qtbot.mouseClick(window.save_button, Qt.MouseButton.LeftButton)
+    assert "path" in events and "saved" in events
+    assert engine.path is not None and not engine.dirty
+    saved = window.optimised_path
+    reread = read_project(room_copy)
+    assert reread.path is not None
+    assert len(reread.path) == len(saved)
+    for a, b in zip(reread.path.configurations, saved.configurations):
+        assert (a.x, a.y) == pytest.approx((b.x, b.y), abs=1e-6)
+        assert math.cos(a.theta - b.theta) == pytest.approx(1.0, abs=1e-9)
+    assert reread.path.robot == engine.robot.name
+    assert reread.path.kinematics == engine.robot.kinematics.type
+    assert reread.path.seed == 3
+
+
+def test_save_with_moved_start_updates_the_robot(qtbot, window, engine, room_copy):
+    window.start_editor.x.setValue(1.5)
+    window.start_editor.y.setValue(1.2)
+    _configure(window, seed=4)
+    assert _plan(qtbot, window).found
+    assert window.save_path()
+    reread = read_project(room_copy)
+    assert (reread.robot.start.x, reread.robot.start.y) == pytest.approx((1.5, 1.2))
+    assert (reread.path.configurations[0].x, reread.path.configurations[0].y) == pytest.approx((1.5, 1.2))
+
+
+def test_save_without_a_project_file_keeps_the_path_in_the_engine(qtbot):
+    engine = MobileRobotEngine()
+    w = BuildRRTWindow(engine)
+    qtbot.addWidget(w)
+    _configure(w, seed=2, step=0.5)
+    result = _plan(qtbot, w)
+    assert result.found, w.status_label.text()
+    assert w.save_path()
+    assert engine.path is not None and len(engine.path) == len(result.path)
+    assert "not saved to a file" in w.status_label.text()
+    w.shutdown()
+
+
+def test_export_writes_path_xml_alone(qtbot, window, tmp_path):
+    _configure(window, seed=3)
+    path = _plan(qtbot, window).path
+    target = tmp_path / "out" / "path.xml"
+    target.parent.mkdir()
+    assert window.export_path(target)
+    back = path_from_xml(target.read_bytes())
+    assert len(back) == len(path)
+    assert np.allclose(back.as_array()[:, :2], path.as_array()[:, :2], atol=1e-6)
+    # an unwritable place gives a message, no exception
+    assert not window.export_path(tmp_path / "missing-dir" / "path.xml")
+    assert "Could not write" in window.status_label.text()
+
+
+def test_a_new_project_in_the_engine_resets_the_window(qtbot, window, engine):
+    _configure(window, seed=3)
+    _plan(qtbot, window)
+    engine.new("other")
+    qtbot.waitUntil(lambda: window.plan_result is None, timeout=5000)
+    assert window.table.rowCount() == 0 and window.tree_plot.edge_count() == 0
+    assert window.start_editor.pose().x == pytest.approx(engine.robot.start.x)
+
+
+def test_the_footprint_checker_agrees_with_the_window(window, engine):
+    """The red marking uses the same ConfigurationChecker as the planner's validity."""
+    checker = ConfigurationChecker(engine.world, engine.robot)
+    for pose in (Pose(1, 1, 0), Pose(5.3, 5, 0), Pose(-1, 1, 0), Pose(9, 7, math.pi / 2)):
+        window.goal_editor.set_pose(pose)
+        window._validate_endpoints()
+        assert window.goal_editor.valid == checker.is_free(pose)
+
+
+def test_none_refcount_guard_survives_many_void_qt_calls(qtbot):
+    """PySide6 6.12 on Python 3.11 drops a reference of None per void Qt call (app/rrt_refguard.py);
+    with the guard active, far more calls than None's natural reference count are harmless."""
+    import sys
+
+    from PySide6.QtWidgets import QWidget
+
+    from app.rrt_refguard import protected
+
+    assert protected()
+    w = QWidget()
+    qtbot.addWidget(w)
+    natural = 20_000
+    for _ in range(natural):
+        w.update()
+    assert sys.getrefcount(None) > natural
