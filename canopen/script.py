@@ -590,7 +590,8 @@ class CommandParser:
         except SdoAbortError as e:
             raise ScriptError(cmd.line, str(e)) from None
         except (SdoTimeoutError, CanOpenTimeoutError) as e:
-            raise ScriptError(cmd.line, f"time-out: {e}") from None
+            msg = str(e)
+            raise ScriptError(cmd.line, msg if "time-out" in msg else f"time-out: {msg}") from None
         except NotConnectedError:
             raise ScriptError(cmd.line, "the CAN bus is not open: use Open INTERFACE:CHANNEL first") from None
         except CanOpenError as e:
@@ -738,3 +739,43 @@ def _show(tname: str, value) -> str:
         digits = {"u8": 2, "u16": 4, "u32": 8}[tname]
         return f"0x{value:0{digits}X} ({value})"
     return str(value)
+
+
+# ---------------------------------------------------------------------------------------- traces
+class TraceRecorder:
+    """A server listener that records every frame to a trace file with python-can's writers
+    (format by extension: ``.asc`` Vector ASCII, ``.log`` candump, ``.blf``, ``.csv``, ``.trc``)::
+
+        rec = TraceRecorder("trace.asc"); server.add_listener(rec); ...; rec.close()
+    """
+
+    def __init__(self, filename):
+        import can
+
+        self.filename = str(filename)
+        try:
+            self._writer = can.Logger(self.filename)
+        except Exception as e:
+            raise CanOpenError(f"cannot record to {self.filename}: {e}") from None
+        self._lock = threading.Lock()
+        self.count = 0
+        self._closed = False
+
+    def __call__(self, frame) -> None:
+        import can
+
+        msg = can.Message(timestamp=frame.timestamp or time.time(), arbitration_id=frame.can_id,
+                          is_extended_id=False, is_remote_frame=frame.rtr, dlc=frame.dlc,
+                          data=b"" if frame.rtr else frame.data, is_rx=frame.direction != "tx",
+                          channel=0)
+        with self._lock:
+            if self._closed:
+                return
+            self._writer.on_message_received(msg)
+            self.count += 1
+
+    def close(self) -> None:
+        with self._lock:
+            if not self._closed:
+                self._closed = True
+                self._writer.stop()

@@ -39,6 +39,8 @@ CW_SWITCH_ON = 0x07
 CW_ENABLE = 0x0F
 CW_NEW_SET_POINT = 0x1F       # enable operation + bit 4 "new set-point" (absolute, single set-point)
 MODE_PROFILE_POSITION = 1
+MODE_HOMING = 6
+HOMING_CURRENT_POSITION = 35   # CiA 402 homing on the current position (37 in newer editions)
 
 
 class DriveError(ValueError):
@@ -342,7 +344,7 @@ def _deg(rad: float) -> str:
 
 def export_script(project: Project, path: Path | None = None, *, bus: str = "virtual:robot",
                   bitrate: str = "500k", time_scale: float = 1.0, max_deviation: float = 0.01,
-                  verify: bool = True, heartbeat_ms: int = 100, margin_ms: int = 100) -> str:
+                  verify: bool = True, home: bool = True, heartbeat_ms: int = 100, margin_ms: int = 100) -> str:
     """The CANopen script (``.cos``) that drives the robot along ``path`` (default: the
     project's path).
 
@@ -352,8 +354,9 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
     SDO; the controlword with the *new set-point* bit by RPDO1 to every drive; one SYNC starts
     them all together; a Sleep for the motion's time; then every drive's statusword and actual
     position (6064h, ``expect`` the target when ``verify``); the new set-point bit is cleared
-    with the next SYNC.  Positions are absolute and start at 0 (the drives' positions when the
-    script starts are taken as the robot's start pose: home the drives first).
+    with the next SYNC.  Positions are absolute encoder counts; with ``home`` (default) each
+    drive is first homed on its current position (homing method 35, offset 0), so the robot's
+    start pose is position 0 of every drive.
     """
     path = path if path is not None else project.path
     if path is None:
@@ -370,7 +373,7 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
          f"# start x={path.configurations[0].x:g} y={path.configurations[0].y:g} "
          f"theta={_deg(path.configurations[0].theta)}; goal x={path.configurations[-1].x:g} "
          f"y={path.configurations[-1].y:g} theta={_deg(path.configurations[-1].theta)}",
-         "# positions are absolute encoder counts from the drives' positions at the start",
+         "# positions are absolute encoder counts; " + ("every drive is homed at the start pose (position 0)" if home else "the drives must be at position 0 at the start pose"),
          "",
          f"Open {bus}",
          f"Init {bitrate}",
@@ -381,14 +384,21 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
               f"SdoWrite {n} 0x1017 0 u16 {heartbeat_ms}        // heartbeat producer time [ms]",
               f"StartRemoteNode {n}",
               f"WaitState {n} operational 2000",
-              f"SdoWrite {n} 0x6060 0 i8 {MODE_PROFILE_POSITION}          // modes of operation: profile position",
-              f"SdoRead  {n} 0x6061 0 i8 expect {MODE_PROFILE_POSITION}   // modes of operation display",
               f"SdoWrite {n} 0x1400 2 u8 1          // RPDO1 (controlword) synchronous: taken at SYNC",
               f"SdoWrite {n} 0x6040 0 u16 0x{CW_SHUTDOWN:02X}      // shutdown",
               f"SdoWrite {n} 0x6040 0 u16 0x{CW_SWITCH_ON:02X}      // switch on",
               f"SdoWrite {n} 0x6040 0 u16 0x{CW_ENABLE:02X}      // enable operation",
-              f"SdoRead  {n} 0x6041 0 u16          // statusword: operation enabled",
-              f"SdoRead  {n} 0x6064 0 i32          // position actual value at the start",
+              f"SdoRead  {n} 0x6041 0 u16          // statusword: operation enabled"]
+        if home:
+            L += [f"SdoWrite {n} 0x6060 0 i8 {MODE_HOMING}          // modes of operation: homing",
+                  f"SdoWrite {n} 0x6098 0 i8 {HOMING_CURRENT_POSITION}         // homing method: current position",
+                  f"SdoWrite {n} 0x607C 0 i32 0         // home offset: the start pose is position 0",
+                  f"SdoWrite {n} 0x6040 0 u16 0x{CW_NEW_SET_POINT:02X}      // start homing",
+                  f"SdoRead  {n} 0x6041 0 u16          // statusword: homing attained",
+                  f"SdoWrite {n} 0x6040 0 u16 0x{CW_ENABLE:02X}      // end homing"]
+        L += [f"SdoWrite {n} 0x6060 0 i8 {MODE_PROFILE_POSITION}          // modes of operation: profile position",
+              f"SdoRead  {n} 0x6061 0 i8 expect {MODE_PROFILE_POSITION}   // modes of operation display",
+              f"SdoRead  {n} 0x6064 0 i32" + (" expect 0" if home else "") + "          // position at the start",
               ""]
     lo, hi = CW_NEW_SET_POINT & 0xFF, CW_NEW_SET_POINT >> 8
     elo, ehi = CW_ENABLE & 0xFF, CW_ENABLE >> 8

@@ -1,0 +1,235 @@
+"""``mrs script check FILE``, ``mrs script run FILE [--simulate-drives 1,2,3] [--log TRACE]``
+and ``mrs export-script PROJECT [--path PATH.xml] --out FILE.cos``.
+
+Exit codes: 0 success, 1 a script step failed (``FILE:LINE: message``), 2 bad input (compile
+errors as ``FILE:LINE: message``, unreadable files, bad options).
+"""
+from __future__ import annotations
+
+import sys
+import threading
+import uuid
+
+
+def register(sub) -> None:
+    p = sub.add_parser("script", help="check or run a CANopen script (.cos)")
+    ssub = p.add_subparsers(dest="script_command", metavar="SUBCOMMAND")
+    c = ssub.add_parser("check", help="compile a script: every error as FILE:LINE: message (exit 2)")
+    c.add_argument("file", metavar="FILE.cos")
+    c.set_defaults(func=run_check)
+    r = ssub.add_parser("run", help="compile and run a script on the bus its Open line names")
+    r.add_argument("file", metavar="FILE.cos")
+    r.add_argument("--simulate-drives", metavar="1,2,3", default=None,
+                   help="run on a virtual bus on which simulated CiA 402 drives with these node ids answer")
+    r.add_argument("--log", metavar="TRACE.asc", default=None,
+                   help="record every frame (python-can writer by extension: .asc, .log, .blf, .csv, .trc)")
+    r.add_argument("--quiet", "-q", action="store_true", help="print only failures")
+    r.set_defaults(func=run_run)
+    p.set_defaults(func=lambda args: _missing(p))
+
+    e = sub.add_parser("export-script", help="turn the project's planned path into a CANopen script")
+    e.add_argument("project", metavar="PROJECT")
+    e.add_argument("--path", metavar="PATH.xml", default=None, help="a path file instead of the project's path")
+    e.add_argument("--out", metavar="FILE.cos", required=True)
+    e.add_argument("--bus", default="virtual:robot", metavar="INTERFACE:CHANNEL",
+                   help="the bus the script opens (default virtual:robot)")
+    e.add_argument("--bitrate", default="500k", help="bit rate for Init (default 500k)")
+    e.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+                   help="run the motion K times faster (simulation only; default 1)")
+    e.add_argument("--max-deviation", type=float, default=0.01, metavar="METRES",
+                   help="largest distance from the planned straight segments (default 0.01)")
+    e.add_argument("--no-verify", action="store_true",
+                   help="do not check each drive's position after a motion with 'expect'")
+    e.add_argument("--seed", type=int, default=1, help="seed if a path has to be planned first")
+    e.set_defaults(func=run_export)
+
+
+def _missing(parser) -> int:
+    parser.print_usage(sys.stderr)
+    print("mrs script: give a subcommand: check or run", file=sys.stderr)
+    return 2
+
+
+def _read_text(name: str) -> str | None:
+    try:
+        with open(name, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        print(f"{name}: cannot read: {e.strerror or e}", file=sys.stderr)
+        return None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data[:e.start].count(b"\n") + 1
+        print(f"{name}:{line}: not UTF-8 text", file=sys.stderr)
+        return None
+
+
+def _compile(name: str):
+    from canopen.script import CommandParser
+
+    text = _read_text(name)
+    if text is None:
+        return None, None
+    parser = CommandParser(None)
+    parser.set_source(text)
+    errors = parser.compile()
+    for line, message in errors:
+        print(f"{name}:{line}: {message}", file=sys.stderr)
+    return parser, errors
+
+
+def run_check(args) -> int:
+    parser, errors = _compile(args.file)
+    if parser is None or errors:
+        return 2
+    print(f"{args.file}: ok ({len(parser.commands)} commands)")
+    return 0
+
+
+def parse_nodes(text: str) -> list[int]:
+    nodes = []
+    for part in text.replace(" ", "").split(","):
+        if not part:
+            continue
+        try:
+            n = int(part, 0)
+        except ValueError:
+            raise ValueError(f"--simulate-drives: {part!r} is not a node id") from None
+        if not 1 <= n <= 127:
+            raise ValueError(f"--simulate-drives: node id {n} is out of range (1 ... 127)")
+        if n in nodes:
+            raise ValueError(f"--simulate-drives: node id {n} is given twice")
+        nodes.append(n)
+    if not nodes:
+        raise ValueError("--simulate-drives: give node ids, e.g. 1,2,3")
+    return nodes
+
+
+def run_run(args) -> int:
+    from canopen.script import ScriptError, TraceRecorder
+    from canopen.server import CanOpenServer
+    from canopen.errors import CanOpenError
+
+    nodes = None
+    if args.simulate_drives is not None:
+        try:
+            nodes = parse_nodes(args.simulate_drives)
+        except ValueError as e:
+            print(f"mrs: {e}", file=sys.stderr)
+            return 2
+    parser, errors = _compile(args.file)
+    if parser is None or errors:
+        return 2
+    server = CanOpenServer()
+    parser.server = server
+    robot = None
+    recorder = None
+    try:
+        if args.log:
+            try:
+                recorder = TraceRecorder(args.log)
+            except CanOpenError as e:
+                print(f"mrs: {e}", file=sys.stderr)
+                return 2
+            server.add_listener(recorder)
+        if nodes is not None:
+            from canopen.devices import SimulatedRobot
+
+            channel = f"mrs-sim-{uuid.uuid4().hex[:8]}"
+            robot = SimulatedRobot(nodes, interface="virtual", channel=channel).start()
+            parser.redirect_open = ("virtual", channel)
+
+        def progress(ev):
+            if args.quiet:
+                return
+            if ev.kind == "ok":
+                print(f"{args.file}:{ev.line}: {ev.text}  ->  {ev.message}", flush=True)
+
+        try:
+            run = parser.execute(progress=progress, cancel=threading.Event())
+        except ScriptError as e:
+            print(f"{args.file}:{e.line}: {e.message}", file=sys.stderr)
+            return 1
+        if not args.quiet:
+            print(f"{args.file}: {len(run.results)} steps ok in {run.elapsed:.2f} s"
+                  + (f"; {recorder.count} frames recorded to {args.log}" if recorder else ""))
+        return 0
+    finally:
+        server.close()
+        if robot is not None:
+            robot.stop()
+        if recorder is not None:
+            recorder.close()
+
+
+def _path_for(project, args):
+    """The path to export: --path, the project's, or one planned now (None + message)."""
+    from ..project import ProjectError, path_from_xml
+
+    if args.path:
+        try:
+            with open(args.path, "rb") as f:
+                return path_from_xml(f.read(), args.path), None
+        except OSError as e:
+            return None, f"{args.path}: cannot read: {e.strerror or e}"
+        except ProjectError as e:
+            return None, "\n".join(str(i) for i in e.issues)
+    if project.path is not None and len(project.path.configurations) >= 2:
+        return project.path, None
+    try:
+        from ..planning import PLANNERS, plan
+        from ..planning.base import PlanningProblem
+    except ImportError:
+        return None, (f"{args.project}: the project has no path: plan one first "
+                      f"(mrs plan PROJECT --out PATH.xml) and give --path")
+    problem = PlanningProblem.from_project(project, seed=args.seed)
+    planner = "rrt-connect" if "rrt-connect" in PLANNERS else "rrt"
+    try:
+        result = plan(problem, planner)
+    except Exception as e:  # a planner bug must not become a traceback here
+        return None, f"{args.project}: the project has no path and planning failed: {e}"
+    if not result.found:
+        return None, f"{args.project}: the project has no path and planning found none ({result.stop_reason})"
+    path = result.path
+    try:
+        from ..planning import rrpc
+        path = rrpc(problem, path, seed=args.seed).path
+    except Exception:
+        pass
+    return path, None
+
+
+def run_export(args) -> int:
+    from ..drives import DriveError, export_script
+    from ..project import atomic_write
+    from .check import load_or_report
+
+    project = load_or_report(args.project)
+    if project is None:
+        return 2
+    path, message = _path_for(project, args)
+    if path is None:
+        print(message, file=sys.stderr)
+        return 2
+    from canopen.script import compile_line, ScriptError
+    try:
+        compile_line(f"Open {args.bus}")
+        compile_line(f"Init {args.bitrate}")
+    except ScriptError as e:
+        print(f"mrs: {e.message}", file=sys.stderr)
+        return 2
+    try:
+        text = export_script(project, path, bus=args.bus, bitrate=args.bitrate, time_scale=args.time_scale,
+                             max_deviation=args.max_deviation, verify=not args.no_verify)
+    except DriveError as e:
+        print(f"{args.project}: {e}", file=sys.stderr)
+        return 2
+    try:
+        atomic_write(args.out, text.encode("utf-8"))
+    except OSError as e:
+        print(f"{args.out}: cannot write: {e.strerror or e}", file=sys.stderr)
+        return 2
+    n = sum(1 for line in text.splitlines() if line.startswith("# motion "))
+    print(f"{args.out}: {n} motions for drives {[d.node for d in project.robot.drives]}")
+    return 0
