@@ -14,6 +14,7 @@ pyqtgraph item per tree and polls for the end of the job.
 from __future__ import annotations
 
 import copy
+import inspect
 import math
 import os
 import time
@@ -58,7 +59,8 @@ _protect_singletons()  # PySide6 6.12 + Python 3.11 leaks references of None: se
 from .rrt_plot import WorldPlot  # noqa: E402
 from .rrt_worker import EdgeBuffer, Job  # noqa: E402
 
-REFRESH_HZ = 30
+REFRESH_HZ = 40  # GUI refreshes of the growing tree per second (at most)
+REPORT_INTERVAL = 0.01  # seconds between the planner's progress reports (cheap: a locked append)
 CLOSE_JOIN_TIMEOUT = 2.0
 INVALID_STYLE = "QDoubleSpinBox { background: #ffd6d6; color: #a00000; }"
 
@@ -75,6 +77,14 @@ def _load_planning() -> tuple[Callable | None, Callable | None, tuple[str, ...],
     if plan is None:
         return None, rrpc, names or ("rrt",), "the planner is not available (core.planning has no plan())"
     return plan, rrpc, names or ("rrt",), ""
+
+
+def _accepts(fn: Callable, name: str) -> bool:
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+    return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
 
 
 def _new_simulation_control(parent: QWidget):
@@ -462,8 +472,10 @@ class BuildRRTWindow(QMainWindow):
         buffer = EdgeBuffer()
         plan_fn = self.plan_fn
 
+        kwargs = {"report_interval": REPORT_INTERVAL} if _accepts(plan_fn, "report_interval") else {}
+
         def work(abort):
-            return plan_fn(problem, planner, progress=buffer.progress_callback, abort=abort)
+            return plan_fn(problem, planner, progress=buffer.progress_callback, abort=abort, **kwargs)
 
         self._buffer = buffer
         self._abort_clicked_at = None

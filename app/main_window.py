@@ -147,6 +147,7 @@ class MainWindow(QMainWindow):
         self.act_sim_control.setIcon(self._icon("simulation"))
         self.act_sim_control.setShortcut(QKeySequence("F9"))
         self.act_sim_control.setToolTip("Show or hide the SimulationControl panel (F9)")
+        self.addAction(self.act_sim_control)
 
         sc = self.sim_control
         self.act_run = self._action("&Run", sc.run, "F6", tip="Run the simulation")
@@ -245,8 +246,7 @@ class MainWindow(QMainWindow):
         files = [f for f in self.recent_files() if os.path.abspath(f) != loc]
         files.insert(0, loc)
         self.settings.setValue("recent/files", files[:MAX_RECENT])
-        self.settings.sync()
-        self._fill_recent_menu()
+        self.settings.sync()  # the menu is refilled when it is about to show
 
     def _fill_recent_menu(self) -> None:
         self.recent_menu.clear()

@@ -14,6 +14,7 @@ from PySide6.QtWidgets import QApplication
 
 from core.engine import MobileRobotEngine
 
+from .view3d import share_gl_contexts
 from .main_window import APPLICATION, ORGANIZATION, MainWindow, application_icon
 
 
@@ -28,6 +29,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 def create(argv: list[str]) -> tuple[QApplication, MainWindow]:
     """The application and its shown main window, with ``PROJECT`` opened (if given)."""
     args = parse_args(argv)
+    share_gl_contexts()
     app = QApplication.instance() or QApplication([sys.argv[0] if sys.argv else "mobile-robot-studio"])
     app.setOrganizationName(ORGANIZATION)
     app.setApplicationName(APPLICATION)

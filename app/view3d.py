@@ -25,7 +25,7 @@ import math
 import numpy as np
 import pyqtgraph.opengl as gl
 import shapely
-from PySide6.QtCore import QPoint, Qt, QTimer, Signal
+from PySide6.QtCore import QCoreApplication, QPoint, Qt, QTimer, Signal
 from PySide6.QtGui import QImage, QVector3D
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
@@ -45,6 +45,17 @@ BACKGROUND = (38, 42, 50)
 EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
 
 MAX_TEXTURE = 1024
+
+
+def share_gl_contexts() -> None:
+    """pyqtgraph caches its compiled shader programs globally, so every GL view of the process
+    must share one set of GL objects: ask Qt for shared contexts.  Effective only before the
+    QApplication exists (``app.studio`` calls it first; importing this module does too)."""
+    if QCoreApplication.instance() is None:
+        QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts, True)
+
+
+share_gl_contexts()
 
 
 def _mesh_item(mesh: scene.Mesh, *, visible: bool = True) -> gl.GLMeshItem:
@@ -112,6 +123,8 @@ class View3D(QWidget):
 
     #: the camera went manual (mouse or key input, or :meth:`set_auto_rotate(False)`)
     autoRotateChanged = Signal(bool)
+    #: the scene was (re)built from the model
+    built = Signal()
 
     def __init__(self, engine: MobileRobotEngine | None = None, parent: QWidget | None = None, *,
                  merge_threshold: int = 150, auto_rotate: bool = True):
@@ -146,6 +159,7 @@ class View3D(QWidget):
         self.goal_item: gl.GLMeshItem | None = None
         self.path_item: gl.GLLinePlotItem | None = None
         self.problems: list[str] = []  # problems met by the last rebuild (missing texture, model ...)
+        self.build_count = 0
 
         self._wireframe = False
         self._pose = Pose()
@@ -223,6 +237,8 @@ class View3D(QWidget):
         if reset_camera:
             self.reset_camera()
         del res
+        self.build_count += 1
+        self.built.emit()
         return self.problems
 
     def _color(self, obj: str, own: str | None, default) -> tuple:
