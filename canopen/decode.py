@@ -80,7 +80,7 @@ def describe(frame) -> str:
         if kind == "SDO":
             from_server = cob >> 7 == 0xB
             if len(data) != 8:
-                return f"SDO {'response' if from_server else 'request'} node {node} (malformed, {len(data)} bytes)"
+                return f"SDO {'response from' if from_server else 'request to'} node {node} (malformed, {len(data)} bytes)"
             return f"SDO {'response from' if from_server else 'request to'} node {node}: {_sdo.describe(data, from_server)}"
         if kind == "GUARD":
             return f"node guarding request, node {node}"

@@ -114,7 +114,9 @@ class CanOpenServer:
         self._pdo_cond = threading.Condition()
         self._pdo_last: dict[int, tuple[float, bytes]] = {}   # COB-ID -> (time, data)
         self._pdo_callbacks: list[Callable[[CanMessage], None]] = []
-        self._pdo_maps: dict[int, object] = {}               # COB-ID -> pdo.PdoMap (decoders)
+        self._pdo_maps: dict[int, object] = {}               # COB-ID -> pdo.PdoMap (TPDO decoders)
+        self._rpdo_maps: dict[tuple[int, int], object] = {}  # (node, n) -> pdo.PdoMap
+        self._pdo_values: dict[int, dict[str, object]] = {}  # node -> name -> last value
         self._sync_thread: threading.Thread | None = None
         self._sync_stop = threading.Event()
         self._sync_counter = 0
@@ -203,6 +205,7 @@ class CanOpenServer:
         """Stop the receiver and shut the bus down.  Closing a closed server does nothing."""
         with self._lock:
             self.stop_sync()
+            self.stop_trace()
             bus, self._bus = self._bus, None
             if bus is None:
                 return
@@ -330,7 +333,8 @@ class CanOpenServer:
         elif 0x081 <= cob <= 0x0FF:
             if not frame.rtr:
                 self._on_emcy(cob - COB_EMCY, frame)
-        elif 0x181 <= cob <= 0x4FF and not frame.rtr and (cob & 0x7F) and (cob >> 7) in (3, 5, 7, 9):
+        elif (cob in self._pdo_maps or (0x181 <= cob <= 0x4FF and (cob & 0x7F) and (cob >> 7) in (3, 5, 7, 9))) \
+                and not frame.rtr:
             self._on_pdo(frame)
         if self._waiters:
             with self._waiters_lock:
@@ -494,7 +498,8 @@ class CanOpenServer:
         check_node_id(node)
         timeout = self.timeout if timeout is None else timeout
         cob = COB_HEARTBEAT + node
-        frame = self.wait_frame(lambda f: f.can_id == cob and not f.rtr and len(f.data) == 1,
+        # a boot-up message (0x00) is not an answer to the guarding request
+        frame = self.wait_frame(lambda f: f.can_id == cob and not f.rtr and len(f.data) == 1 and f.data[0] & 0x7F,
                                 timeout, send=lambda: self.send(cob, rtr=True, data=b"\x00"))
         toggle = frame.data[0] >> 7
         prev = self._guard_toggle.get(node)
@@ -751,10 +756,11 @@ class CanOpenServer:
         """Register an object dictionary (``canopen.od.ObjectDictionary`` or an EDS/DCF path)
         for ``node``, so its objects can be addressed by name with :meth:`read` / :meth:`write`
         and its TPDOs decoded."""
+        from .od import ObjectDictionary
         check_node_id(node)
-        if not hasattr(od, "find"):
+        if not isinstance(od, ObjectDictionary):
             from .eds import load_eds
-            od = load_eds(od)
+            od = load_eds(od, node_id=node)
         self.nodes[node] = od
 
     def _var(self, node, key, subindex=None):
@@ -875,8 +881,17 @@ class CanOpenServer:
         self.send(self._pdo_cob(node, n, True), data)
 
     def _on_pdo(self, frame):
+        pdo = self._pdo_maps.get(frame.can_id)
+        values = None
+        if pdo is not None:
+            try:
+                values = pdo.decode(frame.data)
+            except CanOpenError as exc:
+                log.info("%s", exc)
         with self._pdo_cond:
             self._pdo_last[frame.can_id] = (time.monotonic(), frame.data)
+            if values is not None:
+                self._pdo_values.setdefault(pdo.node, {}).update(values)
             self._pdo_cond.notify_all()
         for cb in list(self._pdo_callbacks):
             try:
@@ -898,6 +913,49 @@ class CanOpenServer:
         cob = self._pdo_cob(node, n, False)
         frame = self.wait_frame(lambda f: f.can_id == cob and not f.rtr, timeout)
         return frame.data
+
+    def read_pdo(self, node: int, kind: str, n: int):
+        """Read PDO ``n`` ('tpdo' or 'rpdo') of ``node`` over SDO; TPDOs are then decoded on
+        reception (see :meth:`pdo_values`), RPDOs can be sent with :meth:`send_pdo`."""
+        from .pdo import read_pdo
+        pdo = read_pdo(self, node, kind, n)
+        self._register_pdo(pdo)
+        return pdo
+
+    def read_pdos(self, node: int) -> list:
+        """Read all four TPDOs and RPDOs of ``node``."""
+        return [self.read_pdo(node, kind, n) for kind in ("tpdo", "rpdo") for n in range(1, 5)]
+
+    def configure_pdo(self, node: int, kind: str, n: int, objects, **kwargs):
+        """Map ``objects`` (names from the node's object dictionary, or (index, sub)) into PDO
+        ``n``; see :func:`canopen.pdo.configure_pdo` for the keyword arguments."""
+        from .pdo import configure_pdo
+        pdo = configure_pdo(self, node, kind, n, objects, **kwargs)
+        self._register_pdo(pdo)
+        return pdo
+
+    def _register_pdo(self, pdo):
+        with self._pdo_cond:
+            for cob, old in list(self._pdo_maps.items()):
+                if old.node == pdo.node and old.kind == pdo.kind and old.number == pdo.number:
+                    del self._pdo_maps[cob]
+            if pdo.kind == "tpdo":
+                if pdo.enabled:
+                    self._pdo_maps[pdo.cob_id] = pdo
+            else:
+                self._rpdo_maps[(pdo.node, pdo.number)] = pdo
+
+    def pdo_values(self, node: int) -> dict[str, object]:
+        """Last values of the objects ``node`` sent in mapped TPDOs (after :meth:`read_pdo`)."""
+        with self._pdo_cond:
+            return dict(self._pdo_values.get(node, {}))
+
+    def send_pdo(self, node: int, n: int, values: dict) -> None:
+        """Encode ``values`` with RPDO ``n``'s mapping (read it first with read_pdo) and send it."""
+        pdo = self._rpdo_maps.get((node, n))
+        if pdo is None:
+            raise CanOpenError(f"RPDO{n} of node {node} has no known mapping: call read_pdo({node}, 'rpdo', {n}) first")
+        self.send(pdo.cob_id, pdo.encode(values))
 
     # ------------------------------------------------------------------ LSS
     def _lss_request(self, payload: bytes, expect_cs: int | None, timeout: float | None):
@@ -964,6 +1022,31 @@ class CanOpenServer:
                    _lss.CS_INQUIRE_SERIAL):
             out.append(struct.unpack_from("<I", self._lss_request(_lss.inquire(cs), cs, timeout), 1)[0])
         return tuple(out)
+
+    # ------------------------------------------------------------------ tracing
+    def start_trace(self, path, channel="can0"):
+        """Record all traffic (sent and received) to ``path`` (.log candump, .asc, .blf, .csv, .trc)
+        until :meth:`stop_trace`.  Returns the recorder."""
+        from .trace import TraceRecorder
+        self.stop_trace()
+        rec = TraceRecorder(path, channel)
+        self._trace = rec
+        self.add_listener(rec)
+        return rec
+
+    def stop_trace(self) -> int:
+        """Stop recording; returns the number of frames written."""
+        rec, self._trace = getattr(self, "_trace", None), None
+        if rec is None:
+            return 0
+        self.remove_listener(rec)
+        rec.stop()
+        return rec.count
+
+    def replay(self, path, speed: float | None = 1.0, only: str | None = None, cancel=None) -> int:
+        """Send the frames of a trace file onto the bus (see :func:`canopen.trace.replay`)."""
+        from .trace import replay
+        return replay(path, self, speed, only, cancel)
 
     # ------------------------------------------------------------------ misc
     def scan(self, nodes: Iterable[int] = range(1, 128), timeout: float = 0.05) -> list[int]:
