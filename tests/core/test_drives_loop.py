@@ -1,0 +1,82 @@
+"""Closing the loop in simulation: for each sample project's planned path, the exported script
+compiles, runs against simulated drives, and the pose recovered from the drives' actual
+positions matches the goal within 1 cm and 1 degree."""
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import pathlib
+
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+# tests/canopen (no __init__.py) would shadow the canopen package when tests/ is on sys.path
+if sys.path[:1] != [str(ROOT)]:
+    sys.path.insert(0, str(ROOT))
+if "canopen" in sys.modules and getattr(sys.modules["canopen"], "__file__", None) is None:
+    del sys.modules["canopen"]
+
+import pytest  # noqa: E402
+
+from canopen import CanOpenServer
+from canopen.devices import OPERATION_ENABLED, SimulatedRobot
+from canopen.script import CommandParser
+from core.drives import export_script, odometry, plan_drives, positions_from_run
+from core.geometry import angle_diff
+from core.model import Path, Pose
+from core.project import read_project
+
+SAMPLES = ["room", "maze", "narrow", "differential"]
+_n = itertools.count()
+TIME_SCALE = 40          # the same geometric motion, 40 times faster (simulation only)
+
+
+def planned_path(project):
+    """The project's path, else one planned with core.planning (fixed seed), else a hand-made one."""
+    if project.path is not None and len(project.path) >= 2:
+        return project.path
+    try:
+        from core.planning import PLANNERS, path_is_valid, plan, rrpc
+        from core.planning.base import PlanningProblem
+    except ImportError:  # pragma: no cover - the planner is part of the product
+        r = project.robot
+        return Path([r.start, r.goal])
+    problem = PlanningProblem.from_project(project, seed=3, timeout=60)
+    result = plan(problem, "rrt-connect" if "rrt-connect" in PLANNERS else "rrt")
+    assert result.found, result.stop_reason
+    path = rrpc(problem, result.path, seed=3).path
+    assert path_is_valid(project.world, project.robot, path)
+    return path
+
+
+@pytest.mark.parametrize("name", SAMPLES)
+def test_export_run_and_recover_the_goal(name):
+    project = read_project(ROOT / "projects" / f"{name}.mrp")
+    robot = project.robot
+    path = planned_path(project)
+    assert path.configurations[-1].distance(robot.goal) < 1e-6
+    text = export_script(project, path, time_scale=TIME_SCALE, margin_ms=60)
+    nodes = [d.node for d in robot.drives]
+    channel = f"loop-{os.getpid()}-{next(_n)}"
+    server = CanOpenServer(sdo_timeout=1.0)
+    try:
+        with SimulatedRobot(nodes, channel=channel) as sim:
+            parser = CommandParser(server, redirect_open=("virtual", channel))
+            parser.set_source(text)
+            assert parser.compile() == []
+            run = parser.execute()
+            assert run.completed and all(r.ok for r in run.results)
+            assert all(sim[n].state == OPERATION_ENABLED for n in nodes)
+            final = [sim[n].position for n in nodes]
+    finally:
+        server.close()
+    traj = plan_drives(robot, path, time_scale=TIME_SCALE)
+    assert final == traj.final_counts()
+    # the drives' actual positions as the script read them after every motion
+    samples = positions_from_run(run, nodes, text)
+    assert len(samples) == len(traj.motions) + 1 and samples[-1] == final
+    pose = odometry(robot, robot.start, samples)[-1]
+    goal = robot.goal
+    assert math.hypot(pose.x - goal.x, pose.y - goal.y) < 0.01
+    assert abs(math.degrees(angle_diff(pose.theta, goal.theta))) < 1.0
