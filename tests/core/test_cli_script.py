@@ -1,0 +1,137 @@
+"""mrs script check / run and mrs export-script (shared/spec/cli.md)."""
+from __future__ import annotations
+
+import pathlib
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+# tests/canopen (no __init__.py) would shadow the canopen package when tests/ is on sys.path
+if sys.path[:1] != [str(ROOT)]:
+    sys.path.insert(0, str(ROOT))
+if "canopen" in sys.modules and getattr(sys.modules["canopen"], "__file__", None) is None:
+    del sys.modules["canopen"]
+
+import can  # noqa: E402
+import pytest  # noqa: E402
+
+from core.cli import main  # noqa: E402
+from core.model import Path, Pose  # noqa: E402
+from core.project import path_to_xml, read_project  # noqa: E402
+
+
+@pytest.fixture
+def sample(tmp_path):
+    project = read_project(ROOT / "projects" / "room.mrp")
+    f = tmp_path / "drives.cos"
+    f.write_text(project.script_text("scripts/drives.cos"))
+    return f
+
+
+def test_check_ok(sample, capsys):
+    assert main(["script", "check", str(sample)]) == 0
+    assert "ok (12 commands)" in capsys.readouterr().out
+
+
+def test_check_reports_every_error_with_file_and_line(tmp_path, capsys):
+    lines = ["Sync"] * 30
+    lines[20] = "SdoWrite 1 0x6040 0 u16 0x1FFFF"
+    lines[27] = "Snyc"
+    f = tmp_path / "bad.cos"
+    f.write_text("\n".join(lines))
+    assert main(["script", "check", str(f)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2
+    assert err[0].startswith(f"{f}:21: SdoWrite: VALUE 0x1FFFF does not fit u16")
+    assert err[1].startswith(f"{f}:28: unknown command 'Snyc'")
+
+
+def test_check_unreadable_files(tmp_path, capsys):
+    assert main(["script", "check", str(tmp_path / "missing.cos")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    f = tmp_path / "latin.cos"
+    f.write_bytes(b"Sync\n# caf\xe9\n")
+    assert main(["script", "check", str(f)]) == 2
+    assert f"{f}:2: not UTF-8" in capsys.readouterr().err
+
+
+def test_script_without_subcommand(capsys):
+    assert main(["script"]) == 2
+
+
+def test_run_on_simulated_drives_with_trace(sample, tmp_path, capsys):
+    trace = tmp_path / "trace.asc"
+    assert main(["script", "run", str(sample), "--simulate-drives", "1,2,3", "--log", str(trace)]) == 0
+    out = capsys.readouterr().out
+    assert f"{sample}:9: SdoRead  1 0x6041 0 u16 expect 0x0237  ->  node 1 0x6041:0 = 0x0237 (567) as expected" in out
+    assert "12 steps ok" in out
+    ids = [m.arbitration_id for m in can.ASCReader(str(trace))]
+    assert 0x000 in ids and 0x601 in ids and 0x581 in ids and 0x080 in ids
+
+
+def test_run_failing_step_exits_1_naming_the_line(sample, capsys):
+    sample.write_text(sample.read_text().replace("expect 0x0237", "expect 0x1234"))
+    assert main(["script", "run", str(sample), "--simulate-drives", "1,2,3", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"{sample}:9: expect failed")
+
+
+def test_run_with_compile_errors_exits_2(tmp_path, capsys):
+    f = tmp_path / "bad.cos"
+    f.write_text("Open virtual:x\nSleep soon\n")
+    assert main(["script", "run", str(f), "--simulate-drives", "1"]) == 2
+    assert f"{f}:2: Sleep: MS 'soon' is not a number" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("nodes, message", [("1,x", "'x' is not a node id"), ("0", "out of range"),
+                                            ("1,1", "given twice"), (",", "give node ids")])
+def test_run_bad_simulate_drives(sample, capsys, nodes, message):
+    assert main(["script", "run", str(sample), "--simulate-drives", nodes]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_run_bus_that_cannot_open(tmp_path, capsys):
+    f = tmp_path / "s.cos"
+    f.write_text("# a real interface that is not there\nOpen socketcan:no-such-can-device-here\nSync\n")
+    assert main(["script", "run", str(f)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"{f}:2: cannot open CAN bus socketcan:no-such-can-device-here")
+
+
+def _hand_path(tmp_path):
+    project = read_project(ROOT / "projects" / "room.mrp")
+    r = project.robot
+    path = Path([r.start, Pose(5, 1.2, 0.5), Pose(8.5, 2.0, 1.0), r.goal])
+    f = tmp_path / "path.xml"
+    f.write_bytes(path_to_xml(path))
+    return f
+
+
+def test_export_script_then_run_it(tmp_path, capsys):
+    out = tmp_path / "room.cos"
+    path = _hand_path(tmp_path)
+    assert main(["export-script", str(ROOT / "projects" / "room.mrp"), "--path", str(path), "--out", str(out),
+                 "--time-scale", "40"]) == 0
+    assert "motions for drives [1, 2, 3]" in capsys.readouterr().out
+    assert main(["script", "check", str(out)]) == 0
+    assert main(["script", "run", str(out), "--simulate-drives", "1,2,3", "-q"]) == 0
+
+
+def test_export_script_plans_when_the_project_has_no_path(tmp_path, capsys):
+    out = tmp_path / "narrow.cos"
+    assert main(["export-script", str(ROOT / "projects" / "narrow.mrp"), "--out", str(out)]) == 0
+    assert out.read_text().startswith("# generated by Mobile Robot Studio from project")
+
+
+def test_export_script_bad_input(tmp_path, capsys):
+    room = str(ROOT / "projects" / "room.mrp")
+    assert main(["export-script", room, "--path", str(tmp_path / "none.xml"), "--out", str(tmp_path / "x.cos")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<path><configuration x='1'/>\n</pat>")
+    assert main(["export-script", room, "--path", str(bad), "--out", str(tmp_path / "x.cos")]) == 2
+    assert "bad.xml:" in capsys.readouterr().err
+    assert main(["export-script", str(tmp_path / "nothing.mrp"), "--out", str(tmp_path / "x.cos")]) == 2
+    assert main(["export-script", room, "--path", str(_hand_path(tmp_path)), "--bus", "nosuch:x",
+                 "--out", str(tmp_path / "x.cos")]) == 2
+    assert "unknown CAN interface" in capsys.readouterr().err
+    assert not (tmp_path / "x.cos").exists()
