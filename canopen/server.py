@@ -94,6 +94,7 @@ class CanOpenServer:
         self._stop = threading.Event()
         self._lock = threading.RLock()          # open/close/init
         self._send_lock = threading.Lock()
+        self._order_lock = threading.RLock()
         self._waiters_lock = threading.Lock()
         self._waiters: list[_Waiter] = []
         self._listeners: list[Callable[[CanMessage], None]] = []
@@ -191,11 +192,13 @@ class CanOpenServer:
         self._rx_thread.start()
 
     def init(self, bitrate: int) -> None:
-        """Set the bit rate.  On an open bus it is re-opened at the new rate (python-can sets
-        the rate when a bus is created); otherwise the rate is used by the next :meth:`open`."""
+        """Set the bit rate (10k ... 1M).  An open hardware bus is re-opened at the new rate
+        (python-can sets the rate when a bus is created); a virtual bus just records it; a
+        closed server uses it at the next :meth:`open`."""
         check_bitrate(bitrate)
         with self._lock:
-            if self._bus is not None and bitrate != self.bitrate and self._owns_bus:
+            if self._bus is not None and bitrate != self.bitrate and self._owns_bus \
+                    and self.interface != "virtual":   # a virtual bus has no bit rate to change
                 interface, channel, kwargs = self.interface, self.channel, self._bus_kwargs
                 self.close()
                 self.open(interface, channel, bitrate, **kwargs)
@@ -237,8 +240,8 @@ class CanOpenServer:
     # ------------------------------------------------------------------ listeners
     def add_listener(self, callback: Callable[[CanMessage], None]) -> None:
         """Call ``callback(frame)`` for every frame sent (``frame.direction == 'tx'``) and
-        received (``'rx'``).  Called from the sending thread / the receiver thread: keep it
-        short and thread-safe (e.g. put the frame into a queue)."""
+        received (``'rx'``), in bus order.  Called from the sending thread / the receiver
+        thread: keep it short, thread-safe and non-blocking (e.g. put the frame into a queue)."""
         with self._waiters_lock:
             self._listeners = self._listeners + [callback]
 
@@ -263,7 +266,8 @@ class CanOpenServer:
     def send_frame(self, frame: CanMessage) -> None:
         bus = self._require_bus()
         msg = frame.to_can()
-        with self._send_lock:
+        # _order_lock keeps listeners seeing a request before its answer
+        with self._order_lock, self._send_lock:
             try:
                 bus.send(msg, timeout=0.5)
             except Exception as exc:
@@ -273,8 +277,8 @@ class CanOpenServer:
                     self.bus_error = f"send failed: {detail}"
                 raise BusError(f"sending frame {frame} failed: {detail}{hint}") from None
             self.frames_sent += 1
-        if self._listeners:
-            self._notify(CanMessage(frame.can_id, frame.data, frame.rtr, frame.dlc, time.time(), "tx"))
+            if self._listeners:
+                self._notify(CanMessage(frame.can_id, frame.data, frame.rtr, frame.dlc, time.time(), "tx"))
 
     def send(self, cob_id: int, data=b"", rtr: bool = False) -> None:
         """Send one raw CAN 2.0A frame (COB-ID 0..0x7FF, 0..8 data bytes)."""
@@ -325,7 +329,8 @@ class CanOpenServer:
 
     def _dispatch(self, frame: CanMessage):
         if self._listeners:
-            self._notify(frame)
+            with self._order_lock:
+                self._notify(frame)
         cob = frame.can_id
         if 0x701 <= cob <= 0x77F:
             if not frame.rtr and frame.data:

@@ -241,7 +241,7 @@ def test_bus_that_cannot_be_opened_leaves_server_usable(channel, drive):
         server.open("virtual", channel, bitrate=123_456)
     server.open("virtual", channel, bitrate=250_000)
     assert server.sdo_read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
-    server.init(500_000)                     # re-opens at the new rate
+    server.init(500_000)                     # virtual: the rate is recorded, the bus stays open
     assert server.bitrate == 500_000 and server.is_open
     assert server.sdo_read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
     server.close()
@@ -318,3 +318,36 @@ def test_send_raw_frames_and_listener(server, sniffer):
     assert sniffer.frames(0.1) == [(0x201, b"\x01\x02", False), (0x7FF, b"", False)]
     assert [(f.can_id, f.data, f.direction) for f in seen] == [(0x201, b"\x01\x02", "tx"), (0x7FF, b"", "tx")]
     server.remove_listener(seen.append)
+
+
+def test_listener_sees_request_before_answer(server, drive):
+    seen = []
+    server.add_listener(lambda f: seen.append((f.direction, f.can_id)))
+    for _ in range(50):
+        server.sdo_read(1, 0x6041, 0)
+    assert seen == [("tx", 0x601), ("rx", 0x581)] * 50
+
+
+def test_realtime_robot_reaches_target(channel):
+    """Wall-clock drives (the studio's default): wait, with a time-out, until target reached."""
+    import time
+    server = CanOpenServer()
+    server.open("virtual", channel)
+    with SimulatedRobot((1, 2, 3), "virtual", channel, heartbeat_ms=50) as robot:
+        server.nmt_start(0)
+        for node in (1, 2, 3):
+            server.wait_state(node, "operational", timeout=2)
+            enable(server, node, mode=1)
+            server.sdo_write(node, 0x6081, 0, struct.pack("<I", 100_000))
+            server.sdo_write(node, 0x607A, 0, struct.pack("<i", node * 1000))
+            server.sdo_write(node, 0x6040, 0, b"\x1f\x00")
+            server.sdo_write(node, 0x6040, 0, b"\x0f\x00")
+        deadline = time.monotonic() + 10
+        pending = {1, 2, 3}
+        while pending and time.monotonic() < deadline:
+            pending = {n for n in pending if not u16(server.sdo_read(n, 0x6041, 0)) & 0x0400}
+        assert not pending
+        assert [i32(server.sdo_read(n, 0x6064, 0)) for n in (1, 2, 3)] == [1000, 2000, 3000]
+        assert [d.position for d in robot] == [1000, 2000, 3000]
+        assert {server.node_state(n) for n in (1, 2, 3)} == {NodeState.OPERATIONAL}
+    server.close()
