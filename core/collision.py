@@ -146,7 +146,8 @@ class MotionChecker(ConfigurationChecker):
     ``motions_free(A, B)`` for many at once ((N, 3) arrays).
     """
 
-    def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE):
+    def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
+                 fast_path_limit: int = 48):
         super().__init__(world, robot)
         self.rotation_tolerance = float(rotation_tolerance)
         # --- the robot's convex pieces (robot frame)
@@ -197,6 +198,8 @@ class MotionChecker(ConfigurationChecker):
                                       self.obs[..., 0].max(1), self.obs[..., 1].max(1)], axis=1)
             self.obs_tree = shapely.STRtree(shapely.box(*self.obs_box.T)) if len(obs) > 256 else None
         self.checks = 0  # motions checked (statistics)
+        # one motion against a few obstacles: plain Python with early exits is faster than numpy
+        self._fast = _FastPath(self) if self.n_obstacles <= int(fast_path_limit) else None
 
     # ------------------------------------------------------------------ configurations
     def poses_free(self, poses) -> _np.ndarray:
@@ -211,6 +214,13 @@ class MotionChecker(ConfigurationChecker):
     # ------------------------------------------------------------------ motions
     def motion_free(self, a, b) -> bool:
         """Is the omnidirectional motion from pose ``a`` to pose ``b`` free (continuously)?"""
+        if self._fast is not None:
+            self.checks += 1
+            if isinstance(a, Pose):
+                a = (a.x, a.y, a.theta)
+            if isinstance(b, Pose):
+                b = (b.x, b.y, b.theta)
+            return self._fast.motion_free(float(a[0]), float(a[1]), float(a[2]), float(b[0]), float(b[1]), float(b[2]))
         return bool(self.motions_free(_as3(a)[None], _as3(b)[None])[0])
 
     def rotation_free(self, x: float, y: float, theta0: float, theta1: float) -> bool:
@@ -349,3 +359,122 @@ def motion_free_reference(world: World, robot: Robot, a, b, *, samples_per_radia
             if any(hull.intersects(blk) for blk in blocks):
                 return False
     return True
+
+
+class _FastPath:
+    """The same checks as ``MotionChecker._sub_collides`` for one motion at a time, in plain
+    Python with early exits (faster than numpy for one motion against a few obstacles)."""
+
+    def __init__(self, mc: "MotionChecker"):
+        self.max_dtheta = mc.max_dtheta
+        self.pieces = []
+        for piece, r in zip(convex_pieces(mc.robot.shape), mc.piece_radius):
+            pts = [(float(x), float(y)) for x, y in piece]
+            normals = []
+            for i in range(len(pts)):
+                ex, ey = pts[(i + 1) % len(pts)][0] - pts[i][0], pts[(i + 1) % len(pts)][1] - pts[i][1]
+                n = _math.hypot(ex, ey)
+                if n > 1e-15:
+                    normals.append((-ey / n, ex / n))
+            self.pieces.append((pts, normals, float(r)))
+        self.wall_convex = mc.wall_convex
+        self.wall_box = tuple(float(v) for v in mc.wall_box)
+        self.halfplanes = ([(float(n[0]), float(n[1]), float(c)) for n, c in zip(mc.wall_normals, mc.wall_offsets)]
+                           if mc.wall_convex else [])
+        self.obstacles = []
+        if mc.n_obstacles:
+            for b in range(mc.n_obstacles):
+                verts = [(float(x), float(y)) for x, y in mc.obs[b]]
+                axes = [(float(ax), float(ay), float(lo), float(hi)) for (ax, ay), lo, hi in
+                        zip(mc.obs_axes[b], mc.obs_self_min[b], mc.obs_self_max[b])]
+                x0, y0, x1, y1 = (float(v) for v in mc.obs_box[b])
+                self.obstacles.append((x0, y0, x1, y1, verts, axes, bool(mc.obs_strict[b])))
+
+    def motion_free(self, ax: float, ay: float, at: float, bx: float, by: float, bt: float) -> bool:
+        dth = (bt - at + _math.pi) % (2 * _math.pi) - _math.pi
+        S = max(1, int(_math.ceil(abs(dth) / self.max_dtheta - 1e-12)))
+        dx, dy = bx - ax, by - ay
+        sub = dth / S
+        cos, sin, hypot = _math.cos, _math.sin, _math.hypot
+        eps = MOTION_EPS
+        wx0, wy0, wx1, wy1 = self.wall_box
+        for k in range(S):
+            t0, t1 = k / S, (k + 1) / S
+            x0, y0, th0 = ax + dx * t0, ay + dy * t0, at + dth * t0
+            x1, y1, th1 = ax + dx * t1, ay + dy * t1, at + dth * t1
+            c0, s0, c1, s1 = cos(th0), sin(th0), cos(th1), sin(th1)
+            for pts, normals, r in self.pieces:
+                delta = r * sub * sub / 8.0
+                V0 = [(x0 + c0 * px - s0 * py, y0 + s0 * px + c0 * py) for px, py in pts]
+                if sub == 0.0:
+                    V1 = [(x + dx / S, y + dy / S) for x, y in V0] if (dx or dy) else []
+                else:
+                    V1 = [(x1 + c1 * px - s1 * py, y1 + s1 * px + c1 * py) for px, py in pts]
+                H = V0 + V1
+                xs = [p[0] for p in H]
+                ys = [p[1] for p in H]
+                hx0, hx1, hy0, hy1 = min(xs) - delta, max(xs) + delta, min(ys) - delta, max(ys) + delta
+                if hx0 < wx0 - eps or hy0 < wy0 - eps or hx1 > wx1 + eps or hy1 > wy1 + eps:
+                    return False
+                for nx, ny, c in self.halfplanes:
+                    lim = c - delta + eps
+                    for x, y in H:
+                        if nx * x + ny * y > lim:
+                            return False
+                hull_axes = None
+                for ox0, oy0, ox1, oy1, verts, oaxes, strict in self.obstacles:
+                    if hx1 < ox0 or ox1 < hx0 or hy1 < oy0 or oy1 < hy0:
+                        continue
+                    need = delta + eps if strict else delta - eps
+                    separated = False
+                    # the obstacle's own axes first (they often separate at once)
+                    for ux, uy, lo, hi in oaxes:
+                        pmin = pmax = ux * H[0][0] + uy * H[0][1]
+                        for x, y in H:
+                            v = ux * x + uy * y
+                            if v < pmin:
+                                pmin = v
+                            elif v > pmax:
+                                pmax = v
+                        g = max(lo - pmax, pmin - hi)
+                        if (g > need) if strict else (g >= need):
+                            separated = True
+                            break
+                    if separated:
+                        continue
+                    if hull_axes is None:
+                        hull_axes = []
+                        for nx, ny in normals:
+                            hull_axes.append((c0 * nx - s0 * ny, s0 * nx + c0 * ny))
+                        if sub != 0.0:
+                            for nx, ny in normals:
+                                hull_axes.append((c1 * nx - s1 * ny, s1 * nx + c1 * ny))
+                            bridges = [(q[0] - p[0], q[1] - p[1]) for p in V0 for q in V1]
+                        else:
+                            bridges = [(dx, dy)]
+                        for ex, ey in bridges:
+                            n = hypot(ex, ey)
+                            if n > 1e-15:
+                                hull_axes.append((-ey / n, ex / n))
+                    for ux, uy in hull_axes:
+                        hmin = hmax = ux * H[0][0] + uy * H[0][1]
+                        for x, y in H:
+                            v = ux * x + uy * y
+                            if v < hmin:
+                                hmin = v
+                            elif v > hmax:
+                                hmax = v
+                        omin = omax = ux * verts[0][0] + uy * verts[0][1]
+                        for x, y in verts:
+                            v = ux * x + uy * y
+                            if v < omin:
+                                omin = v
+                            elif v > omax:
+                                omax = v
+                        g = max(omin - hmax, hmin - omax)
+                        if (g > need) if strict else (g >= need):
+                            separated = True
+                            break
+                    if not separated:
+                        return False
+        return True

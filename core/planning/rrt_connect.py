@@ -1,0 +1,194 @@
+"""RRT-Connect (Kuffner & LaValle 2000): two trees, from the start and from the goal; each
+iteration EXTENDs one tree towards a random sample and CONNECTs the other to the new vertex
+greedily, then the trees swap roles.  CONNECT first tries the whole motion at once (the motion
+check is an exact swept-area test, so one long motion costs about as much as a short one) and
+otherwise steps towards the target until trapped.
+
+Differential robots: the goal tree grows *backwards*.  Its vertices hold the heading they leave
+with (towards the goal); the goal itself accepts any heading (the final turn is exempt).  A
+junction between a start-tree vertex (arriving with heading h_a) and a goal-tree vertex (leaving
+with heading d_m) needs both turns within max-turn and the rotations and the drive free.
+"""
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+
+from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
+from .rrt import failed_endpoints, start_goal
+from .space import Sampler, make_space
+from .tree import Run, Tree
+from .validity import TURN_EPS, to_path
+
+TWO_PI = 2 * math.pi
+
+
+def _wrap(a):
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+class _OmniOps:
+    """Omnidirectional motions are reversible, so both trees grow alike."""
+
+    def __init__(self, space):
+        self.space = space
+
+    def nearest(self, tree: Tree, q, backward: bool) -> int:
+        return tree.nearest(q)
+
+    def extend(self, tree: Tree, i: int, target, step: float, backward: bool):
+        q = self.space.steer(tree.nodes[i], target, step)
+        return q if self.space.motion_free(tree.nodes[i], q) else None
+
+    def junction(self, a, b) -> bool:
+        """Start-tree vertex a to goal-tree vertex b."""
+        return self.space.motion_free(a, b)
+
+    def reached(self, q, target) -> bool:
+        return self.space.distance(q, target) <= 1e-9
+
+
+class _DiffOps:
+    def __init__(self, space, goal):
+        self.space = space
+        self.checker = space.checker
+        self.max_turn = space.max_turn
+        self.pen = space.turn_penalty
+        self.goal = goal
+
+    def nearest(self, tree: Tree, q, backward: bool) -> int:
+        if not backward:
+            return tree.nearest(q)
+        nodes = tree.nodes[: tree.n]
+        dx = nodes[:, 0] - q[0]
+        dy = nodes[:, 1] - q[1]
+        d = np.sqrt(dx * dx + dy * dy)
+        turn = np.abs(_wrap(nodes[:, 2] - np.arctan2(dy, dx)))
+        excess = np.maximum(0.0, turn - self.max_turn)
+        excess[0] = 0.0  # the goal takes any heading
+        return int(np.argmin(d + self.pen * excess))
+
+    def extend(self, tree: Tree, i: int, target, step: float, backward: bool):
+        if not backward:
+            q = self.space.steer(tree.nodes[i], target, step)
+            return q if self.space.motion_free(tree.nodes[i], q) else None
+        # backwards: a new vertex m before vertex n, driving m -> n with heading g, then turning to d_n
+        n = tree.nodes[i]
+        dx, dy = n[0] - target[0], n[1] - target[1]
+        dist = math.hypot(dx, dy)
+        if dist <= 1e-12:
+            return None
+        g = math.atan2(dy, dx)
+        end_heading = self.goal[2] if i == 0 else n[2]
+        if i != 0:
+            turn = _wrap(n[2] - g)
+            if abs(turn) > self.max_turn:
+                g = _wrap(n[2] - math.copysign(self.max_turn, turn))
+        s = min(step, dist)
+        m = np.array([n[0] - s * math.cos(g), n[1] - s * math.sin(g), g])
+        A = np.array([[m[0], m[1], g], [n[0], n[1], g]])
+        B = np.array([[n[0], n[1], g], [n[0], n[1], g + _wrap(end_heading - g)]])
+        return m if self.checker.motions_free(A, B).all() else None
+
+    def junction(self, a, m, m_is_goal: bool = False) -> bool:
+        dx, dy = m[0] - a[0], m[1] - a[1]
+        if math.hypot(dx, dy) <= 1e-12:
+            return False
+        b = math.atan2(dy, dx)
+        t1 = _wrap(b - a[2])
+        if abs(t1) > self.max_turn + TURN_EPS:
+            return False
+        end = self.goal[2] if m_is_goal else m[2]
+        t2 = _wrap(end - b)
+        if not m_is_goal and abs(t2) > self.max_turn + TURN_EPS:
+            return False
+        A = np.array([[a[0], a[1], a[2]], [a[0], a[1], b], [m[0], m[1], b]])
+        B = np.array([[a[0], a[1], a[2] + t1], [m[0], m[1], b], [m[0], m[1], b + t2]])
+        return bool(self.checker.motions_free(A, B).all())
+
+    def reached(self, q, target) -> bool:
+        return math.hypot(q[0] - target[0], q[1] - target[1]) <= 1e-9
+
+
+class RRTConnect:
+    name = "rrt-connect"
+
+    def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
+              abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
+        run = Run(problem, progress, abort, report_interval)
+        rng = np.random.default_rng(problem.seed)
+        space = make_space(problem)
+        sampler = Sampler(problem, rng)
+        sampler.goal_bias = 0.0  # the goal tree replaces the goal bias
+        start, goal = start_goal(problem)
+        diff = space.differential
+        ops = _DiffOps(space, goal) if diff else _OmniOps(space)
+        trees = [Tree(start, space), Tree(goal, space)]
+        run.watch(*trees)
+        step = float(problem.step)
+        max_connect = int(problem.options.get("connect_steps", 10_000))
+        link = None  # (start-tree vertex, goal-tree vertex)
+        reason = None
+
+        def junction(ia: int, ib: int) -> bool:
+            a, b = trees[0].nodes[ia], trees[1].nodes[ib]
+            if diff:
+                return ops.junction(a, b, ib == 0)
+            return ops.junction(a, b)
+
+        if failed_endpoints(space, start, goal):
+            pass
+        elif junction(0, 0):
+            link = (0, 0)
+        k = 0  # the tree that extends this iteration
+        while link is None:
+            reason = run.stop_reason()
+            if reason is not None:
+                break
+            run.iterations += 1
+            ta, tb = trees[k], trees[1 - k]
+            q_rand = sampler.sample()
+            i_near = ops.nearest(ta, q_rand, backward=k == 1)
+            q_new = ops.extend(ta, i_near, q_rand, step, backward=k == 1)
+            if q_new is not None and space.distance(ta.nodes[i_near], q_new) > 1e-12:
+                i_new = ta.add(q_new, i_near)
+                # CONNECT the other tree to q_new: the whole way at once, else step by step
+                j = ops.nearest(tb, q_new, backward=k == 0)
+                gap = space.distance(tb.nodes[j], q_new)
+                for _ in range(max_connect):
+                    ia, ib = (i_new, j) if k == 0 else (j, i_new)
+                    if junction(ia, ib):
+                        link = (ia, ib)
+                        break
+                    q = ops.extend(tb, j, q_new, step, backward=k == 0)
+                    if q is None:
+                        break
+                    g = space.distance(q, q_new)
+                    if g >= gap - 1e-9:  # no progress (e.g. a differential turn limit): trapped
+                        break
+                    gap = g
+                    j = tb.add(q, j)
+                    if ops.reached(q, q_new) or run.stop_reason() is not None:
+                        break
+            k = 1 - k
+        run.finish()
+        found = link is not None
+        path = None
+        if found:
+            a = trees[0].branch(link[0])
+            b = trees[1].branch(link[1])[::-1]
+            if link[0] == 0 and link[1] == 0:
+                arr = np.array([start, goal])
+            else:
+                arr = np.concatenate([a, b])
+            arr[-1] = goal
+            if diff:  # inner configurations carry the heading they arrive with
+                for i in range(1, len(arr) - 1):
+                    arr[i, 2] = math.atan2(arr[i, 1] - arr[i - 1, 1], arr[i, 0] - arr[i - 1, 0])
+            path = to_path(arr, problem.robot, self.name, problem.seed)
+        edges = np.concatenate([trees[0].edges(), trees[1].edges()])
+        return PlanResult(found=found, stop_reason=STOP_FOUND if found else (reason or "max-iterations"),
+                          path=path, iterations=run.iterations, tree_size=len(trees[0]) + len(trees[1]),
+                          plan_time=run.elapsed(), planner=self.name, seed=problem.seed, edges=edges)
