@@ -58,6 +58,44 @@ def share_gl_contexts() -> None:
 share_gl_contexts()
 
 
+def void_calls_leak_none() -> bool:
+    """PySide6 6.12 on Python 3.11: every call of a ``void`` C++ method (``QLabel.setText``,
+    ``QMatrix4x4.translate``, ``QOpenGLBuffer.release`` ...) drops a reference to ``None`` that it
+    never took.  pyqtgraph's GL items make dozens of such calls per item per frame, so a rotating
+    scene ends in ``Fatal Python error: none_dealloc`` within a minute (the 500-block benchmark
+    within seconds).  Python 3.12+ is immune (``None`` is immortal there).  Detects the bug and
+    gives back what the probe took."""
+    import ctypes
+    import sys
+
+    if sys.version_info >= (3, 12):
+        return False
+    from PySide6.QtCore import QPointF
+
+    p = QPointF()
+    before = sys.getrefcount(None)
+    for _ in range(16):
+        p.setX(1.0)
+    lost = before - sys.getrefcount(None)
+    for _ in range(max(0, lost)):
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(None))
+    return lost >= 16
+
+
+def keep_none_alive() -> bool:
+    """Work around the leak above the way Python 3.12 does: make ``None``'s reference count
+    too large to ever reach zero (it is never freed anyway).  Returns whether it was needed."""
+    import ctypes
+
+    if not void_calls_leak_none():
+        return False
+    ctypes.c_ssize_t.from_address(id(None)).value += 1 << 40
+    return True
+
+
+keep_none_alive()
+
+
 def _mesh_item(mesh: scene.Mesh, *, visible: bool = True) -> gl.GLMeshItem:
     item = gl.GLMeshItem(
         vertexes=mesh.vertices.astype(np.float32),
@@ -462,7 +500,7 @@ class View3D(QWidget):
         ys = [q[1] for q in pts]
         cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
         extent = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
-        self.gl.setCameraPosition(pos=QVector3D(cx, cy, 0.0), distance=extent * 1.3, elevation=38, azimuth=-75)
+        self.gl.setCameraPosition(pos=QVector3D(cx, cy, 0.0), distance=extent * 1.42, elevation=38, azimuth=-75)
 
     def zoom(self, factor: float) -> None:
         self.gl.opts["distance"] = max(0.2, self.gl.opts["distance"] * factor)

@@ -248,3 +248,21 @@ def test_scene_meshes_non_convex_and_holes():
     assert band.area == pytest.approx((10.2 * 8.2) - 80, rel=1e-6)
     assert scene.parse_color("#ff000080") == pytest.approx((1.0, 0.0, 0.0, 128 / 255))
     assert scene.parse_color("bad", (0, 0, 0, 1)) == (0, 0, 0, 1)
+
+
+def test_none_refcount_workaround_survives_many_frames(qtbot):
+    """PySide6 6.12 on Python 3.11 leaks a reference to None per void call; without
+    ``keep_none_alive`` a few thousand frames end in 'Fatal Python error: none_dealloc'."""
+    import sys
+
+    from app import view3d
+
+    e = MobileRobotEngine()
+    e.open(os.path.join(ROOT, "projects", "maze.mrp"))
+    v = make_view(qtbot, e)
+    if view3d.void_calls_leak_none():
+        assert sys.getrefcount(None) > 1 << 39
+    for _ in range(200):
+        v.gl.orbit(1.0, 0)
+        v.gl.repaint()
+    assert sys.getrefcount(None) > 1000
