@@ -236,7 +236,7 @@ def _fmt_value(var: Variable, value, relative: bool) -> str:
     return f"$NODEID+{text}" if relative else text
 
 
-def _write_var(out, section: str, var: Variable, dcf: bool):
+def _write_var(out, section: str, var: Variable, dcf: int | None):
     out.write(f"[{section}]\nParameterName={var.name}\nObjectType=0x7\nDataType=0x{var.data_type:04X}\n"
               f"AccessType={var.access}\n")
     if var.low is not None:
@@ -244,8 +244,11 @@ def _write_var(out, section: str, var: Variable, dcf: bool):
     if var.high is not None:
         out.write(f"HighLimit={_fmt_value(var, var.high, False)}\n")
     out.write(f"DefaultValue={_fmt_value(var, var.default, var.node_relative)}\n")
-    if dcf:
-        out.write(f"ParameterValue={_fmt_value(var, var.value, False)}\n")
+    if dcf is not None:
+        if var.node_relative and var.value in (var.default, var.default + dcf):
+            out.write(f"ParameterValue={_fmt_value(var, var.default, True)}\n")
+        else:
+            out.write(f"ParameterValue={_fmt_value(var, var.value, False)}\n")
     out.write(f"PDOMapping={int(var.pdo_mapping)}\n\n")
 
 
@@ -286,12 +289,12 @@ def dump_eds(od: ObjectDictionary, file_name: str = "device.eds", *, dcf_node_id
     for idx in mandatory + optional + manufacturer:
         obj = od.objects[idx]
         if isinstance(obj, Variable):
-            _write_var(out, f"{idx:04X}", obj, dcf)
+            _write_var(out, f"{idx:04X}", obj, dcf_node_id)
         else:
             out.write(f"[{idx:04X}]\nParameterName={obj.name}\nObjectType=0x{obj.object_type:X}\n"
                       f"SubNumber={len(obj.subs)}\n\n")
             for sub in sorted(obj.subs):
-                _write_var(out, f"{idx:04X}sub{sub:X}", obj.subs[sub], dcf)
+                _write_var(out, f"{idx:04X}sub{sub:X}", obj.subs[sub], dcf_node_id)
     return out.getvalue()
 
 

@@ -37,8 +37,9 @@ def test_round_trip_dcf_with_parameter_values():
     text = dump_eds(od, "drive.dcf", dcf_node_id=7)
     back = parse_eds(text, "drive.dcf")
     assert back.find("Producer heartbeat time").value == 250
-    assert back.find("SDO server parameter.COB-ID server to client").value == 0x580 + 7 or \
-        back.find("SDO server parameter.COB-ID server to client").value == 0x580
+    assert back.find("SDO server parameter.COB-ID server to client").value == 0x580 + 7   # [DeviceComissioning]
+    assert back.find("Manufacturer device name").value == "MRS simulated CiA 402 drive"
+    assert back.find("User data").value == bytes(range(256)) * 4
 
 
 def test_server_reads_and_writes_by_name(server, drive):
