@@ -57,10 +57,10 @@ from .rrt_refguard import protect as _protect_singletons
 _protect_singletons()  # PySide6 6.12 + Python 3.11 leaks references of None: see app/rrt_refguard.py
 
 from .rrt_plot import WorldPlot  # noqa: E402
-from .rrt_worker import EdgeBuffer, Job  # noqa: E402
+from .rrt_worker import EdgeBuffer, Job, PlannerProcess  # noqa: E402
 
 REFRESH_HZ = 40  # GUI refreshes of the growing tree per second (at most)
-REPORT_INTERVAL = 0.01  # seconds between the planner's progress reports (cheap: a locked append)
+REPORT_INTERVAL = 0.02  # seconds between the planner's progress reports
 CLOSE_JOIN_TIMEOUT = 2.0
 INVALID_STYLE = "QDoubleSpinBox { background: #ffd6d6; color: #a00000; }"
 
@@ -151,7 +151,15 @@ class PoseEditor(QGroupBox):
 
 
 class BuildRRTWindow(QMainWindow):
-    """Plan a path for the engine's robot in the engine's world, optimise it and save it."""
+    """Plan a path for the engine's robot in the engine's world, optimise it and save it.
+
+    ``backend``: ``"process"`` (default) runs ``core.planning`` in one long-lived child process
+    so that the planner never competes with the GUI for the GIL; ``"thread"`` runs
+    ``plan_fn`` / ``rrpc_fn`` in a thread of this process (used when they are replaced, e.g. in
+    tests, and as the fall-back when no process can be started).
+    """
+
+    backend = "process"
 
     #: emitted on the GUI thread when a plan ends (the PlanResult, or None on an error)
     planFinished = Signal(object)
@@ -175,6 +183,10 @@ class BuildRRTWindow(QMainWindow):
         self._sim = None
         self._abort_clicked_at: float | None = None
         self.last_abort_latency: float | None = None  # seconds from the Abort click to the end
+        self._process: PlannerProcess | None = None
+        self._title_at = 0.0
+        self._real_plan_fn = self.plan_fn
+        self._real_rrpc_fn = self.rrpc_fn
 
         self._build_ui()
         self.sim_control = sim_control
@@ -198,6 +210,22 @@ class BuildRRTWindow(QMainWindow):
         self._bridge = bridge_for(engine)
         self._bridge.changed.connect(self._on_engine_event)
         self._load_from_engine()
+        if self.backend == "process" and self.plan_fn is not None:
+            self._planner_process()  # start it now: its imports are done before the first click
+
+    def _planner_process(self) -> PlannerProcess | None:
+        """The child process for the process backend (started on first use, restarted if it died)."""
+        if self._process is None or not self._process.alive:
+            try:
+                self._process = PlannerProcess()
+            except (OSError, ValueError) as e:  # no processes here: use a thread
+                self._status(f"Planning in a thread (no worker process: {e}).")
+                self.backend = "thread"
+                self._process = None
+        return self._process
+
+    def _uses_process(self, fn, real) -> bool:
+        return self.backend == "process" and fn is not None and fn is real
 
     # ================================================================== UI
     def _build_ui(self) -> None:
@@ -472,14 +500,19 @@ class BuildRRTWindow(QMainWindow):
         buffer = EdgeBuffer()
         plan_fn = self.plan_fn
 
-        kwargs = {"report_interval": REPORT_INTERVAL} if _accepts(plan_fn, "report_interval") else {}
-
-        def work(abort):
-            return plan_fn(problem, planner, progress=buffer.progress_callback, abort=abort, **kwargs)
-
         self._buffer = buffer
         self._abort_clicked_at = None
-        self._start_job(Job(work, "plan"), "plan")
+        proc = self._planner_process() if self._uses_process(plan_fn, self._real_plan_fn) else None
+        if proc is not None:
+            job = proc.submit("plan", (problem, planner, REPORT_INTERVAL), buffer)
+        else:
+            kwargs = {"report_interval": REPORT_INTERVAL} if _accepts(plan_fn, "report_interval") else {}
+
+            def work(abort):
+                return plan_fn(problem, planner, progress=buffer.progress_callback, abort=abort, **kwargs)
+
+            job = Job(work, "plan")
+        self._start_job(job, "plan")
         self._status(f"Planning with {planner} (seed {problem.seed})…")
         return True
 
@@ -490,10 +523,11 @@ class BuildRRTWindow(QMainWindow):
             self._job.abort()
             self._status("Aborting…")
 
-    def _start_job(self, job: Job, kind: str) -> None:
+    def _start_job(self, job, kind: str) -> None:
         self._job = job
         self._job_kind = kind
-        job.start()
+        if isinstance(job, Job):
+            job.start()
         self._timer.start()
         self._update_buttons()
 
@@ -506,7 +540,9 @@ class BuildRRTWindow(QMainWindow):
             self._timer.stop()
             return
         if not job.done.is_set():
-            if self._job_kind == "plan" and self._buffer is not None:
+            now = time.monotonic()
+            if self._job_kind == "plan" and self._buffer is not None and now - self._title_at > 0.25:
+                self._title_at = now  # a title change re-lays out the plot: at most 4 per second
                 b = self._buffer
                 self.tree_plot.setTitle(f"RRT: {self.tree_plot.edge_count()} edges, {b.iterations} iterations, "
                                         f"{b.elapsed:.1f} s", color="#222", size="10pt")
@@ -580,11 +616,16 @@ class BuildRRTWindow(QMainWindow):
         seed = self.seed_spin.value()
         rrpc_fn = self.rrpc_fn
 
-        def work(abort):
-            return rrpc_fn(problem, raw, e_max=e_max, seed=seed)
-
         self._buffer = None
-        self._start_job(Job(work, "rrpc"), "rrpc")
+        proc = self._planner_process() if self._uses_process(rrpc_fn, self._real_rrpc_fn) else None
+        if proc is not None:
+            job = proc.submit("rrpc", (problem, raw, e_max, seed))
+        else:
+            def work(abort):
+                return rrpc_fn(problem, raw, e_max=e_max, seed=seed)
+
+            job = Job(work, "rrpc")
+        self._start_job(job, "rrpc")
         self._status(f"Optimising with RRPC (E_max {e_max})…")
         return True
 
@@ -774,6 +815,9 @@ class BuildRRTWindow(QMainWindow):
             ok = job.join(timeout)
             self._job = None
             self._buffer = None
+        if self._process is not None:
+            ok = self._process.close(timeout) and ok
+            self._process = None
         self._stop_simulation()
         return ok
 

@@ -56,6 +56,8 @@ class TreeItem(pg.PlotCurveItem):
 
     def __init__(self, color: str):
         super().__init__(pen=pg.mkPen(color, width=1), connect="pairs", antialias=False)
+        # QPainter.drawLines on a flat segment array: ~2x faster than stroking one big QPainterPath
+        self.setSegmentedLineMode("on")
         self._x = np.zeros(2048)
         self._y = np.zeros(2048)
         self._n = 0  # points in use (two per edge)

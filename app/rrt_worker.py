@@ -99,3 +99,190 @@ class Job:
             return True
         self._thread.join(timeout)
         return not self._thread.is_alive()
+
+
+# ============================================================================ process backend
+#
+# The planner is pure Python + shapely: in a thread it shares the GIL with the GUI, and the
+# GUI thread, which gives the GIL up around every Qt call, then waits for the planner to hand it
+# back (bench/bench_build_rrt.py measured ~100 ms worst event-loop latency that way).  In a
+# separate process the GUI keeps its interpreter to itself.  One long-lived worker process
+# (spawned once, so the imports are paid once) runs one request at a time.
+
+
+def _worker_main(requests, responses, abort) -> None:  # runs in the child process
+    import os as _os
+
+    import numpy as _np
+
+    try:  # the GUI process must win the CPU when both want it (two cores, Xvfb, ...)
+        _os.nice(10)
+    except (AttributeError, OSError):
+        pass
+
+    while True:
+        req = requests.get()
+        if req is None:
+            return
+        job_id, kind, payload = req
+        try:
+            if kind == "plan":
+                from core.planning import plan
+
+                problem, planner, report_interval = payload
+
+                def progress(p, _id=job_id):
+                    edges = _np.asarray(p.new_edges, dtype=float).reshape(-1, 2, 2)
+                    responses.put((_id, "progress", (getattr(p, "tree", 0), edges, p.iterations, p.tree_size,
+                                                     p.elapsed)))
+
+                result = plan(problem, planner, progress=progress, abort=abort, report_interval=report_interval)
+            elif kind == "rrpc":
+                from core.planning import rrpc
+
+                problem, path, e_max, seed = payload
+                result = rrpc(problem, path, e_max=e_max, seed=seed)
+            elif kind == "ping":
+                result = "pong"
+            else:
+                raise ValueError(f"unknown request {kind!r}")
+            responses.put((job_id, "result", result))
+        except BaseException as e:  # noqa: BLE001 - reported to the GUI as text
+            text = "".join(traceback.format_exception_only(type(e), e)).strip()
+            responses.put((job_id, "error", text))
+
+
+class PlannerProcess:
+    """A long-lived child process that plans / optimises on request.
+
+    ``submit(kind, payload, buffer)`` returns a :class:`ProcessJob` with the same face as
+    :class:`Job` (``done``, ``result``, ``error``/``error_text``, ``abort()``, ``join()``).
+    A reader thread in this process moves the child's progress messages into the job's
+    :class:`EdgeBuffer`; the GUI never waits on the pipe.
+    """
+
+    def __init__(self) -> None:
+        import multiprocessing as mp
+
+        self._ctx = mp.get_context("spawn")  # never fork a process that runs Qt
+        self._requests = self._ctx.Queue()
+        self._responses = self._ctx.Queue()
+        self._abort = self._ctx.Event()
+        self._proc = self._ctx.Process(target=_worker_main, args=(self._requests, self._responses, self._abort),
+                                       name="build-rrt-planner", daemon=True)
+        self._proc.start()
+        self._lock = threading.Lock()
+        self._jobs: dict[int, ProcessJob] = {}
+        self._next_id = 1
+        self._closed = False
+        self._reader = threading.Thread(target=self._read, name="build-rrt-reader", daemon=True)
+        self._reader.start()
+
+    @property
+    def alive(self) -> bool:
+        return not self._closed and self._proc.is_alive()
+
+    def submit(self, kind: str, payload: Any, buffer: EdgeBuffer | None = None) -> "ProcessJob":
+        with self._lock:
+            job_id = self._next_id
+            self._next_id += 1
+            job = ProcessJob(self, job_id, kind, buffer)
+            self._jobs[job_id] = job
+        self._abort.clear()
+        job.started_at = time.monotonic()
+        self._requests.put((job_id, kind, payload))
+        return job
+
+    def _read(self) -> None:
+        import queue as _queue
+
+        while not self._closed:
+            try:
+                job_id, what, data = self._responses.get(timeout=0.2)
+            except _queue.Empty:
+                if not self._proc.is_alive():
+                    self._fail_all("the planner process ended unexpectedly")
+                    return
+                continue
+            except (EOFError, OSError):
+                self._fail_all("the planner process ended unexpectedly")
+                return
+            with self._lock:
+                job = self._jobs.get(job_id)
+            if job is None:
+                continue
+            if what == "progress":
+                if job.buffer is not None:
+                    tree, edges, iterations, tree_size, elapsed = data
+                    job.buffer.push(edges, tree, iterations=iterations, tree_size=tree_size, elapsed=elapsed)
+            else:
+                if what == "result":
+                    job.result = data
+                else:
+                    job.error = RuntimeError(data)
+                    job.error_text = data
+                job.finished_at = time.monotonic()
+                with self._lock:
+                    self._jobs.pop(job_id, None)
+                job.done.set()
+
+    def _fail_all(self, text: str) -> None:
+        with self._lock:
+            jobs, self._jobs = list(self._jobs.values()), {}
+        for job in jobs:
+            job.error = RuntimeError(text)
+            job.error_text = text
+            job.finished_at = time.monotonic()
+            job.done.set()
+
+    def abort(self) -> None:
+        self._abort.set()
+
+    def close(self, timeout: float = 2.0) -> bool:
+        """Stop the child (abort, then ask it to quit; terminate it after ``timeout``)."""
+        if self._closed:
+            return True
+        self._abort.set()
+        try:
+            self._requests.put(None)
+        except (OSError, ValueError):
+            pass
+        self._proc.join(timeout)
+        clean = not self._proc.is_alive()
+        if not clean:
+            self._proc.terminate()
+            self._proc.join(1.0)
+        self._closed = True
+        self._fail_all("the planner process was closed")
+        self._reader.join(1.0)
+        for q in (self._requests, self._responses):
+            q.cancel_join_thread()
+            q.close()
+        return clean
+
+
+class ProcessJob:
+    """One request to a :class:`PlannerProcess` (the face of :class:`Job`)."""
+
+    def __init__(self, owner: PlannerProcess, job_id: int, name: str, buffer: EdgeBuffer | None):
+        self._owner = owner
+        self.id = job_id
+        self.name = name
+        self.buffer = buffer
+        self.done = threading.Event()
+        self.result: Any = None
+        self.error: BaseException | None = None
+        self.error_text = ""
+        self.started_at = 0.0
+        self.finished_at = 0.0
+
+    def abort(self) -> None:
+        if not self.done.is_set():
+            self._owner.abort()
+
+    @property
+    def running(self) -> bool:
+        return not self.done.is_set()
+
+    def join(self, timeout: float = 2.0) -> bool:
+        return self.done.wait(timeout)
