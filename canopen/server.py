@@ -108,6 +108,8 @@ class CanOpenServer:
         self._nmt_times: dict[int, float] = {}        # monotonic time of the last NMT command per node
         self._heartbeat_seen: dict[int, float] = {}
         self._guard_toggle: dict[int, int] = {}
+        self._guarding: dict[int, tuple[threading.Event, threading.Thread]] = {}
+        self._guard_lost: set[int] = set()
         self._emcy_cond = threading.Condition()
         self.emergencies: collections.deque[Emergency] = collections.deque(maxlen=256)
         self._emcy_unread: collections.deque[Emergency] = collections.deque(maxlen=256)
@@ -208,6 +210,7 @@ class CanOpenServer:
         """Stop the receiver and shut the bus down.  Closing a closed server does nothing."""
         with self._lock:
             self.stop_sync()
+            self.stop_node_guarding()
             self.stop_trace()
             bus, self._bus = self._bus, None
             if bus is None:
@@ -430,6 +433,7 @@ class CanOpenServer:
         with self._state_cond:
             if state is NodeState.INITIALISING:
                 self._bootup_times[node] = now
+                self._guard_toggle.pop(node, None)     # the node starts toggling afresh
                 state = NodeState.PRE_OPERATIONAL   # a node enters pre-operational after boot-up
             self._states[node] = state
             self._state_times[node] = now
@@ -491,11 +495,12 @@ class CanOpenServer:
             now = time.monotonic()
             if now - last_guard >= guard_interval and now - self._state_times.get(node, 0.0) >= guard_interval:
                 last_guard = now
-                try:
-                    self.send(COB_HEARTBEAT + node, rtr=True, data=b"\x00")
-                except BusError:
-                    if self._bus is None:
-                        raise
+                try:   # no heartbeat lately: ask with a node-guarding remote frame
+                    self.guard(node, timeout=max(0.001, min(guard_interval, deadline - now)))
+                except NotConnectedError:
+                    raise
+                except CanOpenError:
+                    pass
 
     def guard(self, node: int, timeout: float | None = None) -> NodeState:
         """Node guarding: send a remote frame to 0x700+node and return the reported state.
@@ -503,16 +508,78 @@ class CanOpenServer:
         check_node_id(node)
         timeout = self.timeout if timeout is None else timeout
         cob = COB_HEARTBEAT + node
-        # a boot-up message (0x00) is not an answer to the guarding request
-        frame = self.wait_frame(lambda f: f.can_id == cob and not f.rtr and len(f.data) == 1 and f.data[0] & 0x7F,
-                                timeout, send=lambda: self.send(cob, rtr=True, data=b"\x00"))
-        toggle = frame.data[0] >> 7
-        prev = self._guard_toggle.get(node)
-        self._guard_toggle[node] = toggle
+        with self._sdo_lock(-node):   # one guarding request per node at a time
+            # a boot-up message (0x00) is not an answer to the guarding request
+            try:
+                frame = self.wait_frame(
+                    lambda f: f.can_id == cob and not f.rtr and len(f.data) == 1 and f.data[0] & 0x7F,
+                    timeout, send=lambda: self.send(cob, rtr=True, data=b"\x00"))
+            except CanOpenTimeoutError:
+                raise CanOpenTimeoutError(f"node {node} did not answer node guarding within "
+                                          f"{timeout * 1000:.0f} ms") from None
+            toggle = frame.data[0] >> 7
+            with self._state_cond:
+                prev = self._guard_toggle.get(node)
+                self._guard_toggle[node] = toggle
         state = NodeState.parse(frame.data[0] & 0x7F)
         if prev is not None and prev == toggle:
             raise CanOpenError(f"node guarding of node {node}: toggle bit did not alternate")
         return state
+
+    def start_node_guarding(self, node: int, guard_time: float = 0.1, life_time_factor: int = 3,
+                            on_lost: Callable[[int], None] | None = None, configure: bool = True) -> None:
+        """Guard ``node`` every ``guard_time`` seconds in a background thread.  If it does not
+        answer for ``guard_time * life_time_factor``, ``on_lost(node)`` is called once and
+        :meth:`guarding_lost` turns True (until the node answers again).  With ``configure``
+        the node's guard time (100Ch) and life time factor (100Dh) are written first, so the
+        node can detect a lost master (life guarding)."""
+        check_node_id(node)
+        if guard_time <= 0 or life_time_factor < 1:
+            raise CanOpenError("guard time must be positive and the life time factor at least 1")
+        if configure:
+            self.sdo_write(node, 0x100C, 0, struct.pack("<H", int(round(guard_time * 1000))))
+            self.sdo_write(node, 0x100D, 0, bytes([life_time_factor]))
+        self.stop_node_guarding(node)
+        stop = threading.Event()
+        lost_after = guard_time * life_time_factor
+
+        def run():
+            last_ok = time.monotonic()
+            while not stop.is_set():
+                t0 = time.monotonic()
+                try:
+                    self.guard(node, timeout=guard_time)
+                    last_ok = time.monotonic()
+                    self._guard_lost.discard(node)
+                except NotConnectedError:
+                    break
+                except CanOpenError:
+                    if time.monotonic() - last_ok >= lost_after and node not in self._guard_lost:
+                        self._guard_lost.add(node)
+                        log.warning("node guarding: node %d lost", node)
+                        if on_lost is not None:
+                            try:
+                                on_lost(node)
+                            except Exception:
+                                log.exception("on_lost callback failed")
+                stop.wait(max(0.0, guard_time - (time.monotonic() - t0)))
+
+        thread = threading.Thread(target=run, name=f"canopen-guard-{node}", daemon=True)
+        self._guarding[node] = (stop, thread)
+        thread.start()
+
+    def stop_node_guarding(self, node: int | None = None) -> None:
+        """Stop guarding ``node`` (or every node)."""
+        nodes = list(self._guarding) if node is None else [node]
+        for n in nodes:
+            item = self._guarding.pop(n, None)
+            if item is not None:
+                item[0].set()
+                if item[1] is not threading.current_thread():
+                    item[1].join(timeout=2.0)
+
+    def guarding_lost(self, node: int) -> bool:
+        return node in self._guard_lost
 
     def heartbeat_age(self, node: int) -> float | None:
         """Seconds since ``node`` last reported its state, or None if it never did."""
@@ -531,19 +598,27 @@ class CanOpenServer:
         with self._sdo_locks_guard:
             return self._sdo_locks[node]
 
-    def _sdo_exchange(self, w: _Waiter, node, payload: bytes, index, sub, timeout, what="response"):
+    def _sdo_exchange(self, w: _Waiter, node, payload: bytes, index, sub, timeout, what="response",
+                      initiate: bool = False):
+        """Send one SDO request and return the 8 answer bytes.  For an initiate request, answers
+        about another object (late answers of an earlier, timed-out transfer) are skipped."""
         self.send(COB_SDO_RX + node, payload)
-        resp = self._get(w, time.monotonic() + timeout)
-        if resp is None:
-            with contextlib.suppress(CanOpenError):
-                self.send(COB_SDO_RX + node, _sdo.abort(index, sub, _sdo.ABORT_TIMEOUT))
-            raise SdoTimeoutError(node, index, sub, timeout, what)
-        data = resp.data
-        if len(data) != 8:
-            self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
-        if data[0] >> 5 == _sdo.CS_ABORT:
-            raise SdoAbortError(_sdo.parse_abort_code(data), node=node, index=index, subindex=sub)
-        return data
+        deadline = time.monotonic() + timeout
+        while True:
+            resp = self._get(w, deadline)
+            if resp is None:
+                with contextlib.suppress(CanOpenError):
+                    self.send(COB_SDO_RX + node, _sdo.abort(index, sub, _sdo.ABORT_TIMEOUT))
+                raise SdoTimeoutError(node, index, sub, timeout, what)
+            data = resp.data
+            if len(data) != 8:
+                self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
+            if initiate and _sdo.parse_mux(data) != (index, sub):
+                log.info("node %d: ignoring a late SDO answer %s", node, data.hex(" "))
+                continue
+            if data[0] >> 5 == _sdo.CS_ABORT:
+                raise SdoAbortError(_sdo.parse_abort_code(data), node=node, index=index, subindex=sub)
+            return data
 
     def _client_abort(self, node, index, sub, code):
         with contextlib.suppress(CanOpenError):
@@ -568,7 +643,8 @@ class CanOpenServer:
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
         with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
-            data = self._sdo_exchange(w, node, _sdo.upload_initiate(index, subindex), index, subindex, timeout)
+            data = self._sdo_exchange(w, node, _sdo.upload_initiate(index, subindex), index, subindex, timeout,
+                                      initiate=True)
             if data[0] >> 5 != _sdo.SCS_UPLOAD_INITIATE:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             self._check_mux(node, data, index, subindex)
@@ -620,7 +696,7 @@ class CanOpenServer:
                 init = _sdo.download_initiate(index, subindex, data)
             else:
                 init = _sdo._mux(0x21, index, subindex, struct.pack("<I", len(data)))
-            resp = self._sdo_exchange(w, node, init, index, subindex, timeout)
+            resp = self._sdo_exchange(w, node, init, index, subindex, timeout, initiate=True)
             if resp[0] >> 5 != _sdo.SCS_DOWNLOAD_INITIATE:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             self._check_mux(node, resp, index, subindex)
@@ -652,7 +728,7 @@ class CanOpenServer:
         cob = COB_SDO_TX + node
         with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
             resp = self._sdo_exchange(w, node, _sdo.block_download_initiate(index, subindex, len(data)),
-                                      index, subindex, timeout)
+                                      index, subindex, timeout, initiate=True)
             if resp[0] >> 5 != _sdo.SCS_BLOCK_DOWNLOAD or resp[0] & 0x03 != 0:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             self._check_mux(node, resp, index, subindex)
@@ -707,7 +783,7 @@ class CanOpenServer:
         cob = COB_SDO_TX + node
         with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
             resp = self._sdo_exchange(w, node, _sdo.block_upload_initiate(index, subindex, blksize),
-                                      index, subindex, timeout)
+                                      index, subindex, timeout, initiate=True)
             if resp[0] >> 5 != _sdo.SCS_BLOCK_UPLOAD or resp[0] & 0x01 != 0:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             self._check_mux(node, resp, index, subindex)

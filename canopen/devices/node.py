@@ -128,6 +128,9 @@ class SimulatedNode:
         self._tpdo_sync_count: dict[int, int] = {}
         self._tpdo_event_time: dict[int, float] = {}
         self._last_heartbeat = 0.0
+        self._last_guard_request = 0.0
+        self._life_guarding = False
+        self.life_guarding_errors = 0
         self.time_of_day = None
         self.frames_in = 0
         self.frames_out = 0
@@ -224,6 +227,7 @@ class SimulatedNode:
     def _boot(self):
         """Initialisation finished: send the boot-up message, enter pre-operational."""
         self._guard_toggle = 0
+        self._life_guarding = False
         self._sdo.reset()
         self._rpdo_buffer.clear()
         self._tpdo_last.clear()
@@ -291,6 +295,8 @@ class SimulatedNode:
         if cob == COB_HEARTBEAT + nid and frame.rtr:
             self._send(COB_HEARTBEAT + nid, bytes([self._guard_toggle << 7 | int(self.nmt_state)]))
             self._guard_toggle ^= 1
+            self._last_guard_request = time.monotonic()
+            self._life_guarding = True
             return
         if cob == 0x600 + nid and not frame.rtr:
             if self.nmt_state in (NodeState.OPERATIONAL, NodeState.PRE_OPERATIONAL) and len(frame.data) == 8:
@@ -312,6 +318,11 @@ class SimulatedNode:
     def _periodic(self, now: float):
         if self.nmt_state is None:
             return
+        gt, lf = self.od.get(0x100C).value, self.od.get(0x100D).value
+        if self._life_guarding and gt and lf and now - self._last_guard_request > gt * lf / 1000.0:
+            self._life_guarding = False            # report once, until guarding starts again
+            self.life_guarding_errors += 1
+            self.emergency(0x8130, 0x10)           # life guard error
         hb = self.od.get(0x1017).value
         if hb and now - self._last_heartbeat >= hb / 1000.0:
             self._last_heartbeat = now

@@ -351,3 +351,51 @@ def test_realtime_robot_reaches_target(channel):
         assert [d.position for d in robot] == [1000, 2000, 3000]
         assert {server.node_state(n) for n in (1, 2, 3)} == {NodeState.OPERATIONAL}
     server.close()
+
+
+def test_node_guarding_detects_lost_node_and_life_guarding(channel):
+    server = CanOpenServer()
+    server.open("virtual", channel)
+    drive = SimulatedDrive(4, "virtual", channel, time_mode="manual", heartbeat_ms=0).start()
+    lost = threading.Event()
+    try:
+        server.start_node_guarding(4, guard_time=0.05, life_time_factor=2, on_lost=lambda n: lost.set())
+        assert server.sdo_read(4, 0x100C, 0) == struct.pack("<H", 50)
+        server.wait_state(4, "pre-operational", timeout=1)
+        assert not server.guarding_lost(4)
+        server.stop_node_guarding(4)                   # the master goes quiet: the node notices
+        emcy = server.wait_emergency(4, timeout=2)
+        assert emcy.error_code == 0x8130 and "life guard" in emcy.meaning
+        server.start_node_guarding(4, guard_time=0.05, life_time_factor=2,
+                                   on_lost=lambda n: lost.set(), configure=False)
+        drive.stop()                                   # the node goes silent: the master notices
+        assert lost.wait(timeout=3)
+        assert server.guarding_lost(4)
+    finally:
+        server.close()
+        drive.stop()
+
+
+def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
+    """A node answers a stale request (other object) before the current one: skipped."""
+    import can
+    responder = can.Bus(interface="virtual", channel=server.channel)
+    done = threading.Event()
+
+    def serve():
+        while not done.is_set():
+            msg = responder.recv(timeout=0.05)
+            if msg is not None and msg.arbitration_id == 0x607 and msg.data[0] == 0x40:
+                responder.send(can.Message(arbitration_id=0x587, is_extended_id=False,
+                                           data=bytes.fromhex("4F 08 10 00 01 00 00 00")))   # late, 0x1008
+                responder.send(can.Message(arbitration_id=0x587, is_extended_id=False,
+                                           data=bytes.fromhex("43 00 10 00 92 01 02 00")))   # the answer
+
+    t = threading.Thread(target=serve)
+    t.start()
+    try:
+        assert server.sdo_read(7, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    finally:
+        done.set()
+        t.join(timeout=2)
+        responder.shutdown()
