@@ -21,6 +21,9 @@ class Node:
     value: str = ""
     children: list["Node"] = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        self.value = "" if self.value is None else str(self.value)
+
     def add(self, label: str, value: object = "", children: list["Node"] | None = None) -> "Node":
         n = Node(label, "" if value is None else str(value), children or [])
         self.children.append(n)

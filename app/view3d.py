@@ -500,7 +500,10 @@ class View3D(QWidget):
         ys = [q[1] for q in pts]
         cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
         extent = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
-        self.gl.setCameraPosition(pos=QVector3D(cx, cy, 0.0), distance=extent * 1.42, elevation=38, azimuth=-75)
+        # pyqtgraph's field of view is horizontal: a wide view needs more distance to fit the height
+        aspect = self.gl.width() / max(1, self.gl.height())
+        distance = extent * max(1.35, 0.88 * aspect)
+        self.gl.setCameraPosition(pos=QVector3D(cx, cy, 0.0), distance=distance, elevation=38, azimuth=-75)
 
     def zoom(self, factor: float) -> None:
         self.gl.opts["distance"] = max(0.2, self.gl.opts["distance"] * factor)
