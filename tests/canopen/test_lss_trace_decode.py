@@ -117,3 +117,13 @@ def test_classify():
     assert classify(CanMessage(0x5FF, bytes(8))) == "SDO"
     assert classify(CanMessage(0x481, b"")) == "TPDO4"
     assert classify(CanMessage(0x100, bytes(6))) == "TIME"
+
+
+def test_devices_command_line(channel, capsys):
+    from canopen.devices.__main__ import main
+    assert main(["--channel", channel, "--nodes", "4", "5", "--duration", "0.1", "--status", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "simulated drives 4, 5 on virtual:" in out and "drive 5: NMT pre-operational" in out
+    assert main(["--interface", "socketcan", "--channel", "nope", "--duration", "0"]) == 1
+    assert "cannot open CAN bus socketcan:nope" in capsys.readouterr().err
+    assert main(["--nodes", "200"]) == 2

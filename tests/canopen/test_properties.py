@@ -1,0 +1,58 @@
+"""Property tests: any payload survives every SDO protocol; frames and EDS files round-trip."""
+import struct
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from canopen import CanMessage, CanOpenMessage
+from canopen import datatypes as dt
+from canopen.devices.drive import drive_object_dictionary
+from canopen.eds import dump_eds, parse_eds
+
+FIXTURES = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+@FIXTURES
+@given(payload=st.binary(min_size=0, max_size=300), protocol=st.sampled_from(["auto", "segmented", "block"]))
+def test_any_payload_survives_sdo(server, drive, payload, protocol):
+    if protocol == "block":
+        server.sdo_write(1, 0x2000, 0, payload, block=True)
+        assert drive.od.get(0x2000).value == payload
+        assert server.sdo_read(1, 0x2000, 0, block=True) == payload
+    else:
+        server.sdo_write(1, 0x2000, 0, payload, segmented=protocol == "segmented" or None)
+        assert drive.od.get(0x2000).value == payload
+        assert server.sdo_read(1, 0x2000, 0) == payload
+
+
+@settings(max_examples=200, deadline=None)
+@given(cob=st.integers(0, 0x7FF), data=st.binary(max_size=8))
+def test_frames_round_trip(cob, data):
+    m = CanMessage(cob, data)
+    assert CanMessage.from_can(m.to_can()) == m
+    co = CanOpenMessage.from_cob_id(cob, data)
+    assert co.cob_id == cob and CanOpenMessage.from_can(co.to_can()) == co
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from([dt.INTEGER8, dt.INTEGER16, dt.INTEGER32, dt.UNSIGNED8, dt.UNSIGNED16, dt.UNSIGNED32,
+                        dt.INTEGER64, dt.UNSIGNED64, dt.INTEGER24, dt.UNSIGNED24]), st.data())
+def test_integer_types_round_trip(data_type, data):
+    lo, hi = dt.limits(data_type)
+    value = data.draw(st.integers(lo, hi))
+    raw = dt.encode(data_type, value)
+    assert len(raw) == dt.size_of(data_type) and dt.decode(data_type, raw) == value
+
+
+@settings(max_examples=20, deadline=None)
+@given(heartbeat=st.integers(0, 0xFFFF), target=st.integers(-(1 << 31), (1 << 31) - 1),
+       name=st.text(st.characters(min_codepoint=32, max_codepoint=126, blacklist_characters=";"), min_size=1,
+                    max_size=30).map(str.strip).filter(bool))
+def test_eds_round_trip(heartbeat, target, name):
+    od = drive_object_dictionary(heartbeat_ms=heartbeat, name=name)
+    od.find("Target position").default = target
+    back = parse_eds(dump_eds(od), "p.eds")
+    assert back.find("Producer heartbeat time").default == heartbeat
+    assert back.find("Target position").default == target
+    assert back.find(0x1008).default == name
+    assert struct.pack("<i", back.find(0x607A).default) == struct.pack("<i", target)
