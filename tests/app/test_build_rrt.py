@@ -127,12 +127,15 @@ def test_invalid_start_is_shown_in_red_and_blocks_generate(qtbot, window, engine
     assert window.generate_button.isEnabled()
 
 
-def test_abort_on_an_unsolvable_world_ends_within_one_second(qtbot, window, engine):
+@pytest.mark.parametrize("backend", ["process", "thread"])
+def test_abort_on_an_unsolvable_world_ends_within_one_second(qtbot, window, engine, backend):
+    window.backend = backend
     _enclose_goal(engine)
     qtbot.waitUntil(lambda: len(window.tree_plot._world_items) == 1 + len(engine.world.blocks), timeout=5000)
     assert window.goal_editor.valid  # the goal itself is free, just unreachable
     _configure(window, seed=5, iterations=10_000_000, timeout=600.0)
     qtbot.mouseClick(window.generate_button, Qt.MouseButton.LeftButton)
+    job = window._job
     assert window.busy and window.abort_button.isEnabled() and not window.generate_button.isEnabled()
     # the tree grows on screen while the planner is still running
     qtbot.waitUntil(lambda: window.tree_plot.edge_count() > 50, timeout=20_000)
@@ -149,6 +152,7 @@ def test_abort_on_an_unsolvable_world_ends_within_one_second(qtbot, window, engi
     assert window.last_abort_latency is not None and window.last_abort_latency < 1.0
     assert not window.busy and window.generate_button.isEnabled()
     assert "aborted" in window.status_label.text()
+    assert type(job).__name__ == {"process": "ProcessJob", "thread": "Job"}[backend]
 
 
 def test_time_limit_stops_an_unsolvable_plan_with_a_message(qtbot, window, engine):
@@ -168,12 +172,60 @@ def test_closing_the_window_aborts_and_joins_the_worker(qtbot, engine):
     _configure(w, seed=5, iterations=10_000_000, timeout=600.0)
     assert w.generate()
     job = w._job
+    child = w._process._proc
+    assert child.is_alive()
     qtbot.waitUntil(lambda: w.tree_plot.edge_count() > 0, timeout=20_000)
     before = time.monotonic()
     w.close()
-    assert time.monotonic() - before < 3.0
+    assert time.monotonic() - before < 4.0
+    assert job.done.is_set() and job.result.stop_reason == "aborted"
+    assert not child.is_alive() and w._process is None
+    assert not any(t.name.startswith("build-rrt") and t.is_alive() for t in threading.enumerate())
+
+
+def test_closing_aborts_and_joins_a_planner_thread(qtbot, engine):
+    _enclose_goal(engine)
+    w = BuildRRTWindow(engine)
+    w.backend = "thread"
+    qtbot.addWidget(w)
+    _configure(w, seed=5, iterations=10_000_000, timeout=600.0)
+    assert w.generate()
+    job = w._job
+    qtbot.waitUntil(lambda: w.tree_plot.edge_count() > 0, timeout=20_000)
+    w.close()
     assert job.done.is_set() and job.result.stop_reason == "aborted"
     assert not any(t.name == "build-rrt-plan" and t.is_alive() for t in threading.enumerate())
+
+
+def test_a_failing_planner_gives_a_message_not_a_traceback(qtbot, window):
+    def broken(problem, planner, progress=None, abort=None):
+        raise ValueError("step must be positive")
+
+    window.plan_fn = broken  # a replaced function runs in a thread
+    with qtbot.waitSignal(window.planFinished, timeout=10_000) as blocker:
+        window.generate()
+    assert blocker.args[0] is None
+    assert "Planning failed" in window.status_label.text() and "step must be positive" in window.status_label.text()
+    assert window.generate_button.isEnabled() and not window.busy
+
+
+def test_a_dead_planner_process_is_reported_and_restarted(qtbot, window, engine):
+    _enclose_goal(engine)
+    _configure(window, seed=5, iterations=10_000_000, timeout=600.0)
+    assert window.generate()
+    qtbot.waitUntil(lambda: window.tree_plot.edge_count() > 0, timeout=20_000)
+    old = window._process
+    with qtbot.waitSignal(window.planFinished, timeout=10_000) as blocker:
+        old._proc.kill()
+    assert blocker.args[0] is None
+    assert "ended unexpectedly" in window.status_label.text()
+    # the next Generate starts a new process and works
+    engine.world.blocks = engine.world.blocks[:-2]
+    engine.world_changed()
+    qtbot.waitUntil(lambda: window.goal_editor.valid, timeout=5000)
+    _configure(window, seed=3)
+    result = _plan(qtbot, window)
+    assert result.found and window._process is not old
 
 
 # ---------------------------------------------------------------------------- optimise, table, robot
