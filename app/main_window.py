@@ -14,7 +14,7 @@ import importlib
 import os
 from pathlib import Path as FsPath
 
-from PySide6.QtCore import QSettings, QSize, Qt, Slot
+from PySide6.QtCore import QSettings, QSize, Qt, QTimer, Slot
 from PySide6.QtGui import QAction, QCloseEvent, QDragEnterEvent, QDropEvent, QIcon, QKeySequence
 from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMenu,
                                QMessageBox, QStyle, QToolBar, QWidget)
@@ -62,6 +62,7 @@ class MainWindow(QMainWindow):
         self.setAcceptDrops(True)
         self.errors: list[tuple[str, str]] = []  # every error shown, (title, message)
         self.windows: dict[str, QWidget] = {}
+        self._gl_checked = False
 
         self.view = View3D(self.engine, self, auto_rotate=auto_rotate)
         self.setCentralWidget(self.view)
@@ -248,6 +249,12 @@ class MainWindow(QMainWindow):
         self.settings.setValue("recent/files", files[:MAX_RECENT])
         self.settings.sync()  # the menu is refilled when it is about to show
 
+    def _forget_recent(self, location: str) -> None:
+        loc = os.path.abspath(location)
+        files = self.recent_files()
+        if any(os.path.abspath(f) == loc for f in files):
+            self.settings.setValue("recent/files", [f for f in files if os.path.abspath(f) != loc])
+
     def _fill_recent_menu(self) -> None:
         self.recent_menu.clear()
         files = self.recent_files()
@@ -335,6 +342,9 @@ class MainWindow(QMainWindow):
         except OSError as e:
             self.show_error("Cannot open the project", f"{location}: {e.strerror or e}")
             return False
+        finally:
+            if not os.path.exists(location):  # a stale recent entry
+                self._forget_recent(location)
         self.add_recent(location)
         self.statusBar().showMessage(f"Opened {location}", 5000)
         return True
@@ -379,12 +389,15 @@ class MainWindow(QMainWindow):
     @Slot(str)
     def _on_engine_event(self, event: str) -> None:
         if event == "project":
+            # opened or new (clean): look at the whole world and rotate, as in the thesis;
+            # replaced by an editor (set_project, dirty): keep the camera
+            fresh = not self.engine.dirty
             self.sim_control.set_simulation(None)
-            problems = self.view.rebuild()
+            problems = self.view.rebuild(reset_camera=fresh)
             self._update_simulation()
             if problems:
                 self.show_error("Problems in the project's resources", "\n".join(problems))
-            if self.auto_rotate_on_open:
+            if fresh and self.auto_rotate_on_open:
                 self.view.set_auto_rotate(True)
         elif event == "world":
             self.view.rebuild(reset_camera=False)
@@ -498,9 +511,23 @@ class MainWindow(QMainWindow):
     # ------------------------------------------------------------------ Qt events
     def showEvent(self, ev) -> None:
         super().showEvent(ev)
-        if not self.renderer_label.text():
-            info = self.view.gl_info()
-            self.renderer_label.setText(info.get("OpenGL renderer", ""))
+        if not self._gl_checked:
+            self._gl_checked = True
+            self.check_gl()
+            if not self.renderer_label.text():  # not initialised yet: look again when idle
+                QTimer.singleShot(200, lambda: self.check_gl(report=True))
+
+    def check_gl(self, report: bool = False) -> bool:
+        """Is the 3D device there (the thesis checks it on start)?  Shows the renderer in the
+        status bar; with ``report``, an error dialog when there is no OpenGL context."""
+        info = self.view.gl_info()
+        ok = "OpenGL renderer" in info
+        if ok:
+            self.renderer_label.setText(info["OpenGL renderer"])
+        elif report:
+            self.show_error("No OpenGL", "The 3D view has no OpenGL context, so the scene cannot be shown. "
+                            "Check the graphics driver (View \u25b8 Hardware information).")
+        return ok
 
     def closeEvent(self, ev: QCloseEvent) -> None:
         if not self.confirm_discard():

@@ -23,7 +23,43 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                                  "and drive a mobile robot in a pseudo-3D world.")
     ap.add_argument("project", nargs="?", help="a project to open (.mrp file or unpacked folder)")
     ap.add_argument("--no-rotate", action="store_true", help="do not auto-rotate the camera on opening")
+    ap.add_argument("--no-intro", action="store_true", help="do not show the intro picture on start")
     return ap.parse_args(argv)
+
+
+def intro():
+    """The intro shown while the studio starts (as in the thesis), closed when the window shows."""
+    from PySide6.QtCore import QRect, Qt
+    from PySide6.QtGui import QColor, QFont, QLinearGradient, QPainter, QPixmap
+    from PySide6.QtWidgets import QSplashScreen
+
+    pm = QPixmap(520, 260)
+    p = QPainter(pm)
+    g = QLinearGradient(0, 0, 0, 260)
+    g.setColorAt(0, QColor("#2b3442"))
+    g.setColorAt(1, QColor("#161b22"))
+    p.fillRect(pm.rect(), g)
+    icon = application_icon()
+    if not icon.isNull():
+        icon.paint(p, QRect(30, 40, 96, 96))
+    p.setPen(QColor("#f4f4f4"))
+    f = QFont()
+    f.setPointSize(22)
+    f.setBold(True)
+    p.setFont(f)
+    p.drawText(QRect(145, 50, 360, 50), Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignVCenter, APPLICATION)
+    f.setPointSize(10)
+    f.setBold(False)
+    p.setFont(f)
+    p.setPen(QColor("#b8c4d4"))
+    p.drawText(QRect(145, 100, 360, 60), Qt.AlignmentFlag.AlignLeft | Qt.TextFlag.TextWordWrap,
+               "Path planning with RRT and RRPC in a pseudo-3D world, simulation, CANopen drives.")
+    p.drawText(QRect(30, 210, 460, 30), Qt.AlignmentFlag.AlignLeft, "Checking the 3D device\u2026")
+    p.end()
+    s = QSplashScreen(pm)
+    s.show()
+    QApplication.processEvents()
+    return s
 
 
 def create(argv: list[str]) -> tuple[QApplication, MainWindow]:
@@ -34,9 +70,12 @@ def create(argv: list[str]) -> tuple[QApplication, MainWindow]:
     app.setOrganizationName(ORGANIZATION)
     app.setApplicationName(APPLICATION)
     app.setWindowIcon(application_icon())
+    splash = intro() if not args.no_intro else None
     engine = MobileRobotEngine()
     win = MainWindow(engine, auto_rotate=not args.no_rotate)
     win.show()
+    if splash is not None:
+        splash.finish(win)
     if args.project:
         win.open_project(args.project, confirm=False)
     return app, win  # type: ignore[return-value]

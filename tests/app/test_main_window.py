@@ -127,6 +127,9 @@ def test_studio_run_with_broken_project(qtbot, tmp_path, monkeypatch, isolated):
 
     monkeypatch.setattr(MainWindow, "ask_discard", lambda self: "discard")
     app, win = studio.create([str(broken_copy(tmp_path)), "--no-rotate"])
+    splash = studio.intro()
+    assert splash.isVisible()
+    splash.finish(win)
     qtbot.addWidget(win)
     assert app is QApplication.instance()
     assert win.isVisible() and win.errors and "world.xml:" in win.errors[0][1]
@@ -385,3 +388,52 @@ def test_missing_texture_reported_on_open(qtbot, window, tmp_path, isolated):
     qtbot.waitUntil(lambda: len(w.errors) == 1, timeout=5000)
     assert "textures/gone.png" in w.errors[0][1]
     assert len(w.view.block_items) == len(w.engine.world.blocks)  # the scene is there anyway
+
+
+def test_editor_replacing_the_project_keeps_the_camera(qtbot, window):
+    w = window()
+    w.open_project(ROOM)
+    qtbot.waitUntil(lambda: w.view.build_count >= 2, timeout=5000)
+    w.view.zoom_in()
+    d = w.view.camera()["distance"]
+    p = w.engine.project.copy()
+    p.world.blocks.pop()
+    before = w.view.build_count
+    w.engine.set_project(p)  # what an editor does (dirty)
+    wait_built(qtbot, w, before)
+    assert len(w.view.block_items) == len(p.world.blocks)
+    assert w.view.camera()["distance"] == pytest.approx(d) and not w.view.auto_rotate()
+
+
+def test_stale_recent_entry_is_forgotten(qtbot, window, tmp_path):
+    w = window()
+    gone = tmp_path / "gone.mrp"
+    shutil.copy(ROOM, gone)
+    assert w.open_project(gone)
+    gone.unlink()
+    assert not w.open_project(gone)
+    assert str(gone) not in w.recent_files() and w.errors
+
+
+def test_keys_move_the_camera(qtbot, window):
+    w = window()
+    v = w.view
+    v.gl.setFocus()
+    cam = v.camera()
+    qtbot.keyClick(v.gl, Qt.Key.Key_Plus)
+    assert v.camera()["distance"] < cam["distance"]
+    qtbot.keyClick(v.gl, Qt.Key.Key_Minus)
+    qtbot.keyClick(v.gl, Qt.Key.Key_Minus)
+    assert v.camera()["distance"] > cam["distance"]
+    qtbot.keyClick(v.gl, Qt.Key.Key_D)
+    assert v.camera()["center"] != cam["center"]
+    qtbot.keyClick(v.gl, Qt.Key.Key_Home)
+    assert v.camera()["center"] == pytest.approx(cam["center"])
+    home = v.camera()
+    v.reset_camera()
+    assert v.camera()["distance"] == pytest.approx(home["distance"])
+    az = v.camera()["azimuth"]
+    qtbot.keyPress(v.gl, Qt.Key.Key_Left)
+    qtbot.keyRelease(v.gl, Qt.Key.Key_Left)
+    assert v.camera()["azimuth"] != az
+    assert w.check_gl() and w.renderer_label.text()
