@@ -486,15 +486,18 @@ class CommandParser:
     "simulated robot" use a virtual bus on which simulated drives answer).
     """
 
-    def __init__(self, server=None, *, redirect_open: tuple[str, object] | None = None):
+    def __init__(self, server=None, *, redirect_open: tuple[str, object] | None = None,
+                 bitrate: int | None = None):
         self.server = server
         self.redirect_open = redirect_open
+        #: bit rate for ``Open`` when no ``Init`` came before it (None: the interface's default)
+        self.bitrate = bitrate
         self.source = ""
         self.lines: list[str] = []          # the source lines without comments
         self.commands: list[Command] = []
         self.errors: list[tuple[int, str]] = []
         self._compiled = False
-        self._bitrate: int | None = None    # from Init before Open
+        self._bitrate: int | None = bitrate  # from Init before Open
 
     # -- source and compile ------------------------------------------------------------------
     def set_source(self, text: str) -> None:
@@ -528,6 +531,7 @@ class CommandParser:
             more = f" (and {len(self.errors) - 1} more errors)" if len(self.errors) > 1 else ""
             raise ScriptError(line, message + more)
         cancel = cancel or threading.Event()
+        self._bitrate = self.bitrate
         run = ScriptRun()
         t0 = time.monotonic()
         count = len(self.commands)
