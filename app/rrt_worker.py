@@ -170,13 +170,31 @@ class PlannerProcess:
         self._abort = self._ctx.Event()
         self._proc = self._ctx.Process(target=_worker_main, args=(self._requests, self._responses, self._abort),
                                        name="build-rrt-planner", daemon=True)
-        self._proc.start()
+        self._start_without_main()
         self._lock = threading.Lock()
         self._jobs: dict[int, ProcessJob] = {}
         self._next_id = 1
         self._closed = False
         self._reader = threading.Thread(target=self._read, name="build-rrt-reader", daemon=True)
         self._reader.start()
+
+    def _start_without_main(self) -> None:
+        """Start the child without re-running the parent's ``__main__`` script in it.
+
+        ``spawn`` normally imports the parent's main module in the child (the reason for the
+        ``if __name__ == "__main__"`` rule); the worker needs only ``app.rrt_worker`` and
+        ``core.planning``, so an unguarded script that opens the window must not run twice.
+        """
+        import sys
+        import types
+
+        main = sys.modules.get("__main__")
+        sys.modules["__main__"] = types.ModuleType("__main__")
+        try:
+            self._proc.start()
+        finally:
+            if main is not None:
+                sys.modules["__main__"] = main
 
     @property
     def alive(self) -> bool:

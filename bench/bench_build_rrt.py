@@ -11,7 +11,8 @@ Meanwhile it measures:
 - the abort latency (click -> planFinished) and the planner's own rate (edges per second).
 
 Run: ``scripts/bench bench/bench_build_rrt.py`` (uses xvfb-run), or
-``QT_QPA_PLATFORM=xcb xvfb-run -a .venv/bin/python bench/bench_build_rrt.py [--edges N]``.
+``QT_QPA_PLATFORM=xcb xvfb-run -a .venv/bin/python bench/bench_build_rrt.py [--edges N] [--backend thread]``.
+``--screenshots docs/img`` writes the documentation's pictures instead.
 """
 from __future__ import annotations
 
@@ -90,6 +91,46 @@ def spin(app: QApplication, seconds: float, until=None) -> bool:
     return until() if until is not None else True
 
 
+def screenshots(app: QApplication, out: Path) -> None:
+    """The docs' pictures: a growing tree (maze) and raw vs optimised paths (room)."""
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="shots-rrt-"))
+    for name in ("maze", "room"):
+        shutil.copyfile(ROOT / "projects" / f"{name}.mrp", tmp / f"{name}.mrp")
+    engine = MobileRobotEngine()
+    engine.open(tmp / "maze.mrp")
+    w = BuildRRTWindow(engine)
+    w.resize(1500, 820)
+    w.show()
+    spin(app, 1.0)
+    w.seed_spin.setValue(2)
+    w.step_spin.setValue(0.4)
+    w.generate()
+    spin(app, 120, until=lambda: w.tree_plot.edge_count() > 1800 or not w.busy)
+    w.grab().save(str(out / "build-rrt-growing.png"))
+    print(f"growing tree: {w.tree_plot.edge_count()} edges -> {out / 'build-rrt-growing.png'}")
+    w.shutdown()
+    w.close()
+    engine.open(tmp / "room.mrp")
+    w = BuildRRTWindow(engine)
+    w.resize(1500, 820)
+    w.show()
+    spin(app, 1.0)
+    w.seed_spin.setValue(7)
+    w.step_spin.setValue(0.3)
+    w.generate()
+    spin(app, 60, until=lambda: not w.busy)
+    w.optimise()
+    spin(app, 60, until=lambda: not w.busy)
+    w.select_row(2)
+    spin(app, 0.5)
+    w.grab().save(str(out / "build-rrt-optimised.png"))
+    print(f"{w.status_label.text()} -> {out / 'build-rrt-optimised.png'}")
+    w.shutdown()
+    w.close()
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--edges", type=int, default=20_000, help="tree size to grow before aborting")
@@ -99,11 +140,15 @@ def main(argv=None) -> int:
                     help="where the planner runs (the window's default: process)")
     ap.add_argument("--switch-interval", type=float, default=None,
                     help="sys.setswitchinterval for the run (CPython's GIL hand-over, default 0.005 s)")
+    ap.add_argument("--screenshots", metavar="DIR", help="only write the docs' screenshots into DIR")
     args = ap.parse_args(argv)
     if args.switch_interval:
         sys.setswitchinterval(args.switch_interval)
 
     app = QApplication.instance() or QApplication([])
+    if args.screenshots:
+        screenshots(app, Path(args.screenshots))
+        return 0
     tmp = Path(tempfile.mkdtemp(prefix="bench-rrt-"))
     shutil.copyfile(ROOT / "projects" / "room.mrp", tmp / "room.mrp")
     engine = MobileRobotEngine()
