@@ -27,7 +27,7 @@ except ImportError:  # pragma: no cover - the canopen package ships decode
     def describe(frame):
         return str(frame)
 
-COLUMNS = ("Time", "Dir", "COB-ID", "Service", "Node", "Data", "CANopen")
+COLUMNS = ("Time", "Dir", "COB-ID", "Service", "Node", "CANopen", "Data")
 MAX_ROWS = 20000
 
 
@@ -54,7 +54,7 @@ class FrameModel(QAbstractTableModel):
         if role == Qt.ItemDataRole.DisplayRole:
             return row[index.column()]
         if role == Qt.ItemDataRole.ForegroundRole:
-            if row[3] == "EMCY" or "abort" in row[6].lower():
+            if row[3] == "EMCY" or "abort" in row[5].lower():
                 return QColor("#c62828")
             if row[1] == "tx":
                 return QColor("#1f4fbf")
@@ -110,7 +110,7 @@ def frame_row(frame) -> tuple:
     kind = classify(frame)
     node = frame.can_id & 0x7F if kind not in ("NMT", "SYNC", "TIME", "LSS", "CAN") else ""
     data = "RTR" if frame.rtr else " ".join(f"{b:02X}" for b in frame.data)
-    return (when, frame.direction or "", f"{frame.can_id:03X}", kind, node, data, describe(frame))
+    return (when, frame.direction or "", f"{frame.can_id:03X}", kind, node, describe(frame), data)
 
 
 class BusMonitor(QWidget):
@@ -133,7 +133,7 @@ class BusMonitor(QWidget):
         self.table.setSelectionBehavior(QTableView.SelectionBehavior.SelectRows)
         self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Interactive)
         self.table.horizontalHeader().setStretchLastSection(True)
-        for col, width in enumerate((90, 34, 60, 80, 44, 170)):
+        for col, width in enumerate((92, 30, 56, 74, 40, 330)):
             self.table.setColumnWidth(col, width)
         self.filter_edit = QLineEdit(placeholderText="Filter: e.g. SDO node1, 0x581, abort, heartbeat")
         self.filter_edit.setClearButtonEnabled(True)

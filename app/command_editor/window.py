@@ -109,8 +109,6 @@ class CommandEditor(QMainWindow):
                                        Qt.DockWidgetArea.RightDockWidgetArea)
         self.tabifyDockWidget(self.errors_dock, self.log_dock)
         self.errors_dock.raise_()
-        self.resizeDocks([self.errors_dock], [170], Qt.Orientation.Vertical)
-        self.resizeDocks([self.monitor_dock], [520], Qt.Orientation.Horizontal)
 
         self._make_actions()
         self._make_toolbars()
@@ -244,12 +242,17 @@ class CommandEditor(QMainWindow):
         return self.editor.toPlainText()
 
     def set_text(self, text: str, *, modified: bool = False) -> None:
-        self.editor.setPlainText(text)
+        self._loading = True
+        try:
+            self.editor.setPlainText(text)
+        finally:
+            self._loading = False
         self.editor.document().setModified(modified)
         self.setWindowModified(modified)
         self._clear_marks()
 
     def _clear_marks(self) -> None:
+        self._cancel_recompile()
         self.editor.set_errors({})
         self.editor.set_running_line(None)
         self.errors_list.clear()
@@ -257,8 +260,14 @@ class CommandEditor(QMainWindow):
 
     def _on_text_changed(self) -> None:
         # an edited script: the old compile errors may no longer apply to their lines
+        if getattr(self, "_loading", False):
+            return
         if self.editor.error_lines() and not self.runner.is_running():
             self._compile_later()
+
+    def _cancel_recompile(self) -> None:
+        if hasattr(self, "_recompile_timer"):
+            self._recompile_timer.stop()
 
     def _compile_later(self) -> None:
         if not hasattr(self, "_recompile_timer"):
@@ -521,6 +530,7 @@ class CommandEditor(QMainWindow):
             self._status("Nothing to run: the script has no commands")
             return False
         self._run_source = self.text()
+        self._cancel_recompile()
         self.editor.setReadOnly(True)
         self.odometry = None
         self.log_dock.show()
@@ -566,6 +576,7 @@ class CommandEditor(QMainWindow):
     def _on_finished(self, outcome: RunOutcome) -> None:
         self.last_outcome = outcome
         self.editor.set_running_line(None)
+        self.status_label.setText(f"last run: {outcome.status}")
         self.editor.setReadOnly(False)
         if outcome.single:
             if outcome.status == "failed":
@@ -676,6 +687,13 @@ class CommandEditor(QMainWindow):
         if event == "project" and self.project_href and self.project_href not in self.engine.project.files:
             self.project_href = None
             self._update_title()
+
+    def showEvent(self, event) -> None:  # noqa: N802
+        super().showEvent(event)
+        if not getattr(self, "_sized", False):
+            self._sized = True
+            self.resizeDocks([self.errors_dock], [150], Qt.Orientation.Vertical)
+            self.resizeDocks([self.monitor_dock], [560], Qt.Orientation.Horizontal)
 
     # ------------------------------------------------------------------ closing
     def shutdown(self) -> None:

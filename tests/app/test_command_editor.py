@@ -121,10 +121,10 @@ def test_run_good_script_on_simulated_robot(qtbot, window):
     # the bus monitor saw the traffic, decoded
     qtbot.waitUntil(lambda: any(r[3] == "SDO" for r in window.monitor.rows()), timeout=T)
     rows = window.monitor.rows()
-    assert any("NMT start remote node, node 2" in r[6] for r in rows)
+    assert any("NMT start remote node, node 2" in r[5] for r in rows)
     assert any(r[3] == "SYNC" for r in rows)
     window.monitor.filter_edit.setText("heartbeat")
-    qtbot.waitUntil(lambda: bool(window.monitor.rows()) and all("heartbeat" in r[6] or "boot-up" in r[6]
+    qtbot.waitUntil(lambda: bool(window.monitor.rows()) and all("heartbeat" in r[5] or "boot-up" in r[5]
                                                           for r in window.monitor.rows()), timeout=T)
 
 
@@ -143,7 +143,11 @@ def test_current_line_highlighted_while_running_and_stop(qtbot, window):
 
 
 def test_failing_step_stops_and_is_marked(qtbot, window):
+    window.set_text("Sync 1\n")
+    window.compile()
     window.set_text(GOOD.replace("expect 0x0237", "expect 0x0200"))
+    # loading a text does not schedule a re-compile that would wipe the run's marks
+    assert not getattr(window, "_recompile_timer", None) or not window._recompile_timer.isActive()
     with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
         window.run("simulated")
     outcome = blocker.args[0]
