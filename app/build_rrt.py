@@ -358,9 +358,19 @@ class BuildRRTWindow(QMainWindow):
         self.message.connect(lambda text: self.statusBar().showMessage(text))
 
     # ================================================================== model
+    def _discard_job(self) -> None:
+        """Abort the running job and forget it (its result must not land in a new project)."""
+        job = self._job
+        if job is not None:
+            job.abort()
+            self._job = None
+            self._buffer = None
+            self._timer.stop()
+            self._abort_clicked_at = None
+
     def _load_from_engine(self) -> None:
         """(Re)load the world, robot, start and goal from the engine; drop old results."""
-        self.abort()
+        self._discard_job()
         robot = self.engine.robot
         self.start_editor.set_pose(robot.start)
         self.goal_editor.set_pose(robot.goal)
@@ -630,6 +640,11 @@ class BuildRRTWindow(QMainWindow):
         return True
 
     def _rrpc_done(self, job: Job) -> None:
+        if getattr(job, "aborted", False) and job.error is not None:
+            self._status("Optimisation aborted.")
+            self._update_buttons()
+            self.optimiseFinished.emit(None)
+            return
         if job.error is not None:
             self._status(f"Optimisation failed: {job.error_text}", error=True)
             self._update_buttons()

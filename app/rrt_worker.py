@@ -110,7 +110,19 @@ class Job:
 # (spawned once, so the imports are paid once) runs one request at a time.
 
 
-def _worker_main(requests, responses, abort) -> None:  # runs in the child process
+class _AbortFlag:
+    """The child's view of "abort job N": the parent raises a shared counter to the id of the
+    job it aborts, so a late abort can never leak into the next job (no Event to clear)."""
+
+    def __init__(self, aborted_up_to, job_id: int):
+        self._value = aborted_up_to
+        self._id = job_id
+
+    def is_set(self) -> bool:
+        return self._value.value >= self._id
+
+
+def _worker_main(requests, responses, aborted_up_to) -> None:  # runs in the child process
     import os as _os
 
     import numpy as _np
@@ -125,6 +137,7 @@ def _worker_main(requests, responses, abort) -> None:  # runs in the child proce
         if req is None:
             return
         job_id, kind, payload = req
+        abort = _AbortFlag(aborted_up_to, job_id)
         try:
             if kind == "plan":
                 from core.planning import plan
@@ -167,8 +180,8 @@ class PlannerProcess:
         self._ctx = mp.get_context("spawn")  # never fork a process that runs Qt
         self._requests = self._ctx.Queue()
         self._responses = self._ctx.Queue()
-        self._abort = self._ctx.Event()
-        self._proc = self._ctx.Process(target=_worker_main, args=(self._requests, self._responses, self._abort),
+        self._aborted_up_to = self._ctx.Value("q", 0)
+        self._proc = self._ctx.Process(target=_worker_main, args=(self._requests, self._responses, self._aborted_up_to),
                                        name="build-rrt-planner", daemon=True)
         self._start_without_main()
         self._lock = threading.Lock()
@@ -206,7 +219,6 @@ class PlannerProcess:
             self._next_id += 1
             job = ProcessJob(self, job_id, kind, buffer)
             self._jobs[job_id] = job
-        self._abort.clear()
         job.started_at = time.monotonic()
         self._requests.put((job_id, kind, payload))
         return job
@@ -249,18 +261,26 @@ class PlannerProcess:
             jobs, self._jobs = list(self._jobs.values()), {}
         for job in jobs:
             job.error = RuntimeError(text)
-            job.error_text = text
+            job.error_text = "aborted" if job.aborted else text
             job.finished_at = time.monotonic()
             job.done.set()
 
-    def abort(self) -> None:
-        self._abort.set()
+    def abort(self, job_id: int) -> None:
+        with self._aborted_up_to.get_lock():
+            if self._aborted_up_to.value < job_id:
+                self._aborted_up_to.value = job_id
+
+    def terminate(self) -> None:
+        """Kill the child now (for work that cannot be aborted, e.g. RRPC); the reader then
+        ends its jobs with an error and the next use starts a new process."""
+        if self._proc.is_alive():
+            self._proc.terminate()
 
     def close(self, timeout: float = 2.0) -> bool:
         """Stop the child (abort, then ask it to quit; terminate it after ``timeout``)."""
         if self._closed:
             return True
-        self._abort.set()
+        self.abort(self._next_id)  # every job so far
         try:
             self._requests.put(None)
         except (OSError, ValueError):
@@ -293,10 +313,16 @@ class ProcessJob:
         self.error_text = ""
         self.started_at = 0.0
         self.finished_at = 0.0
+        self.aborted = False
 
     def abort(self) -> None:
-        if not self.done.is_set():
-            self._owner.abort()
+        if self.done.is_set():
+            return
+        self.aborted = True
+        if self.name == "plan":
+            self._owner.abort(self.id)  # the planner checks it every iteration
+        else:
+            self._owner.terminate()  # RRPC has no abort flag: stop the process
 
     @property
     def running(self) -> bool:

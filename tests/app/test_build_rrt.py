@@ -401,3 +401,60 @@ def test_none_refcount_guard_survives_many_void_qt_calls(qtbot):
     for _ in range(natural):
         w.update()
     assert sys.getrefcount(None) > natural
+
+
+def test_differential_robot_plan_and_optimise_stay_valid(qtbot, tmp_path):
+    """The thesis's figure 28 case: forward motion and turns of at most max-turn."""
+    target = tmp_path / "differential.mrp"
+    shutil.copyfile(ROOT / "projects" / "differential.mrp", target)
+    engine = MobileRobotEngine()
+    engine.open(target)
+    w = BuildRRTWindow(engine)
+    qtbot.addWidget(w)
+    _configure(w, seed=1, step=0.4, timeout=60.0)
+    result = _plan(qtbot, w)
+    assert result.found, w.status_label.text()
+    assert _path_valid(engine.world, engine.robot, result.path)
+    with qtbot.waitSignal(w.optimiseFinished, timeout=PLAN_TIMEOUT_MS) as blocker:
+        w.optimise()
+    r = blocker.args[0]
+    assert r is not None and r.count <= r.raw_count
+    assert _path_valid(engine.world, engine.robot, r.path)
+    assert w.save_path()
+    assert read_project(target).path.kinematics == "differential"
+    assert w.shutdown()
+
+
+def test_a_new_project_during_planning_discards_the_old_plan(qtbot, window, engine):
+    _enclose_goal(engine)
+    _configure(window, seed=5, iterations=10_000_000, timeout=600.0)
+    assert window.generate()
+    old_job = window._job
+    qtbot.waitUntil(lambda: window.tree_plot.edge_count() > 0, timeout=20_000)
+    engine.new("fresh")
+    qtbot.waitUntil(lambda: not window.busy, timeout=5000)
+    assert old_job.join(5.0) and old_job.result.stop_reason == "aborted"
+    qtbot.wait(200)  # a late result of the old job must not be drawn
+    assert window.plan_result is None and window.tree_plot.edge_count() == 0
+    # and the planner process serves the next job normally (a late abort does not leak into it)
+    _configure(window, seed=2, step=0.5)
+    assert _plan(qtbot, window).found
+
+
+def test_planner_process_aborts_only_the_job_it_was_asked_to(qtbot, engine):
+    from app.rrt_worker import EdgeBuffer, PlannerProcess
+    from core.planning import PlanningProblem
+
+    proc = PlannerProcess()
+    try:
+        _enclose_goal(engine)
+        long = PlanningProblem.from_project(engine.project, seed=1, max_iterations=10_000_000, timeout=600.0)
+        first = proc.submit("plan", (long, "rrt", 0.02), EdgeBuffer())
+        first.abort()
+        engine.world.blocks = engine.world.blocks[:-2]
+        short = PlanningProblem.from_project(engine.project, seed=2, step=0.5, timeout=60.0)
+        second = proc.submit("plan", (short, "rrt", 0.02), EdgeBuffer())
+        assert first.join(30.0) and first.result.stop_reason == "aborted"
+        assert second.join(60.0) and second.result.found
+    finally:
+        assert proc.close(5.0)
