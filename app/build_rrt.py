@@ -21,7 +21,7 @@ import time
 from typing import Any, Callable
 
 from PySide6.QtCore import QItemSelectionModel, Qt, QTimer, Signal
-from PySide6.QtGui import QCloseEvent, QColor
+from PySide6.QtGui import QCloseEvent, QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QComboBox,
@@ -302,6 +302,12 @@ class BuildRRTWindow(QMainWindow):
         for i, b in enumerate((self.generate_button, self.abort_button, self.optimise_button,
                                self.save_button, self.export_button, self.simulate_button)):
             buttons.addWidget(b, i // 2, i % 2)
+        for button, keys in ((self.generate_button, "Ctrl+Return"), (self.abort_button, "Escape"),
+                             (self.optimise_button, "Ctrl+R"), (self.save_button, "Ctrl+S"),
+                             (self.export_button, "Ctrl+E"), (self.simulate_button, "Ctrl+M")):
+            shortcut = QShortcut(QKeySequence(keys), self)
+            shortcut.activated.connect(lambda b=button: b.click() if b.isEnabled() else None)
+            button.setToolTip(f"{button.toolTip()} ({QKeySequence(keys).toString(QKeySequence.SequenceFormat.NativeText)})")
         self.generate_button.clicked.connect(self.generate)
         self.abort_button.clicked.connect(self.abort)
         self.optimise_button.clicked.connect(self.optimise)
@@ -579,11 +585,13 @@ class BuildRRTWindow(QMainWindow):
             self.planFinished.emit(None)
             return
         result: PlanResult = job.result
-        if result.edges is not None and len(result.edges):
-            # the exact final tree (the progress reports may thin out the last edges)
+        if result.edges is not None and len(result.edges) != self.tree_plot.edge_count():
+            # the exact final tree (when the reports missed some edges, e.g. the last ones);
+            # PlanResult.edges does not say which tree an edge is in, so it is drawn as one
             self.tree_plot.trees[0].set_edges(result.edges)
             self.tree_plot.trees[1].clear_edges()
         self._set_plan_result(result)
+        self._set_rrpc_result(None)
         if result.found:
             self.path_choice.setCurrentIndex(0)
             self._status(f"Path found by {result.planner}: {len(result.path)} configurations, "

@@ -458,3 +458,16 @@ def test_planner_process_aborts_only_the_job_it_was_asked_to(qtbot, engine):
         assert second.join(60.0) and second.result.found
     finally:
         assert proc.close(5.0)
+
+
+def test_keyboard_generate_and_escape_abort(qtbot, window, engine):
+    _enclose_goal(engine)
+    _configure(window, seed=5, iterations=10_000_000, timeout=600.0)
+    window.activateWindow()
+    qtbot.waitUntil(window.isActiveWindow, timeout=5000)
+    window.table.setFocus()
+    qtbot.keyClick(window.table, Qt.Key.Key_Return, Qt.KeyboardModifier.ControlModifier)
+    qtbot.waitUntil(lambda: window.busy, timeout=5000)
+    with qtbot.waitSignal(window.planFinished, timeout=5000) as blocker:
+        qtbot.keyClick(window.table, Qt.Key.Key_Escape)
+    assert blocker.args[0].stop_reason == "aborted"
