@@ -58,6 +58,9 @@ class CommandEditor(QMainWindow):
     """
 
     runFinished = Signal(object)
+    #: a core.model.Path: the robot's poses from the drives' actual positions after a generated
+    #: script ran (for the studio to show beside the planned path)
+    odometryReady = Signal(object)
 
     def __init__(self, engine: MobileRobotEngine | None = None, parent: QWidget | None = None):
         super().__init__(parent)
@@ -114,7 +117,15 @@ class CommandEditor(QMainWindow):
         self._make_toolbars()
         self._make_menus()
         self.status_label = QLabel()
+        self.pose_label = QLabel()
+        self.pose_label.setToolTip("The robot's pose from the simulated drives' positions (forward kinematics)")
+        self.statusBar().addPermanentWidget(self.pose_label)
         self.statusBar().addPermanentWidget(self.status_label)
+        self.live_track: list = []      # poses from the simulated drives while a generated script runs
+        self._live_counts: list | None = None
+        self._pose_timer = QTimer(self)
+        self._pose_timer.setInterval(40)
+        self._pose_timer.timeout.connect(self._sample_pose)
         self._update_actions()
         self._bridge = bridge_for(self.engine)
         self._bridge.changed.connect(self._on_engine_event)
@@ -537,10 +548,49 @@ class CommandEditor(QMainWindow):
         self.log_dock.raise_()
         self._log(f"— run on {self._describe_target(target)}, {_dt.datetime.now():%H:%M:%S}, "
                   f"{len(parser.commands)} commands")
+        self._start_live_pose(target)
         self.runner.start(parser)
         self._update_actions()
         self._status("Running…")
         return True
+
+    # -- the robot's pose from the simulated drives, live
+    def _drive_nodes_simulated(self) -> list[int] | None:
+        nodes = [d.node for d in self.engine.robot.drives]
+        if not nodes or self.simulated_robot is None or not set(nodes) <= set(self._sim_nodes):
+            return None
+        return nodes
+
+    def _start_live_pose(self, target: str) -> None:
+        self._pose_timer.stop()
+        self.live_track = []
+        self._live_counts = None
+        if target != TARGET_SIMULATED or "0x607A" not in self._run_source or not self._drive_nodes_simulated():
+            return
+        self._pose_timer.start()
+        self._sample_pose()
+
+    def _live_start_pose(self):
+        path = self.engine.path
+        return path.configurations[0] if path is not None and path.configurations else self.engine.robot.start
+
+    def _sample_pose(self) -> None:
+        from core.drives import pose_from_counts
+
+        nodes = self._drive_nodes_simulated()
+        if nodes is None:
+            return
+        counts = [self.simulated_robot[n].position for n in nodes]
+        robot = self.engine.robot
+        if all(c == 0 for c in counts):          # every drive homed at the start pose
+            self.live_track = [self._live_start_pose()]
+            self._live_counts = counts
+        elif self._live_counts is not None and counts != self._live_counts:
+            self.live_track.append(pose_from_counts(robot, self.live_track[-1], self._live_counts, counts))
+            self._live_counts = counts
+        if self.live_track:
+            p = self.live_track[-1]
+            self.pose_label.setText(f"robot x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}°")
 
     def do_command(self, text: str | None = None) -> bool:
         """The thesis's DoCommand: run one command at once (from the command line below the editor)."""
@@ -575,6 +625,9 @@ class CommandEditor(QMainWindow):
 
     def _on_finished(self, outcome: RunOutcome) -> None:
         self.last_outcome = outcome
+        if self._pose_timer.isActive():
+            self._sample_pose()
+            self._pose_timer.stop()
         self.editor.set_running_line(None)
         self.status_label.setText(f"last run: {outcome.status}")
         self.editor.setReadOnly(False)
@@ -626,6 +679,9 @@ class CommandEditor(QMainWindow):
         except Exception:
             return
         self.odometry = poses
+        from core.drives import odometry_path
+
+        self.odometryReady.emit(odometry_path(robot, start, samples))
         p, g = poses[-1], robot.goal
         self._log(f"— pose from the drives: x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}° "
                   f"(goal x={g.x:g} y={g.y:g} θ={math.degrees(g.theta):g}°, "
