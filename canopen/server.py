@@ -152,6 +152,8 @@ class CanOpenServer:
             check_bitrate(bitrate)
         with self._lock:
             self.close()
+            if bitrate is None:
+                bitrate = self.bitrate          # set by init() before open()
             bus = self._make_bus(interface.strip(), channel, bitrate, kwargs)
             self.interface, self.channel, self._bus_kwargs = interface.strip(), channel, dict(kwargs)
             if bitrate is not None:
@@ -185,11 +187,11 @@ class CanOpenServer:
         self._bus = bus
         self._owns_bus = owns
         self.bus_error = None
-        self._stop.clear()
+        self._stop = threading.Event()     # one per receiver thread: a stuck old one stays stopped
         now = time.monotonic()
         with self._state_cond:
             self._opened_at = now
-        self._rx_thread = threading.Thread(target=self._receive_loop, args=(bus,),
+        self._rx_thread = threading.Thread(target=self._receive_loop, args=(bus, self._stop),
                                            name="canopen-receiver", daemon=True)
         self._rx_thread.start()
 
@@ -291,9 +293,9 @@ class CanOpenServer:
             self.send_frame(CanMessage(cob_id, _as_bytes(data)))
 
     # ------------------------------------------------------------------ receiving
-    def _receive_loop(self, bus):
+    def _receive_loop(self, bus, stop: threading.Event):
         failures = 0
-        while not self._stop.is_set():
+        while not stop.is_set():
             try:
                 msg = bus.recv(timeout=0.05)
             except Exception as exc:
@@ -301,7 +303,7 @@ class CanOpenServer:
                 self.bus_error = f"receive error: {exc}"
                 if failures == 1:
                     log.warning("CAN receive failed: %s", exc)
-                self._stop.wait(min(0.5, 0.01 * failures))
+                stop.wait(min(0.5, 0.01 * failures))
                 continue
             failures = 0
             if msg is None:
@@ -880,12 +882,12 @@ class CanOpenServer:
             raise CanOpenError(f"SYNC period must be positive, got {period}")
         self._require_bus()
         self.stop_sync()
-        self._sync_stop.clear()
+        stop = self._sync_stop = threading.Event()
 
         def run():
             nxt = time.monotonic()
             counter = 0
-            while not self._sync_stop.is_set():
+            while not stop.is_set():
                 try:
                     if counter_overflow >= 2:
                         counter = counter % counter_overflow + 1
@@ -895,7 +897,9 @@ class CanOpenServer:
                 except CanOpenError:
                     break
                 nxt += period
-                self._sync_stop.wait(max(0.0, nxt - time.monotonic()))
+                if nxt < time.monotonic() - period:   # fell behind (a loaded machine): do not burst
+                    nxt = time.monotonic()
+                stop.wait(max(0.0, nxt - time.monotonic()))
 
         self._sync_thread = threading.Thread(target=run, name="canopen-sync", daemon=True)
         self._sync_thread.start()

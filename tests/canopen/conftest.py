@@ -67,9 +67,14 @@ def server(channel):
 
 
 @pytest.fixture
-def drive(channel):
-    """Drive 1 on the channel, manual time, no heartbeat (quiet bus for byte-exact checks)."""
+def drive(channel, request):
+    """Drive 1 on the channel, manual time, no heartbeat (quiet bus for byte-exact checks).
+    With the ``server`` fixture, the server has seen the boot-up before the test starts, so
+    the boot-up message cannot turn up later in a listener, trace or sniffer."""
+    server = request.getfixturevalue("server") if "server" in request.fixturenames else None
     d = SimulatedDrive(1, "virtual", channel, time_mode="manual", heartbeat_ms=0)
     d.start()
+    if server is not None:
+        server.wait_bootup(1, timeout=5)
     yield d
     d.stop()

@@ -399,3 +399,34 @@ def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
         done.set()
         t.join(timeout=2)
         responder.shutdown()
+
+
+def test_sync_producer_drives_sync_mode(channel):
+    server = CanOpenServer()
+    server.open("virtual", channel)
+    drive = SimulatedDrive(1, "virtual", channel, time_mode="sync", heartbeat_ms=0).start()
+    try:
+        counters = []
+        server.add_listener(lambda f: f.can_id == 0x080 and counters.append(f.data))
+        server.start_sync(0.005, counter_overflow=3)
+        import time
+        deadline = time.monotonic() + 5
+        while drive.sim_time < 0.1 and time.monotonic() < deadline:   # 10 SYNCs x 10 ms (1006h)
+            time.sleep(0.01)
+        server.stop_sync()
+        assert drive.sim_time >= 0.1
+        assert counters[:4] == [b"\x01", b"\x02", b"\x03", b"\x01"]
+    finally:
+        drive.stop()
+        server.close()
+
+
+def test_init_before_open_sets_the_rate(channel):
+    server = CanOpenServer()
+    server.init(125_000)
+    server.open("virtual", channel)
+    assert server.bitrate == 125_000 and server.is_open
+    with pytest.raises(CanOpenError, match="not a CANopen bit rate"):
+        server.init(42)
+    assert server.bitrate == 125_000
+    server.close()
