@@ -363,6 +363,8 @@ def _c_sdo_read(spec, args):
     sub = _num("SUB", args[2], 0, 255)
     dtype = _type(args[3])
     expect = _value(args[3].lower(), dtype, args[5], "expected VALUE") if len(args) == 6 else None
+    if expect is not None and dtype == dt.REAL32:
+        expect = dt.decode(dtype, dt.encode(dtype, expect))   # compare as the drive stores it
     return (node, index, sub, args[3].lower(), expect)
 
 

@@ -251,3 +251,16 @@ def test_trace_recorder_writes_asc(robot, server, chan, tmp_path):
     assert rec.count == len(frames)
     with pytest.raises(Exception, match="cannot record"):
         TraceRecorder(tmp_path / "trace.unknown-extension")
+
+
+def test_f32_expect_compares_as_stored(server, chan):
+    from canopen.devices import drive_object_dictionary   # it has no REAL32 object: add one
+    from canopen import datatypes as dt
+
+    od = drive_object_dictionary()
+    od.add_var(0x2100, "Gain", dt.REAL32, "rw", 0.0)
+    with SimulatedDrive(node_id=6, channel=chan, od=od):
+        p, result = run(server, "Open virtual:CHAN\nSdoWrite 6 0x2100 0 f32 0.1\nSdoRead 6 0x2100 0 f32 expect 0.1\n",
+                        chan)
+        assert result.completed
+        assert result.results[-1].value == pytest.approx(0.1)
