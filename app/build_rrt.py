@@ -841,7 +841,8 @@ class BuildRRTWindow(QMainWindow):
         if self._process is not None:
             ok = self._process.close(timeout) and ok
             self._process = None
-        self._stop_simulation()
+        if self._own_sim_control:
+            self._stop_simulation()  # a shared control (the main window's) keeps playing in 3D
         return ok
 
     def closeEvent(self, event: QCloseEvent) -> None:

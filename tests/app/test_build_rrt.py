@@ -471,3 +471,21 @@ def test_keyboard_generate_and_escape_abort(qtbot, window, engine):
     with qtbot.waitSignal(window.planFinished, timeout=5000) as blocker:
         qtbot.keyClick(window.table, Qt.Key.Key_Escape)
     assert blocker.args[0].stop_reason == "aborted"
+
+
+def test_opened_from_the_main_window_it_shares_the_simulation_control(qtbot, engine):
+    from app.main_window import MainWindow
+
+    main = MainWindow(engine)
+    qtbot.addWidget(main)
+    w = main.open_tool("build_rrt")
+    assert isinstance(w, BuildRRTWindow)
+    assert w.sim_control is main.sim_control and not w._own_sim_control
+    _configure(w, seed=3)
+    path = _plan(qtbot, w).path
+    assert w.save_path()
+    assert engine.path is not None and len(engine.path) == len(path)
+    qtbot.mouseClick(w.simulate_button, Qt.MouseButton.LeftButton)
+    assert main.sim_control.simulation() is w._sim
+    w.close()
+    assert w._process is None
