@@ -130,7 +130,13 @@ class CommandEditor(QMainWindow):
         self._bridge = bridge_for(self.engine)
         self._bridge.changed.connect(self._on_engine_event)
         self.set_text(NEW_SCRIPT)
+        self._open_first_project_script()
         self._update_title()
+
+    def _open_first_project_script(self) -> None:
+        scripts = [h for h in self.engine.project.scripts if h in self.engine.project.files]
+        if scripts:
+            self.open_project_script(scripts[0])
 
     # ------------------------------------------------------------------ construction
     def _dock(self, title, name, widget, area) -> QDockWidget:
@@ -740,9 +746,16 @@ class CommandEditor(QMainWindow):
         return False
 
     def _on_engine_event(self, event: str) -> None:
-        if event == "project" and self.project_href and self.project_href not in self.engine.project.files:
+        if event != "project" or self.is_running():
+            return
+        if not self.editor.document().isModified() and self.file_path is None:
+            # an untouched project script or the template: show the new project's script
             self.project_href = None
-            self._update_title()
+            self.set_text(NEW_SCRIPT)
+            self._open_first_project_script()
+        elif self.project_href and self.project_href not in self.engine.project.files:
+            self.project_href = None
+        self._update_title()
 
     def showEvent(self, event) -> None:  # noqa: N802
         super().showEvent(event)

@@ -253,6 +253,24 @@ def test_find_and_replace(qtbot, window):
     assert not bar.isVisible()
 
 
+def test_opens_the_project_script_and_follows_the_engine(qtbot, window, engine):
+    from app.bridge import bridge_for
+
+    bridge = bridge_for(engine)
+    assert window.project_href == "scripts/drives.cos"              # the project's script, at once
+    assert window.text() == engine.project.script_text("scripts/drives.cos")
+    with qtbot.waitSignal(bridge.changed, timeout=T, check_params_cb=lambda e: e == "project"):
+        engine.open(ROOT / "projects" / "differential.mrp")           # a project without scripts
+    assert window.project_href is None and window.text().startswith("# CANopen script")
+    with qtbot.waitSignal(bridge.changed, timeout=T, check_params_cb=lambda e: e == "project"):
+        engine.open(ROOT / "projects" / "maze.mrp")
+    assert window.project_href == "scripts/drives.cos"
+    window.set_text("Sync\n", modified=True)                        # an edited text stays
+    with qtbot.waitSignal(bridge.changed, timeout=T, check_params_cb=lambda e: e == "project"):
+        engine.open(ROOT / "projects" / "room.mrp")
+    assert window.text() == "Sync\n" and window.isWindowModified()
+
+
 def test_open_save_files_and_project_scripts(qtbot, window, engine, tmp_path):
     assert window.open_project_script("scripts/drives.cos")
     assert "Open virtual:robot" in window.text()
