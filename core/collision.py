@@ -367,6 +367,8 @@ class _FastPath:
 
     def __init__(self, mc: "MotionChecker"):
         self.max_dtheta = mc.max_dtheta
+        # the capsule radius: the robot radius plus the largest rotation margin
+        self.radius = float(mc.radius) + mc.rotation_tolerance + 1e-6
         self.pieces = []
         for piece, r in zip(convex_pieces(mc.robot.shape), mc.piece_radius):
             pts = [(float(x), float(y)) for x, y in piece]
@@ -388,32 +390,65 @@ class _FastPath:
                 axes = [(float(ax), float(ay), float(lo), float(hi)) for (ax, ay), lo, hi in
                         zip(mc.obs_axes[b], mc.obs_self_min[b], mc.obs_self_max[b])]
                 x0, y0, x1, y1 = (float(v) for v in mc.obs_box[b])
-                self.obstacles.append((x0, y0, x1, y1, verts, axes, bool(mc.obs_strict[b])))
+                aligned = all(abs(ax * ay) < 1e-15 for ax, ay, _, _ in axes)
+                # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
+                self.obstacles.append((x0, y0, x1, y1, verts, [] if aligned else axes, bool(mc.obs_strict[b])))
 
     def motion_free(self, ax: float, ay: float, at: float, bx: float, by: float, bt: float) -> bool:
         dth = (bt - at + _math.pi) % (2 * _math.pi) - _math.pi
         S = max(1, int(_math.ceil(abs(dth) / self.max_dtheta - 1e-12)))
         dx, dy = bx - ax, by - ay
+        eps = MOTION_EPS
+        # the whole motion stays within the robot radius R of the reference point's segment (a
+        # capsule): obstacles whose box misses the capsule's box are out of the question, and a
+        # capsule inside the convex wall needs no wall test
+        R = self.radius
+        cx0, cx1 = min(ax, bx) - R, max(ax, bx) + R
+        cy0, cy1 = min(ay, by) - R, max(ay, by) + R
+        relevant = [o for o in self.obstacles if not (cx1 < o[0] or o[2] < cx0 or cy1 < o[1] or o[3] < cy0)]
+        wx0, wy0, wx1, wy1 = self.wall_box
+        check_wall = True
+        if self.wall_convex:
+            lim_ok = True
+            for nx, ny, c in self.halfplanes:
+                lim = c - R - eps
+                if nx * ax + ny * ay > lim or nx * bx + ny * by > lim:
+                    lim_ok = False
+                    break
+            check_wall = not lim_ok
+        elif cx0 > wx0 and cy0 > wy0 and cx1 < wx1 and cy1 < wy1:
+            check_wall = False  # the pieces outside a non-convex wall are in ``relevant``
+        if not relevant and not check_wall:
+            return True
         sub = dth / S
+        if S > 1 and not self._sub_free(bx, by, bt, bx, by, bt, 0.0, 0.0, 0.0, relevant, check_wall):
+            return False  # the end pose first: a cheap, frequent reason to fail
+        for k in range(S):
+            t0, t1 = k / S, (k + 1) / S
+            if not self._sub_free(ax + dx * t0, ay + dy * t0, at + dth * t0, ax + dx * t1, ay + dy * t1,
+                                  at + dth * t1, sub, dx / S, dy / S, relevant, check_wall):
+                return False
+        return True
+
+    def _sub_free(self, x0, y0, th0, x1, y1, th1, sub, ddx, ddy, relevant, check_wall) -> bool:
+        """One sub-motion (rotation ``sub``, translation (ddx, ddy)) against the relevant obstacles."""
         cos, sin, hypot = _math.cos, _math.sin, _math.hypot
         eps = MOTION_EPS
         wx0, wy0, wx1, wy1 = self.wall_box
-        for k in range(S):
-            t0, t1 = k / S, (k + 1) / S
-            x0, y0, th0 = ax + dx * t0, ay + dy * t0, at + dth * t0
-            x1, y1, th1 = ax + dx * t1, ay + dy * t1, at + dth * t1
-            c0, s0, c1, s1 = cos(th0), sin(th0), cos(th1), sin(th1)
-            for pts, normals, r in self.pieces:
-                delta = r * sub * sub / 8.0
-                V0 = [(x0 + c0 * px - s0 * py, y0 + s0 * px + c0 * py) for px, py in pts]
-                if sub == 0.0:
-                    V1 = [(x + dx / S, y + dy / S) for x, y in V0] if (dx or dy) else []
-                else:
-                    V1 = [(x1 + c1 * px - s1 * py, y1 + s1 * px + c1 * py) for px, py in pts]
-                H = V0 + V1
-                xs = [p[0] for p in H]
-                ys = [p[1] for p in H]
-                hx0, hx1, hy0, hy1 = min(xs) - delta, max(xs) + delta, min(ys) - delta, max(ys) + delta
+        c0, s0 = cos(th0), sin(th0)
+        c1, s1 = (cos(th1), sin(th1)) if sub != 0.0 else (c0, s0)
+        for pts, normals, r in self.pieces:
+            delta = r * sub * sub / 8.0
+            V0 = [(x0 + c0 * px - s0 * py, y0 + s0 * px + c0 * py) for px, py in pts]
+            if sub == 0.0:
+                V1 = [(x + ddx, y + ddy) for x, y in V0] if (ddx or ddy) else []
+            else:
+                V1 = [(x1 + c1 * px - s1 * py, y1 + s1 * px + c1 * py) for px, py in pts]
+            H = V0 + V1
+            xs = [p[0] for p in H]
+            ys = [p[1] for p in H]
+            hx0, hx1, hy0, hy1 = min(xs) - delta, max(xs) + delta, min(ys) - delta, max(ys) + delta
+            if check_wall:
                 if hx0 < wx0 - eps or hy0 < wy0 - eps or hx1 > wx1 + eps or hy1 > wy1 + eps:
                     return False
                 for nx, ny, c in self.halfplanes:
@@ -421,60 +456,66 @@ class _FastPath:
                     for x, y in H:
                         if nx * x + ny * y > lim:
                             return False
-                hull_axes = None
-                for ox0, oy0, ox1, oy1, verts, oaxes, strict in self.obstacles:
-                    if hx1 < ox0 or ox1 < hx0 or hy1 < oy0 or oy1 < hy0:
+            hull_axes = None
+            for ox0, oy0, ox1, oy1, verts, oaxes, strict in relevant:
+                if hx1 < ox0 or ox1 < hx0 or hy1 < oy0 or oy1 < hy0:
+                    continue
+                need = delta + eps if strict else delta - eps
+                if not oaxes:  # axis-aligned: hx0.. already include delta
+                    if strict:
+                        if ox0 - hx1 > eps or hx0 - ox1 > eps or oy0 - hy1 > eps or hy0 - oy1 > eps:
+                            continue
+                    elif ox0 - hx1 >= -eps or hx0 - ox1 >= -eps or oy0 - hy1 >= -eps or hy0 - oy1 >= -eps:
                         continue
-                    need = delta + eps if strict else delta - eps
-                    separated = False
-                    # the obstacle's own axes first (they often separate at once)
-                    for ux, uy, lo, hi in oaxes:
-                        pmin = pmax = ux * H[0][0] + uy * H[0][1]
-                        for x, y in H:
-                            v = ux * x + uy * y
-                            if v < pmin:
-                                pmin = v
-                            elif v > pmax:
-                                pmax = v
-                        g = max(lo - pmax, pmin - hi)
-                        if (g > need) if strict else (g >= need):
-                            separated = True
-                            break
-                    if separated:
-                        continue
-                    if hull_axes is None:
-                        hull_axes = []
+                separated = False
+                # the obstacle's own axes first (they often separate at once)
+                for ux, uy, lo, hi in oaxes:
+                    pmin = pmax = ux * H[0][0] + uy * H[0][1]
+                    for x, y in H:
+                        v = ux * x + uy * y
+                        if v < pmin:
+                            pmin = v
+                        elif v > pmax:
+                            pmax = v
+                    g = max(lo - pmax, pmin - hi)
+                    if (g > need) if strict else (g >= need):
+                        separated = True
+                        break
+                if separated:
+                    continue
+                if hull_axes is None:
+                    hull_axes = []
+                    for nx, ny in normals:
+                        hull_axes.append((c0 * nx - s0 * ny, s0 * nx + c0 * ny))
+                    if sub != 0.0:
                         for nx, ny in normals:
-                            hull_axes.append((c0 * nx - s0 * ny, s0 * nx + c0 * ny))
-                        if sub != 0.0:
-                            for nx, ny in normals:
-                                hull_axes.append((c1 * nx - s1 * ny, s1 * nx + c1 * ny))
-                            bridges = [(q[0] - p[0], q[1] - p[1]) for p in V0 for q in V1]
-                        else:
-                            bridges = [(dx, dy)]
-                        for ex, ey in bridges:
-                            n = hypot(ex, ey)
-                            if n > 1e-15:
-                                hull_axes.append((-ey / n, ex / n))
-                    for ux, uy in hull_axes:
-                        hmin = hmax = ux * H[0][0] + uy * H[0][1]
-                        for x, y in H:
-                            v = ux * x + uy * y
-                            if v < hmin:
-                                hmin = v
-                            elif v > hmax:
-                                hmax = v
-                        omin = omax = ux * verts[0][0] + uy * verts[0][1]
-                        for x, y in verts:
-                            v = ux * x + uy * y
-                            if v < omin:
-                                omin = v
-                            elif v > omax:
-                                omax = v
-                        g = max(omin - hmax, hmin - omax)
-                        if (g > need) if strict else (g >= need):
-                            separated = True
-                            break
-                    if not separated:
-                        return False
+                            hull_axes.append((c1 * nx - s1 * ny, s1 * nx + c1 * ny))
+                        bridges = [(q[0] - p[0], q[1] - p[1]) for p in V0 for q in V1]
+                    else:
+                        bridges = [(ddx, ddy)]
+                    for ex, ey in bridges:
+                        n = hypot(ex, ey)
+                        if n > 1e-15:
+                            hull_axes.append((-ey / n, ex / n))
+                for ux, uy in hull_axes:
+                    hmin = hmax = ux * H[0][0] + uy * H[0][1]
+                    for x, y in H:
+                        v = ux * x + uy * y
+                        if v < hmin:
+                            hmin = v
+                        elif v > hmax:
+                            hmax = v
+                    omin = omax = ux * verts[0][0] + uy * verts[0][1]
+                    for x, y in verts:
+                        v = ux * x + uy * y
+                        if v < omin:
+                            omin = v
+                        elif v > omax:
+                            omax = v
+                    g = max(omin - hmax, hmin - omax)
+                    if (g > need) if strict else (g >= need):
+                        separated = True
+                        break
+                if not separated:
+                    return False
         return True

@@ -55,7 +55,7 @@ class RRT:
         reason = None
         if failed_endpoints(space, start, goal):
             reason = "max-iterations" if problem.max_iterations == 0 else None
-        elif space.goal_connect(start, goal):
+        elif problem.options.get("direct", True) and space.goal_connect(start, goal):
             found_at = tree.add(goal, 0)
         while found_at < 0:
             reason = run.stop_reason()
@@ -65,14 +65,11 @@ class RRT:
             q_rand = sampler.sample()
             i_near = tree.nearest(q_rand)
             q_near = tree.nodes[i_near]
-            s = step
             q_new = None
-            while s >= min_step - 1e-12:
-                cand = space.steer(q_near, q_rand, s)
+            for cand in space.candidates(q_near, q_rand, step, min_step):
                 if space.motion_free(q_near, cand):
                     q_new = cand
                     break
-                s *= 0.5
             if q_new is None or space.distance(q_near, q_new) <= 1e-12:
                 continue
             i_new = tree.add(q_new, i_near)

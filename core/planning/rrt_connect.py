@@ -38,9 +38,12 @@ class _OmniOps:
     def nearest(self, tree: Tree, q, backward: bool) -> int:
         return tree.nearest(q)
 
-    def extend(self, tree: Tree, i: int, target, step: float, backward: bool):
-        q = self.space.steer(tree.nodes[i], target, step)
-        return q if self.space.motion_free(tree.nodes[i], q) else None
+    def extend(self, tree: Tree, i: int, target, step: float, backward: bool, min_step: float | None = None):
+        a = tree.nodes[i]
+        for q in self.space.candidates(a, target, step, step if min_step is None else min_step):
+            if self.space.motion_free(a, q):
+                return q
+        return None
 
     def junction(self, a, b) -> bool:
         """Start-tree vertex a to goal-tree vertex b."""
@@ -70,7 +73,7 @@ class _DiffOps:
         excess[0] = 0.0  # the goal takes any heading
         return int(np.argmin(d + self.pen * excess))
 
-    def extend(self, tree: Tree, i: int, target, step: float, backward: bool):
+    def extend(self, tree: Tree, i: int, target, step: float, backward: bool, min_step: float | None = None):
         if not backward:
             q = self.space.steer(tree.nodes[i], target, step)
             return q if self.space.motion_free(tree.nodes[i], q) else None
@@ -128,6 +131,11 @@ class RRTConnect:
         trees = [Tree(start, space), Tree(goal, space)]
         run.watch(*trees)
         step = float(problem.step)
+        # CONNECT makes long motions cheap: no step halving by default, and translations first
+        # (they keep the heading the start or goal has, which is what narrow passages need)
+        min_step = float(problem.options.get("min_step", step))
+        if not diff and "translate_first" not in problem.options:
+            space.translate_first = True
         max_connect = int(problem.options.get("connect_steps", 10_000))
         link = None  # (start-tree vertex, goal-tree vertex)
         reason = None
@@ -140,7 +148,7 @@ class RRTConnect:
 
         if failed_endpoints(space, start, goal):
             pass
-        elif junction(0, 0):
+        elif problem.options.get("direct", True) and junction(0, 0):
             link = (0, 0)
         k = 0  # the tree that extends this iteration
         while link is None:
@@ -151,7 +159,7 @@ class RRTConnect:
             ta, tb = trees[k], trees[1 - k]
             q_rand = sampler.sample()
             i_near = ops.nearest(ta, q_rand, backward=k == 1)
-            q_new = ops.extend(ta, i_near, q_rand, step, backward=k == 1)
+            q_new = ops.extend(ta, i_near, q_rand, step, backward=k == 1, min_step=min_step)
             if q_new is not None and space.distance(ta.nodes[i_near], q_new) > 1e-12:
                 i_new = ta.add(q_new, i_near)
                 # CONNECT the other tree to q_new: the whole way at once, else step by step

@@ -84,7 +84,7 @@ class RRTStar:
 
         if failed_endpoints(space, start, goal):
             stop_at = -1
-        elif space.goal_connect(start, goal):
+        elif problem.options.get("direct", True) and space.goal_connect(start, goal):
             goal_links.add(0)
             stop_at = 0
         while stop_at is None or (stop_at >= 0 and run.iterations < stop_at):
@@ -95,13 +95,11 @@ class RRTStar:
             q_rand = sampler.sample()
             i_near = tree.nearest(q_rand)
             q_near = tree.nodes[i_near]
-            s, q_new = step, None
-            while s >= min_step - 1e-12:
-                cand = space.steer(q_near, q_rand, s)
+            q_new = None
+            for cand in space.candidates(q_near, q_rand, step, min_step):
                 if space.motion_free(q_near, cand):
                     q_new = cand
                     break
-                s *= 0.5
             if q_new is None or dist(q_near, q_new) <= 1e-12:
                 continue
             n = len(tree)

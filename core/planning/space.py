@@ -64,6 +64,8 @@ class OmniSpace:
         # theta weighs like the arc the farthest footprint vertex travels
         self.w = float(problem.options.get("angle_weight", checker.radius))
         self.bend = float(problem.options.get("bend", 0.0))
+        self.translate_fallback = bool(problem.options.get("translate_fallback", True))
+        self.translate_first = bool(problem.options.get("translate_first", False))
         self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
 
     def distances(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -96,6 +98,33 @@ class OmniSpace:
         if n <= step:
             return self._add(a, d)
         return self._add(a, d * (step / n))
+
+    def steer_translation(self, a: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
+        """NEW_CONF restricted to a translation (theta of a kept): the thesis's NEW_CONF may apply
+        a transformation condition; this one lets the tree slide through passages that only a
+        constant heading fits."""
+        t = np.array([target[0], target[1], a[2]])
+        return self.steer(a, t, step) if self.bend == 0.0 else self._steer_plain(a, t, step)
+
+    def _steer_plain(self, a, target, step):
+        d = self.delta(a, target)
+        n = math.sqrt(d @ d)
+        return self._add(a, d if n <= step else d * (step / n))
+
+    def candidates(self, a: np.ndarray, target: np.ndarray, step: float, min_step: float):
+        """The new configurations tried in turn (the variable step): the full step towards the
+        target, the same step as a pure translation, then both again at half the step ..."""
+        s = step
+        rotates = abs(_wrap(target[2] - a[2])) > 1e-9
+        while s >= min_step - 1e-12:
+            if self.translate_first and rotates:
+                yield self.steer_translation(a, target, s)
+                yield self.steer(a, target, s)
+            else:
+                yield self.steer(a, target, s)
+                if self.translate_fallback and rotates:
+                    yield self.steer_translation(a, target, s)
+            s *= 0.5
 
     def _add(self, a, d):
         return np.array([a[0] + d[0], a[1] + d[1], _wrap(a[2] + d[2] / self.w)])
@@ -146,6 +175,12 @@ class DiffSpace:
         h = _wrap(a[2] + turn)
         s = min(step, n)
         return np.array([a[0] + s * math.cos(h), a[1] + s * math.sin(h), h])
+
+    def candidates(self, a: np.ndarray, target: np.ndarray, step: float, min_step: float):
+        s = step
+        while s >= min_step - 1e-12:
+            yield self.steer(a, target, s)
+            s *= 0.5
 
     def _motions(self, a: np.ndarray, b: np.ndarray, final_theta: float | None = None):
         """The rotation at a and the straight drive to b (b's position) as motion arrays, and
