@@ -198,6 +198,10 @@ class BuildRRTWindow(QMainWindow):
             self.sim_control.frameChanged.connect(self._on_frame)
             if self._own_sim_control:
                 self._sim_box.layout().addWidget(self.sim_control)
+            else:
+                note = QLabel("Simulate plays on the main window's simulation control (3D view and here).")
+                note.setStyleSheet("color: #555;")
+                self._sim_box.layout().addWidget(note)
         else:
             note = QLabel("Simulation control not available.")
             note.setStyleSheet("color: #777;")
