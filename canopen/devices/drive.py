@@ -410,10 +410,13 @@ class SimulatedDrive(SimulatedNode):
         v_brake = math.sqrt(2.0 * dec * abs(d))
         v_des = direction * min(vmax, v_brake)
         moving_towards = self._vel * direction >= 0
-        rate = acc if moving_towards and abs(v_des) > abs(self._vel) else dec
         v0 = self._vel
-        dv = rate * h
-        v1 = v_des if abs(v_des - v0) <= dv else v0 + math.copysign(dv, v_des - v0)
+        if moving_towards and abs(v_des) <= abs(v0):
+            v1 = v_des          # on the braking curve: follow it (deceleration = dec, up to rounding)
+        else:
+            rate = acc if moving_towards else dec
+            dv = rate * h
+            v1 = v_des if abs(v_des - v0) <= dv else v0 + math.copysign(dv, v_des - v0)
         step = 0.5 * (v0 + v1) * h
         if (self._target - (self._pos + step)) * direction <= 0 or (abs(d) <= abs(step) + 1e-9):
             self._arrive()

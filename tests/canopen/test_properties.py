@@ -56,3 +56,32 @@ def test_eds_round_trip(heartbeat, target, name):
     assert back.find("Target position").default == target
     assert back.find(0x1008).default == name
     assert struct.pack("<i", back.find(0x607A).default) == struct.pack("<i", target)
+
+
+def _write(drive, index, fmt, value):
+    drive.write_object(drive.od.get(index), struct.pack(fmt, value))
+
+
+@settings(max_examples=40, deadline=None)
+@given(target=st.integers(-200_000, 200_000), start=st.integers(-5000, 5000),
+       velocity=st.integers(100, 50_000), accel=st.integers(1000, 500_000))
+def test_profile_position_reaches_any_target_on_a_trapezoid(target, start, velocity, accel):
+    """Without a bus: the drive's object interface, its state machine and its axis."""
+    from canopen.devices import SimulatedDrive
+    drive = SimulatedDrive(1, time_mode="manual")
+    drive._pos = float(start)
+    _write(drive, 0x6060, "<b", 1)
+    for cw in (0x06, 0x07, 0x0F):
+        _write(drive, 0x6040, "<H", cw)
+    assert drive.state == "operation enabled"
+    _write(drive, 0x6081, "<I", velocity)
+    _write(drive, 0x6083, "<I", accel)
+    _write(drive, 0x6084, "<I", accel)
+    _write(drive, 0x607A, "<i", target)
+    _write(drive, 0x6040, "<H", 0x1F)
+    _write(drive, 0x6040, "<H", 0x0F)
+    d = abs(target - start)
+    ideal = d / velocity + velocity / accel if d >= velocity ** 2 / accel else 2 * (d / accel) ** 0.5
+    used = drive.run_until(lambda dr: dr.target_reached, max_time=ideal * 1.05 + 0.1, step=0.01)
+    assert drive.position == target and drive.velocity == 0
+    assert used >= ideal - 0.011
