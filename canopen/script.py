@@ -175,7 +175,7 @@ class ScriptRun:
     cancelled: bool = False
     elapsed: float = 0.0
 
-    def values(self, name: str | None = None) -> list[tuple[int, object]]:
+    def values(self) -> list[tuple[int, object]]:
         """``(line, value)`` of every step that produced a value (SdoRead)."""
         return [(r.line, r.value) for r in self.results if r.value is not None]
 

@@ -428,11 +428,21 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
 def positions_from_run(run, nodes: list[int], script: str) -> list[list[int]]:
     """The drives' actual positions read by an exported script's ``SdoRead NODE 0x6064`` steps,
     grouped into one sample per motion end (the first sample: the start)."""
+    from canopen.script import parse_int, strip_comment
+
     lines = script.splitlines()
     per: dict[int, list[int]] = {n: [] for n in nodes}
     for r in run.results:
-        words = lines[r.line - 1].split()
-        if len(words) >= 3 and words[0].lower() == "sdoread" and int(words[2], 0) == 0x6064:
-            per[int(words[1], 0)].append(int(r.value))
+        if r.value is None or not 1 <= r.line <= len(lines):
+            continue
+        words = strip_comment(lines[r.line - 1]).split()
+        if len(words) < 3 or words[0].lower() != "sdoread":
+            continue
+        try:
+            node, index = parse_int(words[1]), parse_int(words[2])
+        except ValueError:
+            continue
+        if index == 0x6064 and node in per:
+            per[node].append(int(r.value))
     count = min(len(v) for v in per.values()) if per else 0
     return [[per[n][k] for n in nodes] for k in range(count)]

@@ -53,7 +53,8 @@ def test_read_identity(chan):
     with SimulatedDrive(1, channel=chan) as drive:
         result = run("read-identity.cos", chan)
         assert result.completed
-        values = [r.value for r in result.results if r.value is not None]
+        values = [v for _, v in result.values()]
+        assert [line for line, _ in result.values()] == [3, 4, 5, 6, 7, 8, 9]
         assert values[0] == 0x00020192
         assert values[3] == drive.od.get(0x1018, 4).value
 
