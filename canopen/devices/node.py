@@ -612,11 +612,14 @@ class _SdoServer:
             if cs == _sdo.CCS_BLOCK_UPLOAD:
                 return self._block_upload(cmd, index, sub, data)
             raise SdoAbort(_sdo.ABORT_COMMAND)
-        except SdoAbort as exc:
+        except Exception as exc:
+            code = exc.code if isinstance(exc, SdoAbort) else _sdo.ABORT_GENERAL
+            if not isinstance(exc, SdoAbort):
+                log.exception("simulated node %s: SDO request failed", self.node.node_id)
             if self.state is not None and cs in (0, 3, 5, 6) and len(self.state) > 2:
                 index, sub = self.state[2], self.state[3]
             self.state = None
-            return [_sdo.abort(index, sub, exc.code)]
+            return [_sdo.abort(index, sub, code)]
 
     def _var(self, index, sub) -> Variable:
         var = self.node.od.get(index, sub)

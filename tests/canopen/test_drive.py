@@ -430,3 +430,20 @@ def test_init_before_open_sets_the_rate(channel):
         server.init(42)
     assert server.bitrate == 125_000
     server.close()
+
+
+def test_broken_device_code_answers_general_error(channel, server):
+    class Broken(SimulatedDrive):
+        def after_write(self, var, value, old):
+            if var.index == 0x607A:
+                raise RuntimeError("bug in the device")
+            super().after_write(var, value, old)
+
+    drive = Broken(3, "virtual", channel, time_mode="manual", heartbeat_ms=0).start()
+    try:
+        with pytest.raises(SdoAbortError) as info:
+            server.sdo_write(3, 0x607A, 0, struct.pack("<i", 1))
+        assert info.value.code == 0x08000000 and info.value.meaning == "general error"
+        assert server.sdo_read(3, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    finally:
+        drive.stop()
