@@ -706,8 +706,9 @@ class CommandEditor(QMainWindow):
         self.target_combo.setEnabled(not running)
 
     # ------------------------------------------------------------------ generate
-    def generate_from_path(self, *, time_scale: float = 1.0) -> bool:
-        """Turn the engine's planned path into a script and open it in the editor."""
+    def generate_from_path(self, *, time_scale: float = 1.0, **options) -> bool:
+        """Turn the engine's planned path into a script and open it in the editor
+        (``options`` go to ``core.drives.export_script``, e.g. ``margin_ms``, ``verify``)."""
         from core.drives import DriveError, export_script
 
         path = self.engine.path
@@ -721,7 +722,8 @@ class CommandEditor(QMainWindow):
             bus = f"{self.interface_combo.currentText()}:{self.channel_edit.text().strip() or 'can0'}"
             bitrate = self.bitrate_combo.currentText()
         try:
-            text = export_script(self.engine.project, path, bus=bus, bitrate=bitrate, time_scale=time_scale)
+            text = export_script(self.engine.project, path, bus=bus, bitrate=bitrate, time_scale=time_scale,
+                                 **options)
         except DriveError as e:
             return self._fail(f"Cannot generate a script: {e}")
         self.file_path, self.project_href = None, "scripts/path.cos"

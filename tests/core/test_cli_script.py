@@ -110,8 +110,9 @@ def test_export_script_then_run_it(tmp_path, capsys):
     out = tmp_path / "room.cos"
     path = _hand_path(tmp_path)
     assert main(["export-script", str(ROOT / "projects" / "room.mrp"), "--path", str(path), "--out", str(out),
-                 "--time-scale", "40"]) == 0
+                 "--time-scale", "40", "--no-verify"]) == 0
     assert "motions for drives [1, 2, 3]" in capsys.readouterr().out
+    assert "expect" not in out.read_text().split("# motion 1/")[1]    # --no-verify: no position checks
     assert main(["script", "check", str(out)]) == 0
     assert main(["script", "run", str(out), "--simulate-drives", "1,2,3", "-q"]) == 0
 

@@ -7,6 +7,9 @@ import itertools
 import math
 import os
 import pathlib
+import re
+import threading
+import time
 
 import sys
 
@@ -50,6 +53,63 @@ def planned_path(project):
     return path
 
 
+_CHECK = re.compile(r"SdoRead\s+(\d+)\s+0x6064\s+0\s+i32\s+expect\s+(-?\d+)", re.IGNORECASE)
+
+
+def _until_reached(sim, timeout=10.0):
+    """A progress callback that holds a position check until the simulated drive got there: the
+    drives run in real time on a shared machine, so a slow tick must not fail the geometry test
+    (the script's Sleep times are checked in simulated time by test_sleep_covers_every_motion)."""
+    def progress(ev):
+        m = _CHECK.match(ev.text) if ev.kind == "start" else None
+        if m:
+            drive, target = sim[int(m.group(1))], int(m.group(2))
+            deadline = time.monotonic() + timeout
+            while drive.position != target and time.monotonic() < deadline:
+                threading.Event().wait(0.005)
+    return progress
+
+
+@pytest.mark.parametrize("name", ["room", "differential"])
+def test_sleep_covers_every_motion(name):
+    """In simulated time (manual mode, no bus), every drive reaches each motion's target within
+    the time the exported script sleeps for that motion."""
+    from canopen import datatypes as dt
+    from canopen.devices import SimulatedDrive
+
+    project = read_project(ROOT / "projects" / f"{name}.mrp")
+    robot = project.robot
+    s, g = robot.start, robot.goal
+    path = Path([s, Pose((s.x + g.x) / 2, s.y + 0.7, 1.2), g])
+    traj = plan_drives(robot, path)
+    text = export_script(project, path)
+    sleeps = [int(line.split()[1]) for line in text.splitlines() if line.startswith("Sleep ")]
+    assert len(sleeps) == len(traj.motions)
+    drives = [SimulatedDrive(d.node, channel=f"unused-{name}", time_mode="manual") for d in robot.drives]
+
+    def write(drive, index, value, dtype):
+        drive.write_object(drive.od.get(index, 0), dt.encode(dtype, value))
+
+    for d in drives:
+        for cw in (0x06, 0x07, 0x0F):
+            write(d, 0x6040, cw, dt.UNSIGNED16)
+        write(d, 0x6060, 1, dt.INTEGER8)
+    for m, sleep_ms in zip(traj.motions, sleeps):
+        assert sleep_ms / 1000 >= m.duration
+        for i, d in enumerate(drives):
+            write(d, 0x607A, m.targets[i], dt.INTEGER32)
+            write(d, 0x6081, m.velocity[i], dt.UNSIGNED32)
+            write(d, 0x6083, m.acceleration[i], dt.UNSIGNED32)
+            write(d, 0x6084, m.acceleration[i], dt.UNSIGNED32)
+            write(d, 0x6040, 0x1F, dt.UNSIGNED16)
+        for d in drives:
+            d.advance(m.duration * 1.02 + 0.002)     # the script sleeps 2 % + a margin longer
+        assert [d.position for d in drives] == m.targets
+        assert all(d.target_reached for d in drives)
+        for d in drives:
+            write(d, 0x6040, 0x0F, dt.UNSIGNED16)
+
+
 @pytest.mark.parametrize("name", SAMPLES)
 def test_export_run_and_recover_the_goal(name):
     project = read_project(ROOT / "projects" / f"{name}.mrp")
@@ -65,7 +125,7 @@ def test_export_run_and_recover_the_goal(name):
             parser = CommandParser(server, redirect_open=("virtual", channel))
             parser.set_source(text)
             assert parser.compile() == []
-            run = parser.execute()
+            run = parser.execute(progress=_until_reached(sim))
             assert run.completed and all(r.ok for r in run.results)
             assert all(sim[n].state == OPERATION_ENABLED for n in nodes)
             final = [sim[n].position for n in nodes]
