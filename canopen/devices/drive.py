@@ -16,11 +16,9 @@ in increments/s, accelerations in increments/s².
 from __future__ import annotations
 
 import math
-import time
 
 from .. import datatypes as dt
 from .. import sdo as _sdo
-from ..nmt import NodeState
 from ..od import ObjectDictionary, Variable
 from .node import SdoAbort, SimulatedNode, add_cia301_objects, add_pdo_objects
 

@@ -18,8 +18,7 @@ from .. import datatypes as dt
 from .. import lss as _lss
 from .. import sdo as _sdo
 from ..errors import BusError
-from ..messages import (COB_HEARTBEAT, COB_LSS_MASTER, COB_LSS_SLAVE, COB_NMT, COB_SYNC, COB_TIME,
-                        CanMessage)
+from ..messages import COB_HEARTBEAT, COB_LSS_MASTER, COB_LSS_SLAVE, COB_NMT, COB_TIME, CanMessage
 from ..nmt import NmtCommand, NodeState
 from ..od import ObjectDictionary, Variable
 

@@ -6,7 +6,6 @@ import pytest
 from canopen import CanOpenServer, lss, nmt, sdo
 from canopen.devices import SimulatedDrive
 
-from co_helpers import enable  # noqa: F401
 
 
 def test_sdo_expedited_download_and_upload_bytes(server, drive, sniffer):
