@@ -13,13 +13,14 @@ import datetime as _dt
 import itertools
 import math
 import os
+import pathlib
 import re
 
 from PySide6.QtCore import Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QKeySequence
+from PySide6.QtGui import QAction, QIcon, QKeySequence
 from PySide6.QtWidgets import (QComboBox, QDockWidget, QFileDialog, QInputDialog, QLabel, QLineEdit,
                                QListWidget, QListWidgetItem, QMainWindow, QMessageBox, QPlainTextEdit,
-                               QToolBar, QVBoxLayout, QWidget)
+                               QStyle, QToolBar, QVBoxLayout, QWidget)
 
 import can
 
@@ -38,6 +39,7 @@ TARGET_SCRIPT = "script"
 _TARGET_LABELS = {TARGET_SIMULATED: "Simulated robot", TARGET_BUS: "Bus", TARGET_SCRIPT: "As the script's Open says"}
 _channels = itertools.count(1)
 _HREF_RE = re.compile(r"^[A-Za-z0-9_\-./ ]+\.cos$")
+ICON_DIR = pathlib.Path(__file__).resolve().parents[2] / "resources" / "icons"
 
 NEW_SCRIPT = """# CANopen script: one command per line, '#' or '//' start a comment
 Open virtual:robot
@@ -192,15 +194,32 @@ class CommandEditor(QMainWindow):
         self.act_generate = self._action("&Generate from path", self.generate_from_path, None,
                                          "A script that drives the robot's wheels along the planned path")
 
+    def _set_icons(self) -> None:
+        st = self.style()
+        P = QStyle.StandardPixmap
+        for action, pixmap in ((self.act_new, P.SP_FileIcon), (self.act_open, P.SP_DialogOpenButton),
+                               (self.act_save, P.SP_DialogSaveButton), (self.act_undo, P.SP_ArrowBack),
+                               (self.act_redo, P.SP_ArrowForward), (self.act_find, P.SP_FileDialogContentsView),
+                               (self.act_compile, P.SP_DialogApplyButton), (self.act_run, P.SP_MediaPlay),
+                               (self.act_stop, P.SP_MediaStop), (self.act_generate, P.SP_ArrowRight)):
+            action.setIcon(st.standardIcon(pixmap))
+        icon = ICON_DIR / "command-editor.svg"
+        if icon.is_file():
+            self.setWindowIcon(QIcon(str(icon)))
+
     def _make_toolbars(self) -> None:
+        self._set_icons()
         tb = QToolBar("Edit", self)
         tb.setObjectName("EditToolBar")
+        tb.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextBesideIcon)
         tb.addActions([self.act_new, self.act_open, self.act_save])
         tb.addSeparator()
         tb.addActions([self.act_undo, self.act_redo, self.act_cut, self.act_copy, self.act_paste, self.act_find])
         self.addToolBar(tb)
+        self.addToolBarBreak()
         rb = QToolBar("Run", self)
         rb.setObjectName("RunToolBar")
+        rb.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextBesideIcon)
         rb.addActions([self.act_compile, self.act_run, self.act_stop])
         rb.addSeparator()
         rb.addWidget(QLabel(" Run on: "))
