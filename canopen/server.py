@@ -109,6 +109,7 @@ class CanOpenServer:
         self._heartbeat_seen: dict[int, float] = {}
         self._guard_toggle: dict[int, int] = {}
         self._guarding: dict[int, tuple[threading.Event, threading.Thread]] = {}
+        self._state_callbacks: list[Callable[[int, NodeState, bool], None]] = []
         self._guard_lost: set[int] = set()
         self._emcy_cond = threading.Condition()
         self.emergencies: collections.deque[Emergency] = collections.deque(maxlen=256)
@@ -432,14 +433,27 @@ class CanOpenServer:
             state = NodeState(raw)
         except ValueError:
             return
+        bootup = state is NodeState.INITIALISING
         with self._state_cond:
-            if state is NodeState.INITIALISING:
+            if bootup:
                 self._bootup_times[node] = now
                 self._guard_toggle.pop(node, None)     # the node starts toggling afresh
                 state = NodeState.PRE_OPERATIONAL   # a node enters pre-operational after boot-up
+            changed = bootup or self._states.get(node) != state
             self._states[node] = state
             self._state_times[node] = now
             self._state_cond.notify_all()
+        if changed:
+            for cb in list(self._state_callbacks):
+                try:
+                    cb(node, state, bootup)
+                except Exception:
+                    log.exception("node state callback failed")
+
+    def on_node_state(self, callback: Callable[[int, NodeState, bool], None]) -> None:
+        """Call ``callback(node, state, bootup)`` from the receiver thread whenever a node
+        boots (``bootup`` True) or reports a different NMT state."""
+        self._state_callbacks.append(callback)
 
     def node_state(self, node: int) -> NodeState | None:
         """Last NMT state reported by ``node`` (boot-up, heartbeat or guarding), or None."""
@@ -1134,6 +1148,23 @@ class CanOpenServer:
         return replay(path, self, speed, only, cancel)
 
     # ------------------------------------------------------------------ misc
+    def identify(self, node: int, timeout: float | None = None) -> dict[str, object]:
+        """Device type, name and identity (1000h, 1008h, 1018h) of ``node``; objects the
+        node does not have are left out."""
+        out: dict[str, object] = {}
+        items = [("device_type", 0x1000, 0, "<I"), ("name", 0x1008, 0, None), ("vendor_id", 0x1018, 1, "<I"),
+                 ("product_code", 0x1018, 2, "<I"), ("revision", 0x1018, 3, "<I"), ("serial", 0x1018, 4, "<I")]
+        for key, index, sub, fmt in items:
+            try:
+                raw = self.sdo_read(node, index, sub, timeout)
+            except SdoAbortError:
+                continue
+            if fmt is None:
+                out[key] = raw.split(b"\x00", 1)[0].decode("latin-1")
+            elif len(raw) == 4:
+                out[key] = struct.unpack(fmt, raw)[0]
+        return out
+
     def scan(self, nodes: Iterable[int] = range(1, 128), timeout: float = 0.05) -> list[int]:
         """Nodes that answer an SDO read of 1000h (device type)."""
         found = []

@@ -447,3 +447,24 @@ def test_broken_device_code_answers_general_error(channel, server):
         assert server.sdo_read(3, 0x1000, 0) == struct.pack("<I", 0x00020192)
     finally:
         drive.stop()
+
+
+def test_identify_scan_and_state_callbacks(channel):
+    server = CanOpenServer(sdo_timeout=0.5)
+    server.open("virtual", channel)
+    events = []
+    server.on_node_state(lambda node, state, bootup: events.append((node, str(state), bootup)))
+    with SimulatedRobot((2, 5), "virtual", channel, time_mode="manual", heartbeat_ms=0):
+        server.wait_bootup(2, timeout=2)
+        server.wait_bootup(5, timeout=2)
+        assert server.scan(range(1, 7), timeout=0.05) == [2, 5]
+        info = server.identify(5)
+        assert info == {"device_type": 0x00020192, "name": "MRS simulated CiA 402 drive",
+                        "vendor_id": 0x004D5253, "product_code": 0x0402, "revision": 0x00010000, "serial": 0x1005}
+        server.nmt_start(5)
+        server.wait_state(5, "operational", timeout=2)
+        server.wait_state(5, "operational", timeout=2)     # a second wait: state already fresh
+    assert sorted(events[:2]) == [(2, "pre-operational", True), (5, "pre-operational", True)]
+    assert (5, "operational", False) in events
+    assert events.count((5, "operational", False)) == 1   # reported once per change
+    server.close()
