@@ -131,6 +131,10 @@ def _worker_main(requests, responses, aborted_up_to) -> None:  # runs in the chi
         _os.nice(10)
     except (AttributeError, OSError):
         pass
+    try:  # pay the imports now, not at the first Generate
+        import core.planning  # noqa: F401
+    except Exception:  # noqa: BLE001 - reported by the first request that needs it
+        pass
 
     while True:
         req = requests.get()
@@ -190,6 +194,7 @@ class PlannerProcess:
         self._closed = False
         self._reader = threading.Thread(target=self._read, name="build-rrt-reader", daemon=True)
         self._reader.start()
+        self._requests.put((0, "ping", None))  # starts the queue's feeder thread now, not at the first click
 
     def _start_without_main(self) -> None:
         """Start the child without re-running the parent's ``__main__`` script in it.
