@@ -84,7 +84,7 @@ def test_generate_plans_a_valid_path_and_draws_tree_and_path(qtbot, window, engi
     assert window.generate_button.isEnabled()
     items_before = len(window.tree_plot.getPlotItem().items)
     result = _plan(qtbot, window)
-    # thousands of edges, but no new graphics items: the tree is one item fed from arrays
+    # hundreds of edges, but no new graphics items: the tree is one item fed from arrays
     assert len(window.tree_plot.getPlotItem().items) == items_before
     assert result is not None and result.found, window.status_label.text()
     path = window.raw_path
