@@ -65,7 +65,7 @@ class OmniSpace:
         self.w = float(problem.options.get("angle_weight", checker.radius))
         self.bend = float(problem.options.get("bend", 0.0))
         self.translate_fallback = bool(problem.options.get("translate_fallback", True))
-        self.translate_first = bool(problem.options.get("translate_first", False))
+        self.translate_first = bool(problem.options.get("translate_first", True))
         self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
 
     def distances(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:

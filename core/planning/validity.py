@@ -36,7 +36,29 @@ def path_array(path) -> np.ndarray:
     return np.asarray(path, dtype=float).reshape(-1, 3)
 
 
+def dedupe(arr: np.ndarray, differential: bool) -> np.ndarray:
+    """Drop inner configurations that repeat the previous one (for a differential robot: the
+    previous position, since an inner configuration's heading follows from the segments)."""
+    a = np.asarray(arr, dtype=float)
+    if len(a) < 3:
+        return a
+    keep = [0]
+    for i in range(1, len(a)):
+        p = a[keep[-1]]
+        same_xy = math.hypot(a[i, 0] - p[0], a[i, 1] - p[1]) <= SAME_POINT
+        if same_xy and (differential or abs(a[i, 2] - p[2]) <= 1e-15):
+            if i == len(a) - 1:
+                if len(keep) > 1:
+                    keep[-1] = i  # the goal itself stays
+                else:
+                    keep.append(i)
+            continue
+        keep.append(i)
+    return a[keep]
+
+
 def to_path(arr: np.ndarray, robot: Robot, planner: str | None = None, seed: int | None = None) -> Path:
+    arr = dedupe(arr, robot.kinematics.type == DIFFERENTIAL)
     return Path(configurations=[Pose(float(x), float(y), float(t)) for x, y, t in np.asarray(arr)],
                 robot=robot.name, kinematics=robot.kinematics.type, planner=planner, seed=seed)
 
