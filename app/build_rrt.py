@@ -472,7 +472,8 @@ class BuildRRTWindow(QMainWindow):
         valid = self.start_editor.valid and self.goal_editor.valid
         has_path = self.path is not None and bool(self.path.configurations)
         self.generate_button.setEnabled(not busy and valid and self.plan_fn is not None)
-        self.abort_button.setEnabled(busy)
+        # RRPC in a thread cannot be stopped (it has no abort flag); in the process it can
+        self.abort_button.setEnabled(busy and not (self._job_kind == "rrpc" and isinstance(self._job, Job)))
         self.optimise_button.setEnabled(not busy and self.raw_path is not None and self.rrpc_fn is not None)
         self.save_button.setEnabled(not busy and has_path)
         self.export_button.setEnabled(not busy and has_path)
