@@ -492,3 +492,30 @@ def test_opened_from_the_main_window_it_shares_the_simulation_control(qtbot, eng
     assert main.sim_control.simulation() is w._sim
     w.close()
     assert w._process is None
+
+
+def test_a_long_optimisation_can_be_aborted(qtbot, tmp_path):
+    target = tmp_path / "maze.mrp"
+    shutil.copyfile(ROOT / "projects" / "maze.mrp", target)
+    engine = MobileRobotEngine()
+    engine.open(target)
+    w = BuildRRTWindow(engine)
+    qtbot.addWidget(w)
+    _configure(w, seed=2, step=0.4, timeout=60.0)
+    raw = _plan(qtbot, w).path
+    w.emax_spin.setValue(1_000_000)  # RRPC would run for minutes
+    assert w.optimise()
+    qtbot.wait(300)
+    assert w.busy and w.abort_button.isEnabled()
+    with qtbot.waitSignal(w.optimiseFinished, timeout=5000) as blocker:
+        clicked = time.monotonic()
+        qtbot.mouseClick(w.abort_button, Qt.MouseButton.LeftButton)
+    assert time.monotonic() - clicked < 1.0
+    assert blocker.args[0] is None and "aborted" in w.status_label.text()
+    assert w.raw_path is raw and w.optimised_path is None
+    # the planner process is replaced on the next use
+    w.emax_spin.setValue(20)
+    with qtbot.waitSignal(w.optimiseFinished, timeout=PLAN_TIMEOUT_MS) as blocker:
+        assert w.optimise()
+    assert blocker.args[0] is not None and blocker.args[0].count < len(raw)
+    assert w.shutdown()
