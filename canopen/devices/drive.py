@@ -139,6 +139,7 @@ class SimulatedDrive(SimulatedNode):
         self._moving = False
         self._last_cw = 0
         self._homed = False
+        self._limited = False       # a software position limit (607Dh) stopped the axis
         self.sim_time = 0.0
         self.fault_code = 0
         self._fault_reaction_left = 0.0
@@ -383,6 +384,13 @@ class SimulatedDrive(SimulatedNode):
             vmax = float(self.od.get(0x607F).value)
             target = max(-vmax, min(vmax, target))
             self._ramp_to(target, acc if abs(target) > abs(self._vel) else dec, h)
+            lo, hi = self.od.get(0x607D, 1).value, self.od.get(0x607D, 2).value
+            if not lo <= self._pos <= hi:          # software position limit: stop at the limit
+                self._pos = float(min(max(self._pos, lo), hi))
+                self._vel = 0.0
+                self._limited = True
+            elif lo < self._pos < hi:
+                self._limited = False              # moved back inside the limits
         elif mode == MODE_PROFILE_POSITION and self._moving:
             self._profile_step(h, acc, dec)
         else:
@@ -444,9 +452,11 @@ class SimulatedDrive(SimulatedNode):
                     sw |= SW_TARGET_REACHED
                 if self._last_cw & 0x10:
                     sw |= SW_BIT12        # set-point acknowledge
-                if getattr(self, "_limited", False):
+                if self._limited:
                     sw |= SW_INTERNAL_LIMIT
             elif mode == MODE_PROFILE_VELOCITY:
+                if self._limited:
+                    sw |= SW_INTERNAL_LIMIT
                 target = od.get(0x60FF).value
                 window = od.get(0x606D).value
                 if halt and abs(self._vel) < 1e-9:

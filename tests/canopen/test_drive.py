@@ -468,3 +468,16 @@ def test_identify_scan_and_state_callbacks(channel):
     assert (5, "operational", False) in events
     assert events.count((5, "operational", False)) == 1   # reported once per change
     server.close()
+
+
+def test_software_position_limit_stops_velocity_mode(server, drive):
+    server.sdo_write(1, 0x607D, 2, struct.pack("<i", 300))
+    enable(server, mode=3)
+    server.sdo_write(1, 0x6083, 0, struct.pack("<I", 1_000_000))
+    server.sdo_write(1, 0x60FF, 0, struct.pack("<i", 1000))
+    drive.advance(1.0)
+    assert drive.position == 300 and drive.velocity == 0
+    assert u16(server.sdo_read(1, 0x6041, 0)) & 0x0800          # internal limit active
+    server.sdo_write(1, 0x60FF, 0, struct.pack("<i", -1000))     # away from the limit is allowed
+    drive.advance(0.1)
+    assert drive.position < 300 and not u16(server.sdo_read(1, 0x6041, 0)) & 0x0800
