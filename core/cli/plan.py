@@ -40,7 +40,10 @@ def register(sub) -> None:
 
 
 def _process_age() -> float:
-    """Seconds since this process started (Linux /proc; 0 where unknown)."""
+    """Seconds since this process started when it is the ``mrs`` command itself (Linux /proc),
+    so that interpreter start-up counts against ``--timeout``; 0 when called in-process."""
+    if os.path.basename(sys.argv[0] if sys.argv else "") not in ("mrs", "__main__.py"):
+        return 0.0
     try:
         with open("/proc/self/stat", "rb") as f:
             fields = f.read().rsplit(b")", 1)[1].split()

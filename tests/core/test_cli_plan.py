@@ -1,0 +1,162 @@
+"""``mrs plan``: options, JSON, --out, exit codes, time limit."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path as FsPath
+
+import pytest
+
+from core import geometry as geo
+from core.cli import main
+from core.model import Block
+from core.planning import path_is_valid
+from core.project import path_from_xml, read_project, save_project
+
+ROOT = FsPath(__file__).resolve().parents[2]
+ROOM = str(ROOT / "projects" / "room.mrp")
+DIFF = str(ROOT / "projects" / "differential.mrp")
+
+
+def run_json(capsys, *argv):
+    code = main(["plan", *argv, "--json"])
+    out, err = capsys.readouterr()
+    return code, json.loads(out), err
+
+
+@pytest.fixture
+def unsolvable(tmp_path):
+    p = read_project(ROOM)
+    gx, gy = p.robot.goal.x, p.robot.goal.y
+    p.world.blocks = [Block(name="cage1", points=geo.rectangle(1.4, 0.1, (gx, gy + 0.6))),
+                      Block(name="cage2", points=geo.rectangle(1.4, 0.1, (gx, gy - 0.6))),
+                      Block(name="cage3", points=geo.rectangle(0.1, 1.4, (gx - 0.6, gy))),
+                      Block(name="cage4", points=geo.rectangle(0.1, 1.4, (gx + 0.6, gy)))]
+    location = tmp_path / "caged"
+    save_project(p, location, folder=True)
+    return str(location)
+
+
+def test_json_contract(capsys):
+    code, out, err = run_json(capsys, ROOM, "--seed", "7", "--step", "1.0")
+    assert code == 0 and err == ""
+    assert set(out) == {"found", "stop_reason", "planner", "seed", "iterations", "tree_size", "plan_time_s",
+                        "optimize_time_s", "raw_configurations", "configurations", "length_m", "path"}
+    assert out["found"] is True and out["stop_reason"] == "found" and out["planner"] == "rrt" and out["seed"] == 7
+    assert out["configurations"] == len(out["path"]) < out["raw_configurations"]
+    assert out["path"][0] == [1.0, 1.0, 0.0] and out["path"][-1] == [9.0, 7.0, 90.0]  # degrees
+    length = sum(math.dist(a[:2], b[:2]) for a, b in zip(out["path"], out["path"][1:]))
+    assert out["length_m"] == pytest.approx(length, abs=1e-4)
+    assert out["plan_time_s"] > 0 and out["optimize_time_s"] > 0
+
+
+def test_same_seed_same_path(capsys):
+    _, a, _ = run_json(capsys, ROOM, "--seed", "3", "--planner", "rrt-connect", "--step", "2")
+    _, b, _ = run_json(capsys, ROOM, "--seed", "3", "--planner", "rrt-connect", "--step", "2")
+    assert a["path"] == b["path"] and a["iterations"] == b["iterations"]
+
+
+def test_no_optimisation(capsys):
+    code, out, _ = run_json(capsys, ROOM, "--optimize", "none", "--planner", "rrt-star", "--step", "1.5")
+    assert code == 0 and out["configurations"] == out["raw_configurations"] and out["optimize_time_s"] == 0
+
+
+def test_out_writes_path_xml(tmp_path, capsys):
+    target = tmp_path / "path.xml"
+    code = main(["plan", DIFF, "--planner", "rrt-connect", "--out", str(target), "--rrpc-errors", "20"])
+    out, _ = capsys.readouterr()
+    assert code == 0 and "found a path" in out
+    path = path_from_xml(target.read_bytes())
+    assert path.planner == "rrt-connect" and path.kinematics == "differential" and path.seed == 0
+    p = read_project(DIFF)
+    assert path_is_valid(p.world, p.robot, path)
+    assert [c.as_tuple() for c in path.configurations][0] == p.robot.start.as_tuple()
+
+
+def test_not_found_exit_1_within_the_time_limit(unsolvable, capsys):
+    t0 = time.perf_counter()
+    code, out, _ = run_json(capsys, unsolvable, "--timeout", "0.8", "--max-iterations", "100000000")
+    elapsed = time.perf_counter() - t0
+    assert code == 1 and out["found"] is False and out["stop_reason"] == "timeout" and out["path"] is None
+    assert 0.8 * 0.9 < elapsed < 0.8 * 1.1
+
+
+def test_timeout_of_the_whole_command(unsolvable):
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, "--timeout", "1.5", "--max-iterations",
+                        "1000000000", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    elapsed = time.perf_counter() - t0
+    assert r.returncode == 1 and json.loads(r.stdout)["stop_reason"] == "timeout"
+    assert 1.5 * 0.9 < elapsed < 1.5 * 1.1
+
+
+def test_max_iterations_exit_1(unsolvable, capsys):
+    code, out, _ = run_json(capsys, unsolvable, "--max-iterations", "40")
+    assert code == 1 and out["stop_reason"] == "max-iterations" and out["iterations"] == 40
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--step", "0"], "--step"), (["--goal-bias", "1.5"], "--goal-bias"), (["--timeout", "-1"], "--timeout"),
+    (["--max-iterations", "0"], "--max-iterations"), (["--rrpc-errors", "0"], "--rrpc-errors"),
+    (["--out", "/nonexistent/dir/path.xml"], "does not exist")])
+def test_bad_options_exit_2(args, message, capsys):
+    assert main(["plan", ROOM, *args]) == 2
+    _, err = capsys.readouterr()
+    assert message in err and "Traceback" not in err
+
+
+def test_bad_project_exit_2_with_entry_and_line(tmp_path, capsys):
+    p = read_project(ROOM)
+    location = tmp_path / "broken"
+    save_project(p, location, folder=True)
+    world = location / "world.xml"
+    world.write_text(world.read_text().replace('<point x="2"', '<point x="oops"', 1))
+    assert main(["plan", str(location)]) == 2
+    _, err = capsys.readouterr()
+    assert "world.xml:" in err and "Traceback" not in err
+
+
+def test_unknown_planner_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["plan", ROOM, "--planner", "dijkstra"])
+    assert e.value.code == 2
+
+
+def test_subprocess_stdout_is_clean_json_and_no_progress_without_a_terminal():
+    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", ROOM, "--json", "--seed", "1"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["found"] is True
+    assert r.stderr == ""  # progress only on a terminal
+
+
+def test_progress_on_a_terminal(unsolvable):
+    pty = pytest.importorskip("pty")
+    import os
+
+    master, slave = pty.openpty()
+    try:
+        r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, "--timeout", "1", "--max-iterations",
+                            "1000000000", "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True,
+                           timeout=60)
+        os.close(slave)
+        slave = None
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:
+                break
+            if not data:
+                break
+            chunks.append(data)
+    finally:
+        if slave is not None:
+            os.close(slave)
+        os.close(master)
+    err = b"".join(chunks).decode()
+    assert r.returncode == 1 and json.loads(r.stdout)["found"] is False  # stdout stays clean JSON
+    assert "planning:" in err and "iterations" in err and "tree" in err
