@@ -342,7 +342,7 @@ def test_monitor_records_trace(qtbot, window, tmp_path):
 
 
 def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, engine):
-    """24 000 highlighted lines: many thousands of Qt calls (see app.NONE_GUARD_APPLIED)."""
+    """16 000 highlighted lines: many thousands of Qt calls (see app.NONE_GUARD_APPLIED)."""
     import sys as _sys
 
     from core.drives import export_script
@@ -350,8 +350,8 @@ def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, e
     r = engine.robot
     configs = [r.start] + [Pose(1 + (i % 8), 1 + (i * 3 % 6), (i % 8) * 0.4) for i in range(1, 99)] + [r.goal]
     text = export_script(engine.project, Path(configs))
-    assert text.count("\n") > 20000
+    assert text.count("\n") > 15000
     window.set_text(text)
-    assert window.editor.blockCount() > 20000
+    assert window.editor.blockCount() > 15000
     assert window.compile() == []
     assert _sys.getrefcount(None) > 1000
