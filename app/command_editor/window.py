@@ -29,6 +29,7 @@ from core.engine import MobileRobotEngine
 
 from ..bridge import bridge_for
 from .code_editor import CodeEditor
+from .drives_panel import DrivesPanel
 from .find_replace import FindReplaceBar
 from .monitor import BusMonitor
 from .runner import RunOutcome, ScriptRunner
@@ -112,7 +113,11 @@ class CommandEditor(QMainWindow):
         self.monitor = BusMonitor()
         self.monitor_dock = self._dock("Bus monitor", "BusMonitorDock", self.monitor,
                                        Qt.DockWidgetArea.RightDockWidgetArea)
+        self.drives_panel = DrivesPanel(lambda: self.simulated_robot)
+        self.drives_dock = self._dock("Simulated drives", "DrivesDock", self.drives_panel,
+                                      Qt.DockWidgetArea.BottomDockWidgetArea)
         self.tabifyDockWidget(self.errors_dock, self.log_dock)
+        self.tabifyDockWidget(self.log_dock, self.drives_dock)
         self.errors_dock.raise_()
 
         self._make_actions()
@@ -270,7 +275,7 @@ class CommandEditor(QMainWindow):
         m.addSeparator()
         m.addAction(self.act_generate)
         m = mb.addMenu("&View")
-        for d in (self.errors_dock, self.log_dock, self.monitor_dock):
+        for d in (self.errors_dock, self.log_dock, self.drives_dock, self.monitor_dock):
             m.addAction(d.toggleViewAction())
 
     # ------------------------------------------------------------------ document

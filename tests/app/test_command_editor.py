@@ -124,6 +124,12 @@ def test_run_good_script_on_simulated_robot(qtbot, window):
     rows = window.monitor.rows()
     assert any("NMT start remote node, node 2" in r[5] for r in rows)
     assert any(r[3] == "SYNC" for r in rows)
+    # the drives panel shows the simulated drives' states
+    window.drives_dock.show()
+    window.drives_dock.raise_()
+    qtbot.waitUntil(lambda: window.drives_panel.table.rowCount() == 3, timeout=T)
+    row = [window.drives_panel.table.item(1, c).text() for c in range(7)]
+    assert row[:4] == ["2", "operational", "operation enabled", "profile velocity"]
     window.monitor.filter_edit.setText("heartbeat")
     qtbot.waitUntil(lambda: bool(window.monitor.rows()) and all("heartbeat" in r[5] or "boot-up" in r[5]
                                                           for r in window.monitor.rows()), timeout=T)

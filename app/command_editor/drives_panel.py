@@ -1,0 +1,58 @@
+"""A live table of the simulated robot's drives: NMT state, CiA 402 state, mode, position,
+velocity and statusword (refreshed by a GUI timer while the panel is visible)."""
+from __future__ import annotations
+
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QHeaderView, QLabel, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget
+
+COLUMNS = ("Node", "NMT", "CiA 402 state", "Mode", "Position", "Velocity", "Statusword")
+
+
+class DrivesPanel(QWidget):
+    def __init__(self, robot_source, parent: QWidget | None = None, interval_ms: int = 200):
+        """``robot_source()`` returns the SimulatedRobot (or None when none is running)."""
+        super().__init__(parent)
+        self._source = robot_source
+        self.table = QTableWidget(0, len(COLUMNS))
+        self.table.setHorizontalHeaderLabels(COLUMNS)
+        self.table.verticalHeader().hide()
+        self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        self.table.horizontalHeader().setStretchLastSection(True)
+        self.note = QLabel("No simulated robot yet: run a script on “Simulated robot”.")
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(2, 2, 2, 2)
+        lay.addWidget(self.note)
+        lay.addWidget(self.table)
+        self.timer = QTimer(self)
+        self.timer.setInterval(interval_ms)
+        self.timer.timeout.connect(self.refresh)
+        self.timer.start()
+
+    def rows(self) -> list[tuple]:
+        robot = self._source()
+        if robot is None:
+            return []
+        from canopen.devices.drive import MODE_NAMES
+
+        out = []
+        for d in robot:
+            nmt = d.nmt_state.label if d.nmt_state is not None else "off"
+            out.append((d.node_id, nmt, d.state, MODE_NAMES.get(d.mode, str(d.mode)), d.position,
+                        round(d.velocity), f"0x{d.statusword:04X}"))
+        return out
+
+    def refresh(self) -> None:
+        if not self.isVisible():
+            return
+        rows = self.rows()
+        self.note.setVisible(not rows)
+        self.table.setRowCount(len(rows))
+        for r, row in enumerate(rows):
+            for c, value in enumerate(row):
+                item = self.table.item(r, c)
+                if item is None:
+                    item = QTableWidgetItem()
+                    self.table.setItem(r, c, item)
+                if item.text() != str(value):
+                    item.setText(str(value))
