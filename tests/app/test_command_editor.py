@@ -43,6 +43,7 @@ def window(qtbot, engine, monkeypatch):
     qtbot.waitExposed(w)
     yield w
     w.shutdown()
+    w.editor.document().setModified(False)     # closing must not ask about unsaved changes
 
 
 def type_script(qtbot, w, text):
