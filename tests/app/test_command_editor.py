@@ -362,3 +362,11 @@ def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, e
     assert window.editor.blockCount() > 15000
     assert window.compile() == []
     assert _sys.getrefcount(None) > 1000
+
+
+def test_close_asks_about_unsaved_changes(qtbot, window, monkeypatch):
+    window.set_text("Sync\n", modified=True)
+    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Cancel)
+    assert not window.close() and window.isVisible()
+    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
+    assert window.close() and not window.isVisible()
