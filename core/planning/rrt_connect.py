@@ -136,6 +136,9 @@ class RRTConnect:
         min_step = float(problem.options.get("min_step", step))
         if not diff and "translate_first" not in problem.options:
             space.translate_first = True
+        if not diff:
+            space.rng = rng
+            space.rotate_probability = float(problem.options.get("rotate_probability", 0.3))
         max_connect = int(problem.options.get("connect_steps", 10_000))
         link = None  # (start-tree vertex, goal-tree vertex)
         reason = None

@@ -66,6 +66,8 @@ class OmniSpace:
         self.bend = float(problem.options.get("bend", 0.0))
         self.translate_fallback = bool(problem.options.get("translate_fallback", True))
         self.translate_first = bool(problem.options.get("translate_first", True))
+        self.rotate_probability = float(problem.options.get("rotate_probability", 1.0))
+        self.rng: np.random.Generator | None = None  # set by a planner that wants rotate_probability
         self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
 
     def distances(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -116,10 +118,14 @@ class OmniSpace:
         target, the same step as a pure translation, then both again at half the step ..."""
         s = step
         rotates = abs(_wrap(target[2] - a[2])) > 1e-9
+        # translation first; the step towards the sample's theta as well only with probability
+        # ``rotate_probability`` (one check per iteration most of the time)
+        also_rotate = self.rng is None or self.rng.random() < self.rotate_probability
         while s >= min_step - 1e-12:
             if self.translate_first and rotates:
                 yield self.steer_translation(a, target, s)
-                yield self.steer(a, target, s)
+                if also_rotate:
+                    yield self.steer(a, target, s)
             else:
                 yield self.steer(a, target, s)
                 if self.translate_fallback and rotates:
