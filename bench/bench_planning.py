@@ -119,8 +119,20 @@ class Ompl:
     def to_array(path) -> np.ndarray:
         return np.array([(s.getX(), s.getY(), s.getYaw()) for s in (path.getState(i) for i in range(path.getStateCount()))])
 
-    def simplify_max(self, project, arr: np.ndarray):
+    def simplify_max(self, project, arr: np.ndarray, checker: MotionChecker | None = None):
+        """``simplifyMax`` on a copy of ``arr``; with ``checker`` OMPL checks states and motions with
+        our exact checker (a custom MotionValidator) instead of its discrete 0.5 % sampling."""
         ss, space, si = self.setup(project)
+        if checker is not None:
+            ob = self.ob
+
+            class ExactMotions(ob.MotionValidator):
+                def checkMotion(self, s1, s2, *rest):
+                    return checker.motion_free((s1.getX(), s1.getY(), s1.getYaw()), (s2.getX(), s2.getY(), s2.getYaw()))
+
+            ss.setStateValidityChecker(lambda st: checker.pose_free((st.getX(), st.getY(), st.getYaw())))
+            self._keep = ExactMotions(si)  # keep the Python object alive while OMPL uses it
+            si.setMotionValidator(self._keep)
         ss.setup()  # the motion validator the simplifier uses
         path = self.og.PathGeometric(si)
         for x, y, t in arr:
@@ -217,12 +229,18 @@ def main(argv=None) -> int:
                 continue
             arr = raw.path.as_array()
             o = rrpc(pr, raw.path, seed=seed, checker=checker)
+            o10 = rrpc(pr, raw.path, seed=seed, checker=checker, second_passes=10)
             row = {"raw": len(arr), "raw_length": path_length(arr), "rrpc": o.count, "rrpc_length": o.length,
-                   "rrpc_time": o.time, "rrpc_valid": path_is_valid(project.world, project.robot, o.path, checker=checker)}
+                   "rrpc_time": o.time, "rrpc_valid": path_is_valid(project.world, project.robot, o.path, checker=checker),
+                   "rrpc10": o10.count, "rrpc10_length": o10.length, "rrpc10_time": o10.time,
+                   "rrpc10_valid": path_is_valid(project.world, project.robot, o10.path, checker=checker)}
             if not diff:
                 simp, dt = ompl.simplify_max(project, arr)
                 row.update({"ompl": len(simp), "ompl_length": path_length(simp), "ompl_time": dt,
                             "ompl_valid": path_is_valid(project.world, project.robot, simp, checker=checker)})
+                simp, dt = ompl.simplify_max(project, arr, checker)
+                row.update({"omplx": len(simp), "omplx_length": path_length(simp), "omplx_time": dt,
+                            "omplx_valid": path_is_valid(project.world, project.robot, simp, checker=checker)})
             rows.append(row)
         agg = {
             "paths": len(rows),
@@ -231,6 +249,10 @@ def main(argv=None) -> int:
             "rrpc_length_median": median([r["rrpc_length"] for r in rows]),
             "rrpc_time_median": median([r["rrpc_time"] for r in rows]),
             "rrpc_invalid": sum(not r["rrpc_valid"] for r in rows),
+            "rrpc10_reduction": median([1 - r["rrpc10"] / r["raw"] for r in rows]),
+            "rrpc10_length_median": median([r["rrpc10_length"] for r in rows]),
+            "rrpc10_time_median": median([r["rrpc10_time"] for r in rows]),
+            "rrpc10_invalid": sum(not r["rrpc10_valid"] for r in rows),
         }
         if not diff:
             agg.update({
@@ -239,6 +261,12 @@ def main(argv=None) -> int:
                 "ompl_time_median": median([r["ompl_time"] for r in rows]),
                 "ompl_invalid": sum(not r["ompl_valid"] for r in rows),
                 "length_ratio_median": median([r["rrpc_length"] / r["ompl_length"] for r in rows]),
+                "omplx_reduction": median([1 - r["omplx"] / r["raw"] for r in rows]),
+                "omplx_length_median": median([r["omplx_length"] for r in rows]),
+                "omplx_time_median": median([r["omplx_time"] for r in rows]),
+                "omplx_invalid": sum(not r["omplx_valid"] for r in rows),
+                "length_ratio_x_median": median([r["rrpc_length"] / r["omplx_length"] for r in rows]),
+                "length_ratio_10x_median": median([r["rrpc10_length"] / r["omplx_length"] for r in rows]),
             })
         results["rrpc"][name] = {**agg, "rows": rows}
         print(f"RRPC {name}: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
@@ -274,17 +302,21 @@ def plot(results, target: Path) -> None:
     ax1.set_ylabel("median planning time [ms] (log)")
     ax1.set_title(f"Planning, {results['seeds']} seeds per world")
     ax1.legend(fontsize=7)
-    names = [w for w in results["rrpc"] if "ompl_reduction" in results["rrpc"][w]]
+    names = list(results["rrpc"])
     x = np.arange(len(names))
-    ax2.bar(x - 0.2, [100 * results["rrpc"][w]["rrpc_reduction"] for w in names], 0.4, label="RRPC")
-    ax2.bar(x + 0.2, [100 * results["rrpc"][w]["ompl_reduction"] for w in names], 0.4, label="OMPL simplifyMax")
+    series = [("RRPC", "rrpc"), ("RRPC ×10", "rrpc10"), ("simplifyMax", "ompl"), ("simplifyMax (exact)", "omplx")]
+    for i, (lab, key) in enumerate(series):
+        ys = [100 * results["rrpc"][w].get(key + "_reduction", float("nan")) for w in names]
+        ax2.bar(x + (i - 1.5) * 0.2, ys, 0.2, label=lab)
     for xi, w in zip(x, names):
         r = results["rrpc"][w]
-        ax2.text(xi, 5, f"len ratio\n{r['length_ratio_median']:.3f}", ha="center", fontsize=8)
-    ax2.set_xticks(x, names)
+        if "length_ratio_x_median" in r:
+            ax2.text(xi, 5, f"length RRPC /\nsimplifyMax(exact)\n{r['length_ratio_x_median']:.3f}", ha="center",
+                     fontsize=7)
+    ax2.set_xticks(x, [n.replace(" (max-turn 30°)", "\n(max-turn 30°)") for n in names], fontsize=8)
     ax2.set_ylabel("median vertex reduction [%]")
     ax2.set_title("RRPC vs simplifyMax on the same raw RRT paths")
-    ax2.legend(fontsize=8)
+    ax2.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     target.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(target, dpi=90)
@@ -319,25 +351,53 @@ def write_doc(results, doc: Path) -> None:
     lines.append("## RRPC vs OMPL simplifyMax (same raw paths)")
     lines.append("")
     lines.append("Raw paths: our RRT (thesis style, step 0.5 m, no direct start-goal motion), one per seed. "
-                 "RRPC: FIRST_PASS + SECOND_PASS, E_max 50. Reduction = 1 − optimised/raw configurations (median). "
-                 "Invalid: optimised paths failing our exact continuous check.")
+                 "**RRPC**: exactly the thesis (FIRST_PASS + one SECOND_PASS, E_max 50); **RRPC ×10**: SECOND_PASS "
+                 "repeated 10 times (an extension). **simplifyMax**: OMPL's, with its own discrete 0.5 % motion "
+                 "checking; **simplifyMax (exact)**: the same with our exact motion check as OMPL's MotionValidator, "
+                 "so its output is valid. Medians over the paths; reduction = 1 − optimised/raw configurations; "
+                 "invalid = optimised paths failing our exact continuous check.")
     lines.append("")
-    lines.append("| world | paths | raw configs | RRPC reduction | simplifyMax reduction | RRPC length [m] | "
-                 "simplifyMax length [m] | length ratio | RRPC time [ms] | simplifyMax time [ms] | invalid RRPC / OMPL |")
-    lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
+    lines.append("| world | paths | raw | method | reduction | length [m] | length / simplifyMax (exact) | "
+                 "time [ms] | invalid |")
+    lines.append("|---|---|---|---|---|---|---|---|---|")
     for w, r in results["rrpc"].items():
+        ref = r.get("omplx_length_median")
+        methods = [("RRPC", "rrpc"), ("RRPC ×10", "rrpc10")]
         if "ompl_reduction" in r:
-            lines.append(f"| {w} | {r['paths']} | {r['raw_median']:.0f} | {100 * r['rrpc_reduction']:.1f} % | "
-                         f"{100 * r['ompl_reduction']:.1f} % | {r['rrpc_length_median']:.2f} | "
-                         f"{r['ompl_length_median']:.2f} | {r['length_ratio_median']:.3f} | "
-                         f"{1000 * r['rrpc_time_median']:.1f} | {1000 * r['ompl_time_median']:.1f} | "
-                         f"{r['rrpc_invalid']} / {r['ompl_invalid']} |")
-        else:
-            lines.append(f"| {w} | {r['paths']} | {r['raw_median']:.0f} | {100 * r['rrpc_reduction']:.1f} % | "
-                         f"(no turn limit in OMPL's SE(2)) | {r['rrpc_length_median']:.2f} | - | - | "
-                         f"{1000 * r['rrpc_time_median']:.1f} | - | {r['rrpc_invalid']} / - |")
+            methods += [("simplifyMax", "ompl"), ("simplifyMax (exact)", "omplx")]
+        for label, key in methods:
+            ratio = f"{r[key + '_length_median'] / ref:.3f}" if ref else "-"
+            lines.append(f"| {w} | {r['paths']} | {r['raw_median']:.0f} | {label} | {100 * r[key + '_reduction']:.1f} % | "
+                         f"{r[key + '_length_median']:.2f} | {ratio} | {1000 * r[key + '_time_median']:.1f} | "
+                         f"{r[key + '_invalid']} |")
     lines.append("")
     lines.append("Thesis: 89 % reduction for the free robot (44 → 5), 54 % with the turn limit (50 → 23).")
+    lines.append("")
+    lines.append("### Targets")
+    lines.append("")
+    for w, data in results["planning"].items():
+        ours = {k: v for k, v in data.items() if isinstance(v, dict) and "success" in v and not k.startswith("OMPL")}
+        full = all(v["success"] == v["runs"] for v in ours.values())
+        coll = sum(v["colliding"] for v in ours.values())
+        ref = data["OMPL RRTConnect"]["median_time_s"]
+        best_k = min(ours, key=lambda k: ours[k]["median_time_s"])
+        nd = ours.get("rrt-connect (no direct)")
+        lines.append(f"- {w}: our planners {'100 %' if full else 'NOT 100 %'} success, {coll} colliding paths; "
+                     f"best ({best_k}) {ours[best_k]['median_time_s'] / ref:.2f}× OMPL RRTConnect"
+                     + (f"; rrt-connect without the direct attempt {nd['median_time_s'] / ref:.2f}×" if nd else "")
+                     + f" (target ≤ 0.5×: {'met' if ours[best_k]['median_time_s'] <= 0.5 * ref else 'missed'}).")
+    for w, r in results["rrpc"].items():
+        if "omplx_reduction" in r:
+            lines.append(f"- RRPC {w}: reduction {100 * r['rrpc_reduction']:.1f} % (thesis 89 %: "
+                         f"{'met' if r['rrpc_reduction'] >= 0.89 else 'missed'}; simplifyMax {100 * r['ompl_reduction']:.1f} %"
+                         f" / exact {100 * r['omplx_reduction']:.1f} %), length {r['length_ratio_median']:.3f}× simplifyMax's"
+                         f" and {r['length_ratio_x_median']:.3f}× simplifyMax (exact)'s (target ≤ 1.05), "
+                         f"time {1000 * r['rrpc_time_median']:.1f} ms vs {1000 * r['ompl_time_median']:.1f} / "
+                         f"{1000 * r['omplx_time_median']:.1f} ms.")
+        else:
+            lines.append(f"- RRPC {w}: reduction {100 * r['rrpc_reduction']:.1f} % (thesis 54 %: "
+                         f"{'met' if r['rrpc_reduction'] >= 0.54 else 'missed'}), all paths within the turn limit "
+                         f"({r['rrpc_invalid']} invalid).")
     lines.append("")
     lines.append("![planning benchmark](img/bench_planning.png)")
     lines.append("<!-- bench_planning:end -->")

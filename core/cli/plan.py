@@ -121,6 +121,8 @@ def run(args) -> int:
     finally:
         if progress is not None:
             progress.close()
+    if result.message:
+        print(f"mrs plan: {result.message}", file=sys.stderr)
     raw_count = len(result.path) if result.found else 0
     path = result.path
     optimize_time = 0.0

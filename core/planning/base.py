@@ -75,6 +75,8 @@ class PlanResult:
     seed: int
     #: every tree edge, shape (E, 2, 2), for drawing the final tree
     edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    #: why planning could not start (e.g. "the start configuration is not free"), else ""
+    message: str = ""
 
 
 class Planner(Protocol):

@@ -32,8 +32,15 @@ def start_goal(problem: PlanningProblem):
     return np.array([s.x, s.y, s.theta]), np.array([g.x, g.y, g.theta])
 
 
-def failed_endpoints(space, start, goal) -> bool:
-    return not (space.checker.pose_free(start) and space.checker.pose_free(goal))
+def endpoint_failure(problem: PlanningProblem, space, planner: str, run) -> PlanResult | None:
+    """A result at once when the start or the goal configuration is not free (no search can help)."""
+    start, goal = start_goal(problem)
+    for tag, q in (("start", start), ("goal", goal)):
+        if not space.checker.pose_free(q):
+            return PlanResult(found=False, stop_reason="max-iterations", path=None, iterations=0, tree_size=1,
+                              plan_time=run.elapsed(), planner=planner, seed=problem.seed,
+                              message=f"the {tag} configuration is not free")
+    return None
 
 
 class RRT:
@@ -53,9 +60,10 @@ class RRT:
         tol = float(problem.goal_tolerance if problem.goal_tolerance is not None else step)
         found_at = -1
         reason = None
-        if failed_endpoints(space, start, goal):
-            reason = "max-iterations" if problem.max_iterations == 0 else None
-        elif problem.options.get("direct", True) and space.goal_connect(start, goal):
+        failure = endpoint_failure(problem, space, self.name, run)
+        if failure is not None:
+            return failure
+        if problem.options.get("direct", True) and space.goal_connect(start, goal):
             found_at = tree.add(goal, 0)
         while found_at < 0:
             reason = run.stop_reason()

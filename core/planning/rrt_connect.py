@@ -17,7 +17,7 @@ import threading
 import numpy as np
 
 from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .rrt import failed_endpoints, start_goal
+from .rrt import endpoint_failure, start_goal
 from .space import Sampler, make_space
 from .tree import Run, Tree
 from .validity import TURN_EPS, to_path
@@ -149,9 +149,10 @@ class RRTConnect:
                 return ops.junction(a, b, ib == 0)
             return ops.junction(a, b)
 
-        if failed_endpoints(space, start, goal):
-            pass
-        elif problem.options.get("direct", True) and junction(0, 0):
+        failure = endpoint_failure(problem, space, self.name, run)
+        if failure is not None:
+            return failure
+        if problem.options.get("direct", True) and junction(0, 0):
             link = (0, 0)
         k = 0  # the tree that extends this iteration
         while link is None:

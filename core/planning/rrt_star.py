@@ -20,7 +20,7 @@ import threading
 import numpy as np
 
 from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .rrt import failed_endpoints, start_goal
+from .rrt import endpoint_failure, start_goal
 from .space import Sampler, make_space
 from .tree import Run, Tree
 from .validity import TURN_EPS, to_path
@@ -82,9 +82,10 @@ class RRTStar:
                 tree.cost[v] += delta
                 stack.extend(children[v])
 
-        if failed_endpoints(space, start, goal):
-            stop_at = -1
-        elif problem.options.get("direct", True) and space.goal_connect(start, goal):
+        failure = endpoint_failure(problem, space, self.name, run)
+        if failure is not None:
+            return failure
+        if problem.options.get("direct", True) and space.goal_connect(start, goal):
             goal_links.add(0)
             stop_at = 0
         while stop_at is None or (stop_at >= 0 and run.iterations < stop_at):

@@ -159,6 +159,8 @@ class DiffSpace:
         self.max_turn = math.pi if mt is None else float(mt)
         # metres of distance one radian of turn beyond max-turn costs in the nearest-vertex search
         self.turn_penalty = float(problem.options.get("turn_penalty", 1.0))
+        # metres one radian of any turn costs (prefers vertices already facing the sample)
+        self.turn_weight = float(problem.options.get("turn_weight", 0.0))
         self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
 
     def distances(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -166,7 +168,7 @@ class DiffSpace:
         dy = q[1] - nodes[:, 1]
         d = np.sqrt(dx * dx + dy * dy)
         turn = np.abs((np.arctan2(dy, dx) - nodes[:, 2] + math.pi) % TWO_PI - math.pi)
-        return (d + self.turn_penalty * np.maximum(0.0, turn - self.max_turn)) ** 2
+        return (d + self.turn_weight * turn + self.turn_penalty * np.maximum(0.0, turn - self.max_turn)) ** 2
 
     def distance(self, a, b) -> float:
         return math.hypot(b[0] - a[0], b[1] - a[1])

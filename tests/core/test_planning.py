@@ -212,5 +212,6 @@ def test_unfree_start_is_not_found():
     project = load("room")
     project.robot.start = Pose(2.2, 1.0, 0.0)  # inside block1
     for planner in PLANNERS:
-        r = plan(problem(project, max_iterations=20), planner)
-        assert not r.found
+        r = plan(problem(project, max_iterations=10 ** 6, timeout=30), planner)
+        assert not r.found and r.iterations == 0 and r.plan_time < 1.0
+        assert r.message == "the start configuration is not free"
