@@ -84,17 +84,16 @@ class EditorView(QGraphicsView):
         new = self.ppm() * factor
         if not MIN_PPM <= new <= MAX_PPM:
             factor = max(MIN_PPM, min(MAX_PPM, new)) / self.ppm()
-        if anchor is None:
-            old = self.transformationAnchor()
-            self.setTransformationAnchor(QGraphicsView.ViewportAnchor.AnchorViewCenter)
-            self.scale(factor, factor)
-            self.setTransformationAnchor(old)
-        else:
-            before = self.mapToScene(anchor)
-            self.scale(factor, factor)
-            after = self.mapToScene(anchor)
-            d = after - before
-            self.translate(d.x(), d.y())
+        old = self.transformationAnchor()
+        self.setTransformationAnchor(QGraphicsView.ViewportAnchor.NoAnchor)
+        keep = self.mapToScene(anchor if anchor is not None else self.viewport().rect().center())
+        self.scale(factor, factor)
+        self.setTransformationAnchor(old)
+        # scroll so that the anchor's scene point stays under the anchor
+        target = anchor if anchor is not None else self.viewport().rect().center()
+        d = self.mapFromScene(keep) - target
+        self.horizontalScrollBar().setValue(self.horizontalScrollBar().value() + d.x())
+        self.verticalScrollBar().setValue(self.verticalScrollBar().value() + d.y())
         self.viewChanged.emit()
 
     def fit(self, rect: QRectF, margin: float = 0.06) -> None:
