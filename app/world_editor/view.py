@@ -111,7 +111,7 @@ class EditorView(QGraphicsView):
         if not self.show_grid:
             return
         step = self.ed.grid_step
-        while step * self.ppm() < 7:
+        while step * self.ppm() < 12:
             step *= 5
         major = step * 5
         x0 = math.floor(rect.left() / step) * step

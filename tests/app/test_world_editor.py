@@ -571,3 +571,48 @@ def test_a_project_opened_in_the_studio_reloads_a_clean_editor(editor, qtbot, tm
     ed.engine.open(other)
     qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=3000)
     assert len(ed._block_items) == 4
+
+
+def test_wheel_zooms_about_the_cursor_and_keys_nudge(editor):
+    from PySide6.QtCore import QPoint as P
+    from PySide6.QtGui import QWheelEvent
+    from PySide6.QtWidgets import QApplication
+
+    ed = editor
+    view = ed.view
+    p = px(ed, 5.0, 4.0)
+    x, y = scene(ed, p)
+    ppm = view.ppm()
+    ev = QWheelEvent(QPointF(p), QPointF(view.viewport().mapToGlobal(p)), P(0, 0), P(0, 120),
+                     Qt.MouseButton.NoButton, Qt.KeyboardModifier.NoModifier, Qt.ScrollPhase.NoScrollPhase, False)
+    QApplication.sendEvent(view.viewport(), ev)
+    assert view.ppm() == pytest.approx(ppm * 1.2)
+    assert scene(ed, p) == pytest.approx((x, y), abs=2.0 / view.ppm())
+    # arrow keys move the selection by one grid step (Shift: ten)
+    b = block(ed, "block3")
+    ed.select(b)
+    before = list(b.points)
+    view.setFocus()
+    QTest.keyClick(view, Qt.Key.Key_Left)
+    QTest.keyClick(view, Qt.Key.Key_Up, Qt.KeyboardModifier.ShiftModifier)
+    assert close_points(b.points, geo.translate(before, -0.1, 1.0))
+    QTest.keyClick(view, Qt.Key.Key_BracketLeft)  # rotate 15 degrees
+    assert geo.area(b.points) == pytest.approx(geo.area(before))
+    assert ed.stack.count() == 3
+    QTest.keyClick(view, Qt.Key.Key_Escape)
+    assert ed.selected is None
+
+
+def test_apply_reaches_other_windows_through_the_bridge(editor, qtbot):
+    from app.bridge import bridge_for
+
+    ed = editor
+    seen = []
+    bridge_for(ed.engine).changed.connect(seen.append)
+    ed.insert_shape("triangle", (8.5, 6.5), size=0.5)
+    with qtbot.waitSignal(bridge_for(ed.engine).changed, timeout=3000):
+        ed.apply()
+    qtbot.waitUntil(lambda: "project" in seen, timeout=3000)
+    assert len(ed.engine.world.blocks) == 6 and ed.engine.dirty
+    assert ed.engine.world.blocks[-1] is not ed.doc.world.blocks[-1]  # a copy
+    assert len(ed.doc.world.blocks) == 6 and len(ed._block_items) == 6  # the editor did not reload itself
