@@ -41,7 +41,7 @@ import shapely  # noqa: E402
 
 from core import geometry as geo  # noqa: E402
 from core.collision import MotionChecker  # noqa: E402
-from core.planning import PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
+from core.planning import REFINED, PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
 from core.project import read_project  # noqa: E402
 
 WORLDS = sorted((ROOT.parent / "shared" / "worlds").glob("*.mrp"))
@@ -229,7 +229,7 @@ def main(argv=None) -> int:
                 continue
             arr = raw.path.as_array()
             o = rrpc(pr, raw.path, seed=seed, checker=checker)
-            o10 = rrpc(pr, raw.path, seed=seed, checker=checker, second_passes=10)
+            o10 = rrpc(pr, raw.path, seed=seed, checker=checker, schedule=REFINED)
             row = {"raw": len(arr), "raw_length": path_length(arr), "rrpc": o.count, "rrpc_length": o.length,
                    "rrpc_time": o.time, "rrpc_valid": path_is_valid(project.world, project.robot, o.path, checker=checker),
                    "rrpc10": o10.count, "rrpc10_length": o10.length, "rrpc10_time": o10.time,
@@ -304,7 +304,7 @@ def plot(results, target: Path) -> None:
     ax1.legend(fontsize=7)
     names = list(results["rrpc"])
     x = np.arange(len(names))
-    series = [("RRPC", "rrpc"), ("RRPC ×10", "rrpc10"), ("simplifyMax", "ompl"), ("simplifyMax (exact)", "omplx")]
+    series = [("RRPC", "rrpc"), ("RRPC refined", "rrpc10"), ("simplifyMax", "ompl"), ("simplifyMax (exact)", "omplx")]
     for i, (lab, key) in enumerate(series):
         ys = [100 * results["rrpc"][w].get(key + "_reduction", float("nan")) for w in names]
         ax2.bar(x + (i - 1.5) * 0.2, ys, 0.2, label=lab)
@@ -351,8 +351,8 @@ def write_doc(results, doc: Path) -> None:
     lines.append("## RRPC vs OMPL simplifyMax (same raw paths)")
     lines.append("")
     lines.append("Raw paths: our RRT (thesis style, step 0.5 m, no direct start-goal motion), one per seed. "
-                 "**RRPC**: exactly the thesis (FIRST_PASS + one SECOND_PASS, E_max 50); **RRPC ×10**: SECOND_PASS "
-                 "repeated 10 times (an extension). **simplifyMax**: OMPL's, with its own discrete 0.5 % motion "
+                 "**RRPC**: exactly the thesis (FIRST_PASS + one SECOND_PASS, E_max 50); **RRPC refined**: an "
+                 "extension, SECOND_PASS three times cutting every segment into 8, 4, then 2 pieces (`schedule=REFINED`). **simplifyMax**: OMPL's, with its own discrete 0.5 % motion "
                  "checking; **simplifyMax (exact)**: the same with our exact motion check as OMPL's MotionValidator, "
                  "so its output is valid. Medians over the paths; reduction = 1 − optimised/raw configurations; "
                  "invalid = optimised paths failing our exact continuous check.")
@@ -362,7 +362,7 @@ def write_doc(results, doc: Path) -> None:
     lines.append("|---|---|---|---|---|---|---|---|---|")
     for w, r in results["rrpc"].items():
         ref = r.get("omplx_length_median")
-        methods = [("RRPC", "rrpc"), ("RRPC ×10", "rrpc10")]
+        methods = [("RRPC", "rrpc"), ("RRPC refined", "rrpc10")]
         if "ompl_reduction" in r:
             methods += [("simplifyMax", "ompl"), ("simplifyMax (exact)", "omplx")]
         for label, key in methods:
@@ -394,6 +394,10 @@ def write_doc(results, doc: Path) -> None:
                          f" and {r['length_ratio_x_median']:.3f}× simplifyMax (exact)'s (target ≤ 1.05), "
                          f"time {1000 * r['rrpc_time_median']:.1f} ms vs {1000 * r['ompl_time_median']:.1f} / "
                          f"{1000 * r['omplx_time_median']:.1f} ms.")
+            lines.append(f"- RRPC refined {w}: reduction {100 * r['rrpc10_reduction']:.1f} %, length "
+                         f"{r['length_ratio_10x_median']:.3f}× simplifyMax (exact)'s, time "
+                         f"{1000 * r['rrpc10_time_median']:.1f} ms vs {1000 * r['omplx_time_median']:.1f} ms (exact) / "
+                         f"{1000 * r['ompl_time_median']:.1f} ms (discrete).")
         else:
             lines.append(f"- RRPC {w}: reduction {100 * r['rrpc_reduction']:.1f} % (thesis 54 %: "
                          f"{'met' if r['rrpc_reduction'] >= 0.54 else 'missed'}), all paths within the turn limit "

@@ -82,6 +82,21 @@ class _Remover:
         B.append((b[0], b[1], h + t2))
         return bool(self.checker.motions_free(np.asarray(A), np.asarray(B)).all())
 
+    def split(self, a, b, parts: int) -> list:
+        """Inner points cutting a -> b into ``parts`` equal pieces, kept only where every piece passes
+        the check itself (see ``second_pass``)."""
+        pts = []
+        for k in range(1, parts):
+            t = k / parts
+            q = [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, 0.0]
+            q[2] = math.atan2(b[1] - a[1], b[0] - a[0]) if self.diff else _wrap(a[2] + _wrap(b[2] - a[2]) * t)
+            pts.append(tuple(q))
+        if not self.diff:
+            seq = [a] + pts + [b]
+            if not self.checker.motions_free(np.array(seq[:-1]), np.array(seq[1:])).all():
+                return []
+        return pts
+
     def midpoint(self, a, b):
         m = [(a[0] + b[0]) / 2, (a[1] + b[1]) / 2, 0.0]
         if self.diff:
@@ -102,21 +117,44 @@ def first_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover)
     return P
 
 
-def second_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover) -> list:
+def second_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover, parts: int = 2) -> list:
+    if parts > 2:  # an extension: cut every segment into ``parts`` pieces (the thesis: 2, the midpoint)
+        Q = [P[0]]
+        for i in range(len(P) - 1):
+            Q.extend(remover.split(P[i], P[i + 1], parts))
+            Q.append(P[i + 1])
+        return first_pass(Q, e_max, rng, remover)
+    mids = [remover.midpoint(P[i], P[i + 1]) for i in range(len(P) - 1)]
+    keep = [True] * len(mids)
+    if not remover.diff and mids:
+        # the halves of a free motion are free, but the rotation bound is conservative and cut
+        # differently for each half: keep only midpoints whose halves pass the check themselves
+        A = np.array([q for i in range(len(mids)) for q in (P[i], mids[i])])
+        B = np.array([q for i in range(len(mids)) for q in (mids[i], P[i + 1])])
+        ok = remover.checker.motions_free(A, B).reshape(-1, 2).all(axis=1)
+        keep = ok.tolist()
     Q = [P[0]]
     for i in range(len(P) - 1):
-        Q.append(remover.midpoint(P[i], P[i + 1]))
+        if keep[i]:
+            Q.append(mids[i])
         Q.append(P[i + 1])
     return first_pass(Q, e_max, rng, remover)
 
 
+#: an extension: SECOND_PASS three times, cutting every segment into 8, then 4, then 2 pieces
+#: (coarse to fine); shorter paths for a few milliseconds more (see docs/benchmarks.md)
+REFINED = (8, 4, 2)
+
+
 def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, checker=None,
-         second_passes: int = 1) -> RrpcResult:
+         second_passes: int = 1, parts: int = 2, schedule: tuple[int, ...] | None = None) -> RrpcResult:
     """Shorten ``path`` with RRPC (FIRST_PASS, then SECOND_PASS) keeping it valid.
 
     ``e_max`` is the number of failed removals that ends a pass; ``seed`` (default the
-    problem's) makes it reproducible.  ``second_passes`` > 1 repeats SECOND_PASS (an extension;
-    the thesis runs it once).
+    problem's) makes it reproducible.  Extensions (the defaults are the thesis's):
+    ``second_passes`` > 1 repeats SECOND_PASS; ``parts`` > 2 inserts ``parts - 1`` evenly spaced
+    configurations per segment instead of the midpoint; ``schedule`` gives the ``parts`` of each
+    SECOND_PASS explicitly (e.g. ``REFINED``), overriding both.
     """
     t0 = time.perf_counter()
     raw = path_array(path)
@@ -130,8 +168,8 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
             if math.hypot(b[0] - a[0], b[1] - a[1]) > 1e-12:
                 P[i] = (b[0], b[1], math.atan2(b[1] - a[1], b[0] - a[0]))
     P = first_pass(P, e_max, rng, remover)
-    for _ in range(max(0, int(second_passes))):
-        P = second_pass(P, e_max, rng, remover)
+    for k in (schedule if schedule is not None else (parts,) * max(0, int(second_passes))):
+        P = second_pass(P, e_max, rng, remover, int(k))
     arr = np.asarray(P, dtype=float)
     src = path if isinstance(path, Path) else None
     out = to_path(arr, problem.robot, src.planner if src else None, src.seed if src else None)

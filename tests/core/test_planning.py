@@ -215,3 +215,17 @@ def test_unfree_start_is_not_found():
         r = plan(problem(project, max_iterations=10 ** 6, timeout=30), planner)
         assert not r.found and r.iterations == 0 and r.plan_time < 1.0
         assert r.message == "the start configuration is not free"
+
+
+def test_rrpc_refined_schedule_is_valid_and_not_longer():
+    from core.planning import REFINED
+
+    project = load("room")
+    pr = problem(project, seed=2, step=0.5, options={"direct": False})
+    raw = plan(pr, "rrt").path
+    thesis = rrpc(pr, raw)
+    refined = rrpc(pr, raw, schedule=REFINED)
+    assert path_is_valid(project.world, project.robot, refined.path)
+    assert refined.length < raw.length() and refined.count < refined.raw_count
+    assert np.array_equal(rrpc(pr, raw, schedule=REFINED).path.as_array(), refined.path.as_array())
+    assert thesis.count >= 2 and refined.length <= thesis.length * 1.05
