@@ -210,9 +210,17 @@ class EditorView(QGraphicsView):
             self.drag = Drag("pan", press_scene=sp, press_view=pos)
             self.viewport().setCursor(Qt.CursorShape.ClosedHandCursor)
             return
+        ed = self.ed
+        if ed.placing is not None:
+            if event.button() == Qt.MouseButton.LeftButton:
+                ed.finish_placing(sp)
+            else:
+                ed.cancel_placing()
+                self._swallow_menu = True
+            self._hover(pos)
+            return
         if event.button() != Qt.MouseButton.LeftButton:
             return super().mousePressEvent(event)
-        ed = self.ed
         kind, item = self.hit(pos)
         if kind == "handle":
             role = item.role
@@ -254,7 +262,10 @@ class EditorView(QGraphicsView):
         self.cursorMoved.emit(sp.x(), sp.y())
         d = self.drag
         if d is None:
-            self._hover(pos)
+            if self.ed.placing is not None:
+                self.ed.move_placing(sp)
+            else:
+                self._hover(pos)
             return
         if d.kind == "pan":
             delta = pos - d.press_view
@@ -399,6 +410,9 @@ class EditorView(QGraphicsView):
             self.zoom(1.2 ** steps, event.position().toPoint())
 
     def contextMenuEvent(self, event) -> None:
+        if self.ed.placing is not None or getattr(self, "_swallow_menu", False):
+            self._swallow_menu = False
+            return
         self.ed.context_menu(event.pos(), event.globalPos())
 
     def keyPressEvent(self, event) -> None:

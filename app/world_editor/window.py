@@ -13,7 +13,7 @@ import math
 from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
 from PySide6.QtGui import QAction, QColor, QFont, QKeySequence, QTransform, QUndoStack
 from PySide6.QtWidgets import (
-    QAbstractItemView, QDockWidget, QDoubleSpinBox, QFileDialog, QFormLayout, QGraphicsScene,
+    QAbstractItemView, QDockWidget, QDoubleSpinBox, QFileDialog, QFormLayout, QGraphicsPolygonItem, QGraphicsScene,
     QGraphicsSimpleTextItem, QGraphicsItem, QGridLayout, QGroupBox, QHBoxLayout, QHeaderView, QLabel,
     QLineEdit, QListWidget, QMainWindow, QMenu, QMessageBox, QPushButton, QComboBox, QTableWidget,
     QTableWidgetItem, QToolBar, QVBoxLayout, QWidget, QSpinBox,
@@ -29,6 +29,7 @@ from .document import (
     RemoveBlockCommand, about, transformed,
 )
 from .items import (
+    SELECT_COLOR, Z_OVERLAY, cosmetic, qpolygon,
     BAD_COLOR, GOAL_COLOR, START_COLOR, Z_BLOCK, Z_HANDLE, Z_MARKER, Z_WALL, HandleItem, PoseMarker,
     SelectionOverlay, ShapeItem,
 )
@@ -339,6 +340,8 @@ class WorldEditor(QMainWindow):
         self._fitted = False
         self._applied = None
         self._block_items: dict[int, ShapeItem] = {}
+        self.placing = None  # (kind, sizes, height) while a new shape waits for its click
+        self.ghost = None
 
         self.stack = QUndoStack(self)
         self.stack.cleanChanged.connect(self._update_title)
@@ -497,6 +500,7 @@ class WorldEditor(QMainWindow):
         return c if c.isValid() else QColor(default)
 
     def _build_scene(self) -> None:
+        self.cancel_placing()
         self.overlay.clear()
         self.scene.clear()
         self.overlay = SelectionOverlay(self.scene)
@@ -928,13 +932,57 @@ class WorldEditor(QMainWindow):
         return dlg.values()
 
     def ask_and_insert(self, kind: str, center=None):
-        if center is None:
-            center = self.insert_point()
+        """Ask the sizes, then insert at ``center`` or, without one, where the user clicks next
+        (a dashed outline follows the cursor until then; Esc cancels)."""
         answer = self.ask_shape(kind)
         if answer is None:
             return None
         sizes, height = answer
-        return self.insert_shape(kind, center, height=height, **sizes)
+        if center is not None:
+            return self.insert_shape(kind, center, height=height, **sizes)
+        self.start_placing(kind, sizes, height)
+        return None
+
+    def start_placing(self, kind: str, sizes: dict, height: float = 0.4) -> bool:
+        self.cancel_placing()
+        try:
+            pts = SHAPES[kind].build((0.0, 0.0), **sizes)
+        except (KeyError, ValueError) as e:
+            self.refuse(str(e))
+            return False
+        self.placing = (kind, dict(sizes), float(height))
+        ghost = QGraphicsPolygonItem(qpolygon(pts))
+        ghost.setPen(cosmetic(SELECT_COLOR, 1.5, Qt.PenStyle.DashLine))
+        c = QColor(SELECT_COLOR)
+        c.setAlpha(50)
+        ghost.setBrush(c)
+        ghost.setZValue(Z_HANDLE - 1)
+        ghost.setPos(self.insert_point())
+        self.scene.addItem(ghost)
+        self.ghost = ghost
+        self.view.viewport().setCursor(Qt.CursorShape.CrossCursor)
+        self.statusBar().showMessage(f"Click where the {SHAPES[kind].title.lower()} goes (Esc cancels)")
+        return True
+
+    def move_placing(self, scene_pt: QPointF) -> None:
+        if self.ghost is not None:
+            self.ghost.setPos(self.snap(scene_pt))
+
+    def finish_placing(self, scene_pt: QPointF):
+        if self.placing is None:
+            return None
+        kind, sizes, height = self.placing
+        self.cancel_placing()
+        p = self.snap(scene_pt)
+        return self.insert_shape(kind, (p.x(), p.y()), height=height, **sizes)
+
+    def cancel_placing(self) -> None:
+        if self.ghost is not None:
+            self.scene.removeItem(self.ghost)
+        self.ghost = None
+        if self.placing is not None:
+            self.statusBar().clearMessage()
+        self.placing = None
 
     def place_pose(self, which: str, x: float, y: float) -> bool:
         new = copy.deepcopy(self.doc.pose(which))
@@ -1008,7 +1056,9 @@ class WorldEditor(QMainWindow):
         elif k in (Qt.Key.Key_Delete, Qt.Key.Key_Backspace):
             self.delete_pressed()
         elif k == Qt.Key.Key_Escape:
-            if self.vertex_mode:
+            if self.placing is not None:
+                self.cancel_placing()
+            elif self.vertex_mode:
                 self.set_vertex_mode(False)
             else:
                 self.select(None)
@@ -1258,6 +1308,9 @@ class WorldEditor(QMainWindow):
         self._update_title()
 
     def _engine_event(self, event: str) -> None:
+        if event == "world" and not self.modified:
+            self.reload()  # edited in place by another window
+            return
         if event != "project" or self.engine.project is self._applied or self.engine.project is self._base:
             return
         if not self.modified:

@@ -381,17 +381,34 @@ def test_insert_each_shape(editor, kind, sizes, count):
     assert ed.doc.world.blocks[-1] is b
 
 
-def test_insert_from_the_toolbar_goes_to_the_cursor(editor, monkeypatch):
+def test_insert_from_the_toolbar_goes_where_the_user_clicks(editor, monkeypatch):
     ed = editor
-    monkeypatch.setattr(ed, "ask_shape", lambda kind: ({"tips": 6, "outer": 0.5, "inner": 0.2}, 0.7))
+    monkeypatch.setattr(ed, "ask_shape",
+                        lambda kind: ({"tips": 6, "outer": 0.5, "inner": 0.2} if kind == "star" else {}, 0.7))
+    n = len(ed.doc.world.blocks)
+    ed.insert_actions["star"].trigger()
+    assert ed.placing is not None and ed.ghost is not None and len(ed.doc.world.blocks) == n
     p = px(ed, 3.5, 3.0)
     hover(ed, p)
-    assert ed.last_cursor is not None
-    ed.insert_actions["star"].trigger()
-    b = ed.doc.world.blocks[-1]
-    assert len(b.points) == 12 and b.height == 0.7
     cx, cy = scene(ed, p)
+    assert (ed.ghost.pos().x(), ed.ghost.pos().y()) == pytest.approx((cx, cy))  # the outline follows
+    QTest.mouseClick(ed.view.viewport(), LEFT, NOMOD, p)
+    assert ed.placing is None and ed.ghost is None
+    b = ed.doc.world.blocks[-1]
+    assert len(ed.doc.world.blocks) == n + 1 and ed.selected is b
+    assert len(b.points) == 12 and b.height == 0.7
     assert geo.centroid(b.points) == pytest.approx((cx, cy), abs=1e-9)
+    # Esc cancels a pending insertion
+    ed.insert_actions["square"].trigger()
+    assert ed.placing is not None
+    QTest.keyClick(ed.view, Qt.Key.Key_Escape)
+    assert ed.placing is None and ed.ghost is None
+    # the context menu's "Insert here" puts it at the right-clicked point
+    q = px(ed, 8.6, 6.6)
+    menu = ed.build_context_menu(q)
+    sub = next(a.menu() for a in menu.actions() if a.menu() is not None)
+    next(a for a in sub.actions() if a.text().startswith("Star")).trigger()
+    assert geo.centroid(ed.doc.world.blocks[-1].points) == pytest.approx(scene(ed, q), abs=1e-9)
     # bad sizes are refused with a message, nothing inserted
     n = len(ed.doc.world.blocks)
     assert ed.insert_shape("star", (1, 1), tips=5, outer=0.2, inner=0.5) is None
@@ -616,3 +633,38 @@ def test_apply_reaches_other_windows_through_the_bridge(editor, qtbot):
     assert len(ed.engine.world.blocks) == 6 and ed.engine.dirty
     assert ed.engine.world.blocks[-1] is not ed.doc.world.blocks[-1]  # a copy
     assert len(ed.doc.world.blocks) == 6 and len(ed._block_items) == 6  # the editor did not reload itself
+
+
+def test_robot_footprint_vertex_in_the_robot_frame_when_the_start_is_turned(editor):
+    ed = editor
+    ed.commit_pose(START, type(ed.doc.pose(START))(3.5, 2.0, math.pi / 2), "turn")
+    ed.select(ROBOT)
+    ed.set_vertex_mode(True)
+    shape0 = list(ed.doc.robot.shape)
+    h = handle(ed, "vertex", 2)  # (0.3, 0.2) in the robot frame -> world (3.3, 2.3)
+    assert (h.pos().x(), h.pos().y()) == pytest.approx((3.3, 2.3))
+    a = ed.view.mapFromScene(h.pos())
+    c = a + QPoint(-12, -6)
+    drag(ed, a, c)
+    wx, wy = scene(ed, c)
+    # world -> robot frame: rotate by -90 degrees about the start
+    local = ((wy - 2.0), -(wx - 3.5))
+    assert ed.doc.robot.shape[2] == pytest.approx(local, abs=1e-9)
+    assert ed.doc.robot.shape[:2] == shape0[:2]
+    # a footprint vertex dragged across the shape is refused like any polygon
+    h = handle(ed, "vertex", 0)
+    c = px(ed, 3.5, 2.6)  # local (0.6, 0): beyond the opposite edge
+    wx, wy = scene(ed, c)
+    bad = list(ed.doc.robot.shape)
+    bad[0] = ((wy - 2.0), -(wx - 3.5))
+    assert geo.polygon_problem(bad)
+    drag(ed, ed.view.mapFromScene(h.pos()), c)
+    assert ed.doc.robot.shape[2] == pytest.approx(local, abs=1e-9) and "refused" in ed.messages[-1]
+
+
+def test_a_clean_editor_follows_in_place_world_edits(editor, qtbot):
+    ed = editor
+    ed.engine.world.blocks.pop()
+    ed.engine.world_changed()
+    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=3000)
+    assert len(ed._block_items) == 4
