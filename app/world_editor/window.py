@@ -16,7 +16,7 @@ from PySide6.QtWidgets import (
     QAbstractItemView, QDockWidget, QDoubleSpinBox, QFileDialog, QFormLayout, QGraphicsPolygonItem, QGraphicsScene,
     QGraphicsSimpleTextItem, QGraphicsItem, QGridLayout, QGroupBox, QHBoxLayout, QHeaderView, QLabel,
     QLineEdit, QListWidget, QMainWindow, QMenu, QMessageBox, QPushButton, QComboBox, QTableWidget,
-    QTableWidgetItem, QToolBar, QVBoxLayout, QWidget, QSpinBox,
+    QTableWidgetItem, QToolBar, QUndoView, QVBoxLayout, QWidget, QSpinBox,
 )
 
 from core import geometry as geo
@@ -383,7 +383,16 @@ class WorldEditor(QMainWindow):
         ldock.setWidget(self.objects)
         ldock.setFeatures(QDockWidget.DockWidgetFeature.DockWidgetMovable | QDockWidget.DockWidgetFeature.DockWidgetFloatable)
         self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, ldock)
-        self.resizeDocks([ldock], [150], Qt.Orientation.Horizontal)
+        self.history = QUndoView(self.stack)
+        self.history.setEmptyLabel("(opened)")
+        hdock = QDockWidget("History", self)
+        hdock.setObjectName("history")
+        hdock.setWidget(self.history)
+        hdock.setFeatures(QDockWidget.DockWidgetFeature.DockWidgetMovable | QDockWidget.DockWidgetFeature.DockWidgetFloatable)
+        self.addDockWidget(Qt.DockWidgetArea.LeftDockWidgetArea, hdock)
+        self.splitDockWidget(ldock, hdock, Qt.Orientation.Vertical)
+        self.resizeDocks([ldock], [170], Qt.Orientation.Horizontal)
+        self.resizeDocks([ldock, hdock], [500, 200], Qt.Orientation.Vertical)
 
         self.cursor_label = QLabel()
         self.cursor_label.setMinimumWidth(190)
@@ -423,12 +432,16 @@ class WorldEditor(QMainWindow):
                                   "Put the edits into the project and write the file (Ctrl+S)")
         self.act_apply = self._act("Apply", self.apply, "Ctrl+Return",
                                    "Put the edits into the studio's project without writing the file")
-        self.act_undo = self.stack.createUndoAction(self, "Undo")
-        self.act_undo.setShortcut(QKeySequence.StandardKey.Undo)
-        self.act_redo = self.stack.createRedoAction(self, "Redo")
+        # fixed texts (the toolbar does not jump); the tool tip names the edit
+        self.act_undo = self._act("Undo", self.stack.undo, QKeySequence.StandardKey.Undo)
+        self.act_redo = self._act("Redo", self.stack.redo, QKeySequence.StandardKey.Redo)
         self.act_redo.setShortcuts([QKeySequence.StandardKey.Redo, QKeySequence("Ctrl+Y")])
-        self.addAction(self.act_undo)
-        self.addAction(self.act_redo)
+        self.act_undo.setEnabled(False)
+        self.act_redo.setEnabled(False)
+        self.stack.canUndoChanged.connect(self.act_undo.setEnabled)
+        self.stack.canRedoChanged.connect(self.act_redo.setEnabled)
+        self.stack.undoTextChanged.connect(lambda t: self.act_undo.setToolTip(f"Undo {t} (Ctrl+Z)" if t else "Undo"))
+        self.stack.redoTextChanged.connect(lambda t: self.act_redo.setToolTip(f"Redo {t} (Ctrl+Shift+Z)" if t else "Redo"))
         self.act_delete = self._act("Delete", self.delete_pressed, None,
                                     "Delete the selected block (or the selected point in point mode) (Del)")
         self.act_duplicate = self._act("Duplicate", self.duplicate, "Ctrl+D", "Duplicate the selected block (Ctrl+D)")
