@@ -1304,11 +1304,15 @@ class WorldEditor(QMainWindow):
         return {QMessageBox.StandardButton.Save: "save", QMessageBox.StandardButton.Discard: "discard"}.get(b, "cancel")
 
     def closeEvent(self, event) -> None:
+        self.cancel_placing()
         if self.modified:
             answer = self.ask_unsaved()
             if answer == "cancel" or (answer == "save" and not self.save()):
                 event.ignore()
                 return
+            if answer == "discard":
+                # the studio keeps this window and shows it again: start from its project then
+                self.reload()
         event.accept()
         super().closeEvent(event)
 

@@ -668,3 +668,64 @@ def test_a_clean_editor_follows_in_place_world_edits(editor, qtbot):
     ed.engine.world_changed()
     qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=3000)
     assert len(ed._block_items) == 4
+
+
+def test_scale_the_robot_footprint_with_a_handle(editor):
+    ed = editor
+    ed.select(ROBOT)
+    assert not ed.vertex_mode
+    shape0 = list(ed.doc.robot.shape)  # start at (1, 1, 0): robot frame = world - (1, 1)
+    h = handle(ed, "scale", 1, 1)
+    a = ed.view.mapFromScene(h.pos())
+    c = a + QPoint(12, -8)
+    drag(ed, a, c)
+    (ax, ay), (bx, by) = scene(ed, a), scene(ed, c)
+    cx, cy = 1.0, 1.0  # the box centre of the footprint
+    f = math.hypot(bx - cx, by - cy) / math.hypot(ax - cx, ay - cy)
+    assert close_points(ed.doc.robot.shape, geo.scale(shape0, f, f, (0.0, 0.0)), 1e-6)
+    assert ed.doc.pose(START).x == 1.0  # the pose did not move
+    ed.stack.undo()
+    assert ed.doc.robot.shape == shape0
+
+
+def test_rotate_the_wall_from_the_panel_and_pan_with_the_middle_button(editor):
+    ed = editor
+    wall = ed.doc.world.wall
+    ed.select(wall)
+    ed.panel.rot.setValue(90)
+    ed.panel._rotate()
+    x0, y0, x1, y1 = geo.bounds(wall.points)
+    assert (x1 - x0, y1 - y0) == pytest.approx((8.0, 10.0))
+    assert geo.centroid(wall.points) == pytest.approx((5.0, 4.0))
+    ed.stack.undo()
+    vp = ed.view.viewport()
+    before = ed.view.mapToScene(vp.rect().center())
+    a = px(ed, 4.0, 3.0)
+    QTest.mousePress(vp, Qt.MouseButton.MiddleButton, NOMOD, a)
+    QTest.mouseMove(vp, a + QPoint(0, 30))
+    QTest.mouseRelease(vp, Qt.MouseButton.MiddleButton, NOMOD, a + QPoint(0, 30))
+    after = ed.view.mapToScene(vp.rect().center())
+    assert after.y() > before.y() + 0.1  # dragged the world down: we now look higher up
+    assert ed.stack.count() == 1  # panning is not an edit
+
+
+def test_save_a_new_project_asks_where(qtbot, tmp_path, monkeypatch):
+    engine = MobileRobotEngine()  # new, never saved
+    ed = WorldEditor(engine)
+    qtbot.addWidget(ed)
+    monkeypatch.setattr(ed, "ask_unsaved", lambda: "discard")
+    target = tmp_path / "new.mrp"
+    monkeypatch.setattr(ed, "ask_save_location", lambda: str(target))
+    ed.insert_shape("ngon", (7.0, 2.0), sides=5, radius=0.4)
+    assert ed.save()
+    assert engine.location == str(target)
+    assert [len(b.points) for b in read_project(target).world.blocks] == [4, 5]
+
+
+def test_discarding_on_close_starts_fresh_when_shown_again(editor, monkeypatch):
+    ed = editor
+    ed.insert_shape("square", (8.5, 6.5), size=0.4)
+    ed.close()  # the fixture answers "discard"
+    assert not ed.isVisible()
+    ed.show()
+    assert len(ed.doc.world.blocks) == 5 and not ed.modified and ed.stack.count() == 0
