@@ -175,7 +175,13 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=10.0)
     ap.add_argument("--worlds", nargs="*", help="world names (default: all shared worlds)")
     ap.add_argument("--no-write", action="store_true", help="print only; do not write docs/")
+    ap.add_argument("--replot", action="store_true", help="rewrite the doc and plot from bench/results/planning.json")
     args = ap.parse_args(argv)
+    if args.replot:
+        results = json.loads(RESULTS.read_text())
+        plot(results, IMG)
+        write_doc(results, DOC)
+        return 0
     ompl = Ompl()
     worlds = [w for w in WORLDS if not args.worlds or w.stem in args.worlds]
     seeds = list(range(args.seeds))
@@ -311,12 +317,13 @@ def plot(results, target: Path) -> None:
     for xi, w in zip(x, names):
         r = results["rrpc"][w]
         if "length_ratio_x_median" in r:
-            ax2.text(xi, 5, f"length RRPC /\nsimplifyMax(exact)\n{r['length_ratio_x_median']:.3f}", ha="center",
-                     fontsize=7)
+            ax2.text(xi, 5, f"length / simplifyMax(exact)\nRRPC {r['length_ratio_x_median']:.3f}\n"
+                     f"refined {r['length_ratio_10x_median']:.3f}", ha="center", fontsize=7,
+                     bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"})
     ax2.set_xticks(x, [n.replace(" (max-turn 30°)", "\n(max-turn 30°)") for n in names], fontsize=8)
     ax2.set_ylabel("median vertex reduction [%]")
     ax2.set_title("RRPC vs simplifyMax on the same raw RRT paths")
-    ax2.legend(fontsize=7, loc="lower right")
+    ax2.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4)
     fig.tight_layout()
     target.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(target, dpi=90)
