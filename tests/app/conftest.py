@@ -1,0 +1,55 @@
+"""A safety net for every Qt test: no modal dialog can ever block the run.
+
+Tests that expect a dialog monkeypatch it and check the answer; anything else that would open a
+modal dialog (for example a window closed by pytest-qt at teardown, after the test's own patches
+are undone) gets an immediate, harmless answer instead of waiting for a click that never comes.
+"""
+from __future__ import annotations
+
+import pytest
+
+
+def _no_modal_dialogs():
+    from PySide6.QtWidgets import QDialog, QFileDialog, QInputDialog, QMessageBox
+
+    SB = QMessageBox.StandardButton
+
+    def question(*args, **kwargs):
+        buttons = next((a for a in args if isinstance(a, SB)), None) or kwargs.get("buttons")
+        for choice in (SB.Discard, SB.No, SB.Cancel):
+            if buttons is None or (buttons & choice) == choice:
+                return choice if buttons is not None else SB.No
+        return SB.No
+
+    def ok(*_args, **_kwargs):
+        return SB.Ok
+
+    patches = [
+        (QMessageBox, "question", staticmethod(question)),
+        (QMessageBox, "warning", staticmethod(ok)),
+        (QMessageBox, "critical", staticmethod(ok)),
+        (QMessageBox, "information", staticmethod(ok)),
+        (QMessageBox, "about", staticmethod(lambda *a, **k: None)),
+        (QFileDialog, "getOpenFileName", staticmethod(lambda *a, **k: ("", ""))),
+        (QFileDialog, "getSaveFileName", staticmethod(lambda *a, **k: ("", ""))),
+        (QFileDialog, "getExistingDirectory", staticmethod(lambda *a, **k: "")),
+        (QInputDialog, "getText", staticmethod(lambda *a, **k: ("", False))),
+        (QInputDialog, "getInt", staticmethod(lambda *a, **k: (0, False))),
+        (QInputDialog, "getDouble", staticmethod(lambda *a, **k: (0.0, False))),
+        (QInputDialog, "getItem", staticmethod(lambda *a, **k: ("", False))),
+        (QDialog, "exec", lambda self: 0),
+        (QMessageBox, "exec", lambda self: int(SB.Cancel.value) if hasattr(SB.Cancel, "value") else 0),
+    ]
+    saved = [(cls, name, cls.__dict__.get(name)) for cls, name, _ in patches]
+    for cls, name, value in patches:
+        setattr(cls, name, value)
+    return saved
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_modal_dialogs():
+    saved = _no_modal_dialogs()
+    yield
+    for cls, name, value in saved:
+        if value is not None:
+            setattr(cls, name, value)
