@@ -399,6 +399,8 @@ class EditorView(QGraphicsView):
             else:
                 shape = Qt.CursorShape.PointingHandCursor
             vp.setCursor(shape)
+        elif self.ed.vertex_mode and self.edge_at(self.ed.selected, pos) is not None:
+            vp.setCursor(Qt.CursorShape.CrossCursor)  # double-click adds a point here
         elif kind in ("block", "wall", "marker"):
             vp.setCursor(Qt.CursorShape.SizeAllCursor)
         else:
@@ -424,7 +426,10 @@ class EditorView(QGraphicsView):
         self.viewChanged.emit()
 
     def scrollContentsBy(self, dx: int, dy: int) -> None:
+        old = self._cross_rects(self.cross)
         super().scrollContentsBy(dx, dy)
+        for r in [r.translated(dx, dy) for r in old] + self._cross_rects(self.cross):
+            self.viewport().update(r)  # the scrolled pixels carried the old crosshair along
         self.viewChanged.emit()
 
 

@@ -1147,8 +1147,8 @@ class WorldEditor(QMainWindow):
             self._checker = None
             self._update_validity()
             self._rebuild_list()
-        if self.selected is not None and (target is self.selected or (self.selected == ROBOT and target == START)
-                                          or kind == "blocks"):
+        if self.selected is not None and (target is self.selected or kind == "blocks" or (
+                self.selected == ROBOT and (target == START or target is doc.robot))):
             self.refresh_overlay()
             self.panel.refresh()
         else:
