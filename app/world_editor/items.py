@@ -9,8 +9,10 @@ from __future__ import annotations
 import math
 
 from PySide6.QtCore import QPointF, QRectF, Qt
-from PySide6.QtGui import QBrush, QColor, QPainterPath, QPainterPathStroker, QPen, QPolygonF
-from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem
+from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPainterPathStroker, QPen, QPolygonF, QTransform
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
+
+from core.geometry import to_shapely
 
 Z_WALL, Z_BLOCK, Z_SELECTED, Z_MARKER, Z_OVERLAY, Z_HANDLE = 0, 1, 2, 3, 5, 10
 
@@ -42,9 +44,43 @@ class ShapeItem(QGraphicsPolygonItem):
         self.base_z = z
         self.set_selected(False)
 
+    label: "QGraphicsSimpleTextItem | None" = None
+
     def sync(self, points) -> None:
         self.resetTransform()
         self.setPolygon(qpolygon(points))
+        if self.label is not None:
+            self._place_label(points)
+
+    def set_label(self, text: str | None, points=None) -> None:
+        """Show ``text`` (the block's name) inside the polygon, a fixed size at any zoom; None hides it."""
+        if text is None:
+            if self.label is not None:
+                self.label.setParentItem(None)
+                if self.scene() is not None:
+                    self.scene().removeItem(self.label)
+                self.label = None
+            return
+        if self.label is None:
+            self.label = QGraphicsSimpleTextItem(self)
+            self.label.setFlag(QGraphicsItem.GraphicsItemFlag.ItemIgnoresTransformations, True)
+            f = QFont()
+            f.setPixelSize(11)
+            f.setBold(True)
+            self.label.setFont(f)
+        self.label.setBrush(QBrush(QColor("#ffffff" if self.fill.lightness() < 150 else "#101820")))
+        self.label.setText(text)
+        r = self.label.boundingRect()
+        self.label.setTransform(QTransform.fromTranslate(-r.width() / 2, -r.height() / 2))
+        self._place_label(points if points is not None else
+                          [(p.x(), p.y()) for p in self.polygon()])
+
+    def _place_label(self, points) -> None:
+        try:
+            p = to_shapely(points).representative_point()
+            self.label.setPos(float(p.x), float(p.y))
+        except Exception:  # an invalid polygon: its box centre
+            self.label.setPos(self.polygon().boundingRect().center())
 
     def set_selected(self, on: bool) -> None:
         if on:

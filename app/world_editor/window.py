@@ -404,6 +404,10 @@ class WorldEditor(QMainWindow):
         sb.addPermanentWidget(self.zoom_label)
 
         self._build_actions()
+        self.show_names = len(engine.world.blocks) <= 300
+        self.act_names.blockSignals(True)
+        self.act_names.setChecked(self.show_names)
+        self.act_names.blockSignals(False)
         self.doc = EditorDocument(engine.project.copy(), self)
         self.doc.changed.connect(self._doc_changed)
         self._base = engine.project
@@ -455,6 +459,9 @@ class WorldEditor(QMainWindow):
         self.act_zoom_in = self._act("Zoom in", lambda: self.view.zoom(1.25), QKeySequence.StandardKey.ZoomIn)
         self.act_zoom_out = self._act("Zoom out", lambda: self.view.zoom(0.8), QKeySequence.StandardKey.ZoomOut)
         self.act_fit = self._act("Fit", self.fit_world, "Ctrl+0", "Show the whole world (0)")
+        self.act_names = self._act("Block names", self.set_show_names, None, "Show the blocks' names on the canvas",
+                                   checkable=True)
+        self.act_revert = self._act("Revert", self.revert, None, "Drop the edits and reload the studio's project")
         self.act_close = self._act("Close", self.close, QKeySequence.StandardKey.Close)
 
         tb = QToolBar("Main tools", self)
@@ -491,7 +498,7 @@ class WorldEditor(QMainWindow):
         self.addToolBar(tb3)
 
         m = self.menuBar().addMenu("&World")
-        for a in (self.act_apply, self.act_save, None, self.act_close):
+        for a in (self.act_apply, self.act_save, self.act_revert, None, self.act_close):
             m.addSeparator() if a is None else m.addAction(a)
         m = self.menuBar().addMenu("&Edit")
         for a in (self.act_undo, self.act_redo, None, self.act_points, self.act_robot, self.act_duplicate,
@@ -501,8 +508,8 @@ class WorldEditor(QMainWindow):
         for a in self.insert_actions.values():
             m.addAction(a)
         m = self.menuBar().addMenu("&View")
-        for a in (self.act_zoom_in, self.act_zoom_out, self.act_fit):
-            m.addAction(a)
+        for a in (self.act_zoom_in, self.act_zoom_out, self.act_fit, None, self.act_names):
+            m.addSeparator() if a is None else m.addAction(a)
 
     # ================================================================== scene
     def _colors(self, kind: str, own: str | None, default: QColor) -> QColor:
@@ -565,7 +572,25 @@ class WorldEditor(QMainWindow):
         it = ShapeItem(b, b.points, color, color.darker(150), Z_BLOCK)
         self.scene.addItem(it)
         self._block_items[id(b)] = it
+        if self.show_names:
+            it.set_label(b.name, b.points)
         return it
+
+    def set_show_names(self, on: bool) -> None:
+        """Show the blocks' names on the canvas (off by default for big worlds)."""
+        self.show_names = bool(on)
+        if self.act_names.isChecked() != self.show_names:
+            self.act_names.setChecked(self.show_names)
+        for b in self.doc.world.blocks:
+            it = self._block_items.get(id(b))
+            if it is not None:
+                it.set_label(b.name if on else None, b.points)
+
+    def revert(self) -> None:
+        """Drop the edits and start again from the studio's project."""
+        if self.modified and not self.confirm("Revert", "Drop every edit not applied and reload the studio's project?"):
+            return
+        self.reload()
 
     def _place_pose_extras(self, which: str) -> None:
         m = self.markers[which]
@@ -1124,6 +1149,8 @@ class WorldEditor(QMainWindow):
                     c = self._colors("block", target.material, DEFAULT_BLOCK)
                     it.fill, it.outline = c, c.darker(150)
                     it.set_selected(target is self.selected)
+                    if self.show_names:
+                        it.set_label(target.name, target.points)
                 row = self._row_of(target)
                 if row >= 0:
                     self.objects.item(row).setText(target.name)

@@ -729,3 +729,20 @@ def test_discarding_on_close_starts_fresh_when_shown_again(editor, monkeypatch):
     assert not ed.isVisible()
     ed.show()
     assert len(ed.doc.world.blocks) == 5 and not ed.modified and ed.stack.count() == 0
+
+
+def test_block_names_on_the_canvas_follow_renames_and_drags(editor):
+    ed = editor
+    b = block(ed, "block1")
+    item = ed.item_for(b)
+    assert ed.show_names and item.label is not None and item.label.text() == "block1"
+    assert geo.point_polygon((item.label.pos().x(), item.label.pos().y()), b.points)
+    drag(ed, px(ed, 2.25, 2.5), px(ed, 3.25, 2.5))
+    item = ed.item_for(b)
+    assert geo.point_polygon((item.label.pos().x(), item.label.pos().y()), b.points)
+    ed.select(b)
+    ed.panel.name.setText("shelf")
+    ed.panel.name.editingFinished.emit()
+    assert item.label.text() == "shelf"
+    ed.act_names.setChecked(False)
+    assert all(ed.item_for(x).label is None for x in ed.doc.world.blocks)
