@@ -169,9 +169,12 @@ class EditorView(QGraphicsView):
         """What is under the viewport point ``pos``: ("handle", item), ("marker", item),
         ("block", item), ("wall", item) or (None, None)."""
         items = self.items(pos)
-        for it in items:
-            if isinstance(it, HandleItem):
-                return "handle", it
+        handles = [it for it in items if isinstance(it, HandleItem)]
+        if handles:  # overlapping handles: the one nearest to the cursor
+            def dist(h):
+                p = self.mapFromScene(h.scenePos())
+                return (p.x() - pos.x()) ** 2 + (p.y() - pos.y()) ** 2
+            return "handle", min(handles, key=dist)
         for it in items:
             if isinstance(it, PoseMarker):
                 return "marker", it

@@ -746,3 +746,34 @@ def test_block_names_on_the_canvas_follow_renames_and_drags(editor):
     assert item.label.text() == "shelf"
     ed.act_names.setChecked(False)
     assert all(ed.item_for(x).label is None for x in ed.doc.world.blocks)
+
+
+def test_random_point_drags_never_store_an_invalid_polygon(editor):
+    import random
+
+    ed = editor
+    rnd = random.Random(8)
+    b = block(ed, "L")
+    ed.select(b)
+    QTest.keyClick(ed.view, Qt.Key.Key_V)
+    assert ed.vertex_mode
+    refused = accepted = 0
+    for _ in range(25):
+        i = rnd.randrange(len(b.points))
+        a = ed.view.mapFromScene(handle(ed, "vertex", i).pos())
+        c = px(ed, rnd.uniform(5.8, 7.8), rnd.uniform(5.2, 7.6))
+        candidate = list(b.points)
+        candidate[i] = scene(ed, c)
+        n_msgs = len(ed.messages)
+        drag(ed, a, c)
+        assert geo.polygon_problem(b.points) is None
+        if geo.polygon_problem(candidate):
+            refused += 1
+            assert len(ed.messages) == n_msgs + 1
+        else:
+            accepted += 1
+            assert close_points(b.points, candidate)
+    assert refused and accepted  # both paths were exercised
+    while ed.stack.canUndo():
+        ed.stack.undo()
+    assert b.points == [(6.2, 5.6), (7.4, 5.6), (7.4, 6.0), (6.6, 6.0), (6.6, 7.2), (6.2, 7.2)]
