@@ -16,20 +16,20 @@ from PySide6.QtWidgets import (
     QAbstractItemView, QDockWidget, QDoubleSpinBox, QFileDialog, QFormLayout, QGraphicsPolygonItem, QGraphicsScene,
     QGraphicsSimpleTextItem, QGraphicsItem, QGridLayout, QGroupBox, QHBoxLayout, QHeaderView, QLabel,
     QLineEdit, QListWidget, QMainWindow, QMenu, QMessageBox, QPushButton, QComboBox, QTableWidget,
-    QTableWidgetItem, QToolBar, QUndoView, QVBoxLayout, QWidget, QSpinBox,
+    QTableWidgetItem, QToolBar, QUndoView, QVBoxLayout, QWidget,
 )
 
 from core import geometry as geo
 from core.collision import ConfigurationChecker
-from core.model import Block, Pose, Robot, Wall
+from core.model import Block, Pose, Wall
 
 from ..bridge import bridge_for
 from .document import (
     GOAL, ROBOT, START, AddBlockCommand, AttrCommand, EditorDocument, PointsCommand, PoseCommand,
-    RemoveBlockCommand, about, transformed,
+    RemoveBlockCommand, transformed,
 )
 from .items import (
-    SELECT_COLOR, Z_OVERLAY, cosmetic, qpolygon,
+    SELECT_COLOR, cosmetic, qpolygon,
     BAD_COLOR, GOAL_COLOR, START_COLOR, Z_BLOCK, Z_HANDLE, Z_MARKER, Z_WALL, HandleItem, PoseMarker,
     SelectionOverlay, ShapeItem,
 )
