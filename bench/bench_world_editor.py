@@ -5,7 +5,8 @@ Measures, for a world of N blocks (default 1000):
   - drag: N_STEPS simulated mouse moves dragging one block (each step = the move event and the
     repaint it causes), with the whole world in view (the heaviest case) and zoomed in;
   - commit: the mouse release (the undoable edit, the scene update, the start/goal check);
-  - undo: one undo of that move.
+  - undo: one undo of that move;
+  - duplicate, delete and insert of a block.
 
     xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python bench/bench_world_editor.py [--blocks 1000] [--steps 200]
 """
@@ -113,6 +114,22 @@ def main(argv=None) -> int:
               f"median {statistics.median(times_ms):.2f}, p95 {times_ms[int(0.95 * len(times_ms)) - 1]:.2f}, "
               f"max {times_ms[-1]:.2f} ms; release (commit) {t_commit * 1000:.1f} ms; undo {t_undo * 1000:.1f} ms; "
               f"moved={moved}, restored={target.points == before}")
+    # whole-object edits that touch the block list (the Objects list is rebuilt)
+    target = ed.doc.world.blocks[10]
+    ed.select(target)
+    s = time.perf_counter()
+    ed.duplicate()
+    app.processEvents()
+    t_dup = time.perf_counter() - s
+    s = time.perf_counter()
+    ed.delete_selected()
+    app.processEvents()
+    t_del = time.perf_counter() - s
+    s = time.perf_counter()
+    ed.insert_shape("star", (1.0, 1.0))
+    app.processEvents()
+    t_ins = time.perf_counter() - s
+    print(f"duplicate {t_dup * 1000:.1f} ms, delete {t_del * 1000:.1f} ms, insert a star {t_ins * 1000:.1f} ms")
     ed.stack.setClean()
     ed.close()
     return 0

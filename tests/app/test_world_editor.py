@@ -777,3 +777,31 @@ def test_random_point_drags_never_store_an_invalid_polygon(editor):
     while ed.stack.canUndo():
         ed.stack.undo()
     assert b.points == [(6.2, 5.6), (7.4, 5.6), (7.4, 6.0), (6.6, 6.0), (6.6, 7.2), (6.2, 7.2)]
+
+
+def test_the_shape_dialog_gives_sizes_and_height(qtbot):
+    from app.world_editor.shapes import SHAPES, ShapeDialog
+
+    dlg = ShapeDialog("star")
+    qtbot.addWidget(dlg)
+    dlg.inputs["tips"].setValue(7)
+    dlg.inputs["outer"].setValue(1.5)
+    dlg.inputs["inner"].setValue(0.5)
+    dlg.height_input.setValue(0.9)
+    sizes, height = dlg.values()
+    assert sizes == {"tips": 7, "outer": 1.5, "inner": 0.5} and height == 0.9
+    pts = SHAPES["star"].build((1.0, 2.0), **sizes)
+    assert len(pts) == 14 and geo.polygon_problem(pts) is None
+    with pytest.raises(ValueError, match="sides must be between"):
+        SHAPES["ngon"].build((0, 0), sides=2, radius=1)
+    with pytest.raises(ValueError, match="unknown size"):
+        SHAPES["square"].build((0, 0), radius=1)
+
+
+def test_closing_and_choosing_save_writes_the_file(editor, monkeypatch):
+    ed = editor
+    ed.insert_shape("triangle", (8.6, 2.0), size=0.5)
+    monkeypatch.setattr(ed, "ask_unsaved", lambda: "save")
+    ed.close()
+    assert not ed.isVisible()
+    assert len(read_project(ed.engine.location).world.blocks) == 6
