@@ -42,14 +42,61 @@ class Tree:
         self.n += 1
         return i
 
+    # Nearest-vertex search.  Small trees: vectorised brute force.  Larger ones: the nodes sorted
+    # by x, rebuilt in batches (every BATCH new nodes), searched outwards from the query's x in
+    # growing windows until the x gap alone exceeds the best distance (every metric here is at
+    # least the x distance), plus brute force over the nodes added since the last rebuild.
+    BRUTE = 2048
+    BATCH = 1024
+
+    def _sorted(self):
+        if self._sorted_n < self.n - self.BATCH or self._order is None:
+            self._order = np.argsort(self.nodes[: self.n, 0], kind="stable")
+            self._xs = self.nodes[self._order, 0]
+            self._sorted_n = self.n
+        return self._order, self._xs, self._sorted_n
+
+    _order = None
+    _xs = None
+    _sorted_n = 0
+
     def nearest(self, q: np.ndarray) -> int:
-        """NEAREST_VERTEX: the index of the node closest to q (vectorised over all nodes)."""
-        return int(np.argmin(self.space.distances(self.nodes[: self.n], q)))
+        """NEAREST_VERTEX: the index of the node closest to q."""
+        if self.n <= self.BRUTE:
+            return int(np.argmin(self.space.distances(self.nodes[: self.n], q)))
+        order, xs, m = self._sorted()
+        best_i, best = -1, math.inf
+        if m < self.n:  # the tail added since the last rebuild
+            d2 = self.space.distances(self.nodes[m: self.n], q)
+            j = int(np.argmin(d2))
+            best_i, best = m + j, float(d2[j])
+        qx = float(q[0])
+        k = int(np.searchsorted(xs, qx))
+        w = 64
+        while True:
+            lo, hi = max(0, k - w), min(m, k + w)
+            idx = order[lo:hi]
+            d2 = self.space.distances(self.nodes[idx], q)
+            j = int(np.argmin(d2))
+            if d2[j] < best:
+                best_i, best = int(idx[j]), float(d2[j])
+            gap_l = qx - xs[lo - 1] if lo > 0 else math.inf
+            gap_r = xs[hi] - qx if hi < m else math.inf
+            gap = min(gap_l, gap_r)
+            if gap == math.inf or gap * gap >= best:
+                return best_i
+            w *= 4
 
     def near(self, q: np.ndarray, radius: float) -> np.ndarray:
         """Indices of the nodes within ``radius`` of q."""
-        d2 = self.space.distances(self.nodes[: self.n], q)
-        return np.nonzero(d2 <= radius * radius)[0]
+        if self.n <= self.BRUTE:
+            d2 = self.space.distances(self.nodes[: self.n], q)
+            return np.nonzero(d2 <= radius * radius)[0]
+        order, xs, m = self._sorted()
+        lo, hi = np.searchsorted(xs, [q[0] - radius, q[0] + radius], side="left")
+        idx = np.concatenate([order[lo:hi], np.arange(m, self.n)])
+        d2 = self.space.distances(self.nodes[idx], q)
+        return np.sort(idx[d2 <= radius * radius])
 
     def branch(self, i: int) -> np.ndarray:
         """The configurations from the root to node i."""

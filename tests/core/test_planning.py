@@ -229,3 +229,20 @@ def test_rrpc_refined_schedule_is_valid_and_not_longer():
     assert refined.length < raw.length() and refined.count < refined.raw_count
     assert np.array_equal(rrpc(pr, raw, schedule=REFINED).path.as_array(), refined.path.as_array())
     assert thesis.count >= 2 and refined.length <= thesis.length * 1.05
+
+
+@pytest.mark.parametrize("name", ["maze", "differential"])
+def test_nearest_vertex_index_equals_brute_force(name):
+    from core.planning.space import make_space
+    from core.planning.tree import Tree
+
+    project = load(name)
+    space = make_space(problem(project))
+    rng = np.random.default_rng(5)
+    tree = Tree(np.zeros(3), space)
+    for q in rng.uniform([0, 0, -3], [20, 20, 3], (5000, 3)):  # beyond the brute-force size, with a tail
+        tree.add(q, 0)
+    for q in rng.uniform([-1, -1, -3], [21, 21, 3], (200, 3)):
+        d2 = space.distances(tree.nodes[: tree.n], q)
+        assert tree.nearest(q) == int(np.argmin(d2))
+        assert tree.near(q, 0.8).tolist() == np.nonzero(d2 <= 0.64)[0].tolist()
