@@ -42,6 +42,7 @@ class Drag:
     press_view: QPoint = field(default_factory=QPoint)
     data: dict = field(default_factory=dict)
     moved: bool = False
+    button: Qt.MouseButton = Qt.MouseButton.LeftButton
 
 
 class EditorView(QGraphicsView):
@@ -206,11 +207,13 @@ class EditorView(QGraphicsView):
 
     # ------------------------------------------------------------------ mouse
     def mousePressEvent(self, event) -> None:
+        if self.drag is not None:
+            return  # a second button during a drag: ignored
         pos = event.position().toPoint()
         sp = self.mapToScene(pos)
         self.setFocus()
         if event.button() == Qt.MouseButton.MiddleButton:
-            self.drag = Drag("pan", press_scene=sp, press_view=pos)
+            self.drag = Drag("pan", press_scene=sp, press_view=pos, button=Qt.MouseButton.MiddleButton)
             self.viewport().setCursor(Qt.CursorShape.ClosedHandCursor)
             return
         ed = self.ed
@@ -270,6 +273,8 @@ class EditorView(QGraphicsView):
             else:
                 self._hover(pos)
             return
+        if not event.buttons() & d.button:
+            return  # a move without the dragging button (e.g. a stray pointer event): not part of the drag
         if d.kind == "pan":
             delta = pos - d.press_view
             d.press_view = pos
@@ -277,11 +282,14 @@ class EditorView(QGraphicsView):
             self.verticalScrollBar().setValue(self.verticalScrollBar().value() - delta.y())
             d.moved = True
             return
+        self._drag_to(d, pos, sp, bool(event.modifiers() & Qt.KeyboardModifier.ShiftModifier))
+
+    def _drag_to(self, d: Drag, pos: QPoint, sp: QPointF, shift: bool) -> None:
+        """Preview the drag ``d`` with the cursor at ``pos`` (viewport) / ``sp`` (scene)."""
         if (pos - d.press_view).manhattanLength() < 2 and not d.moved:
             return
         d.moved = True
         ed = self.ed
-        shift = bool(event.modifiers() & Qt.KeyboardModifier.ShiftModifier)
         if d.kind == "move":
             a, b = ed.snap(d.press_scene), ed.snap(sp)
             d.data["t"] = QTransform.fromTranslate(b.x() - a.x(), b.y() - a.y())
@@ -335,13 +343,18 @@ class EditorView(QGraphicsView):
             ed.preview_pose(d.target, new)
 
     def mouseReleaseEvent(self, event) -> None:
-        d, self.drag = self.drag, None
-        self.viewport().unsetCursor()
+        d = self.drag
         if d is None:
             return super().mouseReleaseEvent(event)
+        if event.button() != d.button:
+            return  # another button: the drag goes on
+        self.drag = None
+        self.viewport().unsetCursor()
         if d.kind == "pan":
             return
         ed = self.ed
+        pos = event.position().toPoint()  # the release point is the final one
+        self._drag_to(d, pos, self.mapToScene(pos), bool(event.modifiers() & Qt.KeyboardModifier.ShiftModifier))
         if not d.moved:
             ed.cancel_preview(d.target)
             return

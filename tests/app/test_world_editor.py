@@ -805,3 +805,24 @@ def test_closing_and_choosing_save_writes_the_file(editor, monkeypatch):
     ed.close()
     assert not ed.isVisible()
     assert len(read_project(ed.engine.location).world.blocks) == 6
+
+
+def test_a_stray_pointer_move_during_a_drag_is_ignored(editor):
+    from PySide6.QtCore import QEvent
+    from PySide6.QtGui import QMouseEvent
+    from PySide6.QtWidgets import QApplication
+
+    ed = editor
+    b = block(ed, "block3")
+    before = list(b.points)
+    vp = ed.view.viewport()
+    a, c = px(ed, 7.75, 2.5), px(ed, 8.5, 3.0)
+    QTest.mousePress(vp, LEFT, NOMOD, a)
+    QTest.mouseMove(vp, a + QPoint(10, 0))
+    far = px(ed, 1.0, 7.0)  # a move with no button down (the real pointer of the X server, say)
+    ev = QMouseEvent(QEvent.Type.MouseMove, QPointF(far), QPointF(vp.mapToGlobal(far)), Qt.MouseButton.NoButton,
+                     Qt.MouseButton.NoButton, NOMOD)
+    QApplication.sendEvent(vp, ev)
+    QTest.mouseRelease(vp, LEFT, NOMOD, c)  # the release point decides
+    (x0, y0), (x1, y1) = scene(ed, a), scene(ed, c)
+    assert close_points(b.points, geo.translate(before, x1 - x0, y1 - y0))
