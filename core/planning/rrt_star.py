@@ -144,7 +144,10 @@ class RRTStar:
                 better = best_cost + d < tree.cost[cand] - 1e-9
                 cand, d = cand[better], d[better]
                 if len(cand) and not diff:
-                    free = checker.motions_free(np.repeat(q_new[None], len(cand), 0), tree.nodes[cand])
+                    if len(cand) <= 16 and checker._fast is not None:  # few: the fast path exits early
+                        free = np.array([checker.motion_free(q_new, tree.nodes[j]) for j in cand.tolist()], bool)
+                    else:
+                        free = checker.motions_free(np.repeat(q_new[None], len(cand), 0), tree.nodes[cand])
                     cand, d = cand[free], d[free]
                 for j, dj in zip(cand.tolist(), d.tolist()):
                     if j in goal_links and diff:
