@@ -63,10 +63,17 @@ def scene(ed, p: QPoint) -> tuple[float, float]:
 
 
 def hover(ed, p: QPoint) -> None:
-    """Move the mouse (no button) to ``p``; Qt drops the very first move after showing."""
+    """Move the mouse (no button) to ``p``.  Qt now and then drops a synthetic move (the first one
+    after showing a window, or one merged with a pointer event), so repeat until it arrived."""
     vp = ed.view.viewport()
-    QTest.mouseMove(vp, p + QPoint(1, 1))
-    QTest.mouseMove(vp, p)
+    target = ed.view.mapToScene(p)
+    for _ in range(10):
+        QTest.mouseMove(vp, p + QPoint(1, 1))
+        QTest.mouseMove(vp, p)
+        c = ed.view.cross
+        if c is not None and abs(c.x() - target.x()) < 1e-9 and abs(c.y() - target.y()) < 1e-9:
+            return
+    raise AssertionError(f"the mouse move to {p} never arrived")
 
 
 def drag(ed, a: QPoint, b: QPoint, steps: int = 5, mods=NOMOD) -> None:
