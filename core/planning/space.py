@@ -117,7 +117,8 @@ class OmniSpace:
         """The new configurations tried in turn (the variable step): the full step towards the
         target, the same step as a pure translation, then both again at half the step ..."""
         s = step
-        rotates = abs(_wrap(target[2] - a[2])) > 1e-9
+        # a translation only where it both differs from the full step and moves at all
+        rotates = abs(_wrap(target[2] - a[2])) > 1e-9 and math.hypot(target[0] - a[0], target[1] - a[1]) > 1e-12
         # translation first; the step towards the sample's theta as well only with probability
         # ``rotate_probability`` (one check per iteration most of the time)
         also_rotate = self.rng is None or self.rng.random() < self.rotate_probability
@@ -143,9 +144,6 @@ class OmniSpace:
 
     def goal_connect(self, q: np.ndarray, goal: np.ndarray) -> bool:
         return self.checker.motion_free(q, goal)
-
-    def interpolate(self, a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
-        return np.array([a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, _wrap(a[2] + _wrap(b[2] - a[2]) * t)])
 
 
 class DiffSpace:
@@ -221,10 +219,6 @@ class DiffSpace:
         """Drive from q to the goal's position (turn within max-turn), then the exempt final turn."""
         A, B, ok = self._motions(q, goal, final_theta=goal[2])
         return ok and bool(self.checker.motions_free(A, B).all())
-
-    def interpolate(self, a, b, t):
-        h = math.atan2(b[1] - a[1], b[0] - a[0]) if math.hypot(b[0] - a[0], b[1] - a[1]) > 1e-12 else b[2]
-        return np.array([a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, h])
 
 
 def make_space(problem: PlanningProblem, checker: MotionChecker | None = None):

@@ -4,12 +4,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from hypothesis import given, settings, strategies as st
 
 from core import geometry as geo
 from core.collision import ConfigurationChecker, MotionChecker, convex_pieces, motion_free_reference
-from core.model import Block, Kinematics, Pose, Robot, Wall, World
+from core.model import Block, Pose, Robot, Wall, World
 
 
 def room(blocks=(), wall=None):
