@@ -81,13 +81,26 @@ MOTION_EPS = 1e-9
 DEFAULT_ROTATION_TOLERANCE = 0.005
 
 
+_PIECES_CACHE: dict[tuple, list[list[tuple[float, float]]]] = {}
+
+
 def convex_pieces(points) -> list[list[tuple[float, float]]]:
     """A simple polygon as a list of convex polygons whose union it is (the polygon itself when
-    convex; otherwise its constrained Delaunay triangles merged greedily while convex)."""
+    convex; otherwise its constrained Delaunay triangles merged greedily while convex).  The
+    decomposition of a shape is cached by its vertices relative to the first one, so many copies
+    of one shape (a world of identical blocks) are decomposed once."""
     pts = [(float(x), float(y)) for x, y in points]
     if geo.is_convex(pts):
         return [pts]
-    return _convex_decomposition(geo.to_shapely(pts))
+    x0, y0 = pts[0]
+    key = tuple((x - x0, y - y0) for x, y in pts)
+    rel = _PIECES_CACHE.get(key)
+    if rel is None:
+        rel = _convex_decomposition(geo.to_shapely(list(key)))
+        if len(_PIECES_CACHE) > 4096:
+            _PIECES_CACHE.clear()
+        _PIECES_CACHE[key] = rel
+    return [[(x + x0, y + y0) for x, y in piece] for piece in rel]
 
 
 def _convex_decomposition(poly) -> list[list[tuple[float, float]]]:
