@@ -7,6 +7,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from core import geometry as geo
 from core.model import Block, Kinematics, Pose
@@ -246,3 +247,28 @@ def test_nearest_vertex_index_equals_brute_force(name):
         d2 = space.distances(tree.nodes[: tree.n], q)
         assert tree.nearest(q) == int(np.argmin(d2))
         assert tree.near(q, 0.8).tolist() == np.nonzero(d2 <= 0.64)[0].tolist()
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.lists(st.tuples(st.floats(2.0, 8.0), st.floats(1.5, 6.5), st.floats(0.2, 2.0), st.floats(0.2, 2.0),
+                          st.booleans()), min_size=1, max_size=6),
+       st.sampled_from(["rrt", "rrt-connect"]), st.integers(0, 1000))
+def test_random_worlds_every_returned_path_is_valid(blocks, planner, seed):
+    """Random worlds: whatever a planner returns is valid under the exact check and free at
+    dense samples of its motions."""
+    from core.collision import ConfigurationChecker
+    from core.simulation import Simulation
+
+    project = load("room")
+    project.world.blocks = [Block(name=f"r{i}", points=geo.triangle(max(w, h), (x, y)) if tri else
+                                  geo.rectangle(w, h, (x, y))) for i, (x, y, w, h, tri) in enumerate(blocks)]
+    cc = ConfigurationChecker(project.world, project.robot)
+    if not (cc.is_free(project.robot.start) and cc.is_free(project.robot.goal)):
+        return
+    result = plan(problem(project, seed=seed, step=1.5, timeout=2.0, max_iterations=3000), planner)
+    if not result.found:
+        assert result.stop_reason in ("timeout", "max-iterations")
+        return
+    assert_valid_path(project, result.path)
+    sim = Simulation(result.path, project.robot.kinematics.type, step=0.02, angular_step=math.radians(1))
+    assert all(cc.is_free(sim.pose(i)) for i in range(len(sim)))
