@@ -352,7 +352,7 @@ def write_doc(results, doc: Path) -> None:
         best = min((s["median_time_s"], k) for k, s in data.items() if isinstance(s, dict) and "success" in s
                    and not k.startswith("OMPL") and s["success"] == s["runs"])
         lines.append("")
-        lines.append(f"Best of ours: **{best[1]}**, {best[0] / ref:.2f}× OMPL RRTConnect's median time.")
+        lines.append(f"Best of ours: **{best[1]}**, {fmt_ratio(best[0] / ref)}× OMPL RRTConnect's median time.")
         lines.append("")
     lines.append("## RRPC vs OMPL simplifyMax (same raw paths)")
     lines.append("")
@@ -389,8 +389,8 @@ def write_doc(results, doc: Path) -> None:
         best_k = min(ours, key=lambda k: ours[k]["median_time_s"])
         nd = ours.get("rrt-connect (no direct)")
         lines.append(f"- {w}: our planners {'100 %' if full else 'NOT 100 %'} success, {coll} colliding paths; "
-                     f"best ({best_k}) {ours[best_k]['median_time_s'] / ref:.2f}× OMPL RRTConnect"
-                     + (f"; rrt-connect without the direct attempt {nd['median_time_s'] / ref:.2f}×" if nd else "")
+                     f"best ({best_k}) {fmt_ratio(ours[best_k]['median_time_s'] / ref)}× OMPL RRTConnect"
+                     + (f"; rrt-connect without the direct attempt {fmt_ratio(nd['median_time_s'] / ref)}×" if nd else "")
                      + f" (target ≤ 0.5×: {'met' if ours[best_k]['median_time_s'] <= 0.5 * ref else 'missed'}).")
     for w, r in results["rrpc"].items():
         if "omplx_reduction" in r:
@@ -409,6 +409,18 @@ def write_doc(results, doc: Path) -> None:
                          f"{'met' if r['rrpc_reduction'] >= 0.54 else 'missed'}), all paths within the turn limit "
                          f"({r['rrpc_invalid']} invalid).")
     lines.append("")
+    lines.append("Notes. *narrow*: the straight start–goal motion is free (the robot fits the gap at theta 0), "
+                 "so every planner of ours that tries it first answers at once; the `no direct` row measures the "
+                 "search. *RRPC room*: about 7 vertices are needed to pass the three walls, so 52 raw "
+                 "configurations cannot go below ~86 %; the thesis's 89 % was 44 → 5 in its own world. "
+                 "*RRPC differential*: with a 30° turn limit the route around the walls needs about 630° of "
+                 "turning, i.e. at least ~21 turning vertices; RRPC ends at ~35 from the zig-zagging raw RRT "
+                 "path, and the reduction then mostly depends on how dense the raw path is (step 0.3 m: 46 %). "
+                 "OMPL's simplifyMax has no turn limit, so there is no constrained comparison. "
+                 "*OMPL validity*: with its discrete 0.5 % checking many of OMPL's paths clip corners or "
+                 "the narrow gap (the colliding columns); with our exact checker as its MotionValidator "
+                 "its simplifier returns valid paths.")
+    lines.append("")
     lines.append("![planning benchmark](img/bench_planning.png)")
     lines.append("<!-- bench_planning:end -->")
     block = "\n".join(lines) + "\n"
@@ -417,6 +429,10 @@ def write_doc(results, doc: Path) -> None:
     new = pat.sub(lambda _: block, old) if pat.search(old) else old.rstrip() + "\n\n" + block
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text(new)
+
+
+def fmt_ratio(x: float) -> str:
+    return f"{x:.3f}" if x < 0.1 else f"{x:.2f}"
 
 
 def OMPL_VERSION() -> str:
