@@ -97,8 +97,12 @@ class _DiffOps:
 
     def junction(self, a, m, m_is_goal: bool = False) -> bool:
         dx, dy = m[0] - a[0], m[1] - a[1]
-        if math.hypot(dx, dy) <= 1e-12:
-            return False
+        if math.hypot(dx, dy) <= 1e-12:  # the same place: only a turn in place from h_a to d_m
+            end = self.goal[2] if m_is_goal else m[2]
+            t = _wrap(end - a[2])
+            if not m_is_goal and abs(t) > self.max_turn + TURN_EPS:
+                return False
+            return self.checker.motion_free((a[0], a[1], a[2]), (a[0], a[1], a[2] + t))
         b = math.atan2(dy, dx)
         t1 = _wrap(b - a[2])
         if abs(t1) > self.max_turn + TURN_EPS:
