@@ -54,6 +54,7 @@ class _Remover:
         mt = problem.robot.kinematics.max_turn
         self.max_turn = math.pi if mt is None else mt
         self.tests = 0
+        self.abort = None  # a threading.Event: stop early (the path so far is valid)
 
     def can_remove(self, P: list, i: int) -> bool:
         """REMOVE_TEST: may configuration i (0 < i < len-1) go?"""
@@ -109,6 +110,8 @@ class _Remover:
 def first_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover) -> list:
     err = 0
     while err < e_max and len(P) > 2:
+        if remover.abort is not None and remover.abort.is_set():
+            break
         i = int(rng.integers(1, len(P) - 1))
         if remover.can_remove(P, i):
             del P[i]
@@ -147,20 +150,23 @@ REFINED = (8, 4, 2)
 
 
 def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, checker=None,
-         second_passes: int = 1, parts: int = 2, schedule: tuple[int, ...] | None = None) -> RrpcResult:
+         second_passes: int = 1, parts: int = 2, schedule: tuple[int, ...] | None = None,
+         abort=None) -> RrpcResult:
     """Shorten ``path`` with RRPC (FIRST_PASS, then SECOND_PASS) keeping it valid.
 
     ``e_max`` is the number of failed removals that ends a pass; ``seed`` (default the
     problem's) makes it reproducible.  Extensions (the defaults are the thesis's):
     ``second_passes`` > 1 repeats SECOND_PASS; ``parts`` > 2 inserts ``parts - 1`` evenly spaced
     configurations per segment instead of the midpoint; ``schedule`` gives the ``parts`` of each
-    SECOND_PASS explicitly (e.g. ``REFINED``), overriding both.
+    SECOND_PASS explicitly (e.g. ``REFINED``), overriding both.  ``abort`` (a ``threading.Event``)
+    ends the passes early; every intermediate path is valid, so the result still is.
     """
     t0 = time.perf_counter()
     raw = path_array(path)
     rng = np.random.default_rng(problem.seed if seed is None else seed)
     checker = checker or make_checker(problem)
     remover = _Remover(problem, checker)
+    remover.abort = abort
     P = [tuple(map(float, q)) for q in raw]
     if remover.diff:  # an inner configuration's theta is the heading it arrives with
         for i in range(1, len(P) - 1):

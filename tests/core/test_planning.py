@@ -272,3 +272,14 @@ def test_random_worlds_every_returned_path_is_valid(blocks, planner, seed):
     assert_valid_path(project, result.path)
     sim = Simulation(result.path, project.robot.kinematics.type, step=0.02, angular_step=math.radians(1))
     assert all(cc.is_free(sim.pose(i)) for i in range(len(sim)))
+
+
+def test_rrpc_abort_returns_a_valid_path_at_once():
+    project = load("maze")
+    pr = problem(project, seed=1, step=1.0)
+    raw = plan(pr, "rrt").path
+    abort = threading.Event()
+    abort.set()
+    out = rrpc(pr, raw, e_max=10 ** 6, abort=abort)
+    assert out.time < 0.5 and out.count == out.raw_count  # nothing removed
+    assert path_is_valid(project.world, project.robot, out.path)
