@@ -175,6 +175,8 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
                 P[i] = (b[0], b[1], math.atan2(b[1] - a[1], b[0] - a[0]))
     P = first_pass(P, e_max, rng, remover)
     for k in (schedule if schedule is not None else (parts,) * max(0, int(second_passes))):
+        if abort is not None and abort.is_set():
+            break
         P = second_pass(P, e_max, rng, remover, int(k))
     arr = np.asarray(P, dtype=float)
     src = path if isinstance(path, Path) else None
