@@ -23,6 +23,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
 T0 = time.perf_counter()  # "start" = the process got here
+if os.environ.get("MRS_BENCH_TRACE"):
+    import faulthandler
+
+    faulthandler.dump_traceback_later(float(os.environ["MRS_BENCH_TRACE"]), exit=True)
 
 
 def world_project(n_blocks: int, seed: int = 1):
@@ -53,7 +57,8 @@ def world_project(n_blocks: int, seed: int = 1):
             pts = geo.regular_polygon(8, s, (cx, cy))
         blocks.append(Block(name=f"b{i}", points=pts, height=rnd.uniform(0.2, 1.0)))
     p.world.blocks = blocks
-    p.robot.start = Pose(dx / 3, dy / 3, 0)
+    p.robot.start = Pose(0.6, 0.6, 0)
+    p.robot.goal = Pose(W - 0.6, H - 0.6, 0)
     return p
 
 
@@ -124,15 +129,47 @@ def main() -> int:
         view.deleteLater()
         app.processEvents()
 
-    info = {}
-    v = View3D(MobileRobotEngine(), auto_rotate=False)
-    v.show()
-    app.processEvents()
-    info = v.gl_info()
+    # the whole main window: construct, show, open the 500-block project, first frame of it
+    import tempfile
+
+    from PySide6.QtCore import QSettings
+
+    from app.main_window import MainWindow
+    from core.project import save_project
+
+    tmp = tempfile.mkdtemp(prefix="mrs-bench-")
+    location = os.path.join(tmp, "blocks.mrp")
+    save_project(project, location)
+    t = time.perf_counter()
+    win = MainWindow(MobileRobotEngine(), QSettings(os.path.join(tmp, "s.ini"), QSettings.Format.IniFormat),
+                     auto_rotate=False)
+    def fail(title, message):
+        raise SystemExit(f"{title}: {message}")
+
+    win.show_error = fail
+    swaps = [0]
+    win.view.gl.frameSwapped.connect(lambda: swaps.__setitem__(0, swaps[0] + 1))
+    win.show()
+    win.open_project(location, confirm=False)
+    end = time.perf_counter() + 30
+    while win.view.build_count < 2 or swaps[0] < 1:
+        app.processEvents()
+        if time.perf_counter() > end:
+            raise SystemExit("the main window drew no frame")
+    n = swaps[0]
+    while swaps[0] == n:  # a frame after the project's scene was built
+        win.view.gl.update()
+        app.processEvents()
+    results["main_window_open_to_first_frame_s"] = time.perf_counter() - t
+    info = win.view.gl_info()
+    win.engine._dirty = False
+    win.close()
     results["renderer"] = info.get("OpenGL renderer", "?")
     print(f"3D view, {args.blocks} blocks, {args.frames} frames, renderer: {results['renderer']}")
     print(f"  start -> first frame (merged, incl. imports+QApplication): {results['start_to_first_frame_s']:.2f} s"
           f"  (QApplication -> first frame {results['qapp_to_first_frame_s']:.2f} s)")
+    print(f"  main window: construct + open the {args.blocks}-block project -> first frame: "
+          f"{results['main_window_open_to_first_frame_s']:.2f} s")
     for mode in ("merged", "per-block"):
         r = results[mode]
         print(f"  {mode:9s}: {r['fps']:6.1f} fps ({r['ms_per_frame']:.1f} ms/frame), build {r['build_s']:.2f} s, "
