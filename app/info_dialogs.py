@@ -6,7 +6,6 @@ import platform
 import sys
 from dataclasses import dataclass, field
 
-from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QApplication, QDialog, QDialogButtonBox, QTreeWidget, QTreeWidgetItem,
                                QVBoxLayout, QWidget)
 
@@ -246,4 +245,4 @@ class HardwareInfoDialog(_TreeDialog):
         return dict(self.rows).get(key)
 
 
-__all__ = ["Node", "project_info", "hardware_info", "ProjectInfoDialog", "HardwareInfoDialog", "Qt"]
+__all__ = ["Node", "project_info", "hardware_info", "ProjectInfoDialog", "HardwareInfoDialog"]

@@ -16,7 +16,7 @@ from pathlib import Path as FsPath
 
 from PySide6.QtCore import QSettings, QSize, Qt, QTimer, Slot
 from PySide6.QtGui import QAction, QCloseEvent, QDragEnterEvent, QDropEvent, QIcon, QKeySequence
-from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMenu,
+from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMenu,
                                QMessageBox, QStyle, QToolBar, QWidget)
 
 from core.engine import MobileRobotEngine
@@ -575,4 +575,4 @@ def application_icon() -> QIcon:
 
 
 __all__ = ["MainWindow", "ORGANIZATION", "APPLICATION", "default_settings", "is_project_location",
-           "application_icon", "QApplication"]
+           "application_icon"]

@@ -5,7 +5,6 @@ path, the robot part-way along it) and docs/img/studio-project-info.png.
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 import tempfile

@@ -16,7 +16,7 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 import app.main_window as mw
 from app.main_window import MainWindow, is_project_location
 from core.engine import MobileRobotEngine
-from core.model import Path, Pose
+from core.model import Path
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SAMPLES = sorted(glob.glob(os.path.join(ROOT, "projects", "*.mrp")))
