@@ -217,6 +217,13 @@ class View3D(QWidget):
     def project(self) -> Project:
         return self.engine.project
 
+    def block_item(self, name: str) -> gl.GLMeshItem:
+        """The mesh item of the block called ``name`` (KeyError when there is none)."""
+        for item in self.block_items:
+            if getattr(item, "block_name", None) == name:
+                return item
+        raise KeyError(name)
+
     def scene_items(self) -> list:
         return list(self.gl.items)
 
@@ -254,8 +261,9 @@ class View3D(QWidget):
                 m = scene.merge([])
             meshes.append(m)
         merged = len(meshes) > self.merge_threshold
-        for m in meshes:
+        for b, m in zip(world.blocks, meshes):
             item = _mesh_item(m, visible=not merged)
+            item.block_name = b.name  # type: ignore[attr-defined]
             self.block_items.append(item)
             self.gl.addItem(item)
         if merged:

@@ -77,6 +77,22 @@ def main() -> int:
     out = os.path.join(ROOT, "docs", "img")
     os.makedirs(out, exist_ok=True)
     w.grab().save(os.path.join(out, "studio-main.png"))
+    # the differential robot's project: an L-shaped (non-convex) block, turn-then-drive path
+    w.open_project(os.path.join(ROOT, "projects", "differential.mrp"), confirm=False)
+    pump(app, 0.3)
+    dpath = planned_path(engine.project)
+    engine.set_path(dpath)
+    pump(app, 0.3)
+    w.view.set_auto_rotate(False)
+    w.view.reset_camera()
+    w.view.gl.setCameraPosition(elevation=48, azimuth=-100)
+    w.sim_control.set_frame(int(len(w.sim_control.simulation()) * 0.6))
+    pump(app, 0.5)
+    w.view.grab().save(os.path.join(out, "studio-differential.png"))
+    engine._dirty = False
+    w.open_project(os.path.join(ROOT, "projects", "room.mrp"), confirm=False)
+    engine.set_path(path)
+    pump(app, 0.3)
     d = w.show_project_info()
     d.resize(520, 640)
     tree = d.tree

@@ -51,6 +51,7 @@ def test_scene_built_from_model(qtbot, sample):
     assert len(v.block_items) == len(w.blocks)
     for item, block in zip(v.block_items, w.blocks):
         assert isinstance(item, gl.GLMeshItem) and item in v.gl.items and item.visible()
+        assert v.block_item(block.name) is item
         vert = mesh_vertices(item)
         assert vert[:, 2].min() == pytest.approx(0.0)
         assert vert[:, 2].max() == pytest.approx(block.height)
