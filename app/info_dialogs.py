@@ -234,6 +234,7 @@ class HardwareInfoDialog(_TreeDialog):
 
     def __init__(self, view=None, parent: QWidget | None = None):
         super().__init__("Hardware information", parent)
+        self.tree.setHeaderLabels(["Property", "Value"])
         self.rows = hardware_info(view)
         for k, v in self.rows:
             self.tree.addTopLevelItem(QTreeWidgetItem([k, v]))
