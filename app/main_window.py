@@ -30,6 +30,7 @@ from .view3d import View3D
 ORGANIZATION = "MobileRobotStudio"
 APPLICATION = "Mobile Robot Studio"
 MAX_RECENT = 8
+MAX_ERROR_LINES = 25
 ICON_DIR = FsPath(__file__).resolve().parent.parent / "resources" / "icons"
 
 #: the windows the main window opens lazily: key -> (module, class, title)
@@ -278,6 +279,9 @@ class MainWindow(QMainWindow):
         """Show an error in a dialog; the studio keeps running."""
         self.errors.append((title, message))
         self.statusBar().showMessage(f"{title}: {message.splitlines()[0] if message else ''}", 8000)
+        lines = message.splitlines()
+        if len(lines) > MAX_ERROR_LINES:  # a dialog taller than the screen helps nobody
+            message = "\n".join(lines[:MAX_ERROR_LINES] + [f"\u2026 and {len(lines) - MAX_ERROR_LINES} more lines"])
         QMessageBox.critical(self, title, message)
 
     def show_message(self, title: str, message: str) -> None:

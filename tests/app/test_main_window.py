@@ -437,3 +437,11 @@ def test_keys_move_the_camera(qtbot, window):
     qtbot.keyRelease(v.gl, Qt.Key.Key_Left)
     assert v.camera()["azimuth"] != az
     assert w.check_gl() and w.renderer_label.text()
+
+
+def test_long_error_lists_are_cut_in_the_dialog(qtbot, window, isolated):
+    w = window()
+    w.show_error("Many", "\n".join(f"world.xml:{i}: problem" for i in range(1, 101)))
+    shown = isolated[-1][2]
+    assert shown.count("\n") == mw.MAX_ERROR_LINES and "75 more lines" in shown
+    assert w.errors[-1][1].count("\n") == 99  # the whole message is kept
