@@ -52,12 +52,8 @@ from core.planning.base import PlanningProblem, PlanResult
 from core.project import atomic_write, path_to_xml
 
 from .bridge import bridge_for
-from .rrt_refguard import protect as _protect_singletons
-
-_protect_singletons()  # PySide6 6.12 + Python 3.11 leaks references of None: see app/rrt_refguard.py
-
-from .rrt_plot import WorldPlot  # noqa: E402
-from .rrt_worker import EdgeBuffer, Job, PlannerProcess  # noqa: E402
+from .rrt_plot import WorldPlot
+from .rrt_worker import EdgeBuffer, Job, PlannerProcess
 
 REFRESH_HZ = 40  # GUI refreshes of the growing tree per second (at most)
 REPORT_INTERVAL = 0.02  # seconds between the planner's progress reports

@@ -14,7 +14,7 @@ from PySide6.QtWidgets import QApplication
 
 from core.engine import MobileRobotEngine
 
-from .view3d import keep_none_alive, share_gl_contexts  # noqa: F401  (importing applies both)
+from .qt_workarounds import share_gl_contexts
 from .main_window import APPLICATION, ORGANIZATION, MainWindow, application_icon
 
 

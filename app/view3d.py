@@ -25,7 +25,7 @@ import math
 import numpy as np
 import pyqtgraph.opengl as gl
 import shapely
-from PySide6.QtCore import QCoreApplication, QPoint, Qt, QTimer, Signal
+from PySide6.QtCore import QPoint, Qt, QTimer, Signal
 from PySide6.QtGui import QImage, QVector3D
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
@@ -45,55 +45,6 @@ BACKGROUND = (38, 42, 50)
 EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
 
 MAX_TEXTURE = 1024
-
-
-def share_gl_contexts() -> None:
-    """pyqtgraph caches its compiled shader programs globally, so every GL view of the process
-    must share one set of GL objects: ask Qt for shared contexts.  Effective only before the
-    QApplication exists (``app.studio`` calls it first; importing this module does too)."""
-    if QCoreApplication.instance() is None:
-        QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts, True)
-
-
-share_gl_contexts()
-
-
-def void_calls_leak_none() -> bool:
-    """PySide6 6.12 on Python 3.11: every call of a ``void`` C++ method (``QLabel.setText``,
-    ``QMatrix4x4.translate``, ``QOpenGLBuffer.release`` ...) drops a reference to ``None`` that it
-    never took.  pyqtgraph's GL items make dozens of such calls per item per frame, so a rotating
-    scene ends in ``Fatal Python error: none_dealloc`` within a minute (the 500-block benchmark
-    within seconds).  Python 3.12+ is immune (``None`` is immortal there).  Detects the bug and
-    gives back what the probe took."""
-    import ctypes
-    import sys
-
-    if sys.version_info >= (3, 12):
-        return False
-    from PySide6.QtCore import QPointF
-
-    p = QPointF()
-    before = sys.getrefcount(None)
-    for _ in range(16):
-        p.setX(1.0)
-    lost = before - sys.getrefcount(None)
-    for _ in range(max(0, lost)):
-        ctypes.pythonapi.Py_IncRef(ctypes.py_object(None))
-    return lost >= 16
-
-
-def keep_none_alive() -> bool:
-    """Work around the leak above the way Python 3.12 does: make ``None``'s reference count
-    too large to ever reach zero (it is never freed anyway).  Returns whether it was needed."""
-    import ctypes
-
-    if not void_calls_leak_none():
-        return False
-    ctypes.c_ssize_t.from_address(id(None)).value += 1 << 40
-    return True
-
-
-keep_none_alive()
 
 
 def _mesh_item(mesh: scene.Mesh, *, visible: bool = True) -> gl.GLMeshItem:

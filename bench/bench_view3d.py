@@ -68,7 +68,7 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=120)
     args = ap.parse_args()
 
-    from app.view3d import share_gl_contexts
+    from app.qt_workarounds import share_gl_contexts
 
     share_gl_contexts()
     from PySide6.QtWidgets import QApplication

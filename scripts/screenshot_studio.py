@@ -49,7 +49,7 @@ def pump(app, seconds):
 
 
 def main() -> int:
-    from app.view3d import share_gl_contexts
+    from app.qt_workarounds import share_gl_contexts
 
     share_gl_contexts()
     from PySide6.QtCore import QSettings

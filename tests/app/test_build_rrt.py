@@ -389,13 +389,13 @@ def test_the_footprint_checker_agrees_with_the_window(window, engine):
 
 
 def test_none_refcount_guard_survives_many_void_qt_calls(qtbot):
-    """PySide6 6.12 on Python 3.11 drops a reference of None per void Qt call (app/rrt_refguard.py);
+    """PySide6 6.12 on Python 3.11 drops a reference of None per void Qt call (app/qt_workarounds.py);
     with the guard active, far more calls than None's natural reference count are harmless."""
     import sys
 
     from PySide6.QtWidgets import QWidget
 
-    from app.rrt_refguard import protected
+    from app.qt_workarounds import protected
 
     assert protected()
     w = QWidget()

@@ -349,7 +349,7 @@ def test_monitor_records_trace(qtbot, window, tmp_path):
 
 
 def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, engine):
-    """16 000 highlighted lines: many thousands of Qt calls (see app.NONE_GUARD_APPLIED)."""
+    """16 000 highlighted lines: many thousands of Qt calls (see app/qt_workarounds.py)."""
     import sys as _sys
 
     from core.drives import export_script

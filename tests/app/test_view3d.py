@@ -253,16 +253,15 @@ def test_scene_meshes_non_convex_and_holes():
 
 def test_none_refcount_workaround_survives_many_frames(qtbot):
     """PySide6 6.12 on Python 3.11 leaks a reference to None per void call; without
-    ``keep_none_alive`` a few thousand frames end in 'Fatal Python error: none_dealloc'."""
+    ``app.qt_workarounds`` a few thousand frames end in 'Fatal Python error: none_dealloc'."""
     import sys
 
-    from app import view3d
+    from app import qt_workarounds
 
     e = MobileRobotEngine()
     e.open(os.path.join(ROOT, "projects", "maze.mrp"))
     v = make_view(qtbot, e)
-    if view3d.void_calls_leak_none():
-        assert sys.getrefcount(None) > 1 << 39
+    assert qt_workarounds.protected()
     for _ in range(200):
         v.gl.orbit(1.0, 0)
         v.gl.repaint()

@@ -1,0 +1,63 @@
+"""Two process-wide Qt work-arounds, applied when the ``app`` package is imported.
+
+1. **PySide6 6.12 on Python 3.11 leaks references to None.**  Every call of a ``void`` C++ method
+   (``QWidget.update``, ``QLabel.setText``, ``QMatrix4x4.translate`` ...) drops a reference to
+   ``None`` that it never took.  pyqtgraph's GL items make dozens of such calls per item per frame,
+   so a rotating scene, an animated RRT tree or a long highlighted script ends in
+   ``Fatal Python error: none_dealloc`` within a minute.  Measured here with PySide6-Essentials
+   6.12.0 and CPython 3.11.7; PySide6 6.11.3 does not leak, and on Python 3.12+ ``None`` is
+   immortal.  When the leak is detected, ``None`` (and ``True``/``False``) get a reference count
+   so large that it can never reach zero -- what Python 3.12 does by design.
+
+2. **pyqtgraph caches its compiled shader programs per process**, so every OpenGL view must share
+   one set of GL objects: Qt is asked for shared contexts.  That works only before the
+   QApplication exists, which is why it happens at import time.
+"""
+from __future__ import annotations
+
+import ctypes
+import sys
+
+_EXTRA = 1 << 40
+
+
+def void_calls_leak_none() -> bool:
+    """Does this PySide6 drop a reference to None on a void call?  (Gives back what it took.)"""
+    if sys.version_info >= (3, 12):
+        return False
+    from PySide6.QtCore import QPointF
+
+    probe = QPointF()
+    before = sys.getrefcount(None)
+    for _ in range(16):
+        probe.setX(1.0)
+    lost = before - sys.getrefcount(None)
+    for _ in range(max(0, lost)):
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(None))
+    return lost >= 16
+
+
+def protect_singletons() -> bool:
+    """Make None, True and False effectively immortal if the leak is there; True when applied."""
+    if protected() or hasattr(sys, "gettotalrefcount") or not void_calls_leak_none():
+        return False
+    for obj in (None, True, False):
+        ctypes.c_ssize_t.from_address(id(obj)).value += _EXTRA  # ob_refcnt is PyObject's first field
+    return True
+
+
+def protected() -> bool:
+    """True when None can no longer be freed by the leak (Python 3.12+, or the guard applied)."""
+    return sys.version_info >= (3, 12) or sys.getrefcount(None) > _EXTRA // 2
+
+
+def share_gl_contexts() -> None:
+    from PySide6.QtCore import QCoreApplication, Qt
+
+    if QCoreApplication.instance() is None:
+        QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_ShareOpenGLContexts, True)
+
+
+def apply() -> None:
+    protect_singletons()
+    share_gl_contexts()
