@@ -397,6 +397,8 @@ class MainWindow(QMainWindow):
             # replaced by an editor (set_project, dirty): keep the camera
             fresh = not self.engine.dirty
             self.sim_control.set_simulation(None)
+            if fresh:
+                self.view.set_odometry_path(None)  # drives' poses belong to the old project
             problems = self.view.rebuild(reset_camera=fresh)
             self._update_simulation()
             if problems:
@@ -482,6 +484,8 @@ class MainWindow(QMainWindow):
             return None
         if not w.isWindow():
             w.setWindowFlag(Qt.WindowType.Window, True)
+        if hasattr(w, "odometryReady"):  # the Command editor: the pose recovered from the drives
+            w.odometryReady.connect(self.view.set_odometry_path)
         w.destroyed.connect(lambda *_, k=key: self.windows.pop(k, None))
         self.windows[key] = w
         w.show()

@@ -30,7 +30,7 @@ from PySide6.QtGui import QImage, QVector3D
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from core.engine import MobileRobotEngine
-from core.model import Pose, Project
+from core.model import Path, Pose, Project
 
 from . import scene
 
@@ -41,6 +41,7 @@ ROBOT_DEFAULT = (0.88, 0.63, 0.13, 1.0)
 START_COLOR = (0.1, 0.7, 0.2, 1.0)
 GOAL_COLOR = (0.85, 0.1, 0.55, 1.0)
 PATH_COLOR = (1.0, 0.0, 0.0, 1.0)
+ODOMETRY_COLOR = (0.0, 0.75, 1.0, 1.0)  # the pose recovered from the drives
 BACKGROUND = (38, 42, 50)
 EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
 
@@ -147,6 +148,8 @@ class View3D(QWidget):
         self.start_item: gl.GLMeshItem | None = None
         self.goal_item: gl.GLMeshItem | None = None
         self.path_item: gl.GLLinePlotItem | None = None
+        self.odometry_item: gl.GLLinePlotItem | None = None
+        self._odometry: Path | None = None
         self.problems: list[str] = []  # problems met by the last rebuild (missing texture, model ...)
         self.build_count = 0
 
@@ -186,6 +189,7 @@ class View3D(QWidget):
             self.gl.removeItem(it)
         self.floor_item = self.grid_item = self.wall_item = self.merged_blocks_item = None
         self.outline_item = self.robot_item = self.start_item = self.goal_item = self.path_item = None
+        self.odometry_item = None
         self.block_items = []
         p = self.project
         res = p.resources
@@ -230,6 +234,7 @@ class View3D(QWidget):
         self._build_markers()
         self._build_robot()
         self.update_path()
+        self.set_odometry_path(self._odometry)
         self.set_wireframe(self._wireframe)
         if reset_camera:
             self.reset_camera()
@@ -376,6 +381,23 @@ class View3D(QWidget):
         self.path_item = gl.GLLinePlotItem(pos=pos, color=PATH_COLOR, width=3.0, antialias=True, mode="line_strip",
                                           glOptions="translucent")
         self.gl.addItem(self.path_item)
+
+    def set_odometry_path(self, path: Path | None) -> None:
+        """Show (or, with None, remove) the robot's pose as recovered from its drives' actual
+        positions (forward kinematics after a script run), a cyan curve beside the red plan."""
+        if self.odometry_item is not None:
+            self.gl.removeItem(self.odometry_item)
+            self.odometry_item = None
+        self._odometry = path
+        if path is None or len(path.configurations) < 2:
+            return
+        arr = path.as_array()
+        pos = np.zeros((len(arr), 3), dtype=np.float32)
+        pos[:, :2] = arr[:, :2]
+        pos[:, 2] = 0.05
+        self.odometry_item = gl.GLLinePlotItem(pos=pos, color=ODOMETRY_COLOR, width=2.0, antialias=True,
+                                              mode="line_strip", glOptions="translucent")
+        self.gl.addItem(self.odometry_item)
 
     # ------------------------------------------------------------------ robot and overlay
     def robot_pose(self) -> Pose:

@@ -445,3 +445,26 @@ def test_long_error_lists_are_cut_in_the_dialog(qtbot, window, isolated):
     shown = isolated[-1][2]
     assert shown.count("\n") == mw.MAX_ERROR_LINES and "75 more lines" in shown
     assert w.errors[-1][1].count("\n") == 99  # the whole message is kept
+
+
+def test_every_tool_opens_from_the_main_window_for_real(qtbot, window):
+    """Build RRT, the World editor and the Command editor open on the studio's engine, and the
+    pose the Command editor recovers from the drives is drawn in the 3D view beside the plan."""
+    from core.model import Path as RobotPath, Pose
+
+    w = window()
+    before = w.view.build_count
+    assert w.open_project(ROOM)
+    wait_built(qtbot, w, before)
+    for key, cls_name in (("build_rrt", "BuildRRTWindow"), ("world_editor", "WorldEditor"),
+                          ("command_editor", "CommandEditor")):
+        tool = w.open_tool(key)
+        assert tool is not None and type(tool).__name__ == cls_name, w.errors
+        qtbot.waitUntil(tool.isVisible, timeout=5000)
+        assert tool.engine is w.engine
+    odo = RobotPath([Pose(1, 1, 0), Pose(2, 1.5, 0), Pose(3, 2, 0)])
+    w.windows["command_editor"].odometryReady.emit(odo)
+    assert w.view.odometry_item is not None
+    assert w.view.odometry_item.pos[:, :2].tolist() == [[1, 1], [2, 1.5], [3, 2]]
+    for tool in list(w.windows.values()):
+        tool.close()
