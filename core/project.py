@@ -753,6 +753,7 @@ def _write_zip(location: FsPath, entries: dict[str, bytes]) -> None:
     location.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix="." + location.name + ".", suffix=".tmp", dir=location.parent)
     try:
+        _set_mode(fd, location)
         with os.fdopen(fd, "wb") as f:
             buf = io.BytesIO()
             with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -779,11 +780,25 @@ def _write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
         atomic_write(target, data)
 
 
+def _set_mode(fd: int, target: FsPath) -> None:
+    """Give the temporary file the mode the target has (or a new file would get): mkstemp's 0600
+    would otherwise make every saved project private to its owner."""
+    try:
+        mode = os.stat(target).st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        mode = 0o666 & ~umask
+    if hasattr(os, "fchmod"):
+        os.fchmod(fd, mode)
+
+
 def atomic_write(target: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``target`` so that a crash leaves either the old or the new file."""
     target = FsPath(target)
     fd, tmp = tempfile.mkstemp(prefix="." + target.name + ".", suffix=".tmp", dir=target.parent)
     try:
+        _set_mode(fd, target)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

@@ -282,3 +282,20 @@ def test_mrs_info_json_describes_the_project(capsys):
     assert info["robot"]["kinematics"] == "omnidirectional" and info["robot"]["drives"] == [1, 2, 3]
     assert info["goal"] == {"x": 9, "y": 7, "theta": 90}
     assert info["resources"]["mappings"]["block"] == "block"
+
+
+def test_a_saved_file_gets_the_usual_permissions_not_mkstemps_private_ones(tmp_path):
+    import os
+    import stat
+
+    project = read_project(SAMPLES[0])
+    umask = os.umask(0o022)
+    try:
+        save_project(project, tmp_path / "new.mrp")
+        assert stat.S_IMODE((tmp_path / "new.mrp").stat().st_mode) == 0o644
+        (tmp_path / "shared.mrp").write_bytes(b"")
+        os.chmod(tmp_path / "shared.mrp", 0o664)
+        save_project(project, tmp_path / "shared.mrp")  # an existing file keeps its mode
+        assert stat.S_IMODE((tmp_path / "shared.mrp").stat().st_mode) == 0o664
+    finally:
+        os.umask(umask)
