@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.standalone = argv is None  # run as the mrs command (not called from other Python code)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2

@@ -40,10 +40,8 @@ def register(sub) -> None:
 
 
 def _process_age() -> float:
-    """Seconds since this process started when it is the ``mrs`` command itself (Linux /proc),
-    so that interpreter start-up counts against ``--timeout``; 0 when called in-process."""
-    if os.path.basename(sys.argv[0] if sys.argv else "") not in ("mrs", "__main__.py"):
-        return 0.0
+    """Seconds since this process started (Linux /proc), so that interpreter start-up counts
+    against ``--timeout`` when this process is the ``mrs`` command itself."""
     try:
         with open("/proc/self/stat", "rb") as f:
             fields = f.read().rsplit(b")", 1)[1].split()
@@ -105,7 +103,9 @@ def run(args) -> int:
     problem_msg = _check_args(args)
     if problem_msg:
         return _usage(problem_msg)
-    started = time.perf_counter() - _process_age()
+    # only the mrs command itself counts its start-up; called in-process (tests, other tools,
+    # "python -m pytest") the clock starts now
+    started = time.perf_counter() - (_process_age() if getattr(args, "standalone", False) else 0.0)
     project = load_or_report(args.project)
     if project is None:
         return 2

@@ -160,3 +160,13 @@ def test_progress_on_a_terminal(unsolvable):
     err = b"".join(chunks).decode()
     assert r.returncode == 1 and json.loads(r.stdout)["found"] is False  # stdout stays clean JSON
     assert "planning:" in err and "iterations" in err and "tree" in err
+
+
+def test_in_process_calls_do_not_count_the_callers_age_against_the_timeout(capsys, monkeypatch):
+    """Called from other Python code (pytest, a tool) in an old process, the time limit starts
+    with the call: it used to be eaten up by the age of a `python -m pytest` process."""
+    import core.cli.plan as plan_cli
+
+    monkeypatch.setattr(plan_cli, "_process_age", lambda: 3600.0)
+    code, out, _ = run_json(capsys, ROOM, "--seed", "7", "--timeout", "5")
+    assert code == 0 and out["found"] and out["stop_reason"] == "found"
