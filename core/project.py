@@ -165,12 +165,10 @@ def _apply(obj: Extras, extras: Extras) -> None:
 
 
 def _read_shape(doc: _Doc, el: Element, cls: type[Shape], default_height: float) -> Shape:
-    pts, others = doc.points(el)
+    pts, _ = doc.points(el)
     height = doc.num(el, "height", default_height, positive=True)
     shape = cls(name=el.get("name", ""), points=pts, height=height, material=el.get("material"))
-    shape.extra_attrs = {k: v for k, v in el.attrib.items() if k not in {"name", "height", "material"}}
-    shape.extra_children = others
-    shape.line = getattr(el, "line", 0)
+    _apply(shape, _extras(el, {"name", "height", "material"}, {"point"}))
     return shape
 
 
@@ -204,7 +202,6 @@ def _read_pose(doc: _Doc, el: Element, known=("x", "y", "theta")) -> Pose:
         math.radians(doc.num(el, "theta", 0.0) or 0.0),
     )
     _apply(pose, _extras(el, known))
-    pose.line = getattr(el, "line", 0)
     return pose
 
 
