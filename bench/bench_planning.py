@@ -40,7 +40,7 @@ import shapely  # noqa: E402
 
 from core import geometry as geo  # noqa: E402
 from core.collision import MotionChecker  # noqa: E402
-from core.planning import REFINED, PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
+from core.planning import REFINED, TURN_AWARE, PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
 from core.project import read_project  # noqa: E402
 
 WORLDS = sorted((ROOT.parent / "shared" / "worlds").glob("*.mrp"))
@@ -175,6 +175,9 @@ def main(argv=None) -> int:
     ap.add_argument("--worlds", nargs="*", help="world names (default: all shared worlds)")
     ap.add_argument("--no-write", action="store_true", help="print only; do not write docs/")
     ap.add_argument("--replot", action="store_true", help="rewrite the doc and plot from bench/results/planning.json")
+    ap.add_argument("--rrpc-only", action="store_true",
+                    help="rerun only the RRPC part (all its worlds, same seeds) and keep the planning figures "
+                         "stored in bench/results/planning.json")
     args = ap.parse_args(argv)
     if args.replot:
         results = json.loads(RESULTS.read_text())
@@ -187,6 +190,16 @@ def main(argv=None) -> int:
     results = {"machine": {"cpus": os.cpu_count(), "load": os.getloadavg()[0]}, "seeds": len(seeds),
                "timeout_s": args.timeout, "planning": {}, "rrpc": {}}
     t_all = time.perf_counter()
+    if args.rrpc_only:
+        stored = json.loads(RESULTS.read_text())
+        if stored["seeds"] != len(seeds):
+            print(f"--rrpc-only: the stored planning run has {stored['seeds']} seeds, not {len(seeds)}", file=sys.stderr)
+            return 2
+        results = {**stored, "rrpc": {}, "rrpc_run": {"machine": {"cpus": os.cpu_count(), "load": os.getloadavg()[0]},
+                                                       "seeds": len(seeds), "timeout_s": args.timeout}}
+        run_rrpc(results, worlds, seeds, args.timeout, ompl)
+        results["rrpc_run"]["total_s"] = time.perf_counter() - t_all
+        return finish(results, args)
 
     # ---------------------------------------------------------------- planning
     for wpath in worlds:
@@ -219,7 +232,23 @@ def main(argv=None) -> int:
             print(f"  {k:<26} success {s[k]['success']:>2}/{len(seeds)}  median {fmt_ms(s[k]['median_time_s']):>7} ms"
                   f"  length {s[k]['median_length_m']:.2f} m  colliding {s[k]['colliding']}")
 
-    # ---------------------------------------------------------------- RRPC vs simplifyMax
+    run_rrpc(results, worlds, seeds, args.timeout, ompl)
+    results["total_s"] = time.perf_counter() - t_all
+    return finish(results, args)
+
+
+def finish(results, args) -> int:
+    if not args.no_write:
+        RESULTS.parent.mkdir(parents=True, exist_ok=True)
+        RESULTS.write_text(json.dumps(results, indent=1))
+        plot(results, IMG)
+        write_doc(results, DOC)
+        print(f"written {DOC.relative_to(ROOT)}, {IMG.relative_to(ROOT)}, {RESULTS.relative_to(ROOT)}")
+    return 0
+
+
+def run_rrpc(results, worlds, seeds, timeout, ompl) -> None:
+    """RRPC vs simplifyMax on the same raw paths; RRPC (thesis and turn-aware) on the differential project."""
     for wpath in worlds + [DIFFERENTIAL]:
         project = read_project(wpath)
         name = wpath.stem if wpath != DIFFERENTIAL else "differential (max-turn 30°)"
@@ -227,7 +256,7 @@ def main(argv=None) -> int:
         checker = MotionChecker(project.world, project.robot)
         rows = []
         for seed in seeds:
-            pr = PlanningProblem.from_project(project, seed=seed, step=0.5, timeout=args.timeout, max_iterations=10 ** 9,
+            pr = PlanningProblem.from_project(project, seed=seed, step=0.5, timeout=timeout, max_iterations=10 ** 9,
                                               options={"direct": False})
             raw = plan(pr, "rrt")
             if not raw.found:
@@ -239,6 +268,11 @@ def main(argv=None) -> int:
                    "rrpc_time": o.time, "rrpc_valid": path_is_valid(project.world, project.robot, o.path, checker=checker),
                    "rrpc10": o10.count, "rrpc10_length": o10.length, "rrpc10_time": o10.time,
                    "rrpc10_valid": path_is_valid(project.world, project.robot, o10.path, checker=checker)}
+            if diff:  # the turn-aware extension, from the same raw path
+                ota = rrpc(pr, raw.path, seed=seed, checker=checker, **TURN_AWARE)
+                row.update({"rrpcta": ota.count, "rrpcta_length": ota.length, "rrpcta_time": ota.time,
+                            "rrpcta_valid": path_is_valid(project.world, project.robot, ota.path, checker=checker),
+                            "rrpcta_vs_thesis": ota.count - o.count})
             if not diff:
                 simp, dt = ompl.simplify_max(project, arr)
                 row.update({"ompl": len(simp), "ompl_length": path_length(simp), "ompl_time": dt,
@@ -259,6 +293,16 @@ def main(argv=None) -> int:
             "rrpc10_time_median": median([r["rrpc10_time"] for r in rows]),
             "rrpc10_invalid": sum(not r["rrpc10_valid"] for r in rows),
         }
+        if diff:
+            agg.update({
+                "rrpcta_reduction": median([1 - r["rrpcta"] / r["raw"] for r in rows]),
+                "rrpcta_length_median": median([r["rrpcta_length"] for r in rows]),
+                "rrpcta_time_median": median([r["rrpcta_time"] for r in rows]),
+                "rrpcta_invalid": sum(not r["rrpcta_valid"] for r in rows),
+                "rrpcta_worse_than_thesis": sum(r["rrpcta_vs_thesis"] > 0 for r in rows),
+                "rrpcta_count_median": median([r["rrpcta"] for r in rows]),
+                "rrpc_count_median": median([r["rrpc"] for r in rows]),
+            })
         if not diff:
             agg.update({
                 "ompl_reduction": median([1 - r["ompl"] / r["raw"] for r in rows]),
@@ -276,14 +320,6 @@ def main(argv=None) -> int:
         results["rrpc"][name] = {**agg, "rows": rows}
         print(f"RRPC {name}: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                                            for k, v in agg.items()))
-    results["total_s"] = time.perf_counter() - t_all
-    if not args.no_write:
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        RESULTS.write_text(json.dumps(results, indent=1))
-        plot(results, IMG)
-        write_doc(results, DOC)
-        print(f"written {DOC.relative_to(ROOT)}, {IMG.relative_to(ROOT)}, {RESULTS.relative_to(ROOT)}")
-    return 0
 
 
 # --------------------------------------------------------------------------- report
@@ -309,10 +345,12 @@ def plot(results, target: Path) -> None:
     ax1.legend(fontsize=7)
     names = list(results["rrpc"])
     x = np.arange(len(names))
-    series = [("RRPC", "rrpc"), ("RRPC refined", "rrpc10"), ("simplifyMax", "ompl"), ("simplifyMax (exact)", "omplx")]
+    series = [("RRPC", "rrpc"), ("RRPC refined", "rrpc10"), ("RRPC turn-aware", "rrpcta"), ("simplifyMax", "ompl"),
+              ("simplifyMax (exact)", "omplx")]
+    bw = 0.8 / len(series)
     for i, (lab, key) in enumerate(series):
         ys = [100 * results["rrpc"][w].get(key + "_reduction", float("nan")) for w in names]
-        ax2.bar(x + (i - 1.5) * 0.2, ys, 0.2, label=lab)
+        ax2.bar(x + (i - (len(series) - 1) / 2) * bw, ys, bw, label=lab)
     for xi, w in zip(x, names):
         r = results["rrpc"][w]
         if "length_ratio_x_median" in r:
@@ -322,7 +360,7 @@ def plot(results, target: Path) -> None:
     ax2.set_xticks(x, [n.replace(" (max-turn 30°)", "\n(max-turn 30°)") for n in names], fontsize=8)
     ax2.set_ylabel("median vertex reduction [%]")
     ax2.set_title("RRPC vs simplifyMax on the same raw RRT paths")
-    ax2.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4)
+    ax2.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=5)
     fig.tight_layout()
     target.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(target, dpi=90)
@@ -356,9 +394,20 @@ def write_doc(results, doc: Path) -> None:
         lines.append("")
     lines.append("## RRPC vs OMPL simplifyMax (same raw paths)")
     lines.append("")
+    if "rrpc_run" in results:
+        rr = results["rrpc_run"]
+        lines.append(f"This part was rerun on its own: `bench/bench_planning.py --rrpc-only --seeds {rr['seeds']}` "
+                     f"(load {rr['machine']['load']:.1f} at the start, {rr['total_s']:.0f} s); the planning tables "
+                     "above are from the full run.")
+        lines.append("")
     lines.append("Raw paths: our RRT (thesis style, step 0.5 m, no direct start-goal motion), one per seed. "
                  "**RRPC**: exactly the thesis (FIRST_PASS + one SECOND_PASS, E_max 50); **RRPC refined**: an "
-                 "extension, SECOND_PASS three times cutting every segment into 8, 4, then 2 pieces (`schedule=REFINED`). **simplifyMax**: OMPL's, with its own discrete 0.5 % motion "
+                 "extension, SECOND_PASS three times cutting every segment into 8, 4, then 2 pieces (`schedule=REFINED`). "
+                 "**RRPC turn-aware** (differential only): an extension, `rrpc(..., **TURN_AWARE)`: the thesis's run, "
+                 "then 3 runs of FIRST_PASS + 3 × (MERGE_PASS + SECOND_PASS) + MERGE_PASS + FIRST_PASS, where MERGE_PASS "
+                 "replaces 2–3 neighbouring configurations with one point (or 3–4 with two) placed by sampling the "
+                 "headings within max-turn; the fewest configurations win, so it is never worse than the thesis's run "
+                 "(see docs/planning.md). **simplifyMax**: OMPL's, with its own discrete 0.5 % motion "
                  "checking; **simplifyMax (exact)**: the same with our exact motion check as OMPL's MotionValidator, "
                  "so its output is valid. Medians over the paths; reduction = 1 − optimised/raw configurations; "
                  "invalid = optimised paths failing our exact continuous check.")
@@ -369,6 +418,8 @@ def write_doc(results, doc: Path) -> None:
     for w, r in results["rrpc"].items():
         ref = r.get("omplx_length_median")
         methods = [("RRPC", "rrpc"), ("RRPC refined", "rrpc10")]
+        if "rrpcta_reduction" in r:
+            methods.append(("RRPC turn-aware", "rrpcta"))
         if "ompl_reduction" in r:
             methods += [("simplifyMax", "ompl"), ("simplifyMax (exact)", "omplx")]
         for label, key in methods:
@@ -408,14 +459,23 @@ def write_doc(results, doc: Path) -> None:
             lines.append(f"- RRPC {w}: reduction {100 * r['rrpc_reduction']:.1f} % (thesis 54 %: "
                          f"{'met' if r['rrpc_reduction'] >= 0.54 else 'missed'}), all paths within the turn limit "
                          f"({r['rrpc_invalid']} invalid).")
+            if "rrpcta_reduction" in r:
+                lines.append(f"- RRPC turn-aware {w}: reduction {100 * r['rrpcta_reduction']:.1f} % (thesis 54 %: "
+                             f"{'met' if r['rrpcta_reduction'] >= 0.54 else 'missed'}), median "
+                             f"{r['rrpcta_count_median']:g} configurations vs {r['rrpc_count_median']:g} (thesis "
+                             f"passes) from {r['raw_median']:g}, time {1000 * r['rrpcta_time_median']:.0f} ms, "
+                             f"{r['rrpcta_invalid']} invalid, {r['rrpcta_worse_than_thesis']} paths worse than the "
+                             "thesis's passes.")
     lines.append("")
     lines.append("Notes. *narrow*: the straight start–goal motion is free (the robot fits the gap at theta 0), "
                  "so every planner of ours that tries it first answers at once; the `no direct` row measures the "
                  "search. *RRPC room*: about 7 vertices are needed to pass the three walls, so 52 raw "
                  "configurations cannot go below ~86 %; the thesis's 89 % was 44 → 5 in its own world. "
-                 "*RRPC differential*: with a 30° turn limit the route around the walls needs about 630° of "
-                 "turning, i.e. at least ~21 turning vertices; RRPC ends at ~35 from the zig-zagging raw RRT "
-                 "path, and the reduction then mostly depends on how dense the raw path is (step 0.3 m: 46 %). "
+                 "*RRPC differential*: with a 30° turn limit the route around the walls needs about 570–600° of "
+                 "turning, i.e. at least ~20 configurations; the thesis's passes end at ~35 from the zig-zagging raw "
+                 "RRT path, because removing one configuration of a turn-limited path mostly needs a turn above "
+                 "max-turn at a neighbour; the turn-aware MERGE_PASS replaces two or three of them with one point "
+                 "that carries their turns together and ends at ~22. "
                  "OMPL's simplifyMax has no turn limit, so there is no constrained comparison. "
                  "*OMPL validity*: with its discrete 0.5 % checking many of OMPL's paths clip corners or "
                  "the narrow gap (the colliding columns); with our exact checker as its MotionValidator "

@@ -14,7 +14,7 @@ import threading
 
 from .base import (STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATIONS, STOP_REASONS, STOP_TIMEOUT, Planner,
                    PlanningProblem, PlanResult, Progress, ProgressCallback)
-from .rrpc import REFINED, RrpcResult, rrpc
+from .rrpc import REFINED, TURN_AWARE, RrpcResult, rrpc
 from .rrt import RRT
 from .validity import path_is_valid, path_length
 
@@ -49,6 +49,6 @@ def plan(problem: PlanningProblem, planner_name: str = "rrt", progress: Progress
     return get_planner(planner_name).solve(problem, progress=progress, abort=abort, report_interval=report_interval)
 
 
-__all__ = ["REFINED", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
+__all__ = ["REFINED", "TURN_AWARE", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
            "path_length", "get_planner", "STOP_FOUND", "STOP_TIMEOUT", "STOP_MAX_ITERATIONS", "STOP_ABORTED",
            "STOP_REASONS"]
