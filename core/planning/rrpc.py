@@ -188,6 +188,24 @@ class _Remover:
                 return c
         return None
 
+    def shorten(self, P: list) -> list:
+        """One sweep over the inner configurations: move each to the shortest free point that keeps
+        the turns at it and at both neighbours within max-turn (``best_merge`` with one
+        configuration), where that makes the path strictly shorter.  Straighter segments and turns
+        at the limit let later removals and merges succeed."""
+        for i in range(1, len(P) - 1):
+            if self.abort is not None and self.abort.is_set():
+                break
+            c = self.best_merge(P, i, 1)
+            if c is None:
+                continue
+            a, q, b = P[i - 1], P[i], P[i + 1]
+            old = math.hypot(q[0] - a[0], q[1] - a[1]) + math.hypot(b[0] - q[0], b[1] - q[1])
+            new = math.hypot(c[0] - a[0], c[1] - a[1]) + math.hypot(b[0] - c[0], b[1] - c[1])
+            if new < old - 1e-9:
+                P[i] = (c[0], c[1], math.atan2(c[1] - a[1], c[0] - a[0]))
+        return P
+
     def best_merge2(self, P: list, i: int, k: int, n_angles: int = 5, fracs=(0.25, 0.5)):
         """The shortest pair of points (q1, q2) that can replace the ``k`` (>= 3) configurations
         P[i .. i+k-1]: headings h1 (a -> q1), h2 (q1 -> q2), h3 (q2 -> b) sampled within the turn
@@ -283,16 +301,19 @@ def first_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover)
 
 
 def merge_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover, max_span: int = 3,
-               two_share: float = 0.3) -> list:
+               two_share: float = 0.3, shorten: bool = True) -> list:
     """MERGE_PASS, an extension for turn-limited (differential) robots: like FIRST_PASS a random
     try per step and ``e_max`` failures end it, but a try replaces a run of neighbouring inner
     configurations with fewer new ones: 2 .. ``max_span`` of them with ONE point
     (``_Remover.best_merge``), or, with probability ``two_share``, 3 .. ``max_span`` + 1 of them
     with TWO points (``_Remover.best_merge2``).  Where removing one configuration would need a turn
-    above max-turn, a point off the path often carries the two turns together.  Every accepted
-    change keeps the path valid (exact check).  A no-op for other robots."""
+    above max-turn, a point off the path often carries the two turns together.  With ``shorten``
+    it first moves every configuration once where that shortens the path (``_Remover.shorten``).
+    Every accepted change keeps the path valid (exact check).  A no-op for other robots."""
     if not remover.diff:
         return P
+    if shorten:
+        P = remover.shorten(P)
     err = 0
     while err < e_max and len(P) > 3:
         if remover.abort is not None and remover.abort.is_set():

@@ -133,3 +133,18 @@ def test_window_check_rejects_a_turn_above_the_limit():
     assert not remover.window_ok(P, 0, 1, [bad])
     assert remover.window_ok(P, 0, 2, [good]) == path_is_valid(
         project.world, project.robot, np.array([P[0], (*good, mt - far), P[2]]))
+
+
+def test_shorten_sweep_makes_a_turn_limited_path_shorter_and_keeps_it_valid():
+    from core.planning.validity import path_length
+
+    project = load("differential")
+    pr, raw = raw_path(project, 5)
+    remover = _Remover(pr, make_checker(pr))
+    P = [tuple(map(float, q)) for q in raw.as_array()]
+    before = path_length(np.asarray(P))
+    out = remover.shorten(list(P))
+    assert len(out) == len(P) and out[0] == P[0] and out[-1] == P[-1]
+    assert path_length(np.asarray(out)) < before
+    assert path_is_valid(project.world, project.robot, np.asarray(out))
+    assert remover.shorten(list(P)) == out  # deterministic
