@@ -68,7 +68,7 @@ def _load_planning() -> tuple[Callable | None, Callable | None, tuple[str, ...],
     except Exception as e:  # pragma: no cover - only while the package is missing / broken
         return None, None, ("rrt",), f"the planner is not available ({e})"
     plan = getattr(planning, "plan", None)
-    rrpc = getattr(planning, "rrpc", None)
+    rrpc = getattr(planning, "optimise", None) or getattr(planning, "rrpc", None)
     names = tuple(getattr(planning, "PLANNERS", ("rrt",)))
     if plan is None:
         return None, rrpc, names or ("rrt",), "the planner is not available (core.planning has no plan())"

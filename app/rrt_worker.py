@@ -155,10 +155,10 @@ def _worker_main(requests, responses, aborted_up_to) -> None:  # runs in the chi
 
                 result = plan(problem, planner, progress=progress, abort=abort, report_interval=report_interval)
             elif kind == "rrpc":
-                from core.planning import rrpc
+                from core.planning import optimise
 
                 problem, path, e_max, seed = payload
-                result = rrpc(problem, path, e_max=e_max, seed=seed)
+                result = optimise(problem, path, e_max=e_max, seed=seed)
             elif kind == "ping":
                 result = "pong"
             else:

@@ -12,7 +12,7 @@ import os
 import sys
 import time
 
-from ..planning import PLANNERS, PlanningProblem, plan, rrpc
+from ..planning import PLANNERS, PlanningProblem, optimise, plan
 from ..planning.validity import path_length
 from ..project import atomic_write, path_to_xml
 from .check import load_or_report
@@ -127,7 +127,7 @@ def run(args) -> int:
     path = result.path
     optimize_time = 0.0
     if result.found and args.optimize == "rrpc":
-        opt = rrpc(problem, result.path, e_max=args.rrpc_errors, seed=args.seed)
+        opt = optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed)
         path, optimize_time = opt.path, opt.time
         path.planner, path.seed = result.planner, args.seed
     if result.found and args.out:

@@ -193,8 +193,8 @@ def _path_for(project, args):
         return None, f"{args.project}: the project has no path and planning found none ({result.stop_reason})"
     path = result.path
     try:
-        from ..planning import rrpc
-        path = rrpc(problem, path, seed=args.seed).path
+        from ..planning import optimise
+        path = optimise(problem, path, seed=args.seed).path
     except Exception:
         pass
     return path, None

@@ -49,6 +49,14 @@ def plan(problem: PlanningProblem, planner_name: str = "rrt", progress: Progress
     return get_planner(planner_name).solve(problem, progress=progress, abort=abort, report_interval=report_interval)
 
 
-__all__ = ["REFINED", "TURN_AWARE", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
+def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, abort=None):
+    """RRPC as the studio and ``mrs`` run it: the thesis's passes, plus for a turn-limited
+    (differential) robot the turn-aware extension (``TURN_AWARE``), which is never worse and
+    removes about twice as many configurations there (``docs/benchmarks.md``)."""
+    extra = TURN_AWARE if problem.robot.kinematics.is_differential else {}
+    return rrpc(problem, path, e_max=e_max, seed=seed, abort=abort, **extra)
+
+
+__all__ = ["REFINED", "TURN_AWARE", "optimise", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
            "path_length", "get_planner", "STOP_FOUND", "STOP_TIMEOUT", "STOP_MAX_ITERATIONS", "STOP_ABORTED",
            "STOP_REASONS"]

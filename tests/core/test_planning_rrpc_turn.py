@@ -148,3 +148,20 @@ def test_shorten_sweep_makes_a_turn_limited_path_shorter_and_keeps_it_valid():
     assert path_length(np.asarray(out)) < before
     assert path_is_valid(project.world, project.robot, np.asarray(out))
     assert remover.shorten(list(P)) == out  # deterministic
+
+
+def test_the_studio_and_mrs_optimise_a_differential_robot_turn_aware_and_others_as_the_thesis():
+    from core.planning import optimise
+
+    root = FsPath(__file__).resolve().parents[2] / "projects"
+    for name, extension_expected in (("differential.mrp", True), ("room.mrp", False)):
+        project = read_project(root / name)
+        problem = PlanningProblem.from_project(project, seed=4, step=0.5)
+        raw = plan(problem, "rrt").path
+        thesis = rrpc(problem, raw, seed=4)
+        ours = optimise(problem, raw, seed=4)
+        if extension_expected:
+            assert ours.count <= thesis.count
+        else:
+            assert ours.path.configurations == thesis.path.configurations
+        assert path_is_valid(project.world, project.robot, ours.path)
