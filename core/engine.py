@@ -106,6 +106,11 @@ class MobileRobotEngine:
         self.emit("project")
         self._set_dirty(dirty)
 
+    def mark_dirty(self) -> None:
+        """Call after changing the project in place in a way no other method covers (e.g. a
+        script stored into ``project.files``): the studio will ask before discarding it."""
+        self._set_dirty(True)
+
     def world_changed(self) -> None:
         """Call after editing ``engine.world`` or the robot in place."""
         self.emit("world")

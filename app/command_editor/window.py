@@ -442,9 +442,7 @@ class CommandEditor(QMainWindow):
         project.files[href] = self.text().encode("utf-8")
         if href not in project.scripts:
             project.scripts.append(href)
-        mark = getattr(self.engine, "mark_dirty", None) or getattr(self.engine, "_set_dirty", None)
-        if mark is not None:
-            mark(True)
+        self.engine.mark_dirty()
         self.project_href, self.file_path = href, None
         self.editor.document().setModified(False)
         self._update_title()

@@ -44,3 +44,12 @@ def test_unsubscribe_stops_events():
     stop()
     engine.set_path(RobotPath([Pose(1, 1, 0), Pose(2, 2, 0)]))
     assert events == []
+
+
+def test_mark_dirty_after_an_in_place_change():
+    engine = MobileRobotEngine()
+    events: list[str] = []
+    engine.subscribe(events.append)
+    engine.project.files["scripts/x.cos"] = b"Sync\n"
+    engine.mark_dirty()
+    assert engine.dirty and events == ["dirty"]
