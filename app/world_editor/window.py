@@ -1285,11 +1285,35 @@ class WorldEditor(QMainWindow):
     def apply(self) -> bool:
         """Put the edits into the engine (the studio's 3D scene refreshes from its event)."""
         project = self.edited_project()
+        dropped = self._drop_invalid_path(project)
         self._applied = project
         self.engine.set_project(project, dirty=True)
         self.stack.setClean()
-        self.statusBar().showMessage("Applied to the studio's project", 4000)
+        self.statusBar().showMessage("Applied to the studio's project" + (
+            "; the planned path no longer fits the world and was removed: plan again in Build RRT"
+            if dropped else ""), 8000 if dropped else 4000)
         return True
+
+    @staticmethod
+    def _drop_invalid_path(project) -> bool:
+        """A stored path that the edited world, footprint, start or goal makes invalid is removed
+        (the project format says a path runs from the start to the goal through free space)."""
+        path = project.path
+        if path is None or not path.configurations:
+            return False
+        from core.planning import path_is_valid
+
+        first, last = path.configurations[0], path.configurations[-1]
+        r = project.robot
+        ends_ok = all(abs(a - b) < 1e-9 for a, b in ((first.x, r.start.x), (first.y, r.start.y),
+                                                    (last.x, r.goal.x), (last.y, r.goal.y)))
+        try:
+            ok = ends_ok and path_is_valid(project.world, r, path)
+        except Exception:  # an invalid polygon mid-edit: the path cannot be trusted either
+            ok = False
+        if not ok:
+            project.path = None
+        return not ok
 
     def save(self) -> bool:
         """Apply and write the project file; returns whether it was saved."""

@@ -833,3 +833,24 @@ def test_a_stray_pointer_move_during_a_drag_is_ignored(editor):
     QTest.mouseRelease(vp, LEFT, NOMOD, c)  # the release point decides
     (x0, y0), (x1, y1) = scene(ed, a), scene(ed, c)
     assert close_points(b.points, geo.translate(before, x1 - x0, y1 - y0))
+
+
+def test_apply_removes_a_planned_path_that_the_edited_world_blocks(qtbot, tmp_path, monkeypatch):
+    from core.planning import PlanningProblem, plan
+
+    engine = MobileRobotEngine()
+    shutil.copy("projects/room.mrp", tmp_path / "room.mrp")
+    engine.open(tmp_path / "room.mrp")
+    path = plan(PlanningProblem.from_project(engine.project, seed=7, step=0.5), "rrt-connect").path
+    engine.set_path(path)
+    ed = WorldEditor(engine)
+    monkeypatch.setattr(ed, "notify", lambda *_: None)
+    monkeypatch.setattr(ed, "ask_unsaved", lambda: "discard")
+    qtbot.addWidget(ed)
+    assert ed._drop_invalid_path(ed.edited_project()) is False  # nothing blocks it yet
+    assert ed.apply() and engine.path is not None
+    a, b = path.configurations[0], path.configurations[1]
+    ed.insert_shape("square", ((a.x + b.x) / 2, (a.y + b.y) / 2), size=0.3)  # onto the first motion
+    assert ed.apply()
+    assert engine.path is None
+    assert "no longer fits" in ed.statusBar().currentMessage()
