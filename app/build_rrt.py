@@ -361,7 +361,11 @@ class BuildRRTWindow(QMainWindow):
 
         splitter.setStretchFactor(1, 1)
         splitter.setSizes([360, 1140])
-        self.message.connect(lambda text: self.statusBar().showMessage(text))
+        # Create the status bar now: QMainWindow makes it on the first statusBar() call, and if
+        # that is the first message (the Generate click) the status bar appearing shrinks both
+        # plots, which re-lays them out and re-renders their axes and grids in one ~30 ms frame.
+        status_bar = self.statusBar()
+        self.message.connect(status_bar.showMessage)
 
     # ================================================================== model
     def _discard_job(self) -> None:

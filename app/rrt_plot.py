@@ -15,7 +15,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QPointF, Qt
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QPolygonF
-from PySide6.QtWidgets import QGraphicsPathItem
+from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem
 
 from core.model import Path, Pose, Robot, World
 
@@ -123,6 +123,12 @@ class WorldPlot(pg.PlotWidget):
             self.getAxis(ax).setPen("#888")
         self.setLabel("bottom", "x [m]")
         self.setLabel("left", "y [m]")
+        # The axes draw the grid across the whole picture (alpha-blended lines): replaying that
+        # QPicture was ~80 % of every frame's paint while the tree grows, because each tree
+        # update repaints the area the grid covers.  A device-coordinate cache renders an axis
+        # (with its grid) once per range / size change and blits it otherwise.
+        for ax in ("left", "bottom", "top", "right"):
+            self.getAxis(ax).setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         if title:
             self.setTitle(title, color="#222", size="10pt")
         self._world_items: list = []
