@@ -6,6 +6,7 @@ format is defined once and tested byte for byte.
 """
 from __future__ import annotations
 
+import binascii
 import struct
 
 ABORT_CODES: dict[int, str] = {
@@ -157,7 +158,14 @@ def upload_segment_response(toggle: int, chunk: bytes, last: bool) -> bytes:
 
 # ---- block transfer (CiA 301 7.2.4.3.9 ff.) --------------------------------------------------
 def crc16_ccitt(data: bytes, crc: int = 0) -> int:
-    """CRC-16-CCITT (polynomial 0x1021, initial 0) as used by SDO block transfer."""
+    """CRC-16-CCITT (polynomial 0x1021, initial 0) as used by SDO block transfer.
+
+    ``binascii.crc_hqx`` is exactly this CRC, in C (about 100x faster than a Python loop)."""
+    return binascii.crc_hqx(bytes(data), crc & 0xFFFF)
+
+
+def _crc16_ccitt_reference(data: bytes, crc: int = 0) -> int:
+    """The same CRC bit by bit, as CiA 301 writes it down (kept for the tests)."""
     for byte in bytes(data):
         crc ^= byte << 8
         for _ in range(8):

@@ -180,3 +180,14 @@ def test_frame_builders_match_the_standard():
     assert nmt.nmt_frame(nmt.NmtCommand.RESET_NODE, 0) == b"\x81\x00"
     assert lss.switch_selective(lss.CS_SWITCH_SELECTIVE_SERIAL, 0x12345678) == bytes.fromhex("43 78 56 34 12 00 00 00")
     assert sdo.crc16_ccitt(b"123456789") == 0x31C3     # CRC-16/XMODEM check value
+
+
+def test_block_crc_matches_the_bit_by_bit_definition_on_random_data_and_when_chained():
+    import random
+
+    rnd = random.Random(7)
+    for n in (0, 1, 7, 8, 889, 1024):
+        data = bytes(rnd.randrange(256) for _ in range(n))
+        assert sdo.crc16_ccitt(data) == sdo._crc16_ccitt_reference(data)
+        half = n // 2
+        assert sdo.crc16_ccitt(data[half:], sdo.crc16_ccitt(data[:half])) == sdo.crc16_ccitt(data)
