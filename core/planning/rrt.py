@@ -43,6 +43,19 @@ def endpoint_failure(problem: PlanningProblem, space, planner: str, run) -> Plan
     return None
 
 
+def extend(tree: Tree, space, sampler: Sampler, step: float, min_step: float, distance):
+    """BUILD_TREE's inner step: a random sample, its nearest vertex, and the first candidate
+    configuration towards it whose motion is free.  Returns ``(i_near, q_near, q_new)``, with
+    ``q_new`` None when no candidate is free or the free one does not move."""
+    q_rand = sampler.sample()
+    i_near = tree.nearest(q_rand)
+    q_near = tree.nodes[i_near]
+    for cand in space.candidates(q_near, q_rand, step, min_step):
+        if space.motion_free(q_near, cand):
+            return i_near, q_near, (None if distance(q_near, cand) <= 1e-12 else cand)
+    return i_near, q_near, None
+
+
 class RRT:
     name = "rrt"
 
@@ -70,15 +83,8 @@ class RRT:
             if reason is not None:
                 break
             run.iterations += 1
-            q_rand = sampler.sample()
-            i_near = tree.nearest(q_rand)
-            q_near = tree.nodes[i_near]
-            q_new = None
-            for cand in space.candidates(q_near, q_rand, step, min_step):
-                if space.motion_free(q_near, cand):
-                    q_new = cand
-                    break
-            if q_new is None or space.distance(q_near, q_new) <= 1e-12:
+            i_near, q_near, q_new = extend(tree, space, sampler, step, min_step, space.distance)
+            if q_new is None:
                 continue
             i_new = tree.add(q_new, i_near)
             if math.hypot(q_new[0] - goal[0], q_new[1] - goal[1]) <= tol and space.goal_connect(q_new, goal):

@@ -20,7 +20,7 @@ import threading
 import numpy as np
 
 from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .rrt import endpoint_failure, start_goal
+from .rrt import endpoint_failure, extend, start_goal
 from .space import Sampler, make_space
 from .tree import Run, Tree
 from .validity import TURN_EPS, to_path
@@ -93,15 +93,8 @@ class RRTStar:
             if reason is not None:
                 break
             run.iterations += 1
-            q_rand = sampler.sample()
-            i_near = tree.nearest(q_rand)
-            q_near = tree.nodes[i_near]
-            q_new = None
-            for cand in space.candidates(q_near, q_rand, step, min_step):
-                if space.motion_free(q_near, cand):
-                    q_new = cand
-                    break
-            if q_new is None or dist(q_near, q_new) <= 1e-12:
+            i_near, q_near, q_new = extend(tree, space, sampler, step, min_step, dist)
+            if q_new is None:
                 continue
             n = len(tree)
             r = float(fixed_radius) if fixed_radius else max(step, min(2 * step, gamma * (math.log(n + 1) / (n + 1)) ** (1 / 3)))
