@@ -5,9 +5,9 @@ import json
 import math
 import sys
 
-from ..geometry import area
+from ..geometry import angle_diff, area
 from ..model import Project
-from ..project import ProjectError, read_project
+from ..project import ProjectError, ProjectIssue, read_project
 
 
 def register(sub) -> None:
@@ -30,12 +30,56 @@ def load_or_report(location: str, *, check: bool = True) -> Project | None:
         return None
 
 
+def path_problems(project: Project) -> list[ProjectIssue]:
+    """What is wrong with the stored path (``shared/spec/project-format.md``, "valid path"): it
+    must start exactly at the start, end exactly at the goal, and every motion must be free
+    (and, for a differential robot, every turn but the last within max-turn)."""
+    path = project.path
+    if path is None:
+        return []
+    entry = project.hrefs.get("path", "path.xml")
+    c = path.configurations
+    if not c:
+        return [ProjectIssue(entry, path.line or None, "the path has no configurations")]
+    out: list[ProjectIssue] = []
+    r = project.robot
+
+    def same(a, b) -> bool:
+        return abs(a.x - b.x) <= 1e-6 and abs(a.y - b.y) <= 1e-6 and abs(angle_diff(a.theta, b.theta)) <= 1e-6
+
+    if not same(c[0], r.start):
+        out.append(ProjectIssue(entry, c[0].line or None, "the path does not start at the robot's start "
+                                f"(x={r.start.x:g} y={r.start.y:g} theta={math.degrees(r.start.theta):g})"))
+    if not same(c[-1], r.goal):
+        out.append(ProjectIssue(entry, c[-1].line or None, "the path does not end at the robot's goal "
+                                f"(x={r.goal.x:g} y={r.goal.y:g} theta={math.degrees(r.goal.theta):g})"))
+    from ..planning import path_is_valid
+    from ..collision import MotionChecker
+
+    checker = MotionChecker(project.world, r)
+    if not path_is_valid(project.world, r, path, checker=checker):
+        # the first prefix that is no longer valid ends at the culprit motion
+        k = next((k for k in range(1, len(c)) if not path_is_valid(project.world, r, c[:k + 1], checker=checker)),
+                 len(c) - 1)
+        what = ("collides, leaves the wall or turns more than max-turn" if r.kinematics.is_differential
+                else "collides or leaves the wall")
+        out.append(ProjectIssue(entry, c[k].line or None,
+                                f"the motion from configuration #{k - 1} to #{k} {what}"))
+    return out
+
+
 def run_check(args) -> int:
     project = load_or_report(args.project)
     if project is None:
         return 2
+    problems = path_problems(project)
+    for issue in problems:
+        print(issue, file=sys.stderr)
+    if problems:
+        return 2
     print(f"{args.project}: ok ({project.name}: {len(project.world.blocks)} blocks, "
-          f"{project.world.vertex_count()} vertices)")
+          f"{project.world.vertex_count()} vertices" + (f", a valid {len(project.path)}-configuration path"
+                                                       if project.path else "") + ")")
     return 0
 
 

@@ -299,3 +299,43 @@ def test_a_saved_file_gets_the_usual_permissions_not_mkstemps_private_ones(tmp_p
         assert stat.S_IMODE((tmp_path / "shared.mrp").stat().st_mode) == 0o664
     finally:
         os.umask(umask)
+
+
+# ---------------------------------------------------------------- the stored path
+
+PATH_XML = b"""<path version="1" robot="omni3" kinematics="omnidirectional">
+  <configuration x="1" y="1" theta="0"/>
+  <configuration x="1" y="6" theta="0"/>
+  <configuration x="9" y="7" theta="90"/>
+</path>
+"""
+
+
+def with_path(tmp_path, path_xml: bytes) -> Path:
+    manifest = PROJECT.replace(b"</project>", b'  <path href="path.xml"/>\n</project>')
+    return make(tmp_path, project_xml=manifest, path_xml=path_xml)
+
+
+def test_mrs_check_accepts_a_valid_stored_path(tmp_path, capsys):
+    code = mrs(["check", str(with_path(tmp_path, PATH_XML))])
+    out, err = capsys.readouterr()
+    assert code == 0 and err == ""
+    assert "a valid 3-configuration path" in out
+
+
+def test_mrs_check_names_the_motion_of_a_stored_path_that_collides(tmp_path, capsys):
+    through_shelf = PATH_XML.replace(b'<configuration x="1" y="6" theta="0"/>', b'<configuration x="3" y="1" theta="0"/>')
+    code, err = run_check(with_path(tmp_path, through_shelf), capsys)
+    assert code == 2
+    assert err.strip() == "path.xml:3: the motion from configuration #0 to #1 collides or leaves the wall"
+
+
+def test_mrs_check_wants_the_path_from_the_start_to_the_goal(tmp_path, capsys):
+    moved = PATH_XML.replace(b'<configuration x="1" y="1" theta="0"/>', b'<configuration x="1.5" y="1" theta="0"/>')
+    moved = moved.replace(b'x="9" y="7" theta="90"', b'x="9" y="7" theta="0"')
+    code, err = run_check(with_path(tmp_path, moved), capsys)
+    assert code == 2
+    assert err.splitlines() == [
+        "path.xml:2: the path does not start at the robot's start (x=1 y=1 theta=0)",
+        "path.xml:4: the path does not end at the robot's goal (x=9 y=7 theta=90)",
+    ]
