@@ -43,6 +43,16 @@ def endpoint_failure(problem: PlanningProblem, space, planner: str, run) -> Plan
     return None
 
 
+def setup(problem: PlanningProblem, progress, abort, report_interval):
+    """What every planner starts with: the run (stop conditions, progress), the configuration
+    space, a sampler seeded by the problem, and the start and goal configurations."""
+    run = Run(problem, progress, abort, report_interval)
+    space = make_space(problem)
+    sampler = Sampler(problem, np.random.default_rng(problem.seed))
+    start, goal = start_goal(problem)
+    return run, space, sampler, start, goal
+
+
 def extend(tree: Tree, space, sampler: Sampler, step: float, min_step: float, distance):
     """BUILD_TREE's inner step: a random sample, its nearest vertex, and the first candidate
     configuration towards it whose motion is free.  Returns ``(i_near, q_near, q_new)``, with
@@ -61,11 +71,7 @@ class RRT:
 
     def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
               abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
-        run = Run(problem, progress, abort, report_interval)
-        rng = np.random.default_rng(problem.seed)
-        space = make_space(problem)
-        sampler = Sampler(problem, rng)
-        start, goal = start_goal(problem)
+        run, space, sampler, start, goal = setup(problem, progress, abort, report_interval)
         tree = Tree(start, space)
         run.watch(tree)
         step = float(problem.step)

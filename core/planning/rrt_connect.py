@@ -17,9 +17,8 @@ import threading
 import numpy as np
 
 from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .rrt import endpoint_failure, start_goal
-from .space import Sampler, make_space
-from .tree import Run, Tree
+from .rrt import endpoint_failure, setup
+from .tree import Tree
 from .validity import TURN_EPS, to_path
 
 TWO_PI = 2 * math.pi
@@ -124,12 +123,8 @@ class RRTConnect:
 
     def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
               abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
-        run = Run(problem, progress, abort, report_interval)
-        rng = np.random.default_rng(problem.seed)
-        space = make_space(problem)
-        sampler = Sampler(problem, rng)
+        run, space, sampler, start, goal = setup(problem, progress, abort, report_interval)
         sampler.goal_bias = 0.0  # the goal tree replaces the goal bias
-        start, goal = start_goal(problem)
         diff = space.differential
         ops = _DiffOps(space, goal) if diff else _OmniOps(space)
         trees = [Tree(start, space), Tree(goal, space)]
@@ -141,7 +136,7 @@ class RRTConnect:
         if not diff and "translate_first" not in problem.options:
             space.translate_first = True
         if not diff:
-            space.rng = rng
+            space.rng = sampler.rng  # one random stream for sampling and steering
             space.rotate_probability = float(problem.options.get("rotate_probability", 0.3))
         max_connect = int(problem.options.get("connect_steps", 10_000))
         link = None  # (start-tree vertex, goal-tree vertex)

@@ -20,9 +20,8 @@ import threading
 import numpy as np
 
 from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .rrt import endpoint_failure, extend, start_goal
-from .space import Sampler, make_space
-from .tree import Run, Tree
+from .rrt import endpoint_failure, extend, setup
+from .tree import Tree
 from .validity import TURN_EPS, to_path
 
 TWO_PI = 2 * math.pi
@@ -37,13 +36,9 @@ class RRTStar:
 
     def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
               abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
-        run = Run(problem, progress, abort, report_interval)
-        rng = np.random.default_rng(problem.seed)
-        space = make_space(problem)
+        run, space, sampler, start, goal = setup(problem, progress, abort, report_interval)
         checker = space.checker
         diff = space.differential
-        sampler = Sampler(problem, rng)
-        start, goal = start_goal(problem)
         tree = Tree(start, space)
         children: list[list[int]] = [[]]
         run.watch(tree)
