@@ -1290,7 +1290,7 @@ class WorldEditor(QMainWindow):
         self.engine.set_project(project, dirty=True)
         self.stack.setClean()
         self.statusBar().showMessage("Applied to the studio's project" + (
-            "; the planned path no longer fits the world and was removed: plan again in Build RRT"
+            "; the path no longer fits and was removed"
             if dropped else ""), 8000 if dropped else 4000)
         return True
 
