@@ -20,6 +20,7 @@ No Qt here; the Command editor and ``mrs script`` are thin faces over this modul
 from __future__ import annotations
 
 import difflib
+import math
 import re
 import threading
 import time
@@ -47,12 +48,75 @@ LSS_MODES = ("configuration", "waiting")
 DEFAULT_WAIT_MS = 5000
 MAX_MS = 3_600_000  # one hour: longer waits are surely a typo
 
-_INT_RE = re.compile(r"^[+-]?(0[xX][0-9a-fA-F]+|0[bB][01]+|[0-9]+)$")
-_FLOAT_RE = re.compile(r"^[+-]?(\d+\.?\d*([eE][+-]?\d+)?|\.\d+([eE][+-]?\d+)?|inf|nan)$", re.IGNORECASE)
-_BITRATE_RE = re.compile(r"^(\d+(?:\.\d+)?)([kKmM]?)$")
+_INT_RE = re.compile(r"[+-]?(0[xX][0-9a-fA-F]+|0[bB][01]+|[0-9]+)\Z")
+_FLOAT_RE = re.compile(r"[+-]?(\d+\.?\d*([eE][+-]?\d+)?|\.\d+([eE][+-]?\d+)?|inf|nan)\Z",
+                       re.IGNORECASE | re.ASCII)
+_BITRATE_RE = re.compile(r"(\d+(?:\.\d+)?)([kKmM]?)\Z", re.ASCII)
 
 
 # ---------------------------------------------------------------------------------------- lexing
+#: the largest script compile() reads (characters); a bigger one is one error, not a long wait
+MAX_SCRIPT_CHARS = 8 * 1024 * 1024
+#: the longest line (characters, comment included)
+MAX_LINE_CHARS = 4096
+#: the longest number literal (characters): 0x + 64 hex digits, far more than any CANopen type
+MAX_NUMBER_CHARS = 80
+#: compile() stops after this many errors (one more entry says so)
+MAX_ERRORS = 200
+#: "did you mean ...?" is computed for the first this many unknown commands only
+MAX_SUGGESTIONS = 20
+
+# Characters no script line may hold, not even in a comment: every C0/C1 control character
+# but TAB (vertical tab, form feed, NEL and the file/group/record separators end a line for
+# str.splitlines(), so a comment could hide a command), the Unicode line and paragraph
+# separators and the bidirectional overrides (which can make a comment *look* like code).
+_FORBIDDEN_RE = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069\ufeff]")
+_CHAR_NAMES = {"\x0b": "vertical tab", "\x0c": "form feed", "\r": "carriage return", "\x85": "next line (NEL)",
+               "\x1c": "file separator", "\x1d": "group separator", "\x1e": "record separator",
+               "\x00": "NUL", "\x1b": "escape", "\x7f": "delete", "\u2028": "line separator",
+               "\u2029": "paragraph separator", "\ufeff": "byte order mark"}
+
+
+def _char_name(ch: str) -> str:
+    name = _CHAR_NAMES.get(ch)
+    return f"U+{ord(ch):04X}" + (f" ({name})" if name else "")
+
+
+def _quote(text: str, limit: int = 40) -> str:
+    """``repr`` of untrusted text for a message, cut to about ``limit`` characters."""
+    if len(text) > limit:
+        return repr(text[:limit]) + f"... ({len(text)} characters)"
+    return repr(text)
+
+
+def _cut(text: str, limit: int = 20) -> str:
+    """Text already known to be a number literal, cut to about ``limit`` characters."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def split_lines(text: str) -> list[tuple[int, str, str | None]]:
+    """The script's lines as ``(number, text, problem)``: lines end at ``\\n`` (a ``\\r`` right
+    before it belongs to the line ending) and nowhere else.  ``problem`` is None for a good line,
+    else the message for a line that is too long or holds a forbidden character (see
+    ``_FORBIDDEN_RE``); such a line is not compiled at all."""
+    out = []
+    for n, line in enumerate(text.split("\n"), start=1):
+        if line.endswith("\r"):
+            line = line[:-1]
+        problem = None
+        if len(line) > MAX_LINE_CHARS:
+            problem = f"the line has {len(line)} characters; the limit is {MAX_LINE_CHARS}"
+        else:
+            m = _FORBIDDEN_RE.search(line)
+            if m:
+                problem = (f"control character {_char_name(m.group())} in column {m.start() + 1}: "
+                           f"lines end at a newline only, and no other control character is allowed")
+        out.append((n, line, problem))
+    if out and out[-1][1] == "" and out[-1][2] is None and len(out) > 1:
+        out.pop()          # the newline at the end of the last line does not start another
+    return out
+
+
 def strip_comment(line: str) -> str:
     """The line without its ``#`` or ``//`` comment (whichever starts first)."""
     cut = len(line)
@@ -64,10 +128,13 @@ def strip_comment(line: str) -> str:
 
 
 def parse_int(text: str) -> int:
-    """Decimal ``-12``, hexadecimal ``0x6040`` or binary ``0b1010``; ValueError otherwise."""
+    """Decimal ``-12``, hexadecimal ``0x6040`` or binary ``0b1010``; ValueError otherwise
+    (also for literals longer than MAX_NUMBER_CHARS)."""
     t = text.strip()
+    if len(t) > MAX_NUMBER_CHARS:
+        raise ValueError(f"{_quote(text, 20)} is not a number of at most {MAX_NUMBER_CHARS} characters")
     if not _INT_RE.match(t):
-        raise ValueError(f"{text!r} is not a number (write decimal 12, hexadecimal 0x0C or binary 0b1100)")
+        raise ValueError(f"{_quote(text)} is not a number (write decimal 12, hexadecimal 0x0C or binary 0b1100)")
     sign = -1 if t[0] == "-" else 1
     body = t.lstrip("+-")
     low = body.lower()
@@ -88,9 +155,9 @@ def parse_bitrate(text: str) -> int:
     elif _INT_RE.match(text.strip()):
         value = parse_int(text)
     if value is None:
-        raise ValueError(f"{text!r} is not a bit rate (write e.g. 500000, 500k or 1M)")
+        raise ValueError(f"{_quote(text)} is not a bit rate (write e.g. 500000, 500k or 1M)")
     if value not in BITRATES:
-        raise ValueError(f"{text} is not a CANopen bit rate (use one of "
+        raise ValueError(f"{_cut(text.strip())} is not a CANopen bit rate (use one of "
                          f"{', '.join(format_bitrate(b) for b in BITRATES)})")
     return int(value)
 
@@ -188,7 +255,7 @@ def _num(name: str, text: str, lo: int, hi: int, *, fmt_hex: bool = False) -> in
         raise _ArgError(f"{name} {e}") from None
     if not lo <= v <= hi:
         rng = f"{_hex(lo) if lo else 0} ... {_hex(hi)}" if fmt_hex else f"{lo} ... {hi}"
-        raise _ArgError(f"{name} {text} is out of range ({rng})")
+        raise _ArgError(f"{name} {_cut(text)} is out of range ({rng})")
     return v
 
 
@@ -203,28 +270,36 @@ def _ms(name: str, text: str, lo: int = 0) -> int:
 def _type(text: str) -> int:
     t = TYPES.get(text.lower())
     if t is None:
-        raise _ArgError(f"TYPE {text!r} is unknown (use {TYPE_LIST})")
+        raise _ArgError(f"TYPE {_quote(text)} is unknown (use {TYPE_LIST})")
     return t
 
 
 def _value(tname: str, data_type: int, text: str, what: str = "VALUE"):
     if data_type == dt.REAL32:
-        if _INT_RE.match(text):
-            return float(parse_int(text))
-        if not _FLOAT_RE.match(text):
-            raise _ArgError(f"{what} {text!r} is not a number")
+        if len(text) > MAX_NUMBER_CHARS:
+            raise _ArgError(f"{what} {_quote(text, 20)} is not a number of at most {MAX_NUMBER_CHARS} characters")
         try:
-            dt.encode(data_type, float(text))
+            value = float(parse_int(text)) if _INT_RE.match(text) else None
+        except (ValueError, OverflowError):
+            raise _ArgError(f"{what} {_cut(text)} does not fit f32") from None
+        if value is None:
+            if not _FLOAT_RE.match(text):
+                raise _ArgError(f"{what} {_quote(text)} is not a number")
+            value = float(text)
+            if math.isinf(value) and "inf" not in text.lower():
+                raise _ArgError(f"{what} {_cut(text)} does not fit f32")
+        try:
+            dt.encode(data_type, value)
         except CanOpenError as e:
-            raise _ArgError(f"{what} {text}: {e}") from None
-        return float(text)
+            raise _ArgError(f"{what} {_cut(text)}: {e}") from None
+        return value
     try:
         v = parse_int(text)
     except ValueError as e:
         raise _ArgError(f"{what} {e}") from None
     lo, hi = dt.limits(data_type)
     if not lo <= v <= hi:
-        raise _ArgError(f"{what} {text} does not fit {tname} ({lo} ... {hi})")
+        raise _ArgError(f"{what} {_cut(text)} does not fit {tname} ({lo} ... {hi})")
     return v
 
 
@@ -247,7 +322,7 @@ def _arity(spec: CommandSpec, args: list[str], names: list[str], optional: int =
         raise _ArgError(f"{spec.name}: missing {missing} (usage: {_usage(spec)})")
     if len(args) > len(names):
         extra = " ".join(args[len(names):])
-        raise _ArgError(f"{spec.name}: too many arguments: {extra!r} (usage: {_usage(spec)})")
+        raise _ArgError(f"{spec.name}: too many arguments: {_quote(extra)} (usage: {_usage(spec)})")
 
 
 # each compile function takes (spec, args) and returns the converted argument tuple
@@ -262,9 +337,9 @@ def _c_open(spec, args):
     except Exception:  # pragma: no cover - python-can always provides it
         valid = set()
     if valid and iface.lower() not in valid:
-        hint = difflib.get_close_matches(iface.lower(), sorted(valid), n=1)
-        raise _ArgError(f"{spec.name}: unknown CAN interface {iface!r}"
-                        + (f" (did you mean {hint[0]!r}?)" if hint else
+        hint = difflib.get_close_matches(iface.lower(), sorted(valid), n=1) if len(iface) <= 40 else None
+        raise _ArgError(f"{spec.name}: unknown CAN interface {_quote(iface)}"
+                        + (f" (did you mean {_quote(hint[0])}?)" if hint else
                            f" (python-can interfaces: {', '.join(sorted(valid))})"))
     if sep and not channel:
         raise _ArgError(f"{spec.name}: CHANNEL after ':' is empty")
@@ -332,7 +407,7 @@ def _c_wait_state(spec, args):
     node = _node(args[0])
     key = args[1].lower()
     if key not in STATES:
-        raise _ArgError(f"STATE {args[1]!r} is unknown (use pre-operational, operational or stopped)")
+        raise _ArgError(f"STATE {_quote(args[1])} is unknown (use pre-operational, operational or stopped)")
     return (node, key, _ms("MS", args[2], 1) if len(args) > 2 else DEFAULT_WAIT_MS)
 
 
@@ -351,11 +426,11 @@ def _c_sdo_write(spec, args):
 def _c_sdo_read(spec, args):
     if len(args) > 4:
         if args[4].lower() != "expect":
-            raise _ArgError(f"expected 'expect VALUE' after TYPE, got {args[4]!r} (usage: {_usage(spec)})")
+            raise _ArgError(f"expected 'expect VALUE' after TYPE, got {_quote(args[4])} (usage: {_usage(spec)})")
         if len(args) == 5:
             raise _ArgError(f"missing VALUE after expect (usage: {_usage(spec)})")
         if len(args) > 6:
-            raise _ArgError(f"too many arguments: {' '.join(args[6:])!r} (usage: {_usage(spec)})")
+            raise _ArgError(f"too many arguments: {_quote(' '.join(args[6:]))} (usage: {_usage(spec)})")
     else:
         _arity(spec, args, ["NODE", "INDEX", "SUB", "TYPE"])
     node = _node(args[0])
@@ -384,7 +459,7 @@ def _c_lss_switch(spec, args):
     _arity(spec, args, ["configuration|waiting"])
     mode = args[0].lower()
     if mode not in LSS_MODES:
-        raise _ArgError(f"MODE {args[0]!r} is unknown (use configuration or waiting)")
+        raise _ArgError(f"MODE {_quote(args[0])} is unknown (use configuration or waiting)")
     return (mode,)
 
 
@@ -440,38 +515,66 @@ _BY_KEY = {spec.name.lower(): (spec, fn) for spec, fn in _SPECS}
 _NEEDS_BUS = {name for name in COMMANDS} - {"Open", "Init", "Close", "Sleep"}
 
 
-def compile_line(text: str, line: int = 1) -> Command | None:
+def compile_line(text: str, line: int = 1, *, suggest: bool = True) -> Command | None:
     """Compile one line (comment already removed or not); None for a blank line.
-    Raises ScriptError(line, message) on an error."""
-    body = strip_comment(text).strip()
+    Raises ScriptError(line, message) on an error, and nothing else: a line with a forbidden
+    character or longer than MAX_LINE_CHARS is an error too.  ``suggest=False`` leaves out the
+    "did you mean" hint (compile_script computes it for the first MAX_SUGGESTIONS only)."""
+    lines = split_lines(text)
+    if len(lines) > 1:
+        raise ScriptError(line, "one command only: the text holds a newline")
+    if lines and lines[0][2] is not None:
+        raise ScriptError(line, lines[0][2])
+    return _compile_body(strip_comment(text).strip(), line, suggest)
+
+
+def _compile_body(body: str, line: int, suggest: bool) -> Command | None:
     if not body:
         return None
     words = body.split()
     key = words[0].lower()
     if key not in _BY_KEY:
-        hint = difflib.get_close_matches(key, list(_BY_KEY), n=1, cutoff=0.6)
+        hint = (difflib.get_close_matches(key, list(_BY_KEY), n=1, cutoff=0.6)
+                if suggest and len(key) <= 40 else None)
         suggestion = f" (did you mean {_BY_KEY[hint[0]][0].name}?)" if hint else ""
-        raise ScriptError(line, f"unknown command {words[0]!r}{suggestion}")
+        raise ScriptError(line, f"unknown command {_quote(words[0])}{suggestion}")
     spec, fn = _BY_KEY[key]
     try:
         args = fn(spec, words[1:])
     except _ArgError as e:
         raise ScriptError(line, str(e)) from None
+    except Exception as e:  # a bug in a check must not become a traceback for a user's script
+        raise ScriptError(line, f"{spec.name}: cannot compile this line ({type(e).__name__})") from None
     return Command(line, spec.name, tuple(args), body)
 
 
 def compile_script(text: str) -> tuple[list[Command], list[tuple[int, str]]]:
-    """All commands and all errors of a script; nothing is sent."""
+    """All commands and all errors of a script; nothing is sent, nothing raised.
+
+    Bounded: a text over MAX_SCRIPT_CHARS is one error; compile stops after MAX_ERRORS errors
+    (one more entry says so); "did you mean" hints only for the first MAX_SUGGESTIONS."""
     commands: list[Command] = []
     errors: list[tuple[int, str]] = []
-    for n, raw in enumerate(text.splitlines(), start=1):
-        try:
-            cmd = compile_line(raw, n)
-        except ScriptError as e:
-            errors.append((e.line, e.message))
-            continue
-        if cmd is not None:
-            commands.append(cmd)
+    if len(text) > MAX_SCRIPT_CHARS:
+        return [], [(1, f"the script has {len(text):,} characters; the limit is {MAX_SCRIPT_CHARS:,} "
+                        f"(split it into smaller scripts)")]
+    unknown = 0
+    for n, raw, problem in split_lines(text):
+        if problem is not None:
+            errors.append((n, problem))
+        else:
+            try:
+                cmd = _compile_body(strip_comment(raw).strip(), n, unknown < MAX_SUGGESTIONS)
+            except ScriptError as e:
+                errors.append((e.line, e.message))
+                unknown += e.message.startswith("unknown command")
+            else:
+                if cmd is not None:
+                    commands.append(cmd)
+                continue
+        if len(errors) >= MAX_ERRORS:
+            errors.append((n, f"too many errors: compilation stopped after {MAX_ERRORS}"))
+            break
     return commands, errors
 
 
@@ -505,13 +608,14 @@ class CommandParser:
     def set_source(self, text: str) -> None:
         """Prepare the source: comments are removed, line numbers kept."""
         self.source = text
-        self.lines = [strip_comment(line) for line in text.splitlines()]
+        self.lines = ([] if len(text) > MAX_SCRIPT_CHARS
+                      else [strip_comment(line) for _, line, _ in split_lines(text)])
         self.commands, self.errors, self._compiled = [], [], False
 
     def compile(self) -> list[tuple[int, str]]:
         """Check every line; return every error as ``(line, message)`` (empty when the script is
         good).  Nothing is sent."""
-        self.commands, self.errors = compile_script("\n".join(self.lines))
+        self.commands, self.errors = compile_script(self.source)
         self._compiled = True
         return list(self.errors)
 

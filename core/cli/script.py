@@ -51,9 +51,16 @@ def _missing(parser) -> int:
 
 
 def _read_text(name: str) -> str | None:
+    from canopen.script import MAX_SCRIPT_CHARS
+
+    limit = 4 * MAX_SCRIPT_CHARS          # UTF-8: at most 4 bytes a character
     try:
         with open(name, "rb") as f:
-            data = f.read()
+            data = f.read(limit + 1)      # never more than the compiler would look at
+        if len(data) > limit:
+            print(f"{name}: the script is larger than {limit // (1024 * 1024)} MiB; "
+                  f"split it into smaller scripts", file=sys.stderr)
+            return None
     except OSError as e:
         print(f"{name}: cannot read: {e.strerror or e}", file=sys.stderr)
         return None
