@@ -219,6 +219,7 @@ class StepResult:
     message: str
     value: object = None          # SdoRead: the value read
     elapsed: float = 0.0          # seconds
+    command: Command | None = None   # the compiled command (no need to parse ``text`` again)
 
 
 @dataclass
@@ -233,6 +234,7 @@ class ScriptEvent:
     text: str
     message: str = ""
     value: object = None
+    command: Command | None = None   # the compiled command of the step
 
 
 @dataclass
@@ -646,26 +648,26 @@ class CommandParser:
                 run.cancelled = True
                 break
             if progress:
-                progress(ScriptEvent("start", cmd.line, i, count, cmd.text))
+                progress(ScriptEvent("start", cmd.line, i, count, cmd.text, command=cmd))
             start = time.monotonic()
             try:
                 message, value = self._run(cmd, cancel)
             except _Cancelled:
                 run.cancelled = True
                 if progress:
-                    progress(ScriptEvent("cancelled", cmd.line, i, count, cmd.text, "cancelled"))
+                    progress(ScriptEvent("cancelled", cmd.line, i, count, cmd.text, "cancelled", command=cmd))
                 break
             except ScriptError as e:
                 e.results = run.results
                 run.results.append(StepResult(cmd.line, cmd.text, False, e.message, None,
-                                              time.monotonic() - start))
+                                              time.monotonic() - start, cmd))
                 if progress:
-                    progress(ScriptEvent("error", cmd.line, i, count, cmd.text, e.message))
+                    progress(ScriptEvent("error", cmd.line, i, count, cmd.text, e.message, command=cmd))
                 raise
-            result = StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start)
+            result = StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
             run.results.append(result)
             if progress:
-                progress(ScriptEvent("ok", cmd.line, i, count, cmd.text, message, value))
+                progress(ScriptEvent("ok", cmd.line, i, count, cmd.text, message, value, command=cmd))
         else:
             run.completed = True
         run.elapsed = time.monotonic() - t0
@@ -681,8 +683,8 @@ class CommandParser:
         try:
             message, value = self._run(cmd, cancel or threading.Event())
         except _Cancelled:
-            return StepResult(cmd.line, cmd.text, False, "cancelled", None, time.monotonic() - start)
-        return StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start)
+            return StepResult(cmd.line, cmd.text, False, "cancelled", None, time.monotonic() - start, cmd)
+        return StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
 
     # -- one step ----------------------------------------------------------------------------
     def _run(self, cmd: Command, cancel: threading.Event) -> tuple[str, object]:

@@ -425,23 +425,16 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
     return "\n".join(L)
 
 
-def positions_from_run(run, nodes: list[int], script: str) -> list[list[int]]:
+def positions_from_run(run, nodes: list[int], script: str | None = None) -> list[list[int]]:
     """The drives' actual positions read by an exported script's ``SdoRead NODE 0x6064`` steps,
-    grouped into one sample per motion end (the first sample: the start)."""
-    from canopen.script import parse_int, strip_comment
-
-    lines = script.splitlines()
+    grouped into one sample per motion end (the first sample: the start).  The steps carry
+    their compiled commands; ``script`` (the source) is no longer needed and ignored."""
     per: dict[int, list[int]] = {n: [] for n in nodes}
     for r in run.results:
-        if r.value is None or not 1 <= r.line <= len(lines):
+        cmd = getattr(r, "command", None)
+        if r.value is None or cmd is None or cmd.name != "SdoRead":
             continue
-        words = strip_comment(lines[r.line - 1]).split()
-        if len(words) < 3 or words[0].lower() != "sdoread":
-            continue
-        try:
-            node, index = parse_int(words[1]), parse_int(words[2])
-        except ValueError:
-            continue
+        node, index = cmd.args[0], cmd.args[1]
         if index == 0x6064 and node in per:
             per[node].append(int(r.value))
     count = min(len(v) for v in per.values()) if per else 0

@@ -64,6 +64,10 @@ def test_sample_project_script_runs_end_to_end(robot, server, chan):
     assert read.value == 0x0237 and "as expected" in read.message
     kinds = [(e.kind, e.line) for e in events]
     assert kinds[:2] == [("start", 2), ("ok", 2)] and kinds[-1] == ("ok", 13)
+    # every event and result carries its compiled command: nobody parses the text again
+    assert all(e.command is p.commands[e.index] for e in events)
+    assert [r.command for r in result.results] == p.commands
+    assert read.command.name == "SdoRead" and read.command.args[:2] == (1, 0x6041)
     d1 = robot[1]
     assert d1.state == OPERATION_ENABLED
     assert d1.mode == 3 and d1.target_velocity == 1000
