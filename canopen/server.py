@@ -124,8 +124,10 @@ class CanOpenServer:
         self._sync_thread: threading.Thread | None = None
         self._sync_stop = threading.Event()
         self._sync_counter = 0
-        #: last bus problem seen by the receiver (error frame, bus-off, failing recv), or None
+        #: the bus problem seen by the receiver (error frame, bus-off, failing recv/send), or None;
+        #: cleared when frames flow again (``last_bus_error`` keeps the last one)
         self.bus_error: str | None = None
+        self.last_bus_error: str | None = None
         self.frames_sent = 0
         self.frames_received = 0
         self.nodes: dict[int, object] = {}     # node id -> ObjectDictionary (see add_node)
@@ -283,6 +285,8 @@ class CanOpenServer:
                     self.bus_error = f"send failed: {detail}"
                 raise BusError(f"sending frame {frame} failed: {detail}{hint}") from None
             self.frames_sent += 1
+            if self.bus_error is not None:
+                self._recovered()
             if self._listeners:
                 self._notify(CanMessage(frame.can_id, frame.data, frame.rtr, frame.dlc, time.time(), "tx"))
 
@@ -312,6 +316,8 @@ class CanOpenServer:
             if msg.is_error_frame:
                 self._on_error_frame(msg)
                 continue
+            if self.bus_error is not None:       # frames flow again: the bus has recovered
+                self._recovered()
             try:
                 frame = CanMessage.from_can(msg, "rx")
             except CanFrameError:
@@ -322,9 +328,18 @@ class CanOpenServer:
             except Exception:
                 log.exception("dispatching %s failed", frame)
 
+    def _recovered(self):
+        if self.bus_error is not None:
+            log.info("CAN bus recovered from: %s", self.bus_error)
+            self.last_bus_error, self.bus_error = self.bus_error, None
+
     def _on_error_frame(self, msg):
-        # SocketCAN error classes (linux/can/error.h): 0x40 bus-off, 0x04 controller problems
+        # SocketCAN error classes (linux/can/error.h): 0x40 bus-off, 0x04 controller problems,
+        # 0x100 the controller restarted (recovered from bus-off)
         cls = msg.arbitration_id
+        if cls & 0x100 and not cls & 0x40:
+            self._recovered()
+            return
         if cls & 0x40:
             self.bus_error = "bus-off"
         elif cls & 0x04:
@@ -659,35 +674,41 @@ class CanOpenServer:
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
         with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+            return self._upload(w, node, index, subindex, timeout)
+
+    def _upload(self, w, node, index, subindex, timeout, data: bytes | None = None) -> bytes:
+        """A normal (expedited or segmented) upload; ``data`` is the initiate answer if it has
+        already come (a block upload the server switched to a normal one)."""
+        if data is None:
             data = self._sdo_exchange(w, node, _sdo.upload_initiate(index, subindex), index, subindex, timeout,
                                       initiate=True)
-            if data[0] >> 5 != _sdo.SCS_UPLOAD_INITIATE:
+        if data[0] >> 5 != _sdo.SCS_UPLOAD_INITIATE:
+            self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+        self._check_mux(node, data, index, subindex)
+        cmd = data[0]
+        if cmd & 0x02:   # expedited
+            n = 4 - ((cmd >> 2) & 3) if cmd & 0x01 else 4
+            return bytes(data[4:4 + n])
+        size = struct.unpack_from("<I", data, 4)[0] if cmd & 0x01 else None
+        buf = bytearray()
+        toggle = 0
+        while True:
+            seg = self._sdo_exchange(w, node, _sdo.upload_segment_request(toggle), index, subindex,
+                                     timeout, "upload segment")
+            if seg[0] >> 5 != _sdo.SCS_UPLOAD_SEGMENT:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
-            self._check_mux(node, data, index, subindex)
-            cmd = data[0]
-            if cmd & 0x02:   # expedited
-                n = 4 - ((cmd >> 2) & 3) if cmd & 0x01 else 4
-                return bytes(data[4:4 + n])
-            size = struct.unpack_from("<I", data, 4)[0] if cmd & 0x01 else None
-            buf = bytearray()
-            toggle = 0
-            while True:
-                seg = self._sdo_exchange(w, node, _sdo.upload_segment_request(toggle), index, subindex,
-                                         timeout, "upload segment")
-                if seg[0] >> 5 != _sdo.SCS_UPLOAD_SEGMENT:
-                    self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
-                if (seg[0] >> 4) & 1 != toggle:
-                    self._client_abort(node, index, subindex, _sdo.ABORT_TOGGLE)
-                n = 7 - ((seg[0] >> 1) & 7)
-                buf += seg[1:1 + n]
-                if size is not None and len(buf) > size:
-                    self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_HIGH)
-                if seg[0] & 0x01:
-                    break
-                toggle ^= 1
-            if size is not None and len(buf) != size:
-                self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_LOW)
-            return bytes(buf)
+            if (seg[0] >> 4) & 1 != toggle:
+                self._client_abort(node, index, subindex, _sdo.ABORT_TOGGLE)
+            n = 7 - ((seg[0] >> 1) & 7)
+            buf += seg[1:1 + n]
+            if size is not None and len(buf) > size:
+                self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_HIGH)
+            if seg[0] & 0x01:
+                break
+            toggle ^= 1
+        if size is not None and len(buf) != size:
+            self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_LOW)
+        return bytes(buf)
 
     def sdo_write(self, node: int, index: int, subindex: int, data, timeout: float | None = None,
                   segmented: bool | None = None, block: bool = False) -> None:
@@ -768,11 +789,12 @@ class CanOpenServer:
                 resp = self._get(w, time.monotonic() + timeout)
                 if resp is None:
                     self._timeout_abort(node, index, subindex, timeout, "block acknowledgement")
-                if resp.data[0] >> 5 == _sdo.CS_ABORT:
-                    raise SdoAbortError(_sdo.parse_abort_code(resp.data), node=node, index=index, subindex=subindex)
-                if resp.data[0] != 0xA2:
+                d = self._block_frame(node, index, subindex, resp)
+                if d[0] != 0xA2:
                     self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
-                ackseq, blksize = resp.data[1], resp.data[2]
+                ackseq, blksize = d[1], d[2]
+                if ackseq > seqno:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_SEQUENCE)
                 if ackseq != seqno:   # resend from the first lost segment
                     pos = block_start + 7 * ackseq
                     done = False
@@ -789,17 +811,41 @@ class CanOpenServer:
             self.send(COB_SDO_RX + node, _sdo.abort(index, sub, _sdo.ABORT_TIMEOUT))
         raise SdoTimeoutError(node, index, sub, timeout, what)
 
+    def _block_frame(self, node, index, sub, frame, segment: bool = False) -> bytes:
+        """The 8 bytes of a block-transfer frame from the server; an abort from it raises
+        SdoAbortError, a frame of another length is answered with an abort (and raises).
+        In an upload ``segment`` the first byte is a sequence number: only 0x80 with this
+        transfer's index and sub-index is an abort there."""
+        d = frame.data
+        if len(d) != 8:
+            self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
+        if (d[0] == 0x80 and _sdo.parse_mux(d) == (index, sub)) if segment else d[0] >> 5 == _sdo.CS_ABORT:
+            raise SdoAbortError(_sdo.parse_abort_code(d), node=node, index=index, subindex=sub)
+        return d
+
     def sdo_block_read(self, node: int, index: int, subindex: int = 0, timeout: float | None = None,
                        blksize: int = 127) -> bytes:
         """SDO block upload (CiA 301 7.2.4.3.13) with CRC.  Falls back to a normal upload if
-        the server answers the initiate with a segmented/expedited upload (protocol switch)."""
+        the server answers the initiate with a normal upload (protocol switch) or refuses it as
+        an unknown command (abort 0x05040001: a server without block transfer).
+
+        ``timeout`` bounds every step and runs from the last frame that took the transfer
+        further: frames that do not (wrong sequence numbers, repeats) do not extend it."""
         check_node_id(node)
         _check_index(index, subindex)
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
         with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
-            resp = self._sdo_exchange(w, node, _sdo.block_upload_initiate(index, subindex, blksize),
-                                      index, subindex, timeout, initiate=True)
+            try:
+                resp = self._sdo_exchange(w, node, _sdo.block_upload_initiate(index, subindex, blksize),
+                                          index, subindex, timeout, initiate=True)
+            except SdoAbortError as e:
+                if e.code != _sdo.ABORT_COMMAND or getattr(e, "sent_by_client", False):
+                    raise
+                log.info("node %d has no SDO block upload: using a normal upload", node)
+                return self._upload(w, node, index, subindex, timeout)
+            if resp[0] >> 5 == _sdo.SCS_UPLOAD_INITIATE:       # protocol switch
+                return self._upload(w, node, index, subindex, timeout, resp)
             if resp[0] >> 5 != _sdo.SCS_BLOCK_UPLOAD or resp[0] & 0x01 != 0:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             self._check_mux(node, resp, index, subindex)
@@ -807,35 +853,34 @@ class CanOpenServer:
             size = struct.unpack_from("<I", resp, 4)[0] if resp[0] & 0x02 else None
             buf = bytearray()
             self.send(COB_SDO_RX + node, _sdo.block_upload_start())
+            deadline = time.monotonic() + timeout
             while True:
                 expected = 1
                 last_seg = False
                 block_bytes = bytearray()
                 while True:
-                    seg = self._get(w, time.monotonic() + timeout)
+                    seg = self._get(w, deadline)
                     if seg is None:
                         self._timeout_abort(node, index, subindex, timeout, "block segment")
-                    d = seg.data
-                    if d[0] == 0x80 and _sdo.parse_mux(d) == (index, subindex) and len(d) == 8 \
-                            and (d[0] >> 5) == _sdo.CS_ABORT:
-                        raise SdoAbortError(_sdo.parse_abort_code(d), node=node, index=index, subindex=subindex)
+                    d = self._block_frame(node, index, subindex, seg, segment=True)
                     seqno = d[0] & 0x7F
                     if seqno == expected:
                         block_bytes += d[1:8]
                         last_seg = bool(d[0] & 0x80)
                         expected += 1
+                        deadline = time.monotonic() + timeout     # progress: the next step's time-out
                     if last_seg or seqno >= blksize:
                         break
                 buf += block_bytes
+                if size is not None and len(buf) > size + 7:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_HIGH)
                 self.send(COB_SDO_RX + node, _sdo.block_upload_ack(expected - 1, blksize))
                 if last_seg:
                     break
             end = self._get(w, time.monotonic() + timeout)
             if end is None:
                 self._timeout_abort(node, index, subindex, timeout, "block end")
-            d = end.data
-            if d[0] >> 5 == _sdo.CS_ABORT:
-                raise SdoAbortError(_sdo.parse_abort_code(d), node=node, index=index, subindex=subindex)
+            d = self._block_frame(node, index, subindex, end)
             if d[0] & 0xE3 != 0xC1:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             unused = (d[0] >> 2) & 7
@@ -871,13 +916,20 @@ class CanOpenServer:
 
     def read(self, node: int, key, subindex: int | None = None, timeout: float | None = None):
         """Read an object by name (``'Statusword'``, ``'Identity object.Vendor-ID'``) or index,
-        decoded with its data type from the node's object dictionary."""
+        decoded with its data type from the node's object dictionary.  ``read(node, index, sub)``
+        of a node without an object dictionary returns the raw bytes (as :meth:`sdo_read`)."""
         var = self._var(node, key, subindex)
+        if var is None:
+            return self.sdo_read(node, key, subindex, timeout)
         raw = self.sdo_read(node, var.index, var.subindex, timeout)
         return var.decode(raw)
 
     def write(self, node: int, key, value, subindex: int | None = None, timeout: float | None = None) -> None:
+        """Write an object by name or index, encoded with its data type; ``write(node, index,
+        value, sub)`` of a node without an object dictionary takes ``value`` as raw bytes."""
         var = self._var(node, key, subindex)
+        if var is None:
+            return self.sdo_write(node, key, subindex, value, timeout)
         self.sdo_write(node, var.index, var.subindex, var.encode(value), timeout)
 
     # ------------------------------------------------------------------ SYNC / TIME

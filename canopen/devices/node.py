@@ -315,6 +315,8 @@ class SimulatedNode:
 
     # ------------------------------------------------------------------ periodic work
     def _periodic(self, now: float):
+        for resp in self._sdo.check_timeout(now):
+            self._send(0x580 + self.node_id, resp)
         if self.nmt_state is None:
             return
         gt, lf = self.od.get(0x100C).value, self.od.get(0x100D).value
@@ -577,14 +579,28 @@ class SimulatedNode:
 class _SdoServer:
     """Server side of the SDO protocol over a node's object dictionary."""
 
+    #: a transfer that waits longer than this for the client's next frame is aborted (seconds)
+    timeout = 1.0
+
     def __init__(self, node: SimulatedNode):
         self.node = node
         self.reset()
 
     def reset(self):
         self.state = None
+        self.last_frame = time.monotonic()
+
+    def check_timeout(self, now: float) -> list[bytes]:
+        """The abort to send when a transfer has waited too long for the client (and forget it)."""
+        st = self.state
+        if st is None or now - self.last_frame <= self.timeout:
+            return []
+        index, sub = (st[2], st[3]) if st[0] in ("blkdn", "blkup", "dn", "up") else (0, 0)
+        self.state = None
+        return [_sdo.abort(index, sub, _sdo.ABORT_TIMEOUT)]
 
     def handle(self, data: bytes) -> list[bytes]:
+        self.last_frame = time.monotonic()
         cmd = data[0]
         cs = cmd >> 5
         st = self.state
@@ -592,7 +608,11 @@ class _SdoServer:
             if cmd == 0x80:   # abort (a segment always has a sequence number >= 1)
                 self.state = None
                 return []
-            return self._block_download_segment(data)
+            if st[1] == "seg" and st[7] == 1 and not st[5] and st[6] in (0, None) and cmd & 0xE3 == 0xC1:
+                # nothing to send: the client (PyPI canopen) sends the end frame at once
+                st[1] = "end"
+            else:
+                return self._block_download_segment(data)
         if cs == _sdo.CS_ABORT:
             self.state = None
             return []

@@ -1,0 +1,281 @@
+"""Issue 15, defects 3 and 4: SDO edge cases against scripted (fault-injecting) nodes and the
+simulated drive's own SDO server.  Waits are bounded by time-outs, never asserted on."""
+from __future__ import annotations
+
+import struct
+import threading
+
+import can
+import pytest
+
+from canopen import CanOpenServer, sdo as _sdo
+from canopen.errors import CanOpenError, SdoAbortError, SdoTimeoutError
+
+NODE = 5
+
+
+class ScriptedNode:
+    """A raw node on the channel: ``answer(data) -> list of (data) frames`` answers every SDO
+    request to node NODE; ``stream`` (optional) is sent by a thread every ``period`` seconds
+    once ``start_stream`` is set.  ``requests`` records what the client sent."""
+
+    def __init__(self, channel, answer, stream=None, period=0.05, max_stream=2000):
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.answer, self.stream, self.period, self.max_stream = answer, stream, period, max_stream
+        self.requests: list[bytes] = []
+        self.streamed = 0
+        self.start_stream = threading.Event()
+        self.stop = threading.Event()
+        self.streaming = False
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+        if stream is not None:
+            self._s = threading.Thread(target=self._stream, daemon=True)
+            self._s.start()
+
+    def send(self, data):
+        self.bus.send(can.Message(arbitration_id=0x580 + NODE, data=data, is_extended_id=False))
+
+    def _run(self):
+        while not self.stop.is_set():
+            msg = self.bus.recv(timeout=0.05)
+            if msg is None or msg.arbitration_id != 0x600 + NODE:
+                continue
+            self.requests.append(bytes(msg.data))
+            for out in self.answer(bytes(msg.data)) or []:
+                self.send(out)
+
+    def _stream(self):
+        self.start_stream.wait()
+        self.streaming = True
+        while not self.stop.is_set() and self.streamed < self.max_stream:
+            self.send(self.stream)
+            self.streamed += 1
+            self.stop.wait(self.period)
+        self.streaming = False
+
+    def close(self):
+        self.stop.set()
+        self._t.join(2)
+        self.bus.shutdown()
+
+
+@pytest.fixture
+def scripted(channel):
+    nodes = []
+
+    def make(answer, **kw):
+        n = ScriptedNode(channel, answer, **kw)
+        nodes.append(n)
+        return n
+    yield make
+    for n in nodes:
+        n.close()
+
+
+def aborts(requests):
+    return [struct.unpack_from("<I", r, 4)[0] for r in requests if r[0] == 0x80]
+
+
+def sent_abort(node, code, timeout=5.0):
+    """True once the client's abort ``code`` has reached the node (waits up to ``timeout``)."""
+    import time
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if code in aborts(node.requests):
+            return True
+        time.sleep(0.01)
+    return False
+
+
+# ----------------------------------------------------------------------------- block upload fallback
+def test_block_upload_falls_back_when_the_server_has_no_block_transfer(server, scripted):
+    value = bytes(range(20))
+
+    def answer(d):
+        if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD:                    # not supported here
+            return [_sdo.abort(0x2000, 0, _sdo.ABORT_COMMAND)]
+        if d[0] == 0x40:
+            return [_sdo.upload_initiate_response(0x2000, 0, value)]
+        if d[0] >> 5 == _sdo.CCS_UPLOAD_SEGMENT:
+            t = (d[0] >> 4) & 1
+            k = sum(1 for r in node.requests if r[0] >> 5 == _sdo.CCS_UPLOAD_SEGMENT) - 1
+            chunk = value[7 * k:7 * k + 7]
+            return [_sdo.upload_segment_response(t, chunk, 7 * k + 7 >= len(value))]
+    node = scripted(answer)
+    assert server.sdo_read(NODE, 0x2000, 0, block=True) == value
+    assert node.requests[0][0] >> 5 == _sdo.CCS_BLOCK_UPLOAD and node.requests[1][0] == 0x40
+
+
+def test_block_upload_protocol_switch_to_a_normal_upload(server, scripted):
+    scripted(lambda d: [_sdo.upload_initiate_response(0x1018, 1, b"\x11\x22\x33\x44")]
+             if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD else [])
+    assert server.sdo_block_read(NODE, 0x1018, 1) == b"\x11\x22\x33\x44"
+
+
+def test_other_aborts_of_a_block_upload_are_not_hidden(server, scripted):
+    scripted(lambda d: [_sdo.abort(0x2000, 0, _sdo.ABORT_NO_OBJECT)])
+    with pytest.raises(SdoAbortError) as e:
+        server.sdo_block_read(NODE, 0x2000, 0)
+    assert e.value.code == _sdo.ABORT_NO_OBJECT
+
+
+# ----------------------------------------------------------------------------- short block frames
+@pytest.mark.parametrize("ack", [b"", b"\xa2"])
+def test_short_block_download_ack_is_aborted_with_a_canopen_error(server, scripted, ack):
+    def answer(d):
+        if d[0] >> 5 == _sdo.CCS_BLOCK_DOWNLOAD and not d[0] & 1:
+            return [_sdo._mux(0xA4, 0x2000, 0, bytes([4]))]
+        if d[0] & 0x7F == 4 or d[0] & 0x80:                        # end of the block
+            return [ack]
+    node = scripted(answer)
+    with pytest.raises(SdoAbortError) as e:
+        server.sdo_block_write(NODE, 0x2000, 0, bytes(100))
+    assert isinstance(e.value, CanOpenError) and e.value.sent_by_client
+    assert sent_abort(node, _sdo.ABORT_COMMAND)
+
+
+@pytest.mark.parametrize("seg", [b"", b"\x01", b"\x81\x00"])
+def test_short_block_upload_segment_is_aborted_with_a_canopen_error(server, scripted, seg):
+    def answer(d):
+        if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD and d[0] & 3 == 0:
+            return [_sdo._mux(0xC6, 0x2000, 0, struct.pack("<I", 14))]
+        if d[0] == 0xA3:
+            return [seg]
+    node = scripted(answer)
+    with pytest.raises(SdoAbortError) as e:
+        server.sdo_block_read(NODE, 0x2000, 0)
+    assert e.value.sent_by_client
+    assert sent_abort(node, _sdo.ABORT_COMMAND)
+
+
+def test_short_frame_at_the_block_upload_end(server, scripted):
+    def answer(d):
+        if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD and d[0] & 3 == 0:
+            return [_sdo._mux(0xC6, 0x2000, 0, struct.pack("<I", 3))]
+        if d[0] == 0xA3:
+            return [b"\x81abc\x00\x00\x00\x00"]
+        if d[0] == 0xA2:
+            return [b"\xd1"]
+    node = scripted(answer)
+    with pytest.raises(SdoAbortError):
+        server.sdo_block_read(NODE, 0x2000, 0)
+    assert sent_abort(node, _sdo.ABORT_COMMAND)
+
+
+# ----------------------------------------------------------------------------- one deadline
+def test_wrong_sequence_segments_do_not_extend_the_block_upload_time_out(channel, scripted):
+    """A node that keeps sending a segment with a wrong sequence number every 50 ms: the
+    transfer times out (it made no progress) while the node is still sending; before, each
+    frame restarted the time-out and the transfer ran as long as the node went on."""
+    server = CanOpenServer(sdo_timeout=0.3)
+    server.open("virtual", channel)
+
+    def answer(d):
+        if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD and d[0] & 3 == 0:
+            return [_sdo._mux(0xC6, 0x2000, 0, struct.pack("<I", 100))]
+        if d[0] == 0xA3:
+            node.start_stream.set()
+    node = scripted(answer, stream=b"\x05" + bytes(7), period=0.05)
+    try:
+        with pytest.raises(SdoTimeoutError):
+            server.sdo_block_read(NODE, 0x2000, 0)
+        assert node.streaming and node.streamed < node.max_stream
+        assert sent_abort(node, _sdo.ABORT_TIMEOUT)
+    finally:
+        server.close()
+
+
+# ----------------------------------------------------------------------------- the drive's SDO server
+def _raw(channel):
+    return can.Bus(interface="virtual", channel=channel)
+
+
+def _recv(bus, cob, timeout=5.0):
+    import time
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = bus.recv(timeout=0.1)
+        if msg is not None and msg.arbitration_id == cob:
+            return bytes(msg.data)
+    raise AssertionError(f"no frame 0x{cob:03X} within {timeout} s")
+
+
+def test_zero_byte_block_download_as_pypi_canopen_sends_it(server, drive, channel):
+    """PyPI canopen sends an empty block download as initiate + end frame (no segment)."""
+    bus = _raw(channel)
+    try:
+        bus.send(can.Message(arbitration_id=0x601, data=_sdo.block_download_initiate(0x2000, 0, 0),
+                             is_extended_id=False))
+        assert _recv(bus, 0x581)[0] == 0xA4
+        bus.send(can.Message(arbitration_id=0x601, data=_sdo.block_download_end(7, _sdo.crc16_ccitt(b"")),
+                             is_extended_id=False))
+        assert _recv(bus, 0x581)[0] == 0xA1
+    finally:
+        bus.shutdown()
+    assert server.sdo_read(1, 0x2000, 0) == b""          # written, and the server is free again
+
+
+def test_drive_sdo_server_aborts_a_transfer_the_client_left(server, drive, channel):
+    drive._sdo.timeout = 0.2
+    bus = _raw(channel)
+    try:
+        bus.send(can.Message(arbitration_id=0x601, data=_sdo._mux(0x21, 0x2000, 0, struct.pack("<I", 100)),
+                             is_extended_id=False))
+        assert _recv(bus, 0x581)[0] == 0x60
+        # ... and the client goes silent: the drive gives up on its own
+        d = _recv(bus, 0x581)
+        assert d[0] == 0x80 and _sdo.parse_mux(d) == (0x2000, 0)
+        assert struct.unpack_from("<I", d, 4)[0] == _sdo.ABORT_TIMEOUT
+    finally:
+        bus.shutdown()
+    assert server.sdo_read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
+
+
+# ----------------------------------------------------------------------------- defect 4
+def test_read_and_write_by_index_without_an_object_dictionary(server, drive):
+    assert 1 not in server.nodes
+    assert server.read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    server.write(1, 0x6060, b"\x03", 0)
+    assert server.read(1, 0x6061, 0) == b"\x03"
+    with pytest.raises(CanOpenError, match="no object dictionary"):
+        server.read(1, "Statusword")
+
+
+class _FlakyBus:
+    """Error frames (bus-off), then the controller recovers and frames flow again."""
+
+    def __init__(self):
+        self.channel_info = "flaky"
+        self.script = [can.Message(arbitration_id=0x40, is_error_frame=True, is_extended_id=False)] * 3
+        self.recovered = threading.Event()
+
+    def send(self, msg, timeout=None):
+        pass
+
+    def recv(self, timeout=None):
+        if self.script:
+            return self.script.pop(0)
+        if self.recovered.wait(timeout or 0):
+            return can.Message(arbitration_id=0x701, data=b"\x05", is_extended_id=False)
+        return None
+
+    def shutdown(self):
+        pass
+
+
+def test_bus_error_is_cleared_when_the_bus_recovers():
+    import time
+    server = CanOpenServer()
+    bus = _FlakyBus()
+    server.attach(bus)
+    try:
+        end = time.monotonic() + 5
+        while server.bus_error is None and time.monotonic() < end:
+            time.sleep(0.01)
+        assert server.bus_error == "bus-off"
+        bus.recovered.set()
+        server.wait_state(1, "operational", timeout=5)
+        assert server.bus_error is None and server.last_bus_error == "bus-off"
+    finally:
+        server.close()
