@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import re
 import struct
 
 from .errors import CanOpenError
@@ -21,7 +22,13 @@ DOMAIN = 0x000F
 INTEGER24 = 0x0010
 REAL64 = 0x0011
 INTEGER64 = 0x0015
+INTEGER40 = 0x0012
+INTEGER48 = 0x0013
+INTEGER56 = 0x0014
 UNSIGNED24 = 0x0016
+UNSIGNED40 = 0x0018
+UNSIGNED48 = 0x0019
+UNSIGNED56 = 0x001A
 UNSIGNED64 = 0x001B
 
 # type -> (struct format or None, size in bytes or None for variable, short name)
@@ -39,6 +46,12 @@ _TYPES = {
     REAL64: ("<d", 8, "f64"),
     INTEGER24: (None, 3, "i24"),
     UNSIGNED24: (None, 3, "u24"),
+    INTEGER40: (None, 5, "i40"),
+    INTEGER48: (None, 6, "i48"),
+    INTEGER56: (None, 7, "i56"),
+    UNSIGNED40: (None, 5, "u40"),
+    UNSIGNED48: (None, 6, "u48"),
+    UNSIGNED56: (None, 7, "u56"),
     VISIBLE_STRING: (None, None, "str"),
     OCTET_STRING: (None, None, "octets"),
     UNICODE_STRING: (None, None, "unicode"),
@@ -50,7 +63,8 @@ TYPE_NAMES = {
     UNSIGNED8: "UNSIGNED8", UNSIGNED16: "UNSIGNED16", UNSIGNED32: "UNSIGNED32", REAL32: "REAL32",
     VISIBLE_STRING: "VISIBLE_STRING", OCTET_STRING: "OCTET_STRING", UNICODE_STRING: "UNICODE_STRING",
     DOMAIN: "DOMAIN", INTEGER24: "INTEGER24", REAL64: "REAL64", INTEGER64: "INTEGER64",
-    UNSIGNED24: "UNSIGNED24", UNSIGNED64: "UNSIGNED64",
+    UNSIGNED24: "UNSIGNED24", UNSIGNED64: "UNSIGNED64", INTEGER40: "INTEGER40", INTEGER48: "INTEGER48",
+    INTEGER56: "INTEGER56", UNSIGNED40: "UNSIGNED40", UNSIGNED48: "UNSIGNED48", UNSIGNED56: "UNSIGNED56",
 }
 
 SHORT_NAMES = {v[2]: k for k, v in _TYPES.items()}
@@ -76,7 +90,7 @@ def is_numeric(data_type: int) -> bool:
 
 
 def is_signed(data_type: int) -> bool:
-    return data_type in (INTEGER8, INTEGER16, INTEGER24, INTEGER32, INTEGER64)
+    return data_type in (INTEGER8, INTEGER16, INTEGER24, INTEGER32, INTEGER40, INTEGER48, INTEGER56, INTEGER64)
 
 
 def limits(data_type: int) -> tuple[float, float] | None:
@@ -114,8 +128,8 @@ def encode(data_type: int, value) -> bytes:
     lo, hi = limits(data_type)
     if not lo <= value <= hi:
         raise CanOpenError(f"{value} is out of range for {short} ({lo} to {hi})")
-    if fmt is None:  # 24-bit
-        return int(value).to_bytes(3, "little", signed=is_signed(data_type))
+    if fmt is None:  # 24, 40, 48, 56 bits
+        return int(value).to_bytes(size, "little", signed=is_signed(data_type))
     return struct.pack(fmt, value)
 
 
@@ -137,8 +151,37 @@ def decode(data_type: int, raw: bytes):
     return struct.unpack(fmt, raw)[0]
 
 
+_C_INT = re.compile(r"([+-]?)(0[xX][0-9a-fA-F]+|[0-9]+)(?:[uU]?[lL]{0,2}|[lL]{1,2}[uU])")
+
+
+def parse_int_text(text: str, data_type: int | None = None) -> int:
+    """An integer as EDS files and C sources write it: decimal, ``0x`` hex, a C suffix
+    (``LL``, ``U``, ``ULL``) dropped; ``010`` is ten (as PyPI canopen reads it), ``0b``/``0o``
+    as Python reads them.  A hexadecimal value of a signed ``data_type`` that only fits as its
+    bit pattern is read as two's complement (INTEGER32 ``0xFFFFFFFF`` is -1).  ValueError
+    otherwise."""
+    t = text.strip().replace(" ", "")
+    if len(t) > 80:
+        raise ValueError(f"{t[:20]}... is too long for a number")
+    m = _C_INT.fullmatch(t)
+    if m:
+        sign, body = m.group(1), m.group(2)
+        value = int(body, 16) if body[:2].lower() == "0x" else int(body, 10)
+        if sign == "-":
+            value = -value
+    else:
+        value = int(t, 0)
+        sign, body = "", t
+    if data_type is not None and is_signed(data_type) and body[:2].lower() == "0x" and sign != "-":
+        bits = size_of(data_type) * 8
+        if (1 << (bits - 1)) <= value < (1 << bits):
+            value -= 1 << bits
+    return value
+
+
 def parse_value(data_type: int, text: str):
-    """Parse a default value as written in EDS files (decimal, 0x hex, $NODEID+...)."""
+    """Parse a value as written in EDS files (decimal, 0x hex, C suffixes; hex bytes for
+    OCTET_STRING/DOMAIN).  ``$NODEID`` is the caller's business (canopen.eds)."""
     text = text.strip()
     if data_type in (VISIBLE_STRING, UNICODE_STRING):
         return text
@@ -151,4 +194,6 @@ def parse_value(data_type: int, text: str):
         return float(text) if text else 0.0
     if not text:
         return 0
-    return int(text, 0)
+    if data_type == BOOLEAN and text.lower() in ("true", "false"):
+        return int(text.lower() == "true")
+    return parse_int_text(text, data_type)

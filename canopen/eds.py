@@ -8,8 +8,10 @@ Errors name the file, the line and the field (:class:`~canopen.errors.EdsError`)
 """
 from __future__ import annotations
 
+import copy
 import datetime as _dt
 import io
+import logging
 import os
 import re
 
@@ -21,6 +23,8 @@ _SECTION = re.compile(r"^\[(?P<name>[^\]]+)\]\s*$")
 _OBJ = re.compile(r"^(?P<index>[0-9A-Fa-f]{4})$")
 _SUB = re.compile(r"^(?P<index>[0-9A-Fa-f]{4})sub(?P<sub>[0-9A-Fa-f]{1,2})$", re.IGNORECASE)
 _NODEID = re.compile(r"\$NODEID", re.IGNORECASE)
+
+log = logging.getLogger(__name__)
 
 _ACCESS = {"ro": "ro", "wo": "wo", "rw": "rw", "rwr": "rwr", "rww": "rww", "const": "const"}
 
@@ -41,10 +45,27 @@ class _Section:
         return self.line if item is None else item[1]
 
 
-def _read_sections(text: str, source: str) -> dict[str, _Section]:
+class _Reader:
+    """One file being read: its source name and the warnings about it."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.warnings: list[str] = []
+
+    def warn(self, line: int | None, message: str) -> None:
+        where = f"{self.source} line {line}" if line else self.source
+        self.warnings.append(f"{where}: {message}")
+        log.info("%s: %s", where, message)
+
+    def error(self, line: int | None, message: str) -> EdsError:
+        where = f"{self.source} line {line}" if line else self.source
+        return EdsError(f"{where}: {message}")
+
+
+def _read_sections(text: str, r: _Reader) -> dict[str, _Section]:
     sections: dict[str, _Section] = {}
     current: _Section | None = None
-    for lineno, raw in enumerate(text.splitlines(), 1):
+    for lineno, raw in enumerate(text.split("\n"), 1):
         line = raw.strip()
         if not line or line.startswith(";") or line.startswith("#"):
             continue
@@ -53,104 +74,186 @@ def _read_sections(text: str, source: str) -> dict[str, _Section]:
             name = m.group("name").strip()
             key = name.lower()
             if key in sections:
-                raise EdsError(f"{source} line {lineno}: section [{name}] appears twice "
-                               f"(first at line {sections[key].line})")
-            current = sections[key] = _Section(name, lineno)
+                r.warn(lineno, f"section [{name}] appears twice (first at line {sections[key].line}); "
+                               f"its keys are merged, the later ones win")
+                current = sections[key]
+            else:
+                current = sections[key] = _Section(name, lineno)
             continue
         if "=" not in line:
-            raise EdsError(f"{source} line {lineno}: expected 'Key=Value' or '[Section]', got {line!r}")
+            r.warn(lineno, f"expected 'Key=Value' or '[Section]', got {line[:60]!r}; line ignored")
+            continue
         if current is None:
-            raise EdsError(f"{source} line {lineno}: 'Key=Value' before the first [Section]")
+            r.warn(lineno, "'Key=Value' before the first [Section]; line ignored")
+            continue
         key, value = line.split("=", 1)
-        value = value.split(";", 1)[0].strip() if not key.strip().lower() == "parametername" else value.strip()
-        current.keys[key.strip().lower()] = (value, lineno)
-        current.names[key.strip().lower()] = key.strip()
+        lkey = key.strip().lower()
+        # ';' starts a comment (as configparser's inline_comment_prefixes in PyPI canopen),
+        # but not in a name or a string value
+        if lkey not in ("parametername", "description") and not value.lstrip().startswith('"'):
+            value = value.split(";", 1)[0]
+        current.keys[lkey] = (value.strip(), lineno)
+        current.names[lkey] = key.strip()
     return sections
 
 
-def _int(section: _Section, key: str, source: str, default=None, required=False) -> int | None:
+def _int(section: _Section, key: str, r: _Reader, default=None, required=False, strict=True) -> int | None:
+    """An integer key; a missing one is ``default`` (an error if ``required``).  A bad one is
+    an error if ``strict``, else a warning and ``default``."""
     value = section.get(key)
     if value is None or value == "":
         if required:
-            raise EdsError(f"{source} line {section.line}: [{section.name}] has no {key}")
+            raise r.error(section.line, f"[{section.name}] has no {key}")
         return default
     try:
-        return int(value, 0)
+        return dt.parse_int_text(value)
     except ValueError:
-        raise EdsError(f"{source} line {section.line_of(key)}: [{section.name}] {key}={value!r} "
-                       f"is not a number") from None
+        message = f"[{section.name}] {key}={value[:40]!r} is not a number"
+        if strict:
+            raise r.error(section.line_of(key), message) from None
+        r.warn(section.line_of(key), message + f"; {default} is used")
+        return default
 
 
-def _value(section: _Section, key: str, data_type: int, source: str):
-    """Parse DefaultValue/ParameterValue/LowLimit/HighLimit; returns (value, node_relative)."""
+_EMPTY = {dt.VISIBLE_STRING: "", dt.UNICODE_STRING: "", dt.OCTET_STRING: b"", dt.DOMAIN: b""}
+
+
+def _value(section: _Section, key: str, data_type: int, r: _Reader):
+    """Parse DefaultValue/ParameterValue/LowLimit/HighLimit: ``(value, node_relative)``, or
+    ``(None, False)`` when the key is missing or cannot be read (a warning says so)."""
     text = section.get(key)
     if text is None:
         return None, False
     relative = False
-    if _NODEID.search(text):
+    numeric = data_type not in _EMPTY
+    if numeric and _NODEID.search(text):          # $NODEID counts in numbers only, not in text
         relative = True
         text = _NODEID.sub("", text).replace("+", " ").strip() or "0"
+    if data_type == dt.DOMAIN:
+        clean = text.replace(" ", "")
+        clean = clean[2:] if clean.lower().startswith("0x") else clean
+        if not re.fullmatch(r"(?:[0-9A-Fa-f]{2})*", clean):
+            # CANopenNode writes DefaultValue=0, PyPI's test set @ABCD: no data to read
+            return b"", False
     try:
         return dt.parse_value(data_type, text), relative
     except (ValueError, CanOpenError) as exc:
-        raise EdsError(f"{source} line {section.line_of(key)}: [{section.name}] {key}={section.get(key)!r} "
-                       f"is not a valid {dt.TYPE_NAMES.get(data_type, hex(data_type))} value ({exc})") from None
+        r.warn(section.line_of(key), f"[{section.name}] {key}={section.get(key)[:40]!r} is not a valid "
+                                     f"{dt.TYPE_NAMES.get(data_type, hex(data_type))} value ({exc}); ignored")
+        return None, False
 
 
-def _make_var(section: _Section, index: int, sub: int, source: str, dcf: bool) -> Variable:
-    name = section.get("ParameterName")
+def _data_type(section: _Section, r: _Reader, name: str, default: int | None = None) -> int:
+    data_type = _int(section, "DataType", r, default, required=default is None)
+    if dt.size_of(data_type) is None and data_type not in _EMPTY:
+        r.warn(section.line_of("DataType"), f"[{section.name}] DataType 0x{data_type:04X} is not a CANopen "
+                                            f"basic data type; {name} is read as DOMAIN (raw bytes)")
+        data_type = dt.DOMAIN
+    return data_type
+
+
+def _make_var(section: _Section, index: int, sub: int, r: _Reader, *, data_type: int | None = None,
+              name: str | None = None) -> Variable:
+    name = name or section.get("ParameterName")
     if not name:
-        raise EdsError(f"{source} line {section.line}: [{section.name}] has no ParameterName")
-    data_type = _int(section, "DataType", source, required=True)
-    if dt.size_of(data_type) is None and data_type not in (dt.VISIBLE_STRING, dt.OCTET_STRING,
-                                                          dt.UNICODE_STRING, dt.DOMAIN):
-        raise EdsError(f"{source} line {section.line_of('DataType')}: [{section.name}] DataType "
-                       f"0x{data_type:04X} is not a supported CANopen data type")
+        name = f"Object {index:04X}" + (f" sub {sub}" if sub else "")
+        r.warn(section.line, f"[{section.name}] has no ParameterName; it is called {name!r}")
+    if data_type is None:
+        data_type = _data_type(section, r, name)
     access = (section.get("AccessType") or "").strip().lower()
     if access not in _ACCESS:
-        raise EdsError(f"{source} line {section.line_of('AccessType')}: [{section.name}] AccessType "
-                       f"{section.get('AccessType')!r} must be one of ro, wo, rw, rwr, rww, const")
-    default, relative = _value(section, "DefaultValue", data_type, source)
+        r.warn(section.line_of("AccessType"), f"[{section.name}] AccessType {section.get('AccessType')!r} "
+                                              f"is not one of ro, wo, rw, rwr, rww, const; rw is used")
+        access = "rw"
+    default, relative = _value(section, "DefaultValue", data_type, r)
     if default is None:
-        default = "" if data_type in (dt.VISIBLE_STRING, dt.UNICODE_STRING) else \
-            b"" if data_type in (dt.OCTET_STRING, dt.DOMAIN) else 0
-    low, _ = _value(section, "LowLimit", data_type, source)
-    high, _ = _value(section, "HighLimit", data_type, source)
-    pdo = bool(_int(section, "PDOMapping", source, 0))
+        default = _EMPTY.get(data_type, 0.0 if data_type in (dt.REAL32, dt.REAL64) else 0)
+    low, _ = _value(section, "LowLimit", data_type, r)
+    high, _ = _value(section, "HighLimit", data_type, r)
+    pdo = bool(_int(section, "PDOMapping", r, 0, strict=False))
     var = Variable(index, sub, name, data_type, _ACCESS[access], default, pdo, low, high)
     var.node_relative = relative
-    if dcf:
-        value, vrel = _value(section, "ParameterValue", data_type, source)
-        if value is not None:
-            var.default = value
-            var.node_relative = vrel
-    var.value = var.default
+    var.default_raw = section.get("DefaultValue")
+    factor = section.get("Factor")
+    if factor:
+        try:
+            var.factor = float(factor)
+        except ValueError:
+            r.warn(section.line_of("Factor"), f"[{section.name}] Factor={factor[:40]!r} is not a number; ignored")
+    var.unit = section.get("Unit") or ""
+    var.description = section.get("Description") or ""
+    # ParameterValue (a DCF's configured value) counts with or without [DeviceComissioning]
+    value, vrel = _value(section, "ParameterValue", data_type, r)
+    if value is not None:
+        var.value, var.value_relative = value, vrel
+        var.has_parameter_value = True
+    else:
+        var.value = var.default
     return var
 
 
+def _bind(var: Variable, node_id: int | None) -> None:
+    if node_id is None:
+        return
+    if getattr(var, "has_parameter_value", False):
+        if getattr(var, "value_relative", False):
+            var.value = var.value + node_id
+    elif var.node_relative:
+        var.value = var.default + node_id
+
+
 def parse_eds(text: str, source: str = "<eds>", node_id: int | None = None) -> ObjectDictionary:
-    """Parse EDS/DCF text.  ``node_id`` (or a DCF's [DeviceComissioning] NodeID) binds $NODEID."""
-    sections = _read_sections(text, source)
-    dcf = "devicecomissioning" in sections or "devicecommissioning" in sections
+    """Parse EDS/DCF text.  ``node_id`` (or a DCF's [DeviceComissioning] NodeID) binds $NODEID.
+
+    Lenient as PyPI canopen and CANopenNode are: what the file says inconsistently (a SubNumber
+    that disagrees with the sub-objects, a listed object without a section, a value that cannot
+    be read, a duplicate section ...) becomes a warning naming file and line in
+    ``od.warnings``; only what cannot be understood (no DataType, a DataType that is not a
+    number) raises :class:`EdsError`."""
+    r = _Reader(source)
+    text = text.replace("\r\n", "\n").replace("\r", "\n")
+    sections = _read_sections(text, r)
+    if not sections:
+        raise r.error(None, "no [Section] at all: this is not an EDS or DCF file")
+    comm = sections.get("devicecomissioning") or sections.get("devicecommissioning")
     info = sections.get("deviceinfo")
     od = ObjectDictionary(info.get("ProductName", os.path.basename(source)) if info else os.path.basename(source))
+    od.warnings = r.warnings
     if info is not None:
         od.device_info = {info.names[k]: v for k, (v, _) in info.keys.items()}
-    if dcf and node_id is None:
-        comm = sections.get("devicecomissioning") or sections.get("devicecommissioning")
-        node_id = _int(comm, "NodeID", source)
+    if comm is not None and node_id is None:
+        node_id = _int(comm, "NodeID", r, None, strict=False)
+    dummy = sections.get("dummyusage")
+    od.dummy_types = set()
+    if dummy is not None:
+        for i in range(1, 8):
+            if _int(dummy, f"Dummy{i:04X}", r, 0, strict=False) == 1:
+                od.dummy_types.add(i)
 
-    listed: set[int] = set()
+    listed: dict[int, tuple[_Section, int]] = {}
     for group in ("mandatoryobjects", "optionalobjects", "manufacturerobjects"):
         sec = sections.get(group)
         if sec is None:
             continue
-        count = _int(sec, "SupportedObjects", source, 0)
+        count = _int(sec, "SupportedObjects", r, 0, strict=False)
+        if not 0 <= count <= 0xFFFF:
+            r.warn(sec.line_of("SupportedObjects"), f"[{sec.name}] SupportedObjects={count} is not 0 ... 65535; "
+                                                    f"the entries present are read")
+            count = len([k for k in sec.keys if k.isdigit()])
         for i in range(1, count + 1):
-            idx = _int(sec, str(i), source)
+            idx = _int(sec, str(i), r, None, strict=False)
             if idx is None:
-                raise EdsError(f"{source} line {sec.line}: [{sec.name}] lists {count} objects but has no entry {i}")
-            listed.add(idx)
+                r.warn(sec.line, f"[{sec.name}] SupportedObjects={count} but there is no entry {i}")
+                continue
+            listed[idx] = (sec, sec.line_of(str(i)))
+        extra = [k for k in sec.keys if k.isdigit() and int(k) > count]
+        if extra:
+            r.warn(sec.line_of(extra[0]), f"[{sec.name}] has entries beyond SupportedObjects={count}; "
+                                          f"they are read too")
+            for k in extra:
+                idx = _int(sec, k, r, None, strict=False)
+                if idx is not None:
+                    listed[idx] = (sec, sec.line_of(k))
 
     objects = sorted((int(m.group("index"), 16), sec) for key, sec in sections.items()
                      if (m := _OBJ.match(sec.name)))
@@ -160,56 +263,67 @@ def parse_eds(text: str, source: str = "<eds>", node_id: int | None = None) -> O
         if m:
             subs.setdefault(int(m.group("index"), 16), []).append((int(m.group("sub"), 16), sec))
     object_indices = {i for i, _ in objects}
-    for idx, entries in subs.items():
+    for idx, entries in sorted(subs.items()):
         if idx not in object_indices:
             sub, sec = entries[0]
-            raise EdsError(f"{source} line {sec.line}: [{sec.name}] is a sub-object of 0x{idx:04X}, "
-                           f"but there is no [{idx:04X}] section")
-    for idx in sorted(listed - object_indices):
-        raise EdsError(f"{source}: object 0x{idx:04X} is listed as supported but has no [{idx:04X}] section")
+            r.warn(sec.line, f"[{sec.name}] is a sub-object of 0x{idx:04X}, but there is no [{idx:04X}] "
+                             f"section; ignored")
+    for idx in sorted(set(listed) - object_indices):
+        sec, line = listed[idx]
+        r.warn(line, f"[{sec.name}] lists object 0x{idx:04X}, but there is no [{idx:04X}] section; ignored")
+    for idx in sorted(object_indices - set(listed)):
+        if listed and 0x1000 <= idx:
+            sec = dict(objects)[idx]
+            r.warn(sec.line, f"[{sec.name}] is not listed in [MandatoryObjects], [OptionalObjects] or "
+                             f"[ManufacturerObjects]; it is read anyway")
 
     for idx, sec in objects:
-        otype = _int(sec, "ObjectType", source, VAR)
+        otype = _int(sec, "ObjectType", r, VAR, strict=False)
         if otype in (VAR, DOMAIN_OBJ):
-            var = _make_var(sec, idx, 0, source, dcf)
             if otype == DOMAIN_OBJ and sec.get("DataType") is None:
-                var.data_type = dt.DOMAIN
+                var = _make_var(sec, idx, 0, r, data_type=dt.DOMAIN)
+            else:
+                var = _make_var(sec, idx, 0, r)
             od.add(var)
         elif otype in (ARRAY, RECORD):
             name = sec.get("ParameterName")
             if not name:
-                raise EdsError(f"{source} line {sec.line}: [{sec.name}] has no ParameterName")
+                name = f"Object {idx:04X}"
+                r.warn(sec.line, f"[{sec.name}] has no ParameterName; it is called {name!r}")
             rec = Record(idx, name, otype)
-            compact = _int(sec, "CompactSubObj", source, 0)
+            compact = _int(sec, "CompactSubObj", r, 0, strict=False)
+            if not 0 <= compact <= 254:
+                r.warn(sec.line_of("CompactSubObj"), f"[{sec.name}] CompactSubObj={compact} is not 0 ... 254; "
+                                                     f"ignored")
+                compact = 0
             if compact:
-                data_type = _int(sec, "DataType", source, required=True)
+                data_type = _data_type(sec, r, name)
                 rec.add(Variable(idx, 0, "Number of entries", dt.UNSIGNED8, "ro", compact))
                 names = sections.get(f"{idx:04x}name")
-                access = (sec.get("AccessType") or "rw").lower()
-                pdo = bool(_int(sec, "PDOMapping", source, 0))
+                template = _make_var(sec, idx, 1, r, data_type=data_type, name=name)
                 for i in range(1, compact + 1):
                     sname = names.get(str(i)) if names is not None and names.get(str(i)) else f"{name}{i}"
-                    rec.add(Variable(idx, i, sname, data_type, _ACCESS.get(access, "rw"),
-                                     0 if dt.size_of(data_type) else b"", pdo))
+                    v = copy.copy(template)
+                    v.subindex, v.name = i, sname
+                    rec.add(v)
             for sub, ssec in sorted(subs.get(idx, []), key=lambda e: e[0]):
-                rec.add(_make_var(ssec, idx, sub, source, dcf))
+                rec.add(_make_var(ssec, idx, sub, r))
             if not rec.subs:
-                raise EdsError(f"{source} line {sec.line}: [{sec.name}] is an {('ARRAY', 'RECORD')[otype == RECORD]} "
-                               f"without sub-objects")
-            sub_number = _int(sec, "SubNumber", source)
+                r.warn(sec.line, f"[{sec.name}] is an {('ARRAY', 'RECORD')[otype == RECORD]} without "
+                                 f"sub-objects; ignored")
+                continue
+            sub_number = _int(sec, "SubNumber", r, None, strict=False)
             if sub_number is not None and not compact and sub_number != len(rec.subs):
-                raise EdsError(f"{source} line {sec.line_of('SubNumber')}: [{sec.name}] SubNumber={sub_number} "
-                               f"but {len(rec.subs)} sub-objects are defined")
+                r.warn(sec.line_of("SubNumber"), f"[{sec.name}] SubNumber={sub_number} but {len(rec.subs)} "
+                                                 f"sub-objects are defined; the sub-objects count")
             od.add(rec)
         elif otype in (0x5, 0x6, 0x0):   # DEFTYPE / DEFSTRUCT / NULL: type definitions, not data
             continue
         else:
-            raise EdsError(f"{source} line {sec.line_of('ObjectType')}: [{sec.name}] ObjectType 0x{otype:X} "
-                           f"is not VAR (7), ARRAY (8), RECORD (9) or DOMAIN (2)")
-    if node_id is not None:
-        for var in od.variables():
-            if var.node_relative:
-                var.value = var.default + node_id
+            r.warn(sec.line_of("ObjectType"), f"[{sec.name}] ObjectType 0x{otype:X} is not VAR (7), ARRAY (8), "
+                                              f"RECORD (9) or DOMAIN (2); ignored")
+    for var in od.variables():
+        _bind(var, node_id)
     return od
 
 
@@ -217,11 +331,27 @@ def load_eds(path, node_id: int | None = None) -> ObjectDictionary:
     """Read an EDS or DCF file into an ObjectDictionary (EdsError names file and line)."""
     path = os.fspath(path)
     try:
-        with open(path, encoding="latin-1") as fh:
-            text = fh.read()
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_EDS_BYTES + 1)
     except OSError as exc:
         raise EdsError(f"cannot read EDS file {path}: {exc.strerror or exc}") from None
-    return parse_eds(text, path, node_id)
+    if len(data) > MAX_EDS_BYTES:
+        raise EdsError(f"{path}: larger than {MAX_EDS_BYTES // (1024 * 1024)} MiB: not an EDS file")
+    return parse_eds(decode_eds_bytes(data), path, node_id)
+
+
+#: the largest EDS/DCF file read (the biggest real ones are a few MB)
+MAX_EDS_BYTES = 64 * 1024 * 1024
+
+
+def decode_eds_bytes(data: bytes) -> str:
+    """EDS files are ASCII by the standard; in the world they are UTF-8 (UNICODE_STRING
+    defaults, names) or Windows latin-1.  UTF-8 (with or without BOM) when it decodes, else
+    latin-1."""
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return data.decode("latin-1")
 
 
 def _fmt_value(var: Variable, value, relative: bool) -> str:

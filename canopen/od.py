@@ -36,6 +36,13 @@ class Variable:
     value: object = None
     #: the default is relative to the node id (EDS ``$NODEID+0x180``)
     node_relative: bool = False
+    #: EDS extras as PyPI canopen reads them: physical value = raw * factor, in unit
+    factor: float = 1.0
+    unit: str = ""
+    description: str = ""
+    value_descriptions: dict = field(default_factory=dict, compare=False)
+    #: DefaultValue as written in the EDS (None: none given or not from an EDS)
+    default_raw: str | None = field(default=None, compare=False)
 
     def __post_init__(self):
         if self.access not in ACCESS_TYPES:
@@ -123,6 +130,10 @@ class ObjectDictionary:
         self.objects: dict[int, Variable | Record] = {}
         self.device_info: dict[str, str] = {}
         self.comments: dict[int, str] = {}
+        #: what an EDS reader found inconsistent ("FILE line N: ..."), see canopen.eds
+        self.warnings: list[str] = []
+        #: data types usable as dummy PDO mapping entries (EDS [DummyUsage])
+        self.dummy_types: set[int] = set()
 
     # building -------------------------------------------------------------------------------
     def add(self, obj: Variable | Record) -> Variable | Record:

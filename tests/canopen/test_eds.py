@@ -59,22 +59,31 @@ def test_server_reads_and_writes_by_name(server, drive):
         server.read(1, "Identity object")
 
 
+# what cannot be understood: an error naming file and line
 BAD = [
-    ("[1000]\nParameterName=x\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=zz\n",
-     "line 6: \\[1000\\] DefaultValue='zz' is not a valid UNSIGNED32"),
     ("[1000]\nParameterName=x\nObjectType=0x7\nDataType=banana\nAccessType=ro\n",
      "line 4: \\[1000\\] DataType='banana' is not a number"),
-    ("[1000]\nParameterName=x\nDataType=0x0007\nAccessType=maybe\n", "line 4: \\[1000\\] AccessType 'maybe'"),
-    ("[1000]\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\n", "line 1: \\[1000\\] has no ParameterName"),
-    ("[1018sub1]\nParameterName=x\nDataType=0x0007\nAccessType=ro\n", "sub-object of 0x1018"),
-    ("ParameterName=x\n", "line 1: 'Key=Value' before the first"),
-    ("[1000]\nthis is not ini\n", "line 2: expected 'Key=Value'"),
-    ("[OptionalObjects]\nSupportedObjects=1\n1=0x1017\n", "object 0x1017 is listed as supported"),
+    ("[1000]\nParameterName=x\nObjectType=0x7\nAccessType=ro\n", "line 1: \\[1000\\] has no DataType"),
+    ("ParameterName=x\n", "no \\[Section\\] at all"),
+]
+
+# what the world's files get wrong but can be understood: a warning naming file and line
+WARN = [
+    ("[1000]\nParameterName=x\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\nDefaultValue=zz\n",
+     "line 6: [1000] DefaultValue='zz' is not a valid UNSIGNED32"),
+    ("[1000]\nParameterName=x\nDataType=0x0007\nAccessType=maybe\n", "line 4: [1000] AccessType 'maybe'"),
+    ("[1000]\nObjectType=0x7\nDataType=0x0007\nAccessType=ro\n", "line 1: [1000] has no ParameterName"),
+    ("[1000]\nParameterName=x\nDataType=7\nAccessType=ro\n[1018sub1]\nParameterName=x\nDataType=0x0007\n"
+     "AccessType=ro\n", "line 5: [1018sub1] is a sub-object of 0x1018"),
+    ("x=1\n[1000]\nParameterName=x\nDataType=7\nAccessType=ro\n", "line 1: 'Key=Value' before the first"),
+    ("[1000]\nParameterName=x\nDataType=7\nAccessType=ro\nthis is not ini\n", "line 5: expected 'Key=Value'"),
+    ("[OptionalObjects]\nSupportedObjects=1\n1=0x1017\n", "line 3: [OptionalObjects] lists object 0x1017"),
     ("[1000]\nParameterName=x\nDataType=0x0007\nAccessType=ro\n[1000]\nParameterName=y\n",
-     "line 5: section \\[1000\\] appears twice"),
+     "line 5: section [1000] appears twice"),
     ("[1018]\nParameterName=Identity\nObjectType=0x9\nSubNumber=3\n[1018sub0]\nParameterName=n\n"
-     "DataType=0x5\nAccessType=ro\n", "SubNumber=3 but 1 sub-objects"),
-    ("[1000]\nParameterName=x\nObjectType=0x3\nDataType=0x7\nAccessType=ro\n", "ObjectType 0x3"),
+     "DataType=0x5\nAccessType=ro\n", "line 4: [1018] SubNumber=3 but 1 sub-objects"),
+    ("[1000]\nParameterName=x\nObjectType=0x3\nDataType=0x7\nAccessType=ro\n", "line 3: [1000] ObjectType 0x3"),
+    ("[1000]\nParameterName=x\nDataType=0x0099\nAccessType=ro\n", "line 3: [1000] DataType 0x0099"),
 ]
 
 
@@ -83,6 +92,12 @@ def test_bad_eds_names_file_and_line(text, message):
     with pytest.raises(EdsError, match=message) as info:
         parse_eds(text, "bad.eds")
     assert str(info.value).startswith("bad.eds")
+
+
+@pytest.mark.parametrize("text,message", WARN)
+def test_inconsistent_eds_is_read_with_a_warning_naming_file_and_line(text, message):
+    od = parse_eds(text, "odd.eds")
+    assert any(w.startswith("odd.eds line ") and message in w for w in od.warnings), od.warnings
 
 
 def test_missing_eds_file(tmp_path):
