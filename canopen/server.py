@@ -1217,18 +1217,46 @@ class CanOpenServer:
                 out[key] = struct.unpack(fmt, raw)[0]
         return out
 
-    def scan(self, nodes: Iterable[int] = range(1, 128), timeout: float = 0.05) -> list[int]:
-        """Nodes that answer an SDO read of 1000h (device type)."""
-        found = []
+    def scan(self, nodes: Iterable[int] = range(1, 128), timeout: float = 0.2) -> list[int]:
+        """Nodes that answer an SDO read of 1000h (device type), in ascending order.
+
+        The requests go to all ``nodes`` at once (as PyPI canopen's ``NodeScanner.search``)
+        and the answers are collected until ``timeout`` seconds after the last request, or
+        until every node has answered; an abort counts as an answer.  SDO transfers to the
+        scanned nodes wait meanwhile."""
+        wanted = []
         for n in nodes:
-            try:
-                self.sdo_read(n, 0x1000, 0, timeout=timeout)
-            except SdoTimeoutError:
-                continue
-            except SdoAbortError:
-                pass
-            found.append(n)
-        return found
+            check_node_id(n)
+            if n not in wanted:
+                wanted.append(n)
+        if not wanted:
+            return []
+        self._require_bus()
+        cobs = {COB_SDO_TX + n: n for n in wanted}
+        found: set[int] = set()
+        with contextlib.ExitStack() as stack:
+            for n in sorted(wanted):                       # one order: no deadlock with another scan
+                stack.enter_context(self._sdo_lock(n))
+
+            def answer(f):
+                return f.can_id in cobs and not f.rtr and len(f.data) == 8 and _sdo.parse_mux(f.data) == (0x1000, 0) \
+                    and f.data[0] >> 5 in (_sdo.SCS_UPLOAD_INITIATE, _sdo.CS_ABORT)
+            w = stack.enter_context(self._subscribe(answer))
+            request = _sdo.upload_initiate(0x1000, 0)
+            for n in wanted:
+                self.send(COB_SDO_RX + n, request)
+            deadline = time.monotonic() + timeout
+            while len(found) < len(wanted):
+                frame = self._get(w, deadline)
+                if frame is None:
+                    break
+                n = cobs[frame.can_id]
+                found.add(n)
+                if frame.data[0] >> 5 == _sdo.SCS_UPLOAD_INITIATE and not frame.data[0] & 0x02:
+                    # a segmented answer (1000h is 4 bytes: a strange node) waits for us: end it
+                    with contextlib.suppress(CanOpenError):
+                        self.send(COB_SDO_RX + n, _sdo.abort(0x1000, 0, _sdo.ABORT_GENERAL))
+        return sorted(found)
 
     def __repr__(self) -> str:
         if not self.is_open:

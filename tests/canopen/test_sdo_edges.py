@@ -279,3 +279,25 @@ def test_bus_error_is_cleared_when_the_bus_recovers():
         assert server.bus_error is None and server.last_bus_error == "bus-off"
     finally:
         server.close()
+
+
+# ----------------------------------------------------------------------------- scan
+def test_scan_asks_all_nodes_at_once_and_finds_the_drives(channel, sniffer):
+    from canopen.devices import SimulatedRobot
+
+    server = CanOpenServer(sdo_timeout=1.0)
+    server.open("virtual", channel)
+    try:
+        with SimulatedRobot((3, 64, 127), "virtual", channel, time_mode="manual", heartbeat_ms=0):
+            for n in (3, 64, 127):
+                server.wait_bootup(n, timeout=5)
+            sniffer.clear()
+            assert server.scan(timeout=1.0) == [3, 64, 127]
+            frames = sniffer.frames()
+            requests = [cob - 0x600 for cob, data, _ in frames if 0x601 <= cob <= 0x67F]
+            assert sorted(requests) == list(range(1, 128))          # every node asked once
+            assert sorted(cob - 0x580 for cob, _, _ in frames if 0x581 <= cob <= 0x5FF) == [3, 64, 127]
+            assert server.scan([64, 64, 3], timeout=1.0) == [3, 64]
+            assert server.sdo_read(64, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    finally:
+        server.close()
