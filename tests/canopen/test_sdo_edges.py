@@ -180,7 +180,7 @@ def test_wrong_sequence_segments_do_not_extend_the_block_upload_time_out(channel
     try:
         with pytest.raises(SdoTimeoutError):
             server.sdo_block_read(NODE, 0x2000, 0)
-        assert node.streaming and node.streamed < node.max_stream
+        assert node.start_stream.is_set() and node.streamed < node.max_stream   # gave up while it went on
         assert sent_abort(node, _sdo.ABORT_TIMEOUT)
     finally:
         server.close()
