@@ -854,40 +854,6 @@ def _show(tname: str, value) -> str:
 
 
 # ---------------------------------------------------------------------------------------- traces
-class TraceRecorder:
-    """A server listener that records every frame to a trace file with python-can's writers
-    (format by extension: ``.asc`` Vector ASCII, ``.log`` candump, ``.blf``, ``.csv``, ``.trc``)::
-
-        rec = TraceRecorder("trace.asc"); server.add_listener(rec); ...; rec.close()
-    """
-
-    def __init__(self, filename):
-        import can
-
-        self.filename = str(filename)
-        try:
-            self._writer = can.Logger(self.filename)
-        except Exception as e:
-            raise CanOpenError(f"cannot record to {self.filename}: {e}") from None
-        self._lock = threading.Lock()
-        self.count = 0
-        self._closed = False
-
-    def __call__(self, frame) -> None:
-        import can
-
-        msg = can.Message(timestamp=frame.timestamp or time.time(), arbitration_id=frame.can_id,
-                          is_extended_id=False, is_remote_frame=frame.rtr, dlc=frame.dlc,
-                          data=b"" if frame.rtr else frame.data, is_rx=frame.direction != "tx",
-                          channel=0)
-        with self._lock:
-            if self._closed:
-                return
-            self._writer.on_message_received(msg)
-            self.count += 1
-
-    def close(self) -> None:
-        with self._lock:
-            if not self._closed:
-                self._closed = True
-                self._writer.stop()
+#: one trace recorder for the whole package (``rec = TraceRecorder("trace.asc");
+#: server.add_listener(rec); ...; rec.close()``); re-exported here for the script's users
+from .trace import TraceRecorder  # noqa: E402,F401

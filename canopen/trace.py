@@ -38,14 +38,18 @@ class TraceRecorder:
 
     def __init__(self, path, channel="can0"):
         self.path = os.fspath(path)
-        _check_suffix(self.path, "write")
+        _check_suffix(self.path, "record to")
         self.channel = channel
         self._lock = threading.Lock()
         self.count = 0
         try:
             self._writer = can.Logger(self.path)
-        except (OSError, ValueError) as exc:
-            raise CanOpenError(f"cannot write trace {self.path}: {exc}") from None
+        except Exception as exc:   # OSError, ValueError, ImportError of an optional writer ...
+            raise CanOpenError(f"cannot record to trace {self.path}: {exc}") from None
+
+    @property
+    def filename(self) -> str:
+        return self.path
 
     def __call__(self, frame: CanMessage) -> None:
         msg = _to_can(frame, self.channel)
@@ -60,6 +64,8 @@ class TraceRecorder:
             writer, self._writer = self._writer, None
         if writer is not None:
             writer.stop()
+
+    close = stop
 
     def __enter__(self):
         return self
