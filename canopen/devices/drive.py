@@ -137,6 +137,7 @@ class SimulatedDrive(SimulatedNode):
         self._target = 0.0          # active position set-point
         self._target_set = False    # a set-point / target velocity was commanded since enabling
         self._moving = False
+        self._pending = None        # pp: the next set-point (controlword bit 5 = 0 during a move)
         self._last_cw = 0
         self._homed = False
         self._limited = False       # a software position limit (607Dh) stopped the axis
@@ -209,6 +210,7 @@ class SimulatedDrive(SimulatedNode):
             self.emergency(error_code, register_bits)
             self._vel = 0.0
             self._moving = False
+            self._pending = None
             self.state = FAULT
             self._update_objects()
 
@@ -266,9 +268,11 @@ class SimulatedDrive(SimulatedNode):
                 self._target = self._pos
                 self._target_set = False
                 self._moving = False
+                self._pending = None
             elif new not in (QUICK_STOP_ACTIVE,):
                 self._vel = 0.0                   # power stage off: the axis stops
                 self._moving = False
+                self._pending = None
         # mode specific bits, only in operation enabled
         if self.state == OPERATION_ENABLED:
             mode = self.od.get(0x6061).value
@@ -277,8 +281,19 @@ class SimulatedDrive(SimulatedNode):
             elif mode == MODE_HOMING and cw & 0x10 and not old & 0x10:
                 self._home()
 
+    #: CiA 402 controlword bit 5 "change set immediately": 1 replaces the target of a move at
+    #: once, 0 finishes the move first and then starts the new set-point.  True: every new
+    #: set-point replaces the target at once, whatever bit 5 says (the earlier behaviour).
+    ignore_change_set_immediately = False
+
     def _new_set_point(self, cw: int):
-        target = self.od.get(0x607A).value
+        if self._moving and not cw & 0x20 and not self.ignore_change_set_immediately:
+            self._pending = (self.od.get(0x607A).value, cw)    # after the move (one buffered set-point)
+            return
+        self._start_set_point(self.od.get(0x607A).value, cw)
+
+    def _start_set_point(self, target, cw: int):
+        self._pending = None
         if cw & 0x40:   # relative
             target = self._target + target
         lo, hi = self.od.get(0x607D, 1).value, self.od.get(0x607D, 2).value
@@ -294,6 +309,7 @@ class SimulatedDrive(SimulatedNode):
         self._homed = True
         self._target_set = True
         self._moving = False
+        self._pending = None
 
     # ------------------------------------------------------------------ object hooks
     def validate_write(self, var: Variable, value):
@@ -314,6 +330,7 @@ class SimulatedDrive(SimulatedNode):
                 self._target = self._pos
                 self._target_set = False
                 self._moving = False
+                self._pending = None
         elif idx == 0x60FF:
             if self.od.get(0x6061).value == MODE_PROFILE_VELOCITY:
                 self._target_set = True
@@ -437,6 +454,8 @@ class SimulatedDrive(SimulatedNode):
         self._pos = self._target
         self._vel = 0.0
         self._moving = False
+        if self._pending is not None:
+            self._start_set_point(*self._pending)
 
     # ------------------------------------------------------------------ statusword etc.
     def _update_objects(self):

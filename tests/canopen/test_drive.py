@@ -481,3 +481,32 @@ def test_software_position_limit_stops_velocity_mode(server, drive):
     server.sdo_write(1, 0x60FF, 0, struct.pack("<i", -1000))     # away from the limit is allowed
     drive.advance(0.1)
     assert drive.position < 300 and not u16(server.sdo_read(1, 0x6041, 0)) & 0x0800
+
+
+@pytest.mark.parametrize("cw, ignore, first_goes_to", [
+    (0x1F, False, 5000),      # bit 5 = 0: the move to 5000 ends first, then the new set-point
+    (0x3F, False, 1000),      # bit 5 = 1 "change set immediately": the target changes at once
+    (0x1F, True, 1000),       # the switch for the earlier behaviour: bit 5 ignored, always at once
+])
+def test_change_set_immediately_bit_5(server, drive, cw, ignore, first_goes_to):
+    drive.ignore_change_set_immediately = ignore
+    enable(server, mode=1)
+    server.sdo_write(1, 0x6081, 0, struct.pack("<I", 2000))
+    server.sdo_write(1, 0x6083, 0, struct.pack("<I", 4000))
+    server.sdo_write(1, 0x6084, 0, struct.pack("<I", 4000))
+    server.sdo_write(1, 0x607A, 0, struct.pack("<i", 5000))
+    server.sdo_write(1, 0x6040, 0, b"\x1f\x00")
+    server.sdo_write(1, 0x6040, 0, b"\x0f\x00")
+    drive.advance(1.0)                                     # under way, at about 1500
+    assert 1000 < drive.position < 5000
+    server.sdo_write(1, 0x607A, 0, struct.pack("<i", 1000))
+    server.sdo_write(1, 0x6040, 0, bytes([cw, 0]))
+    server.sdo_write(1, 0x6040, 0, bytes([cw & ~0x10, 0]))
+    peak = drive.position
+    for _ in range(400):                                   # 8 s of simulated time at most
+        drive.advance(0.02)
+        peak = max(peak, drive.position)
+        if drive.target_reached and drive.position == 1000:
+            break
+    assert drive.position == 1000                          # the new set-point is reached in every case
+    assert (peak == 5000) == (first_goes_to == 5000)
