@@ -96,7 +96,9 @@ class CanOpenServer:
         self._send_lock = threading.Lock()
         self._order_lock = threading.RLock()
         self._waiters_lock = threading.Lock()
-        self._waiters: list[_Waiter] = []
+        self._waiters: list[_Waiter] = []                   # every waiter (to wake them at close)
+        self._waiters_by_cob: dict[int, tuple[_Waiter, ...]] = {}   # COB-ID -> its waiters
+        self._waiters_any: tuple[_Waiter, ...] = ()          # waiters without COB-IDs: see every frame
         self._listeners: list[Callable[[CanMessage], None]] = []
         self._sdo_locks: dict[int, threading.Lock] = collections.defaultdict(threading.Lock)
         self._sdo_locks_guard = threading.Lock()
@@ -362,26 +364,42 @@ class CanOpenServer:
         elif (cob in self._pdo_maps or (0x181 <= cob <= 0x4FF and (cob & 0x7F) and (cob >> 7) in (3, 5, 7, 9))) \
                 and not frame.rtr:
             self._on_pdo(frame)
-        if self._waiters:
-            with self._waiters_lock:
-                waiters = list(self._waiters)
-            for w in waiters:
-                if w.match(frame):
-                    w.queue.put(frame)
+        # frames go by COB-ID to the waiters for it (no scan of every waiter for every frame)
+        for w in self._waiters_by_cob.get(cob, ()):
+            if w.match(frame):
+                w.queue.put(frame)
+        for w in self._waiters_any:
+            if w.match(frame):
+                w.queue.put(frame)
 
     @contextlib.contextmanager
-    def _subscribe(self, match: Callable[[CanMessage], bool]):
+    def _subscribe(self, match: Callable[[CanMessage], bool], cobs: Iterable[int] | None = None):
+        """A waiter for the received frames that ``match``; with ``cobs`` only frames with these
+        COB-IDs are offered to it (the receiver looks them up by COB-ID)."""
         w = _Waiter(match)
+        cobs = None if cobs is None else tuple(set(cobs))
         with self._waiters_lock:
             self._waiters.append(w)
+            if cobs is None:
+                self._waiters_any = self._waiters_any + (w,)
+            else:
+                for c in cobs:
+                    self._waiters_by_cob[c] = self._waiters_by_cob.get(c, ()) + (w,)
         try:
             yield w
         finally:
             with self._waiters_lock:
-                try:
+                with contextlib.suppress(ValueError):
                     self._waiters.remove(w)
-                except ValueError:
-                    pass
+                if cobs is None:
+                    self._waiters_any = tuple(x for x in self._waiters_any if x is not w)
+                else:
+                    for c in cobs:
+                        rest = tuple(x for x in self._waiters_by_cob.get(c, ()) if x is not w)
+                        if rest:
+                            self._waiters_by_cob[c] = rest
+                        else:
+                            self._waiters_by_cob.pop(c, None)
 
     def _get(self, waiter: _Waiter, deadline: float):
         """Next frame for ``waiter`` or None at the deadline; BusError if the bus closed."""
@@ -395,15 +413,16 @@ class CanOpenServer:
         return item
 
     def wait_frame(self, match: Callable[[CanMessage], bool] | int, timeout: float | None = None,
-                   send: Callable[[], None] | None = None) -> CanMessage:
-        """Wait for the next received frame that matches (a COB-ID or a predicate).
+                   send: Callable[[], None] | None = None, cob: int | None = None) -> CanMessage:
+        """Wait for the next received frame that matches (a COB-ID or a predicate; with
+        ``cob`` the predicate only sees frames with that COB-ID).
         ``send`` (optional) is called after subscribing, so an answer cannot be missed."""
         if isinstance(match, int):
             cob = match
-            match = lambda f: f.can_id == cob  # noqa: E731
+            match = lambda f: True  # noqa: E731
         self._require_bus()
         timeout = self.timeout if timeout is None else timeout
-        with self._subscribe(match) as w:
+        with self._subscribe(match, None if cob is None else (cob,)) as w:
             if send is not None:
                 send()
             frame = self._get(w, time.monotonic() + timeout)
@@ -544,7 +563,7 @@ class CanOpenServer:
             try:
                 frame = self.wait_frame(
                     lambda f: f.can_id == cob and not f.rtr and len(f.data) == 1 and f.data[0] & 0x7F,
-                    timeout, send=lambda: self.send(cob, rtr=True, data=b"\x00"))
+                    timeout, send=lambda: self.send(cob, rtr=True, data=b"\x00"), cob=cob)
             except CanOpenTimeoutError:
                 raise CanOpenTimeoutError(f"node {node} did not answer node guarding within "
                                           f"{timeout * 1000:.0f} ms") from None
@@ -673,7 +692,7 @@ class CanOpenServer:
             return self.sdo_block_read(node, index, subindex, timeout)
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
-        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+        with self._sdo_lock(node), self._subscribe(lambda f: not f.rtr, (cob,)) as w:
             return self._upload(w, node, index, subindex, timeout)
 
     def _upload(self, w, node, index, subindex, timeout, data: bytes | None = None) -> bytes:
@@ -728,7 +747,7 @@ class CanOpenServer:
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
         expedited = 1 <= len(data) <= 4 and not segmented
-        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+        with self._sdo_lock(node), self._subscribe(lambda f: not f.rtr, (cob,)) as w:
             if expedited:
                 init = _sdo.download_initiate(index, subindex, data)
             else:
@@ -763,7 +782,7 @@ class CanOpenServer:
         data = _as_bytes(data, "SDO data")
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
-        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+        with self._sdo_lock(node), self._subscribe(lambda f: not f.rtr, (cob,)) as w:
             resp = self._sdo_exchange(w, node, _sdo.block_download_initiate(index, subindex, len(data)),
                                       index, subindex, timeout, initiate=True)
             if resp[0] >> 5 != _sdo.SCS_BLOCK_DOWNLOAD or resp[0] & 0x03 != 0:
@@ -835,7 +854,7 @@ class CanOpenServer:
         _check_index(index, subindex)
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
-        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+        with self._sdo_lock(node), self._subscribe(lambda f: not f.rtr, (cob,)) as w:
             try:
                 resp = self._sdo_exchange(w, node, _sdo.block_upload_initiate(index, subindex, blksize),
                                           index, subindex, timeout, initiate=True)
@@ -1062,7 +1081,7 @@ class CanOpenServer:
     def wait_pdo(self, node: int, n: int, timeout: float = 1.0) -> bytes:
         """Wait for the next TPDO ``n`` from ``node``; return its data."""
         cob = self._pdo_cob(node, n, False)
-        frame = self.wait_frame(lambda f: f.can_id == cob and not f.rtr, timeout)
+        frame = self.wait_frame(lambda f: not f.rtr, timeout, cob=cob)
         return frame.data
 
     def read_pdo(self, node: int, kind: str, n: int):
@@ -1117,7 +1136,8 @@ class CanOpenServer:
         with self._lss_lock:
             try:
                 frame = self.wait_frame(lambda f: f.can_id == COB_LSS_SLAVE and f.data[:1] == bytes([expect_cs]),
-                                        timeout, send=lambda: self.send(COB_LSS_MASTER, payload))
+                                        timeout, send=lambda: self.send(COB_LSS_MASTER, payload),
+                                        cob=COB_LSS_SLAVE)
             except CanOpenTimeoutError:
                 name = _lss.COMMAND_NAMES.get(expect_cs, f"0x{expect_cs:02X}")
                 raise CanOpenTimeoutError(f"no LSS slave answered '{name}' within {timeout * 1000:.0f} ms "
@@ -1241,7 +1261,7 @@ class CanOpenServer:
             def answer(f):
                 return f.can_id in cobs and not f.rtr and len(f.data) == 8 and _sdo.parse_mux(f.data) == (0x1000, 0) \
                     and f.data[0] >> 5 in (_sdo.SCS_UPLOAD_INITIATE, _sdo.CS_ABORT)
-            w = stack.enter_context(self._subscribe(answer))
+            w = stack.enter_context(self._subscribe(answer, cobs))
             request = _sdo.upload_initiate(0x1000, 0)
             for n in wanted:
                 self.send(COB_SDO_RX + n, request)
