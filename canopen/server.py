@@ -924,6 +924,12 @@ class CanOpenServer:
             od = load_eds(od, node_id=node)
         self.nodes[node] = od
 
+    def node(self, node: int, od=None):
+        """The node as PyPI canopen's ``RemoteNode``: ``.sdo["Controlword"].raw``, ``.sdo.open()``,
+        ``.nmt.state``, ``.emcy.active`` (see :mod:`canopen.remote`); ``od`` as :meth:`add_node`."""
+        from .remote import RemoteNode
+        return RemoteNode(self, node, od)
+
     def _var(self, node, key, subindex=None):
         od = self.nodes.get(node)
         if od is None:
