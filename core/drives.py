@@ -33,13 +33,17 @@ from .geometry import angle_diff, wrap_angle
 from .model import DIFFERENTIAL, Drive, Limits, Path, Pose, Project, Robot
 from .simulation import motion_segments
 
+from canopen import cia402 as _402   # the CiA 402 numbers live in one place
+
 #: controlword values (CiA 402)
-CW_SHUTDOWN = 0x06
-CW_SWITCH_ON = 0x07
-CW_ENABLE = 0x0F
-CW_NEW_SET_POINT = 0x1F       # enable operation + bit 4 "new set-point" (absolute, single set-point)
-MODE_PROFILE_POSITION = 1
-MODE_HOMING = 6
+CW_SHUTDOWN = _402.CW_SHUTDOWN
+CW_SWITCH_ON = _402.CW_SWITCH_ON
+CW_ENABLE = _402.CW_ENABLE
+#: enable operation + bit 4 "new set-point" (absolute; bit 5 = 0: a set-point that comes while
+#: the drive still moves starts when the move ends)
+CW_NEW_SET_POINT = _402.CW_ENABLE | _402.CW_NEW_SET_POINT
+MODE_PROFILE_POSITION = _402.MODE_PROFILE_POSITION
+MODE_HOMING = _402.MODE_HOMING
 HOMING_CURRENT_POSITION = 35   # CiA 402 homing on the current position (37 in newer editions)
 
 

@@ -22,20 +22,14 @@ from .. import sdo as _sdo
 from ..od import ObjectDictionary, Variable
 from .node import SdoAbort, SimulatedNode, add_cia301_objects, add_pdo_objects
 
-# CiA 402 states
-NOT_READY = "not ready to switch on"
-SWITCH_ON_DISABLED = "switch on disabled"
-READY_TO_SWITCH_ON = "ready to switch on"
-SWITCHED_ON = "switched on"
-OPERATION_ENABLED = "operation enabled"
-QUICK_STOP_ACTIVE = "quick stop active"
-FAULT_REACTION_ACTIVE = "fault reaction active"
-FAULT = "fault"
+# CiA 402 states, statusword bits and modes: one place, canopen.cia402
+from ..cia402 import (FAULT, FAULT_REACTION_ACTIVE, MODE_HOMING, MODE_NAMES, MODE_PROFILE_POSITION,  # noqa: F401
+                      MODE_PROFILE_VELOCITY, NOT_READY, OPERATION_ENABLED, QUICK_STOP_ACTIVE, READY_TO_SWITCH_ON,
+                      STATES, SW_BIT12, SW_BIT13, SW_INTERNAL_LIMIT, SW_REMOTE, SW_TARGET_REACHED, SWITCH_ON_DISABLED,
+                      SWITCHED_ON)
 
-STATES = (NOT_READY, SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, SWITCHED_ON, OPERATION_ENABLED,
-          QUICK_STOP_ACTIVE, FAULT_REACTION_ACTIVE, FAULT)
-
-# statusword bits 0..6 per state (bit 4 voltage enabled is set in every state but "not ready")
+# statusword bits 0..6 the simulated drive shows per state (bit 4 voltage enabled in every
+# state but "not ready"); canopen.cia402.state_of reads them back
 _STATE_BITS = {
     NOT_READY: 0x0000,
     SWITCH_ON_DISABLED: 0x0050,
@@ -46,17 +40,7 @@ _STATE_BITS = {
     FAULT_REACTION_ACTIVE: 0x001F,
     FAULT: 0x0018,
 }
-SW_REMOTE = 1 << 9
-SW_TARGET_REACHED = 1 << 10
-SW_INTERNAL_LIMIT = 1 << 11
-SW_BIT12 = 1 << 12          # pp: set-point acknowledge; hm: homing attained
-SW_BIT13 = 1 << 13          # pp: following error; hm: homing error
-
-MODE_PROFILE_POSITION = 1
-MODE_PROFILE_VELOCITY = 3
-MODE_HOMING = 6
 SUPPORTED_MODES = (MODE_PROFILE_POSITION, MODE_PROFILE_VELOCITY, MODE_HOMING)
-MODE_NAMES = {0: "no mode", 1: "profile position", 3: "profile velocity", 6: "homing"}
 
 DEVICE_TYPE_402 = 0x00020192   # CiA 402 profile, servo drive
 VENDOR_ID = 0x004D5253         # "MRS"
