@@ -5,8 +5,61 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass, field
 
+from . import datatypes as dt
 from .errors import CanOpenError
 from .od import ObjectDictionary, Variable
+
+#: index of the dummy mapping objects (CiA 301: a data type's index maps that many zero bits)
+DUMMY_INDICES = range(0x0001, 0x0008)
+
+
+# ---------------------------------------------------------------------------- bits (one place)
+def unpack_bits(data: bytes, widths: list[int]) -> list[int]:
+    """The unsigned fields of ``widths`` bits packed from bit 0 of ``data`` upwards (CiA 301:
+    the first mapped object takes the lowest bits)."""
+    whole = int.from_bytes(bytes(data), "little")
+    out, pos = [], 0
+    for w in widths:
+        out.append((whole >> pos) & ((1 << w) - 1))
+        pos += w
+    return out
+
+
+def pack_bits(fields: list[tuple[int, int]]) -> bytes:
+    """``(width, unsigned value)`` fields packed from bit 0 upwards; ceil(total / 8) bytes."""
+    whole, pos = 0, 0
+    for w, v in fields:
+        whole |= (int(v) & ((1 << w) - 1)) << pos
+        pos += w
+    return whole.to_bytes((pos + 7) // 8, "little")
+
+
+def field_value(var: Variable | None, bits: int, raw: int):
+    """A mapped field's value: decoded with the object's type when it is mapped whole, else the
+    integer (sign-extended for a signed type)."""
+    if var is not None and var.size is not None and var.size * 8 == bits:
+        return var.decode(raw.to_bytes(var.size, "little"))
+    if var is not None and dt.is_signed(var.data_type) and raw >> (bits - 1) & 1:
+        return raw - (1 << bits)
+    return raw
+
+
+def field_raw(var: Variable | None, bits: int, value) -> int:
+    """The unsigned field of ``bits`` bits for ``value`` (the inverse of :func:`field_value`)."""
+    if var is not None and var.size is not None and var.size * 8 == bits:
+        return int.from_bytes(var.encode(value), "little")
+    value = int(value)
+    lo, hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if var is not None and dt.is_signed(var.data_type) \
+        else (0, (1 << bits) - 1)
+    if not lo <= value <= hi:
+        name = var.qualified_name if var is not None else "the value"
+        raise CanOpenError(f"{name} {value} does not fit the {bits} bits it is mapped with ({lo} ... {hi})")
+    return value & ((1 << bits) - 1)
+
+
+def mapping_bits(var: Variable) -> int:
+    """How many bits ``var`` takes in a PDO: 1 for a BOOLEAN, else its size."""
+    return 1 if var.data_type == dt.BOOLEAN else var.size * 8
 
 
 @dataclass
@@ -19,6 +72,10 @@ class MappedObject:
     @property
     def name(self) -> str:
         return self.var.qualified_name if self.var is not None else f"0x{self.index:04X}:{self.subindex}"
+
+    @property
+    def dummy(self) -> bool:
+        return self.index in DUMMY_INDICES
 
     @property
     def entry(self) -> int:
@@ -40,26 +97,28 @@ class PdoMap:
 
     @property
     def length(self) -> int:
-        return sum(o.bits for o in self.objects) // 8
+        """Bytes the PDO carries (the mapped bits rounded up)."""
+        return (sum(o.bits for o in self.objects) + 7) // 8
 
     def decode(self, data: bytes) -> dict[str, object]:
-        """Values of the mapped objects (by qualified name) from the PDO's data."""
+        """Values of the mapped objects (by qualified name) from the PDO's data; bit-level
+        entries (a 1-bit BOOLEAN, a 4-bit field) too; dummy entries are left out."""
         if len(data) < self.length:
             raise CanOpenError(f"{self.kind.upper()}{self.number} of node {self.node} carries {len(data)} bytes, "
                                f"its mapping needs {self.length}")
         out = {}
-        pos = 0
-        for o in self.objects:
-            n = o.bits // 8
-            raw = bytes(data[pos:pos + n])
-            pos += n
-            out[o.name] = o.var.decode(raw) if o.var is not None else int.from_bytes(raw, "little")
+        for o, raw in zip(self.objects, unpack_bits(data, [o.bits for o in self.objects])):
+            if not o.dummy:
+                out[o.name] = field_value(o.var, o.bits, raw)
         return out
 
     def encode(self, values: dict) -> bytes:
         """PDO data from ``values`` (by object name, short name or (index, sub))."""
-        out = b""
+        fields = []
         for o in self.objects:
+            if o.dummy:
+                fields.append((o.bits, 0))
+                continue
             keys = [o.name, (o.index, o.subindex)]
             if o.var is not None:
                 keys.append(o.var.name)
@@ -69,11 +128,8 @@ class PdoMap:
                     break
             else:
                 raise CanOpenError(f"no value given for {o.name}, which {self.kind.upper()}{self.number} maps")
-            if o.var is not None:
-                out += o.var.encode(value)
-            else:
-                out += int(value).to_bytes(o.bits // 8, "little", signed=value < 0)
-        return out
+            fields.append((o.bits, field_raw(o.var, o.bits, value)))
+        return pack_bits(fields)
 
 
 def _base(kind: str, n: int) -> tuple[int, int]:
@@ -111,13 +167,21 @@ def read_pdo(server, node: int, kind: str, n: int, od: ObjectDictionary | None =
 def configure_pdo(server, node: int, kind: str, n: int, objects, *, transmission_type: int | None = None,
                   cob_id: int | None = None, event_timer: int | None = None,
                   od: ObjectDictionary | None = None) -> PdoMap:
-    """Map ``objects`` (names, (index, sub) pairs or Variables) into PDO ``n`` of ``node``
-    following CiA 301: disable the PDO, clear the mapping, write the entries, set the count,
-    set the communication parameters, enable.  Returns the resulting PdoMap."""
+    """Map ``objects`` (names, (index, sub) pairs, (index, sub, bits) triples or Variables) into
+    PDO ``n`` of ``node`` following CiA 301: disable the PDO, clear the mapping, write the
+    entries, set the count, set the communication parameters, enable.  Returns the resulting
+    PdoMap.  A BOOLEAN takes 1 bit; ``(0x0005, 0, 8)`` is a dummy entry (8 unused bits)."""
     comm, mapping = _base(kind, n)
     od = od if od is not None else server.nodes.get(node)
     entries = []
     for obj in objects:
+        if isinstance(obj, tuple) and len(obj) == 3:
+            idx, sub, bits = obj
+            if not 1 <= bits <= 64:
+                raise CanOpenError(f"mapping {obj}: a PDO entry has 1 to 64 bits")
+            var = None if idx in DUMMY_INDICES else (od.get(idx, sub) if od is not None else None)
+            entries.append(MappedObject(idx, sub, bits, var))
+            continue
         if isinstance(obj, Variable):
             var = obj
         elif isinstance(obj, tuple):
@@ -130,7 +194,7 @@ def configure_pdo(server, node: int, kind: str, n: int, objects, *, transmission
             var = od.find(obj)
         if var.size is None:
             raise CanOpenError(f"{var.qualified_name} has no fixed size and cannot be mapped to a PDO")
-        entries.append(MappedObject(var.index, var.subindex, var.size * 8, var))
+        entries.append(MappedObject(var.index, var.subindex, mapping_bits(var), var))
     if sum(e.bits for e in entries) > 64:
         raise CanOpenError(f"the mapped objects need {sum(e.bits for e in entries) // 8} bytes; a PDO carries at most 8")
     cur = struct.unpack("<I", server.sdo_read(node, comm, 1))[0]

@@ -17,6 +17,7 @@ import can
 from .. import datatypes as dt
 from .. import lss as _lss
 from .. import sdo as _sdo
+from ..pdo import DUMMY_INDICES, field_raw, field_value, mapping_bits, pack_bits, unpack_bits
 from ..errors import BusError
 from ..messages import COB_HEARTBEAT, COB_LSS_MASTER, COB_LSS_SLAVE, COB_NMT, COB_TIME, CanMessage
 from ..nmt import NmtCommand, NodeState
@@ -389,10 +390,14 @@ class SimulatedNode:
 
     def _check_mapping_entry(self, entry: int, receive: bool) -> int:
         index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+        if index in DUMMY_INDICES:           # dummy entry: that many bits, ignored or zero
+            if not receive or dt.size_of(index) is None or bits != (1 if index == dt.BOOLEAN else dt.size_of(index) * 8):
+                raise SdoAbort(_sdo.ABORT_NOT_MAPPABLE)
+            return bits
         var = self.od.get(index, sub)
         if var is None:
             raise SdoAbort(_sdo.ABORT_NO_OBJECT)
-        if not var.pdo_mapping or var.size is None or var.size * 8 != bits:
+        if not var.pdo_mapping or var.size is None or bits != mapping_bits(var):
             raise SdoAbort(_sdo.ABORT_NOT_MAPPABLE)
         if receive and not var.writable:
             raise SdoAbort(_sdo.ABORT_NOT_MAPPABLE)
@@ -426,18 +431,26 @@ class SimulatedNode:
 
     # ------------------------------------------------------------------ PDO
     def pdo_mapping(self, index: int) -> list[Variable]:
+        """The objects mapped by mapping parameter ``index`` (dummy entries left out)."""
+        return [var for var, _ in self.pdo_fields(index) if var is not None]
+
+    def pdo_fields(self, index: int) -> list[tuple[Variable | None, int]]:
+        """``(object or None for a dummy, bits)`` of every entry of mapping parameter ``index``."""
         count = self.od.get(index, 0).value
         out = []
         for i in range(1, count + 1):
             entry = self.od.get(index, i).value
-            var = self.od.get(entry >> 16, (entry >> 8) & 0xFF)
+            idx, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+            if idx in DUMMY_INDICES:
+                out.append((None, bits))
+                continue
+            var = self.od.get(idx, sub)
             if var is not None:
-                out.append(var)
+                out.append((var, bits))
         return out
 
     def _on_rpdo(self, n: int, data: bytes):
-        mapped = self.pdo_mapping(0x1600 + n)
-        length = sum(v.size for v in mapped)
+        length = (sum(bits for _, bits in self.pdo_fields(0x1600 + n)) + 7) // 8
         if len(data) < length:
             self.emergency(0x8210, 0x10)   # PDO not processed due to length error
             return
@@ -448,22 +461,26 @@ class SimulatedNode:
             self._apply_rpdo(n, data)
 
     def _apply_rpdo(self, n: int, data: bytes):
-        pos = 0
-        for var in self.pdo_mapping(0x1600 + n):
-            raw = data[pos:pos + var.size]
-            pos += var.size
+        fields = self.pdo_fields(0x1600 + n)
+        for (var, bits), raw in zip(fields, unpack_bits(data, [b for _, b in fields])):
+            if var is None:
+                continue
             try:
-                self.write_object(var, raw, from_pdo=True)
+                self.write_object(var, dt.encode(var.data_type, field_value(var, bits, raw)) if var.size * 8 != bits
+                                  else raw.to_bytes(var.size, "little"), from_pdo=True)
             except SdoAbort as exc:
                 log.info("simulated node %s: RPDO%d value for %s refused: %s", self.node_id, n + 1,
                          var.qualified_name, exc)
 
     def _tpdo_data(self, n: int) -> bytes:
-        out = b""
-        for var in self.pdo_mapping(0x1A00 + n):
+        fields = []
+        for var, bits in self.pdo_fields(0x1A00 + n):
+            if var is None:
+                fields.append((bits, 0))
+                continue
             self.before_read(var)
-            out += var.encode(var.value)
-        return out
+            fields.append((bits, field_raw(var, bits, var.value)))
+        return pack_bits(fields)
 
     def _send_tpdo(self, n: int, data: bytes | None = None):
         cobid = self.od.get(0x1800 + n, 1).value

@@ -86,3 +86,40 @@ def test_short_rpdo_gives_emcy(server, drive):
     server.pdo_write(1, 2, b"\x0f")                                  # RPDO2 needs 6 bytes
     emcy = server.wait_emergency(1, timeout=2)
     assert emcy.error_code == 0x8210 and "length error" in emcy.meaning
+
+
+def test_bit_level_mapping_and_dummy_entries(channel, server):
+    """1-bit BOOLEAN entries and a dummy entry, both ways (issue 15)."""
+    from canopen import datatypes as dt
+    from canopen.devices import SimulatedDrive
+    from canopen.pdo import pack_bits, unpack_bits
+
+    od = drive_object_dictionary()
+    od.add_var(0x2100, "Flag A", dt.BOOLEAN, "rw", 0, pdo=True)
+    od.add_var(0x2101, "Flag B", dt.BOOLEAN, "rw", 0, pdo=True)
+    drive = SimulatedDrive(1, "virtual", channel, time_mode="manual", heartbeat_ms=0, od=od)
+    drive.start()
+    try:
+        server.wait_bootup(1, timeout=5)
+        server.add_node(1, od.copy())
+        # RPDO4: Flag A (bit 0), a 1-bit dummy (bit 1), Flag B (bit 2), then the 16-bit controlword
+        rpdo = server.configure_pdo(1, "rpdo", 4, ["Flag A", (0x0001, 0, 1), "Flag B", "Controlword"])
+        assert [o.bits for o in rpdo.objects] == [1, 1, 1, 16] and rpdo.length == 3
+        server.nmt_start(1)
+        server.wait_state(1, "operational", timeout=2)
+        server.send_pdo(1, 4, {"Flag A": 0, "Flag B": 1, "Controlword": 0x0006})
+        server.sdo_read(1, 0x1000, 0)                                 # handled before this answer
+        assert drive.od.get(0x2100).value == 0 and drive.od.get(0x2101).value == 1
+        assert drive.state == "ready to switch on"
+        # TPDO4: Flag B, Flag A, Statusword: 1 + 1 + 16 bits in 3 bytes
+        tpdo = server.configure_pdo(1, "tpdo", 4, ["Flag B", "Flag A", "Statusword"], transmission_type=1)
+        server.sync()
+        data = server.wait_pdo(1, 4, timeout=2)
+        assert len(data) == 3
+        b, a, sw = unpack_bits(data, [1, 1, 16])
+        assert (b, a) == (1, 0) and sw == drive.statusword
+        assert tpdo.decode(data) == {"Flag B": 1, "Flag A": 0, "Statusword": drive.statusword}
+    finally:
+        drive.stop()
+    assert pack_bits([(1, 1), (3, 0b101), (4, 0xF)]) == bytes([0b11111011])
+    assert unpack_bits(bytes([0b11111011]), [1, 3, 4]) == [1, 0b101, 0xF]
