@@ -648,10 +648,17 @@ class CanOpenServer:
         with self._sdo_locks_guard:
             return self._sdo_locks[node]
 
+    #: the answers an initiate request (by its client command specifier) can get, besides an abort
+    _INITIATE_ANSWERS = {_sdo.CCS_UPLOAD_INITIATE: (_sdo.SCS_UPLOAD_INITIATE,),
+                         _sdo.CCS_DOWNLOAD_INITIATE: (_sdo.SCS_DOWNLOAD_INITIATE,),
+                         _sdo.CCS_BLOCK_DOWNLOAD: (_sdo.SCS_BLOCK_DOWNLOAD,),
+                         _sdo.CCS_BLOCK_UPLOAD: (_sdo.SCS_BLOCK_UPLOAD, _sdo.SCS_UPLOAD_INITIATE)}
+
     def _sdo_exchange(self, w: _Waiter, node, payload: bytes, index, sub, timeout, what="response",
                       initiate: bool = False):
         """Send one SDO request and return the 8 answer bytes.  For an initiate request, answers
-        about another object (late answers of an earlier, timed-out transfer) are skipped."""
+        about another object or of another kind (late answers of an earlier, timed-out transfer,
+        or of another master's transfer to the node) are skipped."""
         self.send(COB_SDO_RX + node, payload)
         deadline = time.monotonic() + timeout
         while True:
@@ -663,7 +670,9 @@ class CanOpenServer:
             data = resp.data
             if len(data) != 8:
                 self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
-            if initiate and _sdo.parse_mux(data) != (index, sub):
+            if initiate and (_sdo.parse_mux(data) != (index, sub) or (
+                    data[0] >> 5 != _sdo.CS_ABORT
+                    and data[0] >> 5 not in self._INITIATE_ANSWERS.get(payload[0] >> 5, (data[0] >> 5,)))):
                 log.info("node %d: ignoring a late SDO answer %s", node, data.hex(" "))
                 continue
             if data[0] >> 5 == _sdo.CS_ABORT:

@@ -202,7 +202,8 @@ def _recv(bus, cob, timeout=5.0):
 
 
 def test_zero_byte_block_download_as_pypi_canopen_sends_it(server, drive, channel):
-    """PyPI canopen sends an empty block download as initiate + end frame (no segment)."""
+    """PyPI canopen sends an empty block download as initiate + end frame (no segment).  The
+    server hears these answers too, maybe later than the raw bus: its next read must skip them."""
     bus = _raw(channel)
     try:
         bus.send(can.Message(arbitration_id=0x601, data=_sdo.block_download_initiate(0x2000, 0, 0),
@@ -314,3 +315,13 @@ def test_frames_are_dispatched_by_cob_id(server, sniffer):
     assert frame.can_id == 0x585 and frame.data == b"\x02"
     assert seen == [0x585, 0x585]
     assert 0x585 not in server._waiters_by_cob and w not in server._waiters
+
+
+def test_an_initiate_skips_answers_of_another_kind_for_the_same_object(server, scripted):
+    """A stale block-download answer about 0x2000:0 (another master's, or a late one) is not
+    taken for the answer to an upload of 0x2000:0."""
+    def answer(d):
+        if d[0] == 0x40:
+            return [_sdo._mux(0xA4, 0x2000, 0, bytes([127])), _sdo.upload_initiate_response(0x2000, 0, b"\x2a")]
+    scripted(answer)
+    assert server.sdo_read(NODE, 0x2000, 0) == b"\x2a"
