@@ -192,10 +192,17 @@ class _ArgError(Exception):
 # ---------------------------------------------------------------------------------------- model
 @dataclass(frozen=True)
 class CommandSpec:
+    """One row of the command table: what the editor shows, and (``run``) the runner's step."""
+
     name: str          # canonical spelling, e.g. "SdoWrite"
     group: str         # CAN, NMT, SYNC, SDO, PDO, LSS
     syntax: str        # arguments as in the spec, e.g. "NODE INDEX SUB TYPE VALUE"
     help: str
+
+    @property
+    def run(self) -> str:
+        """The CommandParser method that executes the command (``_x_<name>``)."""
+        return "_x_" + self.name.lower()
 
 
 @dataclass
@@ -694,7 +701,7 @@ class CommandParser:
         if cmd.name in _NEEDS_BUS and not server.is_open:
             raise ScriptError(cmd.line, "the CAN bus is not open: use Open INTERFACE:CHANNEL first")
         try:
-            return getattr(self, "_x_" + cmd.name.lower())(cmd, cancel, *cmd.args)
+            return getattr(self, COMMANDS[cmd.name].run)(cmd, cancel, *cmd.args)
         except _Cancelled:
             raise
         except ScriptError:

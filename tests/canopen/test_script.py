@@ -307,3 +307,12 @@ Close
     p, errors = compile_text(text)
     assert errors == []
     assert len(p.commands) == 12 and p.commands[0].line == 2 and p.commands[-1].line == 13
+
+
+def test_one_command_table_for_compile_and_run():
+    """Every row of the table compiles and has its runner step, and the runner has no step
+    that is not in the table."""
+    steps = {name for name in dir(CommandParser) if name.startswith("_x_")}
+    assert steps == {spec.run for spec in COMMANDS.values()}
+    for spec in COMMANDS.values():
+        assert callable(getattr(CommandParser, spec.run))
