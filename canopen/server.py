@@ -123,6 +123,7 @@ class CanOpenServer:
         self._pdo_maps: dict[int, object] = {}               # COB-ID -> pdo.PdoMap (TPDO decoders)
         self._rpdo_maps: dict[tuple[int, int], object] = {}  # (node, n) -> pdo.PdoMap
         self._pdo_values: dict[int, dict[str, object]] = {}  # node -> name -> last value
+        self._periodic_pdos: dict[tuple[int, int], tuple[threading.Event, threading.Thread]] = {}
         self._sync_thread: threading.Thread | None = None
         self._sync_stop = threading.Event()
         self._sync_counter = 0
@@ -217,6 +218,7 @@ class CanOpenServer:
         """Stop the receiver and shut the bus down.  Closing a closed server does nothing."""
         with self._lock:
             self.stop_sync()
+            self.stop_pdo()
             self.stop_node_guarding()
             self.stop_trace()
             bus, self._bus = self._bus, None
@@ -1086,6 +1088,75 @@ class CanOpenServer:
 
     def on_pdo(self, callback: Callable[[CanMessage], None]) -> None:
         self._pdo_callbacks.append(callback)
+
+    def on_tpdo(self, node: int, n: int, callback: Callable[[dict | None, CanMessage], None]) -> None:
+        """Call ``callback(values, frame)`` for every TPDO ``n`` of ``node`` (its default
+        COB-ID, or the one read/configured); ``values`` are decoded when the mapping is known
+        (read_pdo/configure_pdo), else None.  From the receiver thread: keep it short."""
+        self._pdo_cob(node, n, False)
+
+        def cb(frame):
+            pdo = self._pdo_maps.get(frame.can_id)
+            if pdo is not None and (pdo.node, pdo.kind, pdo.number) == (node, "tpdo", n):
+                try:
+                    values = pdo.decode(frame.data)
+                except CanOpenError:
+                    values = None
+                callback(values, frame)
+            elif pdo is None and frame.can_id == self._pdo_cob(node, n, False):
+                callback(None, frame)
+        self.on_pdo(cb)
+
+    def start_pdo(self, node: int, n: int, data, period: float) -> None:
+        """Send RPDO ``n`` of ``node`` every ``period`` seconds until :meth:`stop_pdo` (or close).
+        ``data``: bytes, a dict of values for the known mapping (as :meth:`send_pdo`), or a
+        callable returning either, called before every transmission."""
+        if period <= 0:
+            raise CanOpenError(f"PDO period must be positive, got {period}")
+        self._require_bus()
+        self._pdo_cob(node, n, True)
+        self.stop_pdo(node, n)
+        stop = threading.Event()
+
+        def frame_data():
+            value = data() if callable(data) else data
+            if isinstance(value, dict):
+                pdo = self._rpdo_maps.get((node, n))
+                if pdo is None:
+                    raise CanOpenError(f"RPDO{n} of node {node} has no known mapping: call "
+                                       f"read_pdo({node}, 'rpdo', {n}) first")
+                return pdo.cob_id, pdo.encode(value)
+            pdo = self._rpdo_maps.get((node, n))
+            return (pdo.cob_id if pdo is not None else self._pdo_cob(node, n, True)), _as_bytes(value, "PDO data")
+
+        frame_data()                                   # a bad value is an error here, not in the thread
+
+        def run():
+            nxt = time.monotonic()
+            while not stop.is_set():
+                try:
+                    cob, payload = frame_data()
+                    self.send(cob, payload)
+                except CanOpenError as exc:
+                    log.warning("periodic RPDO%d of node %d stopped: %s", n, node, exc)
+                    break
+                nxt += period
+                if nxt < time.monotonic() - period:   # fell behind: do not burst
+                    nxt = time.monotonic()
+                stop.wait(max(0.0, nxt - time.monotonic()))
+
+        thread = threading.Thread(target=run, name=f"canopen-rpdo{n}-{node}", daemon=True)
+        self._periodic_pdos[(node, n)] = (stop, thread)
+        thread.start()
+
+    def stop_pdo(self, node: int | None = None, n: int | None = None) -> None:
+        """Stop the periodic RPDO ``n`` of ``node`` (or all of them)."""
+        keys = [k for k in list(self._periodic_pdos) if (node is None or k[0] == node) and (n is None or k[1] == n)]
+        for k in keys:
+            stop, thread = self._periodic_pdos.pop(k)
+            stop.set()
+            if thread is not threading.current_thread():
+                thread.join(timeout=2.0)
 
     def last_pdo(self, node: int, n: int) -> bytes | None:
         """Data of the last TPDO ``n`` received from ``node`` (default COB-IDs), or None."""

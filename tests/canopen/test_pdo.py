@@ -123,3 +123,38 @@ def test_bit_level_mapping_and_dummy_entries(channel, server):
         drive.stop()
     assert pack_bits([(1, 1), (3, 0b101), (4, 0xF)]) == bytes([0b11111011])
     assert unpack_bits(bytes([0b11111011]), [1, 3, 4]) == [1, 0b101, 0xF]
+
+
+def test_periodic_rpdo_and_per_tpdo_callback(server, drive):
+    """start_pdo sends an RPDO every period (values from a callable); on_tpdo calls back for
+    one TPDO with its decoded values.  Waits are bounded by time-outs, not asserted on."""
+    import threading
+    import time
+
+    server.add_node(1, drive_object_dictionary())
+    server.nmt_start(1)
+    server.wait_state(1, "operational", timeout=2)
+    enable(server, mode=3)
+    server.read_pdo(1, "rpdo", 3)                                    # controlword + target velocity
+    got = []
+    seen = threading.Event()
+    server.read_pdo(1, "tpdo", 2)
+    server.on_tpdo(1, 2, lambda values, frame: (got.append(values), seen.set()))
+    target = {"v": 10}
+    server.start_pdo(1, 3, lambda: {"Controlword": 0x0F, "Target velocity": target["v"]}, period=0.01)
+    try:
+        def until(cond, limit=10.0):                                  # wait for it, with a time-out
+            end = time.monotonic() + limit
+            while not cond() and time.monotonic() < end:
+                server.sdo_read(1, 0x1000, 0)
+            return cond()
+        assert until(lambda: drive.target_velocity == 10)
+        target["v"] = 25                                             # the next transmissions carry it
+        assert until(lambda: drive.target_velocity == 25)
+    finally:
+        server.stop_pdo(1, 3)
+    server.sync()
+    assert seen.wait(5)
+    assert "Position actual value" in got[0] and "Statusword" in got[0]
+    with pytest.raises(CanOpenError, match="no known mapping"):
+        server.start_pdo(1, 4, {"x": 1}, period=0.1)
