@@ -24,6 +24,9 @@ CS_INQUIRE_SERIAL = 0x5D
 CS_INQUIRE_NODE_ID = 0x5E
 CS_IDENTIFY_NON_CONFIGURED = 0x4C
 CS_IDENTIFY_NON_CONFIGURED_RESPONSE = 0x50
+CS_IDENTIFY_SLAVE = 0x4F          # the answer to a fast-scan step
+CS_FAST_SCAN = 0x51
+FAST_SCAN_RESET = 0x80            # BitChecked of the first fast-scan frame
 
 MODE_WAITING = 0
 MODE_CONFIGURATION = 1
@@ -51,6 +54,8 @@ COMMAND_NAMES = {
     CS_INQUIRE_NODE_ID: "inquire node-ID",
     CS_IDENTIFY_NON_CONFIGURED: "identify non-configured slave",
     CS_IDENTIFY_NON_CONFIGURED_RESPONSE: "non-configured slave",
+    CS_IDENTIFY_SLAVE: "identify slave",
+    CS_FAST_SCAN: "fast scan",
 }
 
 CONFIG_ERRORS = {
@@ -59,6 +64,18 @@ CONFIG_ERRORS = {
     CS_STORE_CONFIGURATION: {0: "success", 1: "store configuration not supported",
                              2: "storage media access error"},
 }
+
+
+def fast_scan(id_number: int, bit_checked: int, lss_sub: int, lss_next: int) -> bytes:
+    """One LSS fast-scan step (CiA 305): the slaves whose identity entry ``lss_sub`` matches
+    ``id_number`` in bits ``bit_checked`` ... 31 answer with CS_IDENTIFY_SLAVE."""
+    return frame(CS_FAST_SCAN, struct.pack("<IBBB", id_number, bit_checked, lss_sub, lss_next))
+
+
+def fast_scan_matches(identity: tuple[int, int, int, int], id_number: int, bit_checked: int, lss_sub: int) -> bool:
+    """Whether a slave with ``identity`` answers a fast-scan step (one rule, used by the
+    simulated slave; the master's search follows from it)."""
+    return ((identity[lss_sub] ^ id_number) >> bit_checked) == 0
 
 
 def frame(cs: int, payload: bytes = b"") -> bytes:

@@ -1273,6 +1273,44 @@ class CanOpenServer:
     def lss_inquire_node_id(self, timeout: float | None = None) -> int:
         return self._lss_request(_lss.inquire(_lss.CS_INQUIRE_NODE_ID), _lss.CS_INQUIRE_NODE_ID, timeout)[1]
 
+    def lss_fast_scan(self, timeout: float = 0.05) -> tuple[int, int, int, int] | None:
+        """CiA 305 fast scan: find one unconfigured slave (node-ID 255, waiting mode) by its
+        identity, bit by bit, and leave it in configuration mode; its identity (vendor, product,
+        revision, serial), or None when no unconfigured slave answers.
+
+        ``timeout`` is the wait for the answers to one step.  The first step counts the
+        slaves taking part (it always waits ``timeout``); a later step is over as soon as all
+        slaves still in the race have answered, so only a 1 bit (nobody answers) and a step at
+        which the slaves split cost a time-out.  One subscription for the whole scan: an answer
+        is never counted for the next step."""
+        match = lambda f: f.data[:1] == bytes([_lss.CS_IDENTIFY_SLAVE])  # noqa: E731
+        with self._lss_lock, self._subscribe(match, (COB_LSS_SLAVE,)) as w:
+            def step(id_number, bit, sub, nxt, expect: int | None) -> int:
+                self.send(COB_LSS_MASTER, _lss.fast_scan(id_number, bit, sub, nxt))
+                deadline = time.monotonic() + timeout
+                got = 0
+                while expect is None or got < expect:
+                    if self._get(w, deadline) is None:
+                        break
+                    got += 1
+                return got
+
+            racing = step(0, _lss.FAST_SCAN_RESET, 0, 0, None)
+            if not racing:
+                return None
+            ident = [0, 0, 0, 0]
+            for sub in range(4):
+                for bit in range(31, -1, -1):
+                    got = step(ident[sub], bit, sub, sub, racing)
+                    if got:
+                        racing = got               # those with a 1 here left the race
+                    else:
+                        ident[sub] |= 1 << bit     # all still racing have a 1 here
+                if not step(ident[sub], 0, sub, (sub + 1) & 3, racing):
+                    raise LssError(f"LSS fast scan: no slave confirmed identity entry {sub} = 0x{ident[sub]:08X} "
+                                   f"(a slave left during the scan)")
+            return tuple(ident)
+
     def lss_inquire_identity(self, timeout: float | None = None) -> tuple[int, int, int, int]:
         out = []
         for cs in (_lss.CS_INQUIRE_VENDOR, _lss.CS_INQUIRE_PRODUCT, _lss.CS_INQUIRE_REVISION,

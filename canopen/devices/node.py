@@ -536,8 +536,30 @@ class SimulatedNode:
     def identity(self) -> tuple[int, int, int, int]:
         return tuple(self.od.get(0x1018, i).value for i in range(1, 5))
 
+    def _on_fast_scan(self, data: bytes):
+        """CiA 305 fast scan: an unconfigured slave in waiting mode takes part."""
+        id_number, bit, sub, nxt = struct.unpack_from("<IBBB", data, 1)
+        if self.lss_mode != _lss.MODE_WAITING or self.node_id != UNCONFIGURED:
+            return
+        if bit == _lss.FAST_SCAN_RESET:
+            self._lss_fast_pos = 0
+            self._send(COB_LSS_SLAVE, _lss.frame(_lss.CS_IDENTIFY_SLAVE))
+            return
+        if getattr(self, "_lss_fast_pos", None) != sub or not 0 <= sub <= 3 or bit > 31:
+            return
+        if _lss.fast_scan_matches(self.identity(), id_number, bit, sub):
+            if bit == 0:
+                self._lss_fast_pos = nxt
+                if nxt < sub:                       # the whole identity matched: selected
+                    self.lss_mode = _lss.MODE_CONFIGURATION
+                    self._lss_fast_pos = None
+            self._send(COB_LSS_SLAVE, _lss.frame(_lss.CS_IDENTIFY_SLAVE))
+
     def _on_lss(self, data: bytes):
         cs = data[0]
+        if cs == _lss.CS_FAST_SCAN:
+            self._on_fast_scan(data)
+            return
         if cs == _lss.CS_SWITCH_GLOBAL:
             mode = data[1]
             if mode == _lss.MODE_WAITING and self.lss_mode == _lss.MODE_CONFIGURATION \

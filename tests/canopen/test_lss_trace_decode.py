@@ -129,3 +129,30 @@ def test_devices_command_line(channel, capsys):
     assert main(["--interface", "socketcan", "--channel", "nope", "--duration", "0"]) == 1
     assert "cannot open CAN bus socketcan:nope" in capsys.readouterr().err
     assert main(["--nodes", "200"]) == 2
+
+
+def test_lss_fast_scan_finds_unconfigured_slaves_one_by_one(channel):
+    """Two unconfigured slaves (node-ID 255): fast scan finds the one with the smaller identity,
+    it gets a node-ID, then the other; then nobody answers.  (Identities with few 1 bits: each
+    1 bit costs one answer time-out, which is the protocol.)"""
+    server = CanOpenServer(timeout=1.0)
+    server.open("virtual", channel)
+    drives = [SimulatedDrive(255, "virtual", channel, time_mode="manual", heartbeat_ms=0, serial=s) for s in (0x30, 0x21)]
+    for d in drives:
+        d.od.get(0x1018, 1).value, d.od.get(0x1018, 2).value, d.od.get(0x1018, 3).value = 0x5, 0x2, 0x1
+        d.start()
+    try:
+        assert server.lss_fast_scan(timeout=0.25) == (0x5, 0x2, 0x1, 0x21)
+        server.lss_set_node_id(20)                      # only the selected slave is in configuration mode
+        server.lss_switch_global("waiting")
+        server.wait_bootup(20, timeout=5)
+        assert drives[1].node_id == 20 and drives[0].node_id == 255
+        assert server.lss_fast_scan(timeout=0.25) == (0x5, 0x2, 0x1, 0x30)
+        server.lss_set_node_id(21)
+        server.lss_switch_global("waiting")
+        server.wait_bootup(21, timeout=5)
+        assert server.lss_fast_scan(timeout=0.2) is None
+    finally:
+        for d in drives:
+            d.stop()
+        server.close()
