@@ -22,7 +22,7 @@ import importlib.util
 import os
 import struct
 import sys
-import time
+
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(HERE)

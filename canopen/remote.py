@@ -24,7 +24,7 @@ import time
 from . import datatypes as dt
 from .emcy import Emergency
 from .errors import CanOpenError, CanOpenTimeoutError, ObjectDictionaryError
-from .nmt import NmtCommand, NodeState
+from .nmt import NmtCommand
 from .od import ObjectDictionary, Record, Variable
 
 __all__ = ["RemoteNode", "SdoVariable", "SdoObject"]
