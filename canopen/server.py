@@ -96,7 +96,9 @@ class CanOpenServer:
         self._send_lock = threading.Lock()
         self._order_lock = threading.RLock()
         self._waiters_lock = threading.Lock()
-        self._waiters: list[_Waiter] = []
+        self._waiters: list[_Waiter] = []                   # every waiter (to wake them at close)
+        self._waiters_by_cob: dict[int, tuple[_Waiter, ...]] = {}   # COB-ID -> its waiters
+        self._waiters_any: tuple[_Waiter, ...] = ()          # waiters without COB-IDs: see every frame
         self._listeners: list[Callable[[CanMessage], None]] = []
         self._sdo_locks: dict[int, threading.Lock] = collections.defaultdict(threading.Lock)
         self._sdo_locks_guard = threading.Lock()
@@ -121,11 +123,14 @@ class CanOpenServer:
         self._pdo_maps: dict[int, object] = {}               # COB-ID -> pdo.PdoMap (TPDO decoders)
         self._rpdo_maps: dict[tuple[int, int], object] = {}  # (node, n) -> pdo.PdoMap
         self._pdo_values: dict[int, dict[str, object]] = {}  # node -> name -> last value
+        self._periodic_pdos: dict[tuple[int, int], tuple[threading.Event, threading.Thread]] = {}
         self._sync_thread: threading.Thread | None = None
         self._sync_stop = threading.Event()
         self._sync_counter = 0
-        #: last bus problem seen by the receiver (error frame, bus-off, failing recv), or None
+        #: the bus problem seen by the receiver (error frame, bus-off, failing recv/send), or None;
+        #: cleared when frames flow again (``last_bus_error`` keeps the last one)
         self.bus_error: str | None = None
+        self.last_bus_error: str | None = None
         self.frames_sent = 0
         self.frames_received = 0
         self.nodes: dict[int, object] = {}     # node id -> ObjectDictionary (see add_node)
@@ -213,6 +218,7 @@ class CanOpenServer:
         """Stop the receiver and shut the bus down.  Closing a closed server does nothing."""
         with self._lock:
             self.stop_sync()
+            self.stop_pdo()
             self.stop_node_guarding()
             self.stop_trace()
             bus, self._bus = self._bus, None
@@ -283,6 +289,8 @@ class CanOpenServer:
                     self.bus_error = f"send failed: {detail}"
                 raise BusError(f"sending frame {frame} failed: {detail}{hint}") from None
             self.frames_sent += 1
+            if self.bus_error is not None:
+                self._recovered()
             if self._listeners:
                 self._notify(CanMessage(frame.can_id, frame.data, frame.rtr, frame.dlc, time.time(), "tx"))
 
@@ -312,6 +320,8 @@ class CanOpenServer:
             if msg.is_error_frame:
                 self._on_error_frame(msg)
                 continue
+            if self.bus_error is not None:       # frames flow again: the bus has recovered
+                self._recovered()
             try:
                 frame = CanMessage.from_can(msg, "rx")
             except CanFrameError:
@@ -322,9 +332,18 @@ class CanOpenServer:
             except Exception:
                 log.exception("dispatching %s failed", frame)
 
+    def _recovered(self):
+        if self.bus_error is not None:
+            log.info("CAN bus recovered from: %s", self.bus_error)
+            self.last_bus_error, self.bus_error = self.bus_error, None
+
     def _on_error_frame(self, msg):
-        # SocketCAN error classes (linux/can/error.h): 0x40 bus-off, 0x04 controller problems
+        # SocketCAN error classes (linux/can/error.h): 0x40 bus-off, 0x04 controller problems,
+        # 0x100 the controller restarted (recovered from bus-off)
         cls = msg.arbitration_id
+        if cls & 0x100 and not cls & 0x40:
+            self._recovered()
+            return
         if cls & 0x40:
             self.bus_error = "bus-off"
         elif cls & 0x04:
@@ -347,26 +366,42 @@ class CanOpenServer:
         elif (cob in self._pdo_maps or (0x181 <= cob <= 0x4FF and (cob & 0x7F) and (cob >> 7) in (3, 5, 7, 9))) \
                 and not frame.rtr:
             self._on_pdo(frame)
-        if self._waiters:
-            with self._waiters_lock:
-                waiters = list(self._waiters)
-            for w in waiters:
-                if w.match(frame):
-                    w.queue.put(frame)
+        # frames go by COB-ID to the waiters for it (no scan of every waiter for every frame)
+        for w in self._waiters_by_cob.get(cob, ()):
+            if w.match(frame):
+                w.queue.put(frame)
+        for w in self._waiters_any:
+            if w.match(frame):
+                w.queue.put(frame)
 
     @contextlib.contextmanager
-    def _subscribe(self, match: Callable[[CanMessage], bool]):
+    def _subscribe(self, match: Callable[[CanMessage], bool], cobs: Iterable[int] | None = None):
+        """A waiter for the received frames that ``match``; with ``cobs`` only frames with these
+        COB-IDs are offered to it (the receiver looks them up by COB-ID)."""
         w = _Waiter(match)
+        cobs = None if cobs is None else tuple(set(cobs))
         with self._waiters_lock:
             self._waiters.append(w)
+            if cobs is None:
+                self._waiters_any = self._waiters_any + (w,)
+            else:
+                for c in cobs:
+                    self._waiters_by_cob[c] = self._waiters_by_cob.get(c, ()) + (w,)
         try:
             yield w
         finally:
             with self._waiters_lock:
-                try:
+                with contextlib.suppress(ValueError):
                     self._waiters.remove(w)
-                except ValueError:
-                    pass
+                if cobs is None:
+                    self._waiters_any = tuple(x for x in self._waiters_any if x is not w)
+                else:
+                    for c in cobs:
+                        rest = tuple(x for x in self._waiters_by_cob.get(c, ()) if x is not w)
+                        if rest:
+                            self._waiters_by_cob[c] = rest
+                        else:
+                            self._waiters_by_cob.pop(c, None)
 
     def _get(self, waiter: _Waiter, deadline: float):
         """Next frame for ``waiter`` or None at the deadline; BusError if the bus closed."""
@@ -380,15 +415,16 @@ class CanOpenServer:
         return item
 
     def wait_frame(self, match: Callable[[CanMessage], bool] | int, timeout: float | None = None,
-                   send: Callable[[], None] | None = None) -> CanMessage:
-        """Wait for the next received frame that matches (a COB-ID or a predicate).
+                   send: Callable[[], None] | None = None, cob: int | None = None) -> CanMessage:
+        """Wait for the next received frame that matches (a COB-ID or a predicate; with
+        ``cob`` the predicate only sees frames with that COB-ID).
         ``send`` (optional) is called after subscribing, so an answer cannot be missed."""
         if isinstance(match, int):
             cob = match
-            match = lambda f: f.can_id == cob  # noqa: E731
+            match = lambda f: True  # noqa: E731
         self._require_bus()
         timeout = self.timeout if timeout is None else timeout
-        with self._subscribe(match) as w:
+        with self._subscribe(match, None if cob is None else (cob,)) as w:
             if send is not None:
                 send()
             frame = self._get(w, time.monotonic() + timeout)
@@ -529,7 +565,7 @@ class CanOpenServer:
             try:
                 frame = self.wait_frame(
                     lambda f: f.can_id == cob and not f.rtr and len(f.data) == 1 and f.data[0] & 0x7F,
-                    timeout, send=lambda: self.send(cob, rtr=True, data=b"\x00"))
+                    timeout, send=lambda: self.send(cob, rtr=True, data=b"\x00"), cob=cob)
             except CanOpenTimeoutError:
                 raise CanOpenTimeoutError(f"node {node} did not answer node guarding within "
                                           f"{timeout * 1000:.0f} ms") from None
@@ -614,10 +650,17 @@ class CanOpenServer:
         with self._sdo_locks_guard:
             return self._sdo_locks[node]
 
+    #: the answers an initiate request (by its client command specifier) can get, besides an abort
+    _INITIATE_ANSWERS = {_sdo.CCS_UPLOAD_INITIATE: (_sdo.SCS_UPLOAD_INITIATE,),
+                         _sdo.CCS_DOWNLOAD_INITIATE: (_sdo.SCS_DOWNLOAD_INITIATE,),
+                         _sdo.CCS_BLOCK_DOWNLOAD: (_sdo.SCS_BLOCK_DOWNLOAD,),
+                         _sdo.CCS_BLOCK_UPLOAD: (_sdo.SCS_BLOCK_UPLOAD, _sdo.SCS_UPLOAD_INITIATE)}
+
     def _sdo_exchange(self, w: _Waiter, node, payload: bytes, index, sub, timeout, what="response",
                       initiate: bool = False):
         """Send one SDO request and return the 8 answer bytes.  For an initiate request, answers
-        about another object (late answers of an earlier, timed-out transfer) are skipped."""
+        about another object or of another kind (late answers of an earlier, timed-out transfer,
+        or of another master's transfer to the node) are skipped."""
         self.send(COB_SDO_RX + node, payload)
         deadline = time.monotonic() + timeout
         while True:
@@ -629,7 +672,9 @@ class CanOpenServer:
             data = resp.data
             if len(data) != 8:
                 self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
-            if initiate and _sdo.parse_mux(data) != (index, sub):
+            if initiate and (_sdo.parse_mux(data) != (index, sub) or (
+                    data[0] >> 5 != _sdo.CS_ABORT
+                    and data[0] >> 5 not in self._INITIATE_ANSWERS.get(payload[0] >> 5, (data[0] >> 5,)))):
                 log.info("node %d: ignoring a late SDO answer %s", node, data.hex(" "))
                 continue
             if data[0] >> 5 == _sdo.CS_ABORT:
@@ -658,36 +703,42 @@ class CanOpenServer:
             return self.sdo_block_read(node, index, subindex, timeout)
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
-        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+        with self._sdo_lock(node), self._subscribe(lambda f: not f.rtr, (cob,)) as w:
+            return self._upload(w, node, index, subindex, timeout)
+
+    def _upload(self, w, node, index, subindex, timeout, data: bytes | None = None) -> bytes:
+        """A normal (expedited or segmented) upload; ``data`` is the initiate answer if it has
+        already come (a block upload the server switched to a normal one)."""
+        if data is None:
             data = self._sdo_exchange(w, node, _sdo.upload_initiate(index, subindex), index, subindex, timeout,
                                       initiate=True)
-            if data[0] >> 5 != _sdo.SCS_UPLOAD_INITIATE:
+        if data[0] >> 5 != _sdo.SCS_UPLOAD_INITIATE:
+            self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
+        self._check_mux(node, data, index, subindex)
+        cmd = data[0]
+        if cmd & 0x02:   # expedited
+            n = 4 - ((cmd >> 2) & 3) if cmd & 0x01 else 4
+            return bytes(data[4:4 + n])
+        size = struct.unpack_from("<I", data, 4)[0] if cmd & 0x01 else None
+        buf = bytearray()
+        toggle = 0
+        while True:
+            seg = self._sdo_exchange(w, node, _sdo.upload_segment_request(toggle), index, subindex,
+                                     timeout, "upload segment")
+            if seg[0] >> 5 != _sdo.SCS_UPLOAD_SEGMENT:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
-            self._check_mux(node, data, index, subindex)
-            cmd = data[0]
-            if cmd & 0x02:   # expedited
-                n = 4 - ((cmd >> 2) & 3) if cmd & 0x01 else 4
-                return bytes(data[4:4 + n])
-            size = struct.unpack_from("<I", data, 4)[0] if cmd & 0x01 else None
-            buf = bytearray()
-            toggle = 0
-            while True:
-                seg = self._sdo_exchange(w, node, _sdo.upload_segment_request(toggle), index, subindex,
-                                         timeout, "upload segment")
-                if seg[0] >> 5 != _sdo.SCS_UPLOAD_SEGMENT:
-                    self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
-                if (seg[0] >> 4) & 1 != toggle:
-                    self._client_abort(node, index, subindex, _sdo.ABORT_TOGGLE)
-                n = 7 - ((seg[0] >> 1) & 7)
-                buf += seg[1:1 + n]
-                if size is not None and len(buf) > size:
-                    self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_HIGH)
-                if seg[0] & 0x01:
-                    break
-                toggle ^= 1
-            if size is not None and len(buf) != size:
-                self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_LOW)
-            return bytes(buf)
+            if (seg[0] >> 4) & 1 != toggle:
+                self._client_abort(node, index, subindex, _sdo.ABORT_TOGGLE)
+            n = 7 - ((seg[0] >> 1) & 7)
+            buf += seg[1:1 + n]
+            if size is not None and len(buf) > size:
+                self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_HIGH)
+            if seg[0] & 0x01:
+                break
+            toggle ^= 1
+        if size is not None and len(buf) != size:
+            self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_LOW)
+        return bytes(buf)
 
     def sdo_write(self, node: int, index: int, subindex: int, data, timeout: float | None = None,
                   segmented: bool | None = None, block: bool = False) -> None:
@@ -707,7 +758,7 @@ class CanOpenServer:
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
         expedited = 1 <= len(data) <= 4 and not segmented
-        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+        with self._sdo_lock(node), self._subscribe(lambda f: not f.rtr, (cob,)) as w:
             if expedited:
                 init = _sdo.download_initiate(index, subindex, data)
             else:
@@ -742,7 +793,7 @@ class CanOpenServer:
         data = _as_bytes(data, "SDO data")
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
-        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
+        with self._sdo_lock(node), self._subscribe(lambda f: not f.rtr, (cob,)) as w:
             resp = self._sdo_exchange(w, node, _sdo.block_download_initiate(index, subindex, len(data)),
                                       index, subindex, timeout, initiate=True)
             if resp[0] >> 5 != _sdo.SCS_BLOCK_DOWNLOAD or resp[0] & 0x03 != 0:
@@ -768,11 +819,12 @@ class CanOpenServer:
                 resp = self._get(w, time.monotonic() + timeout)
                 if resp is None:
                     self._timeout_abort(node, index, subindex, timeout, "block acknowledgement")
-                if resp.data[0] >> 5 == _sdo.CS_ABORT:
-                    raise SdoAbortError(_sdo.parse_abort_code(resp.data), node=node, index=index, subindex=subindex)
-                if resp.data[0] != 0xA2:
+                d = self._block_frame(node, index, subindex, resp)
+                if d[0] != 0xA2:
                     self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
-                ackseq, blksize = resp.data[1], resp.data[2]
+                ackseq, blksize = d[1], d[2]
+                if ackseq > seqno:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_SEQUENCE)
                 if ackseq != seqno:   # resend from the first lost segment
                     pos = block_start + 7 * ackseq
                     done = False
@@ -789,17 +841,41 @@ class CanOpenServer:
             self.send(COB_SDO_RX + node, _sdo.abort(index, sub, _sdo.ABORT_TIMEOUT))
         raise SdoTimeoutError(node, index, sub, timeout, what)
 
+    def _block_frame(self, node, index, sub, frame, segment: bool = False) -> bytes:
+        """The 8 bytes of a block-transfer frame from the server; an abort from it raises
+        SdoAbortError, a frame of another length is answered with an abort (and raises).
+        In an upload ``segment`` the first byte is a sequence number: only 0x80 with this
+        transfer's index and sub-index is an abort there."""
+        d = frame.data
+        if len(d) != 8:
+            self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
+        if (d[0] == 0x80 and _sdo.parse_mux(d) == (index, sub)) if segment else d[0] >> 5 == _sdo.CS_ABORT:
+            raise SdoAbortError(_sdo.parse_abort_code(d), node=node, index=index, subindex=sub)
+        return d
+
     def sdo_block_read(self, node: int, index: int, subindex: int = 0, timeout: float | None = None,
                        blksize: int = 127) -> bytes:
         """SDO block upload (CiA 301 7.2.4.3.13) with CRC.  Falls back to a normal upload if
-        the server answers the initiate with a segmented/expedited upload (protocol switch)."""
+        the server answers the initiate with a normal upload (protocol switch) or refuses it as
+        an unknown command (abort 0x05040001: a server without block transfer).
+
+        ``timeout`` bounds every step and runs from the last frame that took the transfer
+        further: frames that do not (wrong sequence numbers, repeats) do not extend it."""
         check_node_id(node)
         _check_index(index, subindex)
         timeout = self.sdo_timeout if timeout is None else timeout
         cob = COB_SDO_TX + node
-        with self._sdo_lock(node), self._subscribe(lambda f: f.can_id == cob and not f.rtr) as w:
-            resp = self._sdo_exchange(w, node, _sdo.block_upload_initiate(index, subindex, blksize),
-                                      index, subindex, timeout, initiate=True)
+        with self._sdo_lock(node), self._subscribe(lambda f: not f.rtr, (cob,)) as w:
+            try:
+                resp = self._sdo_exchange(w, node, _sdo.block_upload_initiate(index, subindex, blksize),
+                                          index, subindex, timeout, initiate=True)
+            except SdoAbortError as e:
+                if e.code != _sdo.ABORT_COMMAND or getattr(e, "sent_by_client", False):
+                    raise
+                log.info("node %d has no SDO block upload: using a normal upload", node)
+                return self._upload(w, node, index, subindex, timeout)
+            if resp[0] >> 5 == _sdo.SCS_UPLOAD_INITIATE:       # protocol switch
+                return self._upload(w, node, index, subindex, timeout, resp)
             if resp[0] >> 5 != _sdo.SCS_BLOCK_UPLOAD or resp[0] & 0x01 != 0:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             self._check_mux(node, resp, index, subindex)
@@ -807,35 +883,34 @@ class CanOpenServer:
             size = struct.unpack_from("<I", resp, 4)[0] if resp[0] & 0x02 else None
             buf = bytearray()
             self.send(COB_SDO_RX + node, _sdo.block_upload_start())
+            deadline = time.monotonic() + timeout
             while True:
                 expected = 1
                 last_seg = False
                 block_bytes = bytearray()
                 while True:
-                    seg = self._get(w, time.monotonic() + timeout)
+                    seg = self._get(w, deadline)
                     if seg is None:
                         self._timeout_abort(node, index, subindex, timeout, "block segment")
-                    d = seg.data
-                    if d[0] == 0x80 and _sdo.parse_mux(d) == (index, subindex) and len(d) == 8 \
-                            and (d[0] >> 5) == _sdo.CS_ABORT:
-                        raise SdoAbortError(_sdo.parse_abort_code(d), node=node, index=index, subindex=subindex)
+                    d = self._block_frame(node, index, subindex, seg, segment=True)
                     seqno = d[0] & 0x7F
                     if seqno == expected:
                         block_bytes += d[1:8]
                         last_seg = bool(d[0] & 0x80)
                         expected += 1
+                        deadline = time.monotonic() + timeout     # progress: the next step's time-out
                     if last_seg or seqno >= blksize:
                         break
                 buf += block_bytes
+                if size is not None and len(buf) > size + 7:
+                    self._client_abort(node, index, subindex, _sdo.ABORT_LENGTH_HIGH)
                 self.send(COB_SDO_RX + node, _sdo.block_upload_ack(expected - 1, blksize))
                 if last_seg:
                     break
             end = self._get(w, time.monotonic() + timeout)
             if end is None:
                 self._timeout_abort(node, index, subindex, timeout, "block end")
-            d = end.data
-            if d[0] >> 5 == _sdo.CS_ABORT:
-                raise SdoAbortError(_sdo.parse_abort_code(d), node=node, index=index, subindex=subindex)
+            d = self._block_frame(node, index, subindex, end)
             if d[0] & 0xE3 != 0xC1:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             unused = (d[0] >> 2) & 7
@@ -860,6 +935,12 @@ class CanOpenServer:
             od = load_eds(od, node_id=node)
         self.nodes[node] = od
 
+    def node(self, node: int, od=None):
+        """The node as PyPI canopen's ``RemoteNode``: ``.sdo["Controlword"].raw``, ``.sdo.open()``,
+        ``.nmt.state``, ``.emcy.active`` (see :mod:`canopen.remote`); ``od`` as :meth:`add_node`."""
+        from .remote import RemoteNode
+        return RemoteNode(self, node, od)
+
     def _var(self, node, key, subindex=None):
         od = self.nodes.get(node)
         if od is None:
@@ -871,13 +952,20 @@ class CanOpenServer:
 
     def read(self, node: int, key, subindex: int | None = None, timeout: float | None = None):
         """Read an object by name (``'Statusword'``, ``'Identity object.Vendor-ID'``) or index,
-        decoded with its data type from the node's object dictionary."""
+        decoded with its data type from the node's object dictionary.  ``read(node, index, sub)``
+        of a node without an object dictionary returns the raw bytes (as :meth:`sdo_read`)."""
         var = self._var(node, key, subindex)
+        if var is None:
+            return self.sdo_read(node, key, subindex, timeout)
         raw = self.sdo_read(node, var.index, var.subindex, timeout)
         return var.decode(raw)
 
     def write(self, node: int, key, value, subindex: int | None = None, timeout: float | None = None) -> None:
+        """Write an object by name or index, encoded with its data type; ``write(node, index,
+        value, sub)`` of a node without an object dictionary takes ``value`` as raw bytes."""
         var = self._var(node, key, subindex)
+        if var is None:
+            return self.sdo_write(node, key, subindex, value, timeout)
         self.sdo_write(node, var.index, var.subindex, var.encode(value), timeout)
 
     # ------------------------------------------------------------------ SYNC / TIME
@@ -1001,6 +1089,75 @@ class CanOpenServer:
     def on_pdo(self, callback: Callable[[CanMessage], None]) -> None:
         self._pdo_callbacks.append(callback)
 
+    def on_tpdo(self, node: int, n: int, callback: Callable[[dict | None, CanMessage], None]) -> None:
+        """Call ``callback(values, frame)`` for every TPDO ``n`` of ``node`` (its default
+        COB-ID, or the one read/configured); ``values`` are decoded when the mapping is known
+        (read_pdo/configure_pdo), else None.  From the receiver thread: keep it short."""
+        self._pdo_cob(node, n, False)
+
+        def cb(frame):
+            pdo = self._pdo_maps.get(frame.can_id)
+            if pdo is not None and (pdo.node, pdo.kind, pdo.number) == (node, "tpdo", n):
+                try:
+                    values = pdo.decode(frame.data)
+                except CanOpenError:
+                    values = None
+                callback(values, frame)
+            elif pdo is None and frame.can_id == self._pdo_cob(node, n, False):
+                callback(None, frame)
+        self.on_pdo(cb)
+
+    def start_pdo(self, node: int, n: int, data, period: float) -> None:
+        """Send RPDO ``n`` of ``node`` every ``period`` seconds until :meth:`stop_pdo` (or close).
+        ``data``: bytes, a dict of values for the known mapping (as :meth:`send_pdo`), or a
+        callable returning either, called before every transmission."""
+        if period <= 0:
+            raise CanOpenError(f"PDO period must be positive, got {period}")
+        self._require_bus()
+        self._pdo_cob(node, n, True)
+        self.stop_pdo(node, n)
+        stop = threading.Event()
+
+        def frame_data():
+            value = data() if callable(data) else data
+            if isinstance(value, dict):
+                pdo = self._rpdo_maps.get((node, n))
+                if pdo is None:
+                    raise CanOpenError(f"RPDO{n} of node {node} has no known mapping: call "
+                                       f"read_pdo({node}, 'rpdo', {n}) first")
+                return pdo.cob_id, pdo.encode(value)
+            pdo = self._rpdo_maps.get((node, n))
+            return (pdo.cob_id if pdo is not None else self._pdo_cob(node, n, True)), _as_bytes(value, "PDO data")
+
+        frame_data()                                   # a bad value is an error here, not in the thread
+
+        def run():
+            nxt = time.monotonic()
+            while not stop.is_set():
+                try:
+                    cob, payload = frame_data()
+                    self.send(cob, payload)
+                except CanOpenError as exc:
+                    log.warning("periodic RPDO%d of node %d stopped: %s", n, node, exc)
+                    break
+                nxt += period
+                if nxt < time.monotonic() - period:   # fell behind: do not burst
+                    nxt = time.monotonic()
+                stop.wait(max(0.0, nxt - time.monotonic()))
+
+        thread = threading.Thread(target=run, name=f"canopen-rpdo{n}-{node}", daemon=True)
+        self._periodic_pdos[(node, n)] = (stop, thread)
+        thread.start()
+
+    def stop_pdo(self, node: int | None = None, n: int | None = None) -> None:
+        """Stop the periodic RPDO ``n`` of ``node`` (or all of them)."""
+        keys = [k for k in list(self._periodic_pdos) if (node is None or k[0] == node) and (n is None or k[1] == n)]
+        for k in keys:
+            stop, thread = self._periodic_pdos.pop(k)
+            stop.set()
+            if thread is not threading.current_thread():
+                thread.join(timeout=2.0)
+
     def last_pdo(self, node: int, n: int) -> bytes | None:
         """Data of the last TPDO ``n`` received from ``node`` (default COB-IDs), or None."""
         with self._pdo_cond:
@@ -1010,7 +1167,7 @@ class CanOpenServer:
     def wait_pdo(self, node: int, n: int, timeout: float = 1.0) -> bytes:
         """Wait for the next TPDO ``n`` from ``node``; return its data."""
         cob = self._pdo_cob(node, n, False)
-        frame = self.wait_frame(lambda f: f.can_id == cob and not f.rtr, timeout)
+        frame = self.wait_frame(lambda f: not f.rtr, timeout, cob=cob)
         return frame.data
 
     def read_pdo(self, node: int, kind: str, n: int):
@@ -1065,7 +1222,8 @@ class CanOpenServer:
         with self._lss_lock:
             try:
                 frame = self.wait_frame(lambda f: f.can_id == COB_LSS_SLAVE and f.data[:1] == bytes([expect_cs]),
-                                        timeout, send=lambda: self.send(COB_LSS_MASTER, payload))
+                                        timeout, send=lambda: self.send(COB_LSS_MASTER, payload),
+                                        cob=COB_LSS_SLAVE)
             except CanOpenTimeoutError:
                 name = _lss.COMMAND_NAMES.get(expect_cs, f"0x{expect_cs:02X}")
                 raise CanOpenTimeoutError(f"no LSS slave answered '{name}' within {timeout * 1000:.0f} ms "
@@ -1114,6 +1272,44 @@ class CanOpenServer:
 
     def lss_inquire_node_id(self, timeout: float | None = None) -> int:
         return self._lss_request(_lss.inquire(_lss.CS_INQUIRE_NODE_ID), _lss.CS_INQUIRE_NODE_ID, timeout)[1]
+
+    def lss_fast_scan(self, timeout: float = 0.05) -> tuple[int, int, int, int] | None:
+        """CiA 305 fast scan: find one unconfigured slave (node-ID 255, waiting mode) by its
+        identity, bit by bit, and leave it in configuration mode; its identity (vendor, product,
+        revision, serial), or None when no unconfigured slave answers.
+
+        ``timeout`` is the wait for the answers to one step.  The first step counts the
+        slaves taking part (it always waits ``timeout``); a later step is over as soon as all
+        slaves still in the race have answered, so only a 1 bit (nobody answers) and a step at
+        which the slaves split cost a time-out.  One subscription for the whole scan: an answer
+        is never counted for the next step."""
+        match = lambda f: f.data[:1] == bytes([_lss.CS_IDENTIFY_SLAVE])  # noqa: E731
+        with self._lss_lock, self._subscribe(match, (COB_LSS_SLAVE,)) as w:
+            def step(id_number, bit, sub, nxt, expect: int | None) -> int:
+                self.send(COB_LSS_MASTER, _lss.fast_scan(id_number, bit, sub, nxt))
+                deadline = time.monotonic() + timeout
+                got = 0
+                while expect is None or got < expect:
+                    if self._get(w, deadline) is None:
+                        break
+                    got += 1
+                return got
+
+            racing = step(0, _lss.FAST_SCAN_RESET, 0, 0, None)
+            if not racing:
+                return None
+            ident = [0, 0, 0, 0]
+            for sub in range(4):
+                for bit in range(31, -1, -1):
+                    got = step(ident[sub], bit, sub, sub, racing)
+                    if got:
+                        racing = got               # those with a 1 here left the race
+                    else:
+                        ident[sub] |= 1 << bit     # all still racing have a 1 here
+                if not step(ident[sub], 0, sub, (sub + 1) & 3, racing):
+                    raise LssError(f"LSS fast scan: no slave confirmed identity entry {sub} = 0x{ident[sub]:08X} "
+                                   f"(a slave left during the scan)")
+            return tuple(ident)
 
     def lss_inquire_identity(self, timeout: float | None = None) -> tuple[int, int, int, int]:
         out = []
@@ -1165,18 +1361,46 @@ class CanOpenServer:
                 out[key] = struct.unpack(fmt, raw)[0]
         return out
 
-    def scan(self, nodes: Iterable[int] = range(1, 128), timeout: float = 0.05) -> list[int]:
-        """Nodes that answer an SDO read of 1000h (device type)."""
-        found = []
+    def scan(self, nodes: Iterable[int] = range(1, 128), timeout: float = 0.2) -> list[int]:
+        """Nodes that answer an SDO read of 1000h (device type), in ascending order.
+
+        The requests go to all ``nodes`` at once (as PyPI canopen's ``NodeScanner.search``)
+        and the answers are collected until ``timeout`` seconds after the last request, or
+        until every node has answered; an abort counts as an answer.  SDO transfers to the
+        scanned nodes wait meanwhile."""
+        wanted = []
         for n in nodes:
-            try:
-                self.sdo_read(n, 0x1000, 0, timeout=timeout)
-            except SdoTimeoutError:
-                continue
-            except SdoAbortError:
-                pass
-            found.append(n)
-        return found
+            check_node_id(n)
+            if n not in wanted:
+                wanted.append(n)
+        if not wanted:
+            return []
+        self._require_bus()
+        cobs = {COB_SDO_TX + n: n for n in wanted}
+        found: set[int] = set()
+        with contextlib.ExitStack() as stack:
+            for n in sorted(wanted):                       # one order: no deadlock with another scan
+                stack.enter_context(self._sdo_lock(n))
+
+            def answer(f):
+                return f.can_id in cobs and not f.rtr and len(f.data) == 8 and _sdo.parse_mux(f.data) == (0x1000, 0) \
+                    and f.data[0] >> 5 in (_sdo.SCS_UPLOAD_INITIATE, _sdo.CS_ABORT)
+            w = stack.enter_context(self._subscribe(answer, cobs))
+            request = _sdo.upload_initiate(0x1000, 0)
+            for n in wanted:
+                self.send(COB_SDO_RX + n, request)
+            deadline = time.monotonic() + timeout
+            while len(found) < len(wanted):
+                frame = self._get(w, deadline)
+                if frame is None:
+                    break
+                n = cobs[frame.can_id]
+                found.add(n)
+                if frame.data[0] >> 5 == _sdo.SCS_UPLOAD_INITIATE and not frame.data[0] & 0x02:
+                    # a segmented answer (1000h is 4 bytes: a strange node) waits for us: end it
+                    with contextlib.suppress(CanOpenError):
+                        self.send(COB_SDO_RX + n, _sdo.abort(0x1000, 0, _sdo.ABORT_GENERAL))
+        return sorted(found)
 
     def __repr__(self) -> str:
         if not self.is_open:

@@ -33,13 +33,17 @@ from .geometry import angle_diff, wrap_angle
 from .model import DIFFERENTIAL, Drive, Limits, Path, Pose, Project, Robot
 from .simulation import motion_segments
 
+from canopen import cia402 as _402   # the CiA 402 numbers live in one place
+
 #: controlword values (CiA 402)
-CW_SHUTDOWN = 0x06
-CW_SWITCH_ON = 0x07
-CW_ENABLE = 0x0F
-CW_NEW_SET_POINT = 0x1F       # enable operation + bit 4 "new set-point" (absolute, single set-point)
-MODE_PROFILE_POSITION = 1
-MODE_HOMING = 6
+CW_SHUTDOWN = _402.CW_SHUTDOWN
+CW_SWITCH_ON = _402.CW_SWITCH_ON
+CW_ENABLE = _402.CW_ENABLE
+#: enable operation + bit 4 "new set-point" (absolute; bit 5 = 0: a set-point that comes while
+#: the drive still moves starts when the move ends)
+CW_NEW_SET_POINT = _402.CW_ENABLE | _402.CW_NEW_SET_POINT
+MODE_PROFILE_POSITION = _402.MODE_PROFILE_POSITION
+MODE_HOMING = _402.MODE_HOMING
 HOMING_CURRENT_POSITION = 35   # CiA 402 homing on the current position (37 in newer editions)
 
 
@@ -425,23 +429,16 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
     return "\n".join(L)
 
 
-def positions_from_run(run, nodes: list[int], script: str) -> list[list[int]]:
+def positions_from_run(run, nodes: list[int], script: str | None = None) -> list[list[int]]:
     """The drives' actual positions read by an exported script's ``SdoRead NODE 0x6064`` steps,
-    grouped into one sample per motion end (the first sample: the start)."""
-    from canopen.script import parse_int, strip_comment
-
-    lines = script.splitlines()
+    grouped into one sample per motion end (the first sample: the start).  The steps carry
+    their compiled commands; ``script`` (the source) is no longer needed and ignored."""
     per: dict[int, list[int]] = {n: [] for n in nodes}
     for r in run.results:
-        if r.value is None or not 1 <= r.line <= len(lines):
+        cmd = getattr(r, "command", None)
+        if r.value is None or cmd is None or cmd.name != "SdoRead":
             continue
-        words = strip_comment(lines[r.line - 1]).split()
-        if len(words) < 3 or words[0].lower() != "sdoread":
-            continue
-        try:
-            node, index = parse_int(words[1]), parse_int(words[2])
-        except ValueError:
-            continue
+        node, index = cmd.args[0], cmd.args[1]
         if index == 0x6064 and node in per:
             per[node].append(int(r.value))
     count = min(len(v) for v in per.values()) if per else 0

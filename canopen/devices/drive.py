@@ -22,20 +22,14 @@ from .. import sdo as _sdo
 from ..od import ObjectDictionary, Variable
 from .node import SdoAbort, SimulatedNode, add_cia301_objects, add_pdo_objects
 
-# CiA 402 states
-NOT_READY = "not ready to switch on"
-SWITCH_ON_DISABLED = "switch on disabled"
-READY_TO_SWITCH_ON = "ready to switch on"
-SWITCHED_ON = "switched on"
-OPERATION_ENABLED = "operation enabled"
-QUICK_STOP_ACTIVE = "quick stop active"
-FAULT_REACTION_ACTIVE = "fault reaction active"
-FAULT = "fault"
+# CiA 402 states, statusword bits and modes: one place, canopen.cia402
+from ..cia402 import (FAULT, FAULT_REACTION_ACTIVE, MODE_HOMING, MODE_NAMES, MODE_PROFILE_POSITION,  # noqa: F401
+                      MODE_PROFILE_VELOCITY, NOT_READY, OPERATION_ENABLED, QUICK_STOP_ACTIVE, READY_TO_SWITCH_ON,
+                      STATES, SW_BIT12, SW_BIT13, SW_INTERNAL_LIMIT, SW_REMOTE, SW_TARGET_REACHED, SWITCH_ON_DISABLED,
+                      SWITCHED_ON)
 
-STATES = (NOT_READY, SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, SWITCHED_ON, OPERATION_ENABLED,
-          QUICK_STOP_ACTIVE, FAULT_REACTION_ACTIVE, FAULT)
-
-# statusword bits 0..6 per state (bit 4 voltage enabled is set in every state but "not ready")
+# statusword bits 0..6 the simulated drive shows per state (bit 4 voltage enabled in every
+# state but "not ready"); canopen.cia402.state_of reads them back
 _STATE_BITS = {
     NOT_READY: 0x0000,
     SWITCH_ON_DISABLED: 0x0050,
@@ -46,17 +40,7 @@ _STATE_BITS = {
     FAULT_REACTION_ACTIVE: 0x001F,
     FAULT: 0x0018,
 }
-SW_REMOTE = 1 << 9
-SW_TARGET_REACHED = 1 << 10
-SW_INTERNAL_LIMIT = 1 << 11
-SW_BIT12 = 1 << 12          # pp: set-point acknowledge; hm: homing attained
-SW_BIT13 = 1 << 13          # pp: following error; hm: homing error
-
-MODE_PROFILE_POSITION = 1
-MODE_PROFILE_VELOCITY = 3
-MODE_HOMING = 6
 SUPPORTED_MODES = (MODE_PROFILE_POSITION, MODE_PROFILE_VELOCITY, MODE_HOMING)
-MODE_NAMES = {0: "no mode", 1: "profile position", 3: "profile velocity", 6: "homing"}
 
 DEVICE_TYPE_402 = 0x00020192   # CiA 402 profile, servo drive
 VENDOR_ID = 0x004D5253         # "MRS"
@@ -137,6 +121,7 @@ class SimulatedDrive(SimulatedNode):
         self._target = 0.0          # active position set-point
         self._target_set = False    # a set-point / target velocity was commanded since enabling
         self._moving = False
+        self._pending = None        # pp: the next set-point (controlword bit 5 = 0 during a move)
         self._last_cw = 0
         self._homed = False
         self._limited = False       # a software position limit (607Dh) stopped the axis
@@ -209,6 +194,7 @@ class SimulatedDrive(SimulatedNode):
             self.emergency(error_code, register_bits)
             self._vel = 0.0
             self._moving = False
+            self._pending = None
             self.state = FAULT
             self._update_objects()
 
@@ -266,9 +252,11 @@ class SimulatedDrive(SimulatedNode):
                 self._target = self._pos
                 self._target_set = False
                 self._moving = False
+                self._pending = None
             elif new not in (QUICK_STOP_ACTIVE,):
                 self._vel = 0.0                   # power stage off: the axis stops
                 self._moving = False
+                self._pending = None
         # mode specific bits, only in operation enabled
         if self.state == OPERATION_ENABLED:
             mode = self.od.get(0x6061).value
@@ -277,8 +265,19 @@ class SimulatedDrive(SimulatedNode):
             elif mode == MODE_HOMING and cw & 0x10 and not old & 0x10:
                 self._home()
 
+    #: CiA 402 controlword bit 5 "change set immediately": 1 replaces the target of a move at
+    #: once, 0 finishes the move first and then starts the new set-point.  True: every new
+    #: set-point replaces the target at once, whatever bit 5 says (the earlier behaviour).
+    ignore_change_set_immediately = False
+
     def _new_set_point(self, cw: int):
-        target = self.od.get(0x607A).value
+        if self._moving and not cw & 0x20 and not self.ignore_change_set_immediately:
+            self._pending = (self.od.get(0x607A).value, cw)    # after the move (one buffered set-point)
+            return
+        self._start_set_point(self.od.get(0x607A).value, cw)
+
+    def _start_set_point(self, target, cw: int):
+        self._pending = None
         if cw & 0x40:   # relative
             target = self._target + target
         lo, hi = self.od.get(0x607D, 1).value, self.od.get(0x607D, 2).value
@@ -294,6 +293,7 @@ class SimulatedDrive(SimulatedNode):
         self._homed = True
         self._target_set = True
         self._moving = False
+        self._pending = None
 
     # ------------------------------------------------------------------ object hooks
     def validate_write(self, var: Variable, value):
@@ -314,6 +314,7 @@ class SimulatedDrive(SimulatedNode):
                 self._target = self._pos
                 self._target_set = False
                 self._moving = False
+                self._pending = None
         elif idx == 0x60FF:
             if self.od.get(0x6061).value == MODE_PROFILE_VELOCITY:
                 self._target_set = True
@@ -437,6 +438,8 @@ class SimulatedDrive(SimulatedNode):
         self._pos = self._target
         self._vel = 0.0
         self._moving = False
+        if self._pending is not None:
+            self._start_set_point(*self._pending)
 
     # ------------------------------------------------------------------ statusword etc.
     def _update_objects(self):

@@ -17,6 +17,7 @@ import can
 from .. import datatypes as dt
 from .. import lss as _lss
 from .. import sdo as _sdo
+from ..pdo import DUMMY_INDICES, field_raw, field_value, mapping_bits, pack_bits, unpack_bits
 from ..errors import BusError
 from ..messages import COB_HEARTBEAT, COB_LSS_MASTER, COB_LSS_SLAVE, COB_NMT, COB_TIME, CanMessage
 from ..nmt import NmtCommand, NodeState
@@ -315,6 +316,8 @@ class SimulatedNode:
 
     # ------------------------------------------------------------------ periodic work
     def _periodic(self, now: float):
+        for resp in self._sdo.check_timeout(now):
+            self._send(0x580 + self.node_id, resp)
         if self.nmt_state is None:
             return
         gt, lf = self.od.get(0x100C).value, self.od.get(0x100D).value
@@ -387,10 +390,14 @@ class SimulatedNode:
 
     def _check_mapping_entry(self, entry: int, receive: bool) -> int:
         index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+        if index in DUMMY_INDICES:           # dummy entry: that many bits, ignored or zero
+            if not receive or dt.size_of(index) is None or bits != (1 if index == dt.BOOLEAN else dt.size_of(index) * 8):
+                raise SdoAbort(_sdo.ABORT_NOT_MAPPABLE)
+            return bits
         var = self.od.get(index, sub)
         if var is None:
             raise SdoAbort(_sdo.ABORT_NO_OBJECT)
-        if not var.pdo_mapping or var.size is None or var.size * 8 != bits:
+        if not var.pdo_mapping or var.size is None or bits != mapping_bits(var):
             raise SdoAbort(_sdo.ABORT_NOT_MAPPABLE)
         if receive and not var.writable:
             raise SdoAbort(_sdo.ABORT_NOT_MAPPABLE)
@@ -424,18 +431,26 @@ class SimulatedNode:
 
     # ------------------------------------------------------------------ PDO
     def pdo_mapping(self, index: int) -> list[Variable]:
+        """The objects mapped by mapping parameter ``index`` (dummy entries left out)."""
+        return [var for var, _ in self.pdo_fields(index) if var is not None]
+
+    def pdo_fields(self, index: int) -> list[tuple[Variable | None, int]]:
+        """``(object or None for a dummy, bits)`` of every entry of mapping parameter ``index``."""
         count = self.od.get(index, 0).value
         out = []
         for i in range(1, count + 1):
             entry = self.od.get(index, i).value
-            var = self.od.get(entry >> 16, (entry >> 8) & 0xFF)
+            idx, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+            if idx in DUMMY_INDICES:
+                out.append((None, bits))
+                continue
+            var = self.od.get(idx, sub)
             if var is not None:
-                out.append(var)
+                out.append((var, bits))
         return out
 
     def _on_rpdo(self, n: int, data: bytes):
-        mapped = self.pdo_mapping(0x1600 + n)
-        length = sum(v.size for v in mapped)
+        length = (sum(bits for _, bits in self.pdo_fields(0x1600 + n)) + 7) // 8
         if len(data) < length:
             self.emergency(0x8210, 0x10)   # PDO not processed due to length error
             return
@@ -446,22 +461,26 @@ class SimulatedNode:
             self._apply_rpdo(n, data)
 
     def _apply_rpdo(self, n: int, data: bytes):
-        pos = 0
-        for var in self.pdo_mapping(0x1600 + n):
-            raw = data[pos:pos + var.size]
-            pos += var.size
+        fields = self.pdo_fields(0x1600 + n)
+        for (var, bits), raw in zip(fields, unpack_bits(data, [b for _, b in fields])):
+            if var is None:
+                continue
             try:
-                self.write_object(var, raw, from_pdo=True)
+                self.write_object(var, dt.encode(var.data_type, field_value(var, bits, raw)) if var.size * 8 != bits
+                                  else raw.to_bytes(var.size, "little"), from_pdo=True)
             except SdoAbort as exc:
                 log.info("simulated node %s: RPDO%d value for %s refused: %s", self.node_id, n + 1,
                          var.qualified_name, exc)
 
     def _tpdo_data(self, n: int) -> bytes:
-        out = b""
-        for var in self.pdo_mapping(0x1A00 + n):
+        fields = []
+        for var, bits in self.pdo_fields(0x1A00 + n):
+            if var is None:
+                fields.append((bits, 0))
+                continue
             self.before_read(var)
-            out += var.encode(var.value)
-        return out
+            fields.append((bits, field_raw(var, bits, var.value)))
+        return pack_bits(fields)
 
     def _send_tpdo(self, n: int, data: bytes | None = None):
         cobid = self.od.get(0x1800 + n, 1).value
@@ -517,8 +536,30 @@ class SimulatedNode:
     def identity(self) -> tuple[int, int, int, int]:
         return tuple(self.od.get(0x1018, i).value for i in range(1, 5))
 
+    def _on_fast_scan(self, data: bytes):
+        """CiA 305 fast scan: an unconfigured slave in waiting mode takes part."""
+        id_number, bit, sub, nxt = struct.unpack_from("<IBBB", data, 1)
+        if self.lss_mode != _lss.MODE_WAITING or self.node_id != UNCONFIGURED:
+            return
+        if bit == _lss.FAST_SCAN_RESET:
+            self._lss_fast_pos = 0
+            self._send(COB_LSS_SLAVE, _lss.frame(_lss.CS_IDENTIFY_SLAVE))
+            return
+        if getattr(self, "_lss_fast_pos", None) != sub or not 0 <= sub <= 3 or bit > 31:
+            return
+        if _lss.fast_scan_matches(self.identity(), id_number, bit, sub):
+            if bit == 0:
+                self._lss_fast_pos = nxt
+                if nxt < sub:                       # the whole identity matched: selected
+                    self.lss_mode = _lss.MODE_CONFIGURATION
+                    self._lss_fast_pos = None
+            self._send(COB_LSS_SLAVE, _lss.frame(_lss.CS_IDENTIFY_SLAVE))
+
     def _on_lss(self, data: bytes):
         cs = data[0]
+        if cs == _lss.CS_FAST_SCAN:
+            self._on_fast_scan(data)
+            return
         if cs == _lss.CS_SWITCH_GLOBAL:
             mode = data[1]
             if mode == _lss.MODE_WAITING and self.lss_mode == _lss.MODE_CONFIGURATION \
@@ -577,14 +618,28 @@ class SimulatedNode:
 class _SdoServer:
     """Server side of the SDO protocol over a node's object dictionary."""
 
+    #: a transfer that waits longer than this for the client's next frame is aborted (seconds)
+    timeout = 1.0
+
     def __init__(self, node: SimulatedNode):
         self.node = node
         self.reset()
 
     def reset(self):
         self.state = None
+        self.last_frame = time.monotonic()
+
+    def check_timeout(self, now: float) -> list[bytes]:
+        """The abort to send when a transfer has waited too long for the client (and forget it)."""
+        st = self.state
+        if st is None or now - self.last_frame <= self.timeout:
+            return []
+        index, sub = (st[2], st[3]) if st[0] in ("blkdn", "blkup", "dn", "up") else (0, 0)
+        self.state = None
+        return [_sdo.abort(index, sub, _sdo.ABORT_TIMEOUT)]
 
     def handle(self, data: bytes) -> list[bytes]:
+        self.last_frame = time.monotonic()
         cmd = data[0]
         cs = cmd >> 5
         st = self.state
@@ -592,7 +647,11 @@ class _SdoServer:
             if cmd == 0x80:   # abort (a segment always has a sequence number >= 1)
                 self.state = None
                 return []
-            return self._block_download_segment(data)
+            if st[1] == "seg" and st[7] == 1 and not st[5] and st[6] in (0, None) and cmd & 0xE3 == 0xC1:
+                # nothing to send: the client (PyPI canopen) sends the end frame at once
+                st[1] = "end"
+            else:
+                return self._block_download_segment(data)
         if cs == _sdo.CS_ABORT:
             self.state = None
             return []
