@@ -12,14 +12,19 @@ import io
 import math
 import os
 import posixpath
+import re
+import shutil
+import stat
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Callable, Iterable
 from xml.etree.ElementTree import Element, SubElement
 
 from . import safexml
+from .text import clean, quote
 from .model import (
     KINEMATICS,
     Block,
@@ -46,6 +51,12 @@ MAX_ENTRY_BYTES = 64 * 1024 * 1024  # one entry, unpacked
 MAX_TOTAL_BYTES = 256 * 1024 * 1024  # the whole archive, unpacked
 MAX_ENTRIES = 10_000
 MAX_XML_BYTES = 32 * 1024 * 1024
+#: the largest magnitude of any number in a project (metres, degrees, m/s ...): a world is a
+#: floor plan, a few km at most; 1e5 m leaves room and keeps areas, grids and JSON finite
+MAX_MAGNITUDE = 1e5
+#: what reading a damaged archive member can raise (zipfile lets each codec's errors through)
+_UNPACK_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, OSError, EOFError, RuntimeError,
+                  NotImplementedError, ValueError, OverflowError, IndexError, KeyError, LookupError)
 
 
 @dataclass(frozen=True)
@@ -55,9 +66,11 @@ class ProjectIssue:
     message: str
 
     def __str__(self) -> str:
+        # entry names and messages hold untrusted text: one printable line, always
+        entry, message = clean(self.entry, 200), clean(self.message)
         if self.line:
-            return f"{self.entry}:{self.line}: {self.message}"
-        return f"{self.entry}: {self.message}"
+            return f"{entry}:{self.line}: {message}"
+        return f"{entry}: {message}"
 
 
 class ProjectError(Exception):
@@ -85,10 +98,17 @@ class _Doc:
     @staticmethod
     def label(el: Element) -> str:
         name = el.get("name")
-        return f'{el.tag} "{name}"' if name else el.tag
+        return f"{el.tag} {quote(name)}" if name else el.tag
+
+    def single(self, root: Element, tag: str) -> Element | None:
+        """The one ``<tag>`` child of ``root``; a second one is an error (it would be dropped on save)."""
+        found = root.findall(tag)
+        if len(found) > 1:
+            self.issue(found[1], f"more than one <{tag}> element in <{root.tag}>")
+        return found[0] if found else None
 
     def num(self, el: Element, attr: str, default: float | None = None, *, required: bool = False,
-            positive: bool = False) -> float | None:
+            positive: bool = False, limit: float = MAX_MAGNITUDE) -> float | None:
         raw = el.get(attr)
         if raw is None:
             if required:
@@ -102,6 +122,9 @@ class _Doc:
         if not math.isfinite(value):
             self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a finite number")
             return default
+        if abs(value) > limit:
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is out of range (at most {limit:g} in magnitude)")
+            return default
         if positive and value <= 0:
             self.issue(el, f"{self.label(el)}: {attr} must be positive, is {raw}")
             return default
@@ -114,10 +137,14 @@ class _Doc:
                 self.issue(el, f"{self.label(el)}: attribute {attr} is missing")
             return default
         try:
-            return int(raw.strip(), 0)
+            value = int(raw.strip(), 0)
         except ValueError:
             self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a whole number")
             return default
+        if abs(value) > 2**63:
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is out of range")
+            return default
+        return value
 
     def version(self, root: Element) -> None:
         raw = root.get("version")
@@ -215,7 +242,7 @@ def _read_robot(doc: _Doc, root: Element) -> Robot:
     robot.height = doc.num(root, "height", 0.3, positive=True) or 0.3
     known = {"shape", "start", "goal", "kinematics", "drives", "limits", "model"}
     _apply(robot, _extras(root, {"version", "name", "height"}, known))
-    shape = root.find("shape")
+    shape = doc.single(root, "shape")
     if shape is None:
         doc.issue(root, "robot: no <shape> element (the footprint polygon)")
     else:
@@ -224,12 +251,12 @@ def _read_robot(doc: _Doc, root: Element) -> Robot:
         robot.shape_extras = Extras(extra_attrs=dict(shape.attrib), extra_children=others,
                                     line=getattr(shape, "line", 0))
     for tag in ("start", "goal"):
-        el = root.find(tag)
+        el = doc.single(root, tag)
         if el is None:
             doc.issue(root, f"robot: no <{tag}> element")
         else:
             setattr(robot, tag, _read_pose(doc, el))
-    kin = root.find("kinematics")
+    kin = doc.single(root, "kinematics")
     if kin is not None:
         ktype = kin.get("type", "omnidirectional")
         if ktype not in KINEMATICS:
@@ -238,25 +265,35 @@ def _read_robot(doc: _Doc, root: Element) -> Robot:
         mt = doc.num(kin, "max-turn", None, positive=True)
         robot.kinematics = Kinematics(type=ktype, max_turn=math.radians(mt) if mt is not None else None)
         _apply(robot.kinematics, _extras(kin, {"type", "max-turn"}))
-    drives = root.find("drives")
+    drives = doc.single(root, "drives")
     if drives is not None:
         robot.drives_extras = _extras(drives, (), {"drive"})
+        nodes: dict[int, int] = {}
         for d in drives:
             if d.tag != "drive":
                 continue
+            node = doc.integer(d, "node", 1, required=True)
+            cpr = doc.integer(d, "counts-per-rev", 4096)
             drive = Drive(
-                node=doc.integer(d, "node", 1, required=True) or 1,
+                node=1 if node is None else node,
                 angle=math.radians(doc.num(d, "angle", 0.0) or 0.0),
                 distance=doc.num(d, "distance", 0.2, positive=True) or 0.2,
                 radius=doc.num(d, "radius", 0.05, positive=True) or 0.05,
-                counts_per_rev=doc.integer(d, "counts-per-rev", 4096) or 4096,
+                counts_per_rev=4096 if cpr is None else cpr,
                 name=d.get("name", ""),
             )
             if not 1 <= drive.node <= 127:
                 doc.issue(d, f"drive: node={drive.node} is not a CANopen node id (1 ... 127)")
+            elif drive.node in nodes:
+                doc.issue(d, f"drive: node={drive.node} is also the node of the drive on line {nodes[drive.node]}; "
+                             "every drive needs its own node id")
+            else:
+                nodes[drive.node] = getattr(d, "line", 0)
+            if drive.counts_per_rev <= 0:
+                doc.issue(d, f"drive: counts-per-rev={drive.counts_per_rev} must be a positive whole number")
             _apply(drive, _extras(d, {"node", "angle", "distance", "radius", "counts-per-rev", "name"}))
             robot.drives.append(drive)
-    lim = root.find("limits")
+    lim = doc.single(root, "limits")
     if lim is not None:
         robot.limits = Limits(
             max_velocity=doc.num(lim, "max-velocity", 0.5, positive=True) or 0.5,
@@ -266,9 +303,11 @@ def _read_robot(doc: _Doc, root: Element) -> Robot:
         )
         _apply(robot.limits, _extras(lim, {"max-velocity", "max-acceleration", "max-angular-velocity",
                                            "max-angular-acceleration"}))
-    model = root.find("model")
+    model = doc.single(root, "model")
     if model is not None:
         robot.model = model.get("href") or model.get("name")
+        if model.get("href") is not None and _safe_name(model.get("href", "")) is None:
+            doc.issue(model, f"model: href={model.get('href')!r} points outside the project; refused")
         robot.model_extras = _extras(model, {"href"})
     return robot
 
@@ -284,19 +323,23 @@ def _read_resources(doc: _Doc, root: Element) -> Resources:
         if c.tag == "material":
             m = Material(name=c.get("name", ""), color=c.get("color", "#a0a0a0"), texture=c.get("texture"))
             if not _is_color(m.color):
-                doc.issue(c, f'material "{m.name}": color={m.color!r} is not #rrggbb or #rrggbbaa')
+                doc.issue(c, f"material {quote(m.name)}: color={m.color!r} is not #rrggbb or #rrggbbaa")
             _apply(m, _extras(c, {"name", "color", "texture"}))
             res.materials.append(m)
         elif c.tag == "texture":
             t = Texture(name=c.get("name", ""), href=c.get("href", ""))
             if not t.href:
-                doc.issue(c, f'texture "{t.name}": attribute href is missing')
+                doc.issue(c, f"texture {quote(t.name)}: attribute href is missing")
+            elif _safe_name(t.href) is None:
+                doc.issue(c, f"texture {quote(t.name)}: href={t.href!r} points outside the project; refused")
             _apply(t, _extras(c, {"name", "href"}))
             res.textures.append(t)
         elif c.tag == "model":
             m2 = Model(name=c.get("name", ""), href=c.get("href", ""), scale=doc.num(c, "scale", 1.0, positive=True) or 1.0)
             if not m2.href:
-                doc.issue(c, f'model "{m2.name}": attribute href is missing')
+                doc.issue(c, f"model {quote(m2.name)}: attribute href is missing")
+            elif _safe_name(m2.href) is None:
+                doc.issue(c, f"model {quote(m2.name)}: href={m2.href!r} points outside the project; refused")
             _apply(m2, _extras(c, {"name", "href", "scale"}))
             res.models.append(m2)
         elif c.tag == "mapping":
@@ -309,14 +352,12 @@ def _read_resources(doc: _Doc, root: Element) -> Resources:
     return res
 
 
+_COLOR = re.compile(r"#[0-9a-fA-F]{6}(?:[0-9a-fA-F]{2})?")
+
+
 def _is_color(s: str) -> bool:
-    if not s.startswith("#") or len(s) not in (7, 9):
-        return False
-    try:
-        int(s[1:], 16)
-    except ValueError:
-        return False
-    return True
+    """``#rrggbb`` or ``#rrggbbaa``, hex digits only (no sign, no ``0x``, no ``_``)."""
+    return _COLOR.fullmatch(s) is not None
 
 
 def _read_path(doc: _Doc, root: Element) -> Path:
@@ -353,60 +394,63 @@ class _Source:
 
     def __init__(self, location: FsPath):
         self.location = location
-        self.label = location.name
+        self.label = location.name or str(location)
         self.entries: dict[str, Callable[[], bytes]] = {}
         self.sizes: dict[str, int] = {}
 
     @classmethod
     def open(cls, location: FsPath, issues: list[ProjectIssue]) -> "_Source | None":
         src = cls(location)
-        if location.is_dir():
-            total = 0
-            for p in sorted(location.rglob("*")):
-                if p.is_symlink():
-                    issues.append(ProjectIssue(str(p.relative_to(location)), None, "symbolic links are not followed"))
-                    continue
-                if not p.is_file():
-                    continue
-                rel = p.relative_to(location).as_posix()
-                if rel.startswith(".") or "/." in rel:
-                    continue  # .git and friends
-                size = p.stat().st_size
-                total += size
-                src.sizes[rel] = size
-                src.entries[rel] = (lambda p=p: p.read_bytes())
-                if len(src.entries) > MAX_ENTRIES:
-                    issues.append(ProjectIssue(src.label, None, f"more than {MAX_ENTRIES} files"))
-                    return None
-            if total > MAX_TOTAL_BYTES:
-                issues.append(ProjectIssue(src.label, None, "the project folder is larger than "
-                                           f"{MAX_TOTAL_BYTES // 2**20} MiB"))
-                return None
-            return src
-        if not location.exists():
+        try:
+            st = os.stat(location)  # never blocks, not even on a FIFO
+        except FileNotFoundError:
             issues.append(ProjectIssue(src.label, None, "no such file or folder"))
+            return None
+        except (OSError, ValueError) as e:
+            issues.append(ProjectIssue(src.label, None, f"cannot read: {_reason(e)}"))
+            return None
+        if stat.S_ISDIR(st.st_mode):
+            return src if src._open_folder(issues) else None
+        if not stat.S_ISREG(st.st_mode):
+            issues.append(ProjectIssue(src.label, None, "not a regular file or folder (a device, FIFO or socket); "
+                                       "refused"))
             return None
         try:
             zf = zipfile.ZipFile(location)
+            infos = zf.infolist()
         except zipfile.BadZipFile:
             issues.append(ProjectIssue(src.label, None, "not a project file: a .mrp must be a ZIP archive"))
             return None
         except OSError as e:
-            issues.append(ProjectIssue(src.label, None, f"cannot read: {e.strerror or e}"))
+            issues.append(ProjectIssue(src.label, None, f"cannot read: {_reason(e)}"))
             return None
-        infos = zf.infolist()
+        except UnicodeDecodeError:
+            issues.append(ProjectIssue(src.label, None, "damaged archive: a member name flagged UTF-8 is not UTF-8"))
+            return None
+        except _UNPACK_ERRORS as e:
+            issues.append(ProjectIssue(src.label, None, f"damaged archive: {_reason(e)}"))
+            return None
         if len(infos) > MAX_ENTRIES:
             issues.append(ProjectIssue(src.label, None, f"the archive has more than {MAX_ENTRIES} entries"))
             return None
         total = 0
         ok = True
         for info in infos:
-            if info.is_dir():
+            raw = info.filename
+            if not raw:
+                issues.append(ProjectIssue(src.label, None, "the archive has a member with an empty name; refused"))
+                ok = False
                 continue
-            name = _safe_name(info.filename)
+            if raw.endswith("/"):
+                continue  # a folder entry
+            name = _safe_name(raw)
             if name is None:
-                issues.append(ProjectIssue(info.filename, None, "archive member would unpack outside the project "
+                issues.append(ProjectIssue(raw, None, "archive member would unpack outside the project "
                                            "(absolute name or '..'); refused"))
+                ok = False
+                continue
+            if name in src.entries:
+                issues.append(ProjectIssue(raw, None, f"the archive holds {name!r} twice (as {raw!r} too); refused"))
                 ok = False
                 continue
             if info.file_size > MAX_ENTRY_BYTES:
@@ -421,6 +465,75 @@ class _Source:
             issues.append(ProjectIssue(src.label, None, f"the archive unpacks to more than {MAX_TOTAL_BYTES // 2**20} MiB; refused"))
             return None
         return src if ok or src.entries else None
+
+    def _open_folder(self, issues: list[ProjectIssue]) -> bool:
+        """Walk the folder (no symbolic link followed, hidden entries skipped), refusing what is too
+        big or cannot be read; an unreadable sub-folder is an error, not a silent gap."""
+        total = 0
+        todo = [""]
+        ok = True
+        while todo:
+            rel_dir = todo.pop()
+            here = self.location / rel_dir if rel_dir else self.location
+            try:
+                with os.scandir(here) as it:
+                    listing = sorted(it, key=lambda e: e.name)
+            except OSError as e:
+                issues.append(ProjectIssue(rel_dir or self.label, None, f"cannot read the folder: {_reason(e)}"))
+                ok = False
+                continue
+            for e in listing:
+                rel = f"{rel_dir}/{e.name}" if rel_dir else e.name
+                if e.name.startswith("."):
+                    continue  # .git and friends, our own temporaries
+                try:
+                    if e.is_symlink():
+                        issues.append(ProjectIssue(rel, None, "symbolic links are not followed"))
+                        continue
+                    if e.is_dir(follow_symlinks=False):
+                        todo.append(rel)
+                        continue
+                    st = e.stat(follow_symlinks=False)
+                except OSError as err:
+                    issues.append(ProjectIssue(rel, None, f"cannot read: {_reason(err)}"))
+                    ok = False
+                    continue
+                if not stat.S_ISREG(st.st_mode):
+                    issues.append(ProjectIssue(rel, None, "not a regular file (a device, FIFO or socket); refused"))
+                    ok = False
+                    continue
+                if st.st_size > MAX_ENTRY_BYTES:
+                    issues.append(ProjectIssue(rel, None, f"file is {st.st_size // 2**20} MiB, more than the limit of "
+                                               f"{MAX_ENTRY_BYTES // 2**20} MiB; refused"))
+                    ok = False
+                    continue
+                total += st.st_size
+                self.sizes[rel] = st.st_size
+                self.entries[rel] = (lambda p=FsPath(e.path), rel=rel: _read_file(p, rel))
+                if len(self.entries) > MAX_ENTRIES:
+                    issues.append(ProjectIssue(self.label, None, f"more than {MAX_ENTRIES} files"))
+                    return False
+                if total > MAX_TOTAL_BYTES:
+                    issues.append(ProjectIssue(self.label, None, "the project folder is larger than "
+                                               f"{MAX_TOTAL_BYTES // 2**20} MiB"))
+                    return False
+        return ok or bool(self.entries)
+
+
+def _reason(e: BaseException) -> str:
+    return clean(getattr(e, "strerror", None) or e or type(e).__name__)
+
+
+def _read_file(path: FsPath, rel: str) -> bytes:
+    """Read a folder's file, never more than the limit even when it grew since the walk."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0))
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+            raise ProjectError([ProjectIssue(rel, None, "not a regular file; refused")])
+        data = f.read(MAX_ENTRY_BYTES + 1)
+    if len(data) > MAX_ENTRY_BYTES:
+        raise ProjectError([ProjectIssue(rel, None, f"file is larger than {MAX_ENTRY_BYTES // 2**20} MiB; refused")])
+    return data
 
 
 def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, name: str) -> bytes:
@@ -438,8 +551,8 @@ def _parse_entry(src: _Source, name: str, issues: list[ProjectIssue]) -> Element
     except ProjectError as e:
         issues.extend(e.issues)
         return None
-    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError) as e:
-        issues.append(ProjectIssue(name, None, f"cannot unpack: {e}"))
+    except _UNPACK_ERRORS as e:
+        issues.append(ProjectIssue(name, None, f"cannot unpack: {_reason(e)}"))
         return None
     if len(data) > MAX_XML_BYTES:
         issues.append(ProjectIssue(name, None, f"XML entry is larger than {MAX_XML_BYTES // 2**20} MiB; refused"))
@@ -459,6 +572,7 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
     """
     location = FsPath(location)
     issues: list[ProjectIssue] = []
+    recover(location)
     src = _Source.open(location, issues)
     if src is None:
         raise ProjectError(issues)
@@ -478,14 +592,14 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
         doc.issue(root, f"format={root.get('format')!r} is not a Mobile Robot project (expected \"mrp\")")
     doc.version(root)
     project.name = root.get("name", location.stem)
-    desc = root.find("description")
+    desc = doc.single(root, "description")
     project.description = desc.text if desc is not None else None
     known_children = {"description", "world", "robot", "resources", "path", "script"}
     _apply(project, _extras(root, {"format", "version", "name"}, known_children))
 
     hrefs: dict[str, str] = {}
     for tag in ("world", "robot", "resources", "path"):
-        el = root.find(tag)
+        el = doc.single(root, tag)
         if el is None:
             continue
         href = el.get("href")
@@ -536,8 +650,8 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
             project.files[name] = src.entries[name]()
         except ProjectError as e:
             issues.extend(e.issues)
-        except (zipfile.BadZipFile, OSError, EOFError, RuntimeError) as e:
-            issues.append(ProjectIssue(name, None, f"cannot unpack: {e}"))
+        except _UNPACK_ERRORS as e:
+            issues.append(ProjectIssue(name, None, f"cannot unpack: {_reason(e)}"))
 
     if issues:
         raise ProjectError(issues)
@@ -731,24 +845,157 @@ def project_entries(project: Project) -> dict[str, bytes]:
 
 def save_project(project: Project, location: str | os.PathLike, *, folder: bool | None = None) -> None:
     """Write ``project`` atomically to a ``.mrp`` archive or (``folder=True``, or an existing
-    folder, or a name without ``.mrp``) an unpacked folder."""
+    folder, or a name without ``.mrp``) an unpacked folder: a crash at any moment leaves the old
+    project or the new one, whole (a folder is written beside the old one and swapped in with
+    renames; :func:`recover` finishes or undoes an interrupted swap on the next open or save)."""
     location = FsPath(location)
     if folder is None:
         folder = location.is_dir() or location.suffix.lower() != ".mrp"
-    entries = project_entries(project)
+    try:
+        entries = project_entries(project)
+    except RecursionError:
+        raise ProjectError("cannot save: elements nested too deep", entry=str(location)) from None
     try:
         if folder:
             _write_folder(location, entries)
         else:
             _write_zip(location, entries)
     except OSError as e:
-        raise ProjectError(f"cannot save: {e.strerror or e}", entry=str(location)) from None
+        raise ProjectError(f"cannot save: {_reason(e)}", entry=str(location)) from None
     project.source = str(location)
+
+
+# ------------------------------------------------------------------ temporaries and recovery
+# Every temporary we make beside a target NAME is called ".NAME.PID.KIND.tmp" (PID: the saving
+# process; KIND: "XXXXXXXX" for a file, "new-XXXXXXXX" / "old-XXXXXXXX" for the two folders of a
+# folder swap).  A temporary whose process is gone is stale: the next open or save of NAME
+# removes it, after finishing an interrupted folder swap.
+
+def _temp_prefix(target: FsPath) -> str:
+    return f".{target.name}.{os.getpid()}."
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError, OverflowError):
+        return True  # somebody else's live process
+    return True
+
+
+def _stale_temporaries(target: FsPath) -> list[tuple[FsPath, str]]:
+    """Our temporaries beside ``target`` whose saving process is gone, with their KIND."""
+    prefix = "." + target.name + "."
+    out = []
+    try:
+        names = os.listdir(target.parent)
+    except OSError:
+        return []
+    for n in names:
+        if not (n.startswith(prefix) and n.endswith(".tmp")):
+            continue
+        pid_s, _, kind = n[len(prefix):-len(".tmp")].partition(".")
+        if pid_s.isdigit() and kind:
+            if _pid_alive(int(pid_s)):
+                continue
+        else:  # the unnamed temporaries of older versions: stale when an hour old
+            import time
+
+            try:
+                if time.time() - os.lstat(target.parent / n).st_mtime < 3600:
+                    continue
+            except OSError:
+                continue
+            kind = ""
+        out.append((target.parent / n, kind))
+    return out
+
+
+def _remove(path: FsPath) -> None:
+    try:
+        if stat.S_ISDIR(os.lstat(path).st_mode):
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
+def recover(location: str | os.PathLike) -> None:
+    """Finish or undo a folder save that was interrupted, then remove stale temporaries of ours.
+
+    A folder save renames NAME to ``.NAME.PID.old-X.tmp`` only once the complete new folder
+    ``.NAME.PID.new-X.tmp`` exists, so: NAME missing with both present -> the new one becomes
+    NAME; an ``old`` folder beside NAME -> its hidden entries (``.git`` ...) move into NAME and
+    it goes.  Everything else of ours that is stale is removed.  Errors are ignored (a read-only
+    place is still readable)."""
+    target = FsPath(location)
+    try:
+        stale = _stale_temporaries(target)
+        if not stale:
+            return
+        by_name = {p.name: (p, kind) for p, kind in stale}
+        for p, kind in stale:
+            if not kind.startswith("old-"):
+                continue
+            new = p.with_name(p.name.replace(".old-", ".new-", 1))
+            if not os.path.lexists(target):
+                if new.name in by_name and new.is_dir():
+                    os.rename(new, target)
+                else:
+                    os.rename(p, target)  # nothing newer: the old one comes back
+                    continue
+                _fsync_dir(target.parent)
+            if target.is_dir():
+                _carry_hidden(p, target)
+            _remove(p)
+        for p, _kind in stale:
+            if os.path.lexists(p):
+                _remove(p)
+    except OSError:
+        pass
+
+
+def _carry_hidden(old: FsPath, new: FsPath) -> None:
+    """Move what the reader skips (hidden entries such as ``.git``) from ``old`` into ``new``."""
+    todo = [""]
+    while todo:
+        rel = todo.pop()
+        try:
+            listing = list(os.scandir(old / rel if rel else old))
+        except OSError:
+            continue
+        for e in listing:
+            r = f"{rel}/{e.name}" if rel else e.name
+            if e.name.startswith("."):
+                dest = new / r
+                if not os.path.lexists(dest) and dest.parent.is_dir():
+                    os.rename(e.path, dest)
+            elif e.is_dir(follow_symlinks=False) and (new / r).is_dir():
+                todo.append(r)
+
+
+def _fsync_dir(path: FsPath) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def _write_zip(location: FsPath, entries: dict[str, bytes]) -> None:
     location.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + location.name + ".", suffix=".tmp", dir=location.parent)
+    recover(location)
+    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(location), suffix=".tmp", dir=location.parent)
     try:
         _set_mode(fd, location)
         with os.fdopen(fd, "wb") as f:
@@ -770,11 +1017,56 @@ def _write_zip(location: FsPath, entries: dict[str, bytes]) -> None:
 
 
 def _write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
-    location.mkdir(parents=True, exist_ok=True)
-    for name, data in entries.items():
-        target = location / name
-        target.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(target, data)
+    """All or nothing: the whole new folder is written and synced beside the old one, then the
+    two are swapped with two renames; a crash between them is finished by :func:`recover`."""
+    location = FsPath(os.path.realpath(location))
+    location.parent.mkdir(parents=True, exist_ok=True)
+    recover(location)
+    exists = os.path.lexists(location)
+    if exists and not location.is_dir():
+        raise NotADirectoryError(20, f"{location.name} exists and is not a folder")
+    umask = os.umask(0)
+    os.umask(umask)
+    new = FsPath(tempfile.mkdtemp(prefix=_temp_prefix(location) + "new-", suffix=".tmp", dir=location.parent))
+    old = new.with_name(new.name.replace(".new-", ".old-", 1))
+    swapped = False
+    try:
+        os.chmod(new, (os.stat(location).st_mode & 0o7777) if exists else (0o777 & ~umask))
+        dirs = {new}
+        for name, data in entries.items():
+            target = new / name
+            if not target.parent.is_dir():
+                target.parent.mkdir(parents=True, exist_ok=True)
+                for p in target.parents:
+                    if p == new:
+                        break
+                    dirs.add(p)
+            try:
+                mode = os.stat(location / name).st_mode & 0o7777
+            except OSError:
+                mode = 0o666 & ~umask
+            fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+        for d in dirs:
+            _fsync_dir(d)
+        if exists:
+            os.rename(location, old)
+            _fsync_dir(location.parent)
+        os.rename(new, location)
+        swapped = True
+        _fsync_dir(location.parent)
+        if exists:
+            _carry_hidden(old, location)
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        if not swapped:
+            if exists and not os.path.lexists(location) and os.path.isdir(old):
+                os.rename(old, location)
+            shutil.rmtree(new, ignore_errors=True)
+        raise
 
 
 def _set_mode(fd: int, target: FsPath) -> None:
@@ -793,7 +1085,8 @@ def _set_mode(fd: int, target: FsPath) -> None:
 def atomic_write(target: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``target`` so that a crash leaves either the old or the new file."""
     target = FsPath(target)
-    fd, tmp = tempfile.mkstemp(prefix="." + target.name + ".", suffix=".tmp", dir=target.parent)
+    recover(target)
+    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(target), suffix=".tmp", dir=target.parent)
     try:
         _set_mode(fd, target)
         with os.fdopen(fd, "wb") as f:

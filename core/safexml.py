@@ -12,6 +12,14 @@ import xml.etree.ElementTree as ET
 from xml.parsers import expat
 
 
+#: at most this many elements in one document: a few KiB of deflated ``<a/><a/>...`` must not
+#: become gigabytes of element objects (every element costs a few hundred bytes in memory)
+MAX_ELEMENTS = 200_000
+#: at most this deep: project documents are four levels deep; unknown elements are kept and
+#: written back, so a deep nest would otherwise overflow the stack on save
+MAX_DEPTH = 64
+
+
 class XmlError(Exception):
     def __init__(self, line: int, message: str):
         super().__init__(message)
@@ -25,9 +33,13 @@ class LElement(ET.Element):
     line: int = 0
 
 
-def parse(data: bytes) -> LElement:
-    """Parse ``data`` into an element tree; raise :class:`XmlError` with a line number."""
+def parse(data: bytes, *, max_elements: int = MAX_ELEMENTS, max_depth: int = MAX_DEPTH) -> LElement:
+    """Parse ``data`` into an element tree; raise :class:`XmlError` with a line number.
+
+    The work is bounded by the input: at most ``max_elements`` elements, ``max_depth`` levels.
+    """
     parser = expat.ParserCreate(namespace_separator=None)
+    count = [0]
     stack: list[LElement] = []
     root: list[LElement] = []
     text: list[str] = []
@@ -47,6 +59,11 @@ def parse(data: bytes) -> LElement:
 
     def start(tag: str, attrs: dict[str, str]) -> None:
         flush_text()
+        count[0] += 1
+        if count[0] > max_elements:
+            raise XmlError(parser.CurrentLineNumber, f"more than {max_elements} elements in one document; refused")
+        if len(stack) >= max_depth:
+            raise XmlError(parser.CurrentLineNumber, f"elements nested more than {max_depth} deep; refused")
         el = LElement(tag, attrs)
         el.line = parser.CurrentLineNumber
         if stack:
@@ -83,6 +100,8 @@ def parse(data: bytes) -> LElement:
         raise
     except expat.ExpatError as e:
         raise XmlError(e.lineno, f"malformed XML: {expat.ErrorString(e.code)} (column {e.offset + 1})") from None
+    except (UnicodeError, ValueError, OverflowError) as e:  # e.g. an encoding declaration expat cannot use
+        raise XmlError(parser.CurrentLineNumber or 1, f"malformed XML: {type(e).__name__}") from None
     if not root:
         raise XmlError(1, "no XML element found")
     return root[0]
