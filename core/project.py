@@ -520,6 +520,18 @@ class _Source:
         return ok or bool(self.entries)
 
 
+def _read_bounded(f, limit: int, chunk: int = 1 << 20) -> bytes:
+    """At most ``limit`` bytes, in chunks: memory follows the data, not a size field."""
+    parts, n = [], 0
+    while n < limit:
+        b = f.read(min(chunk, limit - n))
+        if not b:
+            break
+        parts.append(b)
+        n += len(b)
+    return b"".join(parts)
+
+
 def _reason(e: BaseException) -> str:
     return clean(getattr(e, "strerror", None) or e or type(e).__name__)
 
@@ -530,7 +542,7 @@ def _read_file(path: FsPath, rel: str) -> bytes:
     with os.fdopen(fd, "rb") as f:
         if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
             raise ProjectError([ProjectIssue(rel, None, "not a regular file; refused")])
-        data = f.read(MAX_ENTRY_BYTES + 1)
+        data = _read_bounded(f, MAX_ENTRY_BYTES + 1)
     if len(data) > MAX_ENTRY_BYTES:
         raise ProjectError([ProjectIssue(rel, None, f"file is larger than {MAX_ENTRY_BYTES // 2**20} MiB; refused")])
     return data
@@ -539,7 +551,7 @@ def _read_file(path: FsPath, rel: str) -> bytes:
 def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, name: str) -> bytes:
     """Read a member, never more than the limit even when its header lies about the size."""
     with zf.open(info) as f:
-        data = f.read(MAX_ENTRY_BYTES + 1)
+        data = _read_bounded(f, MAX_ENTRY_BYTES + 1)
     if len(data) > MAX_ENTRY_BYTES:
         raise ProjectError([ProjectIssue(name, None, f"entry unpacks to more than {MAX_ENTRY_BYTES // 2**20} MiB; refused")])
     return data

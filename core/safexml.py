@@ -100,8 +100,8 @@ def parse(data: bytes, *, max_elements: int = MAX_ELEMENTS, max_depth: int = MAX
         raise
     except expat.ExpatError as e:
         raise XmlError(e.lineno, f"malformed XML: {expat.ErrorString(e.code)} (column {e.offset + 1})") from None
-    except (UnicodeError, ValueError, OverflowError) as e:  # e.g. an encoding declaration expat cannot use
-        raise XmlError(parser.CurrentLineNumber or 1, f"malformed XML: {type(e).__name__}") from None
+    except (UnicodeError, LookupError, ValueError, OverflowError) as e:  # e.g. an encoding declaration expat cannot use
+        raise XmlError(parser.CurrentLineNumber or 1, f"cannot decode the XML: {e or type(e).__name__}") from None
     if not root:
         raise XmlError(1, "no XML element found")
     return root[0]

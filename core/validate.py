@@ -7,6 +7,7 @@ from . import geometry as geo
 from .collision import ConfigurationChecker
 from .model import Project
 from .project import ProjectIssue
+from .text import quote
 
 
 def validate(project: Project) -> list[ProjectIssue]:
@@ -23,15 +24,15 @@ def validate(project: Project) -> list[ProjectIssue]:
             issues.append(ProjectIssue(entry, line or None, f"{label}: {problem}"))
 
     wall = project.world.wall
-    shape_issue(world_entry, wall.line, f'wall "{wall.name}"' if wall.name else "wall", geo.polygon_problem(wall.points))
+    shape_issue(world_entry, wall.line, f"wall {quote(wall.name)}" if wall.name else "wall", geo.polygon_problem(wall.points))
     names: set[str] = set()
     for b in project.world.blocks:
-        shape_issue(world_entry, b.line, f'block "{b.name}"', geo.polygon_problem(b.points))
+        shape_issue(world_entry, b.line, f"block {quote(b.name)}", geo.polygon_problem(b.points))
         if b.name and b.name in names:
-            issues.append(ProjectIssue(world_entry, b.line or None, f'block "{b.name}": another block has this name'))
+            issues.append(ProjectIssue(world_entry, b.line or None, f"block {quote(b.name)}: another block has this name"))
         names.add(b.name)
     robot = project.robot
-    shape_issue(robot_entry, robot.shape_extras.line, f'robot "{robot.name}" shape', geo.polygon_problem(robot.shape))
+    shape_issue(robot_entry, robot.shape_extras.line, f"robot {quote(robot.name)} shape", geo.polygon_problem(robot.shape))
     kin = robot.kinematics
     if kin.max_turn is not None and not 0 < kin.max_turn <= math.pi:
         issues.append(ProjectIssue(robot_entry, kin.line or None, "kinematics: max-turn must be in (0, 180] degrees"))
@@ -47,7 +48,7 @@ def validate(project: Project) -> list[ProjectIssue]:
                                        f"{tag} ({where}): the robot is not inside the wall"))
         hits = checker.colliding_blocks(pose)
         if hits:
-            blocks = ", ".join(f'"{project.world.blocks[i].name}"' for i in hits)
+            blocks = ", ".join(quote(project.world.blocks[i].name) for i in hits)
             issues.append(ProjectIssue(robot_entry, pose.line or None,
                                        f"{tag} ({where}): the robot collides with block {blocks}"))
     return issues

@@ -5,9 +5,10 @@ import json
 import math
 import sys
 
-from ..geometry import angle_diff, area
+from ..geometry import angle_diff, area, polygon_problem
 from ..model import Project
 from ..project import ProjectError, ProjectIssue, read_project
+from ..text import clean
 
 
 def register(sub) -> None:
@@ -77,7 +78,7 @@ def run_check(args) -> int:
         print(issue, file=sys.stderr)
     if problems:
         return 2
-    print(f"{args.project}: ok ({project.name}: {len(project.world.blocks)} blocks, "
+    print(f"{clean(args.project)}: ok ({clean(project.name)}: {len(project.world.blocks)} blocks, "
           f"{project.world.vertex_count()} vertices" + (f", a valid {len(project.path)}-configuration path"
                                                        if project.path else "") + ")")
     return 0
@@ -86,15 +87,18 @@ def run_check(args) -> int:
 def describe(project: Project) -> dict:
     w, r, res = project.world, project.robot, project.resources
 
+    def poly_area(points):  # `info` reads without the checks: a shape may have 0 or 2 points
+        return round(area(points), 6) if polygon_problem(points) is None else None
+
     def pose(p):
         return {"x": p.x, "y": p.y, "theta": round(math.degrees(p.theta), 9)}
 
     return {
         "name": project.name,
         "description": project.description,
-        "wall": {"name": w.wall.name, "area_m2": round(area(w.wall.points), 6), "vertices": len(w.wall.points),
-                 "height": w.wall.height, "bounds": list(w.bounds())},
-        "blocks": [{"name": b.name, "vertices": len(b.points), "area_m2": round(area(b.points), 6),
+        "wall": {"name": w.wall.name, "area_m2": poly_area(w.wall.points), "vertices": len(w.wall.points),
+                 "height": w.wall.height, "bounds": list(w.bounds()) if w.wall.points else None},
+        "blocks": [{"name": b.name, "vertices": len(b.points), "area_m2": poly_area(b.points),
                     "height": b.height} for b in w.blocks],
         "robot": {"name": r.name, "vertices": len(r.shape), "kinematics": r.kinematics.type,
                   "max_turn_deg": None if r.kinematics.max_turn is None else round(math.degrees(r.kinematics.max_turn), 9),
@@ -118,17 +122,20 @@ def run_info(args) -> int:
         return 2
     info = describe(project)
     if args.json:
-        print(json.dumps(info))
+        print(json.dumps(info, allow_nan=False))
         return 0
-    print(f"Project   {info['name']}" + (f" - {info['description']}" if info["description"] else ""))
+    def m2(a):
+        return "no area (not a polygon)" if a is None else f"{a:g} m²"
+
+    print(f"Project   {clean(info['name'])}" + (f" - {clean(info['description'])}" if info["description"] else ""))
     wall = info["wall"]
-    print(f"Wall      {wall['name']}: {wall['vertices']} vertices, {wall['area_m2']:g} m², height {wall['height']:g} m")
+    print(f"Wall      {clean(wall['name'])}: {wall['vertices']} vertices, {m2(wall['area_m2'])}, height {wall['height']:g} m")
     print(f"Blocks    {len(info['blocks'])}" + "".join(
-        f"\n          {b['name']}: {b['vertices']} vertices, {b['area_m2']:g} m², height {b['height']:g} m"
+        f"\n          {clean(b['name'])}: {b['vertices']} vertices, {m2(b['area_m2'])}, height {b['height']:g} m"
         for b in info["blocks"]))
     rb = info["robot"]
     kin = rb["kinematics"] + (f" (max turn {rb['max_turn_deg']:g}°)" if rb["max_turn_deg"] else "")
-    print(f"Robot     {rb['name']}: {rb['vertices']}-vertex footprint, {kin}"
+    print(f"Robot     {clean(rb['name'])}: {rb['vertices']}-vertex footprint, {kin}"
           + (f", drives {rb['drives']}" if rb["drives"] else ""))
     for tag in ("start", "goal"):
         p = info[tag]
@@ -137,5 +144,5 @@ def run_info(args) -> int:
         print(f"Path      {info['path']['configurations']} configurations, {info['path']['length_m']:.3f} m")
     res = info["resources"]
     print(f"Resources {len(res['materials'])} materials, {len(res['textures'])} textures, {len(res['models'])} models;"
-          f" mappings {res['mappings'] or '-'}")
+          f" mappings {clean(res['mappings'] or '-')}")
     return 0
