@@ -82,48 +82,32 @@ DEFAULT_ROTATION_TOLERANCE = 0.005
 
 
 _PIECES_CACHE: dict[tuple, list[list[tuple[float, float]]]] = {}
+#: the most vertices of one convex piece: the checks pad every piece to the largest one and
+#: compare every axis with every vertex, so one 1000-vertex piece would cost a 1000 x 1000
+#: array per obstacle piece (gigabytes for a 2000-vertex star); a fan of small pieces covers
+#: the same area
+MAX_PIECE_VERTICES = 16
 
 
 def convex_pieces(points) -> list[list[tuple[float, float]]]:
     """A simple polygon as a list of convex polygons whose union it is (the polygon itself when
-    convex; otherwise its constrained Delaunay triangles merged greedily while convex).  The
-    decomposition of a shape is cached by its vertices relative to the first one, so many copies
-    of one shape (a world of identical blocks) are decomposed once."""
+    convex; otherwise ``geometry.convex_decomposition``: its constrained Delaunay triangles
+    merged a la Hertel-Mehlhorn, O(n log n)); no piece has more than ``MAX_PIECE_VERTICES``
+    vertices (a larger one is split into a fan).  The decomposition of a shape is cached by its vertices
+    relative to the first one, so many copies of one shape (a world of identical blocks) are
+    decomposed once."""
     pts = [(float(x), float(y)) for x, y in points]
     if geo.is_convex(pts):
-        return [pts]
+        return geo.split_convex(pts, MAX_PIECE_VERTICES)
     x0, y0 = pts[0]
     key = tuple((x - x0, y - y0) for x, y in pts)
     rel = _PIECES_CACHE.get(key)
     if rel is None:
-        rel = _convex_decomposition(geo.to_shapely(list(key)))
+        rel = geo.convex_decomposition(geo.to_shapely(list(key)), MAX_PIECE_VERTICES)
         if len(_PIECES_CACHE) > 4096:
             _PIECES_CACHE.clear()
         _PIECES_CACHE[key] = rel
     return [[(x + x0, y + y0) for x, y in piece] for piece in rel]
-
-
-def _convex_decomposition(poly) -> list[list[tuple[float, float]]]:
-    tris = [g for g in shapely.get_parts(shapely.constrained_delaunay_triangles(poly)) if g.area > 1e-15]
-    pieces = list(tris)
-    merged = True
-    while merged:
-        merged = False
-        for i in range(len(pieces)):
-            for j in range(i + 1, len(pieces)):
-                a, b = pieces[i], pieces[j]
-                shared = a.boundary.intersection(b.boundary)
-                if shared.length <= 1e-12:
-                    continue
-                u = shapely.union(a, b)
-                if u.geom_type == "Polygon" and abs(u.convex_hull.area - u.area) <= 1e-12 * max(1.0, u.area):
-                    pieces[i] = shapely.simplify(u.convex_hull, 0.0)
-                    del pieces[j]
-                    merged = True
-                    break
-            if merged:
-                break
-    return [geo.from_shapely(p) for p in pieces]
 
 
 def _pad(polys: list[list[tuple[float, float]]]) -> _np.ndarray:
@@ -196,7 +180,7 @@ class MotionChecker(ConfigurationChecker):
             x0, y0, x1, y1 = self.wall_box
             outside = shapely.box(x0 - margin, y0 - margin, x1 + margin, y1 + margin).difference(self.wall)
             for part in shapely.get_parts(outside):
-                for p in _convex_decomposition(part):
+                for p in geo.convex_decomposition(part, MAX_PIECE_VERTICES):
                     obs.append(p)
                     strict.append(False)
         self.n_obstacles = len(obs)

@@ -259,3 +259,106 @@ def wrap_angle(a: float) -> float:
 
 def as_points(values: Iterable[Iterable[float]]) -> Points:
     return [(float(x), float(y)) for x, y in values]
+
+
+# --------------------------------------------------------------------------- convex decomposition
+
+def convex_decomposition(poly, max_vertices: int | None = None) -> list[Points]:
+    """A polygon (a shapely ``Polygon``, holes allowed, or a point list) as convex pieces whose
+    union it is, in O(n log n): shapely's constrained Delaunay triangulation (GEOS), then
+    Hertel and Mehlhorn's merge -- every internal diagonal is removed when both its ends stay
+    convex -- which gives at most four times the fewest convex pieces.
+
+    Each piece is a counter-clockwise point list.  Triangles of no area are dropped.  With
+    ``max_vertices``, no piece has more vertices than that (:func:`split_convex`).
+    """
+    if not isinstance(poly, ShapelyPolygon):
+        poly = to_shapely(poly)
+    tris = shapely.get_coordinates(shapely.constrained_delaunay_triangles(poly)).reshape(-1, 4, 2)[:, :3]
+    if len(tris) == 0:
+        return []
+    # drop slivers of no area, orient every triangle counter-clockwise
+    cross = ((tris[:, 1, 0] - tris[:, 0, 0]) * (tris[:, 2, 1] - tris[:, 0, 1])
+             - (tris[:, 1, 1] - tris[:, 0, 1]) * (tris[:, 2, 0] - tris[:, 0, 0]))
+    tris = tris[np.abs(cross) > 2e-15]
+    cross = cross[np.abs(cross) > 2e-15]
+    cw = cross < 0
+    tris[cw] = tris[cw][:, ::-1]
+    # vertices by exact coordinates (the triangulation adds none)
+    flat = tris.reshape(-1, 2)
+    uniq, inv = np.unique(flat, axis=0, return_inverse=True)
+    inv = inv.reshape(-1, 3)
+    xy = uniq.tolist()
+    # half-edges: edge k of triangle t goes from inv[t, k] to inv[t, (k + 1) % 3]
+    n_he = 3 * len(inv)
+    origin = inv.reshape(-1).tolist()
+    nxt = [(h - h % 3) + (h % 3 + 1) % 3 for h in range(n_he)]
+    prv = [(h - h % 3) + (h % 3 + 2) % 3 for h in range(n_he)]
+    dest = [origin[g] for g in nxt]  # fixed: merging relinks faces, never moves an edge
+    alive = [True] * n_he
+    twin = {(origin[h], dest[h]): h for h in range(n_he)}
+
+    def convex_at(a_in: int, v: int, b_out: int) -> bool:
+        (x0, y0), (x1, y1), (x2, y2) = xy[a_in], xy[v], xy[b_out]
+        return (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1) >= 0.0
+
+    for h in range(n_he):
+        if not alive[h]:
+            continue
+        t = twin.get((dest[h], origin[h]))
+        if t is None or not alive[t] or t < h:
+            continue  # a boundary edge, or the diagonal was seen from its other side
+        a, b = origin[h], origin[t]
+        # merged face: ... prv[h] -> a -> nxt[t] ...  and  ... prv[t] -> b -> nxt[h] ...
+        if not (convex_at(origin[prv[h]], a, origin[nxt[nxt[t]]])
+                and convex_at(origin[prv[t]], b, origin[nxt[nxt[h]]])):
+            continue
+        ph, nh, pt, nt = prv[h], nxt[h], prv[t], nxt[t]
+        nxt[ph], prv[nt] = nt, ph
+        nxt[pt], prv[nh] = nh, pt
+        alive[h] = alive[t] = False
+    pieces: list[Points] = []
+    seen = [False] * n_he
+    for h in range(n_he):
+        if not alive[h] or seen[h]:
+            continue
+        ring = []
+        g = h
+        while not seen[g]:
+            seen[g] = True
+            ring.append(g)
+            g = nxt[g]
+        pts = [(float(xy[origin[g]][0]), float(xy[origin[g]][1])) for g in ring]
+        pieces.append(_drop_collinear(pts))
+    if max_vertices is not None:
+        pieces = [q for p in pieces for q in split_convex(p, max_vertices)]
+    return pieces
+
+
+def split_convex(points: Sequence[Point], max_vertices: int) -> list[Points]:
+    """A convex polygon as a fan of convex pieces of at most ``max_vertices`` (>= 3) vertices
+    each, all sharing its first vertex (the polygon itself when it is small enough)."""
+    pts = list(points)
+    m = max(3, int(max_vertices))
+    if len(pts) <= m:
+        return [pts]
+    out = []
+    i = 1
+    while i < len(pts) - 1:
+        j = min(i + m - 2, len(pts) - 1)
+        out.append([pts[0], *pts[i:j + 1]])
+        i = j
+    return out
+
+
+def _drop_collinear(pts: Points) -> Points:
+    """A convex ring without the vertices that lie exactly on the line of their neighbours."""
+    if len(pts) <= 3:
+        return pts
+    out = []
+    n = len(pts)
+    for i in range(n):
+        (x0, y0), (x1, y1), (x2, y2) = pts[i - 1], pts[i], pts[(i + 1) % n]
+        if (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1) != 0.0:
+            out.append(pts[i])
+    return out if len(out) >= 3 else pts
