@@ -397,6 +397,7 @@ class _Source:
         self.label = location.name or str(location)
         self.entries: dict[str, Callable[[], bytes]] = {}
         self.sizes: dict[str, int] = {}
+        self.verb = "cannot unpack"  # "cannot read" for a folder
 
     @classmethod
     def open(cls, location: FsPath, issues: list[ProjectIssue]) -> "_Source | None":
@@ -410,6 +411,7 @@ class _Source:
             issues.append(ProjectIssue(src.label, None, f"cannot read: {_reason(e)}"))
             return None
         if stat.S_ISDIR(st.st_mode):
+            src.verb = "cannot read"
             return src if src._open_folder(issues) else None
         if not stat.S_ISREG(st.st_mode):
             issues.append(ProjectIssue(src.label, None, "not a regular file or folder (a device, FIFO or socket); "
@@ -564,7 +566,7 @@ def _parse_entry(src: _Source, name: str, issues: list[ProjectIssue]) -> Element
         issues.extend(e.issues)
         return None
     except _UNPACK_ERRORS as e:
-        issues.append(ProjectIssue(name, None, f"cannot unpack: {_reason(e)}"))
+        issues.append(ProjectIssue(name, None, f"{src.verb}: {_reason(e)}"))
         return None
     if len(data) > MAX_XML_BYTES:
         issues.append(ProjectIssue(name, None, f"XML entry is larger than {MAX_XML_BYTES // 2**20} MiB; refused"))
@@ -663,7 +665,7 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
         except ProjectError as e:
             issues.extend(e.issues)
         except _UNPACK_ERRORS as e:
-            issues.append(ProjectIssue(name, None, f"cannot unpack: {_reason(e)}"))
+            issues.append(ProjectIssue(name, None, f"{src.verb}: {_reason(e)}"))
 
     if issues:
         raise ProjectError(issues)
@@ -945,8 +947,10 @@ def recover(location: str | os.PathLike) -> None:
     NAME; an ``old`` folder beside NAME -> its hidden entries (``.git`` ...) move into NAME and
     it goes.  Everything else of ours that is stale is removed.  Errors are ignored (a read-only
     place is still readable)."""
-    target = FsPath(location)
     try:
+        target = FsPath(os.path.realpath(location))
+        if not target.name:
+            return
         stale = _stale_temporaries(target)
         if not stale:
             return
