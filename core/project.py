@@ -456,8 +456,7 @@ class _Source:
                 ok = False
                 continue
             if info.file_size > MAX_ENTRY_BYTES:
-                issues.append(ProjectIssue(name, None, f"entry unpacks to {info.file_size // 2**20} MiB, more than "
-                                           f"the limit of {MAX_ENTRY_BYTES // 2**20} MiB; refused"))
+                issues.append(_too_big(name, f"entry unpacks to {info.file_size // 2**20} MiB"))
                 ok = False
                 continue
             total += info.file_size
@@ -505,8 +504,7 @@ class _Source:
                     ok = False
                     continue
                 if st.st_size > MAX_ENTRY_BYTES:
-                    issues.append(ProjectIssue(rel, None, f"file is {st.st_size // 2**20} MiB, more than the limit of "
-                                               f"{MAX_ENTRY_BYTES // 2**20} MiB; refused"))
+                    issues.append(_too_big(rel, f"file is {st.st_size // 2**20} MiB"))
                     ok = False
                     continue
                 total += st.st_size
@@ -520,6 +518,11 @@ class _Source:
                                                f"{MAX_TOTAL_BYTES // 2**20} MiB"))
                     return False
         return ok or bool(self.entries)
+
+
+def _too_big(name: str, what: str) -> ProjectIssue:
+    """The one rule for an entry's size, in archives and folders alike."""
+    return ProjectIssue(name, None, f"{what}, more than the limit of {MAX_ENTRY_BYTES // 2**20} MiB; refused")
 
 
 def _read_bounded(f, limit: int, chunk: int = 1 << 20) -> bytes:
@@ -546,7 +549,7 @@ def _read_file(path: FsPath, rel: str) -> bytes:
             raise ProjectError([ProjectIssue(rel, None, "not a regular file; refused")])
         data = _read_bounded(f, MAX_ENTRY_BYTES + 1)
     if len(data) > MAX_ENTRY_BYTES:
-        raise ProjectError([ProjectIssue(rel, None, f"file is larger than {MAX_ENTRY_BYTES // 2**20} MiB; refused")])
+        raise ProjectError([_too_big(rel, "file has grown")])
     return data
 
 
@@ -555,7 +558,7 @@ def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, name: str) -> bytes
     with zf.open(info) as f:
         data = _read_bounded(f, MAX_ENTRY_BYTES + 1)
     if len(data) > MAX_ENTRY_BYTES:
-        raise ProjectError([ProjectIssue(name, None, f"entry unpacks to more than {MAX_ENTRY_BYTES // 2**20} MiB; refused")])
+        raise ProjectError([_too_big(name, "entry unpacks to more than its header says")])
     return data
 
 

@@ -185,26 +185,18 @@ def _patch_names(raw: bytes, old: bytes, new: bytes) -> bytes:
     out = bytearray()
     i = 0
     while i < len(raw):
-        if raw[i:i + 4] == b"PK\x03\x04" and i + 30 <= len(raw):
-            n, m = struct.unpack_from("<HH", raw, i + 26)
-            name = raw[i + 30:i + 30 + n]
-            if name == old:
-                hdr = bytearray(raw[i:i + 30])
-                struct.pack_into("<H", hdr, 26, len(new))
-                out += hdr + new
-                i += 30 + n
-                continue
-        if raw[i:i + 4] == b"PK\x01\x02" and i + 46 <= len(raw):
-            n = struct.unpack_from("<H", raw, i + 28)[0]
-            name = raw[i + 46:i + 46 + n]
-            if name == old:
-                hdr = bytearray(raw[i:i + 46])
-                struct.pack_into("<H", hdr, 28, len(new))
-                out += hdr + new
-                i += 46 + n
-                continue
-        out.append(raw[i])
-        i += 1
+        for magic, fixed, len_at in ((b"PK\x03\x04", 30, 26), (b"PK\x01\x02", 46, 28)):  # local, central
+            if raw[i:i + 4] == magic and i + fixed <= len(raw):
+                n = struct.unpack_from("<H", raw, i + len_at)[0]
+                if raw[i + fixed:i + fixed + n] == old:
+                    hdr = bytearray(raw[i:i + fixed])
+                    struct.pack_into("<H", hdr, len_at, len(new))
+                    out += hdr + new
+                    i += fixed + n
+                    break
+        else:
+            out.append(raw[i])
+            i += 1
     return bytes(out)
 
 
