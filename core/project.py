@@ -16,6 +16,7 @@ import re
 import shutil
 import stat
 import tempfile
+import time
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -455,17 +456,25 @@ class _Source:
                 issues.append(ProjectIssue(raw, None, f"the archive holds {name!r} twice (as {raw!r} too); refused"))
                 ok = False
                 continue
-            if info.file_size > MAX_ENTRY_BYTES:
-                issues.append(_too_big(name, f"entry unpacks to {info.file_size // 2**20} MiB"))
+            if not src._add(name, info.file_size, "entry unpacks to", issues,
+                            lambda info=info, name=name: _read_member(zf, info, name)):
                 ok = False
                 continue
             total += info.file_size
-            src.sizes[name] = info.file_size
-            src.entries[name] = (lambda info=info, name=name: _read_member(zf, info, name))
         if total > MAX_TOTAL_BYTES:
             issues.append(ProjectIssue(src.label, None, f"the archive unpacks to more than {MAX_TOTAL_BYTES // 2**20} MiB; refused"))
             return None
         return src if ok or src.entries else None
+
+    def _add(self, name: str, size: int, what: str, issues: list[ProjectIssue],
+             reader: Callable[[], bytes]) -> bool:
+        """Admit one entry of ``size`` bytes (the size rule of archives and folders alike)."""
+        if size > MAX_ENTRY_BYTES:
+            issues.append(_too_big(name, f"{what} {size // 2**20} MiB"))
+            return False
+        self.sizes[name] = size
+        self.entries[name] = reader
+        return True
 
     def _open_folder(self, issues: list[ProjectIssue]) -> bool:
         """Walk the folder (no symbolic link followed, hidden entries skipped), refusing what is too
@@ -503,13 +512,11 @@ class _Source:
                     issues.append(ProjectIssue(rel, None, "not a regular file (a device, FIFO or socket); refused"))
                     ok = False
                     continue
-                if st.st_size > MAX_ENTRY_BYTES:
-                    issues.append(_too_big(rel, f"file is {st.st_size // 2**20} MiB"))
+                if not self._add(rel, st.st_size, "file is", issues,
+                                 lambda p=FsPath(e.path), rel=rel: _read_file(p, rel)):
                     ok = False
                     continue
                 total += st.st_size
-                self.sizes[rel] = st.st_size
-                self.entries[rel] = (lambda p=FsPath(e.path), rel=rel: _read_file(p, rel))
                 if len(self.entries) > MAX_ENTRIES:
                     issues.append(ProjectIssue(self.label, None, f"more than {MAX_ENTRIES} files"))
                     return False
@@ -920,8 +927,6 @@ def _stale_temporaries(target: FsPath) -> list[tuple[FsPath, str]]:
             if _pid_alive(int(pid_s)):
                 continue
         else:  # the unnamed temporaries of older versions: stale when an hour old
-            import time
-
             try:
                 if time.time() - os.lstat(target.parent / n).st_mtime < 3600:
                     continue
