@@ -453,7 +453,8 @@ class _Source:
                 ok = False
                 continue
             if name in src.entries:
-                issues.append(ProjectIssue(raw, None, f"the archive holds {name!r} twice (as {raw!r} too); refused"))
+                also = f" (also as {raw!r})" if raw != name else ""
+                issues.append(ProjectIssue(raw, None, f"the archive holds {name!r} twice{also}; refused"))
                 ok = False
                 continue
             if not src._add(name, info.file_size, "entry unpacks to", issues,

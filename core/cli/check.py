@@ -9,6 +9,7 @@ from ..geometry import angle_diff, area, polygon_problem
 from ..model import Project
 from ..project import ProjectError, ProjectIssue, read_project
 from ..text import clean
+from . import fail
 
 
 def register(sub) -> None:
@@ -122,7 +123,11 @@ def run_info(args) -> int:
         return 2
     info = describe(project)
     if args.json:
-        print(json.dumps(info, allow_nan=False))
+        try:
+            text = json.dumps(info, allow_nan=False)
+        except ValueError:  # a number that JSON cannot hold: the reader's range should make this impossible
+            return fail(f"{clean(args.project)}: the project holds a number that is not finite; refused")
+        print(text)
         return 0
     def m2(a):
         return "no area (not a polygon)" if a is None else f"{a:g} m²"

@@ -104,8 +104,13 @@ def test_a_member_name_flagged_utf8_that_is_not_utf8_is_refused(tmp_path):
 
 def test_two_names_for_one_member_are_refused(tmp_path):
     (tmp_path / "t.mrp").write_bytes(raw_zip(DEFAULT + [("./world.xml", WORLD)]))
-    found = issues_of(tmp_path / "t.mrp")
-    assert any("holds 'world.xml' twice" in s for s in found), found
+    assert issues_of(tmp_path / "t.mrp") == ["./world.xml: the archive holds 'world.xml' twice (also as './world.xml'); refused"]
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # zipfile warns about writing a name twice
+        (tmp_path / "u.mrp").write_bytes(raw_zip(DEFAULT + [("robot.xml", ROBOT)]))
+    assert issues_of(tmp_path / "u.mrp") == ["robot.xml: the archive holds 'robot.xml' twice; refused"]
 
 
 # ---------------------------------------------------------------- not files, endless files
