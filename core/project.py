@@ -399,10 +399,26 @@ class _Source:
         self.entries: dict[str, Callable[[], bytes]] = {}
         self.sizes: dict[str, int] = {}
         self.verb = "cannot unpack"  # "cannot read" for a folder
+        self._files: list = []  # what close() closes (an archive's file and ZipFile)
+
+    def close(self) -> None:
+        for f in self._files:
+            try:
+                f.close()
+            except OSError:
+                pass
+        self._files.clear()
 
     @classmethod
     def open(cls, location: FsPath, issues: list[ProjectIssue]) -> "_Source | None":
         src = cls(location)
+        if src._open(issues) is None:
+            src.close()
+            return None
+        return src
+
+    def _open(self, issues: list[ProjectIssue]) -> "_Source | None":
+        src, location = self, self.location
         try:
             st = os.stat(location)  # never blocks, not even on a FIFO
         except FileNotFoundError:
@@ -419,7 +435,14 @@ class _Source:
                                        "refused"))
             return None
         try:
-            zf = zipfile.ZipFile(location)
+            # opened without blocking and checked again: it may have become a FIFO since stat()
+            f = _open_regular(location)
+            if f is None:
+                issues.append(ProjectIssue(src.label, None, "not a regular file; refused"))
+                return None
+            src._files.append(f)
+            zf = zipfile.ZipFile(f)
+            src._files.insert(0, zf)
             infos = zf.infolist()
         except zipfile.BadZipFile:
             issues.append(ProjectIssue(src.label, None, "not a project file: a .mrp must be a ZIP archive"))
@@ -549,12 +572,23 @@ def _reason(e: BaseException) -> str:
     return clean(getattr(e, "strerror", None) or e or type(e).__name__)
 
 
+def _open_regular(path: FsPath, *, follow: bool = True):
+    """``path`` opened for reading if it is a regular file (else None), without ever blocking
+    (a FIFO opened without O_NONBLOCK waits for a writer forever)."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | (0 if follow else getattr(os, "O_NOFOLLOW", 0))
+    fd = os.open(path, flags)
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        return None
+    return os.fdopen(fd, "rb")
+
+
 def _read_file(path: FsPath, rel: str) -> bytes:
     """Read a folder's file, never more than the limit even when it grew since the walk."""
-    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0))
-    with os.fdopen(fd, "rb") as f:
-        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
-            raise ProjectError([ProjectIssue(rel, None, "not a regular file; refused")])
+    f = _open_regular(path, follow=False)
+    if f is None:
+        raise ProjectError([ProjectIssue(rel, None, "not a regular file; refused")])
+    with f:
         data = _read_bounded(f, MAX_ENTRY_BYTES + 1)
     if len(data) > MAX_ENTRY_BYTES:
         raise ProjectError([_too_big(rel, "file has grown")])
@@ -601,6 +635,13 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
     src = _Source.open(location, issues)
     if src is None:
         raise ProjectError(issues)
+    try:
+        return _read_source(src, location, issues, check)
+    finally:
+        src.close()
+
+
+def _read_source(src: "_Source", location: FsPath, issues: list[ProjectIssue], check: bool) -> Project:
     project = Project(source=str(location))
     manifest_name = "project.xml"
     if manifest_name not in src.entries:
