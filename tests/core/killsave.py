@@ -14,7 +14,6 @@ Run as a script, this module is the child: ``killsave.py FOLDER step N`` or ``FO
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import sys

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from core.cli import main as mrs
-from core.model import Pose, Project
-from core.project import (MAX_ENTRY_BYTES, MAX_MAGNITUDE, ProjectError, project_entries, read_project,
+from core.model import Pose
+from core.project import (MAX_ENTRY_BYTES, MAX_MAGNITUDE, ProjectError, read_project,
                           save_project)
 from core.safexml import MAX_DEPTH, MAX_ELEMENTS
 from core.text import clean, quote
