@@ -81,7 +81,13 @@ class Wall(Shape):
 
 @dataclass
 class Block(Shape):
-    """An obstacle: the robot must not touch it."""
+    """An obstacle: the robot must not touch it.
+
+    ``known`` False (``known="false"`` in ``world.xml``) hides the block from the planner: it
+    is in the real world the simulation moves in, and the robot finds it with its sensor
+    (``core.drive_loop``)."""
+
+    known: bool = True
 
 
 @dataclass
@@ -108,6 +114,12 @@ class World(Extras):
 
     def vertex_count(self) -> int:
         return len(self.wall.points) + sum(len(b.points) for b in self.blocks)
+
+    def known_world(self) -> "World":
+        """The world as the planner knows it: the wall and the known blocks (shared, not copied)."""
+        if all(b.known for b in self.blocks):
+            return self
+        return World(wall=self.wall, blocks=[b for b in self.blocks if b.known], units=self.units)
 
 
 @dataclass

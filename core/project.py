@@ -168,7 +168,14 @@ def _read_shape(doc: _Doc, el: Element, cls: type[Shape], default_height: float)
     pts, _ = doc.points(el)
     height = doc.num(el, "height", default_height, positive=True)
     shape = cls(name=el.get("name", ""), points=pts, height=height, material=el.get("material"))
-    _apply(shape, _extras(el, {"name", "height", "material"}, {"point"}))
+    known_attrs = {"name", "height", "material"}
+    if isinstance(shape, Block):
+        known_attrs.add("known")
+        raw = el.get("known", "true")
+        if raw.strip() not in ("true", "false"):
+            doc.issue(el, f"{doc.label(el)}: known={raw!r} must be true or false")
+        shape.known = raw.strip() != "false"
+    _apply(shape, _extras(el, known_attrs, {"point"}))
     return shape
 
 
@@ -609,6 +616,8 @@ def world_xml(world: World) -> Element:
         attrs = {"name": shape.name, "height": _fmt(shape.height)}
         if shape.material:
             attrs["material"] = shape.material
+        if isinstance(shape, Block) and not shape.known:
+            attrs["known"] = "false"
         el = SubElement(root, tag, attrs)
         _points_el(el, shape.points)
         _put_extras(el, shape)

@@ -47,7 +47,8 @@ def validate(project: Project) -> list[ProjectIssue]:
                                        f"{tag} ({where}): the robot is not inside the wall"))
         hits = checker.colliding_blocks(pose)
         if hits:
-            blocks = ", ".join(f'"{project.world.blocks[i].name}"' for i in hits)
+            blocks = ", ".join(f'"{project.world.blocks[i].name}"'
+                               + ("" if project.world.blocks[i].known else " (known=\"false\")") for i in hits)
             issues.append(ProjectIssue(robot_entry, pose.line or None,
                                        f"{tag} ({where}): the robot collides with block {blocks}"))
     return issues

@@ -56,10 +56,11 @@ def path_problems(project: Project) -> list[ProjectIssue]:
     from ..planning import path_is_valid
     from ..collision import MotionChecker
 
-    checker = MotionChecker(project.world, r)
-    if not path_is_valid(project.world, r, path, checker=checker):
+    world = project.world.known_world()  # a path is planned on the known map (blocks known="false" left out)
+    checker = MotionChecker(world, r)
+    if not path_is_valid(world, r, path, checker=checker):
         # the first prefix that is no longer valid ends at the culprit motion
-        k = next((k for k in range(1, len(c)) if not path_is_valid(project.world, r, c[:k + 1], checker=checker)),
+        k = next((k for k in range(1, len(c)) if not path_is_valid(world, r, c[:k + 1], checker=checker)),
                  len(c) - 1)
         what = ("collides, leaves the wall or turns more than max-turn" if r.kinematics.is_differential
                 else "collides or leaves the wall")

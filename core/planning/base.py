@@ -43,7 +43,8 @@ class PlanningProblem:
 
     @classmethod
     def from_project(cls, project: Project, **kwargs) -> "PlanningProblem":
-        return cls(world=project.world, robot=project.robot, start=project.robot.start, goal=project.robot.goal,
+        # the planner plans on what it knows: blocks marked known="false" are left out
+        return cls(world=project.world.known_world(), robot=project.robot, start=project.robot.start, goal=project.robot.goal,
                    **kwargs)
 
 
