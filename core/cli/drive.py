@@ -1,0 +1,72 @@
+"""``mrs drive PROJECT [--json] [--seed N] [--timeout S]``: drive the robot on simulated CiA 402
+drives over a virtual CAN bus, sensing blocks the map does not show and re-planning
+(``core.drive_loop``, ``docs/sensing.md``).
+
+Exit codes: 0 the goal was reached, 1 it was not (no path, aborted, a time limit), 2 bad input.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("drive", help="drive the robot in simulation: sense unknown blocks, stop, re-plan")
+    p.add_argument("project", metavar="PROJECT")
+    p.add_argument("--json", action="store_true", help="print one JSON object (reached, stop_reason, replans, "
+                                                       "replan_times_s, distance_m, trajectory, events, ...)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the sensor noise and the planners (default 1)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-clock limit of the whole run in seconds (default: none)")
+    p.add_argument("--max-time", type=float, default=600.0, metavar="S",
+                   help="limit of simulated time in seconds (default 600)")
+    p.add_argument("--margin", type=float, default=None, metavar="METRES",
+                   help="safety margin around every obstacle (default 0.05)")
+    p.set_defaults(func=run)
+
+
+def _positive(value, name: str) -> str | None:
+    if value is None:
+        return None
+    if not (math.isfinite(value) and value > 0):
+        return f"mrs drive: {name} must be a positive number of seconds/metres, not {value!r}"
+    return None
+
+
+def run(args) -> int:
+    from ..drive_loop import DriveConfig, DriveSetupError, run_drive
+    from .check import load_or_report
+
+    for value, name in ((args.timeout, "--timeout"), (args.max_time, "--max-time"), (args.margin, "--margin")):
+        problem = _positive(value, name)
+        if problem:
+            print(problem, file=sys.stderr)
+            return 2
+    project = load_or_report(args.project)
+    if project is None:
+        return 2
+    kwargs = {"timeout": args.timeout, "max_time": args.max_time}
+    if args.margin is not None:
+        kwargs["margin"] = args.margin
+    try:
+        config = DriveConfig(**kwargs)
+        result = run_drive(project, seed=args.seed, config=config)
+    except DriveSetupError as e:
+        print(f"{args.project}: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        raise
+    except Exception as e:  # a bus or planner failure must not become a traceback
+        print(f"{args.project}: the drive failed: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result.as_json()))
+    else:
+        for ev in result.events:
+            print(f"{ev.time:8.2f} s  {ev.kind:<9} {ev.message}")
+        print(f"{args.project}: {result.message}; {result.replans} re-plans, {result.distance_m:.2f} m driven, "
+              f"{result.sim_time_s:.1f} s simulated")
+    if not result.reached:
+        print(f"{args.project}: {result.message}", file=sys.stderr)
+    return 0 if result.reached else 1

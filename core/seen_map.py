@@ -1,0 +1,136 @@
+"""What the robot has seen that its map does not show: an occupancy grid of unexplained hits,
+merged into inflated polygons the planner and the motion checker take as blocks.
+
+- A scan's hit point is *explained* when it lies within ``tolerance`` of an edge of the known
+  map (the wall or a known block): ``tolerance`` = 5 noise standard deviations + 5 mm, so a
+  return from a known edge is taken for an obstacle with probability below 1e-6 per ray.
+- An unexplained hit marks the grid cell (``cell`` metres square, default 5 cm) it falls in.
+  Cells are only ever added (the world is static); memory is bounded by the cells the sensor
+  can reach (the wall's area / cell²).
+- :meth:`SeenMap.polygons` is the union of the marked cells grown by ``inflation`` (mitred, so
+  never smaller than a round offset), simplified by at most ``simplify`` metres *after*
+  growing by that much more, and with holes filled: every returned polygon contains the cells
+  grown by ``inflation``.  The drive loop takes ``inflation`` = the safety margin + 3 noise
+  standard deviations (``docs/sensing.md``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from .model import World
+from .sensing import Scan, SegmentWorld
+
+__all__ = ["SeenMap", "point_segment_distance"]
+
+
+def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Distance from each point (k, 2) to the nearest of the segments (m, 4); ``inf`` without segments."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not len(segments):
+        return np.full(len(points), np.inf)
+    ax, ay = segments[:, 0], segments[:, 1]
+    ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
+    px = points[:, 0:1] - ax
+    py = points[:, 1:2] - ay
+    ee = ex * ex + ey * ey
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ee > 0, (px * ex + py * ey) / ee, 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    dx, dy = px - t * ex, py - t * ey
+    return np.sqrt(dx * dx + dy * dy).min(axis=1)
+
+
+@dataclass
+class SeenMap:
+    """Unexplained hits on a grid; ``known`` is the map the planner was given."""
+
+    known: World
+    cell: float = 0.05
+    tolerance: float = 0.055
+    inflation: float = 0.08
+    simplify: float = 0.01
+    cells: set[tuple[int, int]] = field(default_factory=set)
+    _known_segments: SegmentWorld = field(init=False, repr=False)
+    _polygons: list | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not (self.cell > 0 and self.tolerance >= 0 and self.inflation >= 0 and self.simplify >= 0):
+            raise ValueError("cell must be positive; tolerance, inflation and simplify >= 0")
+        self._known_segments = SegmentWorld.from_world(self.known)
+
+    def unexplained(self, scan: Scan) -> np.ndarray:
+        """The scan's hit points (k, 2) farther than ``tolerance`` from every known edge."""
+        pts = scan.points()
+        if not len(pts):
+            return pts
+        ox, oy, _ = scan.origin
+        segs = self._known_segments.near(ox, oy, scan.range_max + self.tolerance)
+        return pts[point_segment_distance(pts, segs) > self.tolerance]
+
+    def add(self, scan: Scan) -> list[tuple[int, int]]:
+        """Mark the cells of the scan's unexplained hits; returns the newly marked cells."""
+        pts = self.unexplained(scan)
+        new = []
+        for ix, iy in np.floor(pts / self.cell).astype(np.int64).tolist():
+            key = (int(ix), int(iy))
+            if key not in self.cells:
+                self.cells.add(key)
+                new.append(key)
+        if new:
+            self._polygons = None
+        return new
+
+    def add_points(self, points) -> list[tuple[int, int]]:
+        """Mark the cells of world points directly (tests, injected obstacles)."""
+        new = []
+        for ix, iy in np.floor(np.asarray(points, dtype=float).reshape(-1, 2) / self.cell).astype(np.int64).tolist():
+            key = (int(ix), int(iy))
+            if key not in self.cells:
+                self.cells.add(key)
+                new.append(key)
+        if new:
+            self._polygons = None
+        return new
+
+    def cell_boxes(self) -> list[tuple[float, float, float, float]]:
+        c = self.cell
+        return [(ix * c, iy * c, (ix + 1) * c, (iy + 1) * c) for ix, iy in sorted(self.cells)]
+
+    def polygons(self) -> list[list[tuple[float, float]]]:
+        """The seen obstacles as simple polygons (counter-clockwise point lists), see the module doc."""
+        if self._polygons is not None:
+            return self._polygons
+        out: list[list[tuple[float, float]]] = []
+        if self.cells:
+            boxes = shapely.box(*np.asarray(self.cell_boxes()).T)
+            merged = shapely.union_all(boxes)
+            grown = merged.buffer(self.inflation + self.simplify, join_style="mitre", mitre_limit=10.0)
+            for part in shapely.get_parts(grown):
+                shell = shapely.Polygon(part.exterior)  # holes filled: a hole is unreachable anyway
+                if self.simplify > 0:
+                    simple = shapely.simplify(shell, self.simplify, preserve_topology=True)
+                    # simplification moves the boundary by at most `simplify`: still covers the grown cells
+                    shell = simple if simple.is_valid and not simple.is_empty else shell
+                shell = shapely.geometry.polygon.orient(shell, 1.0)
+                pts = [(float(x), float(y)) for x, y in list(shell.exterior.coords)[:-1]]
+                if len(pts) >= 3:
+                    out.append(pts)
+        self._polygons = out
+        return out
+
+    @staticmethod
+    def tolerance_for(noise_sd: float) -> float:
+        """The explained-hit tolerance for a sensor's noise: 5 standard deviations + 5 mm."""
+        return 5.0 * noise_sd + 0.005
+
+    @staticmethod
+    def inflation_for(noise_sd: float, margin: float) -> float:
+        """How much seen cells grow: the safety margin + 3 noise standard deviations."""
+        return margin + 3.0 * noise_sd
+
+    def __len__(self) -> int:
+        return len(self.cells)
+
