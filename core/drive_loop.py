@@ -506,9 +506,9 @@ class _Loop:
         """Scan, update the seen map; True when the rest of the path would now collide."""
         scan = self.cfg.sensor.scan(self.real, self.pose, rng=self.rng, time=self.t)
         self.scans += 1
+        before = len(self.seen)
         if self.inject is not None:
             self.inject(self.t, self.seen)
-        before = len(self.seen)
         new = self.seen.add(scan)
         if self.observer is not None:
             self.observer("scan", {"time": self.t, "pose": self.pose, "scan": scan,
@@ -518,7 +518,7 @@ class _Loop:
         blocked = self.remaining_collides(traj, motion)
         if blocked is not None:
             self.event("obstacle", f"obstacle seen: the path collides {blocked:.2f} m ahead",
-                       cells=len(new), ahead_m=round(blocked, 4))
+                       cells=len(self.seen) - before, ahead_m=round(blocked, 4))
             return True
         return False
 
