@@ -72,19 +72,10 @@ class SeenMap:
 
     def add(self, scan: Scan) -> list[tuple[int, int]]:
         """Mark the cells of the scan's unexplained hits; returns the newly marked cells."""
-        pts = self.unexplained(scan)
-        new = []
-        for ix, iy in np.floor(pts / self.cell).astype(np.int64).tolist():
-            key = (int(ix), int(iy))
-            if key not in self.cells:
-                self.cells.add(key)
-                new.append(key)
-        if new:
-            self._polygons = None
-        return new
+        return self.add_points(self.unexplained(scan))
 
     def add_points(self, points) -> list[tuple[int, int]]:
-        """Mark the cells of world points directly (tests, injected obstacles)."""
+        """Mark the cells of world points (the scan's unexplained hits, or injected obstacles)."""
         new = []
         for ix, iy in np.floor(np.asarray(points, dtype=float).reshape(-1, 2) / self.cell).astype(np.int64).tolist():
             key = (int(ix), int(iy))
