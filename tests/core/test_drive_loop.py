@@ -203,3 +203,28 @@ def test_known_edges_are_explained_and_unknown_ones_are_seen(seed):
     grown = shapely.union_all([shapely.box(*b) for b in seen.cell_boxes()]).buffer(seen.inflation)
     polys = shapely.union_all([shapely.Polygon(p) for p in seen.polygons()])
     assert polys.buffer(1e-9).covers(grown)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_generated_rooms_with_unknown_boxes_never_touch_the_real_world(seed):
+    """Rooms with a few random known and unknown boxes (none under the start or the goal): the run
+    reaches the goal or says no path, the drives stand at the end, and the driven trajectory
+    never touches the real world."""
+    rng = np.random.default_rng(100 + seed)
+    start, goal = Pose(1.0, 1.0, 0.0), Pose(9.0, 7.0, math.pi / 2)
+    keep_out = shapely.union_all([shapely.Point(start.x, start.y).buffer(1.0), shapely.Point(goal.x, goal.y).buffer(1.0)])
+    blocks = []
+    while len(blocks) < 6:
+        c = (float(rng.uniform(1.5, 8.5)), float(rng.uniform(1.5, 6.5)))
+        pts = geo.rectangle(float(rng.uniform(0.3, 1.2)), float(rng.uniform(0.3, 1.2)), c)
+        if geo.to_shapely(pts).intersects(keep_out):
+            continue
+        blocks.append(Block(name=f"b{len(blocks)}", points=pts, known=len(blocks) % 2 == 0))
+    p = Project(name="g", world=World(wall=Wall(points=geo.rectangle(10, 8, (5, 4))), blocks=blocks),
+                robot=omni_robot(start, goal))
+    r = run_drive(p, seed=seed, config=DriveConfig(max_time=200.0, max_iterations=5000))
+    assert r.stop_reason in ("reached", "no-path"), r.message
+    assert r.drives_stopped
+    assert real_collisions(p, r.trajectory) == 0
+    if r.reached:
+        assert r.final_pose.distance(goal) <= 0.01
