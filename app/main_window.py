@@ -38,6 +38,7 @@ TOOLS = {
     "build_rrt": ("app.build_rrt", "BuildRRTWindow", "Build RRT"),
     "world_editor": ("app.world_editor", "WorldEditor", "World editor"),
     "command_editor": ("app.command_editor", "CommandEditor", "Command editor"),
+    "drive_sensing": ("app.drive_sensing", "DriveSensingWindow", "Drive with sensing"),
 }
 
 
@@ -186,6 +187,9 @@ class MainWindow(QMainWindow):
         s.addActions([self.act_run, self.act_pause, self.act_stop])
         s.addSeparator()
         s.addActions([self.act_first, self.act_previous, self.act_next, self.act_last])
+        s.addSeparator()
+        s.addAction(self._action("&Drive with sensing...", lambda: self.open_tool("drive_sensing"),
+                                 tip="Drive on simulated CANopen drives, sense unknown blocks, re-plan"))
         h = mb.addMenu("&Help")
         h.addAction(self.act_about)
         self._fill_recent_menu()

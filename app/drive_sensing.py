@@ -1,0 +1,394 @@
+"""*Simulation → Drive with sensing*: the drive-sense-re-plan loop (``core.drive_loop``) live.
+
+The loop runs in a worker thread (never on the GUI thread) on simulated CiA 402 drives over a
+virtual CAN bus.  It paces itself to real time times the speed factor (or runs as fast as it
+can) and can be paused and aborted at any time; an abort quick-stops the drives.  The worker
+only stores its latest snapshot and appends events under a lock; a GUI timer picks them up at
+about 30 frames per second, so a fast run never floods the event loop.
+
+The picture: the known map (grey), the blocks the map does not know (dashed red, the real
+world), what the robot has seen (orange), the last scan's hits (blue dots), the previous plan
+(faint dashed) and the current one (orange), the driven trajectory (red) and the robot.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtGui import QBrush, QColor, QPen
+from PySide6.QtWidgets import (QComboBox, QGraphicsPathItem, QHBoxLayout, QLabel, QMainWindow, QPlainTextEdit,
+                               QPushButton, QSpinBox, QSplitter, QVBoxLayout, QWidget)
+
+from core.engine import MobileRobotEngine
+from core.model import Path, Project
+from .rrt_plot import WorldPlot, polygon_path
+
+#: speed factors offered (simulated seconds per wall-clock second); 0 = as fast as possible
+SPEEDS = (("1x (real time)", 1.0), ("2x", 2.0), ("5x", 5.0), ("10x", 10.0), ("as fast as possible", 0.0))
+
+
+@dataclass
+class Snapshot:
+    time: float = 0.0
+    pose: object = None
+    hits: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    seen: list = field(default_factory=list)
+    path: Path | None = None
+    trajectory: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    seq: int = 0
+
+
+class DriveWorker:
+    """Runs ``run_drive`` in a thread; thread-safe pause / resume / abort and snapshot."""
+
+    def __init__(self, project: Project, seed: int, speed: float):
+        self.project = project
+        self.seed = seed
+        self.speed = float(speed)
+        self.cancel = threading.Event()
+        self._run = threading.Event()
+        self._run.set()
+        self.paused = False            # True while the worker waits in a pause
+        self._lock = threading.Lock()
+        self._events: list = []
+        self._snapshot = Snapshot()
+        self._traj: list[tuple[float, float]] = []
+        self.result = None
+        self.error: str | None = None
+        self._thread = threading.Thread(target=self._main, name="drive-with-sensing", daemon=True)
+        self._wall0 = 0.0
+        self._sim0 = 0.0
+
+    # -------------------------------------------------------------- control (any thread)
+    def start(self) -> None:
+        self._wall0 = time.monotonic()
+        self._thread.start()
+
+    def pause(self) -> None:
+        self._run.clear()
+
+    def resume(self) -> None:
+        self._wall0, self._sim0 = time.monotonic(), self._snapshot.time
+        self._run.set()
+
+    def abort(self) -> None:
+        self.cancel.set()
+        self._run.set()
+
+    def is_alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def join(self, timeout: float | None = None) -> None:
+        self._thread.join(timeout)
+
+    def take(self) -> tuple[Snapshot, list]:
+        with self._lock:
+            events, self._events = self._events, []
+            return self._snapshot, events
+
+    # -------------------------------------------------------------- the thread
+    def _main(self) -> None:
+        from core.drive_loop import DriveSetupError, run_drive
+
+        try:
+            self.result = run_drive(self.project, seed=self.seed, cancel=self.cancel, observer=self._observe)
+        except DriveSetupError as e:
+            self.error = str(e)
+        except Exception as e:  # shown in the log, never a crash of the studio
+            self.error = f"{type(e).__name__}: {e}"
+
+    def _observe(self, kind: str, data: dict) -> None:
+        if kind != "scan":
+            with self._lock:
+                self._events.append(data["event"])
+            return
+        pose = data["pose"]
+        scan = data["scan"]
+        self._traj.append((pose.x, pose.y))
+        snap = Snapshot(time=data["time"], pose=pose, hits=scan.points(), seen=list(data["seen"]),
+                        path=data["path"], trajectory=np.asarray(self._traj), seq=self._snapshot.seq + 1)
+        with self._lock:
+            self._snapshot = snap
+        # pause: wait here (the simulated clock stands still with the loop)
+        if not self._run.is_set():
+            self.paused = True
+            while not self._run.wait(0.05):
+                if self.cancel.is_set():
+                    break
+            self.paused = False
+        # pacing: simulated time runs `speed` times faster than the wall clock
+        if self.speed > 0 and not self.cancel.is_set():
+            due = self._wall0 + (snap.time - self._sim0) / self.speed
+            while not self.cancel.is_set() and self._run.is_set():
+                left = due - time.monotonic()
+                if left <= 0:
+                    break
+                self.cancel.wait(min(left, 0.05))
+
+
+class DriveSensingWindow(QMainWindow):
+    """Drive the engine's project with sensing: start, pause/resume, abort; a live picture and a log."""
+
+    #: emitted on the GUI thread when a run ends (the DriveResult, or None after an error)
+    finished = Signal(object)
+
+    def __init__(self, engine: MobileRobotEngine, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.setWindowTitle("Drive with sensing")
+        self.resize(1300, 720)
+        self.engine = engine
+        self.worker: DriveWorker | None = None
+        self.result = None
+        self._shown_seq = -1
+        self._previous_path: Path | None = None
+        self._current_path: Path | None = None
+        self._build_ui()
+        self._unsubscribe = engine.subscribe(lambda ev: self.load_world())
+        self.timer = QTimer(self)
+        self.timer.setInterval(33)
+        self.timer.timeout.connect(self._poll)
+        self.load_world()
+
+    # -------------------------------------------------------------- UI
+    def _build_ui(self) -> None:
+        central = QWidget(self)
+        lay = QVBoxLayout(central)
+        bar = QHBoxLayout()
+        self.start_button = QPushButton("Start")
+        self.pause_button = QPushButton("Pause")
+        self.abort_button = QPushButton("Abort")
+        for b, slot in ((self.start_button, self.start), (self.pause_button, self.toggle_pause),
+                        (self.abort_button, self.abort)):
+            b.clicked.connect(slot)
+            bar.addWidget(b)
+        bar.addWidget(QLabel("Seed"))
+        self.seed_box = QSpinBox()
+        self.seed_box.setRange(0, 1_000_000)
+        self.seed_box.setValue(1)
+        bar.addWidget(self.seed_box)
+        bar.addWidget(QLabel("Speed"))
+        self.speed_box = QComboBox()
+        for label, value in SPEEDS:
+            self.speed_box.addItem(label, value)
+        self.speed_box.setCurrentIndex(3)
+        bar.addWidget(self.speed_box)
+        bar.addStretch(1)
+        self.state_label = QLabel("ready")
+        bar.addWidget(self.state_label)
+        lay.addLayout(bar)
+        split = QSplitter(Qt.Orientation.Horizontal)
+        self.plot = WorldPlot("", show_tree=False)
+        split.addWidget(self.plot)
+        self.log = QPlainTextEdit()
+        self.log.setReadOnly(True)
+        self.log.setMaximumBlockCount(5000)
+        split.addWidget(self.log)
+        split.setStretchFactor(0, 3)
+        split.setStretchFactor(1, 1)
+        split.setSizes([900, 380])
+        lay.addWidget(split, 1)
+        self.setCentralWidget(central)
+        # overlays
+        self.unknown_items: list = []
+        self.seen_items: list = []
+        self.hits_item = pg.ScatterPlotItem(size=3, pen=None, brush=pg.mkBrush("#1f5fbf"))
+        self.hits_item.setZValue(4)
+        self.plot.addItem(self.hits_item)
+        self.trajectory_item = pg.PlotCurveItem(pen=pg.mkPen("#d02020", width=2))
+        self.trajectory_item.setZValue(7)
+        self.plot.addItem(self.trajectory_item)
+        self._set_buttons(running=False)
+
+    def _set_buttons(self, running: bool) -> None:
+        self.start_button.setEnabled(not running)
+        self.pause_button.setEnabled(running)
+        self.abort_button.setEnabled(running)
+        self.seed_box.setEnabled(not running)
+        self.speed_box.setEnabled(not running)
+        if not running:
+            self.pause_button.setText("Pause")
+
+    def load_world(self) -> None:
+        if self.worker is not None and self.worker.is_alive():
+            return
+        project = self.engine.project
+        world = project.world
+        self.plot.set_world(world.known_world())
+        for it in self.unknown_items:
+            self.plot.removeItem(it)
+        self.unknown_items = []
+        for b in world.blocks:
+            if b.known or len(b.points) < 3:
+                continue
+            pen = QPen(QColor("#b03030"))
+            pen.setCosmetic(True)
+            pen.setWidthF(2)
+            pen.setStyle(Qt.PenStyle.DashLine)
+            item = QGraphicsPathItem(polygon_path(b.points))
+            item.setPen(pen)
+            item.setBrush(QBrush(Qt.BrushStyle.NoBrush))
+            item.setZValue(3)
+            item.setToolTip(f"{b.name} (not on the map)")
+            self.plot.addItem(item)
+            self.unknown_items.append(item)
+        robot = project.robot
+        self.plot.set_endpoints(robot, robot.start, robot.goal)
+        self.plot.show_robot(robot, robot.start)
+
+    def _set_seen(self, polygons) -> None:
+        for it in self.seen_items:
+            self.plot.removeItem(it)
+        self.seen_items = []
+        for pts in polygons:
+            item = QGraphicsPathItem(polygon_path(pts))
+            item.setBrush(QBrush(QColor(230, 140, 40, 130)))
+            pen = QPen(QColor("#c06000"))
+            pen.setCosmetic(True)
+            item.setPen(pen)
+            item.setZValue(2)
+            self.plot.addItem(item)
+            self.seen_items.append(item)
+
+    # -------------------------------------------------------------- actions
+    def start(self) -> None:
+        if self.worker is not None and self.worker.is_alive():
+            return
+        project = self.engine.project.copy()
+        self.load_world()
+        self.log.clear()
+        self._set_seen([])
+        self.hits_item.setData([], [])
+        self.trajectory_item.setData([], [])
+        self.plot.set_raw_path(None)
+        self.plot.set_optimised_path(None)
+        self._previous_path = self._current_path = None
+        self._shown_seq = -1
+        self.result = None
+        self.worker = DriveWorker(project, self.seed_box.value(), float(self.speed_box.currentData()))
+        self.worker.start()
+        self.state_label.setText("running")
+        self._set_buttons(running=True)
+        self.timer.start()
+
+    def toggle_pause(self) -> None:
+        w = self.worker
+        if w is None or not w.is_alive():
+            return
+        if self.pause_button.text() == "Pause":
+            w.pause()
+            self.pause_button.setText("Resume")
+            self.state_label.setText("paused")
+        else:
+            w.resume()
+            self.pause_button.setText("Pause")
+            self.state_label.setText("running")
+
+    def abort(self) -> None:
+        if self.worker is not None and self.worker.is_alive():
+            self.worker.abort()
+            self.state_label.setText("aborting: stopping the drives")
+
+    def is_running(self) -> bool:
+        return self.worker is not None and self.worker.is_alive()
+
+    # -------------------------------------------------------------- the timer
+    def _poll(self) -> None:
+        w = self.worker
+        if w is None:
+            self.timer.stop()
+            return
+        snap, events = w.take()
+        for ev in events:
+            self.log.appendPlainText(f"{ev.time:7.2f} s  {ev.kind:<8} {ev.message}")
+        if snap.seq != self._shown_seq and snap.pose is not None:
+            self._shown_seq = snap.seq
+            robot = w.project.robot
+            self.plot.show_robot(robot, snap.pose)
+            hits = snap.hits
+            self.hits_item.setData(hits[:, 0], hits[:, 1]) if len(hits) else self.hits_item.setData([], [])
+            if len(snap.trajectory):
+                self.trajectory_item.setData(snap.trajectory[:, 0], snap.trajectory[:, 1])
+            if len(snap.seen) != len(self.seen_items) or snap.seen and self._seen_key != id(snap.seen[-1]):
+                self._set_seen(snap.seen)
+                self._seen_key = id(snap.seen[-1]) if snap.seen else None
+            if snap.path is not None and snap.path is not self._current_path:
+                self._previous_path, self._current_path = self._current_path, snap.path
+                self.plot.set_raw_path(self._previous_path)
+                self.plot.set_optimised_path(self._current_path)
+            if not w.paused and self.state_label.text().startswith("running"):
+                self.state_label.setText(f"running: {snap.time:.1f} s simulated")
+        if not w.is_alive():
+            self.timer.stop()
+            self._finish()
+
+    _seen_key = None
+
+    def _finish(self) -> None:
+        w = self.worker
+        self.result = w.result
+        if w.error:
+            self.log.appendPlainText(f"error: {w.error}")
+            self.state_label.setText("error")
+        elif w.result is not None:
+            r = w.result
+            self._set_seen(r.seen_polygons)
+            if r.trajectory:
+                a = np.array([(p.x, p.y) for p in r.trajectory])
+                self.trajectory_item.setData(a[:, 0], a[:, 1])
+                self.plot.show_robot(w.project.robot, r.final_pose)
+            self.log.appendPlainText(
+                f"end: {r.message}; {r.replans} re-plans, {r.distance_m:.2f} m driven, "
+                f"{r.sim_time_s:.1f} s simulated; drives {'stopped' if r.drives_stopped else 'NOT stopped'}")
+            self.state_label.setText(r.stop_reason)
+        self._set_buttons(running=False)
+        self.finished.emit(self.result)
+
+    def closeEvent(self, ev) -> None:
+        if self.worker is not None and self.worker.is_alive():
+            self.worker.abort()
+            self.worker.join(10.0)
+        self.timer.stop()
+        try:
+            self._unsubscribe()
+        except Exception:
+            pass
+        super().closeEvent(ev)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m app.drive_sensing PROJECT [--seed N] [--screenshot FILE.png]``: the window alone;
+    with ``--screenshot`` it runs as fast as possible, saves a 1366x768 picture at the end and quits."""
+    import argparse
+    import sys
+
+    from PySide6.QtWidgets import QApplication
+
+    ap = argparse.ArgumentParser(prog="python -m app.drive_sensing")
+    ap.add_argument("project")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--screenshot", default=None)
+    args = ap.parse_args(argv)
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    engine = MobileRobotEngine()
+    engine.open(args.project)
+    w = DriveSensingWindow(engine)
+    w.seed_box.setValue(args.seed)
+    if args.screenshot:
+        w.resize(1366, 768)
+        w.speed_box.setCurrentIndex(len(SPEEDS) - 1)
+
+        def shot(_result):
+            QTimer.singleShot(300, lambda: (w.grab().save(args.screenshot), app.quit()))
+
+        w.finished.connect(shot)
+        QTimer.singleShot(200, w.start)
+    w.show()
+    return app.exec()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

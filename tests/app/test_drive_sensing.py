@@ -1,0 +1,77 @@
+"""Simulation → Drive with sensing: the loop runs off the GUI thread, the picture and the log
+follow it, pause holds the simulated clock, abort stops the drives."""
+from __future__ import annotations
+
+import os
+
+import pytest
+from PySide6.QtCore import Qt
+
+from app.drive_sensing import DriveSensingWindow
+from core.engine import MobileRobotEngine
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+FASTEST = 4   # index of "as fast as possible" in the speed box
+
+
+def window(qtbot, sample: str) -> DriveSensingWindow:
+    engine = MobileRobotEngine()
+    engine.open(os.path.join(ROOT, "projects", f"{sample}.mrp"))
+    w = DriveSensingWindow(engine)
+    qtbot.addWidget(w)
+    w.show()
+    return w
+
+
+def click(qtbot, button):
+    assert button.isEnabled()
+    qtbot.mouseClick(button, Qt.MouseButton.LeftButton)
+
+
+def test_the_unknown_block_is_drawn_apart_from_the_known_map(qtbot):
+    w = window(qtbot, "corridor-detour")
+    assert len(w.unknown_items) == 1 and "not on the map" in w.unknown_items[0].toolTip()
+    assert w.start_button.isEnabled() and not w.abort_button.isEnabled()
+
+
+def test_a_run_to_no_path_shows_the_seen_map_the_plans_and_the_log(qtbot):
+    w = window(qtbot, "corridor-closed")
+    w.speed_box.setCurrentIndex(FASTEST)
+    with qtbot.waitSignal(w.finished, timeout=120_000) as blocker:
+        click(qtbot, w.start_button)
+        assert w.is_running() and not w.start_button.isEnabled()
+    result = blocker.args[0]
+    assert result is not None and result.stop_reason == "no-path" and result.drives_stopped
+    text = w.log.toPlainText()
+    for word in ("obstacle", "stop", "no path", "drives stopped"):
+        assert word in text
+    assert len(w.seen_items) == len(result.seen_polygons) >= 1
+    assert w.trajectory_item.getData()[0] is not None and len(w.trajectory_item.getData()[0]) > 10
+    assert w.state_label.text() == "no-path" and w.start_button.isEnabled()
+
+
+def test_pause_then_abort_stops_the_drives(qtbot):
+    w = window(qtbot, "corridor-detour")
+    w.speed_box.setCurrentIndex(0)            # real time: the run is long, so it is still running
+    click(qtbot, w.start_button)
+    qtbot.waitUntil(lambda: w._shown_seq >= 3, timeout=60_000)
+    click(qtbot, w.pause_button)
+    qtbot.waitUntil(lambda: w.worker.paused, timeout=60_000)
+    assert w.pause_button.text() == "Resume" and w.state_label.text() == "paused"
+    with qtbot.waitSignal(w.finished, timeout=120_000) as blocker:
+        click(qtbot, w.abort_button)
+    result = blocker.args[0]
+    assert result.stop_reason == "aborted" and result.drives_stopped
+    assert "aborted" in w.log.toPlainText()
+    assert result.sim_time_s < 30                # aborted long before the 58 s drive ends
+
+
+def test_closing_the_window_aborts_a_run(qtbot):
+    w = window(qtbot, "corridor-detour")
+    w.speed_box.setCurrentIndex(0)
+    click(qtbot, w.start_button)
+    qtbot.waitUntil(lambda: w._shown_seq >= 1, timeout=60_000)
+    worker = w.worker
+    w.close()
+    qtbot.waitUntil(lambda: not worker.is_alive(), timeout=60_000)
+    assert worker.result.stop_reason == "aborted" and worker.result.drives_stopped
