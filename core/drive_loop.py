@@ -582,10 +582,13 @@ class _Loop:
 
         world, checker = self.planning()
         goal = self.robot.goal
+        m = self.cfg.margin
         if not checker.pose_free(start.as_tuple()):
-            return None, "the robot stands too close to what it has seen (inside the safety margin)"
+            return None, (f"the robot stands within the safety margin ({m:g} m) of the wall, a block or "
+                          "what it has seen")
         if not checker.pose_free(goal.as_tuple()):
-            return None, "the goal is blocked by what the robot has seen"
+            return None, (f"the goal lies within the safety margin ({m:g} m) of the wall, a block or "
+                          "what the robot has seen")
         if free_space_disconnected(world, self.robot, start, goal):
             return None, "the obstacles close every way to the goal (proved: the free space is disconnected)"
         problem = PlanningProblem(world=world, robot=self.robot, start=start, goal=goal,

@@ -62,11 +62,11 @@ def run(args) -> int:
         return 1
     if args.json:
         print(json.dumps(result.as_json()))
+        if not result.reached:
+            print(f"{args.project}: {result.message}", file=sys.stderr)
     else:
         for ev in result.events:
             print(f"{ev.time:8.2f} s  {ev.kind:<9} {ev.message}")
         print(f"{args.project}: {result.message}; {result.replans} re-plans, {result.distance_m:.2f} m driven, "
-              f"{result.sim_time_s:.1f} s simulated")
-    if not result.reached:
-        print(f"{args.project}: {result.message}", file=sys.stderr)
+              f"{result.sim_time_s:.1f} s simulated", file=sys.stdout if result.reached else sys.stderr)
     return 0 if result.reached else 1

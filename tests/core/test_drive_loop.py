@@ -228,3 +228,12 @@ def test_generated_rooms_with_unknown_boxes_never_touch_the_real_world(seed):
     assert real_collisions(p, r.trajectory) == 0
     if r.reached:
         assert r.final_pose.distance(goal) <= 0.01
+
+
+def test_a_goal_inside_the_safety_margin_ends_with_no_path_and_says_why():
+    p = corridor(length=8.0)
+    p.robot.goal = Pose(8.0 - 0.32, 1.5, 0.0)        # 2 cm from the wall: valid, but inside the 5 cm margin
+    r = run_drive(p, seed=1, config=SHORT)
+    assert r.stop_reason == "no-path" and r.drives_stopped
+    assert "the goal lies within the safety margin (0.05 m)" in r.message
+    assert r.trajectory == [p.robot.start] or len(r.trajectory) == 1
