@@ -68,6 +68,7 @@ from .seen_map import SeenMap
 from .sensing import RangeSensor, Scan, SegmentWorld
 
 __all__ = ["DriveConfig", "DriveEvent", "DriveResult", "DriveSetupError", "CanDrives", "check_setup",
+           "quick_stop_decelerations",
            "stopping_distance", "run_drive", "free_space_disconnected", "planning_world",
            "STOP_REACHED", "STOP_NO_PATH", "STOP_ABORTED", "STOP_TIMEOUT", "STOP_TIME_LIMIT", "STOP_REPLAN_LIMIT"]
 
@@ -397,6 +398,21 @@ class CanDrives:
         return self.server.frames_sent, self.server.frames_received
 
 
+def quick_stop_decelerations(robot: Robot, velocities) -> tuple[float, list[float]]:
+    """The common stopping time T and each drive's quick-stop deceleration (counts/s², for 6085h)
+    from the drives' velocities (counts/s): ``|v_i| / T`` with ``T = max(v/a_max, w/alpha_max)``
+    of the robot's current twist, so every wheel stops at the same moment, along the current arc,
+    braking at the robot's limits."""
+    lim = _limits(robot)
+    vel = [float(v) for v in velocities]
+    if not any(vel):
+        return 0.0, [1.0] * len(vel)
+    wheel = [v / counts_per_metre(d) for v, d in zip(vel, robot.drives)]        # m/s at each wheel
+    vx, vy, w = forward_kinematics(robot, wheel)
+    t_stop = max(math.hypot(vx, vy) / lim.max_acceleration, abs(w) / lim.max_angular_acceleration, 1e-3)
+    return t_stop, [abs(v) / t_stop for v in vel]
+
+
 # ====================================================================================== the loop
 class _Cancelled(Exception):
     pass
@@ -554,14 +570,7 @@ class _Loop:
         """Quick stop over CANopen, every wheel braking in the same time (along the current arc)."""
         d = self.drives
         vel = [float(v) for v in d.velocities]
-        if any(vel):
-            wheel = [v / c for v, c in zip(vel, self.cpm)]                 # m/s at each wheel
-            vx, vy, w = forward_kinematics(self.robot, wheel)
-            t_stop = max(math.hypot(vx, vy) / self.lim.max_acceleration,
-                         abs(w) / self.lim.max_angular_acceleration, 1e-3)
-            dec = [abs(v) / t_stop for v in vel]
-        else:
-            t_stop, dec = 0.0, [1.0] * len(vel)
+        t_stop, dec = quick_stop_decelerations(self.robot, vel)
         start = Pose(self.pose.x, self.pose.y, self.pose.theta)
         d.quick_stop(dec)
         t0 = self.t

@@ -237,3 +237,52 @@ def test_a_goal_inside_the_safety_margin_ends_with_no_path_and_says_why():
     assert r.stop_reason == "no-path" and r.drives_stopped
     assert "the goal lies within the safety margin (0.05 m)" in r.message
     assert r.trajectory == [p.robot.start] or len(r.trajectory) == 1
+
+
+@pytest.mark.parametrize("kind", ["omni", "differential"])
+def test_a_quick_stop_brakes_every_wheel_together_along_the_current_arc(kind):
+    """Mid-way through a motion that turns while it moves, the quick stop (6085h per drive from
+    quick_stop_decelerations, controlword by RPDO1 at one SYNC) stops all wheels at the same SYNC
+    and the robot keeps its twist's direction while braking (it stays on the current arc)."""
+    from core.drive_loop import CanDrives, quick_stop_decelerations
+    from core.drives import forward_kinematics, counts_per_metre, plan_drives
+    from core.model import Kinematics, Path
+
+    if kind == "omni":
+        robot = omni_robot(Pose(0, 0, 0), Pose(3, 1, 1.0))
+        path = Path([Pose(0, 0, 0), Pose(3, 1, 1.0)])
+    else:
+        robot = omni_robot(Pose(0, 0, 0), Pose(3, 0, 0))
+        robot.kinematics = Kinematics(type="differential")
+        robot.drives = [Drive(node=1, angle=math.radians(90), distance=0.25, radius=0.06),
+                        Drive(node=2, angle=math.radians(-90), distance=0.25, radius=0.06)]
+        path = Path([Pose(0, 0, 0), Pose(0, 0, 1.2)])                  # a turn in place
+    traj = plan_drives(robot, path, max_deviation=1.0)
+    m = traj.motions[0]
+    cpm = np.array([counts_per_metre(d) for d in robot.drives])
+    with CanDrives(robot) as d:
+        d.set_point(m.targets, m.velocity, m.acceleration)
+        for _ in range(int(m.duration / 2 / 0.02)):
+            d.advance(0.02)
+            d.sync()
+        vel = np.array(d.velocities, dtype=float)
+        before = forward_kinematics(robot, vel / cpm)
+        t_stop, dec = quick_stop_decelerations(robot, vel)
+        assert t_stop > 0.05
+        d.quick_stop(dec)
+        stopped_at = []
+        prev = np.array(d.positions, dtype=float)
+        for k in range(int(t_stop / 0.02) + 20):
+            d.advance(0.02)
+            d.sync()
+            pos = np.array(d.positions, dtype=float)
+            step = forward_kinematics(robot, (pos - prev) / cpm)
+            if np.linalg.norm(pos - prev) > 50:     # well above count rounding (equal decelerations: cos 0.08)
+                cos = step @ before / (np.linalg.norm(step) * np.linalg.norm(before))
+                assert cos > 0.99
+            prev = pos
+            stopped_at.append([v == 0 for v in d.velocities])
+        first = [next(i for i, s in enumerate(stopped_at) if s[j]) for j in range(len(robot.drives))]
+        assert max(first) - min(first) <= 1                 # every wheel stands within one 20 ms step
+        assert abs(max(first) * 0.02 - t_stop) <= 0.05
+        assert d.standing()
