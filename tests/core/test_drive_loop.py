@@ -286,3 +286,10 @@ def test_a_quick_stop_brakes_every_wheel_together_along_the_current_arc(kind):
         assert max(first) - min(first) <= 1                 # every wheel stands within one 20 ms step
         assert abs(max(first) * 0.02 - t_stop) <= 0.05
         assert d.standing()
+
+
+def test_the_simulated_time_limit_ends_the_run_with_the_drives_stopped():
+    r = run_drive(corridor(length=12.0), seed=1, config=DriveConfig(max_time=2.0))
+    assert r.stop_reason == "time-limit" and not r.reached and r.drives_stopped
+    assert 2.0 <= r.sim_time_s <= 2.0 + 3.0          # the limit, then the quick stop
+    assert [e.kind for e in r.events][-2:] == ["stop", "time-limit"]
