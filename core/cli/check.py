@@ -68,11 +68,29 @@ def path_problems(project: Project) -> list[ProjectIssue]:
     return out
 
 
+def resource_file_problems(project: Project) -> list[ProjectIssue]:
+    """Textures and models that resources.xml (or robot.xml's model) names but the project does
+    not hold: the studio would warn and fall back to a colour or the footprint."""
+    res = project.resources
+    entry = project.hrefs.get("resources", "resources.xml")
+    out: list[ProjectIssue] = []
+    for kind, items in (("texture", res.textures), ("model", res.models)):
+        for item in items:
+            if item.href and item.href not in project.files:
+                out.append(ProjectIssue(entry, item.line or None,
+                                        f'{kind} "{item.name}": file {item.href!r} is not in the project'))
+    model = project.robot.model
+    if model and model not in project.files and not any(m.name == model or m.href == model for m in res.models):
+        out.append(ProjectIssue(project.hrefs.get("robot", "robot.xml"), project.robot.line or None,
+                                f"robot model {model!r} is not in the project"))
+    return out
+
+
 def run_check(args) -> int:
     project = load_or_report(args.project)
     if project is None:
         return 2
-    problems = path_problems(project)
+    problems = resource_file_problems(project) + path_problems(project)
     for issue in problems:
         print(issue, file=sys.stderr)
     if problems:
