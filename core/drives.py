@@ -156,6 +156,19 @@ class Profile:
         t_acc = v_max / a_max
         return cls(v_max, a_max, t_acc, t_acc + 1.0 / v_max)
 
+    def time_at(self, s: float) -> float:
+        """The inverse of :meth:`s`: when the progress reaches ``s`` (0 ... 1)."""
+        if self.duration <= 0:
+            return 0.0
+        s = min(max(s, 0.0), 1.0)
+        ta, d = self.t_acc, self.duration
+        s_acc = 0.5 * self.a * ta * ta
+        if s < s_acc:
+            return math.sqrt(2.0 * s / self.a)
+        if s <= 1.0 - s_acc:
+            return ta + (s - s_acc) / self.v
+        return d - math.sqrt(max(0.0, 2.0 * (1.0 - s) / self.a))
+
     def s(self, t: float) -> float:
         if self.duration <= 0:
             return 1.0
@@ -263,6 +276,52 @@ def _pieces(a: Pose, b: Pose, differential: bool, max_deviation: float) -> list[
     return out
 
 
+@dataclass
+class TimedPiece:
+    """One piece of the time-parametrised path: a constant twist under one profile."""
+
+    motion: int                   # index into ``motion_segments(path, kinematics)``
+    segment: int                  # the path configuration it leaves
+    start: Pose
+    end: Pose
+    twist: tuple[float, float, float]
+    profile: Profile
+    t0: float                     # start time [s]
+    u0: float                     # the part of its motion it covers: u0 ... u1 (0 ... 1)
+    u1: float
+
+    @property
+    def duration(self) -> float:
+        return self.profile.duration
+
+
+def time_parametrise(robot: Robot, path: Path, *, kinematics: str | None = None, max_deviation: float = 0.01,
+                     time_scale: float = 1.0) -> list[TimedPiece]:
+    """The path's motions cut into constant-twist pieces, each with the fastest rest-to-rest
+    profile under ``robot.limits`` (the timing the drives run and the studio plays back)."""
+    lim = _limits(robot)
+    kin = kinematics or robot.kinematics.type
+    differential = kin == DIFFERENTIAL
+    out: list[TimedPiece] = []
+    t = 0.0
+    for m, (a, b, seg) in enumerate(motion_segments(path, kin)):
+        pieces = _pieces(a, b, differential, max_deviation)
+        for j, (pa, pb) in enumerate(pieces):
+            twist = se2_log(pa, pb)
+            length = math.hypot(twist[0], twist[1])          # arc length of the constant twist
+            turn = abs(twist[2])
+            if length < 1e-9 and turn < 1e-9:
+                continue
+            v_max = min(lim.max_velocity / length if length > 1e-9 else math.inf,
+                        lim.max_angular_velocity / turn if turn > 1e-9 else math.inf)
+            a_max = min(lim.max_acceleration / length if length > 1e-9 else math.inf,
+                        lim.max_angular_acceleration / turn if turn > 1e-9 else math.inf)
+            prof = Profile.fit(v_max * time_scale, a_max * time_scale * time_scale)
+            out.append(TimedPiece(m, seg, pa, pb, twist, prof, t, j / len(pieces), (j + 1) / len(pieces)))
+            t += prof.duration
+    return out
+
+
 def plan_drives(robot: Robot, path: Path, *, start_counts: list[int] | None = None,
                 max_deviation: float = 0.01, time_scale: float = 1.0) -> DriveTrajectory:
     """Time-parametrise ``path`` under ``robot.limits`` and compute every drive's set-points.
@@ -275,9 +334,6 @@ def plan_drives(robot: Robot, path: Path, *, start_counts: list[int] | None = No
         raise DriveError("the path has no configurations")
     if time_scale <= 0:
         raise DriveError("time scale must be positive")
-    lim = _limits(robot)
-    kin = robot.kinematics.type
-    differential = kin == DIFFERENTIAL
     cpm = [counts_per_metre(d) for d in robot.drives]
     counts0 = list(start_counts) if start_counts is not None else [0] * len(robot.drives)
     if len(counts0) != len(robot.drives):
@@ -285,32 +341,22 @@ def plan_drives(robot: Robot, path: Path, *, start_counts: list[int] | None = No
     exact = [float(c) for c in counts0]        # unrounded cumulative positions
     current = list(counts0)
     motions: list[Motion] = []
-    t = 0.0
-    for a, b, seg in motion_segments(path, kin):
-        for pa, pb in _pieces(a, b, differential, max_deviation):
-            twist = se2_log(pa, pb)
-            length = math.hypot(twist[0], twist[1])          # arc length of the constant twist
-            turn = abs(twist[2])
-            if length < 1e-9 and turn < 1e-9:
-                continue
-            v_max = min(lim.max_velocity / length if length > 1e-9 else math.inf,
-                        lim.max_angular_velocity / turn if turn > 1e-9 else math.inf)
-            a_max = min(lim.max_acceleration / length if length > 1e-9 else math.inf,
-                        lim.max_angular_acceleration / turn if turn > 1e-9 else math.inf)
-            prof = Profile.fit(v_max * time_scale, a_max * time_scale * time_scale)
-            travel = list(inverse_kinematics(robot, twist))
-            targets, vel, acc = [], [], []
-            for i in range(len(robot.drives)):
-                exact[i] += travel[i] * cpm[i]
-                target = int(round(exact[i]))
-                delta = abs(target - current[i])
-                targets.append(target)
-                vel.append(max(1, int(round(prof.v * delta))))
-                acc.append(max(1, int(round(prof.a * delta))))
-            kind = "turn" if length < 1e-9 else ("move" if turn < 1e-9 else "move+turn")
-            motions.append(Motion(len(motions), pa, pb, seg, kind, twist, prof, t, travel, targets, vel, acc))
-            current = targets
-            t += prof.duration
+    for piece in time_parametrise(robot, path, max_deviation=max_deviation, time_scale=time_scale):
+        twist, prof = piece.twist, piece.profile
+        length, turn = math.hypot(twist[0], twist[1]), abs(twist[2])
+        travel = list(inverse_kinematics(robot, twist))
+        targets, vel, acc = [], [], []
+        for i in range(len(robot.drives)):
+            exact[i] += travel[i] * cpm[i]
+            target = int(round(exact[i]))
+            delta = abs(target - current[i])
+            targets.append(target)
+            vel.append(max(1, int(round(prof.v * delta))))
+            acc.append(max(1, int(round(prof.a * delta))))
+        kind = "turn" if length < 1e-9 else ("move" if turn < 1e-9 else "move+turn")
+        motions.append(Motion(len(motions), piece.start, piece.end, piece.segment, kind, twist, prof, piece.t0,
+                              travel, targets, vel, acc))
+        current = targets
     return DriveTrajectory(robot, path.configurations[0], list(counts0), motions)
 
 

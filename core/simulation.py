@@ -21,6 +21,8 @@ class Frame:
     index: int
     pose: Pose
     segment: int  # index of the path configuration this frame moves away from
+    motion: int = 0        # index into motion_segments(path, kinematics) of the motion it is on
+    fraction: float = 0.0  # how far along that motion (0 ... 1)
 
 
 def motion_segments(path: Path, kinematics: str) -> list[tuple[Pose, Pose, int]]:
@@ -58,13 +60,13 @@ class Simulation:
         self.path = path
         self.kinematics = kinematics
         frames: list[Frame] = [Frame(0, path.configurations[0], 0)]
-        for a, b, seg in motion_segments(path, kinematics):
+        for m, (a, b, seg) in enumerate(motion_segments(path, kinematics)):
             n = max(1, math.ceil(max(a.distance(b) / step, abs(angle_diff(a.theta, b.theta)) / angular_step)))
             for k in range(1, n + 1):
-                frames.append(Frame(len(frames), interpolate(a, b, k / n), seg))
+                frames.append(Frame(len(frames), interpolate(a, b, k / n), seg, m, k / n))
         last = path.configurations[-1]
         f = frames[-1]
-        frames[-1] = Frame(f.index, Pose(last.x, last.y, last.theta), f.segment)  # end exactly on the goal
+        frames[-1] = Frame(f.index, Pose(last.x, last.y, last.theta), f.segment, f.motion, f.fraction)  # on the goal
         self.frames = frames
 
     def __len__(self) -> int:
