@@ -192,6 +192,7 @@ class BuildRRTWindow(QMainWindow):
             self._own_sim_control = self.sim_control is not None
         if self.sim_control is not None:
             self.sim_control.frameChanged.connect(self._on_frame)
+            self.sim_control.poseChanged.connect(self._on_pose)
             if self._own_sim_control:
                 self._sim_box.layout().addWidget(self.sim_control)
             else:
@@ -318,6 +319,11 @@ class BuildRRTWindow(QMainWindow):
 
         self.status_label = QLabel("")
         self.status_label.setWordWrap(True)
+        self.status_label.setAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
+        # a word-wrapped label in a box layout gets the height of ONE line (Qt does not ask a
+        # wrapped label's heightForWidth there): room for three lines keeps the RRPC and the
+        # "no path" messages readable and the table below from jumping on every message
+        self.status_label.setMinimumHeight(3 * self.status_label.fontMetrics().lineSpacing() + 4)
         self.status_label.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Minimum)
         lv.addWidget(self.status_label)
         # the numeric table of the path (thesis figure 26, item 4)
@@ -368,19 +374,24 @@ class BuildRRTWindow(QMainWindow):
         self.message.connect(status_bar.showMessage)
 
     # ================================================================== model
-    def _discard_job(self) -> None:
-        """Abort the running job and forget it (its result must not land in a new project)."""
+    def _discard_job(self) -> bool:
+        """Abort the running job and forget it (its result must not land in a new project);
+        True when there was one."""
         job = self._job
-        if job is not None:
-            job.abort()
-            self._job = None
-            self._buffer = None
-            self._timer.stop()
-            self._abort_clicked_at = None
+        if job is None:
+            return False
+        job.abort()
+        self._job = None
+        self._buffer = None
+        self._timer.stop()
+        self._abort_clicked_at = None
+        return True
 
     def _load_from_engine(self) -> None:
         """(Re)load the world, robot, start and goal from the engine; drop old results."""
-        self._discard_job()
+        kind = self._job_kind
+        discarded = self._discard_job()
+        self.path_choice.setCurrentIndex(0)
         robot = self.engine.robot
         self.start_editor.set_pose(robot.start)
         self.goal_editor.set_pose(robot.goal)
@@ -396,6 +407,9 @@ class BuildRRTWindow(QMainWindow):
         self._validate_endpoints()
         if self._planning_problem_text:
             self._status(self._planning_problem_text, error=True)
+        elif discarded:
+            what = "Planning" if kind == "plan" else "Optimisation"
+            self._status(f"{what} stopped: another project was opened.")
 
     _stored_path: Path | None = None
 
@@ -516,6 +530,7 @@ class BuildRRTWindow(QMainWindow):
         self._stored_path = None
         self._set_plan_result(None)
         self._set_rrpc_result(None)
+        self.path_choice.setCurrentIndex(0)  # a new tree grows: there is no optimised path
         for p in self.plots:
             p.hide_robot()
         buffer = EdgeBuffer()
@@ -746,9 +761,10 @@ class BuildRRTWindow(QMainWindow):
             self._status(f"Cannot simulate: {e}", error=True)
             return False
         self._sim = sim
-        self.sim_control.set_simulation(sim)
+        self.sim_control.set_simulation(sim, self.engine.robot)
         self.sim_control.set_frame(0)
         self._on_frame(0)
+        self._on_pose(sim.pose(0))
         self.sim_control.run()
         self._status(f"Simulating {len(sim)} frames.")
         return True
@@ -758,7 +774,6 @@ class BuildRRTWindow(QMainWindow):
         if sim is None or sim is not self._sim:
             return
         frame = sim.frame(i)
-        self.show_robot(frame.pose)
         if 0 <= frame.segment < self.table.rowCount():
             sm = self.table.selectionModel()
             self.table.blockSignals(True)
@@ -768,6 +783,12 @@ class BuildRRTWindow(QMainWindow):
             sm.blockSignals(False)
             self.table.blockSignals(False)
             self.table.viewport().update()
+
+    def _on_pose(self, pose) -> None:
+        sim = self.sim_control.simulation() if self.sim_control is not None else None
+        if sim is None or sim is not self._sim or pose is None:
+            return
+        self.show_robot(pose)
 
     def _stop_simulation(self) -> None:
         if self.sim_control is not None and self._sim is not None and self.sim_control.simulation() is self._sim:

@@ -6,7 +6,7 @@ import platform
 import sys
 from dataclasses import dataclass, field
 
-from PySide6.QtWidgets import (QApplication, QDialog, QDialogButtonBox, QTreeWidget, QTreeWidgetItem,
+from PySide6.QtWidgets import (QApplication, QDialog, QDialogButtonBox, QHeaderView, QTreeWidget, QTreeWidgetItem,
                                QVBoxLayout, QWidget)
 
 from core.model import Pose, Project
@@ -137,8 +137,8 @@ def project_info(project: Project, location: str | None = None) -> list[Node]:
         roots.append(pn)
     if project.scripts:
         sn = Node("Scripts", len(project.scripts))
-        for s in project.scripts:
-            sn.add(s)
+        for i, s in enumerate(project.scripts):
+            sn.add(f"[{i}]", s)  # the entry name in the value column: it has the room
         roots.append(sn)
     return roots
 
@@ -226,7 +226,8 @@ class ProjectInfoDialog(_TreeDialog):
             it = self.tree.topLevelItem(i)
             if it.text(0) in ("Scene", "Mappings", "Wall", "File", "Robot"):
                 it.setExpanded(True)
-        self.tree.resizeColumnToContents(0)
+        # the entity column follows what is shown (also after expanding a collapsed branch)
+        self.tree.header().setSectionResizeMode(0, QHeaderView.ResizeMode.ResizeToContents)
 
 
 class HardwareInfoDialog(_TreeDialog):

@@ -72,7 +72,7 @@ class MainWindow(QMainWindow):
         self.sim_dock.setObjectName("SimulationControlDock")
         self.sim_dock.setWidget(self.sim_control)
         self.addDockWidget(Qt.DockWidgetArea.BottomDockWidgetArea, self.sim_dock)
-        self.sim_control.frameChanged.connect(self._on_frame)
+        self.sim_control.poseChanged.connect(self._on_pose)
 
         self._make_actions()
         self._make_menus()
@@ -152,13 +152,14 @@ class MainWindow(QMainWindow):
         self.addAction(self.act_sim_control)
 
         sc = self.sim_control
-        self.act_run = self._action("&Run", sc.run, "F6", tip="Run the simulation")
-        self.act_pause = self._action("&Pause", sc.pause, "F7", tip="Pause the simulation")
-        self.act_stop = self._action("&Stop", sc.stop, "F8", tip="Stop and go back to the first frame")
-        self.act_first = self._action("&First frame", sc.first, "Ctrl+Home")
-        self.act_previous = self._action("Pre&vious frame", sc.previous, "Ctrl+Left")
-        self.act_next = self._action("&Next frame", sc.next, "Ctrl+Right")
-        self.act_last = self._action("&Last frame", sc.last, "Ctrl+End")
+        # the SimulationControl's own actions (one shortcut per step, named in its tool tips);
+        # added here too, so that they work while the dock is hidden
+        acts = sc.actions_by_name
+        self.act_run, self.act_pause, self.act_stop = acts["run"], acts["pause"], acts["stop"]
+        self.act_first, self.act_previous = acts["first"], acts["previous"]
+        self.act_next, self.act_last = acts["next"], acts["last"]
+        for a in acts.values():
+            self.addAction(a)
         self.act_about = self._action("&About", self.show_about)
 
     def _make_menus(self) -> None:
@@ -421,16 +422,18 @@ class MainWindow(QMainWindow):
                 sim = Simulation(path, self.engine.robot.kinematics.type)
             except ValueError as e:
                 self.show_error("Cannot simulate the path", str(e))
-        self.sim_control.set_simulation(sim)
+        self.sim_control.set_simulation(sim, self.engine.robot)
         if sim is None:
             self.view.set_frame(None, pose=self.engine.robot.start)
 
-    @Slot(int)
-    def _on_frame(self, i: int) -> None:
-        sim = self.sim_control.simulation()
-        if sim is None:
+    @Slot(object)
+    def _on_pose(self, pose) -> None:
+        sc = self.sim_control
+        sim = sc.simulation()
+        if sim is None or pose is None:
             return
-        self.view.set_frame(i, len(sim), sim.progress(i), sim.pose(i))
+        i = sc.current_frame()
+        self.view.set_frame(i, len(sim), sim.progress(i), pose)
 
     def _update_title(self) -> None:
         p = self.engine.project

@@ -449,7 +449,9 @@ class View3D(QWidget):
                 item.opts["drawFaces"] = not self._wireframe
                 item.opts["edgeColor"] = (0.9, 0.9, 0.9, 1.0) if self._wireframe else EDGE_COLOR
                 item.meshDataChanged()
-        if self.floor_item is not None and not isinstance(self.floor_item, gl.GLMeshItem):
+        if self.floor_item is not None:
+            # hidden: its triangulation's corner-to-corner diagonal is no edge of the world and
+            # looks like a path; the grid and the wall's edges show the floor
             self.floor_item.setVisible(not self._wireframe)
         self.gl.update()
 

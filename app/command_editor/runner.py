@@ -34,7 +34,10 @@ class ScriptRunner(QObject):
     def is_running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def start(self, parser: CommandParser, *, single_command: str | None = None) -> None:
+    def start(self, parser: CommandParser, *, single_command: str | None = None,
+              prelude: list[str] | tuple[str, ...] = ()) -> None:
+        """``prelude``: commands run (as DoCommands) before ``single_command``, e.g. the Open of
+        the simulated robot's bus; a failing one ends the run with its message."""
         if self.is_running():
             raise RuntimeError("a script is already running")
         self._cancel = threading.Event()
@@ -44,6 +47,10 @@ class ScriptRunner(QObject):
             outcome: RunOutcome
             try:
                 if single_command is not None:
+                    for pre in prelude:
+                        r = parser.do_command(pre, cancel=cancel)
+                        if not r.ok:
+                            raise ScriptError(1, f"{pre}: {r.message}")
                     r = parser.do_command(single_command, cancel=cancel)
                     outcome = RunOutcome("completed" if r.ok else "cancelled", 1, r.message, None, [r], True)
                 else:

@@ -631,11 +631,24 @@ class CommandEditor(QMainWindow):
             self._log(f"> {text}  ✗ {e.message}")
             self._status(e.message, error=True)
             return False
-        parser = self._parser(self.target())
+        target = self.target()
+        parser = self._parser(target)
+        prelude = []
+        if target == TARGET_SIMULATED and not self._on_simulated_bus():
+            # the simulated robot is there to be talked to: open its bus, as a script's Open would
+            prelude = ["Open virtual:robot"]
+            self._log(f"> Open virtual:robot  (the simulated robot's bus, opened for {text.split()[0]})")
         self._log(f"> {text}")
-        self.runner.start(parser, single_command=text)
+        self.runner.start(parser, single_command=text, prelude=prelude)
         self._update_actions()
         return True
+
+    def _on_simulated_bus(self) -> bool:
+        """Is the server open on the simulated robot's virtual bus?"""
+        server = self.server
+        if server is None or not server.is_open or self._sim_channel is None:
+            return False
+        return server.interface == "virtual" and self._sim_channel in str(server.channel)
 
     def stop(self) -> None:
         if self.is_running():

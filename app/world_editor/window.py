@@ -145,9 +145,18 @@ class ObjectPanel(QWidget):
     # ----------------------------------------------------------------- refresh
     def _set(self, spin: QDoubleSpinBox, value: float) -> None:
         spin.blockSignals(True)
+        spin.setSpecialValueText("")
         spin.setValue(value)
         spin.blockSignals(False)
         self._shown[spin] = spin.value()
+
+    def _blank(self, spin: QDoubleSpinBox) -> None:
+        """Show no number (nothing, or a pose, is selected: the last block's numbers would lie)."""
+        spin.blockSignals(True)
+        spin.setSpecialValueText("\u2014")
+        spin.setValue(spin.minimum())
+        spin.blockSignals(False)
+        self._shown.pop(spin, None)
 
     def _changed(self, spin: QDoubleSpinBox) -> bool:
         return abs(spin.value() - self._shown.get(spin, math.nan)) > 0 or spin not in self._shown
@@ -163,6 +172,11 @@ class ObjectPanel(QWidget):
         if not shape_target:
             self.title.setText("nothing selected" if t is None else f"the robot's {t} (drag it, or type below)")
             self.name.setText("")
+            for spin in (self.height, self.cx, self.cy, self.w, self.h):
+                self._blank(spin)
+            self.material.blockSignals(True)
+            self.material.clear()
+            self.material.blockSignals(False)
             self.points.setRowCount(0)
         else:
             doc = ed.doc
@@ -335,6 +349,7 @@ class WorldEditor(QMainWindow):
         self.vertex_mode = False
         self.selected_vertex: int | None = None
         self.last_message = ""
+        self.last_warning = ""  # the last "outside the wall" warning (empty: none)
         self.last_cursor: QPointF | None = None
         self._checker = None
         self._fitted = False
@@ -848,6 +863,26 @@ class WorldEditor(QMainWindow):
             self.refuse(f"{text} refused: {self.doc.label(target)}: {problem}.")
             return False
         self.push(PointsCommand(self.doc, target, before, points, text))
+        if isinstance(target, Block):
+            self.warn_if_outside_wall(target)
+        return True
+
+    def warn_if_outside_wall(self, block: Block) -> bool:
+        """Say so (status bar, ``last_warning``) when ``block`` sticks out of the wall: it is
+        kept, since it may be on its way back, but the planner never sees that part."""
+        wall = self.doc.world.wall.points
+        self.last_warning = ""
+        if len(wall) < 3 or len(block.points) < 3:
+            return False
+        try:
+            inside = geo.to_shapely(wall).buffer(1e-9).covers(geo.to_shapely(block.points))
+        except Exception:  # an invalid wall polygon is reported elsewhere
+            return False
+        if inside:
+            return False
+        self.last_warning = (f"Warning: {self.doc.label(block)} lies partly outside the wall "
+                             "(move it back in or make it smaller).")
+        self.statusBar().showMessage(self.last_warning, 10000)
         return True
 
     def commit_pose(self, which: str, pose: Pose, text: str) -> bool:
