@@ -54,6 +54,7 @@ from core.project import atomic_write, path_to_xml
 from .bridge import bridge_for
 from .rrt_plot import WorldPlot
 from .rrt_worker import EdgeBuffer, Job, PlannerProcess
+from .window_state import fit_to_screen, restore_state, save_state, settings_for
 
 REFRESH_HZ = 40  # GUI refreshes of the growing tree per second (at most)
 REPORT_INTERVAL = 0.02  # seconds between the planner's progress reports
@@ -167,7 +168,9 @@ class BuildRRTWindow(QMainWindow):
     def __init__(self, engine: MobileRobotEngine, sim_control=None, parent: QWidget | None = None):
         super().__init__(parent)
         self.setWindowTitle("Build RRT")
-        self.resize(1500, 820)
+        self.setObjectName("BuildRRT")
+        self.settings = settings_for(parent)
+        fit_to_screen(self, 1360, 740)
         self.engine = engine
         self.plan_fn, self.rrpc_fn, self.planners, self._planning_problem_text = _load_planning()
 
@@ -211,6 +214,7 @@ class BuildRRTWindow(QMainWindow):
         self._bridge = bridge_for(engine)
         self._bridge.changed.connect(self._on_engine_event)
         self._load_from_engine()
+        restore_state(self, "build_rrt", self.settings)
         if self.backend == "process" and self.plan_fn is not None:
             self._planner_process()  # start it now: its imports are done before the first click
 
@@ -235,6 +239,7 @@ class BuildRRTWindow(QMainWindow):
         root = QHBoxLayout(central)
         root.setContentsMargins(6, 6, 6, 6)
         splitter = QSplitter(Qt.Orientation.Horizontal)
+        splitter.setObjectName("columns")
         root.addWidget(splitter)
 
         # ---- left: configurations, parameters, buttons
@@ -353,12 +358,15 @@ class BuildRRTWindow(QMainWindow):
         mv = QVBoxLayout(middle)
         mv.setContentsMargins(0, 0, 0, 0)
         plots = QSplitter(Qt.Orientation.Horizontal)
+        plots.setObjectName("plots")
         self.tree_plot = WorldPlot("RRT", show_tree=True)
         self.opt_plot = WorldPlot("Optimised path", show_tree=False)
         plots.addWidget(self.tree_plot)
         plots.addWidget(self.opt_plot)
         mv.addWidget(plots, 1)
         self.plots = (self.tree_plot, self.opt_plot)
+        for p in self.plots:  # drag a marker to place it, its arrow to turn it
+            p.poseDragged.connect(self._on_pose_dragged)
         self._sim_box = QWidget()
         sl = QHBoxLayout(self._sim_box)
         sl.setContentsMargins(0, 0, 0, 0)
@@ -366,7 +374,7 @@ class BuildRRTWindow(QMainWindow):
         splitter.addWidget(middle)
 
         splitter.setStretchFactor(1, 1)
-        splitter.setSizes([360, 1140])
+        splitter.setSizes([340, 1020])
         # Create the status bar now: QMainWindow makes it on the first statusBar() call, and if
         # that is the first message (the Generate click) the status bar appearing shrinks both
         # plots, which re-lays them out and re-renders their axes and grids in one ~30 ms frame.
@@ -421,7 +429,16 @@ class BuildRRTWindow(QMainWindow):
 
     def _update_endpoints(self) -> None:
         for p in self.plots:
-            p.set_endpoints(self.engine.robot, self.start_editor.pose(), self.goal_editor.pose())
+            p.set_endpoints(self.engine.robot, self.start_editor.pose(), self.goal_editor.pose(),
+                            start_free=self.start_editor.valid, goal_free=self.goal_editor.valid)
+
+    def _on_pose_dragged(self, which: str, pose: Pose) -> None:
+        """A start / goal marker dragged in a picture: the editor follows (and the check)."""
+        if self.busy:
+            return
+        editor = self.start_editor if which == "start" else self.goal_editor
+        editor.set_pose(pose)
+        self._validate_endpoints()
 
     def _on_engine_event(self, event: str) -> None:
         if event == "project":
@@ -445,11 +462,21 @@ class BuildRRTWindow(QMainWindow):
             return f"the robot collides with {names}"
         return None
 
+    def _checker(self) -> ConfigurationChecker | None:
+        """The configuration checker of the engine's world and robot (kept while they stay)."""
+        w, r = self.engine.world, self.engine.robot
+        key = (id(w), id(r), id(w.wall.points), len(w.wall.points), id(r.shape), len(r.shape),
+               tuple((id(b), id(b.points), len(b.points)) for b in w.blocks))
+        if getattr(self, "_checker_key", None) != key:
+            try:
+                self._checker_cache = ConfigurationChecker(self.engine.world, self.engine.robot)
+            except Exception:
+                self._checker_cache = None
+            self._checker_key = key
+        return self._checker_cache
+
     def _validate_endpoints(self) -> bool:
-        try:
-            checker = ConfigurationChecker(self.engine.world, self.engine.robot)
-        except Exception:
-            checker = None
+        checker = self._checker()
         s = self._check_pose(checker, self.start_editor.pose())
         g = self._check_pose(checker, self.goal_editor.pose())
         self.start_editor.set_problem(None if s is None else f"Start: {s}.")
@@ -495,6 +522,8 @@ class BuildRRTWindow(QMainWindow):
         for w in (self.start_editor, self.goal_editor, self.planner_combo, self.step_spin, self.bias_spin,
                   self.iter_spin, self.time_spin, self.seed_spin, self.emax_spin):
             w.setEnabled(not busy)
+        for p in self.plots:
+            p.poses_editable = not busy
 
     @property
     def sim_control_available(self) -> bool:
@@ -872,6 +901,7 @@ class BuildRRTWindow(QMainWindow):
         return ok
 
     def closeEvent(self, event: QCloseEvent) -> None:
+        save_state(self, "build_rrt", self.settings)
         if not self.shutdown():
             QMessageBox.warning(self, "Build RRT", "The planner did not stop in time; it ends in the background.")
         super().closeEvent(event)

@@ -26,9 +26,8 @@ from core.simulation import Simulation
 from .bridge import bridge_for
 from .simulation_control import SimulationControl
 from .view3d import View3D
+from .window_state import APPLICATION, ORGANIZATION, default_settings, fit_to_screen, restore_state, save_state
 
-ORGANIZATION = "MobileRobotStudio"
-APPLICATION = "Mobile Robot Studio"
 MAX_RECENT = 8
 MAX_ERROR_LINES = 25
 ICON_DIR = FsPath(__file__).resolve().parent.parent / "resources" / "icons"
@@ -39,10 +38,6 @@ TOOLS = {
     "world_editor": ("app.world_editor", "WorldEditor", "World editor"),
     "command_editor": ("app.command_editor", "CommandEditor", "Command editor"),
 }
-
-
-def default_settings() -> QSettings:
-    return QSettings(ORGANIZATION, APPLICATION)
 
 
 def is_project_location(path: str) -> bool:
@@ -66,6 +61,7 @@ class MainWindow(QMainWindow):
         self._gl_checked = False
 
         self.view = View3D(self.engine, self, auto_rotate=auto_rotate)
+        self._fitted_bounds = self._world_bounds()
         self.setCentralWidget(self.view)
         self.sim_control = SimulationControl(self)
         self.sim_dock = QDockWidget("SimulationControl", self)
@@ -85,7 +81,7 @@ class MainWindow(QMainWindow):
         self.bridge = bridge_for(self.engine)
         self.bridge.changed.connect(self._on_engine_event)
 
-        self.resize(1280, 860)
+        fit_to_screen(self, 1280, 860)
         self._restore_settings()
         self._update_simulation()
         self._update_title()
@@ -222,19 +218,10 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ settings
     def _restore_settings(self) -> None:
-        s = self.settings
-        geo = s.value("window/geometry")
-        if geo is not None:
-            self.restoreGeometry(geo)
-        state = s.value("window/state")
-        if state is not None:
-            self.restoreState(state)
+        restore_state(self, "window", self.settings)
 
     def save_settings(self) -> None:
-        s = self.settings
-        s.setValue("window/geometry", self.saveGeometry())
-        s.setValue("window/state", self.saveState())
-        s.sync()
+        save_state(self, "window", self.settings)
 
     def recent_files(self) -> list[str]:
         v = self.settings.value("recent/files", [])
@@ -400,14 +387,16 @@ class MainWindow(QMainWindow):
             self.sim_control.set_simulation(None)
             if fresh:
                 self.view.set_odometry_path(None)  # drives' poses belong to the old project
-            problems = self.view.rebuild(reset_camera=fresh)
+            problems = self.view.rebuild(reset_camera=fresh or self._world_moved())
+            self._fitted_bounds = self._world_bounds()
             self._update_simulation()
             if problems:
                 self.show_error("Problems in the project's resources", "\n".join(problems))
             if fresh and self.auto_rotate_on_open:
                 self.view.set_auto_rotate(True)
         elif event == "world":
-            self.view.rebuild(reset_camera=False)
+            self.view.rebuild(reset_camera=self._world_moved())
+            self._fitted_bounds = self._world_bounds()
             self._update_simulation()
         elif event == "path":
             self.view.update_path()
@@ -448,9 +437,23 @@ class MainWindow(QMainWindow):
             self.act_auto_rotate.setChecked(on)
             self.act_auto_rotate.blockSignals(False)
 
+    def _world_bounds(self) -> tuple | None:
+        pts = self.engine.world.wall.points
+        if not pts:
+            return None
+        xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+        return (min(xs), min(ys), max(xs), max(ys))
+
+    def _world_moved(self) -> bool:
+        """Has the wall's extent changed since the camera was fitted (e.g. Apply in the World
+        editor moved the wall to x = 20)?  Then the camera fits the world again."""
+        return self._world_bounds() != getattr(self, "_fitted_bounds", None)
+
     @Slot()
     def refresh_scene(self) -> None:
-        problems = self.view.rebuild(reset_camera=False)
+        """Rebuild the scene from the project and fit the camera to the world."""
+        problems = self.view.rebuild(reset_camera=True)
+        self._fitted_bounds = self._world_bounds()
         self.statusBar().showMessage("Scene rebuilt", 3000)
         if problems:
             self.show_error("Problems in the project's resources", "\n".join(problems))

@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import QPointF, Qt
+from PySide6.QtCore import QPointF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QPolygonF
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem
 
@@ -26,6 +26,13 @@ RAW_FAINT_COLOR = "#d6272866"
 START_COLOR = "#1f9d3a"
 GOAL_COLOR = "#b8269a"
 ROBOT_COLOR = "#111111"
+NOT_FREE_COLOR = "#e00000"  # a start or goal that is not free
+GRAB_PIXELS = 12            # how near (in pixels) a press must be to grab a marker or its arrow
+
+
+def point_in_polygon(points: Sequence[tuple[float, float]], x: float, y: float) -> bool:
+    """Is (x, y) inside the polygon?"""
+    return polygon_path(points).contains(QPointF(x, y))
 
 
 def polygon_path(points: Sequence[tuple[float, float]]) -> QPainterPath:
@@ -105,6 +112,22 @@ class TreeItem(pg.PlotCurveItem):
         super().paint(p, opt, widget)
 
 
+class PoseViewBox(pg.ViewBox):
+    """A ViewBox whose left drags go to ``pose_drag(ev)`` first (the start / goal markers);
+    a drag that grabs nothing pans as usual."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.pose_drag = None
+
+    def mouseDragEvent(self, ev, axis=None):  # noqa: N802 - pyqtgraph override
+        if (self.pose_drag is not None and axis is None and ev.button() == Qt.MouseButton.LeftButton
+                and self.pose_drag(ev)):
+            ev.accept()
+            return
+        super().mouseDragEvent(ev, axis)
+
+
 class WorldPlot(pg.PlotWidget):
     """One picture of the world with the planning overlays.
 
@@ -112,8 +135,19 @@ class WorldPlot(pg.PlotWidget):
     the raw path faintly and the optimised path boldly.
     """
 
+    #: while a start / goal marker is dragged: (which, Pose); ``which`` is "start" or "goal"
+    poseDragged = Signal(str, object)
+    #: at the end of that drag: (which, Pose)
+    poseEdited = Signal(str, object)
+
     def __init__(self, title: str = "", parent=None, *, show_tree: bool = True):
-        super().__init__(parent=parent, background="w")
+        super().__init__(parent=parent, background="w", viewBox=PoseViewBox())
+        self.getViewBox().pose_drag = self._pose_drag
+        #: the start / goal can be dragged (off while the planner runs)
+        self.poses_editable = True
+        self._robot: Robot | None = None
+        self._endpoints: dict[str, Pose] = {}
+        self._grab: tuple[str, str, float, float] | None = None  # (which, "move"/"turn", dx, dy)
         self.setAspectLocked(True)
         self.showGrid(x=True, y=True, alpha=0.15)
         self.setMenuEnabled(False)
@@ -205,12 +239,67 @@ class WorldPlot(pg.PlotWidget):
         r = max(robot.radius, 1e-3) if robot.shape else 0.3
         return [pose.x, pose.x + r * math.cos(pose.theta)], [pose.y, pose.y + r * math.sin(pose.theta)]
 
-    def set_endpoints(self, robot: Robot, start: Pose, goal: Pose) -> None:
-        for item, head, pose in ((self.start_item, self.start_heading, start),
-                                 (self.goal_item, self.goal_heading, goal)):
+    def set_endpoints(self, robot: Robot, start: Pose, goal: Pose, *, start_free: bool = True,
+                      goal_free: bool = True) -> None:
+        """Draw the start and goal footprints with their heading arrows; one that is not free
+        is drawn red."""
+        self._robot = robot
+        self._endpoints = {"start": start, "goal": goal}
+        for item, head, pose, color, free in ((self.start_item, self.start_heading, start, START_COLOR, start_free),
+                                              (self.goal_item, self.goal_heading, goal, GOAL_COLOR, goal_free)):
+            pen = pg.mkPen(color if free else NOT_FREE_COLOR, width=2 if free else 3)
+            item.setPen(pen)
+            head.setPen(pen)
             if robot.shape:
                 item.setData(*closed_xy(robot.footprint_at(pose)))
                 head.setData(*self._heading_xy(robot, pose))
+
+    def endpoint_color(self, which: str) -> str:
+        """The colour the start or goal marker is drawn in (``#rrggbb``)."""
+        item = self.start_item if which == "start" else self.goal_item
+        return item.opts["pen"].color().name()
+
+    def arrow_tip(self, which: str) -> tuple[float, float]:
+        """Where the heading arrow of the start / goal ends (grab it there to turn)."""
+        xs, ys = self._heading_xy(self._robot or Robot(), self._endpoints[which])
+        return xs[1], ys[1]
+
+    # ------------------------------------------------------------------ dragging start / goal
+    def _grab_at(self, x: float, y: float) -> tuple[str, str, float, float] | None:
+        if not self.poses_editable or self._robot is None or not self._endpoints:
+            return None
+        px, py = self.getViewBox().viewPixelSize()
+        tol = GRAB_PIXELS * max(px, py)
+        for which in ("goal", "start"):  # the arrows first: they lie over the footprints
+            tx, ty = self.arrow_tip(which)
+            if math.hypot(x - tx, y - ty) <= tol:
+                return which, "turn", 0.0, 0.0
+        for which in ("goal", "start"):
+            p = self._endpoints[which]
+            inside = bool(self._robot.shape) and point_in_polygon(self._robot.footprint_at(p), x, y)
+            if inside or math.hypot(x - p.x, y - p.y) <= tol:
+                return which, "move", p.x - x, p.y - y
+        return None
+
+    def _pose_drag(self, ev) -> bool:
+        vb = self.getViewBox()
+        if ev.isStart():
+            q = vb.mapSceneToView(ev.buttonDownScenePos())
+            self._grab = self._grab_at(q.x(), q.y())
+        if self._grab is None:
+            return False
+        which, how, dx, dy = self._grab
+        q = vb.mapSceneToView(ev.scenePos())
+        old = self._endpoints[which]
+        if how == "move":
+            pose = Pose(q.x() + dx, q.y() + dy, old.theta)
+        else:
+            pose = Pose(old.x, old.y, math.atan2(q.y() - old.y, q.x() - old.x))
+        self.poseDragged.emit(which, pose)
+        if ev.isFinish():
+            self._grab = None
+            self.poseEdited.emit(which, pose)
+        return True
 
     def show_robot(self, robot: Robot, pose: Pose) -> None:
         fp = robot.footprint_at(pose)

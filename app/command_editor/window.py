@@ -28,6 +28,7 @@ from canopen.script import BITRATES, CommandParser, ScriptError, compile_line, f
 from core.engine import MobileRobotEngine
 
 from ..bridge import bridge_for
+from ..window_state import fit_to_screen, restore_state, save_state, settings_for
 from .code_editor import CodeEditor
 from .drives_panel import DrivesPanel
 from .find_replace import FindReplaceBar
@@ -69,7 +70,8 @@ class CommandEditor(QMainWindow):
         super().__init__(parent)
         self.engine = engine or MobileRobotEngine()
         self.setObjectName("CommandEditor")
-        self.resize(1400, 820)
+        self.settings = settings_for(parent)
+        fit_to_screen(self, 1400, 820)
         self.file_path: str | None = None
         self.project_href: str | None = None
         self.log_lines: list[str] = []
@@ -139,6 +141,7 @@ class CommandEditor(QMainWindow):
         self.set_text(NEW_SCRIPT)
         self._open_first_project_script()
         self._update_title()
+        self._restored = restore_state(self, "command_editor", self.settings)
 
     def _open_first_project_script(self) -> None:
         scripts = [h for h in self.engine.project.scripts if h in self.engine.project.files]
@@ -798,6 +801,8 @@ class CommandEditor(QMainWindow):
         super().showEvent(event)
         if not getattr(self, "_sized", False):
             self._sized = True
+            if self._restored:
+                return  # the docks as the user left them
             self.resizeDocks([self.errors_dock], [150], Qt.Orientation.Vertical)
             self.resizeDocks([self.monitor_dock], [560], Qt.Orientation.Horizontal)
 
@@ -818,6 +823,7 @@ class CommandEditor(QMainWindow):
             event.ignore()
             return
         self.shutdown()
+        save_state(self, "command_editor", self.settings)
         super().closeEvent(event)
 
 

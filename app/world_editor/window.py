@@ -23,6 +23,7 @@ from core import geometry as geo
 from core.collision import ConfigurationChecker
 from core.model import Block, Pose, Wall
 
+from ..window_state import fit_to_screen, restore_state, save_state, settings_for
 from ..bridge import bridge_for
 from .document import (
     GOAL, ROBOT, START, AddBlockCommand, AttrCommand, EditorDocument, PointsCommand, PoseCommand,
@@ -342,7 +343,9 @@ class WorldEditor(QMainWindow):
         super().__init__(parent)
         self.engine = engine
         self.setWindowTitle("World editor")
-        self.resize(1280, 820)
+        self.setObjectName("WorldEditor")
+        self.settings = settings_for(parent)
+        fit_to_screen(self, 1280, 820)
         self.grid_step = 0.1
         self.snap_on = False
         self.selected = None
@@ -430,6 +433,7 @@ class WorldEditor(QMainWindow):
         self.bridge = bridge_for(engine)
         self.bridge.changed.connect(self._engine_event)
         self._update_title()
+        restore_state(self, "world_editor", self.settings)
 
     # ================================================================== actions
     def _act(self, text, slot, shortcut=None, tip=None, checkable=False) -> QAction:
@@ -1399,6 +1403,7 @@ class WorldEditor(QMainWindow):
             if answer == "discard":
                 # the studio keeps this window and shows it again: start from its project then
                 self.reload()
+        save_state(self, "world_editor", self.settings)
         event.accept()
         super().closeEvent(event)
 

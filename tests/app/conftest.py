@@ -53,3 +53,15 @@ def no_modal_dialogs():
     for cls, name, value in saved:
         if value is not None:
             setattr(cls, name, value)
+
+
+@pytest.fixture(autouse=True)
+def own_settings(tmp_path_factory):
+    """Every test gets empty user settings: a window left at some size, or with its docks moved,
+    by one test (or by the user of this machine) never reaches the next."""
+    from PySide6.QtCore import QSettings
+
+    where = str(tmp_path_factory.mktemp("settings"))
+    for fmt in (QSettings.Format.NativeFormat, QSettings.Format.IniFormat):
+        QSettings.setPath(fmt, QSettings.Scope.UserScope, where)
+    yield where

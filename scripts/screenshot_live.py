@@ -1,0 +1,123 @@
+"""Screenshots of issue 16's studio at 1366 x 768, for docs/img/:
+
+- studio-1366.png: the main window with real-time playback part-way (elapsed / total shown);
+- build-rrt-pose-tools.png: Build RRT, the start dragged by mouse onto a block (red), the goal turned;
+- studio-display-panel.png, command-editor-live.png: written by later parts when present.
+
+    QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1366x768x24" .venv/bin/python scripts/screenshot_live.py
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
+os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="mrs-shot-")  # keep ~ clean
+OUT = os.path.join(ROOT, "docs", "img")
+
+
+def pump(app, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        app.processEvents()
+        time.sleep(0.01)
+
+
+def plan(project, seed=7):
+    from core.planning import PlanningProblem, plan as run_plan, rrpc
+
+    problem = PlanningProblem.from_project(project, seed=seed, timeout=20.0)
+    result = run_plan(problem, "rrt")
+    return rrpc(problem, result.path).path if result.found else None
+
+
+def drag(plot, a, b, steps=10):
+    from PySide6.QtCore import QEvent, QPoint, QPointF, Qt
+    from PySide6.QtGui import QMouseEvent
+    from PySide6.QtWidgets import QApplication
+    import pyqtgraph as pg
+
+    pg.setConfigOption("mouseRateLimit", 0)
+    vb, vp = plot.getViewBox(), plot.viewport()
+
+    def px(x, y):
+        return plot.mapFromScene(vb.mapViewToScene(QPointF(x, y)))
+
+    def send(kind, p, buttons, button):
+        QApplication.sendEvent(vp, QMouseEvent(kind, QPointF(p), QPointF(vp.mapToGlobal(p)), button, buttons,
+                                               Qt.KeyboardModifier.NoModifier))
+
+    pa, pb = px(*a), px(*b)
+    L, N = Qt.MouseButton.LeftButton, Qt.MouseButton.NoButton
+    send(QEvent.Type.MouseMove, pa, N, N)
+    send(QEvent.Type.MouseButtonPress, pa, L, L)
+    for k in range(1, steps + 1):
+        send(QEvent.Type.MouseMove, QPoint(pa.x() + (pb.x() - pa.x()) * k // steps,
+                                           pa.y() + (pb.y() - pa.y()) * k // steps), L, N)
+    send(QEvent.Type.MouseButtonRelease, pb, N, L)
+
+
+def main() -> int:
+    from app.qt_workarounds import share_gl_contexts
+
+    share_gl_contexts()
+    from PySide6.QtCore import QSettings
+    from PySide6.QtWidgets import QApplication
+
+    from app.main_window import MainWindow
+    from core.engine import MobileRobotEngine
+
+    app = QApplication([sys.argv[0]])
+    os.makedirs(OUT, exist_ok=True)
+    engine = MobileRobotEngine()
+    settings = QSettings(os.path.join(os.environ["XDG_CONFIG_HOME"], "s.ini"), QSettings.Format.IniFormat)
+    w = MainWindow(engine, settings, auto_rotate=False)
+    w.show()
+    w.open_project(os.path.join(ROOT, "projects", "room.mrp"), confirm=False)
+    pump(app, 0.3)
+    path = plan(engine.project)
+    engine.set_path(path)
+    pump(app, 0.3)
+    w.view.set_auto_rotate(False)
+    sc = w.sim_control
+    sc.set_rate(2.0)
+    sc.set_time(sc.total() * 0.45)
+    w.view.gl.setCameraPosition(elevation=42, azimuth=-68)
+    pump(app, 0.5)
+    w.grab().save(os.path.join(OUT, "studio-1366.png"))
+    print("main window", w.size().toTuple())
+
+    rrt = w.open_tool("build_rrt")
+    pump(app, 0.8)
+    block = engine.world.blocks[0]
+    bx = sum(p[0] for p in block.points) / len(block.points)
+    by = sum(p[1] for p in block.points) / len(block.points)
+    s = rrt.start_editor.pose()
+    drag(rrt.tree_plot, (s.x, s.y), (bx, by - 1.0))
+    tip = rrt.tree_plot.arrow_tip("goal")
+    g = rrt.goal_editor.pose()
+    drag(rrt.tree_plot, tip, (g.x - 1.0, g.y - 0.6))
+    pump(app, 0.5)
+    rrt.grab().save(os.path.join(OUT, "build-rrt-pose-tools.png"))
+    print("build rrt", rrt.size().toTuple(), rrt.start_editor.message.text())
+    rrt.shutdown()
+
+    for extra in ("display_panel", "live_drive"):
+        fn = globals().get(f"shot_{extra}")
+        if fn is not None:
+            fn(app, w, engine, path)
+    engine._dirty = False
+    for win in list(w.windows.values()):
+        if hasattr(win, "ask_unsaved"):
+            win.ask_unsaved = lambda: "discard"
+    w.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,144 @@
+"""Start and goal by mouse in the Build RRT pictures: drag a marker to place it, drag its arrow
+to turn it; red while not free.  Real mouse events on the plot's viewport; expected poses come
+from the scene points the events were sent at, so pixel rounding cannot make them flaky."""
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path as FsPath
+
+import pytest
+from PySide6.QtCore import QEvent, QPoint, QPointF, Qt
+from PySide6.QtGui import QMouseEvent
+from PySide6.QtWidgets import QApplication
+
+from app.build_rrt import BuildRRTWindow
+from app.rrt_plot import NOT_FREE_COLOR
+from core.engine import MobileRobotEngine
+
+ROOT = FsPath(__file__).resolve().parents[2]
+LEFT = Qt.MouseButton.LeftButton
+
+
+@pytest.fixture
+def window(qtbot, tmp_path, monkeypatch):
+    import pyqtgraph as pg
+
+    # pyqtgraph drops mouse moves closer than 1/mouseRateLimit s apart: events sent at once
+    # would be dropped or not depending on the machine's speed
+    monkeypatch.setitem(pg.CONFIG_OPTIONS, "mouseRateLimit", 0)
+    dst = tmp_path / "room.mrp"
+    shutil.copyfile(ROOT / "projects" / "room.mrp", dst)
+    e = MobileRobotEngine()
+    e.open(dst)
+    w = BuildRRTWindow(e)
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    yield w
+    assert w.shutdown(timeout=5.0)
+
+
+def _pixel(plot, x: float, y: float) -> QPoint:
+    scene_pt = plot.getViewBox().mapViewToScene(QPointF(x, y))
+    return plot.mapFromScene(scene_pt)
+
+
+def _world(plot, px: QPoint) -> tuple[float, float]:
+    q = plot.getViewBox().mapSceneToView(plot.mapToScene(px))
+    return q.x(), q.y()
+
+
+def _send(widget, kind, pos: QPoint, buttons) -> None:
+    button = LEFT if kind != QEvent.Type.MouseMove else Qt.MouseButton.NoButton
+    ev = QMouseEvent(kind, QPointF(pos), QPointF(widget.mapToGlobal(pos)), button, buttons,
+                     Qt.KeyboardModifier.NoModifier)
+    QApplication.sendEvent(widget, ev)
+
+
+def drag(plot, a: QPoint, b: QPoint, steps: int = 8) -> None:
+    vp = plot.viewport()
+    _send(vp, QEvent.Type.MouseMove, a, Qt.MouseButton.NoButton)  # a real mouse hovers there first
+    _send(vp, QEvent.Type.MouseButtonPress, a, LEFT)
+    for k in range(1, steps + 1):
+        p = QPoint(a.x() + (b.x() - a.x()) * k // steps, a.y() + (b.y() - a.y()) * k // steps)
+        _send(vp, QEvent.Type.MouseMove, p, LEFT)
+    _send(vp, QEvent.Type.MouseButtonRelease, b, Qt.MouseButton.NoButton)
+
+
+def test_dragging_the_start_marker_places_the_start(qtbot, window):
+    plot = window.tree_plot
+    start = window.start_editor.pose()
+    a = _pixel(plot, start.x, start.y)
+    b = _pixel(plot, 3.5, 1.5)
+    gx, gy = _world(plot, a)           # where the press really hit
+    hx, hy = _world(plot, b)
+    view_range = plot.getViewBox().viewRange()
+    drag(plot, a, b)
+    p = window.start_editor.pose()
+    assert (p.x, p.y) == pytest.approx((start.x + hx - gx, start.y + hy - gy), abs=1e-3)
+    assert p.theta == pytest.approx(start.theta)
+    assert plot.getViewBox().viewRange() == view_range  # the drag moved the marker, not the view
+    assert window.start_editor.valid and window.generate_button.isEnabled()
+    # the other picture shows it too
+    xs, _ = window.opt_plot.start_item.getData()
+    assert min(xs) < p.x < max(xs)
+
+
+def test_dragging_the_arrow_turns_the_goal(qtbot, window):
+    plot = window.tree_plot
+    goal = window.goal_editor.pose()
+    tip = plot.arrow_tip("goal")
+    a = _pixel(plot, *tip)
+    b = _pixel(plot, goal.x - 1.0, goal.y - 1.0)   # down-left of the goal: heading about -135 deg
+    hx, hy = _world(plot, b)
+    drag(plot, a, b)
+    p = window.goal_editor.pose()
+    assert (p.x, p.y) == pytest.approx((goal.x, goal.y))
+    assert p.theta == pytest.approx(math.atan2(hy - goal.y, hx - goal.x), abs=1e-3)
+    assert window.goal_editor.theta.value() == pytest.approx(math.degrees(p.theta), abs=0.1)
+
+
+def test_a_start_dragged_into_a_block_turns_red_and_blocks_generate(qtbot, window):
+    plot = window.tree_plot
+    start = window.start_editor.pose()
+    assert plot.endpoint_color("start") != NOT_FREE_COLOR
+    block = window.engine.world.blocks[0]                  # room: block1 at x 2 ... 2.5
+    bx = sum(p[0] for p in block.points) / len(block.points)
+    by = sum(p[1] for p in block.points) / len(block.points)
+    drag(plot, _pixel(plot, start.x, start.y), _pixel(plot, bx, by))
+    assert not window.start_editor.valid
+    assert block.name in window.start_editor.message.text()
+    assert plot.endpoint_color("start") == NOT_FREE_COLOR
+    assert window.opt_plot.endpoint_color("start") == NOT_FREE_COLOR
+    assert not window.generate_button.isEnabled()
+    here = window.start_editor.pose()
+    drag(plot, _pixel(plot, here.x, here.y), _pixel(plot, start.x, start.y))   # and back: free again
+    assert window.start_editor.valid, window.start_editor.message.text()
+    assert plot.endpoint_color("start") != NOT_FREE_COLOR
+
+
+def test_a_drag_on_empty_floor_still_pans(qtbot, window):
+    plot = window.tree_plot
+    before = window.start_editor.pose(), window.goal_editor.pose()
+    x0 = plot.getViewBox().viewRange()[0][0]
+    drag(plot, _pixel(plot, 4.0, 1.0), _pixel(plot, 4.8, 1.0))
+    assert (window.start_editor.pose(), window.goal_editor.pose()) == before
+    assert plot.getViewBox().viewRange()[0][0] < x0        # the view moved right-to-left
+
+
+def test_no_dragging_while_the_planner_runs(qtbot, window):
+    plot = window.tree_plot
+    window.iter_spin.setValue(10_000_000)
+    from core.model import Block
+
+    world = window.engine.world
+    world.blocks.append(Block(name="ring-bottom", points=[(7.8, 5.8), (10.5, 5.8), (10.5, 6.0), (7.8, 6.0)]))
+    world.blocks.append(Block(name="ring-left", points=[(7.8, 5.8), (8.0, 5.8), (8.0, 8.5), (7.8, 8.5)]))
+    window.time_spin.setValue(3600)
+    start = window.start_editor.pose()
+    assert window.generate()
+    drag(plot, _pixel(plot, start.x, start.y), _pixel(plot, 3.5, 1.5))
+    assert window.start_editor.pose() == start
+    window.abort()
+    qtbot.waitUntil(lambda: not window.busy, timeout=30_000)
