@@ -715,6 +715,12 @@ class BuildRRTWindow(QMainWindow):
         self._update_buttons()
         self.optimiseFinished.emit(r)
 
+    def tree_edges(self):
+        """Every edge of the drawn tree(s) as an (n, 2, 2) array."""
+        import numpy as np
+
+        return np.concatenate([t.edges() for t in self.tree_plot.trees], axis=0)
+
     def reduction_percent(self) -> float | None:
         r = self.rrpc_result
         if r is None or not r.raw_count:

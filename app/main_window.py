@@ -69,6 +69,13 @@ class MainWindow(QMainWindow):
         self.sim_dock.setWidget(self.sim_control)
         self.addDockWidget(Qt.DockWidgetArea.BottomDockWidgetArea, self.sim_dock)
         self.sim_control.poseChanged.connect(self._on_pose)
+        from .display_panel import DisplayPanel
+
+        self.display_panel = DisplayPanel(self.view, self.settings, self)
+        self.display_dock = QDockWidget("Display", self)
+        self.display_dock.setObjectName("DisplayDock")
+        self.display_dock.setWidget(self.display_panel)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, self.display_dock)
 
         self._make_actions()
         self._make_menus()
@@ -176,7 +183,13 @@ class MainWindow(QMainWindow):
         v.addSeparator()
         v.addActions([self.act_zoom_in, self.act_zoom_out, self.act_reset_camera])
         v.addSeparator()
-        v.addActions([self.act_sim_control, self.act_hardware])
+        self.act_display = self.display_dock.toggleViewAction()
+        self.act_display.setText("&Display panel")
+        self.act_display.setShortcut(QKeySequence("F10"))
+        v.addActions([self.act_sim_control, self.act_display, self.act_hardware])
+        v.addSeparator()
+        self.act_top_view = self._action("&Top view", self.view.top_view, "Ctrl+T", tip="Look straight down on the world")
+        v.addAction(self.act_top_view)
         t = mb.addMenu("&Tools")
         t.addActions([self.act_build_rrt, self.act_world_editor, self.act_command_editor])
         s = mb.addMenu("&Simulation")
@@ -492,11 +505,18 @@ class MainWindow(QMainWindow):
             w.setWindowFlag(Qt.WindowType.Window, True)
         if hasattr(w, "odometryReady"):  # the Command editor: the pose recovered from the drives
             w.odometryReady.connect(self.view.set_odometry_path)
+        if key == "build_rrt" and hasattr(w, "planFinished"):  # the tree and raw path, for the layers
+            w.planFinished.connect(lambda result, w=w: self._show_plan(w, result))
         w.destroyed.connect(lambda *_, k=key: self.windows.pop(k, None))
         self.windows[key] = w
         w.show()
         w.raise_()
         return w
+
+    def _show_plan(self, rrt, result) -> None:
+        if result is None:
+            return
+        self.view.set_plan(rrt.tree_edges(), result.path if result.found else None)
 
     @Slot()
     def show_project_info(self):

@@ -26,7 +26,7 @@ import numpy as np
 import pyqtgraph.opengl as gl
 import shapely
 from PySide6.QtCore import QPoint, Qt, QTimer, Signal
-from PySide6.QtGui import QImage, QVector3D
+from PySide6.QtGui import QFont, QImage, QVector3D
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from core.engine import MobileRobotEngine
@@ -42,6 +42,15 @@ START_COLOR = (0.1, 0.7, 0.2, 1.0)
 GOAL_COLOR = (0.85, 0.1, 0.55, 1.0)
 PATH_COLOR = (1.0, 0.0, 0.0, 1.0)
 ODOMETRY_COLOR = (0.0, 0.75, 1.0, 1.0)  # the pose recovered from the drives
+TREE_COLOR = (0.35, 0.6, 1.0, 0.7)      # the RRT tree of the last plan (from Build RRT)
+RAW_PATH_COLOR = (1.0, 0.55, 0.55, 1.0)  # the raw (not optimised) path of the last plan
+LIVE_COLOR = (0.0, 1.0, 0.6, 1.0)       # the robot's pose from the drives during a run
+#: the layers the display panel switches: name -> label
+LAYERS = {"path": "Path", "raw_path": "Raw path", "tree": "RRT tree", "odometry": "Odometry track",
+          "labels": "Labels", "grid": "Grid", "wall": "Wall"}
+DEFAULT_FOV = 60.0
+TOP_VIEW_FOV = 5.0  # nearly parallel rays: the top view looks like a plan (orthographic); narrower
+#                     puts the camera so far that the depth buffer cannot tell 1 cm apart
 BACKGROUND = (38, 42, 50)
 EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
 
@@ -150,6 +159,14 @@ class View3D(QWidget):
         self.path_item: gl.GLLinePlotItem | None = None
         self.odometry_item: gl.GLLinePlotItem | None = None
         self._odometry: Path | None = None
+        self.tree_item: gl.GLLinePlotItem | None = None
+        self.raw_path_item: gl.GLLinePlotItem | None = None
+        self.label_items: list = []
+        self.live_item: gl.GLLinePlotItem | None = None
+        self._tree_edges: np.ndarray | None = None
+        self._raw_path: Path | None = None
+        self._layers: dict[str, bool] = {name: True for name in LAYERS}
+        self._layers["raw_path"] = self._layers["tree"] = False  # the 3D view shows the plan's result
         self.problems: list[str] = []  # problems met by the last rebuild (missing texture, model ...)
         self.build_count = 0
 
@@ -189,7 +206,8 @@ class View3D(QWidget):
             self.gl.removeItem(it)
         self.floor_item = self.grid_item = self.wall_item = self.merged_blocks_item = None
         self.outline_item = self.robot_item = self.start_item = self.goal_item = self.path_item = None
-        self.odometry_item = None
+        self.odometry_item = self.tree_item = self.raw_path_item = self.live_item = None
+        self.label_items = []
         self.block_items = []
         p = self.project
         res = p.resources
@@ -235,7 +253,10 @@ class View3D(QWidget):
         self._build_robot()
         self.update_path()
         self.set_odometry_path(self._odometry)
+        self._build_labels()
+        self.set_plan(self._tree_edges, self._raw_path)
         self.set_wireframe(self._wireframe)
+        self._apply_layers()
         if reset_camera:
             self.reset_camera()
         del res
@@ -399,6 +420,93 @@ class View3D(QWidget):
                                               mode="line_strip", glOptions="translucent")
         self.gl.addItem(self.odometry_item)
 
+    def _build_labels(self) -> None:
+        for b in self.project.world.blocks:
+            if len(b.points) < 3:
+                continue
+            cx = sum(p[0] for p in b.points) / len(b.points)
+            cy = sum(p[1] for p in b.points) / len(b.points)
+            item = gl.GLTextItem(pos=(cx, cy, b.height + 0.05), text=b.name, color=(255, 240, 120, 255),
+                                 font=QFont("Sans", 10, QFont.Weight.Bold))
+            self.label_items.append(item)
+            self.gl.addItem(item)
+
+    def set_plan(self, edges, raw_path: Path | None) -> None:
+        """The last plan's tree (an (n, 2, 2) array of edges, or None) and raw path, drawn
+        when their layers are on (Build RRT hands them over)."""
+        for attr in ("tree_item", "raw_path_item"):
+            item = getattr(self, attr)
+            if item is not None:
+                self.gl.removeItem(item)
+                setattr(self, attr, None)
+        self._tree_edges = None if edges is None else np.asarray(edges, dtype=float).reshape(-1, 2, 2)
+        self._raw_path = raw_path
+        if self._tree_edges is not None and len(self._tree_edges):
+            seg = self._tree_edges.reshape(-1, 2)
+            pos = np.zeros((len(seg), 3), dtype=np.float32)
+            pos[:, :2] = seg
+            pos[:, 2] = 0.015
+            self.tree_item = gl.GLLinePlotItem(pos=pos, mode="lines", color=TREE_COLOR, width=1.0,
+                                               antialias=False, glOptions="translucent")
+            self.gl.addItem(self.tree_item)
+        if raw_path is not None and len(raw_path.configurations) >= 2:
+            arr = raw_path.as_array()
+            pos = np.zeros((len(arr), 3), dtype=np.float32)
+            pos[:, :2] = arr[:, :2]
+            pos[:, 2] = 0.025
+            self.raw_path_item = gl.GLLinePlotItem(pos=pos, color=RAW_PATH_COLOR, width=1.5, antialias=True,
+                                                   mode="line_strip", glOptions="translucent")
+            self.gl.addItem(self.raw_path_item)
+        self._apply_layers()
+
+    # ------------------------------------------------------------------ layers and views
+    def layer_items(self, name: str) -> list:
+        """The scene items of one display layer (see LAYERS)."""
+        one = {"path": self.path_item, "raw_path": self.raw_path_item, "tree": self.tree_item,
+               "odometry": self.odometry_item, "grid": self.grid_item, "wall": self.wall_item}
+        if name == "labels":
+            return list(self.label_items)
+        if name == "odometry":
+            return [i for i in (self.odometry_item, self.live_item) if i is not None]
+        item = one[name]
+        return [item] if item is not None else []
+
+    def layer_visible(self, name: str) -> bool:
+        return self._layers[name]
+
+    def set_layer_visible(self, name: str, on: bool) -> None:
+        if name not in LAYERS:
+            raise KeyError(name)
+        self._layers[name] = bool(on)
+        self._apply_layers()
+
+    def _apply_layers(self) -> None:
+        for name, on in self._layers.items():
+            for item in self.layer_items(name):
+                item.setVisible(on)
+        self.gl.update()
+
+    def top_view(self) -> None:
+        """Look straight down on the whole world with nearly parallel rays (a plan view)."""
+        pts = list(self.project.world.wall.points) or [(0.0, 0.0), (10.0, 8.0)]
+        xs, ys = [q[0] for q in pts], [q[1] for q in pts]
+        cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
+        aspect = self.gl.width() / max(1, self.gl.height())
+        # the field of view is horizontal: the picture's height is the width over the aspect
+        fit = 1.06 * max(max(xs) - min(xs), (max(ys) - min(ys)) * aspect, 1.0)
+        distance = fit / (2 * math.tan(math.radians(TOP_VIEW_FOV) / 2))
+        self.set_auto_rotate(False)
+        self.gl.setCameraParams(center=QVector3D(cx, cy, 0.0), distance=distance, elevation=90, azimuth=-90,
+                                fov=TOP_VIEW_FOV)
+
+    def set_camera(self, cam: dict) -> None:
+        """Put the camera where :meth:`camera` said it was (e.g. a saved camera)."""
+        c = cam["center"]
+        self.set_auto_rotate(False)
+        self.gl.setCameraParams(center=QVector3D(*c), distance=float(cam["distance"]),
+                                elevation=float(cam["elevation"]), azimuth=float(cam["azimuth"]),
+                                fov=float(cam.get("fov", DEFAULT_FOV)))
+
     # ------------------------------------------------------------------ robot and overlay
     def robot_pose(self) -> Pose:
         return self._pose
@@ -475,14 +583,17 @@ class View3D(QWidget):
         o = self.gl.opts
         c = o["center"]
         return {"center": (c.x(), c.y(), c.z()), "distance": o["distance"], "elevation": o["elevation"],
-                "azimuth": o["azimuth"]}
+                "azimuth": o["azimuth"], "fov": o["fov"]}
 
-    def reset_camera(self) -> None:
+    def _world_extent(self) -> tuple[float, float, float]:
         pts = list(self.project.world.wall.points) or [(0.0, 0.0), (10.0, 8.0)]
         xs = [q[0] for q in pts]
         ys = [q[1] for q in pts]
-        cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
-        extent = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+        return (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2, max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+
+    def reset_camera(self) -> None:
+        cx, cy, extent = self._world_extent()
+        self.gl.opts["fov"] = DEFAULT_FOV
         # pyqtgraph's field of view is horizontal: a wide view needs more distance to fit the height
         aspect = self.gl.width() / max(1, self.gl.height())
         distance = extent * max(1.35, 0.88 * aspect)

@@ -62,6 +62,38 @@ def drag(plot, a, b, steps=10):
     send(QEvent.Type.MouseButtonRelease, pb, N, L)
 
 
+def shot_display_panel(app, w, engine, path):
+    """Top view with the last plan's tree and raw path, labels on, grid off."""
+    rrt = w.open_tool("build_rrt")
+    rrt.start_editor.set_pose(engine.robot.start)  # the pose-tool shot left it on a block
+    rrt.goal_editor.set_pose(engine.robot.goal)
+    rrt._validate_endpoints()
+    rrt.seed_spin.setValue(7)
+    done = []
+    rrt.planFinished.connect(done.append)
+    rrt.generate()
+    end = time.monotonic() + 60
+    while not done and time.monotonic() < end:
+        app.processEvents()
+        time.sleep(0.01)
+    rrt.shutdown()
+    rrt.hide()
+    panel = w.display_panel
+    for name, on in (("tree", True), ("raw_path", True), ("labels", True), ("grid", False)):
+        panel.boxes[name].setChecked(on)
+    panel.top_button.click()
+    w.activateWindow()
+    pump(app, 0.8)
+    # the screen, not w.grab(): pyqtgraph's text labels paint on the widget, not into the frame buffer
+    app.primaryScreen().grabWindow(w.winId()).save(os.path.join(OUT, "studio-display-panel.png"))
+    v = w.view
+    print("plan:", bool(done), v.tree_item is not None and v.tree_item.visible(),
+          v.raw_path_item is not None and v.raw_path_item.visible(), len(v.label_items),
+          [i.visible() for i in v.label_items][:2])
+    panel.boxes["grid"].setChecked(True)
+    w.view.reset_camera()
+
+
 def main() -> int:
     from app.qt_workarounds import share_gl_contexts
 
