@@ -505,6 +505,9 @@ class MainWindow(QMainWindow):
             w.setWindowFlag(Qt.WindowType.Window, True)
         if hasattr(w, "odometryReady"):  # the Command editor: the pose recovered from the drives
             w.odometryReady.connect(self.view.set_odometry_path)
+        if hasattr(w, "livePose"):  # ... and live, while its script runs
+            w.liveStarted.connect(self._live_started)
+            w.livePose.connect(self.view.add_live_pose)
         if key == "build_rrt" and hasattr(w, "planFinished"):  # the tree and raw path, for the layers
             w.planFinished.connect(lambda result, w=w: self._show_plan(w, result))
         w.destroyed.connect(lambda *_, k=key: self.windows.pop(k, None))
@@ -512,6 +515,11 @@ class MainWindow(QMainWindow):
         w.show()
         w.raise_()
         return w
+
+    def _live_started(self) -> None:
+        self.sim_control.pause()  # the robot is the drives' now, not the playback's
+        self.view.clear_live()
+        self.view.set_odometry_path(None)
 
     def _show_plan(self, rrt, result) -> None:
         if result is None:

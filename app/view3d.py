@@ -507,6 +507,41 @@ class View3D(QWidget):
                                 elevation=float(cam["elevation"]), azimuth=float(cam["azimuth"]),
                                 fov=float(cam.get("fov", DEFAULT_FOV)))
 
+    # ------------------------------------------------------------------ live pose from the drives
+    def clear_live(self) -> None:
+        """Forget the live track (a new run starts)."""
+        if self.live_item is not None:
+            self.gl.removeItem(self.live_item)
+            self.live_item = None
+        self._live: list[tuple[float, float]] = []
+        self._live_deviation: float | None = None
+        self._update_overlay()
+
+    def add_live_pose(self, pose: Pose, deviation: float = float("nan")) -> None:
+        """The robot where its drives say it is now: move it and extend the live track (drawn
+        beside the planned path; ``deviation`` [m] from it goes into the overlay)."""
+        live = getattr(self, "_live", None)
+        if live is None:
+            self._live = live = []
+        live.append((pose.x, pose.y))
+        self._live_deviation = deviation if deviation == deviation else None
+        self.live_updates = getattr(self, "live_updates", 0) + 1
+        if len(live) >= 2:
+            pos = np.zeros((len(live), 3), dtype=np.float32)
+            pos[:, :2] = live
+            pos[:, 2] = 0.06
+            if self.live_item is None:
+                self.live_item = gl.GLLinePlotItem(pos=pos, color=LIVE_COLOR, width=3.0, antialias=True,
+                                                   mode="line_strip", glOptions="translucent")
+                self.live_item.setVisible(self._layers["odometry"])
+                self.gl.addItem(self.live_item)
+            else:
+                self.live_item.setData(pos=pos)
+        self.set_robot_pose(pose)
+
+    def live_track(self) -> list[tuple[float, float]]:
+        return list(getattr(self, "_live", []))
+
     # ------------------------------------------------------------------ robot and overlay
     def robot_pose(self) -> Pose:
         return self._pose
@@ -531,6 +566,9 @@ class View3D(QWidget):
         p = self._pose
         lines = [f"Project: {self.project.name}",
                  f"Robot:   x = {p.x:7.3f} m   y = {p.y:7.3f} m   \u03b8 = {math.degrees(p.theta):7.2f}\u00b0"]
+        dev = getattr(self, "_live_deviation", None)
+        if getattr(self, "_live", None):
+            lines.append("Drives:  live" + (f", {dev * 100:5.1f} cm off the plan" if dev is not None else ""))
         if self._frame is None:
             lines.append("Frame:   no path")
         else:

@@ -9,6 +9,7 @@ thesis's frame stepping), both ways.  No Qt here.
 from __future__ import annotations
 
 import bisect
+import math
 
 from .drives import TimedPiece, se2_exp, time_parametrise
 from .model import Pose, Robot
@@ -79,4 +80,20 @@ class Timeline:
         return self.frame_times[max(0, min(int(i), len(self.frame_times) - 1))]
 
 
-__all__ = ["Timeline"]
+def distance_to_path(path, x: float, y: float) -> float:
+    """How far (x, y) lies from the planned path's polyline [m] (the live deviation)."""
+    c = path.configurations if path is not None else []
+    if not c:
+        return float("nan")
+    if len(c) == 1:
+        return math.hypot(x - c[0].x, y - c[0].y)
+    best = math.inf
+    for a, b in zip(c, c[1:]):
+        dx, dy = b.x - a.x, b.y - a.y
+        L2 = dx * dx + dy * dy
+        u = 0.0 if L2 == 0 else min(1.0, max(0.0, ((x - a.x) * dx + (y - a.y) * dy) / L2))
+        best = min(best, math.hypot(x - (a.x + u * dx), y - (a.y + u * dy)))
+    return best
+
+
+__all__ = ["Timeline", "distance_to_path"]

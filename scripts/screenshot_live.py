@@ -94,6 +94,37 @@ def shot_display_panel(app, w, engine, path):
     w.view.reset_camera()
 
 
+def shot_live_drive(app, w, engine, path):
+    """The Command editor runs the generated drive script on the simulated robot; the 3D robot
+    follows its drives live (green track beside the red plan); taken part-way through the run."""
+    ed = w.open_tool("command_editor")
+    ed.generate_from_path(time_scale=2, margin_ms=500)
+    w.view.gl.setCameraPosition(elevation=55, azimuth=-80)
+    ed.run("simulated")
+    target = 0.55 * len(path.configurations)
+    end = time.monotonic() + 120
+    # part-way: the live track is long enough to see and the robot still moving
+    while ed.is_running() and time.monotonic() < end:
+        app.processEvents()
+        time.sleep(0.01)
+        if len(ed.live_track) > 20 and ed.live_track[-1].distance(path.configurations[int(target)]) < 0.4:
+            break
+    w.raise_()
+    w.activateWindow()
+    pump(app, 0.3)
+    app.primaryScreen().grabWindow(w.winId()).save(os.path.join(OUT, "studio-live-drive.png"))
+    ed.move(w.x() + 40, w.y() + 40)
+    ed.resize(1200, 640)
+    ed.raise_()
+    pump(app, 0.3)
+    app.primaryScreen().grabWindow(ed.winId()).save(os.path.join(OUT, "command-editor-live.png"))
+    print("live:", len(ed.live_track), "poses;", ed.pose_label.text())
+    ed.stop()
+    ed.runner.wait(10)
+    pump(app, 0.3)
+    ed.editor.document().setModified(False)
+
+
 def main() -> int:
     from app.qt_workarounds import share_gl_contexts
 

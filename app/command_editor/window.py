@@ -35,6 +35,7 @@ from .find_replace import FindReplaceBar
 from .monitor import BusMonitor
 from .runner import RunOutcome, ScriptRunner
 
+LIVE_POSE_MS = 25   # the live pose is sampled 40 times a second (the issue asks for at least 20)
 TARGET_SIMULATED = "simulated"
 TARGET_BUS = "bus"
 TARGET_SCRIPT = "script"
@@ -62,6 +63,11 @@ class CommandEditor(QMainWindow):
     """
 
     runFinished = Signal(object)
+    #: during a run on the simulated robot: the robot's pose from the drives' positions now and
+    #: its distance from the planned path [m] (at least 20 times a second while it moves)
+    livePose = Signal(object, float)
+    #: a run that reports live poses starts (the view clears its live track)
+    liveStarted = Signal()
     #: a core.model.Path: the robot's poses from the drives' actual positions after a generated
     #: script ran (for the studio to show beside the planned path)
     odometryReady = Signal(object)
@@ -131,9 +137,12 @@ class CommandEditor(QMainWindow):
         self.statusBar().addPermanentWidget(self.pose_label)
         self.statusBar().addPermanentWidget(self.status_label)
         self.live_track: list = []      # poses from the simulated drives while a generated script runs
+        self.live_deviation = float("nan")  # the last live pose's distance from the planned path [m]
+        self.live_deviation_max = 0.0
+        self.final_error: float | None = None  # the drives' pose at the end vs the goal [m]
         self._live_counts: list | None = None
         self._pose_timer = QTimer(self)
-        self._pose_timer.setInterval(40)
+        self._pose_timer.setInterval(LIVE_POSE_MS)
         self._pose_timer.timeout.connect(self._sample_pose)
         self._update_actions()
         self._bridge = bridge_for(self.engine)
@@ -598,6 +607,8 @@ class CommandEditor(QMainWindow):
         self._live_counts = None
         if target != TARGET_SIMULATED or "0x607A" not in self._run_source or not self._drive_nodes_simulated():
             return
+        self.live_deviation_max = 0.0
+        self.liveStarted.emit()
         self._pose_timer.start()
         self._sample_pose()
 
@@ -621,7 +632,15 @@ class CommandEditor(QMainWindow):
             self._live_counts = counts
         if self.live_track:
             p = self.live_track[-1]
-            self.pose_label.setText(f"robot x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}°")
+            from core.playback import distance_to_path
+
+            dev = distance_to_path(self.engine.path, p.x, p.y)
+            if dev == dev:  # not NaN: there is a planned path
+                self.live_deviation_max = max(self.live_deviation_max, dev)
+            self.live_deviation = dev
+            self.pose_label.setText(f"robot x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}°"
+                                    + (f"  off the plan {dev * 100:.1f} cm" if dev == dev else ""))
+            self.livePose.emit(p, dev)
 
     def do_command(self, text: str | None = None) -> bool:
         """The thesis's DoCommand: run one command at once (from the command line below the editor)."""
@@ -726,10 +745,15 @@ class CommandEditor(QMainWindow):
         from core.drives import odometry_path
 
         self.odometryReady.emit(odometry_path(robot, start, samples))
-        p, g = poses[-1], robot.goal
+        p = poses[-1]
+        g = self.engine.path.configurations[-1] if self.engine.path else robot.goal  # where it should end
+        self.final_error = math.hypot(p.x - g.x, p.y - g.y)
         self._log(f"— pose from the drives: x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}° "
-                  f"(goal x={g.x:g} y={g.y:g} θ={math.degrees(g.theta):g}°, "
-                  f"off by {math.hypot(p.x - g.x, p.y - g.y) * 100:.1f} cm)")
+                  f"(planned end x={g.x:g} y={g.y:g} θ={math.degrees(g.theta):g}°, "
+                  f"off by {self.final_error * 100:.1f} cm)")
+        if self.live_track:
+            self._log(f"— live: {len(self.live_track)} poses during the run, at most "
+                      f"{self.live_deviation_max * 100:.1f} cm off the planned path")
 
     def _update_actions(self, *_) -> None:
         running = self.is_running()

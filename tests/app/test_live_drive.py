@@ -1,0 +1,89 @@
+"""The robot moving in 3D while a generated drive script runs on the simulated robot: live
+poses from the drives' positions, the planned path beside the live track, the deviation, and the
+final error in the report."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path as FsPath
+
+import pytest
+from PySide6.QtCore import QSettings
+
+ROOT = FsPath(__file__).resolve().parents[2]
+if sys.path[:1] != [str(ROOT)]:  # tests/canopen must not shadow our canopen package
+    sys.path.insert(0, str(ROOT))
+if "canopen" in sys.modules and getattr(sys.modules["canopen"], "__file__", None) is None:
+    del sys.modules["canopen"]
+
+from core.engine import MobileRobotEngine  # noqa: E402
+from core.model import Path, Pose  # noqa: E402
+from core.playback import distance_to_path  # noqa: E402
+
+T = 60_000
+GOAL = Pose(3.0, 1.4, 0.4)
+
+
+@pytest.fixture
+def studio(qtbot, tmp_path, monkeypatch):
+    from PySide6.QtWidgets import QMessageBox
+
+    from app.main_window import MainWindow
+
+    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
+    e = MobileRobotEngine()
+    e.open(ROOT / "projects" / "room.mrp")
+    r = e.robot
+    e.set_path(Path([r.start, Pose(2.0, 1.2, 0.2), GOAL]))
+    w = MainWindow(e, QSettings(str(tmp_path / "s.ini"), QSettings.Format.IniFormat), auto_rotate=False)
+    w.ask_discard = lambda: "discard"
+    qtbot.addWidget(w)
+    w.show()
+    ed = w.open_tool("command_editor")
+    qtbot.addWidget(ed)
+    yield w, ed, e
+    ed.shutdown()
+
+
+@pytest.mark.gl
+def test_the_3d_robot_follows_the_drives_during_the_run(qtbot, studio):
+    w, ed, engine = studio
+    assert ed.generate_from_path(time_scale=3, margin_ms=500)
+    live, started, finished = [], [], []
+    ed.liveStarted.connect(lambda: started.append(len(live)))
+    ed.livePose.connect(lambda p, d: live.append((p, d, ed.is_running(), w.view.robot_pose())))
+    ed.runFinished.connect(finished.append)
+    assert ed.run("simulated")
+    # poses arrive WHILE the script runs (not only at its end) and the 3D robot is at them
+    qtbot.waitUntil(lambda: sum(1 for x in live if x[2]) >= 5 or bool(finished), timeout=T)
+    assert sum(1 for x in live if x[2]) >= 5, "no live poses during the run"
+    qtbot.waitUntil(lambda: bool(finished), timeout=T)
+    assert finished[0].status == "completed", finished[0].message
+    assert started == [0]
+    moving = [x for x in live if x[2]]
+    xs = [p.x for p, *_ in moving]
+    assert xs == sorted(xs) and xs[-1] > xs[0]                 # forward along the path
+    view = w.view
+    # the view moved the robot to the last live pose, and drew the live track beside the plan
+    last = live[-1][0]
+    assert view.robot_pose().as_tuple() == pytest.approx(last.as_tuple())
+    track = view.live_track()
+    assert len(track) == view.live_updates == len(live)
+    assert view.live_item is not None and view.path_item is not None
+    assert len(view.live_item.pos) == len(track)
+    for p, dev, *_ in live:
+        assert dev == pytest.approx(distance_to_path(engine.path, p.x, p.y))
+        assert dev < 0.05                                         # the drives follow the plan
+    assert "cm off the plan" in view.overlay.text()
+    assert math.hypot(last.x - GOAL.x, last.y - GOAL.y) < 0.02
+    # the report: the final error and the live deviation
+    assert ed.final_error is not None and ed.final_error < 0.02
+    assert any("live:" in line and "off the planned path" in line for line in ed.log_lines)
+
+
+def test_distance_to_path():
+    path = Path([Pose(0, 0, 0), Pose(2, 0, 0), Pose(2, 2, 0)])
+    assert distance_to_path(path, 1.0, 0.5) == pytest.approx(0.5)
+    assert distance_to_path(path, 3.0, 1.0) == pytest.approx(1.0)
+    assert distance_to_path(path, -1.0, 0.0) == pytest.approx(1.0)
+    assert math.isnan(distance_to_path(None, 0, 0))
