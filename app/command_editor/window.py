@@ -9,12 +9,14 @@ the run and is marked.  A bus monitor shows the traffic decoded as CANopen and r
 """
 from __future__ import annotations
 
+import collections
 import datetime as _dt
 import itertools
 import math
 import os
 import pathlib
 import re
+import threading
 
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QIcon, QKeySequence
@@ -141,6 +143,8 @@ class CommandEditor(QMainWindow):
         self.live_deviation_max = 0.0
         self.final_error: float | None = None  # the drives' pose at the end vs the goal [m]
         self._live_counts: list | None = None
+        self._samples: collections.deque = collections.deque()  # drive positions from the sampler thread
+        self._sampler_stop: threading.Event | None = None
         self._pose_timer = QTimer(self)
         self._pose_timer.setInterval(LIVE_POSE_MS)
         self._pose_timer.timeout.connect(self._sample_pose)
@@ -603,26 +607,61 @@ class CommandEditor(QMainWindow):
 
     def _start_live_pose(self, target: str) -> None:
         self._pose_timer.stop()
+        self._stop_sampler()
+        self._samples.clear()
         self.live_track = []
         self._live_counts = None
         if target != TARGET_SIMULATED or "0x607A" not in self._run_source or not self._drive_nodes_simulated():
             return
         self.live_deviation_max = 0.0
         self.liveStarted.emit()
+        self._start_sampler(self._drive_nodes_simulated())
         self._pose_timer.start()
         self._sample_pose()
+
+    def _start_sampler(self, nodes: list[int]) -> None:
+        """Read the simulated drives' positions every LIVE_POSE_MS in a thread of its own, so that
+        a slow 3D repaint on the GUI thread drops no sample (the GUI timer takes them all)."""
+        robot, samples, stop = self.simulated_robot, self._samples, threading.Event()
+        self._sampler_stop = stop
+
+        def loop():
+            while not stop.wait(LIVE_POSE_MS / 1000.0):
+                try:
+                    samples.append([robot[n].position for n in nodes])
+                except Exception:  # the simulated robot was stopped under us
+                    return
+
+        self._sampler = threading.Thread(target=loop, name="live-pose-sampler", daemon=True)
+        self._sampler.start()
+
+    def _stop_sampler(self) -> None:
+        stop = getattr(self, "_sampler_stop", None)
+        if stop is not None:
+            stop.set()
+            self._sampler.join(1.0)
+            self._sampler_stop = None
 
     def _live_start_pose(self):
         path = self.engine.path
         return path.configurations[0] if path is not None and path.configurations else self.engine.robot.start
 
     def _sample_pose(self) -> None:
-        from core.drives import pose_from_counts
-
+        """GUI timer: every sample the sampler took since the last call (or the positions now)."""
         nodes = self._drive_nodes_simulated()
         if nodes is None:
             return
-        counts = [self.simulated_robot[n].position for n in nodes]
+        pending = []
+        while self._samples:
+            pending.append(self._samples.popleft())
+        if not pending:
+            pending = [[self.simulated_robot[n].position for n in nodes]]
+        for counts in pending:
+            self._take_counts(counts)
+
+    def _take_counts(self, counts: list[int]) -> None:
+        from core.drives import pose_from_counts
+
         robot = self.engine.robot
         if all(c == 0 for c in counts):          # every drive homed at the start pose
             self.live_track = [self._live_start_pose()]
@@ -689,6 +728,7 @@ class CommandEditor(QMainWindow):
     def _on_finished(self, outcome: RunOutcome) -> None:
         self.last_outcome = outcome
         if self._pose_timer.isActive():
+            self._stop_sampler()
             self._sample_pose()
             self._pose_timer.stop()
         self.editor.set_running_line(None)
@@ -833,6 +873,7 @@ class CommandEditor(QMainWindow):
     # ------------------------------------------------------------------ closing
     def shutdown(self) -> None:
         """Stop the run, the simulated robot, the recording and the bus."""
+        self._stop_sampler()
         if self.is_running():
             self.runner.stop()
             self.runner.wait(5.0)
