@@ -72,6 +72,22 @@ def _mesh_item(mesh: scene.Mesh, *, visible: bool = True) -> gl.GLMeshItem:
     return item
 
 
+def _floor_pos(xy, z: float) -> np.ndarray:
+    """The (n, 2) points ``xy`` at height ``z``: an (n, 3) float32 array for a GL line."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    pos = np.zeros((len(xy), 3), dtype=np.float32)
+    pos[:, :2] = xy
+    pos[:, 2] = z
+    return pos
+
+
+def _floor_line(xy, z: float, color, width: float, *, mode: str = "line_strip",
+                antialias: bool = True) -> gl.GLLinePlotItem:
+    """A line over the floor at height ``z`` through the (n, 2) points ``xy``."""
+    return gl.GLLinePlotItem(pos=_floor_pos(xy, z), color=color, width=width, antialias=antialias, mode=mode,
+                             glOptions="translucent")
+
+
 def image_to_array(img: QImage) -> np.ndarray:
     """A QImage as a (height, width, 4) RGBA uint8 array (row 0 = top of the image)."""
     img = img.convertToFormat(QImage.Format.Format_RGBA8888)
@@ -255,6 +271,7 @@ class View3D(QWidget):
         self.set_odometry_path(self._odometry)
         self._build_labels()
         self.set_plan(self._tree_edges, self._raw_path)
+        self._draw_live()
         self.set_wireframe(self._wireframe)
         self._apply_layers()
         if reset_camera:
@@ -395,12 +412,7 @@ class View3D(QWidget):
         path = self.project.path
         if path is None or len(path.configurations) < 1:
             return
-        arr = path.as_array()
-        pos = np.zeros((len(arr), 3), dtype=np.float32)
-        pos[:, :2] = arr[:, :2]
-        pos[:, 2] = 0.03
-        self.path_item = gl.GLLinePlotItem(pos=pos, color=PATH_COLOR, width=3.0, antialias=True, mode="line_strip",
-                                          glOptions="translucent")
+        self.path_item = _floor_line(path.as_array()[:, :2], 0.03, PATH_COLOR, 3.0)
         self.gl.addItem(self.path_item)
 
     def set_odometry_path(self, path: Path | None) -> None:
@@ -412,12 +424,7 @@ class View3D(QWidget):
         self._odometry = path
         if path is None or len(path.configurations) < 2:
             return
-        arr = path.as_array()
-        pos = np.zeros((len(arr), 3), dtype=np.float32)
-        pos[:, :2] = arr[:, :2]
-        pos[:, 2] = 0.05
-        self.odometry_item = gl.GLLinePlotItem(pos=pos, color=ODOMETRY_COLOR, width=2.0, antialias=True,
-                                              mode="line_strip", glOptions="translucent")
+        self.odometry_item = _floor_line(path.as_array()[:, :2], 0.05, ODOMETRY_COLOR, 2.0)
         self.gl.addItem(self.odometry_item)
 
     def _build_labels(self) -> None:
@@ -442,20 +449,11 @@ class View3D(QWidget):
         self._tree_edges = None if edges is None else np.asarray(edges, dtype=float).reshape(-1, 2, 2)
         self._raw_path = raw_path
         if self._tree_edges is not None and len(self._tree_edges):
-            seg = self._tree_edges.reshape(-1, 2)
-            pos = np.zeros((len(seg), 3), dtype=np.float32)
-            pos[:, :2] = seg
-            pos[:, 2] = 0.015
-            self.tree_item = gl.GLLinePlotItem(pos=pos, mode="lines", color=TREE_COLOR, width=1.0,
-                                               antialias=False, glOptions="translucent")
+            self.tree_item = _floor_line(self._tree_edges.reshape(-1, 2), 0.015, TREE_COLOR, 1.0, mode="lines",
+                                         antialias=False)
             self.gl.addItem(self.tree_item)
         if raw_path is not None and len(raw_path.configurations) >= 2:
-            arr = raw_path.as_array()
-            pos = np.zeros((len(arr), 3), dtype=np.float32)
-            pos[:, :2] = arr[:, :2]
-            pos[:, 2] = 0.025
-            self.raw_path_item = gl.GLLinePlotItem(pos=pos, color=RAW_PATH_COLOR, width=1.5, antialias=True,
-                                                   mode="line_strip", glOptions="translucent")
+            self.raw_path_item = _floor_line(raw_path.as_array()[:, :2], 0.025, RAW_PATH_COLOR, 1.5)
             self.gl.addItem(self.raw_path_item)
         self._apply_layers()
 
@@ -526,18 +524,19 @@ class View3D(QWidget):
         live.append((pose.x, pose.y))
         self._live_deviation = deviation if deviation == deviation else None
         self.live_updates = getattr(self, "live_updates", 0) + 1
-        if len(live) >= 2:
-            pos = np.zeros((len(live), 3), dtype=np.float32)
-            pos[:, :2] = live
-            pos[:, 2] = 0.06
-            if self.live_item is None:
-                self.live_item = gl.GLLinePlotItem(pos=pos, color=LIVE_COLOR, width=3.0, antialias=True,
-                                                   mode="line_strip", glOptions="translucent")
-                self.live_item.setVisible(self._layers["odometry"])
-                self.gl.addItem(self.live_item)
-            else:
-                self.live_item.setData(pos=pos)
+        self._draw_live()
         self.set_robot_pose(pose)
+
+    def _draw_live(self) -> None:
+        live = getattr(self, "_live", None) or []
+        if len(live) < 2:
+            return
+        if self.live_item is None:
+            self.live_item = _floor_line(live, 0.06, LIVE_COLOR, 3.0)
+            self.live_item.setVisible(self._layers["odometry"])
+            self.gl.addItem(self.live_item)
+        else:
+            self.live_item.setData(pos=_floor_pos(live, 0.06))
 
     def live_track(self) -> list[tuple[float, float]]:
         return list(getattr(self, "_live", []))

@@ -2,14 +2,12 @@
 and raw path in 3D."""
 from __future__ import annotations
 
-import shutil
 from pathlib import Path as FsPath
 
 import pytest
-from PySide6.QtCore import QSettings
 
 from app.view3d import LAYERS
-from core.engine import MobileRobotEngine
+from studio_helpers import main_window, sample_engine, settings_file
 from core.model import Path, Pose
 
 ROOT = FsPath(__file__).resolve().parents[2]
@@ -19,10 +17,7 @@ pytestmark = pytest.mark.gl
 
 @pytest.fixture
 def engine(tmp_path):
-    dst = tmp_path / "room.mrp"
-    shutil.copyfile(ROOT / "projects" / "room.mrp", dst)
-    e = MobileRobotEngine()
-    e.open(dst)
+    e = sample_engine(tmp_path)
     r = e.robot
     e.set_path(Path([r.start, Pose(1.0, 6.5, 0.0), Pose(4.0, 6.5, 0.0)]))
     return e
@@ -30,18 +25,11 @@ def engine(tmp_path):
 
 @pytest.fixture
 def settings(tmp_path):
-    return QSettings(str(tmp_path / "studio.ini"), QSettings.Format.IniFormat)
+    return settings_file(tmp_path)
 
 
 def _main(qtbot, engine, settings):
-    from app.main_window import MainWindow
-
-    w = MainWindow(engine, settings, auto_rotate=False)
-    w.ask_discard = lambda: "discard"
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    return w
+    return main_window(qtbot, engine, settings, show=True)
 
 
 def test_every_toggle_hides_and_shows_its_layer_and_survives_a_rebuild(qtbot, engine, settings):

@@ -62,7 +62,9 @@ def test_the_3d_robot_follows_the_drives_during_the_run(qtbot, studio):
     assert started == [0]
     moving = [x for x in live if x[2]]
     xs = [p.x for p, *_ in moving]
-    assert xs == sorted(xs) and xs[-1] > xs[0]                 # forward along the path
+    # forward along the path (each drive ticks on its own thread: a sample may catch one drive a
+    # tick ahead of another, a few mm of jitter)
+    assert all(b >= a - 0.005 for a, b in zip(xs, xs[1:])) and xs[-1] > xs[0] + 0.5
     view = w.view
     # the view moved the robot to the last live pose, and drew the live track beside the plan
     last = live[-1][0]

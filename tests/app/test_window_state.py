@@ -2,14 +2,12 @@
 after Apply and Refresh."""
 from __future__ import annotations
 
-import shutil
 from pathlib import Path as FsPath
 
 import pytest
-from PySide6.QtCore import QSettings
 from PySide6.QtWidgets import QApplication, QSplitter
 
-from core.engine import MobileRobotEngine
+from studio_helpers import main_window, sample_engine, settings_file
 
 ROOT = FsPath(__file__).resolve().parents[2]
 T = 20_000
@@ -17,25 +15,17 @@ T = 20_000
 
 @pytest.fixture
 def engine(tmp_path):
-    dst = tmp_path / "room.mrp"
-    shutil.copyfile(ROOT / "projects" / "room.mrp", dst)
-    e = MobileRobotEngine()
-    e.open(dst)
+    e = sample_engine(tmp_path)
     return e
 
 
 @pytest.fixture
 def settings(tmp_path):
-    return QSettings(str(tmp_path / "studio.ini"), QSettings.Format.IniFormat)
+    return settings_file(tmp_path)
 
 
 def _main(qtbot, engine, settings):
-    from app.main_window import MainWindow
-
-    w = MainWindow(engine, settings, auto_rotate=False)
-    w.ask_discard = lambda: "discard"
-    qtbot.addWidget(w)
-    return w
+    return main_window(qtbot, engine, settings, show=False)
 
 
 def _tool(qtbot, main, key):
