@@ -37,6 +37,7 @@ TOOLS = {
     "build_rrt": ("app.build_rrt", "BuildRRTWindow", "Build RRT"),
     "world_editor": ("app.world_editor", "WorldEditor", "World editor"),
     "command_editor": ("app.command_editor", "CommandEditor", "Command editor"),
+    "benchmark": ("app.benchmark_dialog", "BenchmarkWindow", "Benchmark"),
 }
 
 
@@ -147,6 +148,8 @@ class MainWindow(QMainWindow):
                                              "world-editor", "Edit the wall and the blocks")
         self.act_command_editor = self._action("&Command editor...", lambda: self.open_tool("command_editor"),
                                                "Ctrl+K", "command-editor", "Edit and run CANopen command scripts")
+        self.act_benchmark = self._action("Bench&mark...", lambda: self.open_tool("benchmark"), None,
+                                          tip="Seeds x planners on this project, as mrs bench runs them")
         self.act_sim_control = self.sim_dock.toggleViewAction()
         self.act_sim_control.setText("&SimulationControl")
         self.act_sim_control.setIcon(self._icon("simulation"))
@@ -192,6 +195,8 @@ class MainWindow(QMainWindow):
         v.addAction(self.act_top_view)
         t = mb.addMenu("&Tools")
         t.addActions([self.act_build_rrt, self.act_world_editor, self.act_command_editor])
+        t.addSeparator()
+        t.addAction(self.act_benchmark)
         s = mb.addMenu("&Simulation")
         s.addActions([self.act_run, self.act_pause, self.act_stop])
         s.addSeparator()

@@ -124,6 +124,25 @@ def shot_live_drive(app, w, engine, path):
     ed.editor.document().setModified(False)
 
 
+def shot_benchmark(app, w, engine, path):
+    """Tools -> Benchmark: three planners x 10 seeds on room.mrp, the RRPC-reduction box plot."""
+    dlg = w.open_tool("benchmark")
+    dlg.seeds_spin.setValue(10)
+    done = []
+    dlg.finished.connect(done.append)
+    dlg.run()
+    end = time.monotonic() + 300
+    while not done and time.monotonic() < end:
+        app.processEvents()
+        time.sleep(0.02)
+    dlg.metric_combo.setCurrentIndex(3)
+    dlg.raise_()
+    pump(app, 0.5)
+    dlg.grab().save(os.path.join(OUT, "benchmark-dialog.png"))
+    print("benchmark:", dlg.table_text())
+    dlg.close()
+
+
 def main() -> int:
     from app.qt_workarounds import share_gl_contexts
 
@@ -169,7 +188,7 @@ def main() -> int:
     print("build rrt", rrt.size().toTuple(), rrt.start_editor.message.text())
     rrt.shutdown()
 
-    for extra in ("display_panel", "live_drive"):
+    for extra in ("display_panel", "live_drive", "benchmark"):
         fn = globals().get(f"shot_{extra}")
         if fn is not None:
             fn(app, w, engine, path)

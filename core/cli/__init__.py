@@ -13,7 +13,7 @@ import importlib
 import sys
 
 # modules that register sub-commands, in the order they appear in --help
-COMMAND_MODULES = ("core.cli.check", "core.cli.plan", "core.cli.script")
+COMMAND_MODULES = ("core.cli.check", "core.cli.plan", "core.cli.script", "core.cli.bench")
 
 
 class UsageError(Exception):
