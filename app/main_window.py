@@ -11,6 +11,7 @@ through small methods (:meth:`MainWindow.show_error`, :meth:`MainWindow.ask_disc
 from __future__ import annotations
 
 import importlib
+import math
 import os
 from pathlib import Path as FsPath
 
@@ -20,6 +21,7 @@ from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QM
                                QMessageBox, QStyle, QToolBar, QWidget)
 
 from core.engine import MobileRobotEngine
+from core.model import Pose
 from core.project import ProjectError
 from core.simulation import Simulation
 
@@ -150,6 +152,14 @@ class MainWindow(QMainWindow):
                                                "Ctrl+K", "command-editor", "Edit and run CANopen command scripts")
         self.act_benchmark = self._action("Bench&mark...", lambda: self.open_tool("benchmark"), None,
                                           tip="Seeds x planners on this project, as mrs bench runs them")
+        self.act_set_start = self._action("Set &start by mouse", lambda on: self.set_pose_tool("start" if on else None),
+                                          "Ctrl+Alt+S", tip="Press on the floor at the start, drag for its heading",
+                                          checkable=True)
+        self.act_set_goal = self._action("Set &goal by mouse", lambda on: self.set_pose_tool("goal" if on else None),
+                                         "Ctrl+Alt+G", tip="Press on the floor at the goal, drag for its heading",
+                                         checkable=True)
+        self.view.gl.poseSet.connect(self._pose_set)
+        self.view.gl.posePreview.connect(self._pose_preview)
         self.act_sim_control = self.sim_dock.toggleViewAction()
         self.act_sim_control.setText("&SimulationControl")
         self.act_sim_control.setIcon(self._icon("simulation"))
@@ -193,6 +203,8 @@ class MainWindow(QMainWindow):
         v.addSeparator()
         self.act_top_view = self._action("&Top view", self.view.top_view, "Ctrl+T", tip="Look straight down on the world")
         v.addAction(self.act_top_view)
+        v.addSeparator()
+        v.addActions([self.act_set_start, self.act_set_goal])
         t = mb.addMenu("&Tools")
         t.addActions([self.act_build_rrt, self.act_world_editor, self.act_command_editor])
         t.addSeparator()
@@ -520,6 +532,41 @@ class MainWindow(QMainWindow):
         w.show()
         w.raise_()
         return w
+
+    def set_pose_tool(self, which: str | None) -> None:
+        """The 3D pose tool: "start", "goal" or None (the normal camera)."""
+        self.view.gl.pose_tool = which
+        for act, name in ((self.act_set_start, "start"), (self.act_set_goal, "goal")):
+            if act.isChecked() != (which == name):
+                act.blockSignals(True)
+                act.setChecked(which == name)
+                act.blockSignals(False)
+        if which:
+            self.view.set_auto_rotate(False)
+            self.statusBar().showMessage(f"Press on the floor where the {which} is, drag for its heading", 8000)
+
+    def _pose_preview(self, which: str, pose) -> None:
+        self.view.preview_marker(which, pose)
+        self.statusBar().showMessage(f"{which}: x = {pose.x:.3f} m, y = {pose.y:.3f} m, "
+                                     f"\u03b8 = {math.degrees(pose.theta):.1f}\u00b0", 4000)
+
+    def _pose_set(self, which: str, pose) -> None:
+        """The pose tool placed the start or goal: into the project (a stored path that no
+        longer starts or ends there is kept but no longer matches; Build RRT plans a new one)."""
+        from core.collision import ConfigurationChecker
+
+        robot = self.engine.robot
+        setattr(robot, which, Pose(pose.x, pose.y, pose.theta))
+        self.set_pose_tool(None)
+        self.engine.world_changed()
+        try:
+            free = ConfigurationChecker(self.engine.world, robot).is_free(pose)
+        except Exception:
+            free = False
+        self.statusBar().showMessage(f"The {which} is now x = {pose.x:.3f} m, y = {pose.y:.3f} m, "
+                                     f"\u03b8 = {math.degrees(pose.theta):.1f}\u00b0"
+                                     + ("" if free else " \u2014 not free: the robot does not fit there"), 10000)
+        self.last_pose_free = free
 
     def _live_started(self) -> None:
         self.sim_control.pause()  # the robot is the drives' now, not the playback's

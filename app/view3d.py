@@ -97,15 +97,82 @@ def image_to_array(img: QImage) -> np.ndarray:
 
 
 class GLView(gl.GLViewWidget):
-    """``GLViewWidget`` with extra keys (zoom, pan, reset) and a signal on manual input."""
+    """``GLViewWidget`` with extra keys (zoom, pan, reset), a signal on manual input, and the
+    pose tool: while ``pose_tool`` is "start" or "goal", a left press on the floor places that
+    pose and the drag gives its heading (RViz's 2D Pose Estimate / 2D Nav Goal)."""
 
     userInput = Signal()
     zoomRequested = Signal(float)
     resetRequested = Signal()
+    #: (which, Pose) while the pose tool drags, and poseSet(which, Pose) on release
+    posePreview = Signal(str, object)
+    poseSet = Signal(str, object)
+
+    pose_tool: str | None = None
+    _pose_press: tuple[float, float] | None = None
+
+    def floor_point(self, x: float, y: float) -> tuple[float, float] | None:
+        """Where the ray through the widget pixel (x, y) meets the floor (z = 0), or None."""
+        from PySide6.QtGui import QVector4D
+
+        w, h = max(1, self.width()), max(1, self.height())
+        vp = self.getViewport()
+        m = self.projectionMatrix(vp, vp) * self.viewMatrix()
+        inv, ok = m.inverted()
+        if not ok:
+            return None
+        nx, ny = 2.0 * x / w - 1.0, 1.0 - 2.0 * y / h
+        a, b = inv.map(QVector4D(nx, ny, -1.0, 1.0)), inv.map(QVector4D(nx, ny, 1.0, 1.0))
+        if a.w() == 0 or b.w() == 0:
+            return None
+        p0 = np.array([a.x(), a.y(), a.z()]) / a.w()
+        p1 = np.array([b.x(), b.y(), b.z()]) / b.w()
+        dz = p1[2] - p0[2]
+        if abs(dz) < 1e-12:
+            return None
+        t = -p0[2] / dz
+        if t < 0:
+            return None
+        q = p0 + t * (p1 - p0)
+        return float(q[0]), float(q[1])
+
+    def _tool_pose(self, ev) -> Pose | None:
+        here = self.floor_point(ev.position().x(), ev.position().y())
+        if here is None or self._pose_press is None:
+            return None
+        (x0, y0), (x1, y1) = self._pose_press, here
+        theta = math.atan2(y1 - y0, x1 - x0) if math.hypot(x1 - x0, y1 - y0) > 1e-6 else 0.0
+        return Pose(x0, y0, theta)
 
     def mousePressEvent(self, ev):
+        if self.pose_tool and ev.button() == Qt.MouseButton.LeftButton:
+            self._pose_press = self.floor_point(ev.position().x(), ev.position().y())
+            if self._pose_press is not None:
+                self.posePreview.emit(self.pose_tool, Pose(*self._pose_press, 0.0))
+            ev.accept()
+            return
         self.userInput.emit()
         super().mousePressEvent(ev)
+
+    def mouseMoveEvent(self, ev):
+        if self.pose_tool and self._pose_press is not None:
+            pose = self._tool_pose(ev)
+            if pose is not None:
+                self.posePreview.emit(self.pose_tool, pose)
+            ev.accept()
+            return
+        super().mouseMoveEvent(ev)
+
+    def mouseReleaseEvent(self, ev):
+        if self.pose_tool and self._pose_press is not None and ev.button() == Qt.MouseButton.LeftButton:
+            pose = self._tool_pose(ev)
+            which = self.pose_tool
+            self._pose_press = None
+            if pose is not None:
+                self.poseSet.emit(which, pose)
+            ev.accept()
+            return
+        super().mouseReleaseEvent(ev)
 
     def wheelEvent(self, ev):
         self.userInput.emit()
@@ -537,6 +604,18 @@ class View3D(QWidget):
             self.gl.addItem(self.live_item)
         else:
             self.live_item.setData(pos=_floor_pos(live, 0.06))
+
+    def preview_marker(self, which: str, pose: Pose) -> None:
+        """Show the start / goal marker at ``pose`` while the pose tool drags (the model keeps
+        its pose until the release)."""
+        item = self.start_item if which == "start" else self.goal_item
+        if item is None:
+            return
+        o = getattr(self.project.robot, which)
+        item.resetTransform()
+        item.translate(-o.x, -o.y, 0.0)
+        item.rotate(math.degrees(pose.theta - o.theta), 0, 0, 1)
+        item.translate(pose.x, pose.y, 0.0)
 
     def live_track(self) -> list[tuple[float, float]]:
         return list(getattr(self, "_live", []))

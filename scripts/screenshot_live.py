@@ -143,6 +143,40 @@ def shot_benchmark(app, w, engine, path):
     dlg.close()
 
 
+def shot_pose_tool_3d(app, w, engine, path):
+    """View > Set goal by mouse: pressed on the floor, dragging the heading (before the release)."""
+    from PySide6.QtCore import QEvent, QPoint, QPointF, Qt
+    from PySide6.QtGui import QMouseEvent, QVector4D
+
+    w.view.reset_camera()
+    w.view.gl.setCameraPosition(elevation=50, azimuth=-70)
+    pump(app, 0.3)
+    w.act_set_goal.trigger()
+    g = w.view.gl
+    vp = g.getViewport()
+
+    def px(x, y):
+        p = (g.projectionMatrix(vp, vp) * g.viewMatrix()).map(QVector4D(x, y, 0.0, 1.0))
+        return QPoint(round((p.x() / p.w() + 1) / 2 * g.width()), round((1 - p.y() / p.w()) / 2 * g.height()))
+
+    def send(kind, p, buttons, button):
+        QApplication.sendEvent(g, QMouseEvent(kind, QPointF(p), QPointF(g.mapToGlobal(p)), button, buttons,
+                                              Qt.KeyboardModifier.NoModifier))
+
+    from PySide6.QtWidgets import QApplication
+
+    L, N = Qt.MouseButton.LeftButton, Qt.MouseButton.NoButton
+    a, b = px(8.0, 2.0), px(7.0, 3.2)
+    send(QEvent.Type.MouseButtonPress, a, L, L)
+    send(QEvent.Type.MouseMove, b, L, N)
+    w.raise_()
+    pump(app, 0.4)
+    app.primaryScreen().grabWindow(w.winId()).save(os.path.join(OUT, "studio-pose-tool.png"))
+    send(QEvent.Type.MouseButtonRelease, b, N, L)
+    pump(app, 0.3)
+    print("3d pose tool: goal", engine.robot.goal)
+
+
 def main() -> int:
     from app.qt_workarounds import share_gl_contexts
 
@@ -188,7 +222,7 @@ def main() -> int:
     print("build rrt", rrt.size().toTuple(), rrt.start_editor.message.text())
     rrt.shutdown()
 
-    for extra in ("display_panel", "live_drive", "benchmark"):
+    for extra in ("display_panel", "live_drive", "benchmark", "pose_tool_3d"):
         fn = globals().get(f"shot_{extra}")
         if fn is not None:
             fn(app, w, engine, path)

@@ -142,3 +142,51 @@ def test_no_dragging_while_the_planner_runs(qtbot, window):
     assert window.start_editor.pose() == start
     window.abort()
     qtbot.waitUntil(lambda: not window.busy, timeout=30_000)
+
+
+# ---------------------------------------------------------------- the 3D pose tool
+def _gl_pixel(view, x: float, y: float) -> QPoint:
+    from PySide6.QtGui import QVector4D
+
+    g = view.gl
+    vp = g.getViewport()
+    p = (g.projectionMatrix(vp, vp) * g.viewMatrix()).map(QVector4D(x, y, 0.0, 1.0))
+    return QPoint(round((p.x() / p.w() + 1) / 2 * g.width()), round((1 - p.y() / p.w()) / 2 * g.height()))
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("which", ["start", "goal"])
+def test_the_3d_pose_tool_places_a_pose_by_press_and_drag(qtbot, tmp_path, which):
+    from studio_helpers import main_window, sample_engine, settings_file
+
+    engine = sample_engine(tmp_path)
+    w = main_window(qtbot, engine, settings_file(tmp_path), show=True)
+    w.view.set_auto_rotate(False)
+    w.view.gl.setCameraPosition(elevation=50, azimuth=-70)
+    (w.act_set_start if which == "start" else w.act_set_goal).trigger()
+    assert w.view.gl.pose_tool == which
+    camera = w.view.camera()
+    a, b = _gl_pixel(w.view, 3.5, 1.5), _gl_pixel(w.view, 3.5, 3.0)    # heading about +90 deg
+    ax, ay = w.view.gl.floor_point(a.x(), a.y())
+    bx, by = w.view.gl.floor_point(b.x(), b.y())
+    assert (ax, ay) == pytest.approx((3.5, 1.5), abs=0.05)              # the ray cast hits the floor there
+    gl_widget = w.view.gl
+    _send(gl_widget, QEvent.Type.MouseButtonPress, a, LEFT)
+    for k in range(1, 6):
+        _send(gl_widget, QEvent.Type.MouseMove, QPoint(a.x() + (b.x() - a.x()) * k // 5,
+                                                       a.y() + (b.y() - a.y()) * k // 5), LEFT)
+    _send(gl_widget, QEvent.Type.MouseButtonRelease, b, Qt.MouseButton.NoButton)
+    pose = getattr(engine.robot, which)
+    assert (pose.x, pose.y) == pytest.approx((ax, ay), abs=1e-6)
+    assert pose.theta == pytest.approx(math.atan2(by - ay, bx - ax), abs=1e-6)
+    assert w.view.camera() == camera                  # the drag placed a pose, it did not orbit
+    assert w.view.gl.pose_tool is None and not w.act_set_start.isChecked() and not w.act_set_goal.isChecked()
+    assert engine.dirty and w.last_pose_free
+    # the scene shows it: the marker moved there
+
+    def marker_at_pose():
+        item = w.view.start_item if which == "start" else w.view.goal_item
+        v = item.opts["meshdata"].vertexes()
+        return math.hypot(v[:, 0].mean() - pose.x, v[:, 1].mean() - pose.y) < 0.3
+
+    qtbot.waitUntil(marker_at_pose, timeout=20_000)
