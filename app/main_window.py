@@ -11,6 +11,7 @@ through small methods (:meth:`MainWindow.show_error`, :meth:`MainWindow.ask_disc
 from __future__ import annotations
 
 import importlib
+import math
 import os
 from pathlib import Path as FsPath
 
@@ -20,15 +21,15 @@ from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QM
                                QMessageBox, QStyle, QToolBar, QWidget)
 
 from core.engine import MobileRobotEngine
+from core.model import Pose
 from core.project import ProjectError
 from core.simulation import Simulation
 
 from .bridge import bridge_for
 from .simulation_control import SimulationControl
 from .view3d import View3D
+from .window_state import APPLICATION, ORGANIZATION, default_settings, fit_to_screen, restore_state, save_state
 
-ORGANIZATION = "MobileRobotStudio"
-APPLICATION = "Mobile Robot Studio"
 MAX_RECENT = 8
 MAX_ERROR_LINES = 25
 ICON_DIR = FsPath(__file__).resolve().parent.parent / "resources" / "icons"
@@ -39,11 +40,8 @@ TOOLS = {
     "world_editor": ("app.world_editor", "WorldEditor", "World editor"),
     "command_editor": ("app.command_editor", "CommandEditor", "Command editor"),
     "drive_sensing": ("app.drive_sensing", "DriveSensingWindow", "Drive with sensing"),
+    "benchmark": ("app.benchmark_dialog", "BenchmarkWindow", "Benchmark"),
 }
-
-
-def default_settings() -> QSettings:
-    return QSettings(ORGANIZATION, APPLICATION)
 
 
 def is_project_location(path: str) -> bool:
@@ -67,13 +65,21 @@ class MainWindow(QMainWindow):
         self._gl_checked = False
 
         self.view = View3D(self.engine, self, auto_rotate=auto_rotate)
+        self._fitted_bounds = self._world_bounds()
         self.setCentralWidget(self.view)
         self.sim_control = SimulationControl(self)
         self.sim_dock = QDockWidget("SimulationControl", self)
         self.sim_dock.setObjectName("SimulationControlDock")
         self.sim_dock.setWidget(self.sim_control)
         self.addDockWidget(Qt.DockWidgetArea.BottomDockWidgetArea, self.sim_dock)
-        self.sim_control.frameChanged.connect(self._on_frame)
+        self.sim_control.poseChanged.connect(self._on_pose)
+        from .display_panel import DisplayPanel
+
+        self.display_panel = DisplayPanel(self.view, self.settings, self)
+        self.display_dock = QDockWidget("Display", self)
+        self.display_dock.setObjectName("DisplayDock")
+        self.display_dock.setWidget(self.display_panel)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, self.display_dock)
 
         self._make_actions()
         self._make_menus()
@@ -86,7 +92,7 @@ class MainWindow(QMainWindow):
         self.bridge = bridge_for(self.engine)
         self.bridge.changed.connect(self._on_engine_event)
 
-        self.resize(1280, 860)
+        fit_to_screen(self, 1280, 860)
         self._restore_settings()
         self._update_simulation()
         self._update_title()
@@ -145,6 +151,16 @@ class MainWindow(QMainWindow):
                                              "world-editor", "Edit the wall and the blocks")
         self.act_command_editor = self._action("&Command editor...", lambda: self.open_tool("command_editor"),
                                                "Ctrl+K", "command-editor", "Edit and run CANopen command scripts")
+        self.act_benchmark = self._action("Bench&mark...", lambda: self.open_tool("benchmark"), None,
+                                          tip="Seeds x planners on this project, as mrs bench runs them")
+        self.act_set_start = self._action("Set &start by mouse", lambda on: self.set_pose_tool("start" if on else None),
+                                          "Ctrl+Alt+S", tip="Press on the floor at the start, drag for its heading",
+                                          checkable=True)
+        self.act_set_goal = self._action("Set &goal by mouse", lambda on: self.set_pose_tool("goal" if on else None),
+                                         "Ctrl+Alt+G", tip="Press on the floor at the goal, drag for its heading",
+                                         checkable=True)
+        self.view.gl.poseSet.connect(self._pose_set)
+        self.view.gl.posePreview.connect(self._pose_preview)
         self.act_sim_control = self.sim_dock.toggleViewAction()
         self.act_sim_control.setText("&SimulationControl")
         self.act_sim_control.setIcon(self._icon("simulation"))
@@ -153,13 +169,14 @@ class MainWindow(QMainWindow):
         self.addAction(self.act_sim_control)
 
         sc = self.sim_control
-        self.act_run = self._action("&Run", sc.run, "F6", tip="Run the simulation")
-        self.act_pause = self._action("&Pause", sc.pause, "F7", tip="Pause the simulation")
-        self.act_stop = self._action("&Stop", sc.stop, "F8", tip="Stop and go back to the first frame")
-        self.act_first = self._action("&First frame", sc.first, "Ctrl+Home")
-        self.act_previous = self._action("Pre&vious frame", sc.previous, "Ctrl+Left")
-        self.act_next = self._action("&Next frame", sc.next, "Ctrl+Right")
-        self.act_last = self._action("&Last frame", sc.last, "Ctrl+End")
+        # the SimulationControl's own actions (one shortcut per step, named in its tool tips);
+        # added here too, so that they work while the dock is hidden
+        acts = sc.actions_by_name
+        self.act_run, self.act_pause, self.act_stop = acts["run"], acts["pause"], acts["stop"]
+        self.act_first, self.act_previous = acts["first"], acts["previous"]
+        self.act_next, self.act_last = acts["next"], acts["last"]
+        for a in acts.values():
+            self.addAction(a)
         self.act_about = self._action("&About", self.show_about)
 
     def _make_menus(self) -> None:
@@ -180,9 +197,19 @@ class MainWindow(QMainWindow):
         v.addSeparator()
         v.addActions([self.act_zoom_in, self.act_zoom_out, self.act_reset_camera])
         v.addSeparator()
-        v.addActions([self.act_sim_control, self.act_hardware])
+        self.act_display = self.display_dock.toggleViewAction()
+        self.act_display.setText("&Display panel")
+        self.act_display.setShortcut(QKeySequence("F10"))
+        v.addActions([self.act_sim_control, self.act_display, self.act_hardware])
+        v.addSeparator()
+        self.act_top_view = self._action("&Top view", self.view.top_view, "Ctrl+T", tip="Look straight down on the world")
+        v.addAction(self.act_top_view)
+        v.addSeparator()
+        v.addActions([self.act_set_start, self.act_set_goal])
         t = mb.addMenu("&Tools")
         t.addActions([self.act_build_rrt, self.act_world_editor, self.act_command_editor])
+        t.addSeparator()
+        t.addAction(self.act_benchmark)
         s = mb.addMenu("&Simulation")
         s.addActions([self.act_run, self.act_pause, self.act_stop])
         s.addSeparator()
@@ -225,19 +252,10 @@ class MainWindow(QMainWindow):
 
     # ------------------------------------------------------------------ settings
     def _restore_settings(self) -> None:
-        s = self.settings
-        geo = s.value("window/geometry")
-        if geo is not None:
-            self.restoreGeometry(geo)
-        state = s.value("window/state")
-        if state is not None:
-            self.restoreState(state)
+        restore_state(self, "window", self.settings)
 
     def save_settings(self) -> None:
-        s = self.settings
-        s.setValue("window/geometry", self.saveGeometry())
-        s.setValue("window/state", self.saveState())
-        s.sync()
+        save_state(self, "window", self.settings)
 
     def recent_files(self) -> list[str]:
         v = self.settings.value("recent/files", [])
@@ -403,14 +421,16 @@ class MainWindow(QMainWindow):
             self.sim_control.set_simulation(None)
             if fresh:
                 self.view.set_odometry_path(None)  # drives' poses belong to the old project
-            problems = self.view.rebuild(reset_camera=fresh)
+            problems = self.view.rebuild(reset_camera=fresh or self._world_moved())
+            self._fitted_bounds = self._world_bounds()
             self._update_simulation()
             if problems:
                 self.show_error("Problems in the project's resources", "\n".join(problems))
             if fresh and self.auto_rotate_on_open:
                 self.view.set_auto_rotate(True)
         elif event == "world":
-            self.view.rebuild(reset_camera=False)
+            self.view.rebuild(reset_camera=self._world_moved())
+            self._fitted_bounds = self._world_bounds()
             self._update_simulation()
         elif event == "path":
             self.view.update_path()
@@ -425,16 +445,18 @@ class MainWindow(QMainWindow):
                 sim = Simulation(path, self.engine.robot.kinematics.type)
             except ValueError as e:
                 self.show_error("Cannot simulate the path", str(e))
-        self.sim_control.set_simulation(sim)
+        self.sim_control.set_simulation(sim, self.engine.robot)
         if sim is None:
             self.view.set_frame(None, pose=self.engine.robot.start)
 
-    @Slot(int)
-    def _on_frame(self, i: int) -> None:
-        sim = self.sim_control.simulation()
-        if sim is None:
+    @Slot(object)
+    def _on_pose(self, pose) -> None:
+        sc = self.sim_control
+        sim = sc.simulation()
+        if sim is None or pose is None:
             return
-        self.view.set_frame(i, len(sim), sim.progress(i), sim.pose(i))
+        i = sc.current_frame()
+        self.view.set_frame(i, len(sim), sim.progress(i), pose)
 
     def _update_title(self) -> None:
         p = self.engine.project
@@ -449,9 +471,23 @@ class MainWindow(QMainWindow):
             self.act_auto_rotate.setChecked(on)
             self.act_auto_rotate.blockSignals(False)
 
+    def _world_bounds(self) -> tuple | None:
+        pts = self.engine.world.wall.points
+        if not pts:
+            return None
+        xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+        return (min(xs), min(ys), max(xs), max(ys))
+
+    def _world_moved(self) -> bool:
+        """Has the wall's extent changed since the camera was fitted (e.g. Apply in the World
+        editor moved the wall to x = 20)?  Then the camera fits the world again."""
+        return self._world_bounds() != getattr(self, "_fitted_bounds", None)
+
     @Slot()
     def refresh_scene(self) -> None:
-        problems = self.view.rebuild(reset_camera=False)
+        """Rebuild the scene from the project and fit the camera to the world."""
+        problems = self.view.rebuild(reset_camera=True)
+        self._fitted_bounds = self._world_bounds()
         self.statusBar().showMessage("Scene rebuilt", 3000)
         if problems:
             self.show_error("Problems in the project's resources", "\n".join(problems))
@@ -490,11 +526,61 @@ class MainWindow(QMainWindow):
             w.setWindowFlag(Qt.WindowType.Window, True)
         if hasattr(w, "odometryReady"):  # the Command editor: the pose recovered from the drives
             w.odometryReady.connect(self.view.set_odometry_path)
+        if hasattr(w, "livePose"):  # ... and live, while its script runs
+            w.liveStarted.connect(self._live_started)
+            w.livePose.connect(self.view.add_live_pose)
+        if key == "build_rrt" and hasattr(w, "planFinished"):  # the tree and raw path, for the layers
+            w.planFinished.connect(lambda result, w=w: self._show_plan(w, result))
         w.destroyed.connect(lambda *_, k=key: self.windows.pop(k, None))
         self.windows[key] = w
         w.show()
         w.raise_()
         return w
+
+    def set_pose_tool(self, which: str | None) -> None:
+        """The 3D pose tool: "start", "goal" or None (the normal camera)."""
+        self.view.gl.pose_tool = which
+        for act, name in ((self.act_set_start, "start"), (self.act_set_goal, "goal")):
+            if act.isChecked() != (which == name):
+                act.blockSignals(True)
+                act.setChecked(which == name)
+                act.blockSignals(False)
+        if which:
+            self.view.set_auto_rotate(False)
+            self.statusBar().showMessage(f"Press on the floor where the {which} is, drag for its heading", 8000)
+
+    def _pose_preview(self, which: str, pose) -> None:
+        self.view.preview_marker(which, pose)
+        self.statusBar().showMessage(f"{which}: x = {pose.x:.3f} m, y = {pose.y:.3f} m, "
+                                     f"\u03b8 = {math.degrees(pose.theta):.1f}\u00b0", 4000)
+
+    def _pose_set(self, which: str, pose) -> None:
+        """The pose tool placed the start or goal: into the project (a stored path that no
+        longer starts or ends there is kept but no longer matches; Build RRT plans a new one)."""
+        from core.collision import ConfigurationChecker
+
+        robot = self.engine.robot
+        setattr(robot, which, Pose(pose.x, pose.y, pose.theta))
+        self.set_pose_tool(None)
+        self.engine.world_changed()
+        try:
+            free = ConfigurationChecker(self.engine.world, robot).is_free(pose)
+        except Exception:
+            free = False
+        self.statusBar().showMessage(f"The {which} is now x = {pose.x:.3f} m, y = {pose.y:.3f} m, "
+                                     f"\u03b8 = {math.degrees(pose.theta):.1f}\u00b0"
+                                     + ("" if free else " \u2014 not free: the robot does not fit there"), 10000)
+        self.last_pose_free = free
+
+    def _live_started(self) -> None:
+        self.sim_control.pause()  # the robot is the drives' now, not the playback's
+        self.view.clear_live()
+        self.view.set_odometry_path(None)
+
+    def _show_plan(self, rrt, result) -> None:
+        if result is None:
+            return
+        self.view.set_plan(rrt.tree_edges(), result.path if result.found else None)
 
     @Slot()
     def show_project_info(self):

@@ -26,7 +26,7 @@ import numpy as np
 import pyqtgraph.opengl as gl
 import shapely
 from PySide6.QtCore import QPoint, Qt, QTimer, Signal
-from PySide6.QtGui import QImage, QVector3D
+from PySide6.QtGui import QFont, QImage, QVector3D
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from core.engine import MobileRobotEngine
@@ -42,6 +42,15 @@ START_COLOR = (0.1, 0.7, 0.2, 1.0)
 GOAL_COLOR = (0.85, 0.1, 0.55, 1.0)
 PATH_COLOR = (1.0, 0.0, 0.0, 1.0)
 ODOMETRY_COLOR = (0.0, 0.75, 1.0, 1.0)  # the pose recovered from the drives
+TREE_COLOR = (0.35, 0.6, 1.0, 0.7)      # the RRT tree of the last plan (from Build RRT)
+RAW_PATH_COLOR = (1.0, 0.55, 0.55, 1.0)  # the raw (not optimised) path of the last plan
+LIVE_COLOR = (0.0, 1.0, 0.6, 1.0)       # the robot's pose from the drives during a run
+#: the layers the display panel switches: name -> label
+LAYERS = {"path": "Path", "raw_path": "Raw path", "tree": "RRT tree", "odometry": "Odometry track",
+          "labels": "Labels", "grid": "Grid", "wall": "Wall"}
+DEFAULT_FOV = 60.0
+TOP_VIEW_FOV = 5.0  # nearly parallel rays: the top view looks like a plan (orthographic); narrower
+#                     puts the camera so far that the depth buffer cannot tell 1 cm apart
 BACKGROUND = (38, 42, 50)
 EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
 
@@ -63,6 +72,22 @@ def _mesh_item(mesh: scene.Mesh, *, visible: bool = True) -> gl.GLMeshItem:
     return item
 
 
+def _floor_pos(xy, z: float) -> np.ndarray:
+    """The (n, 2) points ``xy`` at height ``z``: an (n, 3) float32 array for a GL line."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    pos = np.zeros((len(xy), 3), dtype=np.float32)
+    pos[:, :2] = xy
+    pos[:, 2] = z
+    return pos
+
+
+def _floor_line(xy, z: float, color, width: float, *, mode: str = "line_strip",
+                antialias: bool = True) -> gl.GLLinePlotItem:
+    """A line over the floor at height ``z`` through the (n, 2) points ``xy``."""
+    return gl.GLLinePlotItem(pos=_floor_pos(xy, z), color=color, width=width, antialias=antialias, mode=mode,
+                             glOptions="translucent")
+
+
 def image_to_array(img: QImage) -> np.ndarray:
     """A QImage as a (height, width, 4) RGBA uint8 array (row 0 = top of the image)."""
     img = img.convertToFormat(QImage.Format.Format_RGBA8888)
@@ -72,15 +97,82 @@ def image_to_array(img: QImage) -> np.ndarray:
 
 
 class GLView(gl.GLViewWidget):
-    """``GLViewWidget`` with extra keys (zoom, pan, reset) and a signal on manual input."""
+    """``GLViewWidget`` with extra keys (zoom, pan, reset), a signal on manual input, and the
+    pose tool: while ``pose_tool`` is "start" or "goal", a left press on the floor places that
+    pose and the drag gives its heading (RViz's 2D Pose Estimate / 2D Nav Goal)."""
 
     userInput = Signal()
     zoomRequested = Signal(float)
     resetRequested = Signal()
+    #: (which, Pose) while the pose tool drags, and poseSet(which, Pose) on release
+    posePreview = Signal(str, object)
+    poseSet = Signal(str, object)
+
+    pose_tool: str | None = None
+    _pose_press: tuple[float, float] | None = None
+
+    def floor_point(self, x: float, y: float) -> tuple[float, float] | None:
+        """Where the ray through the widget pixel (x, y) meets the floor (z = 0), or None."""
+        from PySide6.QtGui import QVector4D
+
+        w, h = max(1, self.width()), max(1, self.height())
+        vp = self.getViewport()
+        m = self.projectionMatrix(vp, vp) * self.viewMatrix()
+        inv, ok = m.inverted()
+        if not ok:
+            return None
+        nx, ny = 2.0 * x / w - 1.0, 1.0 - 2.0 * y / h
+        a, b = inv.map(QVector4D(nx, ny, -1.0, 1.0)), inv.map(QVector4D(nx, ny, 1.0, 1.0))
+        if a.w() == 0 or b.w() == 0:
+            return None
+        p0 = np.array([a.x(), a.y(), a.z()]) / a.w()
+        p1 = np.array([b.x(), b.y(), b.z()]) / b.w()
+        dz = p1[2] - p0[2]
+        if abs(dz) < 1e-12:
+            return None
+        t = -p0[2] / dz
+        if t < 0:
+            return None
+        q = p0 + t * (p1 - p0)
+        return float(q[0]), float(q[1])
+
+    def _tool_pose(self, ev) -> Pose | None:
+        here = self.floor_point(ev.position().x(), ev.position().y())
+        if here is None or self._pose_press is None:
+            return None
+        (x0, y0), (x1, y1) = self._pose_press, here
+        theta = math.atan2(y1 - y0, x1 - x0) if math.hypot(x1 - x0, y1 - y0) > 1e-6 else 0.0
+        return Pose(x0, y0, theta)
 
     def mousePressEvent(self, ev):
+        if self.pose_tool and ev.button() == Qt.MouseButton.LeftButton:
+            self._pose_press = self.floor_point(ev.position().x(), ev.position().y())
+            if self._pose_press is not None:
+                self.posePreview.emit(self.pose_tool, Pose(*self._pose_press, 0.0))
+            ev.accept()
+            return
         self.userInput.emit()
         super().mousePressEvent(ev)
+
+    def mouseMoveEvent(self, ev):
+        if self.pose_tool and self._pose_press is not None:
+            pose = self._tool_pose(ev)
+            if pose is not None:
+                self.posePreview.emit(self.pose_tool, pose)
+            ev.accept()
+            return
+        super().mouseMoveEvent(ev)
+
+    def mouseReleaseEvent(self, ev):
+        if self.pose_tool and self._pose_press is not None and ev.button() == Qt.MouseButton.LeftButton:
+            pose = self._tool_pose(ev)
+            which = self.pose_tool
+            self._pose_press = None
+            if pose is not None:
+                self.poseSet.emit(which, pose)
+            ev.accept()
+            return
+        super().mouseReleaseEvent(ev)
 
     def wheelEvent(self, ev):
         self.userInput.emit()
@@ -150,6 +242,14 @@ class View3D(QWidget):
         self.path_item: gl.GLLinePlotItem | None = None
         self.odometry_item: gl.GLLinePlotItem | None = None
         self._odometry: Path | None = None
+        self.tree_item: gl.GLLinePlotItem | None = None
+        self.raw_path_item: gl.GLLinePlotItem | None = None
+        self.label_items: list = []
+        self.live_item: gl.GLLinePlotItem | None = None
+        self._tree_edges: np.ndarray | None = None
+        self._raw_path: Path | None = None
+        self._layers: dict[str, bool] = {name: True for name in LAYERS}
+        self._layers["raw_path"] = self._layers["tree"] = False  # the 3D view shows the plan's result
         self.problems: list[str] = []  # problems met by the last rebuild (missing texture, model ...)
         self.build_count = 0
 
@@ -189,7 +289,8 @@ class View3D(QWidget):
             self.gl.removeItem(it)
         self.floor_item = self.grid_item = self.wall_item = self.merged_blocks_item = None
         self.outline_item = self.robot_item = self.start_item = self.goal_item = self.path_item = None
-        self.odometry_item = None
+        self.odometry_item = self.tree_item = self.raw_path_item = self.live_item = None
+        self.label_items = []
         self.block_items = []
         p = self.project
         res = p.resources
@@ -235,7 +336,11 @@ class View3D(QWidget):
         self._build_robot()
         self.update_path()
         self.set_odometry_path(self._odometry)
+        self._build_labels()
+        self.set_plan(self._tree_edges, self._raw_path)
+        self._draw_live()
         self.set_wireframe(self._wireframe)
+        self._apply_layers()
         if reset_camera:
             self.reset_camera()
         del res
@@ -374,12 +479,7 @@ class View3D(QWidget):
         path = self.project.path
         if path is None or len(path.configurations) < 1:
             return
-        arr = path.as_array()
-        pos = np.zeros((len(arr), 3), dtype=np.float32)
-        pos[:, :2] = arr[:, :2]
-        pos[:, 2] = 0.03
-        self.path_item = gl.GLLinePlotItem(pos=pos, color=PATH_COLOR, width=3.0, antialias=True, mode="line_strip",
-                                          glOptions="translucent")
+        self.path_item = _floor_line(path.as_array()[:, :2], 0.03, PATH_COLOR, 3.0)
         self.gl.addItem(self.path_item)
 
     def set_odometry_path(self, path: Path | None) -> None:
@@ -391,13 +491,134 @@ class View3D(QWidget):
         self._odometry = path
         if path is None or len(path.configurations) < 2:
             return
-        arr = path.as_array()
-        pos = np.zeros((len(arr), 3), dtype=np.float32)
-        pos[:, :2] = arr[:, :2]
-        pos[:, 2] = 0.05
-        self.odometry_item = gl.GLLinePlotItem(pos=pos, color=ODOMETRY_COLOR, width=2.0, antialias=True,
-                                              mode="line_strip", glOptions="translucent")
+        self.odometry_item = _floor_line(path.as_array()[:, :2], 0.05, ODOMETRY_COLOR, 2.0)
         self.gl.addItem(self.odometry_item)
+
+    def _build_labels(self) -> None:
+        for b in self.project.world.blocks:
+            if len(b.points) < 3:
+                continue
+            cx = sum(p[0] for p in b.points) / len(b.points)
+            cy = sum(p[1] for p in b.points) / len(b.points)
+            item = gl.GLTextItem(pos=(cx, cy, b.height + 0.05), text=b.name, color=(255, 240, 120, 255),
+                                 font=QFont("Sans", 10, QFont.Weight.Bold))
+            self.label_items.append(item)
+            self.gl.addItem(item)
+
+    def set_plan(self, edges, raw_path: Path | None) -> None:
+        """The last plan's tree (an (n, 2, 2) array of edges, or None) and raw path, drawn
+        when their layers are on (Build RRT hands them over)."""
+        for attr in ("tree_item", "raw_path_item"):
+            item = getattr(self, attr)
+            if item is not None:
+                self.gl.removeItem(item)
+                setattr(self, attr, None)
+        self._tree_edges = None if edges is None else np.asarray(edges, dtype=float).reshape(-1, 2, 2)
+        self._raw_path = raw_path
+        if self._tree_edges is not None and len(self._tree_edges):
+            self.tree_item = _floor_line(self._tree_edges.reshape(-1, 2), 0.015, TREE_COLOR, 1.0, mode="lines",
+                                         antialias=False)
+            self.gl.addItem(self.tree_item)
+        if raw_path is not None and len(raw_path.configurations) >= 2:
+            self.raw_path_item = _floor_line(raw_path.as_array()[:, :2], 0.025, RAW_PATH_COLOR, 1.5)
+            self.gl.addItem(self.raw_path_item)
+        self._apply_layers()
+
+    # ------------------------------------------------------------------ layers and views
+    def layer_items(self, name: str) -> list:
+        """The scene items of one display layer (see LAYERS)."""
+        one = {"path": self.path_item, "raw_path": self.raw_path_item, "tree": self.tree_item,
+               "odometry": self.odometry_item, "grid": self.grid_item, "wall": self.wall_item}
+        if name == "labels":
+            return list(self.label_items)
+        if name == "odometry":
+            return [i for i in (self.odometry_item, self.live_item) if i is not None]
+        item = one[name]
+        return [item] if item is not None else []
+
+    def layer_visible(self, name: str) -> bool:
+        return self._layers[name]
+
+    def set_layer_visible(self, name: str, on: bool) -> None:
+        if name not in LAYERS:
+            raise KeyError(name)
+        self._layers[name] = bool(on)
+        self._apply_layers()
+
+    def _apply_layers(self) -> None:
+        for name, on in self._layers.items():
+            for item in self.layer_items(name):
+                item.setVisible(on)
+        self.gl.update()
+
+    def top_view(self) -> None:
+        """Look straight down on the whole world with nearly parallel rays (a plan view)."""
+        pts = list(self.project.world.wall.points) or [(0.0, 0.0), (10.0, 8.0)]
+        xs, ys = [q[0] for q in pts], [q[1] for q in pts]
+        cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
+        aspect = self.gl.width() / max(1, self.gl.height())
+        # the field of view is horizontal: the picture's height is the width over the aspect
+        fit = 1.06 * max(max(xs) - min(xs), (max(ys) - min(ys)) * aspect, 1.0)
+        distance = fit / (2 * math.tan(math.radians(TOP_VIEW_FOV) / 2))
+        self.set_auto_rotate(False)
+        self.gl.setCameraParams(center=QVector3D(cx, cy, 0.0), distance=distance, elevation=90, azimuth=-90,
+                                fov=TOP_VIEW_FOV)
+
+    def set_camera(self, cam: dict) -> None:
+        """Put the camera where :meth:`camera` said it was (e.g. a saved camera)."""
+        c = cam["center"]
+        self.set_auto_rotate(False)
+        self.gl.setCameraParams(center=QVector3D(*c), distance=float(cam["distance"]),
+                                elevation=float(cam["elevation"]), azimuth=float(cam["azimuth"]),
+                                fov=float(cam.get("fov", DEFAULT_FOV)))
+
+    # ------------------------------------------------------------------ live pose from the drives
+    def clear_live(self) -> None:
+        """Forget the live track (a new run starts)."""
+        if self.live_item is not None:
+            self.gl.removeItem(self.live_item)
+            self.live_item = None
+        self._live: list[tuple[float, float]] = []
+        self._live_deviation: float | None = None
+        self._update_overlay()
+
+    def add_live_pose(self, pose: Pose, deviation: float = float("nan")) -> None:
+        """The robot where its drives say it is now: move it and extend the live track (drawn
+        beside the planned path; ``deviation`` [m] from it goes into the overlay)."""
+        live = getattr(self, "_live", None)
+        if live is None:
+            self._live = live = []
+        live.append((pose.x, pose.y))
+        self._live_deviation = deviation if deviation == deviation else None
+        self.live_updates = getattr(self, "live_updates", 0) + 1
+        self._draw_live()
+        self.set_robot_pose(pose)
+
+    def _draw_live(self) -> None:
+        live = getattr(self, "_live", None) or []
+        if len(live) < 2:
+            return
+        if self.live_item is None:
+            self.live_item = _floor_line(live, 0.06, LIVE_COLOR, 3.0)
+            self.live_item.setVisible(self._layers["odometry"])
+            self.gl.addItem(self.live_item)
+        else:
+            self.live_item.setData(pos=_floor_pos(live, 0.06))
+
+    def preview_marker(self, which: str, pose: Pose) -> None:
+        """Show the start / goal marker at ``pose`` while the pose tool drags (the model keeps
+        its pose until the release)."""
+        item = self.start_item if which == "start" else self.goal_item
+        if item is None:
+            return
+        o = getattr(self.project.robot, which)
+        item.resetTransform()
+        item.translate(-o.x, -o.y, 0.0)
+        item.rotate(math.degrees(pose.theta - o.theta), 0, 0, 1)
+        item.translate(pose.x, pose.y, 0.0)
+
+    def live_track(self) -> list[tuple[float, float]]:
+        return list(getattr(self, "_live", []))
 
     # ------------------------------------------------------------------ robot and overlay
     def robot_pose(self) -> Pose:
@@ -423,6 +644,9 @@ class View3D(QWidget):
         p = self._pose
         lines = [f"Project: {self.project.name}",
                  f"Robot:   x = {p.x:7.3f} m   y = {p.y:7.3f} m   \u03b8 = {math.degrees(p.theta):7.2f}\u00b0"]
+        dev = getattr(self, "_live_deviation", None)
+        if getattr(self, "_live", None):
+            lines.append("Drives:  live" + (f", {dev * 100:5.1f} cm off the plan" if dev is not None else ""))
         if self._frame is None:
             lines.append("Frame:   no path")
         else:
@@ -449,7 +673,9 @@ class View3D(QWidget):
                 item.opts["drawFaces"] = not self._wireframe
                 item.opts["edgeColor"] = (0.9, 0.9, 0.9, 1.0) if self._wireframe else EDGE_COLOR
                 item.meshDataChanged()
-        if self.floor_item is not None and not isinstance(self.floor_item, gl.GLMeshItem):
+        if self.floor_item is not None:
+            # hidden: its triangulation's corner-to-corner diagonal is no edge of the world and
+            # looks like a path; the grid and the wall's edges show the floor
             self.floor_item.setVisible(not self._wireframe)
         self.gl.update()
 
@@ -473,14 +699,17 @@ class View3D(QWidget):
         o = self.gl.opts
         c = o["center"]
         return {"center": (c.x(), c.y(), c.z()), "distance": o["distance"], "elevation": o["elevation"],
-                "azimuth": o["azimuth"]}
+                "azimuth": o["azimuth"], "fov": o["fov"]}
 
-    def reset_camera(self) -> None:
+    def _world_extent(self) -> tuple[float, float, float]:
         pts = list(self.project.world.wall.points) or [(0.0, 0.0), (10.0, 8.0)]
         xs = [q[0] for q in pts]
         ys = [q[1] for q in pts]
-        cx, cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
-        extent = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+        return (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2, max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+
+    def reset_camera(self) -> None:
+        cx, cy, extent = self._world_extent()
+        self.gl.opts["fov"] = DEFAULT_FOV
         # pyqtgraph's field of view is horizontal: a wide view needs more distance to fit the height
         aspect = self.gl.width() / max(1, self.gl.height())
         distance = extent * max(1.35, 0.88 * aspect)

@@ -9,12 +9,14 @@ the run and is marked.  A bus monitor shows the traffic decoded as CANopen and r
 """
 from __future__ import annotations
 
+import collections
 import datetime as _dt
 import itertools
 import math
 import os
 import pathlib
 import re
+import threading
 
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QIcon, QKeySequence
@@ -28,12 +30,14 @@ from canopen.script import BITRATES, CommandParser, ScriptError, compile_line, f
 from core.engine import MobileRobotEngine
 
 from ..bridge import bridge_for
+from ..window_state import fit_to_screen, restore_state, save_state, settings_for
 from .code_editor import CodeEditor
 from .drives_panel import DrivesPanel
 from .find_replace import FindReplaceBar
 from .monitor import BusMonitor
 from .runner import RunOutcome, ScriptRunner
 
+LIVE_POSE_MS = 25   # the live pose is sampled 40 times a second (the issue asks for at least 20)
 TARGET_SIMULATED = "simulated"
 TARGET_BUS = "bus"
 TARGET_SCRIPT = "script"
@@ -61,6 +65,11 @@ class CommandEditor(QMainWindow):
     """
 
     runFinished = Signal(object)
+    #: during a run on the simulated robot: the robot's pose from the drives' positions now and
+    #: its distance from the planned path [m] (at least 20 times a second while it moves)
+    livePose = Signal(object, float)
+    #: a run that reports live poses starts (the view clears its live track)
+    liveStarted = Signal()
     #: a core.model.Path: the robot's poses from the drives' actual positions after a generated
     #: script ran (for the studio to show beside the planned path)
     odometryReady = Signal(object)
@@ -69,7 +78,8 @@ class CommandEditor(QMainWindow):
         super().__init__(parent)
         self.engine = engine or MobileRobotEngine()
         self.setObjectName("CommandEditor")
-        self.resize(1400, 820)
+        self.settings = settings_for(parent)
+        fit_to_screen(self, 1400, 820)
         self.file_path: str | None = None
         self.project_href: str | None = None
         self.log_lines: list[str] = []
@@ -129,9 +139,14 @@ class CommandEditor(QMainWindow):
         self.statusBar().addPermanentWidget(self.pose_label)
         self.statusBar().addPermanentWidget(self.status_label)
         self.live_track: list = []      # poses from the simulated drives while a generated script runs
+        self.live_deviation = float("nan")  # the last live pose's distance from the planned path [m]
+        self.live_deviation_max = 0.0
+        self.final_error: float | None = None  # the drives' pose at the end vs the goal [m]
         self._live_counts: list | None = None
+        self._samples: collections.deque = collections.deque()  # drive positions from the sampler thread
+        self._sampler_stop: threading.Event | None = None
         self._pose_timer = QTimer(self)
-        self._pose_timer.setInterval(40)
+        self._pose_timer.setInterval(LIVE_POSE_MS)
         self._pose_timer.timeout.connect(self._sample_pose)
         self._update_actions()
         self._bridge = bridge_for(self.engine)
@@ -139,6 +154,7 @@ class CommandEditor(QMainWindow):
         self.set_text(NEW_SCRIPT)
         self._open_first_project_script()
         self._update_title()
+        self._restored = restore_state(self, "command_editor", self.settings)
 
     def _open_first_project_script(self) -> None:
         scripts = [h for h in self.engine.project.scripts if h in self.engine.project.files]
@@ -591,24 +607,61 @@ class CommandEditor(QMainWindow):
 
     def _start_live_pose(self, target: str) -> None:
         self._pose_timer.stop()
+        self._stop_sampler()
+        self._samples.clear()
         self.live_track = []
         self._live_counts = None
         if target != TARGET_SIMULATED or "0x607A" not in self._run_source or not self._drive_nodes_simulated():
             return
+        self.live_deviation_max = 0.0
+        self.liveStarted.emit()
+        self._start_sampler(self._drive_nodes_simulated())
         self._pose_timer.start()
         self._sample_pose()
+
+    def _start_sampler(self, nodes: list[int]) -> None:
+        """Read the simulated drives' positions every LIVE_POSE_MS in a thread of its own, so that
+        a slow 3D repaint on the GUI thread drops no sample (the GUI timer takes them all)."""
+        robot, samples, stop = self.simulated_robot, self._samples, threading.Event()
+        self._sampler_stop = stop
+
+        def loop():
+            while not stop.wait(LIVE_POSE_MS / 1000.0):
+                try:
+                    samples.append([robot[n].position for n in nodes])
+                except Exception:  # the simulated robot was stopped under us
+                    return
+
+        self._sampler = threading.Thread(target=loop, name="live-pose-sampler", daemon=True)
+        self._sampler.start()
+
+    def _stop_sampler(self) -> None:
+        stop = getattr(self, "_sampler_stop", None)
+        if stop is not None:
+            stop.set()
+            self._sampler.join(1.0)
+            self._sampler_stop = None
 
     def _live_start_pose(self):
         path = self.engine.path
         return path.configurations[0] if path is not None and path.configurations else self.engine.robot.start
 
     def _sample_pose(self) -> None:
-        from core.drives import pose_from_counts
-
+        """GUI timer: every sample the sampler took since the last call (or the positions now)."""
         nodes = self._drive_nodes_simulated()
         if nodes is None:
             return
-        counts = [self.simulated_robot[n].position for n in nodes]
+        pending = []
+        while self._samples:
+            pending.append(self._samples.popleft())
+        if not pending:
+            pending = [[self.simulated_robot[n].position for n in nodes]]
+        for counts in pending:
+            self._take_counts(counts)
+
+    def _take_counts(self, counts: list[int]) -> None:
+        from core.drives import pose_from_counts
+
         robot = self.engine.robot
         if all(c == 0 for c in counts):          # every drive homed at the start pose
             self.live_track = [self._live_start_pose()]
@@ -618,7 +671,15 @@ class CommandEditor(QMainWindow):
             self._live_counts = counts
         if self.live_track:
             p = self.live_track[-1]
-            self.pose_label.setText(f"robot x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}°")
+            from core.playback import distance_to_path
+
+            dev = distance_to_path(self.engine.path, p.x, p.y)
+            if dev == dev:  # not NaN: there is a planned path
+                self.live_deviation_max = max(self.live_deviation_max, dev)
+            self.live_deviation = dev
+            self.pose_label.setText(f"robot x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}°"
+                                    + (f"  off the plan {dev * 100:.1f} cm" if dev == dev else ""))
+            self.livePose.emit(p, dev)
 
     def do_command(self, text: str | None = None) -> bool:
         """The thesis's DoCommand: run one command at once (from the command line below the editor)."""
@@ -631,11 +692,24 @@ class CommandEditor(QMainWindow):
             self._log(f"> {text}  ✗ {e.message}")
             self._status(e.message, error=True)
             return False
-        parser = self._parser(self.target())
+        target = self.target()
+        parser = self._parser(target)
+        prelude = []
+        if target == TARGET_SIMULATED and not self._on_simulated_bus():
+            # the simulated robot is there to be talked to: open its bus, as a script's Open would
+            prelude = ["Open virtual:robot"]
+            self._log(f"> Open virtual:robot  (the simulated robot's bus, opened for {text.split()[0]})")
         self._log(f"> {text}")
-        self.runner.start(parser, single_command=text)
+        self.runner.start(parser, single_command=text, prelude=prelude)
         self._update_actions()
         return True
+
+    def _on_simulated_bus(self) -> bool:
+        """Is the server open on the simulated robot's virtual bus?"""
+        server = self.server
+        if server is None or not server.is_open or self._sim_channel is None:
+            return False
+        return server.interface == "virtual" and self._sim_channel in str(server.channel)
 
     def stop(self) -> None:
         if self.is_running():
@@ -654,6 +728,7 @@ class CommandEditor(QMainWindow):
     def _on_finished(self, outcome: RunOutcome) -> None:
         self.last_outcome = outcome
         if self._pose_timer.isActive():
+            self._stop_sampler()
             self._sample_pose()
             self._pose_timer.stop()
         self.editor.set_running_line(None)
@@ -710,10 +785,15 @@ class CommandEditor(QMainWindow):
         from core.drives import odometry_path
 
         self.odometryReady.emit(odometry_path(robot, start, samples))
-        p, g = poses[-1], robot.goal
+        p = poses[-1]
+        g = self.engine.path.configurations[-1] if self.engine.path else robot.goal  # where it should end
+        self.final_error = math.hypot(p.x - g.x, p.y - g.y)
         self._log(f"— pose from the drives: x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}° "
-                  f"(goal x={g.x:g} y={g.y:g} θ={math.degrees(g.theta):g}°, "
-                  f"off by {math.hypot(p.x - g.x, p.y - g.y) * 100:.1f} cm)")
+                  f"(planned end x={g.x:g} y={g.y:g} θ={math.degrees(g.theta):g}°, "
+                  f"off by {self.final_error * 100:.1f} cm)")
+        if self.live_track:
+            self._log(f"— live: {len(self.live_track)} poses during the run, at most "
+                      f"{self.live_deviation_max * 100:.1f} cm off the planned path")
 
     def _update_actions(self, *_) -> None:
         running = self.is_running()
@@ -785,12 +865,15 @@ class CommandEditor(QMainWindow):
         super().showEvent(event)
         if not getattr(self, "_sized", False):
             self._sized = True
+            if self._restored:
+                return  # the docks as the user left them
             self.resizeDocks([self.errors_dock], [150], Qt.Orientation.Vertical)
             self.resizeDocks([self.monitor_dock], [560], Qt.Orientation.Horizontal)
 
     # ------------------------------------------------------------------ closing
     def shutdown(self) -> None:
         """Stop the run, the simulated robot, the recording and the bus."""
+        self._stop_sampler()
         if self.is_running():
             self.runner.stop()
             self.runner.wait(5.0)
@@ -805,6 +888,7 @@ class CommandEditor(QMainWindow):
             event.ignore()
             return
         self.shutdown()
+        save_state(self, "command_editor", self.settings)
         super().closeEvent(event)
 
 

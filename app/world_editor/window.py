@@ -23,6 +23,7 @@ from core import geometry as geo
 from core.collision import ConfigurationChecker
 from core.model import Block, Pose, Wall
 
+from ..window_state import fit_to_screen, restore_state, save_state, settings_for
 from ..bridge import bridge_for
 from .document import (
     GOAL, ROBOT, START, AddBlockCommand, AttrCommand, EditorDocument, PointsCommand, PoseCommand,
@@ -145,9 +146,18 @@ class ObjectPanel(QWidget):
     # ----------------------------------------------------------------- refresh
     def _set(self, spin: QDoubleSpinBox, value: float) -> None:
         spin.blockSignals(True)
+        spin.setSpecialValueText("")
         spin.setValue(value)
         spin.blockSignals(False)
         self._shown[spin] = spin.value()
+
+    def _blank(self, spin: QDoubleSpinBox) -> None:
+        """Show no number (nothing, or a pose, is selected: the last block's numbers would lie)."""
+        spin.blockSignals(True)
+        spin.setSpecialValueText("\u2014")
+        spin.setValue(spin.minimum())
+        spin.blockSignals(False)
+        self._shown.pop(spin, None)
 
     def _changed(self, spin: QDoubleSpinBox) -> bool:
         return abs(spin.value() - self._shown.get(spin, math.nan)) > 0 or spin not in self._shown
@@ -163,6 +173,11 @@ class ObjectPanel(QWidget):
         if not shape_target:
             self.title.setText("nothing selected" if t is None else f"the robot's {t} (drag it, or type below)")
             self.name.setText("")
+            for spin in (self.height, self.cx, self.cy, self.w, self.h):
+                self._blank(spin)
+            self.material.blockSignals(True)
+            self.material.clear()
+            self.material.blockSignals(False)
             self.points.setRowCount(0)
         else:
             doc = ed.doc
@@ -328,13 +343,16 @@ class WorldEditor(QMainWindow):
         super().__init__(parent)
         self.engine = engine
         self.setWindowTitle("World editor")
-        self.resize(1280, 820)
+        self.setObjectName("WorldEditor")
+        self.settings = settings_for(parent)
+        fit_to_screen(self, 1280, 820)
         self.grid_step = 0.1
         self.snap_on = False
         self.selected = None
         self.vertex_mode = False
         self.selected_vertex: int | None = None
         self.last_message = ""
+        self.last_warning = ""  # the last "outside the wall" warning (empty: none)
         self.last_cursor: QPointF | None = None
         self._checker = None
         self._fitted = False
@@ -415,6 +433,7 @@ class WorldEditor(QMainWindow):
         self.bridge = bridge_for(engine)
         self.bridge.changed.connect(self._engine_event)
         self._update_title()
+        restore_state(self, "world_editor", self.settings)
 
     # ================================================================== actions
     def _act(self, text, slot, shortcut=None, tip=None, checkable=False) -> QAction:
@@ -848,6 +867,26 @@ class WorldEditor(QMainWindow):
             self.refuse(f"{text} refused: {self.doc.label(target)}: {problem}.")
             return False
         self.push(PointsCommand(self.doc, target, before, points, text))
+        if isinstance(target, Block):
+            self.warn_if_outside_wall(target)
+        return True
+
+    def warn_if_outside_wall(self, block: Block) -> bool:
+        """Say so (status bar, ``last_warning``) when ``block`` sticks out of the wall: it is
+        kept, since it may be on its way back, but the planner never sees that part."""
+        wall = self.doc.world.wall.points
+        self.last_warning = ""
+        if len(wall) < 3 or len(block.points) < 3:
+            return False
+        try:
+            inside = geo.to_shapely(wall).buffer(1e-9).covers(geo.to_shapely(block.points))
+        except Exception:  # an invalid wall polygon is reported elsewhere
+            return False
+        if inside:
+            return False
+        self.last_warning = (f"Warning: {self.doc.label(block)} lies partly outside the wall "
+                             "(move it back in or make it smaller).")
+        self.statusBar().showMessage(self.last_warning, 10000)
         return True
 
     def commit_pose(self, which: str, pose: Pose, text: str) -> bool:
@@ -1364,6 +1403,7 @@ class WorldEditor(QMainWindow):
             if answer == "discard":
                 # the studio keeps this window and shows it again: start from its project then
                 self.reload()
+        save_state(self, "world_editor", self.settings)
         event.accept()
         super().closeEvent(event)
 
