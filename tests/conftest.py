@@ -1,10 +1,104 @@
-"""Test-wide settings.
+"""Test-wide settings and checks.
 
 Qt widgets are tested on a real X server started by pytest-xvfb (the OpenGL view needs one:
 the ``offscreen`` platform cannot create a QOpenGLWidget).  Tests of ``core`` and ``canopen``
 never import Qt.
+
+Every package the project requires (``[project] dependencies`` and the ``test`` extra of
+pyproject.toml) is imported normally by the tests: a missing one is a failure, never a skip.
+``pytest.importorskip`` of a required package fails, and so does a test module that skips as a
+whole because something could not be imported.
+
+``fake_clock`` replaces ``time.perf_counter`` and ``time.monotonic`` by a clock that advances a
+fixed tick per reading: time limits become deterministic (a number of readings), so a test of a
+time limit does not depend on the machine's speed or load.
 """
+from __future__ import annotations
+
 import os
+import re
+import time
+from pathlib import Path
+
+import pytest
 
 os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
 os.environ.setdefault("PYQTGRAPH_QT_LIB", "PySide6")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# distribution name -> import name, where they differ (the rest: lower case, "-" -> "_")
+_IMPORT_NAMES = {"pyside6-essentials": "PySide6", "pyside6": "PySide6", "pyopengl": "OpenGL",
+                 "python-can": "can", "pytest-qt": "pytestqt"}
+
+
+def _canonical(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def required_modules() -> set[str]:
+    """Top-level import names of every package pyproject.toml requires for running and testing."""
+    import tomllib
+    from importlib import metadata
+
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    project = data.get("project", {})
+    specs = list(project.get("dependencies", [])) + list(project.get("optional-dependencies", {}).get("test", []))
+    dists = {_canonical(re.match(r"[A-Za-z0-9._-]+", s).group(0)) for s in specs}
+    modules = {_IMPORT_NAMES.get(d, d.replace("-", "_")) for d in dists}
+    for module, owners in metadata.packages_distributions().items():
+        if any(_canonical(o) in dists for o in owners):
+            modules.add(module)
+    return modules
+
+
+REQUIRED_MODULES = required_modules()
+_importorskip = pytest.importorskip
+
+
+def _no_skip_for_required(modname: str, *args, **kwargs):
+    if modname.split(".")[0] in REQUIRED_MODULES:
+        try:
+            return __import__(modname, fromlist=["_"])
+        except ImportError as e:
+            pytest.fail(f"required package {modname!r} cannot be imported ({e}); install it (scripts/bootstrap)",
+                        pytrace=False)
+    return _importorskip(modname, *args, **kwargs)
+
+
+pytest.importorskip = _no_skip_for_required
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    """A test module that skips itself because an import failed is a failure."""
+    outcome = yield
+    report = outcome.get_result()
+    if isinstance(collector, pytest.Module) and report.skipped:
+        reason = str(report.longrepr[-1]) if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        if "could not import" in reason or "No module named" in reason:
+            report.outcome = "failed"
+            report.longrepr = f"{collector.nodeid}: skipped at import ({reason}); a required package is missing"
+
+
+class FakeClock:
+    """``time.perf_counter``/``time.monotonic`` stand-in: every reading advances ``tick`` seconds."""
+
+    def __init__(self, tick: float):
+        self.tick = float(tick)
+        self.now = 1000.0
+        self.readings = 0
+
+    def __call__(self) -> float:
+        self.readings += 1
+        self.now += self.tick
+        return self.now
+
+
+@pytest.fixture
+def fake_clock(monkeypatch):
+    """Install a :class:`FakeClock` (tick 1 ms; set ``.tick`` to change it) for the test."""
+    clock = FakeClock(0.001)
+    monkeypatch.setattr(time, "perf_counter", clock)
+    monkeypatch.setattr(time, "monotonic", clock)
+    return clock

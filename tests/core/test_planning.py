@@ -7,7 +7,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from core import geometry as geo
 from core.model import Block, Kinematics, Pose
@@ -17,7 +17,8 @@ from core.project import read_project
 
 ROOT = FsPath(__file__).resolve().parents[2]
 SAMPLES = ROOT / "projects"
-SHARED = ROOT.parent / "shared" / "worlds"
+#: no correctness test is bounded by the clock: the planners stop on iterations (fixed seeds)
+NO_TIME_LIMIT = 1e9
 
 
 def load(name):
@@ -25,7 +26,7 @@ def load(name):
 
 
 def problem(project, **kw):
-    kw.setdefault("timeout", 30.0)
+    kw.setdefault("timeout", NO_TIME_LIMIT)
     kw.setdefault("max_iterations", 50_000)
     return PlanningProblem.from_project(project, **kw)
 
@@ -96,10 +97,12 @@ def test_max_iterations(planner):
 
 
 @pytest.mark.parametrize("planner", ["rrt", "rrt-connect", "rrt-star"])
-def test_timeout(planner):
+def test_timeout(planner, fake_clock):
+    """The time limit ends the run at the first check past it (a fake clock: every reading is 1 ms)."""
     result = plan(problem(enclosed(load("room")), seed=1, timeout=0.3, max_iterations=10 ** 9), planner)
     assert not result.found and result.stop_reason == "timeout"
-    assert 0.3 <= result.plan_time < 0.3 * 1.1 + 0.05
+    assert 0.3 <= result.plan_time <= 0.3 + 0.005
+    assert 0 < result.iterations <= 300
 
 
 @pytest.mark.parametrize("planner", ["rrt", "rrt-connect", "rrt-star"])
@@ -107,14 +110,19 @@ def test_abort_from_another_thread_and_progress(planner):
     abort = threading.Event()
     reports = []
 
+    asked_at = []
+
     def progress(p):
         reports.append(p)
-        if p.iterations >= 100:
+        if p.iterations >= 100 and not abort.is_set():
+            asked_at.append(p.iterations)
             abort.set()
 
-    result = plan(problem(enclosed(load("room")), seed=2, timeout=20, max_iterations=10 ** 9), planner,
+    result = plan(problem(enclosed(load("room")), seed=2, max_iterations=10 ** 6), planner,
                   progress=progress, abort=abort, report_interval=0.0)
     assert result.stop_reason == "aborted" and not result.found
+    # prompt: the planner stops at its next iteration after the flag is raised
+    assert asked_at and result.iterations <= asked_at[0] + 1
     assert reports and all(r.new_edges.ndim == 3 and r.new_edges.shape[1:] == (2, 2) for r in reports)
     assert all(r.tree in (0, 1) for r in reports)
     # the reported edges add up to the final tree (RRT* may rewire some of them later)
@@ -129,12 +137,15 @@ def test_abort_is_prompt():
     assert result.stop_reason == "aborted" and result.iterations == 0
 
 
-def test_progress_rate_is_bounded():
+def test_progress_rate_is_bounded(fake_clock):
     reports = []
     result = plan(problem(enclosed(load("room")), seed=2, timeout=0.5, max_iterations=10 ** 9), "rrt",
                   progress=reports.append, report_interval=0.1)
-    # at most one report per interval (+ the final one)
-    assert len(reports) <= result.plan_time / 0.1 + 2
+    assert result.stop_reason == "timeout" and result.iterations > 100
+    # at most one report per interval (+ the final one), and there are reports
+    assert 3 <= len(reports) <= result.plan_time / 0.1 + 2
+    times = [r.elapsed for r in reports[:-1]]
+    assert all(b - a >= 0.1 for a, b in zip(times, times[1:]))
 
 
 def test_rrt_options_bend_gaussian_variable_step():
@@ -213,8 +224,8 @@ def test_unfree_start_is_not_found():
     project = load("room")
     project.robot.start = Pose(2.2, 1.0, 0.0)  # inside block1
     for planner in PLANNERS:
-        r = plan(problem(project, max_iterations=10 ** 6, timeout=30), planner)
-        assert not r.found and r.iterations == 0 and r.plan_time < 1.0
+        r = plan(problem(project, max_iterations=10 ** 6), planner)
+        assert not r.found and r.iterations == 0 and r.tree_size <= 1
         assert r.message == "the start configuration is not free"
 
 
@@ -263,15 +274,14 @@ def test_random_worlds_every_returned_path_is_valid(blocks, planner, seed):
     project.world.blocks = [Block(name=f"r{i}", points=geo.triangle(max(w, h), (x, y)) if tri else
                                   geo.rectangle(w, h, (x, y))) for i, (x, y, w, h, tri) in enumerate(blocks)]
     cc = ConfigurationChecker(project.world, project.robot)
-    if not (cc.is_free(project.robot.start) and cc.is_free(project.robot.goal)):
-        return
-    result = plan(problem(project, seed=seed, step=1.5, timeout=2.0, max_iterations=3000), planner)
-    if not result.found:
-        assert result.stop_reason in ("timeout", "max-iterations")
-        return
-    assert_valid_path(project, result.path)
-    sim = Simulation(result.path, project.robot.kinematics.type, step=0.02, angular_step=math.radians(1))
-    assert all(cc.is_free(sim.pose(i)) for i in range(len(sim)))
+    assume(cc.is_free(project.robot.start) and cc.is_free(project.robot.goal))
+    result = plan(problem(project, seed=seed, step=1.5, max_iterations=3000), planner)
+    if not result.found:  # bounded by iterations, never by the clock
+        assert result.stop_reason == "max-iterations" and result.path is None and result.iterations == 3000
+    else:
+        assert_valid_path(project, result.path)
+        sim = Simulation(result.path, project.robot.kinematics.type, step=0.02, angular_step=math.radians(1))
+        assert all(cc.is_free(sim.pose(i)) for i in range(len(sim)))
 
 
 def test_rrpc_abort_returns_a_valid_path_at_once():
@@ -281,5 +291,6 @@ def test_rrpc_abort_returns_a_valid_path_at_once():
     abort = threading.Event()
     abort.set()
     out = rrpc(pr, raw, e_max=10 ** 6, abort=abort)
-    assert out.time < 0.5 and out.count == out.raw_count  # nothing removed
+    assert out.count == out.raw_count  # stopped before its first removal: nothing removed
+    assert np.array_equal(out.path.as_array(), raw.as_array())
     assert path_is_valid(project.world, project.robot, out.path)
