@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import pty
 import subprocess
 import sys
-import time
 from pathlib import Path as FsPath
 
 import pytest
@@ -19,10 +20,14 @@ from core.project import path_from_xml, read_project, save_project
 ROOT = FsPath(__file__).resolve().parents[2]
 ROOM = str(ROOT / "projects" / "room.mrp")
 DIFF = str(ROOT / "projects" / "differential.mrp")
+#: a time limit no test reaches: whether a path is found must not depend on the machine's speed
+#: (the planners stop on --max-iterations, the seeds are fixed); a given --timeout comes later
+#: on the command line and wins
+NO_LIMIT = ["--timeout", "1e9"]
 
 
 def run_json(capsys, *argv):
-    code = main(["plan", *argv, "--json"])
+    code = main(["plan", *argv[:1], *NO_LIMIT, *argv[1:], "--json"])
     out, err = capsys.readouterr()
     return code, json.loads(out), err
 
@@ -66,7 +71,7 @@ def test_no_optimisation(capsys):
 
 def test_out_writes_path_xml(tmp_path, capsys):
     target = tmp_path / "path.xml"
-    code = main(["plan", DIFF, "--planner", "rrt-connect", "--out", str(target), "--rrpc-errors", "20"])
+    code = main(["plan", DIFF, *NO_LIMIT, "--planner", "rrt-connect", "--out", str(target), "--rrpc-errors", "20"])
     out, _ = capsys.readouterr()
     assert code == 0 and "found a path" in out
     path = path_from_xml(target.read_bytes())
@@ -76,21 +81,20 @@ def test_out_writes_path_xml(tmp_path, capsys):
     assert [c.as_tuple() for c in path.configurations][0] == p.robot.start.as_tuple()
 
 
-def test_not_found_exit_1_within_the_time_limit(unsolvable, capsys):
-    t0 = time.perf_counter()
+def test_not_found_exit_1_within_the_time_limit(unsolvable, capsys, fake_clock):
+    """On a fake clock (every reading 1 ms): the whole command, planning included, keeps to --timeout."""
+    t0 = fake_clock.now
     code, out, _ = run_json(capsys, unsolvable, "--timeout", "0.8", "--max-iterations", "100000000")
-    elapsed = time.perf_counter() - t0
     assert code == 1 and out["found"] is False and out["stop_reason"] == "timeout" and out["path"] is None
-    assert 0.8 * 0.9 < elapsed < 0.8 * 1.1
+    assert 0.7 < out["plan_time_s"] < 0.8
+    assert fake_clock.now - t0 <= 0.8
 
 
 def test_timeout_of_the_whole_command(unsolvable):
-    t0 = time.perf_counter()
+    """The mrs command itself stops on its time limit (how long it takes is measured in bench/)."""
     r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, "--timeout", "1.5", "--max-iterations",
-                        "1000000000", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=60)
-    elapsed = time.perf_counter() - t0
+                        "1000000000", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 1 and json.loads(r.stdout)["stop_reason"] == "timeout"
-    assert 1.5 * 0.9 < elapsed < 1.5 * 1.1
 
 
 def test_max_iterations_exit_1(unsolvable, capsys):
@@ -126,22 +130,19 @@ def test_unknown_planner_is_a_usage_error(capsys):
 
 
 def test_subprocess_stdout_is_clean_json_and_no_progress_without_a_terminal():
-    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", ROOM, "--json", "--seed", "1"], cwd=ROOT,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", ROOM, *NO_LIMIT, "--json", "--seed", "1"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["found"] is True
     assert r.stderr == ""  # progress only on a terminal
 
 
 def test_progress_on_a_terminal(unsolvable):
-    pty = pytest.importorskip("pty")
-    import os
-
     master, slave = pty.openpty()
     try:
-        r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, "--timeout", "1", "--max-iterations",
-                            "1000000000", "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True,
-                           timeout=60)
+        r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, *NO_LIMIT, "--max-iterations",
+                            "3000", "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True,
+                           timeout=600)
         os.close(slave)
         slave = None
         chunks = []
@@ -162,11 +163,28 @@ def test_progress_on_a_terminal(unsolvable):
     assert "planning:" in err and "iterations" in err and "tree" in err
 
 
-def test_in_process_calls_do_not_count_the_callers_age_against_the_timeout(capsys, monkeypatch):
+def test_in_process_calls_do_not_count_the_callers_age_against_the_timeout(capsys, monkeypatch, fake_clock):
     """Called from other Python code (pytest, a tool) in an old process, the time limit starts
-    with the call: it used to be eaten up by the age of a `python -m pytest` process."""
+    with the call: it used to be eaten up by the age of a `python -m pytest` process.  Run as the
+    mrs command, the process's start-up counts.  (A fake clock: readings 1 µs apart.)"""
     import core.cli.plan as plan_cli
 
+    fake_clock.tick = 1e-6
+    budgets = []
+    real_plan = plan_cli.plan
+
+    def spy(problem, *args, **kwargs):
+        budgets.append(problem.timeout)
+        return real_plan(problem, *args, **kwargs)
+
+    monkeypatch.setattr(plan_cli, "plan", spy)
     monkeypatch.setattr(plan_cli, "_process_age", lambda: 3600.0)
-    code, out, _ = run_json(capsys, ROOM, "--seed", "7", "--timeout", "5")
-    assert code == 0 and out["found"] and out["stop_reason"] == "found"
+    code, out, _ = main(["plan", ROOM, "--seed", "7", "--timeout", "5", "--json"]), *capsys.readouterr()
+    assert code == 0 and json.loads(out)["stop_reason"] == "found"
+    assert 4.7 < budgets[-1] <= 5.0  # the reserve for RRPC and output, not the process's age
+    # as the mrs command (argv from the command line): a process 2 s old has 3 s left
+    monkeypatch.setattr(plan_cli, "_process_age", lambda: 2.0)
+    monkeypatch.setattr(sys, "argv", ["mrs", "plan", ROOM, "--seed", "7", "--timeout", "5", "--json"])
+    code = main()
+    capsys.readouterr()
+    assert code == 0 and 2.7 < budgets[-1] <= 3.0

@@ -45,7 +45,7 @@ def planned_path(project):
     except ImportError:  # pragma: no cover - the planner is part of the product
         r = project.robot
         return Path([r.start, r.goal])
-    problem = PlanningProblem.from_project(project, seed=3, timeout=60)
+    problem = PlanningProblem.from_project(project, seed=3, timeout=1e9, max_iterations=50_000)  # bounded by iterations
     result = plan(problem, "rrt-connect" if "rrt-connect" in PLANNERS else "rrt")
     assert result.found, result.stop_reason
     path = rrpc(problem, result.path, seed=3).path
@@ -56,7 +56,7 @@ def planned_path(project):
 _CHECK = re.compile(r"SdoRead\s+(\d+)\s+0x6064\s+0\s+i32\s+expect\s+(-?\d+)", re.IGNORECASE)
 
 
-def _until_reached(sim, timeout=10.0):
+def _until_reached(sim, timeout=60.0):
     """A progress callback that holds a position check until the simulated drive got there: the
     drives run in real time on a shared machine, so a slow tick must not fail the geometry test
     (the script's Sleep times are checked in simulated time by test_sleep_covers_every_motion)."""
@@ -119,7 +119,7 @@ def test_export_run_and_recover_the_goal(name):
     text = export_script(project, path, time_scale=TIME_SCALE, margin_ms=60)
     nodes = [d.node for d in robot.drives]
     channel = f"loop-{os.getpid()}-{next(_n)}"
-    server = CanOpenServer(sdo_timeout=1.0)
+    server = CanOpenServer(sdo_timeout=30.0)  # a time-out that only a broken bus reaches
     try:
         with SimulatedRobot(nodes, channel=channel) as sim:
             parser = CommandParser(server, redirect_open=("virtual", channel))

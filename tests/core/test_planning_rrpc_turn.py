@@ -22,7 +22,7 @@ def load(name):
 
 
 def raw_path(project, seed):
-    pr = PlanningProblem.from_project(project, seed=seed, step=0.5, timeout=30.0, max_iterations=10 ** 6,
+    pr = PlanningProblem.from_project(project, seed=seed, step=0.5, timeout=1e9, max_iterations=10 ** 6,
                                       options={"direct": False})
     r = plan(pr, "rrt")
     assert r.found
