@@ -53,3 +53,38 @@ def no_modal_dialogs():
     for cls, name, value in saved:
         if value is not None:
             setattr(cls, name, value)
+
+
+class NoneRefs:
+    """Around a block of Qt calls: did the block bring ``None`` nearer to being freed?
+
+    Some PySide6 releases (6.12.0 on Python 3.11) drop a reference to ``None`` on every void
+    call; app/qt_workarounds.py then makes ``None`` immortal.  Whatever the release, the block
+    is safe when ``None`` could survive the same block ten more times: it lost no references
+    (no leak), or its count is far above what the block took (the guard).
+    """
+
+    def __init__(self, repeats: int = 10):
+        self.repeats = repeats
+        self.before = self.after = self.lost = 0
+
+    def __enter__(self) -> "NoneRefs":
+        import sys
+
+        self.before = sys.getrefcount(None)
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        import sys
+
+        self.after = sys.getrefcount(None)
+        self.lost = self.before - self.after
+        if exc_type is None:
+            assert self.after > self.repeats * max(self.lost, 0), (
+                f"None lost {self.lost} references in the block and has {self.after} left")
+
+
+@pytest.fixture
+def none_refs():
+    """``with none_refs() as refs:`` -- see :class:`NoneRefs`."""
+    return NoneRefs

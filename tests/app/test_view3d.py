@@ -6,16 +6,15 @@ import os
 import numpy as np
 import pytest
 
-pytest.importorskip("pyqtgraph.opengl")
-import pyqtgraph.opengl as gl  # noqa: E402
-from PySide6.QtCore import QBuffer, QByteArray, QIODevice, Qt  # noqa: E402
-from PySide6.QtGui import QColor, QImage, QVector3D  # noqa: E402
+import pyqtgraph.opengl as gl
+from PySide6.QtCore import QBuffer, QByteArray, QIODevice, Qt
+from PySide6.QtGui import QColor, QImage, QVector3D
 
-from app import scene  # noqa: E402
-from app.view3d import View3D  # noqa: E402
-from core.engine import MobileRobotEngine  # noqa: E402
-from core.model import Mapping, Model, Path, Pose, Texture  # noqa: E402
-from core.project import read_project, save_project  # noqa: E402
+from app import scene
+from app.view3d import View3D
+from core.engine import MobileRobotEngine
+from core.model import Mapping, Model, Path, Pose, Texture
+from core.project import read_project, save_project
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SAMPLES = sorted(glob.glob(os.path.join(ROOT, "projects", "*.mrp")))
@@ -251,18 +250,16 @@ def test_scene_meshes_non_convex_and_holes():
     assert scene.parse_color("bad", (0, 0, 0, 1)) == (0, 0, 0, 1)
 
 
-def test_none_refcount_workaround_survives_many_frames(qtbot):
-    """PySide6 6.12 on Python 3.11 leaks a reference to None per void call; without
-    ``app.qt_workarounds`` a few thousand frames end in 'Fatal Python error: none_dealloc'."""
-    import sys
-
-    from app import qt_workarounds
-
+def test_many_frames_leave_none_safe(qtbot, none_refs):
+    """Some PySide6 releases leak a reference to None per void call (app/qt_workarounds.py):
+    without the guard a few thousand frames end in 'Fatal Python error: none_dealloc'.  On any
+    release, many rotated and repainted frames leave None's count safe."""
     e = MobileRobotEngine()
     e.open(os.path.join(ROOT, "projects", "maze.mrp"))
     v = make_view(qtbot, e)
-    assert qt_workarounds.protected()
-    for _ in range(200):
-        v.gl.orbit(1.0, 0)
-        v.gl.repaint()
-    assert sys.getrefcount(None) > 1000
+    start = v.camera()["azimuth"]
+    with none_refs():
+        for _ in range(200):
+            v.gl.orbit(1.0, 0)
+            v.gl.repaint()
+    assert v.camera()["azimuth"] == pytest.approx(start + 200.0)  # the frames really moved

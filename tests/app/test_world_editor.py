@@ -10,17 +10,14 @@ import math
 import shutil
 
 import pytest
+from PySide6.QtCore import QPoint, QPointF, Qt
+from PySide6.QtTest import QTest
 
-pytest.importorskip("PySide6")
-
-from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
-from PySide6.QtTest import QTest  # noqa: E402
-
-from app.world_editor import WorldEditor  # noqa: E402
-from app.world_editor.document import GOAL, ROBOT, START  # noqa: E402
-from core import geometry as geo  # noqa: E402
-from core.engine import MobileRobotEngine  # noqa: E402
-from core.project import read_project  # noqa: E402
+from app.world_editor import WorldEditor
+from app.world_editor.document import GOAL, ROBOT, START
+from core import geometry as geo
+from core.engine import MobileRobotEngine
+from core.project import read_project
 
 LEFT = Qt.MouseButton.LeftButton
 NOMOD = Qt.KeyboardModifier.NoModifier
