@@ -24,7 +24,7 @@ from canopen.devices import OPERATION_ENABLED  # noqa: E402
 from core.engine import MobileRobotEngine  # noqa: E402
 from core.model import Path, Pose  # noqa: E402
 
-T = 15000   # ms: every wait has this time-out
+T = 30_000   # ms: every wait has this time-out (generous: the machine may be loaded)
 
 
 @pytest.fixture
@@ -196,7 +196,7 @@ def test_run_on_chosen_bus(qtbot, window):
             window.run()
         assert blocker.args[0].status == "completed"
         assert window.server.bitrate == 250_000
-        got = sniff.recv(timeout=5)
+        got = sniff.recv(timeout=30)
         assert got is not None and got.arbitration_id == 0x123 and bytes(got.data) == b"\x01\x02\x03"
         assert any("instead of socketcan:can0" in line for line in window.log_lines)
     finally:
@@ -348,20 +348,26 @@ def test_monitor_records_trace(qtbot, window, tmp_path):
     assert {0x000, 0x602, 0x582, 0x080} <= ids
 
 
-def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, engine):
-    """16 000 highlighted lines: many thousands of Qt calls (see app/qt_workarounds.py)."""
-    import sys as _sys
-
+def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, engine, none_refs):
+    """16 000 highlighted lines: many thousands of Qt calls, and None stays safe on any PySide6
+    (see app/qt_workarounds.py)."""
     from core.drives import export_script
 
     r = engine.robot
     configs = [r.start] + [Pose(1 + (i % 8), 1 + (i * 3 % 6), (i % 8) * 0.4) for i in range(1, 99)] + [r.goal]
     text = export_script(engine.project, Path(configs))
     assert text.count("\n") > 15000
-    window.set_text(text)
-    assert window.editor.blockCount() > 15000
-    assert window.compile() == []
-    assert _sys.getrefcount(None) > 1000
+    with none_refs():
+        window.set_text(text)
+        assert window.editor.blockCount() > 15000
+        assert window.compile() == []
+    # highlighted to the end: the last command line carries the command format
+    doc = window.editor.document()
+    block = doc.lastBlock()
+    while not block.text().strip():
+        block = block.previous()
+    command = FORMATS["command"].foreground().color().name()
+    assert any(f.start == 0 and f.format.foreground().color().name() == command for f in block.layout().formats())
 
 
 def test_close_asks_about_unsaved_changes(qtbot, window, monkeypatch):

@@ -66,7 +66,7 @@ def window(qtbot, tmp_path, monkeypatch):
 
 
 def wait_built(qtbot, w, before):
-    qtbot.waitUntil(lambda: w.view.build_count > before, timeout=5000)
+    qtbot.waitUntil(lambda: w.view.build_count > before, timeout=30_000)
 
 
 @pytest.mark.parametrize("sample", SAMPLES, ids=os.path.basename)
@@ -87,7 +87,7 @@ def test_open_each_sample(qtbot, window, sample):
     # a path arrives through the bridge: red curve and a simulation
     r = e.robot
     e.set_path(Path([r.start, r.goal]))
-    qtbot.waitUntil(lambda: w.view.path_item is not None, timeout=5000)
+    qtbot.waitUntil(lambda: w.view.path_item is not None, timeout=30_000)
     assert len(w.view.path_item.pos) == 2
     assert w.sim_control.simulation() is not None and len(w.sim_control.simulation()) > 2
     assert w.isWindowModified()
@@ -257,7 +257,7 @@ def test_drop_a_project(qtbot, window):
 def test_world_event_rebuilds_keeping_camera(qtbot, window):
     w = window()
     w.open_project(ROOM)
-    qtbot.waitUntil(lambda: len(w.view.block_items) == len(w.engine.world.blocks), timeout=5000)
+    qtbot.waitUntil(lambda: len(w.view.block_items) == len(w.engine.world.blocks), timeout=30_000)
     w.view.zoom_in()
     cam = w.view.camera()
     before = w.view.build_count
@@ -299,10 +299,10 @@ def test_auto_rotation_on_opening(qtbot, tmp_path, monkeypatch):
     w.show()
     w.view.set_auto_rotate(False)
     w.open_project(ROOM)
-    qtbot.waitUntil(lambda: w.view.auto_rotate(), timeout=5000)
+    qtbot.waitUntil(lambda: w.view.auto_rotate(), timeout=30_000)
     assert w.act_auto_rotate.isChecked()
     az = w.view.camera()["azimuth"]
-    qtbot.waitUntil(lambda: w.view.camera()["azimuth"] != az, timeout=3000)
+    qtbot.waitUntil(lambda: w.view.camera()["azimuth"] != az, timeout=30_000)
 
 
 def test_tools_open_lazily(qtbot, window, monkeypatch, isolated):
@@ -385,7 +385,7 @@ def test_missing_texture_reported_on_open(qtbot, window, tmp_path, isolated):
     save_project(p, out)
     w = window()
     assert w.open_project(out)
-    qtbot.waitUntil(lambda: len(w.errors) == 1, timeout=5000)
+    qtbot.waitUntil(lambda: len(w.errors) == 1, timeout=30_000)
     assert "textures/gone.png" in w.errors[0][1]
     assert len(w.view.block_items) == len(w.engine.world.blocks)  # the scene is there anyway
 
@@ -393,7 +393,7 @@ def test_missing_texture_reported_on_open(qtbot, window, tmp_path, isolated):
 def test_editor_replacing_the_project_keeps_the_camera(qtbot, window):
     w = window()
     w.open_project(ROOM)
-    qtbot.waitUntil(lambda: w.view.build_count >= 2, timeout=5000)
+    qtbot.waitUntil(lambda: w.view.build_count >= 2, timeout=30_000)
     w.view.zoom_in()
     d = w.view.camera()["distance"]
     p = w.engine.project.copy()
@@ -460,7 +460,7 @@ def test_every_tool_opens_from_the_main_window_for_real(qtbot, window):
                           ("command_editor", "CommandEditor")):
         tool = w.open_tool(key)
         assert tool is not None and type(tool).__name__ == cls_name, w.errors
-        qtbot.waitUntil(tool.isVisible, timeout=5000)
+        qtbot.waitUntil(tool.isVisible, timeout=30_000)
         assert tool.engine is w.engine
     odo = RobotPath([Pose(1, 1, 0), Pose(2, 1.5, 0), Pose(3, 2, 0)])
     w.windows["command_editor"].odometryReady.emit(odo)

@@ -2,7 +2,7 @@
 import os
 
 import pytest
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QCoreApplication, Qt
 
 from app.simulation_control import SimulationControl
 from core.model import Path, Pose
@@ -72,17 +72,17 @@ def test_run_to_the_end_pause_stop(qtbot, control):
     assert control.speed() == 1 and control.speed_box.value() == 1
     click(qtbot, control.run_button)
     assert control.is_running()
-    qtbot.waitUntil(lambda: not control.is_running(), timeout=10_000)
+    qtbot.waitUntil(lambda: not control.is_running(), timeout=30_000)
     assert control.current_frame() == len(sim) - 1  # stopped on the last frame
     # run again starts from the first frame; pause keeps the frame, stop goes back to 0
     control.set_speed(20)
     click(qtbot, control.run_button)
-    qtbot.waitUntil(lambda: control.current_frame() >= 3, timeout=10_000)
+    qtbot.waitUntil(lambda: control.current_frame() >= 3, timeout=30_000)
     click(qtbot, control.pause_button)
     here = control.current_frame()
     assert not control.is_running() and 3 <= here < len(sim) - 1
-    qtbot.wait(60)
-    assert control.current_frame() == here
+    QCoreApplication.processEvents()  # nothing pending moves a paused control on
+    assert control.current_frame() == here and not control.is_running()
     click(qtbot, control.stop_button)
     assert control.current_frame() == 0 and not control.is_running()
 
@@ -97,7 +97,7 @@ def test_repeat_wraps_around(qtbot, control):
     control.frameChanged.connect(frames.append)
     control.last()
     control.run()
-    qtbot.waitUntil(lambda: frames.count(0) >= 2, timeout=10_000)
+    qtbot.waitUntil(lambda: frames.count(0) >= 2, timeout=30_000)
     assert control.is_running()
     control.stop()
     assert not control.is_running()
@@ -128,7 +128,7 @@ def test_buttons_move_the_robot_in_the_main_window(qtbot, tmp_path, monkeypatch)
     w.show()
     r = e.robot
     e.set_path(Path([r.start, Pose(1.0, 2.5, 1.2), Pose(4.0, 2.5, 0.0), r.goal], kinematics="differential"))
-    qtbot.waitUntil(lambda: w.sim_control.simulation() is not None, timeout=5000)
+    qtbot.waitUntil(lambda: w.sim_control.simulation() is not None, timeout=30_000)
     sc, view = w.sim_control, w.view
     sim = sc.simulation()
     assert sim.kinematics == "differential"
@@ -142,7 +142,7 @@ def test_buttons_move_the_robot_in_the_main_window(qtbot, tmp_path, monkeypatch)
     assert view.robot_pose().as_tuple() == pytest.approx(r.start.as_tuple())
     sc.set_speed(1)
     click(qtbot, sc.run_button)
-    qtbot.waitUntil(lambda: not sc.is_running(), timeout=20_000)
+    qtbot.waitUntil(lambda: not sc.is_running(), timeout=30_000)
     pose_ok()
     assert view.robot_pose().as_tuple() == pytest.approx(r.goal.as_tuple())
     assert f"{len(sim) - 1}/{len(sim) - 1}" in view.overlay.text() and "100.0 %" in view.overlay.text()

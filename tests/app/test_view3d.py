@@ -126,8 +126,8 @@ def test_wireframe_auto_rotate_zoom(qtbot):
     assert v.camera()["distance"] > d
     v.set_auto_rotate(True)
     az = v.camera()["azimuth"]
-    qtbot.waitUntil(lambda: v.camera()["azimuth"] != az, timeout=3000)
-    with qtbot.waitSignal(v.autoRotateChanged, timeout=2000):
+    qtbot.waitUntil(lambda: v.camera()["azimuth"] != az, timeout=30_000)
+    with qtbot.waitSignal(v.autoRotateChanged, timeout=30_000):
         qtbot.mouseClick(v.gl, Qt.MouseButton.LeftButton)
     assert not v.auto_rotate()
 

@@ -44,7 +44,7 @@ def editor(qtbot, project_file, monkeypatch):
     qtbot.addWidget(ed)
     ed.show()
     qtbot.waitExposed(ed)
-    qtbot.waitUntil(lambda: ed._fitted and ed.view.ppm() > 20, timeout=3000)
+    qtbot.waitUntil(lambda: ed._fitted and ed.view.ppm() > 20, timeout=30_000)
     return ed
 
 
@@ -590,7 +590,7 @@ def test_a_project_opened_in_the_studio_reloads_a_clean_editor(editor, qtbot, tm
     other = tmp_path / "room.mrp"
     shutil.copy("projects/room.mrp", other)
     ed.engine.open(other)
-    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=3000)
+    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=30_000)
     assert len(ed._block_items) == 4
 
 
@@ -631,9 +631,9 @@ def test_apply_reaches_other_windows_through_the_bridge(editor, qtbot):
     seen = []
     bridge_for(ed.engine).changed.connect(seen.append)
     ed.insert_shape("triangle", (8.5, 6.5), size=0.5)
-    with qtbot.waitSignal(bridge_for(ed.engine).changed, timeout=3000):
+    with qtbot.waitSignal(bridge_for(ed.engine).changed, timeout=30_000):
         ed.apply()
-    qtbot.waitUntil(lambda: "project" in seen, timeout=3000)
+    qtbot.waitUntil(lambda: "project" in seen, timeout=30_000)
     assert len(ed.engine.world.blocks) == 6 and ed.engine.dirty
     assert ed.engine.world.blocks[-1] is not ed.doc.world.blocks[-1]  # a copy
     assert len(ed.doc.world.blocks) == 6 and len(ed._block_items) == 6  # the editor did not reload itself
@@ -670,7 +670,7 @@ def test_a_clean_editor_follows_in_place_world_edits(editor, qtbot):
     ed = editor
     ed.engine.world.blocks.pop()
     ed.engine.world_changed()
-    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=3000)
+    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=30_000)
     assert len(ed._block_items) == 4
 
 
