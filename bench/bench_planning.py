@@ -4,7 +4,7 @@ Run: ``.venv/bin/python bench/bench_planning.py [--seeds 20] [--timeout 10]``
 (or ``scripts/bench bench/bench_planning.py``).  Needs the ``bench`` extra (``ompl``,
 ``matplotlib``); OMPL is used only here.
 
-Same worlds (``shared/worlds/*.mrp``), same process, runs interleaved seed by seed:
+Same worlds (``bench/worlds/*.mrp``), same process, runs interleaved seed by seed:
 
 * OMPL ``RRT`` and ``RRTConnect`` on SE(2) with a shapely state validity checker (footprint
   covered by the wall, not intersecting a block) at 0.5 % motion-check resolution, default range.
@@ -43,7 +43,7 @@ from core.collision import MotionChecker  # noqa: E402
 from core.planning import REFINED, TURN_AWARE, PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
 from core.project import read_project  # noqa: E402
 
-WORLDS = sorted((ROOT.parent / "shared" / "worlds").glob("*.mrp"))
+WORLDS = sorted((ROOT / "bench" / "worlds").glob("*.mrp"))
 DIFFERENTIAL = ROOT / "projects" / "differential.mrp"
 DOC = ROOT / "docs" / "benchmarks.md"
 IMG = ROOT / "docs" / "img" / "bench_planning.png"

@@ -1,4 +1,4 @@
-"""Build the sample projects in this folder from the shared worlds plus what the studio adds
+"""Build the sample projects in this folder from the benchmark worlds (``bench/worlds``) plus what the studio adds
 (resources, drives, limits, a drive script).  Run: ``python projects/make_samples.py``."""
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from core.geometry import rectangle  # noqa: E402
 from core.model import Block, Drive, Kinematics, Limits, Mapping, Material, Pose, Resources  # noqa: E402
 from core.project import read_project, save_project  # noqa: E402
 
-SHARED = HERE.parent.parent / "shared" / "worlds"
+WORLDS = HERE.parent / "bench" / "worlds"  # the thesis's benchmark worlds, stored in the repo
 
 SCRIPT = """# bring drive 1 to Operation enabled and move in profile velocity mode
 Open virtual:robot
@@ -55,7 +55,7 @@ def main() -> None:
     for name, desc in (("room", "Room with three walls for the omnidirectional robot"),
                        ("maze", "Maze of four long blocks"),
                        ("narrow", "Narrow passage between two blocks")):
-        p = read_project(SHARED / f"{name}.mrp")
+        p = read_project(WORLDS / f"{name}.mrp")
         p.description = desc
         p.resources = resources()
         p.robot.drives = omni_drives()
@@ -65,7 +65,7 @@ def main() -> None:
         save_project(p, HERE / f"{name}.mrp")
 
     # a differential robot in a room with a non-convex (L-shaped) block
-    p = read_project(SHARED / "room.mrp")
+    p = read_project(WORLDS / "room.mrp")
     p.name = "Differential robot"
     p.description = "Room with an L-shaped block; forward motion and turns of at most 30 degrees"
     p.world.blocks.append(Block(name="L", height=0.5,

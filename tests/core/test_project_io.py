@@ -15,7 +15,7 @@ from core.project import MAX_ENTRY_BYTES, ProjectError, read_project, save_proje
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = sorted((ROOT / "projects").glob("*.mrp"))
-SHARED = sorted((ROOT.parent / "shared" / "worlds").glob("*.mrp"))
+WORLDS = sorted((ROOT / "bench" / "worlds").glob("*.mrp"))  # the benchmark worlds, stored in the repo
 
 PROJECT = b'<project format="mrp" version="1" name="T">\n  <world href="world.xml"/>\n  <robot href="robot.xml"/>\n</project>\n'
 WORLD = b"""<world version="1" units="m">
@@ -64,7 +64,12 @@ def run_check(location: Path, capsys) -> tuple[int, str]:
 
 # ---------------------------------------------------------------- the good ones
 
-@pytest.mark.parametrize("location", SAMPLES + SHARED, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_the_samples_and_benchmark_worlds_are_stored_in_the_repo():
+    assert {p.name for p in WORLDS} == {"room.mrp", "maze.mrp", "narrow.mrp"}
+    assert {"room.mrp", "maze.mrp", "narrow.mrp", "differential.mrp"} <= {p.name for p in SAMPLES}
+
+
+@pytest.mark.parametrize("location", SAMPLES + WORLDS, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_every_sample_and_shared_world_checks_clean(location, capsys):
     code, err = run_check(location, capsys)
     assert code == 0, err
