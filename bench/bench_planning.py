@@ -1,4 +1,4 @@
-"""Planning against OMPL on the shared worlds, and RRPC against OMPL's ``simplifyMax``.
+"""Planning against OMPL on the benchmark worlds (bench/worlds), and RRPC against OMPL's ``simplifyMax``.
 
 Run: ``.venv/bin/python bench/bench_planning.py [--seeds 20] [--timeout 10]``
 (or ``scripts/bench bench/bench_planning.py``).  Needs the ``bench`` extra (``ompl``,
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--timeout", type=float, default=10.0)
-    ap.add_argument("--worlds", nargs="*", help="world names (default: all shared worlds)")
+    ap.add_argument("--worlds", nargs="*", help="world names (default: all of bench/worlds)")
     ap.add_argument("--no-write", action="store_true", help="print only; do not write docs/")
     ap.add_argument("--replot", action="store_true", help="rewrite the doc and plot from bench/results/planning.json")
     ap.add_argument("--rrpc-only", action="store_true",

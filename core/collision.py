@@ -2,7 +2,7 @@
 
 A configuration is free when the footprint placed at it lies inside the wall polygon (touching
 the wall's boundary is allowed) and shares no point with any block (touching is a collision),
-as ``shared/spec/project-format.md`` defines.
+as ``docs/spec/project-format.md`` defines.
 """
 from __future__ import annotations
 

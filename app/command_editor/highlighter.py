@@ -1,4 +1,4 @@
-"""Syntax highlighting of CANopen scripts (``shared/spec/canopen-script.md``)."""
+"""Syntax highlighting of CANopen scripts (``docs/spec/canopen-script.md``)."""
 from __future__ import annotations
 
 import re

@@ -1,4 +1,4 @@
-"""``mrs``: the headless command line over the same core as the studio (``shared/spec/cli.md``).
+"""``mrs``: the headless command line over the same core as the studio (``docs/spec/cli.md``).
 
 Exit codes: 0 success, 1 the job ran but did not succeed, 2 bad input or usage.  Errors go to
 standard error as ``ENTRY:LINE: message``, never as a traceback.

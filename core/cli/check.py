@@ -31,7 +31,7 @@ def load_or_report(location: str, *, check: bool = True) -> Project | None:
 
 
 def path_problems(project: Project) -> list[ProjectIssue]:
-    """What is wrong with the stored path (``shared/spec/project-format.md``, "valid path"): it
+    """What is wrong with the stored path (``docs/spec/project-format.md``, "valid path"): it
     must start exactly at the start, end exactly at the goal, and every motion must be free
     (and, for a differential robot, every turn but the last within max-turn)."""
     path = project.path

@@ -1,4 +1,4 @@
-"""``mrs plan PROJECT``: plan a path headless (``shared/spec/cli.md``).
+"""``mrs plan PROJECT``: plan a path headless (``docs/spec/cli.md``).
 
 Exit 0 when a path was found, 1 when the planner stopped without one (time limit, iteration
 limit), 2 for bad input.  ``--json`` prints one JSON object on stdout; progress goes to stderr,

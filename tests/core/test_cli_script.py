@@ -1,4 +1,4 @@
-"""mrs script check / run and mrs export-script (shared/spec/cli.md)."""
+"""mrs script check / run and mrs export-script (docs/spec/cli.md)."""
 from __future__ import annotations
 
 import pathlib
