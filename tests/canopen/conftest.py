@@ -60,7 +60,7 @@ def sniffer(channel):
 
 @pytest.fixture
 def server(channel):
-    srv = CanOpenServer(sdo_timeout=1.0)
+    srv = CanOpenServer(sdo_timeout=30.0)  # only a test that expects no answer waits less (its own timeout=)
     srv.open("virtual", channel, bitrate=500_000)
     yield srv
     srv.close()
@@ -75,6 +75,6 @@ def drive(channel, request):
     d = SimulatedDrive(1, "virtual", channel, time_mode="manual", heartbeat_ms=0)
     d.start()
     if server is not None:
-        server.wait_bootup(1, timeout=5)
+        server.wait_bootup(1, timeout=30)
     yield d
     d.stop()

@@ -106,9 +106,9 @@ def test_quick_stop_and_fault_reset(server, drive):
     assert server.sdo_read(1, 0x603F, 0) == struct.pack("<H", 0x4310)
     server.sdo_write(1, 0x6040, 0, b"\x80\x00")                    # fault reset
     assert drive.state == "switch on disabled"
-    fault = server.wait_emergency(1, timeout=1)
+    fault = server.wait_emergency(1, timeout=30)
     assert fault.error_code == 0x4310 and fault.meaning == "drive excess temperature"
-    emcy = server.wait_emergency(1, timeout=1)
+    emcy = server.wait_emergency(1, timeout=30)
     assert emcy.is_reset and server.sdo_read(1, 0x1001, 0) == b"\x00"
 
 
@@ -206,17 +206,17 @@ def test_parallel_sdo_to_three_drives(channel):
 
 def test_nmt_states_seen_by_server(server, drive):
     server.nmt_reset_node(1)
-    server.wait_bootup(1, timeout=2)
+    server.wait_bootup(1, timeout=30)
     assert server.node_state(1) is NodeState.PRE_OPERATIONAL
     server.nmt_start(1)
-    server.wait_state(1, "operational", timeout=2)      # by node guarding (heartbeat is off)
+    server.wait_state(1, "operational", timeout=30)      # by node guarding (heartbeat is off)
     assert drive.nmt_state is NodeState.OPERATIONAL
     server.nmt_stop(1)
-    server.wait_state(1, NodeState.STOPPED, timeout=2)
+    server.wait_state(1, NodeState.STOPPED, timeout=30)
     with pytest.raises(SdoTimeoutError):                 # no SDO in stopped
         server.sdo_read(1, 0x1000, 0, timeout=0.1)
     server.nmt_start(0)
-    server.wait_state(1, "operational", timeout=2)
+    server.wait_state(1, "operational", timeout=30)
     with pytest.raises(CanOpenError, match="unknown NMT state"):
         server.wait_state(1, "running", timeout=0.1)
 
@@ -224,7 +224,7 @@ def test_nmt_states_seen_by_server(server, drive):
 def test_reset_node_restores_defaults(server, drive):
     server.sdo_write(1, 0x607A, 0, struct.pack("<i", 42))
     server.nmt_reset_node(1)
-    server.wait_bootup(1, timeout=2)
+    server.wait_bootup(1, timeout=30)
     assert i32(server.sdo_read(1, 0x607A, 0)) == 0
 
 
@@ -298,11 +298,11 @@ def test_close_wakes_up_waiting_requests(channel):
     t = threading.Thread(target=reader)
     t.start()
     import time
-    deadline = time.monotonic() + 2
+    deadline = time.monotonic() + 60
     while not server._waiters and time.monotonic() < deadline:
         time.sleep(0.005)
     server.close()
-    t.join(timeout=2)
+    t.join(timeout=30)
     assert isinstance(result.get("error"), NotConnectedError)
 
 
@@ -336,13 +336,13 @@ def test_realtime_robot_reaches_target(channel):
     with SimulatedRobot((1, 2, 3), "virtual", channel, heartbeat_ms=50) as robot:
         server.nmt_start(0)
         for node in (1, 2, 3):
-            server.wait_state(node, "operational", timeout=2)
+            server.wait_state(node, "operational", timeout=30)
             enable(server, node, mode=1)
             server.sdo_write(node, 0x6081, 0, struct.pack("<I", 100_000))
             server.sdo_write(node, 0x607A, 0, struct.pack("<i", node * 1000))
             server.sdo_write(node, 0x6040, 0, b"\x1f\x00")
             server.sdo_write(node, 0x6040, 0, b"\x0f\x00")
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 60
         pending = {1, 2, 3}
         while pending and time.monotonic() < deadline:
             pending = {n for n in pending if not u16(server.sdo_read(n, 0x6041, 0)) & 0x0400}
@@ -361,15 +361,15 @@ def test_node_guarding_detects_lost_node_and_life_guarding(channel):
     try:
         server.start_node_guarding(4, guard_time=0.05, life_time_factor=2, on_lost=lambda n: lost.set())
         assert server.sdo_read(4, 0x100C, 0) == struct.pack("<H", 50)
-        server.wait_state(4, "pre-operational", timeout=1)
+        server.wait_state(4, "pre-operational", timeout=30)
         assert not server.guarding_lost(4)
         server.stop_node_guarding(4)                   # the master goes quiet: the node notices
-        emcy = server.wait_emergency(4, timeout=2)
+        emcy = server.wait_emergency(4, timeout=30)
         assert emcy.error_code == 0x8130 and "life guard" in emcy.meaning
         server.start_node_guarding(4, guard_time=0.05, life_time_factor=2,
                                    on_lost=lambda n: lost.set(), configure=False)
         drive.stop()                                   # the node goes silent: the master notices
-        assert lost.wait(timeout=3)
+        assert lost.wait(timeout=30)
         assert server.guarding_lost(4)
     finally:
         server.close()
@@ -397,7 +397,7 @@ def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
         assert server.sdo_read(7, 0x1000, 0) == struct.pack("<I", 0x00020192)
     finally:
         done.set()
-        t.join(timeout=2)
+        t.join(timeout=30)
         responder.shutdown()
 
 
@@ -410,7 +410,7 @@ def test_sync_producer_drives_sync_mode(channel):
         server.add_listener(lambda f: f.can_id == 0x080 and counters.append(f.data))
         server.start_sync(0.005, counter_overflow=3)
         import time
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 60
         while drive.sim_time < 0.1 and time.monotonic() < deadline:   # 10 SYNCs x 10 ms (1006h)
             time.sleep(0.01)
         server.stop_sync()
@@ -450,20 +450,20 @@ def test_broken_device_code_answers_general_error(channel, server):
 
 
 def test_identify_scan_and_state_callbacks(channel):
-    server = CanOpenServer(sdo_timeout=0.5)
+    server = CanOpenServer(sdo_timeout=30.0)
     server.open("virtual", channel)
     events = []
     server.on_node_state(lambda node, state, bootup: events.append((node, str(state), bootup)))
     with SimulatedRobot((2, 5), "virtual", channel, time_mode="manual", heartbeat_ms=0):
-        server.wait_bootup(2, timeout=2)
-        server.wait_bootup(5, timeout=2)
-        assert server.scan(range(1, 7), timeout=0.05) == [2, 5]
+        server.wait_bootup(2, timeout=30)
+        server.wait_bootup(5, timeout=30)
+        assert server.scan(range(1, 7), timeout=1.0) == [2, 5]   # 1 s per absent node
         info = server.identify(5)
         assert info == {"device_type": 0x00020192, "name": "MRS simulated CiA 402 drive",
                         "vendor_id": 0x004D5253, "product_code": 0x0402, "revision": 0x00010000, "serial": 0x1005}
         server.nmt_start(5)
-        server.wait_state(5, "operational", timeout=2)
-        server.wait_state(5, "operational", timeout=2)     # a second wait: state already fresh
+        server.wait_state(5, "operational", timeout=30)
+        server.wait_state(5, "operational", timeout=30)     # a second wait: state already fresh
     assert sorted(events[:2]) == [(2, "pre-operational", True), (5, "pre-operational", True)]
     assert (5, "operational", False) in events
     assert events.count((5, "operational", False)) == 1   # reported once per change

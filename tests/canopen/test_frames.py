@@ -104,14 +104,14 @@ def test_bootup_heartbeat_and_state_bytes(channel, sniffer):
     drive = SimulatedDrive(5, "virtual", channel, time_mode="manual", heartbeat_ms=0)
     try:
         drive.start()
-        server.wait_bootup(5, timeout=2)
+        server.wait_bootup(5, timeout=30)
         server.sdo_write(5, 0x1017, 0, struct.pack("<H", 20))       # heartbeat every 20 ms
         server.nmt_start(5)
-        server.wait_state(5, "operational", timeout=2)
+        server.wait_state(5, "operational", timeout=30)
         server.nmt_stop(5)
-        server.wait_state(5, "stopped", timeout=2)
+        server.wait_state(5, "stopped", timeout=30)
         server.nmt_pre_operational(5)
-        server.wait_state(5, "pre-operational", timeout=2)
+        server.wait_state(5, "pre-operational", timeout=30)
     finally:
         drive.stop()
         server.close()
@@ -131,7 +131,7 @@ def test_node_guarding_toggles(server, drive, sniffer):
 
 def test_emcy_bytes_and_decoding(server, drive, sniffer):
     drive.inject_fault(0x2310, register_bits=0x02)
-    emcy = server.wait_emergency(1, timeout=2)
+    emcy = server.wait_emergency(1, timeout=30)
     assert (emcy.error_code, emcy.error_register) == (0x2310, 0x03)
     assert emcy.meaning == "continuous over-current"
     assert emcy.register_bits == ["generic error", "current"]

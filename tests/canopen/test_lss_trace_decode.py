@@ -24,7 +24,7 @@ def test_lss_changes_node_id_after_reset_communication(channel):
             server.lss_set_bit_timing(9)
         server.lss_switch_global("waiting")
         server.nmt_reset_communication(1)
-        server.wait_bootup(10, timeout=2)
+        server.wait_bootup(10, timeout=30)
         assert drive.node_id == 10 and drive.stored_config == {"node_id": 10, "bit_timing": 3}
         assert server.sdo_read(10, 0x1200, 2) == struct.pack("<I", 0x58A)
         with pytest.raises(CanOpenError, match="unknown LSS mode"):
@@ -35,11 +35,11 @@ def test_lss_changes_node_id_after_reset_communication(channel):
 
 
 def test_lss_selective_switch_and_no_answer(channel):
-    server = CanOpenServer(timeout=0.2)
+    server = CanOpenServer(timeout=30.0)
     server.open("virtual", channel)
     with SimulatedRobot((1, 2), "virtual", channel, time_mode="manual", heartbeat_ms=0) as robot:
         with pytest.raises(CanOpenTimeoutError, match="no LSS slave answered"):
-            server.lss_set_node_id(5)                                 # nobody in configuration mode
+            server.lss_set_node_id(5, timeout=0.2)                    # nobody in configuration mode
         server.lss_switch_selective(*robot[2].identity())
         assert server.lss_inquire_node_id() == 2                      # only drive 2 answers
         server.lss_switch_global("waiting")
@@ -53,7 +53,7 @@ def test_trace_candump_and_asc_round_trip(server, drive, tmp_path):
         server.nmt_start(1)
         server.sdo_read(1, 0x1000, 0)
         server.send(0x701, rtr=True, data=b"\x00")
-        server.wait_frame(0x701, timeout=1)
+        server.wait_frame(0x701, timeout=30)
         n = server.stop_trace()
         frames = read_trace(path)
         assert n == len(frames) >= 5

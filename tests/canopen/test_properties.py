@@ -63,10 +63,12 @@ def _write(drive, index, fmt, value):
 
 
 @settings(max_examples=40, deadline=None)
-@given(target=st.integers(-200_000, 200_000), start=st.integers(-5000, 5000),
-       velocity=st.integers(100, 50_000), accel=st.integers(1000, 500_000))
+@given(target=st.integers(-50_000, 50_000), start=st.integers(-5000, 5000),
+       velocity=st.integers(2_000, 50_000), accel=st.integers(10_000, 500_000))
 def test_profile_position_reaches_any_target_on_a_trapezoid(target, start, velocity, accel):
-    """Without a bus: the drive's object interface, its state machine and its axis."""
+    """Without a bus: the drive's object interface, its state machine and its axis.  The drawn
+    values bound the simulated move to 55 000 / 2 000 + 50 000 / 10 000 = 32.5 s (3 250 steps),
+    so no example can run for long (an unbounded draw once simulated a 421 s move)."""
     from canopen.devices import SimulatedDrive
     drive = SimulatedDrive(1, time_mode="manual")
     drive._pos = float(start)

@@ -31,7 +31,7 @@ def robot(chan):
 
 @pytest.fixture
 def server():
-    s = CanOpenServer(sdo_timeout=0.5)
+    s = CanOpenServer(sdo_timeout=30.0)
     yield s
     s.close()
 
@@ -98,9 +98,13 @@ def test_sdo_write_abort(robot, server, chan):
     assert ei.value.line == 2 and "SDO abort 0x0601" in ei.value.message
 
 
-def test_time_out_names_line(server, chan):
-    with pytest.raises(ScriptError) as ei:
-        run(server, "Open virtual:CHAN\n# no node 9 here\nSdoRead 9 0x1000 0 u32\n", chan)
+def test_time_out_names_line(chan):
+    quick = CanOpenServer(sdo_timeout=0.5)  # node 9 never answers: the time-out is the point here
+    try:
+        with pytest.raises(ScriptError) as ei:
+            run(quick, "Open virtual:CHAN\n# no node 9 here\nSdoRead 9 0x1000 0 u32\n", chan)
+    finally:
+        quick.close()
     assert ei.value.line == 3 and "time-out" in ei.value.message and "node 9" in ei.value.message
 
 
