@@ -102,3 +102,25 @@ def fake_clock(monkeypatch):
     monkeypatch.setattr(time, "perf_counter", clock)
     monkeypatch.setattr(time, "monotonic", clock)
     return clock
+
+
+def wait_until(predicate, timeout: float = 60.0, interval: float = 0.005) -> bool:
+    """Poll ``predicate`` until it holds (True) or ``timeout`` seconds pass (False).
+
+    For threads outside Qt (in Qt tests use ``qtbot.waitUntil``).  The time-out is a generous
+    bound on a wait for a condition, never the thing a test measures."""
+    import threading
+
+    pause = threading.Event()
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() >= deadline:
+            return bool(predicate())
+        pause.wait(interval)
+    return True
+
+
+@pytest.fixture(name="wait_until")
+def wait_until_fixture():
+    """:func:`wait_until` (poll a condition with a generous time-out)."""
+    return wait_until

@@ -262,8 +262,7 @@ class _BusOffBus:
         raise self._can.CanOperationError("Transmit buffer full / controller is bus-off")
 
     def recv(self, timeout=None):
-        import time
-        time.sleep(timeout or 0)
+        threading.Event().wait(timeout or 0)  # a controller in bus-off: only error frames, slowly
         return self._can.Message(arbitration_id=0x40, is_error_frame=True, is_extended_id=False)
 
     def shutdown(self):
@@ -284,8 +283,8 @@ def test_bus_off_gives_clear_error_and_server_recovers(channel, drive):
     server.close()
 
 
-def test_close_wakes_up_waiting_requests(channel):
-    server = CanOpenServer(sdo_timeout=5.0)
+def test_close_wakes_up_waiting_requests(channel, wait_until):
+    server = CanOpenServer(sdo_timeout=120.0)  # only the close may end the request
     server.open("virtual", channel)
     result = {}
 
@@ -297,10 +296,7 @@ def test_close_wakes_up_waiting_requests(channel):
 
     t = threading.Thread(target=reader)
     t.start()
-    import time
-    deadline = time.monotonic() + 60
-    while not server._waiters and time.monotonic() < deadline:
-        time.sleep(0.005)
+    assert wait_until(lambda: bool(server._waiters))
     server.close()
     t.join(timeout=30)
     assert isinstance(result.get("error"), NotConnectedError)
@@ -328,9 +324,8 @@ def test_listener_sees_request_before_answer(server, drive):
     assert seen == [("tx", 0x601), ("rx", 0x581)] * 50
 
 
-def test_realtime_robot_reaches_target(channel):
+def test_realtime_robot_reaches_target(channel, wait_until):
     """Wall-clock drives (the studio's default): wait, with a time-out, until target reached."""
-    import time
     server = CanOpenServer()
     server.open("virtual", channel)
     with SimulatedRobot((1, 2, 3), "virtual", channel, heartbeat_ms=50) as robot:
@@ -342,11 +337,13 @@ def test_realtime_robot_reaches_target(channel):
             server.sdo_write(node, 0x607A, 0, struct.pack("<i", node * 1000))
             server.sdo_write(node, 0x6040, 0, b"\x1f\x00")
             server.sdo_write(node, 0x6040, 0, b"\x0f\x00")
-        deadline = time.monotonic() + 60
         pending = {1, 2, 3}
-        while pending and time.monotonic() < deadline:
-            pending = {n for n in pending if not u16(server.sdo_read(n, 0x6041, 0)) & 0x0400}
-        assert not pending
+
+        def all_reached():
+            pending.difference_update({n for n in pending if u16(server.sdo_read(n, 0x6041, 0)) & 0x0400})
+            return not pending
+
+        assert wait_until(all_reached)
         assert [i32(server.sdo_read(n, 0x6064, 0)) for n in (1, 2, 3)] == [1000, 2000, 3000]
         assert [d.position for d in robot] == [1000, 2000, 3000]
         assert {server.node_state(n) for n in (1, 2, 3)} == {NodeState.OPERATIONAL}
@@ -401,7 +398,7 @@ def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
         responder.shutdown()
 
 
-def test_sync_producer_drives_sync_mode(channel):
+def test_sync_producer_drives_sync_mode(channel, wait_until):
     server = CanOpenServer()
     server.open("virtual", channel)
     drive = SimulatedDrive(1, "virtual", channel, time_mode="sync", heartbeat_ms=0).start()
@@ -409,12 +406,8 @@ def test_sync_producer_drives_sync_mode(channel):
         counters = []
         server.add_listener(lambda f: f.can_id == 0x080 and counters.append(f.data))
         server.start_sync(0.005, counter_overflow=3)
-        import time
-        deadline = time.monotonic() + 60
-        while drive.sim_time < 0.1 and time.monotonic() < deadline:   # 10 SYNCs x 10 ms (1006h)
-            time.sleep(0.01)
+        assert wait_until(lambda: drive.sim_time >= 0.1)   # 10 SYNCs x 10 ms (1006h)
         server.stop_sync()
-        assert drive.sim_time >= 0.1
         assert counters[:4] == [b"\x01", b"\x02", b"\x03", b"\x01"]
     finally:
         drive.stop()

@@ -8,8 +8,6 @@ import math
 import os
 import pathlib
 import re
-import threading
-import time
 
 import sys
 
@@ -56,7 +54,7 @@ def planned_path(project):
 _CHECK = re.compile(r"SdoRead\s+(\d+)\s+0x6064\s+0\s+i32\s+expect\s+(-?\d+)", re.IGNORECASE)
 
 
-def _until_reached(sim, timeout=60.0):
+def _until_reached(sim, wait_until):
     """A progress callback that holds a position check until the simulated drive got there: the
     drives run in real time on a shared machine, so a slow tick must not fail the geometry test
     (the script's Sleep times are checked in simulated time by test_sleep_covers_every_motion)."""
@@ -64,9 +62,7 @@ def _until_reached(sim, timeout=60.0):
         m = _CHECK.match(ev.text) if ev.kind == "start" else None
         if m:
             drive, target = sim[int(m.group(1))], int(m.group(2))
-            deadline = time.monotonic() + timeout
-            while drive.position != target and time.monotonic() < deadline:
-                threading.Event().wait(0.005)
+            wait_until(lambda: drive.position == target)
     return progress
 
 
@@ -111,7 +107,7 @@ def test_sleep_covers_every_motion(name):
 
 
 @pytest.mark.parametrize("name", SAMPLES)
-def test_export_run_and_recover_the_goal(name):
+def test_export_run_and_recover_the_goal(name, wait_until):
     project = read_project(ROOT / "projects" / f"{name}.mrp")
     robot = project.robot
     path = planned_path(project)
@@ -125,7 +121,7 @@ def test_export_run_and_recover_the_goal(name):
             parser = CommandParser(server, redirect_open=("virtual", channel))
             parser.set_source(text)
             assert parser.compile() == []
-            run = parser.execute(progress=_until_reached(sim))
+            run = parser.execute(progress=_until_reached(sim, wait_until))
             assert run.completed and all(r.ok for r in run.results)
             assert all(sim[n].state == OPERATION_ENABLED for n in nodes)
             final = [sim[n].position for n in nodes]
