@@ -71,12 +71,13 @@ pytest.importorskip = _no_skip_for_required
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_make_collect_report(collector):
-    """A test module that skips itself because an import failed is a failure."""
+    """A test module that skips itself because a required package could not be imported fails."""
     outcome = yield
     report = outcome.get_result()
     if isinstance(collector, pytest.Module) and report.skipped:
         reason = str(report.longrepr[-1]) if isinstance(report.longrepr, tuple) else str(report.longrepr)
-        if "could not import" in reason or "No module named" in reason:
+        missing = re.search(r"(?:could not import|No module named) '([\w.]+)'", reason)
+        if missing and missing.group(1).split(".")[0] in REQUIRED_MODULES:
             report.outcome = "failed"
             report.longrepr = f"{collector.nodeid}: skipped at import ({reason}); a required package is missing"
 
