@@ -22,9 +22,12 @@ from core.simulation import Simulation
 
 ROOT = FsPath(__file__).resolve().parents[2]
 ROOM = ROOT / "projects" / "room.mrp"
-#: every wait for the window has this time-out: a loaded machine must never trip it
-PLAN_TIMEOUT_MS = 60_000
-WAIT_MS = 30_000
+#: every wait for the window has a time-out that a loaded machine must never trip: the planner
+#: process runs at nice 10 (the GUI wins the CPU), so with both cores busy it gets about a tenth
+#: of one core and a plan takes ten times as long
+PLAN_TIMEOUT_MS = 300_000
+WAIT_MS = 60_000
+pytestmark = pytest.mark.timeout(900)  # the hang guard, above the longest wait
 #: the planner's time limit in the tests (the spin box's maximum): whether a path is found depends
 #: on the seed and the iteration bound, never on the machine's speed
 NO_TIME_LIMIT = 3600.0
@@ -374,7 +377,7 @@ def test_save_without_a_project_file_keeps_the_path_in_the_engine(qtbot):
     assert w.save_path()
     assert engine.path is not None and len(engine.path) == len(result.path)
     assert "not saved to a file" in w.status_label.text()
-    w.shutdown()
+    assert w.shutdown(timeout=30.0)
 
 
 def test_export_writes_path_xml_alone(qtbot, window, tmp_path):
@@ -462,7 +465,7 @@ def test_differential_robot_plan_and_optimise_stay_valid(qtbot, tmp_path):
     assert _path_valid(engine.world, engine.robot, r.path)
     assert w.save_path()
     assert read_project(target).path.kinematics == "differential"
-    assert w.shutdown()
+    assert w.shutdown(timeout=30.0)
 
 
 def test_a_new_project_during_planning_discards_the_old_plan(qtbot, window, engine):
@@ -558,4 +561,4 @@ def test_a_long_optimisation_can_be_aborted(qtbot, tmp_path):
     with qtbot.waitSignal(w.optimiseFinished, timeout=PLAN_TIMEOUT_MS) as blocker:
         assert w.optimise()
     assert blocker.args[0] is not None and blocker.args[0].count < len(raw)
-    assert w.shutdown()
+    assert w.shutdown(timeout=30.0)

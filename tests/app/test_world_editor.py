@@ -838,7 +838,7 @@ def test_apply_removes_a_planned_path_that_the_edited_world_blocks(qtbot, tmp_pa
     engine = MobileRobotEngine()
     shutil.copy("projects/room.mrp", tmp_path / "room.mrp")
     engine.open(tmp_path / "room.mrp")
-    path = plan(PlanningProblem.from_project(engine.project, seed=7, step=0.5), "rrt-connect").path
+    path = plan(PlanningProblem.from_project(engine.project, seed=7, step=0.5, timeout=1e9), "rrt-connect").path
     engine.set_path(path)
     ed = WorldEditor(engine)
     monkeypatch.setattr(ed, "notify", lambda *_: None)

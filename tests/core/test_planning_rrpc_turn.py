@@ -156,7 +156,7 @@ def test_the_studio_and_mrs_optimise_a_differential_robot_turn_aware_and_others_
     root = FsPath(__file__).resolve().parents[2] / "projects"
     for name, extension_expected in (("differential.mrp", True), ("room.mrp", False)):
         project = read_project(root / name)
-        problem = PlanningProblem.from_project(project, seed=4, step=0.5)
+        problem = PlanningProblem.from_project(project, seed=4, step=0.5, timeout=1e9)  # bounded by iterations
         raw = plan(problem, "rrt").path
         thesis = rrpc(problem, raw, seed=4)
         ours = optimise(problem, raw, seed=4)
