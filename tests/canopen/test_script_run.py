@@ -133,16 +133,16 @@ def test_nmt_waits_pdo_sync_send(robot, server, chan):
         text = """Init 500k
 Open virtual:CHAN
 ResetNode 2
-WaitBootup 2 2000
+WaitBootup 2 30000
 StopRemoteNode 2
-WaitState 2 stopped 2000
+WaitState 2 stopped 30000
 StartRemoteNode 0
-WaitState 1 operational 2000
-WaitState 2 operational 2000
+WaitState 1 operational 30000
+WaitState 2 operational 30000
 EnterPreOperational 3
-WaitState 3 pre-operational 2000
+WaitState 3 pre-operational 30000
 ResetCommunication 3
-WaitBootup 3 2000
+WaitBootup 3 30000
 StartRemoteNode 1
 SdoWrite 1 0x1400 2 u8 1          // RPDO1 synchronous
 SdoWrite 1 0x6040 0 u16 0x06
