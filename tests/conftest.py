@@ -26,6 +26,7 @@ os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
 os.environ.setdefault("PYQTGRAPH_QT_LIB", "PySide6")
 
 ROOT = Path(__file__).resolve().parents[1]
+_real_monotonic = time.monotonic  # for wait_until, whatever fake_clock does
 
 # distribution name -> import name, where they differ (the rest: lower case, "-" -> "_")
 _IMPORT_NAMES = {"pyside6-essentials": "PySide6", "pyside6": "PySide6", "pyopengl": "OpenGL",
@@ -113,9 +114,9 @@ def wait_until(predicate, timeout: float = 60.0, interval: float = 0.005) -> boo
     import threading
 
     pause = threading.Event()
-    deadline = time.monotonic() + timeout
+    deadline = _real_monotonic() + timeout
     while not predicate():
-        if time.monotonic() >= deadline:
+        if _real_monotonic() >= deadline:
             return bool(predicate())
         pause.wait(interval)
     return True
