@@ -39,6 +39,7 @@ def assert_valid(project, path):
     assert ok  # every non-final turn within max-turn
 
 
+@pytest.mark.timeout(600)  # the hang guard: 3.5 s here, 61 s with both cores busy (load 10)
 def test_turn_aware_is_valid_never_worse_and_reproducible():
     project = load("differential")
     assert project.robot.kinematics.type == "differential"
