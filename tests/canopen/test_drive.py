@@ -448,9 +448,9 @@ def test_identify_scan_and_state_callbacks(channel):
     events = []
     server.on_node_state(lambda node, state, bootup: events.append((node, str(state), bootup)))
     with SimulatedRobot((2, 5), "virtual", channel, time_mode="manual", heartbeat_ms=0):
-        server.wait_bootup(2, timeout=30)
-        server.wait_bootup(5, timeout=30)
-        assert server.scan(range(1, 7), timeout=1.0) == [2, 5]   # 1 s per absent node
+        server.wait_bootup(2, timeout=2)
+        server.wait_bootup(5, timeout=2)
+        assert server.scan(range(1, 7), timeout=0.5) == [2, 5]
         info = server.identify(5)
         assert info == {"device_type": 0x00020192, "name": "MRS simulated CiA 402 drive",
                         "vendor_id": 0x004D5253, "product_code": 0x0402, "revision": 0x00010000, "serial": 0x1005}

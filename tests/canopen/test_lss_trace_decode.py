@@ -57,15 +57,14 @@ def test_trace_candump_and_asc_round_trip(server, drive, tmp_path):
         n = server.stop_trace()
         frames = read_trace(path)
         assert n == len(frames) >= 5
-        # the drive's PDOs (sent when it turns operational) may come before or after the SDO
-        # answer, as the threads happen to run: the NMT and SDO exchange keep their order
-        exchange = [f for f in frames if not 0x180 <= f.can_id < 0x580]
-        assert (exchange[0].can_id, exchange[0].data) == (0x000, b"\x01\x01")
-        assert (exchange[1].can_id, exchange[1].data) == (0x601, bytes.fromhex("40 00 10 00 00 00 00 00"))
-        assert (exchange[2].can_id, exchange[2].data) == (0x581, bytes.fromhex("43 00 10 00 92 01 02 00"))
+        # the drive's TPDOs after the NMT start come whenever its thread runs: leave them out
+        frames = [f for f in frames if not 0x181 <= f.can_id <= 0x4FF]
+        assert (frames[0].can_id, frames[0].data) == (0x000, b"\x01\x01")
+        assert (frames[1].can_id, frames[1].data) == (0x601, bytes.fromhex("40 00 10 00 00 00 00 00"))
+        assert (frames[2].can_id, frames[2].data) == (0x581, bytes.fromhex("43 00 10 00 92 01 02 00"))
         assert any(f.rtr and f.can_id == 0x701 for f in frames)
         if suffix == ".asc":
-            assert [f.direction for f in exchange[:3]] == ["tx", "tx", "rx"]
+            assert [f.direction for f in frames[:3]] == ["tx", "tx", "rx"]
 
 
 def test_replay_sends_recorded_frames(server, drive, sniffer, tmp_path):
