@@ -1,10 +1,10 @@
-"""Planning against OMPL on the shared worlds, and RRPC against OMPL's ``simplifyMax``.
+"""Planning against OMPL on the benchmark worlds (bench/worlds), and RRPC against OMPL's ``simplifyMax``.
 
 Run: ``.venv/bin/python bench/bench_planning.py [--seeds 20] [--timeout 10]``
 (or ``scripts/bench bench/bench_planning.py``).  Needs the ``bench`` extra (``ompl``,
 ``matplotlib``); OMPL is used only here.
 
-Same worlds (``shared/worlds/*.mrp``), same process, runs interleaved seed by seed:
+Same worlds (``bench/worlds/*.mrp``), same process, runs interleaved seed by seed:
 
 * OMPL ``RRT`` and ``RRTConnect`` on SE(2) with a shapely state validity checker (footprint
   covered by the wall, not intersecting a block) at 0.5 % motion-check resolution, default range.
@@ -43,7 +43,7 @@ from core.collision import MotionChecker  # noqa: E402
 from core.planning import REFINED, TURN_AWARE, PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
 from core.project import read_project  # noqa: E402
 
-WORLDS = sorted((ROOT.parent / "shared" / "worlds").glob("*.mrp"))
+WORLDS = sorted((ROOT / "bench" / "worlds").glob("*.mrp"))
 DIFFERENTIAL = ROOT / "projects" / "differential.mrp"
 DOC = ROOT / "docs" / "benchmarks.md"
 IMG = ROOT / "docs" / "img" / "bench_planning.png"
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--timeout", type=float, default=10.0)
-    ap.add_argument("--worlds", nargs="*", help="world names (default: all shared worlds)")
+    ap.add_argument("--worlds", nargs="*", help="world names (default: all of bench/worlds)")
     ap.add_argument("--no-write", action="store_true", help="print only; do not write docs/")
     ap.add_argument("--replot", action="store_true", help="rewrite the doc and plot from bench/results/planning.json")
     ap.add_argument("--rrpc-only", action="store_true",

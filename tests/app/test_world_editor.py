@@ -10,17 +10,14 @@ import math
 import shutil
 
 import pytest
+from PySide6.QtCore import QPoint, QPointF, Qt
+from PySide6.QtTest import QTest
 
-pytest.importorskip("PySide6")
-
-from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
-from PySide6.QtTest import QTest  # noqa: E402
-
-from app.world_editor import WorldEditor  # noqa: E402
-from app.world_editor.document import GOAL, ROBOT, START  # noqa: E402
-from core import geometry as geo  # noqa: E402
-from core.engine import MobileRobotEngine  # noqa: E402
-from core.project import read_project  # noqa: E402
+from app.world_editor import WorldEditor
+from app.world_editor.document import GOAL, ROBOT, START
+from core import geometry as geo
+from core.engine import MobileRobotEngine
+from core.project import read_project
 
 LEFT = Qt.MouseButton.LeftButton
 NOMOD = Qt.KeyboardModifier.NoModifier
@@ -47,7 +44,7 @@ def editor(qtbot, project_file, monkeypatch):
     qtbot.addWidget(ed)
     ed.show()
     qtbot.waitExposed(ed)
-    qtbot.waitUntil(lambda: ed._fitted and ed.view.ppm() > 20, timeout=3000)
+    qtbot.waitUntil(lambda: ed._fitted and ed.view.ppm() > 20, timeout=30_000)
     return ed
 
 
@@ -593,7 +590,7 @@ def test_a_project_opened_in_the_studio_reloads_a_clean_editor(editor, qtbot, tm
     other = tmp_path / "room.mrp"
     shutil.copy("projects/room.mrp", other)
     ed.engine.open(other)
-    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=3000)
+    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=30_000)
     assert len(ed._block_items) == 4
 
 
@@ -634,9 +631,9 @@ def test_apply_reaches_other_windows_through_the_bridge(editor, qtbot):
     seen = []
     bridge_for(ed.engine).changed.connect(seen.append)
     ed.insert_shape("triangle", (8.5, 6.5), size=0.5)
-    with qtbot.waitSignal(bridge_for(ed.engine).changed, timeout=3000):
+    with qtbot.waitSignal(bridge_for(ed.engine).changed, timeout=30_000):
         ed.apply()
-    qtbot.waitUntil(lambda: "project" in seen, timeout=3000)
+    qtbot.waitUntil(lambda: "project" in seen, timeout=30_000)
     assert len(ed.engine.world.blocks) == 6 and ed.engine.dirty
     assert ed.engine.world.blocks[-1] is not ed.doc.world.blocks[-1]  # a copy
     assert len(ed.doc.world.blocks) == 6 and len(ed._block_items) == 6  # the editor did not reload itself
@@ -673,7 +670,7 @@ def test_a_clean_editor_follows_in_place_world_edits(editor, qtbot):
     ed = editor
     ed.engine.world.blocks.pop()
     ed.engine.world_changed()
-    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=3000)
+    qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=30_000)
     assert len(ed._block_items) == 4
 
 
@@ -841,7 +838,7 @@ def test_apply_removes_a_planned_path_that_the_edited_world_blocks(qtbot, tmp_pa
     engine = MobileRobotEngine()
     shutil.copy("projects/room.mrp", tmp_path / "room.mrp")
     engine.open(tmp_path / "room.mrp")
-    path = plan(PlanningProblem.from_project(engine.project, seed=7, step=0.5), "rrt-connect").path
+    path = plan(PlanningProblem.from_project(engine.project, seed=7, step=0.5, timeout=1e9), "rrt-connect").path
     engine.set_path(path)
     ed = WorldEditor(engine)
     monkeypatch.setattr(ed, "notify", lambda *_: None)

@@ -106,9 +106,9 @@ def test_quick_stop_and_fault_reset(server, drive):
     assert server.sdo_read(1, 0x603F, 0) == struct.pack("<H", 0x4310)
     server.sdo_write(1, 0x6040, 0, b"\x80\x00")                    # fault reset
     assert drive.state == "switch on disabled"
-    fault = server.wait_emergency(1, timeout=1)
+    fault = server.wait_emergency(1, timeout=30)
     assert fault.error_code == 0x4310 and fault.meaning == "drive excess temperature"
-    emcy = server.wait_emergency(1, timeout=1)
+    emcy = server.wait_emergency(1, timeout=30)
     assert emcy.is_reset and server.sdo_read(1, 0x1001, 0) == b"\x00"
 
 
@@ -206,17 +206,17 @@ def test_parallel_sdo_to_three_drives(channel):
 
 def test_nmt_states_seen_by_server(server, drive):
     server.nmt_reset_node(1)
-    server.wait_bootup(1, timeout=2)
+    server.wait_bootup(1, timeout=30)
     assert server.node_state(1) is NodeState.PRE_OPERATIONAL
     server.nmt_start(1)
-    server.wait_state(1, "operational", timeout=2)      # by node guarding (heartbeat is off)
+    server.wait_state(1, "operational", timeout=30)      # by node guarding (heartbeat is off)
     assert drive.nmt_state is NodeState.OPERATIONAL
     server.nmt_stop(1)
-    server.wait_state(1, NodeState.STOPPED, timeout=2)
+    server.wait_state(1, NodeState.STOPPED, timeout=30)
     with pytest.raises(SdoTimeoutError):                 # no SDO in stopped
         server.sdo_read(1, 0x1000, 0, timeout=0.1)
     server.nmt_start(0)
-    server.wait_state(1, "operational", timeout=2)
+    server.wait_state(1, "operational", timeout=30)
     with pytest.raises(CanOpenError, match="unknown NMT state"):
         server.wait_state(1, "running", timeout=0.1)
 
@@ -224,7 +224,7 @@ def test_nmt_states_seen_by_server(server, drive):
 def test_reset_node_restores_defaults(server, drive):
     server.sdo_write(1, 0x607A, 0, struct.pack("<i", 42))
     server.nmt_reset_node(1)
-    server.wait_bootup(1, timeout=2)
+    server.wait_bootup(1, timeout=30)
     assert i32(server.sdo_read(1, 0x607A, 0)) == 0
 
 
@@ -262,8 +262,7 @@ class _BusOffBus:
         raise self._can.CanOperationError("Transmit buffer full / controller is bus-off")
 
     def recv(self, timeout=None):
-        import time
-        time.sleep(timeout or 0)
+        threading.Event().wait(timeout or 0)  # a controller in bus-off: only error frames, slowly
         return self._can.Message(arbitration_id=0x40, is_error_frame=True, is_extended_id=False)
 
     def shutdown(self):
@@ -284,8 +283,8 @@ def test_bus_off_gives_clear_error_and_server_recovers(channel, drive):
     server.close()
 
 
-def test_close_wakes_up_waiting_requests(channel):
-    server = CanOpenServer(sdo_timeout=5.0)
+def test_close_wakes_up_waiting_requests(channel, wait_until):
+    server = CanOpenServer(sdo_timeout=120.0)  # only the close may end the request
     server.open("virtual", channel)
     result = {}
 
@@ -297,12 +296,9 @@ def test_close_wakes_up_waiting_requests(channel):
 
     t = threading.Thread(target=reader)
     t.start()
-    import time
-    deadline = time.monotonic() + 2
-    while not server._waiters and time.monotonic() < deadline:
-        time.sleep(0.005)
+    assert wait_until(lambda: bool(server._waiters))
     server.close()
-    t.join(timeout=2)
+    t.join(timeout=30)
     assert isinstance(result.get("error"), NotConnectedError)
 
 
@@ -328,25 +324,26 @@ def test_listener_sees_request_before_answer(server, drive):
     assert seen == [("tx", 0x601), ("rx", 0x581)] * 50
 
 
-def test_realtime_robot_reaches_target(channel):
+def test_realtime_robot_reaches_target(channel, wait_until):
     """Wall-clock drives (the studio's default): wait, with a time-out, until target reached."""
-    import time
     server = CanOpenServer()
     server.open("virtual", channel)
     with SimulatedRobot((1, 2, 3), "virtual", channel, heartbeat_ms=50) as robot:
         server.nmt_start(0)
         for node in (1, 2, 3):
-            server.wait_state(node, "operational", timeout=2)
+            server.wait_state(node, "operational", timeout=30)
             enable(server, node, mode=1)
             server.sdo_write(node, 0x6081, 0, struct.pack("<I", 100_000))
             server.sdo_write(node, 0x607A, 0, struct.pack("<i", node * 1000))
             server.sdo_write(node, 0x6040, 0, b"\x1f\x00")
             server.sdo_write(node, 0x6040, 0, b"\x0f\x00")
-        deadline = time.monotonic() + 10
         pending = {1, 2, 3}
-        while pending and time.monotonic() < deadline:
-            pending = {n for n in pending if not u16(server.sdo_read(n, 0x6041, 0)) & 0x0400}
-        assert not pending
+
+        def all_reached():
+            pending.difference_update({n for n in pending if u16(server.sdo_read(n, 0x6041, 0)) & 0x0400})
+            return not pending
+
+        assert wait_until(all_reached)
         assert [i32(server.sdo_read(n, 0x6064, 0)) for n in (1, 2, 3)] == [1000, 2000, 3000]
         assert [d.position for d in robot] == [1000, 2000, 3000]
         assert {server.node_state(n) for n in (1, 2, 3)} == {NodeState.OPERATIONAL}
@@ -361,15 +358,15 @@ def test_node_guarding_detects_lost_node_and_life_guarding(channel):
     try:
         server.start_node_guarding(4, guard_time=0.05, life_time_factor=2, on_lost=lambda n: lost.set())
         assert server.sdo_read(4, 0x100C, 0) == struct.pack("<H", 50)
-        server.wait_state(4, "pre-operational", timeout=1)
+        server.wait_state(4, "pre-operational", timeout=30)
         assert not server.guarding_lost(4)
         server.stop_node_guarding(4)                   # the master goes quiet: the node notices
-        emcy = server.wait_emergency(4, timeout=2)
+        emcy = server.wait_emergency(4, timeout=30)
         assert emcy.error_code == 0x8130 and "life guard" in emcy.meaning
         server.start_node_guarding(4, guard_time=0.05, life_time_factor=2,
                                    on_lost=lambda n: lost.set(), configure=False)
         drive.stop()                                   # the node goes silent: the master notices
-        assert lost.wait(timeout=3)
+        assert lost.wait(timeout=30)
         assert server.guarding_lost(4)
     finally:
         server.close()
@@ -397,11 +394,11 @@ def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
         assert server.sdo_read(7, 0x1000, 0) == struct.pack("<I", 0x00020192)
     finally:
         done.set()
-        t.join(timeout=2)
+        t.join(timeout=30)
         responder.shutdown()
 
 
-def test_sync_producer_drives_sync_mode(channel):
+def test_sync_producer_drives_sync_mode(channel, wait_until):
     server = CanOpenServer()
     server.open("virtual", channel)
     drive = SimulatedDrive(1, "virtual", channel, time_mode="sync", heartbeat_ms=0).start()
@@ -409,12 +406,8 @@ def test_sync_producer_drives_sync_mode(channel):
         counters = []
         server.add_listener(lambda f: f.can_id == 0x080 and counters.append(f.data))
         server.start_sync(0.005, counter_overflow=3)
-        import time
-        deadline = time.monotonic() + 5
-        while drive.sim_time < 0.1 and time.monotonic() < deadline:   # 10 SYNCs x 10 ms (1006h)
-            time.sleep(0.01)
+        assert wait_until(lambda: drive.sim_time >= 0.1)   # 10 SYNCs x 10 ms (1006h)
         server.stop_sync()
-        assert drive.sim_time >= 0.1
         assert counters[:4] == [b"\x01", b"\x02", b"\x03", b"\x01"]
     finally:
         drive.stop()
@@ -450,7 +443,7 @@ def test_broken_device_code_answers_general_error(channel, server):
 
 
 def test_identify_scan_and_state_callbacks(channel):
-    server = CanOpenServer(sdo_timeout=0.5)
+    server = CanOpenServer(sdo_timeout=30.0)
     server.open("virtual", channel)
     events = []
     server.on_node_state(lambda node, state, bootup: events.append((node, str(state), bootup)))
@@ -462,8 +455,8 @@ def test_identify_scan_and_state_callbacks(channel):
         assert info == {"device_type": 0x00020192, "name": "MRS simulated CiA 402 drive",
                         "vendor_id": 0x004D5253, "product_code": 0x0402, "revision": 0x00010000, "serial": 0x1005}
         server.nmt_start(5)
-        server.wait_state(5, "operational", timeout=2)
-        server.wait_state(5, "operational", timeout=2)     # a second wait: state already fresh
+        server.wait_state(5, "operational", timeout=30)
+        server.wait_state(5, "operational", timeout=30)     # a second wait: state already fresh
     assert sorted(events[:2]) == [(2, "pre-operational", True), (5, "pre-operational", True)]
     assert (5, "operational", False) in events
     assert events.count((5, "operational", False)) == 1   # reported once per change

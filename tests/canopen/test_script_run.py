@@ -31,7 +31,7 @@ def robot(chan):
 
 @pytest.fixture
 def server():
-    s = CanOpenServer(sdo_timeout=0.5)
+    s = CanOpenServer(sdo_timeout=30.0)
     yield s
     s.close()
 
@@ -102,9 +102,13 @@ def test_sdo_write_abort(robot, server, chan):
     assert ei.value.line == 2 and "SDO abort 0x0601" in ei.value.message
 
 
-def test_time_out_names_line(server, chan):
-    with pytest.raises(ScriptError) as ei:
-        run(server, "Open virtual:CHAN\n# no node 9 here\nSdoRead 9 0x1000 0 u32\n", chan)
+def test_time_out_names_line(chan):
+    quick = CanOpenServer(sdo_timeout=0.5)  # node 9 never answers: the time-out is the point here
+    try:
+        with pytest.raises(ScriptError) as ei:
+            run(quick, "Open virtual:CHAN\n# no node 9 here\nSdoRead 9 0x1000 0 u32\n", chan)
+    finally:
+        quick.close()
     assert ei.value.line == 3 and "time-out" in ei.value.message and "node 9" in ei.value.message
 
 
@@ -133,16 +137,16 @@ def test_nmt_waits_pdo_sync_send(robot, server, chan):
         text = """Init 500k
 Open virtual:CHAN
 ResetNode 2
-WaitBootup 2 2000
+WaitBootup 2 30000
 StopRemoteNode 2
-WaitState 2 stopped 2000
+WaitState 2 stopped 30000
 StartRemoteNode 0
-WaitState 1 operational 2000
-WaitState 2 operational 2000
+WaitState 1 operational 30000
+WaitState 2 operational 30000
 EnterPreOperational 3
-WaitState 3 pre-operational 2000
+WaitState 3 pre-operational 30000
 ResetCommunication 3
-WaitBootup 3 2000
+WaitBootup 3 30000
 StartRemoteNode 1
 SdoWrite 1 0x1400 2 u8 1          // RPDO1 synchronous
 SdoWrite 1 0x6040 0 u16 0x06

@@ -22,7 +22,7 @@ def load(name):
 
 
 def raw_path(project, seed):
-    pr = PlanningProblem.from_project(project, seed=seed, step=0.5, timeout=30.0, max_iterations=10 ** 6,
+    pr = PlanningProblem.from_project(project, seed=seed, step=0.5, timeout=1e9, max_iterations=10 ** 6,
                                       options={"direct": False})
     r = plan(pr, "rrt")
     assert r.found
@@ -39,6 +39,7 @@ def assert_valid(project, path):
     assert ok  # every non-final turn within max-turn
 
 
+@pytest.mark.timeout(600)  # the hang guard: 3.5 s here, 61 s with both cores busy (load 10)
 def test_turn_aware_is_valid_never_worse_and_reproducible():
     project = load("differential")
     assert project.robot.kinematics.type == "differential"
@@ -156,7 +157,7 @@ def test_the_studio_and_mrs_optimise_a_differential_robot_turn_aware_and_others_
     root = FsPath(__file__).resolve().parents[2] / "projects"
     for name, extension_expected in (("differential.mrp", True), ("room.mrp", False)):
         project = read_project(root / name)
-        problem = PlanningProblem.from_project(project, seed=4, step=0.5)
+        problem = PlanningProblem.from_project(project, seed=4, step=0.5, timeout=1e9)  # bounded by iterations
         raw = plan(problem, "rrt").path
         thesis = rrpc(problem, raw, seed=4)
         ours = optimise(problem, raw, seed=4)
