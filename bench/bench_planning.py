@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 
 from core import geometry as geo  # noqa: E402
-from core.collision import MotionChecker  # noqa: E402
+from core.validity import MotionValidator  # noqa: E402
 from core.planning import REFINED, TURN_AWARE, PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
 from core.project import read_project  # noqa: E402
 
@@ -118,7 +118,7 @@ class Ompl:
     def to_array(path) -> np.ndarray:
         return np.array([(s.getX(), s.getY(), s.getYaw()) for s in (path.getState(i) for i in range(path.getStateCount()))])
 
-    def simplify_max(self, project, arr: np.ndarray, checker: MotionChecker | None = None):
+    def simplify_max(self, project, arr: np.ndarray, checker: MotionValidator | None = None):
         """``simplifyMax`` on a copy of ``arr``; with ``checker`` OMPL checks states and motions with
         our exact checker (a custom MotionValidator) instead of its discrete 0.5 % sampling."""
         ss, space, si = self.setup(project)
@@ -205,7 +205,7 @@ def main(argv=None) -> int:
     for wpath in worlds:
         project = read_project(wpath)
         name = wpath.stem
-        checker = MotionChecker(project.world, project.robot)
+        checker = MotionValidator(project.world, project.robot)
         step = ompl.default_range(project)
         runs = {label: [] for label in [f"OMPL {n}" for n in OMPL_PLANNERS] + [o[0] for o in OURS]}
         for seed in seeds:
@@ -253,7 +253,7 @@ def run_rrpc(results, worlds, seeds, timeout, ompl) -> None:
         project = read_project(wpath)
         name = wpath.stem if wpath != DIFFERENTIAL else "differential (max-turn 30°)"
         diff = wpath == DIFFERENTIAL
-        checker = MotionChecker(project.world, project.robot)
+        checker = MotionValidator(project.world, project.robot)
         rows = []
         for seed in seeds:
             pr = PlanningProblem.from_project(project, seed=seed, step=0.5, timeout=timeout, max_iterations=10 ** 9,

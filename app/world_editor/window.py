@@ -1301,14 +1301,11 @@ class WorldEditor(QMainWindow):
         path = project.path
         if path is None or not path.configurations:
             return False
-        from core.planning import path_is_valid
+        from core.validity import MotionValidator
 
-        first, last = path.configurations[0], path.configurations[-1]
         r = project.robot
-        ends_ok = all(abs(a - b) < 1e-9 for a, b in ((first.x, r.start.x), (first.y, r.start.y),
-                                                    (last.x, r.goal.x), (last.y, r.goal.y)))
         try:
-            ok = ends_ok and path_is_valid(project.world, r, path)
+            ok = MotionValidator(project.world, r).check_path(path, start=r.start, goal=r.goal).ok
         except Exception:  # an invalid polygon mid-edit: the path cannot be trusted either
             ok = False
         if not ok:

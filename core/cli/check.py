@@ -5,7 +5,7 @@ import json
 import math
 import sys
 
-from ..geometry import angle_diff, area
+from ..geometry import area
 from ..model import Project
 from ..project import ProjectError, ProjectIssue, read_project
 
@@ -32,40 +32,21 @@ def load_or_report(location: str, *, check: bool = True) -> Project | None:
 
 def path_problems(project: Project) -> list[ProjectIssue]:
     """What is wrong with the stored path (``shared/spec/project-format.md``, "valid path"): it
-    must start exactly at the start, end exactly at the goal, and every motion must be free
-    (and, for a differential robot, every turn but the last within max-turn)."""
+    must start at the start, end at the goal, and every motion must be free (and, for a
+    differential robot, every turn but the last within max-turn).  One linear pass of the one
+    validity rule (``core.validity.MotionValidator.check_path``); the first failing motion is
+    named with the line of the configuration it ends at."""
     path = project.path
     if path is None:
         return []
+    from ..validity import MotionValidator
+
     entry = project.hrefs.get("path", "path.xml")
     c = path.configurations
-    if not c:
-        return [ProjectIssue(entry, path.line or None, "the path has no configurations")]
-    out: list[ProjectIssue] = []
     r = project.robot
-
-    def same(a, b) -> bool:
-        return abs(a.x - b.x) <= 1e-6 and abs(a.y - b.y) <= 1e-6 and abs(angle_diff(a.theta, b.theta)) <= 1e-6
-
-    if not same(c[0], r.start):
-        out.append(ProjectIssue(entry, c[0].line or None, "the path does not start at the robot's start "
-                                f"(x={r.start.x:g} y={r.start.y:g} theta={math.degrees(r.start.theta):g})"))
-    if not same(c[-1], r.goal):
-        out.append(ProjectIssue(entry, c[-1].line or None, "the path does not end at the robot's goal "
-                                f"(x={r.goal.x:g} y={r.goal.y:g} theta={math.degrees(r.goal.theta):g})"))
-    from ..planning import path_is_valid
-    from ..collision import MotionChecker
-
-    checker = MotionChecker(project.world, r)
-    if not path_is_valid(project.world, r, path, checker=checker):
-        # the first prefix that is no longer valid ends at the culprit motion
-        k = next((k for k in range(1, len(c)) if not path_is_valid(project.world, r, c[:k + 1], checker=checker)),
-                 len(c) - 1)
-        what = ("collides, leaves the wall or turns more than max-turn" if r.kinematics.is_differential
-                else "collides or leaves the wall")
-        out.append(ProjectIssue(entry, c[k].line or None,
-                                f"the motion from configuration #{k - 1} to #{k} {what}"))
-    return out
+    check = MotionValidator(project.world, r).check_path(path, start=r.start, goal=r.goal)
+    return [ProjectIssue(entry, (c[p.index].line if p.index < len(c) else path.line) or path.line or None, p.message)
+            for p in check.problems]
 
 
 def run_check(args) -> int:

@@ -24,7 +24,8 @@ def register(sub) -> None:
     p = sub.add_parser("plan", help="plan a path from the robot's start to its goal (exit 0 found, 1 not found)")
     p.add_argument("project", metavar="PROJECT", help=".mrp file or unpacked project folder")
     p.add_argument("--planner", choices=PLANNERS, default="rrt", help="planner (default rrt)")
-    p.add_argument("--seed", type=int, default=DEFAULTS["seed"], help="random seed: the same seed gives the same path")
+    p.add_argument("--seed", type=int, default=DEFAULTS["seed"],
+                   help="random seed, any integer: the same seed gives the same path")
     p.add_argument("--step", type=float, default=DEFAULTS["step"], metavar="METRES", help="RRT step (default 0.5 m)")
     p.add_argument("--goal-bias", type=float, default=DEFAULTS["goal_bias"], metavar="P",
                    help="probability of steering towards the goal (default 0.1)")
@@ -69,6 +70,8 @@ def _check_args(args) -> str | None:
         return "--timeout must be a positive number of seconds"
     if args.rrpc_errors < 1:
         return "--rrpc-errors must be at least 1"
+    if args.out is not None and not args.out.strip():
+        return "--out needs a file name (got an empty one)"
     if args.out:
         parent = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(parent):
@@ -109,10 +112,10 @@ def run(args) -> int:
     project = load_or_report(args.project)
     if project is None:
         return 2
-    # the whole command honours --timeout: planning gets what start-up left, minus a reserve for
-    # the optimisation and the output
-    remaining = args.timeout - (time.perf_counter() - started)
-    budget = max(0.01, remaining - min(0.25, 0.03 * args.timeout))
+    # the whole command honours --timeout: set-up and search get what start-up left, minus a
+    # reserve for the output; RRPC (and shortening) run until the same deadline at the latest
+    deadline = started + args.timeout - min(0.1, 0.02 * args.timeout)
+    budget = max(0.01, deadline - time.perf_counter())
     problem = PlanningProblem.from_project(project, seed=args.seed, step=args.step, goal_bias=args.goal_bias,
                                            max_iterations=args.max_iterations, timeout=budget)
     progress = _TerminalProgress(sys.stderr) if sys.stderr.isatty() else None
@@ -127,7 +130,7 @@ def run(args) -> int:
     path = result.path
     optimize_time = 0.0
     if result.found and args.optimize == "rrpc":
-        opt = optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed)
+        opt = optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed, deadline=deadline)
         path, optimize_time = opt.path, opt.time
         path.planner, path.seed = result.planner, args.seed
     if result.found and args.out:

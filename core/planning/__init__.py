@@ -49,12 +49,14 @@ def plan(problem: PlanningProblem, planner_name: str = "rrt", progress: Progress
     return get_planner(planner_name).solve(problem, progress=progress, abort=abort, report_interval=report_interval)
 
 
-def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, abort=None):
+def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, abort=None,
+             deadline: float | None = None):
     """RRPC as the studio and ``mrs`` run it: the thesis's passes, plus for a turn-limited
     (differential) robot the turn-aware extension (``TURN_AWARE``), which is never worse and
-    removes about twice as many configurations there (``docs/benchmarks.md``)."""
+    removes about twice as many configurations there (``docs/benchmarks.md``).  ``abort`` and
+    ``deadline`` (a ``time.perf_counter()`` value) end it early with a valid path."""
     extra = TURN_AWARE if problem.robot.kinematics.is_differential else {}
-    return rrpc(problem, path, e_max=e_max, seed=seed, abort=abort, **extra)
+    return rrpc(problem, path, e_max=e_max, seed=seed, abort=abort, deadline=deadline, **extra)
 
 
 __all__ = ["REFINED", "TURN_AWARE", "optimise", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",

@@ -11,6 +11,7 @@ The studio's *Build RRT* window and ``mrs plan`` use only this module's names:
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -40,6 +41,9 @@ class PlanningProblem:
     max_iterations: int = 20_000
     timeout: float = 10.0  # seconds
     options: dict = field(default_factory=dict)  # planner-specific extras (e.g. gaussian sigma, rewire radius)
+    #: the ``core.validity.MotionValidator`` to use; None: one is made from world and robot (and
+    #: kept here, so that RRPC after planning reuses it)
+    validator: object = field(default=None, repr=False, compare=False)
 
     @classmethod
     def from_project(cls, project: Project, **kwargs) -> "PlanningProblem":
@@ -84,3 +88,26 @@ class Planner(Protocol):
 
     def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
               abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult: ...
+
+
+def make_rng(seed: int) -> np.random.Generator:
+    """The random stream of a seed: any integer (numpy takes only non-negative ones; a negative
+    seed gets a stream of its own, distinct from every non-negative seed's)."""
+    seed = int(seed)
+    if seed >= 0:
+        return np.random.default_rng(seed)
+    return np.random.default_rng(np.random.SeedSequence(-seed, spawn_key=(1,)))
+
+
+class Stop:
+    """``is_set()`` once an abort flag is set or a deadline (a ``time.perf_counter()`` value) has
+    passed: what the stages after the search (RRPC, shortening) poll."""
+
+    def __init__(self, abort: threading.Event | None = None, deadline: float | None = None):
+        self.abort = abort
+        self.deadline = deadline
+
+    def is_set(self) -> bool:
+        if self.abort is not None and self.abort.is_set():
+            return True
+        return self.deadline is not None and time.perf_counter() >= self.deadline

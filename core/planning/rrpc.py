@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import DIFFERENTIAL, Path
-from .base import PlanningProblem
-from .space import make_checker
+from .base import PlanningProblem, Stop, make_rng
+from .space import problem_validator
 from .validity import TURN_EPS, path_array, path_length, to_path, wrap
 
 
@@ -52,8 +52,8 @@ def _wrap(a: float) -> float:
 
 
 class _Remover:
-    def __init__(self, problem: PlanningProblem, checker):
-        self.checker = checker
+    def __init__(self, problem: PlanningProblem, validator):
+        self.validator = validator
         self.diff = problem.robot.kinematics.type == DIFFERENTIAL
         mt = problem.robot.kinematics.max_turn
         self.max_turn = math.pi if mt is None else mt
@@ -65,7 +65,7 @@ class _Remover:
         self.tests += 1
         a, b = P[i - 1], P[i + 1]
         if not self.diff:
-            return self.checker.motion_free(a, b)
+            return self.validator.motion_free(a, b)
         # differential: arrival heading at a, the new segment a->b, then the next turn at b
         if math.hypot(b[0] - a[0], b[1] - a[1]) <= 1e-12:
             return False
@@ -85,7 +85,7 @@ class _Remover:
                 return False
         A.append((b[0], b[1], h))
         B.append((b[0], b[1], h + t2))
-        return bool(self.checker.motions_free(np.asarray(A), np.asarray(B)).all())
+        return self.validator.all_free(np.asarray(A), np.asarray(B))
 
     def _heading_in(self, P: list, i: int) -> float:
         """The heading the robot has on arriving at P[i] (the start's theta at the start)."""
@@ -129,7 +129,7 @@ class _Remover:
                 return False
         A.append((bx, by, heading))
         B.append((bx, by, heading + t))
-        return bool(self.checker.motions_free(np.asarray(A), np.asarray(B)).all())
+        return self.validator.all_free(np.asarray(A), np.asarray(B))
 
     def heading_out(self, P: list, i1: int):
         """The heading leaving P[i1] towards P[i1+1] (None at the goal: its final turn is exempt)."""
@@ -181,7 +181,7 @@ class _Remover:
         B = np.stack([np.stack([ax, ay, h0 + t0], 1), np.stack([q[:, 0], q[:, 1], H1], 1),
                       np.stack([q[:, 0], q[:, 1], H1 + t12], 1), np.stack([bx, by, H2], 1),
                       np.stack([bx, by, H2 + tb], 1)], 1)
-        free = self.checker.motions_free(A.reshape(-1, 3), B.reshape(-1, 3)).reshape(n, 5).all(axis=1)
+        free = self.validator.motions_free(A.reshape(-1, 3), B.reshape(-1, 3)).reshape(n, 5).all(axis=1)
         for j in np.flatnonzero(free):
             c = (float(q[j, 0]), float(q[j, 1]))
             if self.window_ok(P, i - 1, i + k, [c]):  # the exact check of the whole change, once more
@@ -256,7 +256,7 @@ class _Remover:
                       st(pb, H3)], 1)
         B = np.stack([st(pa, h0 + t0), st(p1, H1), st(p1, H1 + t12), st(p2, H2), st(p2, H2 + t23),
                       st(pb, H3), st(pb, H3 + tb)], 1)
-        free = self.checker.motions_free(A.reshape(-1, 3), B.reshape(-1, 3)).reshape(n, 7).all(axis=1)
+        free = self.validator.motions_free(A.reshape(-1, 3), B.reshape(-1, 3)).reshape(n, 7).all(axis=1)
         for j in np.flatnonzero(free):
             c = [(float(q1[j, 0]), float(q1[j, 1])), (float(q2[j, 0]), float(q2[j, 1]))]
             if self.window_ok(P, i - 1, i + k, c):
@@ -274,7 +274,7 @@ class _Remover:
             pts.append(tuple(q))
         if not self.diff:
             seq = [a] + pts + [b]
-            if not self.checker.motions_free(np.array(seq[:-1]), np.array(seq[1:])).all():
+            if not self.validator.motions_free(np.array(seq[:-1]), np.array(seq[1:])).all():
                 return []
         return pts
 
@@ -353,7 +353,7 @@ def second_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover
         # differently for each half: keep only midpoints whose halves pass the check themselves
         A = np.array([q for i in range(len(mids)) for q in (P[i], mids[i])])
         B = np.array([q for i in range(len(mids)) for q in (mids[i], P[i + 1])])
-        ok = remover.checker.motions_free(A, B).reshape(-1, 2).all(axis=1)
+        ok = remover.validator.motions_free(A, B).reshape(-1, 2).all(axis=1)
         keep = ok.tolist()
     Q = [P[0]]
     for i in range(len(P) - 1):
@@ -389,9 +389,10 @@ def _one_run(P: list, e_max: int, rng, remover: _Remover, ks, merge_rounds: int)
     return first_pass(P, e_max, rng, remover)
 
 
-def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, checker=None,
+def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, validator=None,
          second_passes: int = 1, parts: int = 2, schedule: tuple[int, ...] | None = None,
-         merge_rounds: int = 0, restarts: int = 1, abort=None) -> RrpcResult:
+         merge_rounds: int = 0, restarts: int = 1, abort=None, deadline: float | None = None,
+         checker=None) -> RrpcResult:
     """Shorten ``path`` with RRPC (FIRST_PASS, then SECOND_PASS) keeping it valid.
 
     ``e_max`` is the number of failed removals that ends a pass; ``seed`` (default the
@@ -403,15 +404,17 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     FIRST_PASS once more.  ``restarts`` > 1: first the run as configured without merges (for
     ``merge_rounds`` > 0: the thesis's run), then ``restarts`` runs as configured, all from the
     raw path with one random stream; the result with the fewest configurations (then the shortest)
-    wins, so it is never worse than the first.  ``abort`` (a ``threading.Event``) ends the passes
-    early; every intermediate path is valid, so the result still is.
+    wins, so it is never worse than the first.  ``abort`` (a ``threading.Event``) and
+    ``deadline`` (a ``time.perf_counter()`` value) end the passes early; every intermediate path
+    is valid, so the result still is.  ``validator`` (a ``MotionValidator``; ``checker`` is its
+    older name) is reused when given.
     """
     t0 = time.perf_counter()
     raw = path_array(path)
-    rng = np.random.default_rng(problem.seed if seed is None else seed)
-    checker = checker or make_checker(problem)
-    remover = _Remover(problem, checker)
-    remover.abort = abort
+    rng = make_rng(problem.seed if seed is None else seed)
+    validator = validator or checker or problem_validator(problem)
+    remover = _Remover(problem, validator)
+    remover.abort = abort = Stop(abort, deadline)
     P0 = [tuple(map(float, q)) for q in raw]
     if remover.diff:  # an inner configuration's theta is the heading it arrives with
         for i in range(1, len(P0) - 1):
@@ -423,7 +426,7 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     runs = [0] * (int(restarts) > 1 and merges > 0) + [merges] * max(1, int(restarts))
     best = None
     for m in runs:
-        if best is not None and abort is not None and abort.is_set():
+        if best is not None and abort.is_set():
             break
         P = _one_run(list(P0), e_max, rng, remover, ks, m)
         if best is None or len(P) < len(best) or (len(P) == len(best) and path_length(P) < path_length(best)):

@@ -21,8 +21,9 @@ import threading
 
 import numpy as np
 
-from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .space import Sampler, make_space
+from ..motion import SetupTimeout
+from .base import STOP_FOUND, STOP_TIMEOUT, PlanningProblem, PlanResult, ProgressCallback, make_rng
+from .space import Sampler, make_space, problem_validator
 from .tree import Run, Tree
 from .validity import to_path
 
@@ -36,7 +37,7 @@ def endpoint_failure(problem: PlanningProblem, space, planner: str, run) -> Plan
     """A result at once when the start or the goal configuration is not free (no search can help)."""
     start, goal = start_goal(problem)
     for tag, q in (("start", start), ("goal", goal)):
-        if not space.checker.pose_free(q):
+        if not space.validator.is_valid(q):
             return PlanResult(found=False, stop_reason="max-iterations", path=None, iterations=0, tree_size=1,
                               plan_time=run.elapsed(), planner=planner, seed=problem.seed,
                               message=f"the {tag} configuration is not free")
@@ -45,12 +46,22 @@ def endpoint_failure(problem: PlanningProblem, space, planner: str, run) -> Plan
 
 def setup(problem: PlanningProblem, progress, abort, report_interval):
     """What every planner starts with: the run (stop conditions, progress), the configuration
-    space, a sampler seeded by the problem, and the start and goal configurations."""
+    space, a sampler seeded by the problem, and the start and goal configurations.  The space is
+    None when the time limit ran out while it was prepared (``setup_timed_out``)."""
     run = Run(problem, progress, abort, report_interval)
-    space = make_space(problem)
-    sampler = Sampler(problem, np.random.default_rng(problem.seed))
+    try:  # preparing the checks counts against the time limit
+        space = make_space(problem, problem_validator(problem, None if run.deadline == math.inf else run.deadline))
+    except SetupTimeout:
+        space = None
+    sampler = Sampler(problem, make_rng(problem.seed))
     start, goal = start_goal(problem)
     return run, space, sampler, start, goal
+
+
+def setup_timed_out(problem: PlanningProblem, planner: str, run) -> PlanResult:
+    return PlanResult(found=False, stop_reason=STOP_TIMEOUT, path=None, iterations=0, tree_size=0,
+                      plan_time=run.elapsed(), planner=planner, seed=problem.seed,
+                      message="the time limit ran out while the world was prepared")
 
 
 def extend(tree: Tree, space, sampler: Sampler, step: float, min_step: float, distance):
@@ -72,6 +83,8 @@ class RRT:
     def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
               abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
         run, space, sampler, start, goal = setup(problem, progress, abort, report_interval)
+        if space is None:
+            return setup_timed_out(problem, self.name, run)
         tree = Tree(start, space)
         run.watch(tree)
         step = float(problem.step)

@@ -17,7 +17,7 @@ import threading
 import numpy as np
 
 from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .rrt import endpoint_failure, setup
+from .rrt import endpoint_failure, setup_timed_out, setup
 from .tree import Tree
 from .validity import TURN_EPS, to_path
 
@@ -55,7 +55,7 @@ class _OmniOps:
 class _DiffOps:
     def __init__(self, space, goal):
         self.space = space
-        self.checker = space.checker
+        self.validator = space.validator
         self.max_turn = space.max_turn
         self.pen = space.turn_penalty
         self.goal = goal
@@ -92,7 +92,7 @@ class _DiffOps:
         m = np.array([n[0] - s * math.cos(g), n[1] - s * math.sin(g), g])
         A = np.array([[m[0], m[1], g], [n[0], n[1], g]])
         B = np.array([[n[0], n[1], g], [n[0], n[1], g + _wrap(end_heading - g)]])
-        return m if self.checker.motions_free(A, B).all() else None
+        return m if self.validator.all_free(A, B) else None
 
     def junction(self, a, m, m_is_goal: bool = False) -> bool:
         dx, dy = m[0] - a[0], m[1] - a[1]
@@ -101,7 +101,7 @@ class _DiffOps:
             t = _wrap(end - a[2])
             if not m_is_goal and abs(t) > self.max_turn + TURN_EPS:
                 return False
-            return self.checker.motion_free((a[0], a[1], a[2]), (a[0], a[1], a[2] + t))
+            return self.validator.motion_free((a[0], a[1], a[2]), (a[0], a[1], a[2] + t))
         b = math.atan2(dy, dx)
         t1 = _wrap(b - a[2])
         if abs(t1) > self.max_turn + TURN_EPS:
@@ -112,7 +112,7 @@ class _DiffOps:
             return False
         A = np.array([[a[0], a[1], a[2]], [a[0], a[1], b], [m[0], m[1], b]])
         B = np.array([[a[0], a[1], a[2] + t1], [m[0], m[1], b], [m[0], m[1], b + t2]])
-        return bool(self.checker.motions_free(A, B).all())
+        return self.validator.all_free(A, B)
 
     def reached(self, q, target) -> bool:
         return math.hypot(q[0] - target[0], q[1] - target[1]) <= 1e-9
@@ -124,6 +124,8 @@ class RRTConnect:
     def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
               abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
         run, space, sampler, start, goal = setup(problem, progress, abort, report_interval)
+        if space is None:
+            return setup_timed_out(problem, self.name, run)
         sampler.goal_bias = 0.0  # the goal tree replaces the goal bias
         diff = space.differential
         ops = _DiffOps(space, goal) if diff else _OmniOps(space)

@@ -20,7 +20,7 @@ import threading
 import numpy as np
 
 from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .rrt import endpoint_failure, extend, setup
+from .rrt import endpoint_failure, setup_timed_out, extend, setup
 from .tree import Tree
 from .validity import TURN_EPS, to_path
 
@@ -37,7 +37,9 @@ class RRTStar:
     def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
               abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
         run, space, sampler, start, goal = setup(problem, progress, abort, report_interval)
-        checker = space.checker
+        if space is None:
+            return setup_timed_out(problem, self.name, run)
+        validator = space.validator
         diff = space.differential
         tree = Tree(start, space)
         children: list[list[int]] = [[]]
@@ -68,7 +70,7 @@ class RRTStar:
                 return False, h
             A = np.array([[p[0], p[1], p[2]], [p[0], p[1], h]])
             B = np.array([[p[0], p[1], p[2] + t], [q[0], q[1], h]])
-            return bool(checker.motions_free(A, B).all()), h
+            return validator.all_free(A, B), h
 
         def propagate(j: int, delta: float) -> None:
             stack = [j]
@@ -111,7 +113,7 @@ class RRTStar:
                     if diff:
                         ok, _ = diff_edge(tree.nodes[j], q_new)
                     else:
-                        ok = checker.motion_free(tree.nodes[j], q_new)
+                        ok = validator.motion_free(tree.nodes[j], q_new)
                     if ok:
                         best_parent, best_cost = j, float(via[o])
                         break
@@ -132,10 +134,7 @@ class RRTStar:
                 better = best_cost + d < tree.cost[cand] - 1e-9
                 cand, d = cand[better], d[better]
                 if len(cand) and not diff:
-                    if len(cand) <= 16 and checker._fast is not None:  # few: the fast path exits early
-                        free = np.array([checker.motion_free(q_new, tree.nodes[j]) for j in cand.tolist()], bool)
-                    else:
-                        free = checker.motions_free(np.repeat(q_new[None], len(cand), 0), tree.nodes[cand])
+                    free = validator.motions_free(np.repeat(q_new[None], len(cand), 0), tree.nodes[cand])
                     cand, d = cand[free], d[free]
                 for j, dj in zip(cand.tolist(), d.tolist()):
                     if j in goal_links and diff:
@@ -144,7 +143,7 @@ class RRTStar:
                         continue
                     if diff:
                         ok, h = diff_edge(q_new, tree.nodes[j])
-                        if not ok or not _children_ok(tree, children, j, h, max_turn, checker):
+                        if not ok or not _children_ok(tree, children, j, h, max_turn, validator):
                             continue
                         tree.nodes[j, 2] = h
                     old = int(tree.parent[j])
@@ -180,7 +179,7 @@ def _is_ancestor(tree: Tree, j: int, i: int) -> bool:
     return False
 
 
-def _children_ok(tree: Tree, children, j: int, h: float, max_turn: float, checker) -> bool:
+def _children_ok(tree: Tree, children, j: int, h: float, max_turn: float, validator) -> bool:
     """With j arriving at heading h, are the first turns of j's children still allowed and free?"""
     kids = children[j]
     if not kids:
@@ -195,4 +194,4 @@ def _children_ok(tree: Tree, children, j: int, h: float, max_turn: float, checke
             return False
         A.append((p[0], p[1], h))
         B.append((p[0], p[1], h + t))
-    return bool(checker.motions_free(np.asarray(A), np.asarray(B)).all())
+    return validator.all_free(np.asarray(A), np.asarray(B))

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ..collision import MotionChecker
+from ..validity import MotionValidator
 from ..model import DIFFERENTIAL
 from .base import PlanningProblem
 from .validity import TURN_EPS
@@ -59,10 +59,10 @@ def _box(points):
 class OmniSpace:
     differential = False
 
-    def __init__(self, problem: PlanningProblem, checker: MotionChecker):
-        self.checker = checker
+    def __init__(self, problem: PlanningProblem, validator: MotionValidator):
+        self.validator = validator
         # theta weighs like the arc the farthest footprint vertex travels
-        self.w = float(problem.options.get("angle_weight", checker.radius))
+        self.w = float(problem.options.get("angle_weight", validator.radius))
         self.bend = float(problem.options.get("bend", 0.0))
         self.translate_fallback = bool(problem.options.get("translate_fallback", True))
         self.translate_first = bool(problem.options.get("translate_first", True))
@@ -137,13 +137,13 @@ class OmniSpace:
         return np.array([a[0] + d[0], a[1] + d[1], _wrap(a[2] + d[2] / self.w)])
 
     def motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
-        return self.checker.motion_free(a, b)
+        return self.validator.motion_free(a, b)
 
     def motions_free(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
-        return self.checker.motions_free(A, B)
+        return self.validator.motions_free(A, B)
 
     def goal_connect(self, q: np.ndarray, goal: np.ndarray) -> bool:
-        return self.checker.motion_free(q, goal)
+        return self.validator.motion_free(q, goal)
 
 
 class DiffSpace:
@@ -151,8 +151,8 @@ class DiffSpace:
 
     differential = True
 
-    def __init__(self, problem: PlanningProblem, checker: MotionChecker):
-        self.checker = checker
+    def __init__(self, problem: PlanningProblem, validator: MotionValidator):
+        self.validator = validator
         mt = problem.robot.kinematics.max_turn
         self.max_turn = math.pi if mt is None else float(mt)
         # metres of distance one radian of turn beyond max-turn costs in the nearest-vertex search
@@ -213,23 +213,36 @@ class DiffSpace:
 
     def motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         A, B, ok = self._motions(a, b)
-        return ok and bool(self.checker.motions_free(A, B).all())
+        return ok and self.validator.all_free(A, B)
 
     def goal_connect(self, q: np.ndarray, goal: np.ndarray) -> bool:
         """Drive from q to the goal's position (turn within max-turn), then the exempt final turn."""
         A, B, ok = self._motions(q, goal, final_theta=goal[2])
-        return ok and bool(self.checker.motions_free(A, B).all())
+        return ok and self.validator.all_free(A, B)
 
 
-def make_space(problem: PlanningProblem, checker: MotionChecker | None = None):
-    checker = checker or make_checker(problem)
+def make_space(problem: PlanningProblem, validator: MotionValidator | None = None):
+    validator = validator or make_validator(problem)
     if problem.robot.kinematics.type == DIFFERENTIAL:
-        return DiffSpace(problem, checker)
-    return OmniSpace(problem, checker)
+        return DiffSpace(problem, validator)
+    return OmniSpace(problem, validator)
 
 
-def make_checker(problem: PlanningProblem) -> MotionChecker:
+def make_validator(problem: PlanningProblem, deadline: float | None = None) -> MotionValidator:
+    """The problem's ``MotionValidator`` (option ``rotation_tolerance``, metres); ``deadline``
+    bounds its preparation (``core.motion.SetupTimeout``)."""
     tol = problem.options.get("rotation_tolerance")
     if tol is None:
-        return MotionChecker(problem.world, problem.robot)
-    return MotionChecker(problem.world, problem.robot, rotation_tolerance=float(tol))
+        return MotionValidator(problem.world, problem.robot, deadline=deadline)
+    return MotionValidator(problem.world, problem.robot, rotation_tolerance=float(tol), deadline=deadline)
+
+
+make_checker = make_validator  # the older name
+
+
+def problem_validator(problem: PlanningProblem, deadline: float | None = None) -> MotionValidator:
+    """The problem's validator, made once (and remade if its world or robot was replaced)."""
+    v = problem.validator
+    if v is None or v.world is not problem.world or v.robot is not problem.robot:
+        v = problem.validator = make_validator(problem, deadline)
+    return v

@@ -1,4 +1,4 @@
-"""Exact continuous motion checks (core.collision.MotionChecker)."""
+"""Exact continuous motion checks (core.motion.MotionChecker)."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,8 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from core import geometry as geo
-from core.collision import ConfigurationChecker, MotionChecker, convex_pieces, motion_free_reference
+from core.collision import ConfigurationChecker, convex_pieces
+from core.motion import MotionChecker, motion_free_reference
 from core.model import Block, Pose, Robot, Wall, World
 
 
@@ -21,7 +22,7 @@ ROBOT = Robot(shape=geo.rectangle(0.6, 0.4))  # half sizes 0.3 x 0.2
 
 def both(world, robot=ROBOT):
     """The plain-Python fast path and the numpy path of the same checker."""
-    return MotionChecker(world, robot), MotionChecker(world, robot, fast_path_limit=-1)
+    return MotionChecker(world, robot), MotionChecker(world, robot, fast_path=False)
 
 
 def test_corner_clip_is_caught():
@@ -155,7 +156,7 @@ def test_translation_is_exact_against_shapely():
 def test_many_blocks_use_the_spatial_index():
     blocks = [geo.square(0.1, (0.5 + 0.3 * i, 0.5 + 0.3 * j)) for i in range(30) for j in range(25)]
     world = room(blocks)
-    mc = MotionChecker(world, Robot(shape=geo.square(0.05)))
-    assert mc.obs_tree is not None and mc._fast is None  # STRtree + numpy path
-    assert mc.motion_free((0.65, 0.2, 0.0), (0.65, 7.8, 0.0))  # along a free lane
-    assert not mc.motion_free((0.65, 0.65, 0.0), (0.95, 0.95, 0.0))
+    for mc in both(world, Robot(shape=geo.square(0.05))):
+        assert mc.obs_tree is not None  # the STRtree broad phase, on both paths
+        assert mc.motion_free((0.65, 0.2, 0.0), (0.65, 7.8, 0.0))  # along a free lane
+        assert not mc.motion_free((0.65, 0.65, 0.0), (0.95, 0.95, 0.0))

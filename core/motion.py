@@ -1,0 +1,495 @@
+"""Exact continuous checks of robot *motions* (configurations: ``core.collision``).
+
+A *motion* moves the robot from pose a to pose b with x, y and theta changing together,
+linearly (theta the shorter way round).  ``MotionChecker`` answers whether every pose along it
+is free -- continuously, not at samples:
+
+* The footprint and every obstacle are split into convex pieces (a non-convex polygon is
+  triangulated and the triangles merged greedily while the union stays convex).
+* Pure translation: the area swept by a convex piece is exactly the convex hull of the piece
+  at both ends, so the check is exact.
+* Rotation (alone or with translation): the motion is cut into S sub-motions of rotation
+  dtheta each.  Along a sub-motion every vertex v deviates from the chord between its two end
+  positions by at most |v| * dtheta**2 / 8 (interpolation error bound: f(0) = f(1) = 0 and
+  |f''| = dtheta**2 |v|), so the convex piece stays inside its end hull grown by
+  delta = r * dtheta**2 / 8 (r = the piece's largest vertex radius).  S is chosen so that
+  delta <= ``rotation_tolerance``.  This is provably conservative.
+* Convex hull vs convex obstacle: separating axis test (exact for two convex polygons) over
+  the hull's candidate edge normals (every edge of both end pieces and every vertex-to-vertex
+  bridge, a superset of the hull's edges) and the obstacle's edge normals, with the margin
+  delta.  Touching a block is a collision (gap must exceed delta + EPS); touching the wall is
+  allowed.
+* Wall containment: a convex wall is a set of half-planes; a non-convex wall is checked
+  through the convex pieces of (bounding box minus wall), where touching is allowed.
+
+Everything is numpy-vectorised over sub-motions, footprint pieces and obstacle pieces, with an
+axis-aligned bounding-box broad phase (an STRtree for many obstacle pieces).
+
+"""
+from __future__ import annotations
+
+import math as _math
+import time as _time
+
+import numpy as _np
+import shapely
+
+from . import geometry as geo
+from .collision import DEFAULT_ROTATION_TOLERANCE, MOTION_EPS, ConfigurationChecker, _convex_decomposition, convex_pieces
+from .model import Pose, Robot, World
+
+#: more convex obstacle pieces than this: the broad phase queries an STRtree
+BROAD_PHASE_MIN = 24
+#: batches of at most this many motions go through the one-motion path (early exits)
+FAST_BATCH = 8
+
+
+class SetupTimeout(Exception):
+    """Preparing the checks took longer than the deadline given."""
+
+
+def _pad(polys: list[list[tuple[float, float]]]) -> _np.ndarray:
+    """Polygons as an (N, K, 2) array, shorter ones padded by repeating their last vertex (a
+    repeated vertex changes no projection)."""
+    k = max(len(p) for p in polys)
+    out = _np.empty((len(polys), k, 2))
+    for i, p in enumerate(polys):
+        a = _np.asarray(p, dtype=float)
+        out[i, : len(a)] = a
+        out[i, len(a):] = a[-1]
+    return out
+
+
+def _unit_normals(edges: _np.ndarray) -> _np.ndarray:
+    """Unit normals of edge vectors (..., 2); a zero edge gets the axis (1, 0) (any unit axis is a
+    valid separating-axis candidate, so this never makes a check unsafe)."""
+    n = _np.stack([-edges[..., 1], edges[..., 0]], axis=-1)
+    norm = _np.sqrt(n[..., 0] ** 2 + n[..., 1] ** 2)
+    bad = norm < 1e-300
+    norm = _np.where(bad, 1.0, norm)
+    n = n / norm[..., None]
+    if bad.any():
+        n[bad] = (1.0, 0.0)
+    return n
+
+
+class MotionChecker(ConfigurationChecker):
+    """Exact (translation) / provably conservative (rotation) continuous collision checks of
+    robot motions, vectorised with numpy.
+
+    ``motion_free(a, b)`` for one omnidirectional motion between poses (tuples or ``Pose``),
+    ``motions_free(A, B)`` for many at once ((N, 3) arrays).
+    """
+
+    def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
+                 fast_path: bool = True, deadline: float | None = None):
+        def in_time():  # set-up (the convex decomposition) is bounded by the caller's deadline too
+            if deadline is not None and _time.perf_counter() >= deadline:
+                raise SetupTimeout("the time limit ran out while preparing the world")
+
+        super().__init__(world, robot)
+        self.rotation_tolerance = float(rotation_tolerance)
+        # --- the robot's convex pieces (robot frame)
+        pieces = convex_pieces(robot.shape)
+        self.robot_pieces = _pad(pieces)  # (R, K, 2)
+        self.piece_radius = _np.sqrt((self.robot_pieces ** 2).sum(-1)).max(-1)  # (R,)
+        self.radius = float(self.piece_radius.max())
+        # largest rotation per sub-motion so that r * dtheta^2 / 8 <= tolerance
+        self.max_dtheta = min(_math.pi / 4, _math.sqrt(8.0 * self.rotation_tolerance / max(self.radius, 1e-12)))
+        # --- obstacles: blocks (strict) and, for a non-convex wall, the pieces outside it (touching allowed)
+        obs: list[list[tuple[float, float]]] = []
+        strict: list[bool] = []
+        for b in world.blocks:
+            in_time()
+            for p in convex_pieces(b.points):
+                obs.append(p)
+                strict.append(True)
+        in_time()
+        wall_pts = [(float(x), float(y)) for x, y in world.wall.points]
+        wa = _np.asarray(wall_pts)
+        self.wall_box = (wa[:, 0].min(), wa[:, 1].min(), wa[:, 0].max(), wa[:, 1].max())
+        self.wall_convex = geo.is_convex(wall_pts)
+        if self.wall_convex:
+            ring = wa if geo.signed_area(wall_pts) > 0 else wa[::-1]
+            e = _np.roll(ring, -1, axis=0) - ring
+            # outward normals of a counter-clockwise ring: (ey, -ex)
+            n = _np.stack([e[:, 1], -e[:, 0]], axis=1)
+            keep = _np.hypot(n[:, 0], n[:, 1]) > 1e-15
+            n, ring = n[keep], ring[keep]
+            n = n / _np.hypot(n[:, 0], n[:, 1])[:, None]
+            self.wall_normals = n  # (E, 2): inside means n . p <= c
+            self.wall_offsets = (n * ring).sum(1)  # (E,)
+        else:
+            margin = 2.0 * self.radius + 1.0
+            x0, y0, x1, y1 = self.wall_box
+            outside = shapely.box(x0 - margin, y0 - margin, x1 + margin, y1 + margin).difference(self.wall)
+            for part in shapely.get_parts(outside):
+                for p in _convex_decomposition(part):
+                    obs.append(p)
+                    strict.append(False)
+        self.n_obstacles = len(obs)
+        self.obs_tree = None
+        if obs:
+            self.obs = _pad(obs)  # (B, M, 2)
+            self.obs_axes = _unit_normals(_np.roll(self.obs, -1, axis=1) - self.obs)  # (B, M, 2)
+            proj = _np.einsum("bmj,bkj->bmk", self.obs_axes, self.obs)
+            self.obs_self_min = proj.min(-1)  # (B, M)
+            self.obs_self_max = proj.max(-1)
+            self.obs_strict = _np.asarray(strict, dtype=bool)
+            self.obs_box = _np.stack([self.obs[..., 0].min(1), self.obs[..., 1].min(1),
+                                      self.obs[..., 0].max(1), self.obs[..., 1].max(1)], axis=1)
+            # the broad phase of both paths: an STRtree over the pieces' boxes, queried with the box a
+            # motion (or a batch of sub-motion hulls) sweeps, so a check's cost does not grow with
+            # the world (a few pieces: a plain loop is cheaper than a query)
+            self.obs_tree = shapely.STRtree(shapely.box(*self.obs_box.T)) if len(obs) > BROAD_PHASE_MIN else None
+        else:
+            self.obs_tree = None
+        self.checks = 0  # motions checked (statistics)
+        # one motion at a time: plain Python with early exits over the few pieces near the motion
+        # is faster than numpy; ``fast_path=False`` forces the numpy path (the tests compare both)
+        self._fast = _FastPath(self) if fast_path else None
+
+    # ------------------------------------------------------------------ configurations
+    def poses_free(self, poses) -> _np.ndarray:
+        """Vectorised ``is_free`` over an (N, 3) array of (x, y, theta)."""
+        p = _np.asarray(poses, dtype=float).reshape(-1, 3)
+        return self.motions_free(p, p)
+
+    def pose_free(self, pose) -> bool:
+        q = _as3(pose)
+        return bool(self.motions_free(q[None], q[None])[0])
+
+    # ------------------------------------------------------------------ motions
+    def motion_free(self, a, b) -> bool:
+        """Is the omnidirectional motion from pose ``a`` to pose ``b`` free (continuously)?"""
+        if self._fast is not None:
+            self.checks += 1
+            if isinstance(a, Pose):
+                a = (a.x, a.y, a.theta)
+            if isinstance(b, Pose):
+                b = (b.x, b.y, b.theta)
+            return self._fast.motion_free(float(a[0]), float(a[1]), float(a[2]), float(b[0]), float(b[1]), float(b[2]))
+        return bool(self._motions_free(_as3(a)[None], _as3(b)[None])[0])
+
+    def rotation_free(self, x: float, y: float, theta0: float, theta1: float) -> bool:
+        """Turning in place at (x, y) from ``theta0`` to ``theta1`` the shorter way round."""
+        return self.motion_free((x, y, theta0), (x, y, theta1))
+
+    def all_free(self, A, B) -> bool:
+        """Are all motions A[i] -> B[i] free?  (Stops at the first that is not, for a few motions.)"""
+        A = _np.asarray(A, dtype=float).reshape(-1, 3)
+        B = _np.asarray(B, dtype=float).reshape(-1, 3)
+        if self._fast is not None and len(A) <= FAST_BATCH:
+            f = self._fast.motion_free
+            self.checks += len(A)
+            return all(f(*a, *b) for a, b in zip(A.tolist(), B.tolist()))
+        return bool(self._motions_free(A, B).all())
+
+    def motions_free(self, A, B) -> _np.ndarray:
+        """For (N, 3) arrays of start and end poses: which motions are free (bool (N,))."""
+        A = _np.asarray(A, dtype=float).reshape(-1, 3)
+        B = _np.asarray(B, dtype=float).reshape(-1, 3)
+        if self._fast is not None and 0 < len(A) <= FAST_BATCH:
+            f = self._fast.motion_free
+            self.checks += len(A)
+            return _np.array([f(*a, *b) for a, b in zip(A.tolist(), B.tolist())], dtype=bool)
+        return self._motions_free(A, B)
+
+    def _motions_free(self, A: _np.ndarray, B: _np.ndarray) -> _np.ndarray:
+        n = len(A)
+        self.checks += n
+        if n == 0:
+            return _np.zeros(0, dtype=bool)
+        dth = (B[:, 2] - A[:, 2] + _math.pi) % (2 * _math.pi) - _math.pi
+        S = _np.maximum(1, _np.ceil(_np.abs(dth) / self.max_dtheta - 1e-12)).astype(int)
+        # sub-motions: motion index, t0, t1
+        if S.max() == 1:
+            mi = _np.arange(n)
+            P0, P1, sub_dth = A, _np.column_stack([B[:, :2], A[:, 2] + dth]), dth
+        else:
+            mi = _np.repeat(_np.arange(n), S)
+            first = _np.cumsum(S) - S
+            k = _np.arange(len(mi)) - first[mi]
+            t0 = k / S[mi]
+            t1 = (k + 1) / S[mi]
+            D = _np.column_stack([B[:, :2] - A[:, :2], dth])[mi]
+            P0 = A[mi] + D * t0[:, None]
+            P1 = A[mi] + D * t1[:, None]
+            sub_dth = D[:, 2] / S[mi]
+        return ~_np.bincount(mi, weights=self._sub_collides(P0, P1, sub_dth), minlength=n).astype(bool)
+
+    # ------------------------------------------------------------------ the core
+    def _place(self, P: _np.ndarray) -> _np.ndarray:
+        """Robot pieces at poses P (T, 3) -> (T, R, K, 2)."""
+        c, s = _np.cos(P[:, 2]), _np.sin(P[:, 2])
+        px, py = self.robot_pieces[None, :, :, 0], self.robot_pieces[None, :, :, 1]
+        x = P[:, 0, None, None] + c[:, None, None] * px - s[:, None, None] * py
+        y = P[:, 1, None, None] + s[:, None, None] * px + c[:, None, None] * py
+        return _np.stack([x, y], axis=-1)
+
+    def _sub_collides(self, P0: _np.ndarray, P1: _np.ndarray, sub_dth: _np.ndarray) -> _np.ndarray:
+        """Per sub-motion: 1.0 when it may collide, else 0.0."""
+        T = len(P0)
+        V0 = self._place(P0)  # (T, R, K, 2)
+        V1 = self._place(P1)
+        R, K = V0.shape[1], V0.shape[2]
+        H = _np.concatenate([V0, V1], axis=2)  # (T, R, 2K, 2): the hull's points
+        delta = (self.piece_radius[None, :] * (sub_dth[:, None] ** 2) / 8.0)  # (T, R)
+        out = _np.zeros(T)
+        # --- wall
+        hx, hy = H[..., 0], H[..., 1]
+        x0, y0, x1, y1 = self.wall_box
+        d = delta[..., None] - MOTION_EPS
+        outside = ((hx - x0 < d) | (x1 - hx < d) | (hy - y0 < d) | (y1 - hy < d)).any(axis=(1, 2))
+        if self.wall_convex:
+            # every hull point at least delta inside every wall half-plane
+            slack = self.wall_offsets[None, None, None, :] - _np.einsum("trvj,ej->trve", H, self.wall_normals)
+            outside |= (slack < d[..., None]).any(axis=(1, 2, 3))
+        out[outside] = 1.0
+        if self.n_obstacles == 0:
+            return out
+        # --- broad phase: hull boxes (grown by delta) against obstacle boxes
+        hb = _np.stack([hx.min(-1) - delta, hy.min(-1) - delta, hx.max(-1) + delta, hy.max(-1) + delta], axis=-1)
+        hb = hb.reshape(T * R, 4)
+        if self.obs_tree is not None:
+            hi, bi = self.obs_tree.query(shapely.box(*hb.T), predicate="intersects")
+        else:
+            ob = self.obs_box
+            hit = ((hb[:, None, 0] <= ob[None, :, 2]) & (ob[None, :, 0] <= hb[:, None, 2])
+                   & (hb[:, None, 1] <= ob[None, :, 3]) & (ob[None, :, 1] <= hb[:, None, 3]))
+            hi, bi = _np.nonzero(hit)
+        if len(hi) == 0:
+            return out
+        keep = out[hi // R] == 0
+        hi, bi = hi[keep], bi[keep]
+        if len(hi) == 0:
+            return out
+        # --- narrow phase: separating axes on the candidate pairs
+        ti = hi // R
+        Hf = H.reshape(T * R, 2 * K, 2)
+        V0f, V1f = V0.reshape(T * R, K, 2), V1.reshape(T * R, K, 2)
+        uniq, inv = _np.unique(hi, return_inverse=True)
+        # candidate axes of each hull: end-piece edges; for moving hulls also every bridge
+        e0 = _np.roll(V0f[uniq], -1, axis=1) - V0f[uniq]
+        # (the bridges V1[j] - V0[i] include every hull edge that joins the two ends; for a pure
+        # translation they include the motion direction itself, so the test is exact)
+        bridges = (V1f[uniq][:, None, :, :] - V0f[uniq][:, :, None, :]).reshape(len(uniq), K * K, 2)
+        e1 = _np.roll(V1f[uniq], -1, axis=1) - V1f[uniq]
+        edges = _np.concatenate([e0, e1, bridges], axis=1)
+        axes = _unit_normals(edges)  # (U, A, 2)
+        hp = _np.einsum("uaj,uvj->uav", axes, Hf[uniq])
+        h_min, h_max = hp.min(-1), hp.max(-1)  # (U, A)
+        ax = axes[inv]  # (P, A, 2)
+        op = _np.einsum("paj,pmj->pam", ax, self.obs[bi])
+        gap1 = _np.maximum(op.min(-1) - h_max[inv], h_min[inv] - op.max(-1)).max(-1)  # (P,)
+        hp2 = _np.einsum("pmj,pvj->pmv", self.obs_axes[bi], Hf[hi])
+        gap2 = _np.maximum(self.obs_self_min[bi] - hp2.max(-1), hp2.min(-1) - self.obs_self_max[bi]).max(-1)
+        gap = _np.maximum(gap1, gap2)
+        dl = delta.reshape(T * R)[hi]
+        strict = self.obs_strict[bi]
+        bad = _np.where(strict, gap <= dl + MOTION_EPS, gap < dl - MOTION_EPS)
+        if bad.any():
+            out[_np.unique(ti[bad])] = 1.0
+        return out
+
+
+_box = shapely.box
+
+
+def _as3(p) -> _np.ndarray:
+    if isinstance(p, Pose):
+        return _np.array([p.x, p.y, p.theta], dtype=float)
+    return _np.asarray(p, dtype=float).reshape(3)
+
+
+def motion_free_reference(world: World, robot: Robot, a, b, *, samples_per_radian: float = 200.0) -> bool:
+    """A slow, independent cross-check with shapely (used by the tests): translations by the
+    exact swept hull of each convex piece; rotations by hulls of many small sub-motions grown by
+    the arc bound."""
+    a, b = _as3(a), _as3(b)
+    wall = geo.to_shapely(world.wall.points)
+    blocks = [geo.to_shapely(x.points) for x in world.blocks]
+    dth = (b[2] - a[2] + _math.pi) % (2 * _math.pi) - _math.pi
+    n = max(1, int(_math.ceil(abs(dth) * samples_per_radian)))
+    pieces = convex_pieces(robot.shape)
+    for k in range(n):
+        p0 = a + (_np.array([*(b[:2] - a[:2]), dth])) * (k / n)
+        p1 = a + (_np.array([*(b[:2] - a[:2]), dth])) * ((k + 1) / n)
+        for piece in pieces:
+            r = max(_math.hypot(x, y) for x, y in piece)
+            delta = r * (dth / n) ** 2 / 8.0
+            pts = geo.place(piece, *p0) + geo.place(piece, *p1)
+            hull = shapely.MultiPoint(pts).convex_hull
+            if delta > 0:
+                hull = hull.buffer(delta * 1.01, join_style="mitre", mitre_limit=10.0)
+            if not wall.covers(hull):
+                return False
+            if any(hull.intersects(blk) for blk in blocks):
+                return False
+    return True
+
+
+class _FastPath:
+    """The same checks as ``MotionChecker._sub_collides`` for one motion at a time, in plain
+    Python with early exits (faster than numpy for one motion against a few obstacles)."""
+
+    def __init__(self, mc: "MotionChecker"):
+        self.max_dtheta = mc.max_dtheta
+        # the capsule radius: the robot radius plus the largest rotation margin
+        self.radius = float(mc.radius) + mc.rotation_tolerance + 1e-6
+        self.pieces = []
+        for piece, r in zip(convex_pieces(mc.robot.shape), mc.piece_radius):
+            pts = [(float(x), float(y)) for x, y in piece]
+            normals = []
+            for i in range(len(pts)):
+                ex, ey = pts[(i + 1) % len(pts)][0] - pts[i][0], pts[(i + 1) % len(pts)][1] - pts[i][1]
+                n = _math.hypot(ex, ey)
+                if n > 1e-15:
+                    normals.append((-ey / n, ex / n))
+            self.pieces.append((pts, normals, float(r)))
+        self.wall_convex = mc.wall_convex
+        self.wall_box = tuple(float(v) for v in mc.wall_box)
+        self.halfplanes = ([(float(n[0]), float(n[1]), float(c)) for n, c in zip(mc.wall_normals, mc.wall_offsets)]
+                           if mc.wall_convex else [])
+        self.obstacles = []
+        self.tree = mc.obs_tree
+        if mc.n_obstacles:
+            for b in range(mc.n_obstacles):
+                verts = [(float(x), float(y)) for x, y in mc.obs[b]]
+                axes = [(float(ax), float(ay), float(lo), float(hi)) for (ax, ay), lo, hi in
+                        zip(mc.obs_axes[b], mc.obs_self_min[b], mc.obs_self_max[b])]
+                x0, y0, x1, y1 = (float(v) for v in mc.obs_box[b])
+                aligned = all(abs(ax * ay) < 1e-15 for ax, ay, _, _ in axes)
+                # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
+                self.obstacles.append((x0, y0, x1, y1, verts, [] if aligned else axes, bool(mc.obs_strict[b])))
+
+    def motion_free(self, ax: float, ay: float, at: float, bx: float, by: float, bt: float) -> bool:
+        dth = (bt - at + _math.pi) % (2 * _math.pi) - _math.pi
+        S = max(1, int(_math.ceil(abs(dth) / self.max_dtheta - 1e-12)))
+        dx, dy = bx - ax, by - ay
+        eps = MOTION_EPS
+        # the whole motion stays within the robot radius R of the reference point's segment (a
+        # capsule): obstacles whose box misses the capsule's box are out of the question, and a
+        # capsule inside the convex wall needs no wall test
+        R = self.radius
+        cx0, cx1 = min(ax, bx) - R, max(ax, bx) + R
+        cy0, cy1 = min(ay, by) - R, max(ay, by) + R
+        if self.tree is None:
+            relevant = [o for o in self.obstacles if not (cx1 < o[0] or o[2] < cx0 or cy1 < o[1] or o[3] < cy0)]
+        else:
+            obstacles = self.obstacles
+            relevant = [obstacles[i] for i in self.tree.query(_box(cx0, cy0, cx1, cy1)).tolist()]
+        wx0, wy0, wx1, wy1 = self.wall_box
+        check_wall = True
+        if self.wall_convex:
+            lim_ok = True
+            for nx, ny, c in self.halfplanes:
+                lim = c - R - eps
+                if nx * ax + ny * ay > lim or nx * bx + ny * by > lim:
+                    lim_ok = False
+                    break
+            check_wall = not lim_ok
+        elif cx0 > wx0 and cy0 > wy0 and cx1 < wx1 and cy1 < wy1:
+            check_wall = False  # the pieces outside a non-convex wall are in ``relevant``
+        if not relevant and not check_wall:
+            return True
+        sub = dth / S
+        if S > 1 and not self._sub_free(bx, by, bt, bx, by, bt, 0.0, 0.0, 0.0, relevant, check_wall):
+            return False  # the end pose first: a cheap, frequent reason to fail
+        for k in range(S):
+            t0, t1 = k / S, (k + 1) / S
+            if not self._sub_free(ax + dx * t0, ay + dy * t0, at + dth * t0, ax + dx * t1, ay + dy * t1,
+                                  at + dth * t1, sub, dx / S, dy / S, relevant, check_wall):
+                return False
+        return True
+
+    def _sub_free(self, x0, y0, th0, x1, y1, th1, sub, ddx, ddy, relevant, check_wall) -> bool:
+        """One sub-motion (rotation ``sub``, translation (ddx, ddy)) against the relevant obstacles."""
+        cos, sin, hypot = _math.cos, _math.sin, _math.hypot
+        eps = MOTION_EPS
+        wx0, wy0, wx1, wy1 = self.wall_box
+        c0, s0 = cos(th0), sin(th0)
+        c1, s1 = (cos(th1), sin(th1)) if sub != 0.0 else (c0, s0)
+        for pts, normals, r in self.pieces:
+            delta = r * sub * sub / 8.0
+            V0 = [(x0 + c0 * px - s0 * py, y0 + s0 * px + c0 * py) for px, py in pts]
+            if sub == 0.0:
+                V1 = [(x + ddx, y + ddy) for x, y in V0] if (ddx or ddy) else []
+            else:
+                V1 = [(x1 + c1 * px - s1 * py, y1 + s1 * px + c1 * py) for px, py in pts]
+            H = V0 + V1
+            xs = [p[0] for p in H]
+            ys = [p[1] for p in H]
+            hx0, hx1, hy0, hy1 = min(xs) - delta, max(xs) + delta, min(ys) - delta, max(ys) + delta
+            if check_wall:
+                if hx0 < wx0 - eps or hy0 < wy0 - eps or hx1 > wx1 + eps or hy1 > wy1 + eps:
+                    return False
+                for nx, ny, c in self.halfplanes:
+                    lim = c - delta + eps
+                    for x, y in H:
+                        if nx * x + ny * y > lim:
+                            return False
+            hull_axes = None
+            for ox0, oy0, ox1, oy1, verts, oaxes, strict in relevant:
+                if hx1 < ox0 or ox1 < hx0 or hy1 < oy0 or oy1 < hy0:
+                    continue
+                need = delta + eps if strict else delta - eps
+                if not oaxes:  # axis-aligned: hx0.. already include delta
+                    if strict:
+                        if ox0 - hx1 > eps or hx0 - ox1 > eps or oy0 - hy1 > eps or hy0 - oy1 > eps:
+                            continue
+                    elif ox0 - hx1 >= -eps or hx0 - ox1 >= -eps or oy0 - hy1 >= -eps or hy0 - oy1 >= -eps:
+                        continue
+                separated = False
+                # the obstacle's own axes first (they often separate at once)
+                for ux, uy, lo, hi in oaxes:
+                    pmin = pmax = ux * H[0][0] + uy * H[0][1]
+                    for x, y in H:
+                        v = ux * x + uy * y
+                        if v < pmin:
+                            pmin = v
+                        elif v > pmax:
+                            pmax = v
+                    g = max(lo - pmax, pmin - hi)
+                    if (g > need) if strict else (g >= need):
+                        separated = True
+                        break
+                if separated:
+                    continue
+                if hull_axes is None:
+                    hull_axes = []
+                    for nx, ny in normals:
+                        hull_axes.append((c0 * nx - s0 * ny, s0 * nx + c0 * ny))
+                    if sub != 0.0:
+                        for nx, ny in normals:
+                            hull_axes.append((c1 * nx - s1 * ny, s1 * nx + c1 * ny))
+                        bridges = [(q[0] - p[0], q[1] - p[1]) for p in V0 for q in V1]
+                    else:
+                        bridges = [(ddx, ddy)]
+                    for ex, ey in bridges:
+                        n = hypot(ex, ey)
+                        if n > 1e-15:
+                            hull_axes.append((-ey / n, ex / n))
+                for ux, uy in hull_axes:
+                    hmin = hmax = ux * H[0][0] + uy * H[0][1]
+                    for x, y in H:
+                        v = ux * x + uy * y
+                        if v < hmin:
+                            hmin = v
+                        elif v > hmax:
+                            hmax = v
+                    omin = omax = ux * verts[0][0] + uy * verts[0][1]
+                    for x, y in verts:
+                        v = ux * x + uy * y
+                        if v < omin:
+                            omin = v
+                        elif v > omax:
+                            omax = v
+                    g = max(omin - hmax, hmin - omax)
+                    if (g > need) if strict else (g >= need):
+                        separated = True
+                        break
+                if not separated:
+                    return False
+        return True
+
