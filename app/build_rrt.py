@@ -48,7 +48,7 @@ from PySide6.QtWidgets import (
 from core.collision import ConfigurationChecker
 from core.engine import MobileRobotEngine
 from core.model import Path, Pose
-from core.planning.base import PlanningProblem, PlanResult
+from core.planning.base import DEFAULT_PLANNER, PlanningProblem, PlanResult
 from core.project import atomic_write, path_to_xml
 
 from .bridge import bridge_for
@@ -251,12 +251,15 @@ class BuildRRTWindow(QMainWindow):
         form = QFormLayout(params)
         self.planner_combo = QComboBox()
         self.planner_combo.addItems(list(self.planners))
+        if DEFAULT_PLANNER in self.planners:
+            self.planner_combo.setCurrentText(DEFAULT_PLANNER)
         self.step_spin = QDoubleSpinBox()
-        self.step_spin.setRange(0.01, 100.0)
+        self.step_spin.setRange(0.0, 100.0)  # 0: auto, the core's default step for the world
+        self.step_spin.setSpecialValueText("auto (a fifth of the world)")
         self.step_spin.setDecimals(3)
         self.step_spin.setSingleStep(0.05)
         self.step_spin.setSuffix(" m")
-        self.step_spin.setValue(PlanningProblem.step)
+        self.step_spin.setValue(PlanningProblem.step or 0.0)
         self.bias_spin = QDoubleSpinBox()
         self.bias_spin.setRange(0.0, 1.0)
         self.bias_spin.setDecimals(2)
@@ -265,7 +268,7 @@ class BuildRRTWindow(QMainWindow):
         self.iter_spin = QSpinBox()
         self.iter_spin.setRange(1, 10_000_000)
         self.iter_spin.setSingleStep(1000)
-        self.iter_spin.setValue(PlanningProblem.max_iterations)
+        self.iter_spin.setValue(PlanningProblem.max_iterations or 10_000_000)
         self.time_spin = QDoubleSpinBox()
         self.time_spin.setRange(0.1, 3600.0)
         self.time_spin.setDecimals(1)
@@ -496,7 +499,7 @@ class BuildRRTWindow(QMainWindow):
         return PlanningProblem(
             world=copy.deepcopy(self.engine.world), robot=copy.deepcopy(self.engine.robot),
             start=self.start_editor.pose(), goal=self.goal_editor.pose(), seed=self.seed_spin.value(),
-            step=self.step_spin.value(), goal_bias=self.bias_spin.value(),
+            step=self.step_spin.value() or None, goal_bias=self.bias_spin.value(),
             max_iterations=self.iter_spin.value(), timeout=self.time_spin.value())
 
     # ================================================================== generate / abort

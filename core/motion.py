@@ -353,12 +353,15 @@ class _FastPath:
                            if mc.wall_convex else [])
         self.obstacles = []
         self.tree = mc.obs_tree
+        self.circles = []  # per piece: (centre x, centre y, radius) of a circle around it
         if mc.n_obstacles:
             for b in range(mc.n_obstacles):
                 verts = [(float(x), float(y)) for x, y in mc.obs[b]]
                 axes = [(float(ax), float(ay), float(lo), float(hi)) for (ax, ay), lo, hi in
                         zip(mc.obs_axes[b], mc.obs_self_min[b], mc.obs_self_max[b])]
                 x0, y0, x1, y1 = (float(v) for v in mc.obs_box[b])
+                ccx, ccy = (x0 + x1) / 2, (y0 + y1) / 2
+                self.circles.append((ccx, ccy, max(_math.hypot(x - ccx, y - ccy) for x, y in verts) + 1e-9))
                 aligned = all(abs(ax * ay) < 1e-15 for ax, ay, _, _ in axes)
                 # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
                 self.obstacles.append((x0, y0, x1, y1, verts, [] if aligned else axes, bool(mc.obs_strict[b])))
@@ -378,7 +381,27 @@ class _FastPath:
             relevant = [o for o in self.obstacles if not (cx1 < o[0] or o[2] < cx0 or cy1 < o[1] or o[3] < cy0)]
         else:
             obstacles = self.obstacles
-            relevant = [obstacles[i] for i in self.tree.query(_box(cx0, cy0, cx1, cy1)).tolist()]
+            hits = self.tree.query(_box(cx0, cy0, cx1, cy1)).tolist()
+            L2 = dx * dx + dy * dy
+            if L2 > 4.0 * R * R and len(hits) > 2:
+                # a long motion: keep the pieces whose bounding circle comes within R of the
+                # reference point's segment (the capsule; its box is much larger when diagonal)
+                circles = self.circles
+                near = []
+                for i in hits:
+                    ox, oy, orad = circles[i]
+                    t = ((ox - ax) * dx + (oy - ay) * dy) / L2
+                    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                    ex, ey = ax + t * dx - ox, ay + t * dy - oy
+                    lim = R + orad
+                    d2 = ex * ex + ey * ey
+                    if d2 <= lim * lim:
+                        near.append((d2 - orad * orad, i))
+                # the pieces nearest the segment first: a colliding motion exits sooner
+                near.sort()
+                relevant = [obstacles[i] for _, i in near]
+            else:
+                relevant = [obstacles[i] for i in hits]
         wx0, wy0, wx1, wy1 = self.wall_box
         check_wall = True
         if self.wall_convex:

@@ -12,29 +12,33 @@ import os
 import sys
 import time
 
-from ..planning import PLANNERS, PlanningProblem, optimise, plan
+from ..planning import DEFAULT_PLANNER, PLANNERS, PlanningProblem, optimise, plan
 from ..planning.validity import path_length
 from ..project import atomic_write, path_to_xml
 from .check import load_or_report
 
-DEFAULTS = {"seed": 0, "step": 0.5, "goal_bias": 0.1, "max_iterations": 20_000, "timeout": 10.0, "rrpc_errors": 50}
+DEFAULTS = {"seed": 0, "step": None, "goal_bias": 0.1, "max_iterations": None, "timeout": 10.0, "rrpc_errors": 50}
 
 
 def register(sub) -> None:
     p = sub.add_parser("plan", help="plan a path from the robot's start to its goal (exit 0 found, 1 not found)")
     p.add_argument("project", metavar="PROJECT", help=".mrp file or unpacked project folder")
-    p.add_argument("--planner", choices=PLANNERS, default="rrt", help="planner (default rrt)")
+    p.add_argument("--planner", choices=PLANNERS, default=DEFAULT_PLANNER, help=f"planner (default {DEFAULT_PLANNER})")
     p.add_argument("--seed", type=int, default=DEFAULTS["seed"],
                    help="random seed, any integer: the same seed gives the same path")
-    p.add_argument("--step", type=float, default=DEFAULTS["step"], metavar="METRES", help="RRT step (default 0.5 m)")
+    p.add_argument("--step", type=float, default=DEFAULTS["step"], metavar="METRES",
+                   help="RRT step (default: a fifth of the diagonal of the wall's bounding box)")
     p.add_argument("--goal-bias", type=float, default=DEFAULTS["goal_bias"], metavar="P",
                    help="probability of steering towards the goal (default 0.1)")
-    p.add_argument("--max-iterations", type=int, default=DEFAULTS["max_iterations"], metavar="N")
+    p.add_argument("--max-iterations", type=int, default=DEFAULTS["max_iterations"], metavar="N",
+                   help="iteration limit (default none: the time limit decides)")
     p.add_argument("--timeout", type=float, default=DEFAULTS["timeout"], metavar="SECONDS",
                    help="time limit of the whole command (default 10 s)")
     p.add_argument("--optimize", choices=("rrpc", "none"), default="rrpc", help="optimise the path (default rrpc)")
     p.add_argument("--rrpc-errors", type=int, default=DEFAULTS["rrpc_errors"], metavar="N",
                    help="RRPC's E_max: failed removals that end a pass (default 50)")
+    p.add_argument("--no-shorten", dest="shorten", action="store_false",
+                   help="after RRPC, do not pull an omnidirectional path taut (SHORTEN, on by default)")
     p.add_argument("--out", metavar="PATH.xml", help="write the path as path.xml")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -60,11 +64,11 @@ def _usage(message: str) -> int:
 
 
 def _check_args(args) -> str | None:
-    if not (math.isfinite(args.step) and args.step > 0):
+    if args.step is not None and not (math.isfinite(args.step) and args.step > 0):
         return "--step must be a positive number of metres"
     if not (math.isfinite(args.goal_bias) and 0 <= args.goal_bias <= 1):
         return "--goal-bias must be between 0 and 1"
-    if args.max_iterations < 1:
+    if args.max_iterations is not None and args.max_iterations < 1:
         return "--max-iterations must be at least 1"
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         return "--timeout must be a positive number of seconds"
@@ -130,7 +134,8 @@ def run(args) -> int:
     path = result.path
     optimize_time = 0.0
     if result.found and args.optimize == "rrpc":
-        opt = optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed, deadline=deadline)
+        opt = optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed, deadline=deadline,
+                       shorten=getattr(args, "shorten", True))
         path, optimize_time = opt.path, opt.time
         path.planner, path.seed = result.planner, args.seed
     if result.found and args.out:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import threading
 
-from .base import (STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATIONS, STOP_REASONS, STOP_TIMEOUT, Planner,
+from .base import (DEFAULT_PLANNER, STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATIONS, STOP_REASONS, STOP_TIMEOUT, Planner,
                    PlanningProblem, PlanResult, Progress, ProgressCallback)
 from .rrpc import REFINED, TURN_AWARE, RrpcResult, rrpc
 from .rrt import RRT
@@ -43,22 +43,42 @@ def get_planner(name: str) -> Planner:
         raise ValueError(f"unknown planner {name!r} (one of {', '.join(PLANNERS)})") from None
 
 
-def plan(problem: PlanningProblem, planner_name: str = "rrt", progress: ProgressCallback | None = None,
+def plan(problem: PlanningProblem, planner_name: str = DEFAULT_PLANNER, progress: ProgressCallback | None = None,
          abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult:
     """Plan with the named planner; see ``PlanResult`` for what comes back."""
     return get_planner(planner_name).solve(problem, progress=progress, abort=abort, report_interval=report_interval)
 
 
 def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, abort=None,
-             deadline: float | None = None):
+             deadline: float | None = None, shorten: bool = True):
     """RRPC as the studio and ``mrs`` run it: the thesis's passes, plus for a turn-limited
     (differential) robot the turn-aware extension (``TURN_AWARE``), which is never worse and
-    removes about twice as many configurations there (``docs/benchmarks.md``).  ``abort`` and
-    ``deadline`` (a ``time.perf_counter()`` value) end it early with a valid path."""
-    extra = TURN_AWARE if problem.robot.kinematics.is_differential else {}
-    return rrpc(problem, path, e_max=e_max, seed=seed, abort=abort, deadline=deadline, **extra)
+    removes about twice as many configurations there (``docs/benchmarks.md``); then, for an
+    omnidirectional robot and unless ``shorten`` is False, SHORTEN (``core.planning.shorten``),
+    which pulls the path taut.  ``abort`` and ``deadline`` (a ``time.perf_counter()`` value)
+    end either stage early with a valid path.  The result's ``rrpc_count`` / ``rrpc_length``
+    are the thesis stage's figures."""
+    import time
+
+    from .base import Stop
+    from .shorten import shorten_path
+    from .space import problem_validator
+    from .validity import to_path
+
+    diff = problem.robot.kinematics.is_differential
+    extra = TURN_AWARE if diff else {}
+    out = rrpc(problem, path, e_max=e_max, seed=seed, abort=abort, deadline=deadline, **extra)
+    out.rrpc_count, out.rrpc_length = out.count, out.length
+    if shorten and not diff:
+        t0 = time.perf_counter()
+        P = shorten_path(out.path.as_array(), problem_validator(problem), Stop(abort, deadline))
+        src = out.path
+        out.path = to_path(P, problem.robot, src.planner, src.seed)
+        out.count, out.length = len(out.path), path_length(P)
+        out.time += time.perf_counter() - t0
+    return out
 
 
-__all__ = ["REFINED", "TURN_AWARE", "optimise", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
+__all__ = ["DEFAULT_PLANNER", "REFINED", "TURN_AWARE", "optimise", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
            "path_length", "get_planner", "STOP_FOUND", "STOP_TIMEOUT", "STOP_MAX_ITERATIONS", "STOP_ABORTED",
            "STOP_REASONS"]

@@ -25,6 +25,11 @@ STOP_MAX_ITERATIONS = "max-iterations"
 STOP_ABORTED = "aborted"
 STOP_REASONS = (STOP_FOUND, STOP_TIMEOUT, STOP_MAX_ITERATIONS, STOP_ABORTED)
 
+#: the default planner of the API, ``mrs plan`` and the studio (``docs/benchmarks.md``)
+DEFAULT_PLANNER = "rrt-connect"
+#: the default step as a share of the world's diagonal (OMPL's range is 0.2 of its extent)
+STEP_SHARE = 0.2
+
 
 @dataclass
 class PlanningProblem:
@@ -35,15 +40,30 @@ class PlanningProblem:
     start: Pose
     goal: Pose
     seed: int = 0
-    step: float = 0.5  # metres: the RRT step (Delta q)
+    #: metres: the RRT step (Delta q); None = ``STEP_SHARE`` of the diagonal of the wall's bounding
+    #: box, as OMPL derives its range from the space's extent (``docs/benchmarks.md``)
+    step: float | None = None
     goal_bias: float = 0.1  # probability of steering towards the goal (the thesis's bent random vector)
     goal_tolerance: float | None = None  # metres; None = the step
-    max_iterations: int = 20_000
+    max_iterations: int | None = None  # None: no limit (the time limit decides)
     timeout: float = 10.0  # seconds
     options: dict = field(default_factory=dict)  # planner-specific extras (e.g. gaussian sigma, rewire radius)
     #: the ``core.validity.MotionValidator`` to use; None: one is made from world and robot (and
     #: kept here, so that RRPC after planning reuses it)
     validator: object = field(default=None, repr=False, compare=False)
+
+    def step_m(self) -> float:
+        """The step in metres (the default derived from the world's extent)."""
+        if self.step is not None:
+            return float(self.step)
+        pts = self.world.wall.points
+        if pts:
+            xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+            diag = float(np.hypot(max(xs) - min(xs), max(ys) - min(ys)))
+        else:
+            x0, y0, x1, y1 = self.world.bounds()
+            diag = float(np.hypot(x1 - x0, y1 - y0))
+        return max(1e-3, STEP_SHARE * diag)
 
     @classmethod
     def from_project(cls, project: Project, **kwargs) -> "PlanningProblem":

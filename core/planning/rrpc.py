@@ -40,6 +40,9 @@ class RrpcResult:
     raw_length: float
     length: float
     time: float
+    #: the thesis stage's figures when a later stage (``optimise``'s SHORTEN) changed the path
+    rrpc_count: int | None = None
+    rrpc_length: float | None = None
 
     @property
     def reduction(self) -> float:

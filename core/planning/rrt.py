@@ -87,7 +87,7 @@ class RRT:
             return setup_timed_out(problem, self.name, run)
         tree = Tree(start, space)
         run.watch(tree)
-        step = float(problem.step)
+        step = problem.step_m()
         min_step = float(problem.options.get("min_step", step / 4))
         tol = float(problem.goal_tolerance if problem.goal_tolerance is not None else step)
         found_at = -1

@@ -22,6 +22,11 @@ from .tree import Tree
 from .validity import TURN_EPS, to_path
 
 TWO_PI = 2 * math.pi
+#: the rotation rule of an omnidirectional EXTEND (``docs/benchmarks.md``): with probability
+#: ROTATE_FIRST the step towards the sample's heading is tried first (then the translation);
+#: otherwise the translation first, then the rotating step with probability ROTATE_PROBABILITY
+ROTATE_FIRST = 0.0
+ROTATE_PROBABILITY = 0.3
 
 
 def _wrap(a):
@@ -131,7 +136,7 @@ class RRTConnect:
         ops = _DiffOps(space, goal) if diff else _OmniOps(space)
         trees = [Tree(start, space), Tree(goal, space)]
         run.watch(*trees)
-        step = float(problem.step)
+        step = problem.step_m()
         # CONNECT makes long motions cheap: no step halving by default, and translations first
         # (they keep the heading the start or goal has, which is what narrow passages need)
         min_step = float(problem.options.get("min_step", step))
@@ -139,7 +144,8 @@ class RRTConnect:
             space.translate_first = True
         if not diff:
             space.rng = sampler.rng  # one random stream for sampling and steering
-            space.rotate_probability = float(problem.options.get("rotate_probability", 0.3))
+            space.rotate_probability = float(problem.options.get("rotate_probability", ROTATE_PROBABILITY))
+            space.rotate_first = float(problem.options.get("rotate_first", ROTATE_FIRST))
         max_connect = int(problem.options.get("connect_steps", 10_000))
         link = None  # (start-tree vertex, goal-tree vertex)
         reason = None

@@ -44,7 +44,7 @@ class RRTStar:
         tree = Tree(start, space)
         children: list[list[int]] = [[]]
         run.watch(tree)
-        step = float(problem.step)
+        step = problem.step_m()
         min_step = float(problem.options.get("min_step", step / 4))
         tol = float(problem.goal_tolerance if problem.goal_tolerance is not None else step)
         fixed_radius = problem.options.get("rewire_radius")

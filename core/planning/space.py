@@ -67,6 +67,8 @@ class OmniSpace:
         self.translate_fallback = bool(problem.options.get("translate_fallback", True))
         self.translate_first = bool(problem.options.get("translate_first", True))
         self.rotate_probability = float(problem.options.get("rotate_probability", 1.0))
+        self.rotate_first = float(problem.options.get("rotate_first", 0.0))
+        self.rotate_in_place = bool(problem.options.get("rotate_in_place", False))
         self.rng: np.random.Generator | None = None  # set by a planner that wants rotate_probability
         self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
 
@@ -122,11 +124,17 @@ class OmniSpace:
         # translation first; the step towards the sample's theta as well only with probability
         # ``rotate_probability`` (one check per iteration most of the time)
         also_rotate = self.rng is None or self.rng.random() < self.rotate_probability
+        rotate_first = self.rotate_first > 0.0 and self.rng is not None and self.rng.random() < self.rotate_first
         while s >= min_step - 1e-12:
-            if self.translate_first and rotates:
+            if rotate_first and rotates:
+                yield self.steer(a, target, s)
+                yield self.steer_translation(a, target, s)
+            elif self.translate_first and rotates:
                 yield self.steer_translation(a, target, s)
                 if also_rotate:
                     yield self.steer(a, target, s)
+                if self.rotate_in_place:
+                    yield self.steer(a, np.array([a[0], a[1], target[2]]), s)
             else:
                 yield self.steer(a, target, s)
                 if self.translate_fallback and rotates:

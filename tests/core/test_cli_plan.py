@@ -13,7 +13,7 @@ import pytest
 from core import geometry as geo
 from core.cli import main
 from core.model import Block
-from core.planning import path_is_valid
+from core.planning import DEFAULT_PLANNER, path_is_valid
 from core.project import path_from_xml, read_project, save_project
 
 ROOT = FsPath(__file__).resolve().parents[2]
@@ -45,7 +45,7 @@ def test_json_contract(capsys):
     assert code == 0 and err == ""
     assert set(out) == {"found", "stop_reason", "planner", "seed", "iterations", "tree_size", "plan_time_s",
                         "optimize_time_s", "raw_configurations", "configurations", "length_m", "path"}
-    assert out["found"] is True and out["stop_reason"] == "found" and out["planner"] == "rrt" and out["seed"] == 7
+    assert out["found"] is True and out["stop_reason"] == "found" and out["planner"] == DEFAULT_PLANNER and out["seed"] == 7
     assert out["configurations"] == len(out["path"]) < out["raw_configurations"]
     assert out["path"][0] == [1.0, 1.0, 0.0] and out["path"][-1] == [9.0, 7.0, 90.0]  # degrees
     length = sum(math.dist(a[:2], b[:2]) for a, b in zip(out["path"], out["path"][1:]))

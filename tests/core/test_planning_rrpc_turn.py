@@ -162,6 +162,7 @@ def test_the_studio_and_mrs_optimise_a_differential_robot_turn_aware_and_others_
         ours = optimise(problem, raw, seed=4)
         if extension_expected:
             assert ours.count <= thesis.count
-        else:
-            assert ours.path.configurations == thesis.path.configurations
+        else:  # the thesis's passes, then SHORTEN (core.planning.shorten) unless turned off
+            assert optimise(problem, raw, seed=4, shorten=False).path.configurations == thesis.path.configurations
+            assert ours.rrpc_count == thesis.count and ours.length <= thesis.length + 1e-9
         assert path_is_valid(project.world, project.robot, ours.path)
