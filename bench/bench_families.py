@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 from core.planning import DEFAULT_PLANNER, PlanningProblem, optimise, path_length, plan  # noqa: E402
 from core.validity import MotionValidator  # noqa: E402
 from families import FAMILIES, make  # noqa: E402
+from lower_bound import disc_shortest_path  # noqa: E402
 
 DOC = ROOT / "docs" / "benchmarks.md"
 RESULTS = ROOT / "bench" / "results" / "families.json"
@@ -79,7 +80,8 @@ def run_ours(project, seed, timeout, validator, planner=None, kw=None, options=N
         row["raw"] = len(r.path)
         o = optimise(pr, r.path, seed=seed)
         row.update({"opt_length": o.length, "opt_count": o.count, "opt_time": o.time,
-                    "opt_valid": validator.path_valid(o.path)})
+                    "opt_valid": validator.path_valid(o.path), "rrpc_count": o.rrpc_count,
+                    "rrpc_length": o.rrpc_length})
     return row
 
 
@@ -88,15 +90,22 @@ def summarise(rows):
     times = [r["time"] for r in rows]
     out = {"runs": len(rows), "success": len(ok), "median_s": statistics.median(times) if times else float("nan"),
            "p90_s": pct(times, 90), "invalid": sum(not r["valid"] for r in ok)}
-    for key in ("length", "opt_length", "simp_length", "opt_time", "simp_time"):
+    for key in ("length", "opt_length", "rrpc_length", "simp_length", "opt_time", "simp_time"):
         vals = [r[key] for r in ok if key in r]
         if vals:
             out[key] = statistics.median(vals)
+    for key in ("opt_length", "rrpc_length", "simp_length", "length"):
+        q = [r[key] / r["bound"] for r in ok if key in r and r.get("bound")]
+        if q:
+            out[key + "_over_bound"] = statistics.median(q)
+    bounds = [r["bound"] for r in rows if r.get("bound")]
+    if bounds:
+        out["bound"] = statistics.median(bounds)
     if any("simp_valid" in r for r in ok):
         out["simp_invalid"] = sum(not r["simp_valid"] for r in ok if "simp_valid" in r)
     if any("opt_valid" in r for r in ok):
         out["opt_invalid"] = sum(not r["opt_valid"] for r in ok if "opt_valid" in r)
-        red = [1 - r["opt_count"] / r["raw"] for r in ok if "opt_count" in r and r["raw"]]
+        red = [1 - r["rrpc_count"] / r["raw"] for r in ok if r.get("rrpc_count") and r["raw"]]
         out["reduction"] = statistics.median(red) if red else float("nan")
     return out
 
@@ -138,8 +147,11 @@ def main(argv=None) -> int:
                                                                             pl, kw, opts)))
             if seed % 2 == 0:
                 jobs.reverse()
+            bound = None if diff else disc_shortest_path(project)
             for k, job in jobs:
-                rows[k].append(job())
+                row = job()
+                row["bound"] = bound
+                rows[k].append(row)
         if diff:
             rows.pop("OMPL RRTConnect")
         summary = {k: summarise(v) for k, v in rows.items()}
@@ -173,12 +185,21 @@ def write_doc(results) -> None:
              "default range; **ours**: the defaults of the API and `mrs plan` (planner, step, rotation rule), "
              "set-up included.  Times: median and 90th percentile over all runs, a failure counting with the "
              "time limit.  *Invalid*: returned paths that fail our exact continuous check.  Lengths: median "
-             "of OMPL + `simplifyMax` and of ours + RRPC as `mrs plan` runs it (the thesis's passes).")
+             "of OMPL + `simplifyMax` and of ours after `optimise` as `mrs plan` runs it (the thesis's RRPC, then "
+             "SHORTEN for omnidirectional robots); */ bound*: the median ratio to the lower bound of each world, "
+             "the shortest path of the robot's inscribed disc (`bench/lower_bound.py`; – where the visibility "
+             "graph is too large); *RRPC only*: the thesis stage's length before SHORTEN.  *Reduction*: RRPC's "
+             "(the thesis stage: 1 − its configurations / the raw path's).  *optimise*: median time of "
+             "RRPC + SHORTEN.")
     L.append("")
     L.append("| family | OMPL median / p90 [ms] | OMPL success | OMPL invalid | ours median / p90 [ms] | ours success "
-             "| ours invalid | median ratio | p90 ratio | length: OMPL + simplifyMax (invalid) | ours + RRPC "
-             "| RRPC reduction |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+             "| ours invalid | median ratio | p90 ratio | length: OMPL + simplifyMax (invalid) [/ bound] "
+             "| ours optimised (invalid) [/ bound] | RRPC only [/ bound] | bound [m] | reduction | optimise [ms] |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+
+    def over(s, key):
+        v = s.get(key + "_over_bound")
+        return "" if v is None else f" / {v:.3f}"
     for fam, data in results["families"].items():
         s = data["summary"]
         o, u = s.get("OMPL RRTConnect"), s["ours"]
@@ -186,12 +207,16 @@ def write_doc(results) -> None:
             L.append(f"| {fam} | {ms(o['median_s'])} / {ms(o['p90_s'])} | {o['success']}/{o['runs']} | {o['invalid']} "
                      f"| {ms(u['median_s'])} / {ms(u['p90_s'])} | {u['success']}/{u['runs']} | {u['invalid']} "
                      f"| {ratio(u['median_s'], o['median_s'])} | {ratio(u['p90_s'], o['p90_s'])} "
-                     f"| {o.get('simp_length', float('nan')):.2f} ({o.get('simp_invalid', 0)}) "
-                     f"| {u.get('opt_length', float('nan')):.2f} | {100 * u.get('reduction', float('nan')):.0f} % |")
+                     f"| {o.get('simp_length', float('nan')):.2f} ({o.get('simp_invalid', 0)}){over(o, 'simp_length')} "
+                     f"| {u.get('opt_length', float('nan')):.2f} ({u.get('opt_invalid', 0)}){over(u, 'opt_length')} "
+                     f"| {u.get('rrpc_length', float('nan')):.2f}{over(u, 'rrpc_length')} "
+                     f"| {u.get('bound', float('nan')):.2f} | {100 * u.get('reduction', float('nan')):.0f} % "
+                     f"| {ms(u.get('opt_time', float('nan')))} |")
         else:
             L.append(f"| {fam} (differential) | – | – | – | {ms(u['median_s'])} / {ms(u['p90_s'])} "
                      f"| {u['success']}/{u['runs']} | {u['invalid']} | – | – | – "
-                     f"| {u.get('opt_length', float('nan')):.2f} | {100 * u.get('reduction', float('nan')):.0f} % |")
+                     f"| {u.get('opt_length', float('nan')):.2f} ({u.get('opt_invalid', 0)}) | – | – "
+                     f"| {100 * u.get('reduction', float('nan')):.0f} % | {ms(u.get('opt_time', float('nan')))} |")
     variants = [k for k in next(iter(results["families"].values()))["summary"] if k not in ("ours", "OMPL RRTConnect")]
     if variants:
         L.append("")

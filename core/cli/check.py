@@ -5,9 +5,11 @@ import json
 import math
 import sys
 
-from ..geometry import area
-from ..model import Project
-from ..project import ProjectError, ProjectIssue, read_project
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy and shapely are imported when a project is read, not when mrs starts
+    from ..model import Project
+    from ..project import ProjectIssue
 
 
 def register(sub) -> None:
@@ -22,6 +24,8 @@ def register(sub) -> None:
 
 def load_or_report(location: str, *, check: bool = True) -> Project | None:
     """The project, or None after printing every problem to stderr."""
+    from ..project import ProjectError, read_project
+
     try:
         return read_project(location, check=check)
     except ProjectError as e:
@@ -39,6 +43,7 @@ def path_problems(project: Project) -> list[ProjectIssue]:
     path = project.path
     if path is None:
         return []
+    from ..project import ProjectIssue
     from ..validity import MotionValidator
 
     entry = project.hrefs.get("path", "path.xml")
@@ -65,6 +70,8 @@ def run_check(args) -> int:
 
 
 def describe(project: Project) -> dict:
+    from ..geometry import area
+
     w, r, res = project.world, project.robot, project.resources
 
     def pose(p):

@@ -12,10 +12,10 @@ import os
 import sys
 import time
 
-from ..planning import DEFAULT_PLANNER, PLANNERS, PlanningProblem, optimise, plan
-from ..planning.validity import path_length
-from ..project import atomic_write, path_to_xml
-from .check import load_or_report
+from ..planning_names import DEFAULT_PLANNER, PLANNER_NAMES as PLANNERS
+
+# numpy, shapely and the planners are imported when a plan is made (``run``), so that ``mrs``
+# starts quickly
 
 DEFAULTS = {"seed": 0, "step": None, "goal_bias": 0.1, "max_iterations": None, "timeout": 10.0, "rrpc_errors": 50}
 
@@ -110,6 +110,12 @@ def run(args) -> int:
     problem_msg = _check_args(args)
     if problem_msg:
         return _usage(problem_msg)
+    from .. import planning
+    from ..planning import PlanningProblem, plan
+    from ..planning.validity import path_length
+    from ..project import atomic_write, path_to_xml
+    from .check import load_or_report
+
     # only the mrs command itself counts its start-up; called in-process (tests, other tools,
     # "python -m pytest") the clock starts now
     started = time.perf_counter() - (_process_age() if getattr(args, "standalone", False) else 0.0)
@@ -134,7 +140,7 @@ def run(args) -> int:
     path = result.path
     optimize_time = 0.0
     if result.found and args.optimize == "rrpc":
-        opt = optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed, deadline=deadline,
+        opt = planning.optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed, deadline=deadline,
                        shorten=getattr(args, "shorten", True))
         path, optimize_time = opt.path, opt.time
         path.planner, path.seed = result.planner, args.seed

@@ -25,8 +25,7 @@ STOP_MAX_ITERATIONS = "max-iterations"
 STOP_ABORTED = "aborted"
 STOP_REASONS = (STOP_FOUND, STOP_TIMEOUT, STOP_MAX_ITERATIONS, STOP_ABORTED)
 
-#: the default planner of the API, ``mrs plan`` and the studio (``docs/benchmarks.md``)
-DEFAULT_PLANNER = "rrt-connect"
+from ..planning_names import DEFAULT_PLANNER  # noqa: E402,F401  (the default planner, docs/benchmarks.md)
 #: the default step as a share of the world's diagonal (OMPL's range is 0.2 of its extent)
 STEP_SHARE = 0.2
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 import time
 from pathlib import Path as FsPath
 
@@ -183,6 +184,24 @@ def test_no_module_checks_validity_on_its_own():
 
 # --------------------------------------------------------------------------- seeds of any sign
 
+def test_the_cli_planner_names_are_the_planners():
+    from core.planning import DEFAULT_PLANNER, PLANNERS
+    from core.planning_names import DEFAULT_PLANNER as NAME, PLANNER_NAMES
+
+    assert PLANNER_NAMES == PLANNERS and NAME == DEFAULT_PLANNER
+
+
+def test_mrs_starts_without_numpy_shapely_or_the_planners():
+    """``mrs --help`` and building the parser import none of the heavy modules (start-up time is
+    measured in docs/cli.md, not asserted)."""
+    import subprocess
+
+    code = ("import sys, core.cli; core.cli.build_parser(); "
+            "print(sorted(m for m in ('numpy', 'shapely', 'core.planning', 'core.project') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
+    assert out.strip() == "[]"
+
+
 def test_seeds_of_any_sign_give_distinct_reproducible_streams():
     draws = {s: make_rng(s).random(4).tolist() for s in (0, 1, -1, 2 ** 70, -(2 ** 70))}
     assert len({tuple(d) for d in draws.values()}) == len(draws)
@@ -241,16 +260,16 @@ def test_planner_set_up_counts_against_the_time_limit():
 
 
 def test_mrs_plan_gives_rrpc_the_commands_deadline(monkeypatch, capsys):
-    import core.cli.plan as cli_plan
+    import core.planning
 
     seen = {}
-    real = cli_plan.optimise
+    real = core.planning.optimise
 
     def spy(problem, path, **kw):
         seen.update(kw)
         return real(problem, path, **kw)
 
-    monkeypatch.setattr(cli_plan, "optimise", spy)
+    monkeypatch.setattr(core.planning, "optimise", spy)
     t0 = time.perf_counter()
     assert main(["plan", str(ROOM), "--timeout", "40", "--rrpc-errors", "1000000"]) == 0
     assert seen["deadline"] is not None and seen["deadline"] <= t0 + 40
