@@ -5,11 +5,14 @@ import json
 import math
 import sys
 
-from ..geometry import angle_diff, area, polygon_problem
-from ..model import Project
-from ..project import ProjectError, ProjectIssue, read_project
-from ..text import clean
+from typing import TYPE_CHECKING
+
+from ..text import clean, quote
 from . import fail
+
+if TYPE_CHECKING:  # numpy and shapely are imported when a project is read, not when mrs starts
+    from ..model import Project
+    from ..project import ProjectIssue
 
 
 def register(sub) -> None:
@@ -24,6 +27,8 @@ def register(sub) -> None:
 
 def load_or_report(location: str, *, check: bool = True) -> Project | None:
     """The project, or None after printing every problem to stderr."""
+    from ..project import ProjectError, read_project
+
     try:
         return read_project(location, check=check)
     except ProjectError as e:
@@ -34,46 +39,30 @@ def load_or_report(location: str, *, check: bool = True) -> Project | None:
 
 def path_problems(project: Project) -> list[ProjectIssue]:
     """What is wrong with the stored path (``docs/spec/project-format.md``, "valid path"): it
-    must start exactly at the start, end exactly at the goal, and every motion must be free
-    (and, for a differential robot, every turn but the last within max-turn)."""
+    must start at the start, end at the goal, and every motion must be free on the known map
+    (blocks ``known="false"`` left out) and, for a differential robot, every turn but the last
+    within max-turn.  One linear pass of the one validity rule
+    (``core.validity.MotionValidator.check_path``); the first failing motion is named with the
+    line of the configuration it ends at."""
     path = project.path
     if path is None:
         return []
+    from ..project import ProjectIssue
+    from ..validity import MotionValidator
+
     entry = project.hrefs.get("path", "path.xml")
     c = path.configurations
-    if not c:
-        return [ProjectIssue(entry, path.line or None, "the path has no configurations")]
-    out: list[ProjectIssue] = []
     r = project.robot
-
-    def same(a, b) -> bool:
-        return abs(a.x - b.x) <= 1e-6 and abs(a.y - b.y) <= 1e-6 and abs(angle_diff(a.theta, b.theta)) <= 1e-6
-
-    if not same(c[0], r.start):
-        out.append(ProjectIssue(entry, c[0].line or None, "the path does not start at the robot's start "
-                                f"(x={r.start.x:g} y={r.start.y:g} theta={math.degrees(r.start.theta):g})"))
-    if not same(c[-1], r.goal):
-        out.append(ProjectIssue(entry, c[-1].line or None, "the path does not end at the robot's goal "
-                                f"(x={r.goal.x:g} y={r.goal.y:g} theta={math.degrees(r.goal.theta):g})"))
-    from ..planning import path_is_valid
-    from ..collision import MotionChecker
-
-    world = project.world.known_world()  # a path is planned on the known map (blocks known="false" left out)
-    checker = MotionChecker(world, r)
-    if not path_is_valid(world, r, path, checker=checker):
-        # the first prefix that is no longer valid ends at the culprit motion
-        k = next((k for k in range(1, len(c)) if not path_is_valid(world, r, c[:k + 1], checker=checker)),
-                 len(c) - 1)
-        what = ("collides, leaves the wall or turns more than max-turn" if r.kinematics.is_differential
-                else "collides or leaves the wall")
-        out.append(ProjectIssue(entry, c[k].line or None,
-                                f"the motion from configuration #{k - 1} to #{k} {what}"))
-    return out
+    check = MotionValidator(project.world.known_world(), r).check_path(path, start=r.start, goal=r.goal)
+    return [ProjectIssue(entry, (c[p.index].line if p.index < len(c) else path.line) or path.line or None, p.message)
+            for p in check.problems]
 
 
 def resource_file_problems(project: Project) -> list[ProjectIssue]:
     """Textures and models that resources.xml (or robot.xml's model) names but the project does
     not hold: the studio would warn and fall back to a colour or the footprint."""
+    from ..project import ProjectIssue
+
     res = project.resources
     entry = project.hrefs.get("resources", "resources.xml")
     out: list[ProjectIssue] = []
@@ -81,11 +70,11 @@ def resource_file_problems(project: Project) -> list[ProjectIssue]:
         for item in items:
             if item.href and item.href not in project.files:
                 out.append(ProjectIssue(entry, item.line or None,
-                                        f'{kind} "{item.name}": file {item.href!r} is not in the project'))
+                                        f"{kind} {quote(item.name)}: file {quote(item.href)} is not in the project"))
     model = project.robot.model
     if model and model not in project.files and not any(m.name == model or m.href == model for m in res.models):
         out.append(ProjectIssue(project.hrefs.get("robot", "robot.xml"), project.robot.line or None,
-                                f"robot model {model!r} is not in the project"))
+                                f"robot model {quote(model)} is not in the project"))
     return out
 
 
@@ -105,6 +94,8 @@ def run_check(args) -> int:
 
 
 def describe(project: Project) -> dict:
+    from ..geometry import area, polygon_problem
+
     w, r, res = project.world, project.robot, project.resources
 
     def poly_area(points):  # `info` reads without the checks: a shape may have 0 or 2 points

@@ -11,6 +11,7 @@ The studio's *Build RRT* window and ``mrs plan`` use only this module's names:
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -24,6 +25,10 @@ STOP_MAX_ITERATIONS = "max-iterations"
 STOP_ABORTED = "aborted"
 STOP_REASONS = (STOP_FOUND, STOP_TIMEOUT, STOP_MAX_ITERATIONS, STOP_ABORTED)
 
+from ..planning_names import DEFAULT_PLANNER  # noqa: E402,F401  (the default planner, docs/benchmarks.md)
+#: the default step as a share of the world's diagonal (OMPL's range is 0.2 of its extent)
+STEP_SHARE = 0.2
+
 
 @dataclass
 class PlanningProblem:
@@ -34,12 +39,30 @@ class PlanningProblem:
     start: Pose
     goal: Pose
     seed: int = 0
-    step: float = 0.5  # metres: the RRT step (Delta q)
+    #: metres: the RRT step (Delta q); None = ``STEP_SHARE`` of the diagonal of the wall's bounding
+    #: box, as OMPL derives its range from the space's extent (``docs/benchmarks.md``)
+    step: float | None = None
     goal_bias: float = 0.1  # probability of steering towards the goal (the thesis's bent random vector)
     goal_tolerance: float | None = None  # metres; None = the step
-    max_iterations: int = 20_000
+    max_iterations: int | None = None  # None: no limit (the time limit decides)
     timeout: float = 10.0  # seconds
     options: dict = field(default_factory=dict)  # planner-specific extras (e.g. gaussian sigma, rewire radius)
+    #: the ``core.validity.MotionValidator`` to use; None: one is made from world and robot (and
+    #: kept here, so that RRPC after planning reuses it)
+    validator: object = field(default=None, repr=False, compare=False)
+
+    def step_m(self) -> float:
+        """The step in metres (the default derived from the world's extent)."""
+        if self.step is not None:
+            return float(self.step)
+        pts = self.world.wall.points
+        if pts:
+            xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+            diag = float(np.hypot(max(xs) - min(xs), max(ys) - min(ys)))
+        else:
+            x0, y0, x1, y1 = self.world.bounds()
+            diag = float(np.hypot(x1 - x0, y1 - y0))
+        return max(1e-3, STEP_SHARE * diag)
 
     @classmethod
     def from_project(cls, project: Project, **kwargs) -> "PlanningProblem":
@@ -85,3 +108,26 @@ class Planner(Protocol):
 
     def solve(self, problem: PlanningProblem, *, progress: ProgressCallback | None = None,
               abort: threading.Event | None = None, report_interval: float = 0.05) -> PlanResult: ...
+
+
+def make_rng(seed: int) -> np.random.Generator:
+    """The random stream of a seed: any integer (numpy takes only non-negative ones; a negative
+    seed gets a stream of its own, distinct from every non-negative seed's)."""
+    seed = int(seed)
+    if seed >= 0:
+        return np.random.default_rng(seed)
+    return np.random.default_rng(np.random.SeedSequence(-seed, spawn_key=(1,)))
+
+
+class Stop:
+    """``is_set()`` once an abort flag is set or a deadline (a ``time.perf_counter()`` value) has
+    passed: what the stages after the search (RRPC, shortening) poll."""
+
+    def __init__(self, abort: threading.Event | None = None, deadline: float | None = None):
+        self.abort = abort
+        self.deadline = deadline
+
+    def is_set(self) -> bool:
+        if self.abort is not None and self.abort.is_set():
+            return True
+        return self.deadline is not None and time.perf_counter() >= self.deadline
