@@ -13,7 +13,7 @@ RPDO1 controlword taken at SYNC, every drive homed at the start pose).  Time is 
 3. at the sensor's rate the sensor scans the *real* world (every block) from that pose; hits
    that the known map does not explain go into the :class:`~core.seen_map.SeenMap`;
 4. after a map update the rest of the planned path (from the current pose) is checked with the
-   exact motion checker (``core.collision.MotionChecker``) against the planning map (known +
+   one validity rule (``core.validity.MotionValidator``) against the planning map (known +
    seen); if it would collide, every drive gets a quick-stop deceleration (0x6085) proportional
    to its current speed -- so all wheels stop at the same moment, along the current arc -- and
    the quick-stop controlword by RPDO1 at one SYNC;
@@ -58,7 +58,7 @@ import numpy as np
 import shapely
 
 from . import geometry as geo
-from .collision import MotionChecker
+from .validity import MotionValidator
 from .drives import (CW_ENABLE, CW_NEW_SET_POINT, CW_SHUTDOWN, CW_SWITCH_ON, HOMING_CURRENT_POSITION,
                      MODE_HOMING, MODE_PROFILE_POSITION, DriveError, DriveTrajectory, check_robot,
                      counts_per_metre, forward_kinematics, plan_drives, pose_from_counts)
@@ -468,7 +468,7 @@ class _Loop:
         self.wall_start = time.monotonic()
         self.lim = _limits(self.robot)
         self.cpm = [counts_per_metre(d) for d in self.robot.drives]
-        self._world_cache: tuple[int, World, MotionChecker] | None = None
+        self._world_cache: tuple[int, World, MotionValidator] | None = None
 
     # -------------------------------------------------------------- helpers
     def event(self, kind: str, message: str, **data) -> None:
@@ -477,11 +477,11 @@ class _Loop:
         if self.observer is not None:
             self.observer(kind, {"event": ev})
 
-    def planning(self) -> tuple[World, MotionChecker]:
+    def planning(self) -> tuple[World, MotionValidator]:
         key = len(self.seen)
         if self._world_cache is None or self._world_cache[0] != key:
             world = planning_world(self.known, self.seen.polygons(), self.cfg.margin)
-            self._world_cache = (key, world, MotionChecker(world, self.robot))
+            self._world_cache = (key, world, MotionValidator(world, self.robot))
         return self._world_cache[1], self._world_cache[2]
 
     def check_abort(self) -> None:

@@ -168,16 +168,17 @@ def test_in_process_calls_do_not_count_the_callers_age_against_the_timeout(capsy
     with the call: it used to be eaten up by the age of a `python -m pytest` process.  Run as the
     mrs command, the process's start-up counts.  (A fake clock: readings 1 µs apart.)"""
     import core.cli.plan as plan_cli
+    import core.planning as planning
 
     fake_clock.tick = 1e-6
     budgets = []
-    real_plan = plan_cli.plan
+    real_plan = planning.plan
 
     def spy(problem, *args, **kwargs):
         budgets.append(problem.timeout)
         return real_plan(problem, *args, **kwargs)
 
-    monkeypatch.setattr(plan_cli, "plan", spy)
+    monkeypatch.setattr(planning, "plan", spy)  # mrs plan imports the planner when it runs
     monkeypatch.setattr(plan_cli, "_process_age", lambda: 3600.0)
     code, out, _ = main(["plan", ROOM, "--seed", "7", "--timeout", "5", "--json"]), *capsys.readouterr()
     assert code == 0 and json.loads(out)["stop_reason"] == "found"
