@@ -1,4 +1,4 @@
-"""The thesis's *CommandParser*: CANopen scripts (``.cos``, ``shared/spec/canopen-script.md``).
+"""The thesis's *CommandParser*: CANopen scripts (``.cos``, ``docs/spec/canopen-script.md``).
 
 A script is set as source (comments removed, line numbers kept), compiled (every line checked,
 *all* errors reported as ``(line, message)``, nothing sent) and executed command by command

@@ -1,6 +1,6 @@
 """Load and save projects: ``NAME.mrp`` (a ZIP of XML documents) or an unpacked folder.
 
-The format is ``shared/spec/project-format.md``, version 1.  Reading is safe for untrusted
+The format is ``docs/spec/project-format.md``, version 1.  Reading is safe for untrusted
 files: no DTDs or entities (``core.safexml``), no member outside the archive, a bound on the
 unpacked size.  Every problem found is collected and reported as ``ENTRY:LINE: message``
 (:class:`ProjectError` holds them all).  Saving is atomic: the new file is written beside the

@@ -3,7 +3,7 @@
 ``MotionValidator`` is the single object the planners, RRPC, ``mrs check`` and the world editor
 ask (OMPL's shape: ``is_valid(q)`` like a StateValidityChecker, ``check_motion(a, b) -> (ok,
 last_valid)`` like a MotionValidator), with the robot's kinematics
-(``shared/spec/project-format.md``, "valid path"):
+(``docs/spec/project-format.md``, "valid path"):
 
 * ``omnidirectional``: x, y and theta change together, linearly, theta the shorter way round;
 * ``differential``: turn in place to the segment's heading, then drive straight; each such turn is

@@ -81,8 +81,13 @@ class NoneRefs:
         self.before = self.after = self.lost = 0
 
     def __enter__(self) -> "NoneRefs":
+        import gc
         import sys
 
+        # free what earlier tests left to the collector first: freeing it inside the block gives
+        # back references to None that it held (16 000 of them after a long compiled script), which
+        # would look like a leak
+        gc.collect()
         self.before = sys.getrefcount(None)
         return self
 

@@ -357,10 +357,12 @@ def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, e
     configs = [r.start] + [Pose(1 + (i % 8), 1 + (i * 3 % 6), (i % 8) * 0.4) for i in range(1, 99)] + [r.goal]
     text = export_script(engine.project, Path(configs))
     assert text.count("\n") > 15000
-    with none_refs():
+    with none_refs():  # the Qt calls: loading and highlighting every line
         window.set_text(text)
         assert window.editor.blockCount() > 15000
-        assert window.compile() == []
+    # outside the block: a compile replaces the last one's 16 000 commands, and freeing them gives
+    # back the references to None they held (no leak, but it would look like one)
+    assert window.compile() == []
     # highlighted to the end: the last command line carries the command format
     doc = window.editor.document()
     block = doc.lastBlock()

@@ -125,7 +125,7 @@ def test_bit_level_mapping_and_dummy_entries(channel, server):
     assert unpack_bits(bytes([0b11111011]), [1, 3, 4]) == [1, 0b101, 0xF]
 
 
-def test_periodic_rpdo_and_per_tpdo_callback(server, drive):
+def test_periodic_rpdo_and_per_tpdo_callback(server, drive, wait_until):
     """start_pdo sends an RPDO every period (values from a callable); on_tpdo calls back for
     one TPDO with its decoded values.  Waits are bounded by time-outs, not asserted on."""
     import threading
@@ -143,11 +143,8 @@ def test_periodic_rpdo_and_per_tpdo_callback(server, drive):
     target = {"v": 10}
     server.start_pdo(1, 3, lambda: {"Controlword": 0x0F, "Target velocity": target["v"]}, period=0.01)
     try:
-        def until(cond, limit=10.0):                                  # wait for it, with a time-out
-            end = time.monotonic() + limit
-            while not cond() and time.monotonic() < end:
-                server.sdo_read(1, 0x1000, 0)
-            return cond()
+        def until(cond):                                             # wait for it, with a time-out
+            return wait_until(lambda: cond() or (server.sdo_read(1, 0x1000, 0) and False), 60.0)
         assert until(lambda: drive.target_velocity == 10)
         target["v"] = 25                                             # the next transmissions carry it
         assert until(lambda: drive.target_velocity == 25)

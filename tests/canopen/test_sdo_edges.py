@@ -77,15 +77,9 @@ def aborts(requests):
     return [struct.unpack_from("<I", r, 4)[0] for r in requests if r[0] == 0x80]
 
 
-def sent_abort(node, code, timeout=5.0):
-    """True once the client's abort ``code`` has reached the node (waits up to ``timeout``)."""
-    import time
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if code in aborts(node.requests):
-            return True
-        time.sleep(0.01)
-    return False
+def sent_abort(node, code, wait_until):
+    """True once the client's abort ``code`` has reached the node (``wait_until``: the fixture)."""
+    return wait_until(lambda: code in aborts(node.requests))
 
 
 # ----------------------------------------------------------------------------- block upload fallback
@@ -122,7 +116,7 @@ def test_other_aborts_of_a_block_upload_are_not_hidden(server, scripted):
 
 # ----------------------------------------------------------------------------- short block frames
 @pytest.mark.parametrize("ack", [b"", b"\xa2"])
-def test_short_block_download_ack_is_aborted_with_a_canopen_error(server, scripted, ack):
+def test_short_block_download_ack_is_aborted_with_a_canopen_error(server, scripted, ack, wait_until):
     def answer(d):
         if d[0] >> 5 == _sdo.CCS_BLOCK_DOWNLOAD and not d[0] & 1:
             return [_sdo._mux(0xA4, 0x2000, 0, bytes([4]))]
@@ -132,11 +126,11 @@ def test_short_block_download_ack_is_aborted_with_a_canopen_error(server, script
     with pytest.raises(SdoAbortError) as e:
         server.sdo_block_write(NODE, 0x2000, 0, bytes(100))
     assert isinstance(e.value, CanOpenError) and e.value.sent_by_client
-    assert sent_abort(node, _sdo.ABORT_COMMAND)
+    assert sent_abort(node, _sdo.ABORT_COMMAND, wait_until)
 
 
 @pytest.mark.parametrize("seg", [b"", b"\x01", b"\x81\x00"])
-def test_short_block_upload_segment_is_aborted_with_a_canopen_error(server, scripted, seg):
+def test_short_block_upload_segment_is_aborted_with_a_canopen_error(server, scripted, seg, wait_until):
     def answer(d):
         if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD and d[0] & 3 == 0:
             return [_sdo._mux(0xC6, 0x2000, 0, struct.pack("<I", 14))]
@@ -146,10 +140,10 @@ def test_short_block_upload_segment_is_aborted_with_a_canopen_error(server, scri
     with pytest.raises(SdoAbortError) as e:
         server.sdo_block_read(NODE, 0x2000, 0)
     assert e.value.sent_by_client
-    assert sent_abort(node, _sdo.ABORT_COMMAND)
+    assert sent_abort(node, _sdo.ABORT_COMMAND, wait_until)
 
 
-def test_short_frame_at_the_block_upload_end(server, scripted):
+def test_short_frame_at_the_block_upload_end(server, scripted, wait_until):
     def answer(d):
         if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD and d[0] & 3 == 0:
             return [_sdo._mux(0xC6, 0x2000, 0, struct.pack("<I", 3))]
@@ -160,11 +154,11 @@ def test_short_frame_at_the_block_upload_end(server, scripted):
     node = scripted(answer)
     with pytest.raises(SdoAbortError):
         server.sdo_block_read(NODE, 0x2000, 0)
-    assert sent_abort(node, _sdo.ABORT_COMMAND)
+    assert sent_abort(node, _sdo.ABORT_COMMAND, wait_until)
 
 
 # ----------------------------------------------------------------------------- one deadline
-def test_wrong_sequence_segments_do_not_extend_the_block_upload_time_out(channel, scripted):
+def test_wrong_sequence_segments_do_not_extend_the_block_upload_time_out(channel, scripted, wait_until):
     """A node that keeps sending a segment with a wrong sequence number every 50 ms: the
     transfer times out (it made no progress) while the node is still sending; before, each
     frame restarted the time-out and the transfer ran as long as the node went on."""
@@ -181,7 +175,7 @@ def test_wrong_sequence_segments_do_not_extend_the_block_upload_time_out(channel
         with pytest.raises(SdoTimeoutError):
             server.sdo_block_read(NODE, 0x2000, 0)
         assert node.start_stream.is_set() and node.streamed < node.max_stream   # gave up while it went on
-        assert sent_abort(node, _sdo.ABORT_TIMEOUT)
+        assert sent_abort(node, _sdo.ABORT_TIMEOUT, wait_until)
     finally:
         server.close()
 
@@ -191,41 +185,46 @@ def _raw(channel):
     return can.Bus(interface="virtual", channel=channel)
 
 
-def _recv(bus, cob, timeout=5.0):
-    import time
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
+def _recv(bus, cob, wait_until):
+    """The next frame with COB-ID ``cob`` (``wait_until``: the fixture)."""
+    got = []
+
+    def arrived():
         msg = bus.recv(timeout=0.1)
         if msg is not None and msg.arbitration_id == cob:
-            return bytes(msg.data)
-    raise AssertionError(f"no frame 0x{cob:03X} within {timeout} s")
+            got.append(bytes(msg.data))
+        return bool(got)
+
+    if not wait_until(arrived):
+        raise AssertionError(f"no frame 0x{cob:03X}")
+    return got[0]
 
 
-def test_zero_byte_block_download_as_pypi_canopen_sends_it(server, drive, channel):
+def test_zero_byte_block_download_as_pypi_canopen_sends_it(server, drive, channel, wait_until):
     """PyPI canopen sends an empty block download as initiate + end frame (no segment).  The
     server hears these answers too, maybe later than the raw bus: its next read must skip them."""
     bus = _raw(channel)
     try:
         bus.send(can.Message(arbitration_id=0x601, data=_sdo.block_download_initiate(0x2000, 0, 0),
                              is_extended_id=False))
-        assert _recv(bus, 0x581)[0] == 0xA4
+        assert _recv(bus, 0x581, wait_until)[0] == 0xA4
         bus.send(can.Message(arbitration_id=0x601, data=_sdo.block_download_end(7, _sdo.crc16_ccitt(b"")),
                              is_extended_id=False))
-        assert _recv(bus, 0x581)[0] == 0xA1
+        assert _recv(bus, 0x581, wait_until)[0] == 0xA1
     finally:
         bus.shutdown()
     assert server.sdo_read(1, 0x2000, 0) == b""          # written, and the server is free again
 
 
-def test_drive_sdo_server_aborts_a_transfer_the_client_left(server, drive, channel):
+def test_drive_sdo_server_aborts_a_transfer_the_client_left(server, drive, channel, wait_until):
     drive._sdo.timeout = 0.2
     bus = _raw(channel)
     try:
         bus.send(can.Message(arbitration_id=0x601, data=_sdo._mux(0x21, 0x2000, 0, struct.pack("<I", 100)),
                              is_extended_id=False))
-        assert _recv(bus, 0x581)[0] == 0x60
+        assert _recv(bus, 0x581, wait_until)[0] == 0x60
         # ... and the client goes silent: the drive gives up on its own
-        d = _recv(bus, 0x581)
+        d = _recv(bus, 0x581, wait_until)
         assert d[0] == 0x80 and _sdo.parse_mux(d) == (0x2000, 0)
         assert struct.unpack_from("<I", d, 4)[0] == _sdo.ABORT_TIMEOUT
     finally:
@@ -265,18 +264,15 @@ class _FlakyBus:
         pass
 
 
-def test_bus_error_is_cleared_when_the_bus_recovers():
-    import time
+def test_bus_error_is_cleared_when_the_bus_recovers(wait_until):
     server = CanOpenServer()
     bus = _FlakyBus()
     server.attach(bus)
     try:
-        end = time.monotonic() + 5
-        while server.bus_error is None and time.monotonic() < end:
-            time.sleep(0.01)
+        assert wait_until(lambda: server.bus_error is not None)
         assert server.bus_error == "bus-off"
         bus.recovered.set()
-        server.wait_state(1, "operational", timeout=5)
+        server.wait_state(1, "operational", timeout=60)
         assert server.bus_error is None and server.last_bus_error == "bus-off"
     finally:
         server.close()

@@ -266,13 +266,13 @@ def test_mrs_plan_gives_rrpc_the_commands_deadline(monkeypatch, capsys):
     real = core.planning.optimise
 
     def spy(problem, path, **kw):
-        seen.update(kw)
+        seen.update(kw, called=time.perf_counter())
         return real(problem, path, **kw)
 
     monkeypatch.setattr(core.planning, "optimise", spy)
-    t0 = time.perf_counter()
     assert main(["plan", str(ROOM), "--timeout", "40", "--rrpc-errors", "1000000"]) == 0
-    assert seen["deadline"] is not None and seen["deadline"] <= t0 + 40
+    # the command's deadline, set when it started, i.e. before RRPC was called
+    assert seen["deadline"] is not None and seen["deadline"] <= seen["called"] + 40
 
 
 @pytest.mark.parametrize("out", ["", "   "])
