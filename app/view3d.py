@@ -37,6 +37,8 @@ from . import scene
 FLOOR_DEFAULT = (0.85, 0.85, 0.82, 1.0)
 WALL_DEFAULT = (0.72, 0.69, 0.63, 1.0)
 BLOCK_DEFAULT = (0.31, 0.5, 0.75, 1.0)
+#: a block the planner does not know (``known="false"``): drawn see-through, in its colour
+UNKNOWN_BLOCK_ALPHA = 0.4
 ROBOT_DEFAULT = (0.88, 0.63, 0.13, 1.0)
 START_COLOR = (0.1, 0.7, 0.2, 1.0)
 GOAL_COLOR = (0.85, 0.1, 0.55, 1.0)
@@ -57,7 +59,7 @@ EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
 MAX_TEXTURE = 1024
 
 
-def _mesh_item(mesh: scene.Mesh, *, visible: bool = True) -> gl.GLMeshItem:
+def _mesh_item(mesh: scene.Mesh, *, visible: bool = True, translucent: bool = False) -> gl.GLMeshItem:
     item = gl.GLMeshItem(
         vertexes=mesh.vertices.astype(np.float32),
         faces=mesh.faces.astype(np.int32),
@@ -66,7 +68,7 @@ def _mesh_item(mesh: scene.Mesh, *, visible: bool = True) -> gl.GLMeshItem:
         computeNormals=False,
         drawEdges=False,
         edgeColor=EDGE_COLOR,
-        glOptions="opaque",
+        glOptions="translucent" if translucent else "opaque",
     )
     item.setVisible(visible)
     return item
@@ -310,6 +312,8 @@ class View3D(QWidget):
         meshes = []
         for b in world.blocks:
             rgba = self._color("block", b.material, BLOCK_DEFAULT)
+            if not b.known:  # in the real world, not on the planner's map
+                rgba = (*rgba[:3], UNKNOWN_BLOCK_ALPHA)
             try:
                 m = scene.solid(b.points, b.height, rgba) if len(b.points) >= 3 else scene.merge([])
             except Exception as e:
@@ -318,8 +322,9 @@ class View3D(QWidget):
             meshes.append(m)
         merged = len(meshes) > self.merge_threshold
         for b, m in zip(world.blocks, meshes):
-            item = _mesh_item(m, visible=not merged)
+            item = _mesh_item(m, visible=not merged, translucent=not b.known)
             item.block_name = b.name  # type: ignore[attr-defined]
+            item.block_known = b.known  # type: ignore[attr-defined]
             self.block_items.append(item)
             self.gl.addItem(item)
         if merged:

@@ -263,3 +263,21 @@ def test_many_frames_leave_none_safe(qtbot, none_refs):
             v.gl.orbit(1.0, 0)
             v.gl.repaint()
     assert v.camera()["azimuth"] == pytest.approx(start + 200.0)  # the frames really moved
+
+
+def test_unknown_blocks_are_drawn_see_through(qtbot):
+    """A block with known="false" (in the real world, not on the planner's map) is drawn
+    translucent in its colour; known blocks stay opaque."""
+    from app.view3d import UNKNOWN_BLOCK_ALPHA
+
+    e = MobileRobotEngine()
+    e.open(os.path.join(ROOT, "projects", "corridor-detour.mrp"))
+    unknown = [b.name for b in e.world.blocks if not b.known]
+    assert unknown and any(b.known for b in e.world.blocks)
+    v = make_view(qtbot, e)
+    for item in v.block_items:
+        colors = item.opts["meshdata"].faceColors()
+        if item.block_name in unknown:
+            assert not item.block_known and np.allclose(colors[:, 3], UNKNOWN_BLOCK_ALPHA)
+        else:
+            assert item.block_known and np.allclose(colors[:, 3], 1.0)
