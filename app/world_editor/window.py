@@ -13,7 +13,7 @@ import math
 from PySide6.QtCore import QPointF, QRectF, Qt, QTimer
 from PySide6.QtGui import QAction, QColor, QFont, QKeySequence, QTransform, QUndoStack
 from PySide6.QtWidgets import (
-    QAbstractItemView, QDockWidget, QDoubleSpinBox, QFileDialog, QFormLayout, QGraphicsPolygonItem, QGraphicsScene,
+    QAbstractItemView, QCheckBox, QDockWidget, QDoubleSpinBox, QFileDialog, QFormLayout, QGraphicsPolygonItem, QGraphicsScene,
     QGraphicsSimpleTextItem, QGraphicsItem, QGridLayout, QGroupBox, QHBoxLayout, QHeaderView, QLabel,
     QLineEdit, QListWidget, QMainWindow, QMenu, QMessageBox, QPushButton, QComboBox, QTableWidget,
     QTableWidgetItem, QToolBar, QUndoView, QVBoxLayout, QWidget,
@@ -38,6 +38,8 @@ from .shapes import SHAPES, ShapeDialog
 from .view import RULER, EditorView, Ruler
 
 DEFAULT_BLOCK = QColor("#4f7fbf")
+#: alpha (0-255) of a block with known="false": drawn see-through, as in the 3D view
+UNKNOWN_BLOCK_ALPHA = 90
 DEFAULT_WALL = QColor("#6b665c")
 DEFAULT_FLOOR = QColor("#e4e2da")
 
@@ -82,6 +84,11 @@ class ObjectPanel(QWidget):
         self.material.setEditable(False)
         self.material.activated.connect(self._material)
         form.addRow("Material", self.material)
+        self.known = QCheckBox("Known to the planner")
+        self.known.setToolTip('Off: the block is in the real world but not on the planner\'s map '
+                              '(known="false"); the robot discovers it with its sensor (mrs drive)')
+        self.known.toggled.connect(self._known)
+        form.addRow("", self.known)
         self.cx, self.cy = _spin(), _spin()
         for s in (self.cx, self.cy):
             s.editingFinished.connect(self._position)
@@ -178,6 +185,7 @@ class ObjectPanel(QWidget):
             self.material.blockSignals(True)
             self.material.clear()
             self.material.blockSignals(False)
+            self._show_known(None)
             self.points.setRowCount(0)
         else:
             doc = ed.doc
@@ -198,6 +206,7 @@ class ObjectPanel(QWidget):
                     self.material.addItem(t.material, t.material)
                 self.material.setCurrentIndex(max(0, self.material.findData(t.material)) if t.material else 0)
             self.material.blockSignals(False)
+            self._show_known(t if isinstance(t, Block) else None)
             if len(pts) >= 3 and geo.polygon_problem(pts) is None:
                 cx, cy = geo.centroid(pts)
             else:
@@ -265,6 +274,19 @@ class ObjectPanel(QWidget):
         if new != t.material:
             self.ed.push(AttrCommand(self.ed.doc, t, "material", t.material, new,
                                      f"Set the material of {self.ed.doc.label(t)} to {new or 'the default'}"))
+
+    def _show_known(self, block: Block | None) -> None:
+        self.known.blockSignals(True)
+        self.known.setEnabled(block is not None)
+        self.known.setChecked(True if block is None else block.known)
+        self.known.blockSignals(False)
+
+    def _known(self, checked: bool) -> None:
+        t = self.ed.selected
+        if not isinstance(t, Block) or t.known == checked:
+            return
+        what = "known to the planner" if checked else "unknown to the planner"
+        self.ed.push(AttrCommand(self.ed.doc, t, "known", t.known, checked, f"Make {self.ed.doc.label(t)} {what}"))
 
     def _position(self) -> None:
         t = self.ed.selected
@@ -586,9 +608,18 @@ class WorldEditor(QMainWindow):
         self.panel.refresh()
         self._update_status()
 
+    def _block_colors(self, b: Block) -> tuple[QColor, QColor]:
+        """Fill and outline of a block: its material's colour; see-through when ``known="false"``."""
+        c = self._colors("block", b.material, DEFAULT_BLOCK)
+        outline = c.darker(150)
+        if not b.known:
+            c = QColor(c)
+            c.setAlpha(UNKNOWN_BLOCK_ALPHA)
+        return c, outline
+
     def _add_block_item(self, b: Block) -> ShapeItem:
-        color = self._colors("block", b.material, DEFAULT_BLOCK)
-        it = ShapeItem(b, b.points, color, color.darker(150), Z_BLOCK)
+        fill, outline = self._block_colors(b)
+        it = ShapeItem(b, b.points, fill, outline, Z_BLOCK)
         self.scene.addItem(it)
         self._block_items[id(b)] = it
         if self.show_names:
@@ -1185,8 +1216,7 @@ class WorldEditor(QMainWindow):
             if isinstance(target, Block):
                 it = self.item_for(target)
                 if it is not None:
-                    c = self._colors("block", target.material, DEFAULT_BLOCK)
-                    it.fill, it.outline = c, c.darker(150)
+                    it.fill, it.outline = self._block_colors(target)
                     it.set_selected(target is self.selected)
                     if self.show_names:
                         it.set_label(target.name, target.points)

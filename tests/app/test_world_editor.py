@@ -851,3 +851,30 @@ def test_apply_removes_a_planned_path_that_the_edited_world_blocks(qtbot, tmp_pa
     assert ed.apply()
     assert engine.path is None
     assert "no longer fits" in ed.statusBar().currentMessage()
+
+
+def test_a_block_can_be_made_unknown_to_the_planner_with_undo(editor, tmp_path):
+    """The panel's "Known to the planner" box sets known="false" (undoable); the block is then
+    drawn see-through, and the saved project keeps the attribute."""
+    from app.world_editor.window import UNKNOWN_BLOCK_ALPHA
+
+    ed = editor
+    b = ed.doc.world.blocks[0]
+    ed.select(b)
+    assert ed.panel.known.isEnabled() and ed.panel.known.isChecked()
+    ed.panel.known.setChecked(False)
+    assert b.known is False
+    assert ed.item_for(b).fill.alpha() == UNKNOWN_BLOCK_ALPHA
+    ed.stack.undo()
+    assert b.known is True and ed.item_for(b).fill.alpha() == 255 and ed.panel.known.isChecked()
+    ed.stack.redo()
+    assert b.known is False
+    ed.select(ed.doc.world.wall)
+    assert not ed.panel.known.isEnabled()  # the wall is always known
+    out = tmp_path / "unknown.mrp"
+    from core.project import save_project
+
+    save_project(ed.doc.project, out)
+    again = read_project(out)
+    assert [x.known for x in again.world.blocks] == [x.known for x in ed.doc.world.blocks]
+    assert again.world.blocks[0].known is False
