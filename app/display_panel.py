@@ -41,7 +41,9 @@ class DisplayPanel(QWidget):
         tips = {"tree": "The RRT tree of the last plan in Build RRT",
                 "raw_path": "The last plan's path before RRPC",
                 "odometry": "The robot's pose from its drives (after and during a Command editor run)",
-                "labels": "The blocks' names"}
+                "labels": "The blocks' names",
+                "scan": "What the simulated range sensor (360°, 8 m) sees from the robot's pose, "
+                        "blocks unknown to the planner included"}
         for name, tip in tips.items():
             self.boxes[name].setToolTip(tip)
         lay.addWidget(layers)

@@ -31,6 +31,7 @@ from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from core.engine import MobileRobotEngine
 from core.model import Path, Pose, Project
+from core.sensing import RangeSensor, Scan, SegmentWorld
 
 from . import scene
 
@@ -49,7 +50,10 @@ RAW_PATH_COLOR = (1.0, 0.55, 0.55, 1.0)  # the raw (not optimised) path of the l
 LIVE_COLOR = (0.0, 1.0, 0.6, 1.0)       # the robot's pose from the drives during a run
 #: the layers the display panel switches: name -> label
 LAYERS = {"path": "Path", "raw_path": "Raw path", "tree": "RRT tree", "odometry": "Odometry track",
-          "labels": "Labels", "grid": "Grid", "wall": "Wall"}
+          "labels": "Labels", "grid": "Grid", "wall": "Wall", "scan": "Sensor scan"}
+SCAN_RAY_COLOR = (1.0, 0.45, 0.1, 0.35)   # the simulated lidar's rays from the robot's pose
+SCAN_HIT_COLOR = (1.0, 0.3, 0.0, 1.0)     # where they meet the real world (unknown blocks too)
+SCAN_HEIGHT = 0.15                         # drawn a little above the floor
 DEFAULT_FOV = 60.0
 TOP_VIEW_FOV = 5.0  # nearly parallel rays: the top view looks like a plan (orthographic); narrower
 #                     puts the camera so far that the depth buffer cannot tell 1 cm apart
@@ -248,10 +252,17 @@ class View3D(QWidget):
         self.raw_path_item: gl.GLLinePlotItem | None = None
         self.label_items: list = []
         self.live_item: gl.GLLinePlotItem | None = None
+        self.scan_item: gl.GLLinePlotItem | None = None
+        self.scan_hits_item: gl.GLScatterPlotItem | None = None
+        #: the simulated range sensor drawn by the "scan" layer (core.sensing's small-lidar defaults)
+        self.sensor = RangeSensor(noise_sd=0.0)
+        self._scan_world: SegmentWorld | None = None
+        self.last_scan: Scan | None = None
         self._tree_edges: np.ndarray | None = None
         self._raw_path: Path | None = None
         self._layers: dict[str, bool] = {name: True for name in LAYERS}
         self._layers["raw_path"] = self._layers["tree"] = False  # the 3D view shows the plan's result
+        self._layers["scan"] = False
         self.problems: list[str] = []  # problems met by the last rebuild (missing texture, model ...)
         self.build_count = 0
 
@@ -292,6 +303,8 @@ class View3D(QWidget):
         self.floor_item = self.grid_item = self.wall_item = self.merged_blocks_item = None
         self.outline_item = self.robot_item = self.start_item = self.goal_item = self.path_item = None
         self.odometry_item = self.tree_item = self.raw_path_item = self.live_item = None
+        self.scan_item = self.scan_hits_item = None
+        self._scan_world = None
         self.label_items = []
         self.block_items = []
         p = self.project
@@ -344,6 +357,7 @@ class View3D(QWidget):
         self._build_labels()
         self.set_plan(self._tree_edges, self._raw_path)
         self._draw_live()
+        self._draw_scan()
         self.set_wireframe(self._wireframe)
         self._apply_layers()
         if reset_camera:
@@ -538,6 +552,8 @@ class View3D(QWidget):
             return list(self.label_items)
         if name == "odometry":
             return [i for i in (self.odometry_item, self.live_item) if i is not None]
+        if name == "scan":
+            return [i for i in (self.scan_item, self.scan_hits_item) if i is not None]
         item = one[name]
         return [item] if item is not None else []
 
@@ -548,6 +564,8 @@ class View3D(QWidget):
         if name not in LAYERS:
             raise KeyError(name)
         self._layers[name] = bool(on)
+        if name == "scan":
+            self._draw_scan()
         self._apply_layers()
 
     def _apply_layers(self) -> None:
@@ -635,7 +653,34 @@ class View3D(QWidget):
             self.robot_item.resetTransform()
             self.robot_item.rotate(math.degrees(pose.theta), 0, 0, 1)
             self.robot_item.translate(pose.x, pose.y, 0.0)
+        self._draw_scan()
         self._update_overlay()
+
+    def _draw_scan(self) -> None:
+        """The "scan" layer: what the simulated range sensor sees from the robot's pose in the real
+        world (every block, ``known="false"`` ones too); cast only while the layer is shown."""
+        if not self._layers.get("scan") or len(self.project.world.wall.points) < 3:
+            return
+        if self._scan_world is None:
+            self._scan_world = SegmentWorld.from_world(self.project.world)
+        scan = self.last_scan = self.sensor.scan(self._scan_world, self._pose)
+        ox, oy, _ = scan.origin
+        ends = scan.ray_ends()
+        rays = np.empty((2 * len(ends), 3), dtype=np.float32)
+        rays[0::2] = (ox, oy, SCAN_HEIGHT)
+        rays[1::2, :2] = ends
+        rays[1::2, 2] = SCAN_HEIGHT
+        hits = scan.points()
+        hits3 = np.column_stack([hits, np.full(len(hits), SCAN_HEIGHT)]).astype(np.float32) if len(hits) else np.zeros((0, 3), np.float32)
+        if self.scan_item is None:
+            self.scan_item = gl.GLLinePlotItem(pos=rays, mode="lines", color=SCAN_RAY_COLOR, width=1.0,
+                                               antialias=False, glOptions="translucent")
+            self.scan_hits_item = gl.GLScatterPlotItem(pos=hits3, color=SCAN_HIT_COLOR, size=4.0, pxMode=True)
+            self.gl.addItem(self.scan_item)
+            self.gl.addItem(self.scan_hits_item)
+        else:
+            self.scan_item.setData(pos=rays)
+            self.scan_hits_item.setData(pos=hits3)
 
     def set_frame(self, index: int | None, count: int = 0, percent: float = 0.0, pose: Pose | None = None) -> None:
         """The simulation's current frame for the overlay (``None``: no simulation)."""

@@ -46,7 +46,8 @@ def test_every_toggle_hides_and_shows_its_layer_and_survives_a_rebuild(qtbot, en
         assert not any(i.visible() for i in view.layer_items(name)), name
     w.refresh_scene()                       # new items: still hidden
     for name in LAYERS:
-        assert view.layer_items(name) and not any(i.visible() for i in view.layer_items(name)), name
+        # the sensor scan is cast only while it is shown: hidden, it has no items at all
+        assert (view.layer_items(name) or name == "scan") and not any(i.visible() for i in view.layer_items(name)), name
     # the choice is remembered
     w2 = _main(qtbot, engine, settings)
     assert not any(w2.display_panel.boxes[n].isChecked() for n in LAYERS)

@@ -281,3 +281,29 @@ def test_unknown_blocks_are_drawn_see_through(qtbot):
             assert not item.block_known and np.allclose(colors[:, 3], UNKNOWN_BLOCK_ALPHA)
         else:
             assert item.block_known and np.allclose(colors[:, 3], 1.0)
+
+
+def test_the_scan_layer_shows_what_the_sensor_sees_from_the_robot(qtbot):
+    """Off by default; shown, it casts the simulated sensor from the robot's pose against the
+    real world (the unknown crate included) and follows the robot."""
+    from core.sensing import SegmentWorld
+
+    e = MobileRobotEngine()
+    e.open(os.path.join(ROOT, "projects", "corridor-detour.mrp"))
+    v = make_view(qtbot, e)
+    assert not v.layer_visible("scan") and v.layer_items("scan") == []
+    v.set_robot_pose(Pose(9.0, 1.2, 0.0))  # the crate (x 11-11.8) is 2 m ahead
+    assert v.last_scan is None  # nothing is cast while the layer is hidden
+    v.set_layer_visible("scan", True)
+    scan = v.last_scan
+    ahead = int(np.argmin(np.abs(scan.angles)))
+    assert scan.ranges[ahead] == pytest.approx(2.0)
+    expect = SegmentWorld.from_world(e.world).cast(9.0, 1.2, scan.directions(), v.sensor.range_max)
+    assert np.array_equal(np.isinf(expect), ~scan.hit)
+    rays, hits = v.layer_items("scan")
+    assert rays.visible() and len(rays.pos) == 2 * len(scan.angles)
+    assert len(hits.pos) == int(scan.hit.sum())
+    v.set_robot_pose(Pose(5.0, 1.2, 0.0))  # it follows the robot
+    assert v.last_scan.ranges[ahead] == pytest.approx(6.0)
+    v.set_layer_visible("scan", False)
+    assert not rays.visible()
