@@ -24,6 +24,7 @@ from PySide6.QtCore import QItemSelectionModel, Qt, QTimer, Signal
 from PySide6.QtGui import QCloseEvent, QKeySequence, QShortcut
 from PySide6.QtWidgets import (
     QAbstractItemView,
+    QCheckBox,
     QComboBox,
     QDoubleSpinBox,
     QFileDialog,
@@ -50,6 +51,7 @@ from core.engine import MobileRobotEngine
 from core.model import Path, Pose
 from core.planning.base import DEFAULT_PLANNER, PlanningProblem, PlanResult
 from core.project import atomic_write, path_to_xml
+from core.sensing import RangeSensor, SegmentWorld
 
 from .bridge import bridge_for
 from .rrt_plot import WorldPlot
@@ -368,12 +370,21 @@ class BuildRRTWindow(QMainWindow):
         plots.addWidget(self.opt_plot)
         mv.addWidget(plots, 1)
         self.plots = (self.tree_plot, self.opt_plot)
+        #: the simulated range sensor at the shown configuration (core.sensing's defaults), cast
+        #: against the real world: blocks the planner does not know (known="false") show up too
+        self.sensor = RangeSensor(noise_sd=0.0)
+        self._scan_world: SegmentWorld | None = None
+        self.scan_box = QCheckBox("Sensor scan at the shown configuration")
+        self.scan_box.setToolTip("What the simulated range sensor (360°, 8 m) sees from the robot's "
+                                 "configuration: pick a row of the table or simulate")
+        self.scan_box.toggled.connect(self._update_scan)
         for p in self.plots:  # drag a marker to place it, its arrow to turn it
             p.poseDragged.connect(self._on_pose_dragged)
         self._sim_box = QWidget()
         sl = QHBoxLayout(self._sim_box)
         sl.setContentsMargins(0, 0, 0, 0)
         mv.addWidget(self._sim_box)
+        mv.addWidget(self.scan_box)
         splitter.addWidget(middle)
 
         splitter.setStretchFactor(1, 1)
@@ -425,9 +436,11 @@ class BuildRRTWindow(QMainWindow):
     _stored_path: Path | None = None
 
     def _show_world(self) -> None:
+        self._scan_world = None  # the world changed: cast against the new one
         for p in self.plots:
             p.set_world(self.engine.world)
             p.hide_robot()
+            p.hide_scan()
         self._update_endpoints()
 
     def _update_endpoints(self) -> None:
@@ -785,6 +798,20 @@ class BuildRRTWindow(QMainWindow):
     def show_robot(self, pose: Pose) -> None:
         for p in self.plots:
             p.show_robot(self.engine.robot, pose)
+        self._update_scan()
+
+    def _update_scan(self, *_):
+        pose = self.tree_plot.robot_pose
+        world = self.engine.world
+        if not self.scan_box.isChecked() or pose is None or len(world.wall.points) < 3:
+            for p in self.plots:
+                p.hide_scan()
+            return
+        if self._scan_world is None:
+            self._scan_world = SegmentWorld.from_world(world)
+        scan = self.sensor.scan(self._scan_world, pose)
+        for p in self.plots:
+            p.show_scan(scan)
 
     # ================================================================== simulate
     def simulate(self) -> bool:

@@ -26,6 +26,8 @@ RAW_FAINT_COLOR = "#d6272866"
 START_COLOR = "#1f9d3a"
 GOAL_COLOR = "#b8269a"
 ROBOT_COLOR = "#111111"
+SCAN_RAY_COLOR = (255, 110, 20, 70)   # the simulated range sensor's rays
+SCAN_HIT_COLOR = (230, 70, 0, 255)     # where they meet the real world
 NOT_FREE_COLOR = "#e00000"  # a start or goal that is not free
 GRAB_PIXELS = 12            # how near (in pixels) a press must be to grab a marker or its arrow
 
@@ -199,6 +201,13 @@ class WorldPlot(pg.PlotWidget):
             it.setZValue(z)
             self.addItem(it)
         self.robot_pose: Pose | None = None
+        #: the simulated range sensor's rays and hits at the robot's pose (``show_scan``)
+        self.scan_rays = pg.PlotCurveItem(pen=pg.mkPen(SCAN_RAY_COLOR, width=1), connect="pairs")
+        self.scan_hits = pg.ScatterPlotItem(size=4, pen=None, brush=pg.mkBrush(SCAN_HIT_COLOR))
+        for it in (self.scan_rays, self.scan_hits):
+            it.setZValue(4)
+            it.setVisible(False)
+            self.addItem(it)
         self.hide_robot()
 
     # ------------------------------------------------------------------ world
@@ -217,10 +226,18 @@ class WorldPlot(pg.PlotWidget):
             if len(b.points) < 3:
                 continue
             item = QGraphicsPathItem(polygon_path(b.points))
-            item.setBrush(QBrush(QColor("#8d8d8d")))
-            item.setPen(_cosmetic_pen("#3a3a3a", 1.2))
+            if b.known:
+                item.setBrush(QBrush(QColor("#8d8d8d")))
+                item.setPen(_cosmetic_pen("#3a3a3a", 1.2))
+                item.setToolTip(b.name)
+            else:  # in the real world, not on the planner's map: the planner ignores it
+                item.setBrush(QBrush(QColor(141, 141, 141, 50)))
+                pen = _cosmetic_pen("#a02020", 1.2)
+                pen.setStyle(Qt.PenStyle.DashLine)
+                item.setPen(pen)
+                item.setToolTip(f'{b.name} (known="false": not on the planner\'s map)')
+            item.block_known = b.known  # type: ignore[attr-defined]
             item.setZValue(-5)
-            item.setToolTip(b.name)
             self.addItem(item)
             self._world_items.append(item)
         self.fit(world)
@@ -309,6 +326,24 @@ class WorldPlot(pg.PlotWidget):
         for it in (self.robot_item, self.robot_heading, self.robot_fill):
             it.setVisible(True)
         self.robot_pose = pose
+
+    def show_scan(self, scan) -> None:
+        """Draw a ``core.sensing.Scan``: a ray from the sensor to each return (or to its range) and
+        the hits."""
+        ends = scan.ray_ends()
+        ox, oy, _ = scan.origin
+        xy = np.empty((2 * len(ends), 2))
+        xy[0::2] = (ox, oy)
+        xy[1::2] = ends
+        self.scan_rays.setData(xy[:, 0], xy[:, 1])
+        hits = scan.points()
+        self.scan_hits.setData(hits[:, 0], hits[:, 1])
+        self.scan_rays.setVisible(True)
+        self.scan_hits.setVisible(True)
+
+    def hide_scan(self) -> None:
+        self.scan_rays.setVisible(False)
+        self.scan_hits.setVisible(False)
 
     def hide_robot(self) -> None:
         for it in (self.robot_item, self.robot_heading, self.robot_fill):
