@@ -62,6 +62,12 @@ def main() -> None:
         p.robot.limits = Limits()
         p.scripts = ["scripts/drives.cos"]
         p.files["scripts/drives.cos"] = SCRIPT.encode()
+        if name == "narrow":
+            # start and goal in opposite corners, off the gap's line: the only way leads through
+            # the 0.8 m gap (the robot is 0.6 m wide), as the name promises; the shared world's
+            # own start and goal face the gap on one line, so its straight motion is free
+            p.robot.start = Pose(1.5, 1.5, 0.0)
+            p.robot.goal = Pose(8.5, 8.5, 0.0)
         save_project(p, HERE / f"{name}.mrp")
 
     # a differential robot in a room with a non-convex (L-shaped) block

@@ -73,7 +73,8 @@ def test_every_planner_finds_valid_paths_on_the_samples(planner, name):
 
 
 def test_direct_connection_when_the_straight_motion_is_free():
-    project = load("narrow")  # start and goal face the gap on one line
+    project = load("narrow")
+    project.robot.start, project.robot.goal = Pose(1, 5, 0), Pose(9, 5, 0)  # facing the gap, on one line
     result = plan(problem(project, seed=0), "rrt")
     assert result.found and len(result.path) == 2 and result.iterations == 0
 
@@ -214,6 +215,7 @@ def test_rrpc_reduces_and_keeps_validity(name):
 
 def test_rrpc_on_a_two_point_path():
     project = load("narrow")
+    project.robot.start, project.robot.goal = Pose(1, 5, 0), Pose(9, 5, 0)  # the straight motion is free
     pr = problem(project)
     raw = plan(pr, "rrt").path
     opt = rrpc(pr, raw)
