@@ -83,12 +83,15 @@ class ObjectPanel(QWidget):
         self.material = QComboBox()
         self.material.setEditable(False)
         self.material.activated.connect(self._material)
-        form.addRow("Material", self.material)
-        self.known = QCheckBox("Known to the planner")
-        self.known.setToolTip('Off: the block is in the real world but not on the planner\'s map '
-                              '(known="false"); the robot discovers it with its sensor (mrs drive)')
+        self.known = QCheckBox("Known")
+        self.known.setToolTip('Known to the planner. Off: the block is in the real world but not on the '
+                              'planner\'s map (known="false"); the robot discovers it with its sensor '
+                              '(mrs drive)')
         self.known.toggled.connect(self._known)
-        form.addRow("", self.known)
+        material_row = QHBoxLayout()  # one row with the material: the panel must fit a 768-pixel screen
+        material_row.addWidget(self.material, 1)
+        material_row.addWidget(self.known)
+        form.addRow("Material", material_row)
         self.cx, self.cy = _spin(), _spin()
         for s in (self.cx, self.cy):
             s.editingFinished.connect(self._position)

@@ -26,4 +26,4 @@ def test_build_rrt_defaults_are_the_cores(qtbot):
     assert pr.step_m() == STEP_SHARE * math.hypot(max(xs) - min(xs), max(ys) - min(ys))
     w.step_spin.setValue(0.4)  # a step of one's own still wins
     assert w.problem().step == 0.4
-    assert w.shutdown()
+    assert w.shutdown(timeout=60.0)  # a generous bound on the wait for the worker thread
