@@ -24,6 +24,19 @@ sys.path.insert(0, str(ROOT / "tests" / "core"))
 import killsave  # noqa: E402
 
 
+def kill_after(folder: Path, delay: float) -> None:
+    """SIGKILL a child that saves ``folder`` over and over, ``delay`` seconds after it is ready (a
+    random moment of a running save: the benchmark's random-time trials; the suite kills at counted
+    crash points instead)."""
+    import signal
+
+    p = killsave.run_child(folder, "loop")
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(delay)
+    p.send_signal(signal.SIGKILL)
+    p.communicate(timeout=120)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=100, help="random-time kills")
@@ -51,7 +64,7 @@ def main() -> int:
             folder = Path(d) / f"t{k}" / "proj"
             folder.parent.mkdir()
             old, new = killsave.prepare(folder)
-            killsave.kill_after(folder, rng.uniform(0.0, 0.4))
+            kill_after(folder, rng.uniform(0.0, 0.4))
             try:
                 results["time"][killsave.read_back(folder, old, new)] += 1
             except AssertionError as e:

@@ -5,9 +5,9 @@ Used by ``tests/core/test_folder_save_kill.py`` (a handful of trials) and
 
 * ``step``: the child counts the file-system calls of the save (``os.open``, ``os.rename``,
   ``os.fsync``, ``os.mkdir``, ``os.unlink``, ``os.rmdir``, ``os.chmod``) and SIGKILLs itself
-  just before call number N -- every crash point of the save, deterministically;
-* ``time``: the child saves old and new alternately in a loop and the parent SIGKILLs it after a
-  random delay (the hostile-user test of issue 14).
+  just before call number N -- every crash point of the save, deterministically (the suite);
+* ``loop``: the child saves old and new alternately until it is killed; ``bench/kill_folder_save.py``
+  SIGKILLs it after a random delay (the hostile-user trials of issue 14).
 
 Run as a script, this module is the child: ``killsave.py FOLDER step N`` or ``FOLDER loop``.
 """
@@ -17,7 +17,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -110,14 +109,6 @@ def kill_at_step(folder: Path, n: int) -> None:
     p = run_child(folder, "step", str(n))
     _, err = p.communicate(timeout=120)
     assert p.returncode == -signal.SIGKILL, f"the child was not killed at step {n}: {p.returncode} {err[-500:]}"
-
-
-def kill_after(folder: Path, delay: float) -> None:
-    p = run_child(folder, "loop")
-    assert p.stdout.readline().strip() == "ready"
-    time.sleep(delay)  # a random moment of a running save; nothing is asserted about time
-    p.send_signal(signal.SIGKILL)
-    p.communicate(timeout=120)
 
 
 if __name__ == "__main__":
