@@ -105,3 +105,45 @@ class NoneRefs:
 def none_refs():
     """``with none_refs() as refs:`` -- see :class:`NoneRefs`."""
     return NoneRefs
+
+
+@pytest.fixture
+def open_build_rrt(qtbot):
+    """``open_build_rrt(engine)``: a shown Build RRT window on ``engine``.  At teardown every window
+    it made is shut down, its worker joined within a generous bound (a loaded machine must never
+    trip it)."""
+    from app.build_rrt import BuildRRTWindow
+
+    windows = []
+
+    def make(engine):
+        w = BuildRRTWindow(engine)
+        qtbot.addWidget(w)
+        w.show()
+        qtbot.waitExposed(w)
+        windows.append(w)
+        return w
+
+    yield make
+    for w in windows:
+        assert w.shutdown(timeout=60.0)
+
+
+@pytest.fixture
+def open_world_editor(qtbot, monkeypatch):
+    """``open_world_editor(engine)``: a shown World editor whose status messages are collected in
+    ``.messages`` and which never asks about unsaved changes (pytest-qt closes windows after the
+    test's monkeypatches are undone)."""
+    from app.world_editor import WorldEditor
+
+    def make(engine):
+        ed = WorldEditor(engine)
+        ed.messages = []
+        monkeypatch.setattr(ed, "notify", ed.messages.append)
+        monkeypatch.setattr(ed, "ask_unsaved", lambda: "discard")
+        qtbot.addWidget(ed)
+        ed.show()
+        qtbot.waitExposed(ed)
+        return ed
+
+    return make

@@ -54,13 +54,8 @@ def engine(room_copy) -> MobileRobotEngine:
 
 
 @pytest.fixture
-def window(qtbot, engine):
-    w = BuildRRTWindow(engine)
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    yield w
-    assert w.shutdown(timeout=30.0)
+def window(open_build_rrt, engine):
+    return open_build_rrt(engine)
 
 
 def _configure(w: BuildRRTWindow, *, seed=3, step=0.4, iterations=20_000, timeout=NO_TIME_LIMIT, planner="rrt") -> None:

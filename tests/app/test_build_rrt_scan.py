@@ -7,7 +7,6 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from app.build_rrt import BuildRRTWindow
 from core.engine import MobileRobotEngine
 from core.model import Pose
 from core.sensing import SegmentWorld
@@ -16,15 +15,10 @@ ROOT = FsPath(__file__).resolve().parents[2]
 
 
 @pytest.fixture
-def window(qtbot):
+def window(open_build_rrt):
     e = MobileRobotEngine()
     e.open(ROOT / "projects" / "corridor-detour.mrp")
-    w = BuildRRTWindow(e)
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    yield w
-    assert w.shutdown(timeout=60.0)
+    return open_build_rrt(e)
 
 
 def test_unknown_blocks_are_drawn_dashed_and_see_through(window):

@@ -12,7 +12,6 @@ from PySide6.QtCore import QEvent, QPoint, QPointF, Qt
 from PySide6.QtGui import QMouseEvent
 from PySide6.QtWidgets import QApplication
 
-from app.build_rrt import BuildRRTWindow
 from app.rrt_plot import NOT_FREE_COLOR
 from core.engine import MobileRobotEngine
 
@@ -21,7 +20,7 @@ LEFT = Qt.MouseButton.LeftButton
 
 
 @pytest.fixture
-def window(qtbot, tmp_path, monkeypatch):
+def window(open_build_rrt, tmp_path, monkeypatch):
     import pyqtgraph as pg
 
     # pyqtgraph drops mouse moves closer than 1/mouseRateLimit s apart: events sent at once
@@ -31,12 +30,7 @@ def window(qtbot, tmp_path, monkeypatch):
     shutil.copyfile(ROOT / "projects" / "room.mrp", dst)
     e = MobileRobotEngine()
     e.open(dst)
-    w = BuildRRTWindow(e)
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    yield w
-    assert w.shutdown(timeout=5.0)
+    return open_build_rrt(e)
 
 
 def _pixel(plot, x: float, y: float) -> QPoint:

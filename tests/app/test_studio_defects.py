@@ -37,15 +37,8 @@ def engine(room) -> MobileRobotEngine:
 
 
 @pytest.fixture
-def build_rrt(qtbot, engine):
-    from app.build_rrt import BuildRRTWindow
-
-    w = BuildRRTWindow(engine)
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    yield w
-    assert w.shutdown(timeout=5.0)
+def build_rrt(open_build_rrt, engine):
+    return open_build_rrt(engine)
 
 
 # ---------------------------------------------------------------- 1. the status line's height
@@ -190,18 +183,8 @@ def test_project_info_shows_the_script_entry_in_full(qtbot, engine):
 
 # ---------------------------------------------------------------- 6. the World editor's panel
 @pytest.fixture
-def world_editor(qtbot, engine, monkeypatch):
-    from app.world_editor import WorldEditor
-
-    ed = WorldEditor(engine)
-    messages = []
-    monkeypatch.setattr(ed, "notify", messages.append)
-    monkeypatch.setattr(ed, "ask_unsaved", lambda: "discard")
-    ed.messages = messages
-    qtbot.addWidget(ed)
-    ed.show()
-    qtbot.waitExposed(ed)
-    return ed
+def world_editor(open_world_editor, engine):
+    return open_world_editor(engine)
 
 
 def test_the_panel_shows_no_stale_block_numbers(world_editor):

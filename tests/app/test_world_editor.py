@@ -32,18 +32,10 @@ def project_file(tmp_path, request):
 
 
 @pytest.fixture
-def editor(qtbot, project_file, monkeypatch):
+def editor(qtbot, project_file, open_world_editor):
     engine = MobileRobotEngine()
     engine.open(project_file)
-    ed = WorldEditor(engine)
-    messages = []
-    monkeypatch.setattr(ed, "notify", messages.append)
-    # pytest-qt closes the window before fixtures are torn down: never a modal question then
-    monkeypatch.setattr(ed, "ask_unsaved", lambda: "discard")
-    ed.messages = messages
-    qtbot.addWidget(ed)
-    ed.show()
-    qtbot.waitExposed(ed)
+    ed = open_world_editor(engine)
     qtbot.waitUntil(lambda: ed._fitted and ed.view.ppm() > 20, timeout=30_000)
     return ed
 
