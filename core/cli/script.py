@@ -114,7 +114,8 @@ def parse_nodes(text: str) -> list[int]:
 
 
 def run_run(args) -> int:
-    from canopen.script import ScriptError, TraceRecorder
+    from canopen.script import ScriptError
+    from canopen.trace import TraceRecorder
     from canopen.server import CanOpenServer
     from canopen.errors import CanOpenError
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from canopen.script import (COMMANDS, CommandParser, ScriptError, compile_line, compile_script, parse_bitrate,
+from canopen.script import (COMMANDS, TABLE, CommandParser, ScriptError, compile_line, compile_script, parse_bitrate,
                             parse_int, strip_comment)
 
 
@@ -127,6 +127,31 @@ GOOD = [
     ("LssSetNodeId 255", "LssSetNodeId", (255,)),
     ("LssSetBitTiming 2", "LssSetBitTiming", (2,)),
     ("LssStore", "LssStore", ()),
+    # CiA 402 (canopen.cia402.Cia402Master)
+    ("DriveEnable 1", "DriveEnable", (1, 5000)),
+    ("DriveEnable 2 250", "DriveEnable", (2, 250)),
+    ("DriveDisable 3", "DriveDisable", (3, 5000)),
+    ("DriveQuickStop 127", "DriveQuickStop", (127,)),
+    ("DriveFaultReset 1 100", "DriveFaultReset", (1, 100)),
+    ("DriveMode 1 profile-position", "DriveMode", (1, 1, 5000)),
+    ("DriveMode 1 PV 200", "DriveMode", (1, 3, 200)),
+    ("DriveMode 1 hm", "DriveMode", (1, 6, 5000)),
+    ("DriveMode 1 -1", "DriveMode", (1, -1, 5000)),
+    ("DriveMove 1 5000", "DriveMove", (1, 5000, None, None, None, False, False, False, 5000)),
+    ("DriveMove 1 -0x10 velocity 2000 acceleration 4000", "DriveMove",
+     (1, -16, 2000, 4000, None, False, False, False, 5000)),
+    ("DriveMove 2 100 NoWait relative deceleration 9 timeout 60000 queued velocity 0xFFFFFFFF", "DriveMove",
+     (2, 100, 0xFFFFFFFF, None, 9, True, True, True, 60000)),
+    ("DriveVelocity 1 -1000", "DriveVelocity", (1, -1000)),
+    ("DriveHoming 1", "DriveHoming", (1, None, 5000)),
+    ("DriveHoming 1 method 35 timeout 20000", "DriveHoming", (1, 35, 20000)),
+    ("DriveHoming 1 timeout 10 method -3", "DriveHoming", (1, -3, 10)),
+    ("DriveWaitTarget 1", "DriveWaitTarget", (1, 5000)),
+    ("DriveWaitTarget 1 30000", "DriveWaitTarget", (1, 30000)),
+    ("DriveWaitState 1 operation-enabled", "DriveWaitState", (1, "operation enabled", 5000)),
+    ("DriveWaitState 1 Switch-On-Disabled 10", "DriveWaitState", (1, "switch on disabled", 10)),
+    ("DriveState 1", "DriveState", (1, None)),
+    ("DriveState 1 expect fault", "DriveState", (1, "fault")),
 ]
 
 
@@ -225,6 +250,36 @@ BAD = [
     ("LssSetBitTiming", "LssSetBitTiming: missing INDEX"),
     ("LssSetBitTiming 9", "LssSetBitTiming: INDEX 9 is out of range (0 ... 8)"),
     ("LssStore 1", "LssStore: too many arguments"),
+    ("DriveEnable", "DriveEnable: missing NODE (usage: DriveEnable NODE [MS])"),
+    ("DriveEnable 0", "DriveEnable: NODE 0 is out of range (1 ... 127)"),
+    ("DriveEnable 1 0", "DriveEnable: MS 0 is out of range (1 ... 3600000)"),
+    ("DriveEnable 1 5 6", "DriveEnable: too many arguments: '6'"),
+    ("DriveDisable 128", "DriveDisable: NODE 128 is out of range"),
+    ("DriveQuickStop 1 100", "DriveQuickStop: too many arguments: '100'"),
+    ("DriveFaultReset x", "DriveFaultReset: NODE 'x' is not a number"),
+    ("DriveMode 1", "DriveMode: missing MODE"),
+    ("DriveMode 1 teleport", "DriveMode: MODE 'teleport' is unknown (use profile-position, profile-velocity"),
+    ("DriveMode 1 128", "DriveMode: MODE 128 is out of range (-128 ... 127)"),
+    ("DriveMove 1", "DriveMove: missing POSITION"),
+    ("DriveMove 1 0x80000000", "DriveMove: POSITION 0x80000000 does not fit i32"),
+    ("DriveMove 1 1.5", "DriveMove: POSITION '1.5' is not a number"),
+    ("DriveMove 1 10 velocity", "DriveMove: missing V after velocity"),
+    ("DriveMove 1 10 velocity -1", "DriveMove: V -1 does not fit u32"),
+    ("DriveMove 1 10 acceleration 0x100000000", "DriveMove: A 0x100000000 does not fit u32"),
+    ("DriveMove 1 10 relative relative", "DriveMove: 'relative' is given twice"),
+    ("DriveMove 1 10 fast", "DriveMove: expected 'velocity V', 'acceleration A', 'deceleration D', 'relative', "
+                            "'queued', 'nowait' or 'timeout MS' after POSITION, got 'fast'"),
+    ("DriveMove 1 10 timeout 0", "DriveMove: MS 0 is out of range"),
+    ("DriveVelocity 1", "DriveVelocity: missing VELOCITY"),
+    ("DriveVelocity 1 -0x80000001", "DriveVelocity: VELOCITY -0x80000001 does not fit i32"),
+    ("DriveHoming 1 method 200", "DriveHoming: M 200 is out of range (-128 ... 127)"),
+    ("DriveHoming 1 35", "DriveHoming: expected 'method M' or 'timeout MS' after NODE, got '35'"),
+    ("DriveWaitTarget 1 x", "DriveWaitTarget: MS 'x' is not a number"),
+    ("DriveWaitState 1", "DriveWaitState: missing STATE"),
+    ("DriveWaitState 1 running", "DriveWaitState: STATE 'running' is unknown (use not-ready-to-switch-on, "),
+    ("DriveState 1 expect", "DriveState: missing STATE after expect"),
+    ("DriveState 1 expect enabled", "DriveState: STATE 'enabled' is unknown"),
+    ("DriveState 1 operation-enabled", "DriveState: expected 'expect STATE' after NODE, got 'operation-enabled'"),
 ]
 
 
@@ -310,9 +365,35 @@ Close
 
 
 def test_one_command_table_for_compile_and_run():
-    """Every row of the table compiles and has its runner step, and the runner has no step
-    that is not in the table."""
-    steps = {name for name in dir(CommandParser) if name.startswith("_x_")}
-    assert steps == {spec.run for spec in COMMANDS.values()}
-    for spec in COMMANDS.values():
-        assert callable(getattr(CommandParser, spec.run))
+    """Every row of the table holds its arguments, help and executor; the runner has no step of
+    its own (compile and execute both read the table), and the usage is derived from the
+    arguments."""
+    assert not [name for name in dir(CommandParser) if name.startswith("_x_")]
+    for spec in TABLE:
+        assert COMMANDS[spec.name] is spec
+        assert callable(spec.execute) and spec.help
+        assert spec.usage == f"{spec.name} {' '.join(a.usage for a in spec.args)}".strip()
+    assert COMMANDS["SdoRead"].syntax == "NODE INDEX SUB TYPE [expect VALUE]"
+    assert COMMANDS["Send"].syntax == "COBID [BYTE ...]"
+    assert COMMANDS["PdoWrite"].syntax == "NODE N BYTE ..."
+
+
+def test_a_new_row_is_compiled_and_run_from_the_table_alone(monkeypatch):
+    """Adding a command is adding one row: the compiler, the usage errors and the runner pick it up."""
+    from canopen import script_table as st
+
+    calls = []
+    row = st.CommandSpec("Poke", "CAN", (st.node(), st.integer("COUNT", 1, 3, optional=True, default=1),),
+                         "test row", lambda step, n, count: (calls.append((n, count)) or f"poked {n}", count),
+                         needs_bus=False)
+    monkeypatch.setitem(st.COMMANDS, "Poke", row)
+    monkeypatch.setitem(st._BY_KEY, "poke", row)
+    commands, errors = compile_script("poke 5 2\nPoke 0\nPoke 1 2 3\n")
+    assert [(c.name, c.args) for c in commands] == [("Poke", (5, 2))]
+    assert errors == [(2, "Poke: NODE 0 is out of range (1 ... 127)"),
+                      (3, "Poke: too many arguments: '3' (usage: Poke NODE [COUNT])")]
+
+    class Server:
+        is_open = False
+    r = CommandParser(Server()).do_command(commands[0])
+    assert r.ok and r.value == 2 and r.message == "poked 5" and calls == [(5, 2)]

@@ -11,7 +11,8 @@ import pytest
 
 from canopen import CanOpenServer
 from canopen.devices import OPERATION_ENABLED, SimulatedDrive, SimulatedRobot
-from canopen.script import CommandParser, ScriptError, TraceRecorder
+from canopen.script import CommandParser, ScriptError
+from canopen.trace import TraceRecorder
 from core.project import read_project
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]

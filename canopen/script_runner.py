@@ -1,0 +1,184 @@
+"""The runner of CANopen scripts: the thesis's *CommandParser*.
+
+It compiles a source with :func:`canopen.script_table.compile_script` and runs the compiled
+commands through the table's executors.  Every progress event (:class:`ScriptEvent`) and every
+step result (:class:`StepResult`) carries its compiled :class:`~canopen.script_table.Command`
+(``.name``, ``.args``, ``.spec``), so no caller has to parse the script text again.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from .errors import CanOpenError, CanOpenTimeoutError, NotConnectedError, SdoAbortError, SdoTimeoutError
+from .script_lexer import MAX_SCRIPT_CHARS, split_lines, strip_comment
+from .script_table import COMMANDS, Cancelled, Command, ScriptError, Step, compile_line, compile_script
+
+
+@dataclass
+class StepResult:
+    line: int
+    text: str
+    ok: bool
+    message: str
+    value: object = None          # SdoRead: the value read
+    elapsed: float = 0.0          # seconds
+    command: Command | None = None   # the compiled command (no need to parse ``text`` again)
+
+
+@dataclass
+class ScriptEvent:
+    """What ``execute(progress=...)`` reports: ``kind`` is ``start`` (before a step),
+    ``ok`` / ``error`` (after it) or ``cancelled``."""
+
+    kind: str
+    line: int
+    index: int            # 0-based index of the command
+    count: int            # number of commands
+    text: str
+    message: str = ""
+    value: object = None
+    command: Command | None = None   # the compiled command of the step
+
+
+@dataclass
+class ScriptRun:
+    results: list[StepResult] = field(default_factory=list)
+    completed: bool = False
+    cancelled: bool = False
+    elapsed: float = 0.0
+
+    def values(self) -> list[tuple[int, object]]:
+        """``(line, value)`` of every step that produced a value (SdoRead)."""
+        return [(r.line, r.value) for r in self.results if r.value is not None]
+
+
+class CommandParser:
+    """Compile and run CANopen scripts through ``server`` (a CanOpenServer, or None to only compile).
+
+    ``redirect_open=(interface, channel)`` makes every ``Open`` use that bus instead of the one
+    the script names (``mrs script run --simulate-drives`` and the Command editor's
+    "simulated robot" use a virtual bus on which simulated drives answer).
+    """
+
+    def __init__(self, server=None, *, redirect_open: tuple[str, object] | None = None,
+                 bitrate: int | None = None):
+        self.server = server
+        self.redirect_open = redirect_open
+        #: bit rate for ``Open`` when no ``Init`` came before it (None: the interface's default)
+        self.bitrate = bitrate
+        self.source = ""
+        self.lines: list[str] = []          # the source lines without comments
+        self.commands: list[Command] = []
+        self.errors: list[tuple[int, str]] = []
+        self._compiled = False
+        self._bitrate: int | None = bitrate  # from Init before Open
+
+    # -- source and compile ------------------------------------------------------------------
+    def set_source(self, text: str) -> None:
+        """Prepare the source: comments are removed, line numbers kept."""
+        self.source = text
+        self.lines = ([] if len(text) > MAX_SCRIPT_CHARS
+                      else [strip_comment(line) for _, line, _ in split_lines(text)])
+        self.commands, self.errors, self._compiled = [], [], False
+
+    def compile(self) -> list[tuple[int, str]]:
+        """Check every line; return every error as ``(line, message)`` (empty when the script is
+        good).  Nothing is sent."""
+        self.commands, self.errors = compile_script(self.source)
+        self._compiled = True
+        return list(self.errors)
+
+    # -- execute -----------------------------------------------------------------------------
+    def execute(self, progress: Callable[[ScriptEvent], None] | None = None,
+                cancel: threading.Event | None = None) -> ScriptRun:
+        """Run the compiled commands in order.
+
+        ``progress(event)`` is called before (``start``) and after (``ok``/``error``) every step
+        from the calling thread.  ``cancel`` (a threading.Event) stops the run between steps and
+        inside ``Sleep`` and the waits; the run then returns with ``cancelled=True``.
+        A failing step raises :class:`ScriptError` naming its line (``error.results`` holds the
+        steps before it).  A script with compile errors raises ScriptError for the first one.
+        """
+        if not self._compiled:
+            self.compile()
+        if self.errors:
+            line, message = self.errors[0]
+            more = f" (and {len(self.errors) - 1} more errors)" if len(self.errors) > 1 else ""
+            raise ScriptError(line, message + more)
+        cancel = cancel or threading.Event()
+        self._bitrate = self.bitrate
+        run = ScriptRun()
+        t0 = time.monotonic()
+        count = len(self.commands)
+        for i, cmd in enumerate(self.commands):
+            if cancel.is_set():
+                run.cancelled = True
+                break
+            if progress:
+                progress(ScriptEvent("start", cmd.line, i, count, cmd.text, command=cmd))
+            start = time.monotonic()
+            try:
+                message, value = self._run(cmd, cancel)
+            except Cancelled:
+                run.cancelled = True
+                if progress:
+                    progress(ScriptEvent("cancelled", cmd.line, i, count, cmd.text, "cancelled", command=cmd))
+                break
+            except ScriptError as e:
+                e.results = run.results
+                run.results.append(StepResult(cmd.line, cmd.text, False, e.message, None,
+                                              time.monotonic() - start, cmd))
+                if progress:
+                    progress(ScriptEvent("error", cmd.line, i, count, cmd.text, e.message, command=cmd))
+                raise
+            result = StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
+            run.results.append(result)
+            if progress:
+                progress(ScriptEvent("ok", cmd.line, i, count, cmd.text, message, value, command=cmd))
+        else:
+            run.completed = True
+        run.elapsed = time.monotonic() - t0
+        return run
+
+    def do_command(self, command: str | Command, cancel: threading.Event | None = None) -> StepResult:
+        """The thesis's *DoCommand*: run one command at once — a compiled :class:`Command`, or
+        text that is compiled first.  Raises ScriptError(line, message) if it does not compile
+        or fails."""
+        cmd = command if isinstance(command, Command) else compile_line(command, 1)
+        if cmd is None:
+            raise ScriptError(1, "no command given")
+        start = time.monotonic()
+        try:
+            message, value = self._run(cmd, cancel or threading.Event())
+        except Cancelled:
+            return StepResult(cmd.line, cmd.text, False, "cancelled", None, time.monotonic() - start, cmd)
+        return StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
+
+    # -- one step ----------------------------------------------------------------------------
+    def _run(self, cmd: Command, cancel: threading.Event) -> tuple[str, object]:
+        server = self.server
+        if server is None:
+            raise ScriptError(cmd.line, "no CAN server to run the script on")
+        spec = COMMANDS[cmd.name]
+        if spec.needs_bus and not server.is_open:
+            raise ScriptError(cmd.line, "the CAN bus is not open: use Open INTERFACE:CHANNEL first")
+        try:
+            return spec.execute(Step(self, server, cancel, cmd.line), *cmd.args)
+        except Cancelled:
+            raise
+        except ScriptError:
+            raise
+        except SdoAbortError as e:
+            raise ScriptError(cmd.line, str(e)) from None
+        except (SdoTimeoutError, CanOpenTimeoutError) as e:
+            msg = str(e)
+            raise ScriptError(cmd.line, msg if "time-out" in msg else f"time-out: {msg}") from None
+        except NotConnectedError:
+            raise ScriptError(cmd.line, "the CAN bus is not open: use Open INTERFACE:CHANNEL first") from None
+        except CanOpenError as e:
+            raise ScriptError(cmd.line, str(e)) from None
+        except Exception as e:  # never a traceback for a user's script
+            raise ScriptError(cmd.line, f"{type(e).__name__}: {e}") from None
