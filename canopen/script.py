@@ -29,7 +29,7 @@ No Qt here; the Command editor and ``mrs script`` are thin faces over this modul
 from __future__ import annotations
 
 from .script_lexer import (_FORBIDDEN_RE, BITRATES, MAX_ERRORS, MAX_LINE_CHARS, MAX_NUMBER_CHARS,  # noqa: F401
-                           MAX_SCRIPT_CHARS, MAX_SUGGESTIONS, format_bitrate, parse_bitrate, parse_int,
+                           MAX_SCRIPT_CHARS, MAX_SUGGESTIONS, comment_text, format_bitrate, parse_bitrate, parse_int,
                            split_lines, strip_comment)
 from .script_runner import CommandParser, ScriptEvent, ScriptRun, StepResult
 from .script_table import (COMMANDS, DEFAULT_WAIT_MS, DRIVE_MODES, DRIVE_STATES, KEYWORDS, LSS_MODES,  # noqa: F401
@@ -39,4 +39,4 @@ from .script_table import (COMMANDS, DEFAULT_WAIT_MS, DRIVE_MODES, DRIVE_STATES,
 __all__ = ["CommandParser", "ScriptError", "Command", "CommandSpec", "Arg", "StepResult", "ScriptRun",
            "ScriptEvent", "COMMANDS", "TABLE", "KEYWORDS", "TYPES", "STATES", "LSS_MODES", "DRIVE_STATES",
            "DRIVE_MODES", "BITRATES", "strip_comment", "split_lines", "parse_int", "parse_bitrate",
-           "format_bitrate", "compile_line", "compile_script"]
+           "format_bitrate", "comment_text", "compile_line", "compile_script"]

@@ -91,6 +91,12 @@ class CommandParser:
         self._compiled = True
         return list(self.errors)
 
+    def set_compiled(self, source: str, commands: list[Command]) -> None:
+        """Take commands another parser compiled from ``source`` without compiling again
+        (the Command editor compiles once, then runs on the parser of the chosen bus)."""
+        self.set_source(source)
+        self.commands, self.errors, self._compiled = list(commands), [], True
+
     # -- execute -----------------------------------------------------------------------------
     def execute(self, progress: Callable[[ScriptEvent], None] | None = None,
                 cancel: threading.Event | None = None) -> ScriptRun:

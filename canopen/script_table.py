@@ -158,6 +158,14 @@ class Command:
         """The command's row of the table."""
         return COMMANDS[self.name]
 
+    @property
+    def moves_axis(self) -> bool:
+        """Does the command set a drive's target (so the axis may move): a CiA 402 motion
+        command, or an SDO write of target position 607Ah or target velocity 60FFh."""
+        if self.name == "SdoWrite":
+            return self.args[1] in (0x607A, 0x60FF)
+        return self.name in MOTION_COMMANDS
+
     def __str__(self) -> str:
         return self.text
 
@@ -771,6 +779,8 @@ TABLE: tuple[CommandSpec, ...] = (
                 "read the CiA 402 state (optionally checked)", _x_drivestate),
 )
 
+#: the CiA 402 commands that set a target (Command.moves_axis)
+MOTION_COMMANDS = frozenset({"DriveMove", "DriveVelocity", "DriveHoming"})
 #: canonical command name -> CommandSpec (for the runner, the editor's highlighter and completion)
 COMMANDS: dict[str, CommandSpec] = {spec.name: spec for spec in TABLE}
 _BY_KEY: dict[str, CommandSpec] = {spec.name.lower(): spec for spec in TABLE}

@@ -6,7 +6,7 @@ from PySide6.QtCore import QPoint, QRect, QSize, Qt, QStringListModel, Signal
 from PySide6.QtGui import QColor, QFontDatabase, QPainter, QTextCursor, QTextFormat
 from PySide6.QtWidgets import QCompleter, QPlainTextEdit, QTextEdit, QToolTip, QWidget
 
-from canopen.script import COMMANDS, LSS_MODES, STATES, TYPES
+from canopen.script import COMMANDS, KEYWORDS, TYPES
 
 from .highlighter import ScriptHighlighter
 
@@ -66,7 +66,7 @@ class CodeEditor(QPlainTextEdit):
         self._update_gutter_width()
         self._update_selections()
         # completion of command names (and of types / keywords after the first word)
-        words = sorted(COMMANDS) + sorted(TYPES) + ["expect"] + list(STATES) + list(LSS_MODES)
+        words = sorted(COMMANDS) + sorted(TYPES) + sorted(KEYWORDS)
         self.completer = QCompleter(self)
         self.completer.setModel(QStringListModel(words, self.completer))
         self.completer.setCaseSensitivity(Qt.CaseSensitivity.CaseInsensitive)

@@ -6,7 +6,7 @@ import re
 from PySide6.QtCore import QRegularExpression
 from PySide6.QtGui import QColor, QFont, QSyntaxHighlighter, QTextCharFormat
 
-from canopen.script import COMMANDS, LSS_MODES, STATES, TYPES
+from canopen.script import COMMANDS, KEYWORDS, TYPES
 
 
 def _fmt(color: str, bold: bool = False, italic: bool = False) -> QTextCharFormat:
@@ -30,7 +30,8 @@ FORMATS = {
 }
 
 _WORDS = "|".join(sorted((re.escape(n) for n in COMMANDS), key=len, reverse=True))
-_KEYWORDS = "|".join(["expect"] + [re.escape(s) for s in STATES] + list(LSS_MODES))
+# the argument words of the command table (expect, states, modes, options), longest first
+_KEYWORDS = "|".join(sorted((re.escape(w) for w in KEYWORDS), key=len, reverse=True))
 _RULES = [
     ("command", QRegularExpression(rf"^\s*({_WORDS})\b", QRegularExpression.PatternOption.CaseInsensitiveOption)),
     ("bus", QRegularExpression(r"(?<=\bOpen\s)\s*\S+", QRegularExpression.PatternOption.CaseInsensitiveOption)),
@@ -44,7 +45,8 @@ _COMMENT = QRegularExpression(r"(#|//).*$")
 
 class ScriptHighlighter(QSyntaxHighlighter):
     """Commands, numbers (decimal, 0x hex, 0b binary, bit rates), SDO types, keywords
-    (``expect``, NMT states, LSS modes) and comments (``#`` and ``//``)."""
+    (``canopen.script.KEYWORDS``: ``expect``, NMT and CiA 402 states, LSS and CiA 402 modes,
+    the CiA 402 options) and comments (``#`` and ``//``)."""
 
     def highlightBlock(self, text: str) -> None:  # noqa: N802 (Qt name)
         m = _COMMENT.match(text)

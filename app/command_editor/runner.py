@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from PySide6.QtCore import QObject, Signal
 
-from canopen.script import CommandParser, ScriptError
+from canopen.script import Command, CommandParser, ScriptError
 
 
 @dataclass
@@ -34,10 +34,11 @@ class ScriptRunner(QObject):
     def is_running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def start(self, parser: CommandParser, *, single_command: str | None = None,
+    def start(self, parser: CommandParser, *, single_command: Command | str | None = None,
               prelude: list[str] | tuple[str, ...] = ()) -> None:
-        """``prelude``: commands run (as DoCommands) before ``single_command``, e.g. the Open of
-        the simulated robot's bus; a failing one ends the run with its message."""
+        """``single_command``: one compiled command (or its text) run as a DoCommand instead of
+        the parser's script.  ``prelude``: commands run (as DoCommands) before it, e.g. the Open
+        of the simulated robot's bus; a failing one ends the run with its message."""
         if self.is_running():
             raise RuntimeError("a script is already running")
         self._cancel = threading.Event()

@@ -477,6 +477,7 @@ class CommandEditor(QMainWindow):
         parser = CommandParser(None)
         parser.set_source(self.text())
         errors = parser.compile()
+        self._compiled = (parser.source, parser.commands)   # run() takes these: no second compile
         self.editor.set_errors(errors)
         self.errors_list.clear()
         for line, message in errors:
@@ -579,12 +580,10 @@ class CommandEditor(QMainWindow):
             parser = self._parser(target)
         except Exception as e:
             return self._fail(f"Cannot start: {e}")
-        parser.set_source(self.text())
-        parser.compile()
+        parser.set_compiled(*self._compiled)
         if not parser.commands:
             self._status("Nothing to run: the script has no commands")
             return False
-        self._run_source = self.text()
         self._cancel_recompile()
         self.editor.setReadOnly(True)
         self.odometry = None
@@ -592,7 +591,7 @@ class CommandEditor(QMainWindow):
         self.log_dock.raise_()
         self._log(f"— run on {self._describe_target(target)}, {_dt.datetime.now():%H:%M:%S}, "
                   f"{len(parser.commands)} commands")
-        self._start_live_pose(target)
+        self._start_live_pose(target, parser.commands)
         self.runner.start(parser)
         self._update_actions()
         self._status("Running…")
@@ -605,13 +604,13 @@ class CommandEditor(QMainWindow):
             return None
         return nodes
 
-    def _start_live_pose(self, target: str) -> None:
+    def _start_live_pose(self, target: str, commands) -> None:
         self._pose_timer.stop()
         self._stop_sampler()
         self._samples.clear()
         self.live_track = []
         self._live_counts = None
-        if target != TARGET_SIMULATED or "0x607A" not in self._run_source or not self._drive_nodes_simulated():
+        if target != TARGET_SIMULATED or not any(c.moves_axis for c in commands) or not self._drive_nodes_simulated():
             return
         self.live_deviation_max = 0.0
         self.liveStarted.emit()
@@ -687,7 +686,9 @@ class CommandEditor(QMainWindow):
         if not text or self.is_running():
             return False
         try:
-            compile_line(text, 1)
+            command = compile_line(text, 1)
+            if command is None:
+                raise ScriptError(1, "no command given")
         except ScriptError as e:
             self._log(f"> {text}  ✗ {e.message}")
             self._status(e.message, error=True)
@@ -698,9 +699,9 @@ class CommandEditor(QMainWindow):
         if target == TARGET_SIMULATED and not self._on_simulated_bus():
             # the simulated robot is there to be talked to: open its bus, as a script's Open would
             prelude = ["Open virtual:robot"]
-            self._log(f"> Open virtual:robot  (the simulated robot's bus, opened for {text.split()[0]})")
+            self._log(f"> Open virtual:robot  (the simulated robot's bus, opened for {command.name})")
         self._log(f"> {text}")
-        self.runner.start(parser, single_command=text, prelude=prelude)
+        self.runner.start(parser, single_command=command, prelude=prelude)
         self._update_actions()
         return True
 
@@ -769,12 +770,12 @@ class CommandEditor(QMainWindow):
         """After a generated script: the robot's pose from the drives' actual positions."""
         robot = self.engine.robot
         nodes = [d.node for d in robot.drives]
-        if not nodes or "0x6064" not in self._run_source:
+        if not nodes:
             return
         try:
             from core.drives import odometry, positions_from_run
 
-            samples = positions_from_run(outcome.run, nodes, self._run_source)
+            samples = positions_from_run(outcome.run, nodes)
             if len(samples) < 2:
                 return
             start = self.engine.path.configurations[0] if self.engine.path else robot.start

@@ -10,6 +10,14 @@ import sys
 import threading
 import uuid
 
+from ..text import clean
+
+
+def _at(name: str, line: int | None, message: object) -> str:
+    """``FILE:LINE: message`` with the untrusted parts (file name, script text, messages that
+    quote it) made one printable line by ``core.text.clean``."""
+    return f"{clean(name)}:{'' if line is None else f'{line}:'} {clean(message)}"
+
 
 def register(sub) -> None:
     p = sub.add_parser("script", help="check or run a CANopen script (.cos)")
@@ -58,17 +66,17 @@ def _read_text(name: str) -> str | None:
         with open(name, "rb") as f:
             data = f.read(limit + 1)      # never more than the compiler would look at
         if len(data) > limit:
-            print(f"{name}: the script is larger than {limit // (1024 * 1024)} MiB; "
-                  f"split it into smaller scripts", file=sys.stderr)
+            print(_at(name, None, f"the script is larger than {limit // (1024 * 1024)} MiB; "
+                                  f"split it into smaller scripts"), file=sys.stderr)
             return None
     except OSError as e:
-        print(f"{name}: cannot read: {e.strerror or e}", file=sys.stderr)
+        print(_at(name, None, f"cannot read: {e.strerror or e}"), file=sys.stderr)
         return None
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         line = data[:e.start].count(b"\n") + 1
-        print(f"{name}:{line}: not UTF-8 text", file=sys.stderr)
+        print(_at(name, line, "not UTF-8 text"), file=sys.stderr)
         return None
 
 
@@ -82,7 +90,7 @@ def _compile(name: str):
     parser.set_source(text)
     errors = parser.compile()
     for line, message in errors:
-        print(f"{name}:{line}: {message}", file=sys.stderr)
+        print(_at(name, line, message), file=sys.stderr)
     return parser, errors
 
 
@@ -90,7 +98,7 @@ def run_check(args) -> int:
     parser, errors = _compile(args.file)
     if parser is None or errors:
         return 2
-    print(f"{args.file}: ok ({len(parser.commands)} commands)")
+    print(_at(args.file, None, f"ok ({len(parser.commands)} commands)"))
     return 0
 
 
@@ -124,7 +132,7 @@ def run_run(args) -> int:
         try:
             nodes = parse_nodes(args.simulate_drives)
         except ValueError as e:
-            print(f"mrs: {e}", file=sys.stderr)
+            print(f"mrs: {clean(e)}", file=sys.stderr)
             return 2
     parser, errors = _compile(args.file)
     if parser is None or errors:
@@ -138,7 +146,7 @@ def run_run(args) -> int:
             try:
                 recorder = TraceRecorder(args.log)
             except CanOpenError as e:
-                print(f"mrs: {e}", file=sys.stderr)
+                print(f"mrs: {clean(e)}", file=sys.stderr)
                 return 2
             server.add_listener(recorder)
         if nodes is not None:
@@ -152,16 +160,16 @@ def run_run(args) -> int:
             if args.quiet:
                 return
             if ev.kind == "ok":
-                print(f"{args.file}:{ev.line}: {ev.text}  ->  {ev.message}", flush=True)
+                print(_at(args.file, ev.line, f"{ev.text}  ->  {ev.message}"), flush=True)
 
         try:
             run = parser.execute(progress=progress, cancel=threading.Event())
         except ScriptError as e:
-            print(f"{args.file}:{e.line}: {e.message}", file=sys.stderr)
+            print(_at(args.file, e.line, e.message), file=sys.stderr)
             return 1
         if not args.quiet:
-            print(f"{args.file}: {len(run.results)} steps ok in {run.elapsed:.2f} s"
-                  + (f"; {recorder.count} frames recorded to {args.log}" if recorder else ""))
+            print(_at(args.file, None, f"{len(run.results)} steps ok in {run.elapsed:.2f} s"
+                      + (f"; {recorder.count} frames recorded to {args.log}" if recorder else "")))
         return 0
     finally:
         server.close()
@@ -180,25 +188,25 @@ def _path_for(project, args):
             with open(args.path, "rb") as f:
                 return path_from_xml(f.read(), args.path), None
         except OSError as e:
-            return None, f"{args.path}: cannot read: {e.strerror or e}"
+            return None, _at(args.path, None, f"cannot read: {e.strerror or e}")
         except ProjectError as e:
-            return None, "\n".join(str(i) for i in e.issues)
+            return None, "\n".join(clean(i) for i in e.issues)
     if project.path is not None and len(project.path.configurations) >= 2:
         return project.path, None
     try:
         from ..planning import PLANNERS, plan
         from ..planning.base import PlanningProblem
     except ImportError:
-        return None, (f"{args.project}: the project has no path: plan one first "
-                      f"(mrs plan PROJECT --out PATH.xml) and give --path")
+        return None, _at(args.project, None, "the project has no path: plan one first "
+                                             "(mrs plan PROJECT --out PATH.xml) and give --path")
     problem = PlanningProblem.from_project(project, seed=args.seed)
     planner = "rrt-connect" if "rrt-connect" in PLANNERS else "rrt"
     try:
         result = plan(problem, planner)
     except Exception as e:  # a planner bug must not become a traceback here
-        return None, f"{args.project}: the project has no path and planning failed: {e}"
+        return None, _at(args.project, None, f"the project has no path and planning failed: {e}")
     if not result.found:
-        return None, f"{args.project}: the project has no path and planning found none ({result.stop_reason})"
+        return None, _at(args.project, None, f"the project has no path and planning found none ({result.stop_reason})")
     path = result.path
     try:
         from ..planning import optimise
@@ -220,24 +228,29 @@ def run_export(args) -> int:
     if path is None:
         print(message, file=sys.stderr)
         return 2
-    from canopen.script import compile_line, ScriptError
+    from canopen.script import ScriptError, compile_line, compile_script
     try:
         compile_line(f"Open {args.bus}")
         compile_line(f"Init {args.bitrate}")
     except ScriptError as e:
-        print(f"mrs: {e.message}", file=sys.stderr)
+        print(f"mrs: {clean(e.message)}", file=sys.stderr)
         return 2
     try:
         text = export_script(project, path, bus=args.bus, bitrate=args.bitrate, time_scale=args.time_scale,
                              max_deviation=args.max_deviation, verify=not args.no_verify)
     except DriveError as e:
-        print(f"{args.project}: {e}", file=sys.stderr)
+        print(_at(args.project, None, e), file=sys.stderr)
+        return 2
+    errors = compile_script(text)[1]
+    if errors:        # never write a script that would not run as it was generated
+        for line, message in errors:
+            print(_at(args.out, line, f"generated script: {message}"), file=sys.stderr)
         return 2
     try:
         atomic_write(args.out, text.encode("utf-8"))
     except OSError as e:
-        print(f"{args.out}: cannot write: {e.strerror or e}", file=sys.stderr)
+        print(_at(args.out, None, f"cannot write: {e.strerror or e}"), file=sys.stderr)
         return 2
     n = sum(1 for line in text.splitlines() if line.startswith("# motion "))
-    print(f"{args.out}: {n} motions for drives {[d.node for d in project.robot.drives]}")
+    print(_at(args.out, None, f"{n} motions for drives {[d.node for d in project.robot.drives]}"))
     return 0

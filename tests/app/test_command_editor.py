@@ -378,3 +378,38 @@ def test_close_asks_about_unsaved_changes(qtbot, window, monkeypatch):
     assert not window.close() and window.isVisible()
     monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
     assert window.close() and not window.isVisible()
+
+
+def test_cia402_commands_highlighted_and_run_on_the_simulated_robot(qtbot, window):
+    """The CiA 402 rows of the command table: their words are highlighted and completed (taken
+    from the table), and a run moves drive 1; the live pose starts because the compiled
+    commands move an axis (no search in the script text)."""
+    window.set_text("DriveMove 1 400 velocity 4000 relative nowait  // comment\n")
+    block = window.editor.document().firstBlock()
+    window.editor.highlighter.rehighlightBlock(block)
+    fmts = {(r.start, r.length): r.format.foreground().color().name() for r in block.layout().formats()}
+    text = block.text()
+    assert fmts[(0, 9)] == FORMATS["command"].foreground().color().name()
+    for word in ("velocity", "relative", "nowait"):
+        assert fmts[(text.index(word), len(word))] == FORMATS["keyword"].foreground().color().name()
+    words = window.editor.completer.model().stringList()
+    assert {"DriveEnable", "DriveMove", "operation-enabled", "nowait"} <= set(words)
+
+    started = []
+    window.liveStarted.connect(lambda: started.append(True))
+    window.set_text("Open virtual:robot\nDriveEnable 1 60000\nDriveMode 1 pp 60000\n"
+                    "DriveMove 1 400 velocity 4000 acceleration 40000 timeout 60000\n"
+                    "DriveState 1 expect operation-enabled\n")
+    with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
+        assert window.run("simulated")
+    outcome = blocker.args[0]
+    assert outcome.status == "completed", outcome.message
+    assert window.simulated_robot[1].position == 400 == outcome.run.results[3].value
+    assert outcome.run.results[3].command.name == "DriveMove"
+    assert started == [True]
+    assert any("drive 1: moved to 400, at 400" in line for line in window.log_lines)
+
+
+def test_do_command_of_a_comment_only_says_so(qtbot, window):
+    assert not window.do_command("// nothing here")
+    assert "no command given" in window.log_lines[-1]

@@ -136,3 +136,40 @@ def test_export_script_bad_input(tmp_path, capsys):
                  "--out", str(tmp_path / "x.cos")]) == 2
     assert "unknown CAN interface" in capsys.readouterr().err
     assert not (tmp_path / "x.cos").exists()
+
+
+def test_run_and_check_print_untrusted_text_escaped(tmp_path, capsys):
+    """The file name and the script's words reach the terminal through core.text.clean: an
+    escape sequence in the file name and a bidi mark in a channel name are shown, not obeyed."""
+    f = tmp_path / "evil\x1b[2J.cos"
+    f.write_text("Open virtual:ro\u200fbot\nSync\n", encoding="utf-8")
+    assert main(["script", "check", str(f)]) == 0
+    assert main(["script", "run", str(f), "--simulate-drives", "1"]) == 0
+    f.write_text("Open virtual:x\nSdoRead 1 0x1000 0 u8 expect \u200e1\n", encoding="utf-8")
+    assert main(["script", "run", str(f), "--simulate-drives", "1"]) == 2
+    captured = capsys.readouterr()
+    text = captured.out + captured.err
+    assert "\x1b" not in text and "\u200f" not in text and "\u200e" not in text
+    assert "evil\\x1b[2J.cos:1: Open virtual:ro\\u200fbot  ->  opened virtual:" in captured.out
+    assert "evil\\x1b[2J.cos: ok (2 commands)" in captured.out
+    assert "evil\\x1b[2J.cos:2: SdoRead: expected VALUE" in captured.err
+
+
+def test_export_script_a_drive_name_cannot_add_a_command(tmp_path, capsys):
+    """Issue 15: a newline in a drive's name (from the project file) must not end the comment
+    the name is written in, or the line after it would run as a command."""
+    from core.project import save_project
+
+    project = read_project(ROOT / "projects" / "room.mrp")
+    project.robot.drives[0].name = "left\nSdoWrite 1 0x6040 0 u16 0\n#"
+    room = tmp_path / "evil.mrp"
+    save_project(project, room)
+    out = tmp_path / "evil.cos"
+    assert main(["export-script", str(room), "--path", str(_hand_path(tmp_path)), "--out", str(out)]) == 0
+    text = out.read_text()
+    from canopen.script import compile_script
+
+    commands, errors = compile_script(text)
+    assert errors == []
+    assert not [c for c in commands if c.args[:3] == (1, 0x6040, 0) and c.args[-1] == 0]
+    assert "left\\u000aSdoWrite 1 0x6040 0 u16 0\\u000a#" in text

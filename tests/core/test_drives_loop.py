@@ -130,7 +130,7 @@ def test_export_run_and_recover_the_goal(name, wait_until):
     traj = plan_drives(robot, path, time_scale=TIME_SCALE)
     assert final == traj.final_counts()
     # the drives' actual positions as the script read them after every motion
-    samples = positions_from_run(run, nodes, text)
+    samples = positions_from_run(run, nodes)
     assert len(samples) == len(traj.motions) + 1 and samples[-1] == final
     pose = odometry(robot, robot.start, samples)[-1]
     goal = robot.goal
