@@ -4,6 +4,8 @@ depends on speed (the one time-out that must fire waits for a move that cannot e
 from __future__ import annotations
 
 import itertools
+import pathlib
+import re
 import os
 import random
 import threading
@@ -218,3 +220,31 @@ def test_fuzz_cia402_megabyte_script_never_raises(seed):
     commands, errors = compile_script(text)
     assert len(commands) >= len(lines) - 150 and len(errors) <= 150     # every line was compiled
     _check(text)
+
+
+# ----------------------------------------------------------------------------- the spec
+SPEC = pathlib.Path(__file__).resolve().parents[2] / "docs" / "spec" / "canopen-script.md"
+
+
+def _spec_blocks():
+    return re.findall(r"```\n(.*?)```", SPEC.read_text(encoding="utf-8"), re.S)
+
+
+def test_the_spec_documents_every_command_of_the_table():
+    text = SPEC.read_text(encoding="utf-8")
+    for spec in cs.TABLE:
+        assert re.search(rf"`{spec.name}\b", text), spec.name
+    for spec in cs.TABLE:
+        if spec.group == "CiA 402":
+            assert f"`{spec.usage}`" in text, spec.usage     # the usage as the table derives it
+
+
+def test_the_spec_examples_compile_and_the_cia402_one_runs(live):
+    server, drive, chan = live
+    blocks = _spec_blocks()
+    assert len(blocks) >= 2
+    for block in blocks:
+        assert compile_script(block)[1] == []
+    cia = next(b for b in blocks if "DriveMove" in b)
+    p, result = run(server, chan, cia.replace("Open virtual:robot\n", "", 1))
+    assert result.completed and drive.position == 2000
