@@ -119,11 +119,20 @@ class CommandSpec:
         options = [a for a in self.args if a.keyword is not None]
         seen_optional = False
         for i, a in enumerate(positional):
-            assert not (seen_optional and not a.optional), f"{self.name}: required after optional"
-            assert not a.repeat or i == len(positional) - 1, f"{self.name}: repeat must be last"
+            if seen_optional and not a.optional:
+                raise ValueError(f"{self.name}: a required argument after an optional one")
+            if a.repeat and i != len(positional) - 1:
+                raise ValueError(f"{self.name}: only the last positional argument may repeat")
             seen_optional |= a.optional
-        assert not (options and (seen_optional or any(a.repeat for a in positional))), \
-            f"{self.name}: options after optional or repeated arguments would be ambiguous"
+        if options and (seen_optional or any(a.repeat for a in positional)):
+            raise ValueError(f"{self.name}: options after optional or repeated arguments would be ambiguous")
+        # what compile_args needs, worked out once per row
+        repeat = positional[-1] if positional and positional[-1].repeat else None
+        layout = (tuple(positional[:-1] if repeat else positional), repeat, {a.keyword: a for a in options},
+                  tuple(a.name for a in positional if not a.optional))
+        object.__setattr__(self, "_layout", layout)
+        object.__setattr__(self, "_plain", not options and repeat is None
+                           and not any(a.splat for a in self.args))
 
     @property
     def syntax(self) -> str:
@@ -367,27 +376,32 @@ def _drive_mode(text, _values):
 def compile_args(spec: CommandSpec, words: list[str]) -> tuple:
     """The converted argument tuple of ``spec`` from the words after the command name, or
     ArgError naming the argument."""
-    positional = [a for a in spec.args if a.keyword is None]
-    options = {a.keyword: a for a in spec.args if a.keyword is not None}
-    repeat = positional[-1] if positional and positional[-1].repeat else None
-    fixed = positional[:-1] if repeat else positional
-    required = [a.name for a in positional if not a.optional]
-    usage = f"(usage: {spec.usage})"
-
-    head_count = len(words) if repeat else min(len(words), len(fixed))
-    have = min(head_count, len(fixed) + (1 if repeat else 0))
+    fixed, repeat, options, required = spec._layout
+    n = len(words)
+    have = min(n, len(fixed) + (1 if repeat else 0))
     if have < len(required):
-        raise ArgError(f"missing {' '.join(required[have:])} {usage}")
+        raise ArgError(f"missing {' '.join(required[have:])} (usage: {spec.usage})")
+    if spec._plain:                      # positional arguments only: the common case, kept quick
+        if n > len(fixed):
+            raise ArgError(f"too many arguments: {quote(' '.join(words[len(fixed):]))} (usage: {spec.usage})")
+        values: dict[str, object] = {}
+        out = []
+        for a, w in zip(fixed, words):
+            v = values[a.name] = a.parse(w, values)
+            out.append(v)
+        out.extend(a.default for a in fixed[n:])
+        return tuple(out)
+
     tail = [] if repeat else words[len(fixed):]
     if tail and not options:
-        raise ArgError(f"too many arguments: {quote(' '.join(tail))} {usage}")
-    if repeat and len(words) - len(fixed) > repeat.repeat:
-        raise ArgError(f"at most {repeat.repeat} {repeat.noun}, got {len(words) - len(fixed)}")
+        raise ArgError(f"too many arguments: {quote(' '.join(tail))} (usage: {spec.usage})")
+    if repeat and n - len(fixed) > repeat.repeat:
+        raise ArgError(f"at most {repeat.repeat} {repeat.noun}, got {n - len(fixed)}")
 
-    values: dict[str, object] = {}
+    values = {}
     for a, w in zip(fixed, words):
         values[a.name] = a.parse(w, values)
-    for a in fixed[len(words):]:
+    for a in fixed[n:]:
         values[a.name] = a.default
     if repeat:
         values[repeat.name] = repeat.collect(repeat.parse(w, values) for w in words[len(fixed):])
@@ -398,21 +412,21 @@ def compile_args(spec: CommandSpec, words: list[str]) -> tuple:
         key = tail[i].lower()
         a = options.get(key)
         if a is None or key in given:
-            left = [o for k, o in options.items() if k not in given]
             if key in given:
-                raise ArgError(f"{quote(tail[i])} is given twice {usage}")
+                raise ArgError(f"{quote(tail[i])} is given twice (usage: {spec.usage})")
+            left = [o for k, o in options.items() if k not in given]
             if not left:
-                raise ArgError(f"too many arguments: {quote(' '.join(tail[i:]))} {usage}")
+                raise ArgError(f"too many arguments: {quote(' '.join(tail[i:]))} (usage: {spec.usage})")
             alts = [repr(o.usage.strip("[]")) for o in left]
             alts = alts[0] if len(alts) == 1 else ", ".join(alts[:-1]) + " or " + alts[-1]
-            raise ArgError(f"expected {alts} after {previous}, got {quote(tail[i])} {usage}")
+            raise ArgError(f"expected {alts} after {previous}, got {quote(tail[i])} (usage: {spec.usage})")
         given.add(key)
         if a.flag:
             values[a.name] = True
             i += 1
         else:
             if i + 1 >= len(tail):
-                raise ArgError(f"missing {a.name} after {a.keyword} {usage}")
+                raise ArgError(f"missing {a.name} after {a.keyword} (usage: {spec.usage})")
             values[a.name] = a.parse(tail[i + 1], values)
             i += 2
         previous = a.keyword
@@ -420,7 +434,7 @@ def compile_args(spec: CommandSpec, words: list[str]) -> tuple:
         if a.keyword not in given:
             values[a.name] = a.default
 
-    out: list = []
+    out = []
     for a in spec.args:
         v = values[a.name]
         out.extend(v) if a.splat else out.append(v)
