@@ -228,12 +228,17 @@ def test_completion_of_command_names(qtbot, window):
     assert window.text() == "SdoWrite "
 
 
-def test_highlighting_formats(qtbot, window):
-    window.set_text("SdoRead 1 0x6041 0 u16 expect 0x0237  // comment\n")
+def _formats(window, line):
+    """The highlighter's colours of ``line`` as {(start, length): colour name}."""
+    window.set_text(line + "\n")
     block = window.editor.document().firstBlock()
     window.editor.highlighter.rehighlightBlock(block)
-    fmts = {(r.start, r.length): r.format.foreground().color().name() for r in block.layout().formats()}
-    text = block.text()
+    return {(r.start, r.length): r.format.foreground().color().name() for r in block.layout().formats()}
+
+
+def test_highlighting_formats(qtbot, window):
+    text = "SdoRead 1 0x6041 0 u16 expect 0x0237  // comment"
+    fmts = _formats(window, text)
     assert fmts[(0, 7)] == FORMATS["command"].foreground().color().name()
     assert fmts[(text.index("0x6041"), 6)] == FORMATS["number"].foreground().color().name()
     assert fmts[(text.index("u16"), 3)] == FORMATS["type"].foreground().color().name()
@@ -384,11 +389,8 @@ def test_cia402_commands_highlighted_and_run_on_the_simulated_robot(qtbot, windo
     """The CiA 402 rows of the command table: their words are highlighted and completed (taken
     from the table), and a run moves drive 1; the live pose starts because the compiled
     commands move an axis (no search in the script text)."""
-    window.set_text("DriveMove 1 400 velocity 4000 relative nowait  // comment\n")
-    block = window.editor.document().firstBlock()
-    window.editor.highlighter.rehighlightBlock(block)
-    fmts = {(r.start, r.length): r.format.foreground().color().name() for r in block.layout().formats()}
-    text = block.text()
+    text = "DriveMove 1 400 velocity 4000 relative nowait  // comment"
+    fmts = _formats(window, text)
     assert fmts[(0, 9)] == FORMATS["command"].foreground().color().name()
     for word in ("velocity", "relative", "nowait"):
         assert fmts[(text.index(word), len(word))] == FORMATS["keyword"].foreground().color().name()

@@ -4,11 +4,10 @@ depends on speed (the one time-out that must fire waits for a move that cannot e
 from __future__ import annotations
 
 import itertools
-import pathlib
-import re
 import os
+import pathlib
 import random
-import threading
+import re
 
 import pytest
 
@@ -17,6 +16,7 @@ from canopen import cia402 as c
 from canopen import script as cs
 from canopen.devices import SimulatedDrive
 from canopen.script import CommandParser, ScriptError, compile_script
+from co_helpers import GOOD_CIA402, cancel_at_line, mutate
 
 _n = itertools.count()
 LONG = 60000          # ms: the waits that must succeed
@@ -108,19 +108,8 @@ def test_cancel_during_wait_target(live):
     p = CommandParser(server, redirect_open=("virtual", chan))
     p.set_source(f"Open virtual:robot\nDriveEnable 1 {LONG}\n"
                  "DriveMove 1 1000000 velocity 1 acceleration 1000 nowait\nDriveWaitTarget 1 600000\nSync\n")
-    cancel, started, out = threading.Event(), threading.Event(), {}
-
-    def progress(ev):
-        if ev.kind == "start" and ev.line == 4:
-            started.set()
-
-    t = threading.Thread(target=lambda: out.update(run=p.execute(progress=progress, cancel=cancel)))
-    t.start()
-    assert started.wait(60)
-    cancel.set()
-    t.join(60)
-    assert not t.is_alive()
-    assert out["run"].cancelled and [r.line for r in out["run"].results] == [1, 2, 3]
+    run_ = cancel_at_line(p, 4)
+    assert run_.cancelled and [r.line for r in run_.results] == [1, 2, 3]
 
 
 def test_drive_commands_need_an_open_bus():
@@ -174,6 +163,10 @@ def _check(text):
                 assert value in c.STATES
 
 
+def _mutate(rng, line):
+    return " ".join(mutate(rng, line.split(), _WORDS, 1))
+
+
 @pytest.mark.parametrize("seed", range(30))
 def test_fuzz_cia402_arguments_never_raise(seed):
     rng = random.Random(7000 + seed)
@@ -181,45 +174,9 @@ def test_fuzz_cia402_arguments_never_raise(seed):
     for _ in range(400):
         words = [rng.choice(_DRIVE)] + [rng.choice(_WORDS) for _ in range(rng.randrange(0, 12))]
         lines.append(" ".join(words))
-    lines += [_mutate(rng, rng.choice(_GOOD)) for _ in range(200)]
+    lines += [_mutate(rng, rng.choice(GOOD_CIA402)) for _ in range(200)]
     rng.shuffle(lines)
     _check("\n".join(lines))
-
-
-_GOOD = ["DriveEnable 1", "DriveEnable 2 250", "DriveDisable 3", "DriveQuickStop 127", "DriveFaultReset 1 100",
-         "DriveMode 1 profile-position", "DriveMode 1 pv 200", "DriveMode 1 -1", "DriveMove 1 5000",
-         "DriveMove 1 -0x10 velocity 2000 acceleration 4000",
-         "DriveMove 2 100 nowait relative deceleration 9 timeout 60000 queued velocity 0xFFFFFFFF",
-         "DriveVelocity 1 -1000", "DriveHoming 1 method 35 timeout 20000", "DriveWaitTarget 1 30000",
-         "DriveWaitState 1 operation-enabled", "DriveState 1 expect fault", "DriveState 4"]
-
-
-def _mutate(rng, line):
-    words = line.split()
-    i = rng.randrange(len(words))
-    op = rng.random()
-    if op < 0.5:
-        words[i] = rng.choice(_WORDS)
-    elif op < 0.75:
-        del words[i]
-    else:
-        words.insert(i, rng.choice(_WORDS))
-    return " ".join(words)
-
-
-@pytest.mark.parametrize("seed", range(2))
-def test_fuzz_cia402_megabyte_script_never_raises(seed):
-    rng = random.Random(7100 + seed)
-    # about 1.5 MB of good CiA 402 lines (every one compiled) with 150 mutated ones
-    lines = [rng.choice(_GOOD) for _ in range(60_000)]
-    for _ in range(150):
-        i = rng.randrange(len(lines))
-        lines[i] = _mutate(rng, lines[i])
-    text = "\n".join(lines)
-    assert len(text) > 1_000_000
-    commands, errors = compile_script(text)
-    assert len(commands) >= len(lines) - 150 and len(errors) <= 150     # every line was compiled
-    _check(text)
 
 
 # ----------------------------------------------------------------------------- the spec

@@ -9,13 +9,14 @@ import pytest
 
 from canopen import script as cs
 from canopen.script import CommandParser, ScriptError, compile_line, compile_script, split_lines
+from co_helpers import GOOD_CIA402, mutate
 
 GOOD = ["Open virtual:robot", "Init 500k", "StartRemoteNode 0", "WaitBootup 1 2000",
         "WaitState 1 operational", "Sync", "SdoWrite 1 0x6060 0 i8 3", "SdoWrite 2 0x607A 0 i32 -1000",
         "SdoRead 1 0x6041 0 u16", "SdoRead 1 0x6064 0 i32 expect 0", "SdoWrite 1 0x6099 1 f32 1.5e3",
         "PdoWrite 1 1 0x0F 0x00", "Send 0x080", "Sleep 10", "LssSwitchGlobal configuration",
         "LssSetNodeId 5", "LssSetBitTiming 2", "LssStore", "ResetNode 0", "Close",
-        "# comment", "// comment", "", "   "]
+        "# comment", "// comment", "", "   "] + GOOD_CIA402
 
 # every character that str.splitlines() takes for a line end besides \n and \r\n
 HIDDEN_BREAKS = ["\x0b", "\x0c", "\x1c", "\x1d", "\x1e", "\x85", "\u2028", "\u2029", "\r"]
@@ -144,19 +145,7 @@ def _random_line(rng: random.Random) -> str:
 
 
 def _mutate(rng: random.Random, text: str) -> str:
-    chars = list(text)
-    for _ in range(rng.randrange(1, 40)):
-        if not chars:
-            break
-        i = rng.randrange(len(chars))
-        op = rng.random()
-        if op < 0.4:
-            chars[i] = rng.choice(_ALPHABET)
-        elif op < 0.7:
-            del chars[i]
-        else:
-            chars.insert(i, rng.choice(_ALPHABET))
-    return "".join(chars)
+    return "".join(mutate(rng, text, _ALPHABET, rng.randrange(1, 40)))
 
 
 def _check(text: str) -> None:

@@ -4,12 +4,12 @@ from __future__ import annotations
 import itertools
 import os
 import pathlib
-import threading
 
 import can
 import pytest
 
 from canopen import CanOpenServer
+from co_helpers import cancel_at_line
 from canopen.devices import OPERATION_ENABLED, SimulatedDrive, SimulatedRobot
 from canopen.script import CommandParser, ScriptError
 from canopen.trace import TraceRecorder
@@ -196,37 +196,15 @@ LssSwitchGlobal waiting
 def test_cancel_during_sleep(server, chan):
     p = CommandParser(server)
     p.set_source(f"Open virtual:{chan}\nSleep 600000\nSync\n")
-    cancel = threading.Event()
-    started = threading.Event()
-    out = {}
-
-    def progress(ev):
-        if ev.kind == "start" and ev.line == 2:
-            started.set()
-
-    t = threading.Thread(target=lambda: out.update(run=p.execute(progress=progress, cancel=cancel)))
-    t.start()
-    assert started.wait(5)
-    cancel.set()
-    t.join(5)
-    assert not t.is_alive()
-    assert out["run"].cancelled and not out["run"].completed
-    assert [r.line for r in out["run"].results] == [1]
+    run_ = cancel_at_line(p, 2)
+    assert run_.cancelled and not run_.completed
+    assert [r.line for r in run_.results] == [1]
 
 
 def test_cancel_during_wait(server, chan):
     p = CommandParser(server)
     p.set_source(f"Open virtual:{chan}\nWaitBootup 9 600000\n")
-    cancel = threading.Event()
-    started = threading.Event()
-    out = {}
-    t = threading.Thread(target=lambda: out.update(run=p.execute(
-        progress=lambda ev: ev.kind == "start" and ev.line == 2 and started.set(), cancel=cancel)))
-    t.start()
-    assert started.wait(5)
-    cancel.set()
-    t.join(5)
-    assert not t.is_alive() and out["run"].cancelled
+    assert cancel_at_line(p, 2).cancelled
 
 
 def test_do_command(robot, server, chan):
