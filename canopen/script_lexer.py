@@ -103,11 +103,6 @@ def strip_comment(line: str) -> str:
     return line[:cut_at]
 
 
-def words(line: str) -> list[str]:
-    """The words of a line (comment removed): the command name, then its arguments."""
-    return strip_comment(line).split()
-
-
 def is_int_literal(text: str) -> bool:
     return bool(_INT_RE.match(text))
 
