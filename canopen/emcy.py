@@ -1,8 +1,16 @@
-"""CiA 301 emergency (EMCY) objects: error code and error register decoded."""
+"""CiA 301 emergency (EMCY) objects: error code and error register decoded; the consumer."""
 from __future__ import annotations
 
+import collections
+import logging
 import struct
+import threading
+import time
 from dataclasses import dataclass
+
+from .errors import CanOpenTimeoutError
+
+log = logging.getLogger(__name__)
 
 # (code, mask) -> meaning; the most specific entry wins (CiA 301 table 21, CiA 402 additions)
 _ERROR_CLASSES = [
@@ -111,3 +119,59 @@ class Emergency:
         bits = ", ".join(self.register_bits) or "none"
         return (f"EMCY node {self.node_id}: 0x{self.error_code:04X} {self.meaning} "
                 f"(error register 0x{self.error_register:02X}: {bits})")
+
+
+FUNCTION_EMCY = 0x080 >> 7        # 0x081-0x0FF (0x080 itself is SYNC)
+
+
+class EmcyConsumer:
+    """EMCY consumer on a :class:`~canopen.network.Network` (0x081-0x0FF, one function-code
+    entry in the network's dispatch): every emergency is kept in :attr:`emergencies` (the
+    last 256), handed to the callbacks and can be waited for."""
+
+    def __init__(self, network):
+        self._cond = threading.Condition()
+        self.emergencies: collections.deque[Emergency] = collections.deque(maxlen=256)
+        self._unread: collections.deque[Emergency] = collections.deque(maxlen=256)
+        self._callbacks: list = []
+        network.subscribe_function(FUNCTION_EMCY, self._on_frame)
+
+    def _on_frame(self, frame) -> None:
+        node = frame.can_id & 0x7F
+        if frame.rtr or not node:
+            return
+        emcy = Emergency.from_data(node, frame.data, frame.timestamp)
+        with self._cond:
+            self.emergencies.append(emcy)
+            self._unread.append(emcy)
+            self._cond.notify_all()
+        for cb in list(self._callbacks):
+            try:
+                cb(emcy)
+            except Exception:
+                log.exception("EMCY callback failed")
+
+    def add_callback(self, callback) -> None:
+        self._callbacks.append(callback)
+
+    def wait(self, node: int | None = None, timeout: float = 1.0) -> Emergency:
+        """The oldest emergency not yet taken (from ``node`` or any node), waiting up to
+        ``timeout`` for one; CanOpenTimeoutError."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for e in list(self._unread):
+                    if node is None or e.node_id == node:
+                        self._unread.remove(e)
+                        return e
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise CanOpenTimeoutError(
+                        f"no emergency message{'' if node is None else f' from node {node}'} within "
+                        f"{timeout * 1000:.0f} ms")
+                self._cond.wait(remaining)
+
+    def clear(self) -> None:
+        with self._cond:
+            self._unread.clear()
+            self.emergencies.clear()

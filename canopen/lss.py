@@ -6,6 +6,11 @@ command specifier.
 from __future__ import annotations
 
 import struct
+import threading
+import time
+
+from .errors import CanOpenError, CanOpenTimeoutError, LssError
+from .messages import COB_LSS_MASTER, COB_LSS_SLAVE, check_node_id
 
 CS_SWITCH_GLOBAL = 0x04
 CS_SWITCH_SELECTIVE_VENDOR = 0x40
@@ -121,8 +126,6 @@ def inquire_response(cs: int, value: int) -> bytes:
 
 
 def parse_mode(value) -> int:
-    from .errors import CanOpenError
-
     if isinstance(value, int) and not isinstance(value, bool) and value in (0, 1):
         return value
     key = str(value).strip().lower()
@@ -156,3 +159,103 @@ def describe(data: bytes, from_slave: bool) -> str:
     if cs == CS_ACTIVATE_BIT_TIMING:
         return f"{name} delay {struct.unpack_from('<H', data, 1)[0]} ms"
     return name
+
+
+class LssMaster:
+    """CiA 305 LSS master on a :class:`~canopen.network.Network`: requests on 0x7E5, answers
+    waited for on 0x7E4 (one request at a time)."""
+
+    def __init__(self, network):
+        self.network = network
+        self._lock = threading.Lock()
+
+    def request(self, payload: bytes, expect_cs: int | None, timeout: float | None):
+        """Send ``payload``; with ``expect_cs`` wait for the slave's answer with that command
+        specifier and return its data."""
+        timeout = self.network.timeout if timeout is None else timeout
+        if expect_cs is None:
+            self.network.send(COB_LSS_MASTER, payload)
+            return None
+        with self._lock:
+            try:
+                frame = self.network.wait_frame(lambda f: f.data[:1] == bytes([expect_cs]), timeout,
+                                                send=lambda: self.network.send(COB_LSS_MASTER, payload),
+                                                cob=COB_LSS_SLAVE)
+            except CanOpenTimeoutError:
+                name = COMMAND_NAMES.get(expect_cs, f"0x{expect_cs:02X}")
+                raise CanOpenTimeoutError(f"no LSS slave answered '{name}' within {timeout * 1000:.0f} ms "
+                                          f"(is a slave in configuration state?)") from None
+            return frame.data
+
+    def _config(self, payload, cs, timeout):
+        data = self.request(payload, cs, timeout)
+        if data[1] != 0:
+            meaning = CONFIG_ERRORS.get(cs, {}).get(data[1], f"error code {data[1]}")
+            raise LssError(f"LSS {COMMAND_NAMES[cs]} failed: {meaning}")
+
+    def switch_global(self, mode) -> None:
+        self.request(switch_global(parse_mode(mode)), None, None)
+
+    def switch_selective(self, vendor: int, product: int, revision: int, serial: int,
+                         timeout: float | None = None) -> None:
+        with self._lock:
+            self.network.send(COB_LSS_MASTER, switch_selective(CS_SWITCH_SELECTIVE_VENDOR, vendor))
+            self.network.send(COB_LSS_MASTER, switch_selective(CS_SWITCH_SELECTIVE_PRODUCT, product))
+            self.network.send(COB_LSS_MASTER, switch_selective(CS_SWITCH_SELECTIVE_REVISION, revision))
+        self.request(switch_selective(CS_SWITCH_SELECTIVE_SERIAL, serial), CS_SWITCH_SELECTIVE_RESPONSE, timeout)
+
+    def set_node_id(self, node_id: int, timeout: float | None = None) -> None:
+        if node_id != 0xFF:
+            check_node_id(node_id)
+        self._config(configure_node_id(node_id), CS_CONFIGURE_NODE_ID, timeout)
+
+    def set_bit_timing(self, index: int, timeout: float | None = None) -> None:
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index <= 255:
+            raise CanOpenError(f"LSS bit timing index must be 0 to 8, got {index!r}")
+        self._config(configure_bit_timing(index), CS_CONFIGURE_BIT_TIMING, timeout)
+
+    def activate_bit_timing(self, delay_ms: int = 100) -> None:
+        self.request(activate_bit_timing(delay_ms), None, None)
+
+    def store(self, timeout: float | None = None) -> None:
+        self._config(store_configuration(), CS_STORE_CONFIGURATION, timeout)
+
+    def inquire_node_id(self, timeout: float | None = None) -> int:
+        return self.request(inquire(CS_INQUIRE_NODE_ID), CS_INQUIRE_NODE_ID, timeout)[1]
+
+    def inquire_identity(self, timeout: float | None = None) -> tuple[int, int, int, int]:
+        out = []
+        for cs in (CS_INQUIRE_VENDOR, CS_INQUIRE_PRODUCT, CS_INQUIRE_REVISION, CS_INQUIRE_SERIAL):
+            out.append(struct.unpack_from("<I", self.request(inquire(cs), cs, timeout), 1)[0])
+        return tuple(out)
+
+    def fast_scan(self, timeout: float = 0.05) -> tuple[int, int, int, int] | None:
+        """CiA 305 fast scan (see CanOpenServer.lss_fast_scan)."""
+        match = lambda f: f.data[:1] == bytes([CS_IDENTIFY_SLAVE])  # noqa: E731
+        net = self.network
+        with self._lock, net.waiter(match, (COB_LSS_SLAVE,)) as w:
+            def step(id_number, bit, sub, nxt, expect: int | None) -> int:
+                net.send(COB_LSS_MASTER, fast_scan(id_number, bit, sub, nxt))
+                deadline = time.monotonic() + timeout
+                got = 0
+                while expect is None or got < expect:
+                    if net.get(w, deadline - time.monotonic()) is None:
+                        break
+                    got += 1
+                return got
+
+            racing = step(0, FAST_SCAN_RESET, 0, 0, None)
+            if not racing:
+                return None
+            ident = [0, 0, 0, 0]
+            for sub in range(4):
+                for bit in range(31, -1, -1):
+                    got = step(ident[sub], bit, sub, sub, racing)
+                    if got:
+                        racing = got               # those with a 1 here left the race
+                    else:
+                        ident[sub] |= 1 << bit     # all still racing have a 1 here
+                if not step(ident[sub], 0, sub, (sub + 1) & 3, racing):
+                    raise LssError(f"LSS fast scan: no slave confirmed identity entry {sub} = 0x{ident[sub]:08X} "
+                                   f"(a slave left during the scan)")
+            return tuple(ident)

@@ -1,13 +1,21 @@
-"""PDO mapping on the master side: read and configure a node's PDOs over SDO, and decode
-received TPDOs / encode RPDOs with the mapped objects of its object dictionary."""
+"""PDO mapping on the master side: read and configure a node's PDOs over SDO, decode
+received TPDOs / encode RPDOs with the mapped objects of its object dictionary, and
+:class:`PdoMaps`, the service that receives TPDOs and sends (periodic) RPDOs."""
 from __future__ import annotations
 
+import logging
 import struct
+import threading
+import time
 from dataclasses import dataclass, field
 
 from . import datatypes as dt
-from .errors import CanOpenError
+from .errors import CanFrameError, CanOpenError
+from .messages import COB_RPDO, COB_TPDO, check_node_id
+from .network import as_bytes
 from .od import ObjectDictionary, Variable
+
+log = logging.getLogger(__name__)
 
 #: index of the dummy mapping objects (CiA 301: a data type's index maps that many zero bits)
 DUMMY_INDICES = range(0x0001, 0x0008)
@@ -94,6 +102,16 @@ class PdoMap:
     enabled: bool = True
     event_timer: int = 0
     objects: list[MappedObject] = field(default_factory=list)
+    #: the :class:`PdoMaps` that receives this PDO (set when it is read or configured through one)
+    maps: "PdoMaps | None" = field(default=None, repr=False, compare=False)
+
+    def wait_for_reception(self, timeout: float = 10.0) -> float | None:
+        """Wait for the next reception of this TPDO (as PyPI canopen's ``PdoBase.wait_for_reception``):
+        its timestamp, or None after ``timeout`` seconds."""
+        if self.maps is None or self.kind != "tpdo":
+            raise CanOpenError(f"{self.kind.upper()}{self.number} of node {self.node} is not received by a "
+                               f"server: read it with server.read_pdo(node, 'tpdo', n)")
+        return self.maps.wait_reception(self.cob_id, timeout)
 
     @property
     def length(self) -> int:
@@ -141,23 +159,30 @@ def _base(kind: str, n: int) -> tuple[int, int]:
     return comm, comm + 0x200
 
 
+def _client(server):
+    """The SDO client of ``server`` (a CanOpenServer) or ``server`` itself (an SdoClient)."""
+    return getattr(server, "sdo_client", server)
+
+
 def read_pdo(server, node: int, kind: str, n: int, od: ObjectDictionary | None = None) -> PdoMap:
-    """Read PDO ``n``'s communication and mapping parameters from ``node`` over SDO."""
+    """Read PDO ``n``'s communication and mapping parameters from ``node`` over SDO
+    (``server``: a CanOpenServer or an SdoClient)."""
     comm, mapping = _base(kind, n)
-    od = od if od is not None else server.nodes.get(node)
+    od = od if od is not None else getattr(server, "nodes", {}).get(node)
+    sdo = _client(server)
     u32 = lambda b: struct.unpack("<I", b.ljust(4, b"\x00")[:4])[0]   # noqa: E731
-    cob = u32(server.sdo_read(node, comm, 1))
-    ttype = server.sdo_read(node, comm, 2)[0]
+    cob = u32(sdo.upload(node, comm, 1))
+    ttype = sdo.upload(node, comm, 2)[0]
     timer = 0
     if kind == "tpdo":
         try:
-            timer = struct.unpack("<H", server.sdo_read(node, comm, 5))[0]
+            timer = struct.unpack("<H", sdo.upload(node, comm, 5))[0]
         except CanOpenError:
             timer = 0
-    count = server.sdo_read(node, mapping, 0)[0]
+    count = sdo.upload(node, mapping, 0)[0]
     objects = []
     for i in range(1, count + 1):
-        entry = u32(server.sdo_read(node, mapping, i))
+        entry = u32(sdo.upload(node, mapping, i))
         idx, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
         var = od.get(idx, sub) if od is not None else None
         objects.append(MappedObject(idx, sub, bits, var))
@@ -172,7 +197,8 @@ def configure_pdo(server, node: int, kind: str, n: int, objects, *, transmission
     entries, set the count, set the communication parameters, enable.  Returns the resulting
     PdoMap.  A BOOLEAN takes 1 bit; ``(0x0005, 0, 8)`` is a dummy entry (8 unused bits)."""
     comm, mapping = _base(kind, n)
-    od = od if od is not None else server.nodes.get(node)
+    od = od if od is not None else getattr(server, "nodes", {}).get(node)
+    sdo = _client(server)
     entries = []
     for obj in objects:
         if isinstance(obj, tuple) and len(obj) == 3:
@@ -197,17 +223,200 @@ def configure_pdo(server, node: int, kind: str, n: int, objects, *, transmission
         entries.append(MappedObject(var.index, var.subindex, mapping_bits(var), var))
     if sum(e.bits for e in entries) > 64:
         raise CanOpenError(f"the mapped objects need {sum(e.bits for e in entries) // 8} bytes; a PDO carries at most 8")
-    cur = struct.unpack("<I", server.sdo_read(node, comm, 1))[0]
+    cur = struct.unpack("<I", sdo.upload(node, comm, 1))[0]
     base = cur & 0x7FF if cob_id is None else cob_id
-    server.sdo_write(node, comm, 1, struct.pack("<I", base | 0x80000000))        # disable
-    server.sdo_write(node, mapping, 0, b"\x00")
+    sdo.download(node, comm, 1, struct.pack("<I", base | 0x80000000))        # disable
+    sdo.download(node, mapping, 0, b"\x00")
     for i, e in enumerate(entries, 1):
-        server.sdo_write(node, mapping, i, struct.pack("<I", e.entry))
-    server.sdo_write(node, mapping, 0, bytes([len(entries)]))
+        sdo.download(node, mapping, i, struct.pack("<I", e.entry))
+    sdo.download(node, mapping, 0, bytes([len(entries)]))
     if transmission_type is not None:
-        server.sdo_write(node, comm, 2, bytes([transmission_type]))
+        sdo.download(node, comm, 2, bytes([transmission_type]))
     if event_timer is not None and kind == "tpdo":
-        server.sdo_write(node, comm, 5, struct.pack("<H", event_timer))
-    server.sdo_write(node, comm, 1, struct.pack("<I", base))                     # enable
+        sdo.download(node, comm, 5, struct.pack("<H", event_timer))
+    sdo.download(node, comm, 1, struct.pack("<I", base))                     # enable
     pdo = read_pdo(server, node, kind, n, od)
     return pdo
+
+
+# ---------------------------------------------------------------------------------- the service
+#: function codes of the default TPDO COB-IDs 0x181-0x1FF, 0x281-, 0x381-, 0x481-0x4FF
+TPDO_FUNCTIONS = tuple(c >> 7 for c in COB_TPDO)
+
+
+def pdo_cob(node: int, n: int, receive: bool) -> int:
+    """The default COB-ID of RPDO (``receive``) or TPDO ``n`` of ``node``."""
+    check_node_id(node)
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 4:
+        raise CanFrameError(f"PDO number must be 1 to 4, got {n!r}")
+    return (COB_RPDO if receive else COB_TPDO)[n - 1] + node
+
+
+class PdoMaps:
+    """TPDO reception and RPDO transmission on a :class:`~canopen.network.Network`.
+
+    TPDOs arrive at the default COB-IDs (four function-code entries in the network's dispatch)
+    or at the COB-ID a mapping read or configured says (an exact entry); known mappings are
+    decoded on reception.  ``sdo`` is the SDO client that reads and writes the mappings,
+    ``nodes`` the node id -> ObjectDictionary dict they are decoded with."""
+
+    def __init__(self, network, sdo, nodes: dict):
+        self.network, self.sdo, self.nodes = network, sdo, nodes
+        self._cond = threading.Condition()
+        self._last: dict[int, tuple[float, bytes]] = {}   # COB-ID -> (monotonic time, data)
+        self._count: dict[int, int] = {}                  # COB-ID -> receptions
+        self._stamp: dict[int, float] = {}                # COB-ID -> timestamp of the last frame
+        self._callbacks: list = []
+        self._tpdos: dict[int, PdoMap] = {}               # COB-ID -> TPDO map
+        self._rpdos: dict[tuple[int, int], PdoMap] = {}   # (node, n) -> RPDO map
+        self._values: dict[int, dict[str, object]] = {}   # node -> name -> last value
+        self._exact: set[int] = set()                     # configured COB-IDs outside the defaults
+        self._periodic: dict[tuple[int, int], tuple[threading.Event, threading.Thread]] = {}
+        for code in TPDO_FUNCTIONS:
+            network.subscribe_function(code, self._on_default)
+
+    # ------------------------------------------------------------------ reception
+    def _on_default(self, frame) -> None:
+        if frame.can_id & 0x7F or frame.can_id in self._tpdos:
+            self._on_frame(frame)
+
+    def _on_frame(self, frame) -> None:
+        if frame.rtr:
+            return
+        pdo = self._tpdos.get(frame.can_id)
+        values = None
+        if pdo is not None:
+            try:
+                values = pdo.decode(frame.data)
+            except CanOpenError as exc:
+                log.info("%s", exc)
+        with self._cond:
+            self._last[frame.can_id] = (time.monotonic(), frame.data)
+            self._count[frame.can_id] = self._count.get(frame.can_id, 0) + 1
+            self._stamp[frame.can_id] = frame.timestamp
+            if values is not None:
+                self._values.setdefault(pdo.node, {}).update(values)
+            self._cond.notify_all()
+        for cb in list(self._callbacks):
+            try:
+                cb(frame)
+            except Exception:
+                log.exception("PDO callback failed")
+
+    def wait_reception(self, cob: int, timeout: float) -> float | None:
+        """The timestamp of the next frame on ``cob``, or None after ``timeout`` seconds."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            seen = self._count.get(cob, 0)
+            while self._count.get(cob, 0) == seen:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                self._cond.wait(remaining)
+            return self._stamp[cob]
+
+    def add_callback(self, callback) -> None:
+        self._callbacks.append(callback)
+
+    def on_tpdo(self, node: int, n: int, callback) -> None:
+        default = pdo_cob(node, n, False)
+
+        def cb(frame):
+            pdo = self._tpdos.get(frame.can_id)
+            if pdo is not None and (pdo.node, pdo.kind, pdo.number) == (node, "tpdo", n):
+                try:
+                    values = pdo.decode(frame.data)
+                except CanOpenError:
+                    values = None
+                callback(values, frame)
+            elif pdo is None and frame.can_id == default:
+                callback(None, frame)
+        self.add_callback(cb)
+
+    def last(self, node: int, n: int) -> bytes | None:
+        with self._cond:
+            item = self._last.get(pdo_cob(node, n, False))
+        return None if item is None else item[1]
+
+    def values(self, node: int) -> dict[str, object]:
+        with self._cond:
+            return dict(self._values.get(node, {}))
+
+    # ------------------------------------------------------------------ mappings
+    def read(self, node: int, kind: str, n: int) -> PdoMap:
+        return self.register(read_pdo(self.sdo, node, kind, n, self.nodes.get(node)))
+
+    def configure(self, node: int, kind: str, n: int, objects, **kwargs) -> PdoMap:
+        kwargs.setdefault("od", self.nodes.get(node))
+        return self.register(configure_pdo(self.sdo, node, kind, n, objects, **kwargs))
+
+    def register(self, pdo: PdoMap) -> PdoMap:
+        """Receive (a TPDO) or send (an RPDO) with this mapping from now on."""
+        pdo.maps = self
+        with self._cond:
+            for cob, old in list(self._tpdos.items()):
+                if (old.node, old.kind, old.number) == (pdo.node, pdo.kind, pdo.number):
+                    del self._tpdos[cob]
+            if pdo.kind == "tpdo":
+                if pdo.enabled:
+                    self._tpdos[pdo.cob_id] = pdo
+            else:
+                self._rpdos[(pdo.node, pdo.number)] = pdo
+            wanted = {c for c in self._tpdos if c >> 7 not in TPDO_FUNCTIONS}
+            added, dropped = wanted - self._exact, self._exact - wanted
+            self._exact = wanted
+        if dropped:
+            self.network.unsubscribe(dropped, self._on_frame)
+        if added:
+            self.network.subscribe(added, self._on_frame)
+        return pdo
+
+    def rpdo(self, node: int, n: int) -> PdoMap | None:
+        return self._rpdos.get((node, n))
+
+    # ------------------------------------------------------------------ transmission
+    def frame_for(self, node: int, n: int, value) -> tuple[int, bytes]:
+        """COB-ID and data of RPDO ``n``: ``value`` as bytes, or a dict of values encoded with
+        the known mapping."""
+        pdo = self._rpdos.get((node, n))
+        if isinstance(value, dict):
+            if pdo is None:
+                raise CanOpenError(f"RPDO{n} of node {node} has no known mapping: call read_pdo({node}, 'rpdo', {n}) first")
+            return pdo.cob_id, pdo.encode(value)
+        return (pdo.cob_id if pdo is not None else pdo_cob(node, n, True)), as_bytes(value, "PDO data")
+
+    def start(self, node: int, n: int, data, period: float) -> None:
+        if period <= 0:
+            raise CanOpenError(f"PDO period must be positive, got {period}")
+        self.network.require_bus()
+        pdo_cob(node, n, True)
+        self.stop(node, n)
+        stop = threading.Event()
+        frame_data = (lambda: self.frame_for(node, n, data())) if callable(data) else \
+            (lambda: self.frame_for(node, n, data))
+        frame_data()                                   # a bad value is an error here, not in the thread
+
+        def run():
+            nxt = time.monotonic()
+            while not stop.is_set():
+                try:
+                    self.network.send(*frame_data())
+                except CanOpenError as exc:
+                    log.warning("periodic RPDO%d of node %d stopped: %s", n, node, exc)
+                    break
+                nxt += period
+                if nxt < time.monotonic() - period:   # fell behind: do not burst
+                    nxt = time.monotonic()
+                stop.wait(max(0.0, nxt - time.monotonic()))
+
+        thread = threading.Thread(target=run, name=f"canopen-rpdo{n}-{node}", daemon=True)
+        self._periodic[(node, n)] = (stop, thread)
+        thread.start()
+
+    def stop(self, node: int | None = None, n: int | None = None) -> None:
+        keys = [k for k in list(self._periodic) if (node is None or k[0] == node) and (n is None or k[1] == n)]
+        for k in keys:
+            stop, thread = self._periodic.pop(k)
+            stop.set()
+            if thread is not threading.current_thread():
+                thread.join(timeout=2.0)

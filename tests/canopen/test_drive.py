@@ -296,7 +296,7 @@ def test_close_wakes_up_waiting_requests(channel, wait_until):
 
     t = threading.Thread(target=reader)
     t.start()
-    assert wait_until(lambda: bool(server._waiters))
+    assert wait_until(lambda: bool(server.network.waiters))
     server.close()
     t.join(timeout=30)
     assert isinstance(result.get("error"), NotConnectedError)

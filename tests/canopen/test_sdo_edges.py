@@ -303,14 +303,15 @@ def test_scan_asks_all_nodes_at_once_and_finds_the_drives(channel, sniffer):
 def test_frames_are_dispatched_by_cob_id(server, sniffer):
     """A waiter for a COB-ID is offered the frames with that COB-ID only."""
     seen = []
-    with server._subscribe(lambda f: seen.append(f.can_id) or f.data == b"\x02", (0x585,)) as w:
+    with server.network.waiter(lambda f: seen.append(f.can_id) or f.data == b"\x02", (0x585,)) as w:
+        assert w in server.network.handlers(0x585) and w not in server.network.handlers(0x586)
         for cob, data in ((0x586, b"\x01"), (0x185, b"\x01"), (0x585, b"\x01"), (0x705, b"\x05"),
                           (0x585, b"\x02")):
             sniffer.bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
         frame = w.queue.get(timeout=5)
     assert frame.can_id == 0x585 and frame.data == b"\x02"
     assert seen == [0x585, 0x585]
-    assert 0x585 not in server._waiters_by_cob and w not in server._waiters
+    assert w not in server.network.handlers(0x585) and w not in server.network.waiters
 
 
 def test_an_initiate_skips_answers_of_another_kind_for_the_same_object(server, scripted):
