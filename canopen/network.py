@@ -227,7 +227,7 @@ class Network:
 
     def remove_listener(self, callback: Handler) -> None:
         with self._handlers_lock:
-            self._listeners = tuple(c for c in self._listeners if c is not callback)
+            self._listeners = tuple(c for c in self._listeners if c != callback)
 
     def _notify(self, frame: CanMessage) -> None:
         for callback in self._listeners:
@@ -250,10 +250,10 @@ class Network:
     def unsubscribe(self, cobs: Iterable[int] | None, handler: Handler) -> None:
         with self._handlers_lock:
             if cobs is None:
-                self._every = tuple(h for h in self._every if h is not handler)
+                self._every = tuple(h for h in self._every if h != handler)
                 return
             for c in set(cobs):
-                rest = tuple(h for h in self._by_cob.get(c, ()) if h is not handler)
+                rest = tuple(h for h in self._by_cob.get(c, ()) if h != handler)
                 if rest:
                     self._by_cob[c] = rest
                 else:
@@ -267,7 +267,7 @@ class Network:
 
     def unsubscribe_function(self, code: int, handler: Handler) -> None:
         with self._handlers_lock:
-            rest = tuple(h for h in self._by_function.get(code, ()) if h is not handler)
+            rest = tuple(h for h in self._by_function.get(code, ()) if h != handler)
             if rest:
                 self._by_function[code] = rest
             else:

@@ -374,6 +374,13 @@ class PdoMaps:
     def rpdo(self, node: int, n: int) -> PdoMap | None:
         return self._rpdos.get((node, n))
 
+    def known(self, node: int, kind: str, n: int) -> PdoMap | None:
+        """The mapping of PDO ``n`` read or configured last, or None."""
+        if kind == "rpdo":
+            return self._rpdos.get((node, n))
+        with self._cond:
+            return next((p for p in self._tpdos.values() if (p.node, p.number) == (node, n)), None)
+
     # ------------------------------------------------------------------ transmission
     def frame_for(self, node: int, n: int, value) -> tuple[int, bytes]:
         """COB-ID and data of RPDO ``n``: ``value`` as bytes, or a dict of values encoded with

@@ -11,6 +11,7 @@
         blob = f.read()
     node.nmt.state = "OPERATIONAL"; node.nmt.wait_for_bootup(5)
     node.emcy.active; node.emcy.wait(0x4310, timeout=2)
+    node.tpdo[2].wait_for_reception(1.0)         # the TPDO's mapping is read at first use
 
 The server stays the one owner of the bus and of each service (SDO client, NMT master, EMCY
 consumer); this module only gives them the shape of PyPI's ``RemoteNode``.  Without an object
@@ -263,8 +264,24 @@ class _Emcy:
         self.node.server.clear_emergencies()
 
 
+class _Pdos:
+    """``node.tpdo[n]`` / ``node.rpdo[n]``: the PDO's :class:`~canopen.pdo.PdoMap`, read from
+    the node over SDO at the first use (``read()`` reads all four again)."""
+
+    def __init__(self, node: "RemoteNode", kind: str):
+        self.node, self.kind = node, kind
+
+    def __getitem__(self, n: int):
+        known = self.node.server.pdo_maps.known(self.node.id, self.kind, n)
+        return known if known is not None else self.node.server.read_pdo(self.node.id, self.kind, n)
+
+    def read(self) -> list:
+        return [self.node.server.read_pdo(self.node.id, self.kind, n) for n in range(1, 5)]
+
+
 class RemoteNode:
-    """Node ``node_id`` seen through ``server``: ``od``, ``sdo``, ``nmt``, ``emcy``."""
+    """Node ``node_id`` seen through ``server``: ``od``, ``sdo``, ``nmt``, ``emcy``, ``tpdo``,
+    ``rpdo``."""
 
     def __init__(self, server, node_id: int, od: ObjectDictionary | str | None = None):
         from .messages import check_node_id
@@ -273,6 +290,7 @@ class RemoteNode:
         if od is not None:
             server.add_node(node_id, od)
         self.sdo, self.nmt, self.emcy = _Sdo(self), _Nmt(self), _Emcy(self)
+        self.tpdo, self.rpdo = _Pdos(self, "tpdo"), _Pdos(self, "rpdo")
 
     @property
     def od(self) -> ObjectDictionary | None:

@@ -19,9 +19,10 @@ class ScriptedNode:
     request to node NODE; ``stream`` (optional) is sent by a thread every ``period`` seconds
     once ``start_stream`` is set.  ``requests`` records what the client sent."""
 
-    def __init__(self, channel, answer, stream=None, period=0.05, max_stream=2000):
+    def __init__(self, channel, answer, stream=None, period=0.05, max_stream=2000, before_stream=None):
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.answer, self.stream, self.period, self.max_stream = answer, stream, period, max_stream
+        self.before_stream = before_stream
         self.requests: list[bytes] = []
         self.streamed = 0
         self.start_stream = threading.Event()
@@ -49,6 +50,8 @@ class ScriptedNode:
         self.start_stream.wait()
         self.streaming = True
         while not self.stop.is_set() and self.streamed < self.max_stream:
+            if self.before_stream is not None:
+                self.before_stream()
             self.send(self.stream)
             self.streamed += 1
             self.stop.wait(self.period)
@@ -158,23 +161,119 @@ def test_short_frame_at_the_block_upload_end(server, scripted, wait_until):
 
 
 # ----------------------------------------------------------------------------- one deadline
-def test_wrong_sequence_segments_do_not_extend_the_block_upload_time_out(channel, scripted, wait_until):
-    """A node that keeps sending a segment with a wrong sequence number every 50 ms: the
-    transfer times out (it made no progress) while the node is still sending; before, each
-    frame restarted the time-out and the transfer ran as long as the node went on."""
-    server = CanOpenServer(sdo_timeout=0.3)
+class SimClock:
+    """A monotonic clock that only the test moves (the SDO client's ``clock``)."""
+
+    def __init__(self):
+        self.now = 0.0
+        self.lock = threading.Lock()
+
+    def __call__(self):
+        with self.lock:
+            return self.now
+
+    def advance(self, dt):
+        with self.lock:
+            self.now += dt
+
+
+def _sim_server(channel, timeout=0.3, min_rate=100.0):
+    server = CanOpenServer(sdo_timeout=timeout)
+    server.sdo_client.clock = clock = SimClock()
+    server.sdo_min_rate = min_rate
     server.open("virtual", channel)
+    return server, clock
+
+
+def test_wrong_sequence_segments_do_not_extend_the_block_upload_time_out(channel, scripted, wait_until):
+    """A node that keeps sending a segment with a wrong sequence number every 50 ms (of the
+    simulated clock): the 0.3 s transfer times out after about 6 of them; before, each frame
+    restarted the time-out and the transfer ran as long as the node went on (200 frames)."""
+    server, clock = _sim_server(channel)
 
     def answer(d):
         if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD and d[0] & 3 == 0:
             return [_sdo._mux(0xC6, 0x2000, 0, struct.pack("<I", 100))]
         if d[0] == 0xA3:
             node.start_stream.set()
-    node = scripted(answer, stream=b"\x05" + bytes(7), period=0.05)
+    node = scripted(answer, stream=b"\x05" + bytes(7), period=0.05, max_stream=200,
+                    before_stream=lambda: clock.advance(0.05))
     try:
         with pytest.raises(SdoTimeoutError):
             server.sdo_block_read(NODE, 0x2000, 0)
-        assert node.start_stream.is_set() and node.streamed < node.max_stream   # gave up while it went on
+        assert node.start_stream.is_set() and node.streamed < 100       # gave up while it went on
+        assert sent_abort(node, _sdo.ABORT_TIMEOUT, wait_until)
+    finally:
+        server.close()
+
+
+def _trickling_upload(scripted, clock, size, step):
+    """A node that answers a segmented upload of ``size`` bytes correctly, one 7-byte segment
+    per request, each after ``step`` seconds of the simulated clock."""
+    data = bytes(i & 0xFF for i in range(size))
+    pos = [0]
+
+    def answer(d):
+        if d[0] == 0x40:
+            pos[0] = 0
+            return [_sdo._mux(0x41, 0x2000, 0, struct.pack("<I", size))]
+        if d[0] >> 5 == _sdo.CCS_UPLOAD_SEGMENT:
+            clock.advance(step)
+            chunk = data[pos[0]:pos[0] + 7]
+            pos[0] += len(chunk)
+            return [_sdo.upload_segment_response(d[0] >> 4 & 1, chunk, pos[0] >= size)]
+    node = scripted(answer)
+    return node, data
+
+
+def test_a_node_slower_than_the_minimum_rate_is_cut_off(channel, scripted, wait_until):
+    """Every segment comes within the 0.3 s step limit, but at 7 bytes per 0.2 s (35 B/s) the
+    transfer falls behind its deadline (0.3 s + 1/100 s per byte moved) after 3 segments; a
+    per-step time-out alone would let it run for all 100 segments (20 s)."""
+    server, clock = _sim_server(channel)
+    node, _ = _trickling_upload(scripted, clock, 700, 0.2)
+    try:
+        with pytest.raises(SdoTimeoutError):
+            server.sdo_read(NODE, 0x2000, 0)
+        segments = sum(1 for r in node.requests if r[0] >> 5 == _sdo.CCS_UPLOAD_SEGMENT)
+        assert 3 <= segments <= 4
+        assert sent_abort(node, _sdo.ABORT_TIMEOUT, wait_until)
+    finally:
+        server.close()
+
+
+@pytest.mark.parametrize("min_rate, step", [(100.0, 0.05), (None, 0.2)])
+def test_a_long_transfer_has_the_time_its_size_needs(channel, scripted, min_rate, step):
+    """700 bytes at 140 B/s take 5 s of the simulated clock, far beyond the 0.3 s time-out:
+    the deadline grows with the bytes moved, so the transfer completes.  With ``min_rate``
+    None only the step limit is left (the 35 B/s node of the test above then completes)."""
+    server, clock = _sim_server(channel, min_rate=min_rate)
+    _, data = _trickling_upload(scripted, clock, 700, step)
+    try:
+        assert server.sdo_read(NODE, 0x2000, 0) == data
+        assert clock() == pytest.approx(100 * step)
+    finally:
+        server.close()
+
+
+def test_a_stalled_transfer_ends_after_the_step_limit_not_the_slack(channel, scripted, wait_until):
+    """After 630 bytes at full speed a block upload has 6.3 s of slack; the node then only
+    sends frames that move nothing (a wrong sequence number every 50 ms of the simulated
+    clock): the time-out comes after 0.3 s without progress, not after the slack."""
+    server, clock = _sim_server(channel)
+
+    def answer(d):
+        if d[0] >> 5 == _sdo.CCS_BLOCK_UPLOAD and d[0] & 3 == 0:
+            return [_sdo._mux(0xC6, 0x2000, 0, struct.pack("<I", 700))]
+        if d[0] == 0xA3:
+            node.start_stream.set()
+            return [bytes([seq]) + bytes(7) for seq in range(1, 91)]
+    node = scripted(answer, stream=b"\x05" + bytes(7), period=0.05, max_stream=400,
+                    before_stream=lambda: clock.advance(0.05))
+    try:
+        with pytest.raises(SdoTimeoutError):
+            server.sdo_block_read(NODE, 0x2000, 0)
+        assert node.streamed < 60                 # the slack alone would take 126 of them
         assert sent_abort(node, _sdo.ABORT_TIMEOUT, wait_until)
     finally:
         server.close()
