@@ -6,12 +6,23 @@
   sizes 0 ... 4096 B (every size 0 ... 70 and the protocol boundaries up to 4096), expedited /
   segmented and block (``sdo.open(..., block_transfer=True)``, with the 0-byte block download
   PyPI sends as initiate + end), aborts (missing object, read-only object), NMT with the
-  heartbeat PyPI waits for, EMCY received by PyPI's consumer, a PDO remap read back by PyPI.
+  heartbeat PyPI waits for, node guarding by PyPI's ``start_node_guarding`` (every remote frame
+  answered, toggle alternating, the state PyPI reads is the drive's), EMCY received by PyPI's
+  consumer, a PDO remap read back by PyPI; LSS by PyPI's ``LssMaster`` against our simulated
+  LSS slave (an unconfigured drive, node-ID 255): fast scan, inquire identity and node-ID,
+  configure node-ID / bit timing, store, switch to waiting (the slave boots with the new id),
+  switch selective.
 * our CanOpenServer -> PyPI LocalNode (node 2, object dictionary from our drive.eds parsed by
   PyPI): the same sizes, expedited/segmented; block upload (PyPI's server has no block
   transfer: ours must fall back to a normal upload); block download (must end in a clean
   abort 0x05040001 from PyPI); aborts.  PyPI's server refuses to upload an empty object (abort
-  0x08000024 "no data available"): for 0 B that abort is the expected answer.
+  0x08000024 "no data available"): for 0 B that abort is the expected answer.  NMT and
+  heartbeat consumer: our NMT master starts / stops PyPI's node, which reports by heartbeat
+  (1017h written by our SDO client), and notices when the heartbeat stops.
+* LSS, ours on the same kind of slave, checked against PyPI: PyPI 2.4.1 has no LSS slave (nor
+  a node-guarding responder), so our LssMaster runs the same services on a second
+  unconfigured drive and on the slave PyPI scanned, and must find what PyPI found; our
+  ``guard()`` of PyPI's node must end in a clean time-out.
 
 PyPI canopen is loaded from bench/.vendor/ as bench_sdo_compare.py does (never the venv).
 Every check prints one line only when it fails; the summary gives passed/total per group.
@@ -22,6 +33,7 @@ import importlib.util
 import os
 import struct
 import sys
+import time
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -47,7 +59,7 @@ def main() -> int:
     pypi = cmp.load_pypi_canopen()
     cmp.watchdog(600)
     sys.path.insert(0, REPO)
-    from canopen import CanOpenServer, SdoAbortError
+    from canopen import CanOpenServer, CanOpenTimeoutError, SdoAbortError
     from canopen.devices import SimulatedDrive
 
     eds = os.path.join(REPO, "canopen", "devices", "drive.eds")
@@ -141,6 +153,92 @@ def main() -> int:
                 and back.transmission_type == 1 and back.enabled
         attempt("PyPI -> ours: PDO remap", "TPDO4 mapped by PyPI, read by ours", pdo_remap)
 
+        def pypi_guarding():
+            seen = {"rtr": 0, "answers": []}
+
+            def count(frame):
+                if frame.can_id == 0x701 and frame.direction == "rx":
+                    if frame.rtr:
+                        seen["rtr"] += 1
+                    elif frame.data:
+                        seen["answers"].append(frame.data[0])
+            server.add_listener(count)
+            try:
+                node.nmt.state = "OPERATIONAL"
+                server.wait_state(1, "operational", timeout=5)   # (may guard by itself: not counted)
+                time.sleep(0.1)
+                seen["rtr"], seen["answers"] = 0, []
+                node.nmt.start_node_guarding(0.02)
+                deadline = time.monotonic() + 10
+                while len(seen["answers"]) < 20 and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                node.nmt.stop_node_guarding()
+                time.sleep(0.1)                       # the last answer arrives
+            finally:
+                server.remove_listener(count)
+            answers = seen["answers"]
+            toggles = [a >> 7 for a in answers]
+            state = node.nmt.state
+            node.nmt.state = "PRE-OPERATIONAL"
+            check("PyPI -> ours: node guarding", len(answers) >= 20 and seen["rtr"] == len(answers),
+                  f"{seen['rtr']} remote frames, {len(answers)} answers")
+            check("PyPI -> ours: node guarding", all(t != u for t, u in zip(toggles, toggles[1:])),
+                  f"toggle bits {toggles}")
+            check("PyPI -> ours: node guarding", all(a & 0x7F == 0x05 for a in answers) and state == "OPERATIONAL",
+                  f"states {[hex(a & 0x7F) for a in answers]}, PyPI read {state}")
+            return True
+        attempt("PyPI -> ours: node guarding", "ran", pypi_guarding)
+
+        # ------------------------------------------------------------ LSS: PyPI master -> our slave
+        lss_mod = sys.modules["pypi_canopen.lss"]
+        lss = network.lss
+        lss.RESPONSE_TIMEOUT = 0.2
+        slave = SimulatedDrive(0xFF, "virtual", channel, time_mode="manual", heartbeat_ms=0, serial=0x5A5A0001)
+        slave.start()
+        ident = slave.identity()
+        try:
+            found = lss.fast_scan()
+            check("PyPI -> ours: LSS", found[0] and tuple(found[1]) == ident, f"fast scan {found} vs {ident}")
+            attempt("PyPI -> ours: LSS", "inquire identity", lambda: tuple(lss.inquire_lss_address(cs) for cs in (
+                lss_mod.CS_INQUIRE_VENDOR_ID, lss_mod.CS_INQUIRE_PRODUCT_CODE, lss_mod.CS_INQUIRE_REVISION_NUMBER,
+                lss_mod.CS_INQUIRE_SERIAL_NUMBER)) == ident)
+            attempt("PyPI -> ours: LSS", "inquire node-ID (unconfigured)", lambda: lss.inquire_node_id() == 0xFF)
+            # our master on the slave PyPI scanned: back to waiting, then our own fast scan
+            lss.send_switch_state_global(lss.WAITING_STATE)
+            attempt("ours -> PyPI's result: LSS", "fast scan of the same slave finds what PyPI found",
+                    lambda: server.lss_fast_scan(timeout=0.2) == tuple(found[1]))
+            time.sleep(0.2)   # two masters on one bus: the scan's last answers reach PyPI's queue too
+            attempt("PyPI -> ours: LSS", "configure node-ID 5", lambda: lss.configure_node_id(5) is None)
+            attempt("PyPI -> ours: LSS", "configure bit timing 500k", lambda: lss.configure_bit_timing(2) is None
+                    and slave.pending_bit_timing == 2)
+            attempt("PyPI -> ours: LSS", "store configuration", lambda: lss.store_configuration() is None
+                    and slave.stored_config["node_id"] == 5)
+            lss.send_switch_state_global(lss.WAITING_STATE)
+            attempt("PyPI -> ours: LSS", "boots as node 5", lambda: server.wait_bootup(5, timeout=5) is None
+                    and slave.node_id == 5)
+            attempt("PyPI -> ours: LSS", "switch selective", lambda: lss.send_switch_state_selective(*ident) is True)
+            attempt("PyPI -> ours: LSS", "inquire node-ID 5", lambda: lss.inquire_node_id() == 5)
+            lss.send_switch_state_global(lss.WAITING_STATE)
+        finally:
+            slave.stop()
+        slave = SimulatedDrive(0xFF, "virtual", channel, time_mode="manual", heartbeat_ms=0, serial=0x5A5A0002)
+        slave.start()
+        ident = slave.identity()
+        try:
+            attempt("ours -> ours (as PyPI): LSS", "fast scan", lambda: server.lss_fast_scan(timeout=0.2) == ident)
+            attempt("ours -> ours (as PyPI): LSS", "inquire identity", lambda: server.lss_inquire_identity() == ident)
+            attempt("ours -> ours (as PyPI): LSS", "inquire node-ID", lambda: server.lss_inquire_node_id() == 0xFF)
+            attempt("ours -> ours (as PyPI): LSS", "configure node-ID 6", lambda: server.lss_set_node_id(6) is None)
+            attempt("ours -> ours (as PyPI): LSS", "store", lambda: server.lss_store() is None
+                    and slave.stored_config["node_id"] == 6)
+            server.lss_switch_global("waiting")
+            attempt("ours -> ours (as PyPI): LSS", "boots as node 6", lambda: server.wait_bootup(6, timeout=5) is None)
+            attempt("ours -> ours (as PyPI): LSS", "switch selective + inquire",
+                    lambda: server.lss_switch_selective(*ident) is None and server.lss_inquire_node_id() == 6)
+            server.lss_switch_global("waiting")
+        finally:
+            slave.stop()
+
         # ------------------------------------------------------------ our client -> PyPI LocalNode
         for n in SIZES:
             data = payload(n, 2)
@@ -184,6 +282,28 @@ def main() -> int:
                 return e.code == code
             return False
         attempt("ours -> PyPI: aborts", "missing object", lambda: ours_abort(0x5555, 0, 0x06020000))
+
+        def ours_heartbeat():
+            server.sdo_write(2, 0x1017, 0, struct.pack("<H", 20))     # PyPI's node: heartbeat 20 ms
+            server.nmt_start(2)
+            server.wait_state(2, "operational", timeout=5)
+            server.nmt_pre_operational(2)
+            server.wait_state(2, "pre-operational", timeout=5)
+            ok = server.heartbeat_age(2) is not None and local.nmt.state == "PRE-OPERATIONAL"
+            server.sdo_write(2, 0x1017, 0, struct.pack("<H", 0))      # heartbeat off: the consumer notices
+            deadline = time.monotonic() + 10
+            while 2 not in server.lost_nodes(0.2) and time.monotonic() < deadline:
+                time.sleep(0.01)
+            return ok and 2 in server.lost_nodes(0.2)
+        attempt("ours -> PyPI: NMT/heartbeat", "start, pre-operational, heartbeat lost", ours_heartbeat)
+
+        def ours_guard_times_out():
+            try:
+                server.guard(2, timeout=0.2)
+            except CanOpenTimeoutError:
+                return True
+            return False
+        attempt("ours -> PyPI: node guarding (PyPI has no responder)", "clean time-out", ours_guard_times_out)
     finally:
         network.disconnect()
         drive.stop()

@@ -109,7 +109,8 @@ class SimulatedDrive(SimulatedNode):
             raise ValueError(f"time_mode must be 'realtime', 'sync' or 'manual', got {time_mode!r}")
         super().__init__(node_id, interface, channel, od=od or drive_object_dictionary(heartbeat_ms), **kwargs)
         self.time_mode = time_mode
-        self.od.get(0x1018, 4).value = serial if serial is not None else 0x1000 + (node_id & 0xFF)
+        serial_var = self.od.get(0x1018, 4)     # the identity is the device's: a reset keeps it
+        serial_var.default = serial_var.value = serial if serial is not None else 0x1000 + (node_id & 0xFF)
         self._last_tick: float | None = None
         self._reset_axis()
 

@@ -27,6 +27,11 @@ def test_lss_changes_node_id_after_reset_communication(channel):
         server.wait_bootup(10, timeout=30)
         assert drive.node_id == 10 and drive.stored_config == {"node_id": 10, "bit_timing": 3}
         assert server.sdo_read(10, 0x1200, 2) == struct.pack("<I", 0x58A)
+        # the identity is the device's: the reset kept the serial number (it used to fall back
+        # to the EDS default, 0, so the selective switch to the slave found nobody)
+        server.lss_switch_selective(vendor, product, revision, serial)
+        assert server.lss_inquire_node_id() == 10
+        server.lss_switch_global("waiting")
         with pytest.raises(CanOpenError, match="unknown LSS mode"):
             server.lss_switch_global("sideways")
     finally:
