@@ -9,6 +9,7 @@ import time
 from dataclasses import dataclass
 
 from .errors import CanOpenTimeoutError
+from .network import call_each
 
 log = logging.getLogger(__name__)
 
@@ -145,11 +146,7 @@ class EmcyConsumer:
             self.emergencies.append(emcy)
             self._unread.append(emcy)
             self._cond.notify_all()
-        for cb in list(self._callbacks):
-            try:
-                cb(emcy)
-            except Exception:
-                log.exception("EMCY callback failed")
+        call_each(self._callbacks, emcy, what="EMCY callback")
 
     def add_callback(self, callback) -> None:
         self._callbacks.append(callback)

@@ -47,6 +47,16 @@ def as_bytes(data, what="data") -> bytes:
         raise CanFrameError(f"{what} must be bytes or a list of 0..255 integers ({exc})") from None
 
 
+def call_each(callbacks, *args, what: str = "callback") -> None:
+    """Call every callback with ``args``; one that raises is logged, the others still run (a
+    service's callbacks run in the Notifier's thread, which must not die of them)."""
+    for cb in list(callbacks):
+        try:
+            cb(*args)
+        except Exception:
+            log.exception("%s %r failed", what, cb)
+
+
 class Waiter:
     """A handler that queues the frames ``match`` accepts; see :meth:`Network.waiter`."""
 
@@ -69,12 +79,14 @@ class _Receiver(can.Listener):
 
     def on_message_received(self, msg: can.Message) -> None:
         self.failures = 0
+        self.network.rx_thread = threading.get_ident()
         self.network._on_message(msg)
 
     def on_error(self, exc: Exception) -> bool:
         """A failing ``recv``: record it, back off (10 ms per failure in a row, at most 0.5 s)
         and go on receiving (True tells the Notifier the error is handled)."""
         self.failures += 1
+        self.network.rx_thread = threading.get_ident()
         self.network._receive_failed(exc, self.failures)
         self.stop_event.wait(min(0.5, 0.01 * self.failures))
         return True
@@ -116,6 +128,7 @@ class Network:
         self.owns_bus = True
         self.opened_at = 0.0                     # monotonic time of the last open / attach
         self._notifier: can.Notifier | None = None
+        self.rx_thread: int | None = None       # the Notifier thread's ident (seen at its first call)
         self._stop = threading.Event()
         self.lock = threading.RLock()            # open / close
         self._send_lock = threading.Lock()
@@ -176,9 +189,8 @@ class Network:
                 return
             self._stop.set()
             notifier, self._notifier = self._notifier, None
-            if notifier is not None:
-                in_thread = threading.current_thread().name.startswith("Notifier")
-                notifier.stop(timeout=0 if in_thread else 2.0)
+            if notifier is not None:   # a handler may close the bus: the Notifier cannot join itself
+                notifier.stop(timeout=0 if threading.get_ident() == self.rx_thread else 2.0)
             with self._handlers_lock:
                 for w in self.waiters:
                     w.queue.put(CLOSED)

@@ -10,6 +10,7 @@ import time
 
 from .errors import CanOpenError, CanOpenTimeoutError, NotConnectedError
 from .messages import COB_HEARTBEAT, COB_NMT, check_node_id
+from .network import call_each
 
 log = logging.getLogger(__name__)
 
@@ -142,11 +143,7 @@ class NmtMaster:
             self._state_times[node] = now
             self._cond.notify_all()
         if changed:
-            for cb in list(self._callbacks):
-                try:
-                    cb(node, state, bootup)
-                except Exception:
-                    log.exception("node state callback failed")
+            call_each(self._callbacks, node, state, bootup, what="node state callback")
 
     def on_state(self, callback) -> None:
         """Call ``callback(node, state, bootup)`` from the receiving thread whenever a node

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from . import datatypes as dt
 from .errors import CanFrameError, CanOpenError
 from .messages import COB_RPDO, COB_TPDO, check_node_id
-from .network import as_bytes
+from .network import as_bytes, call_each
 from .od import ObjectDictionary, Variable
 
 log = logging.getLogger(__name__)
@@ -297,11 +297,7 @@ class PdoMaps:
             if values is not None:
                 self._values.setdefault(pdo.node, {}).update(values)
             self._cond.notify_all()
-        for cb in list(self._callbacks):
-            try:
-                cb(frame)
-            except Exception:
-                log.exception("PDO callback failed")
+        call_each(self._callbacks, frame, what="PDO callback")
 
     def wait_reception(self, cob: int, timeout: float) -> float | None:
         """The timestamp of the next frame on ``cob``, or None after ``timeout`` seconds."""

@@ -104,3 +104,20 @@ def test_wait_for_reception_as_in_pypi_canopen(server, drive, wait_until):
     assert "0x6064:0" in server.pdo_values(1)                # decoded (no OD: by index)
     with pytest.raises(CanOpenError, match="not received"):
         node.rpdo[1].wait_for_reception(0.01)
+
+
+def test_a_handler_may_close_the_server(channel, wait_until):
+    """A callback runs in the Notifier's thread; closing the server there must not try to
+    join that thread (RuntimeError) but stop the Notifier and close the bus."""
+    server = CanOpenServer()
+    server.open("virtual", channel)
+    closed = []
+    server.on_node_state(lambda node, state, bootup: (server.close(), closed.append(node)))
+    bus = can.Bus(interface="virtual", channel=channel)
+    try:
+        bus.send(can.Message(arbitration_id=0x705, data=b"\x05", is_extended_id=False))
+        assert wait_until(lambda: closed == [5])
+        assert not server.is_open and server.network._notifier is None
+    finally:
+        bus.shutdown()
+        server.close()
