@@ -13,8 +13,9 @@
     node.emcy.active; node.emcy.wait(0x4310, timeout=2)
     node.tpdo[2].wait_for_reception(1.0)         # the TPDO's mapping is read at first use
 
-The server stays the one owner of the bus and of each service (SDO client, NMT master, EMCY
-consumer); this module only gives them the shape of PyPI's ``RemoteNode``.  Without an object
+The server's network stays the one owner of the bus, and each service (SDO client, NMT master,
+EMCY consumer, PDO maps) serves every node; this module only gives them the shape of PyPI's
+``RemoteNode``.  Without an object
 dictionary, ``sdo[index][sub].raw`` is the raw bytes.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """CiA 301 SDO protocol: abort codes and byte-exact frame builders/parsers.
 
-The client side lives in :class:`canopen.server.CanOpenServer`, the server side in
+The client side lives in :class:`canopen.sdo_client.SdoClient`, the server side in
 :mod:`canopen.devices`; both build their frames with the functions here so that the wire
 format is defined once and tested byte for byte.
 """
