@@ -146,7 +146,9 @@ class CanOpenServer:
             net.start(bus, owns=True)
 
     def attach(self, bus: can.BusABC, bitrate: int | None = None) -> None:
-        """Use an already opened python-can bus (the server will not shut it down)."""
+        """Use an already opened python-can bus (the server will not shut it down).  The bus
+        must not have a running ``can.Notifier`` of its own (python-can allows one per bus):
+        add listeners with :meth:`add_listener` instead; BusError otherwise."""
         net = self.network
         with net.lock:
             self.close()

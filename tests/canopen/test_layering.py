@@ -121,3 +121,22 @@ def test_a_handler_may_close_the_server(channel, wait_until):
     finally:
         bus.shutdown()
         server.close()
+
+
+def test_attaching_a_bus_that_has_a_notifier_is_a_clear_error(channel):
+    from canopen.errors import BusError
+
+    bus = can.Bus(interface="virtual", channel=channel)
+    notifier = can.Notifier(bus, [], timeout=0.05)
+    server = CanOpenServer()
+    try:
+        with pytest.raises(BusError, match="cannot receive from the CAN bus"):
+            server.attach(bus)
+        assert not server.is_open
+        notifier.stop()
+        server.attach(bus)                         # now it can
+        assert server.is_open
+    finally:
+        server.close()
+        notifier.stop()
+        bus.shutdown()
