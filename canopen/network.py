@@ -75,18 +75,21 @@ class _Receiver(can.Listener):
     """The Notifier's one listener: hands every message to the network."""
 
     def __init__(self, network: "Network", stop: threading.Event):
-        self.network, self.stop_event, self.failures = network, stop, 0
+        self.network, self.stop_event = network, stop
+        self.failures, self._frames_then = 0, -1
 
-    def on_message_received(self, msg: can.Message) -> None:
-        self.failures = 0
-        self.network.rx_thread = threading.get_ident()
+    def __call__(self, msg: can.Message) -> None:      # the Notifier calls this for every message
         self.network._on_message(msg)
+
+    on_message_received = __call__
 
     def on_error(self, exc: Exception) -> bool:
         """A failing ``recv``: record it, back off (10 ms per failure in a row, at most 0.5 s)
         and go on receiving (True tells the Notifier the error is handled)."""
+        if self.network.frames_received != self._frames_then:   # frames came since the last one
+            self.failures = 0
         self.failures += 1
-        self.network.rx_thread = threading.get_ident()
+        self._frames_then = self.network.frames_received
         self.network._receive_failed(exc, self.failures)
         self.stop_event.wait(min(0.5, 0.01 * self.failures))
         return True
@@ -128,7 +131,6 @@ class Network:
         self.owns_bus = True
         self.opened_at = 0.0                     # monotonic time of the last open / attach
         self._notifier: can.Notifier | None = None
-        self.rx_thread: int | None = None       # the Notifier thread's ident (seen at its first call)
         self._stop = threading.Event()
         self.lock = threading.RLock()            # open / close
         self._send_lock = threading.Lock()
@@ -190,7 +192,8 @@ class Network:
             self._stop.set()
             notifier, self._notifier = self._notifier, None
             if notifier is not None:   # a handler may close the bus: the Notifier cannot join itself
-                notifier.stop(timeout=0 if threading.get_ident() == self.rx_thread else 2.0)
+                in_notifier = threading.current_thread() in getattr(notifier, "_readers", ())
+                notifier.stop(timeout=0 if in_notifier else 2.0)
             with self._handlers_lock:
                 for w in self.waiters:
                     w.queue.put(CLOSED)
