@@ -43,6 +43,7 @@ START, END = "<!-- bench_families:start (written by bench/bench_families.py) -->
 
 #: other settings of ours, measured with --variants (label -> planner, PlanningProblem keywords, options)
 VARIANTS = {
+    "rrt-connect, no aligned step (align 0)": ("rrt-connect", {}, {"align": 0.0}),
     "rrt-connect, rotate first with p 0.5": ("rrt-connect", {}, {"rotate_first": 0.5, "rotate_probability": 1.0}),
     "rrt-connect, step 0.5 m": ("rrt-connect", {"step": 0.5}, {}),
     "rrt, step 0.5 m (the old default)": ("rrt", {"step": 0.5}, {}),

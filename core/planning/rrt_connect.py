@@ -43,11 +43,22 @@ class _OmniOps:
         return tree.nearest(q)
 
     def extend(self, tree: Tree, i: int, target, step: float, backward: bool, min_step: float | None = None):
+        """The new configuration towards target and its parent's index (or (None, i))."""
         a = tree.nodes[i]
-        for q in self.space.candidates(a, target, step, step if min_step is None else min_step):
-            if self.space.motion_free(a, q):
-                return q
-        return None
+        sp = self.space
+        for q in sp.candidates(a, target, step, step if min_step is None else min_step):
+            if sp.motion_free(a, q):
+                return q, i
+        if sp.align > 0.0 and (sp.align >= 1.0 or sp.rng.random() < sp.align):
+            # blocked: turn in place to the heading of travel, then drive there (a door that
+            # only a turned robot fits); both motions checked, the turn added as a vertex
+            turn = sp.aligned(a, target)
+            if abs(_wrap(turn[2] - a[2])) > 1e-9:
+                q = sp.steer_translation(turn, target, step)
+                # the drive first (a translation: cheap), the turn in place only if it is free
+                if sp.motion_free(turn, q) and sp.motion_free(a, turn):
+                    return q, tree.add(turn, i)
+        return None, i
 
     def junction(self, a, b) -> bool:
         """Start-tree vertex a to goal-tree vertex b."""
@@ -80,13 +91,13 @@ class _DiffOps:
     def extend(self, tree: Tree, i: int, target, step: float, backward: bool, min_step: float | None = None):
         if not backward:
             q = self.space.steer(tree.nodes[i], target, step)
-            return q if self.space.motion_free(tree.nodes[i], q) else None
+            return (q if self.space.motion_free(tree.nodes[i], q) else None), i
         # backwards: a new vertex m before vertex n, driving m -> n with heading g, then turning to d_n
         n = tree.nodes[i]
         dx, dy = n[0] - target[0], n[1] - target[1]
         dist = math.hypot(dx, dy)
         if dist <= 1e-12:
-            return None
+            return None, i
         g = math.atan2(dy, dx)
         end_heading = self.goal[2] if i == 0 else n[2]
         if i != 0:
@@ -97,7 +108,7 @@ class _DiffOps:
         m = np.array([n[0] - s * math.cos(g), n[1] - s * math.sin(g), g])
         A = np.array([[m[0], m[1], g], [n[0], n[1], g]])
         B = np.array([[n[0], n[1], g], [n[0], n[1], g + _wrap(end_heading - g)]])
-        return m if self.validator.all_free(A, B) else None
+        return (m if self.validator.all_free(A, B) else None), i
 
     def junction(self, a, m, m_is_goal: bool = False) -> bool:
         dx, dy = m[0] - a[0], m[1] - a[1]
@@ -170,9 +181,9 @@ class RRTConnect:
             ta, tb = trees[k], trees[1 - k]
             q_rand = sampler.sample()
             i_near = ops.nearest(ta, q_rand, backward=k == 1)
-            q_new = ops.extend(ta, i_near, q_rand, step, backward=k == 1, min_step=min_step)
-            if q_new is not None and space.distance(ta.nodes[i_near], q_new) > 1e-12:
-                i_new = ta.add(q_new, i_near)
+            q_new, i_par = ops.extend(ta, i_near, q_rand, step, backward=k == 1, min_step=min_step)
+            if q_new is not None and space.distance(ta.nodes[i_par], q_new) > 1e-12:
+                i_new = ta.add(q_new, i_par)
                 # CONNECT the other tree to q_new: the whole way at once, else step by step
                 j = ops.nearest(tb, q_new, backward=k == 0)
                 gap = space.distance(tb.nodes[j], q_new)
@@ -181,14 +192,14 @@ class RRTConnect:
                     if junction(ia, ib):
                         link = (ia, ib)
                         break
-                    q = ops.extend(tb, j, q_new, step, backward=k == 0)
+                    q, j_par = ops.extend(tb, j, q_new, step, backward=k == 0)
                     if q is None:
                         break
                     g = space.distance(q, q_new)
                     if g >= gap - 1e-9:  # no progress (e.g. a differential turn limit): trapped
                         break
                     gap = g
-                    j = tb.add(q, j)
+                    j = tb.add(q, j_par)
                     if ops.reached(q, q_new) or run.stop_reason() is not None:
                         break
             k = 1 - k

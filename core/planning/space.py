@@ -17,6 +17,8 @@ from .base import PlanningProblem
 from .validity import TURN_EPS
 
 TWO_PI = 2 * math.pi
+#: the default probability of the aligned step (``OmniSpace.align``), measured in docs/benchmarks.md
+ALIGN = 1.0
 
 
 def _wrap(a):
@@ -69,6 +71,9 @@ class OmniSpace:
         self.rotate_probability = float(problem.options.get("rotate_probability", 1.0))
         self.rotate_first = float(problem.options.get("rotate_first", 0.0))
         self.rotate_in_place = bool(problem.options.get("rotate_in_place", False))
+        #: with this probability, when every candidate step is blocked, a turn in place to the
+        #: heading of travel and the drive at that heading (``rrt_connect``; ``docs/planning.md``)
+        self.align = float(problem.options.get("align", ALIGN))
         self.rng: np.random.Generator | None = None  # set by a planner that wants rotate_probability
         self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
 
@@ -140,6 +145,15 @@ class OmniSpace:
                 if self.translate_fallback and rotates:
                     yield self.steer_translation(a, target, s)
             s *= 0.5
+
+    def aligned(self, a, target):
+        """a turned in place to the heading of the travel towards target (or its opposite,
+        whichever is nearer): the footprint's x axis along the way it goes, which is what a
+        long robot needs in a door."""
+        h = math.atan2(target[1] - a[1], target[0] - a[0])
+        if abs(_wrap(h - a[2])) > math.pi / 2:
+            h = _wrap(h + math.pi)
+        return np.array([a[0], a[1], h])
 
     def _add(self, a, d):
         return np.array([a[0] + d[0], a[1] + d[1], _wrap(a[2] + d[2] / self.w)])
