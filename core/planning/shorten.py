@@ -12,8 +12,12 @@ Rounds of, until nothing changes, the deadline passes or ``rounds`` are done:
 3. *shortcut*: from each kept configuration, the farthest later one (within ``reach``) that a
    free motion joins replaces everything between them (one batch per configuration).
 
-Headings are never changed: a moved configuration keeps its theta, so no rotation is added.
-Every accepted change passes the exact continuous check, so the path stays valid.
+Sliding and shortcutting never change a heading: a moved configuration keeps its theta, so no
+rotation is added.  Then *unturn* (``turn=True``, the default) removes needless rotation: every
+inner configuration's theta moves towards the value between its neighbours' (interpolated by
+distance along the path), where that lowers the total turning and both motions stay free -- a
+tree that turned in place to pass a door and drove on turned keeps the turn only where it is
+needed.  Every accepted change passes the exact continuous check, so the path stays valid.
 """
 from __future__ import annotations
 
@@ -97,14 +101,105 @@ def shortcut(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
     return P[keep]
 
 
+def turning(P: np.ndarray) -> float:
+    """Total rotation of a path (radians, each motion the shorter way round)."""
+    P = np.asarray(P, dtype=float)
+    return float(np.abs(_wrap(np.diff(P[:, 2]))).sum()) if len(P) > 1 else 0.0
+
+
+def unturn(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
+    """Headings of the inner configurations moved towards the interpolation of their neighbours'
+    (fractions 1, 1/2, 1/4, 1/8 of the way, the largest whose two motions are free and which
+    lowers the turning at that configuration); positions never move."""
+    P = P.copy()
+    n = len(P)
+    if n < 3:
+        return P
+    F = np.asarray(FRACTIONS)
+    for _ in range(sweeps):
+        changed = False
+        for parity in (1, 2):
+            if stop.is_set():
+                return P
+            idx = np.arange(parity, n - 1, 2)
+            if len(idx) == 0:
+                continue
+            prev, cur, nxt = P[idx - 1], P[idx], P[idx + 1]
+            dp = np.hypot(*(cur[:, :2] - prev[:, :2]).T)
+            dn = np.hypot(*(nxt[:, :2] - cur[:, :2]).T)
+            tot = dp + dn
+            f = np.where(tot > 1e-12, dp / np.where(tot > 1e-12, tot, 1.0), 0.5)
+            target = prev[:, 2] + f * _wrap(nxt[:, 2] - prev[:, 2])
+            now = np.abs(_wrap(cur[:, 2] - prev[:, 2])) + np.abs(_wrap(nxt[:, 2] - cur[:, 2]))
+            shift = _wrap(target - cur[:, 2])
+            theta = _wrap(cur[:, 2][None] + F[:, None] * shift[None])  # (F, k)
+            after = np.abs(_wrap(theta - prev[:, 2][None])) + np.abs(_wrap(nxt[:, 2][None] - theta))
+            better = after < now[None] - 1e-9
+            sel = np.flatnonzero(better.any(axis=0))
+            if len(sel) == 0:
+                continue
+            k = len(sel)
+            Q = np.repeat(cur[sel][None], len(F), 0)  # (F, k, 3)
+            Q[:, :, 2] = theta[:, sel]
+            A = np.concatenate([np.repeat(prev[sel][None], len(F), 0), Q]).reshape(-1, 3)
+            B = np.concatenate([Q, np.repeat(nxt[sel][None], len(F), 0)]).reshape(-1, 3)
+            free = validator.motions_free(A, B).reshape(2, len(F), k).all(axis=0) & better[:, sel]
+            first = np.argmax(free, axis=0)
+            ok = free[first, np.arange(k)]
+            if ok.any():
+                P[idx[sel[ok]], 2] = theta[first[ok], sel[ok]]
+                changed = True
+        if not changed:
+            break
+    return P
+
+
+def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
+    """From each configuration i, the farthest later j (within ``reach``) such that the headings
+    of i..j interpolated by distance along the path (positions kept) turn less than now and every
+    motion between them is free: those headings replace theirs (one batch per i)."""
+    P = P.copy()
+    n = len(P)
+    i = 0
+    while i < n - 2:
+        if stop.is_set():
+            break
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(P[i:min(n, i + reach + 1), :2], axis=0).T))])
+        best = None
+        for j in range(min(n - 1, i + reach), i + 1, -1):
+            seg = P[i:j + 1]
+            if turning(seg) <= abs(_wrap(P[j, 2] - P[i, 2])) + 1e-9:
+                continue  # already as little turning as i..j allows
+            L = cum[j - i]
+            f = cum[: j - i + 1] / L if L > 1e-12 else np.linspace(0.0, 1.0, j - i + 1)
+            Q = seg.copy()
+            Q[:, 2] = _wrap(P[i, 2] + f * _wrap(P[j, 2] - P[i, 2]))
+            Q[-1, 2] = P[j, 2]
+            if validator.motions_free(Q[:-1], Q[1:]).all():
+                best = (j, Q)
+                break
+        if best is None:
+            i += 1
+            continue
+        j, Q = best
+        P[i + 1:j, 2] = Q[1:-1, 2]
+        i = j
+    return P
+
+
 def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach: int = 24,
-                 spacing: float | None = None) -> np.ndarray:
-    """The shortened copy of the (N, 3) omnidirectional path ``P`` (never longer)."""
+                 spacing: float | None = None, turn: bool = True) -> np.ndarray:
+    """The shortened copy of the (N, 3) omnidirectional path ``P`` (never longer; with ``turn``
+    never turning more)."""
     P = np.asarray(P, dtype=float)
     if len(P) < 2:
         return P
     spacing = spacing or max(2.0 * validator.radius, 1e-3)
     best = P
+    if turn:  # first, while the path still has room to turn in: sliding then pulls it taut
+        T = unturn(unturn_spans(densify(P, spacing, validator), validator, reach, stop), validator, sweeps, stop)
+        if turning(T) < turning(P) - 1e-9:
+            best = T
     for _ in range(rounds):
         if stop.is_set():
             break
@@ -114,4 +209,8 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
                 best = Q
             break
         best = Q
+    if turn and not stop.is_set():
+        T = unturn(best, validator, sweeps, stop)
+        if turning(T) < turning(best):
+            best = T
     return best

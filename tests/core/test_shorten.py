@@ -70,3 +70,40 @@ def test_mrs_plan_no_shorten(capsys):
     assert main(["plan", room, "--seed", "3", "--json", "--no-shorten"]) == 0
     off = json.loads(capsys.readouterr().out)
     assert on["length_m"] <= off["length_m"] + 1e-9
+
+
+def test_unturn_removes_needless_rotation_and_keeps_positions():
+    """A path that spins back and forth through an empty room: SHORTEN's unturn leaves the turning
+    the start and goal need (none here); with ``turn=False`` the spins stay."""
+    from core.planning.shorten import turning, unturn, unturn_spans
+    from core.validity import MotionValidator
+
+    project = read_project(ROOT / "projects" / "room.mrp")
+    project.world.blocks = []
+    v = MotionValidator(project.world, project.robot)
+    P = np.array([(1, 1, 0.0), (3, 3, 1.5), (5, 4, -1.0), (7, 5, 2.0), (9, 6, 0.0)], float)
+    out = shorten_path(P, v, Stop())
+    assert turning(out) == pytest.approx(0.0, abs=1e-9)
+    assert v.check_path(out, start=tuple(P[0]), goal=tuple(P[-1])).ok
+    assert path_length(out) <= path_length(P) + 1e-9
+    for step in (unturn_spans(P, v, 24, Stop()), unturn(P, v, 40, Stop())):
+        assert (step[:, :2] == P[:, :2]).all()  # positions never move
+        assert turning(step) < 0.05 and v.path_valid(step)
+
+
+def test_unturn_keeps_the_turn_a_door_needs():
+    """The door family: the 0.9 m robot must turn at least ~57 degrees each way to pass the 0.55 m
+    door, so the optimised path still turns (>= 100 degrees in all), is valid, and turns no more
+    than the RRPC path."""
+    from core.planning.shorten import turning
+
+    for seed in (0, 1):
+        project = make("door", seed)
+        pr = PlanningProblem.from_project(project, seed=seed, timeout=600, max_iterations=100_000)
+        raw = plan(pr).path
+        out = optimise(pr, raw, seed=seed)
+        thesis = rrpc(pr, raw, seed=seed)
+        r = project.robot
+        assert pr.validator.check_path(out.path, start=r.start, goal=r.goal).ok
+        t = turning(out.path.as_array())
+        assert math.radians(100) <= t <= turning(thesis.path.as_array()) + 1e-9
