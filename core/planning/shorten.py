@@ -50,12 +50,15 @@ def densify(P: np.ndarray, spacing: float, validator) -> np.ndarray:
     return np.asarray(out)
 
 
-def slide(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
+def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose) -> np.ndarray:
+    """Odd and even inner configurations in turn, until nothing moves: ``propose(P, idx)`` gives
+    candidates Q (F, k, 3) for configurations ``idx`` (the largest change first) and which are
+    allowed (F, k); each configuration takes the first allowed candidate whose motions from its
+    predecessor and to its successor are free (one batched exact check per half)."""
     P = P.copy()
     n = len(P)
     if n < 3:
         return P
-    F = np.asarray(FRACTIONS)
     for _ in range(sweeps):
         moved = 0.0
         for parity in (1, 2):
@@ -64,22 +67,36 @@ def slide(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
             idx = np.arange(parity, n - 1, 2)
             if len(idx) == 0:
                 continue
-            mid = (P[idx - 1, :2] + P[idx + 1, :2]) / 2
-            step = mid - P[idx, :2]
-            k = len(idx)
-            Q = np.repeat(P[idx][None], len(F), 0)  # (F, k, 3)
-            Q[:, :, :2] = P[idx, :2][None] + F[:, None, None] * step[None]
-            A = np.concatenate([np.repeat(P[idx - 1][None], len(F), 0), Q]).reshape(-1, 3)
-            B = np.concatenate([Q, np.repeat(P[idx + 1][None], len(F), 0)]).reshape(-1, 3)
-            free = validator.motions_free(A, B).reshape(2, len(F), k).all(axis=0)  # (F, k)
-            best = np.argmax(free, axis=0)
-            ok = free[best, np.arange(k)]
-            sel = idx[ok]
-            P[sel, :2] = Q[best[ok], np.arange(k)[ok], :2]
-            moved += float(np.abs(F[best[ok]][:, None] * step[ok]).sum())
+            Q, allowed = propose(P, idx)
+            cols = np.flatnonzero(allowed.any(axis=0))
+            if len(cols) == 0:
+                continue
+            idx, Q, allowed = idx[cols], Q[:, cols], allowed[:, cols]
+            f, k = Q.shape[:2]
+            A = np.concatenate([np.repeat(P[idx - 1][None], f, 0), Q]).reshape(-1, 3)
+            B = np.concatenate([Q, np.repeat(P[idx + 1][None], f, 0)]).reshape(-1, 3)
+            free = validator.motions_free(A, B).reshape(2, f, k).all(axis=0) & allowed
+            first = np.argmax(free, axis=0)
+            ok = free[first, np.arange(k)]
+            new = Q[first[ok], np.arange(k)[ok]]
+            d = new - P[idx[ok]]
+            moved += float(np.abs(d[:, :2]).sum() + np.abs(_wrap(d[:, 2])).sum())
+            P[idx[ok]] = new
         if moved < 1e-6:
             break
     return P
+
+
+def slide(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
+    F = np.asarray(FRACTIONS)
+
+    def propose(P, idx):
+        step = (P[idx - 1, :2] + P[idx + 1, :2]) / 2 - P[idx, :2]
+        Q = np.repeat(P[idx][None], len(F), 0)  # (F, k, 3)
+        Q[:, :, :2] = P[idx, :2][None] + F[:, None, None] * step[None]
+        return Q, np.ones(Q.shape[:2], dtype=bool)
+
+    return _sweep(P, validator, sweeps, stop, propose)
 
 
 def shortcut(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
@@ -111,47 +128,23 @@ def unturn(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
     """Headings of the inner configurations moved towards the interpolation of their neighbours'
     (fractions 1, 1/2, 1/4, 1/8 of the way, the largest whose two motions are free and which
     lowers the turning at that configuration); positions never move."""
-    P = P.copy()
-    n = len(P)
-    if n < 3:
-        return P
     F = np.asarray(FRACTIONS)
-    for _ in range(sweeps):
-        changed = False
-        for parity in (1, 2):
-            if stop.is_set():
-                return P
-            idx = np.arange(parity, n - 1, 2)
-            if len(idx) == 0:
-                continue
-            prev, cur, nxt = P[idx - 1], P[idx], P[idx + 1]
-            dp = np.hypot(*(cur[:, :2] - prev[:, :2]).T)
-            dn = np.hypot(*(nxt[:, :2] - cur[:, :2]).T)
-            tot = dp + dn
-            f = np.where(tot > 1e-12, dp / np.where(tot > 1e-12, tot, 1.0), 0.5)
-            target = prev[:, 2] + f * _wrap(nxt[:, 2] - prev[:, 2])
-            now = np.abs(_wrap(cur[:, 2] - prev[:, 2])) + np.abs(_wrap(nxt[:, 2] - cur[:, 2]))
-            shift = _wrap(target - cur[:, 2])
-            theta = _wrap(cur[:, 2][None] + F[:, None] * shift[None])  # (F, k)
-            after = np.abs(_wrap(theta - prev[:, 2][None])) + np.abs(_wrap(nxt[:, 2][None] - theta))
-            better = after < now[None] - 1e-9
-            sel = np.flatnonzero(better.any(axis=0))
-            if len(sel) == 0:
-                continue
-            k = len(sel)
-            Q = np.repeat(cur[sel][None], len(F), 0)  # (F, k, 3)
-            Q[:, :, 2] = theta[:, sel]
-            A = np.concatenate([np.repeat(prev[sel][None], len(F), 0), Q]).reshape(-1, 3)
-            B = np.concatenate([Q, np.repeat(nxt[sel][None], len(F), 0)]).reshape(-1, 3)
-            free = validator.motions_free(A, B).reshape(2, len(F), k).all(axis=0) & better[:, sel]
-            first = np.argmax(free, axis=0)
-            ok = free[first, np.arange(k)]
-            if ok.any():
-                P[idx[sel[ok]], 2] = theta[first[ok], sel[ok]]
-                changed = True
-        if not changed:
-            break
-    return P
+
+    def propose(P, idx):
+        prev, cur, nxt = P[idx - 1], P[idx], P[idx + 1]
+        dp = np.hypot(*(cur[:, :2] - prev[:, :2]).T)
+        dn = np.hypot(*(nxt[:, :2] - cur[:, :2]).T)
+        tot = dp + dn
+        f = np.where(tot > 1e-12, dp / np.where(tot > 1e-12, tot, 1.0), 0.5)
+        target = prev[:, 2] + f * _wrap(nxt[:, 2] - prev[:, 2])
+        now = np.abs(_wrap(cur[:, 2] - prev[:, 2])) + np.abs(_wrap(nxt[:, 2] - cur[:, 2]))
+        theta = _wrap(cur[:, 2][None] + F[:, None] * _wrap(target - cur[:, 2])[None])  # (F, k)
+        after = np.abs(_wrap(theta - prev[:, 2][None])) + np.abs(_wrap(nxt[:, 2][None] - theta))
+        Q = np.repeat(cur[None], len(F), 0)
+        Q[:, :, 2] = theta
+        return Q, after < now[None] - 1e-9
+
+    return _sweep(P, validator, sweeps, stop, propose)
 
 
 def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
