@@ -4,6 +4,11 @@ greedily, then the trees swap roles.  CONNECT first tries the whole motion at on
 check is an exact swept-area test, so one long motion costs about as much as a short one) and
 otherwise steps towards the target until trapped.
 
+Omnidirectional steps: the translation first (the heading kept), then with ROTATE_PROBABILITY the
+step that also turns towards the sample's theta, then with ALIGN the aligned step (a turn in place
+to the heading of travel, added as a vertex, and the drive at that heading), which lets a long
+robot through a door that it fits only turned.
+
 Differential robots: the goal tree grows *backwards*.  Its vertices hold the heading they leave
 with (towards the goal); the goal itself accepts any heading (the final turn is exempt).  A
 junction between a start-tree vertex (arriving with heading h_a) and a goal-tree vertex (leaving
@@ -27,6 +32,9 @@ TWO_PI = 2 * math.pi
 #: otherwise the translation first, then the rotating step with probability ROTATE_PROBABILITY
 ROTATE_FIRST = 0.0
 ROTATE_PROBABILITY = 0.3
+#: and when those steps are blocked, with probability ALIGN the aligned step: a turn in place to
+#: the heading of travel, then the drive at it (``_OmniOps.extend``; figures in docs/planning.md)
+ALIGN = 1.0
 
 
 def _wrap(a):
@@ -157,6 +165,7 @@ class RRTConnect:
             space.rng = sampler.rng  # one random stream for sampling and steering
             space.rotate_probability = float(problem.options.get("rotate_probability", ROTATE_PROBABILITY))
             space.rotate_first = float(problem.options.get("rotate_first", ROTATE_FIRST))
+            space.align = float(problem.options.get("align", ALIGN))
         max_connect = int(problem.options.get("connect_steps", 10_000))
         link = None  # (start-tree vertex, goal-tree vertex)
         reason = None

@@ -17,8 +17,6 @@ from .base import PlanningProblem
 from .validity import TURN_EPS
 
 TWO_PI = 2 * math.pi
-#: the default probability of the aligned step (``OmniSpace.align``), measured in docs/benchmarks.md
-ALIGN = 1.0
 
 
 def _wrap(a):
@@ -72,8 +70,8 @@ class OmniSpace:
         self.rotate_first = float(problem.options.get("rotate_first", 0.0))
         self.rotate_in_place = bool(problem.options.get("rotate_in_place", False))
         #: with this probability, when every candidate step is blocked, a turn in place to the
-        #: heading of travel and the drive at that heading (``rrt_connect``; ``docs/planning.md``)
-        self.align = float(problem.options.get("align", ALIGN))
+        #: heading of travel and the drive at that heading (set by ``rrt_connect``, option "align")
+        self.align = 0.0
         self.rng: np.random.Generator | None = None  # set by a planner that wants rotate_probability
         self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
 

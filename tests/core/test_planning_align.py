@@ -13,8 +13,8 @@ import pytest
 from core import geometry as geo
 from core.model import Block, Pose, Robot, Wall, World
 from core.planning import PlanningProblem, plan
-from core.planning.rrt_connect import _OmniOps
-from core.planning.space import ALIGN, make_space
+from core.planning.rrt_connect import ALIGN, RRTConnect, _OmniOps
+from core.planning.space import make_space
 from core.planning.tree import Tree
 from core.validity import MotionValidator
 
@@ -32,7 +32,7 @@ def door_world():
 
 def problem(world, start, goal, **options):
     return PlanningProblem(world=world, robot=Robot(shape=geo.rectangle(0.9, 0.3)), start=Pose(*start),
-                           goal=Pose(*goal), seed=1, options=options)
+                           goal=Pose(*goal), seed=1, options=options, max_iterations=200, timeout=600.0)
 
 
 def test_aligned_heading_is_the_travel_direction_or_its_opposite_whichever_is_nearer():
@@ -67,11 +67,23 @@ def test_blocked_step_turns_in_place_and_drives_through_the_door():
     assert v.path_valid(np.array([tree.nodes[0], turn, q]))
 
 
-def test_align_is_the_default_and_can_be_turned_off():
+def test_align_is_the_default_and_can_be_turned_off(monkeypatch):
+    """rrt-connect sets the space's align from the option (default ALIGN); a space made for the
+    thesis's RRT never takes the aligned step."""
     assert ALIGN == 1.0
-    space = make_space(problem(door_world(), (2, 4, 0), (9, 4, 0)))
-    assert space.align == ALIGN
-    assert make_space(problem(door_world(), (2, 4, 0), (9, 4, 0), align=0.0)).align == 0.0
+    seen = []
+    real = _OmniOps.extend
+
+    def spy(self, *a, **k):
+        seen.append(self.space.align)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(_OmniOps, "extend", spy)
+    for opts, want in (({}, ALIGN), ({"align": 0.0}, 0.0)):
+        seen.clear()
+        RRTConnect().solve(problem(door_world(), (2, 4, 0), (9, 3, 1.0), direct=False, **opts))
+        assert seen and set(seen) == {want}
+    assert make_space(problem(door_world(), (2, 4, 0), (9, 4, 0))).align == 0.0
 
 
 def test_door_family_needs_the_aligned_step():
