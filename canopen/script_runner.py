@@ -4,6 +4,13 @@ It compiles a source with :func:`canopen.script_table.compile_script` and runs t
 commands through the table's executors.  Every progress event (:class:`ScriptEvent`) and every
 step result (:class:`StepResult`) carries its compiled :class:`~canopen.script_table.Command`
 (``.name``, ``.args``, ``.spec``), so no caller has to parse the script text again.
+
+Stopping a run stops the robot: when a run ends early -- cancelled, a failing step, or an
+exception out of the caller's ``progress`` (Ctrl+C) -- every drive the run commanded to move
+(:attr:`Command.moves_axis <canopen.script_table.Command.moves_axis>`: a target or controlword
+written by SDO or PDO, a CiA 402 motion command) gets a CiA 402 quick stop
+(:meth:`canopen.cia402.Cia402Master.quick_stop`), unless the parser was made with
+``stop_drives=False``.  A completed run leaves the drives as the script left them.
 """
 from __future__ import annotations
 
@@ -12,6 +19,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from . import cia402
 from .errors import CanOpenError, CanOpenTimeoutError, NotConnectedError, SdoAbortError, SdoTimeoutError
 from .script_lexer import MAX_SCRIPT_CHARS, split_lines, strip_comment
 from .script_table import COMMANDS, Cancelled, Command, ScriptError, Step, compile_line, compile_script
@@ -31,7 +39,9 @@ class StepResult:
 @dataclass
 class ScriptEvent:
     """What ``execute(progress=...)`` reports: ``kind`` is ``start`` (before a step),
-    ``ok`` / ``error`` (after it) or ``cancelled``."""
+    ``ok`` / ``error`` (after it), ``cancelled``, or ``quick-stop`` (after a run that ended
+    early: ``value`` is the list of drives a quick stop was sent to, ``message`` says so and
+    names any drive that could not be reached)."""
 
     kind: str
     line: int
@@ -49,6 +59,10 @@ class ScriptRun:
     completed: bool = False
     cancelled: bool = False
     elapsed: float = 0.0
+    #: the drives a quick stop was sent to when the run ended early (see the module's docstring)
+    stopped: list[int] = field(default_factory=list)
+    #: ``(node, message)`` of the drives the quick stop could not reach
+    stop_failures: list[tuple[int, str]] = field(default_factory=list)
 
     def values(self) -> list[tuple[int, object]]:
         """``(line, value)`` of every step that produced a value (SdoRead)."""
@@ -61,12 +75,17 @@ class CommandParser:
     ``redirect_open=(interface, channel)`` makes every ``Open`` use that bus instead of the one
     the script names (``mrs script run --simulate-drives`` and the Command editor's
     "simulated robot" use a virtual bus on which simulated drives answer).
+
+    ``stop_drives`` (default True): when a run ends early (cancelled, a failing step), send a
+    quick stop to every drive the run commanded to move; False leaves them running
+    (``mrs script run --leave-drives-running``).
     """
 
     def __init__(self, server=None, *, redirect_open: tuple[str, object] | None = None,
-                 bitrate: int | None = None):
+                 bitrate: int | None = None, stop_drives: bool = True):
         self.server = server
         self.redirect_open = redirect_open
+        self.stop_drives = bool(stop_drives)
         #: bit rate for ``Open`` when no ``Init`` came before it (None: the interface's default)
         self.bitrate = bitrate
         self.source = ""
@@ -119,35 +138,57 @@ class CommandParser:
         run = ScriptRun()
         t0 = time.monotonic()
         count = len(self.commands)
-        for i, cmd in enumerate(self.commands):
-            if cancel.is_set():
-                run.cancelled = True
-                break
-            if progress:
-                progress(ScriptEvent("start", cmd.line, i, count, cmd.text, command=cmd))
-            start = time.monotonic()
-            try:
-                message, value = self._run(cmd, cancel)
-            except Cancelled:
-                run.cancelled = True
+        moved: dict[int, None] = {}          # the drives the run commanded to move, in order
+        i, cmd = 0, None
+        try:
+            for i, cmd in enumerate(self.commands):
+                if cancel.is_set():
+                    run.cancelled = True
+                    break
                 if progress:
-                    progress(ScriptEvent("cancelled", cmd.line, i, count, cmd.text, "cancelled", command=cmd))
-                break
-            except ScriptError as e:
-                e.results = run.results
-                run.results.append(StepResult(cmd.line, cmd.text, False, e.message, None,
-                                              time.monotonic() - start, cmd))
+                    progress(ScriptEvent("start", cmd.line, i, count, cmd.text, command=cmd))
+                if cmd.moves_axis:
+                    moved[cmd.args[0]] = None     # before the step: a failing one may have started it
+                start = time.monotonic()
+                try:
+                    message, value = self._run(cmd, cancel)
+                except Cancelled:
+                    run.cancelled = True
+                    if progress:
+                        progress(ScriptEvent("cancelled", cmd.line, i, count, cmd.text, "cancelled", command=cmd))
+                    break
+                except ScriptError as e:
+                    e.results = run.results
+                    run.results.append(StepResult(cmd.line, cmd.text, False, e.message, None,
+                                                  time.monotonic() - start, cmd))
+                    if progress:
+                        progress(ScriptEvent("error", cmd.line, i, count, cmd.text, e.message, command=cmd))
+                    raise
+                result = StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
+                run.results.append(result)
                 if progress:
-                    progress(ScriptEvent("error", cmd.line, i, count, cmd.text, e.message, command=cmd))
-                raise
-            result = StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
-            run.results.append(result)
-            if progress:
-                progress(ScriptEvent("ok", cmd.line, i, count, cmd.text, message, value, command=cmd))
-        else:
-            run.completed = True
+                    progress(ScriptEvent("ok", cmd.line, i, count, cmd.text, message, value, command=cmd))
+            else:
+                run.completed = True
+        except BaseException as e:           # a failing step, or the caller's progress (Ctrl+C)
+            self._halt(run, list(moved), progress, cmd, i, count)
+            if isinstance(e, ScriptError):
+                e.stopped, e.stop_failures = run.stopped, run.stop_failures
+            raise
+        if run.cancelled:
+            self._halt(run, list(moved), progress, cmd, i, count)
         run.elapsed = time.monotonic() - t0
         return run
+
+    def _halt(self, run: ScriptRun, nodes: list[int], progress, cmd, index: int, count: int) -> None:
+        """A run ended early: quick-stop ``nodes`` (unless ``stop_drives`` is off)."""
+        if not self.stop_drives or not nodes:
+            return
+        run.stopped, run.stop_failures = quick_stop_drives(self.server, nodes)
+        if progress and cmd is not None:
+            progress(ScriptEvent("quick-stop", cmd.line, index, count, cmd.text,
+                                 quick_stop_message(run.stopped, run.stop_failures), list(run.stopped),
+                                 command=cmd))
 
     def do_command(self, command: str | Command, cancel: threading.Event | None = None) -> StepResult:
         """The thesis's *DoCommand*: run one command at once — a compiled :class:`Command`, or
@@ -160,7 +201,14 @@ class CommandParser:
         try:
             message, value = self._run(cmd, cancel or threading.Event())
         except Cancelled:
-            return StepResult(cmd.line, cmd.text, False, "cancelled", None, time.monotonic() - start, cmd)
+            message = "cancelled"
+            if self.stop_drives and cmd.moves_axis:
+                message += "; " + quick_stop_message(*quick_stop_drives(self.server, [cmd.args[0]]))
+            return StepResult(cmd.line, cmd.text, False, message, None, time.monotonic() - start, cmd)
+        except ScriptError as e:
+            if self.stop_drives and cmd.moves_axis:
+                e.stopped, e.stop_failures = quick_stop_drives(self.server, [cmd.args[0]])
+            raise
         return StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
 
     # -- one step ----------------------------------------------------------------------------
@@ -188,3 +236,31 @@ class CommandParser:
             raise ScriptError(cmd.line, str(e)) from None
         except Exception as e:  # never a traceback for a user's script
             raise ScriptError(cmd.line, f"{type(e).__name__}: {e}") from None
+
+
+def quick_stop_drives(server, nodes) -> tuple[list[int], list[tuple[int, str]]]:
+    """Send a CiA 402 quick stop (controlword 0x02 by SDO, :meth:`Cia402Master.quick_stop`) to
+    every node of ``nodes``; return the nodes it reached and ``(node, message)`` for the others.
+    Never raises: a drive that does not answer must not keep the others running."""
+    stopped: list[int] = []
+    failures: list[tuple[int, str]] = []
+    for n in nodes:
+        if server is None or not server.is_open:
+            failures.append((n, "the CAN bus is not open"))
+            continue
+        try:
+            cia402.Cia402Master(server, n).quick_stop()
+        except Exception as e:  # every drive gets its chance, whatever one of them does
+            failures.append((n, str(e) or type(e).__name__))
+        else:
+            stopped.append(n)
+    return stopped, failures
+
+
+def quick_stop_message(stopped: list[int], failures: list[tuple[int, str]]) -> str:
+    parts = []
+    if stopped:
+        parts.append(f"quick stop sent to drive{'s' if len(stopped) > 1 else ''} {', '.join(map(str, stopped))}")
+    for n, why in failures:
+        parts.append(f"drive {n} NOT stopped: {why}")
+    return "; ".join(parts)

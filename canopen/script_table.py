@@ -55,6 +55,8 @@ class ScriptError(CanOpenError):
         self.line = int(line)
         self.message = message
         self.results: list = []   # the steps run before the failure (StepResult)
+        self.stopped: list[int] = []                      # the drives quick-stopped after it
+        self.stop_failures: list[tuple[int, str]] = []    # (node, why) of those it could not reach
         super().__init__(f"line {self.line}: {message}")
 
 
@@ -169,11 +171,15 @@ class Command:
 
     @property
     def moves_axis(self) -> bool:
-        """Does the command set a drive's target (so the axis may move): a CiA 402 motion
-        command, or an SDO write of target position 607Ah or target velocity 60FFh."""
+        """May the command set NODE's axis moving: a CiA 402 command that enables or moves
+        (``MOTION_COMMANDS``), an SDO write of the controlword 6040h, target position 607Ah or
+        target velocity 60FFh, or any RPDO (``PdoWrite``: a drive's RPDOs carry its controlword
+        and targets).  The runner quick-stops these drives when a run ends early; the Command
+        editor shows the live pose for scripts that have one.  ``Send`` of a raw frame is not
+        counted (its COB-ID says nothing certain about a drive)."""
         if self.name == "SdoWrite":
-            return self.args[1] in (0x607A, 0x60FF)
-        return self.name in MOTION_COMMANDS
+            return self.args[1] in AXIS_OBJECTS
+        return self.name in MOTION_COMMANDS or self.name == "PdoWrite"
 
     def __str__(self) -> str:
         return self.text
@@ -793,8 +799,11 @@ TABLE: tuple[CommandSpec, ...] = (
                 "read the CiA 402 state (optionally checked)", _x_drivestate),
 )
 
-#: the CiA 402 commands that set a target (Command.moves_axis)
-MOTION_COMMANDS = frozenset({"DriveMove", "DriveVelocity", "DriveHoming"})
+#: the CiA 402 commands that may set an axis moving (Command.moves_axis); DriveEnable too: in
+#: profile velocity mode it starts the axis towards the target velocity
+MOTION_COMMANDS = frozenset({"DriveEnable", "DriveMove", "DriveVelocity", "DriveHoming"})
+#: the objects whose SDO write may set an axis moving: controlword, target position, target velocity
+AXIS_OBJECTS = frozenset({0x6040, 0x607A, 0x60FF})
 #: canonical command name -> CommandSpec (for the runner, the editor's highlighter and completion)
 COMMANDS: dict[str, CommandSpec] = {spec.name: spec for spec in TABLE}
 _BY_KEY: dict[str, CommandSpec] = {spec.name.lower(): spec for spec in TABLE}

@@ -2,7 +2,9 @@
 and ``mrs export-script PROJECT [--path PATH.xml] --out FILE.cos``.
 
 Exit codes: 0 success, 1 a script step failed (``FILE:LINE: message``), 2 bad input (compile
-errors as ``FILE:LINE: message``, unreadable files, bad options).
+errors as ``FILE:LINE: message``, unreadable files, bad options), 130 the run was interrupted
+(Ctrl+C).  Ctrl+C cancels the run; like a failing step it quick-stops every drive the run set
+moving unless ``--leave-drives-running`` is given (``canopen.script_runner``).
 """
 from __future__ import annotations
 
@@ -32,6 +34,8 @@ def register(sub) -> None:
     r.add_argument("--log", metavar="TRACE.asc", default=None,
                    help="record every frame (python-can writer by extension: .asc, .log, .blf, .csv, .trc)")
     r.add_argument("--quiet", "-q", action="store_true", help="print only failures")
+    r.add_argument("--leave-drives-running", action="store_true",
+                   help="on Ctrl+C or a failing step, do not quick-stop the drives the script set moving")
     r.set_defaults(func=run_run)
     p.set_defaults(func=lambda args: _missing(p))
 
@@ -123,6 +127,7 @@ def parse_nodes(text: str) -> list[int]:
 
 def run_run(args) -> int:
     from canopen.script import ScriptError
+    from canopen.script_runner import quick_stop_message
     from canopen.trace import TraceRecorder
     from canopen.server import CanOpenServer
     from canopen.errors import CanOpenError
@@ -162,11 +167,20 @@ def run_run(args) -> int:
             if ev.kind == "ok":
                 print(_at(args.file, ev.line, f"{ev.text}  ->  {ev.message}"), flush=True)
 
-        try:
-            run = parser.execute(progress=progress, cancel=threading.Event())
-        except ScriptError as e:
-            print(_at(args.file, e.line, e.message), file=sys.stderr)
+        parser.stop_drives = not args.leave_drives_running
+        outcome = _execute_interruptibly(parser, progress)
+        if isinstance(outcome, ScriptError):
+            print(_at(args.file, outcome.line, outcome.message), file=sys.stderr)
+            stop = quick_stop_message(outcome.stopped, outcome.stop_failures)
+            if stop:
+                print(_at(args.file, outcome.line, stop), file=sys.stderr)
             return 1
+        run = outcome
+        if run.cancelled:
+            stop = quick_stop_message(run.stopped, run.stop_failures)
+            print(_at(args.file, None, f"interrupted after {len(run.results)} steps" + (f"; {stop}" if stop else "")),
+                  file=sys.stderr)
+            return 130
         if not args.quiet:
             print(_at(args.file, None, f"{len(run.results)} steps ok in {run.elapsed:.2f} s"
                       + (f"; {recorder.count} frames recorded to {args.log}" if recorder else "")))
@@ -177,6 +191,36 @@ def run_run(args) -> int:
             robot.stop()
         if recorder is not None:
             recorder.close()
+
+
+def _execute_interruptibly(parser, progress):
+    """``parser.execute`` in a worker thread; Ctrl+C (KeyboardInterrupt in the main thread)
+    cancels it, and the runner then quick-stops the drives (a second Ctrl+C quits at once).
+    Returns the ScriptRun, or the ScriptError of a failing step."""
+    from canopen.script import ScriptError
+
+    cancel, done, out = threading.Event(), threading.Event(), {}
+
+    def work():
+        try:
+            out["run"] = parser.execute(progress=progress, cancel=cancel)
+        except ScriptError as e:
+            out["run"] = e
+        except BaseException as e:  # pragma: no cover - execute turns every step failure into ScriptError
+            out["run"] = ScriptError(0, f"{type(e).__name__}: {e}")
+        finally:
+            done.set()
+
+    # an Event, not Thread.join: a join interrupted by KeyboardInterrupt may return early the next time
+    threading.Thread(target=work, name="mrs-script-run", daemon=True).start()
+    try:
+        done.wait()
+    except KeyboardInterrupt:
+        print("mrs: interrupted: cancelling the run and stopping the drives (Ctrl+C again quits at once)",
+              file=sys.stderr, flush=True)
+        cancel.set()
+        done.wait()
+    return out["run"]
 
 
 def _path_for(project, args):

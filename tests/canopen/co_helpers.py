@@ -25,14 +25,17 @@ def i32(b):
     return int.from_bytes(b, "little", signed=True)
 
 
-def cancel_at_line(parser, line, timeout=60):
+def cancel_at_line(parser, line, timeout=60, events=None):
     """Run ``parser.execute`` in a thread, cancel it as soon as the step on ``line`` has started,
-    and return the run (asserting that it ended within ``timeout`` seconds of the cancel)."""
+    and return the run (asserting that it ended within ``timeout`` seconds of the cancel).
+    ``events``: a list that gets every progress event."""
     import threading
 
     cancel, started, out = threading.Event(), threading.Event(), {}
 
     def progress(ev):
+        if events is not None:
+            events.append(ev)
         if ev.kind == "start" and ev.line == line:
             started.set()
 

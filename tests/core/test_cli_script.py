@@ -173,3 +173,54 @@ def test_export_script_a_drive_name_cannot_add_a_command(tmp_path, capsys):
     assert errors == []
     assert not [c for c in commands if c.args[:3] == (1, 0x6040, 0) and c.args[-1] == 0]
     assert "left\\u000aSdoWrite 1 0x6040 0 u16 0\\u000a#" in text
+
+
+def _interrupted_run(tmp_path, *options):
+    """``mrs script run`` of a script that sets simulated drive 1 moving and sleeps, in a child
+    process that gets Ctrl+C (SIGINT) once the move has started; returns (exit code, stderr, trace)."""
+    import signal
+    import subprocess
+
+    script = tmp_path / "move.cos"
+    script.write_text("Open virtual:robot\nSdoWrite 1 0x605A 0 i16 6\nDriveEnable 1\nDriveVelocity 1 5000\n"
+                      "Sleep 600000\n")
+    trace = tmp_path / "trace.asc"
+    proc = subprocess.Popen([sys.executable, "-m", "core.cli", "script", "run", str(script), "--simulate-drives", "1",
+                             "--log", str(trace), *options], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:                     # each step's line is flushed when it is done
+            if "DriveVelocity 1 5000  ->" in line:
+                break
+        else:
+            pytest.fail(f"the run ended early: {proc.wait(60)} {proc.stderr.read()}")
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err, trace.read_text()
+
+
+def test_ctrl_c_cancels_the_run_and_quick_stops_the_drives(tmp_path):
+    code, err, trace = _interrupted_run(tmp_path)
+    assert code == 130
+    assert "move.cos: interrupted after 4 steps; quick stop sent to drive 1" in err and "Traceback" not in err
+    assert "2B 40 60 00 02 00" in trace.upper()      # the SDO write of controlword 0x0002 to node 1
+
+
+def test_ctrl_c_with_leave_drives_running(tmp_path):
+    code, err, trace = _interrupted_run(tmp_path, "--leave-drives-running")
+    assert code == 130 and "move.cos: interrupted after 4 steps\n" in err
+    assert "quick stop sent" not in err and "2B 40 60 00 02 00" not in trace.upper()
+
+
+def test_a_failing_step_says_which_drives_were_stopped(tmp_path, capsys):
+    f = tmp_path / "fail.cos"
+    f.write_text("Open virtual:robot\nDriveEnable 1\nDriveVelocity 1 5000\nSdoRead 1 0x1000 0 u32 expect 0\n")
+    assert main(["script", "run", str(f), "--simulate-drives", "1", "-q"]) == 1
+    err = capsys.readouterr().err
+    assert "fail.cos:4: expect failed" in err and "fail.cos:4: quick stop sent to drive 1" in err
+    assert main(["script", "run", str(f), "--simulate-drives", "1", "-q", "--leave-drives-running"]) == 1
+    assert "quick stop" not in capsys.readouterr().err
