@@ -59,9 +59,12 @@ import shapely
 
 from . import geometry as geo
 from .validity import MotionValidator
-from .drives import (CW_ENABLE, CW_NEW_SET_POINT, CW_SHUTDOWN, CW_SWITCH_ON, HOMING_CURRENT_POSITION,
-                     MODE_HOMING, MODE_PROFILE_POSITION, DriveError, DriveTrajectory, check_robot,
-                     counts_per_metre, forward_kinematics, plan_drives, pose_from_counts)
+from canopen import cia402 as _402
+from canopen.errors import CanOpenError
+
+from .drives import (CW_ENABLE, CW_NEW_SET_POINT, HOMING_CURRENT_POSITION, MODE_PROFILE_POSITION, DriveError,
+                     DriveTrajectory, check_robot, counts_per_metre, forward_kinematics, plan_drives,
+                     pose_from_counts)
 from .geometry import angle_diff
 from .model import Block, Limits, Path, Pose, Project, Robot, Wall, World
 from .seen_map import SeenMap
@@ -79,7 +82,7 @@ STOP_TIMEOUT = "timeout"            # the wall-clock limit
 STOP_TIME_LIMIT = "time-limit"      # the simulated-time limit
 STOP_REPLAN_LIMIT = "replan-limit"
 
-CW_QUICK_STOP = 0x02                # CiA 402 controlword: quick stop (enable voltage, no quick-stop bit)
+CW_QUICK_STOP = _402.CW_QUICK_STOP  # CiA 402 controlword: quick stop (by RPDO1, at one SYNC for all drives)
 QUICK_STOP_STAY = 6                 # 605Ah: slow down on the quick-stop ramp and stay in quick stop active
 
 
@@ -313,22 +316,22 @@ class CanDrives:
         return struct.unpack(fmt, self.server.sdo_read(node, index, sub))[0]
 
     def _setup(self, n: int) -> None:
+        """NMT start, RPDO1 synchronous, quick stop option; then the CiA 402 master: Operation
+        enabled (a fault reset first), homing on the current position (the start pose is
+        position 0), profile position mode."""
         s = self.server
         s.nmt_start(n)
         s.wait_state(n, "operational", timeout=self.wait_timeout)
         self._w(n, 0x1400, 2, "<B", 1)                 # RPDO1 (controlword) synchronous: taken at SYNC
         self._w(n, 0x605A, 0, "<h", QUICK_STOP_STAY)   # quick stop: ramp down and hold
-        for cw in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE):
-            self._w(n, 0x6040, 0, "<H", cw)
-        self._w(n, 0x6060, 0, "<b", MODE_HOMING)
-        self._w(n, 0x6098, 0, "<b", HOMING_CURRENT_POSITION)
-        self._w(n, 0x607C, 0, "<i", 0)
-        self._w(n, 0x6040, 0, "<H", CW_NEW_SET_POINT)  # start homing: the start pose is position 0
-        self._w(n, 0x6040, 0, "<H", CW_ENABLE)
-        self._w(n, 0x6060, 0, "<b", MODE_PROFILE_POSITION)
-        mode = self._r(n, 0x6061, 0, "<b")
-        if mode != MODE_PROFILE_POSITION:
-            raise DriveError(f"drive {n} did not enter profile position mode (6061h = {mode})")
+        self._w(n, 0x607C, 0, "<i", 0)                 # home offset
+        drive = _402.Cia402Master(s, n, timeout=self.wait_timeout)
+        try:
+            drive.enable()
+            drive.homing(HOMING_CURRENT_POSITION)
+            drive.op_mode = MODE_PROFILE_POSITION
+        except CanOpenError as e:
+            raise DriveError(f"drive {n}: {e}") from None
 
     # -------------------------------------------------------------- SYNC round
     def _on_frame(self, frame) -> None:

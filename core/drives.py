@@ -36,15 +36,13 @@ from .simulation import motion_segments
 from canopen import cia402 as _402   # the CiA 402 numbers live in one place
 from canopen.script import comment_text
 
-#: controlword values (CiA 402)
-CW_SHUTDOWN = _402.CW_SHUTDOWN
-CW_SWITCH_ON = _402.CW_SWITCH_ON
+#: the controlwords of the synchronised moves (RPDO1 at SYNC; the per-drive setup goes through
+#: the CiA 402 master, canopen.cia402.Cia402Master and the script's Drive* commands)
 CW_ENABLE = _402.CW_ENABLE
 #: enable operation + bit 4 "new set-point" (absolute; bit 5 = 0: a set-point that comes while
 #: the drive still moves starts when the move ends)
 CW_NEW_SET_POINT = _402.CW_ENABLE | _402.CW_NEW_SET_POINT
 MODE_PROFILE_POSITION = _402.MODE_PROFILE_POSITION
-MODE_HOMING = _402.MODE_HOMING
 HOMING_CURRENT_POSITION = 35   # CiA 402 homing on the current position (37 in newer editions)
 
 
@@ -399,8 +397,11 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
     """The CANopen script (``.cos``) that drives the robot along ``path`` (default: the
     project's path).
 
-    For each drive: heartbeat on, NMT start, profile position mode, the CiA 402 state machine to
-    *Operation enabled*, RPDO1 (controlword) made synchronous.  For each motion: target
+    For each drive: heartbeat on, NMT start, RPDO1 (controlword) made synchronous, then the
+    CiA 402 commands of the script language (``canopen.cia402.Cia402Master``): ``DriveEnable``
+    (a fault is reset first, then the state machine to *Operation enabled*), ``DriveHoming``
+    (with ``home``) and ``DriveMode profile-position`` (waits until 6061h shows it).  The
+    synchronised moves stay on PDO + SYNC (``DriveMove`` moves one axis at a time).  For each motion: target
     position (607Ah), profile velocity (6081h), acceleration and deceleration (6083h/6084h) by
     SDO; the controlword with the *new set-point* bit by RPDO1 to every drive; one SYNC starts
     them all together; a Sleep for the motion's time; then every drive's statusword and actual
@@ -437,19 +438,11 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
               f"StartRemoteNode {n}",
               f"WaitState {n} operational 2000",
               f"SdoWrite {n} 0x1400 2 u8 1          // RPDO1 (controlword) synchronous: taken at SYNC",
-              f"SdoWrite {n} 0x6040 0 u16 0x{CW_SHUTDOWN:02X}      // shutdown",
-              f"SdoWrite {n} 0x6040 0 u16 0x{CW_SWITCH_ON:02X}      // switch on",
-              f"SdoWrite {n} 0x6040 0 u16 0x{CW_ENABLE:02X}      // enable operation",
-              f"SdoRead  {n} 0x6041 0 u16          // statusword: operation enabled"]
+              f"DriveEnable {n}                     // CiA 402: a fault is reset, then to Operation enabled"]
         if home:
-            L += [f"SdoWrite {n} 0x6060 0 i8 {MODE_HOMING}          // modes of operation: homing",
-                  f"SdoWrite {n} 0x6098 0 i8 {HOMING_CURRENT_POSITION}         // homing method: current position",
-                  f"SdoWrite {n} 0x607C 0 i32 0         // home offset: the start pose is position 0",
-                  f"SdoWrite {n} 0x6040 0 u16 0x{CW_NEW_SET_POINT:02X}      // start homing",
-                  f"SdoRead  {n} 0x6041 0 u16          // statusword: homing attained",
-                  f"SdoWrite {n} 0x6040 0 u16 0x{CW_ENABLE:02X}      // end homing"]
-        L += [f"SdoWrite {n} 0x6060 0 i8 {MODE_PROFILE_POSITION}          // modes of operation: profile position",
-              f"SdoRead  {n} 0x6061 0 i8 expect {MODE_PROFILE_POSITION}   // modes of operation display",
+            L += [f"SdoWrite {n} 0x607C 0 i32 0         // home offset: the start pose is position 0",
+                  f"DriveHoming {n} method {HOMING_CURRENT_POSITION}          // homing on the current position"]
+        L += [f"DriveMode {n} profile-position      // waits until 6061h shows it",
               f"SdoRead  {n} 0x6064 0 i32" + (" expect 0" if home else "") + "          // position at the start",
               ""]
     lo, hi = CW_NEW_SET_POINT & 0xFF, CW_NEW_SET_POINT >> 8

@@ -239,9 +239,18 @@ def test_export_script_compiles_and_contains_the_sequence():
     names = [c.name for c in p.commands]
     assert names[:2] == ["Open", "Init"] and names[-1] == "Close"
     for n in (1, 2, 3):
-        assert f"SdoWrite {n} 0x6040 0 u16 0x0F" in text
-        assert f"SdoWrite {n} 0x6060 0 i8 1" in text
+        # the setup goes through the CiA 402 commands (issue 15), in this order, once per drive
+        setup = [(c.name, c.args) for c in p.commands
+                 if c.name.startswith("Drive") and c.args[0] == n]
+        assert setup == [("DriveEnable", (n, 5000)), ("DriveHoming", (n, 35, 5000)),
+                         ("DriveMode", (n, 1, 5000))]
         assert f"PdoWrite {n} 1 0x1F 0x00" in text
+    # no controlword by hand over SDO: only the synchronised moves write it, by RPDO1
+    assert not [c for c in p.commands if c.name == "SdoWrite" and c.args[1] == 0x6040]
+    no_home = CommandParser(None)
+    no_home.set_source(export_script(project, hand_path(project.robot), home=False))
+    assert no_home.compile() == []
+    assert not [c for c in no_home.commands if c.name == "DriveHoming" or c.args[1:2] == (0x607C,)]
     motions = plan_drives(project.robot, hand_path(project.robot)).motions
     assert names.count("Sync") == 2 * len(motions)
     assert "SdoWrite 1 0x607A 0 i32" in text and "0x6081" in text and "0x6083" in text

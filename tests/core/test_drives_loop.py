@@ -136,3 +136,98 @@ def test_export_run_and_recover_the_goal(name, wait_until):
     goal = robot.goal
     assert math.hypot(pose.x - goal.x, pose.y - goal.y) < 0.01
     assert abs(math.degrees(angle_diff(pose.theta, goal.theta))) < 1.0
+
+
+def _on_a_simulated_clock(sim, nodes, wait_until):
+    """A progress callback for drives in manual time: at every ``Sleep`` of the script, once each
+    drive has taken the set-point the SYNC before it carried (statusword bit 12, set-point
+    acknowledge), advance every drive by the Sleep's time.  The drives' positions then depend on
+    the script alone, never on the machine's speed."""
+    from canopen.cia402 import SW_BIT12
+
+    def progress(ev):
+        if ev.kind == "start" and ev.command.name == "Sleep":
+            assert wait_until(lambda: all(sim[n].statusword & SW_BIT12 for n in nodes))
+            sim.advance(ev.command.args[0] / 1000.0)
+    return progress
+
+
+def _run_exported(text, sim, channel, nodes, wait_until, cancel=None, at_line=None):
+    server = CanOpenServer(sdo_timeout=30.0)
+    try:
+        parser = CommandParser(server, redirect_open=("virtual", channel))
+        parser.set_source(text)
+        assert parser.compile() == []
+        clock = _on_a_simulated_clock(sim, nodes, wait_until)
+
+        def progress(ev):
+            if cancel is not None and ev.kind == "start" and ev.line == at_line:
+                from canopen.cia402 import SW_BIT12
+
+                assert wait_until(lambda: all(sim[n].statusword & SW_BIT12 for n in nodes))
+                sim.advance(ev.command.args[0] / 2000.0)      # half the motion's time, then Stop
+                cancel.set()
+                return
+            clock(ev)
+        return parser.execute(progress=progress, cancel=cancel)
+    finally:
+        server.close()
+
+
+@pytest.mark.parametrize("name", SAMPLES)
+def test_exported_script_on_a_simulated_clock(name, wait_until):
+    """The exported script, its CiA 402 setup (DriveEnable, DriveHoming, DriveMode) included, runs
+    on drives whose axes move only when the script sleeps: every motion's ``expect`` holds and the
+    drives end exactly at the planned counts.  A drive in fault at the start is reset by
+    DriveEnable."""
+    from canopen.devices import FAULT
+
+    project = read_project(ROOT / "projects" / f"{name}.mrp")
+    robot = project.robot
+    path = planned_path(project)
+    text = export_script(project, path, time_scale=TIME_SCALE, margin_ms=5)
+    nodes = [d.node for d in robot.drives]
+    channel = f"loop-clock-{os.getpid()}-{next(_n)}"
+    with SimulatedRobot(nodes, channel=channel, time_mode="manual") as sim:
+        sim[nodes[0]].inject_fault(0x2310)
+        assert sim[nodes[0]].state == FAULT
+        run = _run_exported(text, sim, channel, nodes, wait_until)
+        assert run.completed and all(r.ok for r in run.results)
+        assert all(sim[n].state == OPERATION_ENABLED for n in nodes)
+        final = [sim[n].position for n in nodes]
+    traj = plan_drives(robot, path, time_scale=TIME_SCALE)
+    assert final == traj.final_counts()
+    samples = positions_from_run(run, nodes)
+    assert samples == [traj.start_counts] + [m.targets for m in traj.motions]
+
+
+def test_a_stopped_run_can_be_run_again(wait_until):
+    """Stop in the middle of the exported script: the runner quick-stops the drives; the same
+    script then runs again from where the robot stands (homed there) to the planned counts."""
+    import threading
+
+    from canopen.devices import QUICK_STOP_ACTIVE, SWITCH_ON_DISABLED
+
+    project = read_project(ROOT / "projects" / "room.mrp")
+    robot = project.robot
+    path = planned_path(project)
+    text = export_script(project, path, time_scale=TIME_SCALE, margin_ms=5)
+    second_sleep = [i for i, line in enumerate(text.splitlines(), 1) if line.startswith("Sleep ")][1]
+    nodes = [d.node for d in robot.drives]
+    channel = f"loop-stop-{os.getpid()}-{next(_n)}"
+    with SimulatedRobot(nodes, channel=channel, time_mode="manual") as sim:
+        stopped = _run_exported(text, sim, channel, nodes, wait_until, threading.Event(), second_sleep)
+        assert stopped.cancelled and stopped.stopped == nodes
+        assert all(sim[n].state == QUICK_STOP_ACTIVE for n in nodes)
+        assert any(sim[n].velocity != 0 for n in nodes)          # stopped in the middle of a motion
+        for _ in range(1000):             # the drives ramp down; quick stop option 2: then Switch on disabled
+            if all(sim[n].state == SWITCH_ON_DISABLED for n in nodes):
+                break
+            sim.advance(0.01)
+        assert all(sim[n].state == SWITCH_ON_DISABLED and sim[n].velocity == 0 for n in nodes)
+        motion2 = plan_drives(robot, path, time_scale=TIME_SCALE).motions[1].targets
+        assert [sim[n].position for n in nodes] != motion2
+        run = _run_exported(text, sim, channel, nodes, wait_until)
+        assert run.completed
+        final = [sim[n].position for n in nodes]
+    assert final == plan_drives(robot, path, time_scale=TIME_SCALE).final_counts()
