@@ -212,6 +212,11 @@ class CommandEditor(QMainWindow):
         self.act_compile = self._action("&Compile", self.compile, "F7", "Check every line; nothing is sent")
         self.act_run = self._action("&Run", self.run, "F5", "Compile and run the script")
         self.act_stop = self._action("&Stop", self.stop, "Shift+F5", "Stop the running script")
+        self.act_stop_drives = self._action(
+            "Quick-stop &drives on Stop or error", lambda: None, None,
+            "When a run is stopped or a step fails, send a CiA 402 quick stop to every drive the run set moving")
+        self.act_stop_drives.setCheckable(True)
+        self.act_stop_drives.setChecked(True)      # the safe default; unchecked leaves them running
         self.act_generate = self._action("&Generate from path", self.generate_from_path, None,
                                          "A script that drives the robot's wheels along the planned path")
 
@@ -287,7 +292,7 @@ class CommandEditor(QMainWindow):
         m.addActions([self.act_find, self.act_replace, self.act_find_next, self.act_find_prev, self.act_goto,
                       self.act_complete])
         m = mb.addMenu("&Script")
-        m.addActions([self.act_compile, self.act_run, self.act_stop])
+        m.addActions([self.act_compile, self.act_run, self.act_stop, self.act_stop_drives])
         m.addSeparator()
         m.addAction(self.act_generate)
         m = mb.addMenu("&View")
@@ -548,14 +553,16 @@ class CommandEditor(QMainWindow):
 
     def _parser(self, target: str) -> CommandParser | None:
         server = self._server()
+        stop = self.act_stop_drives.isChecked()
         if target == TARGET_SIMULATED:
             channel = self._ensure_simulated_robot()
-            return CommandParser(server, redirect_open=("virtual", channel))
+            return CommandParser(server, redirect_open=("virtual", channel), stop_drives=stop)
         self._stop_simulated_robot()
         if target == TARGET_BUS:
             iface, channel = self.interface_combo.currentText(), self.channel_edit.text().strip() or None
-            return CommandParser(server, redirect_open=(iface, channel), bitrate=self.bitrate_combo.currentData())
-        return CommandParser(server)
+            return CommandParser(server, redirect_open=(iface, channel), bitrate=self.bitrate_combo.currentData(),
+                                 stop_drives=stop)
+        return CommandParser(server, stop_drives=stop)
 
     def _describe_target(self, target: str) -> str:
         if target == TARGET_SIMULATED:
@@ -725,6 +732,8 @@ class CommandEditor(QMainWindow):
             self._log(f"line {ev.line:>4}  {ev.text}  ✓ {ev.message}")
         elif ev.kind == "error":
             self._log(f"line {ev.line:>4}  {ev.text}  ✗ {ev.message}")
+        elif ev.kind == "quick-stop":
+            self._log(f"— {ev.message}")
 
     def _on_finished(self, outcome: RunOutcome) -> None:
         self.last_outcome = outcome

@@ -20,7 +20,7 @@ from PySide6.QtWidgets import QMessageBox  # noqa: E402
 
 from app.command_editor import CommandEditor  # noqa: E402
 from app.command_editor.highlighter import FORMATS  # noqa: E402
-from canopen.devices import OPERATION_ENABLED  # noqa: E402
+from canopen.devices import OPERATION_ENABLED, QUICK_STOP_ACTIVE  # noqa: E402
 from core.engine import MobileRobotEngine  # noqa: E402
 from core.model import Path, Pose  # noqa: E402
 
@@ -415,3 +415,30 @@ def test_cia402_commands_highlighted_and_run_on_the_simulated_robot(qtbot, windo
 def test_do_command_of_a_comment_only_says_so(qtbot, window):
     assert not window.do_command("// nothing here")
     assert "no command given" in window.log_lines[-1]
+
+
+@pytest.mark.parametrize("stop_drives", [True, False])
+def test_stop_quick_stops_the_drives_the_run_set_moving(qtbot, window, stop_drives):
+    """Stop ends the script and (by default) the motion: drive 1, set moving by DriveVelocity,
+    gets a quick stop; unchecking *Quick-stop drives on Stop or error* leaves it running."""
+    assert window.act_stop_drives.isChecked()
+    window.act_stop_drives.setChecked(stop_drives)
+    window.set_text("Open virtual:robot\nSdoWrite 1 0x605A 0 i16 6\nDriveEnable 1 60000\nDriveVelocity 1 5000\n"
+                    "Sleep 600000\n")
+    assert window.run("simulated")
+    qtbot.waitUntil(lambda: window.editor.running_line() == 5, timeout=T)
+    drive = window.simulated_robot[1]
+    with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
+        window.act_stop.trigger()
+    outcome = blocker.args[0]
+    assert outcome.status == "cancelled"
+    if stop_drives:
+        assert outcome.run.stopped == [1]
+        qtbot.waitUntil(lambda: drive.state == QUICK_STOP_ACTIVE and drive.velocity == 0, timeout=T)
+        assert "— quick stop sent to drive 1" in window.log_lines
+    else:
+        assert outcome.run.stopped == []
+        at_stop = drive.position
+        qtbot.waitUntil(lambda: drive.position > at_stop + 50, timeout=T)    # still moving
+        assert drive.state == OPERATION_ENABLED
+        assert not any("quick stop" in line for line in window.log_lines)
