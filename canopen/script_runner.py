@@ -171,7 +171,8 @@ class CommandParser:
             else:
                 run.completed = True
         except BaseException as e:           # a failing step, or the caller's progress (Ctrl+C)
-            self._halt(run, list(moved), progress, cmd, i, count)
+            # progress gets the quick-stop event only when it did not raise itself
+            self._halt(run, list(moved), progress if isinstance(e, ScriptError) else None, cmd, i, count)
             if isinstance(e, ScriptError):
                 e.stopped, e.stop_failures = run.stopped, run.stop_failures
             raise

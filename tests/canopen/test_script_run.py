@@ -86,7 +86,10 @@ def test_expect_mismatch_fails_on_its_line(robot, server, chan):
     assert ei.value.line == 9
     assert "expect failed" in ei.value.message and "0x0237" in ei.value.message and "0x0230" in ei.value.message
     assert [r.line for r in ei.value.results] == [2, 3, 4, 5, 6, 7, 8, 9]
-    assert events[-1].kind == "error" and events[-1].line == 9
+    assert events[-2].kind == "error" and events[-2].line == 9
+    # drive 1 got controlwords (lines 6-8): the failing run quick-stops it (issue 15)
+    assert events[-1].kind == "quick-stop" and events[-1].value == [1] == ei.value.stopped
+    assert robot[1].controlword == 0x02
     assert robot[1].target_velocity == 0            # line 10 never ran
 
 

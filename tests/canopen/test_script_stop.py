@@ -160,3 +160,17 @@ def test_moves_axis_names_what_sets_an_axis_moving():
         "Send 0x201 0x1F 0\nSync\n")
     assert errors == []
     assert [cmd.moves_axis for cmd in commands] == [True] * 8 + [False] * 7
+
+
+def test_an_exception_out_of_progress_stops_the_drives_and_is_kept(bus, wait_until):
+    """Ctrl+C in a caller that runs the script on its own thread arrives as an exception out of
+    ``progress``: the drives are stopped and that exception, not another, reaches the caller."""
+    server, robot, chan = bus
+    p = parser(server, chan, HOLD + "DriveEnable 1\nDriveVelocity 1 5000\nSleep 600000\n")
+
+    def progress(ev):
+        if ev.kind == "start" and ev.command.name == "Sleep":
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        p.execute(progress=progress)
+    assert wait_until(lambda: stands_in_quick_stop(robot[1]))
