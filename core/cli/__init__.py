@@ -35,13 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mrs", description="Mobile Robot Studio on the command line.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name == name:
-                continue
-            raise
-        module.register(sub)
+        importlib.import_module(name).register(sub)
     return parser
 
 

@@ -184,16 +184,11 @@ def _path_for(project, args):
             return None, "\n".join(str(i) for i in e.issues)
     if project.path is not None and len(project.path.configurations) >= 2:
         return project.path, None
-    try:
-        from ..planning import PLANNERS, plan
-        from ..planning.base import PlanningProblem
-    except ImportError:
-        return None, (f"{args.project}: the project has no path: plan one first "
-                      f"(mrs plan PROJECT --out PATH.xml) and give --path")
+    from ..planning import DEFAULT_PLANNER, PlanningProblem, plan
+
     problem = PlanningProblem.from_project(project, seed=args.seed)
-    planner = "rrt-connect" if "rrt-connect" in PLANNERS else "rrt"
     try:
-        result = plan(problem, planner)
+        result = plan(problem, DEFAULT_PLANNER)
     except Exception as e:  # a planner bug must not become a traceback here
         return None, f"{args.project}: the project has no path and planning failed: {e}"
     if not result.found:

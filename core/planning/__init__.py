@@ -16,21 +16,11 @@ from .base import (DEFAULT_PLANNER, STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATION
                    PlanningProblem, PlanResult, Progress, ProgressCallback)
 from .rrpc import REFINED, TURN_AWARE, RrpcResult, rrpc
 from .rrt import RRT
+from .rrt_connect import RRTConnect
+from .rrt_star import RRTStar
 from .validity import path_is_valid, path_length
 
-_PLANNERS: dict[str, type] = {"rrt": RRT}
-try:  # the other planners (added step by step)
-    from .rrt_connect import RRTConnect
-
-    _PLANNERS["rrt-connect"] = RRTConnect
-except ImportError:  # pragma: no cover
-    pass
-try:
-    from .rrt_star import RRTStar
-
-    _PLANNERS["rrt-star"] = RRTStar
-except ImportError:  # pragma: no cover
-    pass
+_PLANNERS: dict[str, type] = {"rrt": RRT, "rrt-connect": RRTConnect, "rrt-star": RRTStar}
 
 #: the planner names ``plan`` accepts
 PLANNERS: tuple[str, ...] = tuple(_PLANNERS)
