@@ -5,6 +5,9 @@ segment, segment and segment, point and polygon, segment and polygon, polygon an
 are kept here under those names, on top of shapely's exact predicates, so that convex and
 non-convex polygons are handled alike.
 
+numpy and shapely are imported by the functions that need them, not with this module: reading a
+project (``core.model``, ``core.project``) and ``mrs info`` do without them (``bench/bench_startup.py``).
+
 Conventions: a *point* is an ``(x, y)`` tuple of floats in metres; a *polygon* is a sequence of
 points (either orientation, first point not repeated); angles are in radians unless a name says
 ``_deg``.
@@ -12,12 +15,11 @@ points (either orientation, first point not repeated); angles are in radians unl
 from __future__ import annotations
 
 import math
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
 
-import numpy as np
-import shapely
-from shapely.geometry import LineString, Point as ShapelyPoint, Polygon as ShapelyPolygon
-from shapely.validation import explain_validity
+if TYPE_CHECKING:
+    import numpy as np
+    from shapely.geometry import Polygon as ShapelyPolygon
 
 Point = tuple[float, float]
 Points = list[Point]
@@ -29,6 +31,8 @@ EPS = 1e-9
 
 def to_shapely(points: Sequence[Point]) -> ShapelyPolygon:
     """A shapely polygon from a list of points (no validity repair)."""
+    from shapely.geometry import Polygon as ShapelyPolygon
+
     return ShapelyPolygon([(float(x), float(y)) for x, y in points])
 
 
@@ -51,6 +55,8 @@ def polygon_problem(points: Sequence[Point]) -> str | None:
     for x, y in points:
         if not (math.isfinite(x) and math.isfinite(y)):
             return "polygon has a coordinate that is not a finite number"
+    from shapely.validation import explain_validity
+
     poly = to_shapely(points)
     if poly.convex_hull.area < EPS:
         return "polygon has zero area"
@@ -83,23 +89,33 @@ def is_simple(points: Sequence[Point]) -> bool:
 
 
 def area(points: Sequence[Point]) -> float:
-    return float(abs(to_shapely(points).area))
+    """The area the outline encloses (shoelace; the same as shapely's ``area``, GEOS computes
+    it so too, also for an outline that crosses itself); 0 for fewer than 3 points."""
+    return abs(signed_area(points))
 
 
 def signed_area(points: Sequence[Point]) -> float:
     """Shoelace area: positive for counter-clockwise polygons."""
-    a = np.asarray(points, dtype=float)
-    x, y = a[:, 0], a[:, 1]
-    return float(0.5 * (np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    pts = [(float(x), float(y)) for x, y in points]
+    if len(pts) < 3:
+        return 0.0
+    x0, y0 = pts[0]  # relative to the first vertex: no cancellation far from the origin
+    s = 0.0
+    for (xa, ya), (xb, yb) in zip(pts, pts[1:] + pts[:1]):
+        s += (xa - x0) * (yb - y0) - (ya - y0) * (xb - x0)
+    return 0.5 * s
 
 
 def is_convex(points: Sequence[Point]) -> bool:
-    a = np.asarray(points, dtype=float)
-    d1 = np.roll(a, -1, axis=0) - a
-    d2 = np.roll(d1, -1, axis=0)
-    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-    cross = cross[np.abs(cross) > EPS]
-    return bool(np.all(cross > 0) or np.all(cross < 0))
+    pts = [(float(x), float(y)) for x, y in points]
+    n = len(pts)
+    cross = []
+    for i in range(n):
+        (x0, y0), (x1, y1), (x2, y2) = pts[i], pts[(i + 1) % n], pts[(i + 2) % n]
+        c = (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1)
+        if abs(c) > EPS:
+            cross.append(c)
+    return all(c > 0 for c in cross) or all(c < 0 for c in cross)
 
 
 def centroid(points: Sequence[Point]) -> Point:
@@ -108,8 +124,11 @@ def centroid(points: Sequence[Point]) -> Point:
 
 
 def bounds(points: Sequence[Point]) -> tuple[float, float, float, float]:
-    a = np.asarray(points, dtype=float)
-    return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 0].max()), float(a[:, 1].max()))
+    if not len(points):
+        raise ValueError("bounds of no points")
+    xs = [float(p[0]) for p in points]
+    ys = [float(p[1]) for p in points]
+    return (min(xs), min(ys), max(xs), max(ys))
 
 
 # --------------------------------------------------------------------------- transforms
@@ -211,21 +230,29 @@ def star(points_count: int, outer: float, inner: float, center: Point = (0.0, 0.
 
 def point_segment(p: Point, a: Point, b: Point, tol: float = EPS) -> bool:
     """True when point ``p`` lies on segment ``ab`` (within ``tol``)."""
+    from shapely.geometry import LineString, Point as ShapelyPoint
+
     return LineString([a, b]).distance(ShapelyPoint(p)) <= tol
 
 
 def segment_segment(a: Point, b: Point, c: Point, d: Point) -> bool:
     """True when segments ``ab`` and ``cd`` share at least one point."""
+    from shapely.geometry import LineString
+
     return LineString([a, b]).intersects(LineString([c, d]))
 
 
 def point_polygon(p: Point, poly: Sequence[Point]) -> bool:
     """True when ``p`` is inside the polygon or on its boundary."""
+    from shapely.geometry import Point as ShapelyPoint
+
     return to_shapely(poly).covers(ShapelyPoint(p))
 
 
 def segment_polygon(a: Point, b: Point, poly: Sequence[Point]) -> bool:
     """True when segment ``ab`` touches or crosses the (filled) polygon."""
+    from shapely.geometry import LineString
+
     return to_shapely(poly).intersects(LineString([a, b]))
 
 
@@ -242,6 +269,9 @@ def polygons_overlap(p: Sequence[Point], q: Sequence[Point]) -> bool:
 
 def points_in_polygon(xy: np.ndarray, poly: Sequence[Point]) -> np.ndarray:
     """Vectorised ``point_polygon`` over an (N, 2) array."""
+    import numpy as np
+    import shapely
+
     xy = np.asarray(xy, dtype=float)
     return shapely.covers(to_shapely(poly), shapely.points(xy))
 
@@ -272,6 +302,10 @@ def convex_decomposition(poly, max_vertices: int | None = None) -> list[Points]:
     Each piece is a counter-clockwise point list.  Triangles of no area are dropped.  With
     ``max_vertices``, no piece has more vertices than that (:func:`split_convex`).
     """
+    import numpy as np
+    import shapely
+    from shapely.geometry import Polygon as ShapelyPolygon
+
     if not isinstance(poly, ShapelyPolygon):
         poly = to_shapely(poly)
     tris = shapely.get_coordinates(shapely.constrained_delaunay_triangles(poly)).reshape(-1, 4, 2)[:, :3]

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from ..text import clean, quote
 from . import fail
 
-if TYPE_CHECKING:  # numpy and shapely are imported when a project is read, not when mrs starts
+if TYPE_CHECKING:  # imported when a project is read, not when mrs starts
     from ..model import Project
     from ..project import ProjectIssue
 
@@ -94,12 +94,13 @@ def run_check(args) -> int:
 
 
 def describe(project: Project) -> dict:
-    from ..geometry import area, polygon_problem
+    from ..geometry import EPS, area
 
     w, r, res = project.world, project.robot, project.resources
 
-    def poly_area(points):  # `info` reads without the checks: a shape may have 0 or 2 points
-        return round(area(points), 6) if polygon_problem(points) is None else None
+    def poly_area(points):  # `info` reads without the checks (and without shapely): a shape may
+        a = area(points)    # have 0 or 2 points or no area; `check` says whether it is simple
+        return round(a, 6) if a >= EPS else None
 
     def pose(p):
         return {"x": p.x, "y": p.y, "theta": round(math.degrees(p.theta), 9)}
