@@ -14,7 +14,7 @@ import threading
 
 from .base import (DEFAULT_PLANNER, STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATIONS, STOP_REASONS, STOP_TIMEOUT, Planner,
                    PlanningProblem, PlanResult, Progress, ProgressCallback)
-from .rrpc import REFINED, TURN_AWARE, RrpcResult, rrpc
+from .rrpc import MERGE_ONLY, REFINED, TURN_AWARE, RrpcResult, rrpc
 from .rrt import RRT
 from .rrt_connect import RRTConnect
 from .rrt_star import RRTStar
@@ -69,6 +69,6 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     return out
 
 
-__all__ = ["DEFAULT_PLANNER", "REFINED", "TURN_AWARE", "optimise", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
+__all__ = ["DEFAULT_PLANNER", "MERGE_ONLY", "REFINED", "TURN_AWARE", "optimise", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
            "path_length", "get_planner", "STOP_FOUND", "STOP_TIMEOUT", "STOP_MAX_ITERATIONS", "STOP_ABORTED",
            "STOP_REASONS"]

@@ -16,7 +16,10 @@ changes must stay within max-turn (the final turn to the goal's theta stays exem
 
 Extensions (off by default): ``schedule=REFINED`` (finer SECOND_PASSes) and, for turn-limited
 robots, ``TURN_AWARE`` = MERGE_PASS (replace a few neighbours with fewer points placed within the
-turn limit) plus restarts, never worse than the thesis's run (see ``merge_pass``, ``rrpc``).
+turn limit) plus restarts, then FEWEST (``core.planning.shorten.fewest_turns``: the fewest
+configurations any subsequence of the path -- or of the raw path -- needs, by dynamic programming
+over rotate-translate shortcuts with exact checks), never worse than the thesis's run (see
+``merge_pass``, ``rrpc``).
 """
 from __future__ import annotations
 
@@ -61,6 +64,8 @@ class _Remover:
         mt = problem.robot.kinematics.max_turn
         self.max_turn = math.pi if mt is None else mt
         self.tests = 0
+        #: no new segment shorter than this (metres; the merge runs set ``MIN_SEGMENT``, the thesis's run 0)
+        self.min_seg = 0.0
         self.abort = None  # a threading.Event: stop early (the path so far is valid)
 
     def can_remove(self, P: list, i: int) -> bool:
@@ -70,7 +75,7 @@ class _Remover:
         if not self.diff:
             return self.validator.motion_free(a, b)
         # differential: arrival heading at a, the new segment a->b, then the next turn at b
-        if math.hypot(b[0] - a[0], b[1] - a[1]) <= 1e-12:
+        if math.hypot(b[0] - a[0], b[1] - a[1]) <= max(1e-12, self.min_seg):
             return False
         h = math.atan2(b[1] - a[1], b[0] - a[0])
         h_in = P[0][2] if i - 1 == 0 else math.atan2(a[1] - P[i - 2][1], a[0] - P[i - 2][0])
@@ -109,7 +114,7 @@ class _Remover:
         A, B = [], []
         for k in range(len(pts) - 1):
             (x0, y0), (x1, y1) = pts[k], pts[k + 1]
-            if math.hypot(x1 - x0, y1 - y0) <= 1e-12:
+            if math.hypot(x1 - x0, y1 - y0) <= max(1e-12, self.min_seg):
                 return False
             h = math.atan2(y1 - y0, x1 - x0)
             t = _wrap(h - heading)
@@ -166,7 +171,8 @@ class _Remover:
         den = np.where(good, den, 1.0)
         s = (d[0] * u2[:, 1] - d[1] * u2[:, 0]) / den
         t = (u1[:, 0] * d[1] - u1[:, 1] * d[0]) / den
-        good &= (s > 1e-6) & (t > 1e-6)
+        lo = max(1e-6, self.min_seg)
+        good &= (s > lo) & (t > lo)
         if not good.any():
             return None
         idx = np.flatnonzero(good)
@@ -237,7 +243,8 @@ class _Remover:
         den = np.where(good, den, 1.0)
         s = (d[:, 0] * u3[:, 1] - d[:, 1] * u3[:, 0]) / den
         t = (u2[:, 0] * d[:, 1] - u2[:, 1] * d[:, 0]) / den
-        good &= (s > 1e-6) & (t > 1e-6)
+        lo = max(1e-6, self.min_seg)
+        good &= (s > lo) & (t > lo) & (S1 > lo)
         if not good.any():
             return None
         idx = np.flatnonzero(good)
@@ -351,6 +358,9 @@ def second_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover
         return first_pass(Q, e_max, rng, remover)
     mids = [remover.midpoint(P[i], P[i + 1]) for i in range(len(P) - 1)]
     keep = [True] * len(mids)
+    if remover.diff and remover.min_seg > 0:  # no halves shorter than the merge runs allow
+        keep = [math.hypot(P[i + 1][0] - P[i][0], P[i + 1][1] - P[i][1]) >= 2 * remover.min_seg
+                for i in range(len(mids))]
     if not remover.diff and mids:
         # the halves of a free motion are free, but the rotation bound is conservative and cut
         # differently for each half: keep only midpoints whose halves pass the check themselves
@@ -371,11 +381,17 @@ def second_pass(P: list, e_max: int, rng: np.random.Generator, remover: _Remover
 REFINED = (8, 4, 2)
 
 #: an extension for turn-limited robots (``rrpc(..., **TURN_AWARE)``): the thesis's run, then three
-#: more runs that each add three rounds of MERGE_PASS + SECOND_PASS; the fewest configurations win
-TURN_AWARE = {"merge_rounds": 3, "restarts": 3}
+#: more runs that each add three rounds of MERGE_PASS + SECOND_PASS, then FEWEST (segments cut in
+#: three) on the winner and on the raw path; the fewest configurations win (``bench/bench_rrpc.py``)
+TURN_AWARE = {"merge_rounds": 3, "restarts": 3, "fewest": 3}
+#: the turn-aware extension as the last session left it (no FEWEST), for comparison
+MERGE_ONLY = {"merge_rounds": 3, "restarts": 3}
 
 
 def _one_run(P: list, e_max: int, rng, remover: _Remover, ks, merge_rounds: int) -> list:
+    from .shorten import MIN_SEGMENT
+
+    remover.min_seg = MIN_SEGMENT if merge_rounds > 0 else 0.0  # the thesis's run as the thesis has it
     P = first_pass(P, e_max, rng, remover)
     if merge_rounds <= 0:
         for k in ks:
@@ -392,9 +408,23 @@ def _one_run(P: list, e_max: int, rng, remover: _Remover, ks, merge_rounds: int)
     return first_pass(P, e_max, rng, remover)
 
 
+def _fewer(F, P) -> bool:
+    """Is path F better than P for a differential drive: fewer configurations, a segment shorter
+    than ``MIN_SEGMENT`` (which a drive cannot execute) counting as one and a half more; then shorter?"""
+    from .shorten import MIN_SEGMENT
+
+    def key(Q):
+        a = np.asarray(Q, dtype=float)
+        seg = np.hypot(*np.diff(a[:, :2], axis=0).T)
+        return len(a) + 1.5 * int((seg < MIN_SEGMENT).sum()), path_length(a)
+
+    (cf, lf), (cp, lp) = key(F), key(P)
+    return cf < cp or (cf == cp and lf < lp - 1e-12)
+
+
 def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, validator=None,
          second_passes: int = 1, parts: int = 2, schedule: tuple[int, ...] | None = None,
-         merge_rounds: int = 0, restarts: int = 1, abort=None, deadline: float | None = None,
+         merge_rounds: int = 0, restarts: int = 1, fewest: int = 0, abort=None, deadline: float | None = None,
          checker=None) -> RrpcResult:
     """Shorten ``path`` with RRPC (FIRST_PASS, then SECOND_PASS) keeping it valid.
 
@@ -407,7 +437,9 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     FIRST_PASS once more.  ``restarts`` > 1: first the run as configured without merges (for
     ``merge_rounds`` > 0: the thesis's run), then ``restarts`` runs as configured, all from the
     raw path with one random stream; the result with the fewest configurations (then the shortest)
-    wins, so it is never worse than the first.  ``abort`` (a ``threading.Event``) and
+    wins, so it is never worse than the first.  ``fewest`` > 1 (turn-limited robots): then FEWEST
+    (``core.planning.shorten.fewest_turns``, segments cut into ``fewest`` parts) on the winner and
+    on the raw path; again the fewest configurations (then the shortest) win.  ``abort`` (a ``threading.Event``) and
     ``deadline`` (a ``time.perf_counter()`` value) end the passes early; every intermediate path
     is valid, so the result still is.  ``validator`` (a ``MotionValidator``; ``checker`` is its
     older name) is reused when given.
@@ -432,9 +464,17 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
         if best is not None and abort.is_set():
             break
         P = _one_run(list(P0), e_max, rng, remover, ks, m)
-        if best is None or len(P) < len(best) or (len(P) == len(best) and path_length(P) < path_length(best)):
+        if best is None or (_fewer(P, best) if remover.diff and merges else
+                            len(P) < len(best) or (len(P) == len(best) and path_length(P) < path_length(best))):
             best = P
     P = best
+    if remover.diff and int(fewest) > 1 and not abort.is_set():
+        from .shorten import fewest_turns
+
+        for src in (P, P0):
+            F = fewest_turns(src, validator, remover.max_turn, abort, pieces=int(fewest))
+            if F is not None and _fewer(F, P) and validator.path_valid(F):
+                P = [tuple(map(float, q)) for q in F]
     if remover.diff:  # the arrival headings of the configurations that stayed
         for i in range(1, len(P) - 1):
             a, b = P[i - 1], P[i]

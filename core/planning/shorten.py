@@ -115,3 +115,143 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
             break
         best = Q
     return best
+
+
+# --------------------------------------------------------------------------- turn-limited robots
+
+#: segments shorter than this (metres) a differential drive cannot execute meaningfully;
+#: ``fewest_turns`` keeps one only where no path without it exists among its candidates
+MIN_SEGMENT = 0.01
+
+
+def _subdivide(P: np.ndarray, pieces: int) -> np.ndarray:
+    """Every segment of the differential path ``P`` cut into ``pieces`` equal parts, none shorter
+    than ``MIN_SEGMENT`` (a part of a straight drive is a straight drive: the path stays the same
+    set of motions); inner configurations repeating the previous position are dropped first."""
+    keep = [P[0]]
+    for q in P[1:-1]:
+        if math.hypot(q[0] - keep[-1][0], q[1] - keep[-1][1]) > 1e-12:
+            keep.append(q)
+    keep.append(P[-1])
+    out = [keep[0]]
+    for a, b in zip(keep[:-1], keep[1:]):
+        m = max(1, min(pieces, int(math.hypot(b[0] - a[0], b[1] - a[1]) / MIN_SEGMENT)))
+        for k in range(1, m):
+            t = k / m
+            out.append((a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, 0.0))
+        out.append(b)
+    return np.asarray(out, dtype=float)
+
+
+def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, max_nodes: int = 100,
+                 max_repairs: int = 200):
+    """FEWEST, for a turn-limited (differential) robot: the path with the fewest configurations
+    (then the shortest) whose configurations are a subsequence of ``P``'s, each segment cut into
+    ``pieces``; each motion of a differential robot is rotate - translate (- rotate at the goal).
+
+    Dynamic programming over the segments (i, j) of the candidates: a shortcut i -> j is allowed
+    when its straight drive is free (exact check, all candidate drives in one batch) and not
+    shorter than ``MIN_SEGMENT`` (except the segments the input already has, each of which counts
+    as one and a half configurations more, so that it stays only where nothing else is found), a turn at j from
+    (i, j) to (j, k) when it is within ``max_turn``; the start's turn is limited too, the goal's
+    final turn is exempt but must be free.  The turns in place of the best path are checked
+    afterwards (lazily, as LazyPRM checks edges); a colliding one is forbidden and the search
+    runs again, at most ``max_repairs`` times.  Returns the new (N, 3) path (inner thetas the
+    arrival headings), or None when nothing better was found, the stop came, or the candidates
+    would exceed ``max_nodes`` (then ``pieces`` is lowered first)."""
+    P = np.asarray(P, dtype=float)
+    if len(P) < 3 or stop.is_set():
+        return None
+    while pieces > 1 and (len(P) - 1) * pieces + 1 > max_nodes:
+        pieces -= 1
+    Q = _subdivide(P, pieces)
+    n = len(Q)
+    if n > max_nodes:
+        return None
+    xy = Q[:, :2]
+    D = xy[None, :, :] - xy[:, None, :]  # D[i, j] = q_j - q_i
+    L = np.hypot(D[..., 0], D[..., 1])
+    H = np.arctan2(D[..., 1], D[..., 0])  # H[i, j]: the heading driving i -> j
+    iu, ju = np.triu_indices(n, 1)
+    orig = np.zeros((n, n), dtype=bool)  # segments of the (subdivided) input path
+    orig[np.arange(n - 1), np.arange(1, n)] = True
+    cand = (L[iu, ju] > 1e-12) & ((L[iu, ju] >= MIN_SEGMENT) | orig[iu, ju])
+    iu, ju = iu[cand], ju[cand]
+    h = H[iu, ju]
+    A = np.stack([xy[iu, 0], xy[iu, 1], h], 1)
+    B = np.stack([xy[ju, 0], xy[ju, 1], h], 1)
+    E = np.zeros((n, n), dtype=bool)
+    E[iu, ju] = validator.motions_free(A, B)
+    if stop.is_set():
+        return None
+    lim = max_turn + 1e-9
+    th0, thg = float(Q[0, 2]), float(Q[-1, 2])
+    # the start's turn (limited, free) and the goal's final turn (exempt, free), checked at once
+    ks = np.flatnonzero(E[0])
+    t_start = np.asarray(wrap_np(H[0, ks] - th0))
+    ks = ks[np.abs(t_start) <= lim]
+    t_start = np.asarray(wrap_np(H[0, ks] - th0))
+    is_ = np.flatnonzero(E[:, n - 1])
+    t_goal = np.asarray(wrap_np(thg - H[is_, n - 1]))
+    A = np.concatenate([np.stack([np.full(len(ks), Q[0, 0]), np.full(len(ks), Q[0, 1]), np.full(len(ks), th0)], 1),
+                        np.stack([np.full(len(is_), Q[-1, 0]), np.full(len(is_), Q[-1, 1]), H[is_, n - 1]], 1)])
+    B = A.copy()
+    B[:len(ks), 2] += t_start
+    B[len(ks):, 2] += t_goal
+    free = validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
+    start_ok = np.zeros(n, dtype=bool)
+    start_ok[ks[free[:len(ks)]]] = True
+    goal_ok = np.zeros(n, dtype=bool)
+    goal_ok[is_[free[len(ks):]]] = True
+    big = 1.0 + 2.0 * float(L[E].sum())  # one more configuration outweighs any length
+    W = big + L + np.where(L < MIN_SEGMENT, 1.5 * big, 0.0)  # the cost of a segment
+    bad: set[tuple[int, int, int]] = set()
+    for _ in range(max_repairs):
+        if stop.is_set():
+            return None
+        C = np.full((n, n), np.inf)
+        par = np.full((n, n), -1, dtype=np.int64)
+        C[0, start_ok] = big + W[0, start_ok]
+        for j in range(1, n - 1):
+            ins = np.flatnonzero(np.isfinite(C[:, j]))
+            outs = np.flatnonzero(E[j])
+            if len(ins) == 0 or len(outs) == 0:
+                continue
+            T = np.abs(wrap_np(H[j, outs][None, :] - H[ins, j][:, None])) <= lim
+            for (i, jj, k) in bad:
+                if jj == j:
+                    T[ins == i, outs == k] = False
+            cost = np.where(T, C[ins, j][:, None] + W[j, outs][None, :], np.inf)
+            best = np.argmin(cost, axis=0)
+            val = cost[best, np.arange(len(outs))]
+            better = val < C[j, outs]
+            C[j, outs[better]] = val[better]
+            par[j, outs[better]] = ins[best[better]]
+        last = np.where(goal_ok, C[:, n - 1], np.inf)
+        i = int(np.argmin(last))
+        if not np.isfinite(last[i]):
+            return None
+        seq = [n - 1, i]
+        while seq[-1] != 0:
+            j = seq[-1]
+            seq.append(int(par[j, seq[-2]]))
+        seq.reverse()
+        # the turns in place at the inner configurations: free?
+        tri = [(seq[m - 1], seq[m], seq[m + 1]) for m in range(1, len(seq) - 1)]
+        if tri:
+            A = np.array([(xy[j, 0], xy[j, 1], H[i, j]) for i, j, k in tri])
+            B = np.array([(xy[j, 0], xy[j, 1], H[i, j] + float(wrap_np(H[j, k] - H[i, j]))) for i, j, k in tri])
+            ok = validator.motions_free(A, B)
+        else:
+            ok = np.ones(0, dtype=bool)
+        if ok.all():
+            out = Q[seq].copy()
+            for m in range(1, len(seq) - 1):
+                out[m, 2] = H[seq[m - 1], seq[m]]
+            return out
+        bad.update(t for t, f in zip(tri, ok) if not f)
+    return None
+
+
+def wrap_np(a):
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
