@@ -11,8 +11,9 @@ side in one process:
 
 * **thesis** -- ``rrpc(problem, path)``: FIRST_PASS + SECOND_PASS, E_max 50, as chapter 3.2;
 * **merge** -- ``rrpc(..., **MERGE_ONLY)``: the turn-aware extension as it was (MERGE_PASS, restarts);
-* **turn-aware** -- ``rrpc(..., **TURN_AWARE)``: the same plus FEWEST (``fewest_turns``), what
-  ``optimise`` and ``mrs plan`` run for a differential robot.
+* **fewest-only** -- ``rrpc(..., **FEWEST_ONLY)``: the thesis's run, then FEWEST (``fewest_turns``);
+* **turn-aware** -- ``rrpc(..., **TURN_AWARE)``: the merge runs, then FEWEST, what ``optimise``
+  and ``mrs plan`` run for a differential robot.
 
 Reduction = 1 - configurations / raw configurations; per sample the median and the minimum over
 the seeds.  *Turn budget*: ceil(the result's total non-final turning / max-turn) + 2, the
@@ -34,12 +35,12 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import numpy as np  # noqa: E402
 
-from core.planning import MERGE_ONLY, TURN_AWARE, PlanningProblem, plan, rrpc  # noqa: E402
+from core.planning import FEWEST_ONLY, MERGE_ONLY, TURN_AWARE, PlanningProblem, plan, rrpc  # noqa: E402
 from core.planning.space import problem_validator  # noqa: E402
 from core.project import read_project  # noqa: E402
 from families import make  # noqa: E402
 
-METHODS = {"thesis": {}, "merge": MERGE_ONLY, "turn-aware": TURN_AWARE}
+METHODS = {"thesis": {}, "merge": MERGE_ONLY, "fewest-only": FEWEST_ONLY, "turn-aware": TURN_AWARE}
 RAW = {"defaults": ("rrt-connect", {}), "thesis": ("rrt", {"step": 0.5})}
 
 

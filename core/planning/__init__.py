@@ -14,7 +14,7 @@ import threading
 
 from .base import (DEFAULT_PLANNER, STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATIONS, STOP_REASONS, STOP_TIMEOUT, Planner,
                    PlanningProblem, PlanResult, Progress, ProgressCallback)
-from .rrpc import MERGE_ONLY, REFINED, TURN_AWARE, RrpcResult, rrpc
+from .rrpc import FEWEST_ONLY, MERGE_ONLY, REFINED, TURN_AWARE, RrpcResult, rrpc
 from .rrt import RRT
 from .rrt_connect import RRTConnect
 from .rrt_star import RRTStar
@@ -42,8 +42,9 @@ def plan(problem: PlanningProblem, planner_name: str = DEFAULT_PLANNER, progress
 def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, abort=None,
              deadline: float | None = None, shorten: bool = True):
     """RRPC as the studio and ``mrs`` run it: the thesis's passes, plus for a turn-limited
-    (differential) robot the turn-aware extension (``TURN_AWARE``), which is never worse and
-    removes about twice as many configurations there (``docs/benchmarks.md``); then, for an
+    (differential) robot the turn-aware extension (``TURN_AWARE``: merge runs, then FEWEST), which
+    is never worse and on every differential sample removes more (``bench/bench_rrpc.py``,
+    ``docs/planning.md``); then, for an
     omnidirectional robot and unless ``shorten`` is False, SHORTEN (``core.planning.shorten``),
     which pulls the path taut.  ``abort`` and ``deadline`` (a ``time.perf_counter()`` value)
     end either stage early with a valid path.  The result's ``rrpc_count`` / ``rrpc_length``
@@ -69,6 +70,6 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     return out
 
 
-__all__ = ["DEFAULT_PLANNER", "MERGE_ONLY", "REFINED", "TURN_AWARE", "optimise", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
+__all__ = ["DEFAULT_PLANNER", "FEWEST_ONLY", "MERGE_ONLY", "REFINED", "TURN_AWARE", "optimise", "PLANNERS", "PlanningProblem", "PlanResult", "Progress", "RrpcResult", "plan", "rrpc", "path_is_valid",
            "path_length", "get_planner", "STOP_FOUND", "STOP_TIMEOUT", "STOP_MAX_ITERATIONS", "STOP_ABORTED",
            "STOP_REASONS"]

@@ -382,8 +382,17 @@ REFINED = (8, 4, 2)
 
 #: an extension for turn-limited robots (``rrpc(..., **TURN_AWARE)``): the thesis's run, then three
 #: more runs that each add three rounds of MERGE_PASS + SECOND_PASS, then FEWEST (segments cut in
-#: three) on the winner and on the raw path; the fewest configurations win (``bench/bench_rrpc.py``)
+#: three) on the winner and on the raw path, then on the best with sideways candidates; the
+#: fewest configurations win (``bench/bench_rrpc.py``)
 TURN_AWARE = {"merge_rounds": 3, "restarts": 3, "fewest": 3}
+#: FEWEST's last call: candidates also moved sideways by these shares of the footprint's radius,
+#: shortcuts over at most ``FEWEST_REACH`` segments (``bench/bench_rrpc.py`` chose them)
+FEWEST_OFFSETS = (0.125, 0.375, 0.75)
+FEWEST_REACH = 4
+#: a faster turn-aware extension: the thesis's run, then FEWEST as in ``TURN_AWARE`` without the
+#: merge runs (as few configurations on the planner's default raw paths, a few more on long
+#: zig-zagging ones; 2-15x faster, ``bench/bench_rrpc.py``)
+FEWEST_ONLY = {"fewest": 3}
 #: the turn-aware extension as the last session left it (no FEWEST), for comparison
 MERGE_ONLY = {"merge_rounds": 3, "restarts": 3}
 
@@ -438,8 +447,9 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     ``merge_rounds`` > 0: the thesis's run), then ``restarts`` runs as configured, all from the
     raw path with one random stream; the result with the fewest configurations (then the shortest)
     wins, so it is never worse than the first.  ``fewest`` > 1 (turn-limited robots): then FEWEST
-    (``core.planning.shorten.fewest_turns``, segments cut into ``fewest`` parts) on the winner and
-    on the raw path; again the fewest configurations (then the shortest) win.  ``abort`` (a ``threading.Event``) and
+    (``core.planning.shorten.fewest_turns``, segments cut into ``fewest`` parts) on the winner, on
+    the raw path, then on the best of them with candidates moved sideways (``FEWEST_OFFSETS``);
+    again the fewest configurations (then the shortest) win.  ``abort`` (a ``threading.Event``) and
     ``deadline`` (a ``time.perf_counter()`` value) end the passes early; every intermediate path
     is valid, so the result still is.  ``validator`` (a ``MotionValidator``; ``checker`` is its
     older name) is reused when given.
@@ -471,8 +481,10 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     if remover.diff and int(fewest) > 1 and not abort.is_set():
         from .shorten import fewest_turns
 
-        for src in (P, P0):
-            F = fewest_turns(src, validator, remover.max_turn, abort, pieces=int(fewest))
+        offsets = tuple(f * validator.radius for f in FEWEST_OFFSETS)
+        for src, offs, reach in ((P, (), None), (P0, (), None), (None, offsets, FEWEST_REACH)):
+            F = fewest_turns(P if src is None else src, validator, remover.max_turn, abort, pieces=int(fewest),
+                             offsets=offs, reach=reach)
             if F is not None and _fewer(F, P) and validator.path_valid(F):
                 P = [tuple(map(float, q)) for q in F]
     if remover.diff:  # the arrival headings of the configurations that stayed

@@ -143,8 +143,30 @@ def _subdivide(P: np.ndarray, pieces: int) -> np.ndarray:
     return np.asarray(out, dtype=float)
 
 
-def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, max_nodes: int = 100,
-                 max_repairs: int = 200):
+def _with_offsets(Q: np.ndarray, offsets) -> tuple[np.ndarray, np.ndarray]:
+    """The candidates: ``Q``'s configurations and, for each inner one, copies moved sideways by
+    each of ``offsets`` (metres, both sides, across the bisector of its two segments); ``order``
+    is the index in ``Q`` each comes from (a path visits candidates in increasing order)."""
+    pts, order = [Q[0]], [0]
+    for k in range(1, len(Q) - 1):
+        pts.append(Q[k])
+        order.append(k)
+        d = Q[k + 1, :2] - Q[k - 1, :2]
+        nd = math.hypot(d[0], d[1])
+        if nd <= 1e-12:
+            continue
+        nrm = np.array([-d[1], d[0]]) / nd
+        for o in offsets:
+            for sgn in (1.0, -1.0):
+                pts.append(np.array([Q[k, 0] + sgn * o * nrm[0], Q[k, 1] + sgn * o * nrm[1], 0.0]))
+                order.append(k)
+    pts.append(Q[-1])
+    order.append(len(Q) - 1)
+    return np.asarray(pts, dtype=float), np.asarray(order)
+
+
+def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offsets=(), reach: int | None = None,
+                 max_nodes: int = 100, max_repairs: int = 200):
     """FEWEST, for a turn-limited (differential) robot: the path with the fewest configurations
     (then the shortest) whose configurations are a subsequence of ``P``'s, each segment cut into
     ``pieces``; each motion of a differential robot is rotate - translate (- rotate at the goal).
@@ -165,17 +187,21 @@ def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, max_no
     while pieces > 1 and (len(P) - 1) * pieces + 1 > max_nodes:
         pieces -= 1
     Q = _subdivide(P, pieces)
-    n = len(Q)
-    if n > max_nodes:
+    if len(Q) > max_nodes:
         return None
+    Q, order = _with_offsets(Q, offsets)
+    n = len(Q)
     xy = Q[:, :2]
     D = xy[None, :, :] - xy[:, None, :]  # D[i, j] = q_j - q_i
     L = np.hypot(D[..., 0], D[..., 1])
     H = np.arctan2(D[..., 1], D[..., 0])  # H[i, j]: the heading driving i -> j
     iu, ju = np.triu_indices(n, 1)
+    base = np.flatnonzero(np.r_[True, order[1:] != order[:-1]])  # the input's own (first of each order)
     orig = np.zeros((n, n), dtype=bool)  # segments of the (subdivided) input path
-    orig[np.arange(n - 1), np.arange(1, n)] = True
-    cand = (L[iu, ju] > 1e-12) & ((L[iu, ju] >= MIN_SEGMENT) | orig[iu, ju])
+    orig[base[:-1], base[1:]] = True
+    cand = (order[iu] < order[ju]) & (L[iu, ju] > 1e-12) & ((L[iu, ju] >= MIN_SEGMENT) | orig[iu, ju])
+    if reach is not None:  # shortcuts over at most ``reach`` of the input's segments
+        cand &= order[ju] - order[iu] <= reach * pieces
     iu, ju = iu[cand], ju[cand]
     h = H[iu, ju]
     A = np.stack([xy[iu, 0], xy[iu, 1], h], 1)

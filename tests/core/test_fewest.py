@@ -124,3 +124,30 @@ def test_fewest_stops_at_once_when_told():
     stop = threading.Event()
     stop.set()
     assert fewest_turns(P, problem_validator(pr), pr.robot.kinematics.max_turn, Stop(stop, None)) is None
+
+
+def test_sideways_candidates_never_lose_and_stay_valid():
+    project = make("forest100-differential", 1)
+    pr, P = raw(project, 1)
+    v = problem_validator(pr)
+    mt = pr.robot.kinematics.max_turn
+    plain = fewest_turns(P, v, mt, NEVER, reach=4)  # the same shortcuts, without the sideways copies
+    side = fewest_turns(P, v, mt, NEVER, offsets=(0.05, 0.15), reach=4)
+    assert plain is not None and side is not None
+    assert len(side) <= len(plain) and shorts(side) == 0
+    assert_valid(pr, v, side, P)
+
+
+@pytest.mark.timeout(600)
+def test_turn_aware_reaches_the_thesis_reduction_on_thesis_style_raw_paths():
+    """The thesis measured 54 % (50 -> 23) on its RRT's raw paths (step 0.5 m): the differential
+    sample's, with RRT at step 0.5 m, seeds 0 and 3 (on seed 3 the merges alone stop at 53 %)."""
+    from core.project import read_project
+
+    project = read_project(ROOT / "projects" / "differential.mrp")
+    for seed in (0, 3):
+        pr, P = raw(project, seed, planner="rrt", step=0.5)
+        v = problem_validator(pr)
+        turn = rrpc(pr, P, seed=seed, validator=v, **TURN_AWARE)
+        assert turn.reduction >= 0.54
+        assert_valid(pr, v, turn.path.as_array(), P)
