@@ -19,12 +19,18 @@ import tempfile
 import time
 import zipfile
 import zlib
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Callable, Iterable
 from xml.etree.ElementTree import Element, SubElement
 
 from . import safexml
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX (Windows): saves are not locked there
+    fcntl = None
 from .text import clean, quote
 from .model import (
     KINEMATICS,
@@ -922,7 +928,9 @@ def save_project(project: Project, location: str | os.PathLike, *, folder: bool 
     """Write ``project`` atomically to a ``.mrp`` archive or (``folder=True``, or an existing
     folder, or a name without ``.mrp``) an unpacked folder: a crash at any moment leaves the old
     project or the new one, whole (a folder is written beside the old one and swapped in with
-    renames; :func:`recover` finishes or undoes an interrupted swap on the next open or save)."""
+    renames; :func:`recover` finishes or undoes an interrupted swap on the next open or save).
+    Two processes saving one project at the same time are kept apart by an advisory lock
+    (:func:`save_lock`): the second gets a ``ProjectError`` saying so, and nothing is written."""
     location = FsPath(location)
     if folder is None:
         folder = location.is_dir() or location.suffix.lower() != ".mrp"
@@ -931,13 +939,90 @@ def save_project(project: Project, location: str | os.PathLike, *, folder: bool 
     except RecursionError:
         raise ProjectError("cannot save: elements nested too deep", entry=str(location)) from None
     try:
-        if folder:
-            _write_folder(location, entries)
-        else:
-            _write_zip(location, entries)
+        location.parent.mkdir(parents=True, exist_ok=True)
+        with save_lock(location):
+            if folder:
+                _write_folder(location, entries)
+            else:
+                _write_zip(location, entries)
     except OSError as e:
         raise ProjectError(f"cannot save: {_reason(e)}", entry=str(location)) from None
     project.source = str(location)
+
+
+class SaveLocked(ProjectError):
+    """Another process is saving the same project right now."""
+
+
+def _lock_path(target: FsPath) -> FsPath:
+    target = FsPath(os.path.realpath(target))
+    return target.with_name(f".{target.name}.lock")
+
+
+@contextmanager
+def save_lock(location: str | os.PathLike):
+    """Hold the advisory lock of the project at ``location`` (``fcntl.flock`` on
+    ``.NAME.lock`` beside it, which holds the holder's pid and is removed afterwards) for the
+    duration of the block; raises :class:`SaveLocked` at once when another process holds it.
+    The kernel releases the lock of a process that dies; the file it leaves is removed by the
+    next :func:`recover`.  Without ``fcntl`` (not POSIX) there is no lock."""
+    if fcntl is None:  # pragma: no cover - not POSIX
+        yield
+        return
+    path = _lock_path(FsPath(location))
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            who = f" (pid {holder})" if holder.isdigit() else ""
+            raise SaveLocked(f"cannot save: another process{who} is saving this project right now; "
+                             "nothing was written, save again when it is done",
+                             entry=str(location)) from None
+        except BaseException:
+            os.close(fd)
+            raise
+        try:  # the file may have been removed (and made anew) between our open and our lock
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode("ascii"), 0)
+        yield
+    finally:
+        try:
+            os.unlink(path)  # still ours: nobody else can hold it now
+        except OSError:
+            pass
+        os.close(fd)
+
+
+def _remove_stale_lock(target: FsPath) -> None:
+    """Remove the lock file a killed saver left (nobody holds its lock)."""
+    if fcntl is None:  # pragma: no cover
+        return
+    path = target.with_name(f".{target.name}.lock")
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        if os.stat(path).st_ino == os.fstat(fd).st_ino:
+            os.unlink(path)
+    except OSError:
+        pass  # held (a save is running, maybe our own) or gone
+    finally:
+        os.close(fd)
 
 
 # ------------------------------------------------------------------ temporaries and recovery
@@ -1010,6 +1095,7 @@ def recover(location: str | os.PathLike) -> None:
         target = FsPath(os.path.realpath(location))
         if not target.name:
             return
+        _remove_stale_lock(target)
         stale = _stale_temporaries(target)
         if not stale:
             return
