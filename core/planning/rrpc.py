@@ -31,6 +31,7 @@ import numpy as np
 
 from ..model import DIFFERENTIAL, Path
 from .base import PlanningProblem, Stop, make_rng
+from .shorten import MIN_SEGMENT, fewest_turns
 from .space import problem_validator
 from .validity import TURN_EPS, path_array, path_length, to_path, wrap
 
@@ -398,8 +399,6 @@ MERGE_ONLY = {"merge_rounds": 3, "restarts": 3}
 
 
 def _one_run(P: list, e_max: int, rng, remover: _Remover, ks, merge_rounds: int) -> list:
-    from .shorten import MIN_SEGMENT
-
     remover.min_seg = MIN_SEGMENT if merge_rounds > 0 else 0.0  # the thesis's run as the thesis has it
     P = first_pass(P, e_max, rng, remover)
     if merge_rounds <= 0:
@@ -420,8 +419,6 @@ def _one_run(P: list, e_max: int, rng, remover: _Remover, ks, merge_rounds: int)
 def _fewer(F, P) -> bool:
     """Is path F better than P for a differential drive: fewer configurations, a segment shorter
     than ``MIN_SEGMENT`` (which a drive cannot execute) counting as one and a half more; then shorter?"""
-    from .shorten import MIN_SEGMENT
-
     def key(Q):
         a = np.asarray(Q, dtype=float)
         seg = np.hypot(*np.diff(a[:, :2], axis=0).T)
@@ -479,8 +476,6 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
             best = P
     P = best
     if remover.diff and int(fewest) > 1 and not abort.is_set():
-        from .shorten import fewest_turns
-
         offsets = tuple(f * validator.radius for f in FEWEST_OFFSETS)
         for src, offs, reach in ((P, (), None), (P0, (), None), (None, offsets, FEWEST_REACH)):
             F = fewest_turns(P if src is None else src, validator, remover.max_turn, abort, pieces=int(fewest),

@@ -14,6 +14,10 @@ Rounds of, until nothing changes, the deadline passes or ``rounds`` are done:
 
 Headings are never changed: a moved configuration keeps its theta, so no rotation is added.
 Every accepted change passes the exact continuous check, so the path stays valid.
+
+For a turn-limited (differential) robot, ``fewest_turns`` (FEWEST, part of the turn-aware RRPC,
+``core.planning.rrpc.TURN_AWARE``) finds the fewest configurations by dynamic programming over
+rotate-translate shortcuts between the path's (cut and sideways-moved) configurations.
 """
 from __future__ import annotations
 
@@ -21,7 +25,7 @@ import math
 
 import numpy as np
 
-from .validity import path_length
+from .validity import path_length, wrap
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 
@@ -168,19 +172,23 @@ def _with_offsets(Q: np.ndarray, offsets) -> tuple[np.ndarray, np.ndarray]:
 def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offsets=(), reach: int | None = None,
                  max_nodes: int = 100, max_repairs: int = 200):
     """FEWEST, for a turn-limited (differential) robot: the path with the fewest configurations
-    (then the shortest) whose configurations are a subsequence of ``P``'s, each segment cut into
-    ``pieces``; each motion of a differential robot is rotate - translate (- rotate at the goal).
+    (then the shortest) among the candidates' paths -- the configurations of ``P`` with each
+    segment cut into ``pieces`` (none under ``MIN_SEGMENT``), and with ``offsets`` also copies of
+    each inner one moved sideways by those distances -- visited in ``P``'s order.  Each motion of a
+    differential robot is rotate - translate (- rotate at the goal).
 
-    Dynamic programming over the segments (i, j) of the candidates: a shortcut i -> j is allowed
-    when its straight drive is free (exact check, all candidate drives in one batch) and not
-    shorter than ``MIN_SEGMENT`` (except the segments the input already has, each of which counts
-    as one and a half configurations more, so that it stays only where nothing else is found), a turn at j from
-    (i, j) to (j, k) when it is within ``max_turn``; the start's turn is limited too, the goal's
-    final turn is exempt but must be free.  The turns in place of the best path are checked
-    afterwards (lazily, as LazyPRM checks edges); a colliding one is forbidden and the search
-    runs again, at most ``max_repairs`` times.  Returns the new (N, 3) path (inner thetas the
-    arrival headings), or None when nothing better was found, the stop came, or the candidates
-    would exceed ``max_nodes`` (then ``pieces`` is lowered first)."""
+    Dynamic programming over the segments (i, j) of the candidates: a shortcut i -> j (over at
+    most ``reach`` of the input's segments, if given) is allowed when its straight drive is free
+    (exact check, all candidate drives in one batch) and not shorter than ``MIN_SEGMENT`` (except
+    the segments the input already has, each of which counts as one and a half configurations
+    more, so that it stays only where nothing else is found); a turn at j from (i, j) to (j, k)
+    when it is within ``max_turn``; the start's turn is limited too, the goal's final turn is
+    exempt but must be free.  The turns in place of the best path are checked afterwards (lazily,
+    as LazyPRM checks edges); a colliding one is forbidden and the search runs again, at most
+    ``max_repairs`` times.  Returns the new (N, 3) path (inner thetas the arrival headings), or
+    None when no path was found, the stop came, or there would be more than ``max_nodes``
+    candidates before the copies (``pieces`` is lowered first).  The caller compares the result
+    with what it has (it may have more configurations when the input had short segments)."""
     P = np.asarray(P, dtype=float)
     if len(P) < 3 or stop.is_set():
         return None
@@ -214,11 +222,11 @@ def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offset
     th0, thg = float(Q[0, 2]), float(Q[-1, 2])
     # the start's turn (limited, free) and the goal's final turn (exempt, free), checked at once
     ks = np.flatnonzero(E[0])
-    t_start = np.asarray(wrap_np(H[0, ks] - th0))
+    t_start = np.asarray(wrap(H[0, ks] - th0))
     ks = ks[np.abs(t_start) <= lim]
-    t_start = np.asarray(wrap_np(H[0, ks] - th0))
+    t_start = np.asarray(wrap(H[0, ks] - th0))
     is_ = np.flatnonzero(E[:, n - 1])
-    t_goal = np.asarray(wrap_np(thg - H[is_, n - 1]))
+    t_goal = np.asarray(wrap(thg - H[is_, n - 1]))
     A = np.concatenate([np.stack([np.full(len(ks), Q[0, 0]), np.full(len(ks), Q[0, 1]), np.full(len(ks), th0)], 1),
                         np.stack([np.full(len(is_), Q[-1, 0]), np.full(len(is_), Q[-1, 1]), H[is_, n - 1]], 1)])
     B = A.copy()
@@ -243,7 +251,7 @@ def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offset
             outs = np.flatnonzero(E[j])
             if len(ins) == 0 or len(outs) == 0:
                 continue
-            T = np.abs(wrap_np(H[j, outs][None, :] - H[ins, j][:, None])) <= lim
+            T = np.abs(wrap(H[j, outs][None, :] - H[ins, j][:, None])) <= lim
             for (i, jj, k) in bad:
                 if jj == j:
                     T[ins == i, outs == k] = False
@@ -266,7 +274,7 @@ def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offset
         tri = [(seq[m - 1], seq[m], seq[m + 1]) for m in range(1, len(seq) - 1)]
         if tri:
             A = np.array([(xy[j, 0], xy[j, 1], H[i, j]) for i, j, k in tri])
-            B = np.array([(xy[j, 0], xy[j, 1], H[i, j] + float(wrap_np(H[j, k] - H[i, j]))) for i, j, k in tri])
+            B = np.array([(xy[j, 0], xy[j, 1], H[i, j] + float(wrap(H[j, k] - H[i, j]))) for i, j, k in tri])
             ok = validator.motions_free(A, B)
         else:
             ok = np.ones(0, dtype=bool)
@@ -277,7 +285,3 @@ def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offset
             return out
         bad.update(t for t, f in zip(tri, ok) if not f)
     return None
-
-
-def wrap_np(a):
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
