@@ -184,7 +184,7 @@ def _path_for(project, args):
             return None, "\n".join(str(i) for i in e.issues)
     if project.path is not None and len(project.path.configurations) >= 2:
         return project.path, None
-    from ..planning import DEFAULT_PLANNER, PlanningProblem, plan
+    from ..planning import DEFAULT_PLANNER, PlanningProblem, optimise, plan
 
     problem = PlanningProblem.from_project(project, seed=args.seed)
     try:
@@ -195,9 +195,8 @@ def _path_for(project, args):
         return None, f"{args.project}: the project has no path and planning found none ({result.stop_reason})"
     path = result.path
     try:
-        from ..planning import optimise
         path = optimise(problem, path, seed=args.seed).path
-    except Exception:
+    except Exception:  # a bug in the optimisation: the planner's valid path is still a path
         pass
     return path, None
 
