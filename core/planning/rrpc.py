@@ -383,8 +383,8 @@ REFINED = (8, 4, 2)
 
 #: an extension for turn-limited robots (``rrpc(..., **TURN_AWARE)``): the thesis's run, then three
 #: more runs that each add three rounds of MERGE_PASS + SECOND_PASS, then FEWEST (segments cut in
-#: three) on the winner and on the raw path, then on the best with sideways candidates; the
-#: fewest configurations win (``bench/bench_rrpc.py``)
+#: three) on the winner and on the raw path, then on the better with sideways candidates, and the
+#: same from the thesis's run; the fewest configurations win (``bench/bench_rrpc.py``)
 TURN_AWARE = {"merge_rounds": 3, "restarts": 3, "fewest": 3}
 #: FEWEST's last call: candidates also moved sideways by these shares of the footprint's radius,
 #: shortcuts over at most ``FEWEST_REACH`` segments (``bench/bench_rrpc.py`` chose them)
@@ -428,6 +428,32 @@ def _fewer(F, P) -> bool:
     return cf < cp or (cf == cp and lf < lp - 1e-12)
 
 
+def _fewest_chain(best: list, first: list, raw: list, validator, max_turn: float, stop, pieces: int) -> list:
+    """FEWEST after the runs: from the best run's path and (when it differs) the thesis's run's,
+    each: FEWEST on it, on the raw path, then with sideways candidates on the better; the best
+    of all wins (``_fewer``), so it is never worse than any start, nor than FEWEST_ONLY's chain."""
+    offsets = tuple(f * validator.radius for f in FEWEST_OFFSETS)
+    cache: dict[int, object] = {}
+
+    def better(P, F):
+        if F is not None and _fewer(F, P) and validator.path_valid(F):
+            return [tuple(map(float, q)) for q in F]
+        return P
+
+    def chain(P):
+        for src in (P, raw):
+            if id(src) not in cache:
+                cache[id(src)] = fewest_turns(src, validator, max_turn, stop, pieces=pieces)
+            P = better(P, cache[id(src)])
+        return better(P, fewest_turns(P, validator, max_turn, stop, pieces=pieces, offsets=offsets,
+                                      reach=FEWEST_REACH))
+
+    out = chain(best)
+    if first is not None and first is not best and not stop.is_set():
+        out = better(out, np.asarray(chain(first)))
+    return out
+
+
 def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, validator=None,
          second_passes: int = 1, parts: int = 2, schedule: tuple[int, ...] | None = None,
          merge_rounds: int = 0, restarts: int = 1, fewest: int = 0, abort=None, deadline: float | None = None,
@@ -445,8 +471,9 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     raw path with one random stream; the result with the fewest configurations (then the shortest)
     wins, so it is never worse than the first.  ``fewest`` > 1 (turn-limited robots): then FEWEST
     (``core.planning.shorten.fewest_turns``, segments cut into ``fewest`` parts) on the winner, on
-    the raw path, then on the best of them with candidates moved sideways (``FEWEST_OFFSETS``);
-    again the fewest configurations (then the shortest) win.  ``abort`` (a ``threading.Event``) and
+    the raw path, then on the better with candidates moved sideways (``FEWEST_OFFSETS``), and the
+    same from the first run's path (``_fewest_chain``); again the fewest configurations (then the
+    shortest) win.  ``abort`` (a ``threading.Event``) and
     ``deadline`` (a ``time.perf_counter()`` value) end the passes early; every intermediate path
     is valid, so the result still is.  ``validator`` (a ``MotionValidator``; ``checker`` is its
     older name) is reused when given.
@@ -466,22 +493,18 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     ks = tuple(schedule) if schedule is not None else (parts,) * max(0, int(second_passes))
     merges = int(merge_rounds) if remover.diff else 0
     runs = [0] * (int(restarts) > 1 and merges > 0) + [merges] * max(1, int(restarts))
-    best = None
+    best = first = None
     for m in runs:
         if best is not None and abort.is_set():
             break
         P = _one_run(list(P0), e_max, rng, remover, ks, m)
+        first = P if first is None else first
         if best is None or (_fewer(P, best) if remover.diff and merges else
                             len(P) < len(best) or (len(P) == len(best) and path_length(P) < path_length(best))):
             best = P
     P = best
     if remover.diff and int(fewest) > 1 and not abort.is_set():
-        offsets = tuple(f * validator.radius for f in FEWEST_OFFSETS)
-        for src, offs, reach in ((P, (), None), (P0, (), None), (None, offsets, FEWEST_REACH)):
-            F = fewest_turns(P if src is None else src, validator, remover.max_turn, abort, pieces=int(fewest),
-                             offsets=offs, reach=reach)
-            if F is not None and _fewer(F, P) and validator.path_valid(F):
-                P = [tuple(map(float, q)) for q in F]
+        P = _fewest_chain(best, first, P0, validator, remover.max_turn, abort, int(fewest))
     if remover.diff:  # the arrival headings of the configurations that stayed
         for i in range(1, len(P) - 1):
             a, b = P[i - 1], P[i]
