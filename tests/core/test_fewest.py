@@ -12,7 +12,7 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from core.planning import MERGE_ONLY, TURN_AWARE, PlanningProblem, plan, rrpc
+from core.planning import FEWEST_ONLY, MERGE_ONLY, TURN_AWARE, PlanningProblem, plan, rrpc
 from core.planning.base import Stop
 from core.planning.shorten import MIN_SEGMENT, fewest_turns
 from core.planning.space import problem_validator
@@ -109,10 +109,13 @@ def test_turn_aware_is_valid_never_worse_than_the_merges_and_leaves_no_short_seg
         v = problem_validator(pr)
         thesis = rrpc(pr, P, seed=seed, validator=v)
         merge = rrpc(pr, P, seed=seed, validator=v, **MERGE_ONLY)
+        fewest = rrpc(pr, P, seed=seed, validator=v, **FEWEST_ONLY)
         turn = rrpc(pr, P, seed=seed, validator=v, **TURN_AWARE)
         out = turn.path.as_array()
         assert_valid(pr, v, out, P)
+        assert_valid(pr, v, fewest.path.as_array(), P)
         assert turn.count <= merge.count <= thesis.count + 1.5 * shorts(thesis.path.as_array())
+        assert turn.count <= fewest.count  # its chain from the thesis's run is FEWEST_ONLY's
         assert shorts(out) <= shorts(P)  # no segment under 1 cm that the raw path did not have
         again = rrpc(pr, P, seed=seed, validator=v, **TURN_AWARE)
         assert np.array_equal(again.path.as_array(), out)  # same seed, same result
