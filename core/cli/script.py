@@ -237,25 +237,19 @@ def _path_for(project, args):
             return None, "\n".join(clean(i) for i in e.issues)
     if project.path is not None and len(project.path.configurations) >= 2:
         return project.path, None
-    try:
-        from ..planning import PLANNERS, plan
-        from ..planning.base import PlanningProblem
-    except ImportError:
-        return None, _at(args.project, None, "the project has no path: plan one first "
-                                             "(mrs plan PROJECT --out PATH.xml) and give --path")
+    from ..planning import DEFAULT_PLANNER, PlanningProblem, optimise, plan
+
     problem = PlanningProblem.from_project(project, seed=args.seed)
-    planner = "rrt-connect" if "rrt-connect" in PLANNERS else "rrt"
     try:
-        result = plan(problem, planner)
+        result = plan(problem, DEFAULT_PLANNER)
     except Exception as e:  # a planner bug must not become a traceback here
         return None, _at(args.project, None, f"the project has no path and planning failed: {e}")
     if not result.found:
         return None, _at(args.project, None, f"the project has no path and planning found none ({result.stop_reason})")
     path = result.path
     try:
-        from ..planning import optimise
         path = optimise(problem, path, seed=args.seed).path
-    except Exception:
+    except Exception:  # a bug in the optimisation: the planner's valid path is still a path
         pass
     return path, None
 

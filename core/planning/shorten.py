@@ -18,6 +18,10 @@ inner configuration's theta moves towards the value between its neighbours' (int
 distance along the path), where that lowers the total turning and both motions stay free -- a
 tree that turned in place to pass a door and drove on turned keeps the turn only where it is
 needed.  Every accepted change passes the exact continuous check, so the path stays valid.
+
+For a turn-limited (differential) robot, ``fewest_turns`` (FEWEST, part of the turn-aware RRPC,
+``core.planning.rrpc.TURN_AWARE``) finds the fewest configurations by dynamic programming over
+rotate-translate shortcuts between the path's (cut and sideways-moved) configurations.
 """
 from __future__ import annotations
 
@@ -25,7 +29,7 @@ import math
 
 import numpy as np
 
-from .validity import path_length
+from .validity import path_length, wrap
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 
@@ -207,3 +211,169 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
         if turning(T) < turning(best):
             best = T
     return best
+
+
+# --------------------------------------------------------------------------- turn-limited robots
+
+#: segments shorter than this (metres) a differential drive cannot execute meaningfully;
+#: ``fewest_turns`` keeps one only where no path without it exists among its candidates
+MIN_SEGMENT = 0.01
+
+
+def _subdivide(P: np.ndarray, pieces: int) -> np.ndarray:
+    """Every segment of the differential path ``P`` cut into ``pieces`` equal parts, none shorter
+    than ``MIN_SEGMENT`` (a part of a straight drive is a straight drive: the path stays the same
+    set of motions); inner configurations repeating the previous position are dropped first."""
+    keep = [P[0]]
+    for q in P[1:-1]:
+        if math.hypot(q[0] - keep[-1][0], q[1] - keep[-1][1]) > 1e-12:
+            keep.append(q)
+    keep.append(P[-1])
+    out = [keep[0]]
+    for a, b in zip(keep[:-1], keep[1:]):
+        m = max(1, min(pieces, int(math.hypot(b[0] - a[0], b[1] - a[1]) / MIN_SEGMENT)))
+        for k in range(1, m):
+            t = k / m
+            out.append((a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, 0.0))
+        out.append(b)
+    return np.asarray(out, dtype=float)
+
+
+def _with_offsets(Q: np.ndarray, offsets) -> tuple[np.ndarray, np.ndarray]:
+    """The candidates: ``Q``'s configurations and, for each inner one, copies moved sideways by
+    each of ``offsets`` (metres, both sides, across the bisector of its two segments); ``order``
+    is the index in ``Q`` each comes from (a path visits candidates in increasing order)."""
+    pts, order = [Q[0]], [0]
+    for k in range(1, len(Q) - 1):
+        pts.append(Q[k])
+        order.append(k)
+        d = Q[k + 1, :2] - Q[k - 1, :2]
+        nd = math.hypot(d[0], d[1])
+        if nd <= 1e-12:
+            continue
+        nrm = np.array([-d[1], d[0]]) / nd
+        for o in offsets:
+            for sgn in (1.0, -1.0):
+                pts.append(np.array([Q[k, 0] + sgn * o * nrm[0], Q[k, 1] + sgn * o * nrm[1], 0.0]))
+                order.append(k)
+    pts.append(Q[-1])
+    order.append(len(Q) - 1)
+    return np.asarray(pts, dtype=float), np.asarray(order)
+
+
+def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offsets=(), reach: int | None = None,
+                 max_nodes: int = 100, max_repairs: int = 200):
+    """FEWEST, for a turn-limited (differential) robot: the path with the fewest configurations
+    (then the shortest) among the candidates' paths -- the configurations of ``P`` with each
+    segment cut into ``pieces`` (none under ``MIN_SEGMENT``), and with ``offsets`` also copies of
+    each inner one moved sideways by those distances -- visited in ``P``'s order.  Each motion of a
+    differential robot is rotate - translate (- rotate at the goal).
+
+    Dynamic programming over the segments (i, j) of the candidates: a shortcut i -> j (over at
+    most ``reach`` of the input's segments, if given) is allowed when its straight drive is free
+    (exact check, all candidate drives in one batch) and not shorter than ``MIN_SEGMENT`` (except
+    the segments the input already has, each of which counts as one and a half configurations
+    more, so that it stays only where nothing else is found); a turn at j from (i, j) to (j, k)
+    when it is within ``max_turn``; the start's turn is limited too, the goal's final turn is
+    exempt but must be free.  The turns in place of the best path are checked afterwards (lazily,
+    as LazyPRM checks edges); a colliding one is forbidden and the search runs again, at most
+    ``max_repairs`` times.  Returns the new (N, 3) path (inner thetas the arrival headings), or
+    None when no path was found, the stop came, or there would be more than ``max_nodes``
+    candidates before the copies (``pieces`` is lowered first).  The caller compares the result
+    with what it has (it may have more configurations when the input had short segments)."""
+    P = np.asarray(P, dtype=float)
+    if len(P) < 3 or stop.is_set():
+        return None
+    while pieces > 1 and (len(P) - 1) * pieces + 1 > max_nodes:
+        pieces -= 1
+    Q = _subdivide(P, pieces)
+    if len(Q) > max_nodes:
+        return None
+    Q, order = _with_offsets(Q, offsets)
+    n = len(Q)
+    xy = Q[:, :2]
+    D = xy[None, :, :] - xy[:, None, :]  # D[i, j] = q_j - q_i
+    L = np.hypot(D[..., 0], D[..., 1])
+    H = np.arctan2(D[..., 1], D[..., 0])  # H[i, j]: the heading driving i -> j
+    iu, ju = np.triu_indices(n, 1)
+    base = np.flatnonzero(np.r_[True, order[1:] != order[:-1]])  # the input's own (first of each order)
+    orig = np.zeros((n, n), dtype=bool)  # segments of the (subdivided) input path
+    orig[base[:-1], base[1:]] = True
+    cand = (order[iu] < order[ju]) & (L[iu, ju] > 1e-12) & ((L[iu, ju] >= MIN_SEGMENT) | orig[iu, ju])
+    if reach is not None:  # shortcuts over at most ``reach`` of the input's segments
+        cand &= order[ju] - order[iu] <= reach * pieces
+    iu, ju = iu[cand], ju[cand]
+    h = H[iu, ju]
+    A = np.stack([xy[iu, 0], xy[iu, 1], h], 1)
+    B = np.stack([xy[ju, 0], xy[ju, 1], h], 1)
+    E = np.zeros((n, n), dtype=bool)
+    E[iu, ju] = validator.motions_free(A, B)
+    if stop.is_set():
+        return None
+    lim = max_turn + 1e-9
+    th0, thg = float(Q[0, 2]), float(Q[-1, 2])
+    # the start's turn (limited, free) and the goal's final turn (exempt, free), checked at once
+    ks = np.flatnonzero(E[0])
+    t_start = np.asarray(wrap(H[0, ks] - th0))
+    ks = ks[np.abs(t_start) <= lim]
+    t_start = np.asarray(wrap(H[0, ks] - th0))
+    is_ = np.flatnonzero(E[:, n - 1])
+    t_goal = np.asarray(wrap(thg - H[is_, n - 1]))
+    A = np.concatenate([np.stack([np.full(len(ks), Q[0, 0]), np.full(len(ks), Q[0, 1]), np.full(len(ks), th0)], 1),
+                        np.stack([np.full(len(is_), Q[-1, 0]), np.full(len(is_), Q[-1, 1]), H[is_, n - 1]], 1)])
+    B = A.copy()
+    B[:len(ks), 2] += t_start
+    B[len(ks):, 2] += t_goal
+    free = validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
+    start_ok = np.zeros(n, dtype=bool)
+    start_ok[ks[free[:len(ks)]]] = True
+    goal_ok = np.zeros(n, dtype=bool)
+    goal_ok[is_[free[len(ks):]]] = True
+    big = 1.0 + 2.0 * float(L[E].sum())  # one more configuration outweighs any length
+    W = big + L + np.where(L < MIN_SEGMENT, 1.5 * big, 0.0)  # the cost of a segment
+    bad: set[tuple[int, int, int]] = set()
+    for _ in range(max_repairs):
+        if stop.is_set():
+            return None
+        C = np.full((n, n), np.inf)
+        par = np.full((n, n), -1, dtype=np.int64)
+        C[0, start_ok] = big + W[0, start_ok]
+        for j in range(1, n - 1):
+            ins = np.flatnonzero(np.isfinite(C[:, j]))
+            outs = np.flatnonzero(E[j])
+            if len(ins) == 0 or len(outs) == 0:
+                continue
+            T = np.abs(wrap(H[j, outs][None, :] - H[ins, j][:, None])) <= lim
+            for (i, jj, k) in bad:
+                if jj == j:
+                    T[ins == i, outs == k] = False
+            cost = np.where(T, C[ins, j][:, None] + W[j, outs][None, :], np.inf)
+            best = np.argmin(cost, axis=0)
+            val = cost[best, np.arange(len(outs))]
+            better = val < C[j, outs]
+            C[j, outs[better]] = val[better]
+            par[j, outs[better]] = ins[best[better]]
+        last = np.where(goal_ok, C[:, n - 1], np.inf)
+        i = int(np.argmin(last))
+        if not np.isfinite(last[i]):
+            return None
+        seq = [n - 1, i]
+        while seq[-1] != 0:
+            j = seq[-1]
+            seq.append(int(par[j, seq[-2]]))
+        seq.reverse()
+        # the turns in place at the inner configurations: free?
+        tri = [(seq[m - 1], seq[m], seq[m + 1]) for m in range(1, len(seq) - 1)]
+        if tri:
+            A = np.array([(xy[j, 0], xy[j, 1], H[i, j]) for i, j, k in tri])
+            B = np.array([(xy[j, 0], xy[j, 1], H[i, j] + float(wrap(H[j, k] - H[i, j]))) for i, j, k in tri])
+            ok = validator.motions_free(A, B)
+        else:
+            ok = np.ones(0, dtype=bool)
+        if ok.all():
+            out = Q[seq].copy()
+            for m in range(1, len(seq) - 1):
+                out[m, 2] = H[seq[m - 1], seq[m]]
+            return out
+        bad.update(t for t, f in zip(tri, ok) if not f)
+    return None
