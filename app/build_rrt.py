@@ -7,18 +7,17 @@ and the optimised path over the raw one, with configuration counts and the RRPC 
 (thesis figures 27 and 28).  Right: the numeric table of the path; selecting a row shows the
 robot's footprint at that configuration.  Bottom: the SimulationControl.
 
-Planning and RRPC run in worker threads (:mod:`app.rrt_worker`).  The planner's progress
-callback only stores new edges in a locked buffer; a GUI ``QTimer`` (30 Hz) drains it into one
-pyqtgraph item per tree and polls for the end of the job.
+The window is a view: what runs, on which backend, and what the status line says is decided
+by a Qt-free :class:`core.plan_control.PlanController` (jobs in :mod:`core.plan_jobs`).  The
+planner's progress callback only stores new edges in a locked buffer; a GUI ``QTimer`` (40 Hz)
+drains it into one pyqtgraph item per tree and polls the controller for the end of the job.
 """
 from __future__ import annotations
 
 import copy
-import inspect
 import math
 import os
 import time
-from typing import Any, Callable
 
 from PySide6.QtCore import QItemSelectionModel, Qt, QTimer, Signal
 from PySide6.QtGui import QCloseEvent, QKeySequence, QShortcut
@@ -49,49 +48,18 @@ from PySide6.QtWidgets import (
 from core.collision import ConfigurationChecker
 from core.engine import MobileRobotEngine
 from core.model import Path, Pose
-from core.planning.base import DEFAULT_PLANNER, PlanningProblem, PlanResult
+from core.plan_control import CLOSE_JOIN_TIMEOUT, PLAN, PlanController, reduction_percent
+from core.planning import DEFAULT_PLANNER, PLANNERS, PlanningProblem, PlanResult
 from core.project import atomic_write, path_to_xml
 from core.sensing import RangeSensor, SegmentWorld
 
 from .bridge import bridge_for
 from .rrt_plot import WorldPlot
-from .rrt_worker import EdgeBuffer, Job, PlannerProcess
+from .simulation_control import SimulationControl
 from .window_state import fit_to_screen, restore_state, save_state, settings_for
 
 REFRESH_HZ = 40  # GUI refreshes of the growing tree per second (at most)
-REPORT_INTERVAL = 0.02  # seconds between the planner's progress reports
-CLOSE_JOIN_TIMEOUT = 2.0
 INVALID_STYLE = "QDoubleSpinBox { background: #ffd6d6; color: #a00000; }"
-
-
-def _load_planning() -> tuple[Callable | None, Callable | None, tuple[str, ...], str]:
-    """``core.planning``'s plan, rrpc and PLANNERS, or a message when it is not available."""
-    try:
-        from core import planning
-    except Exception as e:  # pragma: no cover - only while the package is missing / broken
-        return None, None, ("rrt",), f"the planner is not available ({e})"
-    plan = getattr(planning, "plan", None)
-    rrpc = getattr(planning, "optimise", None) or getattr(planning, "rrpc", None)
-    names = tuple(getattr(planning, "PLANNERS", ("rrt",)))
-    if plan is None:
-        return None, rrpc, names or ("rrt",), "the planner is not available (core.planning has no plan())"
-    return plan, rrpc, names or ("rrt",), ""
-
-
-def _accepts(fn: Callable, name: str) -> bool:
-    try:
-        params = inspect.signature(fn).parameters
-    except (TypeError, ValueError):
-        return False
-    return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
-
-
-def _new_simulation_control(parent: QWidget):
-    try:
-        from .simulation_control import SimulationControl
-    except ImportError:
-        return None
-    return SimulationControl(parent)
 
 
 class PoseEditor(QGroupBox):
@@ -152,12 +120,14 @@ class PoseEditor(QGroupBox):
 class BuildRRTWindow(QMainWindow):
     """Plan a path for the engine's robot in the engine's world, optimise it and save it.
 
+    The jobs are run by ``self.controller`` (:class:`core.plan_control.PlanController`).
     ``backend``: ``"process"`` (default) runs ``core.planning`` in one long-lived child process
     so that the planner never competes with the GUI for the GIL; ``"thread"`` runs
     ``plan_fn`` / ``rrpc_fn`` in a thread of this process (used when they are replaced, e.g. in
     tests, and as the fall-back when no process can be started).
     """
 
+    #: the backend a new window starts with (``controller.backend`` is the one in use)
     backend = "process"
 
     #: emitted on the GUI thread when a plan ends (the PlanResult, or None on an error)
@@ -174,39 +144,23 @@ class BuildRRTWindow(QMainWindow):
         self.settings = settings_for(parent)
         fit_to_screen(self, 1360, 740)
         self.engine = engine
-        self.plan_fn, self.rrpc_fn, self.planners, self._planning_problem_text = _load_planning()
+        self.planners = PLANNERS
+        self.controller = PlanController(self.backend)
+        self.controller.status_listeners.append(self._show_status)
 
-        self.plan_result: PlanResult | None = None
-        self.rrpc_result: Any = None
-        self._job: Job | None = None
-        self._job_kind = ""
-        self._buffer: EdgeBuffer | None = None
         self._sim = None
-        self._abort_clicked_at: float | None = None
-        self.last_abort_latency: float | None = None  # seconds from the Abort click to the end
-        self._process: PlannerProcess | None = None
         self._title_at = 0.0
-        self._real_plan_fn = self.plan_fn
-        self._real_rrpc_fn = self.rrpc_fn
 
         self._build_ui()
-        self.sim_control = sim_control
-        self._own_sim_control = False
-        if self.sim_control is None:
-            self.sim_control = _new_simulation_control(self)
-            self._own_sim_control = self.sim_control is not None
-        if self.sim_control is not None:
-            self.sim_control.frameChanged.connect(self._on_frame)
-            self.sim_control.poseChanged.connect(self._on_pose)
-            if self._own_sim_control:
-                self._sim_box.layout().addWidget(self.sim_control)
-            else:
-                note = QLabel("Simulate plays on the main window's simulation control (3D view and here).")
-                note.setStyleSheet("color: #555;")
-                self._sim_box.layout().addWidget(note)
+        self._own_sim_control = sim_control is None
+        self.sim_control = SimulationControl(self) if sim_control is None else sim_control
+        self.sim_control.frameChanged.connect(self._on_frame)
+        self.sim_control.poseChanged.connect(self._on_pose)
+        if self._own_sim_control:
+            self._sim_box.layout().addWidget(self.sim_control)
         else:
-            note = QLabel("Simulation control not available.")
-            note.setStyleSheet("color: #777;")
+            note = QLabel("Simulate plays on the main window's simulation control (3D view and here).")
+            note.setStyleSheet("color: #555;")
             self._sim_box.layout().addWidget(note)
 
         self._timer = QTimer(self)
@@ -217,22 +171,17 @@ class BuildRRTWindow(QMainWindow):
         self._bridge.changed.connect(self._on_engine_event)
         self._load_from_engine()
         restore_state(self, "build_rrt", self.settings)
-        if self.backend == "process" and self.plan_fn is not None:
-            self._planner_process()  # start it now: its imports are done before the first click
+        self.controller.ensure_process()  # start it now: its imports are done before the first click
 
-    def _planner_process(self) -> PlannerProcess | None:
-        """The child process for the process backend (started on first use, restarted if it died)."""
-        if self._process is None or not self._process.alive:
-            try:
-                self._process = PlannerProcess()
-            except (OSError, ValueError) as e:  # no processes here: use a thread
-                self._status(f"Planning in a thread (no worker process: {e}).")
-                self.backend = "thread"
-                self._process = None
-        return self._process
-
-    def _uses_process(self, fn, real) -> bool:
-        return self.backend == "process" and fn is not None and fn is real
+    # the controller's state, as the window's (tests and benchmarks read these)
+    plan_fn = property(lambda self: self.controller.plan_fn,
+                       lambda self, fn: setattr(self.controller, "plan_fn", fn))
+    rrpc_fn = property(lambda self: self.controller.rrpc_fn,
+                       lambda self, fn: setattr(self.controller, "rrpc_fn", fn))
+    plan_result = property(lambda self: self.controller.plan_result)
+    rrpc_result = property(lambda self: self.controller.rrpc_result)
+    last_abort_latency = property(lambda self: self.controller.last_abort_latency,
+                                  doc="seconds from the Abort click to the end of the job")
 
     # ================================================================== UI
     def _build_ui(self) -> None:
@@ -396,23 +345,11 @@ class BuildRRTWindow(QMainWindow):
         self.message.connect(status_bar.showMessage)
 
     # ================================================================== model
-    def _discard_job(self) -> bool:
-        """Abort the running job and forget it (its result must not land in a new project);
-        True when there was one."""
-        job = self._job
-        if job is None:
-            return False
-        job.abort()
-        self._job = None
-        self._buffer = None
-        self._timer.stop()
-        self._abort_clicked_at = None
-        return True
-
     def _load_from_engine(self) -> None:
         """(Re)load the world, robot, start and goal from the engine; drop old results."""
-        kind = self._job_kind
-        discarded = self._discard_job()
+        self._timer.stop()
+        self.controller.discard()  # its result must not land in the new project (says so)
+        self.controller.forget_results()
         self.path_choice.setCurrentIndex(0)
         robot = self.engine.robot
         self.start_editor.set_pose(robot.start)
@@ -427,11 +364,6 @@ class BuildRRTWindow(QMainWindow):
                 p.set_raw_path(self._stored_path)
             self._fill_table()
         self._validate_endpoints()
-        if self._planning_problem_text:
-            self._status(self._planning_problem_text, error=True)
-        elif discarded:
-            what = "Planning" if kind == "plan" else "Optimisation"
-            self._status(f"{what} stopped: another project was opened.")
 
     _stored_path: Path | None = None
 
@@ -505,7 +437,7 @@ class BuildRRTWindow(QMainWindow):
     @property
     def busy(self) -> bool:
         """True from the start of a job until the GUI has taken its result."""
-        return self._job is not None
+        return self.controller.busy
 
     @property
     def raw_path(self) -> Path | None:
@@ -528,22 +460,20 @@ class BuildRRTWindow(QMainWindow):
         busy = self.busy
         valid = self.start_editor.valid and self.goal_editor.valid
         has_path = self.path is not None and bool(self.path.configurations)
-        self.generate_button.setEnabled(not busy and valid and self.plan_fn is not None)
-        # RRPC in a thread cannot be stopped (it has no abort flag); in the process it can
-        self.abort_button.setEnabled(busy and not (self._job_kind == "rrpc" and isinstance(self._job, Job)))
-        self.optimise_button.setEnabled(not busy and self.raw_path is not None and self.rrpc_fn is not None)
+        self.generate_button.setEnabled(not busy and valid)
+        self.abort_button.setEnabled(self.controller.can_abort)
+        self.optimise_button.setEnabled(not busy and self.raw_path is not None)
         self.save_button.setEnabled(not busy and has_path)
         self.export_button.setEnabled(not busy and has_path)
-        self.simulate_button.setEnabled(not busy and has_path and self.sim_control_available)
+        self.simulate_button.setEnabled(not busy and has_path)
         for w in (self.start_editor, self.goal_editor, self.planner_combo, self.step_spin, self.bias_spin,
                   self.iter_spin, self.time_spin, self.seed_spin, self.emax_spin):
             w.setEnabled(not busy)
         for p in self.plots:
             p.poses_editable = not busy
 
-    @property
-    def sim_control_available(self) -> bool:
-        return getattr(self, "sim_control", None) is not None
+    def _show_status(self, text: str, error: bool) -> None:
+        self._status(text, error=error)
 
     def _status(self, text: str, *, error: bool = False) -> None:
         self.status_label.setStyleSheet("color: #b00000;" if error else "color: #222;")
@@ -560,11 +490,8 @@ class BuildRRTWindow(QMainWindow):
 
     # ================================================================== generate / abort
     def generate(self) -> bool:
-        """Start planning in a worker thread; False (with a message) when it cannot start."""
+        """Start planning off the GUI thread; False (with a message) when it cannot start."""
         if self.busy:
-            return False
-        if self.plan_fn is None:
-            self._status(self._planning_problem_text or "no planner available", error=True)
             return False
         if not self._validate_endpoints():
             self._status("Fix the start / goal configuration first.", error=True)
@@ -573,83 +500,59 @@ class BuildRRTWindow(QMainWindow):
         planner = self.planner_combo.currentText()
         self._stop_simulation()
         self._stored_path = None
+        self.controller.forget_results()
         self._set_plan_result(None)
         self._set_rrpc_result(None)
         self.path_choice.setCurrentIndex(0)  # a new tree grows: there is no optimised path
         for p in self.plots:
             p.hide_robot()
-        buffer = EdgeBuffer()
-        plan_fn = self.plan_fn
-
-        self._buffer = buffer
-        self._abort_clicked_at = None
-        proc = self._planner_process() if self._uses_process(plan_fn, self._real_plan_fn) else None
-        if proc is not None:
-            job = proc.submit("plan", (problem, planner, REPORT_INTERVAL), buffer)
-        else:
-            kwargs = {"report_interval": REPORT_INTERVAL} if _accepts(plan_fn, "report_interval") else {}
-
-            def work(abort):
-                return plan_fn(problem, planner, progress=buffer.progress_callback, abort=abort, **kwargs)
-
-            job = Job(work, "plan")
-        self._start_job(job, "plan")
-        self._status(f"Planning with {planner} (seed {problem.seed})…")
+        if not self.controller.start_plan(problem, planner):
+            return False
+        self._started()
         return True
 
     def abort(self) -> None:
         """Ask the running planner / optimiser to stop (it ends within one iteration)."""
-        if self._job is not None and not self._job.done.is_set():
-            self._abort_clicked_at = time.monotonic()
-            self._job.abort()
-            self._status("Aborting…")
+        self.controller.abort()
 
-    def _start_job(self, job, kind: str) -> None:
-        self._job = job
-        self._job_kind = kind
-        if isinstance(job, Job):
-            job.start()
+    def _started(self) -> None:
         self._timer.start()
         self._update_buttons()
 
     def _poll(self) -> None:
         """GUI timer: move new edges into the picture and notice the end of the job."""
-        job = self._job
-        if self._buffer is not None:
-            self._drain()
-        if job is None:
+        ctl = self.controller
+        buffer = ctl.buffer
+        if buffer is not None:
+            self._drain(buffer)
+        if not ctl.busy:
             self._timer.stop()
             return
-        if not job.done.is_set():
+        finished = ctl.poll()
+        if finished is None:
             now = time.monotonic()
-            if self._job_kind == "plan" and self._buffer is not None and now - self._title_at > 0.25:
+            if ctl.kind == PLAN and buffer is not None and now - self._title_at > 0.25:
                 self._title_at = now  # a title change re-lays out the plot: at most 4 per second
-                b = self._buffer
-                self.tree_plot.setTitle(f"RRT: {self.tree_plot.edge_count()} edges, {b.iterations} iterations, "
-                                        f"{b.elapsed:.1f} s", color="#222", size="10pt")
+                self.tree_plot.setTitle(f"RRT: {self.tree_plot.edge_count()} edges, {buffer.iterations} iterations, "
+                                        f"{buffer.elapsed:.1f} s", color="#222", size="10pt")
             return
         self._timer.stop()
-        self._job = None
-        if self._abort_clicked_at is not None:
-            self.last_abort_latency = time.monotonic() - self._abort_clicked_at
-            self._abort_clicked_at = None
-        if self._job_kind == "plan":
-            self._plan_done(job)
+        if finished.kind == PLAN:
+            if buffer is not None:
+                self._drain(buffer)  # the last reports
+            self._plan_done(finished.result)
         else:
-            self._rrpc_done(job)
+            self._rrpc_done(finished.result)
 
-    def _drain(self) -> None:
-        for tree, edges in self._buffer.drain().items():
+    def _drain(self, buffer) -> None:
+        for tree, edges in buffer.drain().items():
             self.tree_plot.trees[min(tree, 1)].append_edges(edges)
 
-    def _plan_done(self, job: Job) -> None:
-        self._buffer = None
-        if job.error is not None:
-            self._status(f"Planning failed: {job.error_text}", error=True)
+    def _plan_done(self, result: PlanResult | None) -> None:
+        if result is None:  # failed: the controller said why
             self._update_buttons()
             self.planFinished.emit(None)
             return
-        result: PlanResult = job.result
         if result.edges is not None and len(result.edges) != self.tree_plot.edge_count():
             # the exact final tree (when the reports missed some edges, e.g. the last ones);
             # PlanResult.edges does not say which tree an edge is in, so it is drawn as one
@@ -659,20 +562,11 @@ class BuildRRTWindow(QMainWindow):
         self._set_rrpc_result(None)
         if result.found:
             self.path_choice.setCurrentIndex(0)
-            self._status(f"Path found by {result.planner}: {len(result.path)} configurations, "
-                         f"length {result.path.length():.2f} m, {result.iterations} iterations, "
-                         f"{result.plan_time:.2f} s.")
-        else:
-            why = {"aborted": "aborted", "timeout": "time limit reached",
-                   "max-iterations": "maximum iterations reached"}.get(result.stop_reason, result.stop_reason)
-            self._status(f"No path: {why} after {result.iterations} iterations "
-                         f"({result.tree_size} configurations, {result.plan_time:.2f} s).",
-                         error=result.stop_reason != "aborted")
         self._update_buttons()
         self.planFinished.emit(result)
 
     def _set_plan_result(self, result: PlanResult | None) -> None:
-        self.plan_result = result
+        """Draw the controller's plan result (None: none)."""
         if result is None:
             self.tree_plot.clear_tree()
         path = self.raw_path
@@ -690,46 +584,24 @@ class BuildRRTWindow(QMainWindow):
 
     # ================================================================== optimise
     def optimise(self) -> bool:
-        """Run RRPC on the raw path in a worker thread."""
+        """Run RRPC on the raw path off the GUI thread."""
         raw = self.raw_path
-        if self.busy or raw is None or self.rrpc_fn is None:
+        if self.busy or raw is None:
             return False
-        problem = self.problem()
-        e_max = self.emax_spin.value()
-        seed = self.seed_spin.value()
-        rrpc_fn = self.rrpc_fn
-
-        self._buffer = None
-        proc = self._planner_process() if self._uses_process(rrpc_fn, self._real_rrpc_fn) else None
-        if proc is not None:
-            job = proc.submit("rrpc", (problem, raw, e_max, seed))
-        else:
-            def work(abort):
-                return rrpc_fn(problem, raw, e_max=e_max, seed=seed)
-
-            job = Job(work, "rrpc")
-        self._start_job(job, "rrpc")
-        self._status(f"Optimising with RRPC (E_max {e_max})…")
+        if not self.controller.start_optimise(self.problem(), raw, self.emax_spin.value(), self.seed_spin.value()):
+            return False
+        self._started()
         return True
 
-    def _rrpc_done(self, job: Job) -> None:
-        if getattr(job, "aborted", False) and job.error is not None:
-            self._status("Optimisation aborted.")
+    def _rrpc_done(self, result) -> None:
+        if result is None:  # aborted or failed: the controller said so
             self._update_buttons()
             self.optimiseFinished.emit(None)
             return
-        if job.error is not None:
-            self._status(f"Optimisation failed: {job.error_text}", error=True)
-            self._update_buttons()
-            self.optimiseFinished.emit(None)
-            return
-        self._set_rrpc_result(job.result)
-        r = job.result
+        self._set_rrpc_result(result)
         self.path_choice.setCurrentIndex(1)
-        self._status(f"RRPC: {r.raw_count} → {r.count} configurations ({self.reduction_percent():.0f} % fewer), "
-                     f"length {r.raw_length:.2f} → {r.length:.2f} m, {r.time:.2f} s.")
         self._update_buttons()
-        self.optimiseFinished.emit(r)
+        self.optimiseFinished.emit(result)
 
     def tree_edges(self):
         """Every edge of the drawn tree(s) as an (n, 2, 2) array."""
@@ -738,13 +610,10 @@ class BuildRRTWindow(QMainWindow):
         return np.concatenate([t.edges() for t in self.tree_plot.trees], axis=0)
 
     def reduction_percent(self) -> float | None:
-        r = self.rrpc_result
-        if r is None or not r.raw_count:
-            return None
-        return 100.0 * (r.raw_count - r.count) / r.raw_count
+        return reduction_percent(self.rrpc_result)
 
     def _set_rrpc_result(self, result) -> None:
-        self.rrpc_result = result
+        """Draw the controller's RRPC result (None: none)."""
         self.opt_plot.set_optimised_path(result.path if result is not None else None)
         raw = self.raw_path
         if result is None:
@@ -816,7 +685,7 @@ class BuildRRTWindow(QMainWindow):
     # ================================================================== simulate
     def simulate(self) -> bool:
         path = self.path
-        if path is None or not path.configurations or self.sim_control is None:
+        if path is None or not path.configurations:
             return False
         from core.simulation import Simulation
 
@@ -835,7 +704,7 @@ class BuildRRTWindow(QMainWindow):
         return True
 
     def _on_frame(self, i: int) -> None:
-        sim = self.sim_control.simulation() if self.sim_control is not None else None
+        sim = self.sim_control.simulation()
         if sim is None or sim is not self._sim:
             return
         frame = sim.frame(i)
@@ -850,13 +719,13 @@ class BuildRRTWindow(QMainWindow):
             self.table.viewport().update()
 
     def _on_pose(self, pose) -> None:
-        sim = self.sim_control.simulation() if self.sim_control is not None else None
+        sim = self.sim_control.simulation()
         if sim is None or sim is not self._sim or pose is None:
             return
         self.show_robot(pose)
 
     def _stop_simulation(self) -> None:
-        if self.sim_control is not None and self._sim is not None and self.sim_control.simulation() is self._sim:
+        if self._sim is not None and self.sim_control.simulation() is self._sim:
             self.sim_control.stop()
             if self._own_sim_control:
                 self.sim_control.set_simulation(None)
@@ -920,18 +789,9 @@ class BuildRRTWindow(QMainWindow):
 
     # ================================================================== closing
     def shutdown(self, timeout: float = CLOSE_JOIN_TIMEOUT) -> bool:
-        """Abort a running job and wait for its thread (bounded); True when it has ended."""
-        job = self._job
+        """Abort a running job and wait for its thread / process (bounded); True when it has ended."""
         self._timer.stop()
-        ok = True
-        if job is not None:
-            job.abort()
-            ok = job.join(timeout)
-            self._job = None
-            self._buffer = None
-        if self._process is not None:
-            ok = self._process.close(timeout) and ok
-            self._process = None
+        ok = self.controller.shutdown(timeout)
         if self._own_sim_control:
             self._stop_simulation()  # a shared control (the main window's) keeps playing in 3D
         return ok

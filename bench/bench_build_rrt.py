@@ -215,7 +215,7 @@ def main(argv=None) -> int:
     busy = probe.summary()
     result = finished[0] if finished else None
 
-    print(f"Build RRT responsiveness ({args.planner}, step {args.step} m, unsolvable room, planner in a {w.backend}, "
+    print(f"Build RRT responsiveness ({args.planner}, step {args.step} m, unsolvable room, planner in a {w.controller.backend}, "
           f"GIL switch interval {sys.getswitchinterval() * 1000:g} ms)")
     print(f"  idle loop                : worst {idle['worst_ms']:.1f} ms, p99 {idle['p99_ms']:.1f} ms, "
           f"median {idle['median_ms']:.2f} ms ({idle['ticks']} ticks)")

@@ -9,7 +9,7 @@ from PySide6.QtCore import QPoint, QPointF, QRect, QRectF, Qt, Signal
 from PySide6.QtGui import QColor, QFont, QPainter, QPen, QTransform
 from PySide6.QtWidgets import QGraphicsView, QWidget
 
-from .document import ROBOT, about, nearest_edge
+from .document import ROBOT, about, frame, nearest_edge
 from .items import HandleItem, PoseMarker, ShapeItem, cosmetic
 
 RULER = 26  # ruler thickness in pixels
@@ -197,9 +197,9 @@ class EditorView(QGraphicsView):
         pts = self.ed.doc.points(target)
         if len(pts) < 2:
             return None
-        inv, _ = self.ed.doc.frame(target).inverted()
+        inv, _ = frame(self.ed.doc, target).inverted()
         local = inv.map(self.mapToScene(pos))
-        scale = math.sqrt(abs(self.ed.doc.frame(target).determinant())) or 1.0
+        scale = math.sqrt(abs(frame(self.ed.doc, target).determinant())) or 1.0
         i, d, foot = nearest_edge(pts, local.x(), local.y())
         if d * scale * self.ppm() <= tol_px:
             return i, foot
@@ -319,7 +319,7 @@ class EditorView(QGraphicsView):
             ed.preview_transform(d.target, d.data["t"])
         elif d.kind == "vertex":
             p = ed.snap(sp)
-            inv, _ = ed.doc.frame(d.target).inverted()
+            inv, _ = frame(ed.doc, d.target).inverted()
             local = inv.map(p)
             pts = list(d.data["points"])
             pts[d.data["index"]] = (local.x(), local.y())

@@ -26,8 +26,8 @@ from core.model import Block, Pose, Wall
 from ..window_state import fit_to_screen, restore_state, save_state, settings_for
 from ..bridge import bridge_for
 from .document import (
-    GOAL, ROBOT, START, AddBlockCommand, AttrCommand, EditorDocument, PointsCommand, PoseCommand,
-    RemoveBlockCommand, transformed,
+    GOAL, ROBOT, START, AddBlockEdit, AttrEdit, EditCommand, EditorDocument, PointsEdit, PoseEdit, RemoveBlockEdit,
+    frame, pose_transform, transformed,
 )
 from .items import (
     SELECT_COLOR, cosmetic, qpolygon,
@@ -259,14 +259,14 @@ class ObjectPanel(QWidget):
             self.ed.refuse(f'Another block is already named "{new}".')
             self.name.setText(obj.name)
             return
-        self.ed.push(AttrCommand(self.ed.doc, obj, "name", obj.name, new, f'Rename "{obj.name}" to "{new}"'))
+        self.ed.push(AttrEdit(self.ed.doc, obj, "name", obj.name, new, f'Rename "{obj.name}" to "{new}"'))
 
     def _height(self) -> None:
         t = self.ed.selected
         if t is None or t in (START, GOAL) or not self._changed(self.height):
             return
         obj = self._obj()
-        self.ed.push(AttrCommand(self.ed.doc, obj, "height", obj.height, self.height.value(),
+        self.ed.push(AttrEdit(self.ed.doc, obj, "height", obj.height, self.height.value(),
                                  f"Set the height of {self.ed.doc.label(t)} to {self.height.value():g} m"))
 
     def _material(self, index: int) -> None:
@@ -275,7 +275,7 @@ class ObjectPanel(QWidget):
             return
         new = self.material.itemData(index)
         if new != t.material:
-            self.ed.push(AttrCommand(self.ed.doc, t, "material", t.material, new,
+            self.ed.push(AttrEdit(self.ed.doc, t, "material", t.material, new,
                                      f"Set the material of {self.ed.doc.label(t)} to {new or 'the default'}"))
 
     def _show_known(self, block: Block | None) -> None:
@@ -289,7 +289,7 @@ class ObjectPanel(QWidget):
         if not isinstance(t, Block) or t.known == checked:
             return
         what = "known to the planner" if checked else "unknown to the planner"
-        self.ed.push(AttrCommand(self.ed.doc, t, "known", t.known, checked, f"Make {self.ed.doc.label(t)} {what}"))
+        self.ed.push(AttrEdit(self.ed.doc, t, "known", t.known, checked, f"Make {self.ed.doc.label(t)} {what}"))
 
     def _position(self) -> None:
         t = self.ed.selected
@@ -451,8 +451,8 @@ class WorldEditor(QMainWindow):
         self.act_names.blockSignals(True)
         self.act_names.setChecked(self.show_names)
         self.act_names.blockSignals(False)
-        self.doc = EditorDocument(engine.project.copy(), self)
-        self.doc.changed.connect(self._doc_changed)
+        self.doc = EditorDocument(engine.project.copy())
+        self.doc.subscribe(self._doc_changed)
         self._base = engine.project
         self._build_scene()
         self.bridge = bridge_for(engine)
@@ -675,7 +675,7 @@ class WorldEditor(QMainWindow):
     def world_points(self, target):
         pts = self.doc.points(target)
         if target == ROBOT:
-            return transformed(pts, self.doc.frame(ROBOT))
+            return transformed(pts, frame(self.doc, ROBOT))
         return pts
 
     def fit_world(self) -> None:
@@ -841,7 +841,7 @@ class WorldEditor(QMainWindow):
             it = self.item_for(target)
             if it is not None:
                 it.sync(local_points)
-        p = self.doc.frame(target).map(QPointF(*local_points[index]))
+        p = frame(self.doc, target).map(QPointF(*local_points[index]))
         self.overlay.move_vertex(index, p)
         problem = geo.polygon_problem(local_points)
         if problem:
@@ -849,12 +849,12 @@ class WorldEditor(QMainWindow):
 
     def preview_pose(self, which: str, pose: Pose) -> None:
         m = self.markers[which]
-        old_frame = self.doc.frame(ROBOT) if which == START else None
+        old_frame = frame(self.doc, ROBOT) if which == START else None
         m.set_pose(pose)
         self._place_pose_extras(which)
         m.set_ok(self._pose_ok(pose))
         if which == START and self.selected == ROBOT and old_frame is not None:
-            new_frame = self._frame_of(pose)
+            new_frame = pose_transform(pose)
             self.overlay.preview(old_frame.inverted()[0] * new_frame)
         self._update_status(pose_preview=(which, pose))
 
@@ -872,17 +872,14 @@ class WorldEditor(QMainWindow):
             self.item_for(target).sync(self.doc.points(target))
         self.refresh_overlay()
 
-    @staticmethod
-    def _frame_of(pose: Pose):
-        return QTransform().translate(pose.x, pose.y).rotateRadians(pose.theta)
-
     def _world_to_local(self, target, world_points):
-        inv, _ = self.doc.frame(target).inverted()
+        inv, _ = frame(self.doc, target).inverted()
         return transformed(world_points, inv)
 
     # ================================================================== commits
-    def push(self, cmd) -> None:
-        self.stack.push(cmd)
+    def push(self, edit) -> None:
+        """Do ``edit`` (a :class:`core.editor_document.Edit`) as a step of the undo stack."""
+        self.stack.push(EditCommand(edit))
 
     def commit_transform(self, target, t, text: str) -> bool:
         world = transformed(self.world_points(target), t)
@@ -900,7 +897,7 @@ class WorldEditor(QMainWindow):
             self.cancel_preview(target)
             self.refuse(f"{text} refused: {self.doc.label(target)}: {problem}.")
             return False
-        self.push(PointsCommand(self.doc, target, before, points, text))
+        self.push(PointsEdit(self.doc, target, before, points, text))
         if isinstance(target, Block):
             self.warn_if_outside_wall(target)
         return True
@@ -934,7 +931,7 @@ class WorldEditor(QMainWindow):
             return False
         new = copy.deepcopy(before)
         new.x, new.y, new.theta = float(pose.x), float(pose.y), geo.wrap_angle(float(pose.theta))
-        self.push(PoseCommand(self.doc, which, before, new, text))
+        self.push(PoseEdit(self.doc, which, before, new, text))
         return True
 
     def refuse(self, message: str) -> None:
@@ -979,7 +976,7 @@ class WorldEditor(QMainWindow):
         t = self.selected
         if isinstance(t, Block):
             self.select(None)
-            self.push(RemoveBlockCommand(self.doc, t, f"Delete {self.doc.label(t)}"))
+            self.push(RemoveBlockEdit(self.doc, t, f"Delete {self.doc.label(t)}"))
             return True
         if t is not None:
             self.refuse(f"{self.doc.label(t).capitalize()} cannot be deleted; edit its points instead."
@@ -998,7 +995,7 @@ class WorldEditor(QMainWindow):
         b.points = geo.translate(t.points, d, -d)
         b.line = 0
         i = self.doc.block_index(t) + 1
-        self.push(AddBlockCommand(self.doc, b, f"Duplicate {self.doc.label(t)} as \"{b.name}\"", i))
+        self.push(AddBlockEdit(self.doc, b, f"Duplicate {self.doc.label(t)} as \"{b.name}\"", i))
         self.select(b)
         return b
 
@@ -1024,7 +1021,7 @@ class WorldEditor(QMainWindow):
             self.refuse(f"{SHAPES[kind].title}: {problem}.")
             return None
         b = Block(name=name or self.doc.unique_name("block"), points=pts, height=float(height))
-        self.push(AddBlockCommand(self.doc, b, f"Insert {SHAPES[kind].title.lower()} \"{b.name}\""))
+        self.push(AddBlockEdit(self.doc, b, f"Insert {SHAPES[kind].title.lower()} \"{b.name}\""))
         self.select(b)
         return b
 

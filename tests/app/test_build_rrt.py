@@ -76,7 +76,7 @@ def _stop_requested(window: BuildRRTWindow, job) -> bool:
     """Has the running plan's stop flag been raised (the planner checks it every iteration)?"""
     if hasattr(job, "abort_event"):  # a thread job
         return job.abort_event.is_set()
-    return job.aborted and window._process._aborted_up_to.value >= job.id
+    return job.aborted and window.controller.process._aborted_up_to.value >= job.id
 
 
 def _enclose_goal(engine: MobileRobotEngine) -> None:
@@ -146,13 +146,13 @@ def test_abort_on_an_unsolvable_world_stops_the_planner(qtbot, window, engine, b
     """Abort raises the planner's stop flag at once (the planner then stops at its next iteration:
     tests/core/test_planning.py) and the window ends the plan as aborted; how fast is measured in
     bench/bench_build_rrt.py, never asserted here."""
-    window.backend = backend
+    window.controller.backend = backend
     _enclose_goal(engine)
     qtbot.waitUntil(lambda: len(window.tree_plot._world_items) == 1 + len(engine.world.blocks), timeout=WAIT_MS)
     assert window.goal_editor.valid  # the goal itself is free, just unreachable
     _configure(window, seed=5, iterations=10_000_000)
     qtbot.mouseClick(window.generate_button, Qt.MouseButton.LeftButton)
-    job = window._job
+    job = window.controller.job
     assert window.busy and window.abort_button.isEnabled() and not window.generate_button.isEnabled()
     # the tree grows on screen while the planner is still running
     qtbot.waitUntil(lambda: window.tree_plot.edge_count() > 50, timeout=WAIT_MS)
@@ -188,13 +188,13 @@ def test_closing_the_window_aborts_and_joins_the_worker(qtbot, engine):
     w.show()
     _configure(w, seed=5, iterations=10_000_000)
     assert w.generate()
-    job = w._job
-    child = w._process._proc
+    job = w.controller.job
+    child = w.controller.process._proc
     assert child.is_alive()
     qtbot.waitUntil(lambda: w.tree_plot.edge_count() > 0, timeout=WAIT_MS)
     assert not _stop_requested(w, job)
     w.close()
-    assert job.aborted and w._process is None
+    assert job.aborted and w.controller.process is None
     # the close waits (bounded) for the worker; on a loaded machine it may end just after
     assert job.join(30.0) and job.result.stop_reason == "aborted"
     child.join(30.0)
@@ -206,11 +206,11 @@ def test_closing_the_window_aborts_and_joins_the_worker(qtbot, engine):
 def test_closing_aborts_and_joins_a_planner_thread(qtbot, engine):
     _enclose_goal(engine)
     w = BuildRRTWindow(engine)
-    w.backend = "thread"
+    w.controller.backend = "thread"
     qtbot.addWidget(w)
     _configure(w, seed=5, iterations=10_000_000)
     assert w.generate()
-    job = w._job
+    job = w.controller.job
     qtbot.waitUntil(lambda: w.tree_plot.edge_count() > 0, timeout=WAIT_MS)
     w.close()
     assert job.abort_event.is_set()
@@ -220,7 +220,7 @@ def test_closing_aborts_and_joins_a_planner_thread(qtbot, engine):
 
 
 def test_a_failing_planner_gives_a_message_not_a_traceback(qtbot, window):
-    def broken(problem, planner, progress=None, abort=None):
+    def broken(problem, planner, progress=None, abort=None, report_interval=None):
         raise ValueError("step must be positive")
 
     window.plan_fn = broken  # a replaced function runs in a thread
@@ -236,7 +236,7 @@ def test_a_dead_planner_process_is_reported_and_restarted(qtbot, window, engine)
     _configure(window, seed=5, iterations=10_000_000)
     assert window.generate()
     qtbot.waitUntil(lambda: window.tree_plot.edge_count() > 0, timeout=WAIT_MS)
-    old = window._process
+    old = window.controller.process
     with qtbot.waitSignal(window.planFinished, timeout=WAIT_MS) as blocker:
         old._proc.kill()
     assert blocker.args[0] is None
@@ -247,7 +247,7 @@ def test_a_dead_planner_process_is_reported_and_restarted(qtbot, window, engine)
     qtbot.waitUntil(lambda: window.goal_editor.valid, timeout=WAIT_MS)
     _configure(window, seed=3)
     result = _plan(qtbot, window)
-    assert result.found and window._process is not old
+    assert result.found and window.controller.process is not old
 
 
 # ---------------------------------------------------------------------------- optimise, table, robot
@@ -467,7 +467,7 @@ def test_a_new_project_during_planning_discards_the_old_plan(qtbot, window, engi
     _enclose_goal(engine)
     _configure(window, seed=5, iterations=10_000_000)
     assert window.generate()
-    old_job = window._job
+    old_job = window.controller.job
     qtbot.waitUntil(lambda: window.tree_plot.edge_count() > 0, timeout=WAIT_MS)
     finished = []
     window.planFinished.connect(finished.append)
@@ -484,7 +484,7 @@ def test_a_new_project_during_planning_discards_the_old_plan(qtbot, window, engi
 
 
 def test_planner_process_aborts_only_the_job_it_was_asked_to(qtbot, engine):
-    from app.rrt_worker import EdgeBuffer, PlannerProcess
+    from core.plan_jobs import EdgeBuffer, PlannerProcess
     from core.planning import PlanningProblem
 
     proc = PlannerProcess()
@@ -530,7 +530,7 @@ def test_opened_from_the_main_window_it_shares_the_simulation_control(qtbot, eng
     qtbot.mouseClick(w.simulate_button, Qt.MouseButton.LeftButton)
     assert main.sim_control.simulation() is w._sim
     w.close()
-    assert w._process is None
+    assert w.controller.process is None
 
 
 def test_a_long_optimisation_can_be_aborted(qtbot, tmp_path):
@@ -544,7 +544,7 @@ def test_a_long_optimisation_can_be_aborted(qtbot, tmp_path):
     raw = _plan(qtbot, w).path
     w.emax_spin.setValue(1_000_000)  # RRPC would run for minutes
     assert w.optimise()
-    job = w._job
+    job = w.controller.job
     assert w.busy and w.abort_button.isEnabled()
     with qtbot.waitSignal(w.optimiseFinished, timeout=WAIT_MS) as blocker:
         qtbot.mouseClick(w.abort_button, Qt.MouseButton.LeftButton)
