@@ -16,6 +16,7 @@ from PySide6.QtWidgets import (QComboBox, QFileDialog, QFormLayout, QHBoxLayout,
 from core.benchmark import BenchSettings, run_benchmark, settings_dict, summarise, to_csv
 from core.project import atomic_write
 
+from . import messages
 from .window_state import fit_to_screen, restore_state, save_state, settings_for
 
 #: what the box plot can show: label -> the run's field
@@ -89,7 +90,7 @@ class BenchmarkWindow(QMainWindow):
         ex.addWidget(self.csv_button)
         ex.addWidget(self.json_button)
         form.addRow(ex)
-        self.status = QLabel("")
+        self.status = messages.plain_label("")
         self.status.setWordWrap(True)
         form.addRow(self.status)
         left.setMaximumWidth(340)

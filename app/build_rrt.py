@@ -34,7 +34,6 @@ from PySide6.QtWidgets import (
     QHeaderView,
     QLabel,
     QMainWindow,
-    QMessageBox,
     QPushButton,
     QSizePolicy,
     QSpinBox,
@@ -53,6 +52,7 @@ from core.planning import DEFAULT_PLANNER, PLANNERS, PlanningProblem, PlanResult
 from core.project import atomic_write, path_to_xml
 from core.sensing import RangeSensor, SegmentWorld
 
+from . import messages
 from .bridge import bridge_for
 from .rrt_plot import WorldPlot
 from .simulation_control import SimulationControl
@@ -78,7 +78,7 @@ class PoseEditor(QGroupBox):
         for col, (name, w) in enumerate((("x", self.x), ("y", self.y), ("θ", self.theta))):
             lay.addWidget(QLabel(name), 0, 2 * col)
             lay.addWidget(w, 0, 2 * col + 1)
-        self.message = QLabel("")
+        self.message = messages.plain_label("")  # names the blocks
         self.message.setWordWrap(True)
         self.message.setStyleSheet("color: #b00000;")
         self.message.setVisible(False)
@@ -276,7 +276,7 @@ class BuildRRTWindow(QMainWindow):
         self.simulate_button.clicked.connect(self.simulate)
         lv.addLayout(buttons)
 
-        self.status_label = QLabel("")
+        self.status_label = messages.plain_label("")  # file names, error texts
         self.status_label.setWordWrap(True)
         self.status_label.setAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
         # a word-wrapped label in a box layout gets the height of ONE line (Qt does not ask a
@@ -799,5 +799,5 @@ class BuildRRTWindow(QMainWindow):
     def closeEvent(self, event: QCloseEvent) -> None:
         save_state(self, "build_rrt", self.settings)
         if not self.shutdown():
-            QMessageBox.warning(self, "Build RRT", "The planner did not stop in time; it ends in the background.")
+            messages.warning(self, "Build RRT", "The planner did not stop in time; it ends in the background.")
         super().closeEvent(event)

@@ -25,6 +25,8 @@ from PySide6.QtWidgets import (QComboBox, QGraphicsPathItem, QHBoxLayout, QLabel
 
 from core.engine import MobileRobotEngine
 from core.model import Path, Project
+
+from . import messages
 from .rrt_plot import WorldPlot, polygon_path
 
 #: speed factors offered (simulated seconds per wall-clock second); 0 = as fast as possible
@@ -177,7 +179,7 @@ class DriveSensingWindow(QMainWindow):
         self.speed_box.setCurrentIndex(3)
         bar.addWidget(self.speed_box)
         bar.addStretch(1)
-        self.state_label = QLabel("ready")
+        self.state_label = messages.plain_label("ready")
         bar.addWidget(self.state_label)
         lay.addLayout(bar)
         split = QSplitter(Qt.Orientation.Horizontal)

@@ -25,6 +25,7 @@ from core.model import Pose
 from core.project import ProjectError
 from core.simulation import Simulation
 
+from . import messages
 from .bridge import bridge_for
 from .simulation_control import SimulationControl
 from .view3d import View3D
@@ -244,8 +245,8 @@ class MainWindow(QMainWindow):
 
     def _make_status_bar(self) -> None:
         sb = self.statusBar()
-        self.location_label = QLabel(self)
-        self.renderer_label = QLabel(self)
+        self.location_label = messages.plain_label("", self)  # a file name
+        self.renderer_label = messages.plain_label("", self)
         sb.addPermanentWidget(self.location_label)
         sb.addPermanentWidget(self.renderer_label)
         sb.showMessage("Ready", 3000)
@@ -304,15 +305,15 @@ class MainWindow(QMainWindow):
         lines = message.splitlines()
         if len(lines) > MAX_ERROR_LINES:  # a dialog taller than the screen helps nobody
             message = "\n".join(lines[:MAX_ERROR_LINES] + [f"\u2026 and {len(lines) - MAX_ERROR_LINES} more lines"])
-        QMessageBox.critical(self, title, message)
+        messages.critical(self, title, message)
 
     def show_message(self, title: str, message: str) -> None:
-        QMessageBox.information(self, title, message)
+        messages.information(self, title, message)
 
     def ask_discard(self) -> str:
         """Ask what to do with unsaved changes: ``"save"``, ``"discard"`` or ``"cancel"``."""
         B = QMessageBox.StandardButton
-        ans = QMessageBox.question(
+        ans = messages.question(
             self, "Unsaved changes",
             f"The project \u201c{self.engine.project.name}\u201d has unsaved changes. Save them first?",
             B.Save | B.Discard | B.Cancel, B.Save)

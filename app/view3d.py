@@ -33,7 +33,7 @@ from core.engine import MobileRobotEngine
 from core.model import Path, Pose, Project
 from core.sensing import RangeSensor, Scan, SegmentWorld
 
-from . import scene
+from . import messages, scene
 
 FLOOR_DEFAULT = (0.85, 0.85, 0.82, 1.0)
 WALL_DEFAULT = (0.72, 0.69, 0.63, 1.0)
@@ -226,7 +226,7 @@ class View3D(QWidget):
         lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.gl)
 
-        self.overlay = QLabel(self.gl)
+        self.overlay = messages.plain_label("", self.gl)  # the project's name
         self.overlay.setObjectName("overlay")
         self.overlay.setAttribute(Qt.WidgetAttribute.WA_TransparentForMouseEvents)
         self.overlay.setStyleSheet(

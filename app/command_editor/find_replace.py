@@ -5,6 +5,8 @@ from PySide6.QtCore import Qt
 from PySide6.QtGui import QTextCursor, QTextDocument
 from PySide6.QtWidgets import QCheckBox, QHBoxLayout, QLabel, QLineEdit, QPlainTextEdit, QPushButton, QWidget
 
+from .. import messages
+
 
 class FindReplaceBar(QWidget):
     def __init__(self, editor: QPlainTextEdit, parent: QWidget | None = None):
@@ -13,7 +15,7 @@ class FindReplaceBar(QWidget):
         self.find_edit = QLineEdit(placeholderText="Find")
         self.replace_edit = QLineEdit(placeholderText="Replace with")
         self.case = QCheckBox("Match case")
-        self.status = QLabel()
+        self.status = messages.plain_label()  # quotes the searched text
         self.btn_next = QPushButton("Next")
         self.btn_prev = QPushButton("Previous")
         self.btn_replace = QPushButton("Replace")

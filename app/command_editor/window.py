@@ -9,14 +9,12 @@ the run and is marked.  A bus monitor shows the traffic decoded as CANopen and r
 """
 from __future__ import annotations
 
-import collections
 import datetime as _dt
 import itertools
 import math
 import os
 import pathlib
 import re
-import threading
 
 from PySide6.QtCore import Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QIcon, QKeySequence
@@ -29,6 +27,7 @@ import can
 from canopen.script import BITRATES, CommandParser, ScriptError, compile_line, format_bitrate
 from core.engine import MobileRobotEngine
 
+from .. import messages
 from ..bridge import bridge_for
 from ..window_state import fit_to_screen, restore_state, save_state, settings_for
 from .code_editor import CodeEditor
@@ -133,9 +132,9 @@ class CommandEditor(QMainWindow):
         self._make_actions()
         self._make_toolbars()
         self._make_menus()
-        self.status_label = QLabel()
+        self.status_label = messages.plain_label()  # script errors quote the script
         self.pose_label = QLabel()
-        self.pose_label.setToolTip("The robot's pose from the simulated drives' positions (forward kinematics)")
+        self.pose_label.setToolTip("The robot's pose from the drives' positions (forward kinematics), live during a run")
         self.statusBar().addPermanentWidget(self.pose_label)
         self.statusBar().addPermanentWidget(self.status_label)
         self.live_track: list = []      # poses from the simulated drives while a generated script runs
@@ -143,8 +142,8 @@ class CommandEditor(QMainWindow):
         self.live_deviation_max = 0.0
         self.final_error: float | None = None  # the drives' pose at the end vs the goal [m]
         self._live_counts: list | None = None
-        self._samples: collections.deque = collections.deque()  # drive positions from the sampler thread
-        self._sampler_stop: threading.Event | None = None
+        self._sampler = None            # core.live_pose.PositionSampler while a run reports live poses
+        self._live_nodes: list[int] = []  # the drives it samples, in the robot's order
         self._pose_timer = QTimer(self)
         self._pose_timer.setInterval(LIVE_POSE_MS)
         self._pose_timer.timeout.connect(self._sample_pose)
@@ -347,9 +346,9 @@ class CommandEditor(QMainWindow):
         """True if the current text may be replaced (not modified, or the user agrees)."""
         if not self.editor.document().isModified():
             return True
-        answer = QMessageBox.question(self, "Command editor", "The script has unsaved changes. Discard them?",
-                                      QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel,
-                                      QMessageBox.StandardButton.Cancel)
+        answer = messages.question(self, "Command editor", "The script has unsaved changes. Discard them?",
+                                   QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel,
+                                   QMessageBox.StandardButton.Cancel)
         return answer == QMessageBox.StandardButton.Discard
 
     def new_script(self) -> None:
@@ -598,7 +597,7 @@ class CommandEditor(QMainWindow):
         self._status("Running…")
         return True
 
-    # -- the robot's pose from the simulated drives, live
+    # -- the robot's pose from the drives' positions, live (simulated robot or a bus)
     def _drive_nodes_simulated(self) -> list[int] | None:
         nodes = [d.node for d in self.engine.robot.drives]
         if not nodes or self.simulated_robot is None or not set(nodes) <= set(self._sim_nodes):
@@ -606,57 +605,46 @@ class CommandEditor(QMainWindow):
         return nodes
 
     def _start_live_pose(self, target: str) -> None:
+        """Sample the drives' positions during a run that moves them (a script that writes
+        target positions, 607Ah): the simulated robot's drives directly, on a bus their TPDOs
+        (core.live_pose.BusPositions sets them up once the script has opened the bus)."""
         self._pose_timer.stop()
         self._stop_sampler()
-        self._samples.clear()
         self.live_track = []
         self._live_counts = None
-        if target != TARGET_SIMULATED or "0x607A" not in self._run_source or not self._drive_nodes_simulated():
+        nodes = [d.node for d in self.engine.robot.drives]
+        if "0x607A" not in self._run_source or not nodes:
             return
+        from core.live_pose import BusPositions, PositionSampler
+
+        if target == TARGET_SIMULATED:
+            if not self._drive_nodes_simulated():
+                return
+            robot = self.simulated_robot
+            self._sampler = PositionSampler(lambda: [robot[n].position for n in nodes], LIVE_POSE_MS)
+        else:
+            feed = BusPositions(self._server(), nodes, period_ms=LIVE_POSE_MS)
+            self._sampler = PositionSampler(feed.latest, LIVE_POSE_MS, source=feed)
+        self._live_nodes = nodes
         self.live_deviation_max = 0.0
         self.liveStarted.emit()
-        self._start_sampler(self._drive_nodes_simulated())
+        self._sampler.start()
         self._pose_timer.start()
         self._sample_pose()
 
-    def _start_sampler(self, nodes: list[int]) -> None:
-        """Read the simulated drives' positions every LIVE_POSE_MS in a thread of its own, so that
-        a slow 3D repaint on the GUI thread drops no sample (the GUI timer takes them all)."""
-        robot, samples, stop = self.simulated_robot, self._samples, threading.Event()
-        self._sampler_stop = stop
-
-        def loop():
-            while not stop.wait(LIVE_POSE_MS / 1000.0):
-                try:
-                    samples.append([robot[n].position for n in nodes])
-                except Exception:  # the simulated robot was stopped under us
-                    return
-
-        self._sampler = threading.Thread(target=loop, name="live-pose-sampler", daemon=True)
-        self._sampler.start()
-
     def _stop_sampler(self) -> None:
-        stop = getattr(self, "_sampler_stop", None)
-        if stop is not None:
-            stop.set()
-            self._sampler.join(1.0)
-            self._sampler_stop = None
+        if self._sampler is not None:
+            self._sampler.stop()
 
     def _live_start_pose(self):
         path = self.engine.path
         return path.configurations[0] if path is not None and path.configurations else self.engine.robot.start
 
     def _sample_pose(self) -> None:
-        """GUI timer: every sample the sampler took since the last call (or the positions now)."""
-        nodes = self._drive_nodes_simulated()
-        if nodes is None:
+        """GUI timer: every sample the sampler took since the last call."""
+        if self._sampler is None:
             return
-        pending = []
-        while self._samples:
-            pending.append(self._samples.popleft())
-        if not pending:
-            pending = [[self.simulated_robot[n].position for n in nodes]]
-        for counts in pending:
+        for counts in self._sampler.take():
             self._take_counts(counts)
 
     def _take_counts(self, counts: list[int]) -> None:

@@ -24,6 +24,7 @@ from core.collision import ConfigurationChecker
 from core.model import Block, Pose, Wall
 
 from ..window_state import fit_to_screen, restore_state, save_state, settings_for
+from .. import messages
 from ..bridge import bridge_for
 from .document import (
     GOAL, ROBOT, START, AddBlockEdit, AttrEdit, EditCommand, EditorDocument, PointsEdit, PoseEdit, RemoveBlockEdit,
@@ -147,7 +148,7 @@ class ObjectPanel(QWidget):
                 b.editingFinished.connect(lambda w=which: self._pose(w))
                 grid.addWidget(b, r, c)
             self.pose_inputs[which] = boxes
-        self.pose_state = QLabel("")
+        self.pose_state = messages.plain_label("")  # block names are the user's text
         self.pose_state.setWordWrap(True)
         grid.addWidget(self.pose_state, 3, 0, 1, 4)
         lay.addWidget(poses)
@@ -236,7 +237,9 @@ class ObjectPanel(QWidget):
             p = ed.doc.pose(which)
             for b, v in zip(boxes, (p.x, p.y, math.degrees(p.theta))):
                 self._set(b, v)
-        self.pose_state.setText(ed.pose_problems_text())
+        text, bad = ed.pose_problems_text()
+        self.pose_state.setStyleSheet(f"color: {BAD_COLOR.name()};" if bad else "")
+        self.pose_state.setText(text)
 
     # ----------------------------------------------------------------- edits
     def _obj(self):
@@ -941,8 +944,8 @@ class WorldEditor(QMainWindow):
         self.notify(message)
 
     def notify(self, message: str) -> None:
-        """A message box (tests replace this or ``QMessageBox.warning``)."""
-        QMessageBox.warning(self, "World editor", message)
+        """A message box (tests replace this or ``messages.warning``)."""
+        messages.warning(self, "World editor", message)
 
     # ================================================================== editing operations
     def insert_vertex(self, target, edge: int, local_point) -> bool:
@@ -1279,13 +1282,14 @@ class WorldEditor(QMainWindow):
             out.append(f"collides with {names}" + (" …" if len(hits) > 3 else ""))
         return out
 
-    def pose_problems_text(self) -> str:
+    def pose_problems_text(self) -> tuple[str, bool]:
+        """(plain text, is_bad): one line per pose that is not free, or that both are."""
         parts = []
         for which in (START, GOAL):
             probs = self.pose_problems(self.doc.pose(which))
             if probs:
-                parts.append(f"<span style='color:{BAD_COLOR.name()}'>{which.capitalize()}: {'; '.join(probs)}</span>")
-        return "<br>".join(parts) if parts else "Start and goal are inside the wall and free."
+                parts.append(f"{which.capitalize()}: {'; '.join(probs)}")
+        return ("\n".join(parts), True) if parts else ("Start and goal are inside the wall and free.", False)
 
     def _update_validity(self) -> None:
         for which, m in self.markers.items():
@@ -1410,11 +1414,11 @@ class WorldEditor(QMainWindow):
         return path or None
 
     def confirm(self, title: str, text: str) -> bool:
-        return QMessageBox.question(self, title, text) == QMessageBox.StandardButton.Yes
+        return messages.question(self, title, text) == QMessageBox.StandardButton.Yes
 
     def ask_unsaved(self) -> str:
         """``"save"``, ``"discard"`` or ``"cancel"`` for closing with edits (tests replace this)."""
-        b = QMessageBox.question(
+        b = messages.question(
             self, "World editor", "The world has edits that are not saved. Save them?",
             QMessageBox.StandardButton.Save | QMessageBox.StandardButton.Discard | QMessageBox.StandardButton.Cancel,
             QMessageBox.StandardButton.Save)

@@ -12,6 +12,8 @@ import pytest
 def _no_modal_dialogs():
     from PySide6.QtWidgets import QDialog, QFileDialog, QInputDialog, QMessageBox
 
+    from app import messages
+
     SB = QMessageBox.StandardButton
 
     def question(*args, **kwargs):
@@ -39,6 +41,8 @@ def _no_modal_dialogs():
         (QInputDialog, "getItem", staticmethod(lambda *a, **k: ("", False))),
         (QDialog, "exec", lambda self: 0),
         (QMessageBox, "exec", lambda self: int(SB.Cancel.value) if hasattr(SB.Cancel, "value") else 0),
+        # the studio's questions (app/messages.py; its other boxes end at the exec above)
+        (messages, "question", question),
     ]
     saved = [(cls, name, cls.__dict__.get(name)) for cls, name, _ in patches]
     for cls, name, value in patches:

@@ -18,6 +18,8 @@ import pytest  # noqa: E402
 from PySide6.QtCore import Qt  # noqa: E402
 from PySide6.QtWidgets import QMessageBox  # noqa: E402
 
+from app import messages  # noqa: E402
+
 from app.command_editor import CommandEditor  # noqa: E402
 from app.command_editor.highlighter import FORMATS  # noqa: E402
 from canopen.devices import OPERATION_ENABLED  # noqa: E402
@@ -36,7 +38,7 @@ def engine():
 
 @pytest.fixture
 def window(qtbot, engine, monkeypatch):
-    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
+    monkeypatch.setattr(messages, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
     w = CommandEditor(engine)
     qtbot.addWidget(w)
     w.show()
@@ -374,7 +376,7 @@ def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, e
 
 def test_close_asks_about_unsaved_changes(qtbot, window, monkeypatch):
     window.set_text("Sync\n", modified=True)
-    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Cancel)
+    monkeypatch.setattr(messages, "question", lambda *a, **k: QMessageBox.StandardButton.Cancel)
     assert not window.close() and window.isVisible()
-    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
+    monkeypatch.setattr(messages, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
     assert window.close() and not window.isVisible()

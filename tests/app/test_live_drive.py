@@ -1,6 +1,6 @@
-"""The robot moving in 3D while a generated drive script runs on the simulated robot: live
-poses from the drives' positions, the planned path beside the live track, the deviation, and the
-final error in the report."""
+"""The robot moving in 3D while a generated drive script runs on the simulated robot or on a bus:
+live poses from the drives' positions, the planned path beside the live track, the deviation, and
+the final error in the report."""
 from __future__ import annotations
 
 import math
@@ -28,9 +28,10 @@ GOAL = Pose(3.0, 1.4, 0.4)
 def studio(qtbot, tmp_path, monkeypatch):
     from PySide6.QtWidgets import QMessageBox
 
+    from app import messages
     from app.main_window import MainWindow
 
-    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
+    monkeypatch.setattr(messages, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
     e = MobileRobotEngine()
     e.open(ROOT / "projects" / "room.mrp")
     r = e.robot
@@ -45,15 +46,34 @@ def studio(qtbot, tmp_path, monkeypatch):
     ed.shutdown()
 
 
+@pytest.fixture
+def bus_drives(studio):
+    """The robot's drives as remote nodes on a virtual CAN channel of their own: the studio
+    sees a bus (the Command editor's "Bus" target), not its internal simulated robot."""
+    from canopen.devices import SimulatedRobot
+
+    _, ed, engine = studio
+    channel = f"live-bus-{id(ed)}"
+    robot = SimulatedRobot([d.node for d in engine.robot.drives], interface="virtual", channel=channel).start()
+    ed.set_target("bus", interface="virtual", channel=channel)
+    yield robot
+    ed.shutdown()
+    robot.stop()
+
+
 @pytest.mark.gl
-def test_the_3d_robot_follows_the_drives_during_the_run(qtbot, studio):
+@pytest.mark.parametrize("target", ["simulated", "bus"])
+def test_the_3d_robot_follows_the_drives_during_the_run(qtbot, studio, target, request):
     w, ed, engine = studio
+    bus_robot = request.getfixturevalue("bus_drives") if target == "bus" else None
     assert ed.generate_from_path(time_scale=3, margin_ms=500)
     live, started, finished = [], [], []
     ed.liveStarted.connect(lambda: started.append(len(live)))
     ed.livePose.connect(lambda p, d: live.append((p, d, ed.is_running(), w.view.robot_pose())))
     ed.runFinished.connect(finished.append)
-    assert ed.run("simulated")
+    assert ed.run(target)
+    if bus_robot is not None:  # the studio talks to the drives over the bus only
+        assert ed.simulated_robot is None
     # poses arrive WHILE the script runs (not only at its end) and the 3D robot is at them
     qtbot.waitUntil(lambda: sum(1 for x in live if x[2]) >= 5 or bool(finished), timeout=T)
     assert sum(1 for x in live if x[2]) >= 5, "no live poses during the run"
@@ -81,6 +101,10 @@ def test_the_3d_robot_follows_the_drives_during_the_run(qtbot, studio):
     # the report: the final error and the live deviation
     assert ed.final_error is not None and ed.final_error < 0.02
     assert any("live:" in line and "off the planned path" in line for line in ed.log_lines)
+    if bus_robot is not None:
+        # the poses came from the positions the server received: the last one is where the
+        # drives themselves stand
+        assert ed._live_counts == [bus_robot[d.node].position for d in engine.robot.drives]
 
 
 def test_distance_to_path():

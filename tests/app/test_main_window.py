@@ -14,6 +14,7 @@ from PySide6.QtCore import QMimeData, QSettings, Qt, QUrl
 from PySide6.QtWidgets import QApplication, QMessageBox
 
 import app.main_window as mw
+from app import messages
 from app.main_window import MainWindow, is_project_location
 from core.engine import MobileRobotEngine
 from core.model import Path
@@ -39,14 +40,14 @@ def isolated(tmp_path, monkeypatch):
             return QMessageBox.StandardButton.Ok
         return f
 
-    monkeypatch.setattr(QMessageBox, "critical", fake("critical"))
-    monkeypatch.setattr(QMessageBox, "information", fake("information"))
-    monkeypatch.setattr(QMessageBox, "warning", fake("warning"))
+    monkeypatch.setattr(messages, "critical", fake("critical"))
+    monkeypatch.setattr(messages, "information", fake("information"))
+    monkeypatch.setattr(messages, "warning", fake("warning"))
 
     def no_question(*a, **k):
         raise AssertionError("a test reached the unsaved-changes question")
 
-    monkeypatch.setattr(QMessageBox, "question", no_question)
+    monkeypatch.setattr(messages, "question", no_question)
     return shown
 
 

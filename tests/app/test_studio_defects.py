@@ -228,9 +228,10 @@ def test_moving_or_scaling_a_block_out_of_the_wall_warns(qtbot, world_editor):
 def test_one_command_on_the_simulated_robot_opens_its_bus(qtbot, engine, monkeypatch):
     from PySide6.QtWidgets import QMessageBox
 
+    from app import messages
     from app.command_editor import CommandEditor
 
-    monkeypatch.setattr(QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
+    monkeypatch.setattr(messages, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
     w = CommandEditor(engine)
     qtbot.addWidget(w)
     w.show()

@@ -59,7 +59,7 @@ def _finish(ctl: PlanController, wait_until):
 
 
 def test_the_controller_modules_do_not_import_qt():
-    code = ("import sys, core.plan_control, core.plan_jobs, core.editor_document; "
+    code = ("import sys, core.plan_control, core.plan_jobs, core.editor_document, core.live_pose; "
             "assert not any(m.split('.')[0] in ('PySide6', 'shiboken6', 'pyqtgraph', 'app') for m in sys.modules), "
             "sorted(m for m in sys.modules if m.startswith(('PySide6', 'app')))")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
