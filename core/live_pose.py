@@ -13,6 +13,11 @@ Two sources, one face (``latest()``: one count per node, or None while some are 
   received frames are decoded from a listener of the server; when the bus is still open after
   the run, the TPDO is switched off again (its COB-ID marked invalid); a script that ends with
   ``Close`` leaves it mapped until the drives are reset.
+
+  The drives' TPDOs come at their own instants, up to a period apart; chaining odometry over
+  positions of different instants drifts (on a loaded machine by centimetres over a run).  So a
+  sample is taken at ONE instant -- the newest that every drive has reported -- and each
+  drive's position is interpolated there between its frames' timestamps.
 - a function reading the positions directly (the studio's own simulated drives).
 
 :class:`PositionSampler` reads a source every ``period_ms`` in a thread of its own and appends
@@ -28,6 +33,7 @@ import collections
 import logging
 import struct
 import threading
+import time
 from typing import Callable, Iterable
 
 log = logging.getLogger(__name__)
@@ -48,7 +54,7 @@ class BusPositions:
         self._cob = {0x180 + 0x100 * (self.tpdo - 1) + n: n for n in self.nodes}
         self._nodes = set(self.nodes)
         self._lock = threading.Lock()
-        self._latest: dict[int, int] = {}
+        self._frames: dict[int, collections.deque] = {}  # node -> its last (timestamp, position)s
         self.frames = 0                 # TPDO frames taken
         self.configured: list[int] = []  # nodes whose TPDO was set up
         self.error = ""                 # why a node could not be set up (the last one)
@@ -71,23 +77,29 @@ class BusPositions:
             node, value = frame.can_id - 0x580, struct.unpack_from("<i", data, 4)[0]
         else:
             return
+        stamp = getattr(frame, "timestamp", 0.0) or time.time()
         with self._lock:
-            self._latest[node] = value
+            history = self._frames.setdefault(node, collections.deque(maxlen=8))
+            if history and stamp < history[-1][0]:
+                stamp = history[-1][0]  # never back in time
+            history.append((stamp, value))
             self.frames += 1
-            known = len(self._latest) == len(self.nodes)
-            zero = known and not any(self._latest.values())
+            known = len(self._frames) == len(self.nodes)
+            zero = known and not any(h[-1][1] for h in self._frames.values())
             push = zero and not self._at_zero
             self._at_zero = zero
-            counts = [self._latest[n] for n in self.nodes] if push else None
+            counts = [0] * len(self.nodes) if push else None
         if push and self.sink is not None:
             self.sink(counts)
 
-    def latest(self) -> list[int] | None:
-        """The last position of every node, or None until each has sent one."""
+    def latest(self) -> list[float] | None:
+        """Every drive's position at the newest instant all of them have reported (interpolated
+        between each drive's frames), or None until each has sent one."""
         with self._lock:
-            if len(self._latest) < len(self.nodes):
+            if len(self._frames) < len(self.nodes):
                 return None
-            return [self._latest[n] for n in self.nodes]
+            t = min(self._frames[n][-1][0] for n in self.nodes)
+            return [_position_at(self._frames[n], t) for n in self.nodes]
 
     # ------------------------------------------------------------------ set-up
     def start(self, stop: threading.Event) -> bool:
@@ -125,6 +137,19 @@ class BusPositions:
             except Exception as e:  # noqa: BLE001 - the drive went away: nothing to switch off
                 log.info("live pose: cannot switch TPDO%d of node %d off: %s", self.tpdo, n, e)
         self.configured = []
+
+
+def _position_at(history, t: float):
+    """The position at time ``t`` from (timestamp, position) pairs, linear between two frames
+    (the oldest one's position before them; ints stay ints where no interpolation is needed)."""
+    newer = None
+    for stamp, value in reversed(history):
+        if stamp <= t:
+            if newer is None or newer[0] == stamp or newer[1] == value:
+                return value
+            return value + (newer[1] - value) * (t - stamp) / (newer[0] - stamp)
+        newer = (stamp, value)
+    return history[0][1]
 
 
 class PositionSampler:
