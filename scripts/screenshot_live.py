@@ -2,9 +2,14 @@
 
 - studio-1366.png: the main window with real-time playback part-way (elapsed / total shown);
 - build-rrt-pose-tools.png: Build RRT, the start dragged by mouse onto a block (red), the goal turned;
+- build-rrt-rrpc-status.png: Build RRT after Generate and Optimise (room, rrt, seed 7): the
+  two-line RRPC status (defect 1 of issue 16);
 - studio-display-panel.png, command-editor-live.png: written by later parts when present.
 
-    QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1366x768x24" .venv/bin/python scripts/screenshot_live.py
+    QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1366x768x24" .venv/bin/python scripts/screenshot_live.py [NAME ...]
+
+NAMEs (file names without .png) take only those shots.  The project is opened from
+/tmp/MobileRobotStudio/projects/room.mrp, so no checkout's path shows in the status bar.
 """
 from __future__ import annotations
 
@@ -18,6 +23,21 @@ sys.path.insert(0, ROOT)
 os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
 os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="mrs-shot-")  # keep ~ clean
 OUT = os.path.join(ROOT, "docs", "img")
+ONLY = set(sys.argv[1:])
+SHOWN_PROJECT = os.path.join(tempfile.gettempdir(), "MobileRobotStudio", "projects", "room.mrp")
+
+
+def want(name: str) -> bool:
+    return not ONLY or name in ONLY
+
+
+def shown_project() -> str:
+    """room.mrp copied to a neutral path (the status bar shows where the project is)."""
+    import shutil
+
+    os.makedirs(os.path.dirname(SHOWN_PROJECT), exist_ok=True)
+    shutil.copyfile(os.path.join(ROOT, "projects", "room.mrp"), SHOWN_PROJECT)
+    return SHOWN_PROJECT
 
 
 def pump(app, seconds):
@@ -177,6 +197,27 @@ def shot_pose_tool_3d(app, w, engine, path):
     print("3d pose tool: goal", engine.robot.goal)
 
 
+def shot_rrpc_status(app, rrt) -> None:
+    """Generate and Optimise with rrt, seed 7: the status line must show both lines of RRPC."""
+    rrt.planner_combo.setCurrentText("rrt")
+    rrt.seed_spin.setValue(7)
+    done = []
+    rrt.planFinished.connect(lambda r: done.append(r))
+    rrt.optimiseFinished.connect(lambda r: done.append(r))
+    rrt.generate()
+    end = time.monotonic() + 120
+    while len(done) < 1 and time.monotonic() < end:
+        pump(app, 0.05)
+    rrt.optimise()
+    while len(done) < 2 and time.monotonic() < end:
+        pump(app, 0.05)
+    pump(app, 0.3)
+    rrt.grab().save(os.path.join(OUT, "build-rrt-rrpc-status.png"))
+    label = rrt.status_label
+    print("rrpc status", repr(label.text()), "label", label.size().toTuple(), "line spacing",
+          label.fontMetrics().lineSpacing())
+
+
 def main() -> int:
     from app.qt_workarounds import share_gl_contexts
 
@@ -193,7 +234,7 @@ def main() -> int:
     settings = QSettings(os.path.join(os.environ["XDG_CONFIG_HOME"], "s.ini"), QSettings.Format.IniFormat)
     w = MainWindow(engine, settings, auto_rotate=False)
     w.show()
-    w.open_project(os.path.join(ROOT, "projects", "room.mrp"), confirm=False)
+    w.open_project(shown_project(), confirm=False)
     pump(app, 0.3)
     path = plan(engine.project)
     engine.set_path(path)
@@ -204,11 +245,14 @@ def main() -> int:
     sc.set_time(sc.total() * 0.45)
     w.view.gl.setCameraPosition(elevation=42, azimuth=-68)
     pump(app, 0.5)
-    w.grab().save(os.path.join(OUT, "studio-1366.png"))
+    if want("studio-1366"):
+        w.grab().save(os.path.join(OUT, "studio-1366.png"))
     print("main window", w.size().toTuple())
 
     rrt = w.open_tool("build_rrt")
     pump(app, 0.8)
+    if want("build-rrt-rrpc-status"):
+        shot_rrpc_status(app, rrt)
     block = engine.world.blocks[0]
     bx = sum(p[0] for p in block.points) / len(block.points)
     by = sum(p[1] for p in block.points) / len(block.points)
@@ -218,13 +262,14 @@ def main() -> int:
     g = rrt.goal_editor.pose()
     drag(rrt.tree_plot, tip, (g.x - 1.0, g.y - 0.6))
     pump(app, 0.5)
-    rrt.grab().save(os.path.join(OUT, "build-rrt-pose-tools.png"))
+    if want("build-rrt-pose-tools"):
+        rrt.grab().save(os.path.join(OUT, "build-rrt-pose-tools.png"))
     print("build rrt", rrt.size().toTuple(), rrt.start_editor.message.text())
     rrt.shutdown()
 
     for extra in ("display_panel", "live_drive", "benchmark", "pose_tool_3d"):
         fn = globals().get(f"shot_{extra}")
-        if fn is not None:
+        if fn is not None and not ONLY:
             fn(app, w, engine, path)
     engine._dirty = False
     for win in list(w.windows.values()):

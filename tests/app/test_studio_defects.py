@@ -7,7 +7,7 @@ import sys
 from pathlib import Path as FsPath
 
 import pytest
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QRect, Qt
 from PySide6.QtGui import QKeySequence
 from PySide6.QtWidgets import QApplication, QTreeWidgetItemIterator
 
@@ -45,8 +45,6 @@ def build_rrt(open_build_rrt, engine):
 @pytest.mark.parametrize("planner", ["rrt", "rrt-star"])
 def test_the_rrpc_message_gets_the_lines_it_needs(qtbot, build_rrt, planner):
     w = build_rrt
-    if planner not in w.planners:
-        pytest.skip(f"{planner} not offered")
     w.resize(1366, 700)  # what a 1366 x 768 screen leaves: the left column is short of height
     w.planner_combo.setCurrentText(planner)
     w.seed_spin.setValue(7)
@@ -62,6 +60,12 @@ def test_the_rrpc_message_gets_the_lines_it_needs(qtbot, build_rrt, planner):
     qtbot.waitUntil(lambda: label.height() >= label.heightForWidth(label.width()), timeout=T)
     lines = label.heightForWidth(label.width()) / label.fontMetrics().lineSpacing()
     assert lines >= 1.9, "the message should need two lines at this width (else the test shows nothing)"
+    # the same by the font's own measure: the text wrapped at the label's width fits its height
+    fm, room = label.fontMetrics(), label.contentsRect()
+    flags = int(Qt.TextFlag.TextWordWrap.value | Qt.AlignmentFlag.AlignLeft.value)
+    needed = fm.boundingRect(QRect(0, 0, room.width(), 100_000), flags, label.text()).height()
+    assert needed >= 2 * fm.lineSpacing()
+    assert room.height() >= needed, f"{needed} px of text in a label {room.height()} px high"
 
 
 # ---------------------------------------------------------------- 2. another project while planning
