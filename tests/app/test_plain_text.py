@@ -8,7 +8,6 @@ wide as "x", a literal one is at least as wide as "<b>x</b>".
 from __future__ import annotations
 
 import shutil
-import zipfile
 from pathlib import Path
 
 import pytest
@@ -18,6 +17,7 @@ from PySide6.QtWidgets import QLabel, QMessageBox
 from app.main_window import MainWindow
 from core.engine import MobileRobotEngine
 from core.model import Block
+from test_main_window import broken_copy
 
 ROOT = Path(__file__).resolve().parents[2]
 ROOM = ROOT / "projects" / "room.mrp"
@@ -55,12 +55,7 @@ def main_window(qtbot, tmp_path, monkeypatch):
 
 def test_an_error_box_shows_a_tagged_file_name_literally(main_window, tmp_path, monkeypatch):
     target = _tagged_location(tmp_path)
-    with zipfile.ZipFile(ROOM) as src, zipfile.ZipFile(target, "w") as dst:
-        for info in src.infolist():
-            data = src.read(info)
-            if info.filename == "world.xml":
-                data = data.replace(b'<point x="2.5" y="0" />', b'<point x="oops" y="0" />', 1)
-            dst.writestr(info, data)
+    broken_copy(target.parent, target.name)  # world.xml: a point's x is not a number
     boxes = []
 
     def capture(box):
