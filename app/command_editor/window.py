@@ -628,7 +628,7 @@ class CommandEditor(QMainWindow):
             if not self._drive_nodes_simulated():
                 return
             robot = self.simulated_robot
-            self._sampler = PositionSampler(lambda: [robot[n].position for n in nodes], LIVE_POSE_MS)
+            self._sampler = PositionSampler(lambda: robot.positions(nodes), LIVE_POSE_MS)
         else:
             feed = BusPositions(self._server(), nodes, period_ms=LIVE_POSE_MS)
             self._sampler = PositionSampler(feed.latest, LIVE_POSE_MS, source=feed)

@@ -16,6 +16,8 @@ in increments/s, accelerations in increments/s².
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 from .. import datatypes as dt
 from .. import sdo as _sdo
@@ -489,12 +491,31 @@ class SimulatedDrive(SimulatedNode):
 class SimulatedRobot:
     """Three (or more) simulated drives on one bus; a context manager.
 
+    In ``"realtime"`` mode (the default) the robot keeps ONE clock for all its drives: a ticker
+    thread advances every axis by the same elapsed time under one lock, and :meth:`positions`
+    reads them all under that lock, so a reader always sees the wheels at one instant (a real
+    robot's drives run together; drives that each ticked on their own thread lagged each other
+    on a loaded machine, and odometry from them strayed).  ``"sync"`` and ``"manual"`` are the
+    drives' own modes (see :class:`SimulatedDrive`).
+
     >>> with SimulatedRobot((1, 2, 3), channel="robot") as robot:   # doctest: +SKIP
-    ...     robot[1].position
+    ...     robot.positions()
     """
 
-    def __init__(self, node_ids=(1, 2, 3), interface: str = "virtual", channel="robot", **drive_kwargs):
-        self.drives = [SimulatedDrive(n, interface, channel, **drive_kwargs) for n in node_ids]
+    #: the shared clock's period in realtime mode (seconds)
+    TICK = 0.005
+    #: at most this much simulated time per tick (a suspended process does not jump the axes)
+    MAX_STEP = 0.5
+
+    def __init__(self, node_ids=(1, 2, 3), interface: str = "virtual", channel="robot", *,
+                 time_mode: str = "realtime", **drive_kwargs):
+        self.time_mode = time_mode
+        drive_mode = "manual" if time_mode == "realtime" else time_mode
+        self.drives = [SimulatedDrive(n, interface, channel, time_mode=drive_mode, **drive_kwargs)
+                       for n in node_ids]
+        self._clock_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._ticker: threading.Thread | None = None
 
     def start(self) -> "SimulatedRobot":
         started = []
@@ -506,15 +527,46 @@ class SimulatedRobot:
             for d in started:
                 d.stop()
             raise
+        if self.time_mode == "realtime":
+            self._stop.clear()
+            self._ticker = threading.Thread(target=self._tick_all, name="sim-robot-clock", daemon=True)
+            self._ticker.start()
         return self
 
+    def _tick_all(self) -> None:
+        last = time.monotonic()
+        while not self._stop.wait(self.TICK):
+            now = time.monotonic()
+            dt, last = min(now - last, self.MAX_STEP), now
+            with self._clock_lock:
+                for d in self.drives:
+                    d.advance(dt)
+
     def stop(self) -> None:
+        self._stop.set()
+        if self._ticker is not None:
+            self._ticker.join(timeout=2.0)
+            self._ticker = None
         for d in self.drives:
             d.stop()
 
     def advance(self, dt_s: float) -> None:
-        for d in self.drives:
-            d.advance(dt_s)
+        """Move every axis forward by ``dt_s`` seconds of simulated time, together."""
+        with self._clock_lock:
+            for d in self.drives:
+                d.advance(dt_s)
+
+    def sim_times(self) -> list[float]:
+        """Every drive's simulated time (seconds), read at one instant: all equal in realtime mode."""
+        with self._clock_lock:
+            return [d.sim_time for d in self.drives]
+
+    def positions(self, node_ids=None) -> list[int]:
+        """The drives' positions (increments) at one instant, in ``node_ids`` order (default: all)."""
+        with self._clock_lock:
+            if node_ids is None:
+                return [d.position for d in self.drives]
+            return [self[n].position for n in node_ids]
 
     def __getitem__(self, node_id: int) -> SimulatedDrive:
         for d in self.drives:

@@ -131,8 +131,17 @@ def test_run_good_script_on_simulated_robot(qtbot, window):
     window.drives_dock.show()
     window.drives_dock.raise_()
     qtbot.waitUntil(lambda: window.drives_panel.table.rowCount() == 3, timeout=T)
-    row = [window.drives_panel.table.item(1, c).text() for c in range(7)]
-    assert row[:4] == ["2", "operational", "operation enabled", "profile velocity"]
+
+    def row():
+        return [window.drives_panel.table.item(1, c).text() for c in range(4)]
+
+    # the panel refreshes from the drives' heartbeats: wait for the state the run left, not for
+    # the first refresh (under load it may still show the boot-up's pre-operational)
+    expected = ["2", "operational", "operation enabled", "profile velocity"]
+    try:
+        qtbot.waitUntil(lambda: row() == expected, timeout=T)
+    except qtbot.TimeoutError:
+        assert row() == expected
     window.monitor.filter_edit.setText("heartbeat")
     qtbot.waitUntil(lambda: bool(window.monitor.rows()) and all("heartbeat" in r[5] or "boot-up" in r[5]
                                                           for r in window.monitor.rows()), timeout=T)

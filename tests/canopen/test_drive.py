@@ -350,6 +350,23 @@ def test_realtime_robot_reaches_target(channel, wait_until):
     server.close()
 
 
+def test_realtime_robot_keeps_one_clock_for_its_drives(channel, wait_until):
+    """The drives of a realtime robot move together: whenever they are read, every axis has seen
+    the same simulated time (they used to tick on their own threads and, on a loaded machine,
+    lagged each other, which made odometry from their positions stray)."""
+    with SimulatedRobot((1, 2, 3), "virtual", channel, heartbeat_ms=0) as robot:
+        assert wait_until(lambda: min(robot.sim_times()) > 0.05)
+        seen = set()
+        for _ in range(200):
+            times = robot.sim_times()
+            assert len(set(times)) == 1, times
+            seen.add(times[0])
+        assert len(robot.positions()) == 3 and robot.positions([3, 1]) == [robot[3].position, robot[1].position]
+        robot.advance(1.0)                      # an explicit step moves every axis together too
+        assert len(set(robot.sim_times())) == 1
+    assert all(d.time_mode == "manual" for d in robot)   # only the robot's clock moves them
+
+
 def test_node_guarding_detects_lost_node_and_life_guarding(channel):
     server = CanOpenServer()
     server.open("virtual", channel)

@@ -64,8 +64,8 @@ def test_the_feed_follows_a_generated_script_on_the_bus(bus, wait_until):
     for counts in moving[1:]:
         pose = pose_from_counts(project.robot, pose, before, counts)
         before = counts
-    # near the goal: each simulated drive ticks on its own thread, so on a loaded machine the
-    # wheels lag each other for a moment and the odometry really deviates by a few centimetres
+    # near the goal: the TPDOs of the three drives arrive at different instants and are
+    # interpolated to one, so the chained odometry may stray by a little from the exact pose
     goal = project.path.configurations[-1]
     assert abs(pose.x - goal.x) < 0.05 and abs(pose.y - goal.y) < 0.05
     # the script's Close ended the bus: the TPDO stays mapped on the drives (documented)
