@@ -180,8 +180,156 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
     return P
 
 
+#: the visibility search's corner nodes: at most this many (the nearest to the path), within
+#: ``VIS_WIDTH`` metres of it, ``VIS_OFFSET`` x the footprint's radius outside the corner
+VIS_CORNERS, VIS_WIDTH, VIS_OFFSET = 300, 2.0, 1.02
+#: the lazy search's rounds (one shortest path and one batched exact check of its unchecked motions each)
+VIS_ROUNDS = 400
+
+
+def inscribed_radius(shape) -> float:
+    """The radius of the largest disc about the reference point inside the footprint ``shape``."""
+    import shapely
+
+    from core import geometry as geo
+
+    fp = geo.to_shapely(shape)
+    c = shapely.Point(0.0, 0.0)
+    return float(fp.exterior.distance(c)) if fp.contains(c) else 0.0
+
+
+def disc_free_space(world, r: float):
+    """The free space of a disc of radius ``r`` (where its centre may be): the wall shrunk by ``r``
+    minus the blocks grown by it.  shapely's arcs are chords with their ends on the arc, so this
+    is a (slight) superset of the exact free space: a segment that leaves it is never a free
+    motion of a footprint that contains the disc."""
+    import shapely
+
+    from core import geometry as geo
+
+    wall = geo.to_shapely(world.wall.points)
+    free = wall.buffer(-r, quad_segs=2) if r > 0 else wall
+    if world.blocks:
+        blocks = [geo.to_shapely(b.points) for b in world.blocks]
+        free = free.difference(shapely.union_all([b.buffer(r, quad_segs=1) if r > 0 else b for b in blocks]))
+    return free
+
+
+def corners(world, offset: float) -> np.ndarray:
+    """Points ``offset`` outside every convex corner of every block and inside every reflex corner
+    of the wall (along the corner's bisector): where a taut path bends."""
+    out = []
+    for pts, sign in [(b.points, 1.0) for b in world.blocks] + [(world.wall.points, -1.0)]:
+        V = np.asarray(pts, dtype=float)
+        if len(V) > 1 and np.allclose(V[0], V[-1]):
+            V = V[:-1]
+        if len(V) < 3:
+            continue
+        ccw = 1.0 if np.sum(V[:, 0] * np.roll(V[:, 1], -1) - np.roll(V[:, 0], -1) * V[:, 1]) > 0 else -1.0
+        e1, e2 = V - np.roll(V, 1, 0), np.roll(V, -1, 0) - V
+        cross = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) * ccw
+
+        def outward(e):
+            n = np.stack([e[:, 1], -e[:, 0]], 1) * ccw
+            return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+        u = outward(e1) + outward(e2)
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+        keep = cross * sign > 1e-12
+        out.append(V[keep] + sign * offset * u[keep])
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def _dijkstra(W: np.ndarray, s: int, t: int):
+    """Shortest path s -> t over the dense weight matrix ``W`` (inf: no edge), or None."""
+    n = len(W)
+    dist = np.full(n, np.inf)
+    dist[s] = 0.0
+    prev = np.full(n, -1)
+    done = np.zeros(n, dtype=bool)
+    for _ in range(n):
+        d = np.where(done, np.inf, dist)
+        u = int(np.argmin(d))
+        if not np.isfinite(d[u]) or u == t:
+            break
+        done[u] = True
+        alt = dist[u] + W[u]
+        better = (alt < dist) & ~done
+        dist[better] = alt[better]
+        prev[better] = u
+    if not np.isfinite(dist[t]):
+        return None
+    path = [t]
+    while path[-1] != s:
+        path.append(int(prev[path[-1]]))
+    return path[::-1]
+
+
+def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, width: float = VIS_WIDTH,
+               max_corners: int = VIS_CORNERS, offset: float = VIS_OFFSET) -> np.ndarray:
+    """A local visibility search: the shortest path over the path's configurations and the
+    obstacles' corners near it (each with the heading of the nearest path configuration), by
+    lazy shortest paths -- a shortest path, one batched exact check of its unchecked motions,
+    the failing ones removed, again -- until one passes or ``rounds`` are done (then ``P``).
+    Motions whose reference point leaves the inscribed disc's free space are never candidates
+    (they cannot be free).  The path's own motions count as free (``P``'s motions must be), so
+    the result is never longer than ``P``."""
+    import shapely
+
+    P = np.asarray(P, dtype=float)
+    m = len(P)
+    if m < 3 or stop.is_set():
+        return P
+    world = validator.world
+    C = corners(world, offset * validator.radius)
+    if len(C):
+        dist = shapely.distance(shapely.LineString(P[:, :2]), shapely.points(C))
+        order = np.argsort(dist, kind="stable")
+        order = order[dist[order] <= width][:max_corners]
+        C = C[np.sort(order)]
+    if len(C):
+        k = np.argmin(((C[:, None, :] - P[None, :, :2]) ** 2).sum(-1), axis=1)
+        Cq = np.column_stack([C, P[k, 2]])
+        Cq = Cq[validator.poses_valid(Cq)]
+    else:
+        return P
+    N = np.vstack([P, Cq])
+    n = len(N)
+    free = disc_free_space(world, inscribed_radius(validator.robot.shape))
+    shapely.prepare(free)
+    ii, jj = np.triu_indices(n, 1)
+    ok = np.zeros(len(ii), dtype=bool)
+    for s in range(0, len(ii), 20000):  # chunks, so that the deadline is polled
+        if stop.is_set():
+            return P
+        sl = slice(s, s + 20000)
+        ok[sl] = shapely.covers(free, shapely.linestrings(np.stack([N[ii[sl], :2], N[jj[sl], :2]], axis=1)))
+    W = np.full((n, n), np.inf)
+    d = np.hypot(*(N[ii[ok], :2] - N[jj[ok], :2]).T)
+    W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d
+    known = np.zeros((n, n), dtype=bool)
+    a = np.arange(m - 1)
+    W[a, a + 1] = W[a + 1, a] = np.hypot(*(P[1:, :2] - P[:-1, :2]).T)
+    known[a, a + 1] = known[a + 1, a] = True
+    for _ in range(rounds):
+        if stop.is_set():
+            break
+        path = _dijkstra(W, 0, m - 1)
+        if path is None:
+            break
+        e = np.array(list(zip(path[:-1], path[1:])))
+        unk = e[~known[e[:, 0], e[:, 1]]]
+        if len(unk) == 0:
+            return N[path]
+        free_ = validator.motions_free(N[unk[:, 0]], N[unk[:, 1]])
+        known[unk[:, 0], unk[:, 1]] = known[unk[:, 1], unk[:, 0]] = True
+        bad = unk[~free_]
+        W[bad[:, 0], bad[:, 1]] = W[bad[:, 1], bad[:, 0]] = np.inf
+    return P
+
+
 def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach: int = 24,
-                 spacing: float | None = None, turn: bool = True) -> np.ndarray:
+                 spacing: float | None = None, turn: bool = True, search: bool = True) -> np.ndarray:
     """The shortened copy of the (N, 3) omnidirectional path ``P`` (never longer; with ``turn``
     never turning more)."""
     P = np.asarray(P, dtype=float)
@@ -193,6 +341,12 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
         T = unturn(unturn_spans(densify(P, spacing, validator), validator, reach, stop), validator, sweeps, stop)
         if turning(T) < turning(P) - 1e-9:
             best = T
+    if search and not stop.is_set():  # first, so that the rounds pull the searched path taut
+        V = visibility(densify(best, spacing, validator), validator, stop)
+        if turn and turning(V) > turning(best) + 1e-9:
+            V = unturn(V, validator, sweeps, stop)
+        if path_length(V) < path_length(best) - 1e-9 and (not turn or turning(V) <= turning(best) + 1e-9):
+            best = V
     for _ in range(rounds):
         if stop.is_set():
             break
