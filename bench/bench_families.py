@@ -80,6 +80,9 @@ def run_ours(project, seed, timeout, validator, planner=None, kw=None, options=N
         row["length"] = r.path.length()
         row["raw"] = len(r.path)
         o = optimise(pr, r.path, seed=seed)
+        if not project.robot.kinematics.is_differential:
+            # the RRPC stage alone (deterministic for the seed): SHORTEN's cost is the difference
+            row["shorten_time"] = max(0.0, o.time - optimise(pr, r.path, seed=seed, shorten=False).time)
         row.update({"opt_length": o.length, "opt_count": o.count, "opt_time": o.time,
                     "opt_valid": validator.path_valid(o.path), "rrpc_count": o.rrpc_count,
                     "rrpc_length": o.rrpc_length})
@@ -91,7 +94,7 @@ def summarise(rows):
     times = [r["time"] for r in rows]
     out = {"runs": len(rows), "success": len(ok), "median_s": statistics.median(times) if times else float("nan"),
            "p90_s": pct(times, 90), "invalid": sum(not r["valid"] for r in ok)}
-    for key in ("length", "opt_length", "rrpc_length", "simp_length", "opt_time", "simp_time"):
+    for key in ("length", "opt_length", "rrpc_length", "simp_length", "opt_time", "simp_time", "shorten_time"):
         vals = [r[key] for r in ok if key in r]
         if vals:
             out[key] = statistics.median(vals)
@@ -99,6 +102,13 @@ def summarise(rows):
         q = [r[key] / r["bound"] for r in ok if key in r and r.get("bound")]
         if q:
             out[key + "_over_bound"] = statistics.median(q)
+    valid_simp = [r for r in ok if r.get("simp_valid")]  # OMPL's simplified paths that pass the exact check
+    out["simp_valid_count"] = len(valid_simp)
+    if valid_simp:
+        out["simp_valid_length"] = statistics.median(r["simp_length"] for r in valid_simp)
+        q = [r["simp_length"] / r["bound"] for r in valid_simp if r.get("bound")]
+        if q:
+            out["simp_valid_length_over_bound"] = statistics.median(q)
     bounds = [r["bound"] for r in rows if r.get("bound")]
     if bounds:
         out["bound"] = statistics.median(bounds)
@@ -191,12 +201,15 @@ def write_doc(results) -> None:
              "the shortest path of the robot's inscribed disc (`bench/lower_bound.py`; – where the visibility "
              "graph is too large); *RRPC only*: the thesis stage's length before SHORTEN.  *Reduction*: RRPC's "
              "(the thesis stage: 1 − its configurations / the raw path's).  *optimise*: median time of "
-             "RRPC + SHORTEN.")
+             "RRPC + SHORTEN; *SHORTEN*: median time of SHORTEN alone (the same run minus the RRPC stage run "
+             "alone).  *simplifyMax, valid only*: the median over those of OMPL's simplified paths that pass "
+             "our exact check (how many in brackets), the fair reading where most of OMPL's clip a corner.")
     L.append("")
     L.append("| family | OMPL median / p90 [ms] | OMPL success | OMPL invalid | ours median / p90 [ms] | ours success "
              "| ours invalid | median ratio | p90 ratio | length: OMPL + simplifyMax (invalid) [/ bound] "
-             "| ours optimised (invalid) [/ bound] | RRPC only [/ bound] | bound [m] | reduction | optimise [ms] |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+             "| OMPL + simplifyMax, valid only (count) [/ bound] | ours optimised (invalid) [/ bound] "
+             "| RRPC only [/ bound] | bound [m] | reduction | optimise [ms] | SHORTEN [ms] |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
     def over(s, key):
         v = s.get(key + "_over_bound")
@@ -209,15 +222,17 @@ def write_doc(results) -> None:
                      f"| {ms(u['median_s'])} / {ms(u['p90_s'])} | {u['success']}/{u['runs']} | {u['invalid']} "
                      f"| {ratio(u['median_s'], o['median_s'])} | {ratio(u['p90_s'], o['p90_s'])} "
                      f"| {o.get('simp_length', float('nan')):.2f} ({o.get('simp_invalid', 0)}){over(o, 'simp_length')} "
+                     f"| {o.get('simp_valid_length', float('nan')):.2f} ({o.get('simp_valid_count', 0)})"
+                     f"{over(o, 'simp_valid_length')} "
                      f"| {u.get('opt_length', float('nan')):.2f} ({u.get('opt_invalid', 0)}){over(u, 'opt_length')} "
                      f"| {u.get('rrpc_length', float('nan')):.2f}{over(u, 'rrpc_length')} "
                      f"| {u.get('bound', float('nan')):.2f} | {100 * u.get('reduction', float('nan')):.0f} % "
-                     f"| {ms(u.get('opt_time', float('nan')))} |")
+                     f"| {ms(u.get('opt_time', float('nan')))} | {ms(u.get('shorten_time', float('nan')))} |")
         else:
             L.append(f"| {fam} (differential) | – | – | – | {ms(u['median_s'])} / {ms(u['p90_s'])} "
-                     f"| {u['success']}/{u['runs']} | {u['invalid']} | – | – | – "
+                     f"| {u['success']}/{u['runs']} | {u['invalid']} | – | – | – | – "
                      f"| {u.get('opt_length', float('nan')):.2f} ({u.get('opt_invalid', 0)}) | – | – "
-                     f"| {100 * u.get('reduction', float('nan')):.0f} % | {ms(u.get('opt_time', float('nan')))} |")
+                     f"| {100 * u.get('reduction', float('nan')):.0f} % | {ms(u.get('opt_time', float('nan')))} | – |")
     variants = [k for k in next(iter(results["families"].values()))["summary"] if k not in ("ours", "OMPL RRTConnect")]
     if variants:
         L.append("")

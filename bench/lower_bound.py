@@ -2,39 +2,32 @@
 reference point), by a visibility graph.  Every valid path of the robot is a valid path of the
 disc (the footprint contains it at every configuration), so no valid path can be shorter.
 
-The disc's free space is the wall shrunk by the radius minus the blocks grown by it.  shapely
-approximates the arcs of these offsets by chords whose ends lie on the arcs, so the grown blocks
-are slightly smaller and the shrunk wall slightly larger than exactly: the free space computed is
-a superset of the true one, and the bound stays a lower bound.
+The disc's free space (``core.planning.shorten.disc_space``) is the wall shrunk by the radius
+minus the blocks grown by it.  shapely approximates the arcs of these offsets by chords whose ends
+lie on the arcs, so the grown blocks are slightly smaller and the shrunk wall slightly larger than
+exactly: the free space computed is a superset of the true one, and the bound stays a lower bound.
+A visibility edge is kept unless it leaves the shrunk wall or passes through the inside of a grown
+block (one STRtree query per batch); an edge along the shared border of two overlapping grown
+blocks is kept too, which can only lower the bound.
 """
 from __future__ import annotations
 
 import heapq
-import math
 
 import numpy as np
 import shapely
 
-from core import geometry as geo
+from core.planning.shorten import disc_space, inscribed_radius
 
-#: no bound (None) for free spaces with more boundary vertices than this (the graph is quadratic)
-MAX_VERTICES = 600
-
-
-def inscribed_radius(shape) -> float:
-    fp = geo.to_shapely(shape)
-    c = shapely.Point(0.0, 0.0)
-    return float(fp.exterior.distance(c)) if fp.contains(c) else 0.0
+#: no bound (None) for free spaces with more boundary vertices than this (forest400: ~2800 and
+#: minutes of A*)
+MAX_VERTICES = 2000
 
 
 def disc_shortest_path(project) -> float | None:
     r = inscribed_radius(project.robot.shape)
-    wall = geo.to_shapely(project.world.wall.points)
-    blocks = [geo.to_shapely(b.points) for b in project.world.blocks]
-    free = wall.buffer(-r, quad_segs=2) if r > 0 else wall
-    if blocks:
-        grown = shapely.union_all([b.buffer(r, quad_segs=1) if r > 0 else b for b in blocks])
-        free = free.difference(grown)
+    wall, grown = disc_space(project.world, r)
+    free = wall.difference(shapely.union_all(grown)) if grown else wall
     s, g = project.robot.start, project.robot.goal
     pts = [(s.x, s.y), (g.x, g.y)]
     for poly in shapely.get_parts(free):
@@ -44,26 +37,36 @@ def disc_shortest_path(project) -> float | None:
         return None
     P = np.asarray(pts, dtype=float)
     n = len(P)
-    shapely.prepare(free)
-    ii, jj = np.triu_indices(n, 1)
-    lines = shapely.linestrings(np.stack([P[ii], P[jj]], axis=1))
-    ok = shapely.covers(free, lines)
-    adj: list[list[tuple[int, float]]] = [[] for _ in range(n)]
-    for i, j in zip(ii[ok].tolist(), jj[ok].tolist()):
-        d = math.dist(P[i], P[j])
-        adj[i].append((j, d))
-        adj[j].append((i, d))
-    dist = [math.inf] * n
+    shapely.prepare(wall)
+    tree = shapely.STRtree(grown) if grown else None
+
+    def visible(i: int, js: np.ndarray) -> np.ndarray:
+        lines = shapely.linestrings(np.stack([np.repeat(P[i][None], len(js), 0), P[js]], axis=1))
+        good = shapely.covers(wall, lines)
+        if tree is not None:
+            for pred in ("crosses", "within"):
+                good[tree.query(lines, predicate=pred)[0]] = False
+        return good
+
+    # A* (the straight distance to the goal is admissible), each vertex's edges found when it is
+    # expanded: only vertices inside the ellipse of the bound's length are ever expanded
+    h = np.hypot(*(P - P[1]).T)
+    dist = np.full(n, np.inf)
     dist[0] = 0.0
-    heap = [(0.0, 0)]
+    closed = np.zeros(n, dtype=bool)
+    heap = [(h[0], 0)]
     while heap:
-        d, i = heapq.heappop(heap)
-        if i == 1:
-            return d
-        if d > dist[i]:
+        f, i = heapq.heappop(heap)
+        if closed[i]:
             continue
-        for j, w in adj[i]:
-            if d + w < dist[j]:
-                dist[j] = d + w
-                heapq.heappush(heap, (d + w, j))
+        if i == 1:
+            return float(dist[1])
+        closed[i] = True
+        js = np.flatnonzero(~closed)
+        js = js[visible(i, js)]
+        nd = dist[i] + np.hypot(*(P[js] - P[i]).T)
+        better = nd < dist[js]
+        for j, d in zip(js[better].tolist(), nd[better].tolist()):
+            dist[j] = d
+            heapq.heappush(heap, (d + h[j], j))
     return None

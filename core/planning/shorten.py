@@ -198,21 +198,27 @@ def inscribed_radius(shape) -> float:
     return float(fp.exterior.distance(c)) if fp.contains(c) else 0.0
 
 
-def disc_free_space(world, r: float):
-    """The free space of a disc of radius ``r`` (where its centre may be): the wall shrunk by ``r``
-    minus the blocks grown by it.  shapely's arcs are chords with their ends on the arc, so this
-    is a (slight) superset of the exact free space: a segment that leaves it is never a free
-    motion of a footprint that contains the disc."""
-    import shapely
+def disc_space(world, r: float):
+    """Where a disc of radius ``r`` may be centred: (the wall shrunk by ``r``, the blocks grown by
+    it).  shapely's arcs are chords with their ends on the arc, so the wall is (slightly) larger
+    and the blocks smaller than exactly: a segment that leaves the shrunk wall or passes through a
+    grown block is never a free motion of a footprint that contains the disc."""
+    import shapely  # noqa: F401  (geo.to_shapely needs it)
 
     from core import geometry as geo
 
     wall = geo.to_shapely(world.wall.points)
-    free = wall.buffer(-r, quad_segs=2) if r > 0 else wall
-    if world.blocks:
-        blocks = [geo.to_shapely(b.points) for b in world.blocks]
-        free = free.difference(shapely.union_all([b.buffer(r, quad_segs=1) if r > 0 else b for b in blocks]))
-    return free
+    wall = wall.buffer(-r, quad_segs=2) if r > 0 else wall
+    grown = [geo.to_shapely(b.points) for b in world.blocks]
+    return wall, [b.buffer(r, quad_segs=1) for b in grown] if r > 0 else grown
+
+
+def disc_free_space(world, r: float):
+    """``disc_space`` as one polygon: the shrunk wall minus the grown blocks."""
+    import shapely
+
+    wall, grown = disc_space(world, r)
+    return wall.difference(shapely.union_all(grown)) if grown else wall
 
 
 def corners(world, offset: float) -> np.ndarray:
