@@ -278,7 +278,8 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     lazy shortest paths -- a shortest path, one batched exact check of its unchecked motions,
     the failing ones removed, again -- until one passes or ``rounds`` are done (then ``P``).
     Motions whose reference point leaves the inscribed disc's free space are never candidates
-    (they cannot be free).  The path's own motions count as free (``P``'s motions must be), so
+    (they cannot be free; only the blocks within 2 ``width`` + the footprint's radius of ``P``
+    count here).  The path's own motions count as free (``P``'s motions must be), so
     the result is never longer than ``P``."""
     import shapely
 
@@ -301,7 +302,14 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
         return P
     N = np.vstack([P, Cq])
     n = len(N)
-    free = disc_free_space(world, inscribed_radius(validator.robot.shape))
+    # the inscribed disc's free space, as far as the blocks near the path go (the prefilter stays
+    # cheap in a large world; the exact check sees every block)
+    corridor = shapely.LineString(P[:, :2]).buffer(2 * width + validator.radius, quad_segs=2)
+    wall, grown = disc_space(world, inscribed_radius(validator.robot.shape))
+    grown = [g for g in grown if g.intersects(corridor)]
+    free = wall
+    if grown:
+        free = free.difference(shapely.union_all(grown))
     shapely.prepare(free)
     ii, jj = np.triu_indices(n, 1)
     ok = np.zeros(len(ii), dtype=bool)
@@ -334,6 +342,20 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     return P
 
 
+def _rounds(best, validator, stop, rounds, sweeps, reach, spacing):
+    """densify, slide, shortcut until the length stops falling (or ``rounds`` are done)."""
+    for _ in range(rounds):
+        if stop.is_set():
+            break
+        Q = shortcut(slide(densify(best, spacing, validator), validator, sweeps, stop), validator, reach, stop)
+        if path_length(Q) >= path_length(best) - 1e-9:
+            if path_length(Q) <= path_length(best) and len(Q) < len(best):
+                best = Q
+            break
+        best = Q
+    return best
+
+
 def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach: int = 24,
                  spacing: float | None = None, turn: bool = True, search: bool = True) -> np.ndarray:
     """The shortened copy of the (N, 3) omnidirectional path ``P`` (never longer; with ``turn``
@@ -347,21 +369,16 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
         T = unturn(unturn_spans(densify(P, spacing, validator), validator, reach, stop), validator, sweeps, stop)
         if turning(T) < turning(P) - 1e-9:
             best = T
-    if search and not stop.is_set():  # first, so that the rounds pull the searched path taut
-        V = visibility(densify(best, spacing, validator), validator, stop)
-        if turn and turning(V) > turning(best) + 1e-9:
-            V = unturn(V, validator, sweeps, stop)
-        if path_length(V) < path_length(best) - 1e-9 and (not turn or turning(V) <= turning(best) + 1e-9):
+    searches = 2 if search else 0
+    for k in range(searches + 1):
+        if k and not stop.is_set():  # the search, then the rounds pull its path taut
+            V = visibility(densify(best, spacing, validator), validator, stop)
+            if turn and turning(V) > turning(best) + 1e-9:
+                V = unturn(V, validator, sweeps, stop)
+            if not (path_length(V) < path_length(best) - 1e-9 and (not turn or turning(V) <= turning(best) + 1e-9)):
+                break
             best = V
-    for _ in range(rounds):
-        if stop.is_set():
-            break
-        Q = shortcut(slide(densify(best, spacing, validator), validator, sweeps, stop), validator, reach, stop)
-        if path_length(Q) >= path_length(best) - 1e-9:
-            if path_length(Q) <= path_length(best) and len(Q) < len(best):
-                best = Q
-            break
-        best = Q
+        best = _rounds(best, validator, stop, rounds, sweeps, reach, spacing)
     if turn and not stop.is_set():
         T = unturn(best, validator, sweeps, stop)
         if turning(T) < turning(best):
