@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 from pathlib import Path as FsPath
 
@@ -107,3 +108,73 @@ def test_unturn_keeps_the_turn_a_door_needs():
         assert pr.validator.check_path(out.path, start=r.start, goal=r.goal).ok
         t = turning(out.path.as_array())
         assert math.radians(100) <= t <= turning(thesis.path.as_array()) + 1e-9
+
+
+def _forest_rrpc(seed):
+    project = make("forest100", seed)
+    pr = PlanningProblem.from_project(project, seed=seed, timeout=600, max_iterations=100_000)
+    return project, pr, rrpc(pr, plan(pr).path, seed=seed).path.as_array()
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_visibility_search_shortens_a_forest_where_sliding_alone_did_not(seed):
+    """forest100 seeds 1 and 2: slide + shortcut alone stop ~15 % above the inscribed-disc bound
+    (the path wraps the wrong side of blocks); with the visibility search SHORTEN gets within 10 %
+    of it, valid under the exact check and never longer than the RRPC path."""
+    from lower_bound import disc_shortest_path
+
+    project, pr, P = _forest_rrpc(seed)
+    v = pr.validator
+    old = shorten_path(P, v, Stop(), search=False)
+    new = shorten_path(P, v, Stop())
+    bound = disc_shortest_path(project)
+    assert path_length(new) <= path_length(P) + 1e-9
+    assert path_length(new) <= 0.95 * path_length(old)
+    assert path_length(old) > 1.10 * bound >= path_length(new)
+    r = project.robot
+    assert v.check_path(new, start=r.start, goal=r.goal).ok
+
+
+@pytest.mark.parametrize("family,seed", [("forest100", 0), ("forest25", 3), ("room", 1), ("bug-trap", 2),
+                                         ("nonconvex", 5), ("door", 4)])
+def test_visibility_search_is_valid_and_never_longer(family, seed):
+    """The search alone, on the RRPC path as it is (and densified): every result passes the exact
+    check and is no longer than its input; with no rounds, or stopped, it returns the input."""
+    from core.planning.shorten import densify, visibility
+
+    project = make(family, seed)
+    pr = PlanningProblem.from_project(project, seed=seed, timeout=600, max_iterations=100_000)
+    P = rrpc(pr, plan(pr).path, seed=seed).path.as_array()
+    v = pr.validator
+    r = project.robot
+    for Q in (P, densify(P, 2 * v.radius, v)):
+        out = visibility(Q, v, Stop())
+        assert path_length(out) <= path_length(Q) + 1e-9
+        assert v.check_path(out, start=r.start, goal=r.goal).ok
+        assert (out[0] == Q[0]).all() and (out[-1] == Q[-1]).all()
+        assert (visibility(Q, v, Stop(), rounds=0) == Q).all()
+        stopped = threading.Event()
+        stopped.set()
+        assert (visibility(Q, v, Stop(stopped)) == Q).all()
+
+
+def test_corners_lie_outside_blocks_at_the_offset():
+    """One point per convex corner of a block, ``offset`` from that corner and from the block
+    (along the bisector); a convex wall has no reflex corner, so none of its."""
+    import copy
+
+    import shapely
+
+    from core import geometry as geo
+    from core.planning.shorten import corners
+
+    project = make("forest25", 7)
+    for b in project.world.blocks[:6]:
+        w = copy.deepcopy(project.world)
+        w.blocks = [b]
+        C = corners(w, 0.3)
+        poly = geo.to_shapely(b.points)
+        assert len(C) == len(poly.exterior.coords) - 1 == 4
+        assert np.allclose(shapely.distance(poly, shapely.points(C)), 0.3)
+        V = np.asarray(poly.exterior.coords)[:-1]
+        assert np.allclose(np.min(np.hypot(*(C[:, None] - V[None]).transpose(2, 0, 1)), axis=1), 0.3)
