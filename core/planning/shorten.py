@@ -185,6 +185,8 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
 VIS_CORNERS, VIS_WIDTH, VIS_OFFSET = 300, 2.0, 1.02
 #: the lazy search's rounds (one shortest path and one batched exact check of its unchecked motions each)
 VIS_ROUNDS = 400
+#: visibility searches (each followed by rounds of densify, slide, shortcut)
+SEARCHES = 1
 
 
 def inscribed_radius(shape) -> float:
@@ -357,7 +359,8 @@ def _rounds(best, validator, stop, rounds, sweeps, reach, spacing):
 
 
 def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach: int = 24,
-                 spacing: float | None = None, turn: bool = True, search: bool = True) -> np.ndarray:
+                 spacing: float | None = None, turn: bool = True, search: bool = True,
+                 searches: int = SEARCHES) -> np.ndarray:
     """The shortened copy of the (N, 3) omnidirectional path ``P`` (never longer; with ``turn``
     never turning more)."""
     P = np.asarray(P, dtype=float)
@@ -369,7 +372,7 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
         T = unturn(unturn_spans(densify(P, spacing, validator), validator, reach, stop), validator, sweeps, stop)
         if turning(T) < turning(P) - 1e-9:
             best = T
-    searches = 2 if search else 0
+    searches = searches if search else 0
     for k in range(searches + 1):
         if k and not stop.is_set():  # the search, then the rounds pull its path taut
             V = visibility(densify(best, spacing, validator), validator, stop)
