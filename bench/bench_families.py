@@ -186,6 +186,13 @@ def ratio(a, b):
     return "-" if not (a == a and b == b and b > 0) else f"{a / b:.2f}"
 
 
+def same_seeds(rows) -> str:
+    """Our median optimised length on the seeds where OMPL's simplified path is valid (the same worlds)."""
+    ours = [u["opt_length"] for o, u in zip(rows.get("OMPL RRTConnect", []), rows["ours"])
+            if o.get("simp_valid") and "opt_length" in u]
+    return f"; ours on those seeds {statistics.median(ours):.2f}" if ours else ""
+
+
 def write_doc(results) -> None:
     m = results["machine"]
     L = [START, "## Planning on generated world families vs OMPL RRTConnect", ""]
@@ -203,7 +210,8 @@ def write_doc(results) -> None:
              "(the thesis stage: 1 − its configurations / the raw path's).  *optimise*: median time of "
              "RRPC + SHORTEN; *SHORTEN*: median time of SHORTEN alone (the same run minus the RRPC stage run "
              "alone).  *simplifyMax, valid only*: the median over those of OMPL's simplified paths that pass "
-             "our exact check (how many in brackets), the fair reading where most of OMPL's clip a corner.")
+             "our exact check (how many in brackets) and our median on the same seeds, the fair reading where "
+             "most of OMPL's clip a corner.")
     L.append("")
     L.append("| family | OMPL median / p90 [ms] | OMPL success | OMPL invalid | ours median / p90 [ms] | ours success "
              "| ours invalid | median ratio | p90 ratio | length: OMPL + simplifyMax (invalid) [/ bound] "
@@ -223,7 +231,7 @@ def write_doc(results) -> None:
                      f"| {ratio(u['median_s'], o['median_s'])} | {ratio(u['p90_s'], o['p90_s'])} "
                      f"| {o.get('simp_length', float('nan')):.2f} ({o.get('simp_invalid', 0)}){over(o, 'simp_length')} "
                      f"| {o.get('simp_valid_length', float('nan')):.2f} ({o.get('simp_valid_count', 0)})"
-                     f"{over(o, 'simp_valid_length')} "
+                     f"{over(o, 'simp_valid_length')}{same_seeds(data['rows'])} "
                      f"| {u.get('opt_length', float('nan')):.2f} ({u.get('opt_invalid', 0)}){over(u, 'opt_length')} "
                      f"| {u.get('rrpc_length', float('nan')):.2f}{over(u, 'rrpc_length')} "
                      f"| {u.get('bound', float('nan')):.2f} | {100 * u.get('reduction', float('nan')):.0f} % "
