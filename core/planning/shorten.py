@@ -215,14 +215,6 @@ def disc_space(world, r: float):
     return wall, [b.buffer(r, quad_segs=1) for b in grown] if r > 0 else grown
 
 
-def disc_free_space(world, r: float):
-    """``disc_space`` as one polygon: the shrunk wall minus the grown blocks."""
-    import shapely
-
-    wall, grown = disc_space(world, r)
-    return wall.difference(shapely.union_all(grown)) if grown else wall
-
-
 def corners(world, offset: float) -> np.ndarray:
     """Points ``offset`` outside every convex corner of every block and inside every reflex corner
     of the wall (along the corner's bisector): where a taut path bends."""
