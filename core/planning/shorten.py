@@ -12,6 +12,11 @@ Rounds of, until nothing changes, the deadline passes or ``rounds`` are done:
 3. *shortcut*: from each kept configuration, the farthest later one (within ``reach``) that a
    free motion joins replaces everything between them (one batch per configuration).
 
+After the first rounds, a *visibility search* (``visibility``; ``search=False`` skips it) finds
+the shortest path over the path's configurations and the obstacles' corners near it, lazily
+(shortest path, batched exact check of its unchecked motions, failing ones removed, again), and
+the rounds run once more on it: sliding alone cannot move a path to the other side of a block.
+
 Sliding and shortcutting never change a heading: a moved configuration keeps its theta, so no
 rotation is added.  Then *unturn* (``turn=True``, the default) removes needless rotation: every
 inner configuration's theta moves towards the value between its neighbours' (interpolated by
