@@ -506,15 +506,8 @@ class MainWindow(QMainWindow):
                 return w
             except RuntimeError:  # the C++ object was deleted
                 self.windows.pop(key, None)
-        try:
-            module = importlib.import_module(module_name)
-            cls = getattr(module, class_name)
-        except ImportError as e:
-            self.show_message(title, f"{title} is not available in this build: cannot import {module_name} ({e}).")
-            return None
-        except AttributeError:
-            self.show_message(title, f"{title} is not available in this build: {module_name} has no {class_name}.")
-            return None
+        # imported on first use (start-up stays quick); an import error is a bug to see, not hide
+        cls = getattr(importlib.import_module(module_name), class_name)
         try:
             if key == "build_rrt":
                 w = cls(self.engine, self.sim_control, self)

@@ -17,25 +17,17 @@ os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="mrs-shot-")  # keep ~ c
 
 
 def planned_path(project):
-    """A path from core.planning (RRT + RRPC) when available, else a hand-made valid one."""
-    try:
-        from core.planning import PlanningProblem, path_is_valid, plan, rrpc
-
-        problem = PlanningProblem.from_project(project, seed=7, timeout=20.0)
-        result = plan(problem, "rrt")
-        if result.found:
-            path = result.path
-            try:
-                path = rrpc(problem, path).path
-            except Exception as e:  # keep the raw path
-                print("rrpc failed:", e)
-            if path_is_valid(project.world, project.robot, path):
-                return path
-        print("planning did not find a path:", result.stop_reason)
-    except ImportError as e:
-        print("core.planning not available:", e)
+    """A path from core.planning (RRT + RRPC), else a hand-made valid one."""
     from core.model import Path, Pose
+    from core.planning import PlanningProblem, path_is_valid, plan, rrpc
 
+    problem = PlanningProblem.from_project(project, seed=7, timeout=20.0)
+    result = plan(problem, "rrt")
+    if result.found:
+        path = rrpc(problem, result.path).path
+        if path_is_valid(project.world, project.robot, path):
+            return path
+    print("planning did not find a path:", result.stop_reason)
     r = project.robot
     return Path([r.start, Pose(1.0, 6.5, 0.0), Pose(3.5, 6.5, 0.0), Pose(3.5, 1.5, 0.0),
                  Pose(6.5, 1.5, 0.0), Pose(6.5, 7.0, 0.0), r.goal])
