@@ -311,8 +311,8 @@ def test_tools_open_lazily(qtbot, window, monkeypatch, isolated):
 
     w = window()
     monkeypatch.setitem(mw.TOOLS, "build_rrt", ("app.no_such_module_xyz", "BuildRRTWindow", "Build RRT"))
-    assert w.open_tool("build_rrt") is None
-    assert isolated[-1][0] == "information" and "app.no_such_module_xyz" in isolated[-1][2]
+    with pytest.raises(ModuleNotFoundError, match="app.no_such_module_xyz"):
+        w.open_tool("build_rrt")          # an import error is a bug to see, not a message to hide
 
     calls = []
 
