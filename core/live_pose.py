@@ -10,9 +10,10 @@ Two sources, one face (``latest()``: one count per node, or None while some are 
   script's synchronous set-points.  The answers to the script's own SDO reads of 6064h count
   too: a generated script reads every drive's position right after homing it, so the moment all
   drives stand at 0 (the start pose) is never missed, even when the TPDOs come late.  The
-  received frames are decoded from a listener of the server; when the bus is still open after
-  the run, the TPDO is switched off again (its COB-ID marked invalid); a script that ends with
-  ``Close`` leaves it mapped until the drives are reset.
+  received frames are decoded from a listener of the server.  The drive's own set-up of that
+  TPDO is read first and, when the bus is still open after the run, written back (mapping,
+  transmission type, event timer, COB-ID, enabled or not); a script that ends with ``Close``
+  leaves the feed's mapping until the drives are reset.
 
   The drives' TPDOs come at their own instants, up to a period apart; chaining odometry over
   positions of different instants drifts (on a loaded machine by centimetres over a run).  So a
@@ -59,6 +60,7 @@ class BusPositions:
         self.configured: list[int] = []  # nodes whose TPDO was set up
         self.error = ""                 # why a node could not be set up (the last one)
         self._listening = False
+        self._saved: dict = {}          # node -> its own PdoMap of the TPDO, before the feed took it
         #: called with the positions the moment every drive stands at 0 (the homed start), so
         #: that a periodic sampler cannot miss it (PositionSampler sets it)
         self.sink: Callable[[list[int]], None] | None = None
@@ -114,6 +116,8 @@ class BusPositions:
             if stop.is_set():
                 break
             try:
+                # the drive's own set-up of this TPDO, put back in close()
+                self._saved[n] = self.server.read_pdo(n, "tpdo", self.tpdo)
                 self.server.configure_pdo(n, "tpdo", self.tpdo, [(POSITION_ACTUAL, 0, 32)],
                                           transmission_type=TPDO_ASYNC, event_timer=self.period_ms)
                 self.configured.append(n)
@@ -123,7 +127,8 @@ class BusPositions:
         return True
 
     def close(self) -> None:
-        """Stop listening and switch the feed's TPDOs off again (best effort)."""
+        """Stop listening and give every drive its own set-up of the TPDO back (mapping,
+        transmission type, event timer, COB-ID, enabled or not), best effort."""
         if self._listening:
             self.server.remove_listener(self._on_frame)
             self._listening = False
@@ -131,12 +136,18 @@ class BusPositions:
         for n in self.configured:
             if not self.server.is_open:
                 break
+            saved = self._saved.get(n)
             try:
-                cob = 0x180 + 0x100 * (self.tpdo - 1) + n
-                self.server.sdo_write(n, comm, 1, struct.pack("<I", cob | 0x80000000))
-            except Exception as e:  # noqa: BLE001 - the drive went away: nothing to switch off
-                log.info("live pose: cannot switch TPDO%d of node %d off: %s", self.tpdo, n, e)
+                self.server.configure_pdo(n, "tpdo", self.tpdo,
+                                          [(o.index, o.subindex, o.bits) for o in saved.objects],
+                                          transmission_type=saved.transmission_type,
+                                          event_timer=saved.event_timer, cob_id=saved.cob_id)
+                if not saved.enabled:
+                    self.server.sdo_write(n, comm, 1, struct.pack("<I", saved.cob_id | 0x80000000))
+            except Exception as e:  # noqa: BLE001 - the drive went away: nothing to put back
+                log.info("live pose: cannot restore TPDO%d of node %d: %s", self.tpdo, n, e)
         self.configured = []
+        self._saved = {}
 
 
 def _position_at(history, t: float):

@@ -74,6 +74,18 @@ def test_the_feed_follows_a_generated_script_on_the_bus(bus, wait_until):
 
 def test_the_tpdo_is_set_up_once_the_bus_opens_and_switched_off_after(bus, wait_until):
     project, nodes, channel, drives, server = bus
+    # the drives' own TPDO4, as a user may have set it up: the feed must give it back
+    setup = CanOpenServer()
+    setup.open("virtual", channel)
+    for k, n in enumerate(nodes):
+        setup.configure_pdo(n, "tpdo", LIVE_TPDO, [(0x6041, 0, 16), (0x6061, 0, 8)],
+                            transmission_type=1 + k, event_timer=0 if k else 500)
+        if k == 1:   # one of them disabled
+            cob = struct.unpack("<I", setup.sdo_read(n, 0x1800 + LIVE_TPDO - 1, 1))[0]
+            setup.sdo_write(n, 0x1800 + LIVE_TPDO - 1, 1, struct.pack("<I", cob | 0x80000000))
+    before = {n: setup.read_pdo(n, "tpdo", LIVE_TPDO) for n in nodes}
+    setup.close()
+    assert not before[nodes[1]].enabled and before[nodes[0]].event_timer == 500
     feed = BusPositions(server, nodes, period_ms=20)
     sampler = PositionSampler(feed.latest, 20, source=feed).start()
     assert feed.latest() is None and not feed.configured  # no bus yet: it waits
@@ -87,8 +99,8 @@ def test_the_tpdo_is_set_up_once_the_bus_opens_and_switched_off_after(bus, wait_
         assert struct.unpack("<H", server.sdo_read(n, comm, 5))[0] == 20  # every 20 ms
         assert struct.unpack("<I", server.sdo_read(n, 0x1A00 + LIVE_TPDO - 1, 1))[0] == 0x60640020
     assert sampler.stop(30.0)
-    for n in nodes:
-        assert struct.unpack("<I", server.sdo_read(n, comm, 1))[0] & 0x80000000  # off again
+    for n in nodes:  # the drive's own set-up of the TPDO is back, to the bit
+        assert server.read_pdo(n, "tpdo", LIVE_TPDO) == before[n]
     frames = feed.frames
     assert sampler.stop(1.0) and feed.frames == frames  # no listener any more
 
