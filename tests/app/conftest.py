@@ -106,6 +106,14 @@ class NoneRefs:
 
 
 @pytest.fixture
+def settings(tmp_path):
+    """The studio's settings in a file of the test's own (QSettings, INI format)."""
+    from studio_helpers import settings_file
+
+    return settings_file(tmp_path)
+
+
+@pytest.fixture
 def none_refs():
     """``with none_refs() as refs:`` -- see :class:`NoneRefs`."""
     return NoneRefs

@@ -7,7 +7,7 @@ from pathlib import Path as FsPath
 import pytest
 
 from app.view3d import LAYERS
-from studio_helpers import main_window, sample_engine, settings_file
+from studio_helpers import main_window, sample_engine
 from core.model import Path, Pose
 
 ROOT = FsPath(__file__).resolve().parents[2]
@@ -21,11 +21,6 @@ def engine(tmp_path):
     r = e.robot
     e.set_path(Path([r.start, Pose(1.0, 6.5, 0.0), Pose(4.0, 6.5, 0.0)]))
     return e
-
-
-@pytest.fixture
-def settings(tmp_path):
-    return settings_file(tmp_path)
 
 
 def _main(qtbot, engine, settings):

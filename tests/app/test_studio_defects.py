@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import re
-import shutil
 import sys
 from pathlib import Path as FsPath
 
@@ -12,6 +11,7 @@ from PySide6.QtGui import QKeySequence
 from PySide6.QtWidgets import QApplication, QTreeWidgetItemIterator
 
 from core.engine import MobileRobotEngine
+from studio_helpers import sample_engine
 from core.model import Block
 
 ROOT = FsPath(__file__).resolve().parents[2]
@@ -23,17 +23,8 @@ T = 60_000  # ms: every wait's time-out
 
 
 @pytest.fixture
-def room(tmp_path) -> FsPath:
-    dst = tmp_path / "room.mrp"
-    shutil.copyfile(ROOT / "projects" / "room.mrp", dst)
-    return dst
-
-
-@pytest.fixture
-def engine(room) -> MobileRobotEngine:
-    e = MobileRobotEngine()
-    e.open(room)
-    return e
+def engine(tmp_path) -> MobileRobotEngine:
+    return sample_engine(tmp_path)      # a copy of the room sample, opened
 
 
 @pytest.fixture

@@ -7,7 +7,7 @@ from pathlib import Path as FsPath
 import pytest
 from PySide6.QtWidgets import QApplication, QSplitter
 
-from studio_helpers import main_window, sample_engine, settings_file
+from studio_helpers import main_window, sample_engine
 
 ROOT = FsPath(__file__).resolve().parents[2]
 T = 20_000
@@ -17,11 +17,6 @@ T = 20_000
 def engine(tmp_path):
     e = sample_engine(tmp_path)
     return e
-
-
-@pytest.fixture
-def settings(tmp_path):
-    return settings_file(tmp_path)
 
 
 def _main(qtbot, engine, settings):
