@@ -39,19 +39,15 @@ from .validity import path_length, wrap
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 
 
-def _wrap(a):
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 def densify(P: np.ndarray, spacing: float, validator) -> np.ndarray:
     out = [P[0]]
     for a, b in zip(P[:-1], P[1:]):
         n = int(math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / spacing))
         if n > 1:
             t = np.arange(1, n)[:, None] / n
-            d = np.array([b[0] - a[0], b[1] - a[1], _wrap(b[2] - a[2])])
+            d = np.array([b[0] - a[0], b[1] - a[1], wrap(b[2] - a[2])])
             inner = a + t * d
-            inner[:, 2] = _wrap(inner[:, 2])
+            inner[:, 2] = wrap(inner[:, 2])
             seq = np.vstack([a, inner, b])
             if validator.motions_free(seq[:-1], seq[1:]).all():
                 out.extend(inner)
@@ -89,7 +85,7 @@ def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose) -> np.ndarray:
             ok = free[first, np.arange(k)]
             new = Q[first[ok], np.arange(k)[ok]]
             d = new - P[idx[ok]]
-            moved += float(np.abs(d[:, :2]).sum() + np.abs(_wrap(d[:, 2])).sum())
+            moved += float(np.abs(d[:, :2]).sum() + np.abs(wrap(d[:, 2])).sum())
             P[idx[ok]] = new
         if moved < 1e-6:
             break
@@ -130,7 +126,7 @@ def shortcut(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
 def turning(P: np.ndarray) -> float:
     """Total rotation of a path (radians, each motion the shorter way round)."""
     P = np.asarray(P, dtype=float)
-    return float(np.abs(_wrap(np.diff(P[:, 2]))).sum()) if len(P) > 1 else 0.0
+    return float(np.abs(wrap(np.diff(P[:, 2]))).sum()) if len(P) > 1 else 0.0
 
 
 def unturn(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
@@ -145,10 +141,10 @@ def unturn(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
         dn = np.hypot(*(nxt[:, :2] - cur[:, :2]).T)
         tot = dp + dn
         f = np.where(tot > 1e-12, dp / np.where(tot > 1e-12, tot, 1.0), 0.5)
-        target = prev[:, 2] + f * _wrap(nxt[:, 2] - prev[:, 2])
-        now = np.abs(_wrap(cur[:, 2] - prev[:, 2])) + np.abs(_wrap(nxt[:, 2] - cur[:, 2]))
-        theta = _wrap(cur[:, 2][None] + F[:, None] * _wrap(target - cur[:, 2])[None])  # (F, k)
-        after = np.abs(_wrap(theta - prev[:, 2][None])) + np.abs(_wrap(nxt[:, 2][None] - theta))
+        target = prev[:, 2] + f * wrap(nxt[:, 2] - prev[:, 2])
+        now = np.abs(wrap(cur[:, 2] - prev[:, 2])) + np.abs(wrap(nxt[:, 2] - cur[:, 2]))
+        theta = wrap(cur[:, 2][None] + F[:, None] * wrap(target - cur[:, 2])[None])  # (F, k)
+        after = np.abs(wrap(theta - prev[:, 2][None])) + np.abs(wrap(nxt[:, 2][None] - theta))
         Q = np.repeat(cur[None], len(F), 0)
         Q[:, :, 2] = theta
         return Q, after < now[None] - 1e-9
@@ -170,12 +166,12 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
         best = None
         for j in range(min(n - 1, i + reach), i + 1, -1):
             seg = P[i:j + 1]
-            if turning(seg) <= abs(_wrap(P[j, 2] - P[i, 2])) + 1e-9:
+            if turning(seg) <= abs(wrap(P[j, 2] - P[i, 2])) + 1e-9:
                 continue  # already as little turning as i..j allows
             L = cum[j - i]
             f = cum[: j - i + 1] / L if L > 1e-12 else np.linspace(0.0, 1.0, j - i + 1)
             Q = seg.copy()
-            Q[:, 2] = _wrap(P[i, 2] + f * _wrap(P[j, 2] - P[i, 2]))
+            Q[:, 2] = wrap(P[i, 2] + f * wrap(P[j, 2] - P[i, 2]))
             Q[-1, 2] = P[j, 2]
             if validator.motions_free(Q[:-1], Q[1:]).all():
                 best = (j, Q)
