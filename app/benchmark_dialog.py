@@ -1,5 +1,5 @@
 """*Tools -> Benchmark*: N seeds x the chosen planners on the open project, as ``mrs bench`` runs
-them (``core.benchmark``: a process pool, off the GUI thread), with a progress bar, Cancel, a
+them (``core.session.benchmark``: a process pool, off the GUI thread), with a progress bar, Cancel, a
 table per planner and box plots; the runs export as CSV or JSON."""
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from PySide6.QtWidgets import (QComboBox, QFileDialog, QFormLayout, QHBoxLayout,
                                QListWidgetItem, QMainWindow, QProgressBar, QPushButton, QSpinBox, QSplitter,
                                QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
-from core.benchmark import BenchSettings, run_benchmark, settings_dict, summarise, to_csv
-from core.project import atomic_write
+from core.session.benchmark import BenchSettings, run_benchmark, settings_dict, summarise, to_csv
+from core.world.project import atomic_write
 
 from . import messages
 from .window_state import fit_to_screen, restore_state, save_state, settings_for

@@ -1,6 +1,6 @@
 """The engine's events as a Qt signal, delivered on the GUI thread.
 
-``core.engine.MobileRobotEngine`` knows nothing of Qt; every window that shows the model
+``core.session.engine.MobileRobotEngine`` knows nothing of Qt; every window that shows the model
 connects to ``EngineBridge.changed(event)`` instead of subscribing to the engine directly, so
 that an event emitted from a worker thread still reaches the widgets on the GUI thread.
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from PySide6.QtCore import QObject, Qt, Signal
 
-from core.engine import MobileRobotEngine
+from core.session.engine import MobileRobotEngine
 
 
 class EngineBridge(QObject):

@@ -8,7 +8,7 @@ and the optimised path over the raw one, with configuration counts and the RRPC 
 robot's footprint at that configuration.  Bottom: the SimulationControl.
 
 The window is a view: what runs, on which backend, and what the status line says is decided
-by a Qt-free :class:`core.plan_control.PlanController` (jobs in :mod:`core.plan_jobs`).  The
+by a Qt-free :class:`core.session.plan_control.PlanController` (jobs in :mod:`core.session.plan_jobs`).  The
 planner's progress callback only stores new edges in a locked buffer; a GUI ``QTimer`` (40 Hz)
 drains it into one pyqtgraph item per tree and polls the controller for the end of the job.
 """
@@ -44,13 +44,13 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core.collision import ConfigurationChecker
-from core.engine import MobileRobotEngine
-from core.model import Path, Pose
-from core.plan_control import CLOSE_JOIN_TIMEOUT, PLAN, PlanController, reduction_percent
+from core.motion.collision import ConfigurationChecker
+from core.session.engine import MobileRobotEngine
+from core.world.model import Path, Pose
+from core.session.plan_control import CLOSE_JOIN_TIMEOUT, PLAN, PlanController, reduction_percent
 from core.planning import DEFAULT_PLANNER, PLANNERS, PlanningProblem, PlanResult
-from core.project import atomic_write, path_to_xml
-from core.sensing import RangeSensor, SegmentWorld
+from core.world.project import atomic_write, path_to_xml
+from core.drive.sensing import RangeSensor, SegmentWorld
 
 from . import messages
 from .bridge import bridge_for
@@ -120,7 +120,7 @@ class PoseEditor(QGroupBox):
 class BuildRRTWindow(QMainWindow):
     """Plan a path for the engine's robot in the engine's world, optimise it and save it.
 
-    The jobs are run by ``self.controller`` (:class:`core.plan_control.PlanController`).
+    The jobs are run by ``self.controller`` (:class:`core.session.plan_control.PlanController`).
     ``backend``: ``"process"`` (default) runs ``core.planning`` in one long-lived child process
     so that the planner never competes with the GUI for the GIL; ``"thread"`` runs
     ``plan_fn`` / ``rrpc_fn`` in a thread of this process (used when they are replaced, e.g. in
@@ -319,7 +319,7 @@ class BuildRRTWindow(QMainWindow):
         plots.addWidget(self.opt_plot)
         mv.addWidget(plots, 1)
         self.plots = (self.tree_plot, self.opt_plot)
-        #: the simulated range sensor at the shown configuration (core.sensing's defaults), cast
+        #: the simulated range sensor at the shown configuration (core.drive.sensing's defaults), cast
         #: against the real world: blocks the planner does not know (known="false") show up too
         self.sensor = RangeSensor(noise_sd=0.0)
         self._scan_world: SegmentWorld | None = None
@@ -687,7 +687,7 @@ class BuildRRTWindow(QMainWindow):
         path = self.path
         if path is None or not path.configurations:
             return False
-        from core.simulation import Simulation
+        from core.drive.simulation import Simulation
 
         try:
             sim = Simulation(path, self.engine.robot.kinematics.type)

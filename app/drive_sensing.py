@@ -1,4 +1,4 @@
-"""*Simulation → Drive with sensing*: the drive-sense-re-plan loop (``core.drive_loop``) live.
+"""*Simulation → Drive with sensing*: the drive-sense-re-plan loop (``core.drive.loop``) live.
 
 The loop runs in a worker thread (never on the GUI thread) on simulated CiA 402 drives over a
 virtual CAN bus.  It paces itself to real time times the speed factor (or runs as fast as it
@@ -23,8 +23,8 @@ from PySide6.QtGui import QBrush, QColor, QPen
 from PySide6.QtWidgets import (QComboBox, QGraphicsPathItem, QHBoxLayout, QLabel, QMainWindow, QPlainTextEdit,
                                QPushButton, QSpinBox, QSplitter, QVBoxLayout, QWidget)
 
-from core.engine import MobileRobotEngine
-from core.model import Path, Project
+from core.session.engine import MobileRobotEngine
+from core.world.model import Path, Project
 
 from . import messages
 from .rrt_plot import WorldPlot, polygon_path
@@ -94,7 +94,7 @@ class DriveWorker:
 
     # -------------------------------------------------------------- the thread
     def _main(self) -> None:
-        from core.drive_loop import DriveSetupError, run_drive
+        from core.drive.loop import DriveSetupError, run_drive
 
         try:
             self.result = run_drive(self.project, seed=self.seed, cancel=self.cancel, observer=self._observe)

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from PySide6.QtWidgets import (QApplication, QDialog, QDialogButtonBox, QHeaderView, QTreeWidget, QTreeWidgetItem,
                                QVBoxLayout, QWidget)
 
-from core.model import Pose, Project
+from core.world.model import Pose, Project
 
 
 @dataclass

@@ -20,10 +20,10 @@ from PySide6.QtGui import QAction, QCloseEvent, QDragEnterEvent, QDropEvent, QIc
 from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMenu,
                                QMessageBox, QStyle, QToolBar, QWidget)
 
-from core.engine import MobileRobotEngine
-from core.model import Pose
-from core.project import ProjectError
-from core.simulation import Simulation
+from core.session.engine import MobileRobotEngine
+from core.world.model import Pose
+from core.world.project import ProjectError
+from core.drive.simulation import Simulation
 
 from . import messages
 from .bridge import bridge_for
@@ -551,7 +551,7 @@ class MainWindow(QMainWindow):
     def _pose_set(self, which: str, pose) -> None:
         """The pose tool placed the start or goal: into the project (a stored path that no
         longer starts or ends there is kept but no longer matches; Build RRT plans a new one)."""
-        from core.collision import ConfigurationChecker
+        from core.motion.collision import ConfigurationChecker
 
         robot = self.engine.robot
         setattr(robot, which, Pose(pose.x, pose.y, pose.theta))

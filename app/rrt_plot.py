@@ -17,7 +17,7 @@ from PySide6.QtCore import QPointF, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QPolygonF
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem
 
-from core.model import Path, Pose, Robot, World
+from core.world.model import Path, Pose, Robot, World
 
 TREE_COLORS = ("#3b78c2", "#2e9e5b")  # tree from the start, tree from the goal
 PATH_COLOR = "#d62728"
@@ -328,7 +328,7 @@ class WorldPlot(pg.PlotWidget):
         self.robot_pose = pose
 
     def show_scan(self, scan) -> None:
-        """Draw a ``core.sensing.Scan``: a ray from the sensor to each return (or to its range) and
+        """Draw a ``core.drive.sensing.Scan``: a ray from the sensor to each return (or to its range) and
         the hits."""
         ends = scan.ray_ends()
         ox, oy, _ = scan.origin

@@ -3,7 +3,7 @@
 first, previous, next, last, run, pause, stop, repeat, and two ways to play:
 
 - **Real time** (the default): the robot moves along the path at its real speed, with the
-  timing the drives run (``core.playback.Timeline`` on ``core.drives.time_parametrise``: the
+  timing the drives run (``core.drive.playback.Timeline`` on ``core.drive.drives.time_parametrise``: the
   robot's motion limits), at 0.25x ... 4x.  Each tick of the GUI timer asks the clock where the
   robot is *now*; when drawing is slower than the timer, frames are dropped, the time is not.
   The label shows the frame and elapsed / total seconds.
@@ -29,9 +29,9 @@ from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QHBoxLayout, QLabel, QSlider, QSpinBox, QStyle, QToolButton,
                                QVBoxLayout, QWidget)
 
-from core.model import Pose, Robot
-from core.playback import Timeline
-from core.simulation import Simulation
+from core.world.model import Pose, Robot
+from core.drive.playback import Timeline
+from core.drive.simulation import Simulation
 
 DEFAULT_SPEED_MS = 40
 REAL_TIME = "time"
@@ -46,7 +46,7 @@ def _rate_text(r: float) -> str:
 
 class SimulationControl(QWidget):
     frameChanged = Signal(int)
-    #: the pose to show (a core.model.Pose); in real time also between frames
+    #: the pose to show (a core.world.model.Pose); in real time also between frames
     poseChanged = Signal(object)
     runningChanged = Signal(bool)
     simulationChanged = Signal()

@@ -12,7 +12,7 @@ import sys
 
 from PySide6.QtWidgets import QApplication
 
-from core.engine import MobileRobotEngine
+from core.session.engine import MobileRobotEngine
 
 from .qt_workarounds import share_gl_contexts
 from .main_window import APPLICATION, ORGANIZATION, MainWindow, application_icon

@@ -29,9 +29,9 @@ from PySide6.QtCore import QPoint, Qt, QTimer, Signal
 from PySide6.QtGui import QFont, QImage, QVector3D
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
-from core.engine import MobileRobotEngine
-from core.model import Path, Pose, Project
-from core.sensing import RangeSensor, Scan, SegmentWorld
+from core.session.engine import MobileRobotEngine
+from core.world.model import Path, Pose, Project
+from core.drive.sensing import RangeSensor, Scan, SegmentWorld
 
 from . import messages, scene
 
@@ -254,7 +254,7 @@ class View3D(QWidget):
         self.live_item: gl.GLLinePlotItem | None = None
         self.scan_item: gl.GLLinePlotItem | None = None
         self.scan_hits_item: gl.GLScatterPlotItem | None = None
-        #: the simulated range sensor drawn by the "scan" layer (core.sensing's small-lidar defaults)
+        #: the simulated range sensor drawn by the "scan" layer (core.drive.sensing's small-lidar defaults)
         self.sensor = RangeSensor(noise_sd=0.0)
         self._scan_world: SegmentWorld | None = None
         self.last_scan: Scan | None = None

@@ -34,8 +34,8 @@ from PySide6.QtCore import QElapsedTimer, QEventLoop, QTimer  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
 from app.build_rrt import BuildRRTWindow  # noqa: E402
-from core.engine import MobileRobotEngine  # noqa: E402
-from core.model import Block  # noqa: E402
+from core.session.engine import MobileRobotEngine  # noqa: E402
+from core.world.model import Block  # noqa: E402
 
 
 class LatencyProbe:

@@ -1,5 +1,5 @@
 """Convex decomposition of a non-convex block: the greedy merge (before issue 14) against the
-constrained triangulation merged a la Hertel-Mehlhorn (``core.geometry.convex_decomposition``),
+constrained triangulation merged a la Hertel-Mehlhorn (``core.world.geometry.convex_decomposition``),
 side by side in one run, and what it costs to prepare a MotionChecker for such a block.
 
 Run: ``.venv/bin/python bench/bench_decomposition.py [--old-max 200]``
@@ -22,12 +22,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import shapely  # noqa: E402
 
 from core import geometry as geo  # noqa: E402
-from core.collision import MotionChecker, _PIECES_CACHE  # noqa: E402
-from core.model import Block, Pose, Robot, Wall, World  # noqa: E402
+from core.motion.collision import MotionChecker, _PIECES_CACHE  # noqa: E402
+from core.world.model import Block, Pose, Robot, Wall, World  # noqa: E402
 
 
 def greedy_before(poly) -> list:
-    """The decomposition of core/collision.py before issue 14 (kept here for the comparison)."""
+    """The decomposition of core/motion/collision.py before issue 14 (kept here for the comparison)."""
     tris = [g for g in shapely.get_parts(shapely.constrained_delaunay_triangles(poly)) if g.area > 1e-15]
     pieces = list(tris)
     merged = True

@@ -22,11 +22,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from core.collision import MotionChecker  # noqa: E402
-from core.drive_loop import DriveConfig, planning_world, run_drive  # noqa: E402
-from core.model import World  # noqa: E402
+from core.motion.collision import MotionChecker  # noqa: E402
+from core.drive.loop import DriveConfig, planning_world, run_drive  # noqa: E402
+from core.world.model import World  # noqa: E402
 from core.planning import PlanningProblem, optimise, plan  # noqa: E402
-from core.project import read_project  # noqa: E402
+from core.world.project import read_project  # noqa: E402
 
 SAMPLES = ["corridor-detour", "corridor-closed"]
 

@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import numpy as np  # noqa: E402
 
 from core.planning import DEFAULT_PLANNER, PlanningProblem, optimise, path_length, plan  # noqa: E402
-from core.validity import MotionValidator  # noqa: E402
+from core.motion.validator import MotionValidator  # noqa: E402
 from families import FAMILIES, make  # noqa: E402
 from lower_bound import disc_shortest_path  # noqa: E402
 

@@ -39,9 +39,9 @@ import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 
 from core import geometry as geo  # noqa: E402
-from core.validity import MotionValidator  # noqa: E402
+from core.motion.validator import MotionValidator  # noqa: E402
 from core.planning import REFINED, TURN_AWARE, PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
-from core.project import read_project  # noqa: E402
+from core.world.project import read_project  # noqa: E402
 
 WORLDS = sorted((ROOT / "bench" / "worlds").glob("*.mrp"))
 DIFFERENTIAL = ROOT / "projects" / "differential.mrp"

@@ -112,8 +112,8 @@ def main(argv=None) -> int:
 
     from app.main_window import MainWindow
     from bench_view3d import world_project
-    from core.engine import MobileRobotEngine
-    from core.model import Path, Pose
+    from core.session.engine import MobileRobotEngine
+    from core.world.model import Path, Pose
 
     app = QApplication([sys.argv[0]])
     engine = MobileRobotEngine()

@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 
 from core.planning import FEWEST_ONLY, MERGE_ONLY, TURN_AWARE, PlanningProblem, plan, rrpc  # noqa: E402
 from core.planning.space import problem_validator  # noqa: E402
-from core.project import read_project  # noqa: E402
+from core.world.project import read_project  # noqa: E402
 from families import make  # noqa: E402
 
 METHODS = {"thesis": {}, "merge": MERGE_ONLY, "fewest-only": FEWEST_ONLY, "turn-aware": TURN_AWARE}

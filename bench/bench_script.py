@@ -21,9 +21,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from canopen import CanOpenServer  # noqa: E402
 from canopen.devices import SimulatedDrive  # noqa: E402
 from canopen.script import CommandParser  # noqa: E402
-from core.drives import export_script, plan_drives  # noqa: E402
-from core.model import Path, Pose  # noqa: E402
-from core.project import read_project  # noqa: E402
+from core.drive.drives import export_script, plan_drives  # noqa: E402
+from core.world.model import Path, Pose  # noqa: E402
+from core.world.project import read_project  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -20,8 +20,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from core import geometry as geo  # noqa: E402
-from core.model import Block, Pose, Wall, World  # noqa: E402
-from core.sensing import RangeSensor, SegmentWorld, cast_reference  # noqa: E402
+from core.world.model import Block, Pose, Wall, World  # noqa: E402
+from core.drive.sensing import RangeSensor, SegmentWorld, cast_reference  # noqa: E402
 
 
 def forest(n: int, seed: int) -> World:

@@ -31,8 +31,8 @@ if os.environ.get("MRS_BENCH_TRACE"):
 
 def world_project(n_blocks: int, seed: int = 1):
     """A 60 x 45 m hall with ``n_blocks`` blocks (boxes, triangles, L-shapes, 8-gons)."""
-    from core import geometry as geo
-    from core.model import Block, Pose, new_project
+    from core.world import geometry as geo
+    from core.world.model import Block, Pose, new_project
 
     rnd = random.Random(seed)
     p = new_project(f"{n_blocks} blocks")
@@ -74,7 +74,7 @@ def main() -> int:
     from PySide6.QtWidgets import QApplication
 
     from app.view3d import View3D
-    from core.engine import MobileRobotEngine
+    from core.session.engine import MobileRobotEngine
 
     app = QApplication([sys.argv[0]])
     t_app = time.perf_counter()
@@ -135,7 +135,7 @@ def main() -> int:
     from PySide6.QtCore import QSettings
 
     from app.main_window import MainWindow
-    from core.project import save_project
+    from core.world.project import save_project
 
     tmp = tempfile.mkdtemp(prefix="mrs-bench-")
     location = os.path.join(tmp, "blocks.mrp")

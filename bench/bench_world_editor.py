@@ -27,8 +27,8 @@ from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
 from core import geometry as geo  # noqa: E402
-from core.engine import MobileRobotEngine  # noqa: E402
-from core.model import Block, Pose, Project, Robot, Wall, World  # noqa: E402
+from core.session.engine import MobileRobotEngine  # noqa: E402
+from core.world.model import Block, Pose, Project, Robot, Wall, World  # noqa: E402
 
 
 def big_project(n: int, seed: int = 1) -> Project:

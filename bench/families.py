@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 
-from core import geometry as geo
-from core.model import Block, Kinematics, Pose, Project, Robot, Wall, World
-from core.validity import MotionValidator
+from core.world import geometry as geo
+from core.world.model import Block, Kinematics, Pose, Project, Robot, Wall, World
+from core.motion.validator import MotionValidator
 
 ROBOT_SHAPE = geo.rectangle(0.6, 0.4)
 
@@ -199,7 +199,7 @@ def sample(name: str):
     planner's seed changes)."""
     from pathlib import Path
 
-    from core.project import read_project
+    from core.world.project import read_project
 
     location = Path(__file__).resolve().parents[1] / "projects" / f"{name}.mrp"
     return lambda seed: read_project(location)

@@ -2,7 +2,7 @@
 
 One place for the profile's numbers: state names, how a statusword tells the state, the
 controlword commands and bits, the modes of operation.  The simulated drive
-(:mod:`canopen.devices.drive`) and :mod:`core.drives` take them from here.
+(:mod:`canopen.devices.drive`) and :mod:`core.drive.drives` take them from here.
 
 ::
 

@@ -89,7 +89,7 @@ def split_lines(text: str) -> list[tuple[int, str, str | None]]:
 def comment_text(text: str) -> str:
     """``text`` made safe to put in a comment: every character a line may not hold (a newline
     among them, which would end the comment and start a command) becomes a visible ``\\uXXXX``.
-    Generated scripts (``core.drives.export_script``) put names from project files through it."""
+    Generated scripts (``core.drive.drives.export_script``) put names from project files through it."""
     return _FORBIDDEN_RE.sub(lambda m: f"\\u{ord(m.group()):04x}", str(text))
 
 

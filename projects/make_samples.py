@@ -9,9 +9,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from core.geometry import rectangle  # noqa: E402
-from core.model import Block, Drive, Kinematics, Limits, Mapping, Material, Pose, Resources  # noqa: E402
-from core.project import read_project, save_project  # noqa: E402
+from core.world.geometry import rectangle  # noqa: E402
+from core.world.model import Block, Drive, Kinematics, Limits, Mapping, Material, Pose, Resources  # noqa: E402
+from core.world.project import read_project, save_project  # noqa: E402
 
 WORLDS = HERE.parent / "bench" / "worlds"  # the thesis's benchmark worlds, stored in the repo
 

@@ -16,9 +16,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
-from core.geometry import rectangle  # noqa: E402
-from core.model import Block, Limits, Pose, Project, Robot, Wall, World  # noqa: E402
-from core.project import save_project  # noqa: E402
+from core.world.geometry import rectangle  # noqa: E402
+from core.world.model import Block, Limits, Pose, Project, Robot, Wall, World  # noqa: E402
+from core.world.project import save_project  # noqa: E402
 from make_samples import omni_drives, resources  # noqa: E402
 
 

@@ -226,7 +226,7 @@ def main() -> int:
     from PySide6.QtWidgets import QApplication
 
     from app.main_window import MainWindow
-    from core.engine import MobileRobotEngine
+    from core.session.engine import MobileRobotEngine
 
     app = QApplication([sys.argv[0]])
     os.makedirs(OUT, exist_ok=True)

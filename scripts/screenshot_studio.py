@@ -18,7 +18,7 @@ os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="mrs-shot-")  # keep ~ c
 
 def planned_path(project):
     """A path from core.planning (RRT + RRPC), else a hand-made valid one."""
-    from core.model import Path, Pose
+    from core.world.model import Path, Pose
     from core.planning import PlanningProblem, path_is_valid, plan, rrpc
 
     problem = PlanningProblem.from_project(project, seed=7, timeout=20.0)
@@ -48,7 +48,7 @@ def main() -> int:
     from PySide6.QtWidgets import QApplication
 
     from app.main_window import MainWindow
-    from core.engine import MobileRobotEngine
+    from core.session.engine import MobileRobotEngine
 
     app = QApplication([sys.argv[0]])
     engine = MobileRobotEngine()

@@ -5,7 +5,7 @@ names; *Compile* marks every error in the gutter and lists it (``line 21: ...``)
 *Run* executes the script off the GUI thread on a chosen bus or on a simulated robot (CiA 402
 drives on a virtual bus), highlighting the running line; *Stop* cancels; a failing step stops
 the run and is marked.  A bus monitor shows the traffic decoded as CANopen and records it.
-*Generate from path* turns the engine's planned path into a script (``core.drives``).
+*Generate from path* turns the engine's planned path into a script (``core.drive.drives``).
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from PySide6.QtWidgets import (QComboBox, QDockWidget, QFileDialog, QInputDialog
 import can
 
 from canopen.script import BITRATES, CommandParser, ScriptError, compile_line, format_bitrate
-from core.engine import MobileRobotEngine
+from core.session.engine import MobileRobotEngine
 
 from .. import messages
 from ..bridge import bridge_for
@@ -69,7 +69,7 @@ class CommandEditor(QMainWindow):
     livePose = Signal(object, float)
     #: a run that reports live poses starts (the view clears its live track)
     liveStarted = Signal()
-    #: a core.model.Path: the robot's poses from the drives' actual positions after a generated
+    #: a core.world.model.Path: the robot's poses from the drives' actual positions after a generated
     #: script ran (for the studio to show beside the planned path)
     odometryReady = Signal(object)
 
@@ -142,7 +142,7 @@ class CommandEditor(QMainWindow):
         self.live_deviation_max = 0.0
         self.final_error: float | None = None  # the drives' pose at the end vs the goal [m]
         self._live_counts: list | None = None
-        self._sampler = None            # core.live_pose.PositionSampler while a run reports live poses
+        self._sampler = None            # core.drive.live_pose.PositionSampler while a run reports live poses
         self._live_nodes: list[int] = []  # the drives it samples, in the robot's order
         self._pose_timer = QTimer(self)
         self._pose_timer.setInterval(LIVE_POSE_MS)
@@ -407,7 +407,7 @@ class CommandEditor(QMainWindow):
         return self.save_file(name) if name else False
 
     def save_file(self, path: str) -> bool:
-        from core.project import atomic_write
+        from core.world.project import atomic_write
 
         try:
             atomic_write(path, self.text().encode("utf-8"))
@@ -613,7 +613,7 @@ class CommandEditor(QMainWindow):
     def _start_live_pose(self, target: str, commands) -> None:
         """Sample the drives' positions during a run that moves them (a compiled command that
         sets a drive moving, ``Command.moves_axis``): the simulated robot's drives directly, on a
-        bus their TPDOs (core.live_pose.BusPositions sets them up once the script has opened the
+        bus their TPDOs (core.drive.live_pose.BusPositions sets them up once the script has opened the
         bus)."""
         self._pose_timer.stop()
         self._stop_sampler()
@@ -622,7 +622,7 @@ class CommandEditor(QMainWindow):
         nodes = [d.node for d in self.engine.robot.drives]
         if not nodes or not any(c.moves_axis for c in commands):
             return
-        from core.live_pose import BusPositions, PositionSampler
+        from core.drive.live_pose import BusPositions, PositionSampler
 
         if target == TARGET_SIMULATED:
             if not self._drive_nodes_simulated():
@@ -655,7 +655,7 @@ class CommandEditor(QMainWindow):
             self._take_counts(counts)
 
     def _take_counts(self, counts: list[int]) -> None:
-        from core.drives import pose_from_counts
+        from core.drive.drives import pose_from_counts
 
         robot = self.engine.robot
         if all(c == 0 for c in counts):          # every drive homed at the start pose
@@ -666,7 +666,7 @@ class CommandEditor(QMainWindow):
             self._live_counts = counts
         if self.live_track:
             p = self.live_track[-1]
-            from core.playback import distance_to_path
+            from core.drive.playback import distance_to_path
 
             dev = distance_to_path(self.engine.path, p.x, p.y)
             if dev == dev:  # not NaN: there is a planned path
@@ -771,7 +771,7 @@ class CommandEditor(QMainWindow):
         if not nodes:
             return
         try:
-            from core.drives import odometry, positions_from_run
+            from core.drive.drives import odometry, positions_from_run
 
             samples = positions_from_run(outcome.run, nodes)
             if len(samples) < 2:
@@ -781,7 +781,7 @@ class CommandEditor(QMainWindow):
         except Exception:
             return
         self.odometry = poses
-        from core.drives import odometry_path
+        from core.drive.drives import odometry_path
 
         self.odometryReady.emit(odometry_path(robot, start, samples))
         p = poses[-1]
@@ -809,8 +809,8 @@ class CommandEditor(QMainWindow):
     # ------------------------------------------------------------------ generate
     def generate_from_path(self, *, time_scale: float = 1.0, **options) -> bool:
         """Turn the engine's planned path into a script and open it in the editor
-        (``options`` go to ``core.drives.export_script``, e.g. ``margin_ms``, ``verify``)."""
-        from core.drives import DriveError, export_script
+        (``options`` go to ``core.drive.drives.export_script``, e.g. ``margin_ms``, ``verify``)."""
+        from core.drive.drives import DriveError, export_script
 
         path = self.engine.path
         if path is None or len(path.configurations) < 2:

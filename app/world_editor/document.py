@@ -1,20 +1,20 @@
 """The Qt side of the World editor's document: undo commands and transforms.
 
 The document itself, its change notifications and the undoable edits are plain Python in
-:mod:`core.editor_document`; this module only wraps each edit in a ``QUndoCommand`` (so it goes
+:mod:`core.session.editor_document`; this module only wraps each edit in a ``QUndoCommand`` (so it goes
 on the window's ``QUndoStack``) and gives the views ``QTransform`` s of the document's frames.
 """
 from __future__ import annotations
 
 from PySide6.QtGui import QTransform, QUndoCommand
 
-from core.editor_document import (GOAL, ROBOT, START, AddBlockEdit, AttrEdit, Edit, EditorDocument,  # noqa: F401
+from core.session.editor_document import (GOAL, ROBOT, START, AddBlockEdit, AttrEdit, Edit, EditorDocument,  # noqa: F401
                                   PointsEdit, PoseEdit, RemoveBlockEdit, nearest_edge, pose_copy)
-from core.model import Pose
+from core.world.model import Pose
 
 
 class EditCommand(QUndoCommand):
-    """A :class:`core.editor_document.Edit` on the undo stack."""
+    """A :class:`core.session.editor_document.Edit` on the undo stack."""
 
     def __init__(self, edit: Edit):
         super().__init__(edit.text)

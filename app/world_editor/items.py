@@ -12,7 +12,7 @@ from PySide6.QtCore import QPointF, QRectF, Qt
 from PySide6.QtGui import QBrush, QColor, QFont, QPainterPath, QPainterPathStroker, QPen, QPolygonF, QTransform
 from PySide6.QtWidgets import QGraphicsItem, QGraphicsPathItem, QGraphicsPolygonItem, QGraphicsSimpleTextItem
 
-from core.geometry import to_shapely
+from core.world.geometry import to_shapely
 
 Z_WALL, Z_BLOCK, Z_SELECTED, Z_MARKER, Z_OVERLAY, Z_HANDLE = 0, 1, 2, 3, 5, 10
 

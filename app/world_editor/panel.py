@@ -11,8 +11,8 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout
                                QHeaderView, QLabel, QLineEdit, QPushButton, QTableWidget, QTableWidgetItem, QVBoxLayout,
                                QWidget)
 
-from core import geometry as geo
-from core.model import Block
+from core.world import geometry as geo
+from core.world.model import Block
 
 from .. import messages
 from .document import GOAL, ROBOT, START, AttrEdit

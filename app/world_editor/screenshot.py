@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     from PySide6.QtWidgets import QApplication
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    from core.engine import MobileRobotEngine
+    from core.session.engine import MobileRobotEngine
 
     from . import WorldEditor
 

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 from PySide6.QtWidgets import QDialog, QDialogButtonBox, QDoubleSpinBox, QFormLayout, QSpinBox
 
-from core import geometry as geo
+from core.world import geometry as geo
 
 
 @dataclass(frozen=True)

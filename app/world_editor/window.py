@@ -18,9 +18,9 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from core import geometry as geo
-from core.collision import ConfigurationChecker
-from core.model import Block, Pose, Wall
+from core.world import geometry as geo
+from core.motion.collision import ConfigurationChecker
+from core.world.model import Block, Pose, Wall
 
 from ..window_state import fit_to_screen, restore_state, save_state, settings_for
 from .. import messages
@@ -46,7 +46,7 @@ DEFAULT_FLOOR = QColor("#e4e2da")
 
 
 class WorldEditor(QMainWindow):
-    """The World editor window over ``engine`` (a :class:`core.engine.MobileRobotEngine`)."""
+    """The World editor window over ``engine`` (a :class:`core.session.engine.MobileRobotEngine`)."""
 
     def __init__(self, engine, parent=None):
         super().__init__(parent)
@@ -562,7 +562,7 @@ class WorldEditor(QMainWindow):
 
     # ================================================================== commits
     def push(self, edit) -> None:
-        """Do ``edit`` (a :class:`core.editor_document.Edit`) as a step of the undo stack."""
+        """Do ``edit`` (a :class:`core.session.editor_document.Edit`) as a step of the undo stack."""
         self.stack.push(EditCommand(edit))
 
     def commit_transform(self, target, t, text: str) -> bool:
@@ -1055,7 +1055,7 @@ class WorldEditor(QMainWindow):
         path = project.path
         if path is None or not path.configurations:
             return False
-        from core.validity import MotionValidator
+        from core.motion.validator import MotionValidator
 
         r = project.robot
         try:
@@ -1068,7 +1068,7 @@ class WorldEditor(QMainWindow):
 
     def save(self) -> bool:
         """Apply and write the project file; returns whether it was saved."""
-        from core.validate import validate
+        from core.motion.validate import validate
 
         location = self.engine.location or self.ask_save_location()
         if not location:

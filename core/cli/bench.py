@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
-from .check import load_or_report
+from core.cli.check import load_or_report
 
 
 def register(sub) -> None:
@@ -22,8 +22,8 @@ def register(sub) -> None:
 
 
 def run_bench(args) -> int:
-    from ..benchmark import BenchSettings, run_benchmark, settings_dict, summarise, to_csv
-    from ..project import atomic_write
+    from core.session.benchmark import BenchSettings, run_benchmark, settings_dict, summarise, to_csv
+    from core.world.project import atomic_write
 
     project = load_or_report(args.project)
     if project is None:

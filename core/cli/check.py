@@ -7,12 +7,12 @@ import sys
 
 from typing import TYPE_CHECKING
 
-from ..text import clean, quote
-from . import fail
+from core.world.text import clean, quote
+from core.cli import fail
 
 if TYPE_CHECKING:  # imported when a project is read, not when mrs starts
-    from ..model import Project
-    from ..project import ProjectIssue
+    from core.world.model import Project
+    from core.world.project import ProjectIssue
 
 
 def register(sub) -> None:
@@ -27,7 +27,7 @@ def register(sub) -> None:
 
 def load_or_report(location: str, *, check: bool = True) -> Project | None:
     """The project, or None after printing every problem to stderr."""
-    from ..project import ProjectError, read_project
+    from core.world.project import ProjectError, read_project
 
     try:
         return read_project(location, check=check)
@@ -42,13 +42,13 @@ def path_problems(project: Project) -> list[ProjectIssue]:
     must start at the start, end at the goal, and every motion must be free on the known map
     (blocks ``known="false"`` left out) and, for a differential robot, every turn but the last
     within max-turn.  One linear pass of the one validity rule
-    (``core.validity.MotionValidator.check_path``); the first failing motion is named with the
+    (``core.motion.validator.MotionValidator.check_path``); the first failing motion is named with the
     line of the configuration it ends at."""
     path = project.path
     if path is None:
         return []
-    from ..project import ProjectIssue
-    from ..validity import MotionValidator
+    from core.world.project import ProjectIssue
+    from core.motion.validator import MotionValidator
 
     entry = project.hrefs.get("path", "path.xml")
     c = path.configurations
@@ -61,7 +61,7 @@ def path_problems(project: Project) -> list[ProjectIssue]:
 def resource_file_problems(project: Project) -> list[ProjectIssue]:
     """Textures and models that resources.xml (or robot.xml's model) names but the project does
     not hold: the studio would warn and fall back to a colour or the footprint."""
-    from ..project import ProjectIssue
+    from core.world.project import ProjectIssue
 
     res = project.resources
     entry = project.hrefs.get("resources", "resources.xml")
@@ -94,7 +94,7 @@ def run_check(args) -> int:
 
 
 def describe(project: Project) -> dict:
-    from ..geometry import EPS, area
+    from core.world.geometry import EPS, area
 
     w, r, res = project.world, project.robot, project.resources
 

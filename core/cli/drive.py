@@ -1,6 +1,6 @@
 """``mrs drive PROJECT [--json] [--seed N] [--timeout S]``: drive the robot on simulated CiA 402
 drives over a virtual CAN bus, sensing blocks the map does not show and re-planning
-(``core.drive_loop``, ``docs/sensing.md``).
+(``core.drive.loop``, ``docs/sensing.md``).
 
 Exit codes: 0 the goal was reached, 1 it was not (no path, aborted, a time limit), 2 bad input.
 """
@@ -35,8 +35,8 @@ def _positive(value, name: str) -> str | None:
 
 
 def run(args) -> int:
-    from ..drive_loop import DriveConfig, DriveSetupError, run_drive
-    from .check import load_or_report
+    from core.drive.loop import DriveConfig, DriveSetupError, run_drive
+    from core.cli.check import load_or_report
 
     for value, name in ((args.timeout, "--timeout"), (args.max_time, "--max-time"), (args.margin, "--margin")):
         problem = _positive(value, name)

@@ -12,7 +12,7 @@ import os
 import sys
 import time
 
-from ..planning_names import DEFAULT_PLANNER, PLANNER_NAMES as PLANNERS
+from core.planning_names import DEFAULT_PLANNER, PLANNER_NAMES as PLANNERS
 
 # numpy, shapely and the planners are imported when a plan is made (``run``), so that ``mrs``
 # starts quickly
@@ -110,11 +110,11 @@ def run(args) -> int:
     problem_msg = _check_args(args)
     if problem_msg:
         return _usage(problem_msg)
-    from .. import planning
-    from ..planning import PlanningProblem, plan
-    from ..planning.validity import path_length
-    from ..project import atomic_write, path_to_xml
-    from .check import load_or_report
+    from core import planning
+    from core.planning import PlanningProblem, plan
+    from core.planning.paths import path_length
+    from core.world.project import atomic_write, path_to_xml
+    from core.cli.check import load_or_report
 
     # only the mrs command itself counts its start-up; called in-process (tests, other tools,
     # "python -m pytest") the clock starts now

@@ -12,12 +12,12 @@ import sys
 import threading
 import uuid
 
-from ..text import clean
+from core.world.text import clean
 
 
 def _at(name: str, line: int | None, message: object) -> str:
     """``FILE:LINE: message`` with the untrusted parts (file name, script text, messages that
-    quote it) made one printable line by ``core.text.clean``."""
+    quote it) made one printable line by ``core.world.text.clean``."""
     return f"{clean(name)}:{'' if line is None else f'{line}:'} {clean(message)}"
 
 
@@ -225,7 +225,7 @@ def _execute_interruptibly(parser, progress):
 
 def _path_for(project, args):
     """The path to export: --path, the project's, or one planned now (None + message)."""
-    from ..project import ProjectError, path_from_xml
+    from core.world.project import ProjectError, path_from_xml
 
     if args.path:
         try:
@@ -237,7 +237,7 @@ def _path_for(project, args):
             return None, "\n".join(clean(i) for i in e.issues)
     if project.path is not None and len(project.path.configurations) >= 2:
         return project.path, None
-    from ..planning import DEFAULT_PLANNER, PlanningProblem, optimise, plan
+    from core.planning import DEFAULT_PLANNER, PlanningProblem, optimise, plan
 
     problem = PlanningProblem.from_project(project, seed=args.seed)
     try:
@@ -255,9 +255,9 @@ def _path_for(project, args):
 
 
 def run_export(args) -> int:
-    from ..drives import DriveError, export_script
-    from ..project import atomic_write
-    from .check import load_or_report
+    from core.drive.drives import DriveError, export_script
+    from core.world.project import atomic_write
+    from core.cli.check import load_or_report
 
     project = load_or_report(args.project)
     if project is None:

@@ -1,5 +1,5 @@
 """Path planning: the RRT family behind one interface (``base``), exact continuous collision
-checks of motions (``core.collision.MotionChecker``) and the RRPC path optimisation.
+checks of motions (``core.motion.collision.MotionChecker``) and the RRPC path optimisation.
 
     from core.planning import PlanningProblem, plan, rrpc, path_is_valid, PLANNERS
     problem = PlanningProblem.from_project(project, seed=7, step=0.5)
@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import threading
 
-from .base import (DEFAULT_PLANNER, STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATIONS, STOP_REASONS, STOP_TIMEOUT, Planner,
+from core.planning.base import (DEFAULT_PLANNER, STOP_ABORTED, STOP_FOUND, STOP_MAX_ITERATIONS, STOP_REASONS, STOP_TIMEOUT, Planner,
                    PlanningProblem, PlanResult, Progress, ProgressCallback)
-from .rrpc import FEWEST_ONLY, MERGE_ONLY, REFINED, TURN_AWARE, RrpcResult, rrpc
-from .rrt import RRT
-from .rrt_connect import RRTConnect
-from .rrt_star import RRTStar
-from .validity import path_is_valid, path_length
+from core.planning.rrpc import FEWEST_ONLY, MERGE_ONLY, REFINED, TURN_AWARE, RrpcResult, rrpc
+from core.planning.rrt import RRT
+from core.planning.rrt_connect import RRTConnect
+from core.planning.rrt_star import RRTStar
+from core.planning.paths import path_is_valid, path_length
 
 _PLANNERS: dict[str, type] = {"rrt": RRT, "rrt-connect": RRTConnect, "rrt-star": RRTStar}
 
@@ -51,10 +51,10 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     are the thesis stage's figures."""
     import time
 
-    from .base import Stop
-    from .shorten import shorten_path
-    from .space import problem_validator
-    from .validity import to_path
+    from core.planning.base import Stop
+    from core.planning.shorten import shorten_path
+    from core.planning.space import problem_validator
+    from core.planning.paths import to_path
 
     diff = problem.robot.kinematics.is_differential
     extra = TURN_AWARE if diff else {}

@@ -17,7 +17,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from ..model import Path, Pose, Project, Robot, World
+from core.world.model import Path, Pose, Project, Robot, World
 
 STOP_FOUND = "found"
 STOP_TIMEOUT = "timeout"
@@ -25,7 +25,7 @@ STOP_MAX_ITERATIONS = "max-iterations"
 STOP_ABORTED = "aborted"
 STOP_REASONS = (STOP_FOUND, STOP_TIMEOUT, STOP_MAX_ITERATIONS, STOP_ABORTED)
 
-from ..planning_names import DEFAULT_PLANNER  # noqa: E402,F401  (the default planner, docs/benchmarks.md)
+from core.planning_names import DEFAULT_PLANNER  # noqa: E402,F401  (the default planner, docs/benchmarks.md)
 #: the default step as a share of the world's diagonal (OMPL's range is 0.2 of its extent)
 STEP_SHARE = 0.2
 
@@ -47,7 +47,7 @@ class PlanningProblem:
     max_iterations: int | None = None  # None: no limit (the time limit decides)
     timeout: float = 10.0  # seconds
     options: dict = field(default_factory=dict)  # planner-specific extras (e.g. gaussian sigma, rewire radius)
-    #: the ``core.validity.MotionValidator`` to use; None: one is made from world and robot (and
+    #: the ``core.motion.validator.MotionValidator`` to use; None: one is made from world and robot (and
     #: kept here, so that RRPC after planning reuses it)
     validator: object = field(default=None, repr=False, compare=False)
 

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import DIFFERENTIAL, Path
-from .base import PlanningProblem, Stop, make_rng
-from .shorten import MIN_SEGMENT, fewest_turns
-from .space import problem_validator
-from .validity import TURN_EPS, path_array, path_length, to_path, wrap
+from core.world.model import DIFFERENTIAL, Path
+from core.planning.base import PlanningProblem, Stop, make_rng
+from core.planning.shorten import MIN_SEGMENT, fewest_turns
+from core.planning.space import problem_validator
+from core.planning.paths import TURN_EPS, path_array, path_length, to_path, wrap
 
 
 @dataclass

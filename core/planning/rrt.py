@@ -21,11 +21,11 @@ import threading
 
 import numpy as np
 
-from ..motion import SetupTimeout
-from .base import STOP_FOUND, STOP_TIMEOUT, PlanningProblem, PlanResult, ProgressCallback, make_rng
-from .space import Sampler, make_space, problem_validator
-from .tree import Run, Tree
-from .validity import to_path
+from core.motion.checker import SetupTimeout
+from core.planning.base import STOP_FOUND, STOP_TIMEOUT, PlanningProblem, PlanResult, ProgressCallback, make_rng
+from core.planning.space import Sampler, make_space, problem_validator
+from core.planning.tree import Run, Tree
+from core.planning.paths import to_path
 
 
 def start_goal(problem: PlanningProblem):

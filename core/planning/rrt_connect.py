@@ -21,10 +21,10 @@ import threading
 
 import numpy as np
 
-from .base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
-from .rrt import endpoint_failure, setup_timed_out, setup
-from .tree import Tree
-from .validity import TURN_EPS, to_path
+from core.planning.base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
+from core.planning.rrt import endpoint_failure, setup_timed_out, setup
+from core.planning.tree import Tree
+from core.planning.paths import TURN_EPS, to_path
 
 TWO_PI = 2 * math.pi
 #: the rotation rule of an omnidirectional EXTEND (``docs/benchmarks.md``): with probability

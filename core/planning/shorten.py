@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from .validity import path_length, wrap
+from core.planning.paths import path_length, wrap
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 
@@ -198,7 +198,7 @@ def inscribed_radius(shape) -> float:
     """The radius of the largest disc about the reference point inside the footprint ``shape``."""
     import shapely
 
-    from core import geometry as geo
+    from core.world import geometry as geo
 
     fp = geo.to_shapely(shape)
     c = shapely.Point(0.0, 0.0)
@@ -212,7 +212,7 @@ def disc_space(world, r: float):
     grown block is never a free motion of a footprint that contains the disc."""
     import shapely  # noqa: F401  (geo.to_shapely needs it)
 
-    from core import geometry as geo
+    from core.world import geometry as geo
 
     wall = geo.to_shapely(world.wall.points)
     wall = wall.buffer(-r, quad_segs=2) if r > 0 else wall

@@ -11,10 +11,10 @@ import math
 
 import numpy as np
 
-from ..validity import MotionValidator
-from ..model import DIFFERENTIAL
-from .base import PlanningProblem
-from .validity import TURN_EPS
+from core.motion.validator import MotionValidator
+from core.world.model import DIFFERENTIAL
+from core.planning.base import PlanningProblem
+from core.planning.paths import TURN_EPS
 
 TWO_PI = 2 * math.pi
 
@@ -250,7 +250,7 @@ def make_space(problem: PlanningProblem, validator: MotionValidator | None = Non
 
 def make_validator(problem: PlanningProblem, deadline: float | None = None) -> MotionValidator:
     """The problem's ``MotionValidator`` (option ``rotation_tolerance``, metres); ``deadline``
-    bounds its preparation (``core.motion.SetupTimeout``)."""
+    bounds its preparation (``core.motion.checker.SetupTimeout``)."""
     tol = problem.options.get("rotation_tolerance")
     if tol is None:
         return MotionValidator(problem.world, problem.robot, deadline=deadline)

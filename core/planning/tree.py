@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from .base import (STOP_ABORTED, STOP_MAX_ITERATIONS, STOP_TIMEOUT, Progress, ProgressCallback)
+from core.planning.base import (STOP_ABORTED, STOP_MAX_ITERATIONS, STOP_TIMEOUT, Progress, ProgressCallback)
 
 
 class Tree:

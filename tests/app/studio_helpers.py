@@ -8,7 +8,7 @@ ROOT = FsPath(__file__).resolve().parents[2]
 
 
 def sample_engine(tmp_path, name: str = "room"):
-    from core.engine import MobileRobotEngine
+    from core.session.engine import MobileRobotEngine
 
     dst = tmp_path / f"{name}.mrp"
     shutil.copyfile(ROOT / "projects" / f"{name}.mrp", dst)

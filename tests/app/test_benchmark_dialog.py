@@ -5,7 +5,7 @@ import csv
 import json
 from pathlib import Path as FsPath
 
-from core.benchmark import without_timing
+from core.session.benchmark import without_timing
 from core.cli import main
 from studio_helpers import main_window, sample_engine, settings_file
 

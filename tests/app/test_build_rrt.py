@@ -14,11 +14,11 @@ from PySide6.QtCore import QCoreApplication, Qt
 
 from app.build_rrt import BuildRRTWindow
 from app.rrt_plot import closed_xy
-from core.collision import ConfigurationChecker
-from core.engine import MobileRobotEngine
-from core.model import Block, Pose
-from core.project import path_from_xml, read_project
-from core.simulation import Simulation
+from core.motion.collision import ConfigurationChecker
+from core.session.engine import MobileRobotEngine
+from core.world.model import Block, Pose
+from core.world.project import path_from_xml, read_project
+from core.drive.simulation import Simulation
 
 ROOT = FsPath(__file__).resolve().parents[2]
 ROOM = ROOT / "projects" / "room.mrp"
@@ -484,7 +484,7 @@ def test_a_new_project_during_planning_discards_the_old_plan(qtbot, window, engi
 
 
 def test_planner_process_aborts_only_the_job_it_was_asked_to(qtbot, engine):
-    from core.plan_jobs import EdgeBuffer, PlannerProcess
+    from core.session.plan_jobs import EdgeBuffer, PlannerProcess
     from core.planning import PlanningProblem
 
     proc = PlannerProcess()

@@ -5,7 +5,7 @@ import math
 from pathlib import Path as FsPath
 
 from app.build_rrt import BuildRRTWindow
-from core.engine import MobileRobotEngine
+from core.session.engine import MobileRobotEngine
 from core.planning import DEFAULT_PLANNER
 from core.planning.base import STEP_SHARE
 

@@ -7,9 +7,9 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from core.engine import MobileRobotEngine
-from core.model import Pose
-from core.sensing import SegmentWorld
+from core.session.engine import MobileRobotEngine
+from core.world.model import Pose
+from core.drive.sensing import SegmentWorld
 
 ROOT = FsPath(__file__).resolve().parents[2]
 

@@ -23,8 +23,8 @@ from app import messages  # noqa: E402
 from app.command_editor import CommandEditor  # noqa: E402
 from app.command_editor.highlighter import FORMATS  # noqa: E402
 from canopen.devices import OPERATION_ENABLED, QUICK_STOP_ACTIVE  # noqa: E402
-from core.engine import MobileRobotEngine  # noqa: E402
-from core.model import Path, Pose  # noqa: E402
+from core.session.engine import MobileRobotEngine  # noqa: E402
+from core.world.model import Path, Pose  # noqa: E402
 
 T = 30_000   # ms: every wait has this time-out (generous: the machine may be loaded)
 
@@ -367,7 +367,7 @@ def test_monitor_records_trace(qtbot, window, tmp_path):
 def test_a_long_generated_script_loads_highlighted_and_compiles(qtbot, window, engine, none_refs):
     """16 000 highlighted lines: many thousands of Qt calls, and None stays safe on any PySide6
     (see app/qt_workarounds.py)."""
-    from core.drives import export_script
+    from core.drive.drives import export_script
 
     r = engine.robot
     configs = [r.start] + [Pose(1 + (i % 8), 1 + (i * 3 % 6), (i % 8) * 0.4) for i in range(1, 99)] + [r.goal]

@@ -8,7 +8,7 @@ import pytest
 
 from app.view3d import LAYERS
 from studio_helpers import main_window, sample_engine
-from core.model import Path, Pose
+from core.world.model import Path, Pose
 
 ROOT = FsPath(__file__).resolve().parents[2]
 T = 60_000

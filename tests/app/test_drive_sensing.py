@@ -8,7 +8,7 @@ import pytest
 from PySide6.QtCore import Qt
 
 from app.drive_sensing import DriveSensingWindow
-from core.engine import MobileRobotEngine
+from core.session.engine import MobileRobotEngine
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 FASTEST = 4   # index of "as fast as possible" in the speed box

@@ -16,9 +16,9 @@ if sys.path[:1] != [str(ROOT)]:  # tests/canopen must not shadow our canopen pac
 if "canopen" in sys.modules and getattr(sys.modules["canopen"], "__file__", None) is None:
     del sys.modules["canopen"]
 
-from core.engine import MobileRobotEngine  # noqa: E402
-from core.model import Path, Pose  # noqa: E402
-from core.playback import distance_to_path  # noqa: E402
+from core.session.engine import MobileRobotEngine  # noqa: E402
+from core.world.model import Path, Pose  # noqa: E402
+from core.drive.playback import distance_to_path  # noqa: E402
 
 T = 60_000
 GOAL = Pose(3.0, 1.4, 0.4)

@@ -16,8 +16,8 @@ from PySide6.QtWidgets import QApplication, QMessageBox
 import app.main_window as mw
 from app import messages
 from app.main_window import MainWindow, is_project_location
-from core.engine import MobileRobotEngine
-from core.model import Path
+from core.session.engine import MobileRobotEngine
+from core.world.model import Path
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SAMPLES = sorted(glob.glob(os.path.join(ROOT, "projects", "*.mrp")))
@@ -159,7 +159,7 @@ def test_dirty_confirmation(qtbot, window, tmp_path, monkeypatch):
     answers.append("save")
     assert w.confirm_discard()
     assert not w.engine.dirty
-    from core.project import read_project
+    from core.world.project import read_project
 
     assert read_project(target).world.blocks[0].height == pytest.approx(0.9)
     w.engine.world_changed()
@@ -206,7 +206,7 @@ def test_save_without_location_asks_for_a_file(qtbot, window, tmp_path, monkeypa
 
 
 def test_open_dialogs_and_folder(qtbot, window, tmp_path, monkeypatch):
-    from core.project import read_project, save_project
+    from core.world.project import read_project, save_project
 
     folder = tmp_path / "unpacked"
     save_project(read_project(ROOM), folder, folder=True)
@@ -375,8 +375,8 @@ def test_hardware_information(qtbot, window):
 
 
 def test_missing_texture_reported_on_open(qtbot, window, tmp_path, isolated):
-    from core.model import Mapping, Texture
-    from core.project import read_project, save_project
+    from core.world.model import Mapping, Texture
+    from core.world.project import read_project, save_project
 
     p = read_project(ROOM)
     p.resources.textures.append(Texture(name="t", href="textures/gone.png"))
@@ -451,7 +451,7 @@ def test_long_error_lists_are_cut_in_the_dialog(qtbot, window, isolated):
 def test_every_tool_opens_from_the_main_window_for_real(qtbot, window):
     """Build RRT, the World editor and the Command editor open on the studio's engine, and the
     pose the Command editor recovers from the drives is drawn in the 3D view beside the plan."""
-    from core.model import Path as RobotPath, Pose
+    from core.world.model import Path as RobotPath, Pose
 
     w = window()
     before = w.view.build_count

@@ -15,8 +15,8 @@ from PySide6.QtCore import QSettings, Qt
 from PySide6.QtWidgets import QLabel, QMessageBox
 
 from app.main_window import MainWindow
-from core.engine import MobileRobotEngine
-from core.model import Block
+from core.session.engine import MobileRobotEngine
+from core.world.model import Block
 from test_main_window import broken_copy
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -8,9 +8,9 @@ import math
 import pytest
 
 from app.simulation_control import FRAMES, RATES, REAL_TIME, SimulationControl
-from core.drives import plan_drives
-from core.model import Drive, Limits, Path, Pose, Robot
-from core.simulation import Simulation
+from core.drive.drives import plan_drives
+from core.world.model import Drive, Limits, Path, Pose, Robot
+from core.drive.simulation import Simulation
 
 
 class FakeClock:
@@ -155,7 +155,7 @@ def test_the_main_window_shows_the_continuous_pose(qtbot, tmp_path, clock):
     from PySide6.QtCore import QSettings
 
     from app.main_window import MainWindow
-    from core.engine import MobileRobotEngine
+    from core.session.engine import MobileRobotEngine
 
     e = MobileRobotEngine()
     e.open("projects/room.mrp")

@@ -13,7 +13,7 @@ from PySide6.QtGui import QMouseEvent
 from PySide6.QtWidgets import QApplication
 
 from app.rrt_plot import NOT_FREE_COLOR
-from core.engine import MobileRobotEngine
+from core.session.engine import MobileRobotEngine
 
 ROOT = FsPath(__file__).resolve().parents[2]
 LEFT = Qt.MouseButton.LeftButton
@@ -124,7 +124,7 @@ def test_a_drag_on_empty_floor_still_pans(qtbot, window):
 def test_no_dragging_while_the_planner_runs(qtbot, window):
     plot = window.tree_plot
     window.iter_spin.setValue(10_000_000)
-    from core.model import Block
+    from core.world.model import Block
 
     world = window.engine.world
     world.blocks.append(Block(name="ring-bottom", points=[(7.8, 5.8), (10.5, 5.8), (10.5, 6.0), (7.8, 6.0)]))

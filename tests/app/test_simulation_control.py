@@ -5,8 +5,8 @@ import pytest
 from PySide6.QtCore import QCoreApplication, Qt
 
 from app.simulation_control import SimulationControl
-from core.model import Path, Pose
-from core.simulation import Simulation
+from core.world.model import Path, Pose
+from core.drive.simulation import Simulation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -117,7 +117,7 @@ def test_buttons_move_the_robot_in_the_main_window(qtbot, tmp_path, monkeypatch)
     from PySide6.QtCore import QSettings
 
     from app.main_window import MainWindow
-    from core.engine import MobileRobotEngine
+    from core.session.engine import MobileRobotEngine
 
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path))
     monkeypatch.setattr(MainWindow, "ask_discard", lambda self: "discard")  # never block on close

@@ -10,9 +10,9 @@ from PySide6.QtCore import QRect, Qt
 from PySide6.QtGui import QKeySequence
 from PySide6.QtWidgets import QApplication, QTreeWidgetItemIterator
 
-from core.engine import MobileRobotEngine
+from core.session.engine import MobileRobotEngine
 from studio_helpers import sample_engine
-from core.model import Block
+from core.world.model import Block
 
 ROOT = FsPath(__file__).resolve().parents[2]
 if sys.path[:1] != [str(ROOT)]:  # tests/canopen must not shadow our canopen package
@@ -96,8 +96,8 @@ def _key_in_tooltip(tip: str) -> QKeySequence:
 
 
 def test_every_key_a_simulation_tool_tip_names_works(qtbot, build_rrt):
-    from core.model import Path, Pose
-    from core.simulation import Simulation
+    from core.world.model import Path, Pose
+    from core.drive.simulation import Simulation
 
     w = build_rrt
     sc = w.sim_control
@@ -201,7 +201,7 @@ def test_the_panel_shows_no_stale_block_numbers(world_editor):
 
 
 def test_moving_or_scaling_a_block_out_of_the_wall_warns(qtbot, world_editor):
-    from core import geometry as geo
+    from core.world import geometry as geo
 
     ed = world_editor
     block = ed.doc.world.blocks[0]

@@ -12,9 +12,9 @@ from PySide6.QtGui import QColor, QImage, QVector3D
 
 from app import scene
 from app.view3d import View3D
-from core.engine import MobileRobotEngine
-from core.model import Mapping, Model, Path, Pose, Texture
-from core.project import read_project, save_project
+from core.session.engine import MobileRobotEngine
+from core.world.model import Mapping, Model, Path, Pose, Texture
+from core.world.project import read_project, save_project
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SAMPLES = sorted(glob.glob(os.path.join(ROOT, "projects", "*.mrp")))
@@ -150,8 +150,8 @@ def test_gl_info(qtbot):
 
 
 def test_large_world_merged_keeps_block_items(qtbot):
-    from core import geometry as geo
-    from core.model import Block, new_project
+    from core.world import geometry as geo
+    from core.world.model import Block, new_project
 
     p = new_project()
     p.world.blocks = [Block(name=f"b{i}", points=geo.square(0.2, (0.5 + (i % 20) * 0.45, 0.5 + (i // 20) * 0.7)),
@@ -286,7 +286,7 @@ def test_unknown_blocks_are_drawn_see_through(qtbot):
 def test_the_scan_layer_shows_what_the_sensor_sees_from_the_robot(qtbot):
     """Off by default; shown, it casts the simulated sensor from the robot's pose against the
     real world (the unknown crate included) and follows the robot."""
-    from core.sensing import SegmentWorld
+    from core.drive.sensing import SegmentWorld
 
     e = MobileRobotEngine()
     e.open(os.path.join(ROOT, "projects", "corridor-detour.mrp"))

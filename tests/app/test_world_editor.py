@@ -15,9 +15,9 @@ from PySide6.QtTest import QTest
 
 from app.world_editor import WorldEditor
 from app.world_editor.document import GOAL, ROBOT, START
-from core import geometry as geo
-from core.engine import MobileRobotEngine
-from core.project import read_project
+from core.world import geometry as geo
+from core.session.engine import MobileRobotEngine
+from core.world.project import read_project
 
 LEFT = Qt.MouseButton.LeftButton
 NOMOD = Qt.KeyboardModifier.NoModifier
@@ -864,7 +864,7 @@ def test_a_block_can_be_made_unknown_to_the_planner_with_undo(editor, tmp_path):
     ed.select(ed.doc.world.wall)
     assert not ed.panel.known.isEnabled()  # the wall is always known
     out = tmp_path / "unknown.mrp"
-    from core.project import save_project
+    from core.world.project import save_project
 
     save_project(ed.doc.project, out)
     again = read_project(out)

@@ -13,7 +13,7 @@ from co_helpers import cancel_at_line
 from canopen.devices import OPERATION_ENABLED, SimulatedDrive, SimulatedRobot
 from canopen.script import CommandParser, ScriptError
 from canopen.trace import TraceRecorder
-from core.project import read_project
+from core.world.project import read_project
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 _n = itertools.count()

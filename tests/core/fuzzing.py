@@ -28,7 +28,7 @@ import struct
 import zipfile
 from pathlib import Path
 
-from core.project import ProjectError, project_entries, read_project, save_project
+from core.world.project import ProjectError, project_entries, read_project, save_project
 
 ROOT = Path(__file__).resolve().parents[2]
 

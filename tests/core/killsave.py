@@ -25,8 +25,8 @@ COUNTED = ("open", "rename", "replace", "fsync", "mkdir", "unlink", "rmdir", "ch
 
 def projects():
     """Two versions of one project that differ in every entry (and in the entries they hold)."""
-    from core.model import Pose
-    from core.project import read_project
+    from core.world.model import Pose
+    from core.world.project import read_project
 
     old = read_project(ROOT / "projects" / "room.mrp", check=False)
     old.files["scripts/only-in-old.cos"] = b"old\n"
@@ -41,13 +41,13 @@ def projects():
 
 
 def entries_of(project) -> dict[str, bytes]:
-    from core.project import project_entries
+    from core.world.project import project_entries
 
     return project_entries(project)
 
 
 def _child(folder: Path, mode: str, n: int) -> None:
-    from core.project import save_project
+    from core.world.project import save_project
 
     old, new = projects()
     if mode == "step":
@@ -79,7 +79,7 @@ def run_child(folder: Path, *args: str, **kw) -> subprocess.Popen:
 
 
 def prepare(folder: Path) -> tuple[dict, dict]:
-    from core.project import save_project
+    from core.world.project import save_project
 
     old, new = projects()
     save_project(old, folder, folder=True)
@@ -88,7 +88,7 @@ def prepare(folder: Path) -> tuple[dict, dict]:
 
 def read_back(folder: Path, old: dict, new: dict) -> str:
     """``"old"`` or ``"new"``; AssertionError when the folder is a mix, missing or has leftovers."""
-    from core.project import project_entries, read_project
+    from core.world.project import project_entries, read_project
 
     got = project_entries(read_project(folder, check=False))  # also recovers and cleans up
     assert got in (old, new), f"a mix of old and new: {sorted(k for k in got if got[k] != old.get(k))}"

@@ -5,9 +5,9 @@ import csv
 import json
 from pathlib import Path
 
-from core.benchmark import BenchSettings, run_benchmark, without_timing
+from core.session.benchmark import BenchSettings, run_benchmark, without_timing
 from core.cli import main
-from core.project import read_project
+from core.world.project import read_project
 
 ROOT = Path(__file__).resolve().parents[2]
 ROOM = str(ROOT / "projects" / "room.mrp")

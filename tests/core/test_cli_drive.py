@@ -17,8 +17,8 @@ import pytest  # noqa: E402
 
 from core import geometry as geo  # noqa: E402
 from core.cli import main as mrs  # noqa: E402
-from core.model import Drive, Limits, Pose, Project, Robot, Wall, World  # noqa: E402
-from core.project import save_project  # noqa: E402
+from core.world.model import Drive, Limits, Pose, Project, Robot, Wall, World  # noqa: E402
+from core.world.project import save_project  # noqa: E402
 
 FIELDS = {"reached", "stop_reason", "replans", "replan_times_s", "distance_m", "trajectory", "message",
           "events", "drives_stopped", "sim_time_s"}

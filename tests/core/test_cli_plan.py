@@ -11,11 +11,11 @@ from pathlib import Path as FsPath
 
 import pytest
 
-from core import geometry as geo
+from core.world import geometry as geo
 from core.cli import main
-from core.model import Block
+from core.world.model import Block
 from core.planning import DEFAULT_PLANNER, path_is_valid
-from core.project import path_from_xml, read_project, save_project
+from core.world.project import path_from_xml, read_project, save_project
 
 ROOT = FsPath(__file__).resolve().parents[2]
 ROOM = str(ROOT / "projects" / "room.mrp")

@@ -15,8 +15,8 @@ import can  # noqa: E402
 import pytest  # noqa: E402
 
 from core.cli import main  # noqa: E402
-from core.model import Path, Pose  # noqa: E402
-from core.project import path_to_xml, read_project  # noqa: E402
+from core.world.model import Path, Pose  # noqa: E402
+from core.world.project import path_to_xml, read_project  # noqa: E402
 
 
 @pytest.fixture
@@ -139,7 +139,7 @@ def test_export_script_bad_input(tmp_path, capsys):
 
 
 def test_run_and_check_print_untrusted_text_escaped(tmp_path, capsys):
-    """The file name and the script's words reach the terminal through core.text.clean: an
+    """The file name and the script's words reach the terminal through core.world.text.clean: an
     escape sequence in the file name and a bidi mark in a channel name are shown, not obeyed."""
     f = tmp_path / "evil\x1b[2J.cos"
     f.write_text("Open virtual:ro\u200fbot\nSync\n", encoding="utf-8")
@@ -158,7 +158,7 @@ def test_run_and_check_print_untrusted_text_escaped(tmp_path, capsys):
 def test_export_script_a_drive_name_cannot_add_a_command(tmp_path, capsys):
     """Issue 15: a newline in a drive's name (from the project file) must not end the comment
     the name is written in, or the line after it would run as a command."""
-    from core.project import save_project
+    from core.world.project import save_project
 
     project = read_project(ROOT / "projects" / "room.mrp")
     project.robot.drives[0].name = "left\nSdoWrite 1 0x6040 0 u16 0\n#"

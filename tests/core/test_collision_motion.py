@@ -1,4 +1,4 @@
-"""Exact continuous motion checks (core.motion.MotionChecker)."""
+"""Exact continuous motion checks (core.motion.checker.MotionChecker)."""
 from __future__ import annotations
 
 import math
@@ -6,10 +6,10 @@ import math
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from core import geometry as geo
-from core.collision import ConfigurationChecker, convex_pieces
-from core.motion import MotionChecker, motion_free_reference
-from core.model import Block, Pose, Robot, Wall, World
+from core.world import geometry as geo
+from core.motion.collision import ConfigurationChecker, convex_pieces
+from core.motion.checker import MotionChecker, motion_free_reference
+from core.world.model import Block, Pose, Robot, Wall, World
 
 
 def room(blocks=(), wall=None):

@@ -13,7 +13,7 @@ import random
 import pytest
 import shapely
 
-from core import geometry as geo
+from core.world import geometry as geo
 
 
 def random_star(rng: random.Random, n: int) -> list[tuple[float, float]]:
@@ -90,8 +90,8 @@ def test_a_2000_vertex_block_prepares_with_bounded_memory_and_the_same_answers()
 
     import numpy as np
 
-    from core.collision import MAX_PIECE_VERTICES, ConfigurationChecker, MotionChecker, convex_pieces
-    from core.model import Block, Pose, Robot, Wall, World
+    from core.motion.collision import MAX_PIECE_VERTICES, ConfigurationChecker, MotionChecker, convex_pieces
+    from core.world.model import Block, Pose, Robot, Wall, World
 
     star = geo.star(1000, 5.0, 4.0, (10, 10))
     assert all(len(p) <= MAX_PIECE_VERTICES for p in convex_pieces(star))

@@ -1,4 +1,4 @@
-"""Drive, sense, re-plan (core.drive_loop) on simulated CiA 402 drives over a virtual CAN bus.
+"""Drive, sense, re-plan (core.drive.loop) on simulated CiA 402 drives over a virtual CAN bus.
 
 Every run is bounded by simulated time and planner iterations (never by wall-clock time); the
 driven trajectory is checked against the REAL world (every block, known or not) with the exact
@@ -21,14 +21,14 @@ import pytest  # noqa: E402
 import shapely  # noqa: E402
 
 from core import geometry as geo  # noqa: E402
-from core.collision import MotionChecker  # noqa: E402
-from core.drive_loop import (DriveConfig, DriveSetupError, free_space_disconnected, run_drive,  # noqa: E402
+from core.motion.collision import MotionChecker  # noqa: E402
+from core.drive.loop import (DriveConfig, DriveSetupError, free_space_disconnected, run_drive,  # noqa: E402
                              stopping_distance)
-from core.geometry import angle_diff  # noqa: E402
-from core.model import Block, Drive, Limits, Pose, Project, Robot, Wall, World  # noqa: E402
-from core.project import read_project  # noqa: E402
-from core.seen_map import SeenMap  # noqa: E402
-from core.sensing import RangeSensor  # noqa: E402
+from core.world.geometry import angle_diff  # noqa: E402
+from core.world.model import Block, Drive, Limits, Pose, Project, Robot, Wall, World  # noqa: E402
+from core.world.project import read_project  # noqa: E402
+from core.drive.seen_map import SeenMap  # noqa: E402
+from core.drive.sensing import RangeSensor  # noqa: E402
 
 SHORT = DriveConfig(max_time=120.0, max_iterations=5000)
 
@@ -244,9 +244,9 @@ def test_a_quick_stop_brakes_every_wheel_together_along_the_current_arc(kind):
     """Mid-way through a motion that turns while it moves, the quick stop (6085h per drive from
     quick_stop_decelerations, controlword by RPDO1 at one SYNC) stops all wheels at the same SYNC
     and the robot keeps its twist's direction while braking (it stays on the current arc)."""
-    from core.drive_loop import CanDrives, quick_stop_decelerations
-    from core.drives import forward_kinematics, counts_per_metre, plan_drives
-    from core.model import Kinematics, Path
+    from core.drive.loop import CanDrives, quick_stop_decelerations
+    from core.drive.drives import forward_kinematics, counts_per_metre, plan_drives
+    from core.world.model import Kinematics, Path
 
     if kind == "omni":
         robot = omni_robot(Pose(0, 0, 0), Pose(3, 1, 1.0))

@@ -1,4 +1,4 @@
-"""core.drives: profiles, kinematics, set-points and odometry (no bus)."""
+"""core.drive.drives: profiles, kinematics, set-points and odometry (no bus)."""
 from __future__ import annotations
 
 import math
@@ -17,12 +17,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.drives import (DriveError, Profile, arc_deviation, check_robot, counts_per_metre, export_script,
+from core.drive.drives import (DriveError, Profile, arc_deviation, check_robot, counts_per_metre, export_script,
                          forward_kinematics, inverse_kinematics, jacobian, odometry, odometry_path, plan_drives,
                          se2_exp, se2_log)
-from core.geometry import angle_diff
-from core.model import Drive, Kinematics, Limits, Path, Pose, Robot
-from core.project import read_project
+from core.world.geometry import angle_diff
+from core.world.model import Drive, Kinematics, Limits, Path, Pose, Robot
+from core.world.project import read_project
 from canopen.script import CommandParser
 
 

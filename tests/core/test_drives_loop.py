@@ -23,10 +23,10 @@ import pytest  # noqa: E402
 from canopen import CanOpenServer
 from canopen.devices import OPERATION_ENABLED, SimulatedRobot
 from canopen.script import CommandParser
-from core.drives import export_script, odometry, plan_drives, positions_from_run
-from core.geometry import angle_diff
-from core.model import Path, Pose
-from core.project import read_project
+from core.drive.drives import export_script, odometry, plan_drives, positions_from_run
+from core.world.geometry import angle_diff
+from core.world.model import Path, Pose
+from core.world.project import read_project
 
 SAMPLES = ["room", "maze", "narrow", "differential"]
 _n = itertools.count()

@@ -1,4 +1,4 @@
-"""The World editor's document and its undoable edits (core.editor_document), without Qt.
+"""The World editor's document and its undoable edits (core.session.editor_document), without Qt.
 
 Random sequences of edits on generated worlds (seeded): undoing them all gives back the
 original project exactly, redoing them all gives the edited one, and every change reaches the
@@ -12,9 +12,9 @@ import random
 import pytest
 from test_sensing import random_world
 
-from core.editor_document import (GOAL, ROBOT, START, AddBlockEdit, AttrEdit, EditorDocument, PointsEdit, PoseEdit,
+from core.session.editor_document import (GOAL, ROBOT, START, AddBlockEdit, AttrEdit, EditorDocument, PointsEdit, PoseEdit,
                                   RemoveBlockEdit, nearest_edge)
-from core.model import Block, Pose, Project, Robot
+from core.world.model import Block, Pose, Project, Robot
 
 
 def _project(seed: int) -> Project:

@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from core.engine import MobileRobotEngine
-from core.model import Path as RobotPath, Pose
-from core.project import ProjectError, read_project
+from core.session.engine import MobileRobotEngine
+from core.world.model import Path as RobotPath, Pose
+from core.world.project import ProjectError, read_project
 
 ROOM = Path(__file__).resolve().parents[2] / "projects" / "room.mrp"
 

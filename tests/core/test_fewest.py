@@ -16,7 +16,7 @@ from core.planning import FEWEST_ONLY, MERGE_ONLY, TURN_AWARE, PlanningProblem, 
 from core.planning.base import Stop
 from core.planning.shorten import MIN_SEGMENT, fewest_turns
 from core.planning.space import problem_validator
-from core.validity import differential_motions
+from core.motion.validator import differential_motions
 
 ROOT = FsPath(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "bench"))
@@ -145,7 +145,7 @@ def test_sideways_candidates_never_lose_and_stay_valid():
 def test_turn_aware_reaches_the_thesis_reduction_on_thesis_style_raw_paths():
     """The thesis measured 54 % (50 -> 23) on its RRT's raw paths (step 0.5 m): the differential
     sample's, with RRT at step 0.5 m, seeds 0 and 3 (on seed 3 the merges alone stop at 53 %)."""
-    from core.project import read_project
+    from core.world.project import read_project
 
     project = read_project(ROOT / "projects" / "differential.mrp")
     for seed in (0, 3):

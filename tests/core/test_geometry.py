@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from core import geometry as geo
+from core.world import geometry as geo
 
 L_SHAPE = [(0, 0), (4, 0), (4, 1), (1, 1), (1, 4), (0, 4)]  # non-convex
 

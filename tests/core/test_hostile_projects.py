@@ -16,11 +16,11 @@ from pathlib import Path
 import pytest
 
 from core.cli import main as mrs
-from core.model import Pose
-from core.project import (MAX_ENTRY_BYTES, MAX_MAGNITUDE, ProjectError, read_project,
+from core.world.model import Pose
+from core.world.project import (MAX_ENTRY_BYTES, MAX_MAGNITUDE, ProjectError, read_project,
                           save_project)
-from core.safexml import MAX_DEPTH, MAX_ELEMENTS
-from core.text import clean, quote
+from core.world.safexml import MAX_DEPTH, MAX_ELEMENTS
+from core.world.text import clean, quote
 
 from test_project_io import PROJECT, ROBOT, WORLD, make
 
@@ -290,7 +290,7 @@ def test_an_unreadable_sub_folder_is_reported(tmp_path, monkeypatch):
             raise PermissionError(13, "Permission denied")
         return real(path)
 
-    import core.project as cp
+    import core.world.project as cp
 
     monkeypatch.setattr(cp.os, "scandir", scandir)
     assert issues_of(folder) == ["scripts: cannot read the folder: Permission denied"]

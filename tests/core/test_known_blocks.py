@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from core.cli import main as mrs
-from core.model import Block, Pose, new_project
+from core.world.model import Block, Pose, new_project
 from core.planning import PlanningProblem, path_is_valid, plan
-from core.project import ProjectError, read_project, save_project
+from core.world.project import ProjectError, read_project, save_project
 
 PROJECT = b'<project format="mrp" version="1" name="T">\n  <world href="world.xml"/>\n  <robot href="robot.xml"/>\n</project>\n'
 ROBOT = b"""<robot version="1" name="r">
@@ -87,7 +87,7 @@ def test_the_planner_plans_on_the_known_blocks_only(tmp_path):
 
 def test_a_stored_path_is_checked_on_the_known_map(tmp_path, capsys):
     p = read_project(make(tmp_path, "false"))
-    from core.model import Path as MPath
+    from core.world.model import Path as MPath
     p.path = MPath([p.robot.start, Pose(9, 7, 0)])
     save_project(p, tmp_path / "with-path.mrp")
     assert mrs(["check", str(tmp_path / "with-path.mrp")]) == 0, capsys.readouterr().err

@@ -13,7 +13,7 @@ import pytest
 import shapely
 from shapely.geometry import Polygon
 
-from core import geometry as geo
+from core.world import geometry as geo
 
 ROOT = Path(__file__).resolve().parents[2]
 HEAVY = ("numpy", "shapely")
@@ -28,12 +28,12 @@ def _heavy_after(code: str) -> dict:
 
 
 def test_importing_the_model_and_the_reader_leaves_numpy_and_shapely_out():
-    assert _heavy_after("import core.model, core.project, core.geometry")["heavy"] == []
+    assert _heavy_after("import core.world.model, core.world.project, core.world.geometry")["heavy"] == []
 
 
 @pytest.mark.parametrize("sample", ["room.mrp", "differential.mrp", "maze.mrp"])
 def test_reading_a_project_without_checks_needs_neither(sample):
-    code = (f"from core.project import read_project\np = read_project({str(ROOT / 'projects' / sample)!r}, check=False)\n"
+    code = (f"from core.world.project import read_project\np = read_project({str(ROOT / 'projects' / sample)!r}, check=False)\n"
             "assert p.world.blocks and p.world.bounds() and p.robot.footprint_at(p.robot.start)")
     assert _heavy_after(code)["heavy"] == []
 

@@ -1,4 +1,4 @@
-"""The drives' positions during a drive script on a bus (core.live_pose), without Qt.
+"""The drives' positions during a drive script on a bus (core.drive.live_pose), without Qt.
 
 The robot's drives run as simulated CANopen nodes on a python-can ``virtual`` channel; the feed
 sees them only through a CanOpenServer, as it would see real drives.
@@ -15,11 +15,11 @@ import pytest
 from canopen import CanOpenServer
 from canopen.devices import SimulatedRobot
 from canopen.script import CommandParser
-from core.drives import export_script, pose_from_counts
-from core.live_pose import LIVE_TPDO, BusPositions, PositionSampler
-from core.model import Path as RobotPath
-from core.model import Pose
-from core.project import read_project
+from core.drive.drives import export_script, pose_from_counts
+from core.drive.live_pose import LIVE_TPDO, BusPositions, PositionSampler
+from core.world.model import Path as RobotPath
+from core.world.model import Pose
+from core.world.project import read_project
 
 ROOT = Path(__file__).resolve().parents[2]
 _channels = itertools.count()

@@ -1,4 +1,4 @@
-"""The Build RRT window's job control (core.plan_control), without Qt.
+"""The Build RRT window's job control (core.session.plan_control), without Qt.
 
 Planners are bounded by iterations and a fixed seed; waits have generous time-outs; the abort
 latency is measured on a counting clock, so nothing here depends on the machine's speed.
@@ -14,11 +14,11 @@ from pathlib import Path
 import pytest
 
 from core import planning
-from core.model import Block
-from core.plan_control import IDLE, PLAN, RRPC, PlanController, plan_message, reduction_percent
-from core.plan_jobs import Job
+from core.world.model import Block
+from core.session.plan_control import IDLE, PLAN, RRPC, PlanController, plan_message, reduction_percent
+from core.session.plan_jobs import Job
 from core.planning import PlanningProblem
-from core.project import read_project
+from core.world.project import read_project
 
 ROOT = Path(__file__).resolve().parents[2]
 ROOM = ROOT / "projects" / "room.mrp"
@@ -59,7 +59,7 @@ def _finish(ctl: PlanController, wait_until):
 
 
 def test_the_controller_modules_do_not_import_qt():
-    code = ("import sys, core.plan_control, core.plan_jobs, core.editor_document, core.live_pose; "
+    code = ("import sys, core.session.plan_control, core.session.plan_jobs, core.session.editor_document, core.drive.live_pose; "
             "assert not any(m.split('.')[0] in ('PySide6', 'shiboken6', 'pyqtgraph', 'app') for m in sys.modules), "
             "sorted(m for m in sys.modules if m.startswith(('PySide6', 'app')))")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -155,7 +155,7 @@ def test_rrpc_on_a_thread_cannot_be_aborted_and_reports_both_counts(room, wait_u
 
 
 def test_no_worker_process_falls_back_to_a_thread_and_says_so(room, wait_until, monkeypatch):
-    import core.plan_control as pc
+    import core.session.plan_control as pc
 
     def no_process():
         raise OSError("no processes here")

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from core import geometry as geo
-from core.model import Block, Kinematics, Pose
+from core.world import geometry as geo
+from core.world.model import Block, Kinematics, Pose
 from core.planning import (PLANNERS, PlanningProblem, get_planner, path_is_valid, path_length, plan, rrpc)
-from core.planning.validity import differential_motions
-from core.project import read_project
+from core.planning.paths import differential_motions
+from core.world.project import read_project
 
 ROOT = FsPath(__file__).resolve().parents[2]
 SAMPLES = ROOT / "projects"
@@ -269,8 +269,8 @@ def test_nearest_vertex_index_equals_brute_force(name):
 def test_random_worlds_every_returned_path_is_valid(blocks, planner, seed):
     """Random worlds: whatever a planner returns is valid under the exact check and free at
     dense samples of its motions."""
-    from core.collision import ConfigurationChecker
-    from core.simulation import Simulation
+    from core.motion.collision import ConfigurationChecker
+    from core.drive.simulation import Simulation
 
     project = load("room")
     project.world.blocks = [Block(name=f"r{i}", points=geo.triangle(max(w, h), (x, y)) if tri else

@@ -10,13 +10,13 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from core import geometry as geo
-from core.model import Block, Pose, Robot, Wall, World
+from core.world import geometry as geo
+from core.world.model import Block, Pose, Robot, Wall, World
 from core.planning import PlanningProblem, plan
 from core.planning.rrt_connect import ALIGN, RRTConnect, _OmniOps
 from core.planning.space import make_space
 from core.planning.tree import Tree
-from core.validity import MotionValidator
+from core.motion.validator import MotionValidator
 
 ROOT = FsPath(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "bench"))

@@ -9,12 +9,12 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from core import geometry as geo
-from core.model import Block, Pose, Robot, Wall, World
-from core.motion import MotionChecker, motion_free_reference
+from core.world import geometry as geo
+from core.world.model import Block, Pose, Robot, Wall, World
+from core.motion.checker import MotionChecker, motion_free_reference
 from core.planning import DEFAULT_PLANNER, PlanningProblem, plan
 from core.planning.base import STEP_SHARE
-from core.validity import MotionValidator
+from core.motion.validator import MotionValidator
 
 ROOT = FsPath(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "bench"))

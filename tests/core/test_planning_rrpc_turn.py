@@ -11,8 +11,8 @@ import pytest
 from core.planning import TURN_AWARE, PlanningProblem, path_is_valid, plan, rrpc
 from core.planning.rrpc import _Remover, merge_pass
 from core.planning.space import make_checker
-from core.planning.validity import differential_motions
-from core.project import read_project
+from core.planning.paths import differential_motions
+from core.world.project import read_project
 
 ROOT = FsPath(__file__).resolve().parents[2]
 
@@ -137,7 +137,7 @@ def test_window_check_rejects_a_turn_above_the_limit():
 
 
 def test_shorten_sweep_makes_a_turn_limited_path_shorter_and_keeps_it_valid():
-    from core.planning.validity import path_length
+    from core.planning.paths import path_length
 
     project = load("differential")
     pr, raw = raw_path(project, 5)

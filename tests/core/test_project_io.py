@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from core.cli import main as mrs
-from core.model import Pose
-from core.project import MAX_ENTRY_BYTES, ProjectError, read_project, save_project
+from core.world.model import Pose
+from core.world.project import MAX_ENTRY_BYTES, ProjectError, read_project, save_project
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = sorted((ROOT / "projects").glob("*.mrp"))
@@ -231,7 +231,7 @@ def test_save_is_atomic_and_a_failed_save_keeps_the_old_file(tmp_path, monkeypat
     project = read_project(target)
     project.robot.start = Pose(1.5, 1, 0)
 
-    import core.project as cp
+    import core.world.project as cp
 
     def crash(*_a, **_k):
         raise OSError(28, "No space left on device")

@@ -5,9 +5,9 @@ import math
 
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from core import geometry as geo
-from core.model import Block, Kinematics, Path, Pose, Project, Robot, Wall, World
-from core.project import project_entries, read_project, save_project
+from core.world import geometry as geo
+from core.world.model import Block, Kinematics, Path, Pose, Project, Robot, Wall, World
+from core.world.project import project_entries, read_project, save_project
 
 coord = st.floats(min_value=-1e4, max_value=1e4, allow_nan=False, allow_infinity=False)
 angle = st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False, exclude_max=True)

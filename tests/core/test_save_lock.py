@@ -1,4 +1,4 @@
-"""Two processes saving one project at the same time: the advisory lock (``core.project.save_lock``)
+"""Two processes saving one project at the same time: the advisory lock (``core.world.project.save_lock``)
 lets one save and tells the other, clearly, that nothing was written."""
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from core.model import new_project as sample_project
-from core.project import ProjectError, SaveLocked, project_entries, read_project, save_lock, save_project
+from core.world.model import new_project as sample_project
+from core.world.project import ProjectError, SaveLocked, project_entries, read_project, save_lock, save_project
 
 ROOT = Path(__file__).resolve().parents[2]
 HOLD = """
 import sys
-from core.project import save_lock
+from core.world.project import save_lock
 with save_lock(sys.argv[1]):
     print("locked", flush=True)
     sys.stdin.read()  # until the test closes our stdin

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from core import geometry as geo
-from core.model import Block, Pose, Wall, World
-from core.sensing import RangeSensor, SegmentWorld, cast_reference
+from core.world import geometry as geo
+from core.world.model import Block, Pose, Wall, World
+from core.drive.sensing import RangeSensor, SegmentWorld, cast_reference
 
 
 def square_world(blocks=()):

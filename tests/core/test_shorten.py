@@ -14,7 +14,7 @@ from core.cli import main
 from core.planning import PlanningProblem, optimise, path_length, plan, rrpc
 from core.planning.base import Stop
 from core.planning.shorten import shorten_path
-from core.project import read_project
+from core.world.project import read_project
 
 ROOT = FsPath(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "bench"))
@@ -47,7 +47,7 @@ def test_shorten_pulls_a_detour_taut():
     project.world.blocks = []
     pr = PlanningProblem.from_project(project)
     P = np.array([(1, 1, 0), (3, 6, 0), (5, 1, 0), (7, 6, 0), (9, 1, 0)], float)
-    out = shorten_path(P, __import__("core.validity", fromlist=["MotionValidator"]).MotionValidator(
+    out = shorten_path(P, __import__("core.motion.validator", fromlist=["MotionValidator"]).MotionValidator(
         project.world, project.robot), Stop())
     assert path_length(out) == pytest.approx(8.0, abs=1e-6) and len(out) == 2
 
@@ -77,7 +77,7 @@ def test_unturn_removes_needless_rotation_and_keeps_positions():
     """A path that spins back and forth through an empty room: SHORTEN's unturn leaves the turning
     the start and goal need (none here); with ``turn=False`` the spins stay."""
     from core.planning.shorten import turning, unturn, unturn_spans
-    from core.validity import MotionValidator
+    from core.motion.validator import MotionValidator
 
     project = read_project(ROOT / "projects" / "room.mrp")
     project.world.blocks = []
@@ -165,7 +165,7 @@ def test_corners_lie_outside_blocks_at_the_offset():
 
     import shapely
 
-    from core import geometry as geo
+    from core.world import geometry as geo
     from core.planning.shorten import corners
 
     project = make("forest25", 7)

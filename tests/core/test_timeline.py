@@ -1,4 +1,4 @@
-"""core.playback.Timeline: real-time playback with the drives' timing, on seeded random paths."""
+"""core.drive.playback.Timeline: real-time playback with the drives' timing, on seeded random paths."""
 from __future__ import annotations
 
 import math
@@ -6,10 +6,10 @@ import random
 
 import pytest
 
-from core.drives import plan_drives, time_parametrise
-from core.model import DIFFERENTIAL, Drive, Kinematics, Limits, Path, Pose, Robot
-from core.playback import Timeline
-from core.simulation import Simulation
+from core.drive.drives import plan_drives, time_parametrise
+from core.world.model import DIFFERENTIAL, Drive, Kinematics, Limits, Path, Pose, Robot
+from core.drive.playback import Timeline
+from core.drive.simulation import Simulation
 
 
 def _robot(kind: str) -> Robot:

@@ -1,4 +1,4 @@
-"""The one validity object (core.validity.MotionValidator) and the limits every stage honours:
+"""The one validity object (core.motion.validator.MotionValidator) and the limits every stage honours:
 seeds of any sign, a deadline for set-up, search and RRPC, ``--out ""``."""
 from __future__ import annotations
 
@@ -11,13 +11,13 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from core import geometry as geo
+from core.world import geometry as geo
 from core.cli import main
-from core.model import Block, Kinematics, Path, Pose, Project, Robot, Wall, World
+from core.world.model import Block, Kinematics, Path, Pose, Project, Robot, Wall, World
 from core.planning import PLANNERS, PlanningProblem, plan, rrpc
 from core.planning.base import make_rng
-from core.project import read_project, save_project
-from core.validity import PATH_BATCH, MotionValidator
+from core.world.project import read_project, save_project
+from core.motion.validator import PATH_BATCH, MotionValidator
 
 ROOT = FsPath(__file__).resolve().parents[2]
 ROOM = ROOT / "projects" / "room.mrp"
@@ -170,14 +170,14 @@ def test_the_world_editor_uses_the_validator(monkeypatch):
 
 
 def test_no_module_checks_validity_on_its_own():
-    """Only core/validity.py makes the motion checker; nobody reaches into its private parts."""
+    """Only core/motion/validator.py makes the motion checker; nobody reaches into its private parts."""
     offenders = []
     for f in list((ROOT / "core").rglob("*.py")) + list((ROOT / "app").rglob("*.py")):
         rel = f.relative_to(ROOT).as_posix()
         text = f.read_text(encoding="utf-8")
-        if rel not in ("core/motion.py", "core/validity.py", "core/collision.py") and re.search(r"MotionChecker\(", text):
+        if rel not in ("core/motion/checker.py", "core/motion/validator.py", "core/motion/collision.py") and re.search(r"MotionChecker\(", text):
             offenders.append(f"{rel}: makes a MotionChecker")
-        if rel != "core/motion.py" and re.search(r"\._fast\b", text):
+        if rel != "core/motion/checker.py" and re.search(r"\._fast\b", text):
             offenders.append(f"{rel}: uses the checker's private _fast")
     assert offenders == []
 
@@ -197,7 +197,7 @@ def test_mrs_starts_without_numpy_shapely_or_the_planners():
     import subprocess
 
     code = ("import sys, core.cli; core.cli.build_parser(); "
-            "print(sorted(m for m in ('numpy', 'shapely', 'core.planning', 'core.project') if m in sys.modules))")
+            "print(sorted(m for m in ('numpy', 'shapely', 'core.planning', 'core.world.project') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
     assert out.strip() == "[]"
 

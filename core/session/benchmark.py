@@ -17,7 +17,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from typing import Callable
 
-from .model import Project
+from core.world.model import Project
 
 #: the figures of one run, in the order of the CSV columns
 FIELDS = ("planner", "seed", "found", "stop_reason", "iterations", "configurations", "plan_time_s",
@@ -38,7 +38,7 @@ class BenchSettings:
 
 def run_one(project: Project, planner: str, seed: int, settings: BenchSettings) -> dict:
     """Plan once and optimise the path (in the calling process)."""
-    from .planning import PlanningProblem, optimise, plan
+    from core.planning import PlanningProblem, optimise, plan
 
     problem = PlanningProblem.from_project(project, seed=seed, step=settings.step, goal_bias=settings.goal_bias,
                                            max_iterations=settings.max_iterations, timeout=settings.timeout)
@@ -64,7 +64,7 @@ def run_benchmark(project: Project, planners: list[str], seeds: int, settings: B
                   cancel: threading.Event | None = None) -> list[dict]:
     """Every planner x seeds 1..N; rows sorted by (planner order, seed).  ``progress(done, total)``
     after each run; ``cancel`` stops it (the rows done so far come back)."""
-    from .planning import PLANNERS
+    from core.planning import PLANNERS
 
     settings = settings or BenchSettings()
     for p in planners:

@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import math
 
-from . import geometry as geo
-from .collision import ConfigurationChecker
-from .model import Project
-from .project import ProjectIssue
-from .text import quote
+from core.world import geometry as geo
+from core.motion.collision import ConfigurationChecker
+from core.world.model import Project
+from core.world.project import ProjectIssue
+from core.world.text import quote
 
 
 def validate(project: Project) -> list[ProjectIssue]:

@@ -25,7 +25,7 @@ Two sources, one face (``latest()``: one count per node, or None while some are 
 the samples to a deque, so a slow 3D repaint on the GUI thread drops none.
 
 Plain Python: the Command editor (``app.command_editor``) turns the samples into poses
-(:func:`core.drives.pose_from_counts`) on the GUI thread; tests/core/test_live_pose.py runs it
+(:func:`core.drive.drives.pose_from_counts`) on the GUI thread; tests/core/test_live_pose.py runs it
 headless on a virtual bus.
 """
 from __future__ import annotations

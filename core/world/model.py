@@ -1,6 +1,6 @@
 """The plain model of a project: world, robot, resources, path.
 
-No Qt and no file format here (that is ``core.project``).  Every object keeps the XML
+No Qt and no file format here (that is ``core.world.project``).  Every object keeps the XML
 attributes and child elements it does not know (``extra_attrs`` / ``extra_children``) so that a
 project written by a later version survives a load and save unchanged.
 
@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 from typing import Iterator
 from xml.etree.ElementTree import Element
 
-from . import geometry as geo
-from .geometry import Point, Points
+from core.world import geometry as geo
+from core.world.geometry import Point, Points
 
 OMNIDIRECTIONAL = "omnidirectional"
 DIFFERENTIAL = "differential"
@@ -85,7 +85,7 @@ class Block(Shape):
 
     ``known`` False (``known="false"`` in ``world.xml``) hides the block from the planner: it
     is in the real world the simulation moves in, and the robot finds it with its sensor
-    (``core.drive_loop``)."""
+    (``core.drive.loop``)."""
 
     known: bool = True
 

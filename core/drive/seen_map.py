@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from .model import World
-from .sensing import Scan, SegmentWorld
+from core.world.model import World
+from core.drive.sensing import Scan, SegmentWorld
 
 __all__ = ["SeenMap", "point_segment_distance"]
 

@@ -17,8 +17,8 @@ import os
 import threading
 from typing import Callable
 
-from .model import Path, Project, new_project
-from .project import read_project, save_project
+from core.world.model import Path, Project, new_project
+from core.world.project import read_project, save_project
 
 Listener = Callable[[str], None]
 
@@ -81,7 +81,7 @@ class MobileRobotEngine:
         self.emit("dirty")
 
     def open(self, location: str | os.PathLike) -> Project:
-        """Load a project; raises ``core.project.ProjectError`` and keeps the old one on failure."""
+        """Load a project; raises ``core.world.project.ProjectError`` and keeps the old one on failure."""
         project = read_project(location)
         self.project = project
         self.location = str(location)

@@ -1,7 +1,7 @@
 """Load and save projects: ``NAME.mrp`` (a ZIP of XML documents) or an unpacked folder.
 
 The format is ``docs/spec/project-format.md``, version 1.  Reading is safe for untrusted
-files: no DTDs or entities (``core.safexml``), no member outside the archive, a bound on the
+files: no DTDs or entities (``core.world.safexml``), no member outside the archive, a bound on the
 unpacked size.  Every problem found is collected and reported as ``ENTRY:LINE: message``
 (:class:`ProjectError` holds them all).  Saving is atomic: the new file is written beside the
 old one and then moved over it.
@@ -25,14 +25,14 @@ from pathlib import Path as FsPath
 from typing import Callable, Iterable
 from xml.etree.ElementTree import Element, SubElement
 
-from . import safexml
+from core.world import safexml
 
 try:
     import fcntl
 except ImportError:  # pragma: no cover - not POSIX (Windows): saves are not locked there
     fcntl = None
-from .text import clean, quote
-from .model import (
+from core.world.text import clean, quote
+from core.world.model import (
     KINEMATICS,
     Block,
     Drive,
@@ -640,7 +640,7 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
     """Read a project from a ``.mrp`` archive or an unpacked folder.
 
     Raises :class:`ProjectError` with every problem found: format errors and, when ``check``
-    is true, the semantic checks of :func:`core.validate.validate` too.
+    is true, the semantic checks of :func:`core.motion.validate.validate` too.
     """
     location = FsPath(location)
     issues: list[ProjectIssue] = []
@@ -735,7 +735,7 @@ def _read_source(src: "_Source", location: FsPath, issues: list[ProjectIssue], c
     if issues:
         raise ProjectError(issues)
     if check:
-        from .validate import validate
+        from core.motion.validate import validate
 
         problems = validate(project)
         if problems:

@@ -5,7 +5,7 @@ written.  Printed raw, a newline in a block name forges a second ``robot.xml:99:
 an ANSI escape sequence in a member name drives the terminal.  :func:`clean` replaces every
 control character (C0, DEL, C1, line and paragraph separators, bidirectional overrides) by a
 visible escape such as ``\\n`` or ``\\x1b``; :func:`quote` also puts the text in double quotes
-(escaping ``"`` and ``\\``) for names inside a message.  :class:`core.project.ProjectIssue`
+(escaping ``"`` and ``\\``) for names inside a message.  :class:`core.world.project.ProjectIssue`
 cleans every message it prints, so a message stays one line even when a caller forgets.
 """
 from __future__ import annotations

@@ -5,16 +5,16 @@ the wall's boundary is allowed) and shares no point with any block (touching is 
 as ``docs/spec/project-format.md`` defines.
 
 ``ConfigurationChecker`` answers with shapely and names the blocks a pose hits (the editor's and
-``validate``'s diagnostics).  The exact *motion* checks are in ``core.motion``; the one validity
-rule every user asks (planners, RRPC, ``mrs check``, the editor) is ``core.validity.MotionValidator``.
+``validate``'s diagnostics).  The exact *motion* checks are in ``core.motion.checker``; the one validity
+rule every user asks (planners, RRPC, ``mrs check``, the editor) is ``core.motion.validator.MotionValidator``.
 """
 from __future__ import annotations
 
 import shapely
 from shapely.geometry import Polygon as ShapelyPolygon
 
-from . import geometry as geo
-from .model import Pose, Robot, World
+from core.world import geometry as geo
+from core.world.model import Pose, Robot, World
 
 #: numeric tolerance (metres) of the motion checks: a gap smaller than this counts as touching
 MOTION_EPS = 1e-9
@@ -83,9 +83,9 @@ def convex_pieces(points) -> list[list[tuple[float, float]]]:
     return [[(x + x0, y + y0) for x, y in piece] for piece in rel]
 
 
-def __getattr__(name):  # the motion checks moved to core.motion (old imports keep working)
+def __getattr__(name):  # the motion checks moved to core.motion.checker (old imports keep working)
     if name in ("MotionChecker", "motion_free_reference"):
-        from . import motion
+        from core.motion import checker as motion
 
         return getattr(motion, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

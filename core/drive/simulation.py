@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .geometry import angle_diff, wrap_angle
-from .model import DIFFERENTIAL, Path, Pose
+from core.world.geometry import angle_diff, wrap_angle
+from core.world.model import DIFFERENTIAL, Path, Pose
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ No Qt here.  The model:
   (positive = the robot moves forward).  A wheel's surface speed is
   ``v_i = d_i . (vx - w*y_i, vy + w*x_i)`` for the robot-frame twist ``(vx, vy, w)``; the
   rows of that linear map are :func:`jacobian`.
-- The path is cut into *motions* (``core.simulation.motion_segments``: for a differential robot
+- The path is cut into *motions* (``core.drive.simulation.motion_segments``: for a differential robot
   separate turns and straight drives).  During a motion the robot moves with a constant
   body-frame twist (the SE(2) logarithm of the relative pose), so every wheel turns by an
   amount proportional to one common profile ``s(t)``: that is exactly what drives in profile
@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import angle_diff, wrap_angle
-from .model import DIFFERENTIAL, Drive, Limits, Path, Pose, Project, Robot
-from .simulation import motion_segments
+from core.world.geometry import angle_diff, wrap_angle
+from core.world.model import DIFFERENTIAL, Drive, Limits, Path, Pose, Project, Robot
+from core.drive.simulation import motion_segments
 
 from canopen import cia402 as _402   # the CiA 402 numbers live in one place
 from canopen.script import comment_text

@@ -9,7 +9,7 @@ last_valid)`` like a MotionValidator), with the robot's kinematics
 * ``differential``: turn in place to the segment's heading, then drive straight; each such turn is
   at most ``max-turn``; the final turn in place to the goal's theta is exempt from the limit.
 
-The checks themselves are exact and continuous (``core.motion.MotionChecker``: exact for
+The checks themselves are exact and continuous (``core.motion.checker.MotionChecker``: exact for
 translations, provably conservative for rotations).  A path check is one linear pass: the
 elementary motions of the whole path in batches, stopping at the first batch that fails, and
 naming the first failing motion.
@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .collision import DEFAULT_ROTATION_TOLERANCE
-from .model import DIFFERENTIAL, Path, Pose, Robot, World
+from core.motion.collision import DEFAULT_ROTATION_TOLERANCE
+from core.world.model import DIFFERENTIAL, Path, Pose, Robot, World
 
 #: angular tolerance (radians) when comparing a turn with max-turn
 TURN_EPS = 1e-9
@@ -125,8 +125,8 @@ class MotionValidator:
     def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
                  deadline: float | None = None):
         """``deadline`` (a ``time.perf_counter()`` value) bounds the preparation: past it,
-        ``core.motion.SetupTimeout`` is raised."""
-        from .motion import MotionChecker  # numpy and shapely: imported when a validator is made
+        ``core.motion.checker.SetupTimeout`` is raised."""
+        from core.motion.checker import MotionChecker  # numpy and shapely: imported when a validator is made
 
         self.world = world
         self.robot = robot

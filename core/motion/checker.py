@@ -1,4 +1,4 @@
-"""Exact continuous checks of robot *motions* (configurations: ``core.collision``).
+"""Exact continuous checks of robot *motions* (configurations: ``core.motion.collision``).
 
 A *motion* moves the robot from pose a to pose b with x, y and theta changing together,
 linearly (theta the shorter way round).  ``MotionChecker`` answers whether every pose along it
@@ -34,10 +34,10 @@ import time as _time
 import numpy as _np
 import shapely
 
-from . import geometry as geo
-from .collision import (DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, ConfigurationChecker,
+from core.world import geometry as geo
+from core.motion.collision import (DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, ConfigurationChecker,
                         convex_pieces)
-from .model import Pose, Robot, World
+from core.world.model import Pose, Robot, World
 
 #: more convex obstacle pieces than this: the broad phase queries an STRtree
 BROAD_PHASE_MIN = 24

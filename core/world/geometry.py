@@ -6,7 +6,7 @@ are kept here under those names, on top of shapely's exact predicates, so that c
 non-convex polygons are handled alike.
 
 numpy and shapely are imported by the functions that need them, not with this module: reading a
-project (``core.model``, ``core.project``) and ``mrs info`` do without them (``bench/bench_startup.py``).
+project (``core.world.model``, ``core.world.project``) and ``mrs info`` do without them (``bench/bench_startup.py``).
 
 Conventions: a *point* is an ``(x, y)`` tuple of floats in metres; a *polygon* is a sequence of
 points (either orientation, first point not repeated); angles are in radians unless a name says

@@ -26,7 +26,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import shapely
 
-from .model import Pose, World
+from core.world.model import Pose, World
 
 __all__ = ["RangeSensor", "Scan", "SegmentWorld", "cast_reference"]
 

@@ -1,5 +1,5 @@
 """Paths as the planners handle them: (N, 3) arrays of (x, y, theta[rad]), their length, and
-turning them into ``Path`` objects.  What makes a path valid is ``core.validity``'s rule
+turning them into ``Path`` objects.  What makes a path valid is ``core.motion.validator``'s rule
 (``MotionValidator``); ``path_is_valid`` asks it.
 """
 from __future__ import annotations
@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from ..model import DIFFERENTIAL, Path, Pose, Robot, World
-from ..validity import SAME_POINT, TURN_EPS, MotionValidator, differential_motions, path_array  # noqa: F401
+from core.world.model import DIFFERENTIAL, Path, Pose, Robot, World
+from core.motion.validator import SAME_POINT, TURN_EPS, MotionValidator, differential_motions, path_array  # noqa: F401
 
 
 def wrap(a):
@@ -52,6 +52,6 @@ def path_length(arr: np.ndarray) -> float:
 
 def path_is_valid(world: World, robot: Robot, path, *, checker: MotionValidator | None = None) -> bool:
     """Is ``path`` (a ``Path``, a list of ``Pose`` or an (N, 3) array) valid for ``robot`` in
-    ``world``?  The rule is ``core.validity.MotionValidator.check_path``'s (pass ``checker``, a
+    ``world``?  The rule is ``core.motion.validator.MotionValidator.check_path``'s (pass ``checker``, a
     validator, to reuse one)."""
     return (checker or MotionValidator(world, robot)).path_valid(path)

@@ -1,9 +1,9 @@
 """Playback in real time: where the robot is ``t`` seconds into its path, and which frame that is.
 
-The timing is the one the drives run (:func:`core.drives.time_parametrise`: every motion a
+The timing is the one the drives run (:func:`core.drive.drives.time_parametrise`: every motion a
 constant-twist piece with the fastest trapezoidal profile under ``robot.limits``), so a path
 played at 1x takes exactly as long as the generated drive script.  A :class:`Timeline` maps
-time to the continuous pose and to the :class:`~core.simulation.Simulation`'s frames (the
+time to the continuous pose and to the :class:`~core.drive.simulation.Simulation`'s frames (the
 thesis's frame stepping), both ways.  No Qt here.
 """
 from __future__ import annotations
@@ -11,9 +11,9 @@ from __future__ import annotations
 import bisect
 import math
 
-from .drives import TimedPiece, se2_exp, time_parametrise
-from .model import Pose, Robot
-from .simulation import Simulation
+from core.drive.drives import TimedPiece, se2_exp, time_parametrise
+from core.world.model import Pose, Robot
+from core.drive.simulation import Simulation
 
 
 class Timeline:

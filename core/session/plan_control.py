@@ -2,7 +2,7 @@
 
 The window (``app.build_rrt``) is a view over one :class:`PlanController`: it asks the
 controller to start a plan or an RRPC run, polls it from a GUI timer, draws what the
-controller's :class:`~core.plan_jobs.EdgeBuffer` holds, and shows the controller's status
+controller's :class:`~core.session.plan_jobs.EdgeBuffer` holds, and shows the controller's status
 text.  Everything a test wants to know about a run -- which backend ran it, whether Abort is
 possible, what the status line says, how long the abort took -- is decided here and can be
 tested without a display (tests/core/test_plan_control.py).
@@ -12,8 +12,8 @@ has taken the job's result.  ``discard`` (another project opened) aborts and for
 its result never lands in the new project.
 
 Backends: ``"process"`` (default) runs :func:`core.planning.plan` / :func:`core.planning.optimise`
-in one long-lived :class:`~core.plan_jobs.PlannerProcess`; ``"thread"`` runs ``plan_fn`` /
-``rrpc_fn`` in a :class:`~core.plan_jobs.Job` thread -- always when those were replaced (tests)
+in one long-lived :class:`~core.session.plan_jobs.PlannerProcess`; ``"thread"`` runs ``plan_fn`` /
+``rrpc_fn`` in a :class:`~core.session.plan_jobs.Job` thread -- always when those were replaced (tests)
 and as the fall-back when no process can be started.
 """
 from __future__ import annotations
@@ -25,7 +25,7 @@ from typing import Any, Callable
 from core import planning
 from core.planning import PlanningProblem
 
-from .plan_jobs import EdgeBuffer, Job, PlannerProcess
+from core.session.plan_jobs import EdgeBuffer, Job, PlannerProcess
 
 IDLE, PLAN, RRPC = "idle", "plan", "rrpc"
 REPORT_INTERVAL = 0.02  # seconds between the planner's progress reports

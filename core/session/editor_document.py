@@ -8,7 +8,7 @@ a pose, an attribute, a whole block), so undo/redo is exact.  The World editor
 in a ``QUndoCommand`` (``app/world_editor/document.py``); what an edit does is decided here and
 tested headless (tests/core/test_editor_document.py).
 
-Targets of an edit: the :class:`~core.model.Wall` object, a :class:`~core.model.Block` object
+Targets of an edit: the :class:`~core.world.model.Wall` object, a :class:`~core.world.model.Block` object
 (identified by identity, never by equality: two blocks may be equal), :data:`ROBOT` (the
 robot footprint, in the robot frame), :data:`START` and :data:`GOAL` (the poses).
 """
@@ -19,7 +19,7 @@ import math
 import re
 from typing import Callable
 
-from core.model import Block, Pose, Project, Shape, Wall
+from core.world.model import Block, Pose, Project, Shape, Wall
 
 ROBOT = "robot"  #: the robot's footprint (points in the robot frame)
 START = "start"

@@ -1,7 +1,7 @@
 """Background jobs of the *Build RRT* window: planning and RRPC off the GUI thread.
 
 Plain Python (it lived in ``app/`` until the job control moved out of the window, see
-:mod:`core.plan_control`); the spawned planner process therefore never imports Qt.  A job runs one function in a ``threading.Thread``; the planner's
+:mod:`core.session.plan_control`); the spawned planner process therefore never imports Qt.  A job runs one function in a ``threading.Thread``; the planner's
 progress callback only appends the new tree edges to an :class:`EdgeBuffer` under a lock.  The
 window's GUI timer drains that buffer at a bounded rate and polls :attr:`Job.done`, so no Qt
 object is ever used from the worker thread (not even a signal emit).
@@ -201,7 +201,7 @@ class PlannerProcess:
         """Start the child without re-running the parent's ``__main__`` script in it.
 
         ``spawn`` normally imports the parent's main module in the child (the reason for the
-        ``if __name__ == "__main__"`` rule); the worker needs only ``core.plan_jobs`` and
+        ``if __name__ == "__main__"`` rule); the worker needs only ``core.session.plan_jobs`` and
         ``core.planning``, so an unguarded script that opens the window must not run twice.
         """
         import sys

@@ -2,18 +2,18 @@
 
 The robot's drives are :class:`canopen.devices.SimulatedRobot` drives (``time_mode="manual"``)
 on a private python-can ``virtual`` channel; our :class:`canopen.CanOpenServer` drives them
-over SDO, PDO and SYNC as the exported script does (``core.drives``: profile position mode,
+over SDO, PDO and SYNC as the exported script does (``core.drive.drives``: profile position mode,
 RPDO1 controlword taken at SYNC, every drive homed at the start pose).  Time is simulated:
 
 1. every control step (``step`` seconds, default 20 ms) the server sends one SYNC; each drive
    applies its buffered RPDO1 and answers with TPDO2 (statusword, position actual value) and
    TPDO3 (statusword, velocity actual value); then every drive's axis is advanced by ``step``;
-2. the pose is the odometry of the drives' positions (``core.drives.pose_from_counts``, exact
+2. the pose is the odometry of the drives' positions (``core.drive.drives.pose_from_counts``, exact
    for wheels that move proportionally, which they do within one motion and during a stop);
 3. at the sensor's rate the sensor scans the *real* world (every block) from that pose; hits
-   that the known map does not explain go into the :class:`~core.seen_map.SeenMap`;
+   that the known map does not explain go into the :class:`~core.drive.seen_map.SeenMap`;
 4. after a map update the rest of the planned path (from the current pose) is checked with the
-   one validity rule (``core.validity.MotionValidator``) against the planning map (known +
+   one validity rule (``core.motion.validator.MotionValidator``) against the planning map (known +
    seen); if it would collide, every drive gets a quick-stop deceleration (0x6085) proportional
    to its current speed -- so all wheels stop at the same moment, along the current arc -- and
    the quick-stop controlword by RPDO1 at one SYNC;
@@ -57,18 +57,18 @@ from typing import Callable
 import numpy as np
 import shapely
 
-from . import geometry as geo
-from .validity import MotionValidator
+from core.world import geometry as geo
+from core.motion.validator import MotionValidator
 from canopen import cia402 as _402
 from canopen.errors import CanOpenError
 
-from .drives import (CW_ENABLE, CW_NEW_SET_POINT, HOMING_CURRENT_POSITION, MODE_PROFILE_POSITION, DriveError,
+from core.drive.drives import (CW_ENABLE, CW_NEW_SET_POINT, HOMING_CURRENT_POSITION, MODE_PROFILE_POSITION, DriveError,
                      DriveTrajectory, check_robot, counts_per_metre, forward_kinematics, plan_drives,
                      pose_from_counts)
-from .geometry import angle_diff
-from .model import Block, Limits, Path, Pose, Project, Robot, Wall, World
-from .seen_map import SeenMap
-from .sensing import RangeSensor, Scan, SegmentWorld
+from core.world.geometry import angle_diff
+from core.world.model import Block, Limits, Path, Pose, Project, Robot, Wall, World
+from core.drive.seen_map import SeenMap
+from core.drive.sensing import RangeSensor, Scan, SegmentWorld
 
 __all__ = ["DriveConfig", "DriveEvent", "DriveResult", "DriveSetupError", "CanDrives", "check_setup",
            "quick_stop_decelerations",
@@ -96,7 +96,7 @@ class DriveConfig:
     step: float = 0.02                 # control step [s]: one SYNC, one odometry sample
     margin: float = 0.05               # safety margin [m] around every obstacle (>= max_deviation)
     cell: float = 0.05                 # seen-map cell [m]
-    max_deviation: float = 0.01        # arcs vs planned straight motions [m] (core.drives)
+    max_deviation: float = 0.01        # arcs vs planned straight motions [m] (core.drive.drives)
     planner: str = "rrt-connect"
     plan_step: float = 0.5             # the RRT step [m]
     max_iterations: int = 20_000       # per (re-)plan: the bound that keeps runs reproducible
@@ -590,7 +590,7 @@ class _Loop:
 
     # -------------------------------------------------------------- planning
     def plan(self, start: Pose, attempt: int) -> tuple[Path | None, str]:
-        from .planning import PlanningProblem, optimise, plan
+        from core.planning import PlanningProblem, optimise, plan
 
         world, checker = self.planning()
         goal = self.robot.goal
