@@ -37,6 +37,7 @@ import numpy as np  # noqa: E402
 
 from core.planning import FEWEST_ONLY, MERGE_ONLY, TURN_AWARE, PlanningProblem, plan, rrpc  # noqa: E402
 from core.planning.space import problem_validator  # noqa: E402
+from core.world import angles  # noqa: E402
 from core.world.project import read_project  # noqa: E402
 from families import make  # noqa: E402
 
@@ -60,7 +61,7 @@ def turn_budget(P: np.ndarray, max_turn: float) -> int:
     for a, b in zip(P[:-1], P[1:]):
         if math.hypot(b[0] - a[0], b[1] - a[1]) > 1e-12:
             h = math.atan2(b[1] - a[1], b[0] - a[0])
-            total += abs((h - heading + math.pi) % (2 * math.pi) - math.pi)
+            total += abs(angles.diff(heading, h))
             heading = h
     return int(math.ceil(total / max_turn - 1e-9)) + 2
 

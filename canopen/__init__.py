@@ -12,12 +12,19 @@ Public face (see docs/canopen.md)::
 
 This package shadows the PyPI library named ``canopen``; the project never uses that one.
 """
-from .emcy import Emergency
-from .errors import (BusError, CanFrameError, CanOpenError, CanOpenTimeoutError, EdsError, LssError,
-                     NotConnectedError, ObjectDictionaryError, SdoAbortError, SdoError, SdoTimeoutError)
-from .messages import CanMessage, CanOpenMessage, FunctionCode
-from .nmt import NmtCommand, NodeState
-from .server import VALID_BITRATES, CanOpenServer
+import importlib as _importlib
+
+#: public name -> the module that owns it; imported on first use (PEP 562), so that taking one
+#: small module (``canopen.clock``, ``canopen.cia402``) does not load python-can and the server
+_EXPORTS = {
+    "Emergency": "emcy",
+    **dict.fromkeys(("BusError", "CanFrameError", "CanOpenError", "CanOpenTimeoutError", "EdsError", "LssError",
+                     "NotConnectedError", "ObjectDictionaryError", "SdoAbortError", "SdoError", "SdoTimeoutError"),
+                    "errors"),
+    **dict.fromkeys(("CanMessage", "CanOpenMessage", "FunctionCode"), "messages"),
+    **dict.fromkeys(("NmtCommand", "NodeState"), "nmt"),
+    **dict.fromkeys(("VALID_BITRATES", "CanOpenServer"), "server"),
+}
 
 __all__ = [
     "CanOpenServer", "CanMessage", "CanOpenMessage", "FunctionCode", "NodeState", "NmtCommand",
@@ -25,3 +32,22 @@ __all__ = [
     "SdoAbortError", "SdoTimeoutError", "CanOpenTimeoutError", "LssError", "ObjectDictionaryError",
     "EdsError", "VALID_BITRATES",
 ]
+
+
+def __getattr__(name: str):
+    owner = _EXPORTS.get(name)
+    if owner is not None:
+        value = getattr(_importlib.import_module(f"{__name__}.{owner}"), name)
+        globals()[name] = value
+        return value
+    if not name.startswith("__"):
+        try:  # a submodule (``canopen.sdo``) as an attribute, as it was when the package imported the server
+            return _importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as e:
+            if e.name != f"{__name__}.{name}":
+                raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -17,9 +17,9 @@ controlword commands and bits, the modes of operation.  The simulated drive
 from __future__ import annotations
 
 import struct
-import time
 
 from .errors import CanOpenError, CanOpenTimeoutError
+from . import clock
 
 # states (CiA 402 figure "state machine")
 NOT_READY = "not ready to switch on"
@@ -140,16 +140,16 @@ class Cia402Master:
 
     # -- waiting ----------------------------------------------------------------------------
     def _wait(self, condition, what: str, timeout: float | None = None):
-        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        deadline = clock.monotonic() + (self.timeout if timeout is None else timeout)
         while True:
             result = condition()
             if result:
                 return result
-            if time.monotonic() >= deadline:
+            if clock.monotonic() >= deadline:
                 raise CanOpenTimeoutError(f"drive {self.node}: no {what} within "
                                           f"{(self.timeout if timeout is None else timeout) * 1000:.0f} ms "
                                           f"(state: {self.state})")
-            time.sleep(self.poll)
+            clock.sleep(self.poll)
 
     def wait_for_state(self, state: str, timeout: float | None = None) -> None:
         if state not in STATES:

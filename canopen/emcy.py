@@ -5,11 +5,11 @@ import collections
 import logging
 import struct
 import threading
-import time
 from dataclasses import dataclass
 
 from .errors import CanOpenTimeoutError
 from .network import call_each
+from . import clock
 
 log = logging.getLogger(__name__)
 
@@ -154,14 +154,14 @@ class EmcyConsumer:
     def wait(self, node: int | None = None, timeout: float = 1.0) -> Emergency:
         """The oldest emergency not yet taken (from ``node`` or any node), waiting up to
         ``timeout`` for one; CanOpenTimeoutError."""
-        deadline = time.monotonic() + timeout
+        deadline = clock.monotonic() + timeout
         with self._cond:
             while True:
                 for e in list(self._unread):
                     if node is None or e.node_id == node:
                         self._unread.remove(e)
                         return e
-                remaining = deadline - time.monotonic()
+                remaining = deadline - clock.monotonic()
                 if remaining <= 0:
                     raise CanOpenTimeoutError(
                         f"no emergency message{'' if node is None else f' from node {node}'} within "

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import struct
 import threading
-import time
 
 from .errors import CanOpenError, CanOpenTimeoutError, LssError
 from .messages import COB_LSS_MASTER, COB_LSS_SLAVE, check_node_id
+from . import clock
 
 CS_SWITCH_GLOBAL = 0x04
 CS_SWITCH_SELECTIVE_VENDOR = 0x40
@@ -236,10 +236,10 @@ class LssMaster:
         with self._lock, net.waiter(match, (COB_LSS_SLAVE,)) as w:
             def step(id_number, bit, sub, nxt, expect: int | None) -> int:
                 net.send(COB_LSS_MASTER, fast_scan(id_number, bit, sub, nxt))
-                deadline = time.monotonic() + timeout
+                deadline = clock.monotonic() + timeout
                 got = 0
                 while expect is None or got < expect:
-                    if net.get(w, deadline - time.monotonic()) is None:
+                    if net.get(w, deadline - clock.monotonic()) is None:
                         break
                     got += 1
                 return got

@@ -27,6 +27,7 @@ import can
 
 from .errors import BusError, CanFrameError, CanOpenTimeoutError, NotConnectedError
 from .messages import CanMessage
+from . import clock
 
 log = logging.getLogger(__name__)
 
@@ -171,7 +172,7 @@ class Network:
         """Receive from ``bus`` (already opened) through a new Notifier."""
         self.bus_error = None
         self._stop = threading.Event()           # one per Notifier: a stuck old one stays stopped
-        self.opened_at = time.monotonic()
+        self.opened_at = clock.monotonic()
         try:
             reader = bus if hasattr(bus, "fileno") else _Reader(bus)
             notifier = can.Notifier(reader, [_Receiver(self, self._stop)], timeout=self.RECV_TIMEOUT)

@@ -6,11 +6,11 @@ import enum
 import logging
 import struct
 import threading
-import time
 
 from .errors import CanOpenError, CanOpenTimeoutError, NotConnectedError
 from .messages import COB_HEARTBEAT, COB_NMT, check_node_id
 from .network import call_each
+from . import clock
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +110,7 @@ class NmtMaster:
         """Send an NMT command to ``node`` (0 = all nodes)."""
         check_node_id(node, allow_broadcast=True)
         command = NmtCommand(command)
-        now = time.monotonic()
+        now = clock.monotonic()
         with self._cond:
             if node == 0:
                 for n in set(self._states) | set(self._nmt_times) | set(self._bootup_times):
@@ -127,7 +127,7 @@ class NmtMaster:
         self._on_state(frame.can_id & 0x7F, frame.data[0])
 
     def _on_state(self, node: int, byte: int) -> None:
-        now = time.monotonic()
+        now = clock.monotonic()
         try:
             state = NodeState(byte & 0x7F)
         except ValueError:
@@ -165,10 +165,10 @@ class NmtMaster:
         """Wait until ``node`` has sent a boot-up message since the last NMT command to it
         (or since the bus was opened).  Raises CanOpenTimeoutError."""
         self.network.require_bus()
-        deadline = time.monotonic() + timeout
+        deadline = clock.monotonic() + timeout
         with self._cond:
             while self._bootup_times.get(node, -1.0) < self._since(node):
-                remaining = deadline - time.monotonic()
+                remaining = deadline - clock.monotonic()
                 if remaining <= 0:
                     raise CanOpenTimeoutError(f"node {node} sent no boot-up message within {timeout * 1000:.0f} ms")
                 if not self.network.is_open:
@@ -180,21 +180,21 @@ class NmtMaster:
         count.  Without heartbeats the node is polled by node guarding every ``guard_interval``."""
         want = NodeState.parse(state)
         self.network.require_bus()
-        deadline = time.monotonic() + timeout
-        last_guard = time.monotonic()
+        deadline = clock.monotonic() + timeout
+        last_guard = clock.monotonic()
         while True:
             with self._cond:
                 since = self._since(node)
                 if self._states.get(node) == want and self._state_times.get(node, -1.0) >= since:
                     return
-                now = time.monotonic()
+                now = clock.monotonic()
                 if now >= deadline:
                     seen = self._states.get(node)
                     raise CanOpenTimeoutError(
                         f"node {node} did not report state {want.label} within {timeout * 1000:.0f} ms"
                         + (f" (last reported: {seen.label})" if seen is not None else " (no report at all)"))
                 self._cond.wait(min(deadline - now, guard_interval / 2))
-            now = time.monotonic()
+            now = clock.monotonic()
             if now - last_guard >= guard_interval and now - self._state_times.get(node, 0.0) >= guard_interval:
                 last_guard = now
                 try:   # no heartbeat lately: ask with a node-guarding remote frame
@@ -208,10 +208,10 @@ class NmtMaster:
     def heartbeat_age(self, node: int) -> float | None:
         with self._cond:
             t = self._state_times.get(node)
-        return None if t is None else time.monotonic() - t
+        return None if t is None else clock.monotonic() - t
 
     def lost_nodes(self, consumer_time: float) -> list[int]:
-        now = time.monotonic()
+        now = clock.monotonic()
         with self._cond:
             return sorted(n for n, t in self._state_times.items() if now - t > consumer_time)
 
@@ -252,17 +252,17 @@ class NmtMaster:
         lost_after = guard_time * life_time_factor
 
         def run():
-            last_ok = time.monotonic()
+            last_ok = clock.monotonic()
             while not stop.is_set():
-                t0 = time.monotonic()
+                t0 = clock.monotonic()
                 try:
                     self.guard(node, timeout=guard_time)
-                    last_ok = time.monotonic()
+                    last_ok = clock.monotonic()
                     self._guard_lost.discard(node)
                 except NotConnectedError:
                     break
                 except CanOpenError:
-                    if time.monotonic() - last_ok >= lost_after and node not in self._guard_lost:
+                    if clock.monotonic() - last_ok >= lost_after and node not in self._guard_lost:
                         self._guard_lost.add(node)
                         log.warning("node guarding: node %d lost", node)
                         if on_lost is not None:
@@ -270,7 +270,7 @@ class NmtMaster:
                                 on_lost(node)
                             except Exception:
                                 log.exception("on_lost callback failed")
-                stop.wait(max(0.0, guard_time - (time.monotonic() - t0)))
+                stop.wait(max(0.0, guard_time - (clock.monotonic() - t0)))
 
         thread = threading.Thread(target=run, name=f"canopen-guard-{node}", daemon=True)
         self._guarding[node] = (stop, thread)

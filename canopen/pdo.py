@@ -6,7 +6,6 @@ from __future__ import annotations
 import logging
 import struct
 import threading
-import time
 from dataclasses import dataclass, field
 
 from . import datatypes as dt
@@ -14,6 +13,7 @@ from .errors import CanFrameError, CanOpenError
 from .messages import COB_RPDO, COB_TPDO, check_node_id
 from .network import as_bytes, call_each
 from .od import ObjectDictionary, Variable
+from . import clock
 
 log = logging.getLogger(__name__)
 
@@ -291,7 +291,7 @@ class PdoMaps:
             except CanOpenError as exc:
                 log.info("%s", exc)
         with self._cond:
-            self._last[frame.can_id] = (time.monotonic(), frame.data)
+            self._last[frame.can_id] = (clock.monotonic(), frame.data)
             self._count[frame.can_id] = self._count.get(frame.can_id, 0) + 1
             self._stamp[frame.can_id] = frame.timestamp
             if values is not None:
@@ -301,11 +301,11 @@ class PdoMaps:
 
     def wait_reception(self, cob: int, timeout: float) -> float | None:
         """The timestamp of the next frame on ``cob``, or None after ``timeout`` seconds."""
-        deadline = time.monotonic() + timeout
+        deadline = clock.monotonic() + timeout
         with self._cond:
             seen = self._count.get(cob, 0)
             while self._count.get(cob, 0) == seen:
-                remaining = deadline - time.monotonic()
+                remaining = deadline - clock.monotonic()
                 if remaining <= 0:
                     return None
                 self._cond.wait(remaining)
@@ -400,7 +400,7 @@ class PdoMaps:
         frame_data()                                   # a bad value is an error here, not in the thread
 
         def run():
-            nxt = time.monotonic()
+            nxt = clock.monotonic()
             while not stop.is_set():
                 try:
                     self.network.send(*frame_data())
@@ -408,9 +408,9 @@ class PdoMaps:
                     log.warning("periodic RPDO%d of node %d stopped: %s", n, node, exc)
                     break
                 nxt += period
-                if nxt < time.monotonic() - period:   # fell behind: do not burst
-                    nxt = time.monotonic()
-                stop.wait(max(0.0, nxt - time.monotonic()))
+                if nxt < clock.monotonic() - period:   # fell behind: do not burst
+                    nxt = clock.monotonic()
+                stop.wait(max(0.0, nxt - clock.monotonic()))
 
         thread = threading.Thread(target=run, name=f"canopen-rpdo{n}-{node}", daemon=True)
         self._periodic[(node, n)] = (stop, thread)

@@ -21,13 +21,13 @@ dictionary, ``sdo[index][sub].raw`` is the raw bytes.
 from __future__ import annotations
 
 import io
-import time
 
 from . import datatypes as dt
 from .emcy import Emergency
 from .errors import CanOpenError, CanOpenTimeoutError, ObjectDictionaryError
 from .nmt import NmtCommand
 from .od import ObjectDictionary, Record, Variable
+from . import clock
 
 __all__ = ["RemoteNode", "SdoVariable", "SdoObject"]
 
@@ -247,9 +247,9 @@ class _Emcy:
 
     def wait(self, code: int | None = None, timeout: float = 10.0) -> Emergency:
         """The next emergency of this node (with ``code`` if given); CanOpenTimeoutError."""
-        deadline = time.monotonic() + timeout
+        deadline = clock.monotonic() + timeout
         while True:
-            remaining = deadline - time.monotonic()
+            remaining = deadline - clock.monotonic()
             if remaining <= 0:
                 raise CanOpenTimeoutError(f"no emergency{'' if code is None else f' 0x{code:04X}'} from "
                                           f"node {self.node.id} within {timeout * 1000:.0f} ms")

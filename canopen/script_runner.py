@@ -15,7 +15,6 @@ written by SDO or PDO, a CiA 402 motion command) gets a CiA 402 quick stop
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -23,6 +22,7 @@ from . import cia402
 from .errors import CanOpenError, CanOpenTimeoutError, NotConnectedError, SdoAbortError, SdoTimeoutError
 from .script_lexer import MAX_SCRIPT_CHARS, split_lines, strip_comment
 from .script_table import COMMANDS, Cancelled, Command, ScriptError, Step, compile_line, compile_script
+from . import clock
 
 
 @dataclass
@@ -136,7 +136,7 @@ class CommandParser:
         cancel = cancel or threading.Event()
         self._bitrate = self.bitrate
         run = ScriptRun()
-        t0 = time.monotonic()
+        t0 = clock.monotonic()
         count = len(self.commands)
         moved: dict[int, None] = {}          # the drives the run commanded to move, in order
         i, cmd = 0, None
@@ -149,7 +149,7 @@ class CommandParser:
                     progress(ScriptEvent("start", cmd.line, i, count, cmd.text, command=cmd))
                 if cmd.moves_axis:
                     moved[cmd.args[0]] = None     # before the step: a failing one may have started it
-                start = time.monotonic()
+                start = clock.monotonic()
                 try:
                     message, value = self._run(cmd, cancel)
                 except Cancelled:
@@ -160,11 +160,11 @@ class CommandParser:
                 except ScriptError as e:
                     e.results = run.results
                     run.results.append(StepResult(cmd.line, cmd.text, False, e.message, None,
-                                                  time.monotonic() - start, cmd))
+                                                  clock.monotonic() - start, cmd))
                     if progress:
                         progress(ScriptEvent("error", cmd.line, i, count, cmd.text, e.message, command=cmd))
                     raise
-                result = StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
+                result = StepResult(cmd.line, cmd.text, True, message, value, clock.monotonic() - start, cmd)
                 run.results.append(result)
                 if progress:
                     progress(ScriptEvent("ok", cmd.line, i, count, cmd.text, message, value, command=cmd))
@@ -178,7 +178,7 @@ class CommandParser:
             raise
         if run.cancelled:
             self._halt(run, list(moved), progress, cmd, i, count)
-        run.elapsed = time.monotonic() - t0
+        run.elapsed = clock.monotonic() - t0
         return run
 
     def _halt(self, run: ScriptRun, nodes: list[int], progress, cmd, index: int, count: int) -> None:
@@ -198,19 +198,19 @@ class CommandParser:
         cmd = command if isinstance(command, Command) else compile_line(command, 1)
         if cmd is None:
             raise ScriptError(1, "no command given")
-        start = time.monotonic()
+        start = clock.monotonic()
         try:
             message, value = self._run(cmd, cancel or threading.Event())
         except Cancelled:
             message = "cancelled"
             if self.stop_drives and cmd.moves_axis:
                 message += "; " + quick_stop_message(*quick_stop_drives(self.server, [cmd.args[0]]))
-            return StepResult(cmd.line, cmd.text, False, message, None, time.monotonic() - start, cmd)
+            return StepResult(cmd.line, cmd.text, False, message, None, clock.monotonic() - start, cmd)
         except ScriptError as e:
             if self.stop_drives and cmd.moves_axis:
                 e.stopped, e.stop_failures = quick_stop_drives(self.server, [cmd.args[0]])
             raise
-        return StepResult(cmd.line, cmd.text, True, message, value, time.monotonic() - start, cmd)
+        return StepResult(cmd.line, cmd.text, True, message, value, clock.monotonic() - start, cmd)
 
     # -- one step ----------------------------------------------------------------------------
     def _run(self, cmd: Command, cancel: threading.Event) -> tuple[str, object]:

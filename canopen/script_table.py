@@ -14,7 +14,6 @@ from __future__ import annotations
 import difflib
 import math
 import threading
-import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -26,6 +25,7 @@ from .nmt import NodeState
 from .script_lexer import (MAX_ERRORS, MAX_NUMBER_CHARS, MAX_SCRIPT_CHARS, MAX_SUGGESTIONS, cut, format_bitrate,
                            hex_text, is_float_literal, is_int_literal, parse_bitrate, parse_int, quote, split_lines,
                            strip_comment)
+from . import clock
 
 #: SDO data types of the language -> canopen.datatypes code
 TYPES = {"i8": dt.INTEGER8, "i16": dt.INTEGER16, "i32": dt.INTEGER32, "u8": dt.UNSIGNED8,
@@ -197,16 +197,16 @@ class Step:
 
     def wait_chunks(self, total_s: float, step, chunk: float = 0.25):
         """Call ``step(timeout)`` in chunks until it returns without a time-out; cancellable."""
-        deadline = time.monotonic() + total_s
+        deadline = clock.monotonic() + total_s
         while True:
             if self.cancel.is_set():
                 raise Cancelled()
-            remaining = deadline - time.monotonic()
+            remaining = deadline - clock.monotonic()
             try:
                 step(max(0.001, min(chunk, remaining)))
                 return
             except CanOpenTimeoutError:
-                if time.monotonic() >= deadline:
+                if clock.monotonic() >= deadline:
                     raise
 
     def drive(self, node: int, ms: int = DEFAULT_WAIT_MS) -> "_ScriptDrive":

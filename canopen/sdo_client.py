@@ -21,13 +21,13 @@ import contextlib
 import logging
 import struct
 import threading
-import time
 from typing import Iterable
 
 from . import sdo as _sdo
 from .errors import CanFrameError, CanOpenError, SdoAbortError, SdoTimeoutError
 from .messages import COB_SDO_RX, COB_SDO_TX, check_node_id
 from .network import Network, Waiter, as_bytes
+from . import clock as _clock
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +67,7 @@ class _Deadline:
 
 class SdoClient:
     """SDO client for every node on ``network``.  ``timeout``: see the module's docstring;
-    ``clock``: the monotonic clock the deadlines are counted on (None: ``time.monotonic``)."""
+    ``clock``: the monotonic clock the deadlines are counted on (None: ``clock.monotonic``)."""
 
     def __init__(self, network: Network, timeout: float = 1.0, min_rate: float | None = MIN_RATE,
                  clock=None):
@@ -84,7 +84,7 @@ class SdoClient:
             return self._locks[node]
 
     def _deadline(self, timeout) -> _Deadline:
-        return _Deadline(self.clock or time.monotonic, self.timeout if timeout is None else timeout, self.min_rate)
+        return _Deadline(self.clock or _clock.monotonic, self.timeout if timeout is None else timeout, self.min_rate)
 
     @contextlib.contextmanager
     def _transfer(self, node):
@@ -379,7 +379,7 @@ class SdoClient:
             request = _sdo.upload_initiate(0x1000, 0)
             for n in wanted:
                 self._send(n, request)
-            clock = self.clock or time.monotonic
+            clock = self.clock or _clock.monotonic
             deadline = clock() + timeout
             while len(found) < len(wanted):
                 frame = self.network.get(w, deadline - clock())

@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import datetime as _dt
 import threading
-import time
 
 from .errors import CanFrameError, CanOpenError
 from .messages import COB_SYNC, COB_TIME
 from .timeobj import encode_time
+from . import clock
 
 
 class SyncProducer:
@@ -35,7 +35,7 @@ class SyncProducer:
         stop = self._stop = threading.Event()
 
         def run():
-            nxt = time.monotonic()
+            nxt = clock.monotonic()
             counter = 0
             while not stop.is_set():
                 try:
@@ -47,9 +47,9 @@ class SyncProducer:
                 except CanOpenError:
                     break
                 nxt += period
-                if nxt < time.monotonic() - period:   # fell behind (a loaded machine): do not burst
-                    nxt = time.monotonic()
-                stop.wait(max(0.0, nxt - time.monotonic()))
+                if nxt < clock.monotonic() - period:   # fell behind (a loaded machine): do not burst
+                    nxt = clock.monotonic()
+                stop.wait(max(0.0, nxt - clock.monotonic()))
 
         self._thread = threading.Thread(target=run, name="canopen-sync", daemon=True)
         self._thread.start()

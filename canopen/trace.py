@@ -15,6 +15,7 @@ import can
 
 from .errors import CanOpenError
 from .messages import CanMessage
+from . import clock
 
 TRACE_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
 
@@ -104,7 +105,7 @@ def replay(path_or_frames, server, speed: float | None = 1.0, only: str | None =
     frames: Iterable[CanMessage] = read_trace(path_or_frames) if isinstance(path_or_frames, (str, os.PathLike)) \
         else list(path_or_frames)
     sent = 0
-    start_wall = time.monotonic()
+    start_wall = clock.monotonic()
     first_ts = None
     for frame in frames:
         if only is not None and frame.direction != only:
@@ -115,13 +116,13 @@ def replay(path_or_frames, server, speed: float | None = 1.0, only: str | None =
             if first_ts is None:
                 first_ts = frame.timestamp
             due = start_wall + (frame.timestamp - first_ts) / speed
-            delay = due - time.monotonic()
+            delay = due - clock.monotonic()
             if delay > 0:
                 if cancel is not None:
                     if cancel.wait(delay):
                         break
                 else:
-                    time.sleep(delay)
+                    clock.sleep(delay)
         server.send_frame(CanMessage(frame.can_id, frame.data, frame.rtr, frame.dlc))
         sent += 1
     return sent

@@ -9,9 +9,10 @@ pyproject.toml) is imported normally by the tests: a missing one is a failure, n
 ``pytest.importorskip`` of a required package fails, and so does a test module that skips as a
 whole because something could not be imported.
 
-``fake_clock`` replaces ``time.perf_counter`` and ``time.monotonic`` by a clock that advances a
-fixed tick per reading: time limits become deterministic (a number of readings), so a test of a
-time limit does not depend on the machine's speed or load.
+``fake_clock`` puts a clock that advances a fixed tick per reading into the clock seam
+(``canopen.clock``: ``monotonic()`` and ``perf_counter()`` of every module of ``core`` and
+``canopen``): time limits become deterministic (a number of readings), so a test of a time limit
+does not depend on the machine's speed or load.  The ``time`` module itself is not patched.
 """
 from __future__ import annotations
 
@@ -84,7 +85,7 @@ def pytest_make_collect_report(collector):
 
 
 class FakeClock:
-    """``time.perf_counter``/``time.monotonic`` stand-in: every reading advances ``tick`` seconds."""
+    """``clock.perf_counter``/``clock.monotonic`` stand-in: every reading advances ``tick`` seconds."""
 
     def __init__(self, tick: float):
         self.tick = float(tick)
@@ -98,12 +99,13 @@ class FakeClock:
 
 
 @pytest.fixture
-def fake_clock(monkeypatch):
-    """Install a :class:`FakeClock` (tick 1 ms; set ``.tick`` to change it) for the test."""
+def fake_clock():
+    """Install a :class:`FakeClock` (tick 1 ms; set ``.tick`` to change it) in the clock seam for the test."""
+    from canopen import clock as clock_seam
+
     clock = FakeClock(0.001)
-    monkeypatch.setattr(time, "perf_counter", clock)
-    monkeypatch.setattr(time, "monotonic", clock)
-    return clock
+    with clock_seam.use(clock):
+        yield clock
 
 
 def wait_until(predicate, timeout: float = 60.0, interval: float = 0.005) -> bool:

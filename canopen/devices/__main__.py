@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 from ..errors import CanOpenError
 from .drive import SimulatedRobot
+from .. import clock
 
 
 def main(argv=None) -> int:
@@ -36,10 +36,10 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     print(f"simulated drives {', '.join(map(str, args.nodes))} on {args.interface}:{args.channel}; Ctrl-C stops")
-    start = time.monotonic()
+    start = clock.monotonic()
     try:
-        while args.duration is None or time.monotonic() - start < args.duration:
-            time.sleep(args.status or 0.2)
+        while args.duration is None or clock.monotonic() - start < args.duration:
+            clock.sleep(args.status or 0.2)
             if args.status:
                 for d in robot:
                     print(d.describe())

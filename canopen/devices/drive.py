@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 from .. import datatypes as dt
 from .. import sdo as _sdo
@@ -29,6 +28,7 @@ from ..cia402 import (FAULT, FAULT_REACTION_ACTIVE, MODE_HOMING, MODE_NAMES, MOD
                       MODE_PROFILE_VELOCITY, NOT_READY, OPERATION_ENABLED, QUICK_STOP_ACTIVE, READY_TO_SWITCH_ON,
                       STATES, SW_BIT12, SW_BIT13, SW_INTERNAL_LIMIT, SW_REMOTE, SW_TARGET_REACHED, SWITCH_ON_DISABLED,
                       SWITCHED_ON)
+from .. import clock
 
 # statusword bits 0..6 the simulated drive shows per state (bit 4 voltage enabled in every
 # state but "not ready"); canopen.cia402.state_of reads them back
@@ -534,9 +534,9 @@ class SimulatedRobot:
         return self
 
     def _tick_all(self) -> None:
-        last = time.monotonic()
+        last = clock.monotonic()
         while not self._stop.wait(self.TICK):
-            now = time.monotonic()
+            now = clock.monotonic()
             dt, last = min(now - last, self.MAX_STEP), now
             with self._clock_lock:
                 for d in self.drives:

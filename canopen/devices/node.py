@@ -10,7 +10,6 @@ from __future__ import annotations
 import logging
 import struct
 import threading
-import time
 
 import can
 
@@ -22,6 +21,7 @@ from ..errors import BusError
 from ..messages import COB_HEARTBEAT, COB_LSS_MASTER, COB_LSS_SLAVE, COB_NMT, COB_TIME, CanMessage
 from ..nmt import NmtCommand, NodeState
 from ..od import ObjectDictionary, Variable
+from .. import clock
 
 log = logging.getLogger(__name__)
 
@@ -193,9 +193,9 @@ class SimulatedNode:
 
     def _run(self):
         bus = self._bus
-        next_tick = time.monotonic()
+        next_tick = clock.monotonic()
         while not self._stop.is_set():
-            timeout = max(0.0, next_tick - time.monotonic())
+            timeout = max(0.0, next_tick - clock.monotonic())
             try:
                 msg = bus.recv(timeout=timeout)
             except Exception:
@@ -214,7 +214,7 @@ class SimulatedNode:
                             self._handle(frame)
                         except Exception:
                             log.exception("simulated node %s failed on %s", self.node_id, frame)
-            now = time.monotonic()
+            now = clock.monotonic()
             if now >= next_tick:
                 next_tick = now + self.tick
                 with self._lock:
@@ -237,7 +237,7 @@ class SimulatedNode:
             return
         self.nmt_state = NodeState.PRE_OPERATIONAL
         self._send(COB_HEARTBEAT + self.node_id, b"\x00")
-        self._last_heartbeat = time.monotonic()
+        self._last_heartbeat = clock.monotonic()
 
     def _reset_communication(self):
         if self.pending_node_id != self.node_id:
@@ -295,7 +295,7 @@ class SimulatedNode:
         if cob == COB_HEARTBEAT + nid and frame.rtr:
             self._send(COB_HEARTBEAT + nid, bytes([self._guard_toggle << 7 | int(self.nmt_state)]))
             self._guard_toggle ^= 1
-            self._last_guard_request = time.monotonic()
+            self._last_guard_request = clock.monotonic()
             self._life_guarding = True
             return
         if cob == 0x600 + nid and not frame.rtr:
@@ -627,7 +627,7 @@ class _SdoServer:
 
     def reset(self):
         self.state = None
-        self.last_frame = time.monotonic()
+        self.last_frame = clock.monotonic()
 
     def check_timeout(self, now: float) -> list[bytes]:
         """The abort to send when a transfer has waited too long for the client (and forget it)."""
@@ -639,7 +639,7 @@ class _SdoServer:
         return [_sdo.abort(index, sub, _sdo.ABORT_TIMEOUT)]
 
     def handle(self, data: bytes) -> list[bytes]:
-        self.last_frame = time.monotonic()
+        self.last_frame = clock.monotonic()
         cmd = data[0]
         cs = cmd >> 5
         st = self.state

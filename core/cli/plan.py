@@ -10,9 +10,9 @@ import json
 import math
 import os
 import sys
-import time
 
 from core.planning_names import DEFAULT_PLANNER, PLANNER_NAMES as PLANNERS
+from canopen import clock
 
 # numpy, shapely and the planners are imported when a plan is made (``run``), so that ``mrs``
 # starts quickly
@@ -92,7 +92,7 @@ class _TerminalProgress:
         self.last = 0.0
 
     def __call__(self, p) -> None:
-        now = time.monotonic()
+        now = clock.monotonic()
         if now - self.last < 0.2:
             return
         self.last = now
@@ -118,14 +118,14 @@ def run(args) -> int:
 
     # only the mrs command itself counts its start-up; called in-process (tests, other tools,
     # "python -m pytest") the clock starts now
-    started = time.perf_counter() - (_process_age() if getattr(args, "standalone", False) else 0.0)
+    started = clock.perf_counter() - (_process_age() if getattr(args, "standalone", False) else 0.0)
     project = load_or_report(args.project)
     if project is None:
         return 2
     # the whole command honours --timeout: set-up and search get what start-up left, minus a
     # reserve for the output; RRPC (and shortening) run until the same deadline at the latest
     deadline = started + args.timeout - min(0.1, 0.02 * args.timeout)
-    budget = max(0.01, deadline - time.perf_counter())
+    budget = max(0.01, deadline - clock.perf_counter())
     problem = PlanningProblem.from_project(project, seed=args.seed, step=args.step, goal_bias=args.goal_bias,
                                            max_iterations=args.max_iterations, timeout=budget)
     progress = _TerminalProgress(sys.stderr) if sys.stderr.isatty() else None

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.world.geometry import angle_diff, wrap_angle
+from core.world.angles import diff as angle_diff, wrap as wrap_angle
 from core.world.model import DIFFERENTIAL, Drive, Limits, Path, Pose, Project, Robot
 from core.drive.simulation import motion_segments
 

@@ -49,7 +49,6 @@ from __future__ import annotations
 import math
 import struct
 import threading
-import time
 import uuid
 from dataclasses import dataclass, field
 from typing import Callable
@@ -69,6 +68,7 @@ from core.world.geometry import angle_diff
 from core.world.model import Block, Limits, Path, Pose, Project, Robot, Wall, World
 from core.drive.seen_map import SeenMap
 from core.drive.sensing import RangeSensor, Scan, SegmentWorld
+from canopen import clock
 
 __all__ = ["DriveConfig", "DriveEvent", "DriveResult", "DriveSetupError", "CanDrives", "check_setup",
            "quick_stop_decelerations",
@@ -345,10 +345,10 @@ class CanDrives:
         with self._cond:
             self._rx.clear()
         self.server.sync()
-        deadline = time.monotonic() + self.wait_timeout
+        deadline = clock.monotonic() + self.wait_timeout
         with self._cond:
             while len(self._rx) < len(self._want):
-                left = deadline - time.monotonic()
+                left = deadline - clock.monotonic()
                 if left <= 0:
                     missing = sorted(self._want - set(self._rx))
                     raise DriveError(f"no TPDO answer to SYNC from COB-IDs {[hex(c) for c in missing]}")
@@ -468,7 +468,7 @@ class _Loop:
         self.paths: list[Path] = []
         self.replan_times: list[float] = []
         self.scans = 0
-        self.wall_start = time.monotonic()
+        self.wall_start = clock.monotonic()
         self.lim = _limits(self.robot)
         self.cpm = [counts_per_metre(d) for d in self.robot.drives]
         self._world_cache: tuple[int, World, MotionValidator] | None = None
@@ -494,7 +494,7 @@ class _Loop:
     def over_time(self) -> str | None:
         if self.t >= self.cfg.max_time:
             return STOP_TIME_LIMIT
-        if self.cfg.timeout is not None and time.monotonic() - self.wall_start >= self.cfg.timeout:
+        if self.cfg.timeout is not None and clock.monotonic() - self.wall_start >= self.cfg.timeout:
             return STOP_TIMEOUT
         return None
 
@@ -696,9 +696,9 @@ class _Loop:
                 msg = f"gave up after {len(self.replan_times)} re-plans"
                 self.event(STOP_REPLAN_LIMIT, msg)
                 return STOP_REPLAN_LIMIT, msg
-            t0 = time.perf_counter()
+            t0 = clock.perf_counter()
             path, reason = self.plan(self.pose, len(self.replan_times) + 1)
-            self.replan_times.append(time.perf_counter() - t0)
+            self.replan_times.append(clock.perf_counter() - t0)
             if path is None:
                 msg = f"no path: {reason}"
                 self.event("no-path", msg, replan_time_s=round(self.replan_times[-1], 6))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from core.world.geometry import angle_diff, wrap_angle
+from core.world.angles import diff as angle_diff, wrap as wrap_angle
 from core.world.model import DIFFERENTIAL, Path, Pose
 
 

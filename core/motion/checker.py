@@ -29,15 +29,15 @@ axis-aligned bounding-box broad phase (an STRtree for many obstacle pieces).
 from __future__ import annotations
 
 import math as _math
-import time as _time
 
 import numpy as _np
 import shapely
 
-from core.world import geometry as geo
+from core.world import angles as _angles, geometry as geo
 from core.motion.collision import (DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, ConfigurationChecker,
                         convex_pieces)
 from core.world.model import Pose, Robot, World
+from canopen import clock
 
 #: more convex obstacle pieces than this: the broad phase queries an STRtree
 BROAD_PHASE_MIN = 24
@@ -85,7 +85,7 @@ class MotionChecker(ConfigurationChecker):
     def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
                  fast_path: bool = True, deadline: float | None = None):
         def in_time():  # set-up (the convex decomposition) is bounded by the caller's deadline too
-            if deadline is not None and _time.perf_counter() >= deadline:
+            if deadline is not None and clock.perf_counter() >= deadline:
                 raise SetupTimeout("the time limit ran out while preparing the world")
 
         super().__init__(world, robot)
@@ -201,7 +201,7 @@ class MotionChecker(ConfigurationChecker):
         self.checks += n
         if n == 0:
             return _np.zeros(0, dtype=bool)
-        dth = (B[:, 2] - A[:, 2] + _math.pi) % (2 * _math.pi) - _math.pi
+        dth = _angles.diff(A[:, 2], B[:, 2])
         S = _np.maximum(1, _np.ceil(_np.abs(dth) / self.max_dtheta - 1e-12)).astype(int)
         # sub-motions: motion index, t0, t1
         if S.max() == 1:
@@ -310,7 +310,7 @@ def motion_free_reference(world: World, robot: Robot, a, b, *, samples_per_radia
     a, b = _as3(a), _as3(b)
     wall = geo.to_shapely(world.wall.points)
     blocks = [geo.to_shapely(x.points) for x in world.blocks]
-    dth = (b[2] - a[2] + _math.pi) % (2 * _math.pi) - _math.pi
+    dth = _angles.diff(a[2], b[2])
     n = max(1, int(_math.ceil(abs(dth) * samples_per_radian)))
     pieces = convex_pieces(robot.shape)
     for k in range(n):
@@ -368,7 +368,7 @@ class _FastPath:
                 self.obstacles.append((x0, y0, x1, y1, verts, [] if aligned else axes, bool(mc.obs_strict[b])))
 
     def motion_free(self, ax: float, ay: float, at: float, bx: float, by: float, bt: float) -> bool:
-        dth = (bt - at + _math.pi) % (2 * _math.pi) - _math.pi
+        dth = _angles.diff(at, bt)
         S = max(1, int(_math.ceil(abs(dth) / self.max_dtheta - 1e-12)))
         dx, dy = bx - ax, by - ay
         eps = MOTION_EPS

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core.motion.collision import DEFAULT_ROTATION_TOLERANCE
+from core.world.angles import wrap
 from core.world.model import DIFFERENTIAL, Path, Pose, Robot, World
 
 #: angular tolerance (radians) when comparing a turn with max-turn
@@ -34,10 +35,6 @@ END_TOLERANCE = 1e-6
 PATH_BATCH = 256
 #: bisection steps for ``check_motion``'s last valid configuration (2**-30 of the motion)
 LAST_VALID_STEPS = 30
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def path_array(path) -> np.ndarray:
@@ -65,7 +62,7 @@ def differential_motions(arr: np.ndarray, max_turn: float | None, *, owners: boo
         x1, y1 = a[i + 1, 0], a[i + 1, 1]
         if math.hypot(x1 - x0, y1 - y0) > SAME_POINT:
             h = math.atan2(y1 - y0, x1 - x0)
-            turn = (h - heading + math.pi) % (2 * math.pi) - math.pi
+            turn = wrap(h - heading)
             if max_turn is not None and abs(turn) > max_turn + TURN_EPS and first_bad is None:
                 first_bad = i
             if turn != 0.0:
@@ -78,7 +75,7 @@ def differential_motions(arr: np.ndarray, max_turn: float | None, *, owners: boo
             heading = h
     # the final turn to the goal's theta (exempt from the limit)
     x, y, th = a[-1]
-    turn = (th - heading + math.pi) % (2 * math.pi) - math.pi
+    turn = wrap(th - heading)
     if turn != 0.0:
         A.append((x, y, heading))
         B.append((x, y, heading + turn))
@@ -124,7 +121,7 @@ class MotionValidator:
 
     def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
                  deadline: float | None = None):
-        """``deadline`` (a ``time.perf_counter()`` value) bounds the preparation: past it,
+        """``deadline`` (a ``clock.perf_counter()`` value) bounds the preparation: past it,
         ``core.motion.checker.SetupTimeout`` is raised."""
         from core.motion.checker import MotionChecker  # numpy and shapely: imported when a validator is made
 
@@ -177,11 +174,11 @@ class MotionValidator:
         dx, dy = b[0] - a[0], b[1] - a[1]
         mt = self.max_turn
         if math.hypot(dx, dy) <= SAME_POINT:
-            t = _wrap(b[2] - a[2])
+            t = wrap(b[2] - a[2])
             ok = final or mt is None or abs(t) <= mt + TURN_EPS
             return [a], [(a[0], a[1], a[2] + t)], ok
         h = math.atan2(dy, dx)
-        t = _wrap(h - a[2])
+        t = wrap(h - a[2])
         ok = mt is None or abs(t) <= mt + TURN_EPS
         A, B = [], []
         if t != 0.0:
@@ -190,7 +187,7 @@ class MotionValidator:
         A.append((a[0], a[1], h))
         B.append((b[0], b[1], h))
         if final:
-            t2 = _wrap(b[2] - h)
+            t2 = wrap(b[2] - h)
             if t2 != 0.0:
                 A.append((b[0], b[1], h))
                 B.append((b[0], b[1], h + t2))
@@ -214,7 +211,7 @@ class MotionValidator:
         if not self._motion.pose_free(p):
             return None
         d = q - p
-        d[2] = _wrap(d[2])
+        d[2] = wrap(d[2])
         lo, hi = 0.0, 1.0
         for _ in range(LAST_VALID_STEPS):
             mid = 0.5 * (lo + hi)
@@ -223,7 +220,7 @@ class MotionValidator:
             else:
                 hi = mid
         r = p + d * lo
-        return (float(r[0]), float(r[1]), float(_wrap(r[2])))
+        return (float(r[0]), float(r[1]), float(wrap(r[2])))
 
     # ------------------------------------------------------------------ paths
     def path_motions(self, path):
@@ -294,4 +291,4 @@ def _as_tuple(p) -> tuple:
 def _same(q, pose) -> bool:
     p = _as_tuple(pose)
     return (abs(q[0] - p[0]) <= END_TOLERANCE and abs(q[1] - p[1]) <= END_TOLERANCE
-            and abs(_wrap(q[2] - p[2])) <= END_TOLERANCE)
+            and abs(wrap(q[2] - p[2])) <= END_TOLERANCE)

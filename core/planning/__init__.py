@@ -19,6 +19,7 @@ from core.planning.rrt import RRT
 from core.planning.rrt_connect import RRTConnect
 from core.planning.rrt_star import RRTStar
 from core.planning.paths import path_is_valid, path_length
+from canopen import clock
 
 _PLANNERS: dict[str, type] = {"rrt": RRT, "rrt-connect": RRTConnect, "rrt-star": RRTStar}
 
@@ -46,10 +47,9 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     is never worse and on every differential sample removes more (``bench/bench_rrpc.py``,
     ``docs/planning.md``); then, for an
     omnidirectional robot and unless ``shorten`` is False, SHORTEN (``core.planning.shorten``),
-    which pulls the path taut.  ``abort`` and ``deadline`` (a ``time.perf_counter()`` value)
+    which pulls the path taut.  ``abort`` and ``deadline`` (a ``clock.perf_counter()`` value)
     end either stage early with a valid path.  The result's ``rrpc_count`` / ``rrpc_length``
     are the thesis stage's figures."""
-    import time
 
     from core.planning.base import Stop
     from core.planning.shorten import shorten_path
@@ -61,12 +61,12 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     out = rrpc(problem, path, e_max=e_max, seed=seed, abort=abort, deadline=deadline, **extra)
     out.rrpc_count, out.rrpc_length = out.count, out.length
     if shorten and not diff:
-        t0 = time.perf_counter()
+        t0 = clock.perf_counter()
         P = shorten_path(out.path.as_array(), problem_validator(problem), Stop(abort, deadline))
         src = out.path
         out.path = to_path(P, problem.robot, src.planner, src.seed)
         out.count, out.length = len(out.path), path_length(P)
-        out.time += time.perf_counter() - t0
+        out.time += clock.perf_counter() - t0
     return out
 
 

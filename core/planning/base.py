@@ -11,13 +11,13 @@ The studio's *Build RRT* window and ``mrs plan`` use only this module's names:
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 import numpy as np
 
 from core.world.model import Path, Pose, Project, Robot, World
+from canopen import clock
 
 STOP_FOUND = "found"
 STOP_TIMEOUT = "timeout"
@@ -120,7 +120,7 @@ def make_rng(seed: int) -> np.random.Generator:
 
 
 class Stop:
-    """``is_set()`` once an abort flag is set or a deadline (a ``time.perf_counter()`` value) has
+    """``is_set()`` once an abort flag is set or a deadline (a ``clock.perf_counter()`` value) has
     passed: what the stages after the search (RRPC, shortening) poll."""
 
     def __init__(self, abort: threading.Event | None = None, deadline: float | None = None):
@@ -130,4 +130,4 @@ class Stop:
     def is_set(self) -> bool:
         if self.abort is not None and self.abort.is_set():
             return True
-        return self.deadline is not None and time.perf_counter() >= self.deadline
+        return self.deadline is not None and clock.perf_counter() >= self.deadline

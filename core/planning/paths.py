@@ -8,12 +8,9 @@ import math
 
 import numpy as np
 
+from core.world.angles import wrap  # noqa: F401  (the angle rule; planners' name for it)
 from core.world.model import DIFFERENTIAL, Path, Pose, Robot, World
 from core.motion.validator import SAME_POINT, TURN_EPS, MotionValidator, differential_motions, path_array  # noqa: F401
-
-
-def wrap(a):
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
 
 
 def dedupe(arr: np.ndarray, differential: bool) -> np.ndarray:

@@ -24,7 +24,6 @@ over rotate-translate shortcuts with exact checks), never worse than the thesis'
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +32,9 @@ from core.world.model import DIFFERENTIAL, Path
 from core.planning.base import PlanningProblem, Stop, make_rng
 from core.planning.shorten import MIN_SEGMENT, fewest_turns
 from core.planning.space import problem_validator
-from core.planning.paths import TURN_EPS, path_array, path_length, to_path, wrap
+from core.planning.paths import TURN_EPS, path_array, path_length, to_path
+from core.world.angles import wrap
+from canopen import clock
 
 
 @dataclass
@@ -52,10 +53,6 @@ class RrpcResult:
     def reduction(self) -> float:
         """Share of configurations removed (0..1)."""
         return 1.0 - self.count / self.raw_count if self.raw_count else 0.0
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class _Remover:
@@ -80,16 +77,16 @@ class _Remover:
             return False
         h = math.atan2(b[1] - a[1], b[0] - a[0])
         h_in = P[0][2] if i - 1 == 0 else math.atan2(a[1] - P[i - 2][1], a[0] - P[i - 2][0])
-        t1 = _wrap(h - h_in)
+        t1 = wrap(h - h_in)
         if abs(t1) > self.max_turn + TURN_EPS:
             return False
         A = [(a[0], a[1], h_in), (a[0], a[1], h)]
         B = [(a[0], a[1], h_in + t1), (b[0], b[1], h)]
         if i + 1 == len(P) - 1:
-            t2 = _wrap(b[2] - h)  # the final turn: exempt from the limit, but it must be free
+            t2 = wrap(b[2] - h)  # the final turn: exempt from the limit, but it must be free
         else:
             c = P[i + 2]
-            t2 = _wrap(math.atan2(c[1] - b[1], c[0] - b[0]) - h)
+            t2 = wrap(math.atan2(c[1] - b[1], c[0] - b[0]) - h)
             if abs(t2) > self.max_turn + TURN_EPS:
                 return False
         A.append((b[0], b[1], h))
@@ -118,7 +115,7 @@ class _Remover:
             if math.hypot(x1 - x0, y1 - y0) <= max(1e-12, self.min_seg):
                 return False
             h = math.atan2(y1 - y0, x1 - x0)
-            t = _wrap(h - heading)
+            t = wrap(h - heading)
             if abs(t) > self.max_turn + TURN_EPS:
                 return False
             A.append((x0, y0, heading))
@@ -128,12 +125,12 @@ class _Remover:
             heading = h
         bx, by = pts[-1]
         if i1 == len(P) - 1:
-            t = _wrap(P[i1][2] - heading)  # the final turn: exempt from the limit, but it must be free
+            t = wrap(P[i1][2] - heading)  # the final turn: exempt from the limit, but it must be free
         else:
             c = P[i1 + 1]
             if math.hypot(c[0] - bx, c[1] - by) <= 1e-12:
                 return False
-            t = _wrap(math.atan2(c[1] - by, c[0] - bx) - heading)
+            t = wrap(math.atan2(c[1] - by, c[0] - bx) - heading)
             if abs(t) > self.max_turn + TURN_EPS:
                 return False
         A.append((bx, by, heading))
@@ -281,7 +278,7 @@ class _Remover:
         for k in range(1, parts):
             t = k / parts
             q = [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, 0.0]
-            q[2] = math.atan2(b[1] - a[1], b[0] - a[0]) if self.diff else _wrap(a[2] + _wrap(b[2] - a[2]) * t)
+            q[2] = math.atan2(b[1] - a[1], b[0] - a[0]) if self.diff else wrap(a[2] + wrap(b[2] - a[2]) * t)
             pts.append(tuple(q))
         if not self.diff:
             seq = [a] + pts + [b]
@@ -294,7 +291,7 @@ class _Remover:
         if self.diff:
             m[2] = math.atan2(b[1] - a[1], b[0] - a[0])
         else:
-            m[2] = _wrap(a[2] + _wrap(b[2] - a[2]) / 2)
+            m[2] = wrap(a[2] + wrap(b[2] - a[2]) / 2)
         return tuple(m)
 
 
@@ -474,11 +471,11 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     the raw path, then on the better with candidates moved sideways (``FEWEST_OFFSETS``), and the
     same from the first run's path (``_fewest_chain``); again the fewest configurations (then the
     shortest) win.  ``abort`` (a ``threading.Event``) and
-    ``deadline`` (a ``time.perf_counter()`` value) end the passes early; every intermediate path
+    ``deadline`` (a ``clock.perf_counter()`` value) end the passes early; every intermediate path
     is valid, so the result still is.  ``validator`` (a ``MotionValidator``; ``checker`` is its
     older name) is reused when given.
     """
-    t0 = time.perf_counter()
+    t0 = clock.perf_counter()
     raw = path_array(path)
     rng = make_rng(problem.seed if seed is None else seed)
     validator = validator or checker or problem_validator(problem)
@@ -514,4 +511,4 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     src = path if isinstance(path, Path) else None
     out = to_path(arr, problem.robot, src.planner if src else None, src.seed if src else None)
     return RrpcResult(path=out, raw_count=len(raw), count=len(arr), raw_length=path_length(raw),
-                      length=path_length(arr), time=time.perf_counter() - t0)
+                      length=path_length(arr), time=clock.perf_counter() - t0)

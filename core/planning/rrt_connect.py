@@ -24,9 +24,9 @@ import numpy as np
 from core.planning.base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
 from core.planning.rrt import endpoint_failure, setup_timed_out, setup
 from core.planning.tree import Tree
+from core.world.angles import wrap
 from core.planning.paths import TURN_EPS, to_path
 
-TWO_PI = 2 * math.pi
 #: the rotation rule of an omnidirectional EXTEND (``docs/benchmarks.md``): with probability
 #: ROTATE_FIRST the step towards the sample's heading is tried first (then the translation);
 #: otherwise the translation first, then the rotating step with probability ROTATE_PROBABILITY
@@ -35,10 +35,6 @@ ROTATE_PROBABILITY = 0.3
 #: and when those steps are blocked, with probability ALIGN the aligned step: a turn in place to
 #: the heading of travel, then the drive at it (``_OmniOps.extend``; figures in docs/planning.md)
 ALIGN = 1.0
-
-
-def _wrap(a):
-    return (a + math.pi) % TWO_PI - math.pi
 
 
 class _OmniOps:
@@ -61,7 +57,7 @@ class _OmniOps:
             # blocked: turn in place to the heading of travel, then drive there (a door that
             # only a turned robot fits); both motions checked, the turn added as a vertex
             turn = sp.aligned(a, target)
-            if abs(_wrap(turn[2] - a[2])) > 1e-9:
+            if abs(wrap(turn[2] - a[2])) > 1e-9:
                 q = sp.steer_translation(turn, target, step)
                 # the drive first (a translation: cheap), the turn in place only if it is free
                 if sp.motion_free(turn, q) and sp.motion_free(a, turn):
@@ -91,7 +87,7 @@ class _DiffOps:
         dx = nodes[:, 0] - q[0]
         dy = nodes[:, 1] - q[1]
         d = np.sqrt(dx * dx + dy * dy)
-        turn = np.abs(_wrap(nodes[:, 2] - np.arctan2(dy, dx)))
+        turn = np.abs(wrap(nodes[:, 2] - np.arctan2(dy, dx)))
         excess = np.maximum(0.0, turn - self.max_turn)
         excess[0] = 0.0  # the goal takes any heading
         return int(np.argmin(d + self.pen * excess))
@@ -109,29 +105,29 @@ class _DiffOps:
         g = math.atan2(dy, dx)
         end_heading = self.goal[2] if i == 0 else n[2]
         if i != 0:
-            turn = _wrap(n[2] - g)
+            turn = wrap(n[2] - g)
             if abs(turn) > self.max_turn:
-                g = _wrap(n[2] - math.copysign(self.max_turn, turn))
+                g = wrap(n[2] - math.copysign(self.max_turn, turn))
         s = min(step, dist)
         m = np.array([n[0] - s * math.cos(g), n[1] - s * math.sin(g), g])
         A = np.array([[m[0], m[1], g], [n[0], n[1], g]])
-        B = np.array([[n[0], n[1], g], [n[0], n[1], g + _wrap(end_heading - g)]])
+        B = np.array([[n[0], n[1], g], [n[0], n[1], g + wrap(end_heading - g)]])
         return (m if self.validator.all_free(A, B) else None), i
 
     def junction(self, a, m, m_is_goal: bool = False) -> bool:
         dx, dy = m[0] - a[0], m[1] - a[1]
         if math.hypot(dx, dy) <= 1e-12:  # the same place: only a turn in place from h_a to d_m
             end = self.goal[2] if m_is_goal else m[2]
-            t = _wrap(end - a[2])
+            t = wrap(end - a[2])
             if not m_is_goal and abs(t) > self.max_turn + TURN_EPS:
                 return False
             return self.validator.motion_free((a[0], a[1], a[2]), (a[0], a[1], a[2] + t))
         b = math.atan2(dy, dx)
-        t1 = _wrap(b - a[2])
+        t1 = wrap(b - a[2])
         if abs(t1) > self.max_turn + TURN_EPS:
             return False
         end = self.goal[2] if m_is_goal else m[2]
-        t2 = _wrap(end - b)
+        t2 = wrap(end - b)
         if not m_is_goal and abs(t2) > self.max_turn + TURN_EPS:
             return False
         A = np.array([[a[0], a[1], a[2]], [a[0], a[1], b], [m[0], m[1], b]])

@@ -22,13 +22,10 @@ import numpy as np
 from core.planning.base import STOP_FOUND, PlanningProblem, PlanResult, ProgressCallback
 from core.planning.rrt import endpoint_failure, setup_timed_out, extend, setup
 from core.planning.tree import Tree
+from core.world.angles import wrap
 from core.planning.paths import TURN_EPS, to_path
 
 TWO_PI = 2 * math.pi
-
-
-def _wrap(a):
-    return (a + math.pi) % TWO_PI - math.pi
 
 
 class RRTStar:
@@ -65,7 +62,7 @@ class RRTStar:
             if math.hypot(dx, dy) <= 1e-12:
                 return False, 0.0
             h = math.atan2(dy, dx)
-            t = _wrap(h - p[2])
+            t = wrap(h - p[2])
             if abs(t) > max_turn + TURN_EPS:
                 return False, h
             A = np.array([[p[0], p[1], p[2]], [p[0], p[1], h]])
@@ -189,7 +186,7 @@ def _children_ok(tree: Tree, children, j: int, h: float, max_turn: float, valida
     for c in kids:
         q = tree.nodes[c]
         hc = math.atan2(q[1] - p[1], q[0] - p[0])
-        t = _wrap(hc - h)
+        t = wrap(hc - h)
         if abs(t) > max_turn + TURN_EPS:
             return False
         A.append((p[0], p[1], h))

@@ -34,7 +34,8 @@ import math
 
 import numpy as np
 
-from core.planning.paths import path_length, wrap
+from core.planning.paths import path_length
+from core.world.angles import wrap
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 

@@ -14,13 +14,8 @@ import numpy as np
 from core.motion.validator import MotionValidator
 from core.world.model import DIFFERENTIAL
 from core.planning.base import PlanningProblem
+from core.world.angles import wrap
 from core.planning.paths import TURN_EPS
-
-TWO_PI = 2 * math.pi
-
-
-def _wrap(a):
-    return (a + math.pi) % TWO_PI - math.pi
 
 
 class Sampler:
@@ -78,16 +73,16 @@ class OmniSpace:
     def distances(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Squared weighted distances from every node (N, 3) to q."""
         d = nodes - q
-        dt = (d[:, 2] + math.pi) % TWO_PI - math.pi
+        dt = wrap(d[:, 2])
         return d[:, 0] ** 2 + d[:, 1] ** 2 + (self.w * dt) ** 2
 
     def distance(self, a: np.ndarray, b: np.ndarray) -> float:
-        dt = _wrap(b[2] - a[2])
+        dt = wrap(b[2] - a[2])
         return math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (self.w * dt) ** 2)
 
     def delta(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """b - a in the weighted space (theta the shorter way round, scaled by w)."""
-        return np.array([b[0] - a[0], b[1] - a[1], self.w * _wrap(b[2] - a[2])])
+        return np.array([b[0] - a[0], b[1] - a[1], self.w * wrap(b[2] - a[2])])
 
     def steer(self, a: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
         """NEW_CONF: ``step`` from a towards target (the random vector, bent towards the goal by
@@ -123,7 +118,7 @@ class OmniSpace:
         target, the same step as a pure translation, then both again at half the step ..."""
         s = step
         # a translation only where it both differs from the full step and moves at all
-        rotates = abs(_wrap(target[2] - a[2])) > 1e-9 and math.hypot(target[0] - a[0], target[1] - a[1]) > 1e-12
+        rotates = abs(wrap(target[2] - a[2])) > 1e-9 and math.hypot(target[0] - a[0], target[1] - a[1]) > 1e-12
         # translation first; the step towards the sample's theta as well only with probability
         # ``rotate_probability`` (one check per iteration most of the time)
         also_rotate = self.rng is None or self.rng.random() < self.rotate_probability
@@ -149,12 +144,12 @@ class OmniSpace:
         whichever is nearer): the footprint's x axis along the way it goes, which is what a
         long robot needs in a door."""
         h = math.atan2(target[1] - a[1], target[0] - a[0])
-        if abs(_wrap(h - a[2])) > math.pi / 2:
-            h = _wrap(h + math.pi)
+        if abs(wrap(h - a[2])) > math.pi / 2:
+            h = wrap(h + math.pi)
         return np.array([a[0], a[1], h])
 
     def _add(self, a, d):
-        return np.array([a[0] + d[0], a[1] + d[1], _wrap(a[2] + d[2] / self.w)])
+        return np.array([a[0] + d[0], a[1] + d[1], wrap(a[2] + d[2] / self.w)])
 
     def motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         return self.validator.motion_free(a, b)
@@ -185,7 +180,7 @@ class DiffSpace:
         dx = q[0] - nodes[:, 0]
         dy = q[1] - nodes[:, 1]
         d = np.sqrt(dx * dx + dy * dy)
-        turn = np.abs((np.arctan2(dy, dx) - nodes[:, 2] + math.pi) % TWO_PI - math.pi)
+        turn = np.abs(wrap(np.arctan2(dy, dx) - nodes[:, 2]))
         return (d + self.turn_weight * turn + self.turn_penalty * np.maximum(0.0, turn - self.max_turn)) ** 2
 
     def distance(self, a, b) -> float:
@@ -196,9 +191,9 @@ class DiffSpace:
         n = math.hypot(dx, dy)
         if n <= 1e-12:
             return a.copy()
-        turn = _wrap(math.atan2(dy, dx) - a[2])
+        turn = wrap(math.atan2(dy, dx) - a[2])
         turn = max(-self.max_turn, min(self.max_turn, turn))
-        h = _wrap(a[2] + turn)
+        h = wrap(a[2] + turn)
         s = min(step, n)
         return np.array([a[0] + s * math.cos(h), a[1] + s * math.sin(h), h])
 
@@ -217,7 +212,7 @@ class DiffSpace:
         ok = True
         if math.hypot(dx, dy) > 1e-12:
             h = math.atan2(dy, dx)
-            turn = _wrap(h - a[2])
+            turn = wrap(h - a[2])
             ok = abs(turn) <= self.max_turn + TURN_EPS
             A.append((a[0], a[1], a[2]))
             B.append((a[0], a[1], a[2] + turn))
@@ -225,7 +220,7 @@ class DiffSpace:
             B.append((b[0], b[1], h))
         if final_theta is not None:
             A.append((b[0], b[1], h))
-            B.append((b[0], b[1], h + _wrap(final_theta - h)))
+            B.append((b[0], b[1], h + wrap(final_theta - h)))
         if not A:
             A.append(tuple(a))
             B.append(tuple(a))

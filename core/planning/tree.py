@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 import numpy as np
 
 from core.planning.base import (STOP_ABORTED, STOP_MAX_ITERATIONS, STOP_TIMEOUT, Progress, ProgressCallback)
+from canopen import clock
 
 
 class Tree:
@@ -121,7 +121,7 @@ class Run:
 
     def __init__(self, problem, progress: ProgressCallback | None, abort: threading.Event | None,
                  report_interval: float):
-        self.t0 = time.perf_counter()
+        self.t0 = clock.perf_counter()
         self.deadline = self.t0 + float(problem.timeout) if problem.timeout and problem.timeout > 0 else math.inf
         self.max_iterations = int(problem.max_iterations) if problem.max_iterations else 2 ** 62
         self.progress = progress
@@ -132,7 +132,7 @@ class Run:
         self.reported: dict[int, int] = {}  # tree id -> nodes already reported
 
     def elapsed(self) -> float:
-        return time.perf_counter() - self.t0
+        return clock.perf_counter() - self.t0
 
     def stop_reason(self) -> str | None:
         """Checked once per iteration (cheap)."""
@@ -140,7 +140,7 @@ class Run:
             return STOP_ABORTED
         if self.iterations >= self.max_iterations:
             return STOP_MAX_ITERATIONS
-        now = time.perf_counter()
+        now = clock.perf_counter()
         if now >= self.deadline:
             return STOP_TIMEOUT
         if self.progress is not None and now >= self.next_report:

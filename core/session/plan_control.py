@@ -18,7 +18,6 @@ and as the fall-back when no process can be started.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -26,6 +25,7 @@ from core import planning
 from core.planning import PlanningProblem
 
 from core.session.plan_jobs import EdgeBuffer, Job, PlannerProcess
+from canopen import clock as _clock
 
 IDLE, PLAN, RRPC = "idle", "plan", "rrpc"
 REPORT_INTERVAL = 0.02  # seconds between the planner's progress reports
@@ -74,7 +74,7 @@ class PlanController:
     in ``status_listeners``.  ``clock`` (seconds) measures the abort latency.
     """
 
-    def __init__(self, backend: str = "process", *, clock: Callable[[], float] = time.monotonic,
+    def __init__(self, backend: str = "process", *, clock: Callable[[], float] = _clock.monotonic,
                  report_interval: float = REPORT_INTERVAL):
         self.backend = backend
         self.clock = clock

@@ -12,11 +12,12 @@ iterations; :meth:`Job.join` waits with a time-out so that closing the window ca
 from __future__ import annotations
 
 import threading
-import time
 import traceback
 from typing import Any, Callable
 
 import numpy as np
+
+from canopen import clock
 
 
 class EdgeBuffer:
@@ -73,7 +74,7 @@ class Job:
         self._thread = threading.Thread(target=self._run, name=f"build-rrt-{name}", daemon=True)
 
     def start(self) -> "Job":
-        self.started_at = time.monotonic()
+        self.started_at = clock.monotonic()
         self._thread.start()
         return self
 
@@ -84,7 +85,7 @@ class Job:
             self.error = e
             self.error_text = "".join(traceback.format_exception_only(type(e), e)).strip()
         finally:
-            self.finished_at = time.monotonic()
+            self.finished_at = clock.monotonic()
             self.done.set()
 
     def abort(self) -> None:
@@ -225,7 +226,7 @@ class PlannerProcess:
             self._next_id += 1
             job = ProcessJob(self, job_id, kind, buffer)
             self._jobs[job_id] = job
-        job.started_at = time.monotonic()
+        job.started_at = clock.monotonic()
         self._requests.put((job_id, kind, payload))
         return job
 
@@ -257,7 +258,7 @@ class PlannerProcess:
                 else:
                     job.error = RuntimeError(data)
                     job.error_text = data
-                job.finished_at = time.monotonic()
+                job.finished_at = clock.monotonic()
                 with self._lock:
                     self._jobs.pop(job_id, None)
                 job.done.set()
@@ -268,7 +269,7 @@ class PlannerProcess:
         for job in jobs:
             job.error = RuntimeError(text)
             job.error_text = "aborted" if job.aborted else text
-            job.finished_at = time.monotonic()
+            job.finished_at = clock.monotonic()
             job.done.set()
 
     def abort(self, job_id: int) -> None:

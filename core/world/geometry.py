@@ -17,6 +17,9 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Iterable, Sequence
 
+#: the angle rule lives in core.world.angles; these names stay for geometry's users
+from core.world.angles import diff as angle_diff, wrap as wrap_angle  # noqa: F401
+
 if TYPE_CHECKING:
     import numpy as np
     from shapely.geometry import Polygon as ShapelyPolygon
@@ -274,17 +277,6 @@ def points_in_polygon(xy: np.ndarray, poly: Sequence[Point]) -> np.ndarray:
 
     xy = np.asarray(xy, dtype=float)
     return shapely.covers(to_shapely(poly), shapely.points(xy))
-
-
-def angle_diff(a: float, b: float) -> float:
-    """``b - a`` wrapped into [-pi, pi): the shorter way round from a to b."""
-    d = (b - a + math.pi) % (2 * math.pi) - math.pi
-    return d
-
-
-def wrap_angle(a: float) -> float:
-    """An angle wrapped into [-pi, pi)."""
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def as_points(values: Iterable[Iterable[float]]) -> Points:
