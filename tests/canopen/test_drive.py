@@ -172,11 +172,47 @@ def test_block_transfer_of_1kib_domain(server, drive):
     server.sdo_write(1, 0x2000, 0, blob, block=True)
     assert drive.od.get(0x2000).value == blob
     assert server.sdo_read(1, 0x2000, 0, block=True) == blob
-    for size in (0, 1, 6, 7, 8, 889, 890):                         # edge sizes around 7 and 127 x 7
-        data = bytes(range(size % 256)) * (size // 256) + bytes(range(size % 256))
-        data = data[:size]
+    for size in (0, 1, 6, 7, 8):                                    # edge sizes around 7
+        data = bytes((i * 31 + size) & 0xFF for i in range(size))
+        assert len(data) == size
         server.sdo_block_write(1, 0x2000, 0, data)
         assert server.sdo_block_read(1, 0x2000, 0) == data
+
+
+def _block_frames(frames, cob):
+    """The frames of one block transfer sent on ``cob``: (first, segments in between, last)."""
+    mine = [d for c, d, rtr in frames if c == cob and not rtr]
+    return mine[0], mine[1:-1], mine[-1]
+
+
+@pytest.mark.parametrize("size", [888, 889, 890, 1778, 1779])
+def test_block_transfer_across_the_127_segment_block_boundary(server, drive, sniffer, size):
+    """127 segments of 7 bytes = 889 bytes fill one block exactly: 889 bytes go in one block
+    whose last segment is number 127; 890 need a second block with one segment (sequence
+    numbers start again at 1); 1778 = two full blocks.  Both directions, checked on the bus."""
+    data = bytes((i * 7 + size) & 0xFF for i in range(size))
+    assert len(data) == size
+    segments = -(-size // 7)
+    want = [(k % 127) + 1 for k in range(segments)]
+    want[-1] |= 0x80                                               # the last segment's flag
+    tail = size - 7 * (segments - 1)                               # bytes in the last segment
+    sniffer.clear()
+    server.sdo_block_write(1, 0x2000, 0, data)
+    first, segs, end = _block_frames(sniffer.frames(), 0x601)
+    assert first[0] & 0xE0 == 0xC0 and int.from_bytes(first[4:8], "little") == size
+    assert [s[0] for s in segs] == want
+    assert b"".join(s[1:] for s in segs)[:size] == data
+    assert end[0] == 0xC1 | ((7 - tail) << 2)                     # n = bytes of the last segment unused
+    assert drive.od.get(0x2000).value == data
+    sniffer.clear()
+    assert server.sdo_block_read(1, 0x2000, 0) == data
+    frames = sniffer.frames()
+    first, segs, end = _block_frames(frames, 0x581)
+    assert [s[0] for s in segs] == want
+    assert b"".join(s[1:] for s in segs)[:size] == data
+    assert end[0] == 0xC1 | ((7 - tail) << 2)
+    acks = [d for c, d, rtr in frames if c == 0x601 and d[0] == 0xA2]
+    assert [a[1] for a in acks] == [127] * (segments // 127) + ([segments % 127] if segments % 127 else [])
 
 
 def test_parallel_sdo_to_three_drives(channel):

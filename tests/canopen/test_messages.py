@@ -42,8 +42,22 @@ def test_extended_frames_are_not_can_2_0a():
         CanMessage.from_can(can.Message(arbitration_id=0x18FF0001, is_extended_id=True))
 
 
-def test_errors_are_canopen_errors():
-    assert issubclass(CanFrameError, CanOpenError)
+@pytest.mark.parametrize("cob,data,says", [(0x800, b"", "identifier"), (0x123, bytes(9), "0 to 8 data bytes, got 9"),
+                                            (0x123, "text", "not text"), ("0x123", b"", "must be an integer")])
+def test_a_bad_frame_is_a_canopen_error_and_never_reaches_the_bus(server, sniffer, cob, data, says):
+    """A caller that handles CanOpenError (as docs/canopen.md says every error of the package is)
+    catches a bad frame given to the server; it is a ValueError too; nothing is sent."""
+    sniffer.clear()
+    try:
+        server.send(cob, data)
+    except CanOpenError as e:
+        caught = e
+    else:  # pragma: no cover - the assertion below reports it
+        caught = None
+    assert type(caught) is CanFrameError and isinstance(caught, ValueError)
+    assert says in str(caught)
+    server.send(0x123, b"\x01")                                   # the server still sends good frames
+    assert sniffer.frames() == [(0x123, b"\x01", False)]
 
 
 def test_canopen_message_splits_cob_id():

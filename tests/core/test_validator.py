@@ -111,62 +111,89 @@ def test_differential_path_reports_the_turn_that_breaks_max_turn():
 
 # --------------------------------------------------------------------------- every user asks it
 
-class Counting:
-    """Counts the calls of MotionValidator's checking methods while installed."""
+class Phantom:
+    """A block that only MotionValidator knows of (every validator made while this is installed
+    sees it; the project's world does not have it): whoever decides validity by asking the
+    validator keeps clear of it, a rule of its own would not know it is there."""
 
-    def __init__(self, monkeypatch):
-        self.calls = 0
-        for name in ("is_valid", "motion_free", "motions_free", "all_free", "check_path", "check_motion"):
-            orig = getattr(MotionValidator, name)
+    def __init__(self, monkeypatch, block: Block):
+        import dataclasses
 
-            def wrapped(self_, *a, _orig=orig, **k):
-                self.calls += 1
-                return _orig(self_, *a, **k)
+        self.block = block
+        orig = MotionValidator.__init__
 
-            monkeypatch.setattr(MotionValidator, name, wrapped)
+        def init(self_, world, robot, **kwargs):
+            orig(self_, dataclasses.replace(world, blocks=[*world.blocks, block]), robot, **kwargs)
+
+        monkeypatch.setattr(MotionValidator, "__init__", init)
+
+
+def _phantom_on(path, size=0.3) -> Block:
+    """A small square block centred on the middle configuration of ``path``."""
+    c = path.configurations[len(path.configurations) // 2]
+    if len(path.configurations) % 2 == 0:  # between the two middle ones
+        d = path.configurations[len(path.configurations) // 2 - 1]
+        c = Pose((c.x + d.x) / 2, (c.y + d.y) / 2, 0)
+    return Block(name="phantom", points=geo.rectangle(size, size, (c.x, c.y)))
+
+
+def _valid_with(project, block, path) -> bool:
+    import dataclasses
+
+    r = project.robot
+    world = dataclasses.replace(project.world, blocks=[*project.world.blocks, block])
+    return MotionValidator(world, r).check_path(path, start=r.start, goal=r.goal).ok
+
+
+def _room_path(seed=1):
+    project = read_project(ROOM)
+    result = plan(PlanningProblem.from_project(project, seed=seed, step=1.0, timeout=1e9, max_iterations=20_000),
+                  "rrt-connect")
+    assert result.found
+    return project, result.path
 
 
 @pytest.mark.parametrize("planner", PLANNERS)
-def test_planners_and_rrpc_use_the_validator(planner, monkeypatch):
-    project = read_project(ROOM)
-    counting = Counting(monkeypatch)
-    pr = PlanningProblem.from_project(project, seed=1, step=1.0, timeout=120, max_iterations=20_000)
+def test_planners_and_rrpc_avoid_what_only_the_validator_knows(planner, monkeypatch):
+    project, free_path = _room_path()
+    phantom = _phantom_on(free_path)
+    assert not _valid_with(project, phantom, free_path)  # the phantom is in the way of the first plan
+    Phantom(monkeypatch, phantom)
+    pr = PlanningProblem.from_project(project, seed=1, step=1.0, timeout=1e9, max_iterations=20_000)
     result = plan(pr, planner)
-    assert result.found and counting.calls > 0
+    assert result.found
     assert isinstance(pr.validator, MotionValidator)
-    counting.calls = 0
-    rrpc(pr, result.path, e_max=5)
-    assert counting.calls > 0
+    assert _valid_with(project, phantom, result.path)
+    short = rrpc(pr, result.path, e_max=5)
+    assert _valid_with(project, phantom, short.path)
 
 
-def test_mrs_check_uses_the_validator(tmp_path, monkeypatch, capsys):
-    project = read_project(ROOM)
-    r = project.robot
-    project.path = Path(configurations=[r.start, Pose(r.goal.x, r.start.y, 0), r.goal])
+def test_mrs_check_takes_the_validators_verdict(tmp_path, monkeypatch, capsys):
+    project, free_path = _room_path()
+    project.path = free_path
     location = tmp_path / "p"
     save_project(project, location, folder=True)
-    counting = Counting(monkeypatch)
+    assert main(["check", str(location)]) == 0  # valid in the project's world
+    capsys.readouterr()
+    phantom = _phantom_on(free_path)
+    Phantom(monkeypatch, phantom)
     code = main(["check", str(location)])
-    assert counting.calls > 0
     out, err = capsys.readouterr()
-    # the straight line along y = 1 then up passes the room's block or not: the verdict is the validator's
-    expected = MotionValidator(project.world, r).check_path(project.path, start=r.start, goal=r.goal)
-    assert (code == 0) == expected.ok
-    if not expected.ok:
-        assert expected.problems[0].message in err
+    assert code != 0
+    r = project.robot
+    expected = MotionValidator(project.world, r).check_path(free_path, start=r.start, goal=r.goal)
+    assert not expected.ok and expected.problems[0].message in err
 
 
 def test_the_world_editor_uses_the_validator(monkeypatch):
     pytest.importorskip("PySide6")
     from app.world_editor.window import WorldEditor
 
-    project = read_project(ROOM)
-    r = project.robot
-    project.path = Path(configurations=[r.start, r.goal])  # the straight line: through the block
-    counting = Counting(monkeypatch)
-    dropped = WorldEditor._drop_invalid_path(project)
-    assert counting.calls > 0
-    assert dropped == (not MotionValidator(read_project(ROOM).world, r).check_path([r.start, r.goal]).ok)
+    project, free_path = _room_path()
+    project.path = free_path
+    assert WorldEditor._drop_invalid_path(project) is False and project.path is free_path
+    Phantom(monkeypatch, _phantom_on(free_path))
+    assert WorldEditor._drop_invalid_path(project) is True and project.path is None
 
 
 def test_no_module_checks_validity_on_its_own():
