@@ -1,4 +1,5 @@
-"""Exact continuous checks of robot *motions* (configurations: ``core.motion.collision``).
+"""Exact continuous checks of robot *motions*, and of poses (the pose rule's users ask
+``core.motion.collision.ConfigurationChecker``, which delegates here).
 
 A *motion* moves the robot from pose a to pose b with x, y and theta changing together,
 linearly (theta the shorter way round).  ``MotionChecker`` answers whether every pose along it
@@ -29,13 +30,13 @@ axis-aligned bounding-box broad phase (an STRtree for many obstacle pieces).
 from __future__ import annotations
 
 import math as _math
+from dataclasses import dataclass
 
 import numpy as _np
 import shapely
 
 from core.world import angles as _angles, geometry as geo
-from core.motion.collision import (DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, ConfigurationChecker,
-                        convex_pieces)
+from core.motion.pieces import DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, convex_pieces
 from core.world.model import Pose, Robot, World
 from canopen import clock
 
@@ -74,12 +75,25 @@ def _unit_normals(edges: _np.ndarray) -> _np.ndarray:
     return n
 
 
-class MotionChecker(ConfigurationChecker):
+@dataclass(frozen=True)
+class PoseContacts:
+    """What the exact check finds at one pose: is the footprint inside the wall, and which
+    blocks (indices into ``world.blocks``) it touches or overlaps.  ``free`` is the pose rule."""
+    inside_wall: bool
+    blocks: tuple[int, ...]
+
+    @property
+    def free(self) -> bool:
+        return self.inside_wall and not self.blocks
+
+
+class MotionChecker:
     """Exact (translation) / provably conservative (rotation) continuous collision checks of
     robot motions, vectorised with numpy.
 
     ``motion_free(a, b)`` for one omnidirectional motion between poses (tuples or ``Pose``),
-    ``motions_free(A, B)`` for many at once ((N, 3) arrays).
+    ``motions_free(A, B)`` for many at once ((N, 3) arrays); ``pose_free(q)`` (a motion that
+    does not move) and ``pose_contacts(q)`` (why a pose is not free) for poses.
     """
 
     def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
@@ -88,7 +102,8 @@ class MotionChecker(ConfigurationChecker):
             if deadline is not None and clock.perf_counter() >= deadline:
                 raise SetupTimeout("the time limit ran out while preparing the world")
 
-        super().__init__(world, robot)
+        self.world = world
+        self.robot = robot
         self.rotation_tolerance = float(rotation_tolerance)
         # --- the robot's convex pieces (robot frame)
         pieces = convex_pieces(robot.shape)
@@ -100,11 +115,13 @@ class MotionChecker(ConfigurationChecker):
         # --- obstacles: blocks (strict) and, for a non-convex wall, the pieces outside it (touching allowed)
         obs: list[list[tuple[float, float]]] = []
         strict: list[bool] = []
-        for b in world.blocks:
+        owner: list[int] = []  # the block of each piece (-1: outside a non-convex wall)
+        for i, b in enumerate(world.blocks):
             in_time()
             for p in convex_pieces(b.points):
                 obs.append(p)
                 strict.append(True)
+                owner.append(i)
         in_time()
         wall_pts = [(float(x), float(y)) for x, y in world.wall.points]
         wa = _np.asarray(wall_pts)
@@ -123,12 +140,15 @@ class MotionChecker(ConfigurationChecker):
         else:
             margin = 2.0 * self.radius + 1.0
             x0, y0, x1, y1 = self.wall_box
-            outside = shapely.box(x0 - margin, y0 - margin, x1 + margin, y1 + margin).difference(self.wall)
+            outside = shapely.box(x0 - margin, y0 - margin, x1 + margin, y1 + margin).difference(
+                geo.to_shapely(wall_pts))
             for part in shapely.get_parts(outside):
                 for p in geo.convex_decomposition(part, MAX_PIECE_VERTICES):
                     obs.append(p)
                     strict.append(False)
+                    owner.append(-1)
         self.n_obstacles = len(obs)
+        self.obs_owner = owner
         self.obs_tree = None
         if obs:
             self.obs = _pad(obs)  # (B, M, 2)
@@ -157,8 +177,18 @@ class MotionChecker(ConfigurationChecker):
         return self.motions_free(p, p)
 
     def pose_free(self, pose) -> bool:
+        """Is the robot at ``pose`` free: the pose rule (``docs/spec/project-format.md``)."""
         q = _as3(pose)
         return bool(self.motions_free(q[None], q[None])[0])
+
+    def pose_contacts(self, pose) -> PoseContacts:
+        """Why ``pose`` is or is not free, by the same arithmetic as ``pose_free`` (its
+        ``free`` is ``pose_free(pose)``): inside the wall?  which blocks are hit?"""
+        fast = self._fast
+        if fast is None:  # fast_path=False: the same plain-Python checks, made once for this
+            fast = self.__dict__.get("_contacts_path") or self.__dict__.setdefault("_contacts_path", _FastPath(self))
+        x, y, th = (float(v) for v in _as3(pose))
+        return fast.pose_contacts(x, y, th)
 
     # ------------------------------------------------------------------ motions
     def motion_free(self, a, b) -> bool:
@@ -303,6 +333,34 @@ def _as3(p) -> _np.ndarray:
     return _np.asarray(p, dtype=float).reshape(3)
 
 
+class ShapelyPoseReference:
+    """A slow, independent cross-check of the pose rule with shapely's exact predicates (used by
+    the tests): inside when the wall covers the footprint, a block hit when it intersects it."""
+
+    def __init__(self, world: World, robot: Robot):
+        self.world, self.robot = world, robot
+        self.wall = geo.to_shapely(world.wall.points)
+        shapely.prepare(self.wall)
+        self.blocks = [geo.to_shapely(b.points) for b in world.blocks]
+        for b in self.blocks:
+            shapely.prepare(b)
+        self.tree = shapely.STRtree(self.blocks) if self.blocks else None
+
+    def footprint(self, pose: Pose):
+        return geo.to_shapely(self.robot.footprint_at(pose))
+
+    def inside_wall(self, pose: Pose) -> bool:
+        return bool(self.wall.covers(self.footprint(pose)))
+
+    def colliding_blocks(self, pose: Pose) -> list[int]:
+        if self.tree is None:
+            return []
+        return sorted(int(i) for i in self.tree.query(self.footprint(pose), predicate="intersects"))
+
+    def is_free(self, pose: Pose) -> bool:
+        return self.inside_wall(pose) and not self.colliding_blocks(pose)
+
+
 def motion_free_reference(world: World, robot: Robot, a, b, *, samples_per_radian: float = 200.0) -> bool:
     """A slow, independent cross-check with shapely (used by the tests): translations by the
     exact swept hull of each convex piece; rotations by hulls of many small sub-motions grown by
@@ -353,6 +411,7 @@ class _FastPath:
         self.halfplanes = ([(float(n[0]), float(n[1]), float(c)) for n, c in zip(mc.wall_normals, mc.wall_offsets)]
                            if mc.wall_convex else [])
         self.obstacles = []
+        self.owner = list(mc.obs_owner)
         self.tree = mc.obs_tree
         self.circles = []  # per piece: (centre x, centre y, radius) of a circle around it
         if mc.n_obstacles:
@@ -366,6 +425,23 @@ class _FastPath:
                 aligned = all(abs(ax * ay) < 1e-15 for ax, ay, _, _ in axes)
                 # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
                 self.obstacles.append((x0, y0, x1, y1, verts, [] if aligned else axes, bool(mc.obs_strict[b])))
+
+    def pose_contacts(self, x: float, y: float, th: float) -> PoseContacts:
+        """``motion_free(x, y, th, x, y, th)`` taken apart: the wall (and the pieces outside a
+        non-convex wall) at once, then each block's pieces on their own.  The broad phase only
+        leaves out pieces whose box misses the footprint's, which ``_sub_free`` skips too."""
+        R = self.radius
+        if self.tree is None:
+            near = [i for i, o in enumerate(self.obstacles)
+                    if not (x + R < o[0] or o[2] < x - R or y + R < o[1] or o[3] < y - R)]
+        else:
+            near = sorted(self.tree.query(_box(x - R, y - R, x + R, y + R)).tolist())
+        obstacles, owner = self.obstacles, self.owner
+        outside = [obstacles[i] for i in near if owner[i] < 0]
+        inside = self._sub_free(x, y, th, x, y, th, 0.0, 0.0, 0.0, outside, True)
+        hit = sorted({owner[i] for i in near if owner[i] >= 0
+                      and not self._sub_free(x, y, th, x, y, th, 0.0, 0.0, 0.0, [obstacles[i]], False)})
+        return PoseContacts(bool(inside), tuple(hit))
 
     def motion_free(self, ax: float, ay: float, at: float, bx: float, by: float, bt: float) -> bool:
         dth = _angles.diff(at, bt)

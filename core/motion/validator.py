@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.motion.collision import DEFAULT_ROTATION_TOLERANCE
+from core.motion.checker import MotionChecker
+from core.motion.pieces import DEFAULT_ROTATION_TOLERANCE
 from core.world.angles import wrap
 from core.world.model import DIFFERENTIAL, Path, Pose, Robot, World
 
@@ -123,8 +124,6 @@ class MotionValidator:
                  deadline: float | None = None):
         """``deadline`` (a ``clock.perf_counter()`` value) bounds the preparation: past it,
         ``core.motion.checker.SetupTimeout`` is raised."""
-        from core.motion.checker import MotionChecker  # numpy and shapely: imported when a validator is made
-
         self.world = world
         self.robot = robot
         self._motion = MotionChecker(world, robot, rotation_tolerance=rotation_tolerance, deadline=deadline)

@@ -90,7 +90,8 @@ def test_a_2000_vertex_block_prepares_with_bounded_memory_and_the_same_answers()
 
     import numpy as np
 
-    from core.motion.collision import MAX_PIECE_VERTICES, ConfigurationChecker, MotionChecker, convex_pieces
+    from core.motion.checker import ShapelyPoseReference
+    from core.motion.collision import MAX_PIECE_VERTICES, MotionChecker, convex_pieces
     from core.world.model import Block, Pose, Robot, Wall, World
 
     star = geo.star(1000, 5.0, 4.0, (10, 10))
@@ -106,7 +107,7 @@ def test_a_2000_vertex_block_prepares_with_bounded_memory_and_the_same_answers()
     assert peak < 256 * 2**20, f"{peak / 2**20:.0f} MiB"
     rng = random.Random(7)
     poses = np.array([(rng.uniform(4, 16), rng.uniform(4, 16), rng.uniform(-math.pi, math.pi)) for _ in range(300)])
-    reference = ConfigurationChecker(world, robot)
+    reference = ShapelyPoseReference(world, robot)  # shapely's answers (ConfigurationChecker is the exact rule now)
     expected = [not reference.colliding_blocks(Pose(*p)) for p in poses]
     assert list(mc.poses_free(poses)) == expected
     assert True in expected and False in expected
