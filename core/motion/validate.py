@@ -6,7 +6,7 @@ import math
 from core.world import geometry as geo
 from core.motion.collision import ConfigurationChecker
 from core.world.model import Project
-from core.world.project import ProjectIssue
+from core.world.issues import ProjectIssue
 from core.world.text import quote
 
 
