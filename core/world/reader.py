@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 import os
 import re
+import stat
+import time
 from pathlib import Path as FsPath
 from typing import Iterable
 from xml.etree.ElementTree import Element
@@ -35,9 +37,31 @@ from core.world.model import (
     World,
 )
 from core.world.sources import (FORMAT_VERSION, MAX_MAGNITUDE, MAX_XML_BYTES, _UNPACK_ERRORS, _Source,
-                                _safe_name)
-from core.world.storage import recover, reason as _reason
+                                _safe_name, hidden_names)
+from core.world.storage import interrupted_swap, reason as _reason
 from core.world.text import quote
+
+
+#: the number syntax of the format (``docs/spec/project-format.md``): XML Schema's xs:decimal /
+#: xs:double lexical form in ASCII -- no hex, no ``_``, no other scripts' digits, no inf/nan words
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_XML_SPACE = " \t\r\n"
+#: the smallest positive value of a length, speed, limit or scale (a micrometre, a micro-degree):
+#: smaller ones (5e-324) do not survive the conversions (degrees -> radians is 0) and mean nothing
+MIN_POSITIVE = 1e-6
+#: counts per revolution of an encoder: a CiA 402 position is a 32-bit integer
+MAX_COUNTS_PER_REV = 2**31 - 1
+
+
+def _syntax_hint(text: str, parse) -> str:
+    """What to write instead, when ``text`` is a number in a syntax the format does not take
+    (hex, ``1_0``, full-width or Arabic-Indic digits, ``inf``)."""
+    try:
+        parse(text)
+    except (ValueError, OverflowError):
+        return ""
+    return " in the format's syntax (ASCII decimal digits, an optional sign, point and exponent: 12, -0.5, 1e-3)"
 
 
 class _Doc:
@@ -69,11 +93,11 @@ class _Doc:
             if required:
                 self.issue(el, f"{self.label(el)}: attribute {attr} is missing")
             return default
-        try:
-            value = float(raw.strip())
-        except ValueError:
-            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a number")
+        text = raw.strip(_XML_SPACE)
+        if not _DECIMAL.fullmatch(text):
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a number{_syntax_hint(text, float)}")
             return default
+        value = float(text)
         if not math.isfinite(value):
             self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a finite number")
             return default
@@ -83,21 +107,27 @@ class _Doc:
         if positive and value <= 0:
             self.issue(el, f"{self.label(el)}: {attr} must be positive, is {raw}")
             return default
+        if positive and value < MIN_POSITIVE:
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is too small (a positive value is at least "
+                           f"{MIN_POSITIVE:g})")
+            return default
         return value
 
-    def integer(self, el: Element, attr: str, default: int | None = None, *, required: bool = False) -> int | None:
+    def integer(self, el: Element, attr: str, default: int | None = None, *, required: bool = False,
+                limit: int = 2**63) -> int | None:
         raw = el.get(attr)
         if raw is None:
             if required:
                 self.issue(el, f"{self.label(el)}: attribute {attr} is missing")
             return default
-        try:
-            value = int(raw.strip(), 0)
-        except ValueError:
-            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a whole number")
+        text = raw.strip(_XML_SPACE)
+        if not _INTEGER.fullmatch(text):
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is not a whole number"
+                           f"{_syntax_hint(text, lambda t: int(t, 0))}")
             return default
-        if abs(value) > 2**63:
-            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is out of range")
+        value = int(text)
+        if abs(value) > limit:
+            self.issue(el, f"{self.label(el)}: {attr}={raw!r} is out of range (at most {limit} in magnitude)")
             return default
         return value
 
@@ -105,11 +135,10 @@ class _Doc:
         raw = root.get("version")
         if raw is None:
             return  # version 1 is assumed
-        try:
-            v = int(raw)
-        except ValueError:
+        if not _INTEGER.fullmatch(raw.strip(_XML_SPACE)) or len(raw) > 20:
             self.issue(root, f"version={raw!r} is not a whole number")
             return
+        v = int(raw.strip(_XML_SPACE))
         if v > FORMAT_VERSION:
             self.issue(root, f"format version {v} is newer than this program reads (version {FORMAT_VERSION}); "
                              "open it with a newer Mobile Robot Studio")
@@ -234,8 +263,8 @@ def _read_robot(doc: _Doc, root: Element) -> Robot:
         for d in drives:
             if d.tag != "drive":
                 continue
-            node = doc.integer(d, "node", 1, required=True)
-            cpr = doc.integer(d, "counts-per-rev", 4096)
+            node = doc.integer(d, "node", 1, required=True, limit=2**31)
+            cpr = doc.integer(d, "counts-per-rev", 4096, limit=MAX_COUNTS_PER_REV)
             drive = Drive(
                 node=1 if node is None else node,
                 angle=math.radians(doc.num(d, "angle", 0.0) or 0.0),
@@ -359,25 +388,86 @@ def _parse_entry(src: _Source, name: str, issues: list[ProjectIssue]) -> Element
         return None
 
 
+#: a folder read that met a concurrent save is read again, this many times at most
+READ_RETRIES = 50
+
+
 def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
     """Read a project from a ``.mrp`` archive or an unpacked folder.
 
     Raises :class:`ProjectError` with every problem found: format errors and, when ``check``
     is true, the semantic checks of :func:`core.motion.validate.validate` too.
+
+    Reading changes nothing on disk (recovery is the next save's job).  A folder that another
+    process saves meanwhile is read as the old or the new project, never a mix: the folder is
+    held open while it is read, and read again when NAME no longer names it at the end (a
+    save swapped it); between a killed save's two renames the complete new folder is read.
     """
+    if not os.fspath(location):
+        raise ProjectError("no project named (an empty name); refused", entry="project")
     location = FsPath(location)
-    issues: list[ProjectIssue] = []
-    recover(location)
-    src = _Source.open(location, issues)
-    if src is None:
-        raise ProjectError(issues)
+    for attempt in range(READ_RETRIES):
+        issues: list[ProjectIssue] = []
+        where = location
+        if not os.path.lexists(location):
+            where = interrupted_swap(location) or location
+        held = _hold_folder(where)
+        try:
+            src = _Source.open(where, issues)
+            project, failure = None, None
+            if src is not None:
+                try:
+                    project = _read_source(src, location, issues)
+                except ProjectError as e:
+                    failure = e
+                finally:
+                    src.close()
+            if held is None or _still_names(where, held) or attempt == READ_RETRIES - 1:
+                if src is None:
+                    raise ProjectError(issues)
+                if failure is not None:
+                    raise failure
+                break
+        finally:
+            if held is not None:
+                os.close(held)
+        time.sleep(0.002 * (attempt + 1))  # a save swapped the folder while we read it: again
+    assert project is not None
+    if check:
+        if _issues.semantic_check is None:  # pragma: no cover - core/__init__.py sets it
+            raise RuntimeError("core.world.issues.semantic_check is not set (core/__init__.py sets it)")
+        problems = _issues.semantic_check(project)
+        if problems:
+            raise ProjectError(problems)
+    return project
+
+
+def _hold_folder(where: FsPath) -> int | None:
+    """An open descriptor of the folder ``where`` (so that its inode cannot be reused while we
+    read), or None when it is not a folder."""
     try:
-        return _read_source(src, location, issues, check)
-    finally:
-        src.close()
+        fd = os.open(where, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError:
+        return None
+    try:
+        if stat.S_ISDIR(os.fstat(fd).st_mode):
+            return fd
+    except OSError:
+        pass
+    os.close(fd)
+    return None
 
 
-def _read_source(src: "_Source", location: FsPath, issues: list[ProjectIssue], check: bool) -> Project:
+def _still_names(where: FsPath, fd: int) -> bool:
+    try:
+        a, b = os.stat(where), os.fstat(fd)
+    except OSError:
+        return False
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
+def _read_source(src: "_Source", location: FsPath, issues: list[ProjectIssue]) -> Project:
+    """The project the entries of ``src`` hold (format checks only), or ProjectError."""
     project = Project(source=str(location))
     manifest_name = "project.xml"
     if manifest_name not in src.entries:
@@ -457,13 +547,21 @@ def _read_source(src: "_Source", location: FsPath, issues: list[ProjectIssue], c
 
     if issues:
         raise ProjectError(issues)
-    if check:
-        if _issues.semantic_check is None:  # pragma: no cover - core/__init__.py sets it
-            raise RuntimeError("core.world.issues.semantic_check is not set (core/__init__.py sets it)")
-        problems = _issues.semantic_check(project)
-        if problems:
-            raise ProjectError(problems)
     return project
+
+
+def entries_problems(entries: dict[str, bytes], label: str, *, folder: bool = False) -> list[ProjectIssue]:
+    """What the reader would refuse in ``entries`` (what a save is about to write): the one set
+    of rules for reading and saving, so that whatever saves also opens again."""
+    issues: list[ProjectIssue] = []
+    src = _Source.from_entries(entries, label, issues)
+    if folder:
+        issues.extend(hidden_names(src.entries))
+    try:
+        _read_source(src, FsPath(label), issues)
+    except ProjectError as e:
+        return e.issues
+    return issues
 
 
 load_project = read_project

@@ -18,6 +18,16 @@ MAX_ELEMENTS = 200_000
 #: at most this deep: project documents are four levels deep; unknown elements are kept and
 #: written back, so a deep nest would otherwise overflow the stack on save
 MAX_DEPTH = 64
+#: at most this many attributes on one element and in one document: expat builds an element's
+#: attributes as a dict before any handler runs, so 2.5 million of them (5.7 MB deflated) used to
+#: cost 674 MB and half a minute; 500 000 is 2.5 per element at the element bound
+MAX_ATTRIBUTES = 256
+MAX_DOC_ATTRIBUTES = 500_000
+#: at most this many bytes in one start tag, comment or processing instruction (the data is fed
+#: to expat in chunks and a token still open after this many bytes is refused: it bounds the
+#: size of one element's attributes before expat builds them)
+MAX_TOKEN_BYTES = 1 << 20
+_CHUNK = 1 << 16
 
 
 class XmlError(Exception):
@@ -33,13 +43,18 @@ class LElement(ET.Element):
     line: int = 0
 
 
-def parse(data: bytes, *, max_elements: int = MAX_ELEMENTS, max_depth: int = MAX_DEPTH) -> LElement:
+def parse(data: bytes, *, max_elements: int = MAX_ELEMENTS, max_depth: int = MAX_DEPTH,
+          max_attributes: int = MAX_ATTRIBUTES, max_doc_attributes: int = MAX_DOC_ATTRIBUTES,
+          max_token: int = MAX_TOKEN_BYTES) -> LElement:
     """Parse ``data`` into an element tree; raise :class:`XmlError` with a line number.
 
-    The work is bounded by the input: at most ``max_elements`` elements, ``max_depth`` levels.
+    The work is bounded by the input: at most ``max_elements`` elements, ``max_depth`` levels,
+    ``max_attributes`` attributes on one element and ``max_doc_attributes`` in all, and no start
+    tag (or comment) longer than ``max_token`` bytes.
     """
     parser = expat.ParserCreate(namespace_separator=None)
     count = [0]
+    attributes = [0]
     stack: list[LElement] = []
     root: list[LElement] = []
     text: list[str] = []
@@ -64,6 +79,13 @@ def parse(data: bytes, *, max_elements: int = MAX_ELEMENTS, max_depth: int = MAX
             raise XmlError(parser.CurrentLineNumber, f"more than {max_elements} elements in one document; refused")
         if len(stack) >= max_depth:
             raise XmlError(parser.CurrentLineNumber, f"elements nested more than {max_depth} deep; refused")
+        if len(attrs) > max_attributes:
+            raise XmlError(parser.CurrentLineNumber, f"<{tag[:40]}> has {len(attrs)} attributes, more than "
+                                                     f"{max_attributes}; refused")
+        attributes[0] += len(attrs)
+        if attributes[0] > max_doc_attributes:
+            raise XmlError(parser.CurrentLineNumber, f"more than {max_doc_attributes} attributes in one document; "
+                                                     "refused")
         el = LElement(tag, attrs)
         el.line = parser.CurrentLineNumber
         if stack:
@@ -95,7 +117,15 @@ def parse(data: bytes, *, max_elements: int = MAX_ELEMENTS, max_depth: int = MAX
     parser.SkippedEntityHandler = refuse_entity
     parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
     try:
-        parser.Parse(data, True)
+        fed = 0
+        for i in range(0, len(data), _CHUNK):
+            piece = data[i:i + _CHUNK]
+            parser.Parse(piece, False)
+            fed += len(piece)
+            if fed - max(parser.CurrentByteIndex, 0) > max_token + _CHUNK:
+                raise XmlError(parser.CurrentLineNumber, f"a tag or comment longer than {max_token // 1024} KiB; "
+                                                         "refused")
+        parser.Parse(b"", True)
     except XmlError:
         raise
     except expat.ExpatError as e:

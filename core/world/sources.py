@@ -31,8 +31,11 @@ _UNPACK_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, OSError,
 
 
 def safe_name(name: str) -> str | None:
-    """The normalised member name, or None when it would leave the archive."""
+    """The normalised member name, or None when it would leave the archive (or could not be a
+    file name: a NUL byte, or text that is not UTF-8)."""
     if not name or name.startswith(("/", "\\")) or "\\" in name or (len(name) > 1 and name[1] == ":"):
+        return None
+    if "\x00" in name or not _utf8(name):
         return None
     norm = posixpath.normpath(name)
     if norm.startswith("..") or norm.startswith("/") or norm == ".":
@@ -45,6 +48,37 @@ def safe_name(name: str) -> str | None:
 
 _safe_name = safe_name
 
+
+def _utf8(name: str) -> bool:
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:  # a folder's name that is not UTF-8 comes as lone surrogates
+        return False
+    return True
+
+
+def name_clashes(names) -> list[ProjectIssue]:
+    """``textures`` and ``textures/t.png`` cannot both be entries: a folder cannot hold them (the
+    one would be a file and a folder at once)."""
+    names = set(names)
+    out = []
+    for n in sorted(names):
+        parts = n.split("/")
+        for k in range(1, len(parts)):
+            prefix = "/".join(parts[:k])
+            if prefix in names:
+                out.append(ProjectIssue(prefix, None, f"is a file and also the folder of {n!r}; refused "
+                                                      "(a project folder could not hold both)"))
+                break
+    return out
+
+
+def hidden_names(names) -> list[ProjectIssue]:
+    """Entries a folder project cannot hold: a name with a part starting with ``.`` is skipped
+    when a folder is read (``.git``, our temporaries), so it would be lost on the way back."""
+    return [ProjectIssue(n, None, "a name starting with '.' is skipped when a project folder is read, so a "
+                                  "folder save would lose it; refused (rename it, or save as .mrp)")
+            for n in sorted(names) if any(part.startswith(".") for part in n.split("/"))]
 
 class _Source:
     """The entries of an archive or a folder, read lazily with size limits."""
@@ -64,6 +98,24 @@ class _Source:
             except OSError:
                 pass
         self._files.clear()
+
+    @classmethod
+    def from_entries(cls, entries: dict[str, bytes], label: str, issues: list[ProjectIssue]) -> "_Source":
+        """The entries a save is about to write, as the reader would see them on disk: the one
+        set of rules for reading and saving (every save is read back from memory first)."""
+        src = cls(FsPath(label))
+        for raw, data in entries.items():
+            name = safe_name(raw)
+            if name is None:
+                issues.append(ProjectIssue(raw, None, "an entry name outside the project, not UTF-8, or with a "
+                                                      "NUL byte; refused"))
+                continue
+            if name != raw or name in src.entries:
+                issues.append(ProjectIssue(raw, None, f"the project would hold {name!r} twice; refused"))
+                continue
+            src._add(name, len(data), "entry is", issues, lambda data=data: data)
+        issues.extend(name_clashes(src.entries))
+        return src
 
     @classmethod
     def open(cls, location: FsPath, issues: list[ProjectIssue]) -> "_Source | None":
@@ -144,6 +196,10 @@ class _Source:
         if total > MAX_TOTAL_BYTES:
             issues.append(ProjectIssue(src.label, None, f"the archive unpacks to more than {MAX_TOTAL_BYTES // 2**20} MiB; refused"))
             return None
+        clashes = name_clashes(src.entries)
+        if clashes:
+            issues.extend(clashes)
+            ok = False
         return src if ok or src.entries else None
 
     def _add(self, name: str, size: int, what: str, issues: list[ProjectIssue],
@@ -176,6 +232,11 @@ class _Source:
                 rel = f"{rel_dir}/{e.name}" if rel_dir else e.name
                 if e.name.startswith("."):
                     continue  # .git and friends, our own temporaries
+                if not _utf8(rel):
+                    issues.append(ProjectIssue(rel, None, "the file name is not UTF-8 text (a project's names "
+                                                          "are UTF-8); rename it"))
+                    ok = False
+                    continue
                 try:
                     if e.is_symlink():
                         issues.append(ProjectIssue(rel, None, "symbolic links are not followed"))

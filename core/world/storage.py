@@ -1,16 +1,32 @@
-"""Files on disk, for every module that reads or writes one: atomic writes (``atomic_write``),
-the save lock (``save_lock``), crash recovery of an interrupted folder save and our temporaries
-(``recover``), writing a project's entries as an archive or a folder, and the one rule for
-opening a file the user names: a regular file, opened without blocking, read with a size limit.
+"""Files on disk, for every module that reads or writes one.
+
+Owns:
+
+* the one rule for a file the user names as **input** (:func:`read_input`, :func:`open_regular`):
+  a regular file (never a device, FIFO, socket or folder), opened without blocking, read with a
+  size limit;
+* the one rule for an **output** path (:func:`check_output`): symbolic links are followed (the
+  link's target is written, the link stays), devices, FIFOs, sockets and folders are refused;
+* atomic writes (:func:`atomic_write`) and writing a project's entries as an archive or a
+  folder (:func:`write_zip`, :func:`write_folder`), refusing to replace what the project did
+  not write unless told to (``overwrite=True``);
+* the save lock (:func:`save_lock`: ``.NAME.lock``, made with ``O_CREAT|O_EXCL|O_NOFOLLOW``);
+* our temporaries and crash recovery (:func:`recover`, run by saves only, never by a read).
+
+Every temporary beside a target NAME is called ``.NAME.PID.mrs-KIND.tmp`` (KIND ``XXXXXXXX`` for
+a file, ``new-XXXXXXXX`` / ``old-XXXXXXXX`` for the two folders of a folder swap); a new folder
+also holds the marker file ``.mrs-save`` from its first moment until the swap is complete.
+Nothing else is ever removed.
 """
 from __future__ import annotations
 
+import errno
 import io
 import os
+import re
 import shutil
 import stat
 import tempfile
-import time
 import zipfile
 from contextlib import contextmanager
 from pathlib import Path as FsPath
@@ -22,6 +38,38 @@ except ImportError:  # pragma: no cover - not POSIX (Windows): saves are not loc
 
 from core.world.issues import ProjectError
 from core.world.text import clean
+
+#: the marker file a new project folder holds until its save is complete
+MARKER = ".mrs-save"
+_TEMP = re.compile(r"(\d+)\.mrs-((?:new-|old-)?[A-Za-z0-9_]{8})\.tmp")
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+_NONBLOCK = getattr(os, "O_NONBLOCK", 0)
+_CLOEXEC = getattr(os, "O_CLOEXEC", 0)
+
+
+class PathRefused(OSError):
+    """A path the user named is not something we may read or write (a device, a FIFO, a folder,
+    a file the project did not write, too large ...).  An ``OSError`` whose ``strerror`` is the
+    whole message, so every caller that reports ``OSError`` reports it."""
+
+    def __init__(self, message: str, path: str | os.PathLike | None = None):
+        super().__init__(errno.EINVAL, message)
+        self.path = None if path is None else os.fspath(path)
+
+    def __str__(self) -> str:
+        return self.strerror
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
 
 
 def read_bounded(f, limit: int, chunk: int = 1 << 20) -> bytes:
@@ -40,20 +88,62 @@ def reason(e: BaseException) -> str:
     return clean(getattr(e, "strerror", None) or e or type(e).__name__)
 
 
-def open_regular(path: FsPath, *, follow: bool = True):
+def open_regular(path: str | os.PathLike, *, follow: bool = True):
     """``path`` opened for reading if it is a regular file (else None), without ever blocking
     (a FIFO opened without O_NONBLOCK waits for a writer forever)."""
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | (0 if follow else getattr(os, "O_NOFOLLOW", 0))
-    fd = os.open(path, flags)
+    fd = os.open(path, os.O_RDONLY | _NONBLOCK | _CLOEXEC | (0 if follow else _NOFOLLOW))
     if not stat.S_ISREG(os.fstat(fd).st_mode):
         os.close(fd)
         return None
     return os.fdopen(fd, "rb")
 
 
+def read_input(path: str | os.PathLike, limit: int, what: str = "file") -> bytes:
+    """The bytes of the file the user named: refused with :class:`PathRefused` when it is not a
+    regular file (checked before it is opened, and again on the open descriptor) or larger than
+    ``limit`` bytes; other ``OSError`` as the system gives them.  Never blocks, never reads more
+    than ``limit + 1`` bytes.  The one rule for every input path (scripts, ``--path``, traces,
+    EDS files ...)."""
+    if not os.fspath(path):
+        raise PathRefused(f"no {what} named (an empty name)")
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise PathRefused(f"{_kind(st.st_mode)}, not a {what}; refused", path)
+    f = open_regular(path)
+    if f is None:
+        raise PathRefused(f"not a regular file, not a {what}; refused", path)
+    with f:
+        data = read_bounded(f, limit + 1)
+    if len(data) > limit:
+        raise PathRefused(f"the {what} is larger than {_size(limit)}; refused", path)
+    return data
 
-_read_bounded, _reason, _open_regular = read_bounded, reason, open_regular
 
+def _size(n: int) -> str:
+    return f"{n // 2**20} MiB" if n >= 2**20 else f"{n} bytes"
+
+
+def check_output(path: str | os.PathLike, what: str = "file") -> FsPath:
+    """The path to write for the output ``path`` the user named: symbolic links resolved (so the
+    link's target is written and the link stays), refused with :class:`PathRefused` when it is
+    empty, when it exists and is not a regular file (a device, a FIFO, a socket, a folder), or
+    when its folder does not exist.  The one rule for every output path (``--out``, ``--csv``,
+    ``--log``, the studio's exports, project saves)."""
+    if not os.fspath(path) or not os.fspath(path).strip():
+        raise PathRefused(f"no {what} named (an empty name)")
+    real = FsPath(os.path.realpath(path))
+    try:
+        st = os.stat(real)
+    except FileNotFoundError:
+        if not os.path.isdir(real.parent):
+            raise PathRefused(f"the folder {clean(real.parent)} does not exist", path) from None
+        return real
+    if not stat.S_ISREG(st.st_mode):
+        raise PathRefused(f"{_kind(st.st_mode)}; refused (a {what} is written only to a regular file)", path)
+    return real
+
+
+# ------------------------------------------------------------------ the save lock
 
 class SaveLocked(ProjectError):
     """Another process is saving the same project right now."""
@@ -64,19 +154,51 @@ def _lock_path(target: FsPath) -> FsPath:
     return target.with_name(f".{target.name}.lock")
 
 
+def _ours(fd: int) -> bool:
+    """A lock file of ours: a regular file with one link, holding nothing but a pid."""
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1 or st.st_size > 32:
+        return False
+    content = os.pread(fd, 33, 0).strip()
+    return content == b"" or content.isdigit()
+
+
 @contextmanager
 def save_lock(location: str | os.PathLike):
     """Hold the advisory lock of the project at ``location`` (``fcntl.flock`` on
-    ``.NAME.lock`` beside it, which holds the holder's pid and is removed afterwards) for the
-    duration of the block; raises :class:`SaveLocked` at once when another process holds it.
-    The kernel releases the lock of a process that dies; the file it leaves is removed by the
-    next :func:`recover`.  Without ``fcntl`` (not POSIX) there is no lock."""
+    ``.NAME.lock`` beside it, created with ``O_CREAT|O_EXCL|O_NOFOLLOW``, which holds the
+    holder's pid and is removed afterwards) for the duration of the block; raises
+    :class:`SaveLocked` at once when another process holds it.  A lock file a killed saver left
+    (nobody holds it, it holds only a pid) is taken over; anything else by that name (a symbolic
+    link, a file with other content or other links) is refused, never opened for writing.
+    Without ``fcntl`` (not POSIX) there is no lock."""
     if fcntl is None:  # pragma: no cover - not POSIX
         yield
         return
     path = _lock_path(FsPath(location))
-    while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+
+    def in_the_way(why: str):
+        return ProjectError(f"cannot save: {clean(path.name)} is in the way ({why}; not made by this program); "
+                            "nothing was written: remove it or save elsewhere", entry=str(location))
+
+    for _ in range(100):  # each round loses a race against another saver; bounded
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL | _NOFOLLOW | _CLOEXEC, 0o644)
+        except FileExistsError:
+            try:  # a lock file exists: held by a live saver, or left by a dead one
+                fd = os.open(path, os.O_RDWR | _NOFOLLOW | _NONBLOCK | _CLOEXEC)
+            except FileNotFoundError:
+                continue
+            except OSError as e:
+                if e.errno == errno.ELOOP:
+                    raise in_the_way("a symbolic link") from None
+                raise
+            try:
+                if not _ours(fd):
+                    raise in_the_way("not a lock file of ours")
+            except BaseException:
+                os.close(fd)
+                raise
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -93,12 +215,14 @@ def save_lock(location: str | os.PathLike):
             os.close(fd)
             raise
         try:  # the file may have been removed (and made anew) between our open and our lock
-            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            same = os.lstat(path).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
             same = False
         if same:
             break
         os.close(fd)
+    else:  # pragma: no cover - a hundred lost races in a row
+        raise SaveLocked("cannot save: the lock file keeps changing; nothing was written", entry=str(location))
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode("ascii"), 0)
@@ -112,18 +236,19 @@ def save_lock(location: str | os.PathLike):
 
 
 def _remove_stale_lock(target: FsPath) -> None:
-    """Remove the lock file a killed saver left (nobody holds its lock)."""
+    """Remove the lock file a killed saver left (nobody holds its lock, it holds only a pid)."""
     if fcntl is None:  # pragma: no cover
         return
     path = target.with_name(f".{target.name}.lock")
     try:
-        fd = os.open(path, os.O_RDWR)
+        fd = os.open(path, os.O_RDONLY | _NOFOLLOW | _NONBLOCK | _CLOEXEC)
     except OSError:
         return
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        if os.stat(path).st_ino == os.fstat(fd).st_ino:
-            os.unlink(path)
+        if _ours(fd):
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            if os.lstat(path).st_ino == os.fstat(fd).st_ino:
+                os.unlink(path)
     except OSError:
         pass  # held (a save is running, maybe our own) or gone
     finally:
@@ -131,13 +256,9 @@ def _remove_stale_lock(target: FsPath) -> None:
 
 
 # ------------------------------------------------------------------ temporaries and recovery
-# Every temporary we make beside a target NAME is called ".NAME.PID.KIND.tmp" (PID: the saving
-# process; KIND: "XXXXXXXX" for a file, "new-XXXXXXXX" / "old-XXXXXXXX" for the two folders of a
-# folder swap).  A temporary whose process is gone is stale: the next open or save of NAME
-# removes it, after finishing an interrupted folder swap.
 
 def _temp_prefix(target: FsPath) -> str:
-    return f".{target.name}.{os.getpid()}."
+    return f".{target.name}.{os.getpid()}.mrs-"
 
 
 def _pid_alive(pid: int) -> bool:
@@ -152,8 +273,9 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def _stale_temporaries(target: FsPath) -> list[tuple[FsPath, str]]:
-    """Our temporaries beside ``target`` whose saving process is gone, with their KIND."""
+def _temporaries(target: FsPath, *, stale: bool = True) -> list[tuple[FsPath, str]]:
+    """Our temporaries beside ``target`` (only names of our pattern; with ``stale``, only those
+    whose saving process is gone), with their KIND."""
     prefix = "." + target.name + "."
     out = []
     try:
@@ -161,67 +283,93 @@ def _stale_temporaries(target: FsPath) -> list[tuple[FsPath, str]]:
     except OSError:
         return []
     for n in names:
-        if not (n.startswith(prefix) and n.endswith(".tmp")):
+        if not n.startswith(prefix):
             continue
-        pid_s, _, kind = n[len(prefix):-len(".tmp")].partition(".")
-        if pid_s.isdigit() and kind:
-            if _pid_alive(int(pid_s)):
-                continue
-        else:  # the unnamed temporaries of older versions: stale when an hour old
-            try:
-                if time.time() - os.lstat(target.parent / n).st_mtime < 3600:
-                    continue
-            except OSError:
-                continue
-            kind = ""
-        out.append((target.parent / n, kind))
+        m = _TEMP.fullmatch(n[len(prefix):])
+        if m is None:
+            continue  # not a name we make: never touched
+        if stale and _pid_alive(int(m.group(1))):
+            continue
+        out.append((target.parent / n, m.group(2)))
     return out
 
 
-def _remove(path: FsPath) -> None:
+def _is_dir(path: FsPath) -> bool:
     try:
-        if stat.S_ISDIR(os.lstat(path).st_mode):
-            shutil.rmtree(path, ignore_errors=True)
-        else:
-            os.unlink(path)
-    except FileNotFoundError:
-        pass
+        return stat.S_ISDIR(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def _is_file(path: FsPath) -> bool:
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return False
+    return stat.S_ISREG(st.st_mode) and st.st_nlink == 1
+
+
+def _has_marker(folder: FsPath) -> bool:
+    return _is_dir(folder) and _is_file(folder / MARKER)
+
+
+def interrupted_swap(location: str | os.PathLike) -> FsPath | None:
+    """Where the project NAME is while a killed folder save left it between its two renames
+    (NAME missing, the complete new folder beside it), for a reader that must not repair
+    anything; None when there is no such swap."""
+    target = FsPath(os.path.realpath(location))
+    if os.path.lexists(target) or not target.name:
+        return None
+    temps = dict((p.name, (p, k)) for p, k in _temporaries(target, stale=False))
+    for p, kind in temps.values():
+        if kind.startswith("old-"):
+            new = p.with_name(p.name.replace(".mrs-old-", ".mrs-new-", 1))
+            return new if _has_marker(new) else p
+    return None
 
 
 def recover(location: str | os.PathLike) -> None:
-    """Finish or undo a folder save that was interrupted, then remove stale temporaries of ours.
+    """Finish or undo a folder save that was interrupted, then remove stale temporaries of
+    ours.  Run by saves (never by a read: reading changes nothing on disk).
 
-    A folder save renames NAME to ``.NAME.PID.old-X.tmp`` only once the complete new folder
-    ``.NAME.PID.new-X.tmp`` exists, so: NAME missing with both present -> the new one becomes
-    NAME; an ``old`` folder beside NAME -> its hidden entries (``.git`` ...) move into NAME and
-    it goes.  Everything else of ours that is stale is removed.  Errors are ignored (a read-only
-    place is still readable)."""
+    A folder save renames NAME to ``.NAME.PID.mrs-old-X.tmp`` only once the complete new folder
+    ``.NAME.PID.mrs-new-X.tmp`` (holding the marker ``.mrs-save``) exists, so: NAME missing with
+    both present -> the new one becomes NAME; an ``old`` folder beside a NAME that holds the
+    marker (the swap was done, the clean-up was not) -> its hidden entries (``.git`` ...) move
+    into NAME and it goes.  A stale ``new`` folder (holding the marker) and a stale temporary
+    file of ours go.  Anything else -- a name of another pattern, an ``old`` folder beside a
+    NAME that is not ours, a ``new`` folder without the marker -- is left alone.  Errors are
+    ignored (a read-only place is still readable)."""
     try:
         target = FsPath(os.path.realpath(location))
         if not target.name:
             return
         _remove_stale_lock(target)
-        stale = _stale_temporaries(target)
-        if not stale:
-            return
-        by_name = {p.name: (p, kind) for p, kind in stale}
+        stale = _temporaries(target)
         for p, kind in stale:
-            if not kind.startswith("old-"):
+            if not kind.startswith("old-") or not _is_dir(p):
                 continue
-            new = p.with_name(p.name.replace(".old-", ".new-", 1))
+            new = p.with_name(p.name.replace(".mrs-old-", ".mrs-new-", 1))
             if not os.path.lexists(target):
-                if new.name in by_name and new.is_dir():
+                if _has_marker(new):
                     os.rename(new, target)
                 else:
                     os.rename(p, target)  # nothing newer: the old one comes back
                     continue
                 _fsync_dir(target.parent)
-            if target.is_dir():
+            if _has_marker(target):
                 _carry_hidden(p, target)
-            _remove(p)
-        for p, _kind in stale:
-            if os.path.lexists(p):
-                _remove(p)
+                shutil.rmtree(p, ignore_errors=True)
+        for p, kind in stale:
+            if not os.path.lexists(p):
+                continue
+            if kind.startswith("new-"):
+                if _has_marker(p):
+                    shutil.rmtree(p, ignore_errors=True)
+            elif not kind.startswith("old-") and _is_file(p):
+                os.unlink(p)
+        if _has_marker(target) and not any(k.startswith("old-") for _p, k in _temporaries(target, stale=False)):
+            os.unlink(target / MARKER)  # the last step of a finished swap
     except OSError:
         pass
 
@@ -239,7 +387,7 @@ def _carry_hidden(old: FsPath, new: FsPath) -> None:
             r = f"{rel}/{e.name}" if rel else e.name
             if e.name.startswith("."):
                 dest = new / r
-                if not os.path.lexists(dest) and dest.parent.is_dir():
+                if e.name != MARKER and not os.path.lexists(dest) and dest.parent.is_dir():
                     os.rename(e.path, dest)
             elif e.is_dir(follow_symlinks=False) and (new / r).is_dir():
                 todo.append(r)
@@ -258,8 +406,65 @@ def _fsync_dir(path: FsPath) -> None:
         os.close(fd)
 
 
-def _write_zip(location: FsPath, entries: dict[str, bytes]) -> None:
-    location.parent.mkdir(parents=True, exist_ok=True)
+# ------------------------------------------------------------------ what may be replaced
+
+def _is_project_archive(path: FsPath) -> bool:
+    try:
+        f = open_regular(path)
+        if f is None:
+            return False
+        with f, zipfile.ZipFile(f) as zf:
+            return any(i.filename == "project.xml" for i in zf.infolist()[:10_000])
+    except Exception:  # noqa: BLE001 - any damage: not (recognisably) a project
+        return False
+
+
+def _foreign_files(folder: FsPath, entries: dict[str, bytes]) -> list[str]:
+    """The non-hidden names in ``folder`` that a project folder would not hold: everything when
+    it has no ``project.xml`` (it is not a project folder), else nothing (every file of a
+    project folder is the project's, read as one of its entries)."""
+    try:
+        names = sorted(n for n in os.listdir(folder) if not n.startswith("."))
+    except OSError:
+        return []
+    if not names or "project.xml" in names and _is_file(folder / "project.xml"):
+        return []
+    return names
+
+
+def refuse_foreign(location: FsPath, folder: bool, entries: dict[str, bytes]) -> None:
+    """Raise :class:`PathRefused` when saving to ``location`` would replace or delete what no
+    project wrote: a folder that is not a project folder (it holds files and no project.xml), a
+    file that is not a project archive, a folder where an archive goes or the other way round."""
+    try:
+        st = os.stat(location)
+    except FileNotFoundError:
+        return
+    if folder:
+        if not stat.S_ISDIR(st.st_mode):
+            raise PathRefused(f"{_kind(st.st_mode) if not stat.S_ISREG(st.st_mode) else 'a file'} is there, "
+                              "not a project folder; refused (nothing was written)", location)
+        foreign = _foreign_files(location, entries)
+        if foreign:
+            shown = ", ".join(clean(n, 60) for n in foreign[:5]) + (" ..." if len(foreign) > 5 else "")
+            raise PathRefused(f"the folder is not a project folder (it holds {shown} and no project.xml); "
+                              "saving would delete those files, so nothing was written: save into a new or "
+                              "empty folder (or overwrite it explicitly)", location)
+        return
+    if not stat.S_ISREG(st.st_mode):
+        raise PathRefused(f"{_kind(st.st_mode)}; refused (a project archive is written only to a regular file)",
+                          location)
+    if st.st_size and not _is_project_archive(location):
+        raise PathRefused("the file there is not a project archive; nothing was written: save under another "
+                          "name (or overwrite it explicitly)", location)
+
+
+# ------------------------------------------------------------------ writing
+
+def write_zip(location: FsPath, entries: dict[str, bytes]) -> None:
+    """The entries as a ZIP archive at ``location``, atomically (a temporary beside it, synced,
+    renamed over it)."""
+    location = FsPath(os.path.realpath(location))
     recover(location)
     fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(location), suffix=".tmp", dir=location.parent)
     try:
@@ -282,9 +487,11 @@ def _write_zip(location: FsPath, entries: dict[str, bytes]) -> None:
         raise
 
 
-def _write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
-    """All or nothing: the whole new folder is written and synced beside the old one, then the
-    two are swapped with two renames; a crash between them is finished by :func:`recover`."""
+def write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
+    """All or nothing: the whole new folder is written and synced beside the old one (holding
+    the marker from its first moment), then the two are swapped with two renames, the old one
+    removed and the marker last; a crash anywhere is finished by :func:`recover`, and a reader
+    in between sees the old or the new project (``core.world.sources``)."""
     location = FsPath(os.path.realpath(location))
     location.parent.mkdir(parents=True, exist_ok=True)
     recover(location)
@@ -294,9 +501,12 @@ def _write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
     umask = os.umask(0)
     os.umask(umask)
     new = FsPath(tempfile.mkdtemp(prefix=_temp_prefix(location) + "new-", suffix=".tmp", dir=location.parent))
-    old = new.with_name(new.name.replace(".new-", ".old-", 1))
+    old = new.with_name(new.name.replace(".mrs-new-", ".mrs-old-", 1))
     swapped = False
     try:
+        fd = os.open(new / MARKER, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, 0o644)
+        with os.fdopen(fd, "wb") as f:
+            f.write(f"a folder save of Mobile Robot Studio in progress (pid {os.getpid()})\n".encode("ascii"))
         os.chmod(new, (os.stat(location).st_mode & 0o7777) if exists else (0o777 & ~umask))
         dirs = {new}
         for name, data in entries.items():
@@ -311,7 +521,7 @@ def _write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
                 mode = os.stat(location / name).st_mode & 0o7777
             except OSError:
                 mode = 0o666 & ~umask
-            fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
+            fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW, mode)
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
                 f.flush()
@@ -327,6 +537,7 @@ def _write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
         if exists:
             _carry_hidden(old, location)
             shutil.rmtree(old, ignore_errors=True)
+        os.unlink(location / MARKER)
     except BaseException:
         if not swapped:
             if exists and not os.path.lexists(location) and os.path.isdir(old):
@@ -349,8 +560,11 @@ def _set_mode(fd: int, target: FsPath) -> None:
 
 
 def atomic_write(target: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``target`` so that a crash leaves either the old or the new file."""
-    target = FsPath(target)
+    """Write ``data`` to ``target`` so that a crash leaves either the old or the new file.  The
+    output rule of :func:`check_output` applies: a symbolic link's target is written (the link
+    stays); a device, FIFO, socket or folder is refused with :class:`PathRefused` (an
+    ``OSError``)."""
+    target = check_output(target)
     recover(target)
     fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(target), suffix=".tmp", dir=target.parent)
     try:
@@ -359,9 +573,14 @@ def atomic_write(target: str | os.PathLike, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        check_output(target)  # it may have become something else meanwhile
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
 
+
+# names of the first split, kept for callers inside core.world
+_read_bounded, _reason, _open_regular = read_bounded, reason, open_regular
+_write_zip, _write_folder = write_zip, write_folder

@@ -8,6 +8,7 @@ import math
 from xml.etree.ElementTree import Element, SubElement
 
 from core.world import safexml
+from core.world.sources import safe_name
 from core.world.model import Block, Extras, Path, Pose, Project, Resources, Robot, Wall, World
 
 
@@ -144,6 +145,22 @@ def path_xml(path: Path) -> Element:
     return _put_extras(root, path)
 
 
+def _canonical(name: str) -> str:
+    """The name the reader would give the entry ``name`` (``./scripts/a.cos`` -> ``scripts/a.cos``),
+    so that a name the studio was given never makes a second entry; a name the reader would
+    refuse stays as it is (and the save's read-back refuses it with its message)."""
+    norm = safe_name(name)
+    return name if norm is None else norm
+
+
+def _unique(names) -> list[str]:
+    out: list[str] = []
+    for n in names:
+        if n not in out:
+            out.append(n)
+    return out
+
+
 def project_entries(project: Project) -> dict[str, bytes]:
     """Every entry of the project as bytes, ready to be zipped or written to a folder."""
     hrefs = dict(project.hrefs)
@@ -170,7 +187,7 @@ def project_entries(project: Project) -> dict[str, bytes]:
             ref_extras = project.doc_extras.get("ref:" + tag)
             if ref_extras:
                 _put_extras(el, ref_extras)
-    for s in project.scripts:
+    for s in _unique(_canonical(s) for s in project.scripts):
         SubElement(manifest, "script", {"href": s})
     _put_extras(manifest, project)
 
@@ -181,7 +198,12 @@ def project_entries(project: Project) -> dict[str, bytes]:
         out[hrefs["resources"]] = safexml.to_bytes(resources_xml(project.resources))
     if project.path is not None:
         out[hrefs["path"]] = safexml.to_bytes(path_xml(project.path))
+    files: dict[str, bytes] = {}
     for name, data in project.files.items():
+        canon = _canonical(name)
+        if canon not in files or canon != name:  # "./scripts/a.cos" is an edit of "scripts/a.cos"
+            files[canon] = data
+    for name, data in files.items():
         out.setdefault(name, data)
     project.hrefs = hrefs
     return out

@@ -87,13 +87,19 @@ def prepare(folder: Path) -> tuple[dict, dict]:
 
 
 def read_back(folder: Path, old: dict, new: dict) -> str:
-    """``"old"`` or ``"new"``; AssertionError when the folder is a mix, missing or has leftovers."""
-    from core.world.project import project_entries, read_project
+    """``"old"`` or ``"new"``; AssertionError when the folder reads as a mix or missing, when the
+    read changed anything on disk, or when the next save's recovery leaves a temporary."""
+    from core.world.project import project_entries, read_project, recover
 
-    got = project_entries(read_project(folder, check=False))  # also recovers and cleans up
+    listing = sorted(p.name for p in folder.parent.iterdir())
+    got = project_entries(read_project(folder, check=False))  # read-only: changes nothing
     assert got in (old, new), f"a mix of old and new: {sorted(k for k in got if got[k] != old.get(k))}"
+    assert sorted(p.name for p in folder.parent.iterdir()) == listing, "the read changed the folder"
+    recover(folder)  # what the next save does first
     left = [p.name for p in folder.parent.iterdir() if p.name.startswith("." + folder.name + ".")]
-    assert not left, f"temporaries left after the next open: {left}"
+    assert not left, f"temporaries left after the next save's recovery: {left}"
+    again = project_entries(read_project(folder, check=False))
+    assert again == got, "recovery gave another project than the read"
     return "old" if got == old else "new"
 
 

@@ -337,35 +337,47 @@ def test_a_folder_save_removes_entries_it_no_longer_writes_and_keeps_hidden_ones
     assert sorted(p.name for p in tmp_path.iterdir()) == ["proj", "t.mrp"]  # no temporary left
 
 
-def test_stale_temporaries_of_a_dead_process_are_removed_on_the_next_open(tmp_path):
+def test_stale_temporaries_of_a_dead_process_are_removed_on_the_next_save_only(tmp_path):
     import subprocess
     import sys
 
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     pid = int(dead.stdout)
     target = make(tmp_path)
-    (tmp_path / f".t.mrp.{pid}.abc123.tmp").write_bytes(b"half a zip")
-    (tmp_path / f".t.mrp.{os.getpid()}.live.tmp").write_bytes(b"ours, in progress")
-    (tmp_path / ".other.mrp.1.abc.tmp").write_bytes(b"not ours")
-    read_project(target)
+    (tmp_path / f".t.mrp.{pid}.mrs-abc12345.tmp").write_bytes(b"half a zip")
+    (tmp_path / f".t.mrp.{os.getpid()}.mrs-live1234.tmp").write_bytes(b"ours, in progress")
+    (tmp_path / ".other.mrp.1.mrs-abcdefgh.tmp").write_bytes(b"not ours")
+    (tmp_path / f".t.mrp.{pid}.abc123.tmp").write_bytes(b"not our pattern: the user's")
+    (tmp_path / ".t.mrp.mybackup.tmp").mkdir()  # issue 24: a read used to remove this tree
+    before = sorted(p.name for p in tmp_path.iterdir())
+    project = read_project(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # a read removes nothing
+    save_project(project, target)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [".other.mrp.1.abc.tmp", f".t.mrp.{os.getpid()}.live.tmp", "t.mrp"])
+        [".other.mrp.1.mrs-abcdefgh.tmp", f".t.mrp.{os.getpid()}.mrs-live1234.tmp", f".t.mrp.{pid}.abc123.tmp",
+         ".t.mrp.mybackup.tmp", "t.mrp"])
 
 
-def test_an_interrupted_folder_swap_is_finished_on_the_next_open(tmp_path):
+def test_an_interrupted_folder_swap_is_read_as_the_new_project_and_finished_by_the_next_save(tmp_path):
     import subprocess
     import sys
+
+    from core.world.storage import MARKER
 
     pid = int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
                              text=True).stdout)
     project = read_project(make(tmp_path))
-    old_p, new_p = tmp_path / f".proj.{pid}.old-x.tmp", tmp_path / f".proj.{pid}.new-x.tmp"
+    old_p, new_p = tmp_path / f".proj.{pid}.mrs-old-abcdefgh.tmp", tmp_path / f".proj.{pid}.mrs-new-abcdefgh.tmp"
     save_project(project, old_p, folder=True)
     (old_p / ".git").mkdir()
     project.robot.start = Pose(1.5, 1, 0)
     save_project(project, new_p, folder=True)
+    (new_p / MARKER).write_text("a save in progress")
     # killed between the two renames: no proj, the old and the complete new folder beside it
     again = read_project(tmp_path / "proj")
     assert again.robot.start.x == 1.5
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([old_p.name, new_p.name, "t.mrp"])  # untouched
+    save_project(again, tmp_path / "proj")
     assert (tmp_path / "proj" / ".git").is_dir()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["proj", "t.mrp"]
+    assert not (tmp_path / "proj" / MARKER).exists()

@@ -62,10 +62,9 @@ def test_the_lock_file_a_killed_saver_leaves_is_no_obstacle_and_is_cleaned_up(tm
     save_project(sample_project(), target, folder=True)
     stale = tmp_path / ".proj.lock"
     stale.write_text("999999")  # nobody holds its lock (the kernel released it with the process)
-    read_project(target, check=False)  # the next open removes it
-    assert not stale.exists()
-    stale.write_text("999999")
-    save_project(sample_project(), target, folder=True)  # and a save goes ahead
+    read_project(target, check=False)  # a read changes nothing
+    assert stale.read_text() == "999999"
+    save_project(sample_project(), target, folder=True)  # a save takes it over and removes it
     assert sorted(x.name for x in tmp_path.iterdir()) == ["proj"]
 
 
