@@ -351,6 +351,15 @@ def _interface(text, _values):
     return (iface.lower(), channel if sep else None)
 
 
+def parse_bus(text: str) -> tuple[str, str | None]:
+    """``INTERFACE[:CHANNEL]`` as ``Open`` takes it (the interface checked against python-can's
+    list); ValueError with the reason (``mrs script run --bus``, the studio's bus box)."""
+    try:
+        return _interface(text, {})
+    except ArgError as e:
+        raise ValueError(str(e)) from None
+
+
 def _bitrate(text, _values):
     try:
         return parse_bitrate(text)
@@ -601,7 +610,10 @@ def _x_sdowrite(step, n, index, sub, tname, value):
     return f"node {n} 0x{index:04X}:{sub} := {show_value(tname, value)}", None
 
 
-def _x_sdoread(step, n, index, sub, tname, expect):
+def _x_sdoread(step, n, index, sub, tname, expect, within):
+    if within is not None and (expect is None or tname == "f32"):
+        raise ScriptError(step.line, "within WINDOW needs expect VALUE of an integer type "
+                          "(e.g. SdoRead 1 0x6064 0 i32 expect 1000 within 20)")
     data = step.server.sdo_read(n, index, sub)
     dtype = TYPES[tname]
     size = dt.size_of(dtype)
@@ -609,11 +621,11 @@ def _x_sdoread(step, n, index, sub, tname, expect):
         raise ScriptError(step.line, f"node {n} 0x{index:04X}:{sub} returned {len(data)} bytes, "
                           f"but {tname} has {size}")
     value = dt.decode(dtype, data)
-    if expect is not None and value != expect:
+    if expect is not None and abs(value - expect) > (within or 0):
         raise ScriptError(step.line, f"expect failed: node {n} 0x{index:04X}:{sub} is {show_value(tname, value)}, "
-                          f"expected {show_value(tname, expect)}")
+                          f"expected {show_value(tname, expect)}" + (f" within {within}" if within else ""))
     return (f"node {n} 0x{index:04X}:{sub} = {show_value(tname, value)}"
-            + (" as expected" if expect is not None else "")), value
+            + ((f" within {within} of {expect}" if within else " as expected") if expect is not None else "")), value
 
 
 # PDO
@@ -753,8 +765,9 @@ TABLE: tuple[CommandSpec, ...] = (
     # SDO
     CommandSpec("SdoWrite", "SDO", (node(), _INDEX, _SUB, _TYPE, Arg("VALUE", _sdo_value)), "SDO download",
                 _x_sdowrite),
-    CommandSpec("SdoRead", "SDO", (node(), _INDEX, _SUB, _TYPE, Arg("VALUE", _expected_value, keyword="expect")),
-                "SDO upload (optionally checked)", _x_sdoread),
+    CommandSpec("SdoRead", "SDO", (node(), _INDEX, _SUB, _TYPE, Arg("VALUE", _expected_value, keyword="expect"),
+                                   integer("WINDOW", 0, 0xFFFFFFFF, keyword="within")),
+                "SDO upload (optionally checked, exactly or within WINDOW)", _x_sdoread),
     # PDO
     CommandSpec("PdoWrite", "PDO", (node(), integer("N", 1, 4), _BYTE), "send RPDO N (1 ... 4) of NODE",
                 _x_pdowrite),

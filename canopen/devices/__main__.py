@@ -20,6 +20,8 @@ def main(argv=None) -> int:
     ap.add_argument("--bitrate", type=int, default=None)
     ap.add_argument("--nodes", type=int, nargs="+", default=[1, 2, 3], help="node ids (default 1 2 3)")
     ap.add_argument("--time-mode", choices=["realtime", "sync", "manual"], default="realtime")
+    ap.add_argument("--drive-speed", type=float, default=1.0, metavar="F",
+                    help="the drives reach only F (0 < F <= 10) of the demanded velocity (default 1)")
     ap.add_argument("--heartbeat", type=int, default=1000, help="heartbeat period in ms (0 = off)")
     ap.add_argument("--status", type=float, default=1.0, help="print the drives' state every N s (0 = never)")
     ap.add_argument("--duration", type=float, default=None, help="stop after N s (default: run until Ctrl-C)")
@@ -28,8 +30,11 @@ def main(argv=None) -> int:
         if not 1 <= n <= 127:
             print(f"error: node id {n} is out of range (1 to 127)", file=sys.stderr)
             return 2
+    if not 0 < args.drive_speed <= 10:
+        print(f"error: --drive-speed {args.drive_speed:g} is out of range (more than 0, at most 10)", file=sys.stderr)
+        return 2
     robot = SimulatedRobot(tuple(args.nodes), args.interface, args.channel, time_mode=args.time_mode,
-                           heartbeat_ms=args.heartbeat, bitrate=args.bitrate)
+                           heartbeat_ms=args.heartbeat, bitrate=args.bitrate, speed=args.drive_speed)
     try:
         robot.start()
     except CanOpenError as exc:

@@ -79,6 +79,7 @@ def drive_object_dictionary(heartbeat_ms: int = 1000, name: str = "MRS simulated
     od.add_var(0x6062, "Position demand value", I32, "ro", 0, pdo=True)
     od.add_var(0x6064, "Position actual value", I32, "ro", 0, pdo=True)
     od.add_var(0x6067, "Position window", U32, "rw", 0)
+    od.add_var(0x6068, "Position window time", U16, "rw", 0)
     od.add_var(0x606B, "Velocity demand value", I32, "ro", 0, pdo=True)
     od.add_var(0x606C, "Velocity actual value", I32, "ro", 0, pdo=True)
     od.add_var(0x606D, "Velocity window", U16, "rw", 0)
@@ -106,9 +107,14 @@ class SimulatedDrive(SimulatedNode):
 
     def __init__(self, node_id: int = 1, interface: str = "virtual", channel="robot", *,
                  time_mode: str = "realtime", heartbeat_ms: int = 1000, serial: int | None = None,
-                 od: ObjectDictionary | None = None, **kwargs):
+                 od: ObjectDictionary | None = None, speed: float = 1.0, **kwargs):
         if time_mode not in ("realtime", "sync", "manual"):
             raise ValueError(f"time_mode must be 'realtime', 'sync' or 'manual', got {time_mode!r}")
+        if not 0 < speed <= 10:
+            raise ValueError(f"speed must be more than 0 and at most 10, got {speed!r}")
+        #: the drive reaches only this part of the demanded profile velocity (and target velocity):
+        #: a real drive limited by its current limit or following error arrives later than the profile says
+        self.speed = float(speed)
         super().__init__(node_id, interface, channel, od=od or drive_object_dictionary(heartbeat_ms), **kwargs)
         self.time_mode = time_mode
         serial_var = self.od.get(0x1018, 4)     # the identity is the device's: a reset keeps it
@@ -384,7 +390,7 @@ class SimulatedDrive(SimulatedNode):
             self._ramp_to(0.0, dec, h)
             return
         if mode == MODE_PROFILE_VELOCITY:
-            target = float(self.od.get(0x60FF).value)
+            target = float(self.od.get(0x60FF).value) * self.speed
             vmax = float(self.od.get(0x607F).value)
             target = max(-vmax, min(vmax, target))
             self._ramp_to(target, acc if abs(target) > abs(self._vel) else dec, h)
@@ -411,7 +417,7 @@ class SimulatedDrive(SimulatedNode):
         self._vel = v1
 
     def _profile_step(self, h, acc, dec):
-        vmax = min(float(self.od.get(0x6081).value), float(self.od.get(0x607F).value))
+        vmax = min(float(self.od.get(0x6081).value), float(self.od.get(0x607F).value)) * self.speed
         d = self._target - self._pos
         if abs(d) < 1e-9 and abs(self._vel) < 1e-9:
             self._arrive()
@@ -452,7 +458,9 @@ class SimulatedDrive(SimulatedNode):
         if self.state == OPERATION_ENABLED:
             halt = bool(self._last_cw & 0x100)
             if mode == MODE_PROFILE_POSITION:
-                if self._target_set and not self._moving and abs(self._vel) < 1e-9:
+                # target reached: at rest within the position window (6067h) of the target
+                if self._target_set and not self._moving and abs(self._vel) < 1e-9 \
+                        and abs(self._pos - self._target) <= max(od.get(0x6067).value, 0.5):
                     sw |= SW_TARGET_REACHED
                 if halt and abs(self._vel) < 1e-9:
                     sw |= SW_TARGET_REACHED

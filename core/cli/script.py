@@ -31,6 +31,10 @@ def register(sub) -> None:
     r.add_argument("file", metavar="FILE.cos")
     r.add_argument("--simulate-drives", metavar="1,2,3", default=None,
                    help="run on a virtual bus on which simulated CiA 402 drives with these node ids answer")
+    r.add_argument("--drive-speed", type=float, default=None, metavar="F",
+                   help="with --simulate-drives: the drives reach only F (0 < F <= 10) of the demanded velocity")
+    r.add_argument("--bus", metavar="INTERFACE:CHANNEL", default=None,
+                   help="run every Open on this bus instead (e.g. slcan:/dev/ttyACM0, remote:ws://host:54701/)")
     r.add_argument("--log", metavar="TRACE.asc", default=None,
                    help="record every frame (python-can writer by extension: .asc, .log, .blf, .csv, .trc)")
     r.add_argument("--quiet", "-q", action="store_true", help="print only failures")
@@ -139,6 +143,20 @@ def run_run(args) -> int:
         except ValueError as e:
             print(f"mrs: {clean(e)}", file=sys.stderr)
             return 2
+    bus = None
+    if args.bus is not None:
+        from canopen.script_table import parse_bus
+        try:
+            bus = parse_bus(args.bus)
+        except ValueError as e:
+            print(f"mrs: --bus: {clean(e)}", file=sys.stderr)
+            return 2
+        if nodes is not None:
+            print("mrs: --bus and --simulate-drives both name the bus: give one", file=sys.stderr)
+            return 2
+    if args.drive_speed is not None and (nodes is None or not 0 < args.drive_speed <= 10):
+        print("mrs: --drive-speed needs --simulate-drives and a factor more than 0 and at most 10", file=sys.stderr)
+        return 2
     parser, errors = _compile(args.file)
     if parser is None or errors:
         return 2
@@ -158,8 +176,11 @@ def run_run(args) -> int:
             from canopen.devices import SimulatedRobot
 
             channel = f"mrs-sim-{uuid.uuid4().hex[:8]}"
-            robot = SimulatedRobot(nodes, interface="virtual", channel=channel).start()
+            robot = SimulatedRobot(nodes, interface="virtual", channel=channel,
+                                   speed=args.drive_speed or 1.0).start()
             parser.redirect_open = ("virtual", channel)
+        elif bus is not None:
+            parser.redirect_open = bus
 
         def progress(ev):
             if args.quiet:
@@ -211,6 +232,10 @@ def _execute_interruptibly(parser, progress):
         finally:
             done.set()
 
+    # Ctrl+C must stop a robot whatever the parent did: a process started in the background of a
+    # non-interactive shell inherits SIGINT *ignored*, and Python then installs no KeyboardInterrupt
+    # handler (the run went on after Ctrl+C); SIGTERM (kill, a service manager) stops it the same way
+    restore = _interrupt_on_signals()
     # an Event, not Thread.join: a join interrupted by KeyboardInterrupt may return early the next time
     threading.Thread(target=work, name="mrs-script-run", daemon=True).start()
     try:
@@ -220,7 +245,36 @@ def _execute_interruptibly(parser, progress):
               file=sys.stderr, flush=True)
         cancel.set()
         done.wait()
+    finally:
+        restore()
     return out["run"]
+
+
+def _interrupt_on_signals():
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread (whatever handler was
+    inherited); returns the function that puts the earlier handlers back."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, interrupt)
+        except (ValueError, OSError):  # pragma: no cover - not the main thread / no such signal
+            pass
+
+    def restore():
+        for sig, handler in old.items():
+            try:
+                signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+            except (ValueError, OSError):  # pragma: no cover
+                pass
+    return restore
 
 
 def _path_for(project, args):
