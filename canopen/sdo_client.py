@@ -25,7 +25,7 @@ import time
 from typing import Iterable
 
 from . import sdo as _sdo
-from .errors import CanFrameError, CanOpenError, SdoAbortError, SdoTimeoutError
+from .errors import CanFrameError, CanOpenError, SdoAbortError, SdoError, SdoTimeoutError
 from .messages import COB_SDO_RX, COB_SDO_TX, check_node_id
 from .network import Network, Waiter, as_bytes
 
@@ -77,6 +77,10 @@ class SdoClient:
         self.clock = clock
         self._locks: dict[int, threading.Lock] = collections.defaultdict(threading.Lock)
         self._locks_guard = threading.Lock()
+        #: per node, the objects of transfers that timed out (their answers may still come late)
+        self._timed_out: dict[int, collections.deque] = collections.defaultdict(lambda: collections.deque(maxlen=8))
+        #: per node, the last answer taken (a duplicate of it may come after its transfer ended)
+        self._last_answer: dict[int, bytes] = {}
 
     def lock(self, node: int) -> threading.Lock:
         """The lock that serialises transfers to ``node``."""
@@ -109,20 +113,35 @@ class SdoClient:
         return frame
 
     def _exchange(self, w: Waiter, dl: _Deadline, node, payload: bytes, index, sub, what="response",
-                  initiate: bool = False) -> bytes:
+                  initiate: bool = False, previous: bytes | None = None) -> bytes:
         """Send one SDO request and return the 8 answer bytes.  For an initiate request, answers
-        about another object or of another kind (late answers of an earlier, timed-out transfer,
-        or of another master's transfer to the node) are skipped."""
+        of another kind (another master's transfer to the node) and answers about an object
+        whose transfer timed out here (a late answer) are skipped; an answer of the right kind
+        about another object is an error at once (SdoError naming both objects).  ``previous``:
+        the answer before this one in a segmented transfer; a repeat of it (a duplicated frame)
+        is skipped (consecutive answers always differ: the toggle bit alternates)."""
         self._send(node, payload)
         while True:
             data = self._next(w, dl, node, index, sub, what).data
             if len(data) != 8:
                 self._client_abort(node, index, sub, _sdo.ABORT_COMMAND)
-            if initiate and (_sdo.parse_mux(data) != (index, sub) or (
-                    data[0] >> 5 != _sdo.CS_ABORT
-                    and data[0] >> 5 not in self._INITIATE_ANSWERS.get(payload[0] >> 5, (data[0] >> 5,)))):
-                log.info("node %d: ignoring a late SDO answer %s", node, data.hex(" "))
+            if bytes(data) == previous:
+                log.info("node %d: ignoring a repeated SDO answer %s", node, data.hex(" "))
                 continue
+            if initiate:
+                kind = data[0] >> 5
+                right_kind = kind == _sdo.CS_ABORT or kind in self._INITIATE_ANSWERS.get(payload[0] >> 5, (kind,))
+                mux = _sdo.parse_mux(data)
+                stale = mux in self._timed_out[node] or bytes(data) == self._last_answer.get(node)
+                if mux != (index, sub) and right_kind and not stale:
+                    with contextlib.suppress(CanOpenError):
+                        self._send(node, _sdo.abort(index, sub, _sdo.ABORT_GENERAL))
+                    raise SdoError(f"SDO: node {node} answered for object 0x{mux[0]:04X}:{mux[1]} instead of "
+                                   f"0x{index:04X}:{sub}")
+                if mux != (index, sub) or not right_kind:
+                    log.info("node %d: ignoring a late SDO answer %s", node, data.hex(" "))
+                    continue
+            self._last_answer[node] = bytes(data)
             if data[0] >> 5 == _sdo.CS_ABORT:
                 raise SdoAbortError(_sdo.parse_abort_code(data), node=node, index=index, subindex=sub)
             return data
@@ -133,6 +152,7 @@ class SdoClient:
         raise SdoAbortError(code, node=node, index=index, subindex=sub, sent_by_client=True)
 
     def _timeout_abort(self, node, index, sub, timeout, what):
+        self._timed_out[node].append((index, sub))
         with contextlib.suppress(CanOpenError):
             self._send(node, _sdo.abort(index, sub, _sdo.ABORT_TIMEOUT))
         raise SdoTimeoutError(node, index, sub, timeout, what)
@@ -180,8 +200,11 @@ class SdoClient:
         size = struct.unpack_from("<I", data, 4)[0] if cmd & 0x01 else None
         buf = bytearray()
         toggle = 0
+        previous = bytes(data)
         while True:
-            seg = self._exchange(w, dl, node, _sdo.upload_segment_request(toggle), index, subindex, "upload segment")
+            seg = self._exchange(w, dl, node, _sdo.upload_segment_request(toggle), index, subindex, "upload segment",
+                                 previous=previous)
+            previous = bytes(seg)
             if seg[0] >> 5 != _sdo.SCS_UPLOAD_SEGMENT:
                 self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
             if (seg[0] >> 4) & 1 != toggle:
@@ -229,8 +252,9 @@ class SdoClient:
                 chunk = data[pos:pos + 7]
                 pos += len(chunk)
                 last = pos >= len(data)
+                previous = bytes(resp)
                 resp = self._exchange(w, dl, node, _sdo.download_segment(toggle, chunk, last), index, subindex,
-                                      "segment acknowledgement")
+                                      "segment acknowledgement", previous=previous)
                 if resp[0] >> 5 != _sdo.SCS_DOWNLOAD_SEGMENT:
                     self._client_abort(node, index, subindex, _sdo.ABORT_COMMAND)
                 if (resp[0] >> 4) & 1 != toggle:
@@ -329,7 +353,9 @@ class SdoClient:
                         last_seg = bool(d[0] & 0x80)
                         expected += 1
                         dl.moved(7)
-                    if last_seg or seqno >= blksize:
+                    # the end of the block (its last segment, or the last of the data), even out of
+                    # order: acknowledge what came in sequence, and the server resends the rest
+                    if last_seg or seqno >= blksize or d[0] & 0x80:
                         break
                 buf += block_bytes
                 if size is not None and len(buf) > size + 7:

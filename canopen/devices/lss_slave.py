@@ -22,7 +22,7 @@ class LssSlave:
         self._lss_selective: list[int] = []
 
     def identity(self) -> tuple[int, int, int, int]:
-        return tuple(self.od.get(0x1018, i).value for i in range(1, 5))
+        return tuple(self.od_value(0x1018, i) for i in range(1, 5))
 
     def _on_fast_scan(self, data: bytes):
         """CiA 305 fast scan: an unconfigured slave in waiting mode takes part."""

@@ -80,12 +80,12 @@ class NmtSlave:
 
     def _nmt_periodic(self, now: float) -> None:
         """Life guarding (an EMCY when the master stopped guarding) and the heartbeat."""
-        gt, lf = self.od.get(0x100C).value, self.od.get(0x100D).value
+        gt, lf = self.od_value(0x100C), self.od_value(0x100D)   # optional objects (CiA 301)
         if self._life_guarding and gt and lf and now - self._last_guard_request > gt * lf / 1000.0:
             self._life_guarding = False            # report once, until guarding starts again
             self.life_guarding_errors += 1
             self.emergency(0x8130, 0x10)           # life guard error
-        hb = self.od.get(0x1017).value
+        hb = self.od_value(0x1017)
         if hb and now - self._last_heartbeat >= hb / 1000.0:
             self._last_heartbeat = now
             self._send(COB_HEARTBEAT + self.node_id, bytes([int(self.nmt_state)]))

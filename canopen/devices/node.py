@@ -198,7 +198,7 @@ class SimulatedNode(NmtSlave, PdoSlave, EmcyProducer, LssSlave):
         if self.node_id == UNCONFIGURED or self.nmt_state is None:
             return
         nid = self.node_id
-        if cob == self.od.get(0x1005).value & 0x7FF and not frame.rtr:
+        if cob == self.od_value(0x1005, default=0x80) & 0x7FF and not frame.rtr:
             if self.nmt_state in (NodeState.OPERATIONAL, NodeState.PRE_OPERATIONAL):
                 self._on_sync(frame.data)
             return
@@ -216,7 +216,7 @@ class SimulatedNode(NmtSlave, PdoSlave, EmcyProducer, LssSlave):
             return
         if self.nmt_state == NodeState.OPERATIONAL and not frame.rtr:
             for n in range(4):
-                cobid = self.od.get(0x1400 + n, 1).value
+                cobid = self.od_value(0x1400 + n, 1, 0x80000000)
                 if not cobid & 0x80000000 and cobid & 0x7FF == cob:
                     self._on_rpdo(n, frame.data)
                     return
@@ -236,6 +236,13 @@ class SimulatedNode(NmtSlave, PdoSlave, EmcyProducer, LssSlave):
         """Hook: called every ``tick`` seconds from the node's thread (with the lock held)."""
 
     # ------------------------------------------------------------------ object access
+    def od_value(self, index: int, sub: int = 0, default=0):
+        """The value of an object, or ``default`` when the object dictionary has none: a node
+        built from a real EDS need not have the optional communication objects (100Ch/100Dh
+        guarding, 1017h heartbeat, PDO parameters, ...)."""
+        var = self.od.get(index, sub)
+        return default if var is None or var.value is None else var.value
+
     def read_object(self, var: Variable) -> bytes:
         """Raw bytes of an object for an SDO upload (hook for computed values)."""
         if not var.readable:
@@ -280,4 +287,6 @@ class SimulatedNode(NmtSlave, PdoSlave, EmcyProducer, LssSlave):
         """Hook: react to a written value.  The base clears the error history on 1003h:0 = 0."""
         if var.index == 0x1003 and var.subindex == 0:
             for i in range(1, 9):
-                self.od.get(0x1003, i).value = 0
+                var = self.od.get(0x1003, i)
+                if var is not None:
+                    var.value = 0

@@ -93,10 +93,10 @@ class PdoSlave:
 
     def pdo_fields(self, index: int) -> list[tuple[Variable | None, int]]:
         """``(object or None for a dummy, bits)`` of every entry of mapping parameter ``index``."""
-        count = self.od.get(index, 0).value
+        count = self.od_value(index, 0)
         out = []
         for i in range(1, count + 1):
-            entry = self.od.get(index, i).value
+            entry = self.od_value(index, i)
             idx, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
             if idx in DUMMY_INDICES:
                 out.append((None, bits))
@@ -111,7 +111,7 @@ class PdoSlave:
         if len(data) < length:
             self.emergency(0x8210, 0x10)   # PDO not processed due to length error
             return
-        ttype = self.od.get(0x1400 + n, 2).value
+        ttype = self.od_value(0x1400 + n, 2, 255)
         if ttype <= 240:
             self._rpdo_buffer[n] = bytes(data)   # takes effect with the next SYNC
         else:
@@ -140,7 +140,7 @@ class PdoSlave:
         return pack_bits(fields)
 
     def _send_tpdo(self, n: int, data: bytes | None = None):
-        cobid = self.od.get(0x1800 + n, 1).value
+        cobid = self.od_value(0x1800 + n, 1, 0x80000000)
         if cobid & 0x80000000:
             return
         if data is None:
@@ -157,7 +157,7 @@ class PdoSlave:
         if self.nmt_state != NodeState.OPERATIONAL:
             return
         for n in range(4):
-            ttype = self.od.get(0x1800 + n, 2).value
+            ttype = self.od_value(0x1800 + n, 2, 255)
             if ttype == 0:
                 data = self._tpdo_data(n)
                 if data != self._tpdo_last.get(n):
@@ -174,11 +174,11 @@ class PdoSlave:
 
     def _send_event_tpdos(self, now: float):
         for n in range(4):
-            ttype = self.od.get(0x1800 + n, 2).value
+            ttype = self.od_value(0x1800 + n, 2, 255)
             if ttype < 254:
                 continue
             data = self._tpdo_data(n)
-            timer = self.od.get(0x1800 + n, 5).value
+            timer = self.od_value(0x1800 + n, 5)
             due = timer and now - self._tpdo_event_time.get(n, 0.0) >= timer / 1000.0
             if data != self._tpdo_last.get(n) or due:
                 self._tpdo_event_time[n] = now

@@ -391,15 +391,17 @@ def test_node_guarding_detects_lost_node_and_life_guarding(channel):
 
 
 def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
-    """A node answers a stale request (other object) before the current one: skipped."""
+    """A read of 0x1008 times out (the node is slow); its answer comes late, just before the
+    answer to the next read (0x1000): skipped, because that transfer timed out here."""
     import can
+    from canopen.errors import SdoTimeoutError
     responder = can.Bus(interface="virtual", channel=server.channel)
     done = threading.Event()
 
     def serve():
         while not done.is_set():
             msg = responder.recv(timeout=0.05)
-            if msg is not None and msg.arbitration_id == 0x607 and msg.data[0] == 0x40:
+            if msg is not None and msg.arbitration_id == 0x607 and msg.data[:4] == bytes.fromhex("40 00 10 00"):
                 responder.send(can.Message(arbitration_id=0x587, is_extended_id=False,
                                            data=bytes.fromhex("4F 08 10 00 01 00 00 00")))   # late, 0x1008
                 responder.send(can.Message(arbitration_id=0x587, is_extended_id=False,
@@ -408,7 +410,42 @@ def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
     t = threading.Thread(target=serve)
     t.start()
     try:
+        with pytest.raises(SdoTimeoutError):
+            server.sdo_read(7, 0x1008, 0, timeout=0.05)        # no answer to this one in time
         assert server.sdo_read(7, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    finally:
+        done.set()
+        t.join(timeout=30)
+        responder.shutdown()
+
+
+def test_an_answer_about_another_object_is_reported_at_once(server, wait_until):
+    """An initiate answer of the right kind naming another object (no transfer of it timed out
+    here): an error naming both objects at once, not a time-out after the whole wait (as PyPI
+    canopen does); the client aborts the transfer."""
+    import can
+    from canopen.errors import SdoError, SdoTimeoutError
+    responder = can.Bus(interface="virtual", channel=server.channel)
+    done = threading.Event()
+    seen = []
+
+    def serve():
+        while not done.is_set():
+            msg = responder.recv(timeout=0.05)
+            if msg is not None and msg.arbitration_id == 0x607:
+                seen.append(bytes(msg.data))
+                if msg.data[0] == 0x40:
+                    responder.send(can.Message(arbitration_id=0x587, is_extended_id=False,
+                                               data=bytes.fromhex("43 01 10 00 92 01 02 00")))   # 0x1001, not 0x1000
+
+    t = threading.Thread(target=serve)
+    t.start()
+    try:
+        with pytest.raises(SdoError) as e:
+            server.sdo_read(7, 0x1000, 0, timeout=60.0)
+        assert not isinstance(e.value, SdoTimeoutError)
+        assert "node 7 answered for object 0x1001:0 instead of 0x1000:0" in str(e.value)
+        assert wait_until(lambda: seen and seen[-1][0] == 0x80)     # the client's abort
     finally:
         done.set()
         t.join(timeout=30)

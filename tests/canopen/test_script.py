@@ -76,7 +76,7 @@ def test_command_names_are_case_insensitive():
     assert errors == []
     assert [c.name for c in p.commands] == ["SdoWrite", "SdoRead", "Sync", "StartRemoteNode", "WaitState",
                                             "LssSwitchGlobal"]
-    assert p.commands[1].args == (1, 0x6041, 0, "u16", 0x0237)
+    assert p.commands[1].args == (1, 0x6041, 0, "u16", 0x0237, None)
 
 
 # ----------------------------------------------------------------------------- every command, good
@@ -116,9 +116,10 @@ GOOD = [
     ("SdoWrite 1 0x2002 0 f32 1.5", "SdoWrite", (1, 0x2002, 0, "f32", 1.5)),
     ("SdoWrite 1 0x2002 0 f32 -2e3", "SdoWrite", (1, 0x2002, 0, "f32", -2000.0)),
     ("SdoWrite 1 0x2002 0 f32 7", "SdoWrite", (1, 0x2002, 0, "f32", 7.0)),
-    ("SdoRead 1 0x6041 0 u16", "SdoRead", (1, 0x6041, 0, "u16", None)),
-    ("SdoRead 1 0x6041 0 u16 expect 0x0237", "SdoRead", (1, 0x6041, 0, "u16", 0x0237)),
-    ("SdoRead 1 0x6064 0 i32 expect -5", "SdoRead", (1, 0x6064, 0, "i32", -5)),
+    ("SdoRead 1 0x6041 0 u16", "SdoRead", (1, 0x6041, 0, "u16", None, None)),
+    ("SdoRead 1 0x6041 0 u16 expect 0x0237", "SdoRead", (1, 0x6041, 0, "u16", 0x0237, None)),
+    ("SdoRead 1 0x6064 0 i32 expect -5", "SdoRead", (1, 0x6064, 0, "i32", -5, None)),
+    ("SdoRead 1 0x6064 0 i32 within 20 expect -5", "SdoRead", (1, 0x6064, 0, "i32", -5, 20)),
     ("PdoWrite 1 1 0x0F 0x00", "PdoWrite", (1, 1, b"\x0f\x00")),
     ("PdoWrite 5 4 1 2 3 4 5 6 7 8", "PdoWrite", (5, 4, bytes(range(1, 9)))),
     ("LssSwitchGlobal configuration", "LssSwitchGlobal", ("configuration",)),
@@ -228,8 +229,9 @@ BAD = [
     ("SdoWrite 1 0x2002 0 f32 1e39", "SdoWrite: VALUE 1e39"),
     ("SdoRead 1 0x6041 0", "SdoRead: missing TYPE"),
     ("SdoRead 1 0x6041 0 u16 expect", "SdoRead: missing VALUE after expect"),
-    ("SdoRead 1 0x6041 0 u16 equals 5", "SdoRead: expected 'expect VALUE' after TYPE, got 'equals'"),
-    ("SdoRead 1 0x6041 0 u16 expect 1 2", "SdoRead: too many arguments: '2'"),
+    ("SdoRead 1 0x6041 0 u16 equals 5", "SdoRead: expected 'expect VALUE' or 'within WINDOW' after TYPE, got 'equals'"),
+    ("SdoRead 1 0x6041 0 u16 expect 1 2", "SdoRead: expected 'within WINDOW' after expect, got '2'"),
+    ("SdoRead 1 0x6041 0 u16 expect 1 within -1", "SdoRead: WINDOW -1 is out of range"),
     ("SdoRead 1 0x6041 0 u16 expect 0x10000", "SdoRead: expected VALUE 0x10000 does not fit u16"),
     ("SdoRead 1 0x6041 0 str", "SdoRead: TYPE 'str' is unknown"),
     ("SdoRead 0 0x6041 0 u16", "SdoRead: NODE 0 is out of range"),
@@ -373,7 +375,7 @@ def test_one_command_table_for_compile_and_run():
         assert COMMANDS[spec.name] is spec
         assert callable(spec.execute) and spec.help
         assert spec.usage == f"{spec.name} {' '.join(a.usage for a in spec.args)}".strip()
-    assert COMMANDS["SdoRead"].syntax == "NODE INDEX SUB TYPE [expect VALUE]"
+    assert COMMANDS["SdoRead"].syntax == "NODE INDEX SUB TYPE [expect VALUE] [within WINDOW]"
     assert COMMANDS["Send"].syntax == "COBID [BYTE ...]"
     assert COMMANDS["PdoWrite"].syntax == "NODE N BYTE ..."
 

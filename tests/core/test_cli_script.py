@@ -175,7 +175,7 @@ def test_export_script_a_drive_name_cannot_add_a_command(tmp_path, capsys):
     assert "left\\u000aSdoWrite 1 0x6040 0 u16 0\\u000a#" in text
 
 
-def _interrupted_run(tmp_path, *options):
+def _interrupted_run(tmp_path, *options, sigint_ignored=False):
     """``mrs script run`` of a script that sets simulated drive 1 moving and sleeps, in a child
     process that gets Ctrl+C (SIGINT) once the move has started; returns (exit code, stderr, trace)."""
     import signal
@@ -187,7 +187,8 @@ def _interrupted_run(tmp_path, *options):
     trace = tmp_path / "trace.asc"
     proc = subprocess.Popen([sys.executable, "-m", "core.cli", "script", "run", str(script), "--simulate-drives", "1",
                              "--log", str(trace), *options], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None)
     try:
         for line in proc.stdout:                     # each step's line is flushed when it is done
             if "DriveVelocity 1 5000  ->" in line:
@@ -208,6 +209,16 @@ def test_ctrl_c_cancels_the_run_and_quick_stops_the_drives(tmp_path):
     assert code == 130
     assert "move.cos: interrupted after 4 steps; quick stop sent to drive 1" in err and "Traceback" not in err
     assert "2B 40 60 00 02 00" in trace.upper()      # the SDO write of controlword 0x0002 to node 1
+
+
+def test_ctrl_c_stops_the_drives_even_when_sigint_was_inherited_ignored(tmp_path):
+    """A process started in the background of a non-interactive shell (nohup, ``cmd &`` in a
+    script, a test runner so started) inherits SIGINT ignored, and Python then installs no
+    KeyboardInterrupt handler: the run went on after Ctrl+C.  ``mrs script run`` takes SIGINT
+    itself."""
+    code, err, trace = _interrupted_run(tmp_path, sigint_ignored=True)
+    assert code == 130
+    assert "quick stop sent to drive 1" in err and "2B 40 60 00 02 00" in trace.upper()
 
 
 def test_ctrl_c_with_leave_drives_running(tmp_path):

@@ -241,7 +241,7 @@ def test_export_script_compiles_and_contains_the_sequence():
     for n in (1, 2, 3):
         # the setup goes through the CiA 402 commands (issue 15), in this order, once per drive
         setup = [(c.name, c.args) for c in p.commands
-                 if c.name.startswith("Drive") and c.args[0] == n]
+                 if c.name.startswith("Drive") and c.name != "DriveWaitTarget" and c.args[0] == n]
         assert setup == [("DriveEnable", (n, 5000)), ("DriveHoming", (n, 35, 5000)),
                          ("DriveMode", (n, 1, 5000))]
         assert f"PdoWrite {n} 1 0x1F 0x00" in text
@@ -253,6 +253,8 @@ def test_export_script_compiles_and_contains_the_sequence():
     assert not [c for c in no_home.commands if c.name == "DriveHoming" or c.args[1:2] == (0x607C,)]
     motions = plan_drives(project.robot, hand_path(project.robot)).motions
     assert names.count("Sync") == 2 * len(motions)
+    # each motion waits for every drive's target reached, then checks its position within the window
+    assert names.count("DriveWaitTarget") == 3 * len(motions) and "Sleep" not in names
     assert "SdoWrite 1 0x607A 0 i32" in text and "0x6081" in text and "0x6083" in text
 
 

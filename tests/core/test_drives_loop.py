@@ -57,7 +57,7 @@ _CHECK = re.compile(r"SdoRead\s+(\d+)\s+0x6064\s+0\s+i32\s+expect\s+(-?\d+)", re
 def _until_reached(sim, wait_until):
     """A progress callback that holds a position check until the simulated drive got there: the
     drives run in real time on a shared machine, so a slow tick must not fail the geometry test
-    (the script's Sleep times are checked in simulated time by test_sleep_covers_every_motion)."""
+    (the time-outs are checked in simulated time by test_the_wait_covers_every_motion_of_a_slower_drive)."""
     def progress(ev):
         m = _CHECK.match(ev.text) if ev.kind == "start" else None
         if m:
@@ -67,9 +67,10 @@ def _until_reached(sim, wait_until):
 
 
 @pytest.mark.parametrize("name", ["room", "differential"])
-def test_sleep_covers_every_motion(name):
-    """In simulated time (manual mode, no bus), every drive reaches each motion's target within
-    the time the exported script sleeps for that motion."""
+def test_the_wait_covers_every_motion_of_a_slower_drive(name):
+    """In simulated time (manual mode, no bus), drives that reach only half the demanded velocity
+    arrive at each motion's target (target reached: within the position window) within the
+    time-out of the exported script's DriveWaitTarget for that motion."""
     from canopen import datatypes as dt
     from canopen.devices import SimulatedDrive
 
@@ -79,9 +80,11 @@ def test_sleep_covers_every_motion(name):
     path = Path([s, Pose((s.x + g.x) / 2, s.y + 0.7, 1.2), g])
     traj = plan_drives(robot, path)
     text = export_script(project, path)
-    sleeps = [int(line.split()[1]) for line in text.splitlines() if line.startswith("Sleep ")]
-    assert len(sleeps) == len(traj.motions)
-    drives = [SimulatedDrive(d.node, channel=f"unused-{name}", time_mode="manual") for d in robot.drives]
+    assert "Sleep" not in text
+    first = robot.drives[0].node
+    waits = [int(line.split()[2]) for line in text.splitlines() if line.startswith(f"DriveWaitTarget {first} ")]
+    assert len(waits) == len(traj.motions)
+    drives = [SimulatedDrive(d.node, channel=f"unused-{name}", time_mode="manual", speed=0.5) for d in robot.drives]
 
     def write(drive, index, value, dtype):
         drive.write_object(drive.od.get(index, 0), dt.encode(dtype, value))
@@ -90,8 +93,7 @@ def test_sleep_covers_every_motion(name):
         for cw in (0x06, 0x07, 0x0F):
             write(d, 0x6040, cw, dt.UNSIGNED16)
         write(d, 0x6060, 1, dt.INTEGER8)
-    for m, sleep_ms in zip(traj.motions, sleeps):
-        assert sleep_ms / 1000 >= m.duration
+    for m, wait_ms in zip(traj.motions, waits):
         for i, d in enumerate(drives):
             write(d, 0x607A, m.targets[i], dt.INTEGER32)
             write(d, 0x6081, m.velocity[i], dt.UNSIGNED32)
@@ -99,11 +101,10 @@ def test_sleep_covers_every_motion(name):
             write(d, 0x6084, m.acceleration[i], dt.UNSIGNED32)
             write(d, 0x6040, 0x1F, dt.UNSIGNED16)
         for d in drives:
-            d.advance(m.duration * 1.02 + 0.002)     # the script sleeps 2 % + a margin longer
-        assert [d.position for d in drives] == m.targets
-        assert all(d.target_reached for d in drives)
-        for d in drives:
             write(d, 0x6040, 0x0F, dt.UNSIGNED16)
+            used = d.run_until(lambda d: d.target_reached, max_time=wait_ms / 1000.0, step=0.005)
+            assert used > m.duration            # half the speed: later than the profile says
+        assert [d.position for d in drives] == m.targets
 
 
 @pytest.mark.parametrize("name", SAMPLES)
@@ -138,34 +139,40 @@ def test_export_run_and_recover_the_goal(name, wait_until):
     assert abs(math.degrees(angle_diff(pose.theta, goal.theta))) < 1.0
 
 
-def _on_a_simulated_clock(sim, nodes, wait_until):
-    """A progress callback for drives in manual time: at every ``Sleep`` of the script, once each
-    drive has taken the set-point the SYNC before it carried (statusword bit 12, set-point
-    acknowledge), advance every drive by the Sleep's time.  The drives' positions then depend on
-    the script alone, never on the machine's speed."""
+def _on_a_simulated_clock(sim, nodes, wait_until, motions):
+    """A progress callback for drives in manual time: when the script starts waiting for the
+    first drive's target (DriveWaitTarget), once every drive has taken the set-point and the
+    cleared bit the two SYNCs before it carried (position demand 6062h = the motion's target,
+    statusword bit 12 off again), advance every drive by the motion's time.  The drives'
+    positions then depend on the script alone, never on the machine's speed."""
     from canopen.cia402 import SW_BIT12
 
+    k = itertools.count()
+
     def progress(ev):
-        if ev.kind == "start" and ev.command.name == "Sleep":
-            assert wait_until(lambda: all(sim[n].statusword & SW_BIT12 for n in nodes))
-            sim.advance(ev.command.args[0] / 1000.0)
+        if ev.kind == "start" and ev.command.name == "DriveWaitTarget" and ev.command.args[0] == nodes[0]:
+            m = motions[next(k)]
+            assert wait_until(lambda: all(sim[n]["Position demand value"] == t and not sim[n].statusword & SW_BIT12
+                                          for n, t in zip(nodes, m.targets)))
+            sim.advance(m.duration * 1.02 + 0.002)
     return progress
 
 
-def _run_exported(text, sim, channel, nodes, wait_until, cancel=None, at_line=None):
+def _run_exported(text, sim, channel, nodes, wait_until, motions, cancel=None, at_motion=None):
     server = CanOpenServer(sdo_timeout=30.0)
     try:
         parser = CommandParser(server, redirect_open=("virtual", channel))
         parser.set_source(text)
         assert parser.compile() == []
-        clock = _on_a_simulated_clock(sim, nodes, wait_until)
+        clock = _on_a_simulated_clock(sim, nodes, wait_until, motions)
+        seen = itertools.count()
 
         def progress(ev):
-            if cancel is not None and ev.kind == "start" and ev.line == at_line:
-                from canopen.cia402 import SW_BIT12
-
-                assert wait_until(lambda: all(sim[n].statusword & SW_BIT12 for n in nodes))
-                sim.advance(ev.command.args[0] / 2000.0)      # half the motion's time, then Stop
+            if cancel is not None and ev.kind == "start" and ev.command.name == "DriveWaitTarget" \
+                    and ev.command.args[0] == nodes[0] and next(seen) == at_motion:
+                m = motions[at_motion]
+                assert wait_until(lambda: all(sim[n]["Position demand value"] == t for n, t in zip(nodes, m.targets)))
+                sim.advance(m.duration / 2)      # half the motion's time, then Stop
                 cancel.set()
                 return
             clock(ev)
@@ -177,7 +184,7 @@ def _run_exported(text, sim, channel, nodes, wait_until, cancel=None, at_line=No
 @pytest.mark.parametrize("name", SAMPLES)
 def test_exported_script_on_a_simulated_clock(name, wait_until):
     """The exported script, its CiA 402 setup (DriveEnable, DriveHoming, DriveMode) included, runs
-    on drives whose axes move only when the script sleeps: every motion's ``expect`` holds and the
+    on drives whose axes move only when the script waits for them: every motion's ``expect`` holds and the
     drives end exactly at the planned counts.  A drive in fault at the start is reset by
     DriveEnable."""
     from canopen.devices import FAULT
@@ -191,7 +198,7 @@ def test_exported_script_on_a_simulated_clock(name, wait_until):
     with SimulatedRobot(nodes, channel=channel, time_mode="manual") as sim:
         sim[nodes[0]].inject_fault(0x2310)
         assert sim[nodes[0]].state == FAULT
-        run = _run_exported(text, sim, channel, nodes, wait_until)
+        run = _run_exported(text, sim, channel, nodes, wait_until, plan_drives(robot, path, time_scale=TIME_SCALE).motions)
         assert run.completed and all(r.ok for r in run.results)
         assert all(sim[n].state == OPERATION_ENABLED for n in nodes)
         final = [sim[n].position for n in nodes]
@@ -212,11 +219,11 @@ def test_a_stopped_run_can_be_run_again(wait_until):
     robot = project.robot
     path = planned_path(project)
     text = export_script(project, path, time_scale=TIME_SCALE, margin_ms=5)
-    second_sleep = [i for i, line in enumerate(text.splitlines(), 1) if line.startswith("Sleep ")][1]
+    motions = plan_drives(robot, path, time_scale=TIME_SCALE).motions
     nodes = [d.node for d in robot.drives]
     channel = f"loop-stop-{os.getpid()}-{next(_n)}"
     with SimulatedRobot(nodes, channel=channel, time_mode="manual") as sim:
-        stopped = _run_exported(text, sim, channel, nodes, wait_until, threading.Event(), second_sleep)
+        stopped = _run_exported(text, sim, channel, nodes, wait_until, motions, threading.Event(), 1)
         assert stopped.cancelled and stopped.stopped == nodes
         assert all(sim[n].state == QUICK_STOP_ACTIVE for n in nodes)
         assert any(sim[n].velocity != 0 for n in nodes)          # stopped in the middle of a motion
@@ -227,7 +234,7 @@ def test_a_stopped_run_can_be_run_again(wait_until):
         assert all(sim[n].state == SWITCH_ON_DISABLED and sim[n].velocity == 0 for n in nodes)
         motion2 = plan_drives(robot, path, time_scale=TIME_SCALE).motions[1].targets
         assert [sim[n].position for n in nodes] != motion2
-        run = _run_exported(text, sim, channel, nodes, wait_until)
+        run = _run_exported(text, sim, channel, nodes, wait_until, motions)
         assert run.completed
         final = [sim[n].position for n in nodes]
     assert final == plan_drives(robot, path, time_scale=TIME_SCALE).final_counts()
