@@ -170,9 +170,16 @@ def _make_var(section: _Section, index: int, sub: int, r: _Reader, *, data_type:
         default = _EMPTY.get(data_type, 0.0 if data_type in (dt.REAL32, dt.REAL64) else 0)
     low, _ = _value(section, "LowLimit", data_type, r)
     high, _ = _value(section, "HighLimit", data_type, r)
+    if data_type == dt.DOMAIN and _int(section, "DataType", r, dt.DOMAIN, strict=False) != dt.DOMAIN:
+        # a type this package does not know (0x40: manufacturer specific), read as DOMAIN: its
+        # numeric limits are kept as numbers for whoever knows the type
+        low, high = (_int(section, key, r, None, strict=False) for key in ("LowLimit", "HighLimit"))
     pdo = bool(_int(section, "PDOMapping", r, 0, strict=False))
     var = Variable(index, sub, name, data_type, _ACCESS[access], default, pdo, low, high)
     var.node_relative = relative
+    declared = _int(section, "DataType", r, data_type, strict=False)
+    if declared != data_type and data_type == dt.DOMAIN:
+        var.eds_data_type = declared         # written back as it was declared (dump_eds)
     var.default_raw = section.get("DefaultValue")
     factor = section.get("Factor")
     if factor:
@@ -292,8 +299,8 @@ def parse_eds(text: str, source: str = "<eds>", node_id: int | None = None) -> O
                 r.warn(sec.line, f"[{sec.name}] has no ParameterName; it is called {name!r}")
             rec = Record(idx, name, otype)
             compact = _int(sec, "CompactSubObj", r, 0, strict=False)
-            if not 0 <= compact <= 254:
-                r.warn(sec.line_of("CompactSubObj"), f"[{sec.name}] CompactSubObj={compact} is not 0 ... 254; "
+            if not 0 <= compact <= 255:     # sub-objects 1 ... 255 (sub-index 0 holds the count, 8 bits)
+                r.warn(sec.line_of("CompactSubObj"), f"[{sec.name}] CompactSubObj={compact} is not 0 ... 255; "
                                                      f"ignored")
                 compact = 0
             if compact:
@@ -357,7 +364,7 @@ def decode_eds_bytes(data: bytes) -> str:
 def _fmt_value(var: Variable, value, relative: bool) -> str:
     if var.data_type in (dt.VISIBLE_STRING, dt.UNICODE_STRING):
         return str(value)
-    if var.data_type in (dt.OCTET_STRING, dt.DOMAIN):
+    if var.data_type in (dt.OCTET_STRING, dt.DOMAIN) and not isinstance(value, int):
         return bytes(value).hex().upper()
     if var.data_type in (dt.REAL32, dt.REAL64):
         return repr(float(value))
@@ -367,7 +374,8 @@ def _fmt_value(var: Variable, value, relative: bool) -> str:
 
 
 def _write_var(out, section: str, var: Variable, dcf: int | None):
-    out.write(f"[{section}]\nParameterName={var.name}\nObjectType=0x7\nDataType=0x{var.data_type:04X}\n"
+    out.write(f"[{section}]\nParameterName={var.name}\nObjectType=0x7\n"
+              f"DataType=0x{getattr(var, 'eds_data_type', var.data_type):04X}\n"
               f"AccessType={var.access}\n")
     if var.low is not None:
         out.write(f"LowLimit={_fmt_value(var, var.low, False)}\n")

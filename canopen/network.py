@@ -147,6 +147,8 @@ class Network:
         self.last_bus_error: str | None = None
         self.frames_sent = 0
         self.frames_received = 0
+        self.frames_at_open = 0                   # frames_received when the bus was opened
+        self.receive_failures = 0                 # failing reads in a row (see link_lost)
 
     # ------------------------------------------------------------------ connection
     @property
@@ -172,6 +174,8 @@ class Network:
         self.bus_error = None
         self._stop = threading.Event()           # one per Notifier: a stuck old one stays stopped
         self.opened_at = time.monotonic()
+        self.frames_at_open = self.frames_received
+        self.receive_failures = 0
         try:
             reader = bus if hasattr(bus, "fileno") else _Reader(bus)
             notifier = can.Notifier(reader, [_Receiver(self, self._stop)], timeout=self.RECV_TIMEOUT)
@@ -315,12 +319,25 @@ class Network:
                     except Exception:
                         log.exception("handling %s failed", frame)
 
+    #: this many failing reads in a row (about 0.15 s with the back-off) and the link is lost
+    LINK_LOST_FAILURES = 5
+
+    @property
+    def link_lost(self) -> str | None:
+        """The receive error, when reading the bus has failed LINK_LOST_FAILURES times in a row
+        with no frame between (an adapter unplugged, a network link down); else None."""
+        if self.receive_failures >= self.LINK_LOST_FAILURES and self.bus_error:
+            return self.bus_error
+        return None
+
     def _receive_failed(self, exc: Exception, failures: int) -> None:
+        self.receive_failures = failures
         self.bus_error = f"receive error: {exc}"
         if failures == 1:
             log.warning("CAN receive failed: %s", exc)
 
     def recovered(self) -> None:
+        self.receive_failures = 0
         if self.bus_error is not None:
             log.info("CAN bus recovered from: %s", self.bus_error)
             self.last_bus_error, self.bus_error = self.bus_error, None

@@ -79,7 +79,16 @@ class MappedObject:
 
     @property
     def name(self) -> str:
-        return self.var.qualified_name if self.var is not None else f"0x{self.index:04X}:{self.subindex}"
+        """The object's qualified name; when its record has another sub-object of the same name
+        (CANopenDemo's demoDevice.eds: 2110:1 and 2110:2 both "int32"), the name with the
+        sub-index, ``"INTEGER32 values.int32 (0x2110:2)"``, so that both values are kept."""
+        v = self.var
+        if v is None:
+            return f"0x{self.index:04X}:{self.subindex}"
+        parent = v.parent
+        if parent is not None and sum(1 for s in parent.subs.values() if s.name == v.name) > 1:
+            return f"{v.qualified_name} (0x{self.index:04X}:{self.subindex})"
+        return v.qualified_name
 
     @property
     def dummy(self) -> bool:

@@ -230,11 +230,12 @@ class CommandParser:
             raise ScriptError(cmd.line, str(e)) from None
         except (SdoTimeoutError, CanOpenTimeoutError) as e:
             msg = str(e)
-            raise ScriptError(cmd.line, msg if "time-out" in msg else f"time-out: {msg}") from None
+            raise ScriptError(cmd.line, (msg if "time-out" in msg else f"time-out: {msg}")
+                              + bus_hint(server)) from None
         except NotConnectedError:
             raise ScriptError(cmd.line, "the CAN bus is not open: use Open INTERFACE:CHANNEL first") from None
         except CanOpenError as e:
-            raise ScriptError(cmd.line, str(e)) from None
+            raise ScriptError(cmd.line, str(e) + bus_hint(server)) from None
         except Exception as e:  # never a traceback for a user's script
             raise ScriptError(cmd.line, f"{type(e).__name__}: {e}") from None
 
@@ -256,6 +257,23 @@ def quick_stop_drives(server, nodes) -> tuple[list[int], list[tuple[int, str]]]:
         else:
             stopped.append(n)
     return stopped, failures
+
+
+def bus_hint(server) -> str:
+    """Why nothing may have answered: the bus problem the network saw (a lost link, a failing
+    read of an adapter that was unplugged, garbage from it), or that no frame at all has come
+    since the bus was opened (a wrong bit rate, no drive powered, no termination)."""
+    network = getattr(server, "network", None)
+    if network is None:
+        return ""
+    problem = getattr(network, "bus_error", None)
+    if problem:
+        return f" (the bus reports: {problem})"
+    if getattr(network, "frames_received", 1) == getattr(network, "frames_at_open", 0) \
+            and getattr(network, "interface", None) != "virtual":
+        return (f" (no frame at all has come from {network.interface}:{network.channel} since it was opened: "
+                f"check the bit rate, the wiring and the termination)")
+    return ""
 
 
 def quick_stop_message(stopped: list[int], failures: list[tuple[int, str]]) -> str:

@@ -195,12 +195,21 @@ class Step:
     cancel: threading.Event
     line: int
 
+    def check_link(self) -> None:
+        """A lost link (the adapter unplugged, the network down) ends the step at once: waiting
+        longer cannot help, and the run must stop (ScriptError naming the receive error)."""
+        network = getattr(self.server, "network", None)
+        lost = getattr(network, "link_lost", None) if network is not None else None
+        if lost:
+            raise ScriptError(self.line, f"the CAN bus is lost ({lost})")
+
     def wait_chunks(self, total_s: float, step, chunk: float = 0.25):
         """Call ``step(timeout)`` in chunks until it returns without a time-out; cancellable."""
         deadline = time.monotonic() + total_s
         while True:
             if self.cancel.is_set():
                 raise Cancelled()
+            self.check_link()
             remaining = deadline - time.monotonic()
             try:
                 step(max(0.001, min(chunk, remaining)))
@@ -211,20 +220,22 @@ class Step:
 
     def drive(self, node: int, ms: int = DEFAULT_WAIT_MS) -> "_ScriptDrive":
         """canopen.cia402's master for ``node``: every wait is bounded by ``ms`` and cancellable."""
-        return _ScriptDrive(self.server, node, self.cancel, ms / 1000.0)
+        return _ScriptDrive(self.server, node, self.cancel, ms / 1000.0, self.check_link)
 
 
 class _ScriptDrive(cia402.Cia402Master):
     """Cia402Master whose waits end (Cancelled) as soon as the run is cancelled."""
 
-    def __init__(self, server, node, cancel: threading.Event, timeout: float):
+    def __init__(self, server, node, cancel: threading.Event, timeout: float, check_link=None):
         super().__init__(server, node, timeout=timeout, poll=DRIVE_POLL_S)
         self._cancel = cancel
+        self._check_link = check_link or (lambda: None)
 
     def _wait(self, condition, what, timeout=None):
         def checked():
             if self._cancel.is_set():
                 raise Cancelled()
+            self._check_link()
             return condition()
         return super()._wait(checked, what, timeout)
 
@@ -558,8 +569,14 @@ def _x_close(step):
 
 
 def _x_sleep(step, ms_):
-    if step.cancel.wait(ms_ / 1000.0):
-        raise Cancelled()
+    deadline = time.monotonic() + ms_ / 1000.0
+    while True:                          # in slices: a lost link ends the sleep (and the run)
+        step.check_link()
+        left = deadline - time.monotonic()
+        if left <= 0:
+            break
+        if step.cancel.wait(min(left, 0.1)):
+            raise Cancelled()
     return f"slept {ms_} ms", None
 
 
