@@ -94,13 +94,14 @@ def comment_text(text: str) -> str:
 
 
 def strip_comment(line: str) -> str:
-    """The line without its ``#`` or ``//`` comment (whichever starts first)."""
-    cut_at = len(line)
-    for marker in ("#", "//"):
-        i = line.find(marker)
-        if i >= 0:
-            cut_at = min(cut_at, i)
-    return line[:cut_at]
+    """The line without its ``#`` or ``//`` comment (whichever starts first).  A ``//`` right
+    after ``:`` is a URL's (``Open remote:ws://host:54701/``), not a comment."""
+    m = _COMMENT_RE.search(line)
+    return line[:m.start()] if m else line
+
+
+#: where a comment starts: ``#``, or ``//`` not right after ``:`` (the highlighter has the same rule)
+_COMMENT_RE = re.compile(r"#|(?<!:)//")
 
 
 def is_int_literal(text: str) -> bool:

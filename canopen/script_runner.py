@@ -235,7 +235,7 @@ class CommandParser:
         except NotConnectedError:
             raise ScriptError(cmd.line, "the CAN bus is not open: use Open INTERFACE:CHANNEL first") from None
         except CanOpenError as e:
-            raise ScriptError(cmd.line, str(e) + bus_hint(server)) from None
+            raise ScriptError(cmd.line, str(e) + (bus_hint(server, silence=False) if spec.needs_bus else "")) from None
         except Exception as e:  # never a traceback for a user's script
             raise ScriptError(cmd.line, f"{type(e).__name__}: {e}") from None
 
@@ -259,7 +259,7 @@ def quick_stop_drives(server, nodes) -> tuple[list[int], list[tuple[int, str]]]:
     return stopped, failures
 
 
-def bus_hint(server) -> str:
+def bus_hint(server, silence: bool = True) -> str:
     """Why nothing may have answered: the bus problem the network saw (a lost link, a failing
     read of an adapter that was unplugged, garbage from it), or that no frame at all has come
     since the bus was opened (a wrong bit rate, no drive powered, no termination)."""
@@ -269,7 +269,8 @@ def bus_hint(server) -> str:
     problem = getattr(network, "bus_error", None)
     if problem:
         return f" (the bus reports: {problem})"
-    if getattr(network, "frames_received", 1) == getattr(network, "frames_at_open", 0) \
+    if silence and getattr(network, "bus", None) is not None \
+            and getattr(network, "frames_received", 1) == getattr(network, "frames_at_open", 0) \
             and getattr(network, "interface", None) != "virtual":
         return (f" (no frame at all has come from {network.interface}:{network.channel} since it was opened: "
                 f"check the bit rate, the wiring and the termination)")

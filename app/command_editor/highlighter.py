@@ -40,7 +40,7 @@ _RULES = [
                                    QRegularExpression.PatternOption.CaseInsensitiveOption)),
     ("number", QRegularExpression(r"(?<![\w.])[+-]?(0[xX][0-9A-Fa-f]+|0[bB][01]+|\d+(\.\d+)?([eE][+-]?\d+)?[kKmM]?)\b")),
 ]
-_COMMENT = QRegularExpression(r"(#|//).*$")
+_COMMENT = QRegularExpression(r"(#|(?<!:)//).*$")   # as canopen.script_lexer.strip_comment: not ws://
 
 
 class ScriptHighlighter(QSyntaxHighlighter):

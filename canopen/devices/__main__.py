@@ -39,7 +39,7 @@ def _parser() -> argparse.ArgumentParser:
     front.add_argument("--slcan-pty", action="store_true",
                        help="put the drives behind an slcan (Lawicel) adapter emulated on a pseudo-terminal")
     front.add_argument("--remote", type=int, default=None, metavar="PORT",
-                       help="serve the drives' bus with python-can-remote on HOST:PORT (WebSocket)")
+                       help="serve the drives' bus with python-can-remote on HOST:PORT (WebSocket; 0: a free port)")
     ap.add_argument("--host", default="127.0.0.1",
                     help="with --remote: the address to listen on (default 127.0.0.1: this computer only; "
                          "python-can-remote does not authenticate clients)")
@@ -55,8 +55,8 @@ def main(argv=None) -> int:
     if not 0 < args.drive_speed <= 10:
         print(f"error: --drive-speed {args.drive_speed:g} is out of range (more than 0, at most 10)", file=sys.stderr)
         return 2
-    if args.remote is not None and not 1 <= args.remote <= 65535:
-        print(f"error: --remote {args.remote} is not a TCP port (1 ... 65535)", file=sys.stderr)
+    if args.remote is not None and not 0 <= args.remote <= 65535:
+        print(f"error: --remote {args.remote} is not a TCP port (0 = any free one ... 65535)", file=sys.stderr)
         return 2
     interface, channel = args.interface, args.channel
     if args.slcan_pty or args.remote is not None:      # the drives on a private bus behind the front
