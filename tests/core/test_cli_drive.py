@@ -15,7 +15,7 @@ if "canopen" in sys.modules and getattr(sys.modules["canopen"], "__file__", None
 
 import pytest  # noqa: E402
 
-from core import geometry as geo  # noqa: E402
+from core.world import geometry as geo  # noqa: E402
 from core.cli import main as mrs  # noqa: E402
 from core.world.model import Drive, Limits, Pose, Project, Robot, Wall, World  # noqa: E402
 from core.world.project import save_project  # noqa: E402

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import shapely  # noqa: E402
 
-from core import geometry as geo  # noqa: E402
+from core.world import geometry as geo  # noqa: E402
 from core.motion.collision import MotionChecker  # noqa: E402
 from core.drive.loop import (DriveConfig, DriveSetupError, free_space_disconnected, run_drive,  # noqa: E402
                              stopping_distance)
