@@ -1,9 +1,11 @@
 """*Simulation → Drive with sensing*: the drive-sense-re-plan loop (``core.drive.loop``) live.
 
-The loop runs in a worker thread (never on the GUI thread) on simulated CiA 402 drives over a
-virtual CAN bus.  It paces itself to real time times the speed factor (or runs as fast as it
-can) and can be paused and aborted at any time; an abort quick-stops the drives.  The worker
-only stores its latest snapshot and appends events under a lock; a GUI timer picks them up at
+The loop runs in a child process (``core.drive.worker.DriveProcess``: never in the GUI's
+interpreter, so it does not compete for the GIL) on simulated CiA 402 drives over a virtual CAN
+bus.  It paces itself to real time times the speed factor (or runs as fast as it can) and can
+be paused and aborted at any time; an abort quick-stops the drives.  The child streams at most
+about 30 snapshots a second (pose, scan hits, seen polygons and path when they change) and
+every event; a reader thread keeps the latest under a lock and a GUI timer picks them up at
 about 30 frames per second, so a fast run never floods the event loop.
 
 The picture: the known map (grey), the blocks the map does not know (dashed red, the real
@@ -12,10 +14,6 @@ world), what the robot has seen (orange), the last scan's hits (blue dots), the 
 """
 from __future__ import annotations
 
-import threading
-import time
-from dataclasses import dataclass, field
-
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt, QTimer, Signal
@@ -23,8 +21,9 @@ from PySide6.QtGui import QBrush, QColor, QPen
 from PySide6.QtWidgets import (QComboBox, QGraphicsPathItem, QHBoxLayout, QLabel, QMainWindow, QPlainTextEdit,
                                QPushButton, QSpinBox, QSplitter, QVBoxLayout, QWidget)
 
+from core.drive.worker import DriveProcess, DriveThread, Snapshot  # noqa: F401  (Snapshot, DriveThread: re-exported)
 from core.session.engine import MobileRobotEngine
-from core.world.model import Path, Project
+from core.world.model import Path
 
 from . import messages
 from .rrt_plot import WorldPlot, polygon_path
@@ -32,104 +31,8 @@ from .rrt_plot import WorldPlot, polygon_path
 #: speed factors offered (simulated seconds per wall-clock second); 0 = as fast as possible
 SPEEDS = (("1x (real time)", 1.0), ("2x", 2.0), ("5x", 5.0), ("10x", 10.0), ("as fast as possible", 0.0))
 
-
-@dataclass
-class Snapshot:
-    time: float = 0.0
-    pose: object = None
-    hits: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    seen: list = field(default_factory=list)
-    path: Path | None = None
-    trajectory: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    seq: int = 0
-
-
-class DriveWorker:
-    """Runs ``run_drive`` in a thread; thread-safe pause / resume / abort and snapshot."""
-
-    def __init__(self, project: Project, seed: int, speed: float):
-        self.project = project
-        self.seed = seed
-        self.speed = float(speed)
-        self.cancel = threading.Event()
-        self._run = threading.Event()
-        self._run.set()
-        self.paused = False            # True while the worker waits in a pause
-        self._lock = threading.Lock()
-        self._events: list = []
-        self._snapshot = Snapshot()
-        self._traj: list[tuple[float, float]] = []
-        self.result = None
-        self.error: str | None = None
-        self._thread = threading.Thread(target=self._main, name="drive-with-sensing", daemon=True)
-        self._wall0 = 0.0
-        self._sim0 = 0.0
-
-    # -------------------------------------------------------------- control (any thread)
-    def start(self) -> None:
-        self._wall0 = time.monotonic()
-        self._thread.start()
-
-    def pause(self) -> None:
-        self._run.clear()
-
-    def resume(self) -> None:
-        self._wall0, self._sim0 = time.monotonic(), self._snapshot.time
-        self._run.set()
-
-    def abort(self) -> None:
-        self.cancel.set()
-        self._run.set()
-
-    def is_alive(self) -> bool:
-        return self._thread.is_alive()
-
-    def join(self, timeout: float | None = None) -> None:
-        self._thread.join(timeout)
-
-    def take(self) -> tuple[Snapshot, list]:
-        with self._lock:
-            events, self._events = self._events, []
-            return self._snapshot, events
-
-    # -------------------------------------------------------------- the thread
-    def _main(self) -> None:
-        from core.drive.loop import DriveSetupError, run_drive
-
-        try:
-            self.result = run_drive(self.project, seed=self.seed, cancel=self.cancel, observer=self._observe)
-        except DriveSetupError as e:
-            self.error = str(e)
-        except Exception as e:  # shown in the log, never a crash of the studio
-            self.error = f"{type(e).__name__}: {e}"
-
-    def _observe(self, kind: str, data: dict) -> None:
-        if kind != "scan":
-            with self._lock:
-                self._events.append(data["event"])
-            return
-        pose = data["pose"]
-        scan = data["scan"]
-        self._traj.append((pose.x, pose.y))
-        snap = Snapshot(time=data["time"], pose=pose, hits=scan.points(), seen=list(data["seen"]),
-                        path=data["path"], trajectory=np.asarray(self._traj), seq=self._snapshot.seq + 1)
-        with self._lock:
-            self._snapshot = snap
-        # pause: wait here (the simulated clock stands still with the loop)
-        if not self._run.is_set():
-            self.paused = True
-            while not self._run.wait(0.05):
-                if self.cancel.is_set():
-                    break
-            self.paused = False
-        # pacing: simulated time runs `speed` times faster than the wall clock
-        if self.speed > 0 and not self.cancel.is_set():
-            due = self._wall0 + (snap.time - self._sim0) / self.speed
-            while not self.cancel.is_set() and self._run.is_set():
-                left = due - time.monotonic()
-                if left <= 0:
-                    break
-                self.cancel.wait(min(left, 0.05))
+#: the worker the window runs (``core.drive.worker``: a child process; ``DriveThread`` for comparison)
+DriveWorker = DriveProcess
 
 
 class DriveSensingWindow(QMainWindow):
@@ -137,6 +40,8 @@ class DriveSensingWindow(QMainWindow):
 
     #: emitted on the GUI thread when a run ends (the DriveResult, or None after an error)
     finished = Signal(object)
+    #: the worker class (bench/bench_drive_gui.py compares DriveProcess with DriveThread)
+    worker_class = DriveProcess
 
     def __init__(self, engine: MobileRobotEngine, parent: QWidget | None = None):
         super().__init__(parent)
@@ -270,7 +175,7 @@ class DriveSensingWindow(QMainWindow):
         self._previous_path = self._current_path = None
         self._shown_seq = -1
         self.result = None
-        self.worker = DriveWorker(project, self.seed_box.value(), float(self.speed_box.currentData()))
+        self.worker = self.worker_class(project, self.seed_box.value(), float(self.speed_box.currentData()))
         self.worker.start()
         self.state_label.setText("running")
         self._set_buttons(running=True)

@@ -1,12 +1,16 @@
-"""``mrs drive`` on every sample with unknown blocks, 10 seeds each: reached, collisions under the
-exact continuous check of the driven trajectory against the REAL world, re-plans, re-plan time
-(median / max), distance driven vs the shortest path in hindsight (the best of 5 seeds of
-RRT-Connect + RRPC on the real world with every block known, same safety margin), simulated and
-wall-clock time.  Then the re-plan latency: from each re-plan's start pose on the map as finally
-seen, RRT-Connect (the loop's choice: a fresh bidirectional search) against RRT (one tree from
-the start), interleaved, same seeds.  Draws docs/img/drive-<sample>.png (Qt, offscreen).
+"""``mrs drive`` (``core.drive.loop.run_drive``) on generated worlds with unknown blocks
+(``bench/drive_families.py``, every family x ``--seeds`` seeds) and on the two samples.
 
-Run: ``QT_QPA_PLATFORM=offscreen .venv/bin/python bench/bench_drive.py [--seeds 10] [--json bench/results/drive.json]``
+Per run: reached (or, for an unsolvable family, "no path" with the drives stopped), collisions
+(motions between consecutive driven poses that are not free in the REAL world under the exact
+continuous check), driven distance / the hindsight lower bound (the shortest path of the
+robot's inscribed disc in the real world, ``bench/lower_bound.py``: no valid path is shorter),
+re-plans, re-plan time p50 / p95 / max (wall clock of each re-plan), the worst stop decision
+(obstacle distance - braking distance, >= 0 means the look-ahead covered the braking), the no-path
+proof, simulated and wall time.  Prints a markdown table (``docs/sensing.md``) and writes JSON.
+
+Run: ``PYTHONPATH=. .venv/bin/python bench/bench_drive.py [--seeds 10] [--families a,b] [--json bench/results/drive.json]``
+(``--draw`` also draws docs/img/drive-<sample>.png, Qt offscreen).
 """
 from __future__ import annotations
 
@@ -21,14 +25,15 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 
 from core.motion.collision import MotionChecker  # noqa: E402
-from core.drive.loop import DriveConfig, planning_world, run_drive  # noqa: E402
-from core.world.model import World  # noqa: E402
-from core.planning import PlanningProblem, optimise, plan  # noqa: E402
+from core.drive.loop import DriveConfig, run_drive  # noqa: E402
 from core.world.project import read_project  # noqa: E402
+import drive_families  # noqa: E402
+from lower_bound import disc_shortest_path  # noqa: E402
 
-SAMPLES = ["corridor-detour", "corridor-closed"]
+SAMPLES = {"corridor-detour": True, "corridor-closed": False}
 
 
 def collisions(project, trajectory) -> int:
@@ -38,139 +43,124 @@ def collisions(project, trajectory) -> int:
     return int((~MotionChecker(project.world, project.robot).motions_free(arr[:-1], arr[1:])).sum())
 
 
-def hindsight(project, cfg: DriveConfig) -> float | None:
-    world = planning_world(World(wall=project.world.wall, blocks=[_known(b) for b in project.world.blocks]), [],
-                           cfg.margin)
-    best = None
-    for seed in range(5):
-        prob = PlanningProblem(world=world, robot=project.robot, start=project.robot.start, goal=project.robot.goal,
-                               seed=seed, step=cfg.plan_step, max_iterations=cfg.max_iterations, timeout=1e9)
-        r = plan(prob, cfg.planner)
-        if r.found:
-            length = optimise(prob, r.path, e_max=cfg.e_max, seed=seed).path.length()
-            best = length if best is None else min(best, length)
-    return best
+def pct(values, q):
+    return float(np.percentile(values, q)) if len(values) else None
 
 
-def _known(b):
-    from dataclasses import replace
-    return replace(b, known=True)
+def one_run(project, seed: int, cfg: DriveConfig, bound) -> dict:
+    t0 = time.perf_counter()
+    r = run_drive(project, seed=seed, config=cfg)
+    wall = time.perf_counter() - t0
+    # stop decisions: the distance to a collision on the bare map (None: the path does not collide
+    # there, only within the margin) minus the braking distance
+    stops = [e.data for e in r.events if e.kind == "obstacle" and e.data.get("action") == "stop"]
+    slack = [d["obstacle_m"] - d["braking_m"] for d in stops if d.get("obstacle_m") is not None]
+    proof = next((e.data.get("proof") for e in r.events if e.kind == "no-path"), None)
+    return {"seed": seed, "reached": r.reached, "stop_reason": r.stop_reason, "message": r.message,
+            "proof": proof, "replans": r.replans, "replan_times_s": r.replan_times_s,
+            "distance_m": r.distance_m, "bound_m": bound,
+            "ratio": r.distance_m / bound if (bound and r.reached) else None,
+            "collisions": collisions(project, r.trajectory), "sim_time_s": r.sim_time_s, "wall_s": wall,
+            "drives_stopped": r.drives_stopped, "stop_slack_min_m": min(slack) if slack else None,
+            "escapes": sum(1 for e in r.events if e.kind == "escape")}
 
 
-def latency(project, result, cfg: DriveConfig, times: dict, found: dict, reps: int = 2) -> None:
-    world = planning_world(project.world.known_world(), result.seen_polygons, cfg.margin)
-    for path in result.paths[1:]:
-        start = path.configurations[0]
-        for rep in range(reps):
-            for name in times:          # interleaved
-                prob = PlanningProblem(world=world, robot=project.robot, start=start, goal=project.robot.goal,
-                                       seed=rep, step=cfg.plan_step, max_iterations=cfg.max_iterations, timeout=1e9)
-                t0 = time.perf_counter()
-                r = plan(prob, name)
-                times[name].append(time.perf_counter() - t0)
-                found[name] += int(r.found)
+def summarise(rows: list[dict], solvable: bool) -> dict:
+    times = [t for row in rows for t in row["replan_times_s"]]
+    ratios = [row["ratio"] for row in rows if row["ratio"] is not None]
+    slack = [row["stop_slack_min_m"] for row in rows if row["stop_slack_min_m"] is not None]
+    ok = sum(row["reached"] for row in rows) if solvable else \
+        sum(row["stop_reason"] == "no-path" and row["drives_stopped"] for row in rows)
+    return {
+        "runs": len(rows), "solvable": solvable, "ok": ok,
+        "collisions": sum(r["collisions"] for r in rows),
+        "drives_stopped": sum(r["drives_stopped"] for r in rows),
+        "stop_reasons": sorted({r["stop_reason"] for r in rows}),
+        "proofs": sorted({str(r["proof"]) for r in rows if r["proof"]}),
+        "replans_median": statistics.median(r["replans"] for r in rows),
+        "replans_max": max(r["replans"] for r in rows),
+        "replan_p50_s": pct(times, 50), "replan_p95_s": pct(times, 95), "replan_max_s": max(times) if times else None,
+        "ratio_median": pct(ratios, 50), "ratio_p90": pct(ratios, 90),
+        "stop_slack_min_m": min(slack) if slack else None,
+        "sim_time_median_s": statistics.median(r["sim_time_s"] for r in rows),
+        "wall_median_s": statistics.median(r["wall_s"] for r in rows),
+    }
 
 
-def draw(project, result, target: Path) -> None:
-    from PySide6.QtCore import QPointF, Qt
-    from PySide6.QtGui import QBrush, QColor, QGuiApplication, QImage, QPainter, QPen, QPolygonF
+def _ms(v):
+    return "–" if v is None else f"{v * 1000:.0f}"
 
-    app = QGuiApplication.instance() or QGuiApplication([])  # noqa: F841
-    x0, y0, x1, y1 = project.world.bounds()
-    scale = 1200 / max(x1 - x0, 1e-9)
-    w, h = int((x1 - x0) * scale) + 40, int((y1 - y0) * scale) + 40
-    img = QImage(w, h, QImage.Format_ARGB32)
-    img.fill(QColor("white"))
-    p = QPainter(img)
-    p.setRenderHint(QPainter.Antialiasing)
 
-    def pt(x, y):
-        return QPointF(20 + (x - x0) * scale, h - 20 - (y - y0) * scale)
+def table(out: dict) -> str:
+    lines = ["| family | ok | collisions | re-plans median / max | re-plan p50 / p95 / max [ms] | distance / bound "
+             "median / p90 | worst stop slack | stop reasons (proof) | simulated / wall median |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, entry in out.items():
+        if name.startswith("_"):
+            continue
+        s = entry["summary"]
+        ok = f"{s['ok']}/{s['runs']}" + ("" if s["solvable"] else " no path")
+        ratio = "–" if s["ratio_median"] is None else f"{s['ratio_median']:.2f} / {s['ratio_p90']:.2f}"
+        slack = "–" if s["stop_slack_min_m"] is None else f"{s['stop_slack_min_m']:+.2f} m"
+        reasons = ", ".join(s["stop_reasons"]) + (f" ({', '.join(s['proofs'])})" if s["proofs"] else "")
+        lines.append(f"| {name} | {ok} | {s['collisions']} | {s['replans_median']:g} / {s['replans_max']} | "
+                     f"{_ms(s['replan_p50_s'])} / {_ms(s['replan_p95_s'])} / {_ms(s['replan_max_s'])} | {ratio} | "
+                     f"{slack} | {reasons} | {s['sim_time_median_s']:.0f} s / {s['wall_median_s']:.1f} s |")
+    return "\n".join(lines)
 
-    def poly(points, pen, brush):
-        p.setPen(pen)
-        p.setBrush(brush)
-        p.drawPolygon(QPolygonF([pt(x, y) for x, y in points]))
 
-    poly(project.world.wall.points, QPen(QColor("#555"), 2), QBrush(QColor("#f4f2ee")))
-    for b in project.world.blocks:
-        if b.known:
-            poly(b.points, QPen(QColor("#335"), 1), QBrush(QColor("#4f7fbf")))
-        else:
-            poly(b.points, QPen(QColor("#b03030"), 2, Qt.DashLine), QBrush(Qt.NoBrush))
-    for s in result.seen_polygons:
-        poly(s, QPen(QColor("#c06000"), 1), QBrush(QColor(230, 140, 40, 120)))
-    colors = ["#999999", "#7a4fbf", "#2f9f6f", "#bf4f9f", "#9f9f2f"]
-    for i, path in enumerate(result.paths):
-        p.setPen(QPen(QColor(colors[min(i, len(colors) - 1)]), 2, Qt.DashLine))
-        c = path.configurations
-        for a, b in zip(c, c[1:]):
-            p.drawLine(pt(a.x, a.y), pt(b.x, b.y))
-    p.setPen(QPen(QColor("#d02020"), 3))
-    t = result.trajectory
-    for a, b in zip(t, t[1:]):
-        p.drawLine(pt(a.x, a.y), pt(b.x, b.y))
-    for pose, color in ((project.robot.start, "#20a020"), (result.final_pose, "#d02020")):
-        poly(project.robot.footprint_at(pose), QPen(QColor(color), 2), QBrush(Qt.NoBrush))
-    p.end()
-    target.parent.mkdir(parents=True, exist_ok=True)
-    img.save(str(target))
+def overall(out: dict) -> dict:
+    rows = [(r, e["summary"]["solvable"]) for n, e in out.items() if not n.startswith("_") for r in e["runs"]]
+    solv = [r for r, s in rows if s]
+    times = [t for r, _ in rows for t in r["replan_times_s"]]
+    ratios = [r["ratio"] for r in solv if r["ratio"] is not None]
+    return {"solvable_runs": len(solv), "reached": sum(r["reached"] for r in solv),
+            "unsolvable_runs": len(rows) - len(solv),
+            "no_path_clean": sum(r["stop_reason"] == "no-path" and r["drives_stopped"] for r, s in rows if not s),
+            "collisions": sum(r["collisions"] for r, _ in rows),
+            "replans_median": statistics.median(r["replans"] for r, _ in rows) if rows else None,
+            "replan_p95_s": pct(times, 95), "replan_max_s": max(times) if times else None,
+            "ratio_median": pct(ratios, 50), "ratio_p90": pct(ratios, 90),
+            "stop_slack_min_m": min((r["stop_slack_min_m"] for r, _ in rows if r["stop_slack_min_m"] is not None),
+                                    default=None)}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=1)
+    ap.add_argument("--families", default=None, help="comma-separated (default: every family and the samples)")
     ap.add_argument("--json", default=None)
-    ap.add_argument("--no-draw", action="store_true")
+    ap.add_argument("--draw", action="store_true")
     args = ap.parse_args()
     cfg = DriveConfig()
-    out = {}
-    for name in SAMPLES:
-        project = read_project(ROOT / "projects" / f"{name}.mrp")
+    worlds = {}
+    for name in drive_families.FAMILIES:
+        worlds[name] = (lambda s, n=name: drive_families.make(n, s), drive_families.solvable(name))
+    for name, solvable in SAMPLES.items():
+        worlds[name] = (lambda s, n=name: read_project(ROOT / "projects" / f"{n}.mrp"), solvable)
+    chosen = args.families.split(",") if args.families else list(worlds)
+    out: dict = {}
+    t_all = time.perf_counter()
+    for name in chosen:
+        build, solvable = worlds[name]
         rows = []
-        ltimes, lfound = {"rrt-connect": [], "rrt": []}, {"rrt-connect": 0, "rrt": 0}
-        for seed in range(1, args.seeds + 1):
-            t0 = time.perf_counter()
-            r = run_drive(project, seed=seed, config=cfg)
-            wall = time.perf_counter() - t0
-            rows.append({"seed": seed, "reached": r.reached, "stop_reason": r.stop_reason, "replans": r.replans,
-                         "replan_times_s": r.replan_times_s, "distance_m": r.distance_m,
-                         "collisions": collisions(project, r.trajectory), "sim_time_s": r.sim_time_s,
-                         "wall_s": wall, "drives_stopped": r.drives_stopped})
-            if seed == 1 and not args.no_draw:
-                draw(project, r, ROOT / "docs" / "img" / f"drive-{name}.png")
-            latency(project, r, cfg, ltimes, lfound)
-        lat = {k: {"median_s": statistics.median(v) if v else None, "max_s": max(v) if v else None,
-                   "found": lfound[k], "runs": len(v)} for k, v in ltimes.items()}
-        best = hindsight(project, cfg)
-        times = [t for row in rows for t in row["replan_times_s"]]
-        summary = {
-            "runs": len(rows), "reached": sum(r["reached"] for r in rows),
-            "collisions": sum(r["collisions"] for r in rows),
-            "drives_stopped": sum(r["drives_stopped"] for r in rows),
-            "stop_reasons": sorted({r["stop_reason"] for r in rows}),
-            "replans_median": statistics.median(r["replans"] for r in rows),
-            "replans_max": max(r["replans"] for r in rows),
-            "replan_time_median_s": statistics.median(times) if times else None,
-            "replan_time_max_s": max(times) if times else None,
-            "distance_median_m": statistics.median(r["distance_m"] for r in rows),
-            "distance_max_m": max(r["distance_m"] for r in rows),
-            "hindsight_m": best,
-            "sim_time_median_s": statistics.median(r["sim_time_s"] for r in rows),
-            "wall_median_s": statistics.median(r["wall_s"] for r in rows),
-            "replan_latency": lat,
-        }
-        out[name] = {"summary": summary, "runs": rows}
-        s = summary
-        ratio = f"{s['distance_median_m'] / best:.2f}x" if best else "-"
-        print(f"{name}: reached {s['reached']}/{s['runs']}, collisions {s['collisions']}, stop {s['stop_reasons']}, "
-              f"re-plans median {s['replans_median']} max {s['replans_max']}, re-plan time median "
-              f"{(s['replan_time_median_s'] or 0) * 1000:.0f} ms max {(s['replan_time_max_s'] or 0) * 1000:.0f} ms, "
-              f"distance median {s['distance_median_m']:.2f} m (max {s['distance_max_m']:.2f}) vs hindsight "
-              f"{best if best is None else round(best, 2)} m = {ratio}, sim {s['sim_time_median_s']:.1f} s in "
-              f"{s['wall_median_s']:.1f} s wall")
-        if any(v["runs"] for v in lat.values()):
-            print("   re-plan latency on the map as seen:", json.dumps(lat))
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            project = build(seed)
+            bound = disc_shortest_path(project) if solvable else None
+            row = one_run(project, seed, cfg, bound)
+            rows.append(row)
+            print(f"  {name} seed {seed}: {row['stop_reason']} ({row['message'][:110]}), {row['replans']} re-plans, "
+                  f"{row['distance_m']:.2f} m" + (f" = {row['ratio']:.2f}x bound" if row["ratio"] else "") +
+                  f", collisions {row['collisions']}, wall {row['wall_s']:.1f} s", flush=True)
+            if args.draw and seed == args.first_seed and name in SAMPLES:
+                from bench_drive_draw import draw
+                draw(project, run_drive(project, seed=seed, config=cfg), ROOT / "docs" / "img" / f"drive-{name}.png")
+        out[name] = {"summary": summarise(rows, solvable), "runs": rows}
+    out["_overall"] = overall(out)
+    out["_overall"]["wall_total_s"] = time.perf_counter() - t_all
+    print(table(out))
+    print(json.dumps(out["_overall"]))
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))
 

@@ -11,10 +11,11 @@ from core.drive.sensing import RangeSensor
 from core.world.model import Limits, Pose, Path, Project, Robot
 
 __all__ = ["DriveConfig", "DriveEvent", "DriveResult", "DriveSetupError", "check_setup", "stopping_distance",
-           "STOP_REACHED", "STOP_NO_PATH", "STOP_ABORTED", "STOP_TIMEOUT", "STOP_TIME_LIMIT", "STOP_REPLAN_LIMIT"]
+           "STOP_REACHED", "STOP_NO_PATH", "STOP_NOT_FOUND", "STOP_ABORTED", "STOP_TIMEOUT", "STOP_TIME_LIMIT", "STOP_REPLAN_LIMIT"]
 
 STOP_REACHED = "reached"
-STOP_NO_PATH = "no-path"
+STOP_NO_PATH = "no-path"          # proved: no way to the goal (the event says which proof)
+STOP_NOT_FOUND = "not-found"      # no planner found a path, and none is proved impossible
 STOP_ABORTED = "aborted"
 STOP_TIMEOUT = "timeout"            # the wall-clock limit
 STOP_TIME_LIMIT = "time-limit"      # the simulated-time limit
@@ -72,6 +73,8 @@ class DriveResult:
     paths: list[Path]                  # the initial plan and every re-plan, in order
     drives_stopped: bool               # every drive at zero velocity at the end
     final_pose: Pose
+    proof: dict | None = None          # with stop_reason no-path: how it was proved
+    escapes: int = 0                   # escapes driven out of the safety margin
     scans: int = 0
     frames_sent: int = 0
     frames_received: int = 0
@@ -81,7 +84,9 @@ class DriveResult:
             "reached": self.reached,
             "stop_reason": self.stop_reason,
             "message": self.message,
+            "proof": self.proof,
             "replans": self.replans,
+            "escapes": self.escapes,
             "replan_times_s": [round(t, 6) for t in self.replan_times_s],
             "distance_m": round(self.distance_m, 6),
             "sim_time_s": round(self.sim_time_s, 4),

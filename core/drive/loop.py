@@ -2,7 +2,7 @@
 
 The robot's drives are :class:`canopen.devices.SimulatedRobot` drives (``time_mode="manual"``)
 on a private python-can ``virtual`` channel; our :class:`canopen.CanOpenServer` drives them
-over SDO, PDO and SYNC as the exported script does (``core.drive.drives``: profile position mode,
+over SDO, PDO and SYNC as the exported script does (``core.drive.adapter``: profile position mode,
 RPDO1 controlword taken at SYNC, every drive homed at the start pose).  Time is simulated:
 
 1. every control step (``step`` seconds, default 20 ms) the server sends one SYNC; each drive
@@ -12,21 +12,21 @@ RPDO1 controlword taken at SYNC, every drive homed at the start pose).  Time is 
    for wheels that move proportionally, which they do within one motion and during a stop);
 3. at the sensor's rate the sensor scans the *real* world (every block) from that pose; hits
    that the known map does not explain go into the :class:`~core.drive.seen_map.SeenMap`;
-4. after a map update the rest of the planned path (from the current pose) is checked with the
-   one validity rule (``core.motion.validator.MotionValidator``) against the planning map (known +
-   seen); if it would collide, every drive gets a quick-stop deceleration (0x6085) proportional
-   to its current speed -- so all wheels stop at the same moment, along the current arc -- and
-   the quick-stop controlword by RPDO1 at one SYNC;
-5. once stopped, the loop re-plans from the current pose (RRT-Connect, then RRPC) on the
-   planning map, re-enables the drives and goes on; it ends when the goal is reached, when no
-   path exists (proved by the free-space test below or not found within the planner's
-   iteration budget), on abort (``cancel``) or at the time limits; the drives are stopped in
-   every case.
-
-The planning map: the wall shrunk and every known block grown by ``margin`` (mitred offsets),
-plus the seen polygons (cells grown by ``margin`` + 3 noise sd).  The margin covers the 1 cm
-by which the drives' constant-twist arcs may leave the planned straight motions
-(``max_deviation``) and the cell/noise discretisation; it must be at least ``max_deviation``.
+4. after a map update the rest of the path (from the current pose) is checked with the exact
+   motion checker on the *keep* map (``core.drive.replan``: a smaller margin than the plan's --
+   hysteresis); the path is kept while it is free there.  When it is blocked beyond the current
+   motion, the robot finishes the motion (it ends at rest) and re-plans there; when the current
+   motion itself is blocked, every drive gets a quick-stop deceleration (0x6085) proportional to
+   its current speed -- all wheels stop at the same moment, along the current arc -- and the
+   quick-stop controlword by RPDO1 at one SYNC.  Each ``obstacle`` event records the distance
+   to the first collision along the path on the bare map (``obstacle_m``, what the robot would
+   hit) and the braking distance from the current speed (``braking_m``);
+5. at rest, the loop plans from the current pose (``core.drive.replan.Replanner``: an escape
+   when the robot stands inside the margin, else the disc route, else RRT-Connect + RRPC),
+   re-enables the drives and goes on; it ends when the goal is reached, when no path exists
+   (**proved** on the optimistic map, ``proof`` in the event), when no planner finds one
+   (``not-found``), on abort (``cancel``) or at the time limits; the drives are stopped in every
+   case.
 
 Stopping distance: a newly seen obstacle is at most ``range_max`` away when first seen (less when
 hidden behind known geometry).  From the moment it is in view the robot needs at most one scan
@@ -35,14 +35,9 @@ period and one control step to notice and command the stop, then brakes at its m
 α`` the limits and ``r`` the footprint radius.  :func:`check_setup` refuses a configuration
 with ``d_stop + margin > range_max``.
 
-"No path" is *proved* when the robot's reference point cannot get from the current pose to the
-goal even as a disk of the footprint's inscribed radius (the free space of that disk, computed
-with shapely, puts them in different components: the true free space is smaller); otherwise it
-means the planner found none within ``max_iterations`` (said so in the message).
-
 Same seed, same run: the bus exchanges are awaited, the axes move only in ``advance``, the
 sensor noise and the planners draw from generators seeded by ``seed``; planning is bounded by
-iterations, not by wall-clock time.
+iterations (and by ``timeout``, the wall-clock limit of the whole run, when one is given).
 """
 from __future__ import annotations
 
@@ -54,11 +49,13 @@ from typing import Callable
 import numpy as np
 
 from core.drive.adapter import CanDrives, quick_stop_decelerations
-from core.drive.config import (STOP_ABORTED, STOP_NO_PATH, STOP_REACHED, STOP_REPLAN_LIMIT, STOP_TIME_LIMIT,
+from core.drive.config import (STOP_ABORTED, STOP_NO_PATH, STOP_NOT_FOUND, STOP_REACHED, STOP_REPLAN_LIMIT, STOP_TIME_LIMIT,
                                STOP_TIMEOUT, DriveConfig, DriveEvent, DriveResult, DriveSetupError, _limits,
                                check_setup, stopping_distance)
-from core.drive.drives import DriveError, DriveTrajectory, counts_per_metre, plan_drives, pose_from_counts
+from core.drive.drives import (DriveError, DriveTrajectory, counts_per_metre, forward_kinematics, plan_drives,
+                               pose_from_counts)
 from core.drive.maps import free_space_disconnected, inscribed_radius, planning_world
+from core.drive.replan import ESCAPE_SPEED, Maps, Replanner
 from core.drive.seen_map import SeenMap
 from core.drive.sensing import SegmentWorld
 from core.motion.validator import MotionValidator
@@ -68,7 +65,8 @@ from core.world.model import Path, Pose, Project, Robot, World
 __all__ = ["DriveConfig", "DriveEvent", "DriveResult", "DriveSetupError", "CanDrives", "check_setup",
            "quick_stop_decelerations", "inscribed_radius",
            "stopping_distance", "run_drive", "free_space_disconnected", "planning_world",
-           "STOP_REACHED", "STOP_NO_PATH", "STOP_ABORTED", "STOP_TIMEOUT", "STOP_TIME_LIMIT", "STOP_REPLAN_LIMIT"]
+           "STOP_REACHED", "STOP_NO_PATH", "STOP_NOT_FOUND", "STOP_ABORTED", "STOP_TIMEOUT", "STOP_TIME_LIMIT",
+           "STOP_REPLAN_LIMIT"]
 
 
 # ====================================================================================== the loop
@@ -101,6 +99,17 @@ def run_drive(project: Project, *, seed: int = 1, config: DriveConfig | None = N
     return _Loop(project, seed, config, cancel, observer, inject).run()
 
 
+def braking_distance(robot: Robot, velocities, step: float) -> float:
+    """How far the footprint moves from the current twist (drive velocities, counts/s) until it
+    stands: one control step until the stop takes effect, then braking at the limits."""
+    lim = _limits(robot)
+    wheel = [float(v) / counts_per_metre(d) for v, d in zip(velocities, robot.drives)]
+    vx, vy, w = forward_kinematics(robot, wheel)
+    v, w = math.hypot(vx, vy), abs(w)
+    return (v * v / (2 * lim.max_acceleration) + v * step
+            + robot.radius * (w * w / (2 * lim.max_angular_acceleration) + w * step))
+
+
 class _Loop:
     def __init__(self, project, seed, config: DriveConfig, cancel, observer, inject):
         self.project = project
@@ -115,6 +124,7 @@ class _Loop:
         sd = config.sensor.noise_sd
         self.seen = SeenMap(self.known, cell=config.cell, tolerance=SeenMap.tolerance_for(sd),
                             inflation=SeenMap.inflation_for(sd, config.margin))
+        self.maps = Maps(self.known, self.seen, self.robot, config)
         self.rng = np.random.default_rng(self.seed)
         self.events: list[DriveEvent] = []
         self.t = 0.0
@@ -123,10 +133,14 @@ class _Loop:
         self.paths: list[Path] = []
         self.replan_times: list[float] = []
         self.scans = 0
-        self.wall_start = time.monotonic()
+        self.escapes = 0
+        self.proof: dict | None = None
+        self.wall_start = time.perf_counter()
+        self.deadline = None if config.timeout is None else self.wall_start + config.timeout
+        self.check_kind = "keep"          # the map the current path is kept on ("bare" for escapes)
         self.lim = _limits(self.robot)
         self.cpm = [counts_per_metre(d) for d in self.robot.drives]
-        self._world_cache: tuple[int, World, MotionValidator] | None = None
+        self.replanner = Replanner(self.maps, self.robot, config, self.seed, _AbortAdapter(cancel, self.deadline))
 
     # -------------------------------------------------------------- helpers
     def event(self, kind: str, message: str, **data) -> None:
@@ -136,11 +150,8 @@ class _Loop:
             self.observer(kind, {"event": ev})
 
     def planning(self) -> tuple[World, MotionValidator]:
-        key = len(self.seen)
-        if self._world_cache is None or self._world_cache[0] != key:
-            world = planning_world(self.known, self.seen.polygons(), self.cfg.margin)
-            self._world_cache = (key, world, MotionValidator(world, self.robot))
-        return self._world_cache[1], self._world_cache[2]
+        """The plan map and its checker (``core.drive.replan.Maps``)."""
+        return self.maps.get("plan")
 
     def check_abort(self) -> None:
         if _cancelled(self.cancel):
@@ -149,7 +160,7 @@ class _Loop:
     def over_time(self) -> str | None:
         if self.t >= self.cfg.max_time:
             return STOP_TIME_LIMIT
-        if self.cfg.timeout is not None and time.monotonic() - self.wall_start >= self.cfg.timeout:
+        if self.deadline is not None and time.perf_counter() >= self.deadline:
             return STOP_TIMEOUT
         return None
 
@@ -176,52 +187,40 @@ class _Loop:
         due = self.scans * period
         return self.t + 1e-9 >= due
 
-    def sense(self, traj: DriveTrajectory | None, motion: int) -> bool:
-        """Scan, update the seen map; True when the rest of the path would now collide."""
+    def sense(self, traj: DriveTrajectory | None, motion: int, moving: bool = True,
+              finishing: bool = False) -> str | None:
+        """Scan and update the seen map.  None while the rest of the path stays free on the keep
+        map; "now" when the current motion is blocked (stop now), "later" when only a later one is
+        (finish this motion, re-plan at its end)."""
         scan = self.cfg.sensor.scan(self.real, self.pose, rng=self.rng, time=self.t)
         self.scans += 1
         before = len(self.seen)
         if self.inject is not None:
             self.inject(self.t, self.seen)
-        new = self.seen.add(scan)
+        self.seen.add(scan)
         if self.observer is not None:
             self.observer("scan", {"time": self.t, "pose": self.pose, "scan": scan,
                                    "seen": self.seen.polygons(), "path": self.paths[-1] if self.paths else None})
         if len(self.seen) == before or traj is None:
-            return False
-        blocked = self.remaining_collides(traj, motion)
-        if blocked is not None:
-            self.event("obstacle", f"obstacle seen: the path collides {blocked:.2f} m ahead",
-                       cells=len(self.seen) - before, ahead_m=round(blocked, 4))
-            return True
-        return False
-
-    def remaining_collides(self, traj: DriveTrajectory, motion: int) -> float | None:
-        """Distance along the rest of the path to the first pose that collides, or None if free."""
-        _, checker = self.planning()
-        A, B = [self.pose.as_tuple()], [traj.motions[motion].end.as_tuple()]
-        for m in traj.motions[motion + 1:]:
-            A.append(m.start.as_tuple())
-            B.append(m.end.as_tuple())
-        A, B = np.asarray(A), np.asarray(B)
-        free = checker.motions_free(A, B)
-        if free.all():
             return None
-        k = int(np.argmin(free))
-        before = float(np.hypot(*(B[:k, :2] - A[:k, :2]).T).sum()) if k else 0.0
-        a, b = A[k], B[k]
-        d = b - a
-        d[2] = angle_diff(a[2], b[2])
-        lo, hi = 0.0, 1.0          # the motion a -> a + f d is free for f <= lo, collides for f = hi
-        if not checker.motion_free(tuple(a), tuple(a)):
-            return before
-        for _ in range(20):
-            mid = 0.5 * (lo + hi)
-            if checker.motion_free(tuple(a), tuple(a + mid * d)):
-                lo = mid
-            else:
-                hi = mid
-        return before + lo * math.hypot(d[0], d[1])
+        _, keep = self.maps.get(self.check_kind)
+        hit = first_collision(keep, traj, motion, self.pose)
+        if hit is None:
+            return None
+        j, ahead = hit
+        now = moving and j == motion
+        if finishing and not now:
+            return "later"             # already going to re-plan at the end of this motion
+        _, bare = self.maps.get("bare")
+        on_bare = first_collision(bare, traj, motion, self.pose)
+        braking = braking_distance(self.robot, self.drives.velocities, self.cfg.step)
+        self.event("obstacle", f"obstacle seen: the path is blocked {ahead:.2f} m ahead"
+                   + ("" if on_bare is None else f" ({on_bare[1]:.2f} m to a collision)")
+                   + (f", braking {braking:.2f} m: stop" if now else ": re-plan at the end of the motion"),
+                   cells=len(self.seen) - before, ahead_m=round(ahead, 4),
+                   obstacle_m=None if on_bare is None else round(on_bare[1], 4), braking_m=round(braking, 4),
+                   action="stop" if now else "finish-motion")
+        return "now" if now else "later"
 
     # -------------------------------------------------------------- stopping
     def stop(self, why: str) -> None:
@@ -242,34 +241,6 @@ class _Loop:
         self.tick()   # one more sample at rest
         self.event("stop", f"quick stop ({why}): stood after {self.t - t0:.2f} s and {start.distance(self.pose):.3f} m",
                    stop_time_s=round(self.t - t0, 4), stop_distance_m=round(start.distance(self.pose), 4))
-
-    # -------------------------------------------------------------- planning
-    def plan(self, start: Pose, attempt: int) -> tuple[Path | None, str]:
-        from core.planning import PlanningProblem, optimise, plan
-
-        world, checker = self.planning()
-        goal = self.robot.goal
-        m = self.cfg.margin
-        if not checker.pose_free(start.as_tuple()):
-            return None, (f"the robot stands within the safety margin ({m:g} m) of the wall, a block or "
-                          "what it has seen")
-        if not checker.pose_free(goal.as_tuple()):
-            return None, (f"the goal lies within the safety margin ({m:g} m) of the wall, a block or "
-                          "what the robot has seen")
-        if free_space_disconnected(world, self.robot, start, goal):
-            return None, "the obstacles close every way to the goal (proved: the free space is disconnected)"
-        problem = PlanningProblem(world=world, robot=self.robot, start=start, goal=goal,
-                                  seed=self.seed * 1000 + attempt, step=self.cfg.plan_step,
-                                  max_iterations=self.cfg.max_iterations, timeout=1e9)
-        abort = _AbortAdapter(self.cancel)
-        result = plan(problem, self.cfg.planner, abort=abort)
-        self.check_abort()
-        if not result.found:
-            return None, (result.message or f"{self.cfg.planner} found no path within "
-                          f"{self.cfg.max_iterations} iterations ({result.stop_reason})")
-        path = optimise(problem, result.path, e_max=self.cfg.e_max, seed=problem.seed, abort=abort).path
-        self.check_abort()
-        return path, ""
 
     # -------------------------------------------------------------- run
     def run(self) -> DriveResult:
@@ -297,7 +268,8 @@ class _Loop:
                            distance_m=distance, trajectory=list(self.trajectory), sim_time_s=self.t,
                            events=list(self.events), seen_polygons=self.seen.polygons(), paths=list(self.paths),
                            drives_stopped=stopped, final_pose=self.pose, scans=self.scans,
-                           frames_sent=frames[0], frames_received=frames[1])
+                           frames_sent=frames[0], frames_received=frames[1], proof=self.proof,
+                           escapes=self.escapes)
 
     def _safe_stop(self, why: str) -> None:
         try:
@@ -310,26 +282,81 @@ class _Loop:
         except Exception:  # the bus itself failed: nothing more can be done here
             pass
 
+    def _timed_out(self, outcome: str) -> tuple[str, str]:
+        msg = ("the simulated-time limit" if outcome == STOP_TIME_LIMIT else "the time-out") + \
+              f" was reached after {self.t:.2f} s simulated"
+        self._safe_stop(outcome)
+        self.event(outcome, msg)
+        return outcome, msg
+
     def _run(self) -> tuple[str, str]:
         self.event("start", f"start at x={self.pose.x:.3f} y={self.pose.y:.3f}; "
                             f"stopping distance {stopping_distance(self.robot, self.cfg):.3f} m")
         self.check_abort()
         self.sense(None, 0)
-        path, why = self.plan(self.pose, 0)
-        if path is None:
-            self.event("no-path", f"no path: {why}")
-            return STOP_NO_PATH, f"no path: {why}"
-        self.paths.append(path)
-        self.event("plan", f"planned {len(path)} configurations, {path.length():.2f} m")
+        why = ""
+        first = True
         while True:
+            over = self.over_time()
+            if over:
+                return self._timed_out(over)
+            if not first and len(self.replan_times) >= self.cfg.max_replans:
+                msg = f"gave up after {len(self.replan_times)} re-plans"
+                self.event(STOP_REPLAN_LIMIT, msg)
+                return STOP_REPLAN_LIMIT, msg
+            attempt = len(self.replan_times) + self.escapes + (0 if first else 1)
+            t0 = time.perf_counter()
+            out = self.replanner.plan(self.pose, attempt, self.deadline)
+            elapsed = time.perf_counter() - t0
+            self.check_abort()
+            if out.path is None:
+                over = self.over_time()
+                if over == STOP_TIMEOUT:
+                    return self._timed_out(over)
+                if not first:
+                    self.replan_times.append(elapsed)
+                if out.proof is not None:
+                    self.proof = out.proof
+                    msg = f"no path: {out.reason}"
+                    self.event("no-path", msg, replan_time_s=round(elapsed, 6), **out.proof)
+                    return STOP_NO_PATH, msg
+                msg = f"no path found: {out.reason}"
+                self.event(STOP_NOT_FOUND, msg, replan_time_s=round(elapsed, 6))
+                return STOP_NOT_FOUND, msg
+            path = out.path
+            self.paths.append(path)
+            if out.kind == "escape":
+                self.escapes += 1
+                self.event("escape", f"inside the safety margin: escape {path.length():.2f} m at "
+                                     f"{ESCAPE_SPEED:g}x speed (bare footprint, exactly checked)",
+                           plan_time_s=round(elapsed, 6))
+            elif first:
+                self.event("plan", f"planned ({out.kind}) {len(path)} configurations, {path.length():.2f} m"
+                           + (" at reduced speed" if out.slow else ""), plan_time_s=round(elapsed, 6),
+                           planner=out.kind)
+            else:
+                self.replan_times.append(elapsed)
+                self.event("replan", f"re-planned ({out.kind}) in {elapsed * 1000:.0f} ms: "
+                                     f"{len(path)} configurations, {path.length():.2f} m ({why})"
+                           + (" at reduced speed" if out.slow else ""),
+                           replan_time_s=round(elapsed, 6), planner=out.kind)
+            if not first:
+                self.drives.resume()
+                self.event("resume", "drives re-enabled, going on")
+            first = False
+            self.check_kind = "escape" if out.kind == "escape" else ("bare" if out.slow else "keep")
+            scale = ESCAPE_SPEED if out.slow else 1.0
             traj = plan_drives(self.robot, _cut(path, self.cfg.max_motion), start_counts=list(self.drives.positions),
-                               max_deviation=self.cfg.max_deviation)
+                               max_deviation=self.cfg.max_deviation, time_scale=scale)
             outcome = self._follow(traj)
             while isinstance(outcome, Path):          # re-timed from the actual pose (omnidirectional)
                 traj = plan_drives(self.robot, outcome, start_counts=list(self.drives.positions),
-                                   max_deviation=self.cfg.max_deviation)
+                                   max_deviation=self.cfg.max_deviation, time_scale=scale)
                 outcome = self._follow(traj)
             if outcome == "done":
+                if out.kind == "escape":
+                    why = "out of the margin"
+                    continue
                 goal = self.robot.goal
                 err = self.pose.distance(goal)
                 err_deg = abs(math.degrees(angle_diff(self.pose.theta, goal.theta)))
@@ -338,53 +365,37 @@ class _Loop:
                     self.event("reached", msg)
                     return STOP_REACHED, msg
                 why = f"the drives ended {err * 1000:.1f} mm / {err_deg:.2f}° off the goal"
-                # far off: try once more from here (counts as a re-plan)
             elif outcome in (STOP_TIME_LIMIT, STOP_TIMEOUT):
-                msg = ("the simulated-time limit" if outcome == STOP_TIME_LIMIT else "the time-out") + \
-                      f" was reached after {self.t:.2f} s simulated"
-                self._safe_stop(outcome)
-                self.event(outcome, msg)
-                return outcome, msg
+                return self._timed_out(outcome)
             else:
                 why = "blocked"
-            if len(self.replan_times) >= self.cfg.max_replans:
-                msg = f"gave up after {len(self.replan_times)} re-plans"
-                self.event(STOP_REPLAN_LIMIT, msg)
-                return STOP_REPLAN_LIMIT, msg
-            t0 = time.perf_counter()
-            path, reason = self.plan(self.pose, len(self.replan_times) + 1)
-            self.replan_times.append(time.perf_counter() - t0)
-            if path is None:
-                msg = f"no path: {reason}"
-                self.event("no-path", msg, replan_time_s=round(self.replan_times[-1], 6))
-                return STOP_NO_PATH, msg
-            self.paths.append(path)
-            self.event("replan", f"re-planned in {self.replan_times[-1] * 1000:.0f} ms: "
-                                 f"{len(path)} configurations, {path.length():.2f} m ({why})",
-                       replan_time_s=round(self.replan_times[-1], 6))
-            self.drives.resume()
-            self.event("resume", "drives re-enabled, going on")
 
-    def _follow(self, traj: DriveTrajectory) -> str:
-        """Run the motions; "done", "blocked" (stopped for an obstacle) or a time-limit reason."""
+    def _follow(self, traj: DriveTrajectory) -> str | Path:
+        """Run the motions; "done", "blocked" (stopped for an obstacle, or at the end of a motion
+        before one), a time-limit reason, or the re-timed rest of the path (omnidirectional drift)."""
         d = self.drives
         for k, m in enumerate(traj.motions):
             self.check_abort()
-            if self.scan_due() and self.sense(traj, k):
-                self.stop("obstacle ahead")
-                return "blocked"
+            if self.scan_due() and self.sense(traj, k, moving=False):
+                return "blocked"                      # at rest at a motion's end: re-plan here
             d.set_point(m.targets, m.velocity, m.acceleration)
+            finish = False
             while True:
                 self.tick()
                 self.check_abort()
                 over = self.over_time()
                 if over:
                     return over
-                if self.scan_due() and self.sense(traj, k):
-                    self.stop("obstacle ahead")
-                    return "blocked"
+                if self.scan_due():
+                    decision = self.sense(traj, k, finishing=finish)
+                    if decision == "now":
+                        self.stop("obstacle ahead")
+                        return "blocked"
+                    finish = finish or decision == "later"
                 if d.all_reached():
                     break
+            if finish:
+                return "blocked"
             redo = self._drifted(traj, k)
             if redo is not None:
                 return redo
@@ -404,12 +415,40 @@ class _Loop:
             return None
         rest = [m.end] + [n.end for n in traj.motions[k + 1:]]
         here = Pose(self.pose.x, self.pose.y, self.pose.theta)
-        _, checker = self.planning()
+        _, checker = self.maps.get(self.check_kind)
         if not checker.motion_free(here.as_tuple(), rest[0].as_tuple()):
             return None       # the correction itself is not free: leave it to the path check / re-plan
         self.event("correct", f"{off * 1000:.1f} mm / {off_deg:.2f}° off the motion's end: re-timed from here",
                    off_m=round(off, 6))
         return Path([here] + rest)
+
+
+def first_collision(checker: MotionValidator, traj: DriveTrajectory, motion: int, pose: Pose):
+    """(index of the first motion of ``traj`` from ``motion`` on that is not free -- the current
+    one from ``pose`` --, distance along the path to its first colliding pose), or None."""
+    A, B = [pose.as_tuple()], [traj.motions[motion].end.as_tuple()]
+    for m in traj.motions[motion + 1:]:
+        A.append(m.start.as_tuple())
+        B.append(m.end.as_tuple())
+    A, B = np.asarray(A), np.asarray(B)
+    free = checker.motions_free(A, B)
+    if free.all():
+        return None
+    k = int(np.argmin(free))
+    before = float(np.hypot(*(B[:k, :2] - A[:k, :2]).T).sum()) if k else 0.0
+    a, b = A[k], B[k]
+    d = b - a
+    d[2] = angle_diff(a[2], b[2])
+    lo, hi = 0.0, 1.0          # the motion a -> a + f d is free for f <= lo, collides for f = hi
+    if not checker.motion_free(tuple(a), tuple(a)):
+        return motion + k, before
+    for _ in range(20):
+        mid = 0.5 * (lo + hi)
+        if checker.motion_free(tuple(a), tuple(a + mid * d)):
+            lo = mid
+        else:
+            hi = mid
+    return motion + k, before + lo * math.hypot(d[0], d[1])
 
 
 def _cut(path: Path, longest: float) -> Path:
@@ -427,10 +466,12 @@ def _cut(path: Path, longest: float) -> Path:
 
 
 class _AbortAdapter:
-    """An Event-like view of the loop's cancel (an Event or a callable) for the planners."""
+    """An Event-like view of the loop's cancel (an Event or a callable) and its deadline, for the
+    planners."""
 
-    def __init__(self, cancel):
+    def __init__(self, cancel, deadline: float | None = None):
         self.cancel = cancel
+        self.deadline = deadline
 
     def is_set(self) -> bool:
-        return _cancelled(self.cancel)
+        return _cancelled(self.cancel) or (self.deadline is not None and time.perf_counter() >= self.deadline)

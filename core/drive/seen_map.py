@@ -53,8 +53,14 @@ class SeenMap:
     inflation: float = 0.08
     simplify: float = 0.01
     cells: set[tuple[int, int]] = field(default_factory=set)
+    #: the same hits on a 1 cm grid (the escape map: where the robot stands closer than a cell)
+    fine_cell: float = 0.01
+    fine: set[tuple[int, int]] = field(default_factory=set)
     _known_segments: SegmentWorld = field(init=False, repr=False)
     _polygons: list | None = field(default=None, init=False, repr=False)
+    _by_inflation: dict = field(default_factory=dict, init=False, repr=False)
+    _merged: object = field(default=None, init=False, repr=False)         # union of the cells so far
+    _pending: list = field(default_factory=list, init=False, repr=False)  # cells not yet in _merged
 
     def __post_init__(self) -> None:
         if not (self.cell > 0 and self.tolerance >= 0 and self.inflation >= 0 and self.simplify >= 0):
@@ -77,28 +83,65 @@ class SeenMap:
     def add_points(self, points) -> list[tuple[int, int]]:
         """Mark the cells of world points (the scan's unexplained hits, or injected obstacles)."""
         new = []
-        for ix, iy in np.floor(np.asarray(points, dtype=float).reshape(-1, 2) / self.cell).astype(np.int64).tolist():
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        fine_new = False
+        for ix, iy in np.floor(pts / self.fine_cell).astype(np.int64).tolist():
+            key = (int(ix), int(iy))
+            if key not in self.fine:
+                self.fine.add(key)
+                fine_new = True
+        if fine_new:
+            self._by_inflation.pop("fine", None)
+        for ix, iy in np.floor(pts / self.cell).astype(np.int64).tolist():
             key = (int(ix), int(iy))
             if key not in self.cells:
                 self.cells.add(key)
                 new.append(key)
+                self._pending.append(key)
         if new:
             self._polygons = None
+            self._by_inflation = {}
         return new
 
     def cell_boxes(self) -> list[tuple[float, float, float, float]]:
         c = self.cell
         return [(ix * c, iy * c, (ix + 1) * c, (iy + 1) * c) for ix, iy in sorted(self.cells)]
 
+    def centres(self) -> np.ndarray:
+        """The marked cells' centres, (k, 2)."""
+        if not self.cells:
+            return np.zeros((0, 2))
+        return (np.asarray(sorted(self.cells), dtype=float) + 0.5) * self.cell
+
+    def fine_polygons(self) -> list[list[tuple[float, float]]]:
+        """The hits' 1 cm cells, merged, not grown (the drive loop's escape map)."""
+        if "fine" not in self._by_inflation:
+            out = []
+            if self.fine:
+                c = self.fine_cell
+                k = np.asarray(sorted(self.fine), dtype=float)
+                merged = shapely.union_all(shapely.box(k[:, 0] * c, k[:, 1] * c, (k[:, 0] + 1) * c, (k[:, 1] + 1) * c))
+                for part in shapely.get_parts(merged):
+                    shell = shapely.geometry.polygon.orient(shapely.Polygon(part.exterior), 1.0)
+                    out.append([(float(x), float(y)) for x, y in list(shell.exterior.coords)[:-1]])
+            self._by_inflation["fine"] = out
+        return self._by_inflation["fine"]
+
     def polygons(self) -> list[list[tuple[float, float]]]:
         """The seen obstacles as simple polygons (counter-clockwise point lists), see the module doc."""
-        if self._polygons is not None:
-            return self._polygons
+        if self._polygons is None:
+            self._polygons = self.polygons_at(self.inflation)
+        return self._polygons
+
+    def polygons_at(self, inflation: float) -> list[list[tuple[float, float]]]:
+        """:meth:`polygons` with the cells grown by ``inflation`` instead (the drive loop's keep and
+        bare maps use a smaller one than the planning map); cached until the next new cell."""
+        if inflation in self._by_inflation:
+            return self._by_inflation[inflation]
         out: list[list[tuple[float, float]]] = []
         if self.cells:
-            boxes = shapely.box(*np.asarray(self.cell_boxes()).T)
-            merged = shapely.union_all(boxes)
-            grown = merged.buffer(self.inflation + self.simplify, join_style="mitre", mitre_limit=10.0)
+            merged = self._merged_cells()
+            grown = merged.buffer(inflation + self.simplify, join_style="mitre", mitre_limit=10.0)
             for part in shapely.get_parts(grown):
                 shell = shapely.Polygon(part.exterior)  # holes filled: a hole is unreachable anyway
                 if self.simplify > 0:
@@ -109,8 +152,19 @@ class SeenMap:
                 pts = [(float(x), float(y)) for x, y in list(shell.exterior.coords)[:-1]]
                 if len(pts) >= 3:
                     out.append(pts)
-        self._polygons = out
+        self._by_inflation[inflation] = out
         return out
+
+    def _merged_cells(self):
+        """The union of the marked cells, grown incrementally (only new cells are merged in)."""
+        if self._pending:
+            c = self.cell
+            k = np.asarray(self._pending, dtype=float)
+            boxes = shapely.box(k[:, 0] * c, k[:, 1] * c, (k[:, 0] + 1) * c, (k[:, 1] + 1) * c)
+            parts = list(boxes) + ([self._merged] if self._merged is not None else [])
+            self._merged = shapely.union_all(parts)
+            self._pending = []
+        return self._merged
 
     @staticmethod
     def tolerance_for(noise_sd: float) -> float:
