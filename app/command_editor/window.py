@@ -10,7 +10,6 @@ the run and is marked.  A bus monitor shows the traffic decoded as CANopen and r
 from __future__ import annotations
 
 import datetime as _dt
-import itertools
 import math
 import os
 import pathlib
@@ -41,7 +40,6 @@ TARGET_SIMULATED = "simulated"
 TARGET_BUS = "bus"
 TARGET_SCRIPT = "script"
 _TARGET_LABELS = {TARGET_SIMULATED: "Simulated robot", TARGET_BUS: "Bus", TARGET_SCRIPT: "As the script's Open says"}
-_channels = itertools.count(1)
 _HREF_RE = re.compile(r"^[A-Za-z0-9_\-./ ]+\.cos$")
 ICON_DIR = pathlib.Path(__file__).resolve().parents[2] / "resources" / "icons"
 
@@ -85,13 +83,13 @@ class CommandEditor(QMainWindow):
         self.last_outcome: RunOutcome | None = None
         self.failed_line: int | None = None
         self.odometry = None            # the robot's pose from the drives after a generated script ran
-        self.server = None              # canopen.CanOpenServer, created on the first run
-        self.simulated_robot = None     # canopen.devices.SimulatedRobot while "simulated robot" is used
-        self._sim_channel: str | None = None
-        self._sim_nodes: tuple[int, ...] = ()
+        #: the run and what it needs (server, simulated robot, live pose, odometry): core.session.script_session
         self.runner = ScriptRunner(self)
+        self.session = self.runner.session
         self.runner.step.connect(self._on_step)
         self.runner.finished.connect(self._on_finished)
+        self.runner.liveStarted.connect(self.liveStarted)
+        self.runner.livePose.connect(self._on_live_pose)
 
         self.editor = CodeEditor()
         self.editor.document().modificationChanged.connect(self.setWindowModified)
@@ -137,16 +135,10 @@ class CommandEditor(QMainWindow):
         self.pose_label.setToolTip("The robot's pose from the drives' positions (forward kinematics), live during a run")
         self.statusBar().addPermanentWidget(self.pose_label)
         self.statusBar().addPermanentWidget(self.status_label)
-        self.live_track: list = []      # poses from the simulated drives while a generated script runs
-        self.live_deviation = float("nan")  # the last live pose's distance from the planned path [m]
-        self.live_deviation_max = 0.0
         self.final_error: float | None = None  # the drives' pose at the end vs the goal [m]
-        self._live_counts: list | None = None
-        self._sampler = None            # core.drive.live_pose.PositionSampler while a run reports live poses
-        self._live_nodes: list[int] = []  # the drives it samples, in the robot's order
         self._pose_timer = QTimer(self)
         self._pose_timer.setInterval(LIVE_POSE_MS)
-        self._pose_timer.timeout.connect(self._sample_pose)
+        self._pose_timer.timeout.connect(self.session.poll_live)
         self._update_actions()
         self._bridge = bridge_for(self.engine)
         self._bridge.changed.connect(self._on_engine_event)
@@ -521,47 +513,56 @@ class CommandEditor(QMainWindow):
     def is_running(self) -> bool:
         return self.runner.is_running()
 
-    def _server(self):
-        if self.server is None:
-            from canopen import CanOpenServer
+    # the session's parts, for the studio and the tests
+    @property
+    def server(self):
+        """The canopen.CanOpenServer of the runs (None before the first)."""
+        return self.session.server
 
-            self.server = CanOpenServer()
-            self.monitor.attach(self.server)
-        return self.server
+    @property
+    def simulated_robot(self):
+        """The canopen.devices.SimulatedRobot while "simulated robot" is used, else None."""
+        return self.session.simulated_robot
+
+    @property
+    def live_track(self) -> list:
+        """The poses from the drives while a generated script runs."""
+        return self.session.live_track
+
+    @property
+    def live_counts(self) -> list | None:
+        """The drives' positions [counts] of the last live pose."""
+        return self.session.live_counts
+
+    @property
+    def live_deviation(self) -> float:
+        """The last live pose's distance from the planned path [m] (NaN: none)."""
+        return self.session.live_deviation
+
+    @property
+    def live_deviation_max(self) -> float:
+        return self.session.live_deviation_max
+
+    def open_server(self):
+        """The runs' server (created and shown in the bus monitor on the first call)."""
+        if self.session.server is None:
+            self.monitor.attach(self.session.open_server())
+        return self.session.server
 
     def sim_nodes(self) -> tuple[int, ...]:
         nodes = tuple(d.node for d in self.engine.robot.drives)
         return nodes if nodes else (1, 2, 3)
 
-    def _ensure_simulated_robot(self) -> str:
-        nodes = self.sim_nodes()
-        if self.simulated_robot is not None and self._sim_nodes != nodes:
-            self._stop_simulated_robot()
-        if self.simulated_robot is None:
-            from canopen.devices import SimulatedRobot
-
-            self._sim_channel = f"command-editor-{os.getpid()}-{next(_channels)}"
-            self.simulated_robot = SimulatedRobot(nodes, interface="virtual", channel=self._sim_channel).start()
-            self._sim_nodes = nodes
-        return self._sim_channel
-
-    def _stop_simulated_robot(self) -> None:
-        if self.simulated_robot is not None:
-            self.simulated_robot.stop()
-            self.simulated_robot = None
-
-    def _parser(self, target: str) -> CommandParser | None:
-        server = self._server()
+    def _parser(self, target: str):
+        self.open_server()
         stop = self.act_stop_drives.isChecked()
         if target == TARGET_SIMULATED:
-            channel = self._ensure_simulated_robot()
-            return CommandParser(server, redirect_open=("virtual", channel), stop_drives=stop)
-        self._stop_simulated_robot()
+            return self.session.parser(simulated_nodes=self.sim_nodes(), stop_drives=stop)
         if target == TARGET_BUS:
             iface, channel = self.interface_combo.currentText(), self.channel_edit.text().strip() or None
-            return CommandParser(server, redirect_open=(iface, channel), bitrate=self.bitrate_combo.currentData(),
-                                 stop_drives=stop)
-        return CommandParser(server, stop_drives=stop)
+            return self.session.parser(redirect_open=(iface, channel), bitrate=self.bitrate_combo.currentData(),
+                                       stop_drives=stop)
+        return self.session.parser(stop_drives=stop)
 
     def _describe_target(self, target: str) -> str:
         if target == TARGET_SIMULATED:
@@ -597,84 +598,21 @@ class CommandEditor(QMainWindow):
         self.log_dock.raise_()
         self._log(f"— run on {self._describe_target(target)}, {_dt.datetime.now():%H:%M:%S}, "
                   f"{len(parser.commands)} commands")
-        self._start_live_pose(target, parser.commands)
+        self.final_error = None
+        self.session.robot, self.session.path = self.engine.robot, self.engine.path
         self.runner.start(parser)
+        if self.session.live_active():
+            self._pose_timer.start()
+            self.session.poll_live()
         self._update_actions()
         self._status("Running…")
         return True
 
-    # -- the robot's pose from the drives' positions, live (simulated robot or a bus)
-    def _drive_nodes_simulated(self) -> list[int] | None:
-        nodes = [d.node for d in self.engine.robot.drives]
-        if not nodes or self.simulated_robot is None or not set(nodes) <= set(self._sim_nodes):
-            return None
-        return nodes
-
-    def _start_live_pose(self, target: str, commands) -> None:
-        """Sample the drives' positions during a run that moves them (a compiled command that
-        sets a drive moving, ``Command.moves_axis``): the simulated robot's drives directly, on a
-        bus their TPDOs (core.drive.live_pose.BusPositions sets them up once the script has opened the
-        bus)."""
-        self._pose_timer.stop()
-        self._stop_sampler()
-        self.live_track = []
-        self._live_counts = None
-        nodes = [d.node for d in self.engine.robot.drives]
-        if not nodes or not any(c.moves_axis for c in commands):
-            return
-        from core.drive.live_pose import BusPositions, PositionSampler
-
-        if target == TARGET_SIMULATED:
-            if not self._drive_nodes_simulated():
-                return
-            robot = self.simulated_robot
-            self._sampler = PositionSampler(lambda: robot.positions(nodes), LIVE_POSE_MS)
-        else:
-            feed = BusPositions(self._server(), nodes, period_ms=LIVE_POSE_MS)
-            self._sampler = PositionSampler(feed.latest, LIVE_POSE_MS, source=feed)
-        self._live_nodes = nodes
-        self.live_deviation_max = 0.0
-        self.liveStarted.emit()
-        self._sampler.start()
-        self._pose_timer.start()
-        self._sample_pose()
-
-    def _stop_sampler(self) -> None:
-        if self._sampler is not None:
-            self._sampler.stop()
-
-    def _live_start_pose(self):
-        path = self.engine.path
-        return path.configurations[0] if path is not None and path.configurations else self.engine.robot.start
-
-    def _sample_pose(self) -> None:
-        """GUI timer: every sample the sampler took since the last call."""
-        if self._sampler is None:
-            return
-        for counts in self._sampler.take():
-            self._take_counts(counts)
-
-    def _take_counts(self, counts: list[int]) -> None:
-        from core.drive.drives import pose_from_counts
-
-        robot = self.engine.robot
-        if all(c == 0 for c in counts):          # every drive homed at the start pose
-            self.live_track = [self._live_start_pose()]
-            self._live_counts = counts
-        elif self._live_counts is not None and counts != self._live_counts:
-            self.live_track.append(pose_from_counts(robot, self.live_track[-1], self._live_counts, counts))
-            self._live_counts = counts
-        if self.live_track:
-            p = self.live_track[-1]
-            from core.drive.playback import distance_to_path
-
-            dev = distance_to_path(self.engine.path, p.x, p.y)
-            if dev == dev:  # not NaN: there is a planned path
-                self.live_deviation_max = max(self.live_deviation_max, dev)
-            self.live_deviation = dev
-            self.pose_label.setText(f"robot x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}°"
-                                    + (f"  off the plan {dev * 100:.1f} cm" if dev == dev else ""))
-            self.livePose.emit(p, dev)
+    # -- the robot's pose from the drives' positions, live (ScriptSession samples them)
+    def _on_live_pose(self, p, dev: float) -> None:
+        self.pose_label.setText(f"robot x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}°"
+                                + (f"  off the plan {dev * 100:.1f} cm" if dev == dev else ""))
+        self.livePose.emit(p, dev)
 
     def do_command(self, text: str | None = None) -> bool:
         """The thesis's DoCommand: run one command at once (from the command line below the editor)."""
@@ -692,7 +630,7 @@ class CommandEditor(QMainWindow):
         target = self.target()
         parser = self._parser(target)
         prelude = []
-        if target == TARGET_SIMULATED and not self._on_simulated_bus():
+        if target == TARGET_SIMULATED and not self.session.on_simulated_bus():
             # the simulated robot is there to be talked to: open its bus, as a script's Open would
             prelude = ["Open virtual:robot"]
             self._log(f"> Open virtual:robot  (the simulated robot's bus, opened for {command.name})")
@@ -700,13 +638,6 @@ class CommandEditor(QMainWindow):
         self.runner.start(parser, single_command=command, prelude=prelude)
         self._update_actions()
         return True
-
-    def _on_simulated_bus(self) -> bool:
-        """Is the server open on the simulated robot's virtual bus?"""
-        server = self.server
-        if server is None or not server.is_open or self._sim_channel is None:
-            return False
-        return server.interface == "virtual" and self._sim_channel in str(server.channel)
 
     def stop(self) -> None:
         if self.is_running():
@@ -727,9 +658,8 @@ class CommandEditor(QMainWindow):
     def _on_finished(self, outcome: RunOutcome) -> None:
         self.last_outcome = outcome
         if self._pose_timer.isActive():
-            self._stop_sampler()
-            self._sample_pose()
             self._pose_timer.stop()
+        self.session.end_live()
         self.editor.set_running_line(None)
         self.status_label.setText(f"last run: {outcome.status}")
         self.editor.setReadOnly(False)
@@ -765,28 +695,17 @@ class CommandEditor(QMainWindow):
         self.runFinished.emit(outcome)
 
     def _report_odometry(self, outcome: RunOutcome) -> None:
-        """After a generated script: the robot's pose from the drives' actual positions."""
-        robot = self.engine.robot
-        nodes = [d.node for d in robot.drives]
-        if not nodes:
+        """After a generated script: the robot's pose from the drives' actual positions
+        (computed by the session; an error computing it is shown, not hidden)."""
+        if outcome.odometry_error:
+            self._fail(f"— {outcome.odometry_error}")
             return
-        try:
-            from core.drive.drives import odometry, positions_from_run
-
-            samples = positions_from_run(outcome.run, nodes)
-            if len(samples) < 2:
-                return
-            start = self.engine.path.configurations[0] if self.engine.path else robot.start
-            poses = odometry(robot, start, samples)
-        except Exception:
+        if not outcome.odometry:
             return
-        self.odometry = poses
-        from core.drive.drives import odometry_path
-
-        self.odometryReady.emit(odometry_path(robot, start, samples))
-        p = poses[-1]
-        g = self.engine.path.configurations[-1] if self.engine.path else robot.goal  # where it should end
-        self.final_error = math.hypot(p.x - g.x, p.y - g.y)
+        self.odometry = outcome.odometry
+        self.odometryReady.emit(outcome.odometry_path)
+        p, g = outcome.odometry[-1], outcome.goal
+        self.final_error = outcome.final_error
         self._log(f"— pose from the drives: x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}° "
                   f"(planned end x={g.x:g} y={g.y:g} θ={math.degrees(g.theta):g}°, "
                   f"off by {self.final_error * 100:.1f} cm)")
@@ -872,15 +791,15 @@ class CommandEditor(QMainWindow):
     # ------------------------------------------------------------------ closing
     def shutdown(self) -> None:
         """Stop the run, the simulated robot, the recording and the bus."""
-        self._stop_sampler()
+        self._pose_timer.stop()
+        self.session.stop_live()
         if self.is_running():
             self.runner.stop()
             self.runner.wait(5.0)
         self.monitor.stop_recording()
         if self.server is not None:
             self.monitor.detach()
-            self.server.close()
-        self._stop_simulated_robot()
+        self.session.close()
 
     def closeEvent(self, event) -> None:  # noqa: N802
         if not self._confirm_discard():

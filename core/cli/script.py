@@ -9,8 +9,6 @@ moving unless ``--leave-drives-running`` is given (``canopen.script_runner``).
 from __future__ import annotations
 
 import sys
-import threading
-import uuid
 
 from core.world.text import clean
 
@@ -126,11 +124,10 @@ def parse_nodes(text: str) -> list[int]:
 
 
 def run_run(args) -> int:
-    from canopen.script import ScriptError
     from canopen.script_runner import quick_stop_message
     from canopen.trace import TraceRecorder
-    from canopen.server import CanOpenServer
     from canopen.errors import CanOpenError
+    from core.session.script_session import ScriptSession
 
     nodes = None
     if args.simulate_drives is not None:
@@ -139,12 +136,15 @@ def run_run(args) -> int:
         except ValueError as e:
             print(f"mrs: {clean(e)}", file=sys.stderr)
             return 2
-    parser, errors = _compile(args.file)
-    if parser is None or errors:
+    compiled, errors = _compile(args.file)
+    if compiled is None or errors:
         return 2
-    server = CanOpenServer()
-    parser.server = server
-    robot = None
+
+    def on_event(kind, ev):
+        if kind == "step" and not args.quiet and ev.kind == "ok":
+            print(_at(args.file, ev.line, f"{ev.text}  ->  {ev.message}"), flush=True)
+
+    session = ScriptSession(on_event=on_event, channel_prefix="mrs-sim")
     recorder = None
     try:
         if args.log:
@@ -153,31 +153,23 @@ def run_run(args) -> int:
             except CanOpenError as e:
                 print(f"mrs: {clean(e)}", file=sys.stderr)
                 return 2
-            server.add_listener(recorder)
-        if nodes is not None:
-            from canopen.devices import SimulatedRobot
+            session.open_server().add_listener(recorder)
+        parser = session.parser(simulated_nodes=nodes, stop_drives=not args.leave_drives_running)
+        parser.set_compiled(compiled.source, compiled.commands)
 
-            channel = f"mrs-sim-{uuid.uuid4().hex[:8]}"
-            robot = SimulatedRobot(nodes, interface="virtual", channel=channel).start()
-            parser.redirect_open = ("virtual", channel)
+        def interrupted():
+            print("mrs: interrupted: cancelling the run and stopping the drives (Ctrl+C again quits at once)",
+                  file=sys.stderr, flush=True)
 
-        def progress(ev):
-            if args.quiet:
-                return
-            if ev.kind == "ok":
-                print(_at(args.file, ev.line, f"{ev.text}  ->  {ev.message}"), flush=True)
-
-        parser.stop_drives = not args.leave_drives_running
-        outcome = _execute_interruptibly(parser, progress)
-        if isinstance(outcome, ScriptError):
+        outcome = session.run(parser, on_interrupt=interrupted)
+        stop = quick_stop_message(outcome.stopped, outcome.stop_failures)
+        if outcome.status == "failed":
             print(_at(args.file, outcome.line, outcome.message), file=sys.stderr)
-            stop = quick_stop_message(outcome.stopped, outcome.stop_failures)
             if stop:
                 print(_at(args.file, outcome.line, stop), file=sys.stderr)
             return 1
-        run = outcome
-        if run.cancelled:
-            stop = quick_stop_message(run.stopped, run.stop_failures)
+        run = outcome.run
+        if outcome.status == "cancelled":
             print(_at(args.file, None, f"interrupted after {len(run.results)} steps" + (f"; {stop}" if stop else "")),
                   file=sys.stderr)
             return 130
@@ -185,42 +177,13 @@ def run_run(args) -> int:
             print(_at(args.file, None, f"{len(run.results)} steps ok in {run.elapsed:.2f} s"
                       + (f"; {recorder.count} frames recorded to {args.log}" if recorder else "")))
         return 0
+    except KeyboardInterrupt:  # a second Ctrl+C: quit at once
+        session.close(wait=0)
+        raise
     finally:
-        server.close()
-        if robot is not None:
-            robot.stop()
+        session.close()
         if recorder is not None:
             recorder.close()
-
-
-def _execute_interruptibly(parser, progress):
-    """``parser.execute`` in a worker thread; Ctrl+C (KeyboardInterrupt in the main thread)
-    cancels it, and the runner then quick-stops the drives (a second Ctrl+C quits at once).
-    Returns the ScriptRun, or the ScriptError of a failing step."""
-    from canopen.script import ScriptError
-
-    cancel, done, out = threading.Event(), threading.Event(), {}
-
-    def work():
-        try:
-            out["run"] = parser.execute(progress=progress, cancel=cancel)
-        except ScriptError as e:
-            out["run"] = e
-        except BaseException as e:  # pragma: no cover - execute turns every step failure into ScriptError
-            out["run"] = ScriptError(0, f"{type(e).__name__}: {e}")
-        finally:
-            done.set()
-
-    # an Event, not Thread.join: a join interrupted by KeyboardInterrupt may return early the next time
-    threading.Thread(target=work, name="mrs-script-run", daemon=True).start()
-    try:
-        done.wait()
-    except KeyboardInterrupt:
-        print("mrs: interrupted: cancelling the run and stopping the drives (Ctrl+C again quits at once)",
-              file=sys.stderr, flush=True)
-        cancel.set()
-        done.wait()
-    return out["run"]
 
 
 def _path_for(project, args):

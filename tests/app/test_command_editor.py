@@ -354,7 +354,7 @@ def test_generate_from_path_opens_it_and_runs(qtbot, window, engine):
 def test_monitor_records_trace(qtbot, window, tmp_path):
     trace = tmp_path / "monitor.asc"
     window.set_text(GOOD)
-    window._server()
+    window.open_server()
     window.monitor.start_recording(str(trace))
     assert window.monitor.recording()
     with qtbot.waitSignal(window.runFinished, timeout=T):
@@ -453,3 +453,23 @@ def test_stop_quick_stops_the_drives_the_run_set_moving(qtbot, window, stop_driv
         qtbot.waitUntil(lambda: drive.position > at_stop + 50, timeout=T)    # still moving
         assert drive.state == OPERATION_ENABLED
         assert not any("quick stop" in line for line in window.log_lines)
+
+
+def test_an_odometry_error_is_shown(qtbot, window, engine, monkeypatch):
+    """The pose from the drives failing to compute is shown in the log and the status bar,
+    not swallowed (the run itself completed)."""
+    import core.drive.drives as drives
+
+    def broken(*a, **k):
+        raise ValueError("bad counts")
+
+    monkeypatch.setattr(drives, "odometry", broken)
+    r = engine.robot
+    engine.set_path(Path([r.start, Pose(1.2, 1.1, 0.1)]))
+    assert window.generate_from_path(time_scale=5, margin_ms=300)
+    with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
+        window.run("simulated")
+    assert blocker.args[0].status == "completed"
+    assert window.odometry is None
+    assert any("could not be computed: ValueError: bad counts" in line for line in window.log_lines)
+    assert "bad counts" in window.statusBar().currentMessage()

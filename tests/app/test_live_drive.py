@@ -106,7 +106,7 @@ def test_the_3d_robot_follows_the_drives_during_the_run(qtbot, studio, target, r
     if bus_robot is not None:
         # the poses came from the positions the server received: the last one is where the
         # drives themselves stand
-        assert ed._live_counts == [bus_robot[d.node].position for d in engine.robot.drives]
+        assert ed.live_counts == [bus_robot[d.node].position for d in engine.robot.drives]
 
 
 def test_distance_to_path():
