@@ -81,7 +81,7 @@ class ObjectPanel(QWidget):
         self.rot = spin_box(-360, 360, 2, " °", 15)
         self.rot.setValue(15)
         rot_btn = QPushButton("Rotate")
-        rot_btn.clicked.connect(self._rotate)
+        rot_btn.clicked.connect(self.rotate)
         row = QHBoxLayout()
         row.addWidget(self.rot, 1)
         row.addWidget(rot_btn)
@@ -289,7 +289,7 @@ class ObjectPanel(QWidget):
         new = geo.scale(pts, sx, sy, ((x0 + x1) / 2, (y0 + y1) / 2))
         self.ed.commit_points(t, new, f"Resize {self.ed.doc.label(t)} to {self.w.value():g} × {self.h.value():g} m")
 
-    def _rotate(self) -> None:
+    def rotate(self) -> None:
         t = self.ed.selected
         if t is None or t in (START, GOAL):
             return

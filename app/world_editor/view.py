@@ -469,7 +469,7 @@ class Ruler(QWidget):
         self.cursor_value = v
         self.update()
 
-    def _to_px(self, v: float) -> float:
+    def to_px(self, v: float) -> float:
         """Ruler pixel of the world coordinate ``v``."""
         vp = self.view.viewport()
         off = self.mapFromGlobal(vp.mapToGlobal(QPoint(0, 0)))
@@ -497,7 +497,7 @@ class Ruler(QWidget):
         fm = p.fontMetrics()
         for k in range(k0, k1 + 1):
             v = k * minor
-            px = round(self._to_px(v))
+            px = round(self.to_px(v))
             major = abs(v / step - round(v / step)) < 1e-6
             half = not major and abs(2 * v / step - round(2 * v / step)) < 1e-6
             tick = RULER - 4 if major else (9 if half else 5)
@@ -519,7 +519,7 @@ class Ruler(QWidget):
         else:
             p.drawLine(RULER - 1, 0, RULER - 1, length)
         if self.cursor_value is not None and math.isfinite(self.cursor_value):
-            c = round(self._to_px(self.cursor_value))
+            c = round(self.to_px(self.cursor_value))
             p.setPen(QPen(QColor("#d0301c"), 1))
             if horizontal:
                 p.drawLine(c, 0, c, RULER)
@@ -528,7 +528,7 @@ class Ruler(QWidget):
         p.end()
 
     def _from_px(self, px: float) -> float:
-        a, b = self._to_px(0.0), self._to_px(1.0)
+        a, b = self.to_px(0.0), self.to_px(1.0)
         if b == a:
             return 0.0
         return (px - a) / (b - a)

@@ -238,3 +238,132 @@ def nearest_edge(points, x: float, y: float) -> tuple[int, float, tuple[float, f
         if d < best[1]:
             best = (i, d, (fx, fy))
     return best
+
+
+# ====================================================================== the editor's rules
+# What the World editor decides, Qt-free (the window only shows the answers).
+
+def list_targets(doc: EditorDocument) -> list:
+    """The editor's object list, in its order: the wall, the robot's shape, start, goal, the blocks."""
+    return [doc.world.wall, ROBOT, START, GOAL, *doc.world.blocks]
+
+
+def row_of(doc: EditorDocument, target) -> int:
+    """``target``'s row in :func:`list_targets` (-1: none, or a deleted block)."""
+    if target is None:
+        return -1
+    if target is doc.world.wall:
+        return 0
+    if target in (ROBOT, START, GOAL):
+        return {ROBOT: 1, START: 2, GOAL: 3}[target]
+    i = doc.block_index(target)
+    return 4 + i if i >= 0 else -1
+
+
+def target_at_row(doc: EditorDocument, row: int):
+    """The target in row ``row`` of :func:`list_targets` (None outside it)."""
+    return list_targets(doc)[row] if 0 <= row < 4 + len(doc.world.blocks) else None
+
+
+def pose_checker(doc: EditorDocument):
+    """The shapely ``ConfigurationChecker`` of the document's world and robot, or None when an
+    invalid polygon (mid-edit) makes the poses uncheckable."""
+    from core.motion.collision import ConfigurationChecker
+
+    try:
+        return ConfigurationChecker(doc.world, doc.robot)
+    except Exception:  # an invalid polygon cannot be checked; shown as not free
+        return None
+
+
+def pose_problems(doc: EditorDocument, checker, pose: Pose) -> list[str]:
+    """Why ``pose`` is not free (empty: it is): outside the wall, the blocks it collides with
+    (three named), or that it cannot be checked."""
+    if checker is None:
+        return ["cannot be checked"]
+    out = []
+    try:
+        if not checker.inside_wall(pose):
+            out.append("not inside the wall")
+        hits = checker.colliding_blocks(pose)
+    except Exception:
+        return ["cannot be checked"]
+    if hits:
+        names = ", ".join(f'"{doc.world.blocks[i].name}"' for i in hits[:3])
+        out.append(f"collides with {names}" + (" …" if len(hits) > 3 else ""))
+    return out
+
+
+def pose_problems_text(doc: EditorDocument, checker) -> tuple[str, bool]:
+    """(plain text, is_bad): one line per pose that is not free, or that both are."""
+    parts = []
+    for which in (START, GOAL):
+        probs = pose_problems(doc, checker, doc.pose(which))
+        if probs:
+            parts.append(f"{which.capitalize()}: {'; '.join(probs)}")
+    return ("\n".join(parts), True) if parts else ("Start and goal are inside the wall and free.", False)
+
+
+def outside_wall_warning(doc: EditorDocument, block: Block) -> str:
+    """The warning when ``block`` sticks out of the wall ("" when it does not, or when an
+    invalid wall cannot tell): the block is kept, but the planner never sees that part."""
+    from core.world import geometry as geo
+
+    wall = doc.world.wall.points
+    if len(wall) < 3 or len(block.points) < 3:
+        return ""
+    try:
+        inside = geo.to_shapely(wall).buffer(1e-9).covers(geo.to_shapely(block.points))
+    except Exception:  # an invalid wall polygon is reported elsewhere
+        return ""
+    if inside:
+        return ""
+    return f"Warning: {doc.label(block)} lies partly outside the wall (move it back in or make it smaller)."
+
+
+def dimensions_text(doc: EditorDocument, target) -> str:
+    """One line about ``target``: a pose's coordinates, a polygon's size, area, points, convexity."""
+    from core.world import geometry as geo
+
+    if target is None:
+        return ""
+    if target in (START, GOAL):
+        p = doc.pose(target)
+        return f"{target}: x {p.x:.3f} m, y {p.y:.3f} m, θ {math.degrees(p.theta):.1f}°"
+    pts = doc.points(target)
+    x0, y0, x1, y1 = geo.bounds(pts)
+    a = geo.area(pts) if len(pts) >= 3 else 0.0
+    convex = "convex" if len(pts) >= 3 and geo.is_convex(pts) else "non-convex"
+    return (f"{doc.label(target)}: {x1 - x0:.3f} × {y1 - y0:.3f} m, area {a:.3f} m², "
+            f"{len(pts)} points, {convex}")
+
+
+def moved_pose(before: Pose, x: float, y: float, theta: float) -> Pose | None:
+    """``before`` (a copy, keeping its other fields) at (x, y, theta) with the angle wrapped;
+    None when a value is not finite (the edit is refused)."""
+    from core.world.geometry import wrap_angle
+
+    if not all(math.isfinite(v) for v in (x, y, theta)):
+        return None
+    new = pose_copy(before)
+    new.x, new.y, new.theta = float(x), float(y), wrap_angle(float(theta))
+    return new
+
+
+def drop_invalid_path(project: Project) -> bool:
+    """Remove a stored path that the edited world, footprint, start or goal makes invalid (the
+    project format says a path runs from the start to the goal through free space); True if
+    it was removed."""
+    path = project.path
+    if path is None or not path.configurations:
+        return False
+    from core.motion.validator import MotionValidator
+
+    r = project.robot
+    try:
+        ok = MotionValidator(project.world, r).check_path(path, start=r.start, goal=r.goal).ok
+    except Exception:  # an invalid polygon mid-edit: the path cannot be trusted either
+        ok = False
+    if not ok:
+        project.path = None
+    return not ok

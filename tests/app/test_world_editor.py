@@ -16,6 +16,7 @@ from PySide6.QtTest import QTest
 from app.world_editor import WorldEditor
 from app.world_editor.document import GOAL, ROBOT, START
 from core.world import geometry as geo
+from core.session.editor_document import drop_invalid_path
 from core.session.engine import MobileRobotEngine
 from core.world.project import read_project
 
@@ -36,7 +37,7 @@ def editor(qtbot, project_file, open_world_editor):
     engine = MobileRobotEngine()
     engine.open(project_file)
     ed = open_world_editor(engine)
-    qtbot.waitUntil(lambda: ed._fitted and ed.view.ppm() > 20, timeout=30_000)
+    qtbot.waitUntil(lambda: ed.is_fitted() and ed.view.ppm() > 20, timeout=30_000)
     return ed
 
 
@@ -94,7 +95,7 @@ def block(ed, name):
 
 def test_opens_the_project_and_shows_every_object(editor):
     ed = editor
-    assert len(ed._block_items) == len(ed.engine.world.blocks) == 5
+    assert ed.block_item_count() == len(ed.engine.world.blocks) == 5
     assert ed.objects.count() == 4 + 5
     assert ed.view.transform().m22() < 0 < ed.view.transform().m11()  # y up
     # the world coordinates of a block corner land where the view shows them
@@ -196,7 +197,7 @@ def test_exact_numbers_in_the_object_panel(editor, qtbot):
     assert geo.centroid(b.points) == pytest.approx((cx + 1.0, cy))
     panel.rot.setValue(90)
     panel.findChild  # the Rotate button
-    panel._rotate()
+    panel.rotate()
     x0, y0, x1, y1 = geo.bounds(b.points)
     assert (x1 - x0, y1 - y0) == pytest.approx((1.6, 1.2))
     panel.w.setValue(3.2)
@@ -208,7 +209,7 @@ def test_exact_numbers_in_the_object_panel(editor, qtbot):
     assert b.height == 1.25
     panel.name.setText("ell")
     panel.name.editingFinished.emit()
-    assert b.name == "ell" and ed.objects.item(ed._row_of(b)).text() == "ell"
+    assert b.name == "ell" and ed.objects.item(ed.row_of(b)).text() == "ell"
     panel.name.setText("block1")  # taken: refused
     panel.name.editingFinished.emit()
     assert b.name == "ell" and ed.messages
@@ -237,9 +238,9 @@ def test_delete_and_duplicate_with_undo(editor):
     ed.select(b)
     QTest.keyClick(ed.view, Qt.Key.Key_Delete)
     assert all(x is not b for x in ed.doc.world.blocks) and ed.selected is None
-    assert id(b) not in ed._block_items and len(ed._block_items) == 5
+    assert ed.block_item(b) is None and ed.block_item_count() == 5
     ed.stack.undo()
-    assert ed.doc.world.blocks[1] is b and id(b) in ed._block_items
+    assert ed.doc.world.blocks[1] is b and ed.block_item(b) is not None
     ed.stack.undo()
     assert len(ed.doc.world.blocks) == 5
     # the wall cannot be deleted
@@ -370,9 +371,9 @@ def test_insert_each_shape(editor, kind, sizes, count):
     assert len(b.points) == count and geo.polygon_problem(b.points) is None
     x0, y0, x1, y1 = geo.bounds(b.points)
     assert ((x0 + x1) / 2) == pytest.approx(8.7, abs=0.06) and geo.point_polygon((8.7, 6.8), b.points)
-    assert id(b) in ed._block_items
+    assert ed.block_item(b) is not None
     ed.stack.undo()
-    assert len(ed.doc.world.blocks) == n and id(b) not in ed._block_items
+    assert len(ed.doc.world.blocks) == n and ed.block_item(b) is None
     ed.stack.redo()
     assert ed.doc.world.blocks[-1] is b
 
@@ -494,7 +495,7 @@ def test_zoom_pan_crosshair_rulers_and_status(editor):
     assert ed.hruler.cursor_value == pytest.approx(x) and ed.vruler.cursor_value == pytest.approx(y)
     # the ruler's pixel for a world x is where the view draws it
     gx = view.viewport().mapToGlobal(px(ed, 4.0, 0.0)).x()
-    assert ed.hruler._to_px(4.0) == pytest.approx(ed.hruler.mapFromGlobal(QPoint(gx, 0)).x(), abs=1.0)
+    assert ed.hruler.to_px(4.0) == pytest.approx(ed.hruler.mapFromGlobal(QPoint(gx, 0)).x(), abs=1.0)
     ppm = view.ppm()
     QTest.keyClick(view, Qt.Key.Key_Plus)
     assert view.ppm() == pytest.approx(ppm * 1.25)
@@ -583,7 +584,7 @@ def test_a_project_opened_in_the_studio_reloads_a_clean_editor(editor, qtbot, tm
     shutil.copy("projects/room.mrp", other)
     ed.engine.open(other)
     qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=30_000)
-    assert len(ed._block_items) == 4
+    assert ed.block_item_count() == 4
 
 
 def test_wheel_zooms_about_the_cursor_and_keys_nudge(editor):
@@ -628,7 +629,7 @@ def test_apply_reaches_other_windows_through_the_bridge(editor, qtbot):
     qtbot.waitUntil(lambda: "project" in seen, timeout=30_000)
     assert len(ed.engine.world.blocks) == 6 and ed.engine.dirty
     assert ed.engine.world.blocks[-1] is not ed.doc.world.blocks[-1]  # a copy
-    assert len(ed.doc.world.blocks) == 6 and len(ed._block_items) == 6  # the editor did not reload itself
+    assert len(ed.doc.world.blocks) == 6 and ed.block_item_count() == 6  # the editor did not reload itself
 
 
 def test_robot_footprint_vertex_in_the_robot_frame_when_the_start_is_turned(editor):
@@ -663,7 +664,7 @@ def test_a_clean_editor_follows_in_place_world_edits(editor, qtbot):
     ed.engine.world.blocks.pop()
     ed.engine.world_changed()
     qtbot.waitUntil(lambda: len(ed.doc.world.blocks) == 4, timeout=30_000)
-    assert len(ed._block_items) == 4
+    assert ed.block_item_count() == 4
 
 
 def test_scale_the_robot_footprint_with_a_handle(editor):
@@ -689,7 +690,7 @@ def test_rotate_the_wall_from_the_panel_and_pan_with_the_middle_button(editor):
     wall = ed.doc.world.wall
     ed.select(wall)
     ed.panel.rot.setValue(90)
-    ed.panel._rotate()
+    ed.panel.rotate()
     x0, y0, x1, y1 = geo.bounds(wall.points)
     assert (x1 - x0, y1 - y0) == pytest.approx((8.0, 10.0))
     assert geo.centroid(wall.points) == pytest.approx((5.0, 4.0))
@@ -836,7 +837,7 @@ def test_apply_removes_a_planned_path_that_the_edited_world_blocks(qtbot, tmp_pa
     monkeypatch.setattr(ed, "notify", lambda *_: None)
     monkeypatch.setattr(ed, "ask_unsaved", lambda: "discard")
     qtbot.addWidget(ed)
-    assert ed._drop_invalid_path(ed.edited_project()) is False  # nothing blocks it yet
+    assert drop_invalid_path(ed.edited_project()) is False  # nothing blocks it yet
     assert ed.apply() and engine.path is not None
     a, b = path.configurations[0], path.configurations[1]
     ed.insert_shape("square", ((a.x + b.x) / 2, (a.y + b.y) / 2), size=0.3)  # onto the first motion

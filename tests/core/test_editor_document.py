@@ -126,3 +126,63 @@ def test_nearest_edge_finds_the_foot_point():
     assert (i, d, foot) == (0, 1.0, (2.0, 0.0))
     i, d, foot = nearest_edge([(0, 0), (4, 0), (4, 3), (0, 3)], 5.0, 1.5)
     assert i == 1 and d == 1.0 and foot == (4.0, 1.5)
+
+
+# ---------------------------------------------------------------------- the editor's rules (Qt-free)
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_object_list_rows_and_targets_agree(seed):
+    from core.session.editor_document import list_targets, row_of, target_at_row
+
+    doc = EditorDocument(_project(seed))
+    targets = list_targets(doc)
+    assert targets[:4] == [doc.world.wall, ROBOT, START, GOAL] and len(targets) == 4 + len(doc.world.blocks)
+    for row, t in enumerate(targets):
+        assert row_of(doc, t) == row and target_at_row(doc, row) is t
+    assert target_at_row(doc, len(targets)) is None and target_at_row(doc, -1) is None and row_of(doc, None) == -1
+    if doc.world.blocks:
+        gone = doc.world.blocks[0]
+        doc.remove_block(gone)
+        assert row_of(doc, gone) == -1
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_pose_problems_name_what_is_wrong_as_the_checker_sees_it(seed):
+    from core.motion.collision import ConfigurationChecker
+    from core.session.editor_document import pose_checker, pose_problems, pose_problems_text
+
+    doc = EditorDocument(_project(seed))
+    checker = pose_checker(doc)
+    rng = random.Random(seed)
+    reference = ConfigurationChecker(doc.world, doc.robot)
+    for _ in range(30):
+        pose = Pose(rng.uniform(-1, 13), rng.uniform(-1, 10), rng.uniform(-3, 3))
+        probs = pose_problems(doc, checker, pose)
+        hits = reference.colliding_blocks(pose)
+        assert ("not inside the wall" in probs) == (not reference.inside_wall(pose))
+        assert any(p.startswith("collides with") for p in probs) == bool(hits)
+        if hits:
+            assert f'"{doc.world.blocks[hits[0]].name}"' in probs[-1]
+        assert (probs == []) == reference.is_free(pose)
+    text, bad = pose_problems_text(doc, checker)
+    assert bad == bool(pose_problems(doc, checker, doc.pose(START)) or pose_problems(doc, checker, doc.pose(GOAL)))
+    assert pose_problems(doc, None, Pose(1, 1, 0)) == ["cannot be checked"]
+
+
+def test_outside_wall_warning_moved_pose_and_dimensions():
+    import math
+
+    from core.session.editor_document import dimensions_text, moved_pose, outside_wall_warning
+
+    doc = EditorDocument(_project(3))
+    inside = Block(name="in", points=[(1, 1), (2, 1), (2, 2), (1, 2)])
+    out = Block(name="out", points=[(-1, 1), (2, 1), (2, 2), (-1, 2)])
+    assert outside_wall_warning(doc, inside) == ""
+    assert 'block "out" lies partly outside the wall' in outside_wall_warning(doc, out)
+    before = Pose(1, 2, 0.5)
+    p = moved_pose(before, 3.0, 4.0, 2 * math.pi + 0.25)
+    assert (p.x, p.y) == (3.0, 4.0) and p.theta == pytest.approx(0.25) and p is not before
+    assert before.as_tuple() == (1, 2, 0.5)
+    assert moved_pose(before, float("nan"), 0, 0) is None and moved_pose(before, 0, 0, float("inf")) is None
+    assert dimensions_text(doc, inside) == 'block "in": 1.000 × 1.000 m, area 1.000 m², 4 points, convex'
+    assert dimensions_text(doc, START).startswith("start: x 1.000 m, y 1.000 m") and dimensions_text(doc, None) == ""

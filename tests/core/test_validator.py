@@ -157,14 +157,15 @@ def test_mrs_check_uses_the_validator(tmp_path, monkeypatch, capsys):
 
 
 def test_the_world_editor_uses_the_validator(monkeypatch):
-    pytest.importorskip("PySide6")
-    from app.world_editor.window import WorldEditor
+    """The World editor's path-invalidation rule (Qt-free, core.session.editor_document; the
+    window's Apply is tested in tests/app/test_world_editor.py)."""
+    from core.session.editor_document import drop_invalid_path
 
     project = read_project(ROOM)
     r = project.robot
     project.path = Path(configurations=[r.start, r.goal])  # the straight line: through the block
     counting = Counting(monkeypatch)
-    dropped = WorldEditor._drop_invalid_path(project)
+    dropped = drop_invalid_path(project)
     assert counting.calls > 0
     assert dropped == (not MotionValidator(read_project(ROOM).world, r).check_path([r.start, r.goal]).ok)
 
