@@ -12,18 +12,12 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
-import pathlib
-import re
 
 from PySide6.QtCore import Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QIcon, QKeySequence
-from PySide6.QtWidgets import (QComboBox, QDockWidget, QFileDialog, QInputDialog, QLabel, QLineEdit,
-                               QListWidget, QListWidgetItem, QMainWindow, QMessageBox, QPlainTextEdit,
-                               QStyle, QToolBar, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QLabel, QLineEdit, QListWidget, QListWidgetItem, QMainWindow, QMessageBox,
+                               QPlainTextEdit, QVBoxLayout, QWidget)
 
-import can
-
-from canopen.script import BITRATES, CommandParser, ScriptError, compile_line, format_bitrate
+from canopen.script import CommandParser, ScriptError, compile_line
 from core.session.engine import MobileRobotEngine
 
 from .. import messages
@@ -33,22 +27,12 @@ from .code_editor import CodeEditor
 from .drives_panel import DrivesPanel
 from .find_replace import FindReplaceBar
 from .monitor import BusMonitor
+from . import actions, files
+from .actions import TARGET_BUS, TARGET_SCRIPT, TARGET_SIMULATED
+from .files import NEW_SCRIPT
 from .runner import RunOutcome, ScriptRunner
 
 LIVE_POSE_MS = 25   # the live pose is sampled 40 times a second (the issue asks for at least 20)
-TARGET_SIMULATED = "simulated"
-TARGET_BUS = "bus"
-TARGET_SCRIPT = "script"
-_TARGET_LABELS = {TARGET_SIMULATED: "Simulated robot", TARGET_BUS: "Bus", TARGET_SCRIPT: "As the script's Open says"}
-_HREF_RE = re.compile(r"^[A-Za-z0-9_\-./ ]+\.cos$")
-ICON_DIR = pathlib.Path(__file__).resolve().parents[2] / "resources" / "icons"
-
-NEW_SCRIPT = """# CANopen script: one command per line, '#' or '//' start a comment
-Open virtual:robot
-Init 500k
-StartRemoteNode 1
-SdoRead 1 0x1000 0 u32            // device type
-"""
 
 
 class CommandEditor(QMainWindow):
@@ -110,26 +94,26 @@ class CommandEditor(QMainWindow):
         self.errors_list = QListWidget()
         self.errors_list.itemActivated.connect(self._jump_to_item)
         self.errors_list.itemClicked.connect(self._jump_to_item)
-        self.errors_dock = self._dock("Compile errors", "ErrorsDock", self.errors_list,
+        self.errors_dock = actions.dock(self, "Compile errors", "ErrorsDock", self.errors_list,
                                       Qt.DockWidgetArea.BottomDockWidgetArea)
         self.log_view = QPlainTextEdit()
         self.log_view.setReadOnly(True)
         self.log_view.setMaximumBlockCount(20000)
         self.log_view.setFont(self.editor.font())
-        self.log_dock = self._dock("Log", "LogDock", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)
+        self.log_dock = actions.dock(self, "Log", "LogDock", self.log_view, Qt.DockWidgetArea.BottomDockWidgetArea)
         self.monitor = BusMonitor()
-        self.monitor_dock = self._dock("Bus monitor", "BusMonitorDock", self.monitor,
+        self.monitor_dock = actions.dock(self, "Bus monitor", "BusMonitorDock", self.monitor,
                                        Qt.DockWidgetArea.RightDockWidgetArea)
         self.drives_panel = DrivesPanel(lambda: self.simulated_robot)
-        self.drives_dock = self._dock("Simulated drives", "DrivesDock", self.drives_panel,
+        self.drives_dock = actions.dock(self, "Simulated drives", "DrivesDock", self.drives_panel,
                                       Qt.DockWidgetArea.BottomDockWidgetArea)
         self.tabifyDockWidget(self.errors_dock, self.log_dock)
         self.tabifyDockWidget(self.log_dock, self.drives_dock)
         self.errors_dock.raise_()
 
-        self._make_actions()
-        self._make_toolbars()
-        self._make_menus()
+        actions.make_actions(self)
+        actions.make_toolbars(self)
+        actions.make_menus(self)
         self.status_label = messages.plain_label()  # script errors quote the script
         self.pose_label = QLabel()
         self.pose_label.setToolTip("The robot's pose from the drives' positions (forward kinematics), live during a run")
@@ -139,12 +123,12 @@ class CommandEditor(QMainWindow):
         self._pose_timer = QTimer(self)
         self._pose_timer.setInterval(LIVE_POSE_MS)
         self._pose_timer.timeout.connect(self.session.poll_live)
-        self._update_actions()
+        self.update_actions()
         self._bridge = bridge_for(self.engine)
         self._bridge.changed.connect(self._on_engine_event)
         self.set_text(NEW_SCRIPT)
         self._open_first_project_script()
-        self._update_title()
+        self.update_title()
         self._restored = restore_state(self, "command_editor", self.settings)
 
     def _open_first_project_script(self) -> None:
@@ -153,143 +137,6 @@ class CommandEditor(QMainWindow):
             self.open_project_script(scripts[0])
 
     # ------------------------------------------------------------------ construction
-    def _dock(self, title, name, widget, area) -> QDockWidget:
-        d = QDockWidget(title, self)
-        d.setObjectName(name)
-        d.setWidget(widget)
-        self.addDockWidget(area, d)
-        return d
-
-    def _action(self, text, slot, shortcut=None, tip=None) -> QAction:
-        a = QAction(text, self)
-        if shortcut is not None:
-            a.setShortcut(QKeySequence(shortcut))
-        if tip:
-            a.setToolTip(tip)
-            a.setStatusTip(tip)
-        a.triggered.connect(lambda checked=False: slot())
-        return a
-
-    def _make_actions(self) -> None:
-        S = QKeySequence.StandardKey
-        self.act_new = self._action("&New", self.new_script, S.New, "A new script")
-        self.act_open = self._action("&Open…", self.open_dialog, S.Open, "Open a .cos file")
-        self.act_save = self._action("&Save", self.save, S.Save, "Save the script")
-        self.act_save_as = self._action("Save &as…", self.save_as_dialog, S.SaveAs, "Save the script as a file")
-        self.act_save_project = self._action("Save into &project…", self.save_to_project_dialog, None,
-                                             "Store the script in the open project (scripts/NAME.cos)")
-        self.act_close = self._action("&Close", self.close, S.Close)
-        e = self.editor
-        self.act_undo = self._action("&Undo", e.undo, S.Undo)
-        self.act_redo = self._action("&Redo", e.redo, S.Redo)
-        self.act_cut = self._action("Cu&t", e.cut, S.Cut)
-        self.act_copy = self._action("&Copy", e.copy, S.Copy)
-        self.act_paste = self._action("&Paste", e.paste, S.Paste)
-        self.act_select_all = self._action("Select &all", e.selectAll, S.SelectAll)
-        self.act_find = self._action("&Find…", lambda: self.find_bar.open(False), S.Find)
-        self.act_replace = self._action("&Replace…", lambda: self.find_bar.open(True), "Ctrl+H")
-        self.act_find_next = self._action("Find &next", self.find_bar.find_next, S.FindNext)
-        self.act_find_prev = self._action("Find pre&vious", self.find_bar.find_previous, S.FindPrevious)
-        self.act_goto = self._action("&Go to line…", self.go_to_line_dialog, "Ctrl+G")
-        self.act_complete = self._action("Complete command", lambda: e.complete(force=True), "Ctrl+Space")
-        e.undoAvailable.connect(self.act_undo.setEnabled)
-        e.redoAvailable.connect(self.act_redo.setEnabled)
-        e.copyAvailable.connect(self.act_cut.setEnabled)
-        e.copyAvailable.connect(self.act_copy.setEnabled)
-        self.act_undo.setEnabled(False)
-        self.act_redo.setEnabled(False)
-        self.act_cut.setEnabled(False)
-        self.act_copy.setEnabled(False)
-        self.act_compile = self._action("&Compile", self.compile, "F7", "Check every line; nothing is sent")
-        self.act_run = self._action("&Run", self.run, "F5", "Compile and run the script")
-        self.act_stop = self._action("&Stop", self.stop, "Shift+F5", "Stop the running script")
-        self.act_stop_drives = self._action(
-            "Quick-stop &drives on Stop or error", lambda: None, None,
-            "When a run is stopped or a step fails, send a CiA 402 quick stop to every drive the run set moving")
-        self.act_stop_drives.setCheckable(True)
-        self.act_stop_drives.setChecked(True)      # the safe default; unchecked leaves them running
-        self.act_generate = self._action("&Generate from path", self.generate_from_path, None,
-                                         "A script that drives the robot's wheels along the planned path")
-
-    def _set_icons(self) -> None:
-        st = self.style()
-        P = QStyle.StandardPixmap
-        for action, pixmap in ((self.act_new, P.SP_FileIcon), (self.act_open, P.SP_DialogOpenButton),
-                               (self.act_save, P.SP_DialogSaveButton), (self.act_undo, P.SP_ArrowBack),
-                               (self.act_redo, P.SP_ArrowForward), (self.act_find, P.SP_FileDialogContentsView),
-                               (self.act_compile, P.SP_DialogApplyButton), (self.act_run, P.SP_MediaPlay),
-                               (self.act_stop, P.SP_MediaStop), (self.act_generate, P.SP_ArrowRight)):
-            action.setIcon(st.standardIcon(pixmap))
-        icon = ICON_DIR / "command-editor.svg"
-        if icon.is_file():
-            self.setWindowIcon(QIcon(str(icon)))
-
-    def _make_toolbars(self) -> None:
-        self._set_icons()
-        tb = QToolBar("Edit", self)
-        tb.setObjectName("EditToolBar")
-        tb.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextBesideIcon)
-        tb.addActions([self.act_new, self.act_open, self.act_save])
-        tb.addSeparator()
-        tb.addActions([self.act_undo, self.act_redo, self.act_cut, self.act_copy, self.act_paste, self.act_find])
-        self.addToolBar(tb)
-        self.addToolBarBreak()
-        rb = QToolBar("Run", self)
-        rb.setObjectName("RunToolBar")
-        rb.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextBesideIcon)
-        rb.addActions([self.act_compile, self.act_run, self.act_stop])
-        rb.addSeparator()
-        rb.addWidget(QLabel(" Run on: "))
-        self.target_combo = QComboBox()
-        for key in (TARGET_SIMULATED, TARGET_BUS, TARGET_SCRIPT):
-            self.target_combo.addItem(_TARGET_LABELS[key], key)
-        self.target_combo.setToolTip("Simulated robot: CiA 402 drives on a virtual bus (every Open goes there).\n"
-                                     "Bus: the python-can interface and channel below (every Open goes there).\n"
-                                     "As the script's Open says: the bus named in the script.")
-        rb.addWidget(self.target_combo)
-        self.interface_combo = QComboBox()
-        self.interface_combo.addItems(sorted(can.interfaces.VALID_INTERFACES))
-        self.interface_combo.setCurrentText("socketcan")
-        self.interface_combo.setToolTip("python-can interface")
-        self.channel_edit = QLineEdit("can0")
-        self.channel_edit.setToolTip("channel, e.g. can0, PCAN_USBBUS1, /dev/ttyUSB0, robot")
-        self.channel_edit.setMaximumWidth(140)
-        self.bitrate_combo = QComboBox()
-        for b in BITRATES:
-            self.bitrate_combo.addItem(format_bitrate(b), b)
-        self.bitrate_combo.setCurrentText("500k")
-        for w in (self.interface_combo, self.channel_edit, self.bitrate_combo):
-            rb.addWidget(w)
-        self.target_combo.currentIndexChanged.connect(self._update_actions)
-        rb.addSeparator()
-        rb.addAction(self.act_generate)
-        self.addToolBar(rb)
-
-    def _make_menus(self) -> None:
-        mb = self.menuBar()
-        m = mb.addMenu("&File")
-        m.addActions([self.act_new, self.act_open])
-        self.project_menu = m.addMenu("Open from p&roject")
-        self.project_menu.aboutToShow.connect(self._fill_project_menu)
-        m.addSeparator()
-        m.addActions([self.act_save, self.act_save_as, self.act_save_project])
-        m.addSeparator()
-        m.addAction(self.act_close)
-        m = mb.addMenu("&Edit")
-        m.addActions([self.act_undo, self.act_redo])
-        m.addSeparator()
-        m.addActions([self.act_cut, self.act_copy, self.act_paste, self.act_select_all])
-        m.addSeparator()
-        m.addActions([self.act_find, self.act_replace, self.act_find_next, self.act_find_prev, self.act_goto,
-                      self.act_complete])
-        m = mb.addMenu("&Script")
-        m.addActions([self.act_compile, self.act_run, self.act_stop, self.act_stop_drives])
-        m.addSeparator()
-        m.addAction(self.act_generate)
-        m = mb.addMenu("&View")
-        for d in (self.errors_dock, self.log_dock, self.drives_dock, self.monitor_dock):
-            m.addAction(d.toggleViewAction())
-
     # ------------------------------------------------------------------ document
     def text(self) -> str:
         return self.editor.toPlainText()
@@ -330,7 +177,7 @@ class CommandEditor(QMainWindow):
             self._recompile_timer.timeout.connect(lambda: self.compile(quiet=True))
         self._recompile_timer.start()
 
-    def _update_title(self) -> None:
+    def update_title(self) -> None:
         if self.file_path:
             name = os.path.basename(self.file_path)
         elif self.project_href:
@@ -339,7 +186,7 @@ class CommandEditor(QMainWindow):
             name = "untitled.cos"
         self.setWindowTitle(f"Command editor — {name}[*]")
 
-    def _confirm_discard(self) -> bool:
+    def confirm_discard(self) -> bool:
         """True if the current text may be replaced (not modified, or the user agrees)."""
         if not self.editor.document().isModified():
             return True
@@ -349,124 +196,29 @@ class CommandEditor(QMainWindow):
         return answer == QMessageBox.StandardButton.Discard
 
     def new_script(self) -> None:
-        if not self._confirm_discard():
-            return
-        self.file_path = self.project_href = None
-        self.set_text(NEW_SCRIPT)
-        self._update_title()
-
+        return files.new_script(self)
     def open_dialog(self) -> None:
-        if not self._confirm_discard():
-            return
-        name, _ = QFileDialog.getOpenFileName(self, "Open CANopen script", self._dir(),
-                                              "CANopen scripts (*.cos);;All files (*)")
-        if name:
-            self.open_file(name)
-
-    def _dir(self) -> str:
-        if self.file_path:
-            return os.path.dirname(self.file_path)
-        if self.engine.location:
-            return os.path.dirname(os.path.abspath(self.engine.location))
-        return os.getcwd()
-
+        return files.open_dialog(self)
     def open_file(self, path: str) -> bool:
-        try:
-            with open(path, "rb") as f:
-                data = f.read()
-            text = data.decode("utf-8-sig")
-        except OSError as e:
-            return self._fail(f"Cannot open {path}: {e.strerror or e}")
-        except UnicodeDecodeError as e:
-            line = data[:e.start].count(b"\n") + 1
-            return self._fail(f"{path}:{line}: not UTF-8 text")
-        self.file_path, self.project_href = str(path), None
-        self.set_text(text)
-        self._update_title()
-        self._status(f"Opened {path}")
-        return True
-
+        return files.open_file(self, path)
     def save(self) -> bool:
-        if self.file_path:
-            return self.save_file(self.file_path)
-        if self.project_href:
-            return self.save_to_project(self.project_href)
-        return self.save_as_dialog()
-
+        return files.save(self)
     def save_as_dialog(self) -> bool:
-        name, _ = QFileDialog.getSaveFileName(self, "Save CANopen script", os.path.join(self._dir(), "script.cos"),
-                                              "CANopen scripts (*.cos);;All files (*)")
-        return self.save_file(name) if name else False
-
+        return files.save_as_dialog(self)
     def save_file(self, path: str) -> bool:
-        from core.world.project import atomic_write
-
-        try:
-            atomic_write(path, self.text().encode("utf-8"))
-        except OSError as e:
-            return self._fail(f"Cannot save {path}: {e.strerror or e}")
-        self.file_path, self.project_href = str(path), None
-        self.editor.document().setModified(False)
-        self._update_title()
-        self._status(f"Saved {path}")
-        return True
-
-    # -- scripts inside the project
+        return files.save_file(self, path)
     def project_scripts(self) -> list[str]:
-        return list(self.engine.project.scripts)
-
-    def _fill_project_menu(self) -> None:
-        self.project_menu.clear()
-        scripts = self.project_scripts()
-        if not scripts:
-            a = self.project_menu.addAction("(the project has no scripts)")
-            a.setEnabled(False)
-        for href in scripts:
-            self.project_menu.addAction(href, lambda h=href: self._confirm_discard() and self.open_project_script(h))
-
+        return files.project_scripts(self)
     def open_project_script(self, href: str) -> bool:
-        project = self.engine.project
-        if href not in project.files:
-            return self._fail(f"The project has no entry {href}")
-        try:
-            text = project.script_text(href)
-        except UnicodeDecodeError:
-            return self._fail(f"{href}: not UTF-8 text")
-        self.project_href, self.file_path = href, None
-        self.set_text(text)
-        self._update_title()
-        self._status(f"Opened {href} from the project")
-        return True
-
+        return files.open_project_script(self, href)
     def save_to_project_dialog(self) -> bool:
-        default = self.project_href or "scripts/script.cos"
-        href, ok = QInputDialog.getText(self, "Save into project", "Entry name in the project:", text=default)
-        return self.save_to_project(href.strip()) if ok and href.strip() else False
-
+        return files.save_to_project_dialog(self)
     def save_to_project(self, href: str) -> bool:
         """Store the script as ``href`` (e.g. ``scripts/path.cos``) in the engine's project; the
         project becomes unsaved (File > Save in the studio writes it)."""
-        href = href.replace("\\", "/").strip()
-        parts = href.split("/")
-        if not _HREF_RE.match(href) or href.startswith("/") or ".." in parts or "" in parts:
-            return self._fail(f"{href!r} is not a script entry name: use e.g. scripts/drives.cos")
-        project = self.engine.project
-        project.files[href] = self.text().encode("utf-8")
-        if href not in project.scripts:
-            project.scripts.append(href)
-        self.engine.mark_dirty()
-        self.project_href, self.file_path = href, None
-        self.editor.document().setModified(False)
-        self._update_title()
-        self._status(f"Stored {href} in the project (save the project to keep it)")
-        return True
-
+        return files.save_to_project(self, href)
     def go_to_line_dialog(self) -> None:
-        n, ok = QInputDialog.getInt(self, "Go to line", "Line:", self.editor.current_line(), 1,
-                                    max(1, self.editor.blockCount()))
-        if ok:
-            self.editor.go_to_line(n)
-
+        return files.go_to_line_dialog(self)
     # ------------------------------------------------------------------ compile
     def compile(self, quiet: bool = False) -> list[tuple[int, str]]:
         """Check every line; mark the errors in the gutter and list them.  Nothing is sent."""
@@ -485,9 +237,9 @@ class CommandEditor(QMainWindow):
         if errors:
             self.errors_dock.show()
             self.errors_dock.raise_()
-            self._status(f"Compile: {len(errors)} error{'s' if len(errors) != 1 else ''}", error=True)
+            self.show_status(f"Compile: {len(errors)} error{'s' if len(errors) != 1 else ''}", error=True)
         elif not quiet:
-            self._status(f"Compile: {len(parser.commands)} commands, no errors")
+            self.show_status(f"Compile: {len(parser.commands)} commands, no errors")
         self.errors_dock.setWindowTitle(f"Compile errors ({len(errors)})" if errors else "Compile errors")
         return errors
 
@@ -586,10 +338,10 @@ class CommandEditor(QMainWindow):
         try:
             parser = self._parser(target)
         except Exception as e:
-            return self._fail(f"Cannot start: {e}")
+            return self.fail(f"Cannot start: {e}")
         parser.set_compiled(*self._compiled)
         if not parser.commands:
-            self._status("Nothing to run: the script has no commands")
+            self.show_status("Nothing to run: the script has no commands")
             return False
         self._cancel_recompile()
         self.editor.setReadOnly(True)
@@ -604,8 +356,8 @@ class CommandEditor(QMainWindow):
         if self.session.live_active():
             self._pose_timer.start()
             self.session.poll_live()
-        self._update_actions()
-        self._status("Running…")
+        self.update_actions()
+        self.show_status("Running…")
         return True
 
     # -- the robot's pose from the drives' positions, live (ScriptSession samples them)
@@ -625,7 +377,7 @@ class CommandEditor(QMainWindow):
                 raise ScriptError(1, "no command given")
         except ScriptError as e:
             self._log(f"> {text}  ✗ {e.message}")
-            self._status(e.message, error=True)
+            self.show_status(e.message, error=True)
             return False
         target = self.target()
         parser = self._parser(target)
@@ -636,13 +388,13 @@ class CommandEditor(QMainWindow):
             self._log(f"> Open virtual:robot  (the simulated robot's bus, opened for {command.name})")
         self._log(f"> {text}")
         self.runner.start(parser, single_command=command, prelude=prelude)
-        self._update_actions()
+        self.update_actions()
         return True
 
     def stop(self) -> None:
         if self.is_running():
             self.runner.stop()
-            self._status("Stopping…")
+            self.show_status("Stopping…")
 
     def _on_step(self, ev) -> None:
         if ev.kind == "start":
@@ -666,18 +418,18 @@ class CommandEditor(QMainWindow):
         if outcome.single:
             if outcome.status == "failed":
                 self._log(f"  ✗ {outcome.message}")
-                self._status(outcome.message, error=True)
+                self.show_status(outcome.message, error=True)
             else:
                 self._log(f"  ✓ {outcome.message}")
         elif outcome.status == "completed":
             n = len(outcome.run.results)
             self._log(f"— finished: {n} steps in {outcome.run.elapsed:.2f} s")
-            self._status(f"Finished: {n} steps ok")
+            self.show_status(f"Finished: {n} steps ok")
             self._report_odometry(outcome)
         elif outcome.status == "cancelled":
             where = f" at line {outcome.line}" if outcome.line else ""
             self._log(f"— stopped by the user after {len(outcome.results or [])} steps{where}")
-            self._status("Stopped")
+            self.show_status("Stopped")
         else:
             self.failed_line = outcome.line
             if outcome.line:
@@ -689,8 +441,8 @@ class CommandEditor(QMainWindow):
                 self.errors_list.addItem(item)
                 self.editor.go_to_line(outcome.line, focus=False)
             self._log(f"— failed at line {outcome.line}: {outcome.message}")
-            self._status(f"Failed at line {outcome.line}: {outcome.message}", error=True)
-        self._update_actions()
+            self.show_status(f"Failed at line {outcome.line}: {outcome.message}", error=True)
+        self.update_actions()
         self.monitor.drain()
         self.runFinished.emit(outcome)
 
@@ -698,7 +450,7 @@ class CommandEditor(QMainWindow):
         """After a generated script: the robot's pose from the drives' actual positions
         (computed by the session; an error computing it is shown, not hidden)."""
         if outcome.odometry_error:
-            self._fail(f"— {outcome.odometry_error}")
+            self.fail(f"— {outcome.odometry_error}")
             return
         if not outcome.odometry:
             return
@@ -713,7 +465,7 @@ class CommandEditor(QMainWindow):
             self._log(f"— live: {len(self.live_track)} poses during the run, at most "
                       f"{self.live_deviation_max * 100:.1f} cm off the planned path")
 
-    def _update_actions(self, *_) -> None:
+    def update_actions(self, *_) -> None:
         running = self.is_running()
         self.act_run.setEnabled(not running)
         self.act_compile.setEnabled(not running)
@@ -733,8 +485,8 @@ class CommandEditor(QMainWindow):
 
         path = self.engine.path
         if path is None or len(path.configurations) < 2:
-            return self._fail("There is no planned path: plan one in Build RRT first")
-        if not self._confirm_discard():
+            return self.fail("There is no planned path: plan one in Build RRT first")
+        if not self.confirm_discard():
             return False
         bus = "virtual:robot"
         bitrate = "500k"
@@ -745,12 +497,12 @@ class CommandEditor(QMainWindow):
             text = export_script(self.engine.project, path, bus=bus, bitrate=bitrate, time_scale=time_scale,
                                  **options)
         except DriveError as e:
-            return self._fail(f"Cannot generate a script: {e}")
+            return self.fail(f"Cannot generate a script: {e}")
         self.file_path, self.project_href = None, "scripts/path.cos"
         self.set_text(text, modified=True)
-        self._update_title()
+        self.update_title()
         n = text.count("\n# motion ")
-        self._status(f"Generated {n} motions from the path ({len(path.configurations)} configurations)")
+        self.show_status(f"Generated {n} motions from the path ({len(path.configurations)} configurations)")
         return True
 
     # ------------------------------------------------------------------ messages
@@ -758,12 +510,12 @@ class CommandEditor(QMainWindow):
         self.log_lines.append(line)
         self.log_view.appendPlainText(line)
 
-    def _status(self, text: str, error: bool = False) -> None:
+    def show_status(self, text: str, error: bool = False) -> None:
         self.statusBar().showMessage(text, 0 if error else 8000)
         self.statusBar().setStyleSheet("color: #b00020;" if error else "")
 
-    def _fail(self, message: str) -> bool:
-        self._status(message, error=True)
+    def fail(self, message: str) -> bool:
+        self.show_status(message, error=True)
         self._log(message)
         return False
 
@@ -777,7 +529,7 @@ class CommandEditor(QMainWindow):
             self._open_first_project_script()
         elif self.project_href and self.project_href not in self.engine.project.files:
             self.project_href = None
-        self._update_title()
+        self.update_title()
 
     def showEvent(self, event) -> None:  # noqa: N802
         super().showEvent(event)
@@ -802,7 +554,7 @@ class CommandEditor(QMainWindow):
         self.session.close()
 
     def closeEvent(self, event) -> None:  # noqa: N802
-        if not self._confirm_discard():
+        if not self.confirm_discard():
             event.ignore()
             return
         self.shutdown()

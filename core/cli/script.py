@@ -61,24 +61,12 @@ def _missing(parser) -> int:
 
 
 def _read_text(name: str) -> str | None:
-    from canopen.script import MAX_SCRIPT_CHARS
+    from core.session.script_session import ScriptFileError, read_script
 
-    limit = 4 * MAX_SCRIPT_CHARS          # UTF-8: at most 4 bytes a character
     try:
-        with open(name, "rb") as f:
-            data = f.read(limit + 1)      # never more than the compiler would look at
-        if len(data) > limit:
-            print(_at(name, None, f"the script is larger than {limit // (1024 * 1024)} MiB; "
-                                  f"split it into smaller scripts"), file=sys.stderr)
-            return None
-    except OSError as e:
-        print(_at(name, None, f"cannot read: {e.strerror or e}"), file=sys.stderr)
-        return None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = data[:e.start].count(b"\n") + 1
-        print(_at(name, line, "not UTF-8 text"), file=sys.stderr)
+        return read_script(name)
+    except ScriptFileError as e:
+        print(_at(name, e.line, f"cannot read: {e.message}" if e.unreadable else e.message), file=sys.stderr)
         return None
 
 

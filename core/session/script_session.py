@@ -33,6 +33,35 @@ from typing import Callable
 _channels = itertools.count(1)
 
 
+class ScriptFileError(Exception):
+    """A script file that cannot be read as a script: ``line`` (None: the whole file) and
+    ``message``; ``unreadable``: the operating system refused it (``message`` is its reason)."""
+
+    def __init__(self, line: int | None, message: str, unreadable: bool = False):
+        super().__init__(message)
+        self.line, self.message, self.unreadable = line, message, unreadable
+
+
+def read_script(path) -> str:
+    """A script file's text, read as the compiler takes it (UTF-8, a BOM dropped), never more
+    bytes than the compiler would look at; :class:`ScriptFileError` if it cannot be."""
+    from canopen.script import MAX_SCRIPT_CHARS
+
+    limit = 4 * MAX_SCRIPT_CHARS          # UTF-8: at most 4 bytes a character
+    try:
+        with open(path, "rb") as f:
+            data = f.read(limit + 1)
+    except OSError as e:
+        raise ScriptFileError(None, str(e.strerror or e), unreadable=True) from None
+    if len(data) > limit:
+        raise ScriptFileError(None, f"the script is larger than {limit // (1024 * 1024)} MiB; "
+                                    f"split it into smaller scripts")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ScriptFileError(data[:e.start].count(b"\n") + 1, "not UTF-8 text") from None
+
+
 @dataclass
 class RunOutcome:
     status: str                 # "completed", "cancelled" or "failed"
@@ -341,4 +370,4 @@ class ScriptSession:
         outcome.final_error = math.hypot(p.x - g.x, p.y - g.y)
 
 
-__all__ = ["RunOutcome", "ScriptSession"]
+__all__ = ["RunOutcome", "ScriptFileError", "ScriptSession", "read_script"]
