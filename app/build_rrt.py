@@ -20,101 +20,24 @@ import os
 import time
 
 from PySide6.QtCore import QItemSelectionModel, Qt, QTimer, Signal
-from PySide6.QtGui import QCloseEvent, QKeySequence, QShortcut
-from PySide6.QtWidgets import (
-    QAbstractItemView,
-    QCheckBox,
-    QComboBox,
-    QDoubleSpinBox,
-    QFileDialog,
-    QFormLayout,
-    QGridLayout,
-    QGroupBox,
-    QHBoxLayout,
-    QHeaderView,
-    QLabel,
-    QMainWindow,
-    QPushButton,
-    QSizePolicy,
-    QSpinBox,
-    QSplitter,
-    QTableWidget,
-    QTableWidgetItem,
-    QVBoxLayout,
-    QWidget,
-)
+from PySide6.QtGui import QCloseEvent
+from PySide6.QtWidgets import QFileDialog, QLabel, QMainWindow, QTableWidgetItem, QWidget
 
 from core.motion.collision import ConfigurationChecker
 from core.session.engine import MobileRobotEngine
 from core.world.model import Path, Pose
 from core.session.plan_control import CLOSE_JOIN_TIMEOUT, PLAN, PlanController, reduction_percent
-from core.planning import DEFAULT_PLANNER, PLANNERS, PlanningProblem, PlanResult
+from core.planning import PLANNERS, PlanningProblem, PlanResult
 from core.world.project import atomic_write, path_to_xml
-from core.drive.sensing import RangeSensor, SegmentWorld
+from core.drive.sensing import SegmentWorld
 
-from . import messages
+from . import build_rrt_ui, messages
+from .pose_editor import INVALID_STYLE, PoseEditor  # noqa: F401 (PoseEditor: part of this module's face)
 from .bridge import bridge_for
-from .rrt_plot import WorldPlot
 from .simulation_control import SimulationControl
 from .window_state import fit_to_screen, restore_state, save_state, settings_for
 
 REFRESH_HZ = 40  # GUI refreshes of the growing tree per second (at most)
-INVALID_STYLE = "QDoubleSpinBox { background: #ffd6d6; color: #a00000; }"
-
-
-class PoseEditor(QGroupBox):
-    """x [m], y [m], theta [deg] of one configuration, with a validity message."""
-
-    changed = Signal()
-
-    def __init__(self, title: str, parent: QWidget | None = None):
-        super().__init__(title, parent)
-        lay = QGridLayout(self)
-        lay.setContentsMargins(6, 4, 6, 4)
-        self.x = self._spin(-1e4, 1e4, 3, 0.1, " m")
-        self.y = self._spin(-1e4, 1e4, 3, 0.1, " m")
-        self.theta = self._spin(-360, 360, 1, 5, " °")
-        self.theta.setWrapping(True)
-        for col, (name, w) in enumerate((("x", self.x), ("y", self.y), ("θ", self.theta))):
-            lay.addWidget(QLabel(name), 0, 2 * col)
-            lay.addWidget(w, 0, 2 * col + 1)
-        self.message = messages.plain_label("")  # names the blocks
-        self.message.setWordWrap(True)
-        self.message.setStyleSheet("color: #b00000;")
-        self.message.setVisible(False)
-        lay.addWidget(self.message, 1, 0, 1, 6)
-        self.valid = True
-
-    def _spin(self, lo, hi, decimals, step, suffix) -> QDoubleSpinBox:
-        s = QDoubleSpinBox()
-        s.setRange(lo, hi)
-        s.setDecimals(decimals)
-        s.setSingleStep(step)
-        s.setSuffix(suffix)
-        s.setKeyboardTracking(False)
-        s.valueChanged.connect(lambda *_: self.changed.emit())
-        return s
-
-    def pose(self) -> Pose:
-        return Pose(self.x.value(), self.y.value(), math.radians(self.theta.value()))
-
-    def set_pose(self, pose: Pose) -> None:
-        for w in (self.x, self.y, self.theta):
-            w.blockSignals(True)
-        self.x.setValue(pose.x)
-        self.y.setValue(pose.y)
-        deg = math.degrees(pose.theta)
-        self.theta.setValue(((deg + 180.0) % 360.0) - 180.0 if abs(deg) > 360 else deg)
-        for w in (self.x, self.y, self.theta):
-            w.blockSignals(False)
-
-    def set_problem(self, message: str | None) -> None:
-        self.valid = message is None
-        style = "" if self.valid else INVALID_STYLE
-        for w in (self.x, self.y, self.theta):
-            w.setStyleSheet(style)
-        self.message.setText(message or "")
-        self.message.setVisible(not self.valid)
 
 
 class BuildRRTWindow(QMainWindow):
@@ -136,6 +59,10 @@ class BuildRRTWindow(QMainWindow):
     optimiseFinished = Signal(object)
     #: a status text (also shown in the status bar)
     message = Signal(str)
+    #: the plan the window draws changed: its tree's edges (an (n, 2, 2) array, or None) and
+    #: its raw path (or None) -- cleared when a Generate starts, the final tree when it ends
+    #: (found, no path, or failed); the studio's 3D layers show the same
+    planShown = Signal(object, object)
 
     def __init__(self, engine: MobileRobotEngine, sim_control=None, parent: QWidget | None = None):
         super().__init__(parent)
@@ -150,6 +77,7 @@ class BuildRRTWindow(QMainWindow):
 
         self._sim = None
         self._title_at = 0.0
+        self._scan_world: SegmentWorld | None = None   # the world as segments for the scan (made on use)
 
         self._build_ui()
         self._own_sim_control = sim_control is None
@@ -157,11 +85,11 @@ class BuildRRTWindow(QMainWindow):
         self.sim_control.frameChanged.connect(self._on_frame)
         self.sim_control.poseChanged.connect(self._on_pose)
         if self._own_sim_control:
-            self._sim_box.layout().addWidget(self.sim_control)
+            self.sim_box.layout().addWidget(self.sim_control)
         else:
             note = QLabel("Simulate plays on the main window's simulation control (3D view and here).")
             note.setStyleSheet("color: #555;")
-            self._sim_box.layout().addWidget(note)
+            self.sim_box.layout().addWidget(note)
 
         self._timer = QTimer(self)
         self._timer.setInterval(int(1000 / REFRESH_HZ))
@@ -185,164 +113,7 @@ class BuildRRTWindow(QMainWindow):
 
     # ================================================================== UI
     def _build_ui(self) -> None:
-        central = QWidget()
-        self.setCentralWidget(central)
-        root = QHBoxLayout(central)
-        root.setContentsMargins(6, 6, 6, 6)
-        splitter = QSplitter(Qt.Orientation.Horizontal)
-        splitter.setObjectName("columns")
-        root.addWidget(splitter)
-
-        # ---- left: configurations, parameters, buttons
-        left = QWidget()
-        lv = QVBoxLayout(left)
-        lv.setContentsMargins(0, 0, 0, 0)
-        self.start_editor = PoseEditor("Start configuration")
-        self.goal_editor = PoseEditor("Goal configuration")
-        self.start_editor.changed.connect(self._validate_endpoints)
-        self.goal_editor.changed.connect(self._validate_endpoints)
-        lv.addWidget(self.start_editor)
-        lv.addWidget(self.goal_editor)
-
-        params = QGroupBox("Parameters")
-        form = QFormLayout(params)
-        self.planner_combo = QComboBox()
-        self.planner_combo.addItems(list(self.planners))
-        if DEFAULT_PLANNER in self.planners:
-            self.planner_combo.setCurrentText(DEFAULT_PLANNER)
-        self.step_spin = QDoubleSpinBox()
-        self.step_spin.setRange(0.0, 100.0)  # 0: auto, the core's default step for the world
-        self.step_spin.setSpecialValueText("auto (a fifth of the world)")
-        self.step_spin.setDecimals(3)
-        self.step_spin.setSingleStep(0.05)
-        self.step_spin.setSuffix(" m")
-        self.step_spin.setValue(PlanningProblem.step or 0.0)
-        self.bias_spin = QDoubleSpinBox()
-        self.bias_spin.setRange(0.0, 1.0)
-        self.bias_spin.setDecimals(2)
-        self.bias_spin.setSingleStep(0.05)
-        self.bias_spin.setValue(PlanningProblem.goal_bias)
-        self.iter_spin = QSpinBox()
-        self.iter_spin.setRange(1, 10_000_000)
-        self.iter_spin.setSingleStep(1000)
-        self.iter_spin.setValue(PlanningProblem.max_iterations or 10_000_000)
-        self.time_spin = QDoubleSpinBox()
-        self.time_spin.setRange(0.1, 3600.0)
-        self.time_spin.setDecimals(1)
-        self.time_spin.setSuffix(" s")
-        self.time_spin.setValue(PlanningProblem.timeout)
-        self.seed_spin = QSpinBox()
-        self.seed_spin.setRange(0, 2_147_483_647)
-        self.seed_spin.setValue(1)
-        self.emax_spin = QSpinBox()
-        self.emax_spin.setRange(1, 1_000_000)
-        self.emax_spin.setValue(30)
-        form.addRow("Planner", self.planner_combo)
-        form.addRow("Step Δq", self.step_spin)
-        form.addRow("Goal bias", self.bias_spin)
-        form.addRow("Max iterations", self.iter_spin)
-        form.addRow("Time limit", self.time_spin)
-        form.addRow("Seed", self.seed_spin)
-        form.addRow("RRPC E_max", self.emax_spin)
-        lv.addWidget(params)
-
-        buttons = QGridLayout()
-        self.generate_button = QPushButton("Generate")
-        self.abort_button = QPushButton("Abort")
-        self.optimise_button = QPushButton("Optimise")
-        self.save_button = QPushButton("Save path")
-        self.export_button = QPushButton("Export path.xml…")
-        self.simulate_button = QPushButton("Simulate")
-        self.generate_button.setToolTip("Grow the tree from the start until the goal is reached")
-        self.abort_button.setToolTip("Stop the running planner or optimiser")
-        self.optimise_button.setToolTip("Shorten the path with RRPC (random removal of configurations)")
-        self.save_button.setToolTip("Store the path in the project (and save the project file)")
-        self.export_button.setToolTip("Write the path alone to a path.xml file")
-        self.simulate_button.setToolTip("Move the robot along the path")
-        for i, b in enumerate((self.generate_button, self.abort_button, self.optimise_button,
-                               self.save_button, self.export_button, self.simulate_button)):
-            buttons.addWidget(b, i // 2, i % 2)
-        for button, keys in ((self.generate_button, "Ctrl+Return"), (self.abort_button, "Escape"),
-                             (self.optimise_button, "Ctrl+R"), (self.save_button, "Ctrl+S"),
-                             (self.export_button, "Ctrl+E"), (self.simulate_button, "Ctrl+M")):
-            shortcut = QShortcut(QKeySequence(keys), self)
-            shortcut.activated.connect(lambda b=button: b.click() if b.isEnabled() else None)
-            button.setToolTip(f"{button.toolTip()} ({QKeySequence(keys).toString(QKeySequence.SequenceFormat.NativeText)})")
-        self.generate_button.clicked.connect(self.generate)
-        self.abort_button.clicked.connect(self.abort)
-        self.optimise_button.clicked.connect(self.optimise)
-        self.save_button.clicked.connect(self.save_path)
-        self.export_button.clicked.connect(self.export_path_dialog)
-        self.simulate_button.clicked.connect(self.simulate)
-        lv.addLayout(buttons)
-
-        self.status_label = messages.plain_label("")  # file names, error texts
-        self.status_label.setWordWrap(True)
-        self.status_label.setAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
-        # a word-wrapped label in a box layout gets the height of ONE line (Qt does not ask a
-        # wrapped label's heightForWidth there): room for three lines keeps the RRPC and the
-        # "no path" messages readable and the table below from jumping on every message
-        self.status_label.setMinimumHeight(3 * self.status_label.fontMetrics().lineSpacing() + 4)
-        self.status_label.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Minimum)
-        lv.addWidget(self.status_label)
-        # the numeric table of the path (thesis figure 26, item 4)
-        row = QHBoxLayout()
-        row.addWidget(QLabel("Path"))
-        self.path_choice = QComboBox()
-        self.path_choice.addItems(["Raw (RRT)", "Optimised (RRPC)"])
-        self.path_choice.setToolTip("Which path the table, Save, Export and Simulate use")
-        self.path_choice.currentIndexChanged.connect(self._on_path_choice)
-        row.addWidget(self.path_choice, 1)
-        lv.addLayout(row)
-        self.table = QTableWidget(0, 4)
-        self.table.setHorizontalHeaderLabels(["#", "x [m]", "y [m]", "θ [°]"])
-        self.table.verticalHeader().setVisible(False)
-        self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
-        self.table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
-        self.table.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
-        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
-        self.table.itemSelectionChanged.connect(self._on_row_selected)
-        lv.addWidget(self.table, 1)
-        left.setMinimumWidth(320)
-        left.setMaximumWidth(400)
-        splitter.addWidget(left)
-
-        # ---- middle: the two pictures and the simulation control
-        middle = QWidget()
-        mv = QVBoxLayout(middle)
-        mv.setContentsMargins(0, 0, 0, 0)
-        plots = QSplitter(Qt.Orientation.Horizontal)
-        plots.setObjectName("plots")
-        self.tree_plot = WorldPlot("RRT", show_tree=True)
-        self.opt_plot = WorldPlot("Optimised path", show_tree=False)
-        plots.addWidget(self.tree_plot)
-        plots.addWidget(self.opt_plot)
-        mv.addWidget(plots, 1)
-        self.plots = (self.tree_plot, self.opt_plot)
-        #: the simulated range sensor at the shown configuration (core.drive.sensing's defaults), cast
-        #: against the real world: blocks the planner does not know (known="false") show up too
-        self.sensor = RangeSensor(noise_sd=0.0)
-        self._scan_world: SegmentWorld | None = None
-        self.scan_box = QCheckBox("Sensor scan at the shown configuration")
-        self.scan_box.setToolTip("What the simulated range sensor (360°, 8 m) sees from the robot's "
-                                 "configuration: pick a row of the table or simulate")
-        self.scan_box.toggled.connect(self._update_scan)
-        for p in self.plots:  # drag a marker to place it, its arrow to turn it
-            p.poseDragged.connect(self._on_pose_dragged)
-        self._sim_box = QWidget()
-        sl = QHBoxLayout(self._sim_box)
-        sl.setContentsMargins(0, 0, 0, 0)
-        mv.addWidget(self._sim_box)
-        mv.addWidget(self.scan_box)
-        splitter.addWidget(middle)
-
-        splitter.setStretchFactor(1, 1)
-        splitter.setSizes([340, 1020])
-        # Create the status bar now: QMainWindow makes it on the first statusBar() call, and if
-        # that is the first message (the Generate click) the status bar appearing shrinks both
-        # plots, which re-lays them out and re-renders their axes and grids in one ~30 ms frame.
-        status_bar = self.statusBar()
-        self.message.connect(status_bar.showMessage)
+        build_rrt_ui.build_ui(self)
 
     # ================================================================== model
     def _load_from_engine(self) -> None:
@@ -551,6 +322,7 @@ class BuildRRTWindow(QMainWindow):
     def _plan_done(self, result: PlanResult | None) -> None:
         if result is None:  # failed: the controller said why
             self._update_buttons()
+            self.planShown.emit(self.tree_edges(), None)   # the tree as far as it grew
             self.planFinished.emit(None)
             return
         if result.edges is not None and len(result.edges) != self.tree_plot.edge_count():
@@ -581,6 +353,10 @@ class BuildRRTWindow(QMainWindow):
             self.tree_plot.setTitle(f"RRT ({result.planner}): {n_edges} edges, {found}", color="#222", size="10pt")
         self._fill_table()
         self._update_buttons()
+        if result is None:
+            self.planShown.emit(None, None)
+        else:
+            self.planShown.emit(self.tree_edges(), result.path if result.found else None)
 
     # ================================================================== optimise
     def optimise(self) -> bool:

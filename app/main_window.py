@@ -523,8 +523,8 @@ class MainWindow(QMainWindow):
         if hasattr(w, "livePose"):  # ... and live, while its script runs
             w.liveStarted.connect(self._live_started)
             w.livePose.connect(self.view.add_live_pose)
-        if key == "build_rrt" and hasattr(w, "planFinished"):  # the tree and raw path, for the layers
-            w.planFinished.connect(lambda result, w=w: self._show_plan(w, result))
+        if key == "build_rrt" and hasattr(w, "planShown"):  # its tree and raw path, for the layers
+            w.planShown.connect(self.view.set_plan)
         w.destroyed.connect(lambda *_, k=key: self.windows.pop(k, None))
         self.windows[key] = w
         w.show()
@@ -570,11 +570,6 @@ class MainWindow(QMainWindow):
         self.sim_control.pause()  # the robot is the drives' now, not the playback's
         self.view.clear_live()
         self.view.set_odometry_path(None)
-
-    def _show_plan(self, rrt, result) -> None:
-        if result is None:
-            return
-        self.view.set_plan(rrt.tree_edges(), result.path if result.found else None)
 
     @Slot()
     def show_project_info(self):

@@ -247,3 +247,61 @@ def test_one_command_on_the_simulated_robot_opens_its_bus(qtbot, engine, monkeyp
         assert sum("Open virtual:robot" in line for line in w.log_lines) == n_open
     finally:
         w.shutdown()
+
+
+# ---------------------------------------------------------------- issue 21: the 3D layers follow every Generate
+def _layers_show(view, rrt):
+    """The 3D view's tree and raw-path layers hold exactly the plan Build RRT draws."""
+    import numpy as np
+
+    edges = rrt.tree_edges()
+    if len(edges):
+        assert view.tree_item is not None
+        drawn = np.asarray(view.tree_item.pos)[:, :2].reshape(-1, 2, 2)
+        assert drawn.shape == edges.shape and np.allclose(drawn, edges)
+    else:
+        assert view.tree_item is None
+    raw = rrt.raw_path if rrt.plan_result is not None and rrt.plan_result.found else None
+    if raw is None:
+        assert view.raw_path_item is None
+    else:
+        assert view.raw_path_item is not None
+        assert np.allclose(np.asarray(view.raw_path_item.pos)[:, :2], raw.as_array()[:, :2])
+
+
+def test_every_generate_replaces_the_plan_in_the_3d_layers(qtbot, engine, settings):
+    from app.main_window import MainWindow
+
+    main = MainWindow(engine, settings, auto_rotate=False)
+    qtbot.addWidget(main)
+    main.show()
+    rrt = main.open_tool("build_rrt")
+    qtbot.addWidget(rrt)
+    view = main.view
+    try:
+        for name in ("tree", "raw_path"):
+            main.display_panel.boxes[name].setChecked(True)
+        counts = []
+        for seed in (7, 11, 3):      # three plans of different sizes, one after the other
+            rrt.seed_spin.setValue(seed)
+            rrt.iter_spin.setValue(20_000)
+            rrt.generate_button.click()
+            # a new tree grows: the layers no longer show the last plan
+            assert view.tree_item is None and view.raw_path_item is None
+            with qtbot.waitSignal(rrt.planFinished, timeout=T) as done:
+                pass
+            assert done.args[0] is not None and done.args[0].found
+            _layers_show(view, rrt)
+            counts.append(len(rrt.tree_edges()))
+        assert len(set(counts)) == 3, f"the seeds should grow trees of different sizes: {counts}"
+        # a run that finds no path (the goal enclosed, iteration-bounded): its whole tree, no raw path
+        _enclose_goal(engine)
+        rrt.iter_spin.setValue(3_000)
+        rrt.time_spin.setValue(3600)
+        with qtbot.waitSignal(rrt.planFinished, timeout=T) as done:
+            rrt.generate_button.click()
+        assert done.args[0] is not None and not done.args[0].found
+        assert len(rrt.tree_edges()) > max(counts)
+        _layers_show(view, rrt)
+    finally:
+        assert rrt.shutdown(timeout=60.0)
