@@ -15,17 +15,17 @@ import math
 import os
 from pathlib import Path as FsPath
 
-from PySide6.QtCore import QSettings, QSize, Qt, QTimer, Slot
-from PySide6.QtGui import QAction, QCloseEvent, QDragEnterEvent, QDropEvent, QIcon, QKeySequence
-from PySide6.QtWidgets import (QDockWidget, QFileDialog, QLabel, QMainWindow, QMenu,
-                               QMessageBox, QStyle, QToolBar, QWidget)
+from PySide6.QtCore import QSettings, Qt, QTimer, Slot
+from PySide6.QtGui import QCloseEvent, QDragEnterEvent, QDropEvent, QIcon
+from PySide6.QtWidgets import QDockWidget, QFileDialog, QMainWindow, QMessageBox, QWidget
 
 from core.session.engine import MobileRobotEngine
 from core.world.model import Pose
 from core.world.project import ProjectError
 from core.drive.simulation import Simulation
 
-from . import messages
+from . import main_actions, messages
+from .main_actions import ICON_DIR
 from .bridge import bridge_for
 from .simulation_control import SimulationControl
 from .view3d import View3D
@@ -33,7 +33,6 @@ from .window_state import APPLICATION, ORGANIZATION, default_settings, fit_to_sc
 
 MAX_RECENT = 8
 MAX_ERROR_LINES = 25
-ICON_DIR = FsPath(__file__).resolve().parent.parent / "resources" / "icons"
 
 #: the windows the main window opens lazily: key -> (module, class, title)
 TOOLS = {
@@ -82,10 +81,10 @@ class MainWindow(QMainWindow):
         self.display_dock.setWidget(self.display_panel)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, self.display_dock)
 
-        self._make_actions()
-        self._make_menus()
-        self._make_toolbar()
-        self._make_status_bar()
+        main_actions.make_actions(self)
+        main_actions.make_menus(self)
+        main_actions.make_toolbar(self)
+        main_actions.make_status_bar(self)
         self.view.autoRotateChanged.connect(self._sync_auto_rotate)
         self._sync_auto_rotate(self.view.auto_rotate())
         self.auto_rotate_on_open = auto_rotate
@@ -99,158 +98,6 @@ class MainWindow(QMainWindow):
         self._update_title()
 
     # ------------------------------------------------------------------ building the window
-    def _icon(self, name: str, fallback: QStyle.StandardPixmap | None = None) -> QIcon:
-        f = ICON_DIR / f"{name}.svg"
-        if f.is_file():
-            return QIcon(str(f))
-        return self.style().standardIcon(fallback) if fallback is not None else QIcon()
-
-    def _action(self, text: str, slot, shortcut=None, icon: str | None = None, tip: str = "",
-                checkable: bool = False, fallback=None) -> QAction:
-        a = QAction(text, self)
-        if icon:
-            a.setIcon(self._icon(icon, fallback))
-        if shortcut is not None:
-            a.setShortcut(QKeySequence(shortcut))
-        a.setStatusTip(tip or text.replace("&", ""))
-        a.setToolTip((tip or text.replace("&", "")) + (f" ({a.shortcut().toString()})" if shortcut else ""))
-        a.setCheckable(checkable)
-        (a.toggled if checkable else a.triggered).connect(slot)
-        self.addAction(a)
-        return a
-
-    def _make_actions(self) -> None:
-        SP = QStyle.StandardPixmap
-        K = QKeySequence.StandardKey
-        self.act_new = self._action("&New project", self.new_project, K.New, tip="Start a new project")
-        self.act_open = self._action("&Open project...", self.open_dialog, K.Open, "open", "Open a project (.mrp)")
-        self.act_open_folder = self._action("Open &unpacked project folder...", self.open_folder_dialog,
-                                            "Ctrl+Shift+O", tip="Open a project stored as a folder")
-        self.act_save = self._action("&Save", self.save, K.Save, "save", "Save the project")
-        self.act_save_as = self._action("Save &as...", self.save_as, K.SaveAs, tip="Save the project to a new file")
-        self.act_project_info = self._action("Project &information...", self.show_project_info, "Ctrl+I", "info",
-                                             "The entities of the open project")
-        self.act_quit = self._action("&Quit", self.close, K.Quit, tip="Quit the studio")
-
-        self.act_refresh = self._action("&Refresh scene", self.refresh_scene, K.Refresh, "refresh",
-                                        "Rebuild the 3D scene from the project", fallback=SP.SP_BrowserReload)
-        self.act_wireframe = self._action("&Wireframe", self.view.set_wireframe, "Ctrl+Shift+W", "wireframe",
-                                          "Show the scene as a wireframe", checkable=True)
-        self.act_auto_rotate = self._action("&Auto-rotation", self.view.set_auto_rotate, "Ctrl+R", "rotate",
-                                            "Rotate the camera around the world; off: manual camera "
-                                            "(drag to orbit, middle-drag to pan, wheel to zoom)", checkable=True)
-        self.act_zoom_in = self._action("Zoom &in", self.view.zoom_in, K.ZoomIn, "zoom-in", "Zoom in")
-        self.act_zoom_out = self._action("Zoom &out", self.view.zoom_out, K.ZoomOut, "zoom-out", "Zoom out")
-        self.act_reset_camera = self._action("Reset &camera", self.view.reset_camera, "Ctrl+0",
-                                             tip="Look at the whole world")
-        self.act_hardware = self._action("&Hardware information...", self.show_hardware_info, "Ctrl+Shift+H",
-                                         "hardware", "OpenGL and library versions")
-
-        self.act_build_rrt = self._action("&Build RRT...", lambda: self.open_tool("build_rrt"), "Ctrl+B",
-                                          "build-rrt", "Plan the robot's path (RRT, RRPC)")
-        self.act_world_editor = self._action("&World editor...", lambda: self.open_tool("world_editor"), "Ctrl+E",
-                                             "world-editor", "Edit the wall and the blocks")
-        self.act_command_editor = self._action("&Command editor...", lambda: self.open_tool("command_editor"),
-                                               "Ctrl+K", "command-editor", "Edit and run CANopen command scripts")
-        self.act_benchmark = self._action("Bench&mark...", lambda: self.open_tool("benchmark"), None,
-                                          tip="Seeds x planners on this project, as mrs bench runs them")
-        self.act_set_start = self._action("Set &start by mouse", lambda on: self.set_pose_tool("start" if on else None),
-                                          "Ctrl+Alt+S", tip="Press on the floor at the start, drag for its heading",
-                                          checkable=True)
-        self.act_set_goal = self._action("Set &goal by mouse", lambda on: self.set_pose_tool("goal" if on else None),
-                                         "Ctrl+Alt+G", tip="Press on the floor at the goal, drag for its heading",
-                                         checkable=True)
-        self.view.gl.poseSet.connect(self._pose_set)
-        self.view.gl.posePreview.connect(self._pose_preview)
-        self.act_sim_control = self.sim_dock.toggleViewAction()
-        self.act_sim_control.setText("&SimulationControl")
-        self.act_sim_control.setIcon(self._icon("simulation"))
-        self.act_sim_control.setShortcut(QKeySequence("F9"))
-        self.act_sim_control.setToolTip("Show or hide the SimulationControl panel (F9)")
-        self.addAction(self.act_sim_control)
-
-        sc = self.sim_control
-        # the SimulationControl's own actions (one shortcut per step, named in its tool tips);
-        # added here too, so that they work while the dock is hidden
-        acts = sc.actions_by_name
-        self.act_run, self.act_pause, self.act_stop = acts["run"], acts["pause"], acts["stop"]
-        self.act_first, self.act_previous = acts["first"], acts["previous"]
-        self.act_next, self.act_last = acts["next"], acts["last"]
-        for a in acts.values():
-            self.addAction(a)
-        self.act_about = self._action("&About", self.show_about)
-
-    def _make_menus(self) -> None:
-        mb = self.menuBar()
-        m = mb.addMenu("&Project")
-        m.addActions([self.act_new, self.act_open, self.act_open_folder])
-        self.recent_menu = QMenu("Open &recent", self)
-        self.recent_menu.aboutToShow.connect(self._fill_recent_menu)
-        m.addMenu(self.recent_menu)
-        m.addSeparator()
-        m.addActions([self.act_save, self.act_save_as])
-        m.addSeparator()
-        m.addAction(self.act_project_info)
-        m.addSeparator()
-        m.addAction(self.act_quit)
-        v = mb.addMenu("&View")
-        v.addActions([self.act_refresh, self.act_wireframe, self.act_auto_rotate])
-        v.addSeparator()
-        v.addActions([self.act_zoom_in, self.act_zoom_out, self.act_reset_camera])
-        v.addSeparator()
-        self.act_display = self.display_dock.toggleViewAction()
-        self.act_display.setText("&Display panel")
-        self.act_display.setShortcut(QKeySequence("F10"))
-        v.addActions([self.act_sim_control, self.act_display, self.act_hardware])
-        v.addSeparator()
-        self.act_top_view = self._action("&Top view", self.view.top_view, "Ctrl+T", tip="Look straight down on the world")
-        v.addAction(self.act_top_view)
-        v.addSeparator()
-        v.addActions([self.act_set_start, self.act_set_goal])
-        t = mb.addMenu("&Tools")
-        t.addActions([self.act_build_rrt, self.act_world_editor, self.act_command_editor])
-        t.addSeparator()
-        t.addAction(self.act_benchmark)
-        s = mb.addMenu("&Simulation")
-        s.addActions([self.act_run, self.act_pause, self.act_stop])
-        s.addSeparator()
-        s.addActions([self.act_first, self.act_previous, self.act_next, self.act_last])
-        s.addSeparator()
-        s.addAction(self._action("&Drive with sensing...", lambda: self.open_tool("drive_sensing"),
-                                 tip="Drive on simulated CANopen drives, sense unknown blocks, re-plan"))
-        h = mb.addMenu("&Help")
-        h.addAction(self.act_about)
-        self._fill_recent_menu()
-
-    def _make_toolbar(self) -> None:
-        tb = QToolBar("Main toolbar", self)
-        tb.setObjectName("MainToolbar")
-        tb.setIconSize(QSize(24, 24))
-        tb.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextUnderIcon)
-        # the order of the thesis's figure 25
-        short = {self.act_open: "Open", self.act_refresh: "Refresh", self.act_project_info: "Project info",
-                 self.act_auto_rotate: "Auto-rotate", self.act_build_rrt: "Build RRT", self.act_world_editor: "World editor",
-                 self.act_command_editor: "Commands", self.act_sim_control: "Simulation", self.act_hardware: "Hardware"}
-        for a, text in short.items():
-            a.setIconText(text)
-        for a in (self.act_open, self.act_save, None, self.act_refresh, self.act_project_info, self.act_wireframe,
-                  self.act_auto_rotate, None, self.act_build_rrt, self.act_world_editor, self.act_command_editor,
-                  self.act_sim_control, None, self.act_zoom_in, self.act_zoom_out, None, self.act_hardware):
-            if a is None:
-                tb.addSeparator()
-            else:
-                tb.addAction(a)
-        self.toolbar = tb
-        self.addToolBar(Qt.ToolBarArea.TopToolBarArea, tb)
-
-    def _make_status_bar(self) -> None:
-        sb = self.statusBar()
-        self.location_label = messages.plain_label("", self)  # a file name
-        self.renderer_label = messages.plain_label("", self)
-        sb.addPermanentWidget(self.location_label)
-        sb.addPermanentWidget(self.renderer_label)
-        sb.showMessage("Ready", 3000)
-
     # ------------------------------------------------------------------ settings
     def _restore_settings(self) -> None:
         restore_state(self, "window", self.settings)
@@ -279,7 +126,7 @@ class MainWindow(QMainWindow):
         if any(os.path.abspath(f) == loc for f in files):
             self.settings.setValue("recent/files", [f for f in files if os.path.abspath(f) != loc])
 
-    def _fill_recent_menu(self) -> None:
+    def fill_recent_menu(self) -> None:
         self.recent_menu.clear()
         files = self.recent_files()
         for i, f in enumerate(files):
@@ -295,7 +142,7 @@ class MainWindow(QMainWindow):
 
     def _clear_recent(self) -> None:
         self.settings.setValue("recent/files", [])
-        self._fill_recent_menu()
+        self.fill_recent_menu()
 
     # ------------------------------------------------------------------ dialogs (replaceable in tests)
     def show_error(self, title: str, message: str) -> None:

@@ -227,7 +227,7 @@ def test_recent_menu_and_settings(qtbot, window, tmp_path):
     for s in SAMPLES:
         w.open_project(s)
     assert w.recent_files()[:len(SAMPLES)] == [os.path.abspath(s) for s in reversed(SAMPLES)]
-    w._fill_recent_menu()
+    w.fill_recent_menu()
     acts = [a for a in w.recent_menu.actions() if a.data()]
     assert [a.data() for a in acts] == w.recent_files()
     want = acts[-1].data()
