@@ -9,8 +9,6 @@ moving unless ``--leave-drives-running`` is given (``canopen.script_runner``).
 from __future__ import annotations
 
 import sys
-import threading
-import uuid
 
 from core.world.text import clean
 
@@ -67,24 +65,12 @@ def _missing(parser) -> int:
 
 
 def _read_text(name: str) -> str | None:
-    from canopen.script import MAX_SCRIPT_CHARS
+    from core.session.script_session import ScriptFileError, read_script
 
-    limit = 4 * MAX_SCRIPT_CHARS          # UTF-8: at most 4 bytes a character
     try:
-        with open(name, "rb") as f:
-            data = f.read(limit + 1)      # never more than the compiler would look at
-        if len(data) > limit:
-            print(_at(name, None, f"the script is larger than {limit // (1024 * 1024)} MiB; "
-                                  f"split it into smaller scripts"), file=sys.stderr)
-            return None
-    except OSError as e:
-        print(_at(name, None, f"cannot read: {e.strerror or e}"), file=sys.stderr)
-        return None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = data[:e.start].count(b"\n") + 1
-        print(_at(name, line, "not UTF-8 text"), file=sys.stderr)
+        return read_script(name)
+    except ScriptFileError as e:
+        print(_at(name, e.line, f"cannot read: {e.message}" if e.unreadable else e.message), file=sys.stderr)
         return None
 
 
@@ -130,11 +116,10 @@ def parse_nodes(text: str) -> list[int]:
 
 
 def run_run(args) -> int:
-    from canopen.script import ScriptError
     from canopen.script_runner import quick_stop_message
     from canopen.trace import TraceRecorder
-    from canopen.server import CanOpenServer
     from canopen.errors import CanOpenError
+    from core.session.script_session import ScriptSession
 
     nodes = None
     if args.simulate_drives is not None:
@@ -157,12 +142,15 @@ def run_run(args) -> int:
     if args.drive_speed is not None and (nodes is None or not 0 < args.drive_speed <= 10):
         print("mrs: --drive-speed needs --simulate-drives and a factor more than 0 and at most 10", file=sys.stderr)
         return 2
-    parser, errors = _compile(args.file)
-    if parser is None or errors:
+    compiled, errors = _compile(args.file)
+    if compiled is None or errors:
         return 2
-    server = CanOpenServer()
-    parser.server = server
-    robot = None
+
+    def on_event(kind, ev):
+        if kind == "step" and not args.quiet and ev.kind == "ok":
+            print(_at(args.file, ev.line, f"{ev.text}  ->  {ev.message}"), flush=True)
+
+    session = ScriptSession(on_event=on_event, channel_prefix="mrs-sim")
     recorder = None
     try:
         if args.log:
@@ -171,34 +159,24 @@ def run_run(args) -> int:
             except CanOpenError as e:
                 print(f"mrs: {clean(e)}", file=sys.stderr)
                 return 2
-            server.add_listener(recorder)
-        if nodes is not None:
-            from canopen.devices import SimulatedRobot
+            session.open_server().add_listener(recorder)
+        parser = session.parser(simulated_nodes=nodes, redirect_open=bus, stop_drives=not args.leave_drives_running,
+                                drive_speed=args.drive_speed or 1.0)
+        parser.set_compiled(compiled.source, compiled.commands)
 
-            channel = f"mrs-sim-{uuid.uuid4().hex[:8]}"
-            robot = SimulatedRobot(nodes, interface="virtual", channel=channel,
-                                   speed=args.drive_speed or 1.0).start()
-            parser.redirect_open = ("virtual", channel)
-        elif bus is not None:
-            parser.redirect_open = bus
+        def interrupted():
+            print("mrs: interrupted: cancelling the run and stopping the drives (Ctrl+C again quits at once)",
+                  file=sys.stderr, flush=True)
 
-        def progress(ev):
-            if args.quiet:
-                return
-            if ev.kind == "ok":
-                print(_at(args.file, ev.line, f"{ev.text}  ->  {ev.message}"), flush=True)
-
-        parser.stop_drives = not args.leave_drives_running
-        outcome = _execute_interruptibly(parser, progress)
-        if isinstance(outcome, ScriptError):
+        outcome = session.run(parser, on_interrupt=interrupted)
+        stop = quick_stop_message(outcome.stopped, outcome.stop_failures)
+        if outcome.status == "failed":
             print(_at(args.file, outcome.line, outcome.message), file=sys.stderr)
-            stop = quick_stop_message(outcome.stopped, outcome.stop_failures)
             if stop:
                 print(_at(args.file, outcome.line, stop), file=sys.stderr)
             return 1
-        run = outcome
-        if run.cancelled:
-            stop = quick_stop_message(run.stopped, run.stop_failures)
+        run = outcome.run
+        if outcome.status == "cancelled":
             print(_at(args.file, None, f"interrupted after {len(run.results)} steps" + (f"; {stop}" if stop else "")),
                   file=sys.stderr)
             return 130
@@ -206,75 +184,13 @@ def run_run(args) -> int:
             print(_at(args.file, None, f"{len(run.results)} steps ok in {run.elapsed:.2f} s"
                       + (f"; {recorder.count} frames recorded to {args.log}" if recorder else "")))
         return 0
+    except KeyboardInterrupt:  # a second Ctrl+C: quit at once
+        session.close(wait=0)
+        raise
     finally:
-        server.close()
-        if robot is not None:
-            robot.stop()
+        session.close()
         if recorder is not None:
             recorder.close()
-
-
-def _execute_interruptibly(parser, progress):
-    """``parser.execute`` in a worker thread; Ctrl+C (KeyboardInterrupt in the main thread)
-    cancels it, and the runner then quick-stops the drives (a second Ctrl+C quits at once).
-    Returns the ScriptRun, or the ScriptError of a failing step."""
-    from canopen.script import ScriptError
-
-    cancel, done, out = threading.Event(), threading.Event(), {}
-
-    def work():
-        try:
-            out["run"] = parser.execute(progress=progress, cancel=cancel)
-        except ScriptError as e:
-            out["run"] = e
-        except BaseException as e:  # pragma: no cover - execute turns every step failure into ScriptError
-            out["run"] = ScriptError(0, f"{type(e).__name__}: {e}")
-        finally:
-            done.set()
-
-    # Ctrl+C must stop a robot whatever the parent did: a process started in the background of a
-    # non-interactive shell inherits SIGINT *ignored*, and Python then installs no KeyboardInterrupt
-    # handler (the run went on after Ctrl+C); SIGTERM (kill, a service manager) stops it the same way
-    restore = _interrupt_on_signals()
-    # an Event, not Thread.join: a join interrupted by KeyboardInterrupt may return early the next time
-    threading.Thread(target=work, name="mrs-script-run", daemon=True).start()
-    try:
-        done.wait()
-    except KeyboardInterrupt:
-        print("mrs: interrupted: cancelling the run and stopping the drives (Ctrl+C again quits at once)",
-              file=sys.stderr, flush=True)
-        cancel.set()
-        done.wait()
-    finally:
-        restore()
-    return out["run"]
-
-
-def _interrupt_on_signals():
-    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread (whatever handler was
-    inherited); returns the function that puts the earlier handlers back."""
-    import signal
-
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
-
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt
-
-    old = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            old[sig] = signal.signal(sig, interrupt)
-        except (ValueError, OSError):  # pragma: no cover - not the main thread / no such signal
-            pass
-
-    def restore():
-        for sig, handler in old.items():
-            try:
-                signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
-            except (ValueError, OSError):  # pragma: no cover
-                pass
-    return restore
 
 
 def _path_for(project, args):

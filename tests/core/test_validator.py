@@ -186,14 +186,15 @@ def test_mrs_check_takes_the_validators_verdict(tmp_path, monkeypatch, capsys):
 
 
 def test_the_world_editor_uses_the_validator(monkeypatch):
-    pytest.importorskip("PySide6")
-    from app.world_editor.window import WorldEditor
+    """The World editor's path-invalidation rule (Qt-free, core.session.editor_document; the
+    window's Apply is tested in tests/app/test_world_editor.py)."""
+    from core.session.editor_document import drop_invalid_path
 
     project, free_path = _room_path()
     project.path = free_path
-    assert WorldEditor._drop_invalid_path(project) is False and project.path is free_path
+    assert drop_invalid_path(project) is False and project.path is free_path
     Phantom(monkeypatch, _phantom_on(free_path))
-    assert WorldEditor._drop_invalid_path(project) is True and project.path is None
+    assert drop_invalid_path(project) is True and project.path is None
 
 
 def test_no_module_checks_validity_on_its_own():
