@@ -66,21 +66,27 @@ def run_ompl(ompl, project, seed, timeout, validator):
         row["length"] = path_length(arr)
         simp, st = ompl.simplify_max(project, arr)
         row.update({"simp_length": path_length(simp), "simp_time": st, "simp_valid": validator.path_valid(simp)})
+    # the whole job: solve + simplifyMax (a failure counts with the time limit)
+    row["total"] = row["time"] + row.get("simp_time", 0.0)
     return row
 
 
-def run_ours(project, seed, timeout, validator, planner=None, kw=None, options=None):
+def run_ours(project, seed, timeout, validator, planner=None, kw=None, options=None, stages=False):
     pr = PlanningProblem.from_project(project, seed=seed, timeout=timeout, **(kw or {}), options=dict(options or {}))
     t0 = time.perf_counter()
     r = plan(pr, planner or DEFAULT_PLANNER)
     dt = time.perf_counter() - t0  # set-up included
-    row = {"found": r.found, "time": dt if r.found else timeout, "iterations": r.iterations}
+    row = {"found": r.found, "time": dt if r.found else timeout, "iterations": r.iterations,
+           "total": dt if r.found else timeout}
     if r.found:
         row["valid"] = validator.path_valid(r.path)
         row["length"] = r.path.length()
         row["raw"] = len(r.path)
-        o = optimise(pr, r.path, seed=seed)
-        if not project.robot.kinematics.is_differential:
+        # as mrs plan runs it: the optimisation ends by the same deadline as the whole command
+        o = optimise(pr, r.path, seed=seed, deadline=t0 + timeout)
+        row["total"] = dt + o.time
+        row["cut_by_deadline"] = bool(getattr(o, "cut_by_deadline", False))
+        if stages and not project.robot.kinematics.is_differential:
             # the RRPC stage alone (deterministic for the seed): SHORTEN's cost is the difference
             row["shorten_time"] = max(0.0, o.time - optimise(pr, r.path, seed=seed, shorten=False).time)
         row.update({"opt_length": o.length, "opt_count": o.count, "opt_time": o.time,
@@ -94,6 +100,13 @@ def summarise(rows):
     times = [r["time"] for r in rows]
     out = {"runs": len(rows), "success": len(ok), "median_s": statistics.median(times) if times else float("nan"),
            "p90_s": pct(times, 90), "invalid": sum(not r["valid"] for r in ok)}
+    totals = [r["total"] for r in rows if "total" in r]
+    if totals:
+        out["total_median_s"], out["total_p90_s"] = statistics.median(totals), pct(totals, 90)
+    final = [(r["opt_length"] if "opt_length" in r else r.get("simp_length")) for r in ok]
+    q = [f / r["bound"] for f, r in zip(final, ok) if f is not None and r.get("bound")]
+    if q:  # the final path's length over the bound: median, p90, worst
+        out["final_over_bound"] = {"median": statistics.median(q), "p90": pct(q, 90), "max": max(q)}
     for key in ("length", "opt_length", "rrpc_length", "simp_length", "opt_time", "simp_time", "shorten_time"):
         vals = [r[key] for r in ok if key in r]
         if vals:
@@ -128,6 +141,7 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=10.0, help="per run (a failure counts with it)")
     ap.add_argument("--families", nargs="*", help=f"default: all of {', '.join(FAMILIES)}")
     ap.add_argument("--variants", action="store_true", help="also our other settings (slower)")
+    ap.add_argument("--stages", action="store_true", help="also time SHORTEN alone (RRPC run twice)")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     seeds = list(range(5 if args.quick else args.seeds))
@@ -149,7 +163,7 @@ def main(argv=None) -> int:
             project = make(fam, seed)
             diff = project.robot.kinematics.is_differential
             validator = MotionValidator(project.world, project.robot)
-            jobs = [("ours", lambda: run_ours(project, seed, args.timeout, validator))]
+            jobs = [("ours", lambda: run_ours(project, seed, args.timeout, validator, stages=args.stages))]
             if not diff:
                 jobs.append(("OMPL RRTConnect", lambda: run_ompl(ompl, project, seed, args.timeout, validator)))
             if args.variants:
@@ -158,7 +172,7 @@ def main(argv=None) -> int:
                                                                             pl, kw, opts)))
             if seed % 2 == 0:
                 jobs.reverse()
-            bound = None if diff else disc_shortest_path(project)
+            bound = disc_shortest_path(project)  # the disc's path bounds differential robots too
             for k, job in jobs:
                 row = job()
                 row["bound"] = bound
@@ -169,8 +183,10 @@ def main(argv=None) -> int:
         results["families"][fam] = {"differential": diff, "summary": summary, "rows": rows}
         line = [f"{fam:<24}"]
         for k, s in summary.items():
-            line.append(f"{k}: {s['success']}/{s['runs']} median {ms(s['median_s'])} p90 {ms(s['p90_s'])} ms"
-                        f" invalid {s['invalid']}")
+            fb = s.get("final_over_bound")
+            line.append(f"{k}: {s['success']}/{s['runs']} search {ms(s['median_s'])} / {ms(s['p90_s'])} ms,"
+                        f" whole {ms(s.get('total_median_s', float('nan')))} / {ms(s.get('total_p90_s', float('nan')))} ms"
+                        f" invalid {s['invalid']}" + (f" final/bound {fb['median']:.3f} (p90 {fb['p90']:.3f}, max {fb['max']:.3f})" if fb else ""))
         print("  ".join(line), flush=True)
     results["total_s"] = time.perf_counter() - t_all
     print(f"total {results['total_s']:.0f} s")
@@ -241,6 +257,34 @@ def write_doc(results) -> None:
                      f"| {u['success']}/{u['runs']} | {u['invalid']} | – | – | – | – "
                      f"| {u.get('opt_length', float('nan')):.2f} ({u.get('opt_invalid', 0)}) | – | – "
                      f"| {100 * u.get('reduction', float('nan')):.0f} % | {ms(u.get('opt_time', float('nan')))} | – |")
+    L.append("")
+    L.append("**End to end** (what a user waits for), same runs: *search* = ours (set-up included, as "
+             "`plan_time_s`) / OMPL `solve`; *whole* = ours (search + `optimise`, ended by the same deadline as "
+             "`mrs plan`) / OMPL (`solve` + `simplifyMax`), ratio of the medians (of the 90th percentiles); "
+             "*final ÷ bound*: the final path's length over the lower bound, median (90th percentile, worst "
+             "seed), and OMPL's simplified paths' median (valid or not); *cut*: runs whose optimisation the "
+             "deadline ended.")
+    L.append("")
+    L.append("| family | search: ours / OMPL median (p90) | whole: ours / OMPL median (p90) | ours whole median / p90 [ms] "
+             "| final ÷ bound: ours median (p90, max) · OMPL simplified | cut |")
+    L.append("|---|---|---|---|---|---|")
+    for fam, data in results["families"].items():
+        s = data["summary"]
+        o, u = s.get("OMPL RRTConnect"), s["ours"]
+        fb = u.get("final_over_bound")
+        fbs = f"{fb['median']:.2f} ({fb['p90']:.2f}, {fb['max']:.2f})" if fb else "–"
+        ofb = o.get("final_over_bound") if o else None
+        cut = sum(bool(r.get("cut_by_deadline")) for r in data["rows"]["ours"])
+        whole = f"{ms(u.get('total_median_s', float('nan')))} / {ms(u.get('total_p90_s', float('nan')))}"
+        if o:
+            L.append(f"| {fam} | {ratio(u['median_s'], o['median_s'])} ({ratio(u['p90_s'], o['p90_s'])}) "
+                     f"| {ratio(u['total_median_s'], o['total_median_s'])} ({ratio(u['total_p90_s'], o['total_p90_s'])}) "
+                     f"| {whole} | {fbs} · {ofb['median']:.2f} | {cut} |" if ofb else
+                     f"| {fam} | {ratio(u['median_s'], o['median_s'])} ({ratio(u['p90_s'], o['p90_s'])}) "
+                     f"| {ratio(u['total_median_s'], o['total_median_s'])} ({ratio(u['total_p90_s'], o['total_p90_s'])}) "
+                     f"| {whole} | {fbs} · – | {cut} |")
+        else:
+            L.append(f"| {fam} (differential) | – | – | {whole} | {fbs} · – | {cut} |")
     variants = [k for k in next(iter(results["families"].values()))["summary"] if k not in ("ours", "OMPL RRTConnect")]
     if variants:
         L.append("")

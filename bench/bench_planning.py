@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import shapely  # noqa: E402
 
-from core import geometry as geo  # noqa: E402
+from core.world import geometry as geo  # noqa: E402
 from core.motion.validator import MotionValidator  # noqa: E402
 from core.planning import REFINED, TURN_AWARE, PlanningProblem, path_is_valid, path_length, plan, rrpc  # noqa: E402
 from core.world.project import read_project  # noqa: E402

@@ -286,17 +286,17 @@ def office(seed: int, kinematics=None) -> Project:
 
 
 def spiral(seed: int) -> Project:
-    """A square spiral corridor 1.1-1.5 m wide (10 cm walls, one non-convex block) in a 10-14 m
-    room, from its mouth in the lower left to its centre."""
+    """A square spiral corridor 1.2-1.6 m wide of at most three turns (10 cm walls, one
+    non-convex block) in a 10-14 m room, from its mouth in the lower left to its centre."""
     import shapely
 
     rng = np.random.default_rng([707, seed])
     S = rng.uniform(10.0, 14.0)
-    c = rng.uniform(1.1, 1.5)
+    c = rng.uniform(1.2, 1.6)
     t = 0.1
     pts = [(c, 0.02)]
     k = 1
-    while True:  # up, right, down, left, each loop one corridor width further in
+    while k <= 3:  # up, right, down, left, each loop one corridor width further in
         x0, y0, x1, y1 = k * c, (k - 1) * c, S - k * c, S - k * c
         if x1 - x0 < 2 * c or y1 - y0 < 2 * c:
             break

@@ -1,8 +1,14 @@
 """``mrs plan PROJECT``: plan a path headless (``docs/spec/cli.md``).
 
 Exit 0 when a path was found, 1 when the planner stopped without one (time limit, iteration
-limit), 2 for bad input.  ``--json`` prints one JSON object on stdout; progress goes to stderr,
-and only when stderr is a terminal.
+limit, proved unsolvable), 2 for bad input.  ``--json`` prints one JSON object on stdout;
+progress goes to stderr, and only when stderr is a terminal.
+
+The printed path is the path checked: every number is printed with all its digits (x, y exactly;
+theta in degrees, whose conversion back to radians is what is checked), and the final path is
+checked once more exactly as printed (``"verified"``).  Run as the ``mrs`` command, a guard
+thread ends the command at ``--timeout`` whatever it is doing, printing the best path it has
+(``"cut_by_deadline": true``).
 """
 from __future__ import annotations
 
@@ -17,7 +23,10 @@ from core.planning_names import DEFAULT_PLANNER, PLANNER_NAMES as PLANNERS
 # numpy, shapely and the planners are imported when a plan is made (``run``), so that ``mrs``
 # starts quickly
 
-DEFAULTS = {"seed": 0, "step": None, "goal_bias": 0.1, "max_iterations": None, "timeout": 10.0, "rrpc_errors": 50}
+DEFAULTS = {"seed": 0, "step": None, "goal_bias": 0.1, "max_iterations": None, "timeout": 10.0, "rrpc_errors": 50,
+            "clearance": None}
+#: seconds before ``--timeout`` at which the guard prints what the command has and ends it
+GUARD_RESERVE = 0.03
 
 
 def register(sub) -> None:
@@ -39,6 +48,9 @@ def register(sub) -> None:
                    help="RRPC's E_max: failed removals that end a pass (default 50)")
     p.add_argument("--no-shorten", dest="shorten", action="store_false",
                    help="after RRPC, do not pull an omnidirectional path taut (SHORTEN, on by default)")
+    p.add_argument("--clearance", type=float, default=DEFAULTS["clearance"], metavar="METRES",
+                   help="distance every motion keeps from the blocks and the wall (default: the robot's"
+                        " clearance in the project, else 0)")
     p.add_argument("--out", metavar="PATH.xml", help="write the path as path.xml")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -72,6 +84,8 @@ def _check_args(args) -> str | None:
         return "--max-iterations must be at least 1"
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         return "--timeout must be a positive number of seconds"
+    if args.clearance is not None and not (math.isfinite(args.clearance) and args.clearance >= 0):
+        return "--clearance must be a non-negative number of metres"
     if args.rrpc_errors < 1:
         return "--rrpc-errors must be at least 1"
     if args.out is not None and not args.out.strip():
@@ -106,51 +120,143 @@ class _TerminalProgress:
             self.stream.flush()
 
 
+def _rows(path) -> list:
+    """The path as printed: [x, y, theta in degrees] with every digit."""
+    return [[float(p.x), float(p.y), math.degrees(p.theta)] for p in path.configurations]
+
+
+def _as_printed(rows):
+    """The (N, 3) array a reader of the printed rows gets (theta back in radians)."""
+    import numpy as np
+
+    return np.array([[x, y, math.radians(t)] for x, y, t in rows], dtype=float).reshape(-1, 3)
+
+
+class _Guard:
+    """Ends the command at the deadline whatever it is doing (run as the ``mrs`` command only):
+    prints the output prepared so far (``offer``), writes ``--out`` with its path, exits."""
+
+    def __init__(self, args, when: float | None):
+        import threading
+
+        self.args = args
+        self.lock = threading.Lock()
+        self.done = False
+        self.output = None  # (dict, path or None, exit code)
+        self.timer = None
+        if when is not None:
+            self.timer = threading.Timer(max(0.0, when - time.perf_counter()), self._fire)
+            self.timer.daemon = True
+            self.timer.start()
+
+    def offer(self, out: dict, path, code: int) -> None:
+        with self.lock:
+            self.output = (dict(out, cut_by_deadline=True), path, code)
+
+    def finish(self) -> bool:
+        """The main thread takes over the output; False when the guard already printed it."""
+        with self.lock:
+            if self.done:
+                return False
+            self.done = True
+        if self.timer is not None:
+            self.timer.cancel()
+        return True
+
+    def _fire(self) -> None:
+        with self.lock:
+            if self.done or self.output is None:
+                return
+            self.done = True
+            out, path, code = self.output
+        code = _emit(self.args, out, path, code)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def _emit(args, out: dict, path, code: int) -> int:
+    """Write ``--out`` (when a path was found) and print the output; the exit code."""
+    if path is not None and args.out:
+        from core.world.project import atomic_write, path_to_xml
+
+        try:
+            atomic_write(args.out, path_to_xml(path))
+        except OSError as e:
+            print(f"mrs plan: cannot write {args.out}: {e.strerror or e}", file=sys.stderr)
+            if args.json:
+                print(json.dumps(dict(out, error=f"cannot write {args.out}")))
+            return 2
+    if args.json:
+        print(json.dumps(out))
+        return code
+    if out["found"]:
+        print(f"found a path with {out['planner']} (seed {out['seed']}): {out['configurations']} configurations"
+              + (f" (raw {out['raw_configurations']})" if args.optimize == "rrpc" else "")
+              + f", {out['length_m']:.3f} m; {out['iterations']} iterations, tree {out['tree_size']},"
+              f" {out['plan_time_s']:.3f} s planning"
+              + (f" + {out['optimize_time_s']:.3f} s RRPC" if out["optimize_time_s"] else "")
+              + (" (cut by the deadline)" if out.get("cut_by_deadline") else ""))
+        for x, y, th in out["path"]:
+            print(f"  {x!r} {y!r} {th!r}")
+        if args.out:
+            print(f"written {args.out}")
+    elif out.get("stop_reason") == "unsolvable" and out.get("message"):
+        print(out["message"])
+    else:
+        print(f"no path found with {out['planner']} (seed {out['seed']}): stopped by {out['stop_reason']} after "
+              f"{out['iterations']} iterations, {out['plan_time_s']:.3f} s, tree {out['tree_size']}")
+    return code
+
+
 def run(args) -> int:
     problem_msg = _check_args(args)
     if problem_msg:
         return _usage(problem_msg)
+    try:
+        return _run(args)
+    except MemoryError:
+        print("mrs plan: out of memory (the world is too large for this machine)", file=sys.stderr)
+        if args.json:
+            print(json.dumps({"found": False, "stop_reason": "error", "error": "out of memory"}))
+        return 2
+
+
+def _run(args) -> int:
     from core import planning
     from core.planning import PlanningProblem, plan
     from core.planning.paths import path_length
-    from core.world.project import atomic_write, path_to_xml
     from core.cli.check import load_or_report
 
     # only the mrs command itself counts its start-up; called in-process (tests, other tools,
     # "python -m pytest") the clock starts now
-    started = time.perf_counter() - (_process_age() if getattr(args, "standalone", False) else 0.0)
+    standalone = getattr(args, "standalone", False)
+    started = time.perf_counter() - (_process_age() if standalone else 0.0)
+    guard = _Guard(args, started + args.timeout - GUARD_RESERVE if standalone else None)
+    base = {"found": False, "stop_reason": "timeout", "planner": args.planner, "seed": args.seed, "iterations": 0,
+            "tree_size": 0, "plan_time_s": 0.0, "optimize_time_s": 0.0, "raw_configurations": 0,
+            "configurations": 0, "length_m": None, "path": None, "cut_by_deadline": True}
+    guard.offer(base, None, 1)
     project = load_or_report(args.project)
     if project is None:
+        guard.finish()
         return 2
     # the whole command honours --timeout: set-up and search get what start-up left, minus a
     # reserve for the output; RRPC (and shortening) run until the same deadline at the latest
     deadline = started + args.timeout - min(0.1, 0.02 * args.timeout)
     budget = max(0.01, deadline - time.perf_counter())
     problem = PlanningProblem.from_project(project, seed=args.seed, step=args.step, goal_bias=args.goal_bias,
-                                           max_iterations=args.max_iterations, timeout=budget)
+                                           max_iterations=args.max_iterations, timeout=budget,
+                                           clearance=args.clearance)
     progress = _TerminalProgress(sys.stderr) if sys.stderr.isatty() else None
     try:
         result = plan(problem, args.planner, progress=progress, report_interval=0.2)
     finally:
         if progress is not None:
             progress.close()
-    if result.message:
+    if result.message and not (result.stop_reason == "unsolvable" and not args.json):
         print(f"mrs plan: {result.message}", file=sys.stderr)
     raw_count = len(result.path) if result.found else 0
-    path = result.path
-    optimize_time = 0.0
-    if result.found and args.optimize == "rrpc":
-        opt = planning.optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed, deadline=deadline,
-                       shorten=getattr(args, "shorten", True))
-        path, optimize_time = opt.path, opt.time
-        path.planner, path.seed = result.planner, args.seed
-    if result.found and args.out:
-        try:
-            atomic_write(args.out, path_to_xml(path))
-        except OSError as e:
-            print(f"mrs plan: cannot write {args.out}: {e.strerror or e}", file=sys.stderr)
-            return 2
-    rows = [[round(p.x, 6), round(p.y, 6), round(math.degrees(p.theta), 6)] for p in path.configurations] if path else None
     out = {
         "found": result.found,
         "stop_reason": result.stop_reason,
@@ -159,25 +265,59 @@ def run(args) -> int:
         "iterations": result.iterations,
         "tree_size": result.tree_size,
         "plan_time_s": round(result.plan_time, 6),
-        "optimize_time_s": round(optimize_time, 6),
+        "optimize_time_s": 0.0,
         "raw_configurations": raw_count,
-        "configurations": len(path) if path else 0,
-        "length_m": round(path_length(path.as_array()), 6) if path else None,
-        "path": rows,
+        "configurations": 0,
+        "length_m": None,
+        "path": None,
+        "clearance_m": problem.clearance_m(),
+        # the search ended by the time limit (found or not, another run may differ)
+        "cut_by_deadline": result.stop_reason == "timeout",
     }
-    if args.json:
-        print(json.dumps(out))
+    if result.message:
+        out["message"] = result.message
+
+    def with_path(path, cut: bool, verified: bool | None = None) -> dict:
+        rows = _rows(path)
+        o = dict(out, configurations=len(rows), length_m=path_length(_as_printed(rows)), path=rows,
+                 cut_by_deadline=bool(out["cut_by_deadline"] or cut))
+        if verified is not None:
+            o["verified"] = verified
+        return o
+
+    path = result.path
+    if result.found:
+        guard.offer(with_path(path, True), path, 0)
+    cut = False
+    if result.found and args.optimize == "rrpc":
+        opt = planning.optimise(problem, result.path, e_max=args.rrpc_errors, seed=args.seed, deadline=deadline,
+                                shorten=getattr(args, "shorten", True))
+        out["optimize_time_s"] = round(opt.time, 6)
+        cut = bool(getattr(opt, "cut_by_deadline", False))
+        opt.path.planner, opt.path.seed = result.planner, args.seed
+        candidates = [opt.path, path]
     else:
-        if result.found:
-            print(f"found a path with {args.planner} (seed {args.seed}): {out['configurations']} configurations"
-                  + (f" (raw {raw_count})" if args.optimize == "rrpc" else "")
-                  + f", {out['length_m']:.3f} m; {result.iterations} iterations, tree {result.tree_size},"
-                  f" {result.plan_time:.3f} s planning" + (f" + {optimize_time:.3f} s RRPC" if optimize_time else ""))
-            for x, y, th in rows:
-                print(f"  {x:10.4f} {y:10.4f} {th:9.3f}")
-            if args.out:
-                print(f"written {args.out}")
-        else:
-            print(f"no path found with {args.planner} (seed {args.seed}): stopped by {result.stop_reason} after "
-                  f"{result.iterations} iterations, {result.plan_time:.3f} s, tree {result.tree_size}")
-    return 0 if result.found else 1
+        candidates = [path] if result.found else []
+    final, verified = None, None
+    if candidates:
+        # the path exactly as printed passes the exact check (else the one before the optimisation)
+        from core.planning.space import problem_validator
+
+        v = problem_validator(problem)
+        for c in candidates:
+            if v.path_valid(_as_printed(_rows(c))):
+                final, verified = c, True
+                break
+        if final is None:
+            final, verified = candidates[0], False
+            print("mrs plan: the path as printed fails the exact check (rounding); please report this",
+                  file=sys.stderr)
+    final_out = with_path(final, cut, verified) if final is not None else out
+    if not guard.finish():  # the guard printed and is ending the process
+        time.sleep(3600)
+    code = _emit(args, final_out, final, 0 if result.found else 1)
+    if standalone:  # the mrs command: done now (the interpreter's tear-down would overrun --timeout)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code

@@ -123,14 +123,22 @@ class MotionValidator:
     """Validity of configurations, motions and paths for one world and one robot."""
 
     def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
-                 deadline: float | None = None):
+                 deadline: float | None = None, clearance: float | None = None):
         """``deadline`` (a ``time.perf_counter()`` value) bounds the preparation: past it,
-        ``core.motion.checker.SetupTimeout`` is raised."""
+        ``core.motion.checker.SetupTimeout`` is raised.  ``clearance`` (metres; None: the
+        robot's ``clearance``) is kept from every block and the wall: the checks use the
+        footprint grown by it (``clearance_shape``)."""
         from core.motion.checker import MotionChecker  # numpy and shapely: imported when a validator is made
 
         self.world = world
         self.robot = robot
-        self._motion = MotionChecker(world, robot, rotation_tolerance=rotation_tolerance, deadline=deadline)
+        self.clearance = float(getattr(robot, "clearance", 0.0) if clearance is None else clearance)
+        if not (math.isfinite(self.clearance) and self.clearance >= 0):
+            raise ValueError(f"clearance must be a non-negative number of metres, is {self.clearance!r}")
+        #: the footprint the checks use: the robot's, grown by the clearance
+        self.shape = clearance_shape(robot.shape, self.clearance)
+        checked = robot if self.shape is robot.shape else _with_shape(robot, self.shape)
+        self._motion = MotionChecker(world, checked, rotation_tolerance=rotation_tolerance, deadline=deadline)
         self.differential = robot.kinematics.type == DIFFERENTIAL
         mt = robot.kinematics.max_turn
         self.max_turn = None if mt is None else float(mt)
@@ -283,6 +291,24 @@ class MotionValidator:
     def path_valid(self, path) -> bool:
         """Is every motion of ``path`` free and (differential) every non-final turn within max-turn?"""
         return self.check_path(path).ok
+
+
+def clearance_shape(shape, clearance: float):
+    """The footprint ``shape`` grown by ``clearance`` metres (``shape`` itself for 0): mitred
+    corners (at most 10 x the clearance out, then bevelled), so the grown polygon contains every
+    point within ``clearance`` of the footprint -- a motion of it that is free keeps at least the
+    clearance (near a corner up to its mitre more)."""
+    if clearance <= 0:
+        return shape
+    from core.world import geometry as geo
+
+    return geo.offset(shape, clearance, join="mitre")
+
+
+def _with_shape(robot: Robot, shape) -> Robot:
+    import dataclasses
+
+    return dataclasses.replace(robot, shape=list(shape), clearance=0.0)
 
 
 def _as_tuple(p) -> tuple:

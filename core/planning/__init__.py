@@ -62,7 +62,9 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     out.rrpc_count, out.rrpc_length = out.count, out.length
     if shorten and not diff:
         t0 = time.perf_counter()
-        P = shorten_path(out.path.as_array(), problem_validator(problem), Stop(abort, deadline))
+        stop = Stop(abort, deadline)
+        P = shorten_path(out.path.as_array(), problem_validator(problem), stop)
+        out.cut_by_deadline = out.cut_by_deadline or stop.cut
         src = out.path
         out.path = to_path(P, problem.robot, src.planner, src.seed)
         out.count, out.length = len(out.path), path_length(P)

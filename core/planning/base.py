@@ -23,7 +23,9 @@ STOP_FOUND = "found"
 STOP_TIMEOUT = "timeout"
 STOP_MAX_ITERATIONS = "max-iterations"
 STOP_ABORTED = "aborted"
-STOP_REASONS = (STOP_FOUND, STOP_TIMEOUT, STOP_MAX_ITERATIONS, STOP_ABORTED)
+#: the inscribed disc cannot join start and goal (``core.planning.disc.prove_unsolvable``)
+STOP_UNSOLVABLE = "unsolvable"
+STOP_REASONS = (STOP_FOUND, STOP_TIMEOUT, STOP_MAX_ITERATIONS, STOP_ABORTED, STOP_UNSOLVABLE)
 
 from core.planning_names import DEFAULT_PLANNER  # noqa: E402,F401  (the default planner, docs/benchmarks.md)
 #: the default step as a share of the world's diagonal (OMPL's range is 0.2 of its extent)
@@ -47,9 +49,15 @@ class PlanningProblem:
     max_iterations: int | None = None  # None: no limit (the time limit decides)
     timeout: float = 10.0  # seconds
     options: dict = field(default_factory=dict)  # planner-specific extras (e.g. gaussian sigma, rewire radius)
+    #: metres every motion keeps from the blocks and the wall; None: the robot's ``clearance``
+    clearance: float | None = None
     #: the ``core.motion.validator.MotionValidator`` to use; None: one is made from world and robot (and
     #: kept here, so that RRPC after planning reuses it)
     validator: object = field(default=None, repr=False, compare=False)
+
+    def clearance_m(self) -> float:
+        """The clearance in metres (the robot's when the problem gives none)."""
+        return float(getattr(self.robot, "clearance", 0.0) if self.clearance is None else self.clearance)
 
     def step_m(self) -> float:
         """The step in metres (the default derived from the world's extent)."""
@@ -126,8 +134,13 @@ class Stop:
     def __init__(self, abort: threading.Event | None = None, deadline: float | None = None):
         self.abort = abort
         self.deadline = deadline
+        #: True once the deadline (not the abort flag) was seen passed: the work was cut short
+        self.cut = False
 
     def is_set(self) -> bool:
         if self.abort is not None and self.abort.is_set():
             return True
-        return self.deadline is not None and time.perf_counter() >= self.deadline
+        if self.deadline is not None and time.perf_counter() >= self.deadline:
+            self.cut = True
+            return True
+        return False

@@ -47,6 +47,8 @@ class RrpcResult:
     #: the thesis stage's figures when a later stage (``optimise``'s SHORTEN) changed the path
     rrpc_count: int | None = None
     rrpc_length: float | None = None
+    #: the deadline ended some stage early (the path is valid but another run may differ)
+    cut_by_deadline: bool = False
 
     @property
     def reduction(self) -> float:
@@ -514,4 +516,4 @@ def rrpc(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = Non
     src = path if isinstance(path, Path) else None
     out = to_path(arr, problem.robot, src.planner if src else None, src.seed if src else None)
     return RrpcResult(path=out, raw_count=len(raw), count=len(arr), raw_length=path_length(raw),
-                      length=path_length(arr), time=time.perf_counter() - t0)
+                      length=path_length(arr), time=time.perf_counter() - t0, cut_by_deadline=abort.cut)

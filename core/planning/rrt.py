@@ -55,6 +55,11 @@ def setup(problem: PlanningProblem, progress, abort, report_interval):
         space = None
     sampler = Sampler(problem, make_rng(problem.seed))
     start, goal = start_goal(problem)
+    if space is not None and problem.options.get("prove", True):
+        from core.planning.disc import prove_unsolvable
+
+        shape = getattr(space.validator, "shape", problem.robot.shape)
+        run.prover = lambda: prove_unsolvable(problem.world, shape, start, goal)
     return run, space, sampler, start, goal
 
 
@@ -113,4 +118,4 @@ class RRT:
         path = to_path(tree.branch(found_at), problem.robot, self.name, problem.seed) if found else None
         return PlanResult(found=found, stop_reason=STOP_FOUND if found else (reason or "max-iterations"),
                           path=path, iterations=run.iterations, tree_size=len(tree), plan_time=run.elapsed(),
-                          planner=self.name, seed=problem.seed, edges=tree.edges())
+                          planner=self.name, seed=problem.seed, message=run.message, edges=tree.edges())

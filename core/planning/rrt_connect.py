@@ -230,4 +230,4 @@ class RRTConnect:
         edges = np.concatenate([trees[0].edges(), trees[1].edges()])
         return PlanResult(found=found, stop_reason=STOP_FOUND if found else (reason or "max-iterations"),
                           path=path, iterations=run.iterations, tree_size=len(trees[0]) + len(trees[1]),
-                          plan_time=run.elapsed(), planner=self.name, seed=problem.seed, edges=edges)
+                          plan_time=run.elapsed(), planner=self.name, seed=problem.seed, message=run.message, edges=edges)

@@ -167,7 +167,7 @@ class RRTStar:
             path = to_path(arr, problem.robot, self.name, problem.seed)
         return PlanResult(found=found, stop_reason=STOP_FOUND if found else (reason or "max-iterations"),
                           path=path, iterations=run.iterations, tree_size=len(tree), plan_time=run.elapsed(),
-                          planner=self.name, seed=problem.seed, edges=tree.edges())
+                          planner=self.name, seed=problem.seed, message=run.message, edges=tree.edges())
 
 
 def _is_ancestor(tree: Tree, j: int, i: int) -> bool:

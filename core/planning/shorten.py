@@ -34,12 +34,34 @@ import math
 
 import numpy as np
 
+from core.planning.disc import disc_space, inscribed_radius  # noqa: F401  (the disc's rules live there)
 from core.planning.paths import path_length, wrap
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
+#: the most configurations densifying may give a path (``shorten_path``'s spacing grows to keep it)
+MAX_DENSE = 600
 
 
-def densify(P: np.ndarray, spacing: float, validator) -> np.ndarray:
+#: motions per exact-check batch between two looks at the deadline (``free_motions``)
+CHUNK = 256
+
+
+def free_motions(validator, A, B, stop=None) -> np.ndarray:
+    """``validator.motions_free(A, B)`` in chunks of ``CHUNK``, looking at ``stop`` between them:
+    once it is set, the motions not yet checked count as not free (every caller then keeps what
+    it has), so a large batch never runs far past a deadline."""
+    A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
+    if stop is None or len(A) <= CHUNK:
+        return validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
+    out = np.zeros(len(A), dtype=bool)
+    for s in range(0, len(A), CHUNK):
+        if stop.is_set():
+            break
+        out[s:s + CHUNK] = validator.motions_free(A[s:s + CHUNK], B[s:s + CHUNK])
+    return out
+
+
+def densify(P: np.ndarray, spacing: float, validator, stop=None) -> np.ndarray:
     out = [P[0]]
     for a, b in zip(P[:-1], P[1:]):
         n = int(math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / spacing))
@@ -49,7 +71,7 @@ def densify(P: np.ndarray, spacing: float, validator) -> np.ndarray:
             inner = a + t * d
             inner[:, 2] = wrap(inner[:, 2])
             seq = np.vstack([a, inner, b])
-            if validator.motions_free(seq[:-1], seq[1:]).all():
+            if free_motions(validator, seq[:-1], seq[1:], stop).all():
                 out.extend(inner)
         out.append(b)
     return np.asarray(out)
@@ -80,7 +102,7 @@ def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose) -> np.ndarray:
             f, k = Q.shape[:2]
             A = np.concatenate([np.repeat(P[idx - 1][None], f, 0), Q]).reshape(-1, 3)
             B = np.concatenate([Q, np.repeat(P[idx + 1][None], f, 0)]).reshape(-1, 3)
-            free = validator.motions_free(A, B).reshape(2, f, k).all(axis=0) & allowed
+            free = free_motions(validator, A, B, stop).reshape(2, f, k).all(axis=0) & allowed
             first = np.argmax(free, axis=0)
             ok = free[first, np.arange(k)]
             new = Q[first[ok], np.arange(k)[ok]]
@@ -115,7 +137,7 @@ def shortcut(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
         js = np.arange(i + 2, min(n, i + reach + 1))
         j = i + 1
         if len(js):
-            free = validator.motions_free(np.repeat(P[i][None], len(js), 0), P[js])
+            free = free_motions(validator, np.repeat(P[i][None], len(js), 0), P[js], stop)
             if free.any():
                 j = int(js[np.flatnonzero(free)[-1]])
         keep.append(j)
@@ -173,7 +195,7 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
             Q = seg.copy()
             Q[:, 2] = wrap(P[i, 2] + f * wrap(P[j, 2] - P[i, 2]))
             Q[-1, 2] = P[j, 2]
-            if validator.motions_free(Q[:-1], Q[1:]).all():
+            if free_motions(validator, Q[:-1], Q[1:], stop).all():
                 best = (j, Q)
                 break
         if best is None:
@@ -192,32 +214,6 @@ VIS_CORNERS, VIS_WIDTH, VIS_OFFSET = 300, 2.0, 1.02
 VIS_ROUNDS = 400
 #: visibility searches (each followed by rounds of densify, slide, shortcut)
 SEARCHES = 1
-
-
-def inscribed_radius(shape) -> float:
-    """The radius of the largest disc about the reference point inside the footprint ``shape``."""
-    import shapely
-
-    from core.world import geometry as geo
-
-    fp = geo.to_shapely(shape)
-    c = shapely.Point(0.0, 0.0)
-    return float(fp.exterior.distance(c)) if fp.contains(c) else 0.0
-
-
-def disc_space(world, r: float):
-    """Where a disc of radius ``r`` may be centred: (the wall shrunk by ``r``, the blocks grown by
-    it).  shapely's arcs are chords with their ends on the arc, so the wall is (slightly) larger
-    and the blocks smaller than exactly: a segment that leaves the shrunk wall or passes through a
-    grown block is never a free motion of a footprint that contains the disc."""
-    import shapely  # noqa: F401  (geo.to_shapely needs it)
-
-    from core.world import geometry as geo
-
-    wall = geo.to_shapely(world.wall.points)
-    wall = wall.buffer(-r, quad_segs=2) if r > 0 else wall
-    grown = [geo.to_shapely(b.points) for b in world.blocks]
-    return wall, [b.buffer(r, quad_segs=1) for b in grown] if r > 0 else grown
 
 
 def corners(world, offset: float) -> np.ndarray:
@@ -304,7 +300,7 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     # the inscribed disc's free space, as far as the blocks near the path go (the prefilter stays
     # cheap in a large world; the exact check sees every block)
     corridor = shapely.LineString(P[:, :2]).buffer(2 * width + validator.radius, quad_segs=2)
-    wall, grown = disc_space(world, inscribed_radius(validator.robot.shape))
+    wall, grown = disc_space(world, inscribed_radius(getattr(validator, "shape", validator.robot.shape)))
     grown = [g for g in grown if g.intersects(corridor)]
     free = wall
     if grown:
@@ -334,7 +330,9 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
         unk = e[~known[e[:, 0], e[:, 1]]]
         if len(unk) == 0:
             return N[path]
-        free_ = validator.motions_free(N[unk[:, 0]], N[unk[:, 1]])
+        free_ = free_motions(validator, N[unk[:, 0]], N[unk[:, 1]], stop)
+        if stop.is_set():
+            break
         known[unk[:, 0], unk[:, 1]] = known[unk[:, 1], unk[:, 0]] = True
         bad = unk[~free_]
         W[bad[:, 0], bad[:, 1]] = W[bad[:, 1], bad[:, 0]] = np.inf
@@ -346,7 +344,7 @@ def _rounds(best, validator, stop, rounds, sweeps, reach, spacing):
     for _ in range(rounds):
         if stop.is_set():
             break
-        Q = shortcut(slide(densify(best, spacing, validator), validator, sweeps, stop), validator, reach, stop)
+        Q = shortcut(slide(densify(best, spacing, validator, stop), validator, sweeps, stop), validator, reach, stop)
         if path_length(Q) >= path_length(best) - 1e-9:
             if path_length(Q) <= path_length(best) and len(Q) < len(best):
                 best = Q
@@ -363,16 +361,18 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
     P = np.asarray(P, dtype=float)
     if len(P) < 2:
         return P
-    spacing = spacing or max(2.0 * validator.radius, 1e-3)
+    # at most ``MAX_DENSE`` configurations after densifying (a tiny robot on a long path would
+    # otherwise get millions)
+    spacing = max(spacing or max(2.0 * validator.radius, 1e-3), path_length(P) / MAX_DENSE)
     best = P
     if turn:  # first, while the path still has room to turn in: sliding then pulls it taut
-        T = unturn(unturn_spans(densify(P, spacing, validator), validator, reach, stop), validator, sweeps, stop)
+        T = unturn(unturn_spans(densify(P, spacing, validator, stop), validator, reach, stop), validator, sweeps, stop)
         if turning(T) < turning(P) - 1e-9:
             best = T
     searches = searches if search else 0
     for k in range(searches + 1):
         if k and not stop.is_set():  # the search, then the rounds pull its path taut
-            V = visibility(densify(best, spacing, validator), validator, stop)
+            V = visibility(densify(best, spacing, validator, stop), validator, stop)
             if turn and turning(V) > turning(best) + 1e-9:
                 V = unturn(V, validator, sweeps, stop)
             if not (path_length(V) < path_length(best) - 1e-9 and (not turn or turning(V) <= turning(best) + 1e-9)):
@@ -480,7 +480,7 @@ def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offset
     A = np.stack([xy[iu, 0], xy[iu, 1], h], 1)
     B = np.stack([xy[ju, 0], xy[ju, 1], h], 1)
     E = np.zeros((n, n), dtype=bool)
-    E[iu, ju] = validator.motions_free(A, B)
+    E[iu, ju] = free_motions(validator, A, B, stop)
     if stop.is_set():
         return None
     lim = max_turn + 1e-9
@@ -497,7 +497,7 @@ def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offset
     B = A.copy()
     B[:len(ks), 2] += t_start
     B[len(ks):, 2] += t_goal
-    free = validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
+    free = free_motions(validator, A, B, stop)
     start_ok = np.zeros(n, dtype=bool)
     start_ok[ks[free[:len(ks)]]] = True
     goal_ok = np.zeros(n, dtype=bool)
@@ -540,7 +540,9 @@ def fewest_turns(P, validator, max_turn: float, stop, *, pieces: int = 3, offset
         if tri:
             A = np.array([(xy[j, 0], xy[j, 1], H[i, j]) for i, j, k in tri])
             B = np.array([(xy[j, 0], xy[j, 1], H[i, j] + float(wrap(H[j, k] - H[i, j]))) for i, j, k in tri])
-            ok = validator.motions_free(A, B)
+            ok = free_motions(validator, A, B, stop)
+            if stop.is_set():
+                return None
         else:
             ok = np.ones(0, dtype=bool)
         if ok.all():

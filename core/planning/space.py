@@ -252,9 +252,8 @@ def make_validator(problem: PlanningProblem, deadline: float | None = None) -> M
     """The problem's ``MotionValidator`` (option ``rotation_tolerance``, metres); ``deadline``
     bounds its preparation (``core.motion.checker.SetupTimeout``)."""
     tol = problem.options.get("rotation_tolerance")
-    if tol is None:
-        return MotionValidator(problem.world, problem.robot, deadline=deadline)
-    return MotionValidator(problem.world, problem.robot, rotation_tolerance=float(tol), deadline=deadline)
+    kw = {} if tol is None else {"rotation_tolerance": float(tol)}
+    return MotionValidator(problem.world, problem.robot, deadline=deadline, clearance=problem.clearance_m(), **kw)
 
 
 make_checker = make_validator  # the older name
@@ -263,6 +262,7 @@ make_checker = make_validator  # the older name
 def problem_validator(problem: PlanningProblem, deadline: float | None = None) -> MotionValidator:
     """The problem's validator, made once (and remade if its world or robot was replaced)."""
     v = problem.validator
-    if v is None or v.world is not problem.world or v.robot is not problem.robot:
+    if (v is None or v.world is not problem.world or v.robot is not problem.robot
+            or getattr(v, "clearance", 0.0) != problem.clearance_m()):
         v = problem.validator = make_validator(problem, deadline)
     return v

@@ -8,7 +8,13 @@ import time
 
 import numpy as np
 
-from core.planning.base import (STOP_ABORTED, STOP_MAX_ITERATIONS, STOP_TIMEOUT, Progress, ProgressCallback)
+from core.planning.base import (STOP_ABORTED, STOP_MAX_ITERATIONS, STOP_TIMEOUT, STOP_UNSOLVABLE, Progress,
+                                ProgressCallback)
+
+#: iterations without a path after which a planner asks whether the problem is provably
+#: unsolvable (the proof costs a few offsets and a union of the world's polygons: easy problems,
+#: found sooner, never pay it)
+PROVE_AFTER = 300
 
 
 class Tree:
@@ -130,6 +136,16 @@ class Run:
         self.next_report = self.t0 + self.interval
         self.iterations = 0
         self.reported: dict[int, int] = {}  # tree id -> nodes already reported
+        #: after this many iterations without a path, ``prover()`` (a reason or None) is asked
+        #: once whether the problem is unsolvable (``setup`` sets it; option ``prove_after``)
+        self.prove_at = int(problem.options.get("prove_after", PROVE_AFTER))
+        self.prover = None
+        self.proof: str | None = None
+
+    @property
+    def message(self) -> str:
+        """What the result says beyond its stop reason (the proof of unsolvability, if any)."""
+        return f"no path (proved: {self.proof})" if self.proof else ""
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0
@@ -138,6 +154,13 @@ class Run:
         """Checked once per iteration (cheap)."""
         if self.abort is not None and self.abort.is_set():
             return STOP_ABORTED
+        if self.proof is not None:
+            return STOP_UNSOLVABLE
+        if self.prover is not None and self.iterations >= self.prove_at:
+            prover, self.prover = self.prover, None
+            self.proof = prover()
+            if self.proof is not None:
+                return STOP_UNSOLVABLE
         if self.iterations >= self.max_iterations:
             return STOP_MAX_ITERATIONS
         now = time.perf_counter()

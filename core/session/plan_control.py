@@ -31,7 +31,8 @@ IDLE, PLAN, RRPC = "idle", "plan", "rrpc"
 REPORT_INTERVAL = 0.02  # seconds between the planner's progress reports
 CLOSE_JOIN_TIMEOUT = 2.0
 
-_STOP_WORDS = {"aborted": "aborted", "timeout": "time limit reached", "max-iterations": "maximum iterations reached"}
+_STOP_WORDS = {"aborted": "aborted", "timeout": "time limit reached", "max-iterations": "maximum iterations reached",
+               "unsolvable": "proved unsolvable (the robot fits through no passage to the goal)"}
 
 
 @dataclass

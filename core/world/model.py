@@ -172,6 +172,8 @@ class Robot(Extras):
     limits: Limits | None = None
     model: str | None = None  # href of a mesh (OBJ/STL) inside the project
     height: float = 0.3
+    #: metres every planned motion keeps from the blocks and the wall (0: touching-free only)
+    clearance: float = 0.0
     shape_extras: Extras = field(default_factory=Extras)
     drives_extras: Extras = field(default_factory=Extras)
     model_extras: Extras = field(default_factory=Extras)

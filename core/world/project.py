@@ -254,8 +254,12 @@ def _read_robot(doc: _Doc, root: Element) -> Robot:
     doc.version(root)
     robot.name = root.get("name", "robot")
     robot.height = doc.num(root, "height", 0.3, positive=True) or 0.3
+    robot.clearance = doc.num(root, "clearance", 0.0) or 0.0
+    if robot.clearance < 0:
+        doc.issue(root, f"robot: clearance must not be negative, is {root.get('clearance')}")
+        robot.clearance = 0.0
     known = {"shape", "start", "goal", "kinematics", "drives", "limits", "model"}
-    _apply(robot, _extras(root, {"version", "name", "height"}, known))
+    _apply(robot, _extras(root, {"version", "name", "height", "clearance"}, known))
     shape = doc.single(root, "shape")
     if shape is None:
         doc.issue(root, "robot: no <shape> element (the footprint polygon)")
@@ -814,6 +818,8 @@ def robot_xml(robot: Robot) -> Element:
     root = Element("robot", {"version": "1", "name": robot.name})
     if not math.isclose(robot.height, 0.3):
         root.set("height", _fmt(robot.height))
+    if robot.clearance > 0:
+        root.set("clearance", _fmt(robot.clearance))
     shape = SubElement(root, "shape", dict(robot.shape_extras.extra_attrs))
     _points_el(shape, robot.shape)
     for c in robot.shape_extras.extra_children:

@@ -45,6 +45,24 @@ def unsolvable(tmp_path):
     return str(location)
 
 
+@pytest.fixture
+def unprovable(tmp_path):
+    """Unsolvable, but not provably so by the inscribed disc: the robot's reference point sits
+    near one end of its footprint (the disc is 0.1 m across), and the goal's cage has a 0.2 m slot
+    that the disc passes and the 0.4 m wide robot does not."""
+    p = read_project(ROOM)
+    p.robot.shape = geo.rectangle(0.6, 0.4, (0.25, 0.0))
+    gx, gy = p.robot.goal.x, p.robot.goal.y
+    p.world.blocks = [Block(name="cage1", points=geo.rectangle(1.6, 0.1, (gx, gy + 0.7))),
+                      Block(name="cage2", points=geo.rectangle(1.6, 0.1, (gx, gy - 0.7))),
+                      Block(name="cage3", points=geo.rectangle(0.1, 1.5, (gx - 0.75, gy))),
+                      Block(name="cage4a", points=geo.rectangle(0.1, 0.6, (gx + 0.75, gy + 0.4))),
+                      Block(name="cage4b", points=geo.rectangle(0.1, 0.6, (gx + 0.75, gy - 0.4)))]
+    location = tmp_path / "slot"
+    save_project(p, location, folder=True)
+    return str(location)
+
+
 def test_json_contract(capsys):
     code, out, err = run_json(capsys, ROOM, "--seed", "7", "--step", "1.0")
     assert code == 0 and err == ""
@@ -81,18 +99,18 @@ def test_out_writes_path_xml(tmp_path, capsys):
     assert [c.as_tuple() for c in path.configurations][0] == p.robot.start.as_tuple()
 
 
-def test_not_found_exit_1_within_the_time_limit(unsolvable, capsys, fake_clock):
+def test_not_found_exit_1_within_the_time_limit(unprovable, capsys, fake_clock):
     """On a fake clock (every reading 1 ms): the whole command, planning included, keeps to --timeout."""
     t0 = fake_clock.now
-    code, out, _ = run_json(capsys, unsolvable, "--timeout", "0.8", "--max-iterations", "100000000")
+    code, out, _ = run_json(capsys, unprovable, "--timeout", "0.8", "--max-iterations", "100000000")
     assert code == 1 and out["found"] is False and out["stop_reason"] == "timeout" and out["path"] is None
     assert 0.7 < out["plan_time_s"] < 0.8
     assert fake_clock.now - t0 <= 0.8
 
 
-def test_timeout_of_the_whole_command(unsolvable):
+def test_timeout_of_the_whole_command(unprovable):
     """The mrs command itself stops on its time limit (how long it takes is measured in bench/)."""
-    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, "--timeout", "1.5", "--max-iterations",
+    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unprovable, "--timeout", "1.5", "--max-iterations",
                         "1000000000", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 1 and json.loads(r.stdout)["stop_reason"] == "timeout"
 
@@ -137,10 +155,10 @@ def test_subprocess_stdout_is_clean_json_and_no_progress_without_a_terminal():
     assert r.stderr == ""  # progress only on a terminal
 
 
-def test_progress_on_a_terminal(unsolvable):
+def test_progress_on_a_terminal(unprovable):
     master, slave = pty.openpty()
     try:
-        r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, *NO_LIMIT, "--max-iterations",
+        r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unprovable, *NO_LIMIT, "--max-iterations",
                             "3000", "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True,
                            timeout=600)
         os.close(slave)
