@@ -27,6 +27,9 @@ DEFAULTS = {"seed": 0, "step": None, "goal_bias": 0.1, "max_iterations": None, "
             "clearance": None}
 #: seconds before ``--timeout`` at which the guard prints what the command has and ends it
 GUARD_RESERVE = 0.03
+#: run as the mrs command: arm the guard and end the process at once after the output (a test
+#: that calls ``main()`` as the command would, in its own process, turns this off)
+HARD_EXIT = True
 
 
 def register(sub) -> None:
@@ -232,7 +235,8 @@ def _run(args) -> int:
     # "python -m pytest") the clock starts now
     standalone = getattr(args, "standalone", False)
     started = time.perf_counter() - (_process_age() if standalone else 0.0)
-    guard = _Guard(args, started + args.timeout - GUARD_RESERVE if standalone else None)
+    hard = standalone and HARD_EXIT
+    guard = _Guard(args, started + args.timeout - GUARD_RESERVE if hard else None)
     base = {"found": False, "stop_reason": "timeout", "planner": args.planner, "seed": args.seed, "iterations": 0,
             "tree_size": 0, "plan_time_s": 0.0, "optimize_time_s": 0.0, "raw_configurations": 0,
             "configurations": 0, "length_m": None, "path": None, "cut_by_deadline": True}
@@ -316,7 +320,7 @@ def _run(args) -> int:
     if not guard.finish():  # the guard printed and is ending the process
         time.sleep(3600)
     code = _emit(args, final_out, final, 0 if result.found else 1)
-    if standalone:  # the mrs command: done now (the interpreter's tear-down would overrun --timeout)
+    if hard:  # the mrs command: done now (the interpreter's tear-down would overrun --timeout)
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

@@ -42,22 +42,31 @@ FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 MAX_DENSE = 600
 
 
-#: motions per exact-check batch between two looks at the deadline (``free_motions``)
-CHUNK = 256
+#: motions of the first exact-check batch between two looks at the deadline (``free_motions``);
+#: later batches grow or shrink so that each takes about ``CHUNK_SECONDS``
+CHUNK, CHUNK_SECONDS = 32, 0.01
 
 
 def free_motions(validator, A, B, stop=None) -> np.ndarray:
-    """``validator.motions_free(A, B)`` in chunks of ``CHUNK``, looking at ``stop`` between them:
-    once it is set, the motions not yet checked count as not free (every caller then keeps what
-    it has), so a large batch never runs far past a deadline."""
+    """``validator.motions_free(A, B)`` in batches, looking at ``stop`` between them: once it is
+    set, the motions not yet checked count as not free (every caller then keeps what it has), so
+    a large batch never runs far past a deadline.  The batch size adapts to the cost of a check
+    (``CHUNK_SECONDS`` each); which motions are free does not depend on it."""
+    import time
+
     A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
     if stop is None or len(A) <= CHUNK:
         return validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
     out = np.zeros(len(A), dtype=bool)
-    for s in range(0, len(A), CHUNK):
+    s, k = 0, CHUNK
+    while s < len(A):
         if stop.is_set():
             break
-        out[s:s + CHUNK] = validator.motions_free(A[s:s + CHUNK], B[s:s + CHUNK])
+        t0 = time.perf_counter()
+        out[s:s + k] = validator.motions_free(A[s:s + k], B[s:s + k])
+        s += k
+        dt = time.perf_counter() - t0
+        k = max(8, min(4096, int(k * 2 if dt < CHUNK_SECONDS / 2 else (k / 2 if dt > 2 * CHUNK_SECONDS else k))))
     return out
 
 

@@ -67,12 +67,14 @@ def test_json_contract(capsys):
     code, out, err = run_json(capsys, ROOM, "--seed", "7", "--step", "1.0")
     assert code == 0 and err == ""
     assert set(out) == {"found", "stop_reason", "planner", "seed", "iterations", "tree_size", "plan_time_s",
-                        "optimize_time_s", "raw_configurations", "configurations", "length_m", "path"}
+                        "optimize_time_s", "raw_configurations", "configurations", "length_m", "path",
+                        "clearance_m", "cut_by_deadline", "verified"}
+    assert out["cut_by_deadline"] is False and out["verified"] is True and out["clearance_m"] == 0.0
     assert out["found"] is True and out["stop_reason"] == "found" and out["planner"] == DEFAULT_PLANNER and out["seed"] == 7
     assert out["configurations"] == len(out["path"]) < out["raw_configurations"]
     assert out["path"][0] == [1.0, 1.0, 0.0] and out["path"][-1] == [9.0, 7.0, 90.0]  # degrees
     length = sum(math.dist(a[:2], b[:2]) for a, b in zip(out["path"], out["path"][1:]))
-    assert out["length_m"] == pytest.approx(length, abs=1e-4)
+    assert out["length_m"] == pytest.approx(length, rel=1e-12)  # every digit printed
     assert out["plan_time_s"] > 0 and out["optimize_time_s"] > 0
 
 
@@ -203,7 +205,32 @@ def test_in_process_calls_do_not_count_the_callers_age_against_the_timeout(capsy
     assert 4.7 < budgets[-1] <= 5.0  # the reserve for RRPC and output, not the process's age
     # as the mrs command (argv from the command line): a process 2 s old has 3 s left
     monkeypatch.setattr(plan_cli, "_process_age", lambda: 2.0)
+    monkeypatch.setattr(plan_cli, "HARD_EXIT", False)  # no guard thread, no os._exit in pytest's process
     monkeypatch.setattr(sys, "argv", ["mrs", "plan", ROOM, "--seed", "7", "--timeout", "5", "--json"])
     code = main()
     capsys.readouterr()
     assert code == 0 and 2.7 < budgets[-1] <= 3.0
+
+
+def test_the_guard_prints_the_best_path_at_the_deadline(monkeypatch, capsys):
+    """Run as the mrs command, a guard thread ends the command at --timeout whatever it is doing:
+    it prints what was offered last (the search's path while the optimisation runs) with
+    "cut_by_deadline": true, and exits with its code (os._exit, here caught)."""
+    import argparse
+
+    import core.cli.plan as plan_cli
+
+    codes = []
+    monkeypatch.setattr(plan_cli.os, "_exit", codes.append)
+    args = argparse.Namespace(json=True, out=None, optimize="rrpc")
+    guard = plan_cli._Guard(args, None)
+    guard.offer({"found": True, "path": [[1.0, 1.0, 0.0]], "cut_by_deadline": False}, None, 0)
+    guard._fire()
+    out = json.loads(capsys.readouterr()[0])
+    assert codes == [0] and out["found"] is True and out["cut_by_deadline"] is True
+    assert guard.finish() is False  # the main thread then leaves the output to the guard
+    guard = plan_cli._Guard(args, None)
+    guard.offer({"found": False}, None, 1)
+    assert guard.finish() is True
+    guard._fire()  # too late: the main thread printed
+    assert codes == [0] and capsys.readouterr()[0] == ""
