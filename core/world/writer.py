@@ -78,6 +78,8 @@ def robot_xml(robot: Robot) -> Element:
     root = Element("robot", {"version": "1", "name": robot.name})
     if not math.isclose(robot.height, 0.3):
         root.set("height", _fmt(robot.height))
+    if robot.clearance > 0:
+        root.set("clearance", _fmt(robot.clearance))
     shape = SubElement(root, "shape", dict(robot.shape_extras.extra_attrs))
     _points_el(shape, robot.shape)
     for c in robot.shape_extras.extra_children:
