@@ -1,0 +1,192 @@
+"""Polygons to a world, maps to projects: the part every importer shares.
+
+A block of the project format is a simple polygon, so an outline with holes (a room's walls
+around it) is cut into simple pieces whose union it is (:func:`core.world.maps.grid.split_holes`).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+from core.world import geometry as geo
+from core.world.maps.files import MapError
+from core.world.model import Block, Pose, Project, Robot, Wall, World
+
+
+@dataclass
+class ImportOptions:
+    """How a map becomes a world (the CLI's options and the Import dialog's controls)."""
+
+    #: unknown cells: "block" (the default) or "free"
+    unknown: str = "block"
+    #: simplification tolerance in cells (0: none)
+    simplify: float = 0.5
+    #: outlines smaller than this (cells^2) are specks; holes smaller than it are filled
+    speck_area: float = 1.0
+    keep_specks: bool = False
+    #: thresholds instead of the YAML's (None: the YAML's)
+    occupied_thresh: float | None = None
+    free_thresh: float | None = None
+    block_height: float = 0.4
+    wall_height: float = 0.6
+    # DXF
+    layers: list[str] | None = None  # None: every layer
+    wall_layer: str | None = None
+    thickness: float = 0.1  # metres
+    units: str | None = None  # None: the drawing's $INSUNITS
+
+
+@dataclass
+class MapImport:
+    """An imported world and what the import did (the ``--json`` fields)."""
+
+    world: World
+    source: str
+    kind: str  # "ros" or "dxf"
+    stats: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    #: the polygons before they were cut into simple blocks (for previews), world frame
+    outlines: list = field(default_factory=list)
+
+
+def world_from_polygons(wall_poly, polygons, *, block_height: float, wall_height: float, prefix: str = "map") -> World:
+    """A world whose wall is ``wall_poly`` and whose blocks cover ``polygons`` (holes cut)."""
+    import shapely
+
+    from core.world.maps.grid import split_holes
+
+    wall = Wall(name="wall", points=geo.from_shapely(shapely.geometry.polygon.orient(wall_poly, 1.0)), height=wall_height)
+    blocks: list[Block] = []
+    for poly in polygons:
+        for piece in split_holes(poly):
+            piece = shapely.geometry.polygon.orient(piece.simplify(0.0), 1.0)
+            pts = geo.from_shapely(piece)
+            if len(pts) < 3 or geo.polygon_problem(pts) is not None:
+                continue
+            blocks.append(Block(name=f"{prefix}{len(blocks) + 1}", points=pts, height=block_height))
+    return World(wall=wall, blocks=blocks)
+
+
+def import_map(path: str | os.PathLike, options: ImportOptions | None = None, *, cancelled=None) -> MapImport:
+    """A ROS map YAML or a DXF floor plan (by its extension) as a world."""
+    p = os.fspath(path)
+    if p.lower().endswith(".dxf"):
+        from core.world.maps.dxf import import_dxf
+
+        return import_dxf(p, options, cancelled=cancelled)
+    return import_ros(p, options, cancelled=cancelled)
+
+
+def import_ros(path: str | os.PathLike, options: ImportOptions | None = None, *, cancelled=None, rosmap=None) -> MapImport:
+    """A ROS occupancy map as a world: blocked cells traced, the map's extent the wall."""
+    import time
+
+    import shapely
+    from shapely import affinity
+
+    from core.world.maps import grid, rosmap as rm
+
+    opt = options or ImportOptions()
+    if opt.unknown not in ("block", "free"):
+        raise MapError(None, "must be block or free", "unknown")
+    if not (math.isfinite(opt.simplify) and opt.simplify >= 0):
+        raise MapError(None, "must be zero or more cells", "simplify")
+    if not (math.isfinite(opt.speck_area) and opt.speck_area >= 0):
+        raise MapError(None, "must be zero or more cells^2", "speck area")
+    t0 = time.perf_counter()
+    m = rosmap or rm.load(path, occupied_thresh=opt.occupied_thresh, free_thresh=opt.free_thresh)
+    res = m.info.resolution
+    blocked = m.blocked(opt.unknown)
+    tr = grid.trace(blocked, res, simplify=opt.simplify, speck_area=opt.speck_area, keep_specks=opt.keep_specks,
+                    cancelled=cancelled)
+    ox, oy, yaw = m.info.origin
+
+    def place(g):
+        if yaw:
+            g = affinity.rotate(g, yaw, origin=(0.0, 0.0), use_radians=True)
+        return affinity.translate(g, ox, oy)
+
+    wall_poly = place(shapely.box(0.0, 0.0, m.width * res, m.height * res))
+    outlines = [place(p) for p in tr.polygons]
+    world = world_from_polygons(wall_poly, outlines, block_height=opt.block_height, wall_height=opt.wall_height)
+    elapsed = time.perf_counter() - t0
+    counts = {"occupied": int((m.cells == rm.OCCUPIED).sum()), "free": int((m.cells == rm.FREE).sum()),
+              "unknown": int((m.cells == rm.UNKNOWN).sum())}
+    stats = {
+        "cells": [m.width, m.height],
+        "resolution_m": res,
+        "cell_counts": counts,
+        "outlines": len(tr.polygons),
+        "blocks": len(world.blocks),
+        "vertices": world.vertex_count(),
+        "simplification_error_m": round(tr.simplification_error, 6),
+        "simplification_error_cells": round(tr.simplification_error / res, 4),
+        "blocked_area_m2": round(tr.cell_area, 6),
+        "traced_area_m2": round(tr.traced_area, 6),
+        "area_kept_m2": round(tr.kept_area, 6),
+        "area_kept": round(tr.kept_area / tr.traced_area, 6) if tr.traced_area else 1.0,
+        "specks_dropped": tr.specks_dropped,
+        "holes_filled": tr.holes_filled,
+        "unknown": opt.unknown,
+        "import_time_s": round(elapsed, 4),
+    }
+    return MapImport(world, os.fspath(path), "ros", stats, outlines=outlines)
+
+
+def _free_space(world: World, clearance: float):
+    import shapely
+
+    free = world.wall.polygon()
+    if not free.is_valid:
+        free = shapely.make_valid(free)
+    if world.blocks:
+        obstacles = shapely.union_all([b.polygon() for b in world.blocks if b.known])
+        free = free.difference(obstacles)
+    return free.buffer(-clearance)
+
+
+def pick_start_goal(world: World, robot: Robot) -> tuple[Pose, Pose] | None:
+    """A start and a goal far apart in one free region the robot fits in, or None.
+
+    The free space (inside the wall, outside the blocks) shrunk by the robot's radius and a
+    margin; in its largest part, the start is the vertex nearest the lower left and the goal
+    the vertex farthest from it.  Both are inside the part, so a path joins them."""
+    import shapely
+
+    clearance = robot.radius * 1.1 + 0.01
+    free = _free_space(world, clearance)
+    parts = [g for g in shapely.get_parts(free) if g.geom_type == "Polygon" and not g.is_empty]
+    if not parts:
+        return None
+    part = max(parts, key=lambda g: g.area)
+    inner = part.buffer(-0.25 * clearance)  # strictly inside, not on the edge
+    if inner.is_empty:
+        inner = part
+    inner = max((g for g in shapely.get_parts(inner) if g.geom_type == "Polygon"), key=lambda g: g.area)
+    pts = list(inner.exterior.coords)[:-1]
+    if not pts:
+        return None
+    sx, sy = min(pts, key=lambda p: p[0] + p[1])
+    gx, gy = max(pts, key=lambda p: (p[0] - sx) ** 2 + (p[1] - sy) ** 2)
+    return Pose(sx, sy, 0.0), Pose(gx, gy, 0.0)
+
+
+def make_project(imp: MapImport, *, name: str | None = None, robot: Robot | None = None,
+                 start: Pose | None = None, goal: Pose | None = None) -> Project:
+    """A project around an imported world: ``robot`` (or the default robot), start and goal
+    (chosen by :func:`pick_start_goal` when not given)."""
+    import copy
+
+    robot = copy.deepcopy(robot) if robot is not None else Robot()
+    if start is None or goal is None:
+        picked = pick_start_goal(imp.world, robot)
+        if picked is None:
+            imp.warnings.append("no free place the robot fits in: start and goal left at the origin; give --start and --goal")
+            picked = (Pose(), Pose())
+        start = start or picked[0]
+        goal = goal or picked[1]
+    robot.start, robot.goal = start, goal
+    base = os.path.splitext(os.path.basename(imp.source))[0] or "map"
+    desc = f"Imported from {os.path.basename(imp.source)} ({'ROS map' if imp.kind == 'ros' else 'DXF floor plan'})."
+    return Project(name=name or base, description=desc, world=imp.world, robot=robot)
