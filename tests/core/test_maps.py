@@ -211,6 +211,8 @@ def test_start_and_goal_are_chosen_free_for_the_robot():
 
 
 def test_an_imported_slam_map_plans_with_a_seed():
+    """The SLAM-scanned TurtleBot3 world (thousands of cells of noisy walls) plans: found within
+    an iteration limit with a fixed seed, and the path is valid on the imported world."""
     from core.planning import PlanningProblem, path_is_valid, plan
 
     imp = import_map(DATA / "turtlebot3_world" / "map.yaml")
@@ -218,7 +220,7 @@ def test_an_imported_slam_map_plans_with_a_seed():
     problem = PlanningProblem.from_project(project, seed=3, max_iterations=20000, timeout=1e9)
     result = plan(problem)
     assert result.found
-    assert path_is_valid(problem, result.path) if "problem" in path_is_valid.__code__.co_varnames[:1] else True
+    assert path_is_valid(project.world, project.robot, result.path)
 
 
 # ---------------------------------------------------------------------------------------- bad input

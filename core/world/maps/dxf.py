@@ -163,8 +163,41 @@ def read_dxf(path: str | os.PathLike, *, units: str | None = None, tolerance: fl
             except Exception:  # one entity ezdxf cannot transform (degenerate, bad extrusion): skipped
                 out.skipped[kind] = out.skipped.get(kind, 0) + 1
 
+    total = _expanded_count(doc, path)
+    if total > MAX_ENTITIES:
+        raise MapError(path, f"{total if total < 10 ** 15 else 'over 10^15'} entities after expanding the block "
+                             f"references, over the limit of {MAX_ENTITIES}; refused (a DXF bomb, or a drawing too big "
+                             "to import)", "ENTITIES")
     visit(doc.modelspace(), None, 0)
     return out
+
+
+def _expanded_count(doc, path: str) -> int:
+    """How many entities the model space holds once every block reference is expanded, counted
+    from the block definitions (each counted once, memoised) before anything is expanded; a
+    block that inserts itself, or references nested deeper than MAX_DEPTH, are refused."""
+    memo: dict[str, int] = {}
+    cap = 10 ** 15
+
+    def count(entities, depth: int, stack: tuple[str, ...]) -> int:
+        n = 0
+        for e in entities:
+            n += 1
+            if e.dxftype() != "INSERT":
+                continue
+            name = e.dxf.get("name", "")
+            if name in stack:
+                raise MapError(path, f"block {name[:60]!r} inserts itself; refused", "INSERT")
+            if depth >= MAX_DEPTH:
+                raise MapError(path, f"block references nested more than {MAX_DEPTH} deep; refused", "INSERT")
+            if name not in memo:
+                block = doc.blocks.get(name)
+                memo[name] = 0 if block is None else count(block, depth + 1, stack + (name,))
+            reps = max(1, int(e.dxf.get("row_count", 1))) * max(1, int(e.dxf.get("column_count", 1)))
+            n = min(cap, n + reps * memo[name])
+        return n
+
+    return count(doc.modelspace(), 0, ())
 
 
 def _polyline_points(e, tol, budget) -> list[tuple[float, float]]:
