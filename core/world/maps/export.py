@@ -1,7 +1,8 @@
 """A world out as a ROS map: a PGM (P5) image and its YAML, at a chosen resolution.
 
-The grid covers the wall's bounding box.  A cell is occupied (black, 0) when a block or the
-outside of the wall covers its centre or when a block's outline passes through it
+The grid covers the wall's bounding box and one cell around it.  A cell is occupied (black, 0)
+when a block or the outside of the wall covers its centre or when the outline of a block or of
+the wall passes through it
 (the outlines are walked at a quarter of a cell), so thin obstacles are never lost and every
 obstacle is covered; the rest is free (254).  ``occupied_thresh`` 0.65 and ``free_thresh`` 0.196
 as nav2's ``map_saver`` writes.  Reading the map back (:mod:`core.world.maps.rosmap`) keeps every
@@ -33,6 +34,8 @@ def rasterize(world: World, resolution: float, *, cancelled=None) -> tuple[np.nd
     if not wall.is_valid:
         wall = shapely.make_valid(wall)
     minx, miny, maxx, maxy = wall.bounds
+    # one cell of margin around the wall: its outline is marked like the blocks', inside the grid
+    minx, miny, maxx, maxy = minx - resolution, miny - resolution, maxx + resolution, maxy + resolution
     w = max(1, int(math.ceil((maxx - minx) / resolution - 1e-9)))
     h = max(1, int(math.ceil((maxy - miny) / resolution - 1e-9)))
     if w > MAX_SIDE or h > MAX_SIDE:
@@ -50,9 +53,9 @@ def rasterize(world: World, resolution: float, *, cancelled=None) -> tuple[np.nd
         X, Y = np.meshgrid(xs, miny + (rows + 0.5) * resolution)
         occ[rows[0]:rows[-1] + 1] = ~shapely.contains_xy(free, X, Y)
         _check(cancelled)
-    # the outlines of the blocks, walked at a quarter of a cell (the wall's is not: a cell whose
-    # centre is inside the wall stays free, so a room on the grid keeps its whole extent)
-    for ring in [b.points for b in world.blocks]:
+    # the outlines of the wall and the blocks, walked at a quarter of a cell: a cell they pass
+    # through is occupied (no obstacle is lost, no free space is made up)
+    for ring in [world.wall.points] + [b.points for b in world.blocks]:
         c = np.asarray(ring, dtype=float).reshape(-1, 2)
         if len(c) < 2:
             continue

@@ -49,7 +49,9 @@ def trace(blocked: np.ndarray, resolution: float, *, simplify: float = 0.5, spec
     out = Trace(cell_area=float(blocked.sum()) * resolution * resolution)
     if not blocked.any():
         return out
-    z = np.zeros((h + 2, w + 2), dtype=np.float64)  # a free border closes every outline
+    # a blocked frame of one cell around the grid: what touches the map's edge joins the frame,
+    # whose outline is then simplified freely and cut back to the map's extent exactly (the wall)
+    z = np.ones((h + 2, w + 2), dtype=np.float64)
     z[1:-1, 1:-1] = blocked
     xs = (np.arange(w + 2) - 0.5) * resolution  # cell centres, the padding at -0.5 and w + 0.5
     ys = (np.arange(h + 2) - 0.5) * resolution
@@ -60,12 +62,17 @@ def trace(blocked: np.ndarray, resolution: float, *, simplify: float = 0.5, spec
     for pts, offs in zip(points, offsets):
         rings = [pts[offs[i]:offs[i + 1]] for i in range(len(offs) - 1)]
         polys.append(shapely.Polygon(rings[0], rings[1:]))
-    out.traced_area = float(sum(p.area for p in polys))
+    extent = shapely.box(0.0, 0.0, w * resolution, h * resolution)
+    out.traced_area = float(shapely.area(shapely.intersection(np.array(polys, dtype=object), extent)).sum())
     _check(cancelled)
     speck = speck_area * resolution * resolution
     kept = []
     for p in polys:
-        if p.area < speck and not keep_specks:
+        inside = p.intersection(extent).area
+        frame = p.bounds[0] < 0.0
+        if frame and inside < max(speck, 0.5 * resolution * resolution):
+            continue  # the frame alone (its corners cut by the tracing): nothing touches the map's edge
+        if inside < speck and not keep_specks and not frame:
             out.specks_dropped += 1
             continue
         if speck > 0 and p.interiors:
@@ -95,6 +102,7 @@ def trace(blocked: np.ndarray, resolution: float, *, simplify: float = 0.5, spec
         out.simplification_error = float(np.max(errs)) if len(errs) else 0.0
         kept = [g for g in simple.tolist() if not g.is_empty]
     _check(cancelled)
+    kept = [g for g in shapely.intersection(np.array(kept, dtype=object), extent).tolist() if not g.is_empty] if kept else []
     valid = []
     for p in kept:
         if not p.is_valid:
