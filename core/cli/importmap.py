@@ -17,7 +17,7 @@ def register(sub) -> None:
     p = sub.add_parser("import", help="a world from a ROS occupancy map (YAML + PGM/PNG) or a DXF floor plan")
     p.add_argument("map", metavar="MAP", help="a map_server YAML (.yaml) or a DXF floor plan (.dxf)")
     p.add_argument("--out", required=True, metavar="PROJECT.mrp", help="the project to write (.mrp archive)")
-    p.add_argument("--start", metavar="X,Y,THETA", help="the robot's start (metres, degrees; default: chosen free)")
+    p.add_argument("--start", metavar="X,Y,THETA", help="the robot's start (metres, degrees; default: chosen free; write --start=-1,2,0 for a leading minus)")
     p.add_argument("--goal", metavar="X,Y,THETA", help="the robot's goal (default: the free place farthest from the start)")
     p.add_argument("--robot", metavar="FROM.mrp", help="take the robot (shape, drives, limits) from this project")
     p.add_argument("--unknown", choices=("block", "free"), default="block", help="unknown cells (default: block)")
