@@ -275,3 +275,77 @@ def load_model(data: bytes, name: str):
     if tm is None or not hasattr(tm, "faces") or len(tm.faces) == 0:
         raise ValueError(f"{name}: the model has no triangles")
     return tm
+
+
+# --------------------------------------------------------------------------- the world's meshes
+
+class BuildCancelled(Exception):
+    """The scene's build was cancelled (the view's Cancel button, or a newer build)."""
+
+
+@dataclass
+class WorldMeshes:
+    """Everything of a world's scene that takes time to compute, computed off the GUI thread:
+    the floor (None when the floor is textured), the wall band, one mesh per block, the blocks
+    merged (when ``merge``), the blocks' outline segments, and the problems met."""
+
+    floor: Mesh | None
+    wall: Mesh | None
+    blocks: list[Mesh]
+    merged: Mesh | None
+    outline: np.ndarray
+    problems: list[str]
+
+
+def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, merge: bool = False,
+                 progress=None, cancelled=None) -> WorldMeshes:
+    """The meshes of ``world`` (plain numpy and shapely: safe in a worker thread).
+
+    ``block_rgbas[i]`` is block i's colour; ``floor_rgba`` None leaves the floor out (it is
+    textured); ``progress(done, total)`` is called now and then and ``cancelled()`` asked as
+    often (True raises :class:`BuildCancelled`)."""
+    problems: list[str] = []
+    n = len(world.blocks)
+    total = n + 3
+    step = max(1, n // 100)
+
+    def tick(done: int) -> None:
+        if cancelled is not None and cancelled():
+            raise BuildCancelled()
+        if progress is not None:
+            progress(done, total)
+
+    tick(0)
+    wall = world.wall
+    floor_mesh = wall_mesh = None
+    if len(wall.points) >= 3:
+        if floor_rgba is not None:
+            try:
+                v, f = flat(_as_polygon(wall.points), 0.0)
+                floor_mesh = Mesh(v, f, np.tile(np.asarray(floor_rgba, float), (len(f), 1)))
+            except Exception as e:  # a broken polygon must not break the view
+                problems.append(f'wall "{wall.name}": the floor cannot be drawn: {e}')
+        tick(1)
+        try:
+            band = wall_band(wall.points, wall_thickness(wall.points))
+            wall_mesh = solid(band, wall.height, wall_rgba)
+        except Exception as e:
+            problems.append(f'wall "{wall.name}": cannot be drawn: {e}')
+    tick(2)
+    meshes: list[Mesh] = []
+    for i, (b, rgba) in enumerate(zip(world.blocks, block_rgbas)):
+        try:
+            m = solid(b.points, b.height, rgba) if len(b.points) >= 3 else merge_meshes([])
+        except Exception as e:
+            problems.append(f'block "{b.name}": cannot be drawn: {e}')
+            m = merge_meshes([])
+        meshes.append(m)
+        if i % step == 0:
+            tick(3 + i)
+    merged = merge_meshes(meshes) if merge else None
+    segs = outline_segments([(s.points, s.height) for s in world.blocks if len(s.points) >= 2])
+    tick(total)
+    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems)
+
+
+merge_meshes = merge

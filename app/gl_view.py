@@ -1,0 +1,163 @@
+"""The OpenGL widget of the 3D view and the GL items it is drawn with (pyqtgraph).
+
+:class:`GLView` is pyqtgraph's ``GLViewWidget`` with the studio's keys, a signal on manual input
+and the pose tool; the helpers make the items :class:`app.view3d.View3D` puts in it.  Split out
+of ``app/view3d.py`` (which builds the scene from the model) by concern.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyqtgraph.opengl as gl
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QImage
+
+from core.world.model import Pose
+
+from . import scene
+
+EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
+
+
+def mesh_item(mesh: scene.Mesh, *, visible: bool = True, translucent: bool = False) -> gl.GLMeshItem:
+    item = gl.GLMeshItem(
+        vertexes=mesh.vertices.astype(np.float32),
+        faces=mesh.faces.astype(np.int32),
+        faceColors=mesh.colors.astype(np.float32),
+        smooth=False,
+        computeNormals=False,
+        drawEdges=False,
+        edgeColor=EDGE_COLOR,
+        glOptions="translucent" if translucent else "opaque",
+    )
+    item.setVisible(visible)
+    return item
+
+
+def floor_pos(xy, z: float) -> np.ndarray:
+    """The (n, 2) points ``xy`` at height ``z``: an (n, 3) float32 array for a GL line."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    pos = np.zeros((len(xy), 3), dtype=np.float32)
+    pos[:, :2] = xy
+    pos[:, 2] = z
+    return pos
+
+
+def floor_line(xy, z: float, color, width: float, *, mode: str = "line_strip",
+                antialias: bool = True) -> gl.GLLinePlotItem:
+    """A line over the floor at height ``z`` through the (n, 2) points ``xy``."""
+    return gl.GLLinePlotItem(pos=floor_pos(xy, z), color=color, width=width, antialias=antialias, mode=mode,
+                             glOptions="translucent")
+
+
+def image_to_array(img: QImage) -> np.ndarray:
+    """A QImage as a (height, width, 4) RGBA uint8 array (row 0 = top of the image)."""
+    img = img.convertToFormat(QImage.Format.Format_RGBA8888)
+    w, h = img.width(), img.height()
+    buf = np.frombuffer(img.constBits(), dtype=np.uint8, count=img.sizeInBytes())
+    return buf.reshape(h, img.bytesPerLine())[:, : w * 4].reshape(h, w, 4).copy()
+
+
+class GLView(gl.GLViewWidget):
+    """``GLViewWidget`` with extra keys (zoom, pan, reset), a signal on manual input, and the
+    pose tool: while ``pose_tool`` is "start" or "goal", a left press on the floor places that
+    pose and the drag gives its heading (RViz's 2D Pose Estimate / 2D Nav Goal)."""
+
+    userInput = Signal()
+    zoomRequested = Signal(float)
+    resetRequested = Signal()
+    #: (which, Pose) while the pose tool drags, and poseSet(which, Pose) on release
+    posePreview = Signal(str, object)
+    poseSet = Signal(str, object)
+
+    pose_tool: str | None = None
+    _pose_press: tuple[float, float] | None = None
+
+    def floor_point(self, x: float, y: float) -> tuple[float, float] | None:
+        """Where the ray through the widget pixel (x, y) meets the floor (z = 0), or None."""
+        from PySide6.QtGui import QVector4D
+
+        w, h = max(1, self.width()), max(1, self.height())
+        vp = self.getViewport()
+        m = self.projectionMatrix(vp, vp) * self.viewMatrix()
+        inv, ok = m.inverted()
+        if not ok:
+            return None
+        nx, ny = 2.0 * x / w - 1.0, 1.0 - 2.0 * y / h
+        a, b = inv.map(QVector4D(nx, ny, -1.0, 1.0)), inv.map(QVector4D(nx, ny, 1.0, 1.0))
+        if a.w() == 0 or b.w() == 0:
+            return None
+        p0 = np.array([a.x(), a.y(), a.z()]) / a.w()
+        p1 = np.array([b.x(), b.y(), b.z()]) / b.w()
+        dz = p1[2] - p0[2]
+        if abs(dz) < 1e-12:
+            return None
+        t = -p0[2] / dz
+        if t < 0:
+            return None
+        q = p0 + t * (p1 - p0)
+        return float(q[0]), float(q[1])
+
+    def _tool_pose(self, ev) -> Pose | None:
+        here = self.floor_point(ev.position().x(), ev.position().y())
+        if here is None or self._pose_press is None:
+            return None
+        (x0, y0), (x1, y1) = self._pose_press, here
+        theta = math.atan2(y1 - y0, x1 - x0) if math.hypot(x1 - x0, y1 - y0) > 1e-6 else 0.0
+        return Pose(x0, y0, theta)
+
+    def mousePressEvent(self, ev):
+        if self.pose_tool and ev.button() == Qt.MouseButton.LeftButton:
+            self._pose_press = self.floor_point(ev.position().x(), ev.position().y())
+            if self._pose_press is not None:
+                self.posePreview.emit(self.pose_tool, Pose(*self._pose_press, 0.0))
+            ev.accept()
+            return
+        self.userInput.emit()
+        super().mousePressEvent(ev)
+
+    def mouseMoveEvent(self, ev):
+        if self.pose_tool and self._pose_press is not None:
+            pose = self._tool_pose(ev)
+            if pose is not None:
+                self.posePreview.emit(self.pose_tool, pose)
+            ev.accept()
+            return
+        super().mouseMoveEvent(ev)
+
+    def mouseReleaseEvent(self, ev):
+        if self.pose_tool and self._pose_press is not None and ev.button() == Qt.MouseButton.LeftButton:
+            pose = self._tool_pose(ev)
+            which = self.pose_tool
+            self._pose_press = None
+            if pose is not None:
+                self.poseSet.emit(which, pose)
+            ev.accept()
+            return
+        super().mouseReleaseEvent(ev)
+
+    def wheelEvent(self, ev):
+        self.userInput.emit()
+        super().wheelEvent(ev)
+
+    def keyPressEvent(self, ev):
+        key = ev.key()
+        step = 0.05 * self.opts["distance"]
+        if key in (Qt.Key.Key_Plus, Qt.Key.Key_Equal):
+            self.zoomRequested.emit(1 / 1.2)
+        elif key == Qt.Key.Key_Minus:
+            self.zoomRequested.emit(1.2)
+        elif key == Qt.Key.Key_Home:
+            self.resetRequested.emit()
+        elif key in (Qt.Key.Key_W, Qt.Key.Key_S, Qt.Key.Key_A, Qt.Key.Key_D):
+            self.userInput.emit()
+            dx = {Qt.Key.Key_A: -step, Qt.Key.Key_D: step}.get(key, 0.0)
+            dy = {Qt.Key.Key_W: step, Qt.Key.Key_S: -step}.get(key, 0.0)
+            self.pan(dx, dy, 0, relative="view-upright")
+        else:
+            if key in self.noRepeatKeys:
+                self.userInput.emit()
+            super().keyPressEvent(ev)
+            return
+        ev.accept()
