@@ -13,7 +13,8 @@ import importlib
 import sys
 
 # modules that register sub-commands, in the order they appear in --help
-COMMAND_MODULES = ("core.cli.check", "core.cli.plan", "core.cli.script", "core.cli.drive", "core.cli.bench")
+COMMAND_MODULES = ("core.cli.check", "core.cli.plan", "core.cli.script", "core.cli.drive", "core.cli.bench",
+                   "core.cli.robot")
 
 
 class UsageError(Exception):
