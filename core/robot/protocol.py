@@ -256,7 +256,7 @@ class RateLimit:
         now = self.clock()
         self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)
         self.last = now
-        if self.tokens < 1.0:
+        if self.tokens < 1.0 - 1e-9:
             return False
         self.tokens -= 1.0
         return True
