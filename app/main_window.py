@@ -86,6 +86,9 @@ class MainWindow(QMainWindow):
         self._make_menus()
         self._make_toolbar()
         self._make_status_bar()
+        from .robot_link import install as install_robot_link  # Send to robot..., E-stop (docs/robot.md)
+
+        self.robot_link = install_robot_link(self)
         self.view.autoRotateChanged.connect(self._sync_auto_rotate)
         self._sync_auto_rotate(self.view.auto_rotate())
         self.auto_rotate_on_open = auto_rotate
