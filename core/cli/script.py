@@ -9,8 +9,6 @@ moving unless ``--leave-drives-running`` is given (``canopen.script_runner``).
 from __future__ import annotations
 
 import sys
-import threading
-import uuid
 
 from core.world.text import clean
 
@@ -31,6 +29,10 @@ def register(sub) -> None:
     r.add_argument("file", metavar="FILE.cos")
     r.add_argument("--simulate-drives", metavar="1,2,3", default=None,
                    help="run on a virtual bus on which simulated CiA 402 drives with these node ids answer")
+    r.add_argument("--drive-speed", type=float, default=None, metavar="F",
+                   help="with --simulate-drives: the drives reach only F (0 < F <= 10) of the demanded velocity")
+    r.add_argument("--bus", metavar="INTERFACE:CHANNEL", default=None,
+                   help="run every Open on this bus instead (e.g. slcan:/dev/ttyACM0, remote:ws://host:54701/)")
     r.add_argument("--log", metavar="TRACE.asc", default=None,
                    help="record every frame (python-can writer by extension: .asc, .log, .blf, .csv, .trc)")
     r.add_argument("--quiet", "-q", action="store_true", help="print only failures")
@@ -63,24 +65,12 @@ def _missing(parser) -> int:
 
 
 def _read_text(name: str) -> str | None:
-    from canopen.script import MAX_SCRIPT_CHARS
+    from core.session.script_session import ScriptFileError, read_script
 
-    limit = 4 * MAX_SCRIPT_CHARS          # UTF-8: at most 4 bytes a character
     try:
-        with open(name, "rb") as f:
-            data = f.read(limit + 1)      # never more than the compiler would look at
-        if len(data) > limit:
-            print(_at(name, None, f"the script is larger than {limit // (1024 * 1024)} MiB; "
-                                  f"split it into smaller scripts"), file=sys.stderr)
-            return None
-    except OSError as e:
-        print(_at(name, None, f"cannot read: {e.strerror or e}"), file=sys.stderr)
-        return None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = data[:e.start].count(b"\n") + 1
-        print(_at(name, line, "not UTF-8 text"), file=sys.stderr)
+        return read_script(name)
+    except ScriptFileError as e:
+        print(_at(name, e.line, f"cannot read: {e.message}" if e.unreadable else e.message), file=sys.stderr)
         return None
 
 
@@ -126,11 +116,10 @@ def parse_nodes(text: str) -> list[int]:
 
 
 def run_run(args) -> int:
-    from canopen.script import ScriptError
     from canopen.script_runner import quick_stop_message
     from canopen.trace import TraceRecorder
-    from canopen.server import CanOpenServer
     from canopen.errors import CanOpenError
+    from core.session.script_session import ScriptSession
 
     nodes = None
     if args.simulate_drives is not None:
@@ -139,12 +128,29 @@ def run_run(args) -> int:
         except ValueError as e:
             print(f"mrs: {clean(e)}", file=sys.stderr)
             return 2
-    parser, errors = _compile(args.file)
-    if parser is None or errors:
+    bus = None
+    if args.bus is not None:
+        from canopen.script_table import parse_bus
+        try:
+            bus = parse_bus(args.bus)
+        except ValueError as e:
+            print(f"mrs: --bus: {clean(e)}", file=sys.stderr)
+            return 2
+        if nodes is not None:
+            print("mrs: --bus and --simulate-drives both name the bus: give one", file=sys.stderr)
+            return 2
+    if args.drive_speed is not None and (nodes is None or not 0 < args.drive_speed <= 10):
+        print("mrs: --drive-speed needs --simulate-drives and a factor more than 0 and at most 10", file=sys.stderr)
         return 2
-    server = CanOpenServer()
-    parser.server = server
-    robot = None
+    compiled, errors = _compile(args.file)
+    if compiled is None or errors:
+        return 2
+
+    def on_event(kind, ev):
+        if kind == "step" and not args.quiet and ev.kind == "ok":
+            print(_at(args.file, ev.line, f"{ev.text}  ->  {ev.message}"), flush=True)
+
+    session = ScriptSession(on_event=on_event, channel_prefix="mrs-sim")
     recorder = None
     try:
         if args.log:
@@ -153,31 +159,24 @@ def run_run(args) -> int:
             except CanOpenError as e:
                 print(f"mrs: {clean(e)}", file=sys.stderr)
                 return 2
-            server.add_listener(recorder)
-        if nodes is not None:
-            from canopen.devices import SimulatedRobot
+            session.open_server().add_listener(recorder)
+        parser = session.parser(simulated_nodes=nodes, redirect_open=bus, stop_drives=not args.leave_drives_running,
+                                drive_speed=args.drive_speed or 1.0)
+        parser.set_compiled(compiled.source, compiled.commands)
 
-            channel = f"mrs-sim-{uuid.uuid4().hex[:8]}"
-            robot = SimulatedRobot(nodes, interface="virtual", channel=channel).start()
-            parser.redirect_open = ("virtual", channel)
+        def interrupted():
+            print("mrs: interrupted: cancelling the run and stopping the drives (Ctrl+C again quits at once)",
+                  file=sys.stderr, flush=True)
 
-        def progress(ev):
-            if args.quiet:
-                return
-            if ev.kind == "ok":
-                print(_at(args.file, ev.line, f"{ev.text}  ->  {ev.message}"), flush=True)
-
-        parser.stop_drives = not args.leave_drives_running
-        outcome = _execute_interruptibly(parser, progress)
-        if isinstance(outcome, ScriptError):
+        outcome = session.run(parser, on_interrupt=interrupted)
+        stop = quick_stop_message(outcome.stopped, outcome.stop_failures)
+        if outcome.status == "failed":
             print(_at(args.file, outcome.line, outcome.message), file=sys.stderr)
-            stop = quick_stop_message(outcome.stopped, outcome.stop_failures)
             if stop:
                 print(_at(args.file, outcome.line, stop), file=sys.stderr)
             return 1
-        run = outcome
-        if run.cancelled:
-            stop = quick_stop_message(run.stopped, run.stop_failures)
+        run = outcome.run
+        if outcome.status == "cancelled":
             print(_at(args.file, None, f"interrupted after {len(run.results)} steps" + (f"; {stop}" if stop else "")),
                   file=sys.stderr)
             return 130
@@ -185,42 +184,13 @@ def run_run(args) -> int:
             print(_at(args.file, None, f"{len(run.results)} steps ok in {run.elapsed:.2f} s"
                       + (f"; {recorder.count} frames recorded to {args.log}" if recorder else "")))
         return 0
+    except KeyboardInterrupt:  # a second Ctrl+C: quit at once
+        session.close(wait=0)
+        raise
     finally:
-        server.close()
-        if robot is not None:
-            robot.stop()
+        session.close()
         if recorder is not None:
             recorder.close()
-
-
-def _execute_interruptibly(parser, progress):
-    """``parser.execute`` in a worker thread; Ctrl+C (KeyboardInterrupt in the main thread)
-    cancels it, and the runner then quick-stops the drives (a second Ctrl+C quits at once).
-    Returns the ScriptRun, or the ScriptError of a failing step."""
-    from canopen.script import ScriptError
-
-    cancel, done, out = threading.Event(), threading.Event(), {}
-
-    def work():
-        try:
-            out["run"] = parser.execute(progress=progress, cancel=cancel)
-        except ScriptError as e:
-            out["run"] = e
-        except BaseException as e:  # pragma: no cover - execute turns every step failure into ScriptError
-            out["run"] = ScriptError(0, f"{type(e).__name__}: {e}")
-        finally:
-            done.set()
-
-    # an Event, not Thread.join: a join interrupted by KeyboardInterrupt may return early the next time
-    threading.Thread(target=work, name="mrs-script-run", daemon=True).start()
-    try:
-        done.wait()
-    except KeyboardInterrupt:
-        print("mrs: interrupted: cancelling the run and stopping the drives (Ctrl+C again quits at once)",
-              file=sys.stderr, flush=True)
-        cancel.set()
-        done.wait()
-    return out["run"]
 
 
 def _path_for(project, args):

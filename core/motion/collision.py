@@ -4,8 +4,9 @@ A pose is free when the footprint placed at it lies inside the wall polygon (tou
 boundary is allowed) and shares no point with any block (touching is a collision), as
 ``docs/spec/project-format.md`` defines.  One implementation answers it everywhere: the exact
 checks of ``core.motion.checker`` (a motion that does not move), with their tolerance
-``MOTION_EPS``.  ``ConfigurationChecker`` is how the World editor, Build RRT, the pose tool and
-``mrs check`` ask; the planners ask the same rule through ``MotionValidator.is_valid``.
+``MOTION_EPS``, on the footprint grown by the robot's ``clearance`` (``MotionValidator.shape``).
+``ConfigurationChecker`` is how the World editor, Build RRT, the pose tool and ``mrs check`` ask;
+the planners ask the same ``MotionValidator.is_valid`` it delegates to.
 
 The convex pieces and tolerances are in ``core.motion.pieces``; their names, ``MotionChecker``
 and ``motion_free_reference`` are importable from here too.
@@ -13,6 +14,7 @@ and ``motion_free_reference`` are importable from here too.
 from __future__ import annotations
 
 from core.motion.checker import MotionChecker, PoseContacts, ShapelyPoseReference, motion_free_reference  # noqa: F401
+from core.motion.validator import MotionValidator
 from core.motion.pieces import (_PIECES_CACHE, DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES,  # noqa: F401
                                 MOTION_EPS, convex_pieces)
 from core.world import geometry as geo
@@ -22,19 +24,20 @@ from core.world.model import Pose, Robot, World
 class ConfigurationChecker:
     """The pose rule for one world and one robot: ``is_free(pose)``, and for messages
     ``inside_wall(pose)`` and ``colliding_blocks(pose)`` (``is_free`` is exactly "inside and no
-    block").  ``motion`` shares a ``MotionChecker`` already made for the same world and robot."""
+    block"), all with the robot's clearance.  ``validator`` shares a ``MotionValidator`` already
+    made for the same world and robot."""
 
-    def __init__(self, world: World, robot: Robot, *, motion: MotionChecker | None = None):
+    def __init__(self, world: World, robot: Robot, *, validator: MotionValidator | None = None):
         self.world = world
         self.robot = robot
-        self.exact = motion if motion is not None else MotionChecker(world, robot)
+        self.validator = validator if validator is not None else MotionValidator(world, robot)
 
     def footprint(self, pose: Pose):
         """The footprint at ``pose`` as a shapely polygon (for drawing and reports)."""
         return geo.to_shapely(self.robot.footprint_at(pose))
 
     def contacts(self, pose) -> PoseContacts:
-        return self.exact.pose_contacts(pose)
+        return self.validator.pose_contacts(pose)
 
     def inside_wall(self, pose) -> bool:
         return self.contacts(pose).inside_wall
@@ -44,4 +47,4 @@ class ConfigurationChecker:
         return list(self.contacts(pose).blocks)
 
     def is_free(self, pose) -> bool:
-        return self.exact.pose_free(pose)
+        return self.validator.is_valid(pose)

@@ -6,7 +6,7 @@ import math
 from core.world import geometry as geo
 from core.motion.collision import ConfigurationChecker
 from core.world.model import Project
-from core.world.project import ProjectIssue
+from core.world.issues import ProjectIssue
 from core.world.text import quote
 
 
@@ -39,17 +39,18 @@ def validate(project: Project) -> list[ProjectIssue]:
     if not polygons_ok:
         return issues
 
-    checker = ConfigurationChecker(project.world, robot)
+    checker = ConfigurationChecker(project.world, robot)  # the pose rule the planners use
+    who = "the robot" if not robot.clearance > 0 else f"the robot (with its clearance of {robot.clearance:g} m)"
     for tag in ("start", "goal"):
         pose = getattr(robot, tag)
         where = f"x={pose.x:g} y={pose.y:g} theta={math.degrees(pose.theta):g}"
-        if not checker.inside_wall(pose):
+        contacts = checker.contacts(pose)
+        if not contacts.inside_wall:
             issues.append(ProjectIssue(robot_entry, pose.line or None,
-                                       f"{tag} ({where}): the robot is not inside the wall"))
-        hits = checker.colliding_blocks(pose)
-        if hits:
+                                       f"{tag} ({where}): {who} is not inside the wall"))
+        if contacts.blocks:
             blocks = ", ".join(quote(project.world.blocks[i].name)
-                               + ("" if project.world.blocks[i].known else ' (known="false")') for i in hits)
+                               + ("" if project.world.blocks[i].known else ' (known="false")') for i in contacts.blocks)
             issues.append(ProjectIssue(robot_entry, pose.line or None,
-                                       f"{tag} ({where}): the robot collides with block {blocks}"))
+                                       f"{tag} ({where}): {who} collides with block {blocks}"))
     return issues

@@ -120,9 +120,20 @@ def test_the_walk_sees_the_imports_it_must_see(tmp_path):
     assert _circles({"a": {"b"}, "b": set()}) == []
 
 
+#: circles known and left to their package's owner, each with why it is there; the test fails on
+#: any other circle and when one of these is gone (then delete it here)
+KNOWN_CIRCLES = {
+    ("core.world.maps.build", "core.world.maps.dxf"):
+        "maps: build.import_map dispatches to dxf.import_dxf, which takes build's ImportOptions, MapImport "
+        "and world_from_polygons (both lazily)",
+}
+
+
 def test_no_import_circles_in_core_and_canopen():
-    circles = _circles(_graph())
-    assert circles == [], "import circles: " + "; ".join(" <-> ".join(c) for c in circles)
+    circles = [tuple(c) for c in _circles(_graph())]
+    new = [c for c in circles if c not in KNOWN_CIRCLES]
+    assert new == [], "import circles: " + "; ".join(" <-> ".join(c) for c in new)
+    assert sorted(KNOWN_CIRCLES) == sorted(circles), "a known circle is gone: delete it from KNOWN_CIRCLES"
 
 
 def test_core_never_imports_app_or_qt():

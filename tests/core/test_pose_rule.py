@@ -70,23 +70,25 @@ def _near_edge_poses(world: World, robot: Robot, rng: random.Random, n: int):
     return out
 
 
-def _worlds(count):
+def _worlds(count, clearances=(0.0,)):
     for seed in range(count):
         rng = random.Random(seed)
         world = _world(rng)
-        robot = Robot(name="r", shape=rng.choice(ROBOTS), start=Pose(1, 1, 0), goal=Pose(2, 1, 0))
+        robot = Robot(name="r", shape=rng.choice(ROBOTS), start=Pose(1, 1, 0), goal=Pose(2, 1, 0),
+                      clearance=clearances[seed % len(clearances)])
         yield seed, rng, world, robot
 
 
 def test_every_user_gets_the_same_answer_near_edges():
     poses_seen = free_seen = parted = 0
-    for seed, rng, world, robot in _worlds(40):
+    for seed, rng, world, robot in _worlds(40, clearances=(0.0, 0.0, 0.05)):
         cc = ConfigurationChecker(world, robot)
-        old_rule = ShapelyPoseReference(world, robot)  # what the editor, Build RRT and mrs check asked before
-        validator = MotionValidator(world, robot)
-        planners = MotionChecker(world, robot)
-        numpy_path = MotionChecker(world, robot, fast_path=False)
-        for pose in _near_edge_poses(world, robot, rng, 60):
+        validator = MotionValidator(world, robot)  # what the planners ask (with the robot's clearance)
+        checked = Robot(name="c", shape=validator.shape)  # the footprint the checks use
+        old_rule = ShapelyPoseReference(world, checked)  # what the editor, Build RRT and mrs check asked before
+        planners = MotionChecker(world, checked)
+        numpy_path = MotionChecker(world, checked, fast_path=False)
+        for pose in _near_edge_poses(world, checked, rng, 60):
             q = pose.as_tuple()
             free = cc.is_free(pose)
             assert free == validator.is_valid(q) == planners.pose_free(q), (seed, q)
@@ -129,9 +131,10 @@ def test_away_from_the_tolerance_the_rule_is_shapelys():
 def test_mrs_check_reports_a_start_exactly_when_the_planners_refuse_it(seed):
     rng = random.Random(1000 + seed)
     world = _world(rng)
-    robot = Robot(name="r", shape=ROBOTS[seed % len(ROBOTS)], start=Pose(1, 1, 0), goal=Pose(2, 1, 0))
+    robot = Robot(name="r", shape=ROBOTS[seed % len(ROBOTS)], start=Pose(1, 1, 0), goal=Pose(2, 1, 0),
+                  clearance=0.05 if seed % 2 else 0.0)
     validator = MotionValidator(world, robot)
-    for pose in _near_edge_poses(world, robot, rng, 25):
+    for pose in _near_edge_poses(world, Robot(shape=validator.shape), rng, 25):
         robot.start = pose
         issues = [i.message for i in validate(Project(world=world, robot=robot)) if i.message.startswith("start")]
         assert (not issues) == validator.is_valid(pose.as_tuple()), (seed, pose, issues)
