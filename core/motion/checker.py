@@ -415,11 +415,13 @@ class _FastPath:
         self.tree = mc.obs_tree
         self.circles = []  # per piece: (centre x, centre y, radius) of a circle around it
         if mc.n_obstacles:
+            # whole arrays to Python floats at once (``tolist``), not number by number
+            all_verts, all_axes = mc.obs.tolist(), mc.obs_axes.tolist()
+            all_lo, all_hi, all_box = mc.obs_self_min.tolist(), mc.obs_self_max.tolist(), mc.obs_box.tolist()
             for b in range(mc.n_obstacles):
-                verts = [(float(x), float(y)) for x, y in mc.obs[b]]
-                axes = [(float(ax), float(ay), float(lo), float(hi)) for (ax, ay), lo, hi in
-                        zip(mc.obs_axes[b], mc.obs_self_min[b], mc.obs_self_max[b])]
-                x0, y0, x1, y1 = (float(v) for v in mc.obs_box[b])
+                verts = [(x, y) for x, y in all_verts[b]]
+                axes = [(ax, ay, lo, hi) for (ax, ay), lo, hi in zip(all_axes[b], all_lo[b], all_hi[b])]
+                x0, y0, x1, y1 = all_box[b]
                 ccx, ccy = (x0 + x1) / 2, (y0 + y1) / 2
                 self.circles.append((ccx, ccy, max(_math.hypot(x - ccx, y - ccy) for x, y in verts) + 1e-9))
                 aligned = all(abs(ax * ay) < 1e-15 for ax, ay, _, _ in axes)

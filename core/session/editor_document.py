@@ -266,7 +266,7 @@ def target_at_row(doc: EditorDocument, row: int):
 
 
 def pose_checker(doc: EditorDocument):
-    """The shapely ``ConfigurationChecker`` of the document's world and robot, or None when an
+    """The pose rule (``ConfigurationChecker``) of the document's world and robot, or None when an
     invalid polygon (mid-edit) makes the poses uncheckable."""
     from core.motion.collision import ConfigurationChecker
 

@@ -163,9 +163,9 @@ def test_the_deadline_cut_is_reported_and_same_budget_same_path(fake_clock):
     b = optimise(pr, raw, seed=2)
     assert not a.cut_by_deadline and not b.cut_by_deadline
     assert a.path.as_array().tolist() == b.path.as_array().tolist()
-    import time
+    from canopen import clock  # the clock the planners read (fake_clock is installed there)
 
-    c = optimise(pr, raw, seed=2, deadline=time.perf_counter() + 0.05)
+    c = optimise(pr, raw, seed=2, deadline=clock.perf_counter() + 0.05)
     assert c.cut_by_deadline and pr.validator.path_valid(c.path)
 
 
