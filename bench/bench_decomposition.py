@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import shapely  # noqa: E402
 
-from core import geometry as geo  # noqa: E402
+from core.world import geometry as geo  # noqa: E402
 from core.motion.collision import MotionChecker, _PIECES_CACHE  # noqa: E402
 from core.world.model import Block, Pose, Robot, Wall, World  # noqa: E402
 

@@ -16,7 +16,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import geometry as geo  # noqa: E402
+from core.world import geometry as geo  # noqa: E402
 from core.world.model import Block, Robot, Wall, World  # noqa: E402
 from core.motion.validator import MotionValidator  # noqa: E402
 

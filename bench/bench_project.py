@@ -13,7 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import geometry as geo  # noqa: E402
+from core.world import geometry as geo  # noqa: E402
 from core.world.model import Block, Pose, Project, Robot, Wall, World  # noqa: E402
 from core.world.project import read_project, save_project  # noqa: E402
 from core.motion.validate import validate  # noqa: E402

@@ -19,7 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core import geometry as geo  # noqa: E402
+from core.world import geometry as geo  # noqa: E402
 from core.world.model import Block, Pose, Wall, World  # noqa: E402
 from core.drive.sensing import RangeSensor, SegmentWorld, cast_reference  # noqa: E402
 

@@ -26,7 +26,7 @@ from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
 from PySide6.QtTest import QTest  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from core import geometry as geo  # noqa: E402
+from core.world import geometry as geo  # noqa: E402
 from core.session.engine import MobileRobotEngine  # noqa: E402
 from core.world.model import Block, Pose, Project, Robot, Wall, World  # noqa: E402
 
