@@ -5,6 +5,7 @@ import json
 import sys
 
 from core.cli.check import load_or_report
+from core.world.text import clean
 
 
 def register(sub) -> None:
@@ -25,6 +26,14 @@ def run_bench(args) -> int:
     from core.session.benchmark import BenchSettings, run_benchmark, settings_dict, summarise, to_csv
     from core.world.project import atomic_write
 
+    if args.csv is not None:
+        from core.world.storage import PathRefused, check_output
+
+        try:
+            check_output(args.csv, "CSV file")
+        except PathRefused as e:
+            print(f"mrs bench: --csv {clean(args.csv)}: {e}", file=sys.stderr)
+            return 2
     project = load_or_report(args.project)
     if project is None:
         return 2
@@ -40,7 +49,11 @@ def run_bench(args) -> int:
         return 2
     summary = summarise(rows)
     if args.csv:
-        atomic_write(args.csv, to_csv(rows).encode())
+        try:
+            atomic_write(args.csv, to_csv(rows).encode())
+        except OSError as e:
+            print(f"mrs bench: --csv {clean(args.csv)}: {clean(e.strerror or e)}", file=sys.stderr)
+            return 2
     if args.json:
         print(json.dumps({"project": project.name, "settings": settings_dict(settings), "runs": rows,
                           "summary": summary}))

@@ -10,6 +10,8 @@ import json
 import math
 import sys
 
+from core.world.text import clean
+
 
 def register(sub) -> None:
     p = sub.add_parser("drive", help="drive the robot in simulation: sense unknown blocks, stop, re-plan")
@@ -43,6 +45,10 @@ def run(args) -> int:
         if problem:
             print(problem, file=sys.stderr)
             return 2
+    if not 0 <= args.seed < 2**32:
+        print(f"mrs drive: --seed must be a whole number from 0 to {2**32 - 1}, not {args.seed}", file=sys.stderr)
+        return 2
+    where = clean(args.project)
     project = load_or_report(args.project)
     if project is None:
         return 2
@@ -53,20 +59,20 @@ def run(args) -> int:
         config = DriveConfig(**kwargs)
         result = run_drive(project, seed=args.seed, config=config)
     except DriveSetupError as e:
-        print(f"{args.project}: {e}", file=sys.stderr)
+        print(f"{where}: {clean(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         raise
     except Exception as e:  # a bus or planner failure must not become a traceback
-        print(f"{args.project}: the drive failed: {type(e).__name__}: {e}", file=sys.stderr)
+        print(f"{where}: the drive failed: {type(e).__name__}: {clean(e)}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(result.as_json()))
         if not result.reached:
-            print(f"{args.project}: {result.message}", file=sys.stderr)
+            print(f"{where}: {clean(result.message)}", file=sys.stderr)
     else:
         for ev in result.events:
-            print(f"{ev.time:8.2f} s  {ev.kind:<9} {ev.message}")
-        print(f"{args.project}: {result.message}; {result.replans} re-plans, {result.distance_m:.2f} m driven, "
+            print(f"{ev.time:8.2f} s  {ev.kind:<9} {clean(ev.message)}")
+        print(f"{where}: {clean(result.message)}; {result.replans} re-plans, {result.distance_m:.2f} m driven, "
               f"{result.sim_time_s:.1f} s simulated", file=sys.stdout if result.reached else sys.stderr)
     return 0 if result.reached else 1

@@ -13,6 +13,7 @@ import sys
 import time
 
 from core.planning_names import DEFAULT_PLANNER, PLANNER_NAMES as PLANNERS
+from core.world.text import clean
 
 # numpy, shapely and the planners are imported when a plan is made (``run``), so that ``mrs``
 # starts quickly
@@ -77,9 +78,12 @@ def _check_args(args) -> str | None:
     if args.out is not None and not args.out.strip():
         return "--out needs a file name (got an empty one)"
     if args.out:
-        parent = os.path.dirname(os.path.abspath(args.out))
-        if not os.path.isdir(parent):
-            return f"--out {args.out}: the folder {parent} does not exist"
+        from core.world.storage import PathRefused, check_output
+
+        try:
+            check_output(args.out, "path file")
+        except PathRefused as e:
+            return f"--out {clean(args.out)}: {e}"
     return None
 
 
@@ -148,7 +152,7 @@ def run(args) -> int:
         try:
             atomic_write(args.out, path_to_xml(path))
         except OSError as e:
-            print(f"mrs plan: cannot write {args.out}: {e.strerror or e}", file=sys.stderr)
+            print(f"mrs plan: cannot write {clean(args.out)}: {clean(e.strerror or e)}", file=sys.stderr)
             return 2
     rows = [[round(p.x, 6), round(p.y, 6), round(math.degrees(p.theta), 6)] for p in path.configurations] if path else None
     out = {
@@ -176,7 +180,7 @@ def run(args) -> int:
             for x, y, th in rows:
                 print(f"  {x:10.4f} {y:10.4f} {th:9.3f}")
             if args.out:
-                print(f"written {args.out}")
+                print(f"written {clean(args.out)}")
         else:
             print(f"no path found with {args.planner} (seed {args.seed}): stopped by {result.stop_reason} after "
                   f"{result.iterations} iterations, {result.plan_time:.3f} s, tree {result.tree_size}")

@@ -65,14 +65,15 @@ def _missing(parser) -> int:
 def _read_text(name: str) -> str | None:
     from canopen.script import MAX_SCRIPT_CHARS
 
+    from core.world.storage import PathRefused, read_input
+
     limit = 4 * MAX_SCRIPT_CHARS          # UTF-8: at most 4 bytes a character
-    try:
-        with open(name, "rb") as f:
-            data = f.read(limit + 1)      # never more than the compiler would look at
-        if len(data) > limit:
-            print(_at(name, None, f"the script is larger than {limit // (1024 * 1024)} MiB; "
-                                  f"split it into smaller scripts"), file=sys.stderr)
-            return None
+    try:                                  # a regular file (never a FIFO: it would block), bounded
+        data = read_input(name, limit, "script")
+    except PathRefused as e:
+        print(_at(name, None, f"{e}" + ("; split it into smaller scripts" if "larger" in str(e) else "")),
+              file=sys.stderr)
+        return None
     except OSError as e:
         print(_at(name, None, f"cannot read: {e.strerror or e}"), file=sys.stderr)
         return None
@@ -148,8 +149,14 @@ def run_run(args) -> int:
     recorder = None
     try:
         if args.log:
-            try:
+            from core.world.storage import PathRefused, check_output
+
+            try:  # the one output rule: never a device, FIFO or folder; a link's target
+                check_output(args.log, "trace")
                 recorder = TraceRecorder(args.log)
+            except PathRefused as e:
+                print(_at(args.log, None, f"--log: {e}"), file=sys.stderr)
+                return 2
             except CanOpenError as e:
                 print(f"mrs: {clean(e)}", file=sys.stderr)
                 return 2
@@ -228,9 +235,13 @@ def _path_for(project, args):
     from core.world.project import ProjectError, path_from_xml
 
     if args.path:
-        try:
-            with open(args.path, "rb") as f:
-                return path_from_xml(f.read(), args.path), None
+        from core.world.project import MAX_XML_BYTES
+        from core.world.storage import PathRefused, read_input
+
+        try:  # a regular file of at most the reader's XML limit: never /dev/zero or a FIFO
+            return path_from_xml(read_input(args.path, MAX_XML_BYTES, "path file"), clean(args.path)), None
+        except PathRefused as e:
+            return None, _at(args.path, None, f"--path: {e}")
         except OSError as e:
             return None, _at(args.path, None, f"cannot read: {e.strerror or e}")
         except ProjectError as e:
@@ -254,11 +265,34 @@ def _path_for(project, args):
     return path, None
 
 
+def _export_options(args) -> str | None:
+    """What is wrong with export-script's options (named), or None."""
+    import math
+
+    from core.world.storage import PathRefused, check_output
+
+    if not (math.isfinite(args.time_scale) and 1e-3 <= args.time_scale <= 1e3):
+        return f"--time-scale must be a number from 0.001 to 1000, not {args.time_scale!r}"
+    if not (math.isfinite(args.max_deviation) and 1e-6 <= args.max_deviation <= 1e3):
+        return f"--max-deviation must be a number of metres from 1e-06 to 1000, not {args.max_deviation!r}"
+    if not 0 <= args.seed < 2**32:
+        return f"--seed must be a whole number from 0 to {2**32 - 1}, not {args.seed}"
+    try:
+        check_output(args.out, "script")
+    except PathRefused as e:
+        return f"--out {clean(args.out)}: {e}"
+    return None
+
+
 def run_export(args) -> int:
     from core.drive.drives import DriveError, export_script
     from core.world.project import atomic_write
     from core.cli.check import load_or_report
 
+    problem = _export_options(args)
+    if problem:
+        print(f"mrs export-script: {problem}", file=sys.stderr)
+        return 2
     project = load_or_report(args.project)
     if project is None:
         return 2
@@ -278,6 +312,10 @@ def run_export(args) -> int:
                              max_deviation=args.max_deviation, verify=not args.no_verify)
     except DriveError as e:
         print(_at(args.project, None, e), file=sys.stderr)
+        return 2
+    except (OverflowError, ValueError, ZeroDivisionError) as e:  # a number the motion maths cannot take
+        print(_at(args.project, None, f"cannot export the path: {type(e).__name__}: {e} (check the robot's drives, "
+                                      "limits and --time-scale)"), file=sys.stderr)
         return 2
     errors = compile_script(text)[1]
     if errors:        # never write a script that would not run as it was generated

@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import stat
 import time
 from pathlib import Path as FsPath
 from typing import Iterable
@@ -38,7 +37,7 @@ from core.world.model import (
 )
 from core.world.sources import (FORMAT_VERSION, MAX_MAGNITUDE, MAX_XML_BYTES, _UNPACK_ERRORS, _Source,
                                 _safe_name, hidden_names)
-from core.world.storage import interrupted_swap, reason as _reason
+from core.world.storage import hold_for_reading, interrupted_swap, reason as _reason, saving_beside
 from core.world.text import quote
 
 
@@ -411,8 +410,10 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
         where = location
         if not os.path.lexists(location):
             where = interrupted_swap(location) or location
-        held = _hold_folder(where)
+        held = hold_for_reading(where)
         try:
+            if held is not None and not _still_names(where, held) and attempt < READ_RETRIES - 1:
+                continue  # swapped while we waited for the lock: the new one, again
             src = _Source.open(where, issues)
             project, failure = None, None
             if src is not None:
@@ -422,7 +423,10 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
                     failure = e
                 finally:
                     src.close()
-            if held is None or _still_names(where, held) or attempt == READ_RETRIES - 1:
+            # done unless a save swapped the folder meanwhile: it is no longer NAME, or it could
+            # not even be held while a save of NAME is running beside it
+            consistent = _still_names(where, held) if held is not None else not saving_beside(location)
+            if consistent or attempt == READ_RETRIES - 1:
                 if src is None:
                     raise ProjectError(issues)
                 if failure is not None:
@@ -440,22 +444,6 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
         if problems:
             raise ProjectError(problems)
     return project
-
-
-def _hold_folder(where: FsPath) -> int | None:
-    """An open descriptor of the folder ``where`` (so that its inode cannot be reused while we
-    read), or None when it is not a folder."""
-    try:
-        fd = os.open(where, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
-    except OSError:
-        return None
-    try:
-        if stat.S_ISDIR(os.fstat(fd).st_mode):
-            return fd
-    except OSError:
-        pass
-    os.close(fd)
-    return None
 
 
 def _still_names(where: FsPath, fd: int) -> bool:

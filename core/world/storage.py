@@ -27,6 +27,7 @@ import re
 import shutil
 import stat
 import tempfile
+import time
 import zipfile
 from contextlib import contextmanager
 from pathlib import Path as FsPath
@@ -313,6 +314,55 @@ def _has_marker(folder: FsPath) -> bool:
     return _is_dir(folder) and _is_file(folder / MARKER)
 
 
+#: how long a reader waits for a folder swap to end, and a swap for the readers of the old folder
+#: (each a short, bounded read) to finish: rounds of a growing pause, about 10 s in all
+_WAIT_ROUNDS = 200
+
+
+def _flock_waiting(fd: int, how: int) -> bool:
+    """``flock(fd, how)``, waiting a bounded while (never forever: a stopped process may hold
+    it); False when it was not granted."""
+    if fcntl is None:  # pragma: no cover - not POSIX
+        return True
+    for k in range(_WAIT_ROUNDS):
+        try:
+            fcntl.flock(fd, how | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            time.sleep(min(0.001 * (k + 1), 0.1))
+        except OSError:
+            return False
+    return False
+
+
+def hold_for_reading(folder: str | os.PathLike) -> int | None:
+    """An open descriptor of the project folder ``folder`` holding a shared ``flock`` on it, so
+    that no save swaps it away while it is read (:func:`write_folder` takes the exclusive lock
+    of the old folder for its two renames); None when it is not a folder.  The descriptor also
+    keeps the folder's inode from being reused, so a reader can tell whether ``folder`` still
+    names it.  Nothing is written."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | _CLOEXEC)
+    except OSError:
+        return None
+    try:
+        if not stat.S_ISDIR(os.fstat(fd).st_mode):
+            os.close(fd)
+            return None
+    except OSError:
+        os.close(fd)
+        return None
+    _flock_waiting(fd, fcntl.LOCK_SH if fcntl is not None else 0)
+    return fd
+
+
+def saving_beside(location: str | os.PathLike) -> bool:
+    """Whether a live process has a folder save of ours under way beside ``location``."""
+    target = FsPath(os.path.realpath(location))
+    return bool(target.name) and any(k.startswith(("new-", "old-")) for _p, k in _temporaries(target, stale=False)
+                                     if _pid_alive(int(_p.name[len(target.name) + 2:].split(".", 1)[0])))
+
+
 def interrupted_swap(location: str | os.PathLike) -> FsPath | None:
     """Where the project NAME is while a killed folder save left it between its two renames
     (NAME missing, the complete new folder beside it), for a reader that must not repair
@@ -320,7 +370,7 @@ def interrupted_swap(location: str | os.PathLike) -> FsPath | None:
     target = FsPath(os.path.realpath(location))
     if os.path.lexists(target) or not target.name:
         return None
-    temps = dict((p.name, (p, k)) for p, k in _temporaries(target, stale=False))
+    temps = dict((p.name, (p, k)) for p, k in _temporaries(target))  # a live saver's: wait for it instead
     for p, kind in temps.values():
         if kind.startswith("old-"):
             new = p.with_name(p.name.replace(".mrs-old-", ".mrs-new-", 1))
@@ -528,11 +578,21 @@ def write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
                 os.fsync(f.fileno())
         for d in dirs:
             _fsync_dir(d)
-        if exists:
-            os.rename(location, old)
-            _fsync_dir(location.parent)
-        os.rename(new, location)
-        swapped = True
+        guard = None
+        if exists:  # readers of the old folder finish first; new readers wait for the renames
+            guard = os.open(location, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | _CLOEXEC)
+        try:
+            if guard is not None and not _flock_waiting(guard, fcntl.LOCK_EX if fcntl is not None else 0):
+                raise PathRefused("cannot save: the folder is being read and does not become free; nothing "
+                                  "was written, save again", location)
+            if exists:
+                os.rename(location, old)
+                _fsync_dir(location.parent)
+            os.rename(new, location)
+            swapped = True
+        finally:
+            if guard is not None:
+                os.close(guard)
         _fsync_dir(location.parent)
         if exists:
             _carry_hidden(old, location)

@@ -62,7 +62,11 @@ def seeds() -> list[dict[str, bytes]]:
 
 HOSTILE_NUMBERS = ["1e14", "1e198", "-1e200", "1e400", "nan", "inf", "-0", "0", "-1", "1e-320", "0x10",
                    "1_000", "99999999999999999999999", "12345678901234567890123456789012345678901234567890",
-                   " 3 ", "", "1e5", "100001", "-12345", "#-12345"]
+                   " 3 ", "", "1e5", "100001", "-12345", "#-12345",
+                   # issue 24: what Python reads but the format's ASCII decimal syntax does not, and
+                   # values that used to pass check and not survive a save
+                   "5e-324", "1e-300", "0x01", "\uff11", "1_0", "\u0661\u0660", "9223372036854775808", "+.5", "5.",
+                   "1E3", "Infinity", "\u00a01"]
 HOSTILE_TEXT = ["a\nrobot.xml:99: forged", "\x1b[31mred\x1b[0m", "\u202eevil", "\x00", "../../../etc/passwd",
                 "/etc/shadow", "#-12345", "#0x1234", "#12_345", "C:\\x", "\r", "\ud800".encode("utf-8", "surrogatepass").decode("utf-8", "replace")]
 TAGS = [b"start", b"goal", b"shape", b"kinematics", b"world", b"robot", b"resources", b"path", b"drives",
@@ -264,6 +268,35 @@ def mutate(case: int) -> tuple[str, dict[str, bytes] | bytes]:
     return "zip", raw
 
 
+SPECIAL = ("fifo", "socket", "symlink", "not-utf8", "dangling", "hidden")
+
+
+def _special(kind: str, folder: Path) -> None:
+    """Put one special file into a project folder: the reader must refuse (or skip) it without
+    blocking and without following it."""
+    import os
+    import socket
+
+    if kind == "fifo":
+        os.mkfifo(folder / "pipe.cos")
+    elif kind == "socket":
+        s = socket.socket(socket.AF_UNIX)
+        try:
+            s.bind(str(folder / "s.sock"))
+        except OSError:  # a path too long for AF_UNIX: a FIFO instead
+            os.mkfifo(folder / "s.sock")
+        finally:
+            s.close()
+    elif kind == "symlink":
+        os.symlink("/etc/passwd", folder / "passwd.txt")
+    elif kind == "not-utf8":
+        (folder / os.fsdecode(b"n\xff\xfe.txt")).write_bytes(b"x")
+    elif kind == "dangling":
+        os.symlink(folder / "nowhere", folder / "world2.xml")
+    elif kind == "hidden":
+        (folder / ".hidden-notes").write_bytes(b"skipped, never read")
+
+
 def write_case(case: int, where: Path) -> Path:
     kind, payload = mutate(case)
     if kind == "zip":
@@ -275,7 +308,34 @@ def write_case(case: int, where: Path) -> Path:
         p = target / name
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(data)
+    r = random.Random(case * 7919 + 1)
+    if r.random() < 0.4:
+        _special(r.choice(SPECIAL), target)
     return target
+
+
+def _listing(where: Path) -> list[tuple[str, int, int]]:
+    """Every name under ``where`` with its inode and modification time (no link followed)."""
+    import os
+
+    out = []
+    for dirpath, dirs, files in os.walk(where):
+        for n in dirs + files:
+            st = os.lstat(os.path.join(dirpath, n))
+            out.append((os.path.join(dirpath, n), st.st_ino, st.st_mtime_ns))
+    return sorted(out)
+
+
+def studio_edits(project, case: int) -> None:
+    """What the studio does to a project between opening and saving it: a script saved into the
+    project under a name typed by the user (``./scripts/...``), a new description."""
+    r = random.Random(case * 31 + 5)
+    name = r.choice(["./scripts/edit.cos", "scripts/edit.cos", "scripts//edit.cos", "./edit.cos"])
+    project.files[name] = b"# edited\nOpen virtual:robot\n"
+    if name not in project.scripts:
+        project.scripts.append(name)
+    project.description = r.choice(["", "a < b & c > d \"quoted\" 'single'", "line one\nline two\ttab",
+                                    "\u00e9\u4e2d\U0001f600 ]]> --> <!--", "  spaces  ", None])
 
 
 LINE = re.compile(r"[^\x00-\x1f\x7f]+: [^\x00-\x1f\x7f]+")
@@ -292,6 +352,7 @@ def check_case(case: int, where: Path) -> str:
     from core.cli import main as mrs
 
     location = write_case(case, where)
+    before = _listing(where)
     try:
         project = read_project(location)
     except ProjectError as e:
@@ -302,12 +363,25 @@ def check_case(case: int, where: Path) -> str:
             assert ISSUE.fullmatch(s), f"case {case}: not ENTRY[:LINE]: message: {s!r}"
         outcome = "refused"
     else:
+        assert _listing(where) == before, f"case {case}: reading changed the files"
         entries = project_entries(project)
         for kind, target in (("archive", where / f"rt{case}.mrp"), ("folder", where / f"rt{case}")):
             save_project(project, target, folder=kind == "folder")
             again = read_project(target)
             assert project_entries(again) == entries, f"case {case}: the {kind} does not round-trip"
+        # the studio's own edits: read -> edit -> save -> read -> save -> read gives equal models
+        studio_edits(project, case)
+        for kind, target in (("archive", where / f"ed{case}.mrp"), ("folder", where / f"ed{case}")):
+            save_project(project, target, folder=kind == "folder")
+            first = read_project(target)
+            save_project(first, target, folder=kind == "folder")
+            second = read_project(target)
+            assert project_entries(first) == project_entries(second), f"case {case}: edited {kind} changes on resave"
+            assert first.description == project.description, f"case {case}: the description changed ({kind})"
+            assert [s for s in first.scripts if "edit" in s] == ["scripts/edit.cos" if "scripts" in
+                                                                 project.scripts[-1] else "edit.cos"]
         outcome = "valid"
+    after = _listing(where)
     for argv in (["check", str(location)], ["info", "--json", str(location)]):
         out, err = io.StringIO(), io.StringIO()
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -315,6 +389,8 @@ def check_case(case: int, where: Path) -> str:
         assert code in (0, 2), f"case {case}: mrs {argv[0]} exit {code}: {err.getvalue()[-500:]}"
         for line in err.getvalue().splitlines():
             assert _clean_line(line) and ISSUE.fullmatch(line), f"case {case}: mrs {argv[0]} printed {line!r}"
-        if argv[0] == "info" and code == 0:
-            json.loads(out.getvalue(), parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+        if argv[0] == "info":  # one JSON object on every exit
+            obj = json.loads(out.getvalue(), parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+            assert isinstance(obj, dict) and (code == 0) == ("error" not in obj), f"case {case}: {obj!r:.300}"
+    assert _listing(where) == after, f"case {case}: mrs check / info changed the files"
     return outcome
