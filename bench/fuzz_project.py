@@ -2,8 +2,10 @@
 
 Run: ``.venv/bin/python bench/fuzz_project.py [--cases 5000] [--first 0] [--no-trace]``
 
-Every case must end as a clean ``ProjectError`` or a valid project that round-trips (see
-``tests/core/fuzzing.py``); the run prints the outcomes, the seconds, the slowest case and the
+Every case must end as a clean ``ProjectError`` or a valid project that round-trips, archive and
+folder, also after the studio's edits (a script saved under ``./scripts/...``, a description);
+folder cases may hold special files (a FIFO, a socket, symbolic links, a non-UTF-8 name), and
+neither reading nor ``mrs check`` / ``mrs info`` may change a file (see ``tests/core/fuzzing.py``); the run prints the outcomes, the seconds, the slowest case and the
 peak memory (Python allocations traced per case, and the process's maximum RSS; tracing
 itself costs memory and time, so ``--no-trace`` gives the true RSS and speed).  A failing
 case is printed with its number: ``check_case(N, dir)`` reproduces it.

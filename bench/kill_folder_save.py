@@ -5,7 +5,8 @@ Run: ``.venv/bin/python bench/kill_folder_save.py [--trials 100] [--seed 14]``
 ``step`` trials kill the saving process just before each of its file-system calls in turn
 (every crash point once); ``time`` trials kill a process that saves old and new alternately
 after a random delay (0 to 0.4 s).  After each kill the folder is opened again: it must read
-back whole, as the old or the new project, with no temporary left beside it.
+back whole, as the old or the new project, without the read changing anything; the next save's
+recovery must leave no temporary beside it.
 """
 from __future__ import annotations
 
