@@ -416,6 +416,11 @@ def recover(location: str | os.PathLike) -> None:
             if kind.startswith("new-"):
                 if _has_marker(p):
                     shutil.rmtree(p, ignore_errors=True)
+                elif _is_dir(p):
+                    try:  # killed before the marker was written: empty, so nothing is lost
+                        os.rmdir(p)
+                    except OSError:
+                        pass
             elif not kind.startswith("old-") and _is_file(p):
                 os.unlink(p)
         if _has_marker(target) and not any(k.startswith("old-") for _p, k in _temporaries(target, stale=False)):
