@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import time
 from pathlib import Path as FsPath
 from typing import Iterable
 from xml.etree.ElementTree import Element
@@ -39,6 +38,7 @@ from core.world.sources import (FORMAT_VERSION, MAX_MAGNITUDE, MAX_XML_BYTES, _U
                                 _safe_name, hidden_names)
 from core.world.storage import hold_for_reading, interrupted_swap, reason as _reason, saving_beside
 from core.world.text import quote
+from canopen import clock
 
 
 #: the number syntax of the format (``docs/spec/project-format.md``): XML Schema's xs:decimal /
@@ -230,8 +230,12 @@ def _read_robot(doc: _Doc, root: Element) -> Robot:
     doc.version(root)
     robot.name = root.get("name", "robot")
     robot.height = doc.num(root, "height", 0.3, positive=True) or 0.3
+    robot.clearance = doc.num(root, "clearance", 0.0) or 0.0
+    if robot.clearance < 0:
+        doc.issue(root, f"robot: clearance must not be negative, is {root.get('clearance')}")
+        robot.clearance = 0.0
     known = {"shape", "start", "goal", "kinematics", "drives", "limits", "model"}
-    _apply(robot, _extras(root, {"version", "name", "height"}, known))
+    _apply(robot, _extras(root, {"version", "name", "height", "clearance"}, known))
     shape = doc.single(root, "shape")
     if shape is None:
         doc.issue(root, "robot: no <shape> element (the footprint polygon)")
@@ -435,7 +439,7 @@ def read_project(location: str | os.PathLike, *, check: bool = True) -> Project:
         finally:
             if held is not None:
                 os.close(held)
-        time.sleep(0.002 * (attempt + 1))  # a save swapped the folder while we read it: again
+        clock.sleep(0.002 * (attempt + 1))  # a save swapped the folder while we read it: again
     assert project is not None
     if check:
         if _issues.semantic_check is None:  # pragma: no cover - core/__init__.py sets it

@@ -27,7 +27,6 @@ import re
 import shutil
 import stat
 import tempfile
-import time
 import zipfile
 from contextlib import contextmanager
 from pathlib import Path as FsPath
@@ -37,6 +36,7 @@ try:
 except ImportError:  # pragma: no cover - not POSIX (Windows): saves are not locked there
     fcntl = None
 
+from canopen import clock
 from core.world.issues import ProjectError
 from core.world.text import clean
 
@@ -329,7 +329,7 @@ def _flock_waiting(fd: int, how: int) -> bool:
             fcntl.flock(fd, how | fcntl.LOCK_NB)
             return True
         except BlockingIOError:
-            time.sleep(min(0.001 * (k + 1), 0.1))
+            clock.sleep(min(0.001 * (k + 1), 0.1))
         except OSError:
             return False
     return False
