@@ -68,10 +68,12 @@ def test_no_path_exits_1_with_a_clear_message(capsys):
 
 def test_bad_input_exits_2_naming_the_file_or_option(tmp_path, capsys):
     code, out, err = drive(capsys, tmp_path / "missing.mrp", "--json")
-    assert code == 2 and out == "" and "missing.mrp" in err
+    # --json: one object on every exit (issue 24), the message in it as on stderr
+    assert code == 2 and json.loads(out) == {"error": "missing.mrp: no such file or folder", "exit_code": 2}
+    assert "missing.mrp" in err
     code, out, err = drive(capsys, small_project(tmp_path), "--timeout", "-1")
     assert code == 2 and "--timeout" in err
     code, out, err = drive(capsys, small_project(tmp_path, drives=False), "--json")
-    assert code == 2 and "robot.xml" in err and "drives" in err and out == ""
+    assert code == 2 and "robot.xml" in err and "drives" in err and json.loads(out)["exit_code"] == 2
     code, out, err = drive(capsys, small_project(tmp_path), "--margin", "nan")
     assert code == 2 and "--margin" in err

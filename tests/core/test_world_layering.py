@@ -22,9 +22,19 @@ def imported_modules(path: Path) -> set[str]:
     return out
 
 
+def _only_clock(path: Path) -> bool:
+    """``from canopen import clock`` and nothing else of canopen."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module == "canopen" and [a.name for a in node.names] != ["clock"]:
+            return False
+    return True
+
+
 def test_core_world_imports_no_other_core_package():
+    # the one exception: the clock seam, which lives in canopen (standard library only) for core
     bad = {p.name: sorted(m for m in imported_modules(p) if m.startswith(("core.", "app", "canopen"))
-                          and not m.startswith("core.world"))
+                          and not m.startswith("core.world") and m != "canopen.clock"
+                          and not (m == "canopen" and _only_clock(p)))
            for p in WORLD}
     assert {k: v for k, v in bad.items() if v} == {}
 
