@@ -18,6 +18,7 @@ import os
 import sys
 
 from core.planning_names import DEFAULT_PLANNER, PLANNER_NAMES as PLANNERS
+from core.world.text import clean
 from canopen import clock
 
 # numpy, shapely and the planners are imported when a plan is made (``run``), so that ``mrs``
@@ -94,9 +95,12 @@ def _check_args(args) -> str | None:
     if args.out is not None and not args.out.strip():
         return "--out needs a file name (got an empty one)"
     if args.out:
-        parent = os.path.dirname(os.path.abspath(args.out))
-        if not os.path.isdir(parent):
-            return f"--out {args.out}: the folder {parent} does not exist"
+        from core.world.storage import PathRefused, check_output
+
+        try:  # the one output rule: a link's target; never a device, FIFO, socket or folder
+            check_output(args.out, "path file")
+        except PathRefused as e:
+            return f"--out {clean(args.out)}: {e}"
     return None
 
 
@@ -186,9 +190,9 @@ def _emit(args, out: dict, path, code: int) -> int:
         try:
             atomic_write(args.out, path_to_xml(path))
         except OSError as e:
-            print(f"mrs plan: cannot write {args.out}: {e.strerror or e}", file=sys.stderr)
+            print(f"mrs plan: cannot write {clean(args.out)}: {clean(e.strerror or e)}", file=sys.stderr)
             if args.json:
-                print(json.dumps(dict(out, error=f"cannot write {args.out}")))
+                print(json.dumps(dict(out, error=f"cannot write {clean(args.out)}")))
             return 2
     if args.json:
         print(json.dumps(out))
@@ -203,7 +207,7 @@ def _emit(args, out: dict, path, code: int) -> int:
         for x, y, th in out["path"]:
             print(f"  {x!r} {y!r} {th!r}")
         if args.out:
-            print(f"written {args.out}")
+            print(f"written {clean(args.out)}")
     elif out.get("stop_reason") == "unsolvable" and out.get("message"):
         print(out["message"])
     else:

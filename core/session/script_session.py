@@ -47,15 +47,18 @@ def read_script(path) -> str:
     bytes than the compiler would look at; :class:`ScriptFileError` if it cannot be."""
     from canopen.script import MAX_SCRIPT_CHARS
 
+    from core.world.storage import PathRefused, read_input
+
     limit = 4 * MAX_SCRIPT_CHARS          # UTF-8: at most 4 bytes a character
-    try:
-        with open(path, "rb") as f:
-            data = f.read(limit + 1)
+    try:  # the one input rule: a regular file (a FIFO would block, /dev/zero never end), bounded
+        data = read_input(path, limit, "script")
+    except PathRefused as e:
+        if "larger than" in str(e):
+            raise ScriptFileError(None, f"the script is larger than {limit // (1024 * 1024)} MiB; "
+                                        f"split it into smaller scripts") from None
+        raise ScriptFileError(None, str(e)) from None
     except OSError as e:
         raise ScriptFileError(None, str(e.strerror or e), unreadable=True) from None
-    if len(data) > limit:
-        raise ScriptFileError(None, f"the script is larger than {limit // (1024 * 1024)} MiB; "
-                                    f"split it into smaller scripts")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
