@@ -11,7 +11,7 @@ import struct
 
 import pytest
 
-from canopen import CanOpenServer, sdo as _sdo
+from canopen import CanOpenServer
 from canopen import datatypes as dt
 from canopen.devices import SimulatedDrive, SimulatedNode, drive_object_dictionary
 from canopen.devices.sdo_server import SdoServer
