@@ -122,6 +122,7 @@ class BusMonitor(QWidget):
         self._lock = threading.Lock()
         self._server = None
         self._recorder: TraceRecorder | None = None
+        self.last_trace: str | None = None    # the file of the last recording (telemetry CSV goes beside it)
         self.frames_seen = 0
         self.model = FrameModel(self)
         self.proxy = _Filter(self)
@@ -213,6 +214,7 @@ class BusMonitor(QWidget):
         rec = TraceRecorder(filename)     # CanOpenError with a clear message if it cannot
         with self._lock:
             self._recorder = rec
+        self.last_trace = filename
         self.btn_record.setChecked(True)
         self.btn_record.setText("Stop recording")
         self.btn_record.setToolTip(f"recording to {filename}")

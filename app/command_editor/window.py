@@ -35,6 +35,7 @@ from .drives_panel import DrivesPanel
 from .find_replace import FindReplaceBar
 from .monitor import BusMonitor
 from .runner import RunOutcome, ScriptRunner
+from ..telemetry_plot import TelemetryPlot
 
 LIVE_POSE_MS = 25   # the live pose is sampled 40 times a second (the issue asks for at least 20)
 TARGET_SIMULATED = "simulated"
@@ -127,6 +128,11 @@ class CommandEditor(QMainWindow):
                                       Qt.DockWidgetArea.BottomDockWidgetArea)
         self.tabifyDockWidget(self.errors_dock, self.log_dock)
         self.tabifyDockWidget(self.log_dock, self.drives_dock)
+        self.telemetry_plot = TelemetryPlot()       # per drive: demanded/actual position, velocity, following error
+        self.telemetry_plot.trace_source = lambda: self.monitor.last_trace
+        self.telemetry_dock = self._dock("Telemetry", "TelemetryDock", self.telemetry_plot,
+                                         Qt.DockWidgetArea.BottomDockWidgetArea)
+        self.tabifyDockWidget(self.drives_dock, self.telemetry_dock)
         self.errors_dock.raise_()
 
         self._make_actions()
@@ -268,6 +274,9 @@ class CommandEditor(QMainWindow):
         self.bitrate_combo.setCurrentText("500k")
         for w in (self.interface_combo, self.channel_edit, self.bitrate_combo):
             rb.addWidget(w)
+        self.act_connection = self._action("Co&nnection…", self.connection_dialog, None,
+                                           "choose the CAN adapter and see which drives answer on it")
+        rb.addAction(self.act_connection)
         self.target_combo.currentIndexChanged.connect(self._update_actions)
         rb.addSeparator()
         rb.addAction(self.act_generate)
@@ -295,7 +304,7 @@ class CommandEditor(QMainWindow):
         m.addSeparator()
         m.addAction(self.act_generate)
         m = mb.addMenu("&View")
-        for d in (self.errors_dock, self.log_dock, self.drives_dock, self.monitor_dock):
+        for d in (self.errors_dock, self.log_dock, self.drives_dock, self.telemetry_dock, self.monitor_dock):
             m.addAction(d.toggleViewAction())
 
     # ------------------------------------------------------------------ document
@@ -521,6 +530,20 @@ class CommandEditor(QMainWindow):
     def is_running(self) -> bool:
         return self.runner.is_running()
 
+    def connection_dialog(self) -> bool:
+        """The connection dialog (interface, channel, bit rate, Test); OK runs on that bus."""
+        from PySide6.QtWidgets import QDialog
+
+        from .connection import ConnectionDialog
+
+        dlg = ConnectionDialog(self.settings, self, interface=self.interface_combo.currentText(),
+                               channel=self.channel_edit.text(), bitrate=self.bitrate_combo.currentData())
+        if dlg.exec() != QDialog.DialogCode.Accepted:
+            return False
+        interface, channel, bitrate = dlg.values()
+        self.set_target(TARGET_BUS, interface, channel or "", bitrate)
+        return True
+
     def _server(self):
         if self.server is None:
             from canopen import CanOpenServer
@@ -633,6 +656,8 @@ class CommandEditor(QMainWindow):
             feed = BusPositions(self._server(), nodes, period_ms=LIVE_POSE_MS)
             self._sampler = PositionSampler(feed.latest, LIVE_POSE_MS, source=feed)
         self._live_nodes = nodes
+        self.telemetry_plot.start(nodes, self.simulated_robot if target == TARGET_SIMULATED else None,
+                                  LIVE_POSE_MS / 1000.0)
         self.live_deviation_max = 0.0
         self.liveStarted.emit()
         self._sampler.start()
@@ -653,6 +678,9 @@ class CommandEditor(QMainWindow):
             return
         for counts in self._sampler.take():
             self._take_counts(counts)
+            self.telemetry_plot.add_counts(counts)
+        self.telemetry_plot.sample()
+        self.telemetry_plot.refresh()
 
     def _take_counts(self, counts: list[int]) -> None:
         from core.drive.drives import pose_from_counts
@@ -805,6 +833,7 @@ class CommandEditor(QMainWindow):
         for w in (self.interface_combo, self.channel_edit, self.bitrate_combo):
             w.setEnabled(bus and not running)
         self.target_combo.setEnabled(not running)
+        self.act_connection.setEnabled(not running)
 
     # ------------------------------------------------------------------ generate
     def generate_from_path(self, *, time_scale: float = 1.0, **options) -> bool:

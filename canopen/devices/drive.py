@@ -93,9 +93,31 @@ def drive_object_dictionary(heartbeat_ms: int = 1000, name: str = "MRS simulated
     od.add_var(0x6084, "Profile deceleration", U32, "rw", 50_000, pdo=True)
     od.add_var(0x6085, "Quick stop deceleration", U32, "rw", 200_000)
     od.add_var(0x6098, "Homing method", I8, "rw", 35)
+    od.add_var(0x60F4, "Following error actual value", I32, "ro", 0, pdo=True)
     od.add_var(0x60FF, "Target velocity", I32, "rw", 0, pdo=True)
     od.add_var(0x6502, "Supported drive modes", U32, "ro", 0b100101)   # pp, pv, hm
     return od
+
+
+def _profile_advance(pos, vel, target, vmax, acc, dec, h):
+    """One step ``h`` of a rest-to-rest trapezoid towards ``target`` (the profile generator):
+    the new ``(position, velocity)``."""
+    d = target - pos
+    if abs(d) < 1e-9:
+        return (target, 0.0)
+    direction = 1.0 if d > 0 else -1.0
+    v_des = direction * min(vmax, math.sqrt(2.0 * dec * abs(d)))
+    towards = vel * direction >= 0
+    if towards and abs(v_des) <= abs(vel):
+        v1 = v_des
+    else:
+        dv = (acc if towards else dec) * h
+        v1 = v_des if abs(v_des - vel) <= dv else vel + math.copysign(dv, v_des - vel)
+    step = 0.5 * (vel + v1) * h
+    if (target - (pos + step)) * direction <= 0 or abs(d) <= abs(step) + 1e-9 \
+            or (abs(v1) < dec * h and abs(target - pos - step) < 0.5):
+        return (target, 0.0)
+    return (pos + step, v1)
 
 
 class SimulatedDrive(SimulatedNode):
@@ -127,6 +149,7 @@ class SimulatedDrive(SimulatedNode):
         self.state = SWITCH_ON_DISABLED
         self._pos = 0.0
         self._vel = 0.0
+        self._demand = (0.0, 0.0)   # the profile generator's position and velocity (at full speed)
         self._target = 0.0          # active position set-point
         self._target_set = False    # a set-point / target velocity was commanded since enabling
         self._moving = False
@@ -176,6 +199,12 @@ class SimulatedDrive(SimulatedNode):
     def target_velocity(self) -> int:
         with self._lock:
             return self.od.get(0x60FF).value
+
+    @property
+    def set_point(self) -> float:
+        """The active position set-point (the target the axis moves to now)."""
+        with self._lock:
+            return self._target
 
     @property
     def target_reached(self) -> bool:
@@ -258,6 +287,7 @@ class SimulatedDrive(SimulatedNode):
         if new != s:
             self.state = new
             if new == OPERATION_ENABLED:
+                self._demand = (self._pos, self._vel)
                 self._target = self._pos
                 self._target_set = False
                 self._moving = False
@@ -297,6 +327,7 @@ class SimulatedDrive(SimulatedNode):
 
     def _home(self):
         self._pos = float(self.od.get(0x607C).value)
+        self._demand = (self._pos, 0.0)
         self._target = self._pos
         self._vel = 0.0
         self._homed = True
@@ -373,6 +404,19 @@ class SimulatedDrive(SimulatedNode):
             self.advance(self.od.get(0x1006).value / 1e6)
 
     def _step(self, h: float):
+        self._step_axis(h)
+        # the profile generator: where a drive reaching the whole demanded velocity would be;
+        # with speed < 1 the axis lags it (following error 60F4h = demand - actual)
+        if self.state == OPERATION_ENABLED and self.od.get(0x6061).value == MODE_PROFILE_POSITION \
+                and self._target_set and not self._last_cw & 0x100:
+            acc = float(self.od.get(0x6083).value) or 1.0
+            dec = float(self.od.get(0x6084).value) or acc
+            vmax = min(float(self.od.get(0x6081).value), float(self.od.get(0x607F).value))
+            self._demand = _profile_advance(*self._demand, self._target, vmax, acc, dec, h)
+        else:
+            self._demand = (self._pos, self._vel)
+
+    def _step_axis(self, h: float):
         s = self.state
         mode = self.od.get(0x6061).value
         halt = bool(self._last_cw & 0x100)
@@ -483,11 +527,18 @@ class SimulatedDrive(SimulatedNode):
         pos = int(round(self._pos))
         pos = max(-(1 << 31), min((1 << 31) - 1, pos))
         od.get(0x6064).value = pos
-        od.get(0x6062).value = max(-(1 << 31), min((1 << 31) - 1, int(round(self._target))))
+        demand, demand_vel = self._demand
+        od.get(0x6062).value = max(-(1 << 31), min((1 << 31) - 1, int(round(demand))))
         vel = max(-(1 << 31), min((1 << 31) - 1, int(round(self._vel))))
         od.get(0x606C).value = vel
-        od.get(0x606B).value = vel
+        od.get(0x606B).value = max(-(1 << 31), min((1 << 31) - 1, int(round(demand_vel))))
+        od.get(0x60F4).value = max(-(1 << 31), min((1 << 31) - 1, int(round(demand - self._pos))))
         od.get(0x2001).value = int(self.sim_time * 1000) & 0xFFFFFFFF
+
+    def telemetry(self) -> tuple[float, float, float, float]:
+        """(demanded position, actual position, demanded velocity, actual velocity) now."""
+        with self._lock:
+            return (self._demand[0], self._pos, self._demand[1], self._vel)
 
     def describe(self) -> str:
         with self._lock:

@@ -142,7 +142,7 @@ def test_export_run_and_recover_the_goal(name, wait_until):
 def _on_a_simulated_clock(sim, nodes, wait_until, motions):
     """A progress callback for drives in manual time: when the script starts waiting for the
     first drive's target (DriveWaitTarget), once every drive has taken the set-point and the
-    cleared bit the two SYNCs before it carried (position demand 6062h = the motion's target,
+    cleared bit the two SYNCs before it carried (the active set-point = the motion's target,
     statusword bit 12 off again), advance every drive by the motion's time.  The drives'
     positions then depend on the script alone, never on the machine's speed."""
     from canopen.cia402 import SW_BIT12
@@ -152,7 +152,7 @@ def _on_a_simulated_clock(sim, nodes, wait_until, motions):
     def progress(ev):
         if ev.kind == "start" and ev.command.name == "DriveWaitTarget" and ev.command.args[0] == nodes[0]:
             m = motions[next(k)]
-            assert wait_until(lambda: all(sim[n]["Position demand value"] == t and not sim[n].statusword & SW_BIT12
+            assert wait_until(lambda: all(sim[n].set_point == t and not sim[n].statusword & SW_BIT12
                                           for n, t in zip(nodes, m.targets)))
             sim.advance(m.duration * 1.02 + 0.002)
     return progress
@@ -171,7 +171,7 @@ def _run_exported(text, sim, channel, nodes, wait_until, motions, cancel=None, a
             if cancel is not None and ev.kind == "start" and ev.command.name == "DriveWaitTarget" \
                     and ev.command.args[0] == nodes[0] and next(seen) == at_motion:
                 m = motions[at_motion]
-                assert wait_until(lambda: all(sim[n]["Position demand value"] == t for n, t in zip(nodes, m.targets)))
+                assert wait_until(lambda: all(sim[n].set_point == t for n, t in zip(nodes, m.targets)))
                 sim.advance(m.duration / 2)      # half the motion's time, then Stop
                 cancel.set()
                 return

@@ -1,0 +1,141 @@
+"""Telemetry you can look at: per drive, the demanded and actual position and velocity over
+time and the following error (pyqtgraph), from :class:`canopen.telemetry.DriveTelemetry`.
+
+The Command editor feeds it from the live pose feed during a run (a simulated robot's drives
+report demand and actual; on a bus the actual positions of the feed, velocity derived) and
+*Export CSV…* writes the samples beside the bus trace (``trace.asc`` -> ``trace-telemetry.csv``).
+"""
+from __future__ import annotations
+
+import time
+
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import QFileDialog, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
+
+from canopen.errors import CanOpenError
+from canopen.telemetry import DriveTelemetry, default_csv_path
+
+_DEMAND = pg.mkPen((90, 90, 90), width=1.5, style=Qt.PenStyle.DashLine)
+_ACTUAL = pg.mkPen((30, 110, 220), width=2)
+_ERROR = pg.mkPen((210, 60, 40), width=2)
+
+
+class TelemetryPlot(QWidget):
+    """One row of three plots per drive: position (demand dashed, actual), velocity (demand
+    dashed, actual), following error.  ``telemetry`` is the data; :meth:`refresh` redraws."""
+
+    def __init__(self, parent: QWidget | None = None):
+        super().__init__(parent)
+        self.telemetry = DriveTelemetry()
+        self.trace_path: str | None = None      # the bus trace the CSV goes beside
+        self.trace_source = None                # or a callable that names it (the bus monitor's last recording)
+        self._robot = None                      # a simulated robot sampled directly (demand and actual)
+        self._nodes: list[int] = []
+        self._t0 = 0.0
+        self._period = 0.025
+        self._k = 0
+        self.graphics = pg.GraphicsLayoutWidget()
+        self.graphics.setBackground("w")
+        self.summary = QLabel("no samples yet: run a script that moves the drives")
+        self.btn_export = QPushButton("Export CSV…")
+        self.btn_export.setToolTip("write the samples as CSV (beside the bus trace, if one was recorded)")
+        self.btn_export.clicked.connect(self.export_dialog)
+        top = QHBoxLayout()
+        top.addWidget(self.summary, 1)
+        top.addWidget(self.btn_export)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(2, 2, 2, 2)
+        lay.addLayout(top)
+        lay.addWidget(self.graphics, 1)
+        self._curves: dict[int, dict[str, pg.PlotDataItem]] = {}
+        self._count = -1
+
+    # ------------------------------------------------------------------ data
+    def start(self, nodes, robot=None, period_s: float = 0.025) -> None:
+        """A new run: forget the samples, one row of plots per drive in ``nodes``.  With
+        ``robot`` (a SimulatedRobot) :meth:`sample` reads its drives' demand and actual; else
+        :meth:`add_counts` takes the live feed's actual positions, ``period_s`` apart."""
+        self.telemetry = DriveTelemetry(nodes)
+        self._nodes, self._robot, self._period, self._k = list(nodes), robot, period_s, 0
+        self._t0 = time.monotonic()
+        self._build(list(nodes))
+        self.refresh()
+
+    def sample(self) -> None:
+        """One sample of every drive of the simulated robot (GUI timer; a few locked reads)."""
+        robot = self._robot
+        if robot is None:
+            return
+        t = time.monotonic() - self._t0
+        try:
+            values = {n: robot[n].telemetry() for n in self._nodes}
+        except (KeyError, AttributeError):      # the robot was replaced or stopped under us
+            return
+        for n, (dp, ap, dv, av) in values.items():
+            self.telemetry.add(t, n, demand_position=dp, actual_position=ap, demand_velocity=dv, actual_velocity=av)
+
+    def add_counts(self, counts) -> None:
+        """One sample of the live feed (the drives' actual positions, in ``nodes`` order)."""
+        if self._robot is not None or len(counts) != len(self._nodes):
+            return
+        self.telemetry.add_positions(self._k * self._period, dict(zip(self._nodes, counts)))
+        self._k += 1
+
+    def _build(self, nodes: list[int]) -> None:
+        self.graphics.clear()
+        self._curves = {}
+        for row, n in enumerate(nodes):
+            pos = self.graphics.addPlot(row=row, col=0, title=f"drive {n}: position [counts]")
+            vel = self.graphics.addPlot(row=row, col=1, title="velocity [counts/s]")
+            err = self.graphics.addPlot(row=row, col=2, title="following error [counts]")
+            for p in (pos, vel, err):
+                p.showGrid(x=True, y=True, alpha=0.25)
+                p.setLabel("bottom", "time [s]")
+                p.getAxis("left").setWidth(52)
+            if row == 0:
+                pos.addLegend(offset=(4, 4))
+                vel.addLegend(offset=(4, 4))
+            self._curves[n] = {
+                "demand_position": pos.plot(pen=_DEMAND, name="demanded"),
+                "actual_position": pos.plot(pen=_ACTUAL, name="actual"),
+                "demand_velocity": vel.plot(pen=_DEMAND, name="demanded"),
+                "actual_velocity": vel.plot(pen=_ACTUAL, name="actual"),
+                "following_error": err.plot(pen=_ERROR),
+            }
+            for p in (vel, err):
+                p.setXLink(pos)
+
+    def refresh(self) -> None:
+        """Redraw (cheap when nothing was added)."""
+        count = len(self.telemetry)
+        if count == self._count:
+            return
+        self._count = count
+        for n, curves in self._curves.items():
+            for key, curve in curves.items():
+                curve.setData(*self.telemetry.series(n, key))
+        if count:
+            errors = {n: self.telemetry.max_following_error(n) for n in self._curves}
+            shown = ", ".join(f"drive {n} {e:.0f}" for n, e in errors.items() if e is not None)
+            self.summary.setText(f"{count} samples" + (f"; largest following error: {shown} counts" if shown else
+                                                       "; demand unknown on this bus (actual positions only)"))
+
+    # ------------------------------------------------------------------ export
+    def default_csv_path(self) -> str:
+        trace = self.trace_source() if self.trace_source is not None else self.trace_path
+        return default_csv_path(trace or self.trace_path)
+
+    def export_csv(self, path: str) -> str:
+        return self.telemetry.write_csv(path)
+
+    def export_dialog(self) -> None:
+        name, _ = QFileDialog.getSaveFileName(self, "Export telemetry", self.default_csv_path(), "CSV (*.csv)")
+        if not name:
+            return
+        try:
+            written = self.export_csv(name)
+        except CanOpenError as e:
+            self.summary.setText(str(e))
+            return
+        self.summary.setText(f"{len(self.telemetry)} samples written to {written}")
