@@ -11,10 +11,10 @@ import time
 
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import QFileDialog, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
+from PySide6.QtWidgets import QComboBox, QFileDialog, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
 
 from canopen.errors import CanOpenError
-from canopen.telemetry import DriveTelemetry, default_csv_path
+from canopen.telemetry import DriveTelemetry, TelemetrySampler, default_csv_path
 
 _DEMAND = pg.mkPen((90, 90, 90), width=1.5, style=Qt.PenStyle.DashLine)
 _ACTUAL = pg.mkPen((30, 110, 220), width=2)
@@ -22,8 +22,9 @@ _ERROR = pg.mkPen((210, 60, 40), width=2)
 
 
 class TelemetryPlot(QWidget):
-    """One row of three plots per drive: position (demand dashed, actual), velocity (demand
-    dashed, actual), following error.  ``telemetry`` is the data; :meth:`refresh` redraws."""
+    """Three plots of the drive chosen in the box (or of every drive, a row each): position
+    (demand dashed, actual), velocity (demand dashed, actual), following error.  ``telemetry``
+    is the data; :meth:`refresh` redraws."""
 
     def __init__(self, parent: QWidget | None = None):
         super().__init__(parent)
@@ -31,6 +32,7 @@ class TelemetryPlot(QWidget):
         self.trace_path: str | None = None      # the bus trace the CSV goes beside
         self.trace_source = None                # or a callable that names it (the bus monitor's last recording)
         self._robot = None                      # a simulated robot sampled directly (demand and actual)
+        self._sampler: TelemetrySampler | None = None
         self._nodes: list[int] = []
         self._t0 = 0.0
         self._period = 0.025
@@ -41,7 +43,12 @@ class TelemetryPlot(QWidget):
         self.btn_export = QPushButton("Export CSV…")
         self.btn_export.setToolTip("write the samples as CSV (beside the bus trace, if one was recorded)")
         self.btn_export.clicked.connect(self.export_dialog)
+        self.drive_combo = QComboBox()
+        self.drive_combo.setToolTip("the drive to plot")
+        self.drive_combo.currentIndexChanged.connect(self._on_drive_chosen)
         top = QHBoxLayout()
+        top.addWidget(QLabel("Drive"))
+        top.addWidget(self.drive_combo)
         top.addWidget(self.summary, 1)
         top.addWidget(self.btn_export)
         lay = QVBoxLayout(self)
@@ -56,24 +63,42 @@ class TelemetryPlot(QWidget):
         """A new run: forget the samples, one row of plots per drive in ``nodes``.  With
         ``robot`` (a SimulatedRobot) :meth:`sample` reads its drives' demand and actual; else
         :meth:`add_counts` takes the live feed's actual positions, ``period_s`` apart."""
+        self.stop()
         self.telemetry = DriveTelemetry(nodes)
         self._nodes, self._robot, self._period, self._k = list(nodes), robot, period_s, 0
         self._t0 = time.monotonic()
-        self._build(list(nodes))
+        self.drive_combo.blockSignals(True)
+        self.drive_combo.clear()
+        for n in self._nodes:
+            self.drive_combo.addItem(f"drive {n}", [n])
+        if len(self._nodes) > 1:
+            self.drive_combo.addItem("all drives", list(self._nodes))
+        self.drive_combo.blockSignals(False)
+        self._build(self._nodes[:1])
+        if robot is not None:                   # a thread, 10 ms apart: smooth curves whatever the GUI does
+            nodes_now = list(self._nodes)
+            self._sampler = TelemetrySampler(lambda: {n: robot[n].telemetry() for n in nodes_now},
+                                             self.telemetry, 0.01).start()
         self.refresh()
 
-    def sample(self) -> None:
-        """One sample of every drive of the simulated robot (GUI timer; a few locked reads)."""
-        robot = self._robot
-        if robot is None:
-            return
-        t = time.monotonic() - self._t0
-        try:
-            values = {n: robot[n].telemetry() for n in self._nodes}
-        except (KeyError, AttributeError):      # the robot was replaced or stopped under us
-            return
-        for n, (dp, ap, dv, av) in values.items():
-            self.telemetry.add(t, n, demand_position=dp, actual_position=ap, demand_velocity=dv, actual_velocity=av)
+    def stop(self) -> None:
+        """The run is over: stop sampling (the samples stay)."""
+        if self._sampler is not None:
+            self._sampler.stop()
+            self._sampler = None
+
+    def show_drives(self, nodes) -> None:
+        """Plot these drives (a row each)."""
+        i = self.drive_combo.findData(list(nodes))
+        if i >= 0:
+            self.drive_combo.setCurrentIndex(i)
+
+    def _on_drive_chosen(self, index: int) -> None:
+        nodes = self.drive_combo.itemData(index)
+        if nodes:
+            self._build(nodes)
+            self._count = -1
+            self.refresh()
 
     def add_counts(self, counts) -> None:
         """One sample of the live feed (the drives' actual positions, in ``nodes`` order)."""

@@ -18,6 +18,8 @@ import csv
 import io
 import math
 import os
+import threading
+import time
 
 from .errors import CanOpenError
 
@@ -33,6 +35,7 @@ class DriveTelemetry:
 
     def __init__(self, nodes=(), maxlen: int = 100_000):
         self.maxlen = int(maxlen)
+        self._lock = threading.Lock()          # a sampler thread adds while the GUI reads
         self._data: dict[int, dict[str, collections.deque]] = {}
         self._last: dict[int, tuple[float, float]] = {}
         for n in nodes:
@@ -49,7 +52,8 @@ class DriveTelemetry:
         return sorted(self._data)
 
     def __len__(self) -> int:
-        return sum(len(s["time_s"]) for s in self._data.values())
+        with self._lock:
+            return sum(len(s["time_s"]) for s in self._data.values())
 
     def clear(self) -> None:
         for s in self._data.values():
@@ -62,11 +66,12 @@ class DriveTelemetry:
         """One sample of ``node`` at ``t`` seconds; the following error defaults to demand - actual."""
         if following_error is None and demand_position is not None and actual_position is not None:
             following_error = demand_position - actual_position
-        s = self._series(node)
-        s["time_s"].append(float(t))
-        for key, value in zip(_SERIES, (demand_position, actual_position, demand_velocity, actual_velocity,
-                                        following_error)):
-            s[key].append(None if value is None else float(value))
+        with self._lock:
+            s = self._series(node)
+            s["time_s"].append(float(t))
+            for key, value in zip(_SERIES, (demand_position, actual_position, demand_velocity, actual_velocity,
+                                            following_error)):
+                s[key].append(None if value is None else float(value))
 
     def add_positions(self, t: float, positions: dict[int, float]) -> None:
         """Actual positions only (a live feed): the actual velocity from the previous sample."""
@@ -78,10 +83,11 @@ class DriveTelemetry:
 
     def series(self, node: int, key: str) -> tuple[list[float], list[float]]:
         """``(times, values)`` of one series, the unknown values left out."""
-        s = self._data.get(node)
-        if s is None:
-            return [], []
-        pairs = [(t, v) for t, v in zip(s["time_s"], s[key]) if v is not None]
+        with self._lock:
+            s = self._data.get(node)
+            if s is None:
+                return [], []
+            pairs = [(t, v) for t, v in zip(s["time_s"], s[key]) if v is not None]
         return [p[0] for p in pairs], [p[1] for p in pairs]
 
     def max_following_error(self, node: int) -> float | None:
@@ -91,9 +97,10 @@ class DriveTelemetry:
     def rows(self):
         """Every sample as a row of FIELDS, by time, then node."""
         out = []
-        for node, s in self._data.items():
-            for i, t in enumerate(s["time_s"]):
-                out.append((t, node) + tuple(s[k][i] for k in _SERIES))
+        with self._lock:
+            for node, s in self._data.items():
+                for i, t in enumerate(s["time_s"]):
+                    out.append((t, node) + tuple(s[k][i] for k in _SERIES))
         out.sort(key=lambda r: (r[0], r[1]))
         return out
 
@@ -119,6 +126,40 @@ class DriveTelemetry:
         except OSError as exc:
             raise CanOpenError(f"cannot write telemetry to {path}: {exc.strerror or exc}") from None
         return real
+
+
+class TelemetrySampler:
+    """Every ``period`` seconds (a thread), ``read()`` -> ``{node: (demand position, actual
+    position, demand velocity, actual velocity)}`` into ``telemetry``, timed from the start."""
+
+    def __init__(self, read, telemetry: DriveTelemetry, period: float = 0.01):
+        self.read, self.telemetry, self.period = read, telemetry, float(period)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="drive-telemetry", daemon=True)
+
+    def start(self) -> "TelemetrySampler":
+        self._t0 = time.monotonic()
+        self._thread.start()
+        return self
+
+    def _loop(self) -> None:
+        while True:
+            stopping = self._stop.wait(self.period)     # stopping: one last reading, the end of the run
+            try:
+                values = self.read()
+            except Exception:  # noqa: BLE001 - the drives went away under us: the run is over
+                return
+            t = time.monotonic() - self._t0
+            for n, (dp, ap, dv, av) in values.items():
+                self.telemetry.add(t, n, demand_position=dp, actual_position=ap, demand_velocity=dv,
+                                   actual_velocity=av)
+            if stopping:
+                return
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
 
 
 def default_csv_path(trace: str | None, directory: str | None = None) -> str:

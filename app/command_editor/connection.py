@@ -100,6 +100,8 @@ class ConnectionDialog(QDialog):
         self.nodes_table = QTableWidget(0, 3)
         self.nodes_table.setHorizontalHeaderLabels(["node", "device type (1000h)", "name (1008h)"])
         self.nodes_table.horizontalHeader().setStretchLastSection(True)
+        self.nodes_table.setColumnWidth(0, 60)
+        self.nodes_table.setColumnWidth(1, 170)
         self.nodes_table.verticalHeader().setVisible(False)
         self.nodes_table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         form = QFormLayout()

@@ -667,6 +667,7 @@ class CommandEditor(QMainWindow):
     def _stop_sampler(self) -> None:
         if self._sampler is not None:
             self._sampler.stop()
+        self.telemetry_plot.stop()
 
     def _live_start_pose(self):
         path = self.engine.path
@@ -679,7 +680,6 @@ class CommandEditor(QMainWindow):
         for counts in self._sampler.take():
             self._take_counts(counts)
             self.telemetry_plot.add_counts(counts)
-        self.telemetry_plot.sample()
         self.telemetry_plot.refresh()
 
     def _take_counts(self, counts: list[int]) -> None:
