@@ -133,7 +133,7 @@ class _RemoteFront:
 
         logging.getLogger("can_remote").setLevel(logging.WARNING)
         try:
-            self._server = RemoteServer(self.host, self.port, bustype=self.interface, channel=self.channel)
+            self._server = RemoteServer(self.host, self.port, interface=self.interface, channel=self.channel)
         except OSError as exc:
             raise OSError(f"cannot listen on {self.host}:{self.port}: {exc.strerror or exc}") from None
         self.port = self._server.server_port

@@ -137,3 +137,39 @@ def test_a_run_on_the_simulated_robot_fills_the_telemetry(qtbot, monkeypatch):
     finally:
         w.shutdown()
         w.editor.document().setModified(False)
+
+
+@pytest.mark.parametrize("front", ["slcan", "remote"])
+def test_the_command_editor_drives_them_through_slcan_and_remote(qtbot, monkeypatch, front):
+    """The bus box (or the connection dialog's choice) with python-can's slcan interface on an
+    emulated adapter, and with python-can-remote: a script written for virtual:robot runs."""
+    from app import messages
+    from PySide6.QtWidgets import QMessageBox
+    from canopen.devices.__main__ import _RemoteFront
+    from canopen.devices.slcan_pty import SlcanPty
+
+    monkeypatch.setattr(messages, "question", lambda *a, **k: QMessageBox.StandardButton.Discard)
+    channel = f"front-{os.getpid()}-{next(_n)}"
+    engine = MobileRobotEngine()
+    engine.open(ROOT / "projects" / "room.mrp")
+    with SimulatedRobot((1, 2, 3), "virtual", channel):
+        if front == "slcan":
+            srv = SlcanPty("virtual", channel, bitrate=500_000).start()
+            iface, chan = "slcan", srv.path
+        else:
+            srv = _RemoteFront("127.0.0.1", 0, "virtual", channel).start()
+            iface, chan = "remote", srv.url
+        w = CommandEditor(engine)
+        qtbot.addWidget(w)
+        try:
+            w.set_target("bus", iface, chan, 500_000)
+            w.set_text("Open virtual:robot\nSdoRead 2 0x1000 0 u32 expect 0x00020192\n"
+                       "DriveEnable 3\nDriveMove 3 1500 velocity 20000 acceleration 100000\n")
+            with qtbot.waitSignal(w.runFinished, timeout=T) as blocker:
+                assert w.run()
+            assert blocker.args[0].status == "completed", blocker.args[0].message
+            assert any(f"opened {iface}:{chan} (instead of virtual:robot)" in line for line in w.log_lines)
+        finally:
+            w.shutdown()
+            w.editor.document().setModified(False)
+            srv.close()
