@@ -100,12 +100,11 @@ class TelemetryPlot(QWidget):
             self._count = -1
             self.refresh()
 
-    def add_counts(self, counts) -> None:
-        """One sample of the live feed (the drives' actual positions, in ``nodes`` order)."""
+    def add_counts(self, counts, t: float | None = None) -> None:
+        """One sample of the live feed (the drives' actual positions, in ``nodes`` order), now."""
         if self._robot is not None or len(counts) != len(self._nodes):
             return
-        self.telemetry.add_positions(self._k * self._period, dict(zip(self._nodes, counts)))
-        self._k += 1
+        self.telemetry.add_positions(time.monotonic() - self._t0 if t is None else t, dict(zip(self._nodes, counts)))
 
     def _build(self, nodes: list[int]) -> None:
         self.graphics.clear()

@@ -27,6 +27,7 @@ import can
 
 from .errors import BusError, CanFrameError, CanOpenTimeoutError, NotConnectedError
 from .messages import CanMessage
+from . import clock
 
 log = logging.getLogger(__name__)
 
@@ -173,7 +174,7 @@ class Network:
         """Receive from ``bus`` (already opened) through a new Notifier."""
         self.bus_error = None
         self._stop = threading.Event()           # one per Notifier: a stuck old one stays stopped
-        self.opened_at = time.monotonic()
+        self.opened_at = clock.monotonic()
         self.frames_at_open = self.frames_received
         self.receive_failures = 0
         try:

@@ -15,11 +15,11 @@ import argparse
 import signal
 import sys
 import threading
-import time
 import uuid
 
 from ..errors import CanOpenError
 from .drive import SimulatedRobot
+from .. import clock
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -85,10 +85,10 @@ def main(argv=None) -> int:
     print(where, flush=True)
     print("Ctrl-C stops", file=sys.stderr, flush=True)
     old_term = _interrupt_on_sigterm()
-    start = time.monotonic()
+    start = clock.monotonic()
     try:
-        while args.duration is None or time.monotonic() - start < args.duration:
-            time.sleep(args.status or 0.2)
+        while args.duration is None or clock.monotonic() - start < args.duration:
+            clock.sleep(args.status or 0.2)
             if args.status:
                 for d in robot:
                     print(d.describe(), flush=True)

@@ -2,11 +2,11 @@
 reset node, reset communication), heartbeat production and node/life guarding."""
 from __future__ import annotations
 
-import time
 
 from ..messages import COB_HEARTBEAT
 from ..nmt import NmtCommand, NodeState
 from .lss_slave import UNCONFIGURED
+from .. import clock
 
 
 class NmtSlave:
@@ -32,7 +32,7 @@ class NmtSlave:
             return
         self.nmt_state = NodeState.PRE_OPERATIONAL
         self._send(COB_HEARTBEAT + self.node_id, b"\x00")
-        self._last_heartbeat = time.monotonic()
+        self._last_heartbeat = clock.monotonic()
 
     def _reset_communication(self):
         if self.pending_node_id != self.node_id:
@@ -75,7 +75,7 @@ class NmtSlave:
         nid = self.node_id
         self._send(COB_HEARTBEAT + nid, bytes([self._guard_toggle << 7 | int(self.nmt_state)]))
         self._guard_toggle ^= 1
-        self._last_guard_request = time.monotonic()
+        self._last_guard_request = clock.monotonic()
         self._life_guarding = True
 
     def _nmt_periodic(self, now: float) -> None:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 
 import can
 
@@ -26,6 +25,7 @@ from .lss_slave import UNCONFIGURED, LssSlave
 from .nmt_slave import NmtSlave
 from .pdo_slave import PdoSlave, add_pdo_objects
 from .sdo_server import SdoAbort, SdoServer
+from .. import clock
 
 log = logging.getLogger(__name__)
 
@@ -154,9 +154,9 @@ class SimulatedNode(NmtSlave, PdoSlave, EmcyProducer, LssSlave):
 
     def _run(self):
         bus = self._bus
-        next_tick = time.monotonic()
+        next_tick = clock.monotonic()
         while not self._stop.is_set():
-            timeout = max(0.0, next_tick - time.monotonic())
+            timeout = max(0.0, next_tick - clock.monotonic())
             try:
                 msg = bus.recv(timeout=timeout)
             except Exception:
@@ -175,7 +175,7 @@ class SimulatedNode(NmtSlave, PdoSlave, EmcyProducer, LssSlave):
                             self._handle(frame)
                         except Exception:
                             log.exception("simulated node %s failed on %s", self.node_id, frame)
-            now = time.monotonic()
+            now = clock.monotonic()
             if now >= next_tick:
                 next_tick = now + self.tick
                 with self._lock:

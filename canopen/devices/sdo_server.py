@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import logging
 import struct
-import time
 
 from .. import sdo as _sdo
 from ..od import Variable
+from .. import clock
 
 log = logging.getLogger("canopen.devices.node")
 
@@ -33,7 +33,7 @@ class SdoServer:
 
     def reset(self):
         self.state = None
-        self.last_frame = time.monotonic()
+        self.last_frame = clock.monotonic()
 
     def check_timeout(self, now: float) -> list[bytes]:
         """The abort to send when a transfer has waited too long for the client (and forget it)."""
@@ -45,7 +45,7 @@ class SdoServer:
         return [_sdo.abort(index, sub, _sdo.ABORT_TIMEOUT)]
 
     def handle(self, data: bytes) -> list[bytes]:
-        self.last_frame = time.monotonic()
+        self.last_frame = clock.monotonic()
         cmd = data[0]
         cs = cmd >> 5
         st = self.state

@@ -106,7 +106,7 @@ def test_a_bus_feed_without_demand_plots_the_actual_only(qtbot):
     qtbot.addWidget(plot)
     plot.start([1, 2, 3], None, 0.025)
     for k in range(10):
-        plot.add_counts([10 * k, -5 * k, 0])
+        plot.add_counts([10 * k, -5 * k, 0], t=k * 0.025)
     plot.refresh()
     assert plot.telemetry.series(1, "demand_position") == ([], [])
     t, v = plot.telemetry.series(1, "actual_velocity")

@@ -45,16 +45,36 @@ def unsolvable(tmp_path):
     return str(location)
 
 
+@pytest.fixture
+def unprovable(tmp_path):
+    """Unsolvable, but not provably so by the inscribed disc: the robot's reference point sits
+    near one end of its footprint (the disc is 0.1 m across), and the goal's cage has a 0.2 m slot
+    that the disc passes and the 0.4 m wide robot does not."""
+    p = read_project(ROOM)
+    p.robot.shape = geo.rectangle(0.6, 0.4, (0.25, 0.0))
+    gx, gy = p.robot.goal.x, p.robot.goal.y
+    p.world.blocks = [Block(name="cage1", points=geo.rectangle(1.6, 0.1, (gx, gy + 0.7))),
+                      Block(name="cage2", points=geo.rectangle(1.6, 0.1, (gx, gy - 0.7))),
+                      Block(name="cage3", points=geo.rectangle(0.1, 1.5, (gx - 0.75, gy))),
+                      Block(name="cage4a", points=geo.rectangle(0.1, 0.6, (gx + 0.75, gy + 0.4))),
+                      Block(name="cage4b", points=geo.rectangle(0.1, 0.6, (gx + 0.75, gy - 0.4)))]
+    location = tmp_path / "slot"
+    save_project(p, location, folder=True)
+    return str(location)
+
+
 def test_json_contract(capsys):
     code, out, err = run_json(capsys, ROOM, "--seed", "7", "--step", "1.0")
     assert code == 0 and err == ""
     assert set(out) == {"found", "stop_reason", "planner", "seed", "iterations", "tree_size", "plan_time_s",
-                        "optimize_time_s", "raw_configurations", "configurations", "length_m", "path"}
+                        "optimize_time_s", "raw_configurations", "configurations", "length_m", "path",
+                        "clearance_m", "cut_by_deadline", "verified"}
+    assert out["cut_by_deadline"] is False and out["verified"] is True and out["clearance_m"] == 0.0
     assert out["found"] is True and out["stop_reason"] == "found" and out["planner"] == DEFAULT_PLANNER and out["seed"] == 7
     assert out["configurations"] == len(out["path"]) < out["raw_configurations"]
     assert out["path"][0] == [1.0, 1.0, 0.0] and out["path"][-1] == [9.0, 7.0, 90.0]  # degrees
     length = sum(math.dist(a[:2], b[:2]) for a, b in zip(out["path"], out["path"][1:]))
-    assert out["length_m"] == pytest.approx(length, abs=1e-4)
+    assert out["length_m"] == pytest.approx(length, rel=1e-12)  # every digit printed
     assert out["plan_time_s"] > 0 and out["optimize_time_s"] > 0
 
 
@@ -81,18 +101,18 @@ def test_out_writes_path_xml(tmp_path, capsys):
     assert [c.as_tuple() for c in path.configurations][0] == p.robot.start.as_tuple()
 
 
-def test_not_found_exit_1_within_the_time_limit(unsolvable, capsys, fake_clock):
+def test_not_found_exit_1_within_the_time_limit(unprovable, capsys, fake_clock):
     """On a fake clock (every reading 1 ms): the whole command, planning included, keeps to --timeout."""
     t0 = fake_clock.now
-    code, out, _ = run_json(capsys, unsolvable, "--timeout", "0.8", "--max-iterations", "100000000")
+    code, out, _ = run_json(capsys, unprovable, "--timeout", "0.8", "--max-iterations", "100000000")
     assert code == 1 and out["found"] is False and out["stop_reason"] == "timeout" and out["path"] is None
     assert 0.7 < out["plan_time_s"] < 0.8
     assert fake_clock.now - t0 <= 0.8
 
 
-def test_timeout_of_the_whole_command(unsolvable):
+def test_timeout_of_the_whole_command(unprovable):
     """The mrs command itself stops on its time limit (how long it takes is measured in bench/)."""
-    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, "--timeout", "1.5", "--max-iterations",
+    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unprovable, "--timeout", "1.5", "--max-iterations",
                         "1000000000", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 1 and json.loads(r.stdout)["stop_reason"] == "timeout"
 
@@ -137,10 +157,10 @@ def test_subprocess_stdout_is_clean_json_and_no_progress_without_a_terminal():
     assert r.stderr == ""  # progress only on a terminal
 
 
-def test_progress_on_a_terminal(unsolvable):
+def test_progress_on_a_terminal(unprovable):
     master, slave = pty.openpty()
     try:
-        r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unsolvable, *NO_LIMIT, "--max-iterations",
+        r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unprovable, *NO_LIMIT, "--max-iterations",
                             "3000", "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True,
                            timeout=600)
         os.close(slave)
@@ -185,7 +205,32 @@ def test_in_process_calls_do_not_count_the_callers_age_against_the_timeout(capsy
     assert 4.7 < budgets[-1] <= 5.0  # the reserve for RRPC and output, not the process's age
     # as the mrs command (argv from the command line): a process 2 s old has 3 s left
     monkeypatch.setattr(plan_cli, "_process_age", lambda: 2.0)
+    monkeypatch.setattr(plan_cli, "HARD_EXIT", False)  # no guard thread, no os._exit in pytest's process
     monkeypatch.setattr(sys, "argv", ["mrs", "plan", ROOM, "--seed", "7", "--timeout", "5", "--json"])
     code = main()
     capsys.readouterr()
     assert code == 0 and 2.7 < budgets[-1] <= 3.0
+
+
+def test_the_guard_prints_the_best_path_at_the_deadline(monkeypatch, capsys):
+    """Run as the mrs command, a guard thread ends the command at --timeout whatever it is doing:
+    it prints what was offered last (the search's path while the optimisation runs) with
+    "cut_by_deadline": true, and exits with its code (os._exit, here caught)."""
+    import argparse
+
+    import core.cli.plan as plan_cli
+
+    codes = []
+    monkeypatch.setattr(plan_cli.os, "_exit", codes.append)
+    args = argparse.Namespace(json=True, out=None, optimize="rrpc")
+    guard = plan_cli._Guard(args, None)
+    guard.offer({"found": True, "path": [[1.0, 1.0, 0.0]], "cut_by_deadline": False}, None, 0)
+    guard._fire()
+    out = json.loads(capsys.readouterr()[0])
+    assert codes == [0] and out["found"] is True and out["cut_by_deadline"] is True
+    assert guard.finish() is False  # the main thread then leaves the output to the guard
+    guard = plan_cli._Guard(args, None)
+    guard.offer({"found": False}, None, 1)
+    assert guard.finish() is True
+    guard._fire()  # too late: the main thread printed
+    assert codes == [0] and capsys.readouterr()[0] == ""
