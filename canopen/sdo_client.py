@@ -115,9 +115,9 @@ class SdoClient:
     def _exchange(self, w: Waiter, dl: _Deadline, node, payload: bytes, index, sub, what="response",
                   initiate: bool = False, previous: bytes | None = None) -> bytes:
         """Send one SDO request and return the 8 answer bytes.  For an initiate request, answers
-        of another kind (another master's transfer to the node) and answers about an object
-        whose transfer timed out here (a late answer) are skipped; an answer of the right kind
-        about another object is an error at once (SdoError naming both objects).  ``previous``:
+        of another kind (another master's transfer to the node), aborts about another object and
+        answers about an object whose transfer timed out here (a late answer) are skipped; an
+        answer of the right kind about another object is an error at once (SdoError naming both).  ``previous``:
         the answer before this one in a segmented transfer; a repeat of it (a duplicated frame)
         is skipped (consecutive answers always differ: the toggle bit alternates)."""
         self._send(node, payload)
@@ -132,7 +132,10 @@ class SdoClient:
                 kind = data[0] >> 5
                 right_kind = kind == _sdo.CS_ABORT or kind in self._INITIATE_ANSWERS.get(payload[0] >> 5, (kind,))
                 mux = _sdo.parse_mux(data)
-                stale = mux in self._timed_out[node] or bytes(data) == self._last_answer.get(node)
+                # an abort about another object ends another transfer (one a client left, which
+                # the server timed out); an answer about one that timed out here is a late one
+                stale = kind == _sdo.CS_ABORT or mux in self._timed_out[node] \
+                    or bytes(data) == self._last_answer.get(node)
                 if mux != (index, sub) and right_kind and not stale:
                     with contextlib.suppress(CanOpenError):
                         self._send(node, _sdo.abort(index, sub, _sdo.ABORT_GENERAL))

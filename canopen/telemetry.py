@@ -19,8 +19,8 @@ import io
 import math
 import os
 import threading
-import time
 
+from . import clock
 from .errors import CanOpenError
 
 #: the CSV's columns
@@ -138,7 +138,7 @@ class TelemetrySampler:
         self._thread = threading.Thread(target=self._loop, name="drive-telemetry", daemon=True)
 
     def start(self) -> "TelemetrySampler":
-        self._t0 = time.monotonic()
+        self._t0 = clock.monotonic()
         self._thread.start()
         return self
 
@@ -149,7 +149,7 @@ class TelemetrySampler:
                 values = self.read()
             except Exception:  # noqa: BLE001 - the drives went away under us: the run is over
                 return
-            t = time.monotonic() - self._t0
+            t = clock.monotonic() - self._t0
             for n, (dp, ap, dv, av) in values.items():
                 self.telemetry.add(t, n, demand_position=dp, actual_position=ap, demand_velocity=dv,
                                    actual_velocity=av)

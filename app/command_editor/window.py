@@ -524,6 +524,7 @@ class CommandEditor(QMainWindow):
         if self.target() == TARGET_BUS:
             bus = f"{self.interface_combo.currentText()}:{self.channel_edit.text().strip() or 'can0'}"
             bitrate = self.bitrate_combo.currentText()
+        options.setdefault("margin_ms", 100)    # a rest at each motion's end: the live pose sees it
         try:
             text = export_script(self.engine.project, path, bus=bus, bitrate=bitrate, time_scale=time_scale,
                                  **options)

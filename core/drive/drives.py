@@ -398,7 +398,8 @@ MIN_WAIT_MS = 2000
 def export_script(project: Project, path: Path | None = None, *, bus: str = "virtual:robot",
                   bitrate: str = "500k", time_scale: float = 1.0, max_deviation: float = 0.01,
                   verify: bool = True, home: bool = True, heartbeat_ms: int = 100, window_m: float = 0.001,
-                  window_time_ms: int = 10, timeout_factor: float = 4.0, margin_ms: int = 5000) -> str:
+                  window_time_ms: int = 10, timeout_factor: float = 4.0, wait_margin_ms: int = 5000,
+                  margin_ms: int = 0) -> str:
     """The CANopen script (``.cos``) that drives the robot along ``path`` (default: the
     project's path).
 
@@ -414,9 +415,12 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
     reached*, which a drive sets when it stands within its position window 6067h for the window
     time 6068h, both written at the start: ``window_m`` of wheel travel, ``window_time_ms``) with
     a time-out derived from the motion's profile (``timeout_factor`` times its duration plus
-    ``margin_ms``, at least MIN_WAIT_MS: a drive may be slower than demanded, a real one limited
+    ``wait_margin_ms``, at least MIN_WAIT_MS: a drive may be slower than demanded, a real one limited
     by its own maximum velocity or current, a simulated one on a loaded machine); then each drive's actual position (6064h) is checked to be
-    within the window of the target (``expect T within W``, when ``verify``).
+    within the window of the target (``expect T within W``, when ``verify``).  ``margin_ms`` > 0:
+    the drives then rest that long before the next motion (a ``Sleep`` after the wait, not a
+    synchronisation: a live pose integrated from sampled positions then sees every motion's end
+    at rest, as the studio's live view wants).
     Positions are absolute encoder counts; with ``home`` (default) each
     drive is first homed on its current position (homing method 35, offset 0), so the robot's
     start pose is position 0 of every drive.
@@ -464,7 +468,7 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
     lo, hi = CW_NEW_SET_POINT & 0xFF, CW_NEW_SET_POINT >> 8
     elo, ehi = CW_ENABLE & 0xFF, CW_ENABLE >> 8
     for m in traj.motions:
-        timeout_ms = max(MIN_WAIT_MS, int(math.ceil(m.duration * 1000 * timeout_factor)) + margin_ms)
+        timeout_ms = max(MIN_WAIT_MS, int(math.ceil(m.duration * 1000 * timeout_factor)) + wait_margin_ms)
         L.append(f"# motion {m.index + 1}/{len(traj.motions)} ({m.kind}, path segment {m.segment + 1}): "
                  f"to x={m.end.x:.4f} y={m.end.y:.4f} theta={_deg(m.end.theta)} in {m.duration:.3f} s")
         for i, n in enumerate(nodes):
@@ -481,6 +485,8 @@ def export_script(project: Project, path: Path | None = None, *, bus: str = "vir
         for i, n in enumerate(nodes):
             L.append(f"DriveWaitTarget {n} {timeout_ms}         // statusword bit 10: within the position window")
             L.append(f"SdoRead  {n} 0x6064 0 i32" + (f" expect {m.targets[i]} within {windows[n]}" if verify else ""))
+        if margin_ms > 0:
+            L.append(f"Sleep {int(margin_ms)}                          // the drives rest at the motion's end")
         L.append("")
     L += ["# at the goal: the drives stay in Operation enabled and hold their positions", "Close", ""]
     return "\n".join(L)

@@ -8,12 +8,18 @@ from canopen.devices import SimulatedDrive
 
 
 
+def _by_direction(frames):
+    """Each direction's frames in order: python-can's virtual bus hands a frame to each bus in
+    turn, so a fast answer may reach the sniffer before the request it answers (a loaded machine)."""
+    return {cob: [f for f in frames if f[0] == cob] for cob in sorted({f[0] for f in frames})}
+
+
 def test_sdo_expedited_download_and_upload_bytes(server, drive, sniffer):
     server.sdo_write(1, 0x6060, 0, b"\x03")
     server.sdo_write(1, 0x6040, 0, b"\x06\x00")
     server.sdo_write(1, 0x1017, 0, struct.pack("<H", 0))
     assert server.sdo_read(1, 0x6041, 0) == b"\x31\x02"
-    assert sniffer.frames() == [
+    assert _by_direction(sniffer.frames()) == _by_direction([
         (0x601, bytes.fromhex("2F 60 60 00 03 00 00 00"), False),
         (0x581, bytes.fromhex("60 60 60 00 00 00 00 00"), False),
         (0x601, bytes.fromhex("2B 40 60 00 06 00 00 00"), False),
@@ -22,18 +28,18 @@ def test_sdo_expedited_download_and_upload_bytes(server, drive, sniffer):
         (0x581, bytes.fromhex("60 17 10 00 00 00 00 00"), False),
         (0x601, bytes.fromhex("40 41 60 00 00 00 00 00"), False),
         (0x581, bytes.fromhex("4B 41 60 00 31 02 00 00"), False),
-    ]
+    ])
 
 
 def test_sdo_expedited_four_bytes(server, drive, sniffer):
     server.sdo_write(1, 0x607A, 0, struct.pack("<i", -2))
     assert server.sdo_read(1, 0x1000, 0) == struct.pack("<I", 0x00020192)
-    assert sniffer.frames() == [
+    assert _by_direction(sniffer.frames()) == _by_direction([
         (0x601, bytes.fromhex("23 7A 60 00 FE FF FF FF"), False),
         (0x581, bytes.fromhex("60 7A 60 00 00 00 00 00"), False),
         (0x601, bytes.fromhex("40 00 10 00 00 00 00 00"), False),
         (0x581, bytes.fromhex("43 00 10 00 92 01 02 00"), False),
-    ]
+    ])
 
 
 def test_sdo_segmented_upload_bytes(server, drive, sniffer):
@@ -57,7 +63,7 @@ def test_sdo_segmented_upload_bytes(server, drive, sniffer):
 def test_sdo_segmented_download_bytes(server, drive, sniffer):
     payload = bytes(range(1, 17))                      # 16 bytes = 7 + 7 + 2
     server.sdo_write(1, 0x2000, 0, payload)
-    assert sniffer.frames() == [
+    assert _by_direction(sniffer.frames()) == _by_direction([
         (0x601, bytes.fromhex("21 00 20 00 10 00 00 00"), False),
         (0x581, bytes.fromhex("60 00 20 00 00 00 00 00"), False),
         (0x601, bytes.fromhex("00 01 02 03 04 05 06 07"), False),
@@ -67,7 +73,7 @@ def test_sdo_segmented_download_bytes(server, drive, sniffer):
         # toggle 0, n = 5 unused, c = 1  ->  5 << 1 | 1 = 0x0B
         (0x601, bytes.fromhex("0B 0F 10 00 00 00 00 00"), False),
         (0x581, bytes.fromhex("20 00 00 00 00 00 00 00"), False),
-    ]
+    ])
     assert drive.od.get(0x2000).value == payload
 
 
@@ -76,10 +82,10 @@ def test_sdo_abort_bytes(server, drive, sniffer):
     with pytest.raises(SdoAbortError) as info:
         server.sdo_read(1, 0x1234, 0)
     assert info.value.code == 0x06020000
-    assert sniffer.frames() == [
+    assert _by_direction(sniffer.frames()) == _by_direction([
         (0x601, bytes.fromhex("40 34 12 00 00 00 00 00"), False),
         (0x581, bytes.fromhex("80 34 12 00 00 00 02 06"), False),
-    ]
+    ])
 
 
 @pytest.mark.parametrize("method,cs", [("nmt_start", 0x01), ("nmt_stop", 0x02), ("nmt_pre_operational", 0x80),
@@ -158,7 +164,7 @@ def test_lss_bytes(server, drive, sniffer):
     server.lss_set_bit_timing(2)
     server.lss_store()
     server.lss_switch_global("waiting")
-    assert sniffer.frames() == [
+    assert _by_direction(sniffer.frames()) == _by_direction([
         (0x7E5, bytes.fromhex("04 01 00 00 00 00 00 00"), False),
         (0x7E5, bytes.fromhex("11 05 00 00 00 00 00 00"), False),
         (0x7E4, bytes.fromhex("11 00 00 00 00 00 00 00"), False),
@@ -167,7 +173,7 @@ def test_lss_bytes(server, drive, sniffer):
         (0x7E5, bytes.fromhex("17 00 00 00 00 00 00 00"), False),
         (0x7E4, bytes.fromhex("17 00 00 00 00 00 00 00"), False),
         (0x7E5, bytes.fromhex("04 00 00 00 00 00 00 00"), False),
-    ]
+    ])
 
 
 def test_frame_builders_match_the_standard():

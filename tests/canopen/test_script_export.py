@@ -16,8 +16,30 @@ SAMPLES = sorted((ROOT / "projects").glob("*.mrp"))
 TIME_SCALE = "20"     # the same geometric motion 20 times faster: a run takes seconds
 
 
+_PATHS: dict[str, bytes] = {}
+
+
+def _path_xml(project: pathlib.Path) -> bytes:
+    """The sample's path, planned once with a fixed seed and bounded by iterations, never by
+    time (``mrs export-script`` would plan with the default planner's time limit)."""
+    if project.stem not in _PATHS:
+        from core.planning import plan, rrpc
+        from core.planning.base import PlanningProblem
+        from core.world.project import path_to_xml
+
+        p = read_project(project)
+        problem = PlanningProblem.from_project(p, seed=3, timeout=1e9, max_iterations=50_000)
+        result = plan(problem, "rrt-connect")
+        assert result.found, result.stop_reason
+        _PATHS[project.stem] = path_to_xml(rrpc(problem, result.path, seed=3).path)
+    return _PATHS[project.stem]
+
+
 def _export(project: pathlib.Path, out: pathlib.Path, *extra) -> list[int]:
-    assert main(["export-script", str(project), "--out", str(out), "--time-scale", TIME_SCALE, *extra]) == 0
+    path = out.with_suffix(".path.xml")
+    path.write_bytes(_path_xml(project))
+    assert main(["export-script", str(project), "--path", str(path), "--out", str(out),
+                 "--time-scale", TIME_SCALE, *extra]) == 0
     return [d.node for d in read_project(project).robot.drives]
 
 
