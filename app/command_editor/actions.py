@@ -132,6 +132,9 @@ def make_toolbars(w) -> None:
     w.bitrate_combo.setCurrentText("500k")
     for widget in (w.interface_combo, w.channel_edit, w.bitrate_combo):
         rb.addWidget(widget)
+    w.act_connection = action(w, "Co&nnection…", w.connection_dialog, None,
+                              "choose the CAN adapter and see which drives answer on it")
+    rb.addAction(w.act_connection)
     w.target_combo.currentIndexChanged.connect(w.update_actions)
     rb.addSeparator()
     rb.addAction(w.act_generate)
@@ -160,5 +163,5 @@ def make_menus(w) -> None:
     m.addSeparator()
     m.addAction(w.act_generate)
     m = mb.addMenu("&View")
-    for d in (w.errors_dock, w.log_dock, w.drives_dock, w.monitor_dock):
+    for d in (w.errors_dock, w.log_dock, w.drives_dock, w.telemetry_dock, w.monitor_dock):
         m.addAction(d.toggleViewAction())

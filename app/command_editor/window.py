@@ -31,6 +31,7 @@ from . import actions, files
 from .actions import TARGET_BUS, TARGET_SCRIPT, TARGET_SIMULATED
 from .files import NEW_SCRIPT
 from .runner import RunOutcome, ScriptRunner
+from ..telemetry_plot import TelemetryPlot
 
 LIVE_POSE_MS = 25   # the live pose is sampled 40 times a second (the issue asks for at least 20)
 
@@ -109,6 +110,11 @@ class CommandEditor(QMainWindow):
                                       Qt.DockWidgetArea.BottomDockWidgetArea)
         self.tabifyDockWidget(self.errors_dock, self.log_dock)
         self.tabifyDockWidget(self.log_dock, self.drives_dock)
+        self.telemetry_plot = TelemetryPlot()       # per drive: demanded/actual position, velocity, following error
+        self.telemetry_plot.trace_source = lambda: self.monitor.last_trace
+        self.telemetry_dock = actions.dock(self, "Telemetry", "TelemetryDock", self.telemetry_plot,
+                                           Qt.DockWidgetArea.BottomDockWidgetArea)
+        self.tabifyDockWidget(self.drives_dock, self.telemetry_dock)
         self.errors_dock.raise_()
 
         actions.make_actions(self)
@@ -122,7 +128,7 @@ class CommandEditor(QMainWindow):
         self.final_error: float | None = None  # the drives' pose at the end vs the goal [m]
         self._pose_timer = QTimer(self)
         self._pose_timer.setInterval(LIVE_POSE_MS)
-        self._pose_timer.timeout.connect(self.session.poll_live)
+        self._pose_timer.timeout.connect(self._poll_live)
         self.update_actions()
         self._bridge = bridge_for(self.engine)
         self._bridge.changed.connect(self._on_engine_event)
@@ -262,6 +268,20 @@ class CommandEditor(QMainWindow):
         if bitrate:
             self.bitrate_combo.setCurrentIndex(self.bitrate_combo.findData(bitrate))
 
+    def connection_dialog(self) -> bool:
+        """The connection dialog (interface, channel, bit rate, Test); OK runs on that bus."""
+        from PySide6.QtWidgets import QDialog
+
+        from .connection import ConnectionDialog
+
+        dlg = ConnectionDialog(self.settings, self, interface=self.interface_combo.currentText(),
+                               channel=self.channel_edit.text(), bitrate=self.bitrate_combo.currentData())
+        if dlg.exec() != QDialog.DialogCode.Accepted:
+            return False
+        interface, channel, bitrate = dlg.values()
+        self.set_target(TARGET_BUS, interface, channel or "", bitrate)
+        return True
+
     def is_running(self) -> bool:
         return self.runner.is_running()
 
@@ -354,13 +374,21 @@ class CommandEditor(QMainWindow):
         self.session.robot, self.session.path = self.engine.robot, self.engine.path
         self.runner.start(parser)
         if self.session.live_active():
+            self.telemetry_plot.start(self.session.live_nodes,
+                                      self.simulated_robot if target == TARGET_SIMULATED else None)
             self._pose_timer.start()
-            self.session.poll_live()
+            self._poll_live()
         self.update_actions()
         self.show_status("Running…")
         return True
 
     # -- the robot's pose from the drives' positions, live (ScriptSession samples them)
+    def _poll_live(self) -> None:
+        self.session.poll_live()
+        if self.session.live_counts is not None:    # a bus: the live feed's actual positions
+            self.telemetry_plot.add_counts(self.session.live_counts)
+        self.telemetry_plot.refresh()
+
     def _on_live_pose(self, p, dev: float) -> None:
         self.pose_label.setText(f"robot x={p.x:.3f} y={p.y:.3f} θ={math.degrees(p.theta):.1f}°"
                                 + (f"  off the plan {dev * 100:.1f} cm" if dev == dev else ""))
@@ -412,6 +440,8 @@ class CommandEditor(QMainWindow):
         if self._pose_timer.isActive():
             self._pose_timer.stop()
         self.session.end_live()
+        self.telemetry_plot.stop()
+        self.telemetry_plot.refresh()
         self.editor.set_running_line(None)
         self.status_label.setText(f"last run: {outcome.status}")
         self.editor.setReadOnly(False)
@@ -476,6 +506,7 @@ class CommandEditor(QMainWindow):
         for w in (self.interface_combo, self.channel_edit, self.bitrate_combo):
             w.setEnabled(bus and not running)
         self.target_combo.setEnabled(not running)
+        self.act_connection.setEnabled(not running)
 
     # ------------------------------------------------------------------ generate
     def generate_from_path(self, *, time_scale: float = 1.0, **options) -> bool:
@@ -493,6 +524,7 @@ class CommandEditor(QMainWindow):
         if self.target() == TARGET_BUS:
             bus = f"{self.interface_combo.currentText()}:{self.channel_edit.text().strip() or 'can0'}"
             bitrate = self.bitrate_combo.currentText()
+        options.setdefault("margin_ms", 100)    # a rest at each motion's end: the live pose sees it
         try:
             text = export_script(self.engine.project, path, bus=bus, bitrate=bitrate, time_scale=time_scale,
                                  **options)
@@ -544,6 +576,7 @@ class CommandEditor(QMainWindow):
     def shutdown(self) -> None:
         """Stop the run, the simulated robot, the recording and the bus."""
         self._pose_timer.stop()
+        self.telemetry_plot.stop()
         self.session.stop_live()
         if self.is_running():
             self.runner.stop()
