@@ -12,8 +12,10 @@ or (``*-diff``) two wheels of a differential base.  Families (every block named 
 - ``sliver``: an unknown block overlapping a known one, sticking out 10-25 cm into the way;
 - ``maze``: a random depth-first maze of 5 cm walls (2 m cells), every other wall unknown;
 - ``pillars``: 20 unknown pillars (0.2-0.4 m) in a room;
-- ``u-trap`` / ``u-trap-diff``: an unknown U open towards the start, across the straight way;
-- ``detour`` / ``detour-diff``: an unknown wall across the room leaving one opening at one end;
+- ``u-trap`` / ``u-trap-diff``: an unknown U open towards the start, across the straight way,
+  beyond the sensor's range at the start;
+- ``detour`` / ``detour-diff``: an unknown wall across the room leaving one opening at one end,
+  beyond the sensor's range at the start;
 - ``enclosed``: the goal enclosed by unknown blocks (unsolvable: "no path" expected);
 - ``door-closed``: the only door of a long wall closed by an unknown block far from the start
   (unsolvable).
@@ -169,10 +171,10 @@ def pillars(seed: int) -> Project:
 
 def u_trap(seed: int, differential: bool = False) -> Project:
     rng = np.random.default_rng([17, seed])
-    w, h = 12.0, 8.0
+    w, h = 18.0, 8.0
     cy = rng.uniform(3.0, 5.0)
     depth, width, t = rng.uniform(1.6, 2.4), rng.uniform(2.0, 2.8), 0.1
-    x0 = rng.uniform(4.5, 5.5)       # the U's mouth faces the start (west)
+    x0 = rng.uniform(9.5, 10.5)      # the U's mouth faces the start (west), beyond the sensor's 8 m
     blocks = [_box("u1", x0 + depth - t, cy - width / 2, x0 + depth, cy + width / 2),        # its back
               _box("u2", x0, cy - width / 2, x0 + depth - t, cy - width / 2 + t),         # its arms
               _box("u3", x0, cy + width / 2 - t, x0 + depth - t, cy + width / 2)]
@@ -182,8 +184,8 @@ def u_trap(seed: int, differential: bool = False) -> Project:
 
 def detour(seed: int, differential: bool = False) -> Project:
     rng = np.random.default_rng([18, seed])
-    w, h = 12.0, 8.0
-    x = rng.uniform(5.0, 7.0)
+    w, h = 18.0, 8.0
+    x = rng.uniform(9.7, 11.0)           # beyond the sensor's 8 m at the start
     opening = rng.uniform(1.0, 1.4)
     low = bool(rng.integers(2))          # the opening at the bottom or the top end
     b = _box("u1", x, 0.01 + opening, x + 0.15, h - 0.01) if low else _box("u1", x, 0.01, x + 0.15, h - 0.01 - opening)

@@ -2,7 +2,9 @@
 drives over a virtual CAN bus, sensing blocks the map does not show and re-planning
 (``core.drive.loop``, ``docs/sensing.md``).
 
-Exit codes: 0 the goal was reached, 1 it was not (no path, aborted, a time limit), 2 bad input.
+Exit codes: 0 the goal was reached, 1 it was not (``no-path``: proved, the JSON's ``proof`` says
+how; ``not-found``: no planner found one, not proved; aborted; a time limit), 2 bad input.
+``--timeout`` bounds the whole run, the initial plan included.
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ def register(sub) -> None:
                                                        "replan_times_s, distance_m, trajectory, events, ...)")
     p.add_argument("--seed", type=int, default=1, help="seed of the sensor noise and the planners (default 1)")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
-                   help="wall-clock limit of the whole run in seconds (default: none)")
+                   help="wall-clock limit of the whole run in seconds, the initial plan included (default: none)")
     p.add_argument("--max-time", type=float, default=600.0, metavar="S",
                    help="limit of simulated time in seconds (default 600)")
     p.add_argument("--margin", type=float, default=None, metavar="METRES",
@@ -35,6 +37,9 @@ def _positive(value, name: str) -> str | None:
 
 
 def run(args) -> int:
+    import time
+
+    started = time.perf_counter()
     from core.drive.loop import DriveConfig, DriveSetupError, run_drive
     from core.cli.check import load_or_report
 
@@ -46,7 +51,11 @@ def run(args) -> int:
     project = load_or_report(args.project)
     if project is None:
         return 2
-    kwargs = {"timeout": args.timeout, "max_time": args.max_time}
+    # --timeout bounds the whole command: the run gets what reading the project left, less a
+    # reserve for stopping the drives, closing the bus and the output
+    timeout = None if args.timeout is None else max(0.01, args.timeout - (time.perf_counter() - started)
+                                                    - min(0.2, 0.02 * args.timeout))
+    kwargs = {"timeout": timeout, "max_time": args.max_time}
     if args.margin is not None:
         kwargs["margin"] = args.margin
     try:

@@ -64,6 +64,13 @@ def disc_route(world: World, start, goal, radius: float, *, start_edges=None, go
         return shapely.covers(free, lines)
 
     n = len(P)
+    # the exact checks only where the start's / goal's own disc touches something (else every
+    # heading is free there, and the disc's free space decides like for every other edge)
+    if start_edges is not None and free.covers(shapely.Point(P[0])):
+        start_edges = None
+    to_goal = None
+    if goal_edges is not None and not free.covers(shapely.Point(P[1])):
+        to_goal = goal_edges(P)                  # one batch for every vertex
     h = np.hypot(*(P - P[1]).T)
     dist = np.full(n, np.inf)
     prev = np.full(n, -1)
@@ -87,10 +94,10 @@ def disc_route(world: World, start, goal, radius: float, *, start_edges=None, go
             ok = start_edges(P[js]) if start_edges is not None else covered(0, js)
         else:
             ok = covered(i, js)
-            if goal_edges is not None and not closed[1]:
+            if to_goal is not None and not closed[1]:
                 g = np.flatnonzero(js == 1)
                 if len(g) and not ok[g[0]]:
-                    ok[g[0]] = bool(goal_edges(P[i][None])[0])
+                    ok[g[0]] = bool(to_goal[i])
         js = js[ok]
         nd = dist[i] + np.hypot(*(P[js] - P[i]).T)
         better = nd < dist[js]
@@ -108,20 +115,33 @@ def route_path(world: World, validator, start: Pose, goal: Pose, *, radius: floa
     s, g = start.as_tuple(), goal.as_tuple()
     diff = validator.differential
 
+    def batch(pairs) -> np.ndarray:
+        """Which of the robot motions (a, b, final) are valid: their elementary motions in one batch."""
+        A, B, owner, ok = [], [], [], np.ones(len(pairs), dtype=bool)
+        for k, (a, b, final) in enumerate(pairs):
+            ea, eb, turn_ok = validator.elementary(a, b, final=final)
+            ok[k] = turn_ok
+            A.extend(ea)
+            B.extend(eb)
+            owner.extend([k] * len(ea))
+        if A:
+            free = validator.motions_free(np.asarray(A, dtype=float), np.asarray(B, dtype=float))
+            bad = np.asarray(owner)[~free]
+            ok[bad] = False
+        return ok
+
     def start_edges(points: np.ndarray) -> np.ndarray:
-        out = np.zeros(len(points), dtype=bool)
-        for k, (x, y) in enumerate(points.tolist()):
-            is_goal = abs(x - g[0]) < 1e-12 and abs(y - g[1]) < 1e-12
-            end = g if is_goal else (x, y, s[2] if not diff else math.atan2(y - s[1], x - s[0]))
-            out[k] = validator.check_motion(s, end, final=is_goal)[0]
-        return out
+        pairs = []
+        for x, y in points.tolist():
+            if abs(x - g[0]) < 1e-12 and abs(y - g[1]) < 1e-12:
+                pairs.append((s, g, True))
+            else:
+                pairs.append((s, (x, y, math.atan2(y - s[1], x - s[0]) if diff else s[2]), False))
+        return batch(pairs)
 
     def goal_edges(points: np.ndarray) -> np.ndarray:
-        out = np.zeros(len(points), dtype=bool)
-        for k, (x, y) in enumerate(points.tolist()):
-            heading = math.atan2(g[1] - y, g[0] - x) if diff else g[2]
-            out[k] = validator.check_motion((x, y, heading), g, final=True)[0]
-        return out
+        return batch([((x, y, math.atan2(g[1] - y, g[0] - x) if diff else g[2]), g, True)
+                      for x, y in points.tolist()])
 
     route = disc_route(world, s, g, R, start_edges=start_edges, goal_edges=goal_edges)
     if route is None:

@@ -203,8 +203,8 @@ class _Loop:
                                    "seen": self.seen.polygons(), "path": self.paths[-1] if self.paths else None})
         if len(self.seen) == before or traj is None:
             return None
-        _, keep = self.maps.get(self.check_kind)
-        hit = first_collision(keep, traj, motion, self.pose)
+        keep = self.maps.delta(self.check_kind, before)   # only the new cells: the path was free of the others
+        hit = first_collision(keep, traj, motion, self.pose) if keep is not None else None
         if hit is None:
             return None
         j, ahead = hit

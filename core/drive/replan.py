@@ -41,7 +41,7 @@ from core.drive.maps import inscribed_radius, planning_world
 from core.drive.seen_map import SeenMap
 from core.motion.validator import MotionValidator
 from core.world import geometry as geo
-from core.world.model import Path, Pose, Robot, World
+from core.world.model import Block, Path, Pose, Robot, Wall, World
 
 __all__ = ["Maps", "PlanOutcome", "Replanner", "PROOF_DISC", "no_path_proof", "ESCAPE_SPEED"]
 
@@ -64,16 +64,52 @@ class Maps:
         self.noise = 3.0 * sd
         self._cache: dict[str, tuple[int, World, MotionValidator]] = {}
 
+    #: where the current escape starts (``get("escape")`` leaves out the hits at the robot there)
+    escape_from: Pose | None = None
+
     def get(self, kind: str) -> tuple[World, MotionValidator]:
-        key = len(self.seen.fine) if kind == "escape" else len(self.seen)
+        key = (len(self.seen.fine), self.escape_from) if kind == "escape" else len(self.seen)
         hit = self._cache.get(kind)
         if hit is None or hit[0] != key:
             m = self.margins[kind]
-            seen = self.seen.fine_polygons() if kind == "escape" else self.seen.polygons_at(m + self.noise)
+            seen = self._escape_cells() if kind == "escape" else self.seen.polygons_at(m + self.noise)
             world = planning_world(self.known, seen, m)
             hit = (key, world, MotionValidator(world, self.robot))
             self._cache[kind] = hit
         return hit[1], hit[2]
+
+
+    def _escape_cells(self) -> list:
+        """The hits' 1 cm cells, but those touching the footprint where the escape starts grown by
+        3 sd + one cell: the robot stands there, so such a hit is noise of a surface that is
+        outside the footprint (the escape's end must be free on the plan map, margin and all)."""
+        cells = self.seen.fine_polygons()
+        if self.escape_from is None or not cells:
+            return cells
+        here = geo.to_shapely(self.robot.footprint_at(self.escape_from)).buffer(self.noise + self.seen.fine_cell)
+        return [c for c in cells if not here.intersects(geo.to_shapely(c))]
+
+    def delta(self, kind: str, since: int) -> MotionValidator | None:
+        """A checker of only the cells marked after the first ``since`` (grown for ``kind``), in a
+        wall far around the known one, or None when there are none: a path free on the map of
+        ``since`` cells is free on the map now exactly when it is free here (buffering
+        distributes over the union)."""
+        keys = self.seen.order[since:]
+        if kind == "escape":
+            # an escape is checked on the bare map's new cells, but those at the robot where it
+            # started (noise of a surface it stands beside, see _escape_cells)
+            here = geo.to_shapely(self.robot.footprint_at(self.escape_from)).buffer(self.noise + self.seen.cell)
+            c = self.seen.cell
+            keys = [k for k in keys if not here.intersects(shapely.box(k[0] * c, k[1] * c, (k[0] + 1) * c, (k[1] + 1) * c))]
+            kind = "bare"
+        if not keys:
+            return None
+        m = self.margins[kind]
+        polys = self.seen.grown_cells(keys, m + self.noise)
+        x0, y0, x1, y1 = geo.to_shapely(self.known.wall.points).bounds
+        wall = Wall(name="around", points=[(x0 - 10, y0 - 10), (x1 + 10, y0 - 10), (x1 + 10, y1 + 10), (x0 - 10, y1 + 10)])
+        world = World(wall=wall, blocks=[Block(name=f"new{i}", points=p) for i, p in enumerate(polys)])
+        return MotionValidator(world, self.robot)
 
 
 def no_path_proof(known: World, seen: SeenMap, robot: Robot, noise: float, a: Pose, b: Pose) -> dict | None:
@@ -88,7 +124,10 @@ def no_path_proof(known: World, seen: SeenMap, robot: Robot, noise: float, a: Po
     rs = r - noise - seen.cell * math.sqrt(0.5)
     centres = seen.centres()
     if rs > 0 and len(centres):
-        obstacles.append(shapely.multipoints(centres).buffer(rs, quad_segs=4))
+        # one centre per block of two cells is enough (dropping discs only weakens the proof):
+        # the discs of neighbouring kept centres still overlap (2 cells * sqrt 2 < 2 rs)
+        _, keep = np.unique(np.floor(centres / (2 * seen.cell)).astype(np.int64), axis=0, return_index=True)
+        obstacles.append(shapely.multipoints(centres[np.sort(keep)]).buffer(rs, quad_segs=2))
     if obstacles:
         space = space.difference(shapely.union_all(obstacles))
     pa, pb = shapely.Point(a.x, a.y), shapely.Point(b.x, b.y)
@@ -150,12 +189,12 @@ class Replanner:
 
         goal = self.robot.goal
         plan_world, plan_v = self.maps.get("plan")
-        _, bare_v = self.maps.get("bare")
-        _, escape_v = self.maps.get("escape")
         proof = no_path_proof(self.maps.known, self.maps.seen, self.robot, self.maps.noise, start, goal)
         if proof is not None:
             return PlanOutcome(None, reason=f"the way to the goal is closed ({proof['detail']}; proved)", proof=proof)
         if not plan_v.is_valid(start.as_tuple()):
+            self.maps.escape_from = Pose(start.x, start.y, start.theta)
+            _, escape_v = self.maps.get("escape")
             if not escape_v.is_valid(start.as_tuple()):
                 return PlanOutcome(None, reason="the robot stands on what it has seen or knows (a hit inside "
                                                 "its footprint)")
@@ -165,6 +204,7 @@ class Replanner:
             # no short escape: a whole path on the bare map, slowly
             return self._sampled("bare", start, attempt, deadline, slow=True)
         if not plan_v.is_valid(goal.as_tuple()):
+            _, bare_v = self.maps.get("bare")
             if bare_v.is_valid(goal.as_tuple()):
                 return self._sampled("bare", start, attempt, deadline, slow=True)
             return PlanOutcome(None, reason=f"the goal lies within the safety margin ({self.cfg.margin:g} m) of "

@@ -53,6 +53,7 @@ class SeenMap:
     inflation: float = 0.08
     simplify: float = 0.01
     cells: set[tuple[int, int]] = field(default_factory=set)
+    order: list[tuple[int, int]] = field(default_factory=list)   # the cells in the order they were marked
     #: the same hits on a 1 cm grid (the escape map: where the robot stands closer than a cell)
     fine_cell: float = 0.01
     fine: set[tuple[int, int]] = field(default_factory=set)
@@ -98,6 +99,7 @@ class SeenMap:
                 self.cells.add(key)
                 new.append(key)
                 self._pending.append(key)
+                self.order.append(key)
         if new:
             self._polygons = None
             self._by_inflation = {}
@@ -153,6 +155,21 @@ class SeenMap:
                 if len(pts) >= 3:
                     out.append(pts)
         self._by_inflation[inflation] = out
+        return out
+
+    def grown_cells(self, keys, inflation: float) -> list[list[tuple[float, float]]]:
+        """The cells ``keys`` alone, merged and grown like :meth:`polygons_at` (the drive loop checks
+        its path against the cells a scan added, not the whole map again)."""
+        if not len(keys):
+            return []
+        c = self.cell
+        k = np.asarray(list(keys), dtype=float)
+        merged = shapely.union_all(shapely.box(k[:, 0] * c, k[:, 1] * c, (k[:, 0] + 1) * c, (k[:, 1] + 1) * c))
+        grown = merged.buffer(inflation, join_style="mitre", mitre_limit=10.0)
+        out = []
+        for part in shapely.get_parts(grown):
+            shell = shapely.geometry.polygon.orient(shapely.Polygon(part.exterior), 1.0)
+            out.append([(float(x), float(y)) for x, y in list(shell.exterior.coords)[:-1]])
         return out
 
     def _merged_cells(self):

@@ -20,7 +20,7 @@ from core.cli import main as mrs  # noqa: E402
 from core.world.model import Drive, Limits, Pose, Project, Robot, Wall, World  # noqa: E402
 from core.world.project import save_project  # noqa: E402
 
-FIELDS = {"reached", "stop_reason", "replans", "replan_times_s", "distance_m", "trajectory", "message",
+FIELDS = {"reached", "stop_reason", "proof", "escapes", "replans", "replan_times_s", "distance_m", "trajectory", "message",
           "events", "drives_stopped", "sim_time_s"}
 
 
@@ -63,6 +63,7 @@ def test_no_path_exits_1_with_a_clear_message(capsys):
     assert data["reached"] is False and data["stop_reason"] == "no-path"
     assert data["message"].startswith("no path:") and data["drives_stopped"] is True
     assert data["replans"] == len(data["replan_times_s"]) >= 1
+    assert data["proof"]["proof"] == "disc-disconnected"          # "no path" only when proved
     assert "no path" in err
 
 

@@ -230,13 +230,16 @@ def test_generated_rooms_with_unknown_boxes_never_touch_the_real_world(seed):
         assert r.final_pose.distance(goal) <= 0.01
 
 
-def test_a_goal_inside_the_safety_margin_ends_with_no_path_and_says_why():
+def test_a_goal_inside_the_safety_margin_is_reached_slowly_with_the_bare_footprint():
+    """A goal 2 cm from the wall (valid, but inside the 5 cm margin) is not a "no path" any more
+    (a margin must not trap): the path is planned on the bare map and driven at reduced speed,
+    without touching the real world."""
     p = corridor(length=8.0)
-    p.robot.goal = Pose(8.0 - 0.32, 1.5, 0.0)        # 2 cm from the wall: valid, but inside the 5 cm margin
+    p.robot.goal = Pose(8.0 - 0.32, 1.5, 0.0)
     r = run_drive(p, seed=1, config=SHORT)
-    assert r.stop_reason == "no-path" and r.drives_stopped
-    assert "the goal lies within the safety margin (0.05 m)" in r.message
-    assert r.trajectory == [p.robot.start] or len(r.trajectory) == 1
+    assert r.reached, r.message
+    assert r.drives_stopped and real_collisions(p, r.trajectory) == 0
+    assert "reduced speed" in next(e.message for e in r.events if e.kind == "plan")
 
 
 @pytest.mark.parametrize("kind", ["omni", "differential"])
