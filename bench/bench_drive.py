@@ -132,7 +132,19 @@ def main() -> None:
     ap.add_argument("--families", default=None, help="comma-separated (default: every family and the samples)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--draw", action="store_true")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                    help="print the table of earlier --json outputs together (no runs)")
     args = ap.parse_args()
+    if args.merge:
+        out = {}
+        for f in args.merge:
+            out.update({k: v for k, v in json.loads(Path(f).read_text()).items() if not k.startswith("_")})
+        out["_overall"] = overall(out)
+        print(table(out))
+        print(json.dumps(out["_overall"]))
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=1))
+        return
     cfg = DriveConfig()
     worlds = {}
     for name in drive_families.FAMILIES:
@@ -157,6 +169,8 @@ def main() -> None:
                 from bench_drive_draw import draw
                 draw(project, run_drive(project, seed=seed, config=cfg), ROOT / "docs" / "img" / f"drive-{name}.png")
         out[name] = {"summary": summarise(rows, solvable), "runs": rows}
+        if args.json:                   # after every family: a long run keeps what it measured
+            Path(args.json).write_text(json.dumps(out, indent=1))
     out["_overall"] = overall(out)
     out["_overall"]["wall_total_s"] = time.perf_counter() - t_all
     print(table(out))

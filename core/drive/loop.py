@@ -14,11 +14,10 @@ RPDO1 controlword taken at SYNC, every drive homed at the start pose).  Time is 
    that the known map does not explain go into the :class:`~core.drive.seen_map.SeenMap`;
 4. after a map update the rest of the path (from the current pose) is checked with the exact
    motion checker on the *keep* map (``core.drive.replan``: a smaller margin than the plan's --
-   hysteresis); the path is kept while it is free there.  When it is blocked beyond the current
-   motion, the robot finishes the motion (it ends at rest) and re-plans there; when the current
-   motion itself is blocked, every drive gets a quick-stop deceleration (0x6085) proportional to
-   its current speed -- all wheels stop at the same moment, along the current arc -- and the
-   quick-stop controlword by RPDO1 at one SYNC.  Each ``obstacle`` event records the distance
+   hysteresis); the path is kept while it is free there.  When it is blocked (anywhere ahead:
+   braking costs no distance, driving on could), every drive gets a quick-stop deceleration
+   (0x6085) proportional to its current speed -- all wheels stop at the same moment, along the
+   current arc -- and the quick-stop controlword by RPDO1 at one SYNC.  Each ``obstacle`` event records the distance
    to the first collision along the path on the bare map (``obstacle_m``, what the robot would
    hit) and the braking distance from the current speed (``braking_m``);
 5. at rest, the loop plans from the current pose (``core.drive.replan.Replanner``: an escape
@@ -187,11 +186,9 @@ class _Loop:
         due = self.scans * period
         return self.t + 1e-9 >= due
 
-    def sense(self, traj: DriveTrajectory | None, motion: int, moving: bool = True,
-              finishing: bool = False) -> str | None:
+    def sense(self, traj: DriveTrajectory | None, motion: int, moving: bool = True) -> str | None:
         """Scan and update the seen map.  None while the rest of the path stays free on the keep
-        map; "now" when the current motion is blocked (stop now), "later" when only a later one is
-        (finish this motion, re-plan at its end)."""
+        map; else "now" (moving: stop now) or "here" (at rest at a motion's end: re-plan here)."""
         scan = self.cfg.sensor.scan(self.real, self.pose, rng=self.rng, time=self.t)
         self.scans += 1
         before = len(self.seen)
@@ -207,20 +204,20 @@ class _Loop:
         hit = first_collision(keep, traj, motion, self.pose) if keep is not None else None
         if hit is None:
             return None
-        j, ahead = hit
-        now = moving and j == motion
-        if finishing and not now:
-            return "later"             # already going to re-plan at the end of this motion
+        _, ahead = hit
+        # stop now, wherever ahead the path is blocked: braking costs no distance, driving on
+        # to the end of the motion could (the new path may turn back before it)
+        now = moving
         _, bare = self.maps.get("bare")
         on_bare = first_collision(bare, traj, motion, self.pose)
         braking = braking_distance(self.robot, self.drives.velocities, self.cfg.step)
         self.event("obstacle", f"obstacle seen: the path is blocked {ahead:.2f} m ahead"
                    + ("" if on_bare is None else f" ({on_bare[1]:.2f} m to a collision)")
-                   + (f", braking {braking:.2f} m: stop" if now else ": re-plan at the end of the motion"),
+                   + (f", braking {braking:.2f} m: stop" if now else ": re-plan here"),
                    cells=len(self.seen) - before, ahead_m=round(ahead, 4),
                    obstacle_m=None if on_bare is None else round(on_bare[1], 4), braking_m=round(braking, 4),
-                   action="stop" if now else "finish-motion")
-        return "now" if now else "later"
+                   action="stop" if now else "re-plan")
+        return "now" if now else "here"
 
     # -------------------------------------------------------------- stopping
     def stop(self, why: str) -> None:
@@ -379,7 +376,6 @@ class _Loop:
             if self.scan_due() and self.sense(traj, k, moving=False):
                 return "blocked"                      # at rest at a motion's end: re-plan here
             d.set_point(m.targets, m.velocity, m.acceleration)
-            finish = False
             while True:
                 self.tick()
                 self.check_abort()
@@ -387,15 +383,11 @@ class _Loop:
                 if over:
                     return over
                 if self.scan_due():
-                    decision = self.sense(traj, k, finishing=finish)
-                    if decision == "now":
+                    if self.sense(traj, k):
                         self.stop("obstacle ahead")
                         return "blocked"
-                    finish = finish or decision == "later"
                 if d.all_reached():
                     break
-            if finish:
-                return "blocked"
             redo = self._drifted(traj, k)
             if redo is not None:
                 return redo
