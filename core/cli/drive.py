@@ -37,9 +37,9 @@ def _positive(value, name: str) -> str | None:
 
 
 def run(args) -> int:
-    import time
+    from canopen import clock
 
-    started = time.perf_counter()
+    started = clock.perf_counter()
     from core.drive.loop import DriveConfig, DriveSetupError, run_drive
     from core.cli.check import load_or_report
 
@@ -53,7 +53,7 @@ def run(args) -> int:
         return 2
     # --timeout bounds the whole command: the run gets what reading the project left, less a
     # reserve for stopping the drives, closing the bus and the output
-    timeout = None if args.timeout is None else max(0.01, args.timeout - (time.perf_counter() - started)
+    timeout = None if args.timeout is None else max(0.01, args.timeout - (clock.perf_counter() - started)
                                                     - min(0.2, 0.02 * args.timeout))
     kwargs = {"timeout": timeout, "max_time": args.max_time}
     if args.margin is not None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import struct
 import threading
-import time
 import uuid
 
 from canopen import cia402 as _402
@@ -15,6 +14,7 @@ from core.drive.config import _limits
 from core.drive.drives import (CW_ENABLE, CW_NEW_SET_POINT, HOMING_CURRENT_POSITION, MODE_PROFILE_POSITION, DriveError,
                                counts_per_metre, forward_kinematics)
 from core.world.model import Robot
+from canopen import clock
 
 __all__ = ["CanDrives", "quick_stop_decelerations", "CW_QUICK_STOP", "QUICK_STOP_STAY"]
 
@@ -114,10 +114,10 @@ class CanDrives:
         with self._cond:
             self._rx.clear()
         self.server.sync()
-        deadline = time.monotonic() + self.wait_timeout
+        deadline = clock.monotonic() + self.wait_timeout
         with self._cond:
             while len(self._rx) < len(self._want):
-                left = deadline - time.monotonic()
+                left = deadline - clock.monotonic()
                 if left <= 0:
                     missing = sorted(self._want - set(self._rx))
                     raise DriveError(f"no TPDO answer to SYNC from COB-IDs {[hex(c) for c in missing]}")

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from typing import Callable
 
 import numpy as np
@@ -60,6 +59,7 @@ from core.drive.sensing import SegmentWorld
 from core.motion.validator import MotionValidator
 from core.world.geometry import angle_diff
 from core.world.model import Path, Pose, Project, Robot, World
+from canopen import clock
 
 __all__ = ["DriveConfig", "DriveEvent", "DriveResult", "DriveSetupError", "CanDrives", "check_setup",
            "quick_stop_decelerations", "inscribed_radius",
@@ -134,7 +134,7 @@ class _Loop:
         self.scans = 0
         self.escapes = 0
         self.proof: dict | None = None
-        self.wall_start = time.perf_counter()
+        self.wall_start = clock.perf_counter()
         self.deadline = None if config.timeout is None else self.wall_start + config.timeout
         self.check_kind = "keep"          # the map the current path is kept on ("bare" for escapes)
         self.lim = _limits(self.robot)
@@ -159,7 +159,7 @@ class _Loop:
     def over_time(self) -> str | None:
         if self.t >= self.cfg.max_time:
             return STOP_TIME_LIMIT
-        if self.deadline is not None and time.perf_counter() >= self.deadline:
+        if self.deadline is not None and clock.perf_counter() >= self.deadline:
             return STOP_TIMEOUT
         return None
 
@@ -302,9 +302,9 @@ class _Loop:
                 self.event(STOP_REPLAN_LIMIT, msg)
                 return STOP_REPLAN_LIMIT, msg
             attempt = len(self.replan_times) + self.escapes + (0 if first else 1)
-            t0 = time.perf_counter()
+            t0 = clock.perf_counter()
             out = self.replanner.plan(self.pose, attempt, self.deadline)
-            elapsed = time.perf_counter() - t0
+            elapsed = clock.perf_counter() - t0
             self.check_abort()
             if out.path is None:
                 over = self.over_time()
@@ -466,4 +466,4 @@ class _AbortAdapter:
         self.deadline = deadline
 
     def is_set(self) -> bool:
-        return _cancelled(self.cancel) or (self.deadline is not None and time.perf_counter() >= self.deadline)
+        return _cancelled(self.cancel) or (self.deadline is not None and clock.perf_counter() >= self.deadline)

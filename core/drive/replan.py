@@ -29,7 +29,6 @@ nothing without a proof ends the run with ``not-found`` (not "no path").
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +41,7 @@ from core.drive.seen_map import SeenMap
 from core.motion.validator import MotionValidator
 from core.world import geometry as geo
 from core.world.model import Block, Path, Pose, Robot, Wall, World
+from canopen import clock
 
 __all__ = ["Maps", "PlanOutcome", "Replanner", "PROOF_DISC", "no_path_proof", "ESCAPE_SPEED"]
 
@@ -223,7 +223,7 @@ class Replanner:
         from core.planning import PlanningProblem, optimise, plan
 
         world, _ = self.maps.get(kind)
-        left = None if deadline is None else max(0.0, deadline - time.perf_counter())
+        left = None if deadline is None else max(0.0, deadline - clock.perf_counter())
         problem = PlanningProblem(world=world, robot=self.robot, start=start, goal=self.robot.goal,
                                   seed=self.seed * 1000 + attempt, step=self.cfg.plan_step,
                                   max_iterations=self.cfg.max_iterations, timeout=1e9 if left is None else left)
@@ -237,4 +237,4 @@ class Replanner:
 
 
 def _past(deadline: float | None) -> bool:
-    return deadline is not None and time.perf_counter() >= deadline
+    return deadline is not None and clock.perf_counter() >= deadline

@@ -18,13 +18,14 @@ snapshot under a lock; the GUI only ever calls :meth:`take`.
 from __future__ import annotations
 
 import threading
-import time
 import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from canopen import clock
 from core.world.model import Path, Project
+from canopen import clock
 
 __all__ = ["DriveProcess", "DriveThread", "Snapshot", "SNAPSHOT_PERIOD"]
 
@@ -49,7 +50,7 @@ class _Pacer:
 
     def __init__(self, cancelled, running, speed: float):
         self.cancelled, self.running, self.speed = cancelled, running, float(speed)
-        self.wall0, self.sim0 = time.monotonic(), 0.0
+        self.wall0, self.sim0 = clock.monotonic(), 0.0
         self.on_pause = None
 
     def wait(self, sim_time: float) -> None:
@@ -57,17 +58,17 @@ class _Pacer:
             if self.on_pause:
                 self.on_pause(True)
             while not self.running() and not self.cancelled():
-                time.sleep(0.02)
-            self.wall0, self.sim0 = time.monotonic(), sim_time
+                clock.sleep(0.02)
+            self.wall0, self.sim0 = clock.monotonic(), sim_time
             if self.on_pause:
                 self.on_pause(False)
         if self.speed > 0:
             due = self.wall0 + (sim_time - self.sim0) / self.speed
             while not self.cancelled() and self.running():
-                left = due - time.monotonic()
+                left = due - clock.monotonic()
                 if left <= 0:
                     break
-                time.sleep(min(left, 0.02))
+                clock.sleep(min(left, 0.02))
 
 
 # ============================================================================== the child
@@ -92,7 +93,7 @@ def _child(project: Project, seed: int, speed: float, flags, out) -> None:  # ru
             return
         pose = data["pose"]
         state["traj"].append((pose.x, pose.y))
-        now = time.monotonic()
+        now = clock.monotonic()
         if now - state["sent"] >= SNAPSHOT_PERIOD:
             state["sent"] = now
             seen = data["seen"]
