@@ -25,7 +25,6 @@ import numpy as np
 
 from canopen import clock
 from core.world.model import Path, Project
-from canopen import clock
 
 __all__ = ["DriveProcess", "DriveThread", "Snapshot", "SNAPSHOT_PERIOD"]
 
