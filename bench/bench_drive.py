@@ -162,6 +162,9 @@ def main() -> None:
             bound = disc_shortest_path(project) if solvable else None
             row = one_run(project, seed, cfg, bound)
             rows.append(row)
+            if args.json:               # after every run: a long benchmark keeps what it measured
+                partial = dict(out, **{name: {"summary": summarise(rows, solvable), "runs": rows}})
+                Path(args.json).write_text(json.dumps(partial, indent=1))
             print(f"  {name} seed {seed}: {row['stop_reason']} ({row['message'][:110]}), {row['replans']} re-plans, "
                   f"{row['distance_m']:.2f} m" + (f" = {row['ratio']:.2f}x bound" if row["ratio"] else "") +
                   f", collisions {row['collisions']}, wall {row['wall_s']:.1f} s", flush=True)
@@ -169,8 +172,6 @@ def main() -> None:
                 from bench_drive_draw import draw
                 draw(project, run_drive(project, seed=seed, config=cfg), ROOT / "docs" / "img" / f"drive-{name}.png")
         out[name] = {"summary": summarise(rows, solvable), "runs": rows}
-        if args.json:                   # after every family: a long run keeps what it measured
-            Path(args.json).write_text(json.dumps(out, indent=1))
     out["_overall"] = overall(out)
     out["_overall"]["wall_total_s"] = time.perf_counter() - t_all
     print(table(out))

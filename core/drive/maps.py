@@ -32,12 +32,11 @@ def planning_world(known: World, seen: list[list[tuple[float, float]]], margin: 
 
 
 def inscribed_radius(robot: Robot) -> float:
-    """Radius of the largest disk around the reference point inside the footprint (0 if outside)."""
-    fp = geo.to_shapely(robot.shape)
-    origin = shapely.Point(0.0, 0.0)
-    if not fp.contains(origin):
-        return 0.0
-    return float(fp.exterior.distance(origin))
+    """Radius of the largest disk around the reference point inside the footprint (0 if outside):
+    ``core.planning.disc.inscribed_radius`` of the robot's shape (one rule)."""
+    from core.planning.disc import inscribed_radius as _radius
+
+    return _radius(robot.shape)
 
 
 def free_space_disconnected(world: World, robot: Robot, a: Pose, b: Pose) -> bool:
