@@ -20,10 +20,11 @@ planner (RRT-Connect + RRPC, bounded by iterations and by the run's deadline) on
 then the same on the bare map (driven at reduced speed).
 
 "No path" is said only when it is **proved**, on the *optimistic* map (known blocks as they are,
-what was seen, every unseen place free) for the bare footprint: the robot's inscribed disc
-cannot get from the robot to the goal (``proof = "disc-disconnected"``), the seen cells taken as
-their centres grown by the disc radius less 3 noise sd and half a cell diagonal (an
-under-approximation of what the hits show), the known blocks exactly.  A planner that finds
+the seen cells grown by 3 noise sd, every unseen place free) for the bare footprint: the robot's
+inscribed disc cannot get from the robot to the goal (``core.planning.disc.prove_unsolvable``,
+``proof = "disc-disconnected"``).  The seen obstacles enter at the seen map's resolution (a hit
+marks its 5 cm cell), so a real gap less than about a cell wider than the inscribed disc can be
+taken for closed.  A planner that finds
 nothing without a proof ends the run with ``not-found`` (not "no path").
 """
 from __future__ import annotations
@@ -60,7 +61,7 @@ class Maps:
         self.known, self.seen, self.robot, self.cfg = known, seen, robot, cfg
         sd = cfg.sensor.noise_sd
         keep = 0.5 * (cfg.margin + cfg.max_deviation)
-        self.margins = {"plan": cfg.margin, "keep": keep, "bare": cfg.max_deviation, "escape": 0.0}
+        self.margins = {"plan": cfg.margin, "keep": keep, "bare": cfg.max_deviation, "escape": 0.0, "proof": 0.0}
         self.noise = 3.0 * sd
         self._cache: dict[str, tuple[int, World, MotionValidator]] = {}
 
@@ -112,35 +113,17 @@ class Maps:
         return MotionValidator(world, self.robot)
 
 
-def no_path_proof(known: World, seen: SeenMap, robot: Robot, noise: float, a: Pose, b: Pose) -> dict | None:
-    """The proof that no motion of the robot joins ``a`` and ``b`` whatever the unseen space holds,
-    or None (module doc): the inscribed disc's free space, with the seen cells under-approximated,
-    puts ``a`` and ``b`` in different components (or ``b`` in none)."""
-    r = inscribed_radius(robot) * 0.999
-    if r <= 0:
+def no_path_proof(maps: "Maps", robot: Robot, a: Pose, b: Pose) -> dict | None:
+    """The proof that no motion of the robot joins ``a`` and ``b`` on the optimistic map, or None
+    (module doc): ``core.planning.disc.prove_unsolvable`` (the planners' own rule) on the known
+    map as it is plus the seen cells grown by 3 noise sd, every unseen place free."""
+    from core.planning.disc import prove_unsolvable
+
+    world, _ = maps.get("proof")
+    why = prove_unsolvable(world, robot.shape, a, b)
+    if why is None or "at the start" in why:     # the robot stands there: that proves nothing
         return None
-    space = geo.to_shapely(known.wall.points).buffer(-r)
-    obstacles = [geo.to_shapely(blk.points).buffer(r) for blk in known.blocks if blk.known]
-    rs = r - noise - seen.cell * math.sqrt(0.5)
-    centres = seen.centres()
-    if rs > 0 and len(centres):
-        # one centre per block of two cells is enough (dropping discs only weakens the proof):
-        # the discs of neighbouring kept centres still overlap (2 cells * sqrt 2 < 2 rs)
-        _, keep = np.unique(np.floor(centres / (2 * seen.cell)).astype(np.int64), axis=0, return_index=True)
-        obstacles.append(shapely.multipoints(centres[np.sort(keep)]).buffer(rs, quad_segs=2))
-    if obstacles:
-        space = space.difference(shapely.union_all(obstacles))
-    pa, pb = shapely.Point(a.x, a.y), shapely.Point(b.x, b.y)
-    parts = list(shapely.get_parts(space))
-    ia = next((i for i, g in enumerate(parts) if g.covers(pa)), None)
-    ib = next((i for i, g in enumerate(parts) if g.covers(pb)), None)
-    if ia is None:          # the robot's own place is not free for its disc: the under-approximation failed
-        return None
-    if ib is None:
-        return {"proof": PROOF_DISC, "detail": "the goal is covered by what was seen, for the robot's inscribed disc"}
-    if ia != ib:
-        return {"proof": PROOF_DISC, "detail": "the free space of the robot's inscribed disc separates it from the goal"}
-    return None
+    return {"proof": PROOF_DISC, "detail": why}
 
 
 @dataclass
@@ -189,7 +172,7 @@ class Replanner:
 
         goal = self.robot.goal
         plan_world, plan_v = self.maps.get("plan")
-        proof = no_path_proof(self.maps.known, self.maps.seen, self.robot, self.maps.noise, start, goal)
+        proof = no_path_proof(self.maps, self.robot, start, goal)
         if proof is not None:
             return PlanOutcome(None, reason=f"the way to the goal is closed ({proof['detail']}; proved)", proof=proof)
         if not plan_v.is_valid(start.as_tuple()):
