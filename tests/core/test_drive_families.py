@@ -109,10 +109,22 @@ def _narrow(gap: float) -> Project:
                    robot=robot)
 
 
+def _corner() -> Project:
+    """Two 0.55 m corridors meeting at a right angle: the 0.4 m inscribed disc (and the 0.4 m wide
+    robot, straight) fits, but the 0.6 m long robot cannot turn the corner with its 5 cm margin:
+    nothing proves it, so a sampling planner searches until its budget or the deadline."""
+    boxes = [(0.01, 0.01, 5.99, 1.0), (0.01, 1.55, 3.45, 5.99), (4.0, 1.0, 5.99, 5.99)]
+    blocks = [Block(name=f"k{i}", points=[(x0, y0), (x1, y0), (x1, y1), (x0, y1)]) for i, (x0, y0, x1, y1) in enumerate(boxes)]
+    drives = [Drive(node=i + 1, angle=math.radians(90 + 120 * i), distance=0.2, radius=0.05) for i in range(3)]
+    robot = Robot(name="r", shape=geo.rectangle(0.6, 0.4), start=Pose(1.0, 1.275, 0.0),
+                  goal=Pose(3.725, 5.0, math.pi / 2), drives=drives, limits=Limits())
+    return Project(name="corner", world=World(wall=Wall(points=geo.rectangle(6, 6, (3, 3))), blocks=blocks), robot=robot)
+
+
 def test_the_timeout_bounds_the_initial_plan(fake_clock):
     """With a planner budget far beyond any time limit, ``timeout`` still ends the run, during the
     initial plan (no motion), with the drives standing -- on the fake clock."""
-    p = _narrow(0.41)
+    p = _corner()
     r = run_drive(p, seed=1, config=DriveConfig(timeout=5.0, max_iterations=10 ** 9))
-    assert r.stop_reason == "timeout" and r.drives_stopped
+    assert r.stop_reason == "timeout" and r.drives_stopped, r.message
     assert "plan" not in [e.kind for e in r.events] and len(r.trajectory) == 1
