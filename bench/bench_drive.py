@@ -137,8 +137,14 @@ def main() -> None:
     args = ap.parse_args()
     if args.merge:
         out = {}
-        for f in args.merge:
-            out.update({k: v for k, v in json.loads(Path(f).read_text()).items() if not k.startswith("_")})
+        for f in args.merge:                 # runs of one family in several files are pooled (by seed)
+            for k, v in json.loads(Path(f).read_text()).items():
+                if k.startswith("_"):
+                    continue
+                runs = {r["seed"]: r for r in (out[k]["runs"] if k in out else [])}
+                runs.update({r["seed"]: r for r in v["runs"]})
+                rows = [runs[s] for s in sorted(runs)]
+                out[k] = {"summary": summarise(rows, v["summary"]["solvable"]), "runs": rows}
         out["_overall"] = overall(out)
         print(table(out))
         print(json.dumps(out["_overall"]))
