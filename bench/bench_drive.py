@@ -132,7 +132,25 @@ def main() -> None:
     ap.add_argument("--families", default=None, help="comma-separated (default: every family and the samples)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--draw", action="store_true")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                    help="print the table of earlier --json outputs together (no runs)")
     args = ap.parse_args()
+    if args.merge:
+        out = {}
+        for f in args.merge:                 # runs of one family in several files are pooled (by seed)
+            for k, v in json.loads(Path(f).read_text()).items():
+                if k.startswith("_"):
+                    continue
+                runs = {r["seed"]: r for r in (out[k]["runs"] if k in out else [])}
+                runs.update({r["seed"]: r for r in v["runs"]})
+                rows = [runs[s] for s in sorted(runs)]
+                out[k] = {"summary": summarise(rows, v["summary"]["solvable"]), "runs": rows}
+        out["_overall"] = overall(out)
+        print(table(out))
+        print(json.dumps(out["_overall"]))
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=1))
+        return
     cfg = DriveConfig()
     worlds = {}
     for name in drive_families.FAMILIES:
@@ -150,6 +168,9 @@ def main() -> None:
             bound = disc_shortest_path(project) if solvable else None
             row = one_run(project, seed, cfg, bound)
             rows.append(row)
+            if args.json:               # after every run: a long benchmark keeps what it measured
+                partial = dict(out, **{name: {"summary": summarise(rows, solvable), "runs": rows}})
+                Path(args.json).write_text(json.dumps(partial, indent=1))
             print(f"  {name} seed {seed}: {row['stop_reason']} ({row['message'][:110]}), {row['replans']} re-plans, "
                   f"{row['distance_m']:.2f} m" + (f" = {row['ratio']:.2f}x bound" if row["ratio"] else "") +
                   f", collisions {row['collisions']}, wall {row['wall_s']:.1f} s", flush=True)

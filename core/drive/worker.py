@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.world.model import Path, Project
 from canopen import clock
+from core.world.model import Path, Project
 
 __all__ = ["DriveProcess", "DriveThread", "Snapshot", "SNAPSHOT_PERIOD"]
 
