@@ -251,7 +251,7 @@ def _run(args) -> int:
     budget = max(0.01, deadline - time.perf_counter())
     problem = PlanningProblem.from_project(project, seed=args.seed, step=args.step, goal_bias=args.goal_bias,
                                            max_iterations=args.max_iterations, timeout=budget,
-                                           clearance=args.clearance)
+                                           clearance=args.clearance, options={"prove": True})
     progress = _TerminalProgress(sys.stderr) if sys.stderr.isatty() else None
     try:
         result = plan(problem, args.planner, progress=progress, report_interval=0.2)

@@ -55,7 +55,7 @@ def setup(problem: PlanningProblem, progress, abort, report_interval):
         space = None
     sampler = Sampler(problem, make_rng(problem.seed))
     start, goal = start_goal(problem)
-    if space is not None and problem.options.get("prove", True):
+    if space is not None and problem.options.get("prove", False):
         from core.planning.disc import prove_unsolvable
 
         shape = getattr(space.validator, "shape", problem.robot.shape)

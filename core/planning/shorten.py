@@ -90,34 +90,51 @@ def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose) -> np.ndarray:
     """Odd and even inner configurations in turn, until nothing moves: ``propose(P, idx)`` gives
     candidates Q (F, k, 3) for configurations ``idx`` (the largest change first) and which are
     allowed (F, k); each configuration takes the first allowed candidate whose motions from its
-    predecessor and to its successor are free (one batched exact check per half)."""
+    predecessor and to its successor are free (batched exact checks per half: first every
+    configuration's first candidate, then the next candidate of those that failed, ...; the motion
+    to the successor only where the one from the predecessor is free).  A configuration that
+    took no candidate is not tried again until it or a neighbour moves (its candidates and their
+    motions would be the same)."""
     P = P.copy()
     n = len(P)
     if n < 3:
         return P
+    fresh = np.ones(n, dtype=bool)
     for _ in range(sweeps):
         moved = 0.0
         for parity in (1, 2):
             if stop.is_set():
                 return P
             idx = np.arange(parity, n - 1, 2)
+            idx = idx[fresh[idx]]
             if len(idx) == 0:
                 continue
             Q, allowed = propose(P, idx)
-            cols = np.flatnonzero(allowed.any(axis=0))
-            if len(cols) == 0:
-                continue
-            idx, Q, allowed = idx[cols], Q[:, cols], allowed[:, cols]
             f, k = Q.shape[:2]
-            A = np.concatenate([np.repeat(P[idx - 1][None], f, 0), Q]).reshape(-1, 3)
-            B = np.concatenate([Q, np.repeat(P[idx + 1][None], f, 0)]).reshape(-1, 3)
-            free = free_motions(validator, A, B, stop).reshape(2, f, k).all(axis=0) & allowed
-            first = np.argmax(free, axis=0)
-            ok = free[first, np.arange(k)]
-            new = Q[first[ok], np.arange(k)[ok]]
-            d = new - P[idx[ok]]
-            moved += float(np.abs(d[:, :2]).sum() + np.abs(wrap(d[:, 2])).sum())
-            P[idx[ok]] = new
+            choice = np.full(k, -1)
+            pending = np.ones(k, dtype=bool)
+            for c in range(f):
+                t = np.flatnonzero(pending & allowed[c])
+                if len(t) == 0:
+                    continue
+                q = Q[c, t]
+                ok = free_motions(validator, P[idx[t] - 1], q, stop)
+                j = np.flatnonzero(ok)
+                if len(j):
+                    ok[j] = free_motions(validator, q[j], P[idx[t[j]] + 1], stop)
+                choice[t[ok]] = c
+                pending[t[ok]] = False
+                if not pending.any():
+                    break
+            got = np.flatnonzero(choice >= 0)
+            new = Q[choice[got], got]
+            d = new - P[idx[got]]
+            step = np.abs(d[:, :2]).sum(axis=1) + np.abs(wrap(d[:, 2]))
+            moved += float(step.sum())
+            P[idx[got]] = new
+            fresh[idx] = False
+            mv = idx[got[step > 0]]
+            fresh[mv] = fresh[mv - 1] = fresh[np.minimum(mv + 1, n - 1)] = True
         if moved < 1e-6:
             break
     return P

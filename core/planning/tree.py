@@ -137,7 +137,8 @@ class Run:
         self.iterations = 0
         self.reported: dict[int, int] = {}  # tree id -> nodes already reported
         #: after this many iterations without a path, ``prover()`` (a reason or None) is asked
-        #: once whether the problem is unsolvable (``setup`` sets it; option ``prove_after``)
+        #: once whether the problem is unsolvable (``setup`` sets it with option ``prove``, which
+        #: ``mrs plan`` turns on; option ``prove_after``)
         self.prove_at = int(problem.options.get("prove_after", PROVE_AFTER))
         self.prover = None
         self.proof: str | None = None

@@ -217,3 +217,21 @@ def test_densify_is_capped_for_a_tiny_robot_on_a_long_path():
     assert len(densify(P, spacing, v)) <= MAX_DENSE + 1
     out = shorten_path(P, v, Stop())
     assert len(out) <= MAX_DENSE + 1 and v.path_valid(out)
+
+
+def test_the_proof_is_an_option_of_the_api():
+    """``plan`` proves only when asked (``options={"prove": True}``, as ``mrs plan`` does): the
+    studio's and the API's runs stop as before."""
+    from core.world.model import Block
+
+    p = make("office", 0)
+    g = p.robot.goal
+    p.world.blocks = p.world.blocks + [Block(name=f"cage{i}", points=pts) for i, pts in enumerate([
+        geo.rectangle(2.0, 0.1, (g.x, g.y + 0.8)), geo.rectangle(2.0, 0.1, (g.x, g.y - 0.8)),
+        geo.rectangle(0.1, 1.5, (g.x - 0.95, g.y)), geo.rectangle(0.1, 1.5, (g.x + 0.95, g.y))])]
+    p.world.blocks = [b for b in p.world.blocks if not geo.to_shapely(b.points).intersects(
+        geo.to_shapely(p.robot.footprint_at(g)))]
+    proved = plan(PlanningProblem.from_project(p, seed=1, timeout=1e9, max_iterations=5000, options={"prove": True}))
+    assert proved.stop_reason == "unsolvable" and proved.message.startswith("no path (proved: ")
+    plain = plan(PlanningProblem.from_project(p, seed=1, timeout=1e9, max_iterations=2000))
+    assert plain.stop_reason == "max-iterations" and plain.iterations == 2000 and plain.message == ""
