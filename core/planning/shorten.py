@@ -38,6 +38,8 @@ from core.planning.disc import disc_space, inscribed_radius  # noqa: F401  (the 
 from core.planning.paths import path_length, wrap
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
+#: sliding ends when a sweep shortens the path by less than this share of its length
+SLIDE_GAIN = 1e-4
 #: the most configurations densifying may give a path (``shorten_path``'s spacing grows to keep it)
 MAX_DENSE = 600
 
@@ -86,7 +88,7 @@ def densify(P: np.ndarray, spacing: float, validator, stop=None) -> np.ndarray:
     return np.asarray(out)
 
 
-def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose) -> np.ndarray:
+def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose, gain: float = 0.0) -> np.ndarray:
     """Odd and even inner configurations in turn, until nothing moves: ``propose(P, idx)`` gives
     candidates Q (F, k, 3) for configurations ``idx`` (the largest change first) and which are
     allowed (F, k); each configuration takes the first allowed candidate whose motions from its
@@ -100,6 +102,7 @@ def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose) -> np.ndarray:
     if n < 3:
         return P
     fresh = np.ones(n, dtype=bool)
+    before = path_length(P)
     for _ in range(sweeps):
         moved = 0.0
         for parity in (1, 2):
@@ -137,6 +140,11 @@ def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose) -> np.ndarray:
             fresh[mv] = fresh[mv - 1] = fresh[np.minimum(mv + 1, n - 1)] = True
         if moved < 1e-6:
             break
+        if gain > 0.0:  # the sweep shortened the path by less than ``gain`` of its length: done
+            now = path_length(P)
+            if before - now < gain * now:
+                break
+            before = now
     return P
 
 
@@ -149,7 +157,7 @@ def slide(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
         Q[:, :, :2] = P[idx, :2][None] + F[:, None, None] * step[None]
         return Q, np.ones(Q.shape[:2], dtype=bool)
 
-    return _sweep(P, validator, sweeps, stop, propose)
+    return _sweep(P, validator, sweeps, stop, propose, SLIDE_GAIN)
 
 
 def shortcut(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
