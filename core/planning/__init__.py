@@ -20,6 +20,10 @@ from core.planning.rrt_connect import RRTConnect
 from core.planning.rrt_star import RRTStar
 from core.planning.paths import path_is_valid, path_length
 
+#: ``optimise`` starts SHORTEN from the disc's route when it is shorter than this share of RRPC's
+#: path (a route only a little shorter pulls taut no better than RRPC's path: measured on forests)
+ROUTE_GAIN = 0.95
+
 _PLANNERS: dict[str, type] = {"rrt": RRT, "rrt-connect": RRTConnect, "rrt-star": RRTStar}
 
 #: the planner names ``plan`` accepts
@@ -40,13 +44,15 @@ def plan(problem: PlanningProblem, planner_name: str = DEFAULT_PLANNER, progress
 
 
 def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None = None, *, abort=None,
-             deadline: float | None = None, shorten: bool = True):
+             deadline: float | None = None, shorten: bool = True, route: bool = True):
     """RRPC as the studio and ``mrs`` run it: the thesis's passes, plus for a turn-limited
     (differential) robot the turn-aware extension (``TURN_AWARE``: merge runs, then FEWEST), which
     is never worse and on every differential sample removes more (``bench/bench_rrpc.py``,
     ``docs/planning.md``); then, for an
     omnidirectional robot and unless ``shorten`` is False, SHORTEN (``core.planning.shorten``),
-    which pulls the path taut.  ``abort`` and ``deadline`` (a ``time.perf_counter()`` value)
+    which pulls the path taut -- starting from the circumscribed disc's shortest route
+    (``core.planning.disc.disc_route``) instead when that is valid and shorter (``route=False``:
+    never).  ``abort`` and ``deadline`` (a ``time.perf_counter()`` value)
     end either stage early with a valid path.  The result's ``rrpc_count`` / ``rrpc_length``
     are the thesis stage's figures."""
     import time
@@ -63,7 +69,17 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     if shorten and not diff:
         t0 = time.perf_counter()
         stop = Stop(abort, deadline)
-        P = shorten_path(out.path.as_array(), problem_validator(problem), stop)
+        v = problem_validator(problem)
+        P = out.path.as_array()
+        if route and not stop.is_set():
+            # the circumscribed disc's shortest route, when valid and shorter: SHORTEN starts from
+            # it (it goes around the right side of the obstacles, where RRPC's path may not)
+            from core.planning.disc import disc_route
+
+            R = disc_route(v, P[0], P[-1], stop=stop)
+            if R is not None and path_length(R) < ROUTE_GAIN * path_length(P) and v.path_valid(R):
+                P = R
+        P = shorten_path(P, v, stop)
         out.cut_by_deadline = out.cut_by_deadline or stop.cut
         src = out.path
         out.path = to_path(P, problem.robot, src.planner, src.seed)

@@ -146,3 +146,105 @@ def disc_shortest_path(project, shape=None) -> float | None:
             dist[j] = d
             heapq.heappush(heap, (d + h[j], j))
     return None
+
+
+#: ``disc_route``: no route on free spaces with more boundary vertices than this
+ROUTE_MAX_VERTICES = 800
+
+
+def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES, stop=None):
+    """A route for an omnidirectional robot around the right side of every obstacle: the shortest
+    path of the footprint's *circumscribed* disc (radius: the farthest vertex, ``validator.radius``)
+    through a visibility graph of its free space, mitred (the grown blocks contain, the shrunk wall
+    is contained in, the exact offsets), so that on every inner segment the robot is free at any
+    heading.  The motions from the start and into the goal keep the start's and the goal's heading
+    and are checked exactly; on the way between, the heading turns evenly with the distance.
+    Returns the (N, 3) path, or None (no route, too many vertices, ``stop`` set).  The caller
+    checks the route exactly before it uses it (the offsets are polygons, the check is the rule)."""
+    import shapely
+
+    from core.world import geometry as geo
+
+    world = validator.world
+    R = float(validator.radius)
+    tol = float(getattr(getattr(validator, "_motion", None), "rotation_tolerance", 1e-3))
+    wall = geo.to_shapely(world.wall.points).buffer(-R - 1.01 * tol, join_style="mitre")
+    # touching a block is a collision, and a turning motion is checked with a margin (the
+    # rotation tolerance): the route keeps that much more than R from the blocks
+    grown = [geo.to_shapely(b.points).buffer(R * (1 + 1e-6) + 1.01 * tol + 1e-6, join_style="mitre")
+             for b in world.blocks]
+    free = wall.difference(shapely.union_all(grown)) if grown else wall
+    if free.is_empty:
+        return None
+    s, g = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    from shapely.geometry.polygon import orient
+
+    pts = [s[:2], g[:2]]
+    for poly in shapely.get_parts(free):
+        poly = orient(poly, 1.0)  # the free space on the left of every ring
+        for ring in [poly.exterior, *poly.interiors]:
+            V = np.asarray(ring.coords)[:-1]
+            e1, e2 = V - np.roll(V, 1, 0), np.roll(V, -1, 0) - V
+            # a shortest path bends only where the free space's boundary turns right
+            pts.extend(V[e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0])
+    if len(pts) > max_vertices:
+        return None
+    P = np.asarray(pts, dtype=float)
+    n = len(P)
+    shapely.prepare(free)
+
+    def edges(i: int, js: np.ndarray) -> np.ndarray:
+        """Which of the segments from vertex i to the (inner) vertices js are free."""
+        if i == 0:  # from the start, at its heading: exact
+            return np.array([validator.motion_free(s, (P[j, 0], P[j, 1], s[2])) for j in js.tolist()], dtype=bool)
+        lines = shapely.linestrings(np.stack([np.repeat(P[i][None], len(js), 0), P[js]], axis=1))
+        return shapely.covers(free, lines)
+
+    h = np.hypot(*(P - P[1]).T)
+    dist = np.full(n, np.inf)
+    dist[0] = 0.0
+    prev = np.full(n, -1)
+    closed = np.zeros(n, dtype=bool)
+    heap = [(h[0], 0)]
+    while heap:
+        if stop is not None and stop.is_set():
+            return None
+        f, i = heapq.heappop(heap)
+        if closed[i]:
+            continue
+        if i == 1:
+            break
+        closed[i] = True
+        js = np.flatnonzero(~closed)
+        js = js[js >= 2]
+        js = js[edges(i, js)] if len(js) else js
+        nd = dist[i] + np.hypot(*(P[js] - P[i]).T)
+        better = nd < dist[js]
+        for j, d in zip(js[better].tolist(), nd[better].tolist()):
+            dist[j] = d
+            prev[j] = i
+            heapq.heappush(heap, (d + h[j], j))
+        # into the goal, at its heading: exact, and only when it would be shorter
+        d = dist[i] + h[i]
+        if i >= 2 and d < dist[1] and validator.motion_free((P[i, 0], P[i, 1], g[2]), g):
+            dist[1] = d
+            prev[1] = i
+            heapq.heappush(heap, (d, 1))
+    if not np.isfinite(dist[1]):
+        return None
+    seq = [1]
+    while seq[-1] != 0:
+        seq.append(int(prev[seq[-1]]))
+    seq.reverse()
+    xy = P[seq]
+    # headings: the start's on the first motion, the goal's on the last, evenly turned between
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    out = np.column_stack([xy, np.zeros(len(xy))])
+    out[0, 2], out[-1, 2] = s[2], g[2]
+    if len(xy) > 2:
+        a, b = cum[1], cum[-2]
+        turn = (g[2] - s[2] + np.pi) % (2 * np.pi) - np.pi
+        f = (cum[1:-1] - a) / (b - a) if b > a else np.zeros(len(xy) - 2)
+        out[1:-1, 2] = s[2] + f * turn
+        out[1:-1, 2] = (out[1:-1, 2] + np.pi) % (2 * np.pi) - np.pi
+    return out
