@@ -16,9 +16,9 @@ import json
 import math
 import os
 import sys
-import time
 
 from core.planning_names import DEFAULT_PLANNER, PLANNER_NAMES as PLANNERS
+from canopen import clock
 
 # numpy, shapely and the planners are imported when a plan is made (``run``), so that ``mrs``
 # starts quickly
@@ -109,7 +109,7 @@ class _TerminalProgress:
         self.last = 0.0
 
     def __call__(self, p) -> None:
-        now = time.monotonic()
+        now = clock.monotonic()
         if now - self.last < 0.2:
             return
         self.last = now
@@ -148,7 +148,7 @@ class _Guard:
         self.output = None  # (dict, path or None, exit code)
         self.timer = None
         if when is not None:
-            self.timer = threading.Timer(max(0.0, when - time.perf_counter()), self._fire)
+            self.timer = threading.Timer(max(0.0, when - clock.perf_counter()), self._fire)
             self.timer.daemon = True
             self.timer.start()
 
@@ -234,7 +234,7 @@ def _run(args) -> int:
     # only the mrs command itself counts its start-up; called in-process (tests, other tools,
     # "python -m pytest") the clock starts now
     standalone = getattr(args, "standalone", False)
-    started = time.perf_counter() - (_process_age() if standalone else 0.0)
+    started = clock.perf_counter() - (_process_age() if standalone else 0.0)
     hard = standalone and HARD_EXIT
     guard = _Guard(args, started + args.timeout - GUARD_RESERVE if hard else None)
     base = {"found": False, "stop_reason": "timeout", "planner": args.planner, "seed": args.seed, "iterations": 0,
@@ -248,7 +248,7 @@ def _run(args) -> int:
     # the whole command honours --timeout: set-up and search get what start-up left, minus a
     # reserve for the output; RRPC (and shortening) run until the same deadline at the latest
     deadline = started + args.timeout - min(0.1, 0.02 * args.timeout)
-    budget = max(0.01, deadline - time.perf_counter())
+    budget = max(0.01, deadline - clock.perf_counter())
     problem = PlanningProblem.from_project(project, seed=args.seed, step=args.step, goal_bias=args.goal_bias,
                                            max_iterations=args.max_iterations, timeout=budget,
                                            clearance=args.clearance, options={"prove": True})
@@ -318,7 +318,7 @@ def _run(args) -> int:
                   file=sys.stderr)
     final_out = with_path(final, cut, verified) if final is not None else out
     if not guard.finish():  # the guard printed and is ending the process
-        time.sleep(3600)
+        clock.sleep(3600)
     code = _emit(args, final_out, final, 0 if result.found else 1)
     if hard:  # the mrs command: done now (the interpreter's tear-down would overrun --timeout)
         sys.stdout.flush()

@@ -19,6 +19,7 @@ from core.planning.rrt import RRT
 from core.planning.rrt_connect import RRTConnect
 from core.planning.rrt_star import RRTStar
 from core.planning.paths import path_is_valid, path_length
+from canopen import clock
 
 #: ``optimise`` starts SHORTEN from the disc's route when it is shorter than this share of RRPC's
 #: path (a route only a little shorter pulls taut no better than RRPC's path: measured on forests)
@@ -52,10 +53,9 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     omnidirectional robot and unless ``shorten`` is False, SHORTEN (``core.planning.shorten``),
     which pulls the path taut -- starting from the circumscribed disc's shortest route
     (``core.planning.disc.disc_route``) instead when that is valid and shorter (``route=False``:
-    never).  ``abort`` and ``deadline`` (a ``time.perf_counter()`` value)
+    never).  ``abort`` and ``deadline`` (a ``clock.perf_counter()`` value)
     end either stage early with a valid path.  The result's ``rrpc_count`` / ``rrpc_length``
     are the thesis stage's figures."""
-    import time
 
     from core.planning.base import Stop
     from core.planning.shorten import shorten_path
@@ -67,7 +67,7 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     out = rrpc(problem, path, e_max=e_max, seed=seed, abort=abort, deadline=deadline, **extra)
     out.rrpc_count, out.rrpc_length = out.count, out.length
     if shorten and not diff:
-        t0 = time.perf_counter()
+        t0 = clock.perf_counter()
         stop = Stop(abort, deadline)
         v = problem_validator(problem)
         P = out.path.as_array()
@@ -84,7 +84,7 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
         src = out.path
         out.path = to_path(P, problem.robot, src.planner, src.seed)
         out.count, out.length = len(out.path), path_length(P)
-        out.time += time.perf_counter() - t0
+        out.time += clock.perf_counter() - t0
     return out
 
 

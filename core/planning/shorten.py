@@ -35,7 +35,9 @@ import math
 import numpy as np
 
 from core.planning.disc import disc_space, inscribed_radius  # noqa: F401  (the disc's rules live there)
-from core.planning.paths import path_length, wrap
+from core.planning.paths import path_length
+from core.world.angles import wrap
+from canopen import clock
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 #: sliding ends when a sweep shortens the path by less than this share of its length
@@ -54,8 +56,6 @@ def free_motions(validator, A, B, stop=None) -> np.ndarray:
     set, the motions not yet checked count as not free (every caller then keeps what it has), so
     a large batch never runs far past a deadline.  The batch size adapts to the cost of a check
     (``CHUNK_SECONDS`` each); which motions are free does not depend on it."""
-    import time
-
     A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
     if stop is None or len(A) <= CHUNK:
         return validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
@@ -64,10 +64,10 @@ def free_motions(validator, A, B, stop=None) -> np.ndarray:
     while s < len(A):
         if stop.is_set():
             break
-        t0 = time.perf_counter()
+        t0 = clock.perf_counter()
         out[s:s + k] = validator.motions_free(A[s:s + k], B[s:s + k])
         s += k
-        dt = time.perf_counter() - t0
+        dt = clock.perf_counter() - t0
         k = max(8, min(4096, int(k * 2 if dt < CHUNK_SECONDS / 2 else (k / 2 if dt > 2 * CHUNK_SECONDS else k))))
     return out
 

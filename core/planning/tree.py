@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 import numpy as np
 
 from core.planning.base import (STOP_ABORTED, STOP_MAX_ITERATIONS, STOP_TIMEOUT, STOP_UNSOLVABLE, Progress,
                                 ProgressCallback)
+from canopen import clock
 
 #: iterations without a path after which a planner asks whether the problem is provably
 #: unsolvable (the proof costs a few offsets and a union of the world's polygons: easy problems,
@@ -127,7 +127,7 @@ class Run:
 
     def __init__(self, problem, progress: ProgressCallback | None, abort: threading.Event | None,
                  report_interval: float):
-        self.t0 = time.perf_counter()
+        self.t0 = clock.perf_counter()
         self.deadline = self.t0 + float(problem.timeout) if problem.timeout and problem.timeout > 0 else math.inf
         self.max_iterations = int(problem.max_iterations) if problem.max_iterations else 2 ** 62
         self.progress = progress
@@ -149,7 +149,7 @@ class Run:
         return f"no path (proved: {self.proof})" if self.proof else ""
 
     def elapsed(self) -> float:
-        return time.perf_counter() - self.t0
+        return clock.perf_counter() - self.t0
 
     def stop_reason(self) -> str | None:
         """Checked once per iteration (cheap)."""
@@ -164,7 +164,7 @@ class Run:
                 return STOP_UNSOLVABLE
         if self.iterations >= self.max_iterations:
             return STOP_MAX_ITERATIONS
-        now = time.perf_counter()
+        now = clock.perf_counter()
         if now >= self.deadline:
             return STOP_TIMEOUT
         if self.progress is not None and now >= self.next_report:
