@@ -124,6 +124,7 @@ class BuildRRTWindow(QMainWindow):
         self.path_choice.setCurrentIndex(0)
         robot = self.engine.robot
         self.start_editor.set_pose(robot.start)
+        self.clearance_spin.setValue(getattr(robot, "clearance", 0.0))
         self.goal_editor.set_pose(robot.goal)
         self._show_world()
         self._set_plan_result(None)
@@ -238,7 +239,7 @@ class BuildRRTWindow(QMainWindow):
         self.export_button.setEnabled(not busy and has_path)
         self.simulate_button.setEnabled(not busy and has_path)
         for w in (self.start_editor, self.goal_editor, self.planner_combo, self.step_spin, self.bias_spin,
-                  self.iter_spin, self.time_spin, self.seed_spin, self.emax_spin):
+                  self.iter_spin, self.time_spin, self.seed_spin, self.emax_spin, self.clearance_spin):
             w.setEnabled(not busy)
         for p in self.plots:
             p.poses_editable = not busy
@@ -257,7 +258,8 @@ class BuildRRTWindow(QMainWindow):
             world=copy.deepcopy(self.engine.world), robot=copy.deepcopy(self.engine.robot),
             start=self.start_editor.pose(), goal=self.goal_editor.pose(), seed=self.seed_spin.value(),
             step=self.step_spin.value() or None, goal_bias=self.bias_spin.value(),
-            max_iterations=self.iter_spin.value(), timeout=self.time_spin.value())
+            max_iterations=self.iter_spin.value(), timeout=self.time_spin.value(),
+            clearance=self.clearance_spin.value())
 
     # ================================================================== generate / abort
     def generate(self) -> bool:

@@ -70,6 +70,12 @@ def build_ui(w) -> None:
     w.seed_spin = QSpinBox()
     w.seed_spin.setRange(0, 2_147_483_647)
     w.seed_spin.setValue(1)
+    w.clearance_spin = QDoubleSpinBox()  # metres every motion keeps from blocks and wall
+    w.clearance_spin.setRange(0.0, 10.0)
+    w.clearance_spin.setDecimals(3)
+    w.clearance_spin.setSingleStep(0.01)
+    w.clearance_spin.setSuffix(" m")
+    w.clearance_spin.setToolTip("Distance every motion keeps from the blocks and the wall (the robot's clearance)")
     w.emax_spin = QSpinBox()
     w.emax_spin.setRange(1, 1_000_000)
     w.emax_spin.setValue(30)
@@ -79,6 +85,7 @@ def build_ui(w) -> None:
     form.addRow("Max iterations", w.iter_spin)
     form.addRow("Time limit", w.time_spin)
     form.addRow("Seed", w.seed_spin)
+    form.addRow("Clearance", w.clearance_spin)
     form.addRow("RRPC E_max", w.emax_spin)
     lv.addWidget(params)
 
