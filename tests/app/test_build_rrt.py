@@ -111,6 +111,20 @@ def test_generate_plans_a_valid_path_and_draws_tree_and_path(qtbot, window, engi
     assert window.optimise_button.isEnabled() and window.save_button.isEnabled()
 
 
+def test_clearance_box_plans_a_path_that_keeps_it(qtbot, window, engine):
+    """The Clearance box starts at the robot's clearance and goes into the problem: the path
+    planned keeps it (the check with the footprint grown by it passes)."""
+    from core.motion.validator import MotionValidator
+
+    assert window.clearance_spin.value() == engine.robot.clearance == 0.0
+    window.clearance_spin.setValue(0.05)
+    assert window.problem().clearance == 0.05
+    _configure(window, seed=3)
+    result = _plan(qtbot, window)
+    assert result is not None and result.found, window.status_label.text()
+    assert MotionValidator(engine.world, engine.robot, clearance=0.05).path_valid(window.raw_path)
+
+
 def test_same_seed_gives_the_same_path(qtbot, window):
     _configure(window, seed=11)
     first = _plan(qtbot, window).path.as_array()
