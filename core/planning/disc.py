@@ -149,7 +149,7 @@ def disc_shortest_path(project, shape=None) -> float | None:
 
 
 #: ``disc_route``: no route on free spaces with more boundary vertices than this
-ROUTE_MAX_VERTICES = 800
+ROUTE_MAX_VERTICES = 250
 
 
 def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES, stop=None):

@@ -163,16 +163,17 @@ def test_the_deadline_cut_is_reported_and_same_budget_same_path(fake_clock):
     b = optimise(pr, raw, seed=2)
     assert not a.cut_by_deadline and not b.cut_by_deadline
     assert a.path.as_array().tolist() == b.path.as_array().tolist()
-    import time
+    from canopen import clock
 
-    c = optimise(pr, raw, seed=2, deadline=time.perf_counter() + 0.05)
+    c = optimise(pr, raw, seed=2, deadline=clock.perf_counter() + 0.05)
     assert c.cut_by_deadline and pr.validator.path_valid(c.path)
 
 
 def test_cli_reports_the_cut(tmp_path, capsys, fake_clock):
     project = make("clutter", 2)
     location = _save(project, tmp_path, "clutter")
-    code = main(["plan", location, "--max-iterations", "100000", "--timeout", "1.5", "--json"])
+    # on the fake clock the search takes 36 readings and the optimisation 409: 0.3 s cuts it
+    code = main(["plan", location, "--max-iterations", "100000", "--timeout", "0.3", "--json"])
     out = json.loads(capsys.readouterr()[0])
     assert code == 0 and out["found"] and out["cut_by_deadline"] is True and out["verified"] is True
     assert MotionValidator(project.world, project.robot).path_valid(_as_printed(out["path"]))
