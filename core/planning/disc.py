@@ -171,7 +171,11 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
     wall = geo.to_shapely(world.wall.points).buffer(-R - 1.01 * tol, join_style="mitre")
     # touching a block is a collision, and a turning motion is checked with a margin (the
     # rotation tolerance): the route keeps that much more than R from the blocks
-    grown = [geo.to_shapely(b.points).buffer(R * (1 + 1e-6) + 1.01 * tol + 1e-6, join_style="mitre")
+    # around each block's convex hull: a larger obstacle (the route stays valid), far fewer
+    # vertices for the visibility tests (a taut path bends at hull corners anyway, unless two
+    # hulls close a gap the blocks leave: then the route goes round, and SHORTEN's input is
+    # RRPC's path)
+    grown = [geo.to_shapely(b.points).convex_hull.buffer(R * (1 + 1e-6) + 1.01 * tol + 1e-6, join_style="mitre")
              for b in world.blocks]
     free = wall.difference(shapely.union_all(grown)) if grown else wall
     if free.is_empty:
@@ -195,8 +199,20 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
 
     def edges(i: int, js: np.ndarray) -> np.ndarray:
         """Which of the segments from vertex i to the (inner) vertices js are free."""
-        if i == 0:  # from the start, at its heading: exact
-            return np.array([validator.motion_free(s, (P[j, 0], P[j, 1], s[2])) for j in js.tolist()], dtype=bool)
+        if i == 0:  # from the start, at its heading: exact (one batch), where beyond 2 R from
+            # the start the segment is in the disc's free space (a cheap necessary condition)
+            d = P[js] - s[:2]
+            L = np.hypot(d[:, 0], d[:, 1])
+            a = s[:2] + d * np.minimum(1.0, 2 * R / np.maximum(L, 1e-12))[:, None]
+            far = L > 2 * R
+            ok = np.ones(len(js), dtype=bool)
+            if far.any():
+                ok[far] = shapely.covers(free, shapely.linestrings(np.stack([a[far], P[js][far]], axis=1)))
+            k = np.flatnonzero(ok)
+            if len(k):
+                B = np.column_stack([P[js[k]], np.full(len(k), s[2])])
+                ok[k] = validator.motions_free(np.repeat(s[None], len(k), 0), B)
+            return ok
         lines = shapely.linestrings(np.stack([np.repeat(P[i][None], len(js), 0), P[js]], axis=1))
         return shapely.covers(free, lines)
 
