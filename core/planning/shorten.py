@@ -40,6 +40,8 @@ from core.world.angles import wrap
 from canopen import clock
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
+#: sliding ends when a sweep shortens the path by less than this share of its length
+SLIDE_GAIN = 1e-4
 #: the most configurations densifying may give a path (``shorten_path``'s spacing grows to keep it)
 MAX_DENSE = 600
 
@@ -54,8 +56,6 @@ def free_motions(validator, A, B, stop=None) -> np.ndarray:
     set, the motions not yet checked count as not free (every caller then keeps what it has), so
     a large batch never runs far past a deadline.  The batch size adapts to the cost of a check
     (``CHUNK_SECONDS`` each); which motions are free does not depend on it."""
-    import time
-
     A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
     if stop is None or len(A) <= CHUNK:
         return validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
@@ -88,40 +88,63 @@ def densify(P: np.ndarray, spacing: float, validator, stop=None) -> np.ndarray:
     return np.asarray(out)
 
 
-def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose) -> np.ndarray:
+def _sweep(P: np.ndarray, validator, sweeps: int, stop, propose, gain: float = 0.0) -> np.ndarray:
     """Odd and even inner configurations in turn, until nothing moves: ``propose(P, idx)`` gives
     candidates Q (F, k, 3) for configurations ``idx`` (the largest change first) and which are
     allowed (F, k); each configuration takes the first allowed candidate whose motions from its
-    predecessor and to its successor are free (one batched exact check per half)."""
+    predecessor and to its successor are free (batched exact checks per half: first every
+    configuration's first candidate, then the next candidate of those that failed, ...; the motion
+    to the successor only where the one from the predecessor is free).  A configuration that
+    took no candidate is not tried again until it or a neighbour moves (its candidates and their
+    motions would be the same)."""
     P = P.copy()
     n = len(P)
     if n < 3:
         return P
+    fresh = np.ones(n, dtype=bool)
+    before = path_length(P)
     for _ in range(sweeps):
         moved = 0.0
         for parity in (1, 2):
             if stop.is_set():
                 return P
             idx = np.arange(parity, n - 1, 2)
+            idx = idx[fresh[idx]]
             if len(idx) == 0:
                 continue
             Q, allowed = propose(P, idx)
-            cols = np.flatnonzero(allowed.any(axis=0))
-            if len(cols) == 0:
-                continue
-            idx, Q, allowed = idx[cols], Q[:, cols], allowed[:, cols]
             f, k = Q.shape[:2]
-            A = np.concatenate([np.repeat(P[idx - 1][None], f, 0), Q]).reshape(-1, 3)
-            B = np.concatenate([Q, np.repeat(P[idx + 1][None], f, 0)]).reshape(-1, 3)
-            free = free_motions(validator, A, B, stop).reshape(2, f, k).all(axis=0) & allowed
-            first = np.argmax(free, axis=0)
-            ok = free[first, np.arange(k)]
-            new = Q[first[ok], np.arange(k)[ok]]
-            d = new - P[idx[ok]]
-            moved += float(np.abs(d[:, :2]).sum() + np.abs(wrap(d[:, 2])).sum())
-            P[idx[ok]] = new
+            choice = np.full(k, -1)
+            pending = np.ones(k, dtype=bool)
+            for c in range(f):
+                t = np.flatnonzero(pending & allowed[c])
+                if len(t) == 0:
+                    continue
+                q = Q[c, t]
+                ok = free_motions(validator, P[idx[t] - 1], q, stop)
+                j = np.flatnonzero(ok)
+                if len(j):
+                    ok[j] = free_motions(validator, q[j], P[idx[t[j]] + 1], stop)
+                choice[t[ok]] = c
+                pending[t[ok]] = False
+                if not pending.any():
+                    break
+            got = np.flatnonzero(choice >= 0)
+            new = Q[choice[got], got]
+            d = new - P[idx[got]]
+            step = np.abs(d[:, :2]).sum(axis=1) + np.abs(wrap(d[:, 2]))
+            moved += float(step.sum())
+            P[idx[got]] = new
+            fresh[idx] = False
+            mv = idx[got[step > 0]]
+            fresh[mv] = fresh[mv - 1] = fresh[np.minimum(mv + 1, n - 1)] = True
         if moved < 1e-6:
             break
+        if gain > 0.0:  # the sweep shortened the path by less than ``gain`` of its length: done
+            now = path_length(P)
+            if before - now < gain * now:
+                break
+            before = now
     return P
 
 
@@ -134,7 +157,7 @@ def slide(P: np.ndarray, validator, sweeps: int, stop) -> np.ndarray:
         Q[:, :, :2] = P[idx, :2][None] + F[:, None, None] * step[None]
         return Q, np.ones(Q.shape[:2], dtype=bool)
 
-    return _sweep(P, validator, sweeps, stop, propose)
+    return _sweep(P, validator, sweeps, stop, propose, SLIDE_GAIN)
 
 
 def shortcut(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:

@@ -163,7 +163,7 @@ def test_the_deadline_cut_is_reported_and_same_budget_same_path(fake_clock):
     b = optimise(pr, raw, seed=2)
     assert not a.cut_by_deadline and not b.cut_by_deadline
     assert a.path.as_array().tolist() == b.path.as_array().tolist()
-    from canopen import clock  # the clock the planners read (fake_clock is installed there)
+    from canopen import clock
 
     c = optimise(pr, raw, seed=2, deadline=clock.perf_counter() + 0.05)
     assert c.cut_by_deadline and pr.validator.path_valid(c.path)
@@ -172,7 +172,8 @@ def test_the_deadline_cut_is_reported_and_same_budget_same_path(fake_clock):
 def test_cli_reports_the_cut(tmp_path, capsys, fake_clock):
     project = make("clutter", 2)
     location = _save(project, tmp_path, "clutter")
-    code = main(["plan", location, "--max-iterations", "100000", "--timeout", "1.5", "--json"])
+    # on the fake clock the search takes 36 readings and the optimisation 409: 0.3 s cuts it
+    code = main(["plan", location, "--max-iterations", "100000", "--timeout", "0.3", "--json"])
     out = json.loads(capsys.readouterr()[0])
     assert code == 0 and out["found"] and out["cut_by_deadline"] is True and out["verified"] is True
     assert MotionValidator(project.world, project.robot).path_valid(_as_printed(out["path"]))
@@ -217,3 +218,21 @@ def test_densify_is_capped_for_a_tiny_robot_on_a_long_path():
     assert len(densify(P, spacing, v)) <= MAX_DENSE + 1
     out = shorten_path(P, v, Stop())
     assert len(out) <= MAX_DENSE + 1 and v.path_valid(out)
+
+
+def test_the_proof_is_an_option_of_the_api():
+    """``plan`` proves only when asked (``options={"prove": True}``, as ``mrs plan`` does): the
+    studio's and the API's runs stop as before."""
+    from core.world.model import Block
+
+    p = make("office", 0)
+    g = p.robot.goal
+    p.world.blocks = p.world.blocks + [Block(name=f"cage{i}", points=pts) for i, pts in enumerate([
+        geo.rectangle(2.0, 0.1, (g.x, g.y + 0.8)), geo.rectangle(2.0, 0.1, (g.x, g.y - 0.8)),
+        geo.rectangle(0.1, 1.5, (g.x - 0.95, g.y)), geo.rectangle(0.1, 1.5, (g.x + 0.95, g.y))])]
+    p.world.blocks = [b for b in p.world.blocks if not geo.to_shapely(b.points).intersects(
+        geo.to_shapely(p.robot.footprint_at(g)))]
+    proved = plan(PlanningProblem.from_project(p, seed=1, timeout=1e9, max_iterations=5000, options={"prove": True}))
+    assert proved.stop_reason == "unsolvable" and proved.message.startswith("no path (proved: ")
+    plain = plan(PlanningProblem.from_project(p, seed=1, timeout=1e9, max_iterations=2000))
+    assert plain.stop_reason == "max-iterations" and plain.iterations == 2000 and plain.message == ""
