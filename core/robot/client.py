@@ -62,6 +62,7 @@ class RobotClient:
         self._send_lock = threading.Lock()
         self._threads: list[threading.Thread] = []
         self._seq = 0
+        self.last_keepalive: float | None = None    # monotonic time of the last keep-alive sent
 
     # ----------------------------------------------------------------------- connect
     def connect(self) -> dict:
@@ -153,6 +154,7 @@ class RobotClient:
             self._seq += 1
             if not self.send("keepalive", seq=self._seq):
                 break
+            self.last_keepalive = time.monotonic()
 
     # ----------------------------------------------------------------------- API
     def send(self, _type: str, **fields) -> bool:

@@ -488,6 +488,9 @@ class RobotServer:
             if self._moving():
                 self.emergency_stop("the controller's keep-alive was lost")
             threading.Thread(target=ctl.close, args=(1011, "keep-alive lost"), daemon=True).start()
+        job = self.job
+        if self.controller is None and job is not None and job.state == "running" and not job.gate.closed:
+            self.emergency_stop("the job's controller is gone")
         for n in self.nodes:
             age = self.can.heartbeat_age(n)
             key = f"heartbeat-{n}"
@@ -641,6 +644,10 @@ class RobotServer:
             except P.ProtocolError as e:
                 self._refuse(ws, conn.peer, e.code, e.message, close=False)
                 continue
+            finally:
+                # preparing a job takes time; the keep-alives that came meanwhile wait in the
+                # socket, so the silence is counted from here
+                conn.last_rx = time.monotonic()
             if reply is not None:
                 conn.send(reply)
 
@@ -674,7 +681,7 @@ class RobotServer:
             if conn is not self.controller:
                 raise P.ProtocolError("not-controller", "only the controlling client may start a job")
             job = self._make_job(msg)
-            self._start_job(job)
+            self._start_job(job, conn)
             return P.message("accepted", id=job.id, kind=job.kind, commands=len(job.commands),
                              start=P.pose_json(job.start), goal=None if job.goal is None else P.pose_json(job.goal))
         raise P.ProtocolError("invalid", f"unexpected message {kind!r}")  # pragma: no cover - the schema lists them
@@ -723,8 +730,13 @@ class RobotServer:
                                              f"{p.index}: {clean(p.message, 300)}")
 
     # -------------------------------------------------------------------------- the job
-    def _start_job(self, job: Job) -> None:
+    def _start_job(self, job: Job, conn: _Conn) -> None:
         with self._lock:
+            # the link may have been lost while the job was prepared: then it never starts
+            if self.controller is not conn or conn.closed.is_set():
+                raise P.ProtocolError("not-controller", "the link was lost before the job could start")
+            if self.job is not None and self.job.state == "running":
+                raise P.ProtocolError("busy", f"job {self.job.id!r} is still running; E-stop it first")
             self.job = job
         self._reanchor(job.start, None)
         job.thread = threading.Thread(target=self._run_job, args=(job,), name=f"robot-job-{job.id}", daemon=True)
