@@ -44,6 +44,8 @@ def register(sub) -> None:
             c.add_argument("project", metavar="PROJECT|FILE.cos")
             c.add_argument("--path", metavar="PATH.xml", default=None, help="a path file instead of the project's")
             c.add_argument("--seed", type=int, default=1, help="seed if a path has to be planned first")
+            c.add_argument("--drive", action="store_true",
+                           help="run the sense-plan drive loop of 'mrs drive' instead (simulated control units only)")
         c.add_argument("--to", metavar="ws://HOST:PORT", required=True, help="the control unit's address")
         c.add_argument("--token-file", metavar="F", required=True)
         c.add_argument("--ca", metavar="CA.pem", default=None, help="the certificate authority for wss://")
@@ -173,7 +175,7 @@ def _connect(args, role: str):
 def _job(args) -> dict:
     from core.cli.check import load_or_report
     from core.cli.script import _read_text
-    from core.robot.client import LinkError, path_job, script_job
+    from core.robot.client import LinkError, drive_job, path_job, script_job
 
     if args.project.lower().endswith(".cos"):
         text = _read_text(args.project)
@@ -188,6 +190,8 @@ def _job(args) -> dict:
         project = load_or_report(args.project)
     if project is None:
         raise LinkError("invalid", err.getvalue().strip() or f"{clean(args.project)}: cannot read the project")
+    if args.drive:
+        return drive_job(project, seed=args.seed)
     return path_job(project, seed=args.seed, path_file=args.path)
 
 

@@ -277,3 +277,11 @@ def script_job(text: str, name: str, *, robot=None, job_id: str | None = None) -
     if robot is not None:
         job["robot"] = P.robot_fingerprint(robot)
     return job
+
+
+def drive_job(project, *, seed: int = 1, job_id: str | None = None) -> dict:
+    """The ``job`` fields for the sense-plan drive loop (``mrs drive``) on a simulating control unit."""
+    import uuid
+
+    return {"id": job_id or uuid.uuid4().hex[:12], "kind": "drive", "name": project.name,
+            "robot": P.robot_fingerprint(project.robot), "seed": seed}

@@ -42,7 +42,7 @@ TELEMETRY_PERIOD_S = 0.04
 MIN_TOKEN_CHARS = 16
 
 ROLES = ("controller", "watcher")
-JOB_KINDS = ("path", "script")
+JOB_KINDS = ("path", "script", "drive")
 OUTCOMES = ("reached", "stopped", "failed", "refused")
 
 
@@ -177,7 +177,7 @@ CLIENT_MESSAGES = {
     "auth": {"role": _str(16, ROLES), "client_nonce": _str(64, pattern="hex"), "proof": _str(64, pattern="hex")},
     "keepalive": {"seq?": _int(0, 2 ** 53)},
     "job": {"id": _str(64), "kind": _str(16, JOB_KINDS), "robot?": _str(64, pattern="hex"),
-            "path?": _configs, "script?": _str(MAX_SCRIPT_CHARS), "name?": _str(200)},
+            "path?": _configs, "script?": _str(MAX_SCRIPT_CHARS), "name?": _str(200), "seed?": _int(0, 2 ** 31)},
     "estop": {"reason?": _str(200)},
     "status": {},
 }
@@ -218,7 +218,10 @@ def parse_client_message(raw, *, limit: int = MAX_MESSAGE_BYTES) -> dict:
             raise ProtocolError("invalid", "job: a path job needs 'path'")
         if msg["kind"] == "script" and "script" not in msg:
             raise ProtocolError("invalid", "job: a script job needs 'script'")
-        if ("path" in msg) == ("script" in msg):
+        if msg["kind"] == "drive":
+            if "path" in msg or "script" in msg:
+                raise ProtocolError("invalid", "job: a drive job (the sensing loop) takes no 'path' or 'script'")
+        elif ("path" in msg) == ("script" in msg):
             raise ProtocolError("invalid", "job: give either 'path' or 'script'")
     return msg
 

@@ -126,6 +126,7 @@ class Job:
     thread: threading.Thread | None = None
     done: threading.Event = field(default_factory=threading.Event)
     final_pose: Pose | None = None
+    seed: int = 1
 
     def as_json(self) -> dict:
         return {"id": self.id, "kind": self.kind, "name": self.name, "state": self.state, "line": self.line,
@@ -431,11 +432,13 @@ class RobotServer:
         counts = [self.drives[n].position for n in self.nodes]
         if any(c is None for c in counts):
             return
+        job = self.job
+        if job is not None and job.kind == "drive" and job.state == "running":
+            return          # the sensing loop reports the pose of its own drives
         if self._anchor_counts is None:
             self._anchor_counts = counts
             return
         self.pose = pose_from_counts(self.robot, self._anchor_pose, self._anchor_counts, counts)
-        job = self.job
         if (job is None or job.state != "running") and all(self.drives[n].velocity == 0 for n in self.nodes):
             self._anchor_pose, self._anchor_counts = self.pose, counts
 
@@ -697,6 +700,8 @@ class RobotServer:
             raise P.ProtocolError("wrong-robot", "the job was made for another robot (its drives or kinematics "
                                                  "differ from the robot this control unit drives)")
         name = clean(msg.get("name") or msg["id"], 200)
+        if msg["kind"] == "drive":
+            return self._make_drive_job(msg, name)
         if msg["kind"] == "path":
             path = P.path_from_json(msg["path"])
             self._check_path(path)
@@ -715,6 +720,60 @@ class RobotServer:
                                              + (f" (and {len(errors) - 1} more errors)" if len(errors) > 1 else ""))
         return Job(id=clean(msg["id"], 64), kind=msg["kind"], name=name, script=script, start=start, goal=goal,
                    commands=commands)
+
+    def _make_drive_job(self, msg: dict, name: str) -> Job:
+        """The sense-plan drive loop of ``mrs drive`` (``core.drive.loop``): it drives its own
+        simulated drives in simulated time, so only a control unit that simulates its drives
+        runs it; paced to the wall clock (``time_scale`` times faster), its scans streamed."""
+        from core.drive.loop import DriveConfig, DriveSetupError, check_setup
+
+        if self.simulate is None:
+            raise P.ProtocolError("invalid", "the sensing loop (a drive job) runs on simulated drives only: "
+                                             "start the control unit with --simulate-drives")
+        try:
+            check_setup(self.project, DriveConfig())
+        except DriveSetupError as e:
+            raise P.ProtocolError("invalid", f"the project cannot be driven with sensing: {clean(e, 300)}") from None
+        r = self.robot
+        return Job(id=clean(msg["id"], 64), kind="drive", name=name, script="", start=r.start, goal=r.goal,
+                   seed=int(msg.get("seed", 1)))
+
+    def _run_drive(self, job: Job) -> tuple[str, str]:
+        from core.drive.loop import STOP_ABORTED, DriveConfig, run_drive
+
+        t0 = time.monotonic()
+        last_scan = [0.0]
+
+        def observer(kind, data):
+            if kind != "scan":
+                ev = data.get("event")
+                if ev is not None:
+                    self.event("drive", f"{ev.time:.2f} s {ev.kind}: {ev.message}", drive_kind=ev.kind)
+                return
+            pose, scan = data["pose"], data["scan"]
+            with self._lock:
+                self.pose = Pose(pose.x, pose.y, pose.theta)
+            delay = t0 + data["time"] / self.time_scale - time.monotonic()
+            if delay > 0:
+                job.cancel.wait(delay)          # the robot's pace, not the CPU's
+            now = time.monotonic()
+            if now - last_scan[0] >= self.telemetry_period:
+                last_scan[0] = now
+                ranges = [None if not h else round(float(r), 4) for r, h in zip(scan.ranges, scan.hit)]
+                self.broadcast(P.message("scan", t=round(data["time"], 3), pose=P.pose_json(scan.pose),
+                                         origin=[round(float(v), 5) for v in scan.origin],
+                                         angles=[round(float(a), 5) for a in scan.angles], ranges=ranges,
+                                         range_max=scan.range_max, seen=len(data.get("seen") or [])),
+                               droppable=True)
+
+        result = run_drive(self.project, seed=job.seed, config=DriveConfig(), cancel=job.cancel, observer=observer)
+        self._reanchor(result.final_pose, None)
+        if result.reached:
+            return "reached", f"{result.message}; {result.replans} re-plans, {result.scans} scans"
+        if result.stop_reason == STOP_ABORTED or job.gate.closed:
+            return "stopped", self.last_stop["reason"] if self.last_stop else result.message
+        self.emergency_stop(f"job {job.id!r}: the sensing loop ended: {result.message}")
+        return "failed", result.message
 
     def _check_path(self, path: Path) -> None:
         """The path must be valid in the project's world (the one validity rule)."""
@@ -747,6 +806,14 @@ class RobotServer:
         from canopen.script_runner import CommandParser
 
         self.event("job", f"job {job.id!r} ({job.kind}, {len(job.commands)} commands) started", id=job.id)
+        if job.kind == "drive":
+            try:
+                outcome, message = self._run_drive(job)
+            except Exception as e:  # the loop's own failures: never the server
+                outcome, message = "failed", f"{type(e).__name__}: {e}"
+                self.emergency_stop(f"job {job.id!r} failed: {message}")
+            self._job_done(job, outcome, message)
+            return
         runner_server = _gated_server(job.gate)
         parser = CommandParser(runner_server, redirect_open=(self.interface, self.channel), stop_drives=False)
         parser.set_compiled(job.script, job.commands)
@@ -790,6 +857,9 @@ class RobotServer:
             self.emergency_stop(f"job {job.id!r} failed: {message}")
         finally:
             runner_server.close()
+        self._job_done(job, outcome, message)
+
+    def _job_done(self, job: Job, outcome: str, message: str) -> None:
         job.state, job.message = outcome, clean(message, 500)
         job.final_pose = self.pose
         self.event("done", f"job {job.id!r}: {outcome}" + (f": {job.message}" if job.message else ""),

@@ -418,3 +418,32 @@ def test_sigterm_of_the_server_stops_the_drives(tmp_path, wait_until):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_the_sensing_loop_as_a_job_streams_scans(wait_until):
+    from core.robot.client import drive_job
+
+    project = read_project(ROOT / "projects" / "corridor-detour.mrp")
+    s = _serve(project, time_scale=50.0)
+    scans = []
+    try:
+        c = RobotClient(s.url, TOKEN, on_message=lambda m: scans.append(m) if m["type"] == "scan" else None)
+        c.connect()
+        result = run_job(c, drive_job(project, seed=1))
+        assert result["outcome"] == "reached", result
+        assert scans and all(len(m["ranges"]) == len(m["angles"]) > 0 for m in scans)
+        goal = project.robot.goal
+        assert abs(result["final_pose"]["x"] - goal.x) < 0.02 and abs(result["final_pose"]["y"] - goal.y) < 0.02
+        # an E-stop aborts the loop
+        c.send("job", **drive_job(project, seed=2))
+        assert wait_until(lambda: s.job.state == "running" and len(scans) > 5, WAIT)
+        c.estop()
+        assert c.wait_for("done", WAIT)["outcome"] == "stopped"
+        c.close()
+        # a control unit on real drives refuses it (here: checked before anything runs)
+        s.simulate = None
+        with _client(s) as c2:
+            r = run_job(c2, drive_job(project))
+        assert r["outcome"] == "refused" and "simulated drives only" in r["message"]
+    finally:
+        s.close()

@@ -72,7 +72,7 @@ def test_valid_messages_and_named_errors():
         _msg(type="job", id="a", kind="path", path=path, script="x"): "either",
         _msg(type="job", id="a", kind="path", path=[[0, 0, 0]]): "2 ... 10000",
         _msg(type="job", id="a", kind="path", path=[[0, 0, "x"], [1, 1, 1]]): "path[0]",
-        _msg(type="job", id="a", kind="walk", path=path): "one of path, script",
+        _msg(type="job", id="a", kind="walk", path=path): "one of path, script, drive",
         _msg(type="keepalive", seq=True): "integer",
         _msg(type="keepalive", extra=1): "unknown field",
         _msg(type="auth", role="god", client_nonce="ab", proof="cd"): "one of controller, watcher",
