@@ -87,6 +87,13 @@ def stop_trial(server, job, how: str, limit: float = 30.0):
     c.send("job", **{**job, "id": f"{job['id']}-{time.monotonic_ns()}"})
     end = time.monotonic() + limit
     while time.monotonic() < end and not any(d.velocity != 0 for d in server.sim):
+        try:
+            refused = c.inbox.get_nowait()["type"] in ("error", "closed")
+        except Exception:
+            refused = False
+        if refused or c.closed.is_set() or len(server.stops) != n_stops:   # refused or stopped before it moved
+            c.close()
+            return None
         time.sleep(0.002)
     time.sleep(0.2)
     if len(server.stops) != n_stops or _quick_stopped(server):

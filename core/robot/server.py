@@ -140,6 +140,7 @@ class _Conn:
     def __init__(self, ws, role: str, peer: str):
         self.ws, self.role, self.peer = ws, role, peer
         self.last_rx = time.monotonic()
+        self.busy = False          # the server is handling one of its messages (not its silence)
         self.out: queue.Queue = queue.Queue(maxsize=256)
         self.closed = threading.Event()
         self.thread = threading.Thread(target=self._send_loop, name=f"robot-link-send-{peer}", daemon=True)
@@ -482,7 +483,7 @@ class RobotServer:
     def _watch(self) -> None:
         now = time.monotonic()
         ctl = self.controller
-        if ctl is not None and now - ctl.last_rx > self.keepalive_timeout:
+        if ctl is not None and not ctl.busy and now - ctl.last_rx > self.keepalive_timeout:
             log.warning("robot link: no keep-alive from the controller %s for %.0f ms", ctl.peer,
                         (now - ctl.last_rx) * 1000)
             with self._lock:
@@ -641,6 +642,7 @@ class RobotServer:
             if not rate.allow():
                 self._refuse(ws, conn.peer, "rate", f"more than {P.RATE_PER_S:g} messages a second")
                 return
+            conn.busy = True
             try:
                 msg = P.parse_client_message(raw)
                 reply = self._dispatch(conn, msg)
@@ -651,6 +653,7 @@ class RobotServer:
                 # preparing a job takes time; the keep-alives that came meanwhile wait in the
                 # socket, so the silence is counted from here
                 conn.last_rx = time.monotonic()
+                conn.busy = False
             if reply is not None:
                 conn.send(reply)
 
