@@ -199,6 +199,8 @@ class RobotStatus(QWidget):
 def install(window) -> RobotLink:
     """Wire the robot link into the main window: the menu entry, the status bar, the E-stop keys
     and the live robot in the 3D view (``View3D.add_live_pose``)."""
+    from . import main_actions
+
     link = RobotLink(window)
     window.robot_status = RobotStatus(link, window)
     window.statusBar().addPermanentWidget(window.robot_status)
@@ -223,9 +225,9 @@ def install(window) -> RobotLink:
         link.start(dlg.address.text().strip(), dlg.token_file.text().strip(), window.engine.project,
                    watch_only=dlg.watch_only.isChecked())
 
-    window.act_send_to_robot = window._action("Send to &robot...", send_dialog,
+    window.act_send_to_robot = main_actions.action(window, "Send to &robot...", send_dialog,
                                               tip="Send the planned path to the robot's control unit (mrs robot serve)")
-    window.act_robot_disconnect = window._action("Disconnect from the robot", link.disconnect,
+    window.act_robot_disconnect = main_actions.action(window, "Disconnect from the robot", link.disconnect,
                                                  tip="Close the robot link (a running job is stopped by the robot)")
     for a in window.menuBar().actions():
         if a.menu() is not None and a.text().replace("&", "") == "Simulation":

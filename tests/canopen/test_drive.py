@@ -172,11 +172,47 @@ def test_block_transfer_of_1kib_domain(server, drive):
     server.sdo_write(1, 0x2000, 0, blob, block=True)
     assert drive.od.get(0x2000).value == blob
     assert server.sdo_read(1, 0x2000, 0, block=True) == blob
-    for size in (0, 1, 6, 7, 8, 889, 890):                         # edge sizes around 7 and 127 x 7
-        data = bytes(range(size % 256)) * (size // 256) + bytes(range(size % 256))
-        data = data[:size]
+    for size in (0, 1, 6, 7, 8):                                    # edge sizes around 7
+        data = bytes((i * 31 + size) & 0xFF for i in range(size))
+        assert len(data) == size
         server.sdo_block_write(1, 0x2000, 0, data)
         assert server.sdo_block_read(1, 0x2000, 0) == data
+
+
+def _block_frames(frames, cob):
+    """The frames of one block transfer sent on ``cob``: (first, segments in between, last)."""
+    mine = [d for c, d, rtr in frames if c == cob and not rtr]
+    return mine[0], mine[1:-1], mine[-1]
+
+
+@pytest.mark.parametrize("size", [888, 889, 890, 1778, 1779])
+def test_block_transfer_across_the_127_segment_block_boundary(server, drive, sniffer, size):
+    """127 segments of 7 bytes = 889 bytes fill one block exactly: 889 bytes go in one block
+    whose last segment is number 127; 890 need a second block with one segment (sequence
+    numbers start again at 1); 1778 = two full blocks.  Both directions, checked on the bus."""
+    data = bytes((i * 7 + size) & 0xFF for i in range(size))
+    assert len(data) == size
+    segments = -(-size // 7)
+    want = [(k % 127) + 1 for k in range(segments)]
+    want[-1] |= 0x80                                               # the last segment's flag
+    tail = size - 7 * (segments - 1)                               # bytes in the last segment
+    sniffer.clear()
+    server.sdo_block_write(1, 0x2000, 0, data)
+    first, segs, end = _block_frames(sniffer.frames(), 0x601)
+    assert first[0] & 0xE0 == 0xC0 and int.from_bytes(first[4:8], "little") == size
+    assert [s[0] for s in segs] == want
+    assert b"".join(s[1:] for s in segs)[:size] == data
+    assert end[0] == 0xC1 | ((7 - tail) << 2)                     # n = bytes of the last segment unused
+    assert drive.od.get(0x2000).value == data
+    sniffer.clear()
+    assert server.sdo_block_read(1, 0x2000, 0) == data
+    frames = sniffer.frames()
+    first, segs, end = _block_frames(frames, 0x581)
+    assert [s[0] for s in segs] == want
+    assert b"".join(s[1:] for s in segs)[:size] == data
+    assert end[0] == 0xC1 | ((7 - tail) << 2)
+    acks = [d for c, d, rtr in frames if c == 0x601 and d[0] == 0xA2]
+    assert [a[1] for a in acks] == [127] * (segments // 127) + ([segments % 127] if segments % 127 else [])
 
 
 def test_parallel_sdo_to_three_drives(channel):
@@ -391,15 +427,17 @@ def test_node_guarding_detects_lost_node_and_life_guarding(channel):
 
 
 def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
-    """A node answers a stale request (other object) before the current one: skipped."""
+    """A read of 0x1008 times out (the node is slow); its answer comes late, just before the
+    answer to the next read (0x1000): skipped, because that transfer timed out here."""
     import can
+    from canopen.errors import SdoTimeoutError
     responder = can.Bus(interface="virtual", channel=server.channel)
     done = threading.Event()
 
     def serve():
         while not done.is_set():
             msg = responder.recv(timeout=0.05)
-            if msg is not None and msg.arbitration_id == 0x607 and msg.data[0] == 0x40:
+            if msg is not None and msg.arbitration_id == 0x607 and msg.data[:4] == bytes.fromhex("40 00 10 00"):
                 responder.send(can.Message(arbitration_id=0x587, is_extended_id=False,
                                            data=bytes.fromhex("4F 08 10 00 01 00 00 00")))   # late, 0x1008
                 responder.send(can.Message(arbitration_id=0x587, is_extended_id=False,
@@ -408,7 +446,42 @@ def test_late_sdo_answer_of_timed_out_transfer_is_skipped(server):
     t = threading.Thread(target=serve)
     t.start()
     try:
+        with pytest.raises(SdoTimeoutError):
+            server.sdo_read(7, 0x1008, 0, timeout=0.05)        # no answer to this one in time
         assert server.sdo_read(7, 0x1000, 0) == struct.pack("<I", 0x00020192)
+    finally:
+        done.set()
+        t.join(timeout=30)
+        responder.shutdown()
+
+
+def test_an_answer_about_another_object_is_reported_at_once(server, wait_until):
+    """An initiate answer of the right kind naming another object (no transfer of it timed out
+    here): an error naming both objects at once, not a time-out after the whole wait (as PyPI
+    canopen does); the client aborts the transfer."""
+    import can
+    from canopen.errors import SdoError, SdoTimeoutError
+    responder = can.Bus(interface="virtual", channel=server.channel)
+    done = threading.Event()
+    seen = []
+
+    def serve():
+        while not done.is_set():
+            msg = responder.recv(timeout=0.05)
+            if msg is not None and msg.arbitration_id == 0x607:
+                seen.append(bytes(msg.data))
+                if msg.data[0] == 0x40:
+                    responder.send(can.Message(arbitration_id=0x587, is_extended_id=False,
+                                               data=bytes.fromhex("43 01 10 00 92 01 02 00")))   # 0x1001, not 0x1000
+
+    t = threading.Thread(target=serve)
+    t.start()
+    try:
+        with pytest.raises(SdoError) as e:
+            server.sdo_read(7, 0x1000, 0, timeout=60.0)
+        assert not isinstance(e.value, SdoTimeoutError)
+        assert "node 7 answered for object 0x1001:0 instead of 0x1000:0" in str(e.value)
+        assert wait_until(lambda: seen and seen[-1][0] == 0x80)     # the client's abort
     finally:
         done.set()
         t.join(timeout=30)
