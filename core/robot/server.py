@@ -127,6 +127,7 @@ class Job:
     done: threading.Event = field(default_factory=threading.Event)
     final_pose: Pose | None = None
     seed: int = 1
+    session: object = None        # the ScriptSession running it
 
     def as_json(self) -> dict:
         return {"id": self.id, "kind": self.kind, "name": self.name, "state": self.state, "line": self.line,
@@ -380,6 +381,8 @@ class RobotServer:
             if job is not None and job.state == "running":
                 job.gate.close()
                 job.cancel.set()
+                if job.session is not None:
+                    job.session.stop()
             # 1. the quick-stop controlword by RPDO1 to every drive, taken at one SYNC
             for n in self.nodes:
                 try:
@@ -805,8 +808,7 @@ class RobotServer:
         job.thread.start()
 
     def _run_job(self, job: Job) -> None:
-        from canopen.script import ScriptError
-        from canopen.script_runner import CommandParser
+        from core.session.script_session import ScriptSession
 
         self.event("job", f"job {job.id!r} ({job.kind}, {len(job.commands)} commands) started", id=job.id)
         if job.kind == "drive":
@@ -817,13 +819,11 @@ class RobotServer:
                 self.emergency_stop(f"job {job.id!r} failed: {message}")
             self._job_done(job, outcome, message)
             return
-        runner_server = _gated_server(job.gate)
-        parser = CommandParser(runner_server, redirect_open=(self.interface, self.channel), stop_drives=False)
-        parser.set_compiled(job.script, job.commands)
-
         reads: dict[int, int] = {}
 
-        def progress(ev):
+        def on_event(kind, ev):
+            if kind != "step":
+                return
             job.line = ev.line
             cmd = ev.command
             if cmd is None:
@@ -837,29 +837,36 @@ class RobotServer:
             elif ev.kind == "start" and cmd.name == "Sync" and all(n in reads for n in self.nodes):
                 self._anchor_at([reads[n] for n in self.nodes])     # the wheels stand before a motion starts
                 reads.clear()
-            elif ev.kind == "error":
-                job.message = f"line {ev.line}: {ev.message}"
 
+        # the runner of mrs script run (core.session.ScriptSession), on a server whose frames
+        # the gate can cut off; the control unit does the stopping (stop_drives=False)
+        session = ScriptSession(self.robot, None, on_event=on_event)
+        session.server = _gated_server(job.gate)
+        job.session = session
+        parser = session.parser(redirect_open=(self.interface, self.channel), stop_drives=False)
+        parser.set_compiled(job.script, job.commands)
         outcome, message = "failed", ""
         try:
-            run = parser.execute(progress=progress, cancel=job.cancel)
-            if run.cancelled or job.gate.closed:
+            session.start(parser, live=False)
+            if job.cancel.is_set():          # stopped while it was being prepared (the gate is shut too)
+                session.stop()
+            session.wait()
+            run = session.outcome
+            if run is None:                  # pragma: no cover - the session always reports
+                outcome, message = "failed", "the run ended without an outcome"
+                self.emergency_stop(f"job {job.id!r} failed: {message}")
+            elif run.status == "cancelled" or job.gate.closed:
                 outcome, message = "stopped", self.last_stop["reason"] if self.last_stop else "cancelled"
+            elif run.status == "failed":
+                where = f"line {run.line}: " if run.line else ""
+                outcome, message = "failed", f"{where}{run.message}"
+                self.emergency_stop(f"job {job.id!r} failed at {where}{run.message}")
             else:
                 if all(n in reads for n in self.nodes):
                     self._anchor_at([reads[n] for n in self.nodes])
-                outcome, message = self._finish(job, run)
-        except ScriptError as e:
-            if job.gate.closed:
-                outcome, message = "stopped", self.last_stop["reason"] if self.last_stop else "stopped"
-            else:
-                outcome, message = "failed", f"line {e.line}: {e.message}"
-                self.emergency_stop(f"job {job.id!r} failed at line {e.line}: {e.message}")
-        except Exception as e:  # pragma: no cover - execute turns step failures into ScriptError
-            outcome, message = "failed", f"{type(e).__name__}: {e}"
-            self.emergency_stop(f"job {job.id!r} failed: {message}")
+                outcome, message = self._finish(job, run.run)
         finally:
-            runner_server.close()
+            session.close()
         self._job_done(job, outcome, message)
 
     def _job_done(self, job: Job, outcome: str, message: str) -> None:
