@@ -1,14 +1,15 @@
 """The robot link's latencies, idle and with both cores busy, side by side in one run
 (``docs/robot.md``):
 
-- telemetry latency: from the control unit stamping a telemetry message to the client having
-  it (one machine, one clock), p50 / p95 over every message of a job;
-- stop latency after link loss, over ``--trials`` trials each (p50 / p95 / max): a job runs on
-  the simulated drives, the link is cut, and the time is taken until every drive has left
-  *Operation enabled* (the quick stop took effect).  Two ways to lose the link: *closed* (the
-  client's socket is shut, as when its process dies: the control unit sees it at once) and
-  *silent* (the client stops sending keep-alives, as when a radio link drops: the control unit
-  stops after the keep-alive time-out, 150 ms), timed from the last keep-alive sent.
+- telemetry latency: from the control unit stamping a telemetry message to a watcher (its own
+  process) having it (one machine, one clock), p50 / p95 over 6 s of a running job;
+- stop latency after link loss, over ``--trials`` trials each (p50 / p95 / max): ``mrs robot
+  send`` (its own process) runs the room's path on the simulated drives, the client is cut off,
+  and the time is taken until every drive has left *Operation enabled* (the quick stop took
+  effect).  Two ways to lose the link: *closed* (SIGKILL: the kernel closes the client's socket,
+  the control unit sees it at once) and *silent* (SIGSTOP: the socket stays open and nothing
+  more comes, as when a radio link drops: the control unit stops after the keep-alive time-out,
+  150 ms; the time counts from the signal, up to one keep-alive period after the last one).
 
 The busy machine: two busy-loop processes started here, bounded by a time limit.
 
@@ -54,90 +55,109 @@ def busy(seconds: float):
     return [subprocess.Popen([sys.executable, "-c", code]) for _ in range(2)]
 
 
-def telemetry_latency(server, job, seconds: float = 6.0):
+def _client_cmd(*args):
+    return [sys.executable, os.path.abspath(__file__), *args]
+
+
+def watch(url: str, token_file: str, seconds: float) -> None:
+    """(A separate process, as a real client is) print the telemetry latencies as JSON."""
+    from core.robot import protocol as P
+
     lat = []
-
-    def on_message(msg):
-        if msg.get("type") == "telemetry":
-            lat.append(time.time() - msg["t"])
-
-    c = RobotClient(server.url, TOKEN, "watcher", on_message=on_message)
+    c = RobotClient(url, P.read_token(token_file), "watcher",
+                    on_message=lambda m: lat.append(time.time() - m["t"]) if m.get("type") == "telemetry" else None)
     c.connect()
+    time.sleep(seconds)
+    c.close()
+    print(json.dumps(lat))
+
+
+def telemetry_latency(server, token_file: str, script_job: dict, seconds: float = 6.0):
+    p = subprocess.Popen(_client_cmd("--watch", server.url, "--token-file", token_file, "--seconds", str(seconds)),
+                         stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": ROOT})
+    time.sleep(1.0)
     ctl = RobotClient(server.url, TOKEN)
     ctl.connect()
-    ctl.send("job", **job)
-    time.sleep(seconds)
+    ctl.send("job", **script_job)
+    out, _ = p.communicate(timeout=seconds + 120)
     ctl.estop("bench")
-    time.sleep(0.3)
+    ctl.wait_for("done", 30)
     ctl.close()
-    c.close()
-    return lat
+    return json.loads(out)
 
 
 def _quick_stopped(server) -> bool:
     return all(d.state != cia402.OPERATION_ENABLED for d in server.sim)
 
 
-def stop_trial(server, job, how: str, limit: float = 30.0):
-    """One trial: the job moves, the link is lost; seconds until every drive is quick-stopped
-    (None: the job stopped before the link was cut, e.g. a spurious keep-alive loss)."""
-    c = RobotClient(server.url, TOKEN)
-    c.connect()
-    n_stops = len(server.stops)
-    c.send("job", **{**job, "id": f"{job['id']}-{time.monotonic_ns()}"})
-    end = time.monotonic() + limit
-    while time.monotonic() < end and not any(d.velocity != 0 for d in server.sim):
-        try:
-            refused = c.inbox.get_nowait()["type"] in ("error", "closed")
-        except Exception:
-            refused = False
-        if refused or c.closed.is_set() or len(server.stops) != n_stops:   # refused or stopped before it moved
-            c.close()
-            return None
-        time.sleep(0.002)
-    time.sleep(0.2)
-    if len(server.stops) != n_stops or _quick_stopped(server):
-        c.close()
-        return None
-    if how == "closed":
-        t0 = time.monotonic()
-        try:
-            c._ws.socket.shutdown(2)   # as when the client's process dies: the kernel closes the socket
-        except OSError:                # the link was closed already (a spurious stop)
-            c.close()
-            return None
-    else:
-        c.keepalive_paused.set()
-        time.sleep(0.06)               # the keep-alive loop may be inside its wait: note the last one sent
-        t0 = c.last_keepalive
-    while time.monotonic() < end and not _quick_stopped(server):
-        time.sleep(0.0005)
-    dt = time.monotonic() - t0
-    import logging
+def stop_trial(server, token_file: str, script_file: str, how: str, limit: float = 60.0):
+    """One trial: ``mrs robot send`` (its own process) runs the job; once the drives move the
+    client is killed (*closed*: SIGKILL, the kernel closes its socket) or frozen (*silent*:
+    SIGSTOP, the socket stays open and nothing more comes).  Seconds from the signal until every
+    drive is quick-stopped; None when the job stopped before (a spurious stop)."""
+    import signal
 
-    logging.getLogger("mrs.robot").info("TRIAL %s %.4f %s", how, dt, [d.state for d in server.sim])
-    c.close()
-    job_ = server.job
-    while job_ is not None and not job_.done.wait(0.05):
-        pass
-    return dt
+    n_stops = len(server.stops)
+    p = subprocess.Popen([sys.executable, "-m", "core.cli", "robot", "send", script_file, "--to", server.url,
+                          "--token-file", token_file, "--json"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONPATH": ROOT})
+    try:
+        end = time.monotonic() + limit
+        while time.monotonic() < end and not any(d.velocity != 0 for d in server.sim):
+            if p.poll() is not None or len(server.stops) != n_stops:
+                return None
+            time.sleep(0.002)
+        time.sleep(0.2)
+        if len(server.stops) != n_stops or _quick_stopped(server) or p.poll() is not None:
+            return None
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGKILL if how == "closed" else signal.SIGSTOP)
+        while time.monotonic() < end and not _quick_stopped(server):
+            time.sleep(0.0005)
+        dt = time.monotonic() - t0
+        import logging
+
+        logging.getLogger("mrs.robot").info("TRIAL %s %.4f %s", how, dt, [d.state for d in server.sim])
+        return dt
+    finally:
+        p.kill()
+        p.wait()
+        job_ = server.job
+        while job_ is not None and not job_.done.wait(0.05):
+            pass
 
 
 def run(trials: int, out_json: str | None):
+    import tempfile
+
+    from core.drive.drives import export_script
+    from core.robot import protocol as P
+    from core.robot.client import script_job
+
     room = read_project(os.path.join(ROOT, "projects", "room.mrp"))
-    job = path_job(room, seed=1)
-    server = RobotServer(room, simulate=[1, 2, 3], token=TOKEN, time_scale=2.0).start()
+    path = P.path_from_json(path_job(room, seed=1)["path"])
+    tmp = tempfile.mkdtemp(prefix="mrs-bench-robot-")
+    token_file = os.path.join(tmp, "token")
+    with open(token_file, "wb") as f:
+        f.write(TOKEN)
+    os.chmod(token_file, 0o600)
+    script_file = os.path.join(tmp, "room.cos")
+    text = export_script(room, path, time_scale=2.0)
+    with open(script_file, "w") as f:
+        f.write(text)
+    job = script_job(text, "room.cos")
+    server = RobotServer(room, simulate=[1, 2, 3], token=TOKEN).start()
     results = {}
     try:
         for cond in ("idle", "busy"):
             procs = busy(600) if cond == "busy" else []
             try:
                 time.sleep(0.5)
-                res = {"telemetry": summary(telemetry_latency(server, job))}
+                res = {"telemetry": summary(telemetry_latency(server, token_file, job))}
                 for how in ("closed", "silent"):
                     times, spurious = [], 0
                     while len(times) < trials and spurious < trials:
-                        dt = stop_trial(server, job, how)
+                        dt = stop_trial(server, token_file, script_file, how)
                         if dt is None:
                             spurious += 1
                         else:
@@ -166,7 +186,12 @@ def main():
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--json", default=None)
     ap.add_argument("--log", default=None, help="write the control unit's log to this file")
+    ap.add_argument("--watch", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--token-file", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--seconds", type=float, default=6.0, help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.watch:
+        return watch(a.watch, a.token_file, a.seconds)
     if a.log:
         import logging
 

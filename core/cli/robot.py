@@ -134,12 +134,15 @@ def run_serve(args) -> int:
 
     def on_signal(signum, frame):
         why["signal"] = signal.Signals(signum).name
+        if not stop.is_set():   # the quick stop at once, not after the main loop wakes up
+            threading.Thread(target=server.emergency_stop, args=(f"the control unit got {why['signal']}",),
+                             daemon=True).start()
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     print(f"mrs robot: serving {clean(project.name)!r} on {server.url}", flush=True)
     try:
-        while not stop.wait(0.5):
+        while not stop.wait(0.1):
             pass
     finally:
         server.close(f"the control unit got {why.get('signal', 'a shutdown request')}")

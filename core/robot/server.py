@@ -158,7 +158,8 @@ class _Conn:
             if droppable:
                 return       # a slow reader loses telemetry frames, never the link's events
             log.warning("robot link: %s does not read its messages; closing it", self.peer)
-            self.close(1008, "too slow")
+            self.closed.set()
+            threading.Thread(target=self.close, args=(1008, "too slow"), daemon=True).start()
 
     def _send_loop(self):
         while not self.closed.is_set():
