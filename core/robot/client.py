@@ -7,10 +7,10 @@ from __future__ import annotations
 import queue
 import ssl as _ssl
 import threading
-import time
 from typing import Callable
 from urllib.parse import urlparse
 
+from canopen import clock
 from core.robot import protocol as P
 from core.world.text import clean
 
@@ -154,7 +154,7 @@ class RobotClient:
             self._seq += 1
             if not self.send("keepalive", seq=self._seq):
                 break
-            self.last_keepalive = time.monotonic()
+            self.last_keepalive = clock.monotonic()
 
     # ----------------------------------------------------------------------- API
     def send(self, _type: str, **fields) -> bool:
@@ -182,9 +182,9 @@ class RobotClient:
     def wait_for(self, types, timeout: float) -> dict | None:
         """The next message of one of ``types`` from the inbox (others are dropped), or None."""
         types = (types,) if isinstance(types, str) else tuple(types)
-        deadline = time.monotonic() + timeout
+        deadline = clock.monotonic() + timeout
         while True:
-            left = deadline - time.monotonic()
+            left = deadline - clock.monotonic()
             if left <= 0:
                 return None
             try:

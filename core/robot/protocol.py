@@ -249,10 +249,10 @@ class RateLimit:
     for longer than ``burst`` messages."""
 
     def __init__(self, rate: float = RATE_PER_S, burst: int = RATE_BURST, clock=None):
-        import time
+        from canopen import clock as _clock
 
         self.rate, self.burst = float(rate), float(burst)
-        self.clock = clock or time.monotonic
+        self.clock = clock or _clock.monotonic
         self.tokens, self.last = self.burst, self.clock()
 
     def allow(self) -> bool:

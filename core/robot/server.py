@@ -28,7 +28,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 
-from canopen import cia402
+from canopen import cia402, clock
 from canopen.errors import CanOpenError
 from canopen.script_runner import quick_stop_drives
 from core.robot import protocol as P
@@ -140,7 +140,7 @@ class _Conn:
 
     def __init__(self, ws, role: str, peer: str):
         self.ws, self.role, self.peer = ws, role, peer
-        self.last_rx = time.monotonic()
+        self.last_rx = clock.monotonic()
         self.busy = False          # the server is handling one of its messages (not its silence)
         self.out: queue.Queue = queue.Queue(maxsize=256)
         self.closed = threading.Event()
@@ -334,9 +334,9 @@ class RobotServer:
         if self.can is not None and self.can.is_open:
             self.emergency_stop(reason)
             # the watchers see the drives stand before the link closes (bounded: 3 s)
-            deadline = time.monotonic() + 3.0
-            while time.monotonic() < deadline and not self._all_standing():
-                time.sleep(0.01)
+            deadline = clock.monotonic() + 3.0
+            while clock.monotonic() < deadline and not self._all_standing():
+                clock.sleep(0.01)
             self.broadcast(self.telemetry())
         self._closing.set()
         job = self.job
@@ -377,7 +377,7 @@ class RobotServer:
     def emergency_stop(self, reason: str) -> dict:
         """Quick-stop every drive now (module doc); returns the stop record."""
         with self._stop_lock:
-            t0 = time.monotonic()
+            t0 = clock.monotonic()
             job = self.job
             if job is not None and job.state == "running":
                 job.gate.close()
@@ -394,7 +394,7 @@ class RobotServer:
                 self.can.sync()
             except Exception as e:
                 log.warning("SYNC for the quick stop failed: %s", e)
-            sent = time.monotonic()
+            sent = clock.monotonic()
             record = {"reason": reason, "t": round(time.time(), 3), "stopped": [], "failures": [],
                       "sent_after_s": round(sent - t0, 4)}
             self.last_stop = record
@@ -423,7 +423,7 @@ class RobotServer:
                 d.position = value
             else:
                 d.velocity = value
-            d.t = time.monotonic()
+            d.t = clock.monotonic()
             if fn == 0x280:
                 self._odometry()
 
@@ -485,7 +485,7 @@ class RobotServer:
                 log.exception("robot watchdog failed")
 
     def _watch(self) -> None:
-        now = time.monotonic()
+        now = clock.monotonic()
         ctl = self.controller
         if ctl is not None and not ctl.busy and now - ctl.last_rx > self.keepalive_timeout:
             log.warning("robot link: no keep-alive from the controller %s for %.0f ms", ctl.peer,
@@ -530,19 +530,19 @@ class RobotServer:
             return any(d.velocity not in (0, None) for d in self.drives.values())
 
     def _telemetry_loop(self) -> None:
-        next_t = time.monotonic()
+        next_t = clock.monotonic()
         while not self._closing.is_set():
             next_t += self.telemetry_period
-            delay = next_t - time.monotonic()
+            delay = next_t - clock.monotonic()
             if delay < -self.telemetry_period:   # fell behind (a loaded machine): no burst to catch up
-                next_t = time.monotonic()
+                next_t = clock.monotonic()
             if self._closing.wait(max(0.0, delay)):
                 break
             if self.conns:
                 self.broadcast(self.telemetry(), droppable=True)
 
     def telemetry(self) -> str:
-        now = time.monotonic()
+        now = clock.monotonic()
         with self._lock:
             self.telemetry_seq += 1
             drives = [{**d.as_json(), "age": None if not d.t else round(now - d.t, 3),
@@ -642,7 +642,7 @@ class RobotServer:
                 raw = ws.recv(timeout=0.5)
             except TimeoutError:
                 continue
-            conn.last_rx = time.monotonic()
+            conn.last_rx = clock.monotonic()
             if not rate.allow():
                 self._refuse(ws, conn.peer, "rate", f"more than {P.RATE_PER_S:g} messages a second")
                 return
@@ -656,7 +656,7 @@ class RobotServer:
             finally:
                 # preparing a job takes time; the keep-alives that came meanwhile wait in the
                 # socket, so the silence is counted from here
-                conn.last_rx = time.monotonic()
+                conn.last_rx = clock.monotonic()
                 conn.busy = False
             if reply is not None:
                 conn.send(reply)
@@ -748,7 +748,7 @@ class RobotServer:
     def _run_drive(self, job: Job) -> tuple[str, str]:
         from core.drive.loop import STOP_ABORTED, DriveConfig, run_drive
 
-        t0 = time.monotonic()
+        t0 = clock.monotonic()
         last_scan = [0.0]
 
         def observer(kind, data):
@@ -760,10 +760,10 @@ class RobotServer:
             pose, scan = data["pose"], data["scan"]
             with self._lock:
                 self.pose = Pose(pose.x, pose.y, pose.theta)
-            delay = t0 + data["time"] / self.time_scale - time.monotonic()
+            delay = t0 + data["time"] / self.time_scale - clock.monotonic()
             if delay > 0:
                 job.cancel.wait(delay)          # the robot's pace, not the CPU's
-            now = time.monotonic()
+            now = clock.monotonic()
             if now - last_scan[0] >= self.telemetry_period:
                 last_scan[0] = now
                 ranges = [None if not h else round(float(r), 4) for r, h in zip(scan.ranges, scan.hit)]
@@ -885,14 +885,14 @@ class RobotServer:
         """A completed script: wait for the wheels to stand and report (bounded: 5 s)."""
         from core.world.geometry import angle_diff
 
-        done_at = time.monotonic()
+        done_at = clock.monotonic()
         deadline = done_at + 5.0
-        while time.monotonic() < deadline:
+        while clock.monotonic() < deadline:
             with self._lock:
                 fresh = all(d.t > done_at and d.velocity == 0 for d in self.drives.values())
             if fresh:
                 break
-            time.sleep(0.01)
+            clock.sleep(0.01)
         if job.goal is None:
             return "reached", f"{len(run.results)} steps ok in {run.elapsed:.2f} s"
         with self._lock:
