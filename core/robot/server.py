@@ -401,6 +401,12 @@ class RobotServer:
             self.stops.append(record)
             # 2. confirmation by SDO (every drive gets its chance, whatever one of them does)
             stopped, failures = quick_stop_drives(self.can, self.nodes)
+            if failures:
+                # the job's last SDO transfer to a drive may still have been under way (its answer
+                # crossed ours): ask those drives once more
+                clock.sleep(0.05)
+                again, failures = quick_stop_drives(self.can, [n for n, _ in failures])
+                stopped = [n for n in self.nodes if n in stopped or n in again]
             record["stopped"] = stopped
             record["failures"] = [[n, clean(m)] for n, m in failures]
         self.event("stop", f"quick stop: {reason}" + "".join(f"; drive {n} NOT stopped: {m}" for n, m in failures),
