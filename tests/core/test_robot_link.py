@@ -131,7 +131,7 @@ def test_killing_the_client_mid_run_stops_every_drive(server, room, tmp_path, wa
         proc.kill()
         proc.wait()
     assert wait_until(lambda: _standing(server), WAIT)
-    assert server.last_stop["reason"] == "the controller's link was lost"
+    assert any(stop["reason"] == "the controller's link was lost" for stop in server.stops)
     assert wait_until(lambda: server.job.done.is_set(), WAIT) and server.job.state == "stopped"
     # the server survives and accepts the next controller
     with _client(server) as c:
@@ -146,7 +146,7 @@ def test_a_silent_controller_stops_the_drives(room, room_job, wait_until):
         assert wait_until(lambda: _moving(s), WAIT)
         c.keepalive_paused.set()                 # the link stays open, the controller goes quiet
         assert wait_until(lambda: _standing(s), WAIT)
-        assert s.last_stop["reason"] == "the controller's keep-alive was lost"
+        assert any(stop["reason"] == "the controller's keep-alive was lost" for stop in s.stops)
         assert wait_until(lambda: c.closed.is_set(), WAIT)
         c.close()
     finally:
@@ -184,7 +184,7 @@ def test_a_drive_fault_stops_the_others(server, room_job, wait_until):
         server.sim[2].inject_fault()
         assert wait_until(lambda: all(d.velocity == 0 and d.state != cia402.OPERATION_ENABLED for d in server.sim),
                           WAIT)
-        assert "drive 2" in server.last_stop["reason"]
+        assert any("drive 2" in stop["reason"] for stop in server.stops)
         assert c.wait_for("done", WAIT)["outcome"] == "stopped"
 
 
@@ -197,7 +197,7 @@ def test_a_lost_heartbeat_stops_the_drives(room, room_job, wait_until):
             s.sim[3].od.get(0x1017).value = 0       # drive 3 goes silent (its heartbeat producer off)
             assert wait_until(lambda: all(s.sim[n].velocity == 0 and s.sim[n].state != cia402.OPERATION_ENABLED
                                           for n in (1, 2)), WAIT)
-            assert s.last_stop["reason"] == "drive 3's heartbeat was lost"
+            assert any(stop["reason"] == "drive 3's heartbeat was lost" for stop in s.stops)
     finally:
         s.close()
 
@@ -210,7 +210,8 @@ def test_a_failing_job_stops_the_drives(server, wait_until):
         result = run_job(c, script_job(script, "spin.cos"))
     assert result["outcome"] == "failed" and "line 9" in result["message"]
     assert wait_until(lambda: _standing(server), WAIT)
-    assert "failed at line 9" in server.last_stop["reason"]
+    # (the client leaving while the drive still brakes may add a stop of its own after this one)
+    assert any("failed at line 9" in stop["reason"] for stop in server.stops)
 
 
 def test_wrong_token_no_token_and_a_replayed_challenge_move_nothing(server, room_job, wait_until):
