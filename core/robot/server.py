@@ -126,6 +126,8 @@ class Job:
     thread: threading.Thread | None = None
     done: threading.Event = field(default_factory=threading.Event)
     final_pose: Pose | None = None
+    seed: int = 1
+    session: object = None        # the ScriptSession running it
 
     def as_json(self) -> dict:
         return {"id": self.id, "kind": self.kind, "name": self.name, "state": self.state, "line": self.line,
@@ -139,6 +141,7 @@ class _Conn:
     def __init__(self, ws, role: str, peer: str):
         self.ws, self.role, self.peer = ws, role, peer
         self.last_rx = clock.monotonic()
+        self.busy = False          # the server is handling one of its messages (not its silence)
         self.out: queue.Queue = queue.Queue(maxsize=256)
         self.closed = threading.Event()
         self.thread = threading.Thread(target=self._send_loop, name=f"robot-link-send-{peer}", daemon=True)
@@ -155,7 +158,8 @@ class _Conn:
             if droppable:
                 return       # a slow reader loses telemetry frames, never the link's events
             log.warning("robot link: %s does not read its messages; closing it", self.peer)
-            self.close(1008, "too slow")
+            self.closed.set()
+            threading.Thread(target=self.close, args=(1008, "too slow"), daemon=True).start()
 
     def _send_loop(self):
         while not self.closed.is_set():
@@ -378,6 +382,8 @@ class RobotServer:
             if job is not None and job.state == "running":
                 job.gate.close()
                 job.cancel.set()
+                if job.session is not None:
+                    job.session.stop()
             # 1. the quick-stop controlword by RPDO1 to every drive, taken at one SYNC
             for n in self.nodes:
                 try:
@@ -395,6 +401,12 @@ class RobotServer:
             self.stops.append(record)
             # 2. confirmation by SDO (every drive gets its chance, whatever one of them does)
             stopped, failures = quick_stop_drives(self.can, self.nodes)
+            if failures:
+                # the job's last SDO transfer to a drive may still have been under way (its answer
+                # crossed ours): ask those drives once more
+                clock.sleep(0.05)
+                again, failures = quick_stop_drives(self.can, [n for n, _ in failures])
+                stopped = [n for n in self.nodes if n in stopped or n in again]
             record["stopped"] = stopped
             record["failures"] = [[n, clean(m)] for n, m in failures]
         self.event("stop", f"quick stop: {reason}" + "".join(f"; drive {n} NOT stopped: {m}" for n, m in failures),
@@ -431,11 +443,13 @@ class RobotServer:
         counts = [self.drives[n].position for n in self.nodes]
         if any(c is None for c in counts):
             return
+        job = self.job
+        if job is not None and job.kind == "drive" and job.state == "running":
+            return          # the sensing loop reports the pose of its own drives
         if self._anchor_counts is None:
             self._anchor_counts = counts
             return
         self.pose = pose_from_counts(self.robot, self._anchor_pose, self._anchor_counts, counts)
-        job = self.job
         if (job is None or job.state != "running") and all(self.drives[n].velocity == 0 for n in self.nodes):
             self._anchor_pose, self._anchor_counts = self.pose, counts
 
@@ -479,7 +493,7 @@ class RobotServer:
     def _watch(self) -> None:
         now = clock.monotonic()
         ctl = self.controller
-        if ctl is not None and now - ctl.last_rx > self.keepalive_timeout:
+        if ctl is not None and not ctl.busy and now - ctl.last_rx > self.keepalive_timeout:
             log.warning("robot link: no keep-alive from the controller %s for %.0f ms", ctl.peer,
                         (now - ctl.last_rx) * 1000)
             with self._lock:
@@ -488,6 +502,9 @@ class RobotServer:
             if self._moving():
                 self.emergency_stop("the controller's keep-alive was lost")
             threading.Thread(target=ctl.close, args=(1011, "keep-alive lost"), daemon=True).start()
+        job = self.job
+        if self.controller is None and job is not None and job.state == "running" and not job.gate.closed:
+            self.emergency_stop("the job's controller is gone")
         for n in self.nodes:
             age = self.can.heartbeat_age(n)
             key = f"heartbeat-{n}"
@@ -635,12 +652,18 @@ class RobotServer:
             if not rate.allow():
                 self._refuse(ws, conn.peer, "rate", f"more than {P.RATE_PER_S:g} messages a second")
                 return
+            conn.busy = True
             try:
                 msg = P.parse_client_message(raw)
                 reply = self._dispatch(conn, msg)
             except P.ProtocolError as e:
                 self._refuse(ws, conn.peer, e.code, e.message, close=False)
                 continue
+            finally:
+                # preparing a job takes time; the keep-alives that came meanwhile wait in the
+                # socket, so the silence is counted from here
+                conn.last_rx = clock.monotonic()
+                conn.busy = False
             if reply is not None:
                 conn.send(reply)
 
@@ -674,7 +697,7 @@ class RobotServer:
             if conn is not self.controller:
                 raise P.ProtocolError("not-controller", "only the controlling client may start a job")
             job = self._make_job(msg)
-            self._start_job(job)
+            self._start_job(job, conn)
             return P.message("accepted", id=job.id, kind=job.kind, commands=len(job.commands),
                              start=P.pose_json(job.start), goal=None if job.goal is None else P.pose_json(job.goal))
         raise P.ProtocolError("invalid", f"unexpected message {kind!r}")  # pragma: no cover - the schema lists them
@@ -690,6 +713,8 @@ class RobotServer:
             raise P.ProtocolError("wrong-robot", "the job was made for another robot (its drives or kinematics "
                                                  "differ from the robot this control unit drives)")
         name = clean(msg.get("name") or msg["id"], 200)
+        if msg["kind"] == "drive":
+            return self._make_drive_job(msg, name)
         if msg["kind"] == "path":
             path = P.path_from_json(msg["path"])
             self._check_path(path)
@@ -709,6 +734,60 @@ class RobotServer:
         return Job(id=clean(msg["id"], 64), kind=msg["kind"], name=name, script=script, start=start, goal=goal,
                    commands=commands)
 
+    def _make_drive_job(self, msg: dict, name: str) -> Job:
+        """The sense-plan drive loop of ``mrs drive`` (``core.drive.loop``): it drives its own
+        simulated drives in simulated time, so only a control unit that simulates its drives
+        runs it; paced to the wall clock (``time_scale`` times faster), its scans streamed."""
+        from core.drive.loop import DriveConfig, DriveSetupError, check_setup
+
+        if self.simulate is None:
+            raise P.ProtocolError("invalid", "the sensing loop (a drive job) runs on simulated drives only: "
+                                             "start the control unit with --simulate-drives")
+        try:
+            check_setup(self.project, DriveConfig())
+        except DriveSetupError as e:
+            raise P.ProtocolError("invalid", f"the project cannot be driven with sensing: {clean(e, 300)}") from None
+        r = self.robot
+        return Job(id=clean(msg["id"], 64), kind="drive", name=name, script="", start=r.start, goal=r.goal,
+                   seed=int(msg.get("seed", 1)))
+
+    def _run_drive(self, job: Job) -> tuple[str, str]:
+        from core.drive.loop import STOP_ABORTED, DriveConfig, run_drive
+
+        t0 = clock.monotonic()
+        last_scan = [0.0]
+
+        def observer(kind, data):
+            if kind != "scan":
+                ev = data.get("event")
+                if ev is not None:
+                    self.event("drive", f"{ev.time:.2f} s {ev.kind}: {ev.message}", drive_kind=ev.kind)
+                return
+            pose, scan = data["pose"], data["scan"]
+            with self._lock:
+                self.pose = Pose(pose.x, pose.y, pose.theta)
+            delay = t0 + data["time"] / self.time_scale - clock.monotonic()
+            if delay > 0:
+                job.cancel.wait(delay)          # the robot's pace, not the CPU's
+            now = clock.monotonic()
+            if now - last_scan[0] >= self.telemetry_period:
+                last_scan[0] = now
+                ranges = [None if not h else round(float(r), 4) for r, h in zip(scan.ranges, scan.hit)]
+                self.broadcast(P.message("scan", t=round(data["time"], 3), pose=P.pose_json(scan.pose),
+                                         origin=[round(float(v), 5) for v in scan.origin],
+                                         angles=[round(float(a), 5) for a in scan.angles], ranges=ranges,
+                                         range_max=scan.range_max, seen=len(data.get("seen") or [])),
+                               droppable=True)
+
+        result = run_drive(self.project, seed=job.seed, config=DriveConfig(), cancel=job.cancel, observer=observer)
+        self._reanchor(result.final_pose, None)
+        if result.reached:
+            return "reached", f"{result.message}; {result.replans} re-plans, {result.scans} scans"
+        if result.stop_reason == STOP_ABORTED or job.gate.closed:
+            return "stopped", self.last_stop["reason"] if self.last_stop else result.message
+        self.emergency_stop(f"job {job.id!r}: the sensing loop ended: {result.message}")
+        return "failed", result.message
+
     def _check_path(self, path: Path) -> None:
         """The path must be valid in the project's world (the one validity rule)."""
         from core.motion.validator import MotionValidator
@@ -723,25 +802,35 @@ class RobotServer:
                                              f"{p.index}: {clean(p.message, 300)}")
 
     # -------------------------------------------------------------------------- the job
-    def _start_job(self, job: Job) -> None:
+    def _start_job(self, job: Job, conn: _Conn) -> None:
         with self._lock:
+            # the link may have been lost while the job was prepared: then it never starts
+            if self.controller is not conn or conn.closed.is_set():
+                raise P.ProtocolError("not-controller", "the link was lost before the job could start")
+            if self.job is not None and self.job.state == "running":
+                raise P.ProtocolError("busy", f"job {self.job.id!r} is still running; E-stop it first")
             self.job = job
         self._reanchor(job.start, None)
         job.thread = threading.Thread(target=self._run_job, args=(job,), name=f"robot-job-{job.id}", daemon=True)
         job.thread.start()
 
     def _run_job(self, job: Job) -> None:
-        from canopen.script import ScriptError
-        from canopen.script_runner import CommandParser
+        from core.session.script_session import ScriptSession
 
         self.event("job", f"job {job.id!r} ({job.kind}, {len(job.commands)} commands) started", id=job.id)
-        runner_server = _gated_server(job.gate)
-        parser = CommandParser(runner_server, redirect_open=(self.interface, self.channel), stop_drives=False)
-        parser.set_compiled(job.script, job.commands)
-
+        if job.kind == "drive":
+            try:
+                outcome, message = self._run_drive(job)
+            except Exception as e:  # the loop's own failures: never the server
+                outcome, message = "failed", f"{type(e).__name__}: {e}"
+                self.emergency_stop(f"job {job.id!r} failed: {message}")
+            self._job_done(job, outcome, message)
+            return
         reads: dict[int, int] = {}
 
-        def progress(ev):
+        def on_event(kind, ev):
+            if kind != "step":
+                return
             job.line = ev.line
             cmd = ev.command
             if cmd is None:
@@ -755,29 +844,39 @@ class RobotServer:
             elif ev.kind == "start" and cmd.name == "Sync" and all(n in reads for n in self.nodes):
                 self._anchor_at([reads[n] for n in self.nodes])     # the wheels stand before a motion starts
                 reads.clear()
-            elif ev.kind == "error":
-                job.message = f"line {ev.line}: {ev.message}"
 
+        # the runner of mrs script run (core.session.ScriptSession), on a server whose frames
+        # the gate can cut off; the control unit does the stopping (stop_drives=False)
+        session = ScriptSession(self.robot, None, on_event=on_event)
+        session.server = _gated_server(job.gate)
+        job.session = session
+        parser = session.parser(redirect_open=(self.interface, self.channel), stop_drives=False)
+        parser.set_compiled(job.script, job.commands)
         outcome, message = "failed", ""
         try:
-            run = parser.execute(progress=progress, cancel=job.cancel)
-            if run.cancelled or job.gate.closed:
+            session.start(parser, live=False)
+            if job.cancel.is_set():          # stopped while it was being prepared (the gate is shut too)
+                session.stop()
+            session.wait()
+            run = session.outcome
+            if run is None:                  # pragma: no cover - the session always reports
+                outcome, message = "failed", "the run ended without an outcome"
+                self.emergency_stop(f"job {job.id!r} failed: {message}")
+            elif run.status == "cancelled" or job.gate.closed:
                 outcome, message = "stopped", self.last_stop["reason"] if self.last_stop else "cancelled"
+            elif run.status == "failed":
+                where = f"line {run.line}: " if run.line else ""
+                outcome, message = "failed", f"{where}{run.message}"
+                self.emergency_stop(f"job {job.id!r} failed at {where}{run.message}")
             else:
                 if all(n in reads for n in self.nodes):
                     self._anchor_at([reads[n] for n in self.nodes])
-                outcome, message = self._finish(job, run)
-        except ScriptError as e:
-            if job.gate.closed:
-                outcome, message = "stopped", self.last_stop["reason"] if self.last_stop else "stopped"
-            else:
-                outcome, message = "failed", f"line {e.line}: {e.message}"
-                self.emergency_stop(f"job {job.id!r} failed at line {e.line}: {e.message}")
-        except Exception as e:  # pragma: no cover - execute turns step failures into ScriptError
-            outcome, message = "failed", f"{type(e).__name__}: {e}"
-            self.emergency_stop(f"job {job.id!r} failed: {message}")
+                outcome, message = self._finish(job, run.run)
         finally:
-            runner_server.close()
+            session.close()
+        self._job_done(job, outcome, message)
+
+    def _job_done(self, job: Job, outcome: str, message: str) -> None:
         job.state, job.message = outcome, clean(message, 500)
         job.final_pose = self.pose
         self.event("done", f"job {job.id!r}: {outcome}" + (f": {job.message}" if job.message else ""),
