@@ -93,7 +93,7 @@ class BuildRRTWindow(QMainWindow):
 
         self._timer = QTimer(self)
         self._timer.setInterval(int(1000 / REFRESH_HZ))
-        self._timer.timeout.connect(self._poll)
+        self._timer.timeout.connect(self.tick)
 
         self._bridge = bridge_for(engine)
         self._bridge.changed.connect(self._on_engine_event)
@@ -110,6 +110,9 @@ class BuildRRTWindow(QMainWindow):
     rrpc_result = property(lambda self: self.controller.rrpc_result)
     last_abort_latency = property(lambda self: self.controller.last_abort_latency,
                                   doc="seconds from the Abort click to the end of the job")
+    owns_sim_control = property(lambda self: self._own_sim_control,
+                                doc="False when it plays on the main window's simulation control")
+    simulation = property(lambda self: self._sim, doc="the Simulation that Simulate made (None: none)")
 
     # ================================================================== UI
     def _build_ui(self) -> None:
@@ -134,7 +137,7 @@ class BuildRRTWindow(QMainWindow):
             for p in self.plots:
                 p.set_raw_path(self._stored_path)
             self._fill_table()
-        self._validate_endpoints()
+        self.validate_endpoints()
 
     _stored_path: Path | None = None
 
@@ -157,7 +160,7 @@ class BuildRRTWindow(QMainWindow):
             return
         editor = self.start_editor if which == "start" else self.goal_editor
         editor.set_pose(pose)
-        self._validate_endpoints()
+        self.validate_endpoints()
 
     def _on_engine_event(self, event: str) -> None:
         if event == "project":
@@ -165,7 +168,7 @@ class BuildRRTWindow(QMainWindow):
             self._load_from_engine()
         elif event == "world":
             self._show_world()
-            self._validate_endpoints()
+            self.validate_endpoints()
 
     def _check_pose(self, checker: ConfigurationChecker | None, pose: Pose) -> str | None:
         if checker is None:
@@ -194,7 +197,7 @@ class BuildRRTWindow(QMainWindow):
             self._checker_key = key
         return self._checker_cache
 
-    def _validate_endpoints(self) -> bool:
+    def validate_endpoints(self) -> bool:
         checker = self._checker()
         s = self._check_pose(checker, self.start_editor.pose())
         g = self._check_pose(checker, self.goal_editor.pose())
@@ -264,7 +267,7 @@ class BuildRRTWindow(QMainWindow):
         """Start planning off the GUI thread; False (with a message) when it cannot start."""
         if self.busy:
             return False
-        if not self._validate_endpoints():
+        if not self.validate_endpoints():
             self._status("Fix the start / goal configuration first.", error=True)
             return False
         problem = self.problem()
@@ -290,7 +293,7 @@ class BuildRRTWindow(QMainWindow):
         self._timer.start()
         self._update_buttons()
 
-    def _poll(self) -> None:
+    def tick(self) -> None:
         """GUI timer: move new edges into the picture and notice the end of the job."""
         ctl = self.controller
         buffer = ctl.buffer

@@ -35,8 +35,8 @@ def build_ui(w) -> None:
     lv.setContentsMargins(0, 0, 0, 0)
     w.start_editor = PoseEditor("Start configuration")
     w.goal_editor = PoseEditor("Goal configuration")
-    w.start_editor.changed.connect(w._validate_endpoints)
-    w.goal_editor.changed.connect(w._validate_endpoints)
+    w.start_editor.changed.connect(w.validate_endpoints)
+    w.goal_editor.changed.connect(w.validate_endpoints)
     lv.addWidget(w.start_editor)
     lv.addWidget(w.goal_editor)
 

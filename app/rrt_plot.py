@@ -242,6 +242,10 @@ class WorldPlot(pg.PlotWidget):
             self._world_items.append(item)
         self.fit(world)
 
+    def world_items(self) -> list:
+        """The plot items of the world: the wall first, then one per block."""
+        return list(self._world_items)
+
     def fit(self, world: World) -> None:
         try:
             x0, y0, x1, y1 = world.bounds()

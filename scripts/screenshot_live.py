@@ -86,7 +86,7 @@ def shot_display_panel(app, w, engine, path):
     rrt = w.open_tool("build_rrt")
     rrt.start_editor.set_pose(engine.robot.start)  # the pose-tool shot left it on a block
     rrt.goal_editor.set_pose(engine.robot.goal)
-    rrt._validate_endpoints()
+    rrt.validate_endpoints()
     rrt.seed_spin.setValue(7)
     done = []
     rrt.planFinished.connect(done.append)

@@ -165,6 +165,10 @@ class CommandEditor(QMainWindow):
         if self.editor.error_lines() and not self.runner.is_running():
             self._compile_later()
 
+    def recompile_pending(self) -> bool:
+        """Is a re-compile of the edited text waiting (the old marks may no longer fit)?"""
+        return hasattr(self, "_recompile_timer") and self._recompile_timer.isActive()
+
     def _cancel_recompile(self) -> None:
         if hasattr(self, "_recompile_timer"):
             self._recompile_timer.stop()

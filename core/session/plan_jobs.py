@@ -219,6 +219,15 @@ class PlannerProcess:
     def alive(self) -> bool:
         return not self._closed and self._proc.is_alive()
 
+    @property
+    def child(self):
+        """The child process (a ``multiprocessing`` Process), for tests that kill or join it."""
+        return self._proc
+
+    def aborted_up_to(self) -> int:
+        """The highest job id whose stop flag has been raised."""
+        return self._aborted_up_to.value
+
     def submit(self, kind: str, payload: Any, buffer: EdgeBuffer | None = None) -> "ProcessJob":
         with self._lock:
             job_id = self._next_id

@@ -76,7 +76,7 @@ def _stop_requested(window: BuildRRTWindow, job) -> bool:
     """Has the running plan's stop flag been raised (the planner checks it every iteration)?"""
     if hasattr(job, "abort_event"):  # a thread job
         return job.abort_event.is_set()
-    return job.aborted and window.controller.process._aborted_up_to.value >= job.id
+    return job.aborted and window.controller.process.aborted_up_to() >= job.id
 
 
 def _enclose_goal(engine: MobileRobotEngine) -> None:
@@ -148,7 +148,7 @@ def test_abort_on_an_unsolvable_world_stops_the_planner(qtbot, window, engine, b
     bench/bench_build_rrt.py, never asserted here."""
     window.controller.backend = backend
     _enclose_goal(engine)
-    qtbot.waitUntil(lambda: len(window.tree_plot._world_items) == 1 + len(engine.world.blocks), timeout=WAIT_MS)
+    qtbot.waitUntil(lambda: len(window.tree_plot.world_items()) == 1 + len(engine.world.blocks), timeout=WAIT_MS)
     assert window.goal_editor.valid  # the goal itself is free, just unreachable
     _configure(window, seed=5, iterations=10_000_000)
     qtbot.mouseClick(window.generate_button, Qt.MouseButton.LeftButton)
@@ -189,7 +189,7 @@ def test_closing_the_window_aborts_and_joins_the_worker(qtbot, engine):
     _configure(w, seed=5, iterations=10_000_000)
     assert w.generate()
     job = w.controller.job
-    child = w.controller.process._proc
+    child = w.controller.process.child
     assert child.is_alive()
     qtbot.waitUntil(lambda: w.tree_plot.edge_count() > 0, timeout=WAIT_MS)
     assert not _stop_requested(w, job)
@@ -238,7 +238,7 @@ def test_a_dead_planner_process_is_reported_and_restarted(qtbot, window, engine)
     qtbot.waitUntil(lambda: window.tree_plot.edge_count() > 0, timeout=WAIT_MS)
     old = window.controller.process
     with qtbot.waitSignal(window.planFinished, timeout=WAIT_MS) as blocker:
-        old._proc.kill()
+        old.child.kill()
     assert blocker.args[0] is None
     assert "ended unexpectedly" in window.status_label.text()
     # the next Generate starts a new process and works
@@ -403,7 +403,7 @@ def test_the_footprint_checker_agrees_with_the_window(window, engine):
     checker = ConfigurationChecker(engine.world, engine.robot)
     for pose in (Pose(1, 1, 0), Pose(5.3, 5, 0), Pose(-1, 1, 0), Pose(9, 7, math.pi / 2)):
         window.goal_editor.set_pose(pose)
-        window._validate_endpoints()
+        window.validate_endpoints()
         assert window.goal_editor.valid == checker.is_free(pose)
 
 
@@ -475,7 +475,7 @@ def test_a_new_project_during_planning_discards_the_old_plan(qtbot, window, engi
     qtbot.waitUntil(lambda: not window.busy, timeout=WAIT_MS)
     assert old_job.join(30.0) and old_job.result.stop_reason == "aborted"
     # the old job's result is there now: a GUI tick and the pending events must not draw it
-    window._poll()
+    window.tick()
     QCoreApplication.processEvents()
     assert window.plan_result is None and window.tree_plot.edge_count() == 0 and finished == []
     # and the planner process serves the next job normally (a late abort does not leak into it)
@@ -522,13 +522,13 @@ def test_opened_from_the_main_window_it_shares_the_simulation_control(qtbot, eng
     qtbot.addWidget(main)
     w = main.open_tool("build_rrt")
     assert isinstance(w, BuildRRTWindow)
-    assert w.sim_control is main.sim_control and not w._own_sim_control
+    assert w.sim_control is main.sim_control and not w.owns_sim_control
     _configure(w, seed=3)
     path = _plan(qtbot, w).path
     assert w.save_path()
     assert engine.path is not None and len(engine.path) == len(path)
     qtbot.mouseClick(w.simulate_button, Qt.MouseButton.LeftButton)
-    assert main.sim_control.simulation() is w._sim
+    assert main.sim_control.simulation() is w.simulation
     w.close()
     assert w.controller.process is None
 

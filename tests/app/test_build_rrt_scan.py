@@ -22,7 +22,7 @@ def window(open_build_rrt):
 
 
 def test_unknown_blocks_are_drawn_dashed_and_see_through(window):
-    items = [i for i in window.tree_plot._world_items if hasattr(i, "block_known")]
+    items = [i for i in window.tree_plot.world_items() if hasattr(i, "block_known")]
     known = {b.name: b.known for b in window.engine.world.blocks}
     assert sorted(i.block_known for i in items) == sorted(known.values()) and not all(known.values())
     for i in items:

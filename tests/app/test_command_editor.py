@@ -166,7 +166,7 @@ def test_failing_step_stops_and_is_marked(qtbot, window):
     window.compile()
     window.set_text(GOOD.replace("expect 0x0237", "expect 0x0200"))
     # loading a text does not schedule a re-compile that would wipe the run's marks
-    assert not getattr(window, "_recompile_timer", None) or not window._recompile_timer.isActive()
+    assert not window.recompile_pending()
     with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
         window.run("simulated")
     outcome = blocker.args[0]

@@ -74,13 +74,19 @@ def test_run_to_the_end_pause_stop(qtbot, control):
     assert control.is_running()
     qtbot.waitUntil(lambda: not control.is_running(), timeout=30_000)
     assert control.current_frame() == len(sim) - 1  # stopped on the last frame
-    # run again starts from the first frame; pause keeps the frame, stop goes back to 0
+    # run again starts from the first frame; pause keeps the frame, stop goes back to 0.  The
+    # ticks are the control's own (advance), driven here with no event loop in between, so no
+    # timer tick of the real clock can move it on: the frame is the same on every machine
     control.set_speed(20)
-    click(qtbot, control.run_button)
-    qtbot.waitUntil(lambda: control.current_frame() >= 3, timeout=30_000)
-    click(qtbot, control.pause_button)
+    assert len(sim) > 5
+    control.run_button.click()          # emits clicked at once; no events are processed
+    assert control.is_running() and control.current_frame() == 0
+    for _ in range(3):
+        control.advance()
+    assert control.current_frame() == 3
+    control.pause_button.click()
     here = control.current_frame()
-    assert not control.is_running() and 3 <= here < len(sim) - 1
+    assert not control.is_running() and here == 3
     QCoreApplication.processEvents()  # nothing pending moves a paused control on
     assert control.current_frame() == here and not control.is_running()
     click(qtbot, control.stop_button)
