@@ -25,6 +25,29 @@ METRICS = {"Planning time [s]": "plan_time_s", "Path length after RRPC [m]": "rr
 COLUMNS = ("Planner", "Found", "Time [s]", "Length [m]", "Configurations", "RRPC −%")
 
 
+class TitledAxis(pg.AxisItem):
+    """A vertical axis whose title keeps clear of its tick labels.
+
+    pyqtgraph (0.14) reserves 0.8 of the title's height beside the tick labels but draws the
+    title ``NUDGE`` px outside the axis, over its full height: with a title font of more than
+    about 25 px, or tick labels that just grew, the two touch or overlap.  This axis reserves the
+    title's whole height plus ``GAP`` px."""
+
+    NUDGE = 5   # AxisItem.resizeEvent places a left title this far left of the axis
+    GAP = 6
+
+    def _updateWidth(self):  # noqa: N802 - pyqtgraph's name
+        super()._updateWidth()
+        if self.orientation not in ("left", "right") or self.fixedWidth is not None:
+            return
+        if not (self.isVisible() and self.label.isVisible() and self.style["showValues"]):
+            return
+        h = self.label.boundingRect().height()
+        w = self.maximumWidth() + max(0.0, h - self.NUDGE - 0.8 * h) + self.GAP
+        self.setMaximumWidth(w)
+        self.setMinimumWidth(w)
+
+
 class BenchmarkWindow(QMainWindow):
     """``run()``, ``cancel()``, ``rows`` (one dict per run), ``summary``; ``finished(rows)``."""
 
@@ -109,7 +132,7 @@ class BenchmarkWindow(QMainWindow):
         self.metric_combo.addItems(list(METRICS))
         self.metric_combo.currentIndexChanged.connect(lambda *_: self._draw_boxes())
         pv.addWidget(self.metric_combo)
-        self.plot = pg.PlotWidget(background="w")
+        self.plot = pg.PlotWidget(background="w", axisItems={"left": TitledAxis("left")})
         self.plot.showGrid(x=False, y=True, alpha=0.2)
         pv.addWidget(self.plot, 1)
         right.addWidget(plot_box)

@@ -58,3 +58,39 @@ def test_cancel_stops_early(qtbot, tmp_path):
         dlg.cancel()
     assert len(dlg.rows) < 400 and "cancelled" in dlg.status.text()
     assert dlg.run_button.isEnabled()
+
+
+def _title_and_ticks(axis):
+    """(the title's right edge, the tick labels' left edge) in the left axis's coordinates."""
+    title = axis.label.mapRectToParent(axis.label.boundingRect())
+    ticks_left = axis.width() - max(0, axis.style["tickLength"]) - axis.style["tickTextOffset"][0] - axis.textWidth
+    return title.right(), ticks_left
+
+
+def test_the_plot_title_never_overlaps_the_tick_labels(qtbot, tmp_path):
+    """Issue 21: the box plot's y-axis title stood on its tick labels.  For every metric and
+    values of many magnitudes (generated, seeded), once drawn, the title ends at least 4 px left
+    of the widest tick label (it touched them before: 0.6 px apart with a 22 px title)."""
+    import random
+
+    from app.benchmark_dialog import METRICS
+
+    engine = sample_engine(tmp_path)
+    w = main_window(qtbot, engine, settings_file(tmp_path))
+    dlg = w.open_tool("benchmark")
+    qtbot.addWidget(dlg)
+    dlg.resize(1366, 700)
+    rng = random.Random(21)
+    axis = dlg.plot.getAxis("left")
+    for scale in (1e-4, 0.05, 1.0, 80.0, 12_345.0, 3e6):
+        dlg.rows = [{"planner": p, **{f: scale * rng.uniform(0.5, 1.5) for f in METRICS.values()}}
+                    for p in ("rrt", "rrt-connect") for _ in range(6)]
+        for i in range(dlg.metric_combo.count()):
+            dlg.metric_combo.setCurrentIndex(i)
+            dlg.metric_combo.currentIndexChanged.emit(i)   # new rows: drawn again even for the same metric
+            dlg.grab()                  # draws the ticks: the axis widens to its widest label
+            qtbot.waitUntil(lambda: axis.width() >= axis.minimumWidth(), timeout=T)
+            dlg.grab()
+            right, left = _title_and_ticks(axis)
+            assert axis.labelText == dlg.metric_combo.currentText()
+            assert right + 4 <= left, f"{axis.labelText} at {scale:g}: title to {right:.1f} px, ticks from {left:.1f} px"
