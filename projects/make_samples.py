@@ -1,5 +1,9 @@
 """Build the sample projects in this folder from the benchmark worlds (``bench/worlds``) plus what the studio adds
-(resources, drives, limits, a drive script).  Run: ``python projects/make_samples.py``."""
+(resources, drives, limits, a drive script) and a planned path.  Run: ``python projects/make_samples.py``.
+
+The path is planned reproducibly: the default planner and RRPC as ``mrs plan`` runs them, with a fixed seed
+and an iteration limit instead of a time limit (``timeout`` out of reach), so every machine writes the same
+samples; the path is checked by the validator before it is stored."""
 from __future__ import annotations
 
 import math
@@ -14,6 +18,8 @@ from core.world.model import Block, Drive, Kinematics, Limits, Mapping, Material
 from core.world.project import read_project, save_project  # noqa: E402
 
 WORLDS = HERE.parent / "bench" / "worlds"  # the thesis's benchmark worlds, stored in the repo
+SEED = 7                 # the samples' planning seed
+MAX_ITERATIONS = 50_000  # the planner stops here at the latest (no time limit: the same path everywhere)
 
 SCRIPT = """# bring drive 1 to Operation enabled and move in profile velocity mode
 Open virtual:robot
@@ -51,7 +57,27 @@ def diff_drives() -> list[Drive]:
             Drive(node=2, angle=math.radians(-90), distance=0.25, radius=0.06, name="right")]
 
 
-def main() -> None:
+def planned_path(p):
+    """The sample's path: DEFAULT_PLANNER then RRPC (with SHORTEN), seed SEED, iteration-bounded."""
+    from core.motion.validator import MotionValidator
+    from core.planning import DEFAULT_PLANNER, PlanningProblem, optimise, plan
+
+    problem = PlanningProblem.from_project(p, seed=SEED, max_iterations=MAX_ITERATIONS, timeout=1e9)
+    result = plan(problem, DEFAULT_PLANNER)
+    if not result.found:
+        raise SystemExit(f"{p.name}: {DEFAULT_PLANNER} found no path in {MAX_ITERATIONS} iterations "
+                         f"({result.stop_reason}); a sample must ship with one")
+    path = optimise(problem, result.path, seed=SEED).path
+    path.planner, path.seed = result.planner, SEED
+    r = p.robot
+    check = MotionValidator(p.world.known_world(), r).check_path(path, start=r.start, goal=r.goal)
+    if not check.ok:
+        raise SystemExit(f"{p.name}: the planned path is not valid: {check.problems[0].message}")
+    return path
+
+
+def main(out: Path = HERE) -> None:
+    """Write the samples into ``out`` (default: this folder)."""
     for name, desc in (("room", "Room with three walls for the omnidirectional robot"),
                        ("maze", "Maze of four long blocks"),
                        ("narrow", "Narrow passage between two blocks")):
@@ -68,7 +94,8 @@ def main() -> None:
             # own start and goal face the gap on one line, so its straight motion is free
             p.robot.start = Pose(1.5, 1.5, 0.0)
             p.robot.goal = Pose(8.5, 8.5, 0.0)
-        save_project(p, HERE / f"{name}.mrp")
+        p.path = planned_path(p)
+        save_project(p, out / f"{name}.mrp")
 
     # a differential robot in a room with a non-convex (L-shaped) block
     p = read_project(WORLDS / "room.mrp")
@@ -81,8 +108,9 @@ def main() -> None:
     p.robot.limits = Limits()
     p.robot.goal = Pose(9, 4, math.radians(90))
     p.resources = resources()
-    save_project(p, HERE / "differential.mrp")
-    print("written:", ", ".join(sorted(x.name for x in HERE.glob("*.mrp"))))
+    p.path = planned_path(p)
+    save_project(p, out / "differential.mrp")
+    print("written:", ", ".join(sorted(x.name for x in out.glob("*.mrp"))))
 
 
 if __name__ == "__main__":
