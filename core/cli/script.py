@@ -29,6 +29,10 @@ def register(sub) -> None:
     r.add_argument("file", metavar="FILE.cos")
     r.add_argument("--simulate-drives", metavar="1,2,3", default=None,
                    help="run on a virtual bus on which simulated CiA 402 drives with these node ids answer")
+    r.add_argument("--drive-speed", type=float, default=None, metavar="F",
+                   help="with --simulate-drives: the drives reach only F (0 < F <= 10) of the demanded velocity")
+    r.add_argument("--bus", metavar="INTERFACE:CHANNEL", default=None,
+                   help="run every Open on this bus instead (e.g. slcan:/dev/ttyACM0, remote:ws://host:54701/)")
     r.add_argument("--log", metavar="TRACE.asc", default=None,
                    help="record every frame (python-can writer by extension: .asc, .log, .blf, .csv, .trc)")
     r.add_argument("--quiet", "-q", action="store_true", help="print only failures")
@@ -124,6 +128,20 @@ def run_run(args) -> int:
         except ValueError as e:
             print(f"mrs: {clean(e)}", file=sys.stderr)
             return 2
+    bus = None
+    if args.bus is not None:
+        from canopen.script_table import parse_bus
+        try:
+            bus = parse_bus(args.bus)
+        except ValueError as e:
+            print(f"mrs: --bus: {clean(e)}", file=sys.stderr)
+            return 2
+        if nodes is not None:
+            print("mrs: --bus and --simulate-drives both name the bus: give one", file=sys.stderr)
+            return 2
+    if args.drive_speed is not None and (nodes is None or not 0 < args.drive_speed <= 10):
+        print("mrs: --drive-speed needs --simulate-drives and a factor more than 0 and at most 10", file=sys.stderr)
+        return 2
     compiled, errors = _compile(args.file)
     if compiled is None or errors:
         return 2
@@ -142,7 +160,8 @@ def run_run(args) -> int:
                 print(f"mrs: {clean(e)}", file=sys.stderr)
                 return 2
             session.open_server().add_listener(recorder)
-        parser = session.parser(simulated_nodes=nodes, stop_drives=not args.leave_drives_running)
+        parser = session.parser(simulated_nodes=nodes, redirect_open=bus, stop_drives=not args.leave_drives_running,
+                                drive_speed=args.drive_speed or 1.0)
         parser.set_compiled(compiled.source, compiled.commands)
 
         def interrupted():

@@ -99,6 +99,7 @@ class ScriptSession:
         self.simulated_robot = None     # canopen.devices.SimulatedRobot while simulated drives are used
         self.sim_channel: str | None = None
         self.sim_nodes: tuple[int, ...] = ()
+        self.sim_speed: float = 1.0
         self._thread: threading.Thread | None = None
         self._cancel = threading.Event()
         self._done = threading.Event()
@@ -125,18 +126,21 @@ class ScriptSession:
             self.server = CanOpenServer()
         return self.server
 
-    def simulate(self, nodes) -> str:
+    def simulate(self, nodes, speed: float = 1.0) -> str:
         """Simulated CiA 402 drives with these node ids on a virtual channel of their own (the
-        same robot again if the nodes did not change); returns the channel."""
+        same robot again if the nodes and ``speed`` did not change); returns the channel.
+        ``speed``: the fraction of the demanded profile velocity the drives reach (a real drive
+        limited by its own 607Fh, current limit or following error)."""
         nodes = tuple(int(n) for n in nodes)
-        if self.simulated_robot is not None and self.sim_nodes != nodes:
+        if self.simulated_robot is not None and (self.sim_nodes != nodes or self.sim_speed != speed):
             self.stop_simulation()
         if self.simulated_robot is None:
             from canopen.devices import SimulatedRobot
 
             self.sim_channel = f"{self.channel_prefix}-{os.getpid()}-{next(_channels)}"
-            self.simulated_robot = SimulatedRobot(nodes, interface="virtual", channel=self.sim_channel).start()
-            self.sim_nodes = nodes
+            self.simulated_robot = SimulatedRobot(nodes, interface="virtual", channel=self.sim_channel,
+                                                  speed=speed).start()
+            self.sim_nodes, self.sim_speed = nodes, speed
         return self.sim_channel
 
     def stop_simulation(self) -> None:
@@ -152,7 +156,7 @@ class ScriptSession:
         return server.interface == "virtual" and self.sim_channel in str(server.channel)
 
     def parser(self, *, simulated_nodes=None, redirect_open: tuple[str, object] | None = None,
-               bitrate: int | None = None, stop_drives: bool = True):
+               bitrate: int | None = None, stop_drives: bool = True, drive_speed: float = 1.0):
         """A CommandParser on the session's server: with ``simulated_nodes`` every Open goes to
         the simulated drives (which are started), with ``redirect_open`` to that bus, else to
         the bus the script names (the simulated drives are then stopped)."""
@@ -160,7 +164,7 @@ class ScriptSession:
 
         server = self.open_server()
         if simulated_nodes is not None:
-            channel = self.simulate(simulated_nodes)
+            channel = self.simulate(simulated_nodes, drive_speed)
             return CommandParser(server, redirect_open=("virtual", channel), stop_drives=stop_drives)
         self.stop_simulation()
         return CommandParser(server, redirect_open=redirect_open, bitrate=bitrate, stop_drives=stop_drives)
@@ -198,17 +202,25 @@ class ScriptSession:
         """Run ``parser``'s script in a worker thread and wait for it in this one: Ctrl+C here
         (KeyboardInterrupt) cancels the run, which then quick-stops the drives (``on_interrupt``
         is called first, e.g. to say so).  Returns the outcome (also sent as ``finished``)."""
-        self.start(parser, live=False)
-        done = self._done
-        # an Event, not Thread.join: a join interrupted by KeyboardInterrupt may return early
-        # the next time
+        # Ctrl+C must stop a robot whatever the parent did: a process started in the background of
+        # a non-interactive shell inherits SIGINT *ignored*, and Python then installs no
+        # KeyboardInterrupt handler (the run went on after Ctrl+C); SIGTERM (kill, a service
+        # manager) stops it the same way
+        restore = _interrupt_on_signals()
         try:
-            done.wait()
-        except KeyboardInterrupt:
-            if on_interrupt is not None:
-                on_interrupt()
-            self.stop()
-            done.wait()
+            self.start(parser, live=False)
+            done = self._done
+            # an Event, not Thread.join: a join interrupted by KeyboardInterrupt may return early
+            # the next time
+            try:
+                done.wait()
+            except KeyboardInterrupt:
+                if on_interrupt is not None:
+                    on_interrupt()
+                self.stop()
+                done.wait()
+        finally:
+            restore()
         return self.outcome
 
     def _execute(self, parser, single_command, prelude, cancel) -> RunOutcome:
@@ -371,3 +383,31 @@ class ScriptSession:
 
 
 __all__ = ["RunOutcome", "ScriptFileError", "ScriptSession", "read_script"]
+
+
+def _interrupt_on_signals():
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread (whatever handler was
+    inherited); returns the function that puts the earlier handlers back.  Off the main thread
+    (the studio's worker) it does nothing."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[sig] = signal.signal(sig, interrupt)
+        except (ValueError, OSError):  # pragma: no cover - not the main thread / no such signal
+            pass
+
+    def restore():
+        for sig, handler in old.items():
+            try:
+                signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+            except (ValueError, OSError):  # pragma: no cover
+                pass
+    return restore
