@@ -1,5 +1,5 @@
 """The World editor's editing commands: points, blocks (insert, duplicate, delete), placing a
-new shape with a click, poses, nudging.
+new shape with a click, poses, nudging; and the previews while a drag is under way.
 
 Functions of the window (``ed``, an :class:`app.world_editor.window.WorldEditor`, whose methods
 of the same names call them): each checks its input, refuses what it must (``ed.refuse``) and
@@ -13,9 +13,9 @@ from PySide6.QtCore import QPointF, Qt
 from PySide6.QtGui import QTransform
 
 from core.world import geometry as geo
-from core.world.model import Block
+from core.world.model import Block, Pose
 
-from .document import GOAL, START, AddBlockEdit, RemoveBlockEdit
+from .document import GOAL, ROBOT, START, AddBlockEdit, RemoveBlockEdit, frame, pose_transform, transformed
 from .shapes import SHAPES
 
 
@@ -162,3 +162,56 @@ def nudge(ed, dx: float, dy: float) -> None:
         ed.place_pose(t, p.x + dx, p.y + dy)
     elif t is not None:
         ed.commit_transform(t, QTransform.fromTranslate(dx, dy), f"Nudge {ed.doc.label(t)}")
+
+
+# ------------------------------------------------------------------ previews (during drags)
+def preview_transform(ed, target, t) -> None:
+    if target == ROBOT:
+        ed.world_scene.set_robot_shape(world_to_local(ed, ROBOT, transformed(ed.world_points(ROBOT), t)))
+    else:
+        it = ed.item_for(target)
+        if it is not None:
+            it.setTransform(t)
+    ed.overlay.preview(t)
+
+
+def preview_points(ed, target, local_points, index: int) -> None:
+    if target == ROBOT:
+        ed.world_scene.set_robot_shape(local_points)
+    else:
+        it = ed.item_for(target)
+        if it is not None:
+            it.sync(local_points)
+    p = frame(ed.doc, target).map(QPointF(*local_points[index]))
+    ed.overlay.move_vertex(index, p)
+    problem = geo.polygon_problem(local_points)
+    if problem:
+        ed.statusBar().showMessage(f"{ed.doc.label(target)}: {problem} (will be refused)", 2000)
+
+
+def preview_pose(ed, which: str, pose: Pose) -> None:
+    old_frame = frame(ed.doc, ROBOT) if which == START else None
+    ed.world_scene.set_pose(which, pose)
+    ed.markers[which].set_ok(ed._pose_ok(pose))
+    if which == START and ed.selected == ROBOT and old_frame is not None:
+        new_frame = pose_transform(pose)
+        ed.overlay.preview(old_frame.inverted()[0] * new_frame)
+    ed._update_status(pose_preview=(which, pose))
+
+
+def cancel_preview(ed, target) -> None:
+    if target is None:
+        return
+    if target in (START, GOAL):
+        ed.world_scene.set_pose(target, ed.doc.pose(target))
+        ed._update_validity()
+    elif target == ROBOT:
+        ed.world_scene.set_robot_shape(ed.doc.robot.shape)
+    elif ed.doc.contains(target):
+        ed.item_for(target).sync(ed.doc.points(target))
+    ed.refresh_overlay()
+
+
+def world_to_local(ed, target, world_points):
+    inv, _ = frame(ed.doc, target).inverted()
+    return transformed(world_points, inv)

@@ -27,7 +27,7 @@ from core.session.editor_document import (
 )
 from .document import (
     GOAL, ROBOT, START, EditCommand, EditorDocument, PointsEdit, PoseEdit,
-    frame, pose_transform, transformed,
+    frame, transformed,
 )
 from . import actions, operations
 from .items import ShapeItem
@@ -288,52 +288,15 @@ class WorldEditor(QMainWindow):
 
     # ================================================================== previews (during drags)
     def preview_transform(self, target, t) -> None:
-        if target == ROBOT:
-            self.world_scene.set_robot_shape(self._world_to_local(ROBOT, transformed(self.world_points(ROBOT), t)))
-        else:
-            it = self.item_for(target)
-            if it is not None:
-                it.setTransform(t)
-        self.overlay.preview(t)
-
+        return operations.preview_transform(self, target, t)
     def preview_points(self, target, local_points, index: int) -> None:
-        if target == ROBOT:
-            self.world_scene.set_robot_shape(local_points)
-        else:
-            it = self.item_for(target)
-            if it is not None:
-                it.sync(local_points)
-        p = frame(self.doc, target).map(QPointF(*local_points[index]))
-        self.overlay.move_vertex(index, p)
-        problem = geo.polygon_problem(local_points)
-        if problem:
-            self.statusBar().showMessage(f"{self.doc.label(target)}: {problem} (will be refused)", 2000)
-
+        return operations.preview_points(self, target, local_points, index)
     def preview_pose(self, which: str, pose: Pose) -> None:
-        old_frame = frame(self.doc, ROBOT) if which == START else None
-        self.world_scene.set_pose(which, pose)
-        self.markers[which].set_ok(self._pose_ok(pose))
-        if which == START and self.selected == ROBOT and old_frame is not None:
-            new_frame = pose_transform(pose)
-            self.overlay.preview(old_frame.inverted()[0] * new_frame)
-        self._update_status(pose_preview=(which, pose))
-
+        return operations.preview_pose(self, which, pose)
     def cancel_preview(self, target) -> None:
-        if target is None:
-            return
-        if target in (START, GOAL):
-            self.world_scene.set_pose(target, self.doc.pose(target))
-            self._update_validity()
-        elif target == ROBOT:
-            self.world_scene.set_robot_shape(self.doc.robot.shape)
-        elif self.doc.contains(target):
-            self.item_for(target).sync(self.doc.points(target))
-        self.refresh_overlay()
-
+        return operations.cancel_preview(self, target)
     def _world_to_local(self, target, world_points):
-        inv, _ = frame(self.doc, target).inverted()
-        return transformed(world_points, inv)
-
+        return operations.world_to_local(self, target, world_points)
     # ================================================================== commits
     def push(self, edit) -> None:
         """Do ``edit`` (a :class:`core.session.editor_document.Edit`) as a step of the undo stack."""
