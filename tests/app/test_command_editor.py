@@ -322,7 +322,8 @@ def test_open_save_files_and_project_scripts(qtbot, window, engine, tmp_path):
 
 
 def test_generate_from_path_opens_it_and_runs(qtbot, window, engine):
-    assert not window.generate_from_path()            # the sample has no path yet
+    engine.set_path(None)                             # the sample ships a path: without one
+    assert not window.generate_from_path()
     assert "no planned path" in window.log_lines[-1]
     r = engine.robot
     engine.set_path(Path([r.start, Pose(1.6, 1.3, 0.3)]))

@@ -83,7 +83,8 @@ def test_open_each_sample(qtbot, window, sample):
     assert w.view.wall_item is not None and w.view.robot_item is not None
     assert e.project.name in w.windowTitle()
     assert os.path.abspath(sample) == w.recent_files()[0]
-    assert w.sim_control.simulation() is None
+    # the sample's own path (or none): the simulation follows it
+    assert (w.sim_control.simulation() is None) == (e.path is None)
     assert f"Project: {e.project.name}" in w.view.overlay.text()
     # a path arrives through the bridge: red curve and a simulation
     r = e.robot

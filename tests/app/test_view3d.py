@@ -69,7 +69,10 @@ def test_scene_built_from_model(qtbot, sample):
     roof = wv[mesh_faces_top(v.wall_item, w.wall.height)]
     assert roof.size and band_area(roof) < 0.2 * w.wall.area
     assert v.robot_item is not None and v.start_item is not None and v.goal_item is not None
-    assert v.path_item is None  # the samples have no path
+    # the sample's planned path (the samples ship one; the corridors do not) is drawn
+    assert (v.path_item is None) == (e.path is None)
+    if e.path is not None:
+        assert len(v.path_item.pos) >= len(e.path.configurations)
     # the robot stands at its start
     assert v.robot_pose().as_tuple() == pytest.approx(e.robot.start.as_tuple())
     assert "Project: " + e.project.name in v.overlay.text()
