@@ -86,7 +86,9 @@ def test_open_each_sample(qtbot, window, sample):
     # the sample's own path (or none): the simulation follows it
     assert (w.sim_control.simulation() is None) == (e.path is None)
     assert f"Project: {e.project.name}" in w.view.overlay.text()
-    # a path arrives through the bridge: red curve and a simulation
+    # a path arrives through the bridge: red curve and a simulation (after the sample's own is gone)
+    e.set_path(None)
+    qtbot.waitUntil(lambda: w.view.path_item is None and w.sim_control.simulation() is None, timeout=30_000)
     r = e.robot
     e.set_path(Path([r.start, r.goal]))
     qtbot.waitUntil(lambda: w.view.path_item is not None, timeout=30_000)

@@ -129,6 +129,7 @@ def test_buttons_move_the_robot_in_the_main_window(qtbot, tmp_path, monkeypatch)
     monkeypatch.setattr(MainWindow, "ask_discard", lambda self: "discard")  # never block on close
     e = MobileRobotEngine()
     e.open(os.path.join(ROOT, "projects", "differential.mrp"))
+    e.set_path(None)        # the sample ships a path: the window starts without one, the test's comes next
     w = MainWindow(e, QSettings(str(tmp_path / "s.ini"), QSettings.Format.IniFormat), auto_rotate=False)
     qtbot.addWidget(w)
     w.show()

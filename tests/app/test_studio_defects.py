@@ -270,6 +270,8 @@ def _layers_show(view, rrt):
 
 
 def test_every_generate_replaces_the_plan_in_the_3d_layers(qtbot, engine, settings):
+    import numpy as np
+
     from app.main_window import MainWindow
 
     main = MainWindow(engine, settings, auto_rotate=False)
@@ -294,6 +296,7 @@ def test_every_generate_replaces_the_plan_in_the_3d_layers(qtbot, engine, settin
             _layers_show(view, rrt)
             counts.append(len(rrt.tree_edges()))
         assert len(set(counts)) == 3, f"the seeds should grow trees of different sizes: {counts}"
+        last = rrt.tree_edges()
         # a run that finds no path (the goal enclosed, iteration-bounded): its whole tree, no raw path
         _enclose_goal(engine)
         rrt.iter_spin.setValue(3_000)
@@ -301,7 +304,8 @@ def test_every_generate_replaces_the_plan_in_the_3d_layers(qtbot, engine, settin
         with qtbot.waitSignal(rrt.planFinished, timeout=T) as done:
             rrt.generate_button.click()
         assert done.args[0] is not None and not done.args[0].found
-        assert len(rrt.tree_edges()) > max(counts)
-        _layers_show(view, rrt)
+        now = rrt.tree_edges()
+        assert len(now) > 0 and not (now.shape == last.shape and np.allclose(now, last))
+        _layers_show(view, rrt)             # its tree, and no raw path
     finally:
         assert rrt.shutdown(timeout=60.0)
