@@ -111,6 +111,12 @@ class ScriptSession:
         self.live_counts: list | None = None  # the drives' positions of the last live pose [counts]
         self.live_deviation = float("nan")
         self.live_deviation_max = 0.0
+        # the drives' positions the script itself read (SdoRead NODE 0x6064, after each motion of a
+        # generated script): exact anchors for the live pose (see _take_counts)
+        self._anchor_lock = threading.Lock()
+        self._reads: dict[int, list[int]] = {}
+        self._anchors: list[tuple[list, object]] = []   # (counts, pose), from the homed start on
+        self._anchored_reads = 0                          # read groups taken into account
 
     # ------------------------------------------------------------------ events
     def _emit(self, kind: str, data=None) -> None:
@@ -235,7 +241,7 @@ class ScriptSession:
                         raise ScriptError(1, f"{pre}: {r.message}")
                 r = parser.do_command(single_command, cancel=cancel)
                 return RunOutcome("completed" if r.ok else "cancelled", 1, r.message, None, [r], True)
-            run = parser.execute(progress=lambda ev: self._emit("step", ev), cancel=cancel)
+            run = parser.execute(progress=self._on_step, cancel=cancel)
             last = run.results[-1].line if run.results else None
             outcome = RunOutcome("cancelled" if run.cancelled else "completed", last, "", run, run.results,
                                  stopped=list(run.stopped), stop_failures=list(run.stop_failures))
@@ -300,6 +306,10 @@ class ScriptSession:
             self._sampler = PositionSampler(feed.latest, self.live_period_ms, source=feed)
         self.live_nodes = nodes
         self.live_deviation_max = 0.0
+        with self._anchor_lock:
+            self._reads = {n: [] for n in nodes}
+            self._anchors = []
+            self._anchored_reads = 0
         self._emit("live-started", None)
         self._sampler.start()
 
@@ -333,6 +343,37 @@ class ScriptSession:
         path = self.path
         return path.configurations[0] if path is not None and path.configurations else self.robot.start
 
+    def _on_step(self, ev) -> None:
+        """A step event of the run (worker thread): note the drives' positions the script read,
+        then pass the event on."""
+        cmd = getattr(ev, "command", None)
+        if (ev.kind == "ok" and cmd is not None and cmd.name == "SdoRead" and ev.value is not None
+                and len(cmd.args) > 1 and cmd.args[1] == 0x6064):
+            self._note_position(cmd.args[0], ev.value)
+        self._emit("step", ev)
+
+    def _note_position(self, node: int, value) -> None:
+        """One drive's position read by the script.  Once every drive has been read once more, the
+        counts of that moment are an anchor: its pose is chained from the previous anchor, as the
+        odometry after the run does (exact when the reads are the motions' ends, as in a
+        generated script); the anchors start at the homed start (every drive at 0)."""
+        from core.drive.drives import pose_from_counts
+
+        with self._anchor_lock:
+            reads = self._reads.get(node)
+            if reads is None:
+                return
+            reads.append(int(value))
+            k = min(len(v) for v in self._reads.values())
+            while k > self._anchored_reads:
+                counts = [self._reads[n][self._anchored_reads] for n in self.live_nodes]
+                self._anchored_reads += 1
+                if self._anchors:
+                    before, pose = self._anchors[-1]
+                    self._anchors.append((counts, pose_from_counts(self.robot, pose, before, counts)))
+                elif all(c == 0 for c in counts):
+                    self._anchors.append((counts, self._start_pose()))
+
     def _take_counts(self, counts: list) -> int:
         from core.drive.drives import pose_from_counts
         from core.drive.playback import distance_to_path
@@ -343,7 +384,17 @@ class ScriptSession:
             self.live_counts = counts
             added = 1
         elif self.live_counts is not None and counts != self.live_counts:
-            self.live_track.append(pose_from_counts(self.robot, self.live_track[-1], self.live_counts, counts))
+            # from the newest anchor (the drives' positions the script read at a motion's end)
+            # when there is one: the wheels move in proportion within a motion, so the pose is
+            # exact however far apart the samples are (a loaded machine); chained from sample to
+            # sample, a gap across a motion's end made an error that added up
+            with self._anchor_lock:
+                anchor = self._anchors[-1] if self._anchors else None
+            if anchor is not None:
+                p = pose_from_counts(self.robot, anchor[1], anchor[0], counts)
+            else:
+                p = pose_from_counts(self.robot, self.live_track[-1], self.live_counts, counts)
+            self.live_track.append(p)
             self.live_counts = counts
             added = 1
         if self.live_track:

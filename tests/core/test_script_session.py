@@ -98,7 +98,8 @@ def test_a_generated_script_runs_with_live_pose_and_odometry(project, target, re
         poses = rec.kinds("live-pose")
         assert len(session.live_track) >= 10
         assert session.live_track[0].as_tuple() == pytest.approx(project.robot.start.as_tuple())
-        assert session.live_counts == drives.positions(nodes)
+        # where the drives stand (on a bus: interpolated between the last frames' instants)
+        assert session.live_counts == pytest.approx(drives.positions(nodes), abs=0 if target == "simulated" else 50)
         for p, dev in poses:
             assert dev == pytest.approx(distance_to_path(project.path, p.x, p.y))
         assert session.live_deviation_max == pytest.approx(max(d for _, d in poses))
