@@ -166,7 +166,7 @@ def test_failing_step_stops_and_is_marked(qtbot, window):
     window.compile()
     window.set_text(GOOD.replace("expect 0x0237", "expect 0x0200"))
     # loading a text does not schedule a re-compile that would wipe the run's marks
-    assert not getattr(window, "_recompile_timer", None) or not window._recompile_timer.isActive()
+    assert not window.recompile_pending()
     with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
         window.run("simulated")
     outcome = blocker.args[0]
@@ -322,7 +322,8 @@ def test_open_save_files_and_project_scripts(qtbot, window, engine, tmp_path):
 
 
 def test_generate_from_path_opens_it_and_runs(qtbot, window, engine):
-    assert not window.generate_from_path()            # the sample has no path yet
+    engine.set_path(None)                             # the sample ships a path: without one
+    assert not window.generate_from_path()
     assert "no planned path" in window.log_lines[-1]
     r = engine.robot
     engine.set_path(Path([r.start, Pose(1.6, 1.3, 0.3)]))
