@@ -191,6 +191,8 @@ class WorldEditor(QMainWindow):
                                    checkable=True)
         self.act_revert = self._act("Revert", self.revert, None, "Drop the edits and reload the studio's project")
         self.act_close = self._act("Close", self.close, QKeySequence.StandardKey.Close)
+        self.act_import = self._act("Import map\u2026", self.import_map, None,
+                                    "The world from a ROS occupancy map (.yaml) or a DXF floor plan (.dxf)")
 
         tb = QToolBar("Main tools", self)
         tb.setObjectName("main-tools")
@@ -226,7 +228,7 @@ class WorldEditor(QMainWindow):
         self.addToolBar(tb3)
 
         m = self.menuBar().addMenu("&World")
-        for a in (self.act_apply, self.act_save, self.act_revert, None, self.act_close):
+        for a in (self.act_apply, self.act_save, self.act_revert, None, self.act_import, None, self.act_close):
             m.addSeparator() if a is None else m.addAction(a)
         m = self.menuBar().addMenu("&Edit")
         for a in (self.act_undo, self.act_redo, None, self.act_points, self.act_robot, self.act_duplicate,
@@ -322,6 +324,12 @@ class WorldEditor(QMainWindow):
             it = self._block_items.get(id(b))
             if it is not None:
                 it.set_label(b.name if on else None, b.points)
+
+    def import_map(self, path: str | None = None) -> bool:
+        """World \u2192 Import map\u2026 (``app/world_editor/import_dialog.py``)."""
+        from .import_dialog import open_import_dialog
+
+        return open_import_dialog(self, path)
 
     def revert(self) -> None:
         """Drop the edits and start again from the studio's project."""

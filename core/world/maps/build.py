@@ -134,6 +134,30 @@ def import_ros(path: str | os.PathLike, options: ImportOptions | None = None, *,
     return MapImport(world, os.fspath(path), "ros", stats, outlines=outlines)
 
 
+def import_ros_cached(path: str, options: ImportOptions, cache: dict, *, cancelled=None) -> MapImport:
+    """:func:`import_ros` reading the YAML and the image once per ``cache`` (a dict the caller
+    keeps while only the options change: the Import dialog's sliders)."""
+    from core.world.maps import rosmap as rm
+
+    if cache.get("ros_path") != path:
+        info = rm.read_yaml(path)
+        cache.update(ros_path=path, ros=(info, *rm.read_image(info)))
+    info, shade, alpha = cache["ros"]
+    m = rm.RosMap(info, rm.classify(info, shade, alpha, occupied_thresh=options.occupied_thresh,
+                                    free_thresh=options.free_thresh))
+    return import_ros(path, options, cancelled=cancelled, rosmap=m)
+
+
+def import_dxf_cached(path: str, options: ImportOptions, cache: dict, *, cancelled=None) -> MapImport:
+    """:func:`core.world.maps.dxf.import_dxf` reading the drawing once per ``cache`` and units."""
+    from core.world.maps import dxf
+
+    key = (path, options.units)
+    if cache.get("dxf_key") != key:
+        cache.update(dxf_key=key, dxf=dxf.read_dxf(path, units=options.units, tolerance=0.01))
+    return dxf.import_dxf(path, options, cancelled=cancelled, drawing=cache["dxf"])
+
+
 def _free_space(world: World, clearance: float):
     import shapely
 
