@@ -88,6 +88,9 @@ def triangulate(poly: ShapelyPolygon) -> np.ndarray:
     parts = [g for g in shapely.get_parts(poly) if isinstance(g, ShapelyPolygon) and g.area > 0]
     tris = []
     for part in parts:
+        if shapely.get_num_coordinates(part) > LARGE_POLYGON:
+            tris.append(_large_triangles(part))
+            continue
         cdt = shapely.constrained_delaunay_triangles(part)
         t = shapely.get_parts(cdt)
         if len(t) == 0:
@@ -103,6 +106,23 @@ def triangulate(poly: ShapelyPolygon) -> np.ndarray:
     flip = cross < 0
     tri[flip] = tri[flip][:, ::-1]
     return tri[np.abs(cross) > 1e-15]
+
+
+#: above this many vertices a polygon's triangulation is GEOS's plain Delaunay triangulation of its
+#: vertices, the triangles whose centroid is inside kept (O(n log n); the constrained one grows
+#: about quadratically: 150 000 vertices took minutes).  Edges shorter than the polygon's
+#: features (a scanned wall's noise) make it match the polygon but for slivers at concave spots.
+LARGE_POLYGON = 4000
+
+
+def _large_triangles(part: ShapelyPolygon) -> np.ndarray:
+    t = shapely.get_parts(shapely.delaunay_triangles(shapely.MultiPoint(shapely.get_coordinates(part))))
+    if len(t) == 0:
+        return np.zeros((0, 3, 2))
+    coords = shapely.get_coordinates(t).reshape(len(t), 4, 2)[:, :3, :]
+    c = coords.mean(axis=1)
+    shapely.prepare(part)
+    return coords[shapely.contains_xy(part, c[:, 0], c[:, 1])]
 
 
 def _as_polygon(points_or_poly) -> ShapelyPolygon:
@@ -333,15 +353,12 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
             problems.append(f'wall "{wall.name}": cannot be drawn: {e}')
     tick(2)
     meshes: list[Mesh] = []
-    for i, (b, rgba) in enumerate(zip(world.blocks, block_rgbas)):
-        try:
-            m = solid(b.points, b.height, rgba) if len(b.points) >= 3 else merge_meshes([])
-        except Exception as e:
-            problems.append(f'block "{b.name}": cannot be drawn: {e}')
-            m = merge_meshes([])
-        meshes.append(m)
-        if i % step == 0:
-            tick(3 + i)
+    chunk = max(step, 500)
+    for start in range(0, n, chunk):  # vectorised in chunks: a check for Cancel between them
+        part = world.blocks[start:start + chunk]
+        meshes.extend(prisms([b.points for b in part], [b.height for b in part],
+                             block_rgbas[start:start + chunk], names=[b.name for b in part], problems=problems))
+        tick(3 + start + len(part))
     merged = merge_meshes(meshes) if merge else None
     segs = outline_segments([(s.points, s.height) for s in world.blocks if len(s.points) >= 2])
     tick(total)
@@ -349,3 +366,78 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
 
 
 merge_meshes = merge
+
+
+def prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence, *, names=None,
+           problems: list[str] | None = None) -> list[Mesh]:
+    """Many polygons extruded at once, as :func:`solid` makes them one by one (roof, then the
+    sides with outward normals, shaded): one vectorised pass of shapely's triangulation and numpy
+    for all the valid polygons, :func:`solid` for the rest (self-intersecting ones, repaired)."""
+    n = len(polygons)
+    out: list[Mesh | None] = [None] * n
+    empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int), np.zeros((0, 4)))
+    lens = np.array([len(p) for p in polygons], dtype=int)
+    use = np.nonzero(lens >= 3)[0]
+    for i in np.nonzero(lens < 3)[0]:
+        out[i] = empty
+    if len(use):
+        coords = np.concatenate([np.asarray(polygons[i], dtype=float).reshape(-1, 2) for i in use])
+        finite = np.isfinite(coords).all(axis=1)
+        owner = np.repeat(np.arange(len(use)), lens[use])
+        bad_owner = np.zeros(len(use), dtype=bool)
+        bad_owner[owner[~finite]] = True
+        coords[~finite] = 0.0
+        geoms = shapely.polygons(shapely.linearrings(coords, indices=owner))
+        valid = shapely.is_valid(geoms) & ~bad_owner & (shapely.area(geoms) > 0)
+        for k in np.nonzero(~valid)[0]:  # the slow, repairing way (or a message)
+            i = use[k]
+            try:
+                out[i] = solid(polygons[i], heights[i], rgbas[i]) if not bad_owner[k] else empty
+                if bad_owner[k] and problems is not None:
+                    problems.append(f'block "{names[i] if names else i}": cannot be drawn: coordinates not finite')
+            except Exception as e:
+                if problems is not None:
+                    problems.append(f'block "{names[i] if names else i}": cannot be drawn: {e}')
+                out[i] = empty
+        ok = np.nonzero(valid)[0]
+        if len(ok):
+            g = shapely.orient_polygons(geoms[ok], exterior_cw=False)  # holes clockwise: normals out
+            h = np.asarray(heights, dtype=float)[use[ok]]
+            # roofs: the constrained Delaunay triangulation of every polygon at once
+            tris, tidx = shapely.get_parts(shapely.constrained_delaunay_triangles(g), return_index=True)
+            tc = shapely.get_coordinates(tris).reshape(-1, 4, 2)[:, :3, :]
+            a, b, c = tc[:, 0], tc[:, 1], tc[:, 2]
+            cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+            flip = cross < 0
+            tc[flip] = tc[flip][:, ::-1]
+            keep = np.abs(cross) > 1e-15
+            tc, tidx = tc[keep], tidx[keep]
+            roof = np.concatenate([tc, h[tidx][:, None, None].repeat(3, axis=1)], axis=2)
+            # sides: a quad (two triangles) per edge of every ring
+            rings, ridx = shapely.get_rings(g, return_index=True)
+            rc, cidx = shapely.get_coordinates(rings, return_index=True)
+            same = cidx[:-1] == cidx[1:]
+            p0, p1 = rc[:-1][same], rc[1:][same]
+            sidx = ridx[cidx[:-1][same]]
+            z1 = h[sidx]
+            q = np.zeros((len(p0), 6, 3))
+            q[:, 0, :2], q[:, 1, :2], q[:, 2, :2] = p0, p1, p1
+            q[:, 3, :2], q[:, 4, :2], q[:, 5, :2] = p0, p1, p0
+            q[:, 2, 2] = q[:, 4, 2] = q[:, 5, 2] = z1
+            sides = q.reshape(-1, 3, 3)
+            owner_faces = np.concatenate([tidx, np.repeat(sidx, 2)])
+            faces = np.concatenate([roof, sides])
+            order = np.argsort(owner_faces, kind="stable")  # per polygon: roof first, then sides
+            faces, owner_faces = faces[order], owner_faces[order]
+            v = faces.reshape(-1, 3)
+            base = np.asarray([rgbas[i] for i in use[ok]], dtype=float)[owner_faces]
+            nrm = face_normals(v, np.arange(len(v)).reshape(-1, 3))
+            k = AMBIENT + (1.0 - AMBIENT) * np.abs(nrm @ LIGHT)
+            col = np.empty((len(faces), 4))
+            col[:, :3] = np.clip(base[:, :3] * k[:, None], 0.0, 1.0)
+            col[:, 3] = base[:, 3]
+            bounds = np.searchsorted(owner_faces, np.arange(len(ok) + 1))
+            for j, i in enumerate(use[ok]):
+                f0, f1 = bounds[j], bounds[j + 1]
+                out[i] = Mesh(v[3 * f0:3 * f1], np.arange(3 * (f1 - f0)).reshape(-1, 3), col[f0:f1])
+    return [m if m is not None else empty for m in out]

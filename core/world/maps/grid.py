@@ -114,11 +114,55 @@ def trace(blocked: np.ndarray, resolution: float, *, simplify: float = 0.5, spec
 
 
 def _error(a, b):
-    """Hausdorff distances between outlines and their simplified forms (boundaries densified
-    to a tenth of each edge, so that a point mid-edge counts, not only the vertices)."""
+    """The Hausdorff distances between outlines and their simplified forms, one per outline.
+
+    The simplified rings keep a subsequence of the original vertices, so the distance is exact
+    and linear: the largest distance of an original vertex from the simplified edge that
+    replaced it (an edge's points are no farther than its ends, and the replaced chain, which
+    joins the edge's ends, projects onto the whole edge).  A ring that does not keep such a
+    subsequence is measured by GEOS's Hausdorff distance."""
+    return np.array([_polygon_error(p, q) for p, q in zip(a, b)], dtype=float)
+
+
+def _polygon_error(p, q) -> float:
     import shapely
 
-    return np.asarray(shapely.hausdorff_distance(shapely.boundary(a), shapely.boundary(b), densify=0.1), dtype=float)
+    if q.is_empty:
+        return math.inf
+    if p.geom_type != "Polygon" or q.geom_type != "Polygon" or len(p.interiors) != len(q.interiors):
+        return float(shapely.hausdorff_distance(p.boundary, q.boundary, densify=0.1))
+    worst = 0.0
+    for r, t in zip([p.exterior, *p.interiors], [q.exterior, *q.interiors]):
+        e = _ring_error(np.asarray(r.coords)[:-1], np.asarray(t.coords)[:-1])
+        if e is None:
+            e = float(shapely.hausdorff_distance(r, t, densify=0.1))
+        worst = max(worst, e)
+    return worst
+
+
+def _ring_error(o: np.ndarray, s: np.ndarray) -> float | None:
+    n, m = len(o), len(s)
+    if m < 3 or n < 3:
+        return None
+    index: dict[tuple[float, float], int] = {}
+    for i, (x, y) in enumerate(o.tolist()):
+        index.setdefault((x, y), i)
+    pos = [index.get((x, y)) for x, y in s.tolist()]
+    if any(v is None for v in pos):
+        return None
+    pos = np.asarray(pos)
+    start = pos[np.argmin(pos)]
+    rel = np.sort((pos - start) % n)
+    if np.any(np.diff(rel) <= 0) or len(np.unique((pos - start) % n)) != m:
+        return None
+    rot = np.concatenate([o[start:], o[:start]])
+    j = np.searchsorted(rel, np.arange(n), side="right") - 1
+    a = rot[rel[j]]
+    b = rot[rel[(j + 1) % m]]
+    ab = b - a
+    t = np.einsum("ij,ij->i", rot - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    proj = a + np.clip(t, 0.0, 1.0)[:, None] * ab
+    return float(np.max(np.hypot(*(rot - proj).T)))
 
 
 class Cancelled(Exception):
