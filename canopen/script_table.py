@@ -14,7 +14,6 @@ from __future__ import annotations
 import difflib
 import math
 import threading
-import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -26,6 +25,7 @@ from .nmt import NodeState
 from .script_lexer import (MAX_ERRORS, MAX_NUMBER_CHARS, MAX_SCRIPT_CHARS, MAX_SUGGESTIONS, cut, format_bitrate,
                            hex_text, is_float_literal, is_int_literal, parse_bitrate, parse_int, quote, split_lines,
                            strip_comment)
+from . import clock
 
 #: SDO data types of the language -> canopen.datatypes code
 TYPES = {"i8": dt.INTEGER8, "i16": dt.INTEGER16, "i32": dt.INTEGER32, "u8": dt.UNSIGNED8,
@@ -195,36 +195,47 @@ class Step:
     cancel: threading.Event
     line: int
 
+    def check_link(self) -> None:
+        """A lost link (the adapter unplugged, the network down) ends the step at once: waiting
+        longer cannot help, and the run must stop (ScriptError naming the receive error)."""
+        network = getattr(self.server, "network", None)
+        lost = getattr(network, "link_lost", None) if network is not None else None
+        if lost:
+            raise ScriptError(self.line, f"the CAN bus is lost ({lost})")
+
     def wait_chunks(self, total_s: float, step, chunk: float = 0.25):
         """Call ``step(timeout)`` in chunks until it returns without a time-out; cancellable."""
-        deadline = time.monotonic() + total_s
+        deadline = clock.monotonic() + total_s
         while True:
             if self.cancel.is_set():
                 raise Cancelled()
-            remaining = deadline - time.monotonic()
+            self.check_link()
+            remaining = deadline - clock.monotonic()
             try:
                 step(max(0.001, min(chunk, remaining)))
                 return
             except CanOpenTimeoutError:
-                if time.monotonic() >= deadline:
+                if clock.monotonic() >= deadline:
                     raise
 
     def drive(self, node: int, ms: int = DEFAULT_WAIT_MS) -> "_ScriptDrive":
         """canopen.cia402's master for ``node``: every wait is bounded by ``ms`` and cancellable."""
-        return _ScriptDrive(self.server, node, self.cancel, ms / 1000.0)
+        return _ScriptDrive(self.server, node, self.cancel, ms / 1000.0, self.check_link)
 
 
 class _ScriptDrive(cia402.Cia402Master):
     """Cia402Master whose waits end (Cancelled) as soon as the run is cancelled."""
 
-    def __init__(self, server, node, cancel: threading.Event, timeout: float):
+    def __init__(self, server, node, cancel: threading.Event, timeout: float, check_link=None):
         super().__init__(server, node, timeout=timeout, poll=DRIVE_POLL_S)
         self._cancel = cancel
+        self._check_link = check_link or (lambda: None)
 
     def _wait(self, condition, what, timeout=None):
         def checked():
             if self._cancel.is_set():
                 raise Cancelled()
+            self._check_link()
             return condition()
         return super()._wait(checked, what, timeout)
 
@@ -349,6 +360,15 @@ def _interface(text, _values):
     if sep and not channel:
         raise ArgError("CHANNEL after ':' is empty")
     return (iface.lower(), channel if sep else None)
+
+
+def parse_bus(text: str) -> tuple[str, str | None]:
+    """``INTERFACE[:CHANNEL]`` as ``Open`` takes it (the interface checked against python-can's
+    list); ValueError with the reason (``mrs script run --bus``, the studio's bus box)."""
+    try:
+        return _interface(text, {})
+    except ArgError as e:
+        raise ValueError(str(e)) from None
 
 
 def _bitrate(text, _values):
@@ -549,8 +569,14 @@ def _x_close(step):
 
 
 def _x_sleep(step, ms_):
-    if step.cancel.wait(ms_ / 1000.0):
-        raise Cancelled()
+    deadline = clock.monotonic() + ms_ / 1000.0
+    while True:                          # in slices: a lost link ends the sleep (and the run)
+        step.check_link()
+        left = deadline - clock.monotonic()
+        if left <= 0:
+            break
+        if step.cancel.wait(min(left, 0.1)):
+            raise Cancelled()
     return f"slept {ms_} ms", None
 
 
@@ -601,7 +627,10 @@ def _x_sdowrite(step, n, index, sub, tname, value):
     return f"node {n} 0x{index:04X}:{sub} := {show_value(tname, value)}", None
 
 
-def _x_sdoread(step, n, index, sub, tname, expect):
+def _x_sdoread(step, n, index, sub, tname, expect, within):
+    if within is not None and (expect is None or tname == "f32"):
+        raise ScriptError(step.line, "within WINDOW needs expect VALUE of an integer type "
+                          "(e.g. SdoRead 1 0x6064 0 i32 expect 1000 within 20)")
     data = step.server.sdo_read(n, index, sub)
     dtype = TYPES[tname]
     size = dt.size_of(dtype)
@@ -609,11 +638,11 @@ def _x_sdoread(step, n, index, sub, tname, expect):
         raise ScriptError(step.line, f"node {n} 0x{index:04X}:{sub} returned {len(data)} bytes, "
                           f"but {tname} has {size}")
     value = dt.decode(dtype, data)
-    if expect is not None and value != expect:
+    if expect is not None and abs(value - expect) > (within or 0):
         raise ScriptError(step.line, f"expect failed: node {n} 0x{index:04X}:{sub} is {show_value(tname, value)}, "
-                          f"expected {show_value(tname, expect)}")
+                          f"expected {show_value(tname, expect)}" + (f" within {within}" if within else ""))
     return (f"node {n} 0x{index:04X}:{sub} = {show_value(tname, value)}"
-            + (" as expected" if expect is not None else "")), value
+            + ((f" within {within} of {expect}" if within else " as expected") if expect is not None else "")), value
 
 
 # PDO
@@ -753,8 +782,9 @@ TABLE: tuple[CommandSpec, ...] = (
     # SDO
     CommandSpec("SdoWrite", "SDO", (node(), _INDEX, _SUB, _TYPE, Arg("VALUE", _sdo_value)), "SDO download",
                 _x_sdowrite),
-    CommandSpec("SdoRead", "SDO", (node(), _INDEX, _SUB, _TYPE, Arg("VALUE", _expected_value, keyword="expect")),
-                "SDO upload (optionally checked)", _x_sdoread),
+    CommandSpec("SdoRead", "SDO", (node(), _INDEX, _SUB, _TYPE, Arg("VALUE", _expected_value, keyword="expect"),
+                                   integer("WINDOW", 0, 0xFFFFFFFF, keyword="within")),
+                "SDO upload (optionally checked, exactly or within WINDOW)", _x_sdoread),
     # PDO
     CommandSpec("PdoWrite", "PDO", (node(), integer("N", 1, 4), _BYTE), "send RPDO N (1 ... 4) of NODE",
                 _x_pdowrite),

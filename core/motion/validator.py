@@ -22,7 +22,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core.motion.collision import DEFAULT_ROTATION_TOLERANCE
+from core.world.angles import wrap
 from core.world.model import DIFFERENTIAL, Path, Pose, Robot, World
+from canopen import clock
 
 #: angular tolerance (radians) when comparing a turn with max-turn
 TURN_EPS = 1e-9
@@ -34,10 +36,6 @@ END_TOLERANCE = 1e-6
 PATH_BATCH = 256
 #: bisection steps for ``check_motion``'s last valid configuration (2**-30 of the motion)
 LAST_VALID_STEPS = 30
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def path_array(path) -> np.ndarray:
@@ -65,7 +63,7 @@ def differential_motions(arr: np.ndarray, max_turn: float | None, *, owners: boo
         x1, y1 = a[i + 1, 0], a[i + 1, 1]
         if math.hypot(x1 - x0, y1 - y0) > SAME_POINT:
             h = math.atan2(y1 - y0, x1 - x0)
-            turn = (h - heading + math.pi) % (2 * math.pi) - math.pi
+            turn = wrap(h - heading)
             if max_turn is not None and abs(turn) > max_turn + TURN_EPS and first_bad is None:
                 first_bad = i
             if turn != 0.0:
@@ -78,7 +76,7 @@ def differential_motions(arr: np.ndarray, max_turn: float | None, *, owners: boo
             heading = h
     # the final turn to the goal's theta (exempt from the limit)
     x, y, th = a[-1]
-    turn = (th - heading + math.pi) % (2 * math.pi) - math.pi
+    turn = wrap(th - heading)
     if turn != 0.0:
         A.append((x, y, heading))
         B.append((x, y, heading + turn))
@@ -123,14 +121,22 @@ class MotionValidator:
     """Validity of configurations, motions and paths for one world and one robot."""
 
     def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
-                 deadline: float | None = None):
-        """``deadline`` (a ``time.perf_counter()`` value) bounds the preparation: past it,
-        ``core.motion.checker.SetupTimeout`` is raised."""
+                 deadline: float | None = None, clearance: float | None = None):
+        """``deadline`` (a ``clock.perf_counter()`` value) bounds the preparation: past it,
+        ``core.motion.checker.SetupTimeout`` is raised.  ``clearance`` (metres; None: the
+        robot's ``clearance``) is kept from every block and the wall: the checks use the
+        footprint grown by it (``clearance_shape``)."""
         from core.motion.checker import MotionChecker  # numpy and shapely: imported when a validator is made
 
         self.world = world
         self.robot = robot
-        self._motion = MotionChecker(world, robot, rotation_tolerance=rotation_tolerance, deadline=deadline)
+        self.clearance = float(getattr(robot, "clearance", 0.0) if clearance is None else clearance)
+        if not (math.isfinite(self.clearance) and self.clearance >= 0):
+            raise ValueError(f"clearance must be a non-negative number of metres, is {self.clearance!r}")
+        #: the footprint the checks use: the robot's, grown by the clearance
+        self.shape = clearance_shape(robot.shape, self.clearance)
+        checked = robot if self.shape is robot.shape else _with_shape(robot, self.shape)
+        self._motion = MotionChecker(world, checked, rotation_tolerance=rotation_tolerance, deadline=deadline)
         self.differential = robot.kinematics.type == DIFFERENTIAL
         mt = robot.kinematics.max_turn
         self.max_turn = None if mt is None else float(mt)
@@ -177,11 +183,11 @@ class MotionValidator:
         dx, dy = b[0] - a[0], b[1] - a[1]
         mt = self.max_turn
         if math.hypot(dx, dy) <= SAME_POINT:
-            t = _wrap(b[2] - a[2])
+            t = wrap(b[2] - a[2])
             ok = final or mt is None or abs(t) <= mt + TURN_EPS
             return [a], [(a[0], a[1], a[2] + t)], ok
         h = math.atan2(dy, dx)
-        t = _wrap(h - a[2])
+        t = wrap(h - a[2])
         ok = mt is None or abs(t) <= mt + TURN_EPS
         A, B = [], []
         if t != 0.0:
@@ -190,7 +196,7 @@ class MotionValidator:
         A.append((a[0], a[1], h))
         B.append((b[0], b[1], h))
         if final:
-            t2 = _wrap(b[2] - h)
+            t2 = wrap(b[2] - h)
             if t2 != 0.0:
                 A.append((b[0], b[1], h))
                 B.append((b[0], b[1], h + t2))
@@ -214,7 +220,7 @@ class MotionValidator:
         if not self._motion.pose_free(p):
             return None
         d = q - p
-        d[2] = _wrap(d[2])
+        d[2] = wrap(d[2])
         lo, hi = 0.0, 1.0
         for _ in range(LAST_VALID_STEPS):
             mid = 0.5 * (lo + hi)
@@ -223,7 +229,7 @@ class MotionValidator:
             else:
                 hi = mid
         r = p + d * lo
-        return (float(r[0]), float(r[1]), float(_wrap(r[2])))
+        return (float(r[0]), float(r[1]), float(wrap(r[2])))
 
     # ------------------------------------------------------------------ paths
     def path_motions(self, path):
@@ -285,6 +291,24 @@ class MotionValidator:
         return self.check_path(path).ok
 
 
+def clearance_shape(shape, clearance: float):
+    """The footprint ``shape`` grown by ``clearance`` metres (``shape`` itself for 0): mitred
+    corners (at most 10 x the clearance out, then bevelled), so the grown polygon contains every
+    point within ``clearance`` of the footprint -- a motion of it that is free keeps at least the
+    clearance (near a corner up to its mitre more)."""
+    if clearance <= 0:
+        return shape
+    from core.world import geometry as geo
+
+    return geo.offset(shape, clearance, join="mitre")
+
+
+def _with_shape(robot: Robot, shape) -> Robot:
+    import dataclasses
+
+    return dataclasses.replace(robot, shape=list(shape), clearance=0.0)
+
+
 def _as_tuple(p) -> tuple:
     if isinstance(p, Pose):
         return (float(p.x), float(p.y), float(p.theta))
@@ -294,4 +318,4 @@ def _as_tuple(p) -> tuple:
 def _same(q, pose) -> bool:
     p = _as_tuple(pose)
     return (abs(q[0] - p[0]) <= END_TOLERANCE and abs(q[1] - p[1]) <= END_TOLERANCE
-            and abs(_wrap(q[2] - p[2])) <= END_TOLERANCE)
+            and abs(wrap(q[2] - p[2])) <= END_TOLERANCE)

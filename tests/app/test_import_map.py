@@ -103,7 +103,7 @@ def test_import_replaces_the_editor_world_in_one_undo_step(qtbot, open_world_edi
     assert [b.points for b in ed.doc.world.blocks] == [b.points for b in imp.world.blocks]
     assert ed.doc.world.wall.points == imp.world.wall.points
     assert ed.doc.pose("start").x == pytest.approx(poses[0].x)
-    assert len(ed._block_items) == len(imp.world.blocks)
+    assert ed.block_item_count() == len(imp.world.blocks)
     assert ed.modified
     ed.stack.undo()
     assert ed.doc.world.wall.points == old_wall and [b.name for b in ed.doc.world.blocks] == old_blocks
