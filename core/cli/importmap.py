@@ -118,7 +118,7 @@ def run_import(args) -> int:
 
     problems = [str(i) for i in validate(project)]
     try:
-        save_project(project, target, folder=False)
+        save_project(project, target, folder=False, overwrite=args.force)
     except (ProjectError, OSError) as e:
         return _fail(args, f"cannot write {args.out}: {getattr(e, 'strerror', None) or e}")
     r = project.robot

@@ -292,22 +292,22 @@ def test_a_png_bomb_is_refused_from_its_header(tmp_path):
 def test_an_image_over_64_mib_is_refused_without_reading_it(tmp_path):
     with open(tmp_path / "i.pgm", "wb") as f:
         f.truncate((64 << 20) + 1)
-    _expect(tmp_path, GOOD, field="over the limit", image=None)
+    _expect(tmp_path, GOOD, field="larger than 64 MiB", image=None)
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="FIFOs need POSIX")
 def test_a_fifo_as_yaml_or_image_is_refused_without_blocking(tmp_path):
     os.mkfifo(tmp_path / "i.pgm")
-    _expect(tmp_path, GOOD, field="not a regular file", image=None)
+    _expect(tmp_path, GOOD, field="a FIFO", image=None)
     os.mkfifo(tmp_path / "f.yaml")
-    with pytest.raises(MapError, match="not a regular file"):
+    with pytest.raises(MapError, match="a FIFO"):
         import_map(tmp_path / "f.yaml")
 
 
 def test_a_yaml_over_the_limit_and_deep_nesting_are_refused(tmp_path):
     y = tmp_path / "big.yaml"
     y.write_text("a: " + "x" * (rosmap.MAX_YAML_BYTES + 10))
-    with pytest.raises(MapError, match="over the limit"):
+    with pytest.raises(MapError, match="larger than 1 MiB"):
         import_map(y)
     y.write_text("image: " + "[" * 50000 + "]" * 50000 + "\n")
     with pytest.raises(MapError):

@@ -99,7 +99,7 @@ def test_outputs_not_ours_are_refused(tmp_path, capsys):
     if hasattr(os, "mkfifo"):
         os.mkfifo(tmp_path / "f.mrp")
         code, stdout, _ = run(capsys, "import", TB3, "--out", str(tmp_path / "f.mrp"), "--force", "--json")
-        assert code == 2 and "not a regular file" in json.loads(stdout)["error"]
+        assert code == 2 and "FIFO" in json.loads(stdout)["error"]
     code, _, _ = run(capsys, "import", TB3, "--out", str(victim), "--force", "--json")
     assert code == 0 and read_project(victim, check=False).world.blocks
 
@@ -129,4 +129,4 @@ def test_the_mrs_command_prints_no_traceback_on_a_fifo(tmp_path):
                         str(tmp_path / "x.mrp"), "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300,
                        env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert "not a regular file" in json.loads(r.stdout)["error"]
+    assert "FIFO" in json.loads(r.stdout)["error"]

@@ -115,7 +115,7 @@ def test_outputs_that_are_not_ours_are_refused(tmp_path):
         export_map(world, tmp_path / "d.yaml", 0.1)
     if hasattr(os, "mkfifo"):
         os.mkfifo(tmp_path / "f.pgm")
-        with pytest.raises(MapError, match="not a regular file"):
+        with pytest.raises(MapError, match="a FIFO"):
             export_map(world, tmp_path / "f.yaml", 0.1, force=True)
         assert not (tmp_path / "f.yaml").exists()
     # a symlink is followed: its target is written, the link stays
