@@ -1,9 +1,9 @@
 """Reading and writing the files of a map import or export: bounded, regular files only.
 
-The map import's use of the project's one input and output rule (core.world.storage): an input is opened without
-blocking, must be a regular file (never a device, FIFO or socket) and is read up to a limit; an
-output must not be a special file or a folder, and a file that exists is only replaced when the
-caller says so (``force``).  Symlinks are followed to their target, never replaced.
+The project's one input and output rule (:mod:`core.world.storage`) with the maps' messages: an
+input must be a regular file (never a device, FIFO or socket; opened without blocking) and is
+read up to a limit; an output must not be a special file or a folder, and a file that exists is
+only replaced when the caller says so (``force``).  Symlinks are followed to their target.
 """
 from __future__ import annotations
 
