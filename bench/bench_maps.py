@@ -9,7 +9,7 @@ grids (free inside, walls, pillars and salt noise, an unknown rim) of N x N cell
 Per map: our import (contourpy's marching squares + shapely's simplification within half a cell),
 its vertex count, the measured simplification error and the area kept, and the other well-kept way
 to trace a raster -- a shapely union of one box per blocked cell (``--no-union`` skips it; it is
-only run up to 1024 x 1024) -- as a time ratio.
+only run up to ``--union-up-to`` cells a side, 1024 by default) -- as a time ratio.
 
 Planning: each imported real map and generated map up to 512 x 512, start and goal as ``mrs
 import`` picks them; ours as ``mrs plan`` runs (default planner, then RRPC) and OMPL RRTConnect
@@ -170,9 +170,12 @@ def bench_view(maps: list[tuple[str, Path]], frames: int) -> dict:
     from core.world.model import Block
 
     app = QApplication.instance() or QApplication([sys.argv[0]])
+    from core.world.project import read_project
+
     out = {"fps": {}, "gui_gap_ms": None}
-    for name, path in maps:
-        project = make_project(import_map(path))
+    # the room sample first: the reference the imported maps are compared with (same run, same load)
+    for name, path in [("room sample", None)] + maps:
+        project = read_project(ROOT / "projects" / "room.mrp") if path is None else make_project(import_map(path))
         v = View3D(MobileRobotEngine(project), auto_rotate=False)
         v.resize(1100, 650)
         v.show()
@@ -193,7 +196,7 @@ def bench_view(maps: list[tuple[str, Path]], frames: int) -> dict:
         print(f"view   {name:22s} {project.world.vertex_count():6d} vertices  {fps:6.1f} frames/s", flush=True)
         v.close()
     # the GUI thread while a big world builds off it
-    p = make_project(import_map(maps[0][1]))
+    p = make_project(import_map(maps[0][1]))  # noqa: the robot of an imported map
     p.world.wall.points = geo.rectangle(120, 120, (60, 60))
     p.world.blocks = [Block(name=f"b{i}", points=geo.square(0.25, (1 + (i % 140) * 0.85, 1 + (i // 140) * 0.85)))
                       for i in range(20000)]
@@ -236,6 +239,7 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=10.0)
     ap.add_argument("--quick", action="store_true", help="sizes 256 512, 2 seeds")
     ap.add_argument("--no-union", action="store_true", help="skip the shapely union of boxes")
+    ap.add_argument("--union-up-to", type=int, default=1024, metavar="N", help="the union only on maps up to N x N")
     ap.add_argument("--no-plan", action="store_true")
     ap.add_argument("--view", action="store_true", help="3D view frames per second (needs a display)")
     ap.add_argument("--frames", type=int, default=120)
@@ -246,7 +250,8 @@ def main(argv=None) -> int:
     real = [(p.parent.name, p) for p in sorted(MAPS.glob("*/*.yaml"))]
     generated = [(f"slam {n}x{n}", write_map(tmp, f"slam{n}", slam_grid(n))) for n in args.sizes]
     results = {"maps": [n for n, _ in real + generated]}
-    results["import"] = bench_import(real + generated, 0 if args.no_union else 1024)
+    if not (args.view and args.no_plan):  # --view --no-plan: the view alone
+        results["import"] = bench_import(real + generated, 0 if args.no_union else args.union_up_to)
     if not args.no_plan:
         results["planning"] = bench_planning(real + [g for g in generated if int(g[0].split("x")[-1]) <= 512],
                                              args.seeds, args.timeout)
