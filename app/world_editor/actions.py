@@ -127,6 +127,8 @@ def build_actions(ed) -> None:
                                checkable=True)
     ed.act_revert = action(ed, "Revert", ed.revert, None, "Drop the edits and reload the studio's project")
     ed.act_close = action(ed, "Close", ed.close, QKeySequence.StandardKey.Close)
+    ed.act_import = action(ed, "Import map\u2026", lambda: ed.import_map(), None,
+                           "The world from a ROS occupancy map (.yaml) or a DXF floor plan (.dxf)")
 
     tb = QToolBar("Main tools", ed)
     tb.setObjectName("main-tools")
@@ -162,7 +164,7 @@ def build_actions(ed) -> None:
     ed.addToolBar(tb3)
 
     m = ed.menuBar().addMenu("&World")
-    for a in (ed.act_apply, ed.act_save, ed.act_revert, None, ed.act_close):
+    for a in (ed.act_apply, ed.act_save, ed.act_revert, None, ed.act_import, None, ed.act_close):
         m.addSeparator() if a is None else m.addAction(a)
     m = ed.menuBar().addMenu("&Edit")
     for a in (ed.act_undo, ed.act_redo, None, ed.act_points, ed.act_robot, ed.act_duplicate,

@@ -140,6 +140,12 @@ class WorldEditor(QMainWindow):
             self.act_names.setChecked(self.show_names)
         self.world_scene.set_names(self.show_names)
 
+    def import_map(self, path: str | None = None) -> bool:
+        """World \u2192 Import map\u2026 (``app/world_editor/import_dialog.py``)."""
+        from .import_dialog import open_import_dialog
+
+        return open_import_dialog(self, path)
+
     def revert(self) -> None:
         """Drop the edits and start again from the studio's project."""
         if self.modified and not self.confirm("Revert", "Drop every edit not applied and reload the studio's project?"):
