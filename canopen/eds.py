@@ -336,14 +336,15 @@ def parse_eds(text: str, source: str = "<eds>", node_id: int | None = None) -> O
 
 def load_eds(path, node_id: int | None = None) -> ObjectDictionary:
     """Read an EDS or DCF file into an ObjectDictionary (EdsError names file and line)."""
+    from .files import FileRefused, read_regular
+
     path = os.fspath(path)
     try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_EDS_BYTES + 1)
+        data = read_regular(path, MAX_EDS_BYTES, "EDS file")   # a FIFO or a device is refused, never read
+    except FileRefused as exc:
+        raise EdsError(f"{path}: {exc.strerror}") from None
     except OSError as exc:
         raise EdsError(f"cannot read EDS file {path}: {exc.strerror or exc}") from None
-    if len(data) > MAX_EDS_BYTES:
-        raise EdsError(f"{path}: larger than {MAX_EDS_BYTES // (1024 * 1024)} MiB: not an EDS file")
     return parse_eds(decode_eds_bytes(data), path, node_id)
 
 

@@ -81,6 +81,12 @@ def read_trace(path) -> list[CanMessage]:
     _check_suffix(path, "read")
     if not os.path.exists(path):
         raise CanOpenError(f"cannot read trace {path}: no such file")
+    from .files import check_regular
+
+    try:
+        check_regular(path, "trace")    # python-can's readers would block on a FIFO
+    except OSError as exc:
+        raise CanOpenError(f"cannot read trace {path}: {exc.strerror or exc}") from None
     out = []
     try:
         for n, msg in enumerate(can.LogReader(path), 1):

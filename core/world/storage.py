@@ -37,6 +37,7 @@ except ImportError:  # pragma: no cover - not POSIX (Windows): saves are not loc
     fcntl = None
 
 from canopen import clock
+from canopen.files import FileRefused, kind as _kind, open_regular, read_bounded, read_regular  # noqa: F401  (the input rule; sources.py takes these from here)
 from core.world.issues import ProjectError
 from core.world.text import clean
 
@@ -61,67 +62,20 @@ class PathRefused(OSError):
         return self.strerror
 
 
-def _kind(mode: int) -> str:
-    if stat.S_ISDIR(mode):
-        return "a folder"
-    if stat.S_ISFIFO(mode):
-        return "a FIFO"
-    if stat.S_ISSOCK(mode):
-        return "a socket"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device"
-    return "not a regular file"
-
-
-def read_bounded(f, limit: int, chunk: int = 1 << 20) -> bytes:
-    """At most ``limit`` bytes, in chunks: memory follows the data, not a size field."""
-    parts, n = [], 0
-    while n < limit:
-        b = f.read(min(chunk, limit - n))
-        if not b:
-            break
-        parts.append(b)
-        n += len(b)
-    return b"".join(parts)
-
-
 def reason(e: BaseException) -> str:
     return clean(getattr(e, "strerror", None) or e or type(e).__name__)
-
-
-def open_regular(path: str | os.PathLike, *, follow: bool = True):
-    """``path`` opened for reading if it is a regular file (else None), without ever blocking
-    (a FIFO opened without O_NONBLOCK waits for a writer forever)."""
-    fd = os.open(path, os.O_RDONLY | _NONBLOCK | _CLOEXEC | (0 if follow else _NOFOLLOW))
-    if not stat.S_ISREG(os.fstat(fd).st_mode):
-        os.close(fd)
-        return None
-    return os.fdopen(fd, "rb")
 
 
 def read_input(path: str | os.PathLike, limit: int, what: str = "file") -> bytes:
     """The bytes of the file the user named: refused with :class:`PathRefused` when it is not a
     regular file (checked before it is opened, and again on the open descriptor) or larger than
     ``limit`` bytes; other ``OSError`` as the system gives them.  Never blocks, never reads more
-    than ``limit + 1`` bytes.  The one rule for every input path (scripts, ``--path``, traces,
-    EDS files ...)."""
-    if not os.fspath(path):
-        raise PathRefused(f"no {what} named (an empty name)")
-    st = os.stat(path)
-    if not stat.S_ISREG(st.st_mode):
-        raise PathRefused(f"{_kind(st.st_mode)}, not a {what}; refused", path)
-    f = open_regular(path)
-    if f is None:
-        raise PathRefused(f"not a regular file, not a {what}; refused", path)
-    with f:
-        data = read_bounded(f, limit + 1)
-    if len(data) > limit:
-        raise PathRefused(f"the {what} is larger than {_size(limit)}; refused", path)
-    return data
-
-
-def _size(n: int) -> str:
-    return f"{n // 2**20} MiB" if n >= 2**20 else f"{n} bytes"
+    than ``limit + 1`` bytes.  The rule itself is ``canopen.files.read_regular`` (the EDS and
+    trace readers use it too); this names the path in the refusal."""
+    try:
+        return read_regular(path, limit, what)
+    except FileRefused as e:
+        raise PathRefused(e.strerror, path if os.fspath(path) else None) from None
 
 
 def check_output(path: str | os.PathLike, what: str = "file") -> FsPath:
