@@ -280,6 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--screenshot", default=None)
     args = ap.parse_args(argv)
     app = QApplication.instance() or QApplication(sys.argv[:1])
+    from .qt_workarounds import collect_in_main_thread
+
+    collect_in_main_thread()
     engine = MobileRobotEngine()
     engine.open(args.project)
     w = DriveSensingWindow(engine)

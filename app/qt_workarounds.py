@@ -9,6 +9,9 @@
    immortal.  When the leak is detected, ``None`` (and ``True``/``False``) get a reference count
    so large that it can never reach zero -- what Python 3.12 does by design.
 
+3. **Python's cyclic garbage collector must not run in a worker thread** of the studio (see
+   :class:`MainThreadGC`, installed by ``app.studio`` when the QApplication exists).
+
 2. **pyqtgraph caches its compiled shader programs per process**, so every OpenGL view must share
    one set of GL objects: Qt is asked for shared contexts.  That works only before the
    QApplication exists, which is why it happens at import time.
@@ -16,6 +19,7 @@
 from __future__ import annotations
 
 import ctypes
+import gc
 import sys
 
 _EXTRA = 1 << 40
@@ -61,3 +65,56 @@ def share_gl_contexts() -> None:
 def apply() -> None:
     protect_singletons()
     share_gl_contexts()
+
+
+class MainThreadGC:
+    """Python's cyclic garbage collector, run only in the GUI thread.
+
+    Automatic collection runs in whichever thread happens to allocate: a worker thread (a map
+    import, a script run, the live-pose sampler) then destroys the Qt objects of unreachable
+    cycles -- widgets of a closed window -- outside the GUI thread.  Qt forbids that, and with
+    PySide6 it deadlocks: the worker holds the object's Qt lock and waits for the GIL, the GUI
+    thread holds the GIL and waits for the lock (seen in the suite: a closed dialog's widgets
+    collected in the map-import thread).  So automatic collection is turned off and a timer
+    in the GUI thread collects each generation when its count passes the interpreter's own
+    threshold.  Reference counting still frees everything outside cycles at once.
+    """
+
+    def __init__(self, interval_ms: int = 100):
+        from PySide6.QtCore import QTimer
+
+        self.threshold = gc.get_threshold()
+        self.was_enabled = gc.isenabled()
+        gc.disable()
+        self.timer = QTimer()
+        self.timer.setInterval(interval_ms)
+        self.timer.timeout.connect(self.collect)
+        self.timer.start()
+
+    def collect(self) -> int:
+        """Collect the generations whose counts passed their thresholds (in this thread)."""
+        c0, c1, c2 = gc.get_count()
+        t0, t1, t2 = self.threshold
+        if c0 <= t0:
+            return 0
+        gen = 2 if c2 > t2 else 1 if c1 > t1 else 0
+        return gc.collect(gen)
+
+    def stop(self) -> None:
+        """Stop the timer, collect once here and give collection back to the interpreter."""
+        self.timer.stop()
+        gc.collect()
+        if self.was_enabled:
+            gc.enable()
+
+
+_main_thread_gc: MainThreadGC | None = None
+
+
+def collect_in_main_thread(interval_ms: int = 100) -> MainThreadGC:
+    """Install :class:`MainThreadGC` once for the process (call it in the GUI thread, after the
+    QApplication exists); returns it."""
+    global _main_thread_gc
+    if _main_thread_gc is None:
+        _main_thread_gc = MainThreadGC(interval_ms)
+    return _main_thread_gc

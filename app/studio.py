@@ -14,7 +14,7 @@ from PySide6.QtWidgets import QApplication
 
 from core.session.engine import MobileRobotEngine
 
-from .qt_workarounds import share_gl_contexts
+from .qt_workarounds import collect_in_main_thread, share_gl_contexts
 from .main_window import APPLICATION, ORGANIZATION, MainWindow, application_icon
 
 
@@ -70,6 +70,7 @@ def create(argv: list[str]) -> tuple[QApplication, MainWindow]:
     app.setOrganizationName(ORGANIZATION)
     app.setApplicationName(APPLICATION)
     app.setWindowIcon(application_icon())
+    collect_in_main_thread()   # Qt objects of dead cycles are never destroyed in a worker thread
     splash = intro() if not args.no_intro else None
     engine = MobileRobotEngine()
     win = MainWindow(engine, auto_rotate=not args.no_rotate)

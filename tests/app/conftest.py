@@ -60,6 +60,19 @@ def no_modal_dialogs():
 
 
 @pytest.fixture(autouse=True)
+def gc_in_main_thread(qapp):
+    """As in the studio (``app.qt_workarounds.MainThreadGC``): cyclic garbage is collected in the
+    GUI thread only, never in a worker thread that would destroy a closed window's widgets
+    there (a deadlock seen in the suite).  Per test, so that the headless tests of core and
+    canopen keep the interpreter's own collection."""
+    from app.qt_workarounds import MainThreadGC
+
+    guard = MainThreadGC()
+    yield guard
+    guard.stop()
+
+
+@pytest.fixture(autouse=True)
 def own_settings(tmp_path_factory):
     """Every test gets empty user settings: a window left at some size, or with its docks moved,
     by one test (or by the user of this machine) never reaches the next."""
