@@ -31,9 +31,10 @@ def _only_clock(path: Path) -> bool:
 
 
 def test_core_world_imports_no_other_core_package():
-    # the one exception: the clock seam, which lives in canopen (standard library only) for core
+    # the two exceptions: the clock seam and the input-file rule, which live in canopen (standard
+    # library only) for core and canopen alike
     bad = {p.name: sorted(m for m in imported_modules(p) if m.startswith(("core.", "app", "canopen"))
-                          and not m.startswith("core.world") and m != "canopen.clock"
+                          and not m.startswith("core.world") and m not in ("canopen.clock", "canopen.files")
                           and not (m == "canopen" and _only_clock(p)))
            for p in WORLD}
     assert {k: v for k, v in bad.items() if v} == {}
