@@ -8,7 +8,6 @@ only replaced when the caller says so (``force``).  Symlinks are followed to the
 from __future__ import annotations
 
 import os
-import tempfile
 
 from core.world.text import clean
 
@@ -61,17 +60,12 @@ def check_output(path: str | os.PathLike, *, force: bool = False, option: str = 
 
 
 def write_file(target: str, data: bytes) -> None:
-    """Write ``data`` to ``target`` (checked with :func:`check_output`) through a temporary file
-    beside it, so that a failure leaves the old file or none."""
-    fd, tmp = tempfile.mkstemp(prefix=".mrs-map-", suffix=".tmp", dir=os.path.dirname(target) or ".")
+    """Write ``data`` to ``target`` (checked with :func:`check_output`) by the project's one
+    atomic write (:func:`core.world.storage.atomic_write`: a temporary of ours beside it, checked
+    again before the rename), so that a failure leaves the old file or none."""
+    from core.world.storage import PathRefused, atomic_write
+
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        atomic_write(target, data)
+    except PathRefused as e:
+        raise MapError(target, str(e)) from None
