@@ -10,8 +10,9 @@ import math
 
 import numpy as np
 import pyqtgraph.opengl as gl
-from PySide6.QtCore import Qt, Signal
-from PySide6.QtGui import QImage
+from OpenGL import GL
+from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtGui import QColor, QFont, QFontMetrics, QImage, QMatrix4x4, QPainter
 
 from core.world.model import Pose
 
@@ -19,8 +20,20 @@ from . import scene
 
 EDGE_COLOR = (0.1, 0.1, 0.1, 1.0)
 
+#: opaque, with the back faces culled: for the closed solids of the scene (blocks, the wall band), whose
+#: faces all wind counter-clockwise seen from outside (``app.scene.prism``); llvmpipe then sets up and
+#: fills about half the triangles
+OPAQUE_CULLED = {GL.GL_DEPTH_TEST: True, GL.GL_BLEND: False, GL.GL_CULL_FACE: True, "glCullFace": (GL.GL_BACK,)}
+#: the other items must not inherit the culling (pyqtgraph's presets switch it off again)
+OPAQUE = {GL.GL_DEPTH_TEST: True, GL.GL_BLEND: False, GL.GL_CULL_FACE: False}
 
-def mesh_item(mesh: scene.Mesh, *, visible: bool = True, translucent: bool = False) -> gl.GLMeshItem:
+
+def mesh_item(mesh: scene.Mesh, *, visible: bool = True, translucent: bool = False,
+              cull: bool = False) -> gl.GLMeshItem:
+    """A GL item of ``mesh`` (one colour per face).  pyqtgraph keeps its vertices in GPU buffers and
+    uploads them again only when the data change; ``cull`` draws only the front faces of a closed
+    solid (never for a translucent item: its inside shows)."""
+    opts = "translucent" if translucent else (OPAQUE_CULLED if cull else OPAQUE)
     item = gl.GLMeshItem(
         vertexes=mesh.vertices.astype(np.float32),
         faces=mesh.faces.astype(np.int32),
@@ -29,7 +42,7 @@ def mesh_item(mesh: scene.Mesh, *, visible: bool = True, translucent: bool = Fal
         computeNormals=False,
         drawEdges=False,
         edgeColor=EDGE_COLOR,
-        glOptions="translucent" if translucent else "opaque",
+        glOptions=opts,
     )
     item.setVisible(visible)
     return item
@@ -49,6 +62,52 @@ def floor_line(xy, z: float, color, width: float, *, mode: str = "line_strip",
     """A line over the floor at height ``z`` through the (n, 2) points ``xy``."""
     return gl.GLLinePlotItem(pos=floor_pos(xy, z), color=color, width=width, antialias=antialias, mode=mode,
                              glOptions="translucent")
+
+
+class LabelsItem(gl.GLGraphicsItem.GLGraphicsItem):
+    """Many text labels at 3D points, drawn with ONE QPainter per frame (pyqtgraph's ``GLTextItem``
+    opens a painter per label: with a label per block that was a third of a frame on llvmpipe).
+    ``texts[i]`` is drawn centred at ``points[i]``; labels behind the camera are skipped."""
+
+    def __init__(self, points, texts, *, color=(255, 240, 120, 255), font: QFont | None = None):
+        super().__init__()
+        self.setGLOptions(OPAQUE)
+        self.points = np.asarray(points, dtype=float).reshape(-1, 3)
+        self.texts = [str(t) for t in texts]
+        self.color = QColor(*color)
+        self.font = font or QFont("Sans", 10, QFont.Weight.Bold)
+        metrics = QFontMetrics(self.font)
+        self._sizes = [metrics.tightBoundingRect(t) for t in self.texts]
+
+    def screen_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """The labels' widget coordinates (n, 2) and which are in front of the camera."""
+        view = self.view()
+        rect = QRectF(view.rect())
+        to_px = QMatrix4x4()
+        to_px.viewport(rect.left(), rect.bottom(), rect.width(), -rect.height())
+        m = np.array((to_px * self.mvpMatrix()).data(), dtype=float).reshape(4, 4).T  # column-major data
+        h = np.c_[self.points, np.ones(len(self.points))] @ m.T
+        w = h[:, 3]
+        front = w > 1e-9
+        xy = np.zeros((len(h), 2))
+        xy[front] = h[front, :2] / w[front, None]
+        return xy, front
+
+    def paint(self):
+        if not self.texts:
+            return
+        self.setupGLState()
+        xy, front = self.screen_points()
+        painter = QPainter(self.view())
+        try:
+            painter.setPen(self.color)
+            painter.setFont(self.font)
+            painter.setRenderHints(QPainter.RenderHint.Antialiasing | QPainter.RenderHint.TextAntialiasing)
+            for (x, y), ok, text, r in zip(xy, front, self.texts, self._sizes):
+                if ok:
+                    painter.drawText(QPointF(x - r.width() / 2.0, y + r.height() / 2.0), text)
+        finally:
+            painter.end()
 
 
 def image_to_array(img: QImage) -> np.ndarray:

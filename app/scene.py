@@ -248,8 +248,9 @@ def merge(meshes: Iterable[Mesh]) -> Mesh:
     )
 
 
-def outline_segments(polygons: Iterable[tuple[Points, float]], z0: float = 0.0) -> np.ndarray:
-    """Line segments (pairs of points, for GL 'lines' mode) of the top and bottom edges and the
+def outline_segments(polygons: Iterable[tuple[Points, float]], z0: float = 0.0, *,
+                     vertical: bool = True) -> np.ndarray:
+    """Line segments (pairs of points, for GL 'lines' mode) of the top edges and (``vertical``) the
     vertical corner edges of extruded polygons: (2K, 3)."""
     segs = []
     for points, h in polygons:
@@ -262,6 +263,8 @@ def outline_segments(polygons: Iterable[tuple[Points, float]], z0: float = 0.0) 
             s[:, 0, :2], s[:, 1, :2] = a, b
             s[:, :, 2] = z
             segs.append(s)
+        if not vertical:
+            continue
         v = np.empty((len(c), 2, 3))
         v[:, 0, :2] = v[:, 1, :2] = c
         v[:, 0, 2], v[:, 1, 2] = z0, z0 + h + 0.0015
@@ -315,10 +318,18 @@ class WorldMeshes:
     merged: Mesh | None
     outline: np.ndarray
     problems: list[str]
+    #: which block edges ``outline`` holds: "all", "top" (no vertical edges) or "none" (over the budget)
+    outline_kind: str = "all"
+
+
+#: at most this many line vertices of block outlines are drawn: llvmpipe draws lines slowly (about
+#: 60 ms a frame for the 135 000 of a 2048-cell SLAM map, more than its 90 000 triangles).  Above it
+#: the vertical edges go first, then the top edges: the per-face shading still shows every face.
+OUTLINE_BUDGET = 40_000
 
 
 def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, merge: bool = False,
-                 progress=None, cancelled=None) -> WorldMeshes:
+                 progress=None, cancelled=None, outline_budget: int | None = OUTLINE_BUDGET) -> WorldMeshes:
     """The meshes of ``world`` (plain numpy and shapely: safe in a worker thread).
 
     ``block_rgbas[i]`` is block i's colour; ``floor_rgba`` None leaves the floor out (it is
@@ -360,9 +371,16 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
                              block_rgbas[start:start + chunk], names=[b.name for b in part], problems=problems))
         tick(3 + start + len(part))
     merged = merge_meshes(meshes) if merge else None
-    segs = outline_segments([(s.points, s.height) for s in world.blocks if len(s.points) >= 2])
+    edged = [(s.points, s.height) for s in world.blocks if len(s.points) >= 2]
+    corners = sum(len(p) for p, _ in edged)
+    if outline_budget is None or 4 * corners <= outline_budget:
+        kind, segs = "all", outline_segments(edged)
+    elif 2 * corners <= outline_budget:
+        kind, segs = "top", outline_segments(edged, vertical=False)
+    else:
+        kind, segs = "none", np.zeros((0, 3))
     tick(total)
-    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems)
+    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems, kind)
 
 
 merge_meshes = merge

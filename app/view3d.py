@@ -43,7 +43,7 @@ from . import messages, scene
 from .scene_build import BuildProgress, SceneBuild
 from .view3d_camera import CameraMixin
 from .view3d_live import LiveMixin
-from .gl_view import GLView, floor_line as _floor_line, image_to_array, mesh_item as _mesh_item
+from .gl_view import GLView, LabelsItem, floor_line as _floor_line, image_to_array, mesh_item as _mesh_item
 
 FLOOR_DEFAULT = (0.85, 0.85, 0.82, 1.0)
 WALL_DEFAULT = (0.72, 0.69, 0.63, 1.0)
@@ -100,10 +100,14 @@ class View3D(CameraMixin, LiveMixin, QWidget):
     buildCancelled = Signal()
 
     def __init__(self, engine: MobileRobotEngine | None = None, parent: QWidget | None = None, *,
-                 merge_threshold: int = 150, auto_rotate: bool = True, sync_vertices: int = 6000):
+                 merge_threshold: int = 40, auto_rotate: bool = True, sync_vertices: int = 6000,
+                 legacy_draw: bool = False):
         super().__init__(parent)
         self.engine = engine or MobileRobotEngine()
         self.merge_threshold = merge_threshold
+        #: draw as before the frame-rate work (kept for ``bench/bench_view_fps.py``'s side-by-side run):
+        #: a GLTextItem per label, every outline edge, no back-face culling
+        self.legacy_draw = legacy_draw
         #: worlds of at most this many vertices are built at once; bigger ones off the GUI thread
         self.sync_vertices = sync_vertices
         self._build: SceneBuild | None = None
@@ -132,6 +136,7 @@ class View3D(CameraMixin, LiveMixin, QWidget):
         self.wall_item: gl.GLMeshItem | None = None
         self.block_items: list[gl.GLMeshItem] = []
         self.merged_blocks_item: gl.GLMeshItem | None = None
+        self.outline_kind = "all"  # which block edges are drawn (app.scene.OUTLINE_BUDGET)
         self.outline_item: gl.GLLinePlotItem | None = None
         self.robot_item: gl.GLMeshItem | None = None
         self.robot_uses_model = False
@@ -210,7 +215,8 @@ class View3D(CameraMixin, LiveMixin, QWidget):
         args = dict(wall_rgba=self._color("wall", world.wall.material, WALL_DEFAULT),
                     block_rgbas=[self._block_color(b) for b in world.blocks],
                     floor_rgba=None if textured else self._color("floor", None, FLOOR_DEFAULT),
-                    merge=len(world.blocks) > self.merge_threshold)
+                    merge=len(world.blocks) > self.merge_threshold,
+                    outline_budget=None if self.legacy_draw else scene.OUTLINE_BUDGET)
         self._build_markers()
         self._build_robot()
         self.update_path()
@@ -273,18 +279,20 @@ class View3D(CameraMixin, LiveMixin, QWidget):
         if m.floor is not None:
             self.floor_item = _mesh_item(m.floor)
             self.gl.addItem(self.floor_item)
+        cull = not self.legacy_draw
+        self.outline_kind = m.outline_kind
         if m.wall is not None:
-            self.wall_item = _mesh_item(m.wall)
+            self.wall_item = _mesh_item(m.wall, cull=cull)
             self.gl.addItem(self.wall_item)
         if m.merged is not None:
             # the per-block items stay addressable but are made only when asked for (hidden):
             # tens of thousands of GL items would cost seconds here and every frame
             self.block_items = _LazyBlockItems(world.blocks, m.blocks)
-            self.merged_blocks_item = _mesh_item(m.merged)
+            self.merged_blocks_item = _mesh_item(m.merged, cull=cull)
             self.gl.addItem(self.merged_blocks_item)
         else:
             for b, mesh in zip(world.blocks, m.blocks):
-                item = _mesh_item(mesh, translucent=not b.known)
+                item = _mesh_item(mesh, translucent=not b.known, cull=cull)
                 item.block_name = b.name  # type: ignore[attr-defined]
                 item.block_known = b.known  # type: ignore[attr-defined]
                 self.block_items.append(item)
@@ -445,13 +453,23 @@ class View3D(CameraMixin, LiveMixin, QWidget):
         self.gl.addItem(self.odometry_item)
 
     def _build_labels(self) -> None:
+        """The blocks' names over their roofs: one :class:`LabelsItem` for all of them."""
+        points, texts = [], []
         for b in self.project.world.blocks:
             if len(b.points) < 3:
                 continue
             cx = sum(p[0] for p in b.points) / len(b.points)
             cy = sum(p[1] for p in b.points) / len(b.points)
-            item = gl.GLTextItem(pos=(cx, cy, b.height + 0.05), text=b.name, color=(255, 240, 120, 255),
-                                 font=QFont("Sans", 10, QFont.Weight.Bold))
+            if self.legacy_draw:
+                item = gl.GLTextItem(pos=(cx, cy, b.height + 0.05), text=b.name, color=(255, 240, 120, 255),
+                                     font=QFont("Sans", 10, QFont.Weight.Bold))
+                self.label_items.append(item)
+                self.gl.addItem(item)
+                continue
+            points.append((cx, cy, b.height + 0.05))
+            texts.append(b.name)
+        if texts:
+            item = LabelsItem(points, texts)
             self.label_items.append(item)
             self.gl.addItem(item)
 
