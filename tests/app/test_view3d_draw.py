@@ -127,7 +127,7 @@ def test_one_labels_item_places_labels_where_glTextItem_would(qtbot):
     assert len([i for i in legacy.gl.items if isinstance(i, gl.GLTextItem)]) == 12
 
 
-@pytest.mark.parametrize("n, kind", [(20, "all"), (1500, "top"), (4000, "none")])
+@pytest.mark.parametrize("n, kind", [(20, "all"), (2500, "top"), (6000, "none")])
 def test_outline_within_budget(n, kind):
     """Block edges are drawn while they fit the line budget: first the vertical ones go, then all."""
     p = random_world(n, n)
