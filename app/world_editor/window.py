@@ -31,6 +31,7 @@ from .document import (
 )
 from . import actions, operations
 from .items import ShapeItem
+from .pose_rule import PENDING, PoseRule
 from .shapes import ShapeDialog
 from .view import EditorView
 
@@ -55,7 +56,9 @@ class WorldEditor(QMainWindow):
         self.last_message = ""
         self.last_warning = ""  # the last "outside the wall" warning (empty: none)
         self.last_cursor: QPointF | None = None
-        self._checker = None
+        #: the pose rule, built off the GUI thread for big worlds (``app/world_editor/pose_rule.py``)
+        self.pose_rule = PoseRule(lambda: self.doc, self)
+        self.pose_rule.ready.connect(self._pose_rule_ready)
         self._fitted = False
         self._applied = None
         self.placing = None  # (kind, sizes, height) while a new shape waits for its click
@@ -121,7 +124,7 @@ class WorldEditor(QMainWindow):
         self.cancel_placing()
         self.selected = None
         self.selected_vertex = None
-        self._checker = None
+        self.pose_rule.invalidate()
         self.world_scene.build(self.show_names)
         self._update_validity()
         self._update_scene_rect()
@@ -429,11 +432,12 @@ class WorldEditor(QMainWindow):
                 self.world_scene.set_robot_shape(doc.robot.shape)
                 for w in (START, GOAL):
                     self.world_scene.place_pose_extras(w)
+                self.pose_rule.invalidate()  # the footprint the rule checks changed
             else:
                 it = self.item_for(target)
                 if it is not None:
                     it.sync(target.points)
-                self._checker = None
+                self.pose_rule.invalidate()
             self._update_validity()
             self._update_scene_rect()
         elif kind == "attrs":
@@ -455,7 +459,7 @@ class WorldEditor(QMainWindow):
                 self.world_scene.remove_block(target)
                 if self.selected is target:
                     self.select(None)
-            self._checker = None
+            self.pose_rule.invalidate()
             self._update_validity()
             self._rebuild_list()
         if self.selected is not None and (target is self.selected or kind == "blocks" or (
@@ -468,21 +472,44 @@ class WorldEditor(QMainWindow):
 
     # ================================================================== validity
     def checker(self) -> ConfigurationChecker | None:
-        if self._checker is None:
-            self._checker = pose_checker(self.doc)
-        return self._checker
+        """The pose rule's checker; waits for a build off the GUI thread if one runs (tests and
+        scripts: the editor itself never waits, see :meth:`pose_problems`)."""
+        if self.pose_rule.pending():
+            self.pose_rule.wait()
+            from PySide6.QtCore import QCoreApplication
+
+            QCoreApplication.sendPostedEvents(self.pose_rule)
+        c = self.pose_rule.checker()
+        return None if c is PENDING else c
+
+    def pose_checking(self) -> bool:
+        """Is the pose rule being built off the GUI thread (after an edit of a big world)?"""
+        return self.pose_rule.pending()
 
     def _pose_ok(self, pose: Pose) -> bool:
-        return not self.pose_problems(pose)
+        return self.pose_checking() or not self.pose_problems(pose)
 
     def pose_problems(self, pose: Pose) -> list[str]:
-        return pose_problems(self.doc, self.checker(), pose)
+        if self.pose_checking():
+            return ["being checked\u2026"]
+        return pose_problems(self.doc, self.pose_rule.checker(), pose)
 
     def pose_problems_text(self) -> tuple[str, bool]:
         """(plain text, is_bad): one line per pose that is not free, or that both are."""
-        return pose_problems_text(self.doc, self.checker())
+        if self.pose_checking():
+            return "Checking the start and the goal\u2026", False
+        return pose_problems_text(self.doc, self.pose_rule.checker())
+
+    def _pose_rule_ready(self) -> None:
+        """The checker built off the GUI thread is there: the markers and the panel show it."""
+        self._update_validity()
+        self.panel.refresh_poses()
 
     def _update_validity(self) -> None:
+        if self.pose_checking():
+            for which, m in self.markers.items():
+                m.setToolTip(f"{which}: being checked\u2026")  # the colour stays until the answer
+            return
         for which, m in self.markers.items():
             probs = self.pose_problems(self.doc.pose(which))
             m.set_ok(not probs)
