@@ -15,6 +15,7 @@ from PySide6.QtWidgets import (QComboBox, QFileDialog, QFormLayout, QHBoxLayout,
 
 from core.session.benchmark import BenchSettings, run_benchmark, settings_dict, summarise, to_csv
 from core.world.project import atomic_write
+from core.world.text import clean
 
 from . import messages
 from .window_state import fit_to_screen, restore_state, save_state, settings_for
@@ -289,9 +290,9 @@ class BenchmarkWindow(QMainWindow):
         try:
             (self.export_csv if kind == "csv" else self.export_json)(name)
         except OSError as e:
-            self.status.setText(f"Could not write {name}: {e.strerror or e}")
+            self.status.setText(f"Could not write {clean(name)}: {clean(e.strerror or e)}")
             return
-        self.status.setText(f"Exported to {name}.")
+        self.status.setText(f"Exported to {clean(name)}.")
 
     def closeEvent(self, event) -> None:  # noqa: N802
         self.cancel()

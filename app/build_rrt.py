@@ -29,6 +29,7 @@ from core.world.model import Path, Pose
 from core.session.plan_control import CLOSE_JOIN_TIMEOUT, PLAN, PlanController, reduction_percent
 from core.planning import PLANNERS, PlanningProblem, PlanResult
 from core.world.project import atomic_write, path_to_xml
+from core.world.text import clean
 from core.drive.sensing import SegmentWorld
 
 from . import build_rrt_ui, messages
@@ -558,9 +559,9 @@ class BuildRRTWindow(QMainWindow):
         try:
             atomic_write(filename, path_to_xml(path))
         except OSError as e:
-            self._status(f"Could not write {filename}: {e.strerror or e}", error=True)
+            self._status(f"Could not write {clean(filename)}: {clean(e.strerror or e)}", error=True)
             return False
-        self._status(f"Path exported to {filename}.")
+        self._status(f"Path exported to {clean(filename)}.")
         return True
 
     def export_path_dialog(self) -> bool:

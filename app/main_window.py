@@ -22,6 +22,7 @@ from PySide6.QtWidgets import QDockWidget, QFileDialog, QMainWindow, QMessageBox
 from core.session.engine import MobileRobotEngine
 from core.world.model import Pose
 from core.world.project import ProjectError
+from core.world.text import clean
 from core.drive.simulation import Simulation
 
 from . import main_actions, messages
@@ -214,10 +215,10 @@ class MainWindow(QMainWindow):
         try:
             self.engine.open(location)
         except ProjectError as e:
-            self.show_error("Cannot open the project", f"{location}\n\n{e}")
+            self.show_error("Cannot open the project", f"{clean(location)}\n\n{e}")
             return False
         except OSError as e:
-            self.show_error("Cannot open the project", f"{location}: {e.strerror or e}")
+            self.show_error("Cannot open the project", f"{clean(location)}: {clean(e.strerror or e)}")
             return False
         finally:
             if not os.path.exists(location):  # a stale recent entry
@@ -255,7 +256,7 @@ class MainWindow(QMainWindow):
         try:
             self.engine.save(target)
         except (ProjectError, OSError, ValueError) as e:
-            self.show_error("Cannot save the project", f"{target}\n\n{e}")
+            self.show_error("Cannot save the project", f"{clean(target)}\n\n{e}")
             return False
         self.add_recent(target)
         self.statusBar().showMessage(f"Saved {target}", 5000)

@@ -14,6 +14,8 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QComboBox, QFileDialog, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
 
 from canopen.errors import CanOpenError
+from core.world.storage import atomic_write, check_output
+from core.world.text import clean
 from canopen.telemetry import DriveTelemetry, TelemetrySampler, default_csv_path
 
 _DEMAND = pg.mkPen((90, 90, 90), width=1.5, style=Qt.PenStyle.DashLine)
@@ -40,6 +42,7 @@ class TelemetryPlot(QWidget):
         self.graphics = pg.GraphicsLayoutWidget()
         self.graphics.setBackground("w")
         self.summary = QLabel("no samples yet: run a script that moves the drives")
+        self.summary.setTextFormat(Qt.TextFormat.PlainText)
         self.btn_export = QPushButton("Export CSV…")
         self.btn_export.setToolTip("write the samples as CSV (beside the bus trace, if one was recorded)")
         self.btn_export.clicked.connect(self.export_dialog)
@@ -151,7 +154,11 @@ class TelemetryPlot(QWidget):
         return default_csv_path(trace or self.trace_path)
 
     def export_csv(self, path: str) -> str:
-        return self.telemetry.write_csv(path)
+        """Write the CSV through the project's output rule (a regular file or a new one, symlinks
+        followed, never a FIFO, device or folder) and atomically; returns the path written."""
+        target = check_output(path, "telemetry CSV")
+        atomic_write(target, self.telemetry.csv_text().encode("utf-8"))
+        return str(target)
 
     def export_dialog(self) -> None:
         name, _ = QFileDialog.getSaveFileName(self, "Export telemetry", self.default_csv_path(), "CSV (*.csv)")
@@ -159,7 +166,8 @@ class TelemetryPlot(QWidget):
             return
         try:
             written = self.export_csv(name)
-        except CanOpenError as e:
-            self.summary.setText(str(e))
+        except (CanOpenError, OSError) as e:
+            self.summary.setText(clean(e) if not isinstance(e, OSError) or not e.strerror
+                                 else f"cannot write {clean(name)}: {clean(e.strerror)}")
             return
         self.summary.setText(f"{len(self.telemetry)} samples written to {written}")

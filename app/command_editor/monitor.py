@@ -17,6 +17,8 @@ from PySide6.QtWidgets import (QCheckBox, QFileDialog, QHBoxLayout, QHeaderView,
                                QPushButton, QTableView, QVBoxLayout, QWidget)
 
 from canopen.trace import TraceRecorder
+from core.world.storage import check_output
+from core.world.text import clean
 
 try:
     from canopen.decode import classify, describe
@@ -148,6 +150,7 @@ class BusMonitor(QWidget):
         self.btn_record.setCheckable(True)
         self.btn_record.clicked.connect(self._toggle_record)
         self.count_label = QLabel("0 frames")
+        self.count_label.setTextFormat(Qt.TextFormat.PlainText)
         top = QHBoxLayout()
         top.addWidget(self.filter_edit, 1)
         for w in (self.pause, self.autoscroll, self.btn_clear, self.btn_record, self.count_label):
@@ -211,6 +214,7 @@ class BusMonitor(QWidget):
 
     # ------------------------------------------------------------------ recording
     def start_recording(self, filename: str) -> None:
+        filename = str(check_output(filename, "trace"))  # never a FIFO (the open would block), device, folder
         rec = TraceRecorder(filename)     # CanOpenError with a clear message if it cannot
         with self._lock:
             self._recorder = rec
@@ -245,7 +249,7 @@ class BusMonitor(QWidget):
             self.start_recording(name)
         except Exception as e:
             self.btn_record.setChecked(False)
-            self.count_label.setText(str(e))
+            self.count_label.setText(f"cannot record to {clean(name)}: {clean(e)}")
 
     def closeEvent(self, event) -> None:  # noqa: N802
         self.stop_recording()
