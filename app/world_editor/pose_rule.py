@@ -12,6 +12,7 @@ Small worlds are checked at once, as before.
 from __future__ import annotations
 
 import copy
+import queue
 import threading
 
 from PySide6.QtCore import QObject, Signal
@@ -26,21 +27,15 @@ PENDING = object()
 
 
 class _Snapshot:
-    """What ``pose_checker`` reads of an editor document: the world and the robot, copied."""
+    """What ``pose_checker`` reads of an editor document: the world and the robot as they are at
+    the edit.  The block list is copied (insertions and removals change it in place); the blocks
+    and their point lists are shared: every edit assigns a new list (``EditorDocument.set_points``),
+    and an edit made while the thread reads makes its result stale anyway (a newer version)."""
 
     def __init__(self, doc):
-        world = copy.copy(doc.world)
-        world.wall = copy.copy(doc.world.wall)
-        world.wall.points = list(doc.world.wall.points)
-        blocks = []
-        for b in doc.world.blocks:
-            c = copy.copy(b)
-            c.points = list(b.points)
-            blocks.append(c)
-        world.blocks = blocks
-        self.world = world
+        self.world = copy.copy(doc.world)
+        self.world.blocks = list(doc.world.blocks)
         self.robot = copy.copy(doc.robot)
-        self.robot.shape = list(doc.robot.shape)
 
 
 class PoseRule(QObject):
@@ -59,32 +54,53 @@ class PoseRule(QObject):
         self._pending = False
         self.builds_off_thread = 0  # how many builds ran in a worker (the tests look)
         self.thread_ids: list[int] = []
-        self._threads: list[threading.Thread] = []
+        self._jobs: queue.Queue = queue.Queue()
+        self._idle = threading.Event()
+        self._idle.set()
+        self._worker: threading.Thread | None = None
         self._done.connect(self._finished)
+
+    def _small(self, doc) -> bool:
+        blocks = doc.world.blocks
+        if len(blocks) > self.sync_vertices // 3:  # at least 3 vertices a block: surely big
+            return False
+        return doc.world.vertex_count() + len(doc.robot.shape) <= self.sync_vertices
 
     def invalidate(self) -> None:
         """The world or the robot changed: the checker must be made again."""
         self._version += 1
         self._checker = None
         doc = self._doc_of()
-        if doc.world.vertex_count() + len(doc.robot.shape) <= self.sync_vertices:
+        if self._small(doc):
             self._pending = False
             return
         self._pending = True
-        snap = _Snapshot(doc)
-        version = self._version
-        t = threading.Thread(target=self._run, args=(version, snap), name="pose-rule", daemon=True)
-        self._threads = [x for x in self._threads if x.is_alive()] + [t]
+        self._idle.clear()
+        self._jobs.put((self._version, _Snapshot(doc)))  # never waits: one worker takes the newest
         self.builds_off_thread += 1
-        t.start()
+        if self._worker is None or not self._worker.is_alive():
+            self._worker = threading.Thread(target=self._work, name="pose-rule", daemon=True)
+            self._worker.start()
 
-    def _run(self, version: int, snap: _Snapshot) -> None:
+    def _work(self) -> None:
         self.thread_ids.append(threading.get_ident())
-        checker = pose_checker(snap)  # None when a polygon cannot be checked
-        try:
-            self._done.emit(version, checker)
-        except RuntimeError:  # the editor was closed meanwhile
-            pass
+        while True:
+            try:
+                version, snap = self._jobs.get(timeout=30.0)
+            except queue.Empty:
+                return  # idle: the next edit starts a new worker
+            while True:  # only the newest edit matters
+                try:
+                    version, snap = self._jobs.get_nowait()
+                except queue.Empty:
+                    break
+            checker = pose_checker(snap)  # None when a polygon cannot be checked
+            if self._jobs.empty():
+                self._idle.set()
+            try:
+                self._done.emit(version, checker)
+            except RuntimeError:  # the editor was closed meanwhile
+                return
 
     def _finished(self, version: int, checker) -> None:
         if version != self._version:
@@ -106,7 +122,6 @@ class PoseRule(QObject):
         return self._checker
 
     def wait(self, timeout: float | None = None) -> bool:
-        """Join the running builds (tests and closing); True when none runs any more."""
-        for t in list(self._threads):
-            t.join(timeout)
-        return not any(t.is_alive() for t in self._threads)
+        """Wait until the worker has answered the newest edit (its answer may still be queued for
+        the GUI thread); True when it has."""
+        return self._idle.wait(timeout)

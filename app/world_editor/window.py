@@ -448,6 +448,9 @@ class WorldEditor(QMainWindow):
                     self.objects.item(row).setText(target.name)
             elif isinstance(target, Wall):
                 self.objects.item(0).setText("Wall" + (f" ({target.name})" if target.name else ""))
+            elif target is doc.robot:
+                self.pose_rule.invalidate()  # e.g. the clearance the rule keeps
+                self._update_validity()
         elif kind == "pose":
             self.world_scene.set_pose(target, doc.pose(target))
             self._update_validity()
@@ -474,10 +477,12 @@ class WorldEditor(QMainWindow):
     def checker(self) -> ConfigurationChecker | None:
         """The pose rule's checker; waits for a build off the GUI thread if one runs (tests and
         scripts: the editor itself never waits, see :meth:`pose_problems`)."""
-        if self.pose_rule.pending():
-            self.pose_rule.wait()
-            from PySide6.QtCore import QCoreApplication
+        from PySide6.QtCore import QCoreApplication
 
+        for _ in range(1000):
+            if not self.pose_rule.pending():
+                break
+            self.pose_rule.wait(0.2)
             QCoreApplication.sendPostedEvents(self.pose_rule)
         c = self.pose_rule.checker()
         return None if c is PENDING else c
