@@ -51,7 +51,8 @@ def test_every_toggle_hides_and_shows_its_layer_and_survives_a_rebuild(qtbot, en
 
 def test_labels_name_the_blocks(qtbot, engine, settings):
     w = _main(qtbot, engine, settings)
-    assert sorted(i.text for i in w.view.layer_items("labels")) == sorted(b.name for b in engine.world.blocks)
+    # one LabelsItem holds every block's name (app.gl_view: one painter for all labels)
+    assert sorted(t for i in w.view.layer_items("labels") for t in i.texts) == sorted(b.name for b in engine.world.blocks)
 
 
 def test_top_view_and_the_saved_camera(qtbot, engine, settings):
