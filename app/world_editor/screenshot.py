@@ -25,6 +25,7 @@ def main(argv=None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     from core.session.engine import MobileRobotEngine
 
+    from ..image_file import save_image
     from . import WorldEditor
 
     tmp = tempfile.mkdtemp()
@@ -52,12 +53,12 @@ def main(argv=None) -> int:
 
         hover(7.9, 6.45)
         os.makedirs(out, exist_ok=True)
-        ed.grab().save(os.path.join(out, "world-editor.png"))
+        save_image(ed.grab(), os.path.join(out, "world-editor.png"))
         ed.set_vertex_mode(True)
         ed.set_selected_vertex(3)
         ed.panel.refresh()
         hover(6.95, 6.75)
-        ed.grab().save(os.path.join(out, "world-editor-points.png"))
+        save_image(ed.grab(), os.path.join(out, "world-editor-points.png"))
         ed.stack.setClean()
         ed.close()
     finally:

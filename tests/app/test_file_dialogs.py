@@ -230,3 +230,31 @@ def test_benchmark_and_path_exports_refuse(qtbot, monkeypatch, tmp_path, fifo, k
     in_thread(lambda: b._export_dialog("csv"))
     assert "Could not write" in b.status.text() and os.path.basename(str(target)) in b.status.text()
     assert still_special(kind, target)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder", "device"])
+def test_screenshots_go_through_the_output_rule(qtbot, tmp_path, fifo, kind):
+    """``app.image_file.save_image`` (the World editor's screenshot tool): QImage.save would block
+    on a FIFO and write into a device; the rule refuses them and follows symlinks."""
+    from PySide6.QtGui import QImage
+
+    from app.image_file import save_image
+    from core.world.storage import PathRefused
+
+    img = QImage(8, 6, QImage.Format.Format_RGB32)
+    img.fill(0x336699)
+    target = special(kind, tmp_path, fifo, ".png")
+    if kind == "fifo":
+        reader = os.open(target, os.O_RDONLY | os.O_NONBLOCK)
+    with pytest.raises(PathRefused):
+        save_image(img, target)
+    assert still_special(kind, target)
+    if kind == "fifo":
+        assert os.read(reader, 10) == b""
+        os.close(reader)
+    real = tmp_path / "shot.png"
+    real.write_bytes(b"old")
+    link = tmp_path / "link.png"
+    link.symlink_to(real)
+    assert save_image(img, link) == str(real)
+    assert link.is_symlink() and QImage(str(real)).size() == img.size()
