@@ -124,8 +124,6 @@ class GLView(gl.GLViewWidget):
     pose and the drag gives its heading (RViz's 2D Pose Estimate / 2D Nav Goal)."""
 
     userInput = Signal()
-    #: the camera moved (orbit, pan, zoom, a new position): the view may draw less until it rests
-    cameraMoved = Signal()
     zoomRequested = Signal(float)
     resetRequested = Signal()
     #: (which, Pose) while the pose tool drags, and poseSet(which, Pose) on release
@@ -200,24 +198,7 @@ class GLView(gl.GLViewWidget):
 
     def wheelEvent(self, ev):
         self.userInput.emit()
-        self.cameraMoved.emit()
         super().wheelEvent(ev)
-
-    def orbit(self, azim, elev):
-        self.cameraMoved.emit()
-        super().orbit(azim, elev)
-
-    def pan(self, dx, dy, dz, relative="global"):
-        self.cameraMoved.emit()
-        super().pan(dx, dy, dz, relative=relative)
-
-    def setCameraPosition(self, *args, **kwargs):
-        self.cameraMoved.emit()
-        super().setCameraPosition(*args, **kwargs)
-
-    def setCameraParams(self, **kwargs):
-        self.cameraMoved.emit()
-        super().setCameraParams(**kwargs)
 
     def keyPressEvent(self, ev):
         key = ev.key()

@@ -320,27 +320,12 @@ class WorldMeshes:
     problems: list[str]
     #: which block edges ``outline`` holds: "all", "top" (no vertical edges) or "none" (over the budget)
     outline_kind: str = "all"
-    #: the merged blocks' roofs alone, for a merged mesh of more than ``LOD_FACES`` triangles: what the
-    #: view draws while the camera moves (None: always the whole mesh)
-    merged_roofs: Mesh | None = None
 
 
 #: at most this many line vertices of block outlines are drawn: llvmpipe draws lines slowly (about
 #: 60 ms a frame for the 135 000 of a 2048-cell SLAM map, more than its 90 000 triangles).  Above it
 #: the vertical edges go first, then the top edges: the per-face shading still shows every face.
 OUTLINE_BUDGET = 40_000
-
-#: a merged block mesh of more triangles than this is drawn as its roofs alone while the camera moves
-#: (orbit, pan, zoom, auto-rotation) and whole again once it rests (``View3D.LOD_REST_MS``): on
-#: llvmpipe the sides are about three quarters of a block world's triangles
-LOD_FACES = 60_000
-
-
-def roofs_of(mesh: Mesh) -> Mesh:
-    """The faces of ``mesh`` that face up (a block's roof), as a mesh of their own."""
-    up = face_normals(mesh.vertices, mesh.faces)[:, 2] > 0.5
-    tri = mesh.faces[up]
-    return Mesh(mesh.vertices[tri.reshape(-1)], np.arange(3 * len(tri)).reshape(-1, 3), mesh.colors[up])
 
 
 def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, merge: bool = False,
@@ -386,7 +371,6 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
                              block_rgbas[start:start + chunk], names=[b.name for b in part], problems=problems))
         tick(3 + start + len(part))
     merged = merge_meshes(meshes) if merge else None
-    roofs = roofs_of(merged) if merged is not None and merged.face_count > LOD_FACES else None
     edged = [(s.points, s.height) for s in world.blocks if len(s.points) >= 2]
     corners = sum(len(p) for p, _ in edged)
     if outline_budget is None or 4 * corners <= outline_budget:
@@ -396,7 +380,7 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
     else:
         kind, segs = "none", np.zeros((0, 3))
     tick(total)
-    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems, kind, roofs)
+    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems, kind)
 
 
 merge_meshes = merge

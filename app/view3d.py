@@ -136,13 +136,6 @@ class View3D(CameraMixin, LiveMixin, QWidget):
         self.wall_item: gl.GLMeshItem | None = None
         self.block_items: list[gl.GLMeshItem] = []
         self.merged_blocks_item: gl.GLMeshItem | None = None
-        #: the merged blocks' roofs, drawn instead of the whole mesh while the camera moves (big worlds)
-        self.merged_roofs_item: gl.GLMeshItem | None = None
-        self._moving = False
-        self._rest_timer = QTimer(self)
-        self._rest_timer.setSingleShot(True)
-        self._rest_timer.setInterval(self.LOD_REST_MS)
-        self._rest_timer.timeout.connect(self._camera_rested)
         self.outline_kind = "all"  # which block edges are drawn (app.scene.OUTLINE_BUDGET)
         self.outline_item: gl.GLLinePlotItem | None = None
         self.robot_item: gl.GLMeshItem | None = None
@@ -178,7 +171,6 @@ class View3D(CameraMixin, LiveMixin, QWidget):
         self._rotate_timer.timeout.connect(self._rotate_step)
         self._auto_rotate = False
         self.gl.userInput.connect(lambda: self.set_auto_rotate(False))
-        self.gl.cameraMoved.connect(self._camera_moved)
         self.gl.zoomRequested.connect(self.zoom)
         self.gl.resetRequested.connect(self.reset_camera)
         self.rebuild()
@@ -212,7 +204,6 @@ class View3D(CameraMixin, LiveMixin, QWidget):
         for it in list(self.gl.items):
             self.gl.removeItem(it)
         self.floor_item = self.grid_item = self.wall_item = self.merged_blocks_item = None
-        self.merged_roofs_item = None
         self.outline_item = self.robot_item = self.start_item = self.goal_item = self.path_item = None
         self.odometry_item = self.tree_item = self.raw_path_item = self.live_item = None
         self.scan_item = self.scan_hits_item = None
@@ -277,30 +268,6 @@ class View3D(CameraMixin, LiveMixin, QWidget):
             return
         self._install(result)
 
-    #: ms without a camera move after which a big world is drawn whole again
-    LOD_REST_MS = 250
-
-    def _camera_moved(self) -> None:
-        """Level of detail: while the camera moves, a big merged world draws its roofs only."""
-        self._moving = True
-        if self.merged_roofs_item is not None:
-            self._show_lod(True)
-        self._rest_timer.start()
-
-    def _camera_rested(self) -> None:
-        self._moving = False
-        if self.merged_roofs_item is not None:
-            self._show_lod(False)
-            self.gl.update()
-
-    def _show_lod(self, moving: bool) -> None:
-        self.merged_roofs_item.setVisible(moving)
-        self.merged_blocks_item.setVisible(not moving)
-
-    def drawing_roofs_only(self) -> bool:
-        """Is the view drawing a big world's roofs alone (the camera moves)?"""
-        return self.merged_roofs_item is not None and self.merged_roofs_item.visible()
-
     def _block_color(self, b) -> tuple:
         rgba = self._color("block", b.material, BLOCK_DEFAULT)
         return (*rgba[:3], UNKNOWN_BLOCK_ALPHA) if not b.known else rgba
@@ -323,10 +290,6 @@ class View3D(CameraMixin, LiveMixin, QWidget):
             self.block_items = _LazyBlockItems(world.blocks, m.blocks)
             self.merged_blocks_item = _mesh_item(m.merged, cull=cull)
             self.gl.addItem(self.merged_blocks_item)
-            if m.merged_roofs is not None and not self.legacy_draw:
-                self.merged_roofs_item = _mesh_item(m.merged_roofs, visible=False, cull=True)
-                self.gl.addItem(self.merged_roofs_item)
-                self._show_lod(self._moving)
         else:
             for b, mesh in zip(world.blocks, m.blocks):
                 item = _mesh_item(mesh, translucent=not b.known, cull=cull)

@@ -98,7 +98,6 @@ class CameraMixin:
 
     def zoom(self, factor: float) -> None:
         self.gl.opts["distance"] = max(0.2, self.gl.opts["distance"] * factor)
-        self.gl.cameraMoved.emit()
         self.gl.update()
 
     def zoom_in(self) -> None:

@@ -9,8 +9,6 @@ Per scene both drawings are built once (``View3D(legacy_draw=True)``: a GLTextIt
 outline edge, no back-face culling, blocks merged above 150; the new one: one painter for all labels,
 outlines within ``app.scene.OUTLINE_BUDGET``, back faces culled, blocks merged above 40) and their
 frames are timed in alternating rounds (old, new, old, new ...) so that both see the same load.
-A world whose merged mesh is drawn as its roofs while the camera moves (``app.scene.LOD_FACES``) is
-also timed whole (``new-whole``: the level of detail off), since every timed frame moves the camera.
 A frame = ``orbit(1 degree)`` + ``update()`` until ``frameSwapped``.  Reported: frames/s, ms per
 frame p50 and p95, and new/old ratios.
 
@@ -83,17 +81,9 @@ def main(argv=None) -> int:
     app = QApplication.instance() or QApplication([sys.argv[0]])
     results = {"frames": args.frames, "rounds": args.rounds, "size": args.size, "scenes": {}}
 
-    from app import scene as scene_mod
-
-    def make(project, legacy, lod=True):
-        saved = scene_mod.LOD_FACES
-        if not lod:
-            scene_mod.LOD_FACES = 10 ** 12  # never the roofs alone: every frame whole
-        try:
-            v = View3D(MobileRobotEngine(project.copy()), auto_rotate=False, legacy_draw=legacy,
-                       **({"merge_threshold": 150} if legacy else {}))
-        finally:
-            scene_mod.LOD_FACES = saved
+    def make(project, legacy):
+        v = View3D(MobileRobotEngine(project.copy()), auto_rotate=False, legacy_draw=legacy,
+                   **({"merge_threshold": 150} if legacy else {}))
         v.resize(width, height)
         v.show()
         end = time.monotonic() + 900
@@ -124,34 +114,29 @@ def main(argv=None) -> int:
     for name, load in scenes(args.scenes.split(",")):
         project = load()
         views = {"old": make(project, True), "new": make(project, False)}
-        if views["new"].merged_roofs_item is not None:  # the level of detail applies: time it whole too
-            views["new-whole"] = make(project, False, lod=False)
         if renderer is None:
             renderer = views["new"].gl_info().get("OpenGL renderer", "?")
-        ms = {k: [] for k in views}
+        ms = {"old": [], "new": []}
         for k in views:
             frames(views[k], 3)  # warm-up
         for r in range(args.rounds):
-            order = list(views)
-            for k in (order if r % 2 == 0 else order[::-1]):
+            for k in (("old", "new") if r % 2 == 0 else ("new", "old")):
                 views[k].raise_()
                 ms[k].extend(frames(views[k], args.frames))
         row = {"vertices": project.world.vertex_count(), "blocks": len(project.world.blocks)}
         for k in ms:
             row[k] = {"fps": 1000 * len(ms[k]) / sum(ms[k]), "p50_ms": statistics.median(ms[k]),
                       "p95_ms": pct(ms[k], 0.95), "items": len(views[k].gl.items),
-                      "outline": views[k].outline_kind, "roofs_while_moving": views[k].merged_roofs_item is not None}
+                      "outline": views[k].outline_kind}
         row["fps_ratio_new_old"] = row["new"]["fps"] / row["old"]["fps"]
         results["scenes"][name] = row
         print(f"{name:22s} {row['vertices']:7d} vertices {row['blocks']:6d} blocks | "
               + " | ".join(f"{k}: {row[k]['fps']:5.1f} fps p50 {row[k]['p50_ms']:6.1f} ms p95 {row[k]['p95_ms']:6.1f} ms"
-                           f" ({row[k]['items']} items, edges {row[k]['outline']})" for k in ms)
-              + f" | new/old fps {row['fps_ratio_new_old']:.2f}x"
-              + (f", new-whole/old {row['new-whole']['fps'] / row['old']['fps']:.2f}x" if "new-whole" in row else ""),
-              flush=True)
+                           f" ({row[k]['items']} items, edges {row[k]['outline']})" for k in ("old", "new"))
+              + f" | new/old fps {row['fps_ratio_new_old']:.2f}x", flush=True)
         if name == "20 000 blocks":
             results["orbit_lateness"] = {}
-            for k in (["old", "new", "new-whole"] * 2)[: 3 * max(1, min(2, args.rounds))]:
+            for k in ("old", "new", "old", "new")[: 2 * max(1, min(2, args.rounds))]:
                 v = views[k]
                 v.raise_()
                 late = []

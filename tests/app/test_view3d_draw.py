@@ -140,31 +140,3 @@ def test_outline_within_budget(n, kind):
     full = scene.world_meshes(p.world, wall_rgba=(1, 1, 1, 1), block_rgbas=[(0.5, 0.5, 0.5, 1)] * n,
                               merge=True, outline_budget=None)
     assert full.outline_kind == "all" and len(full.outline) == 4 * corners
-
-
-def test_big_world_draws_its_roofs_while_the_camera_moves(qtbot):
-    """Level of detail: a merged world of more than LOD_FACES triangles is drawn as its roofs while
-    the camera moves and whole again once it rests; small worlds are always whole."""
-    p = random_world(6000, 11)
-    v = make_view(qtbot, p)
-    assert v.merged_blocks_item is not None and v.merged_roofs_item is not None
-    merged = v.merged_blocks_item.opts["meshdata"]
-    assert len(merged.faces()) > scene.LOD_FACES
-    qtbot.waitUntil(lambda: not v.drawing_roofs_only(), timeout=30_000)  # at rest: whole
-    assert v.merged_blocks_item.visible()
-    roofs = v.merged_roofs_item.opts["meshdata"]
-    verts = roofs.vertexes()[roofs.faces()]
-    n = np.cross(verts[:, 1] - verts[:, 0], verts[:, 2] - verts[:, 0])
-    assert (n[:, 2] > 0).all()  # only faces that face up
-    full = merged.vertexes()[merged.faces()]
-    nf = np.cross(full[:, 1] - full[:, 0], full[:, 2] - full[:, 0])
-    nf /= np.linalg.norm(nf, axis=1, keepdims=True)
-    assert len(roofs.faces()) == int((nf[:, 2] > 0.5).sum()) < len(merged.faces()) / 2
-    for step in range(3):  # the camera moves: orbit, pan, zoom
-        [lambda: v.gl.orbit(5.0, 0.0), lambda: v.gl.pan(0.5, 0.0, 0.0), lambda: v.zoom(1.1)][step]()
-        assert v.drawing_roofs_only() and not v.merged_blocks_item.visible()
-        qtbot.waitUntil(lambda: not v.drawing_roofs_only(), timeout=30_000)
-        assert v.merged_blocks_item.visible()
-    small = make_view(qtbot, random_world(60, 12))
-    small.gl.orbit(5.0, 0.0)
-    assert small.merged_roofs_item is None and small.merged_blocks_item.visible()
