@@ -144,9 +144,22 @@ class WorldScene:
         self.markers[which].set_pose(pose)
         self.place_pose_extras(which)
 
-    def update_rect(self, fitted: bool) -> None:
-        """Room around the world and both poses to scroll (grows only once the view was fitted)."""
-        x0, y0, x1, y1 = self.doc.world.bounds()
+    def update_rect(self, fitted: bool, changed=None) -> None:
+        """Room around the world and both poses to scroll (grows only once the view was fitted).
+
+        ``changed`` names what an edit changed (a block or the wall: its points; START / GOAL /
+        ROBOT: a pose): once fitted the rect only grows, so the world's bounds are the last ones
+        united with the changed shape's (not all points again: 40 ms on a 9 000-vertex map)."""
+        known = getattr(self, "_bounds", None)
+        if fitted and known is not None and changed is not None:
+            x0, y0, x1, y1 = known
+            pts = [] if changed in (START, GOAL, ROBOT) else list(changed.points)
+            if pts:
+                xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+                x0, y0, x1, y1 = min(x0, min(xs)), min(y0, min(ys)), max(x1, max(xs)), max(y1, max(ys))
+        else:
+            x0, y0, x1, y1 = self.doc.world.bounds()
+        self._bounds = (x0, y0, x1, y1)
         for which in (START, GOAL):
             p = self.doc.pose(which)
             x0, y0, x1, y1 = min(x0, p.x), min(y0, p.y), max(x1, p.x), max(y1, p.y)

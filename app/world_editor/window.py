@@ -157,8 +157,8 @@ class WorldEditor(QMainWindow):
 
 
 
-    def _update_scene_rect(self) -> None:
-        self.world_scene.update_rect(self._fitted)
+    def _update_scene_rect(self, changed=None) -> None:
+        self.world_scene.update_rect(self._fitted, changed)
 
     def item_for(self, target):
         return self.world_scene.item_for(target)
@@ -439,7 +439,7 @@ class WorldEditor(QMainWindow):
                     it.sync(target.points)
                 self.pose_rule.invalidate()
             self._update_validity()
-            self._update_scene_rect()
+            self._update_scene_rect(target)
         elif kind == "attrs":
             if isinstance(target, Block):
                 self.world_scene.restyle_block(target, target is self.selected, self.show_names)
@@ -454,7 +454,7 @@ class WorldEditor(QMainWindow):
         elif kind == "pose":
             self.world_scene.set_pose(target, doc.pose(target))
             self._update_validity()
-            self._update_scene_rect()
+            self._update_scene_rect(target)
         elif kind == "blocks":
             if doc.contains(target):
                 self.world_scene.add_block(target, self.show_names)
