@@ -129,8 +129,8 @@ class ImportMapDialog(QDialog):
         f = QFormLayout(self.ros_box)
         self.occ_slider, self.occ_label = self._slider(0, 1000, 650, f, "Occupied above")
         self.free_slider, self.free_label = self._slider(0, 1000, 196, f, "Free below")
-        self.simplify_slider, self.simplify_label = self._slider(0, 20, 5, f, "Simplify within")
-        self.speck_slider, self.speck_label = self._slider(0, 50, 1, f, "Specks under")
+        self.simplify_slider, self.simplify_label = self._slider(0, 200, round(ImportOptions.simplify * 100), f, "Simplify within")
+        self.speck_slider, self.speck_label = self._slider(0, 50, round(ImportOptions.speck_area), f, "Specks under")
         self.keep_specks = QCheckBox("Keep specks")
         self.keep_specks.toggled.connect(self.schedule)
         f.addRow("", self.keep_specks)
@@ -210,7 +210,7 @@ class ImportMapDialog(QDialog):
     def _update_labels(self) -> None:
         self.occ_label.setText(f"{self.occ_slider.value() / 1000:.3f}")
         self.free_label.setText(f"{self.free_slider.value() / 1000:.3f}")
-        self.simplify_label.setText(f"{self.simplify_slider.value() / 10:.1f} cell")
+        self.simplify_label.setText(f"{self.simplify_slider.value() / 100:.2f} cell")
         self.speck_label.setText(f"{self.speck_slider.value()} cells")
 
     def kind(self) -> str | None:
@@ -234,7 +234,7 @@ class ImportMapDialog(QDialog):
         units = self.units.currentText() if self.units.currentIndex() > 0 else None
         # thresholds in thousandths: nav2's 0.196 must stay 0.196 (its unknown shade, 205, is 0.1961)
         return ImportOptions(occupied_thresh=self.occ_slider.value() / 1000, free_thresh=min(
-            self.free_slider.value(), self.occ_slider.value()) / 1000, simplify=self.simplify_slider.value() / 10,
+            self.free_slider.value(), self.occ_slider.value()) / 1000, simplify=self.simplify_slider.value() / 100,
             speck_area=float(self.speck_slider.value()), keep_specks=self.keep_specks.isChecked(),
             unknown="free" if self.unknown.currentIndex() == 1 else "block", layers=layers, wall_layer=wall,
             thickness=self.thickness.value(), units=units)

@@ -21,10 +21,10 @@ def register(sub) -> None:
     p.add_argument("--goal", metavar="X,Y,THETA", help="the robot's goal (default: the free place farthest from the start)")
     p.add_argument("--robot", metavar="FROM.mrp", help="take the robot (shape, drives, limits) from this project")
     p.add_argument("--unknown", choices=("block", "free"), default="block", help="unknown cells (default: block)")
-    p.add_argument("--simplify", type=float, default=0.5, metavar="CELLS",
-                   help="simplification tolerance in cells (default 0.5, 0 for none)")
-    p.add_argument("--speck-area", type=float, default=1.0, metavar="CELLS2",
-                   help="outlines smaller than this many cells are specks, holes smaller are filled (default 1)")
+    p.add_argument("--simplify", type=float, default=0.25, metavar="CELLS",
+                   help="simplification tolerance in cells (default 0.25, 0 for none)")
+    p.add_argument("--speck-area", type=float, default=3.0, metavar="CELLS",
+                   help="groups of fewer blocked cells are specks, holes of fewer free cells are filled (default 3)")
     p.add_argument("--keep-specks", action="store_true", help="keep specks instead of dropping them")
     p.add_argument("--occupied-thresh", type=float, metavar="P", help="instead of the YAML's occupied_thresh")
     p.add_argument("--free-thresh", type=float, metavar="P", help="instead of the YAML's free_thresh")

@@ -14,16 +14,21 @@ from core.world.maps.files import MapError
 from core.world.model import Block, Pose, Project, Robot, Wall, World
 
 
+#: the default speck area (cells): lone cells and pairs, a scan's salt noise (docs/maps.md)
+SPECK_AREA = 3.0
+
+
 @dataclass
 class ImportOptions:
     """How a map becomes a world (the CLI's options and the Import dialog's controls)."""
 
     #: unknown cells: "block" (the default) or "free"
     unknown: str = "block"
-    #: simplification tolerance in cells (0: none)
-    simplify: float = 0.5
-    #: outlines smaller than this (cells^2) are specks; holes smaller than it are filled
-    speck_area: float = 1.0
+    #: simplification tolerance in cells (0: none): a quarter of a cell keeps the round trip
+    #: within one cell both ways (docs/maps.md)
+    simplify: float = 0.25
+    #: groups of fewer blocked cells than this are specks; holes of fewer free cells are filled
+    speck_area: float = SPECK_AREA
     keep_specks: bool = False
     #: thresholds instead of the YAML's (None: the YAML's)
     occupied_thresh: float | None = None
@@ -51,20 +56,38 @@ class MapImport:
 
 
 def world_from_polygons(wall_poly, polygons, *, block_height: float, wall_height: float, prefix: str = "map") -> World:
-    """A world whose wall is ``wall_poly`` and whose blocks cover ``polygons`` (holes cut)."""
+    """A world whose wall is ``wall_poly`` and whose blocks cover ``polygons`` (holes cut).
+
+    Vectorised: only the outlines with holes are cut one by one; the pieces are cleaned
+    (repeated vertices), oriented and checked in shapely calls over all of them, and a piece is
+    a block when :func:`core.world.geometry.polygon_problem` finds nothing (asked only of the
+    pieces shapely does not already find valid with an area)."""
+    import numpy as np
     import shapely
 
     from core.world.maps.grid import split_holes
 
     wall = Wall(name="wall", points=geo.from_shapely(shapely.geometry.polygon.orient(wall_poly, 1.0)), height=wall_height)
-    blocks: list[Block] = []
+    pieces: list = []
     for poly in polygons:
-        for piece in split_holes(poly):
-            piece = shapely.geometry.polygon.orient(piece.simplify(0.0), 1.0)
-            pts = geo.from_shapely(piece)
-            if len(pts) < 3 or geo.polygon_problem(pts) is not None:
-                continue
-            blocks.append(Block(name=f"{prefix}{len(blocks) + 1}", points=pts, height=block_height))
+        if poly.interiors:
+            pieces.extend(split_holes(poly))
+        else:
+            pieces.append(poly)
+    if not pieces:
+        return World(wall=wall, blocks=[])
+    arr = shapely.orient_polygons(shapely.simplify(np.array(pieces, dtype=object), 0.0))
+    coords, index = shapely.get_coordinates(shapely.get_exterior_ring(arr), return_index=True)
+    counts = np.bincount(index, minlength=len(arr))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    fine = shapely.is_valid(arr) & (shapely.area(arr) >= geo.EPS) & (counts >= 4) & np.isfinite(coords).all(axis=1).all()
+    blocks: list[Block] = []
+    rows = coords.tolist()
+    for i in range(len(arr)):
+        pts = [tuple(p) for p in rows[starts[i]:starts[i] + counts[i] - 1]]  # without the closing point
+        if not fine[i] and (len(pts) < 3 or geo.polygon_problem(pts) is not None):
+            continue
+        blocks.append(Block(name=f"{prefix}{len(blocks) + 1}", points=pts, height=block_height))
     return World(wall=wall, blocks=blocks)
 
 
@@ -82,8 +105,8 @@ def import_ros(path: str | os.PathLike, options: ImportOptions | None = None, *,
     """A ROS occupancy map as a world: blocked cells traced, the map's extent the wall."""
     from canopen import clock
 
+    import numpy as np
     import shapely
-    from shapely import affinity
 
     from core.world.maps import grid, rosmap as rm
 
@@ -102,13 +125,14 @@ def import_ros(path: str | os.PathLike, options: ImportOptions | None = None, *,
                     cancelled=cancelled)
     ox, oy, yaw = m.info.origin
 
-    def place(g):
-        if yaw:
-            g = affinity.rotate(g, yaw, origin=(0.0, 0.0), use_radians=True)
-        return affinity.translate(g, ox, oy)
+    c, s = math.cos(yaw), math.sin(yaw)
 
-    wall_poly = place(shapely.box(0.0, 0.0, m.width * res, m.height * res))
-    outlines = [place(p) for p in tr.polygons]
+    def place(xy):  # the map's frame to the world's: turned by the yaw about the origin, then moved to it
+        return np.column_stack([ox + c * xy[:, 0] - s * xy[:, 1], oy + s * xy[:, 0] + c * xy[:, 1]]) if yaw else \
+            xy + np.array([ox, oy])
+
+    wall_poly = shapely.transform(shapely.box(0.0, 0.0, m.width * res, m.height * res), place)
+    outlines = shapely.transform(np.array(tr.polygons, dtype=object), place).tolist() if tr.polygons else []
     world = world_from_polygons(wall_poly, outlines, block_height=opt.block_height, wall_height=opt.wall_height)
     elapsed = clock.perf_counter() - t0
     counts = {"occupied": int((m.cells == rm.OCCUPIED).sum()), "free": int((m.cells == rm.FREE).sum()),
@@ -158,37 +182,59 @@ def import_dxf_cached(path: str, options: ImportOptions, cache: dict, *, cancell
     return dxf.import_dxf(path, options, cancelled=cancelled, drawing=cache["dxf"])
 
 
-def _free_space(world: World, clearance: float):
+def block_polygons(blocks):
+    """The blocks' outlines as an array of shapely polygons, made in one call (not repaired)."""
+    import numpy as np
     import shapely
 
-    free = world.wall.polygon()
-    if not free.is_valid:
-        free = shapely.make_valid(free)
-    if world.blocks:
-        obstacles = shapely.union_all([b.polygon() for b in world.blocks if b.known])
-        free = free.difference(obstacles)
-    return free.buffer(-clearance)
+    if not blocks:
+        return np.array([], dtype=object)
+    counts = np.array([len(b.points) for b in blocks])
+    xy = np.array([p for b in blocks for p in b.points], dtype=float).reshape(-1, 2)
+    rings = shapely.linearrings(xy, indices=np.repeat(np.arange(len(blocks)), counts))
+    return shapely.polygons(rings)
+
+
+def _free_space(world: World, clearance: float):
+    """The free space shrunk by ``clearance``: the wall shrunk minus the blocks grown.
+
+    The same set as (wall - blocks).buffer(-clearance), but each block is grown on its own (one
+    vectorised call) before the union: shrinking one polygon with thousands of holes costs GEOS
+    minutes on a 2048 x 2048 SLAM map, growing its small blocks a fraction of a second."""
+    import numpy as np
+    import shapely
+
+    wall = world.wall.polygon()
+    if not wall.is_valid:
+        wall = shapely.make_valid(wall)
+    free = wall.buffer(-clearance)
+    blocks = block_polygons([b for b in world.blocks if b.known])
+    if len(blocks) and not free.is_empty:
+        grown = shapely.buffer(blocks, clearance, quad_segs=4)
+        grown = grown[~shapely.is_empty(grown)]
+        tree = shapely.STRtree(grown)  # only the grown blocks that reach the shrunk wall
+        near = tree.query(free, predicate="intersects")
+        if len(near):
+            free = free.difference(shapely.union_all(grown[near]))
+    return free
 
 
 def pick_start_goal(world: World, robot: Robot) -> tuple[Pose, Pose] | None:
     """A start and a goal far apart in one free region the robot fits in, or None.
 
     The free space (inside the wall, outside the blocks) shrunk by the robot's radius and a
-    margin; in its largest part, the start is the vertex nearest the lower left and the goal
-    the vertex farthest from it.  Both are inside the part, so a path joins them."""
+    margin (10 %, then a quarter more so both lie strictly inside); in its largest part, the start
+    is the vertex nearest the lower left and the goal the vertex farthest from it.  Both are inside
+    the part, so a path joins them."""
     import shapely
 
-    clearance = robot.radius * 1.1 + 0.01
+    clearance = (robot.radius * 1.1 + 0.01) * 1.25
     free = _free_space(world, clearance)
     parts = [g for g in shapely.get_parts(free) if g.geom_type == "Polygon" and not g.is_empty]
     if not parts:
         return None
     part = max(parts, key=lambda g: g.area)
-    inner = part.buffer(-0.25 * clearance)  # strictly inside, not on the edge
-    if inner.is_empty:
-        inner = part
-    inner = max((g for g in shapely.get_parts(inner) if g.geom_type == "Polygon"), key=lambda g: g.area)
-    pts = list(inner.exterior.coords)[:-1]
+    pts = list(part.exterior.coords)[:-1]
     if not pts:
         return None
     sx, sy = min(pts, key=lambda p: p[0] + p[1])

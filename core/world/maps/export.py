@@ -22,10 +22,20 @@ from core.world.model import World
 OCCUPIED_SHADE, FREE_SHADE = 0, 254
 
 
-def rasterize(world: World, resolution: float, *, cancelled=None) -> tuple[np.ndarray, tuple[float, float]]:
-    """Occupied cells (bool, rows bottom to top) and the grid's origin (x, y)."""
+#: a cell is occupied when an obstacle comes within this much of its centre (cells): half a cell,
+#: the cell's inscribed disc (module docstring)
+REACH = 0.5
+
+
+def rasterize(world: World, resolution: float, *, cancelled=None, reach: float = REACH) -> tuple[np.ndarray, tuple[float, float]]:
+    """Occupied cells (bool, rows bottom to top) and the grid's origin (x, y).
+
+    A cell is occupied when a block or the outside of the wall comes within ``reach`` cells of
+    its centre, and a block that reaches no centre (smaller than a cell) occupies the cell of a
+    point inside it: no obstacle disappears."""
     import shapely
 
+    from core.world.maps.build import block_polygons
     from core.world.maps.grid import _check
 
     if not (math.isfinite(resolution) and resolution > 0):
@@ -41,33 +51,34 @@ def rasterize(world: World, resolution: float, *, cancelled=None) -> tuple[np.nd
     if w > MAX_SIDE or h > MAX_SIDE:
         raise MapError(None, f"{resolution:g} m gives {w} x {h} cells, over the limit of {MAX_SIDE} x {MAX_SIDE}",
                        "--resolution")
-    blocks = [b.polygon() for b in world.blocks]
-    blocks = [g if g.is_valid else shapely.make_valid(g) for g in blocks]
-    obstacles = shapely.union_all(blocks) if blocks else shapely.Polygon()
-    free = wall.difference(obstacles)
+    # the buffers' chords are moved out to touch the true circle (quad_segs 8: 1/cos(pi/32))
+    r = reach * resolution / math.cos(math.pi / 32) * (1 + 1e-9)
+    inner = wall.buffer(-r, quad_segs=8)  # a centre outside it is within r of the outside of the wall
+    blocks = block_polygons(world.blocks)
+    blocks = np.array([g if g.is_valid else shapely.make_valid(g) for g in blocks], dtype=object)
+    grown = shapely.union_all(shapely.buffer(blocks, r, quad_segs=8)) if len(blocks) else shapely.Polygon()
+    free = inner.difference(grown)
     shapely.prepare(free)
     occ = np.zeros((h, w), dtype=bool)
     xs = minx + (np.arange(w) + 0.5) * resolution
-    for r in range(0, h, 256):  # rows in chunks: bounded memory
-        rows = np.arange(r, min(h, r + 256))
+    for row in range(0, h, 256):  # rows in chunks: bounded memory
+        rows = np.arange(row, min(h, row + 256))
         X, Y = np.meshgrid(xs, miny + (rows + 0.5) * resolution)
         occ[rows[0]:rows[-1] + 1] = ~shapely.contains_xy(free, X, Y)
         _check(cancelled)
-    # the outlines of the wall and the blocks, walked at a quarter of a cell: a cell they pass
-    # through is occupied (no obstacle is lost, no free space is made up)
-    for ring in [world.wall.points] + [b.points for b in world.blocks]:
-        c = np.asarray(ring, dtype=float).reshape(-1, 2)
-        if len(c) < 2:
-            continue
-        a, b = c, np.roll(c, -1, axis=0)
-        seg = np.hypot(*(b - a).T)
-        n = np.maximum(1, np.ceil(seg / (0.25 * resolution)).astype(int))
-        t = np.concatenate([np.arange(k + 1) / k for k in n])
-        idx = np.repeat(np.arange(len(a)), n + 1)
-        p = a[idx] + (b[idx] - a[idx]) * t[:, None]
-        ci = np.floor((p[:, 0] - minx) / resolution).astype(int).clip(0, w - 1)
-        ri = np.floor((p[:, 1] - miny) / resolution).astype(int).clip(0, h - 1)
-        occ[ri, ci] = True
+    # a block smaller than a cell may reach no centre: it occupies the cell of a point inside it
+    if len(blocks):
+        b = shapely.bounds(blocks)
+        small = np.flatnonzero((b[:, 2] - b[:, 0] < 2 * resolution) | (b[:, 3] - b[:, 1] < 2 * resolution))
+        for k in small:
+            c0, c1 = np.clip(np.floor((b[k, [0, 2]] - minx) / resolution + [-1, 1]).astype(int), 0, w - 1)
+            r0, r1 = np.clip(np.floor((b[k, [1, 3]] - miny) / resolution + [-1, 1]).astype(int), 0, h - 1)
+            cc, rr = np.meshgrid(np.arange(c0, c1 + 1), np.arange(r0, r1 + 1))
+            reached = shapely.distance(shapely.points(minx + (cc + 0.5) * resolution, miny + (rr + 0.5) * resolution),
+                                       blocks[k]) <= r
+            if not reached.any():
+                x, y = shapely.get_coordinates(shapely.point_on_surface(blocks[k]))[0]
+                occ[min(max(int((y - miny) // resolution), 0), h - 1), min(max(int((x - minx) // resolution), 0), w - 1)] = True
     return occ, (minx, miny)
 
 

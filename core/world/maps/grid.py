@@ -18,6 +18,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+#: the default contour level: close to the blocked cells' centres (module docstring: the error budget)
+LEVEL = 0.95
+#: the default simplification tolerance (cells)
+SIMPLIFY = 0.25
+
+
 @dataclass
 class Trace:
     """What :func:`trace` found: polygons (shapely, in metres, map frame before the origin)."""
@@ -33,95 +39,256 @@ class Trace:
     holes_filled: int = 0
 
 
-def trace(blocked: np.ndarray, resolution: float, *, simplify: float = 0.5, speck_area: float = 1.0,
-          keep_specks: bool = False, cancelled=None) -> Trace:
+def trace(blocked: np.ndarray, resolution: float, *, simplify: float = SIMPLIFY, speck_area: float = 1.0,
+          keep_specks: bool = False, level: float = LEVEL, cancelled=None) -> Trace:
     """Polygons covering the ``True`` cells of ``blocked`` (rows bottom to top: row 0 at y = 0).
 
-    ``simplify`` is the tolerance in cells (0: none), ``speck_area`` the area in cells^2 below
-    which an outline is a speck (dropped unless ``keep_specks``) and a hole is filled.
-    ``cancelled`` (a callable) is asked between steps; it returning True raises
-    :class:`Cancelled`."""
+    ``simplify`` is the tolerance in cells (0: none); a group of blocked cells (side by side)
+    of fewer than ``speck_area`` cells is a speck (dropped unless ``keep_specks``), and a hole
+    (free cells, side by side or corner to corner, walled in) of fewer cells is filled; ``level``
+    is the contour's level between a blocked cell's centre (1) and a free one's (0), above 0.5
+    (module docstring).  ``cancelled`` (a callable) is asked between steps; it returning True
+    raises :class:`Cancelled`.
+
+    Every step is vectorised: specks and holes are found on the grid (scipy's labelling), contourpy
+    traces the whole grid once into one array of rings, shapely builds all the polygons in one
+    call (``from_ragged_array``) and simplifies them in one call, and the error is measured on
+    all rings at once (:func:`_errors`)."""
     import contourpy
     import shapely
 
+    if not (0.5 < level < 1.0):
+        raise ValueError("level must be between 0.5 and 1")
     blocked = np.asarray(blocked, dtype=bool)
     h, w = blocked.shape
-    out = Trace(cell_area=float(blocked.sum()) * resolution * resolution)
+    cell2 = resolution * resolution
+    out = Trace(cell_area=float(np.count_nonzero(blocked)) * cell2)
     if not blocked.any():
         return out
     # a blocked frame of one cell around the grid: what touches the map's edge joins the frame,
     # whose outline is then simplified freely and cut back to the map's extent exactly (the wall)
     z = np.ones((h + 2, w + 2), dtype=np.float64)
     z[1:-1, 1:-1] = blocked
+    if speck_area > 0:
+        out.specks_dropped, out.holes_filled = _clean(z, speck_area, keep_specks)
+    _check(cancelled)
     xs = (np.arange(w + 2) - 0.5) * resolution  # cell centres, the padding at -0.5 and w + 0.5
     ys = (np.arange(h + 2) - 0.5) * resolution
-    gen = contourpy.contour_generator(xs, ys, z, name="serial", fill_type=contourpy.FillType.OuterOffset)
-    points, offsets = gen.filled(0.5, 1.5)
+    gen = contourpy.contour_generator(xs, ys, z, name="serial", fill_type=contourpy.FillType.ChunkCombinedOffsetOffset,
+                                      chunk_size=0)
+    pts_l, offs_l, outer_l = gen.filled(level, 2.0)
+    del z, gen
     _check(cancelled)
-    polys = []
-    for pts, offs in zip(points, offsets):
-        rings = [pts[offs[i]:offs[i + 1]] for i in range(len(offs) - 1)]
-        polys.append(shapely.Polygon(rings[0], rings[1:]))
+    if not pts_l or pts_l[0] is None or len(pts_l[0]) == 0:
+        return out
+    pts, offs, outer = pts_l[0], offs_l[0].astype(np.int64), outer_l[0].astype(np.int64)
+    n_rings, n_polys = len(offs) - 1, len(outer) - 1
+    ring_poly = np.repeat(np.arange(n_polys), np.diff(outer))
+    is_outer = np.zeros(n_rings, dtype=bool)
+    is_outer[outer[:-1]] = True
+    ring_area = np.abs(_ring_areas(pts, offs))
+    # the frame's outline is the one reaching into the padding (x < 0); it is the only outline
+    # that can leave the map's extent, so only its area inside the extent needs shapely
+    ring_minx = np.minimum.reduceat(pts[:, 0], offs[:-1])
+    frame = np.zeros(n_polys, dtype=bool)
+    frame[ring_poly[is_outer & (ring_minx < 0.0)]] = True
+    net = np.zeros(n_polys)
+    np.add.at(net, ring_poly, np.where(is_outer, ring_area, -ring_area))
     extent = shapely.box(0.0, 0.0, w * resolution, h * resolution)
-    out.traced_area = float(shapely.area(shapely.intersection(np.array(polys, dtype=object), extent)).sum())
+    if frame.any():
+        fp = np.flatnonzero(frame)
+        net[fp] = shapely.area(shapely.intersection(_polygons(pts, offs, outer, fp), extent))
+    out.traced_area = float(net.sum())
+    keep_poly = ~frame | (net > 1e-12 * cell2)  # the frame alone: nothing touches the map's edge
+    keep_ring = keep_poly[ring_poly]
     _check(cancelled)
-    speck = speck_area * resolution * resolution
-    kept = []
-    for p in polys:
-        inside = p.intersection(extent).area
-        frame = p.bounds[0] < 0.0
-        if frame and inside < max(speck, 0.5 * resolution * resolution):
-            continue  # the frame alone (its corners cut by the tracing): nothing touches the map's edge
-        if inside < speck and not keep_specks and not frame:
-            out.specks_dropped += 1
-            continue
-        if speck > 0 and p.interiors:
-            holes = [r for r in p.interiors if shapely.Polygon(r).area >= speck]
-            out.holes_filled += len(p.interiors) - len(holes)
-            if len(holes) != len(p.interiors):
-                p = shapely.Polygon(p.exterior, holes)
-        kept.append(p)
+    if not keep_poly.any():
+        return out
+    # the kept rings as one ragged array again
+    idx = _ranges(offs[:-1][keep_ring], np.diff(offs)[keep_ring])
+    coords = pts[idx]
+    new_offs = np.concatenate([[0], np.cumsum(np.diff(offs)[keep_ring])])
+    kept_ring_poly = ring_poly[keep_ring]
+    new_outer = np.concatenate([[0], np.cumsum(np.bincount(kept_ring_poly, minlength=n_polys)[keep_poly])])
+    polys = shapely.from_ragged_array(shapely.GeometryType.POLYGON, coords, (new_offs, new_outer))
+    is_frame = frame[keep_poly]
+    del pts, idx
     _check(cancelled)
-    if simplify > 0 and kept:
-        arr = np.array(kept, dtype=object)
+    if simplify > 0:
         limit = simplify * resolution
-        tol = np.full(len(arr), limit)
-        simple = shapely.simplify(arr, tol, preserve_topology=True)
-        # the error is measured, not assumed: the Hausdorff distance outline by outline; an
-        # outline simplified beyond the limit is simplified again with half the tolerance
-        errs = _error(arr, simple)
+        tol = np.full(len(polys), limit)
+        simple = shapely.simplify(polys, tol, preserve_topology=True)
+        errs = _errors(polys, simple, coords, new_offs, new_outer)
         for _ in range(12):
             over = errs > limit * (1 + 1e-9)
             if not over.any():
                 break
             tol[over] *= 0.5
-            simple[over] = shapely.simplify(arr[over], tol[over], preserve_topology=True)
-            errs[over] = _error(arr[over], simple[over])
+            simple[over] = shapely.simplify(polys[over], tol[over], preserve_topology=True)
+            errs[over] = [_polygon_error(p, q) for p, q in zip(polys[over], simple[over])]
         over = errs > limit * (1 + 1e-9)
-        simple[over], errs[over] = arr[over], 0.0  # never simplified beyond the limit
+        simple[over], errs[over] = polys[over], 0.0  # never simplified beyond the limit
         out.simplification_error = float(np.max(errs)) if len(errs) else 0.0
-        kept = [g for g in simple.tolist() if not g.is_empty]
+        polys = simple
     _check(cancelled)
-    kept = [g for g in shapely.intersection(np.array(kept, dtype=object), extent).tolist() if not g.is_empty] if kept else []
-    valid = []
-    for p in kept:
-        if not p.is_valid:
-            p = shapely.make_valid(p)
-        valid.extend(g for g in shapely.get_parts(p) if g.geom_type == "Polygon" and g.area > 0)
-    out.polygons = valid
-    out.kept_area = float(sum(p.area for p in valid))
+    if is_frame.any():
+        polys[is_frame] = shapely.intersection(polys[is_frame], extent)
+    polys = polys[~shapely.is_empty(polys)]
+    bad = ~shapely.is_valid(polys)
+    if bad.any():
+        polys[bad] = shapely.make_valid(polys[bad])
+    parts = shapely.get_parts(polys)
+    types = shapely.get_type_id(parts)
+    parts = parts[types == shapely.GeometryType.POLYGON]
+    parts = parts[shapely.area(parts) > 0]
+    out.polygons = parts.tolist()
+    out.kept_area = float(shapely.area(parts).sum())
     return out
 
 
-def _error(a, b):
-    """The Hausdorff distances between outlines and their simplified forms, one per outline.
+def _clean(z: np.ndarray, speck_area: float, keep_specks: bool) -> tuple[int, int]:
+    """Drop the specks and fill the small holes of the framed 0/1 grid ``z`` in place; their counts.
 
-    The simplified rings keep a subsequence of the original vertices, so the distance is exact
-    and linear: the largest distance of an original vertex from the simplified edge that
-    replaced it (an edge's points are no farther than its ends, and the replaced chain, which
-    joins the edge's ends, projects onto the whole edge).  A ring that does not keep such a
-    subsequence is measured by GEOS's Hausdorff distance."""
-    return np.array([_polygon_error(p, q) for p, q in zip(a, b)], dtype=float)
+    A level above 0.5 joins blocked cells side by side (four-connected) and free cells also corner
+    to corner (eight-connected), so the groups are labelled so; a group touching the frame is
+    never a speck, a free group touching it never a hole."""
+    from scipy import ndimage
+
+    dropped = filled = 0
+    if not keep_specks:
+        labels, n = ndimage.label(z > 0.5)  # four-connected; label 1 holds the frame
+        if n > 1:
+            size = np.bincount(labels.ravel(), minlength=n + 1)
+            small = size < speck_area
+            small[0] = small[labels[0, 0]] = False
+            dropped = int(small.sum())
+            if dropped:
+                z[small[labels]] = 0.0
+        del labels
+    labels, n = ndimage.label(z < 0.5, structure=np.ones((3, 3), dtype=bool))
+    if n:
+        size = np.bincount(labels.ravel(), minlength=n + 1)
+        small = size < speck_area
+        small[0] = False
+        # free groups on the grid's edge (just inside the frame) are not holes
+        edge = np.unique(np.concatenate([labels[1, :], labels[-2, :], labels[:, 1], labels[:, -2]]))
+        small[edge] = False
+        filled = int(small.sum())
+        if filled:
+            z[small[labels]] = 1.0
+    return dropped, filled
+
+
+def _ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """The indices start, start + 1, ... start + length - 1 of every range, concatenated."""
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    ends = np.cumsum(lengths)
+    base = np.repeat(starts - (ends - lengths), lengths)
+    return base + np.arange(total)
+
+
+def _ring_areas(pts: np.ndarray, offs: np.ndarray) -> np.ndarray:
+    """Signed shoelace areas of the closed rings ``pts[offs[k]:offs[k + 1]]`` (last point = first)."""
+    x, y = pts[:, 0], pts[:, 1]
+    cross = x[:-1] * y[1:] - x[1:] * y[:-1]
+    cross = np.append(cross, 0.0)
+    cross[offs[1:] - 1] = 0.0  # the step from a ring's closing point to the next ring's first
+    return 0.5 * np.add.reduceat(cross, offs[:-1])
+
+
+def _polygons(pts, offs, outer, which: np.ndarray):
+    """The polygons ``which`` of a ragged (points, ring offsets, polygon offsets) array."""
+    import shapely
+
+    return np.array([shapely.Polygon(pts[offs[outer[i]]:offs[outer[i] + 1]],
+                                     [pts[offs[k]:offs[k + 1]] for k in range(outer[i] + 1, outer[i + 1])])
+                     for i in which], dtype=object)
+
+
+def _errors(polys, simple, coords: np.ndarray, offs: np.ndarray, outer: np.ndarray) -> np.ndarray:
+    """The Hausdorff distances between outlines and their simplified forms, one per outline,
+    all at once.
+
+    The simplified rings keep a subsequence of the original vertices (in ring order), so the
+    distance is exact and linear: the largest distance of an original vertex from the simplified
+    edge that replaced it (an edge's points are no farther than its ends, and the replaced chain,
+    which joins the edge's ends, projects onto the whole edge).  Marching squares puts at most one
+    vertex on each grid edge, so a vertex's coordinates name it: the simplified vertices are found
+    among the originals by one sort.  An outline whose simplified form is not such a subsequence
+    (or not one polygon) is measured by GEOS's Hausdorff distance (:func:`_polygon_error`)."""
+    import shapely
+
+    n_polys = len(polys)
+    errs = np.zeros(n_polys)
+    fallback = np.zeros(n_polys, dtype=bool)
+    ok_type = (shapely.get_type_id(simple) == shapely.GeometryType.POLYGON) & ~shapely.is_empty(simple)
+    fallback |= ~ok_type
+    # the originals without their closing points: ring k is open[ostart[k]:ostart[k] + olen[k]]
+    n_rings = len(offs) - 1
+    rlen = np.diff(offs) - 1
+    open_idx = _ranges(offs[:-1], rlen)
+    O = coords[open_idx]
+    ring_of = np.repeat(np.arange(n_rings), rlen)
+    ring_poly = np.repeat(np.arange(n_polys), np.diff(outer))
+    poly_of = ring_poly[ring_of]
+    ostart = np.concatenate([[0], np.cumsum(rlen)[:-1]])
+    key = O[:, 0] + 1j * O[:, 1]
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    if len(skey) > 1 and np.any(skey[1:] == skey[:-1]):  # not one vertex per grid edge: measure each
+        return np.array([_polygon_error(p, q) for p, q in zip(polys, simple)], dtype=float)
+    good = np.flatnonzero(ok_type)
+    kept = np.zeros(len(O), dtype=bool)
+    if len(good):
+        _, sc, (soffs, souter) = shapely.to_ragged_array(simple[good])
+        soffs, souter = np.asarray(soffs, dtype=np.int64), np.asarray(souter, dtype=np.int64)
+        s_rlen = np.diff(soffs) - 1
+        s_open = sc[_ranges(soffs[:-1], s_rlen)]
+        s_ring = np.repeat(np.arange(len(soffs) - 1), s_rlen)
+        s_poly = good[np.repeat(np.arange(len(good)), np.diff(souter))][s_ring]
+        skeys = s_open[:, 0] + 1j * s_open[:, 1]
+        pos = np.searchsorted(skey, skeys).clip(0, len(skey) - 1)
+        found = skey[pos] == skeys
+        g = order[pos]  # the original (open) index of each simplified vertex
+        bad_v = ~found | (poly_of[g] != s_poly)
+        # a simplified ring's vertices: all of one original ring, in its cyclic order (either way)
+        sr_start = np.concatenate([[0], np.cumsum(s_rlen)[:-1]])
+        gr = ring_of[g]
+        nxt = np.roll(np.arange(len(g)), -1)
+        last = sr_start + s_rlen - 1
+        nxt[last] = sr_start
+        same_ring = gr[nxt] == gr
+        desc = (g[nxt] < g).astype(np.int64)
+        n_desc = np.add.reduceat(desc, sr_start) if len(sr_start) else np.zeros(0, dtype=np.int64)
+        ring_bad = (np.add.reduceat((~same_ring | bad_v).astype(np.int64), sr_start) > 0) | (s_rlen < 3) | \
+            ((n_desc != 1) & (n_desc != s_rlen - 1))
+        fallback[s_poly[sr_start[ring_bad]]] = True
+        kept[g[found]] = True
+    # every original ring of a measured outline keeps at least 3 vertices
+    n_kept = np.add.reduceat(kept.astype(np.int64), ostart)
+    fallback[ring_poly[n_kept < 3]] = True
+    # each original vertex's previous and next kept vertex in its ring, cyclically
+    idx = np.arange(len(O))
+    prev = np.maximum.accumulate(np.where(kept, idx, -1))
+    nextk = np.minimum.accumulate(np.where(kept, idx, len(O))[::-1])[::-1]
+    rs, re_ = ostart[ring_of], ostart[ring_of] + rlen[ring_of]
+    last_kept = np.maximum.reduceat(np.where(kept, idx, -1), ostart)
+    first_kept = np.minimum.reduceat(np.where(kept, idx, len(O)), ostart)
+    prev = np.where(prev < rs, last_kept[ring_of], prev)
+    nextk = np.where(nextk >= re_, first_kept[ring_of], nextk)
+    ok = ~fallback[poly_of]
+    prev, nextk = np.where(ok, prev, idx), np.where(ok, nextk, idx)
+    a, b = O[prev], O[nextk]
+    ab = b - a
+    t = np.einsum("ij,ij->i", O - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    proj = a + np.clip(t, 0.0, 1.0)[:, None] * ab
+    d = np.hypot(*(O - proj).T)
+    np.maximum.at(errs, poly_of, np.where(ok, d, 0.0))
+    for i in np.flatnonzero(fallback):
+        errs[i] = _polygon_error(polys[i], simple[i])
+    return errs
 
 
 def _polygon_error(p, q) -> float:
