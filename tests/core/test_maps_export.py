@@ -41,26 +41,63 @@ def random_world(rng: random.Random) -> World:
     return World(wall=wall, blocks=blocks)
 
 
-@pytest.mark.parametrize("seed", range(16))
-def test_export_then_import_keeps_every_obstacle_within_one_cell(tmp_path, seed):
+def round_trip(tmp_path, world: World, res: float):
+    """The world's obstacles (blocks and the outside of its wall, on the map's extent) and the
+    obstacles imported back from its exported map (at the import's defaults)."""
+    f = tmp_path / "map.yaml"
+    export_map(world, f, res, force=True)
+    imp = import_map(f, ImportOptions(keep_specks=True))
+    extent = imp.world.wall.polygon()
+    original = shapely.union_all([b.polygon() for b in world.blocks] + [extent.difference(world.wall.polygon())])
+    back = shapely.union_all([b.polygon() for b in imp.world.blocks])
+    return original.intersection(extent), back
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_export_then_import_keeps_every_obstacle_within_one_cell_both_ways(tmp_path, seed):
+    """The round trip's Hausdorff distance is at most one cell both ways: every point of every
+    obstacle is within a cell of an imported block, and every imported block within a cell of an
+    obstacle (no obstacle lost, none made up); the tolerance is the cell, for every resolution."""
     rng = random.Random(seed)
     world = random_world(rng)
-    res = rng.choice([0.02, 0.05, 0.1, 0.2])
-    f = tmp_path / "map.yaml"
-    stats = export_map(world, f, res)
-    imp = import_map(f, ImportOptions(keep_specks=True))
-    wall = world.wall.polygon()
-    original = shapely.union_all([b.polygon() for b in world.blocks]).intersection(wall)
-    back = shapely.union_all([b.polygon() for b in imp.world.blocks])
-    outside = imp.world.wall.polygon().difference(wall)
-    # no obstacle is lost: every point of every block is within one cell of an imported block
+    res = [0.02, 0.05, 0.1, 0.2][seed % 4]
+    original, back = round_trip(tmp_path, world, res)
     assert within(original, back, 1.0 * res)
-    # and nothing is made up: an imported block lies within a cell's diagonal plus the half
-    # cell of simplification of a block or of the outside of the wall
-    assert within(back.intersection(wall), shapely.union_all([original, outside]), (math.sqrt(2) + 0.5) * res)
-    # the free space comes back too: inside the wall, within one cell (outside it, cells are blocked)
-    assert within(imp.world.wall.polygon().difference(back), wall, 1.0 * res)
-    assert stats["cells"] == [imp.stats["cells"][0], imp.stats["cells"][1]]
+    assert within(back, original, 1.0 * res)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_round_trip_of_rotated_and_thin_blocks_stays_within_one_cell(tmp_path, seed):
+    """Rectangles at every angle, blocks thinner than a cell and blocks a few cells apart, on a
+    rectangular wall turned by a random angle, at a random resolution."""
+    rng = random.Random(1000 + seed)
+    res = rng.uniform(0.02, 0.2)
+    turn = rng.uniform(0, math.pi)
+    wall = Wall(name="wall", points=geo.rotate(geo.rectangle(6.0, 4.0, (0.0, 0.0)), turn, (0.0, 0.0)))
+    blocks = []
+    for i in range(12):
+        c = (rng.uniform(-2.0, 2.0), rng.uniform(-1.2, 1.2))
+        long_side = rng.uniform(0.3, 1.5)
+        short_side = rng.choice([rng.uniform(0.1, 0.5) * res, rng.uniform(1.0, 4.0) * res, rng.uniform(0.1, 0.6)])
+        blocks.append(Block(name=f"r{i}", points=geo.rotate(geo.rectangle(long_side, short_side, c), rng.uniform(0, math.pi), c)))
+    world = World(wall=wall, blocks=blocks)
+    original, back = round_trip(tmp_path, world, res)
+    assert within(original, back, 1.0 * res)
+    assert within(back, original, 1.0 * res)
+    # and the exported map is conservative for nav2: no block disappears
+    occ, (ox, oy) = rasterize(world, res)
+    for b in blocks:
+        minx, miny, maxx, maxy = b.polygon().bounds
+        c0, r0 = int((minx - ox) // res), int((miny - oy) // res)
+        c1, r1 = int((maxx - ox) // res), int((maxy - oy) // res)
+        assert occ[r0:r1 + 1, c0:c1 + 1].any(), b.name
+
+
+def test_a_block_smaller_than_a_cell_keeps_a_cell(tmp_path):
+    world = World(wall=Wall(name="wall", points=geo.rectangle(4, 4, (2, 2))),
+                  blocks=[Block(name="pin", points=geo.square(0.01, (1.27, 1.27)))])
+    occ, (ox, oy) = rasterize(world, 0.1)
+    assert occ[int((1.27 - oy) // 0.1), int((1.27 - ox) // 0.1)]
 
 
 def test_thin_walls_thinner_than_a_cell_are_not_lost(tmp_path):

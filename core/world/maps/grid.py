@@ -44,8 +44,8 @@ def trace(blocked: np.ndarray, resolution: float, *, simplify: float = SIMPLIFY,
     """Polygons covering the ``True`` cells of ``blocked`` (rows bottom to top: row 0 at y = 0).
 
     ``simplify`` is the tolerance in cells (0: none); a group of blocked cells (side by side)
-    of fewer than ``speck_area`` cells is a speck (dropped unless ``keep_specks``), and a hole
-    (free cells, side by side or corner to corner, walled in) of fewer cells is filled; ``level``
+    of fewer than ``speck_area`` cells is a speck, dropped, and a hole (free cells, side by side
+    or corner to corner, walled in) of fewer cells is filled, unless ``keep_specks``; ``level``
     is the contour's level between a blocked cell's centre (1) and a free one's (0), above 0.5
     (module docstring).  ``cancelled`` (a callable) is asked between steps; it returning True
     raises :class:`Cancelled`.
@@ -154,17 +154,18 @@ def _clean(z: np.ndarray, speck_area: float, keep_specks: bool) -> tuple[int, in
     never a speck, a free group touching it never a hole."""
     from scipy import ndimage
 
+    if keep_specks:
+        return 0, 0
     dropped = filled = 0
-    if not keep_specks:
-        labels, n = ndimage.label(z > 0.5)  # four-connected; label 1 holds the frame
-        if n > 1:
-            size = np.bincount(labels.ravel(), minlength=n + 1)
-            small = size < speck_area
-            small[0] = small[labels[0, 0]] = False
-            dropped = int(small.sum())
-            if dropped:
-                z[small[labels]] = 0.0
-        del labels
+    labels, n = ndimage.label(z > 0.5)  # four-connected; the frame's group holds the corner
+    if n > 1:
+        size = np.bincount(labels.ravel(), minlength=n + 1)
+        small = size < speck_area
+        small[0] = small[labels[0, 0]] = False
+        dropped = int(small.sum())
+        if dropped:
+            z[small[labels]] = 0.0
+    del labels
     labels, n = ndimage.label(z < 0.5, structure=np.ones((3, 3), dtype=bool))
     if n:
         size = np.bincount(labels.ravel(), minlength=n + 1)
