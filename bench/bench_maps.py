@@ -44,9 +44,11 @@ def slam_grid(n: int, seed: int = 1) -> np.ndarray:
     """A generated SLAM-like map, rows top to bottom, nav2's shades (0 occupied, 254 free, 205 unknown)."""
     rng = np.random.default_rng(seed)
     img = np.full((n, n), 205, dtype=np.uint8)
-    yy, xx = np.mgrid[0:n, 0:n]
+    yy, xx = np.ogrid[0:n, 0:n]
     c = n / 2
-    r = np.hypot(xx - c, yy - c) + 0.04 * n * np.sin(np.arctan2(yy - c, xx - c) * 7)
+    dy, dx = (yy - c).astype(np.float32), (xx - c).astype(np.float32)
+    r = np.hypot(dx, dy) + np.float32(0.04 * n) * np.sin(np.arctan2(dy, dx) * np.float32(7))
+    del dy, dx
     inside = r < 0.45 * n
     img[inside] = 254
     img[(r >= 0.45 * n) & (r < 0.45 * n + 2)] = 0  # the scanned outer wall
@@ -61,12 +63,15 @@ def slam_grid(n: int, seed: int = 1) -> np.ndarray:
         else:
             rr = int(rng.integers(2, max(3, n // 60)))
             y0, x0 = max(0, y - rr), max(0, x - rr)
-            win = (slice(y0, y + rr + 1), slice(x0, x + rr + 1))
-            img[win][(xx[win] - x) ** 2 + (yy[win] - y) ** 2 <= rr * rr] = 0
-    noise = rng.random((n, n)) < 0.003
-    img[noise & inside] = 0  # salt noise: single-cell specks
-    ragged = rng.random((n, n)) < 0.3  # the rim of the scan: ragged unknown cells
-    img[ragged & (r > 0.44 * n) & (r < 0.45 * n)] = 205
+            wy, wx = np.ogrid[y0:min(n, y + rr + 1), x0:min(n, x + rr + 1)]
+            img[y0:y + rr + 1, x0:x + rr + 1][(wx - x) ** 2 + (wy - y) ** 2 <= rr * rr] = 0
+    for k in range(0, n, 1024):  # rows in chunks: bounded memory on 8 000 x 8 000
+        rows = slice(k, min(n, k + 1024))
+        noise = rng.random((rows.stop - k, n), dtype=np.float32) < 0.003
+        img[rows][noise & inside[rows]] = 0  # salt noise: single-cell specks
+        ragged = rng.random((rows.stop - k, n), dtype=np.float32) < 0.3  # the rim of the scan: ragged unknown cells
+        rr_ = r[rows]
+        img[rows][ragged & (rr_ > 0.44 * n) & (rr_ < 0.45 * n)] = 205
     return img
 
 
@@ -86,6 +91,142 @@ def union_of_boxes(blocked: np.ndarray, res: float):
 
     r, c = np.nonzero(blocked)
     return shapely.union_all(shapely.box(c * res, r * res, (c + 1) * res, (r + 1) * res))
+
+
+RUNNER = ("import atexit, resource, sys\n"
+          "atexit.register(lambda: print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr))\n"
+          "from core.cli import main\n"
+          "sys.exit(main(sys.argv[1:]))\n")
+
+
+def mrs_import(code_root: Path, map_path: Path, out: Path) -> dict:
+    """The whole ``mrs import MAP --out OUT --json`` (interpreter start, read, classify, trace,
+    simplify, build, start and goal, validate, write) in a fresh process of ``code_root``'s code:
+    wall time and peak memory (ru_maxrss)."""
+    import subprocess
+
+    env = dict(os.environ, PYTHONPATH=str(code_root))
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-c", RUNNER, "import", str(map_path), "--out", str(out), "--force", "--json"],
+                       cwd=str(code_root), env=env, capture_output=True, text=True, timeout=3600)
+    dt = time.perf_counter() - t0
+    rss = [int(line.split()[1]) for line in p.stderr.splitlines() if line.startswith("MAXRSS")]
+    row = {"wall_s": dt, "maxrss_mb": rss[-1] / 1024 if rss else None, "exit": p.returncode}
+    try:
+        j = json.loads(p.stdout.strip().splitlines()[-1])
+        row.update(vertices=j.get("vertices"), blocks=j.get("blocks"))
+    except (ValueError, IndexError):
+        row["error"] = p.stderr[-300:]
+    return row
+
+
+def before_tree(rev: str) -> Path | None:
+    """The code of revision ``rev`` (core and canopen) in a temporary folder, or None."""
+    import subprocess
+
+    dest = Path(tempfile.mkdtemp(prefix="mrs-bench-maps-before-"))
+    try:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "core", "canopen"], capture_output=True, check=True)
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
+    except (OSError, subprocess.CalledProcessError) as e:
+        print(f"cannot check out {rev} ({e}): no before figures")
+        return None
+    return dest
+
+
+def bench_commands(maps: list[tuple[str, Path]], before: Path | None, before_up_to: int) -> list[dict]:
+    """``mrs import`` end to end, this code and (up to ``before_up_to`` cells a side) the code
+    before, alternately in one run: the ratio is what counts on a loaded machine."""
+    rows = []
+    tmp = Path(tempfile.mkdtemp(prefix="mrs-bench-maps-out-"))
+    for name, path in maps:
+        from core.world.maps import rosmap
+
+        info = rosmap.read_yaml(path)
+        from PIL import Image
+
+        with Image.open(info.image_path) as im:
+            side = max(im.size)
+        row = {"map": name, "side": side}
+        jobs = [("after", ROOT)]
+        if before is not None and side <= before_up_to:
+            jobs.append(("before", before))
+        for label, code in (jobs if len(rows) % 2 else jobs[::-1]):
+            row[label] = mrs_import(code, path, tmp / f"{label}.mrp")
+        a, b = row["after"], row.get("before")
+        ratio = f"  before/after {b['wall_s'] / a['wall_s']:.1f}x (before {b['wall_s']:.1f} s, {b['maxrss_mb']:.0f} MB)" if b else ""
+        print(f"mrs import {name:22s} {a['wall_s']:7.2f} s {a['maxrss_mb'] or 0:7.0f} MB  {a.get('vertices')} vertices{ratio}",
+              flush=True)
+        rows.append(row)
+    return rows
+
+
+def random_world(rng):
+    """A seeded world for the round trip: a polygonal wall, blocks of 3-8 sides and thin rotated walls."""
+    import math
+    import random as _random  # noqa: F401
+
+    from core.world import geometry as geo
+    from core.world.model import Block, Wall, World
+
+    cx, cy = rng.uniform(-5, 5), rng.uniform(-5, 5)
+    r = rng.uniform(3, 8)
+    wall = Wall(name="wall", points=geo.regular_polygon(rng.randint(4, 9), r, (cx, cy), rng.uniform(0, 6)))
+    blocks = []
+    for i in range(rng.randint(1, 15)):
+        c = (cx + rng.uniform(-r, r) * 0.6, cy + rng.uniform(-r, r) * 0.6)
+        if rng.random() < 0.3:
+            pts = geo.rotate(geo.rectangle(rng.uniform(0.5, 3), rng.uniform(0.005, 0.05), c), rng.uniform(0, math.pi), c)
+        else:
+            pts = geo.regular_polygon(rng.randint(3, 8), rng.uniform(0.1, 1.0), c, rng.uniform(0, 6))
+        blocks.append(Block(name=f"b{i}", points=pts))
+    return World(wall=wall, blocks=blocks)
+
+
+def directed(a, b, cell: float) -> float:
+    """The directed Hausdorff distance from area ``a`` to area ``b`` in cells (bisection on
+    ``a - b.buffer(d)`` being empty, to 1/500 of a cell)."""
+    lo, hi = 0.0, 2.0
+    if a.difference(b).area < 1e-12 * max(1.0, a.area):
+        return 0.0
+    while a.difference(b.buffer(hi * cell, quad_segs=16)).area > 1e-12 * max(1.0, a.area):
+        hi *= 2
+    while hi - lo > 0.002:
+        mid = 0.5 * (lo + hi)
+        if a.difference(b.buffer(mid * cell, quad_segs=16)).area > 1e-12 * max(1.0, a.area):
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def bench_round_trip(seeds: int) -> list[dict]:
+    """Export then import seeded worlds at 2, 5, 10 and 20 cm: Hausdorff distance both ways."""
+    import random
+
+    import shapely
+
+    from core.world.maps.build import ImportOptions, import_map
+    from core.world.maps.export import export_map
+
+    rows = []
+    tmp = Path(tempfile.mkdtemp(prefix="mrs-bench-maps-rt-"))
+    for res in (0.02, 0.05, 0.1, 0.2):
+        worst = [0.0, 0.0]
+        for seed in range(seeds):
+            world = random_world(random.Random(seed))
+            export_map(world, tmp / "m.yaml", res, force=True)
+            imp = import_map(tmp / "m.yaml", ImportOptions(keep_specks=True))
+            extent = imp.world.wall.polygon()
+            original = shapely.union_all([b.polygon() for b in world.blocks]
+                                         + [extent.difference(world.wall.polygon())]).intersection(extent)
+            back = shapely.union_all([b.polygon() for b in imp.world.blocks])
+            worst = [max(worst[0], directed(original, back, res)), max(worst[1], directed(back, original, res))]
+        rows.append({"resolution_m": res, "worlds": seeds, "obstacles_to_import_cells": worst[0],
+                     "import_to_obstacles_cells": worst[1]})
+        print(f"round trip at {res * 100:4.0f} cm, {seeds} worlds: obstacles within {worst[0]:.3f} cell of the import, "
+              f"the import within {worst[1]:.3f} cell of the obstacles", flush=True)
+    return rows
 
 
 def bench_import(maps: list[tuple[str, Path]], union_up_to: int) -> list[dict]:
@@ -136,7 +277,9 @@ def bench_planning(maps: list[tuple[str, Path]], seeds: int, timeout: float) -> 
         if project.robot.start.distance(project.robot.goal) < 1e-9:
             print(f"plan   {name:22s} the robot fits nowhere: skipped")
             continue
+        t0 = time.perf_counter()
         validator = MotionValidator(project.world, project.robot)
+        setup = time.perf_counter() - t0  # the collision set-up every plan pays (core/motion)
         ours, theirs = [], []
         for seed in range(seeds):
             jobs = [("ours", lambda: ours.append(run_ours(project, seed, timeout, validator)))]
@@ -144,14 +287,17 @@ def bench_planning(maps: list[tuple[str, Path]], seeds: int, timeout: float) -> 
                 jobs.append(("ompl", lambda: theirs.append(run_ompl(ompl, project, seed, timeout, validator))))
             for _, job in (jobs if seed % 2 else jobs[::-1]):
                 job()
-        row = {"map": name, "vertices": project.world.vertex_count(), "ours": summarise(ours)}
+        row = {"map": name, "vertices": project.world.vertex_count(), "blocks": len(project.world.blocks),
+               "validator_setup_s": setup, "ours": summarise(ours)}
         if theirs:
             row["ompl"] = summarise(theirs)
         out.append(row)
         o, t = row["ours"], row.get("ompl")
-        print(f"plan   {name:22s} {row['vertices']:6d} vertices  ours {o['success']}/{o['runs']} median "
-              f"{o['median_s'] * 1000:.0f} ms" + (f"  OMPL {t['success']}/{t['runs']} median {t['median_s'] * 1000:.0f} ms"
-                                                   f"  ratio {o['median_s'] / t['median_s']:.2f}x" if t else ""), flush=True)
+        print(f"plan   {name:22s} {row['vertices']:6d} vertices  set-up {setup * 1000:.0f} ms  ours {o['success']}/{o['runs']} median "
+              f"{o['median_s'] * 1000:.0f} ms, whole {o['total_median_s'] * 1000:.0f} ms"
+              + (f"  OMPL {t['success']}/{t['runs']} median {t['median_s'] * 1000:.0f} ms, whole {t['total_median_s'] * 1000:.0f} ms"
+                 f"  ratio {o['median_s'] / t['median_s']:.2f}x, whole {o['total_median_s'] / t['total_median_s']:.2f}x"
+                 if t else ""), flush=True)
     return out
 
 
@@ -241,6 +387,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-union", action="store_true", help="skip the shapely union of boxes")
     ap.add_argument("--union-up-to", type=int, default=1024, metavar="N", help="the union only on maps up to N x N")
     ap.add_argument("--no-plan", action="store_true")
+    ap.add_argument("--commands", type=int, nargs="*", default=None, metavar="N",
+                    help="also run mrs import end to end on generated maps of these sides (e.g. 2048 4096 8000)")
+    ap.add_argument("--before", default="e42fbda", metavar="REV", help="the code to compare with (git revision; '' for none)")
+    ap.add_argument("--before-up-to", type=int, default=2048, metavar="N", help="the code before only on maps up to N cells a side")
+    ap.add_argument("--round-trip", type=int, default=0, metavar="SEEDS", help="export -> import of SEEDS worlds per resolution")
     ap.add_argument("--view", action="store_true", help="3D view frames per second (needs a display)")
     ap.add_argument("--frames", type=int, default=120)
     args = ap.parse_args(argv)
@@ -252,6 +403,13 @@ def main(argv=None) -> int:
     results = {"maps": [n for n, _ in real + generated]}
     if not (args.view and args.no_plan):  # --view --no-plan: the view alone
         results["import"] = bench_import(real + generated, 0 if args.no_union else args.union_up_to)
+    if args.commands is not None:
+        big = [(f"slam {n}x{n}", write_map(tmp, f"slam{n}", slam_grid(n))) for n in args.commands]
+        before = before_tree(args.before) if args.before else None
+        results["commands"] = bench_commands(real + big, before, args.before_up_to)
+        results["commands_before"] = args.before
+    if args.round_trip:
+        results["round_trip"] = bench_round_trip(args.round_trip)
     if not args.no_plan:
         results["planning"] = bench_planning(real + [g for g in generated if int(g[0].split("x")[-1]) <= 512],
                                              args.seeds, args.timeout)

@@ -1,12 +1,13 @@
 """A world out as a ROS map: a PGM (P5) image and its YAML, at a chosen resolution.
 
 The grid covers the wall's bounding box and one cell around it.  A cell is occupied (black, 0)
-when a block or the outside of the wall covers its centre or when the outline of a block or of
-the wall passes through it
-(the outlines are walked at a quarter of a cell), so thin obstacles are never lost and every
-obstacle is covered; the rest is free (254).  ``occupied_thresh`` 0.65 and ``free_thresh`` 0.196
-as nav2's ``map_saver`` writes.  Reading the map back (:mod:`core.world.maps.rosmap`) keeps every
-obstacle within about one cell (``tests/core/test_maps_export.py``).
+when a block or the outside of the wall comes within half a cell of its centre (the cell's
+inscribed disc touches it), and a block that reaches no centre (smaller than a cell) occupies
+the cell of a point inside it: no obstacle disappears, and a line of any direction passes within
+half a cell of some centre, so thin walls stay whole.  The rest is free (254).  The rule is the
+import's counterpart (:mod:`core.world.maps.grid` traces near the occupied centres): the round
+trip keeps every obstacle within one cell, both ways (``tests/core/test_maps_export.py``).
+``occupied_thresh`` 0.65 and ``free_thresh`` 0.196 as nav2's ``map_saver`` writes.
 """
 from __future__ import annotations
 

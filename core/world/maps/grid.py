@@ -1,14 +1,28 @@
 """An occupancy grid traced into simplified polygons with holes.
 
-Tracing is contourpy's marching squares (``filled`` between 0.5 and 1.5 on the 0/1 grid of
-blocked cells): it returns every outline with its holes in one pass over the grid, in compiled
-code, and its edges lie on the cell boundaries (a convex corner is cut by at most 0.35 of a
-cell).  The outlines are then simplified by shapely (Douglas-Peucker, topology preserved) within a
-tolerance of half a cell by default.  Specks (outlines, and holes, smaller than a given area)
-are dropped (holes filled) or kept, as the caller chooses.
+Tracing is contourpy's marching squares on the 0/1 grid of blocked cells, sampled at the cells'
+centres, ``filled`` above ``level`` (default 0.95): one pass over the whole grid in compiled code
+returns every outline with its holes.  Between a blocked centre (1) and a free one (0) the outline
+crosses at ``1 - level`` of a cell from the blocked centre, so it runs close to the blocked
+cells' centres, the best estimate of where the scanned surface is (0.5 would trace the cells'
+boundaries).  A level above 0.5 joins blocked cells side by side; a lone cell is a small
+diamond, a wall one cell thick a band a tenth of a cell wide.  The outlines are then simplified
+by shapely (Douglas-Peucker, topology preserved) within ``simplify`` cells (default a quarter),
+the error measured, not assumed.  Specks (groups of fewer blocked cells than a given count) are
+dropped and holes of fewer free cells filled, or both kept, as the caller chooses.
+
+The error budget of a round trip (``core.world.maps.export`` marks a cell occupied when an
+obstacle comes within half a cell of its centre): a blocked centre lies within 0.5 cell of an
+obstacle, the outline within ``1 - level`` of a blocked centre and the simplification moves it by
+at most ``simplify``: 0.5 + 0.05 + 0.25 = 0.8 cell along an edge; the corner cut where two
+obstacles meet at a concave corner stays under ``1.5 - level / 2`` (1.03 in the limit, 0.96
+measured); the other way, an obstacle's point lies within about 0.71 cell (a cell's half
+diagonal, at a sharp tip) plus the simplification of the outline.  Tested both ways at one cell
+on seeded worlds (``tests/core/test_maps_export.py``; docs/maps.md).
 
 ``bench/bench_maps.py`` compares this with the other well-kept way, a shapely union of one box
-per blocked cell: the same outlines, far slower on SLAM maps (docs/maps.md).
+per blocked cell (far slower on SLAM maps), and with the previous, per-polygon version of this
+module (docs/maps.md).
 """
 from __future__ import annotations
 
