@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
 import tempfile
 import time
@@ -164,7 +163,6 @@ def bench_commands(maps: list[tuple[str, Path]], before: Path | None, before_up_
 def random_world(rng):
     """A seeded world for the round trip: a polygonal wall, blocks of 3-8 sides and thin rotated walls."""
     import math
-    import random as _random  # noqa: F401
 
     from core.world import geometry as geo
     from core.world.model import Block, Wall, World

@@ -8,24 +8,11 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
-import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
-os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="mrs-shot-")
-
-
-def pump(app, seconds, until=None):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end and not (until and until()):
-        app.processEvents()
-        time.sleep(0.01)
+from _shots import ROOT, img_dir, pump, settings as shot_settings
 
 
 def main() -> int:
-    from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
 
     from app.command_editor.connection import ConnectionDialog
@@ -34,8 +21,8 @@ def main() -> int:
     from core.session.engine import MobileRobotEngine
 
     app = QApplication([sys.argv[0]])
-    settings = QSettings(os.path.join(os.environ["XDG_CONFIG_HOME"], "s.ini"), QSettings.Format.IniFormat)
-    out = os.path.join(ROOT, "docs", "img")
+    settings = shot_settings()
+    out = img_dir()
     with SimulatedRobot((1, 2, 3), "virtual", "shot"):
         dlg = ConnectionDialog(settings)
         dlg.set_values("virtual", "shot", 500_000)

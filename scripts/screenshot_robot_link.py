@@ -8,27 +8,14 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
-import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
-os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
-os.environ["XDG_CONFIG_HOME"] = tempfile.mkdtemp(prefix="mrs-shot-")
-
-
-def pump(app, seconds, until=None):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end and not (until and until()):
-        app.processEvents()
-        time.sleep(0.01)
+from _shots import ROOT, img_dir, pump, settings as shot_settings
 
 
 def main() -> int:
     from app.qt_workarounds import share_gl_contexts
 
     share_gl_contexts()
-    from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
 
     from app.main_window import MainWindow
@@ -46,15 +33,14 @@ def main() -> int:
     server = RobotServer(read_project(room), simulate=[1, 2, 3], token=token, time_scale=4.0,
                          keepalive_timeout=5.0).start()
     app = QApplication([sys.argv[0]])
-    settings = QSettings(os.path.join(os.environ["XDG_CONFIG_HOME"], "s.ini"), QSettings.Format.IniFormat)
+    settings = shot_settings()
     w = MainWindow(MobileRobotEngine(), settings, auto_rotate=False)
     w.resize(1366, 768)
     w.move(0, 0)
     w.show()
     w.open_project(room, confirm=False)
     pump(app, 0.5)
-    out = os.path.join(ROOT, "docs", "img")
-    os.makedirs(out, exist_ok=True)
+    out = img_dir()
     d = SendToRobotDialog(w, server.url, tf, has_path=w.engine.project.path is not None)
     d.show()
     pump(app, 0.5)

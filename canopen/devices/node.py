@@ -16,7 +16,7 @@ import can
 
 from .. import datatypes as dt
 from .. import sdo as _sdo
-from ..errors import BusError
+from .bus import open_bus, shutdown_bus
 from ..messages import COB_HEARTBEAT, COB_LSS_MASTER, COB_NMT, COB_TIME, CanMessage
 from ..nmt import NodeState
 from ..od import ObjectDictionary, Variable
@@ -106,11 +106,7 @@ class SimulatedNode(NmtSlave, PdoSlave, EmcyProducer, LssSlave):
             args = dict(self._bus_kwargs)
             if self.bitrate is not None:
                 args["bitrate"] = self.bitrate
-            try:
-                self._bus = can.Bus(interface=self.interface, channel=self.channel, **args)
-            except Exception as exc:
-                raise BusError(f"simulated node {self.node_id}: cannot open CAN bus "
-                               f"{self.interface}:{self.channel}: {exc}") from None
+            self._bus = open_bus(f"simulated node {self.node_id}", self.interface, self.channel, **args)
         self._stop.clear()
         with self._lock:
             self._boot()
@@ -124,10 +120,7 @@ class SimulatedNode(NmtSlave, PdoSlave, EmcyProducer, LssSlave):
             self._thread.join(timeout=2.0)
         self._thread = None
         if self._bus is not None and self._owns_bus:
-            try:
-                self._bus.shutdown()
-            except Exception:  # pragma: no cover
-                pass
+            shutdown_bus(self._bus)
             self._bus = None
         self.nmt_state = None
 

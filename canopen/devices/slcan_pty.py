@@ -32,7 +32,7 @@ import tty
 
 import can
 
-from ..errors import BusError
+from .bus import open_bus, shutdown_bus
 
 log = logging.getLogger(__name__)
 
@@ -70,10 +70,7 @@ class SlcanPty:
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> "SlcanPty":
         if self._bus is None:
-            try:
-                self._bus = can.Bus(interface=self.interface, channel=self.channel)
-            except Exception as exc:
-                raise BusError(f"slcan emulator: cannot open CAN bus {self.interface}:{self.channel}: {exc}") from None
+            self._bus = open_bus("slcan emulator", self.interface, self.channel)
         self.master_fd, self.slave_fd = os.openpty()
         tty.setraw(self.slave_fd)      # a serial line: no echo, no line editing, no CR/NL translation
         self.path = os.ttyname(self.slave_fd)
@@ -99,10 +96,7 @@ class SlcanPty:
                     pass
                 setattr(self, name, None)
         if self._bus is not None and self._owns_bus:
-            try:
-                self._bus.shutdown()
-            except Exception:  # pragma: no cover
-                pass
+            shutdown_bus(self._bus)
             self._bus = None
         self.is_open = False
 

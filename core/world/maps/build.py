@@ -201,7 +201,6 @@ def _free_space(world: World, clearance: float):
     The same set as (wall - blocks).buffer(-clearance), but each block is grown on its own (one
     vectorised call) before the union: shrinking one polygon with thousands of holes costs GEOS
     minutes on a 2048 x 2048 SLAM map, growing its small blocks a fraction of a second."""
-    import numpy as np
     import shapely
 
     wall = world.wall.polygon()

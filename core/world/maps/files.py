@@ -1,9 +1,12 @@
-"""Reading and writing the files of a map import or export: bounded, regular files only.
+"""The maps' messages on the project's file rules: bounded, regular files only.
 
-The project's one input and output rule (:mod:`core.world.storage`) with the maps' messages: an
-input must be a regular file (never a device, FIFO or socket; opened without blocking) and is
-read up to a limit; an output must not be a special file or a folder, and a file that exists is
-only replaced when the caller says so (``force``).  Symlinks are followed to their target.
+Every rule has one owner and is only translated here into a :class:`MapError` naming the file
+and the field: the input rule (a regular file, never a device, FIFO, socket or folder, opened
+without blocking, read up to a limit) is ``canopen.files.read_regular`` through
+:func:`core.world.storage.read_input`; the output rule (no special file or folder, the folder
+must exist, an empty name refused, symlinks followed to their target) is
+:func:`core.world.storage.check_output`; the atomic write is :func:`core.world.storage.atomic_write`.
+Only the maps' own rule lives here: a file that exists is replaced only with ``--force``.
 """
 from __future__ import annotations
 
@@ -35,8 +38,6 @@ def read_regular(path: str | os.PathLike, limit: int, what: str = "file") -> byt
         raise MapError(path, str(e)) from None
     except FileNotFoundError:
         raise MapError(path, f"the {what} does not exist") from None
-    except IsADirectoryError:
-        raise MapError(path, f"the {what} is a folder, not a file") from None
     except OSError as e:
         raise MapError(path, f"cannot read the {what}: {e.strerror or e}") from None
 
@@ -48,12 +49,10 @@ def check_output(path: str | os.PathLike, *, force: bool = False, option: str = 
     from core.world.storage import PathRefused, check_output as storage_check
 
     path = os.fspath(path)
-    if not path.strip():
-        raise MapError(None, "needs a file name (got an empty one)", option)
     try:
         target = storage_check(path, "map" if option == "--out" and path.lower().endswith((".yaml", ".yml", ".pgm")) else "file")
     except PathRefused as e:
-        raise MapError(path, str(e), option) from None
+        raise MapError(path if path.strip() else None, str(e), option) from None
     if target.exists() and not force:
         raise MapError(path, "the file exists; give --force to replace it", option)
     return str(target)
