@@ -92,8 +92,15 @@ def union_of_boxes(blocked: np.ndarray, res: float):
     return shapely.union_all(shapely.box(c * res, r * res, (c + 1) * res, (r + 1) * res))
 
 
+# the peak resident memory of the command's own image: VmHWM (ru_maxrss would carry the bench's
+# own peak into the child across fork and exec on Linux)
 RUNNER = ("import atexit, resource, sys\n"
-          "atexit.register(lambda: print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr))\n"
+          "def peak():\n"
+          "    for line in open('/proc/self/status'):\n"
+          "        if line.startswith('VmHWM:'):\n"
+          "            return int(line.split()[1])\n"
+          "    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+          "atexit.register(lambda: print('MAXRSS', peak(), file=sys.stderr))\n"
           "from core.cli import main\n"
           "sys.exit(main(sys.argv[1:]))\n")
 

@@ -346,3 +346,35 @@ def test_no_free_place_is_a_warning_not_a_crash():
     project = make_project(imp)
     assert imp.warnings and "--start" in imp.warnings[0]
     assert pick_start_goal(imp.world, project.robot) is None
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lone_cells_and_pairs_are_the_groups_scipy_labels(seed):
+    """The default speck area (3) counts groups of one and two cells in numpy; they are exactly
+    the groups scipy's labelling finds (four-connected blocked, eight-connected free, none on the
+    edge a hole), on random grids of every density."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        h, w = (int(v) for v in rng.integers(3, 50, 2))
+        z = np.ones((h + 2, w + 2))
+        z[1:-1, 1:-1] = rng.random((h, w)) < rng.choice([0.1, 0.3, 0.5, 0.7, 0.9])
+        for area in (1.0, 2.0, 3.0):
+            fast = z.copy()
+            counts = grid._clean(fast, area, False)
+            ref = z.copy()
+            lab, n = ndimage.label(ref > 0.5)
+            small = np.bincount(lab.ravel(), minlength=n + 1) < area
+            small[0] = small[lab[0, 0]] = False
+            ref[small[lab]] = 0.0
+            dropped = int(small.sum())
+            edge = np.zeros(ref.shape, dtype=bool)
+            edge[1, :] = edge[-2, :] = edge[:, 1] = edge[:, -2] = True
+            lab, n = ndimage.label(ref < 0.5, structure=np.ones((3, 3), dtype=bool))
+            small = np.bincount(lab.ravel(), minlength=n + 1) < area
+            small[0] = False
+            small[np.unique(lab[edge])] = False
+            ref[small[lab]] = 1.0
+            assert counts == (dropped, int(small.sum()))
+            assert np.array_equal(fast, ref)

@@ -164,34 +164,75 @@ def _clean(z: np.ndarray, speck_area: float, keep_specks: bool) -> tuple[int, in
     """Drop the specks and fill the small holes of the framed 0/1 grid ``z`` in place; their counts.
 
     A level above 0.5 joins blocked cells side by side (four-connected) and free cells also corner
-    to corner (eight-connected), so the groups are labelled so; a group touching the frame is
-    never a speck, a free group touching it never a hole."""
-    from scipy import ndimage
-
+    to corner (eight-connected), so the groups are counted so; a group touching the frame is
+    never a speck, a free group on the grid's edge never a hole.  Groups of one or two cells (the
+    default speck area, 3) are found by counting neighbours in numpy (:func:`_lone_and_pairs`);
+    larger speck areas label the groups with scipy (``ndimage.label``), whose import alone costs
+    more than a small map's whole import."""
     if keep_specks:
         return 0, 0
-    dropped = filled = 0
+    edge = np.zeros(z.shape, dtype=bool)
+    edge[1, :] = edge[-2, :] = edge[:, 1] = edge[:, -2] = True
+    if speck_area <= 3:
+        cells, dropped = _lone_and_pairs(z > 0.5, eight=False, sizes=int(math.ceil(speck_area)) - 1)
+        z[cells] = 0.0
+        cells, filled = _lone_and_pairs(z < 0.5, eight=True, sizes=int(math.ceil(speck_area)) - 1, edge=edge)
+        z[cells] = 1.0
+        return dropped, filled
+    from scipy import ndimage
+
     labels, n = ndimage.label(z > 0.5)  # four-connected; the frame's group holds the corner
-    if n > 1:
-        size = np.bincount(labels.ravel(), minlength=n + 1)
-        small = size < speck_area
-        small[0] = small[labels[0, 0]] = False
-        dropped = int(small.sum())
-        if dropped:
-            z[small[labels]] = 0.0
+    size = np.bincount(labels.ravel(), minlength=n + 1)
+    small = size < speck_area
+    small[0] = small[labels[0, 0]] = False
+    dropped = int(small.sum())
+    if dropped:
+        z[small[labels]] = 0.0
     del labels
     labels, n = ndimage.label(z < 0.5, structure=np.ones((3, 3), dtype=bool))
-    if n:
-        size = np.bincount(labels.ravel(), minlength=n + 1)
-        small = size < speck_area
-        small[0] = False
-        # free groups on the grid's edge (just inside the frame) are not holes
-        edge = np.unique(np.concatenate([labels[1, :], labels[-2, :], labels[:, 1], labels[:, -2]]))
-        small[edge] = False
-        filled = int(small.sum())
-        if filled:
-            z[small[labels]] = 1.0
+    size = np.bincount(labels.ravel(), minlength=n + 1)
+    small = size < speck_area
+    small[0] = False
+    small[np.unique(labels[edge])] = False  # free groups on the grid's edge are not holes
+    filled = int(small.sum())
+    if filled:
+        z[small[labels]] = 1.0
     return dropped, filled
+
+
+def _lone_and_pairs(m: np.ndarray, *, eight: bool, sizes: int, edge: np.ndarray | None = None):
+    """The cells of ``m``'s groups of one cell (``sizes`` >= 1) and of two (``sizes`` >= 2), and
+    how many groups; a group with a cell on ``edge`` does not count.  A lone cell has no
+    neighbour in ``m``; a pair is two neighbours that have no other."""
+    out = np.zeros(m.shape, dtype=bool)
+    if sizes < 1:
+        return out, 0
+    offsets = [(-1, 0), (1, 0), (0, -1), (0, 1)] + ([(-1, -1), (-1, 1), (1, -1), (1, 1)] if eight else [])
+    h, w = m.shape
+    pad = np.zeros((h + 2, w + 2), dtype=bool)
+    pad[1:-1, 1:-1] = m
+
+    def shifted(a, dy, dx):  # a[y + dy, x + dx] (a padded by one)
+        return a[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
+
+    n = np.zeros(m.shape, dtype=np.uint8)
+    for dy, dx in offsets:
+        n += shifted(pad, dy, dx)
+    free_edge = np.zeros(m.shape, dtype=bool) if edge is None else edge
+    lone = m & (n == 0) & ~free_edge
+    out |= lone
+    groups = int(lone.sum())
+    if sizes >= 2:
+        one = m & (n == 1)
+        pad1 = np.zeros((h + 2, w + 2), dtype=bool)
+        pad1[1:-1, 1:-1] = one & ~free_edge
+        mine = one & ~free_edge
+        pairs = np.zeros(m.shape, dtype=bool)
+        for dy, dx in offsets:
+            pairs |= mine & shifted(pad1, dy, dx)
+        out |= pairs
+        groups += int(pairs.sum()) // 2
+    return out, groups
 
 
 def _ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
