@@ -14,6 +14,8 @@ from core.world.maps.files import MapError
 from core.world.model import Block, Pose, Project, Robot, Wall, World
 
 
+#: the blocks' coordinates are snapped to this grid (metres)
+GRID = 1e-6
 #: the default speck area (cells): lone cells and pairs, a scan's salt noise (docs/maps.md)
 SPECK_AREA = 3.0
 
@@ -69,11 +71,20 @@ def world_from_polygons(wall_poly, polygons, *, block_height: float, wall_height
 
     wall = Wall(name="wall", points=geo.from_shapely(shapely.geometry.polygon.orient(wall_poly, 1.0)), height=wall_height)
     pieces: list = []
+    cut: list = []
     for poly in polygons:
         if poly.interiors:
-            pieces.extend(split_holes(poly))
+            cut.extend(split_holes(poly))
         else:
             pieces.append(poly)
+    if cut:
+        # the cut pieces snapped to a micrometre: cutting through a hole's vertices can leave a
+        # ring passing within 1e-15 m of itself, valid but not once moved (the exact checks
+        # decompose every block relative to its first vertex); snapping nodes it into clean polygons
+        snapped = shapely.get_parts(shapely.set_precision(np.array(cut, dtype=object), GRID))
+        snapped = snapped[shapely.get_type_id(snapped) == shapely.GeometryType.POLYGON]
+        for p in snapped:  # snapping can close a passage into a hole
+            pieces.extend(split_holes(p) if p.interiors else [p])
     if not pieces:
         return World(wall=wall, blocks=[])
     arr = shapely.orient_polygons(shapely.simplify(np.array(pieces, dtype=object), 0.0))
@@ -209,7 +220,11 @@ def _free_space(world: World, clearance: float):
     free = wall.buffer(-clearance)
     blocks = block_polygons([b for b in world.blocks if b.known])
     if len(blocks) and not free.is_empty:
-        grown = shapely.buffer(blocks, clearance, quad_segs=4)
+        # the blocks simplified by a tenth of the clearance, then grown by that much more, with
+        # mitred corners: a superset of the round growth (the free space only gets smaller) with a
+        # fraction of the vertices of a scanned wall's staircase
+        slack = 0.1 * clearance
+        grown = shapely.buffer(shapely.simplify(blocks, slack), clearance + slack, join_style="mitre", mitre_limit=2.0)
         grown = grown[~shapely.is_empty(grown)]
         tree = shapely.STRtree(grown)  # only the grown blocks that reach the shrunk wall
         near = tree.query(free, predicate="intersects")
