@@ -220,11 +220,7 @@ def _free_space(world: World, clearance: float):
     free = wall.buffer(-clearance)
     blocks = block_polygons([b for b in world.blocks if b.known])
     if len(blocks) and not free.is_empty:
-        # the blocks simplified by a tenth of the clearance, then grown by that much more, with
-        # mitred corners: a superset of the round growth (the free space only gets smaller) with a
-        # fraction of the vertices of a scanned wall's staircase
-        slack = 0.1 * clearance
-        grown = shapely.buffer(shapely.simplify(blocks, slack), clearance + slack, join_style="mitre", mitre_limit=2.0)
+        grown = shapely.buffer(blocks, clearance)  # GEOS's arcs, as its buffer of the free space would make them
         grown = grown[~shapely.is_empty(grown)]
         tree = shapely.STRtree(grown)  # only the grown blocks that reach the shrunk wall
         near = tree.query(free, predicate="intersects")
@@ -237,23 +233,48 @@ def pick_start_goal(world: World, robot: Robot) -> tuple[Pose, Pose] | None:
     """A start and a goal far apart in one free region the robot fits in, or None.
 
     The free space (inside the wall, outside the blocks) shrunk by the robot's radius and a
-    margin (10 %, then a quarter more so both lie strictly inside); in its largest part, the start
-    is the vertex nearest the lower left and the goal the vertex farthest from it.  Both are inside
-    the part, so a path joins them."""
+    margin (10 %); in its largest part, shrunk by a quarter of that more (so both lie strictly
+    inside), the start is the vertex nearest the lower left and the goal the vertex farthest from
+    it.  Both are inside the part, so a path joins them."""
     import shapely
 
-    clearance = (robot.radius * 1.1 + 0.01) * 1.25
+    import numpy as np
+
+    clearance = robot.radius * 1.1 + 0.01
     free = _free_space(world, clearance)
     parts = [g for g in shapely.get_parts(free) if g.geom_type == "Polygon" and not g.is_empty]
     if not parts:
         return None
-    part = max(parts, key=lambda g: g.area)
-    pts = list(part.exterior.coords)[:-1]
-    if not pts:
+    part = shapely.geometry.polygon.orient(max(parts, key=lambda g: g.area), 1.0)
+    ring = np.asarray(part.exterior.coords)[:-1]
+    if len(ring) < 3:
         return None
-    sx, sy = min(pts, key=lambda p: p[0] + p[1])
-    gx, gy = max(pts, key=lambda p: (p[0] - sx) ** 2 + (p[1] - sy) ** 2)
-    return Pose(sx, sy, 0.0), Pose(gx, gy, 0.0)
+    # strictly inside: a quarter of the clearance more from the part's edge, found by moving a
+    # vertex inwards and measuring (shrinking one part with a thousand holes is slow)
+    shapely.prepare(part)
+    edge = part.boundary
+    shapely.prepare(edge)
+    inward = np.roll(ring, -1, axis=0) - np.roll(ring, 1, axis=0)  # along the ring at each vertex
+    inward = np.column_stack([-inward[:, 1], inward[:, 0]])  # to its left: inside (counter-clockwise)
+    inward /= np.maximum(np.hypot(*inward.T), 1e-300)[:, None]
+    margin = 0.25 * clearance
+
+    def inside(order):
+        for i in order[:200]:
+            for k in (1.2, 2.0, 4.0):
+                q = ring[i] + k * margin * inward[i]
+                pt = shapely.Point(q)
+                if part.contains(pt) and edge.distance(pt) >= margin:
+                    return q
+        return None
+
+    start = inside(np.argsort(ring[:, 0] + ring[:, 1], kind="stable"))
+    if start is None:
+        return None
+    goal = inside(np.argsort(-np.hypot(*(ring - start).T), kind="stable"))
+    if goal is None:
+        return None
+    return Pose(float(start[0]), float(start[1]), 0.0), Pose(float(goal[0]), float(goal[1]), 0.0)
 
 
 def make_project(imp: MapImport, *, name: str | None = None, robot: Robot | None = None,
