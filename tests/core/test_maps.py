@@ -378,3 +378,22 @@ def test_lone_cells_and_pairs_are_the_groups_scipy_labels(seed):
             ref[small[lab]] = 1.0
             assert counts == (dropped, int(small.sum()))
             assert np.array_equal(fast, ref)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_imported_grids_build_the_exact_checks(tmp_path, seed):
+    """Every imported block, cut around holes and at the map's edge, decomposes into the convex
+    pieces the exact checks use (a ring passing within 1e-15 m of itself once failed there), and
+    the project checks clean with a start and goal chosen free."""
+    from core.motion.pieces import convex_pieces
+    from core.motion.validate import validate
+
+    rng = np.random.default_rng(100 + seed)
+    h, w = int(rng.integers(150, 300)), int(rng.integers(150, 300))
+    cells = random_grid(rng, h, w, blobs=int(rng.integers(4, 16)), noise=0.01)
+    imp = import_map(write_map(tmp_path, cells, resolution=0.05))
+    for b in imp.world.blocks:
+        assert convex_pieces(b.points)
+    project = make_project(imp)
+    problems = validate(project)
+    assert not [p for p in problems if "start" in str(p) or "goal" in str(p)], problems
