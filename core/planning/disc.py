@@ -150,6 +150,9 @@ def disc_shortest_path(project, shape=None) -> float | None:
 
 #: ``disc_route``: no route on free spaces with more boundary vertices than this
 ROUTE_MAX_VERTICES = 250
+#: ``disc_route``'s edge test takes the obstacles this much (metres) smaller than the free space
+#: whose vertices it joins (less than the 1e-6 m the route keeps beyond the circumscribed disc)
+ROUTE_SLACK = 1e-7
 
 
 def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES, stop=None):
@@ -175,8 +178,9 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
     # vertices for the visibility tests (a taut path bends at hull corners anyway, unless two
     # hulls close a gap the blocks leave: then the route goes round, and SHORTEN's input is
     # RRPC's path)
-    grown = [geo.to_shapely(b.points).convex_hull.buffer(R * (1 + 1e-6) + 1.01 * tol + 1e-6, join_style="mitre")
-             for b in world.blocks]
+    hulls = [geo.to_shapely(b.points).convex_hull for b in world.blocks]
+    grow = R * (1 + 1e-6) + 1.01 * tol + 1e-6
+    grown = [h.buffer(grow, join_style="mitre") for h in hulls]
     free = wall.difference(shapely.union_all(grown)) if grown else wall
     if free.is_empty:
         return None
@@ -184,21 +188,61 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
     from shapely.geometry.polygon import orient
 
     pts = [s[:2], g[:2]]
+    nbs = [np.zeros((2, 2)), np.zeros((2, 2))]  # each vertex's ring neighbours (start, goal: none)
     for poly in shapely.get_parts(free):
         poly = orient(poly, 1.0)  # the free space on the left of every ring
         for ring in [poly.exterior, *poly.interiors]:
             V = np.asarray(ring.coords)[:-1]
             e1, e2 = V - np.roll(V, 1, 0), np.roll(V, -1, 0) - V
             # a shortest path bends only where the free space's boundary turns right
-            pts.extend(V[e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0])
+            bend = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0
+            pts.extend(V[bend])
+            nbs.extend(np.stack([np.roll(V, 1, 0)[bend], np.roll(V, -1, 0)[bend]], axis=1))
     if len(pts) > max_vertices:
         return None
     P = np.asarray(pts, dtype=float)
+    NB = np.asarray(nbs, dtype=float)  # (n, 2, 2)
     n = len(P)
-    shapely.prepare(free)
+
+    def tangent(v: np.ndarray, w) -> np.ndarray:
+        """Is the line from vertices ``v`` towards points ``w`` tangent to the boundary at ``v``
+        (both ring neighbours on one side)?  A shortest path only leaves or reaches a corner it
+        bends at along such a line (the reduced visibility graph), so no other edge is tested."""
+        d = w - P[v]
+        a, b = NB[v, 0] - P[v], NB[v, 1] - P[v]
+        c1 = d[..., 0] * a[..., 1] - d[..., 1] * a[..., 0]
+        c2 = d[..., 0] * b[..., 1] - d[..., 1] * b[..., 0]
+        dd = d[..., 0] ** 2 + d[..., 1] ** 2
+        scale = dd * np.sqrt((a[..., 0] ** 2 + a[..., 1] ** 2) * (b[..., 0] ** 2 + b[..., 1] ** 2))
+        return c1 * c2 >= -1e-9 * scale  # (collinear neighbours count as one side)
+    # the edge test: a segment is free when it stays in the shrunk wall and meets no grown hull,
+    # both taken ``ROUTE_SLACK`` smaller than the free space's own (its vertices lie on their
+    # boundaries): one STRtree query of prepared convex hulls per batch of segments instead of
+    # ``covers`` against the whole free space (3-10x faster on forests; the caller checks the
+    # route exactly, so the slack never makes a path unsafe)
+    wall_t = geo.to_shapely(world.wall.points).buffer(-R - 1.01 * tol + ROUTE_SLACK, join_style="mitre")
+    shapely.prepare(wall_t)
+    tree = (shapely.STRtree([h.buffer(grow - ROUTE_SLACK, join_style="mitre") for h in hulls])
+            if hulls else None)
+
+    def clear(lines) -> np.ndarray:
+        ok = shapely.covers(wall_t, lines)
+        if tree is not None and len(lines):
+            ok[tree.query(lines, predicate="intersects")[0]] = False
+        return ok
 
     def edges(i: int, js: np.ndarray) -> np.ndarray:
-        """Which of the segments from vertex i to the (inner) vertices js are free."""
+        """Which of the segments from vertex i to the (inner) vertices js are free (and tangent)."""
+        ok = tangent(js, P[i])
+        if i >= 2:
+            ok &= tangent(np.full(len(js), i), P[js])
+        out = np.zeros(len(js), dtype=bool)
+        k = np.flatnonzero(ok)
+        if len(k):
+            out[k] = free_edges(i, js[k])
+        return out
+
+    def free_edges(i: int, js: np.ndarray) -> np.ndarray:
         if i == 0:  # from the start, at its heading: exact (one batch), where beyond 2 R from
             # the start the segment is in the disc's free space (a cheap necessary condition)
             d = P[js] - s[:2]
@@ -207,14 +251,13 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
             far = L > 2 * R
             ok = np.ones(len(js), dtype=bool)
             if far.any():
-                ok[far] = shapely.covers(free, shapely.linestrings(np.stack([a[far], P[js][far]], axis=1)))
+                ok[far] = clear(shapely.linestrings(np.stack([a[far], P[js][far]], axis=1)))
             k = np.flatnonzero(ok)
             if len(k):
                 B = np.column_stack([P[js[k]], np.full(len(k), s[2])])
                 ok[k] = validator.motions_free(np.repeat(s[None], len(k), 0), B)
             return ok
-        lines = shapely.linestrings(np.stack([np.repeat(P[i][None], len(js), 0), P[js]], axis=1))
-        return shapely.covers(free, lines)
+        return clear(shapely.linestrings(np.stack([np.repeat(P[i][None], len(js), 0), P[js]], axis=1)))
 
     h = np.hypot(*(P - P[1]).T)
     dist = np.full(n, np.inf)
