@@ -31,6 +31,7 @@ rotate-translate shortcuts between the path's (cut and sideways-moved) configura
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -51,12 +52,90 @@ MAX_DENSE = 600
 CHUNK, CHUNK_SECONDS = 32, 0.01
 
 
+#: ``free_motions`` asks the inscribed disc first about motions longer than this many footprint radii
+FILTER_MIN_LENGTH = 1.0
+#: the disc filter's obstacles are taken this much (metres) smaller than exactly
+FILTER_SLACK = 1e-7
+
+_FILTERS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+class DiscFilter:
+    """Which motions cannot be free, cheaply: the inscribed disc (``inscribed_radius`` of the
+    checked footprint, clearance included) is inside the footprint at every heading, so a motion
+    whose reference point's segment leaves the wall shrunk by that radius or meets a block grown
+    by it is not free.  shapely's arcs are chords (the grown blocks a little smaller, the shrunk
+    wall a little larger than exactly) and the radius is taken ``FILTER_SLACK`` smaller: the
+    filter only ever rejects motions the exact check rejects, so it changes no answer, only the
+    cost (one STRtree query of prepared polygons per batch instead of exact checks of long
+    motions across obstacles)."""
+
+    def __init__(self, validator):
+        import shapely
+
+        from core.world import geometry as geo
+
+        r = inscribed_radius(getattr(validator, "shape", validator.robot.shape)) * (1 - 1e-9) - FILTER_SLACK
+        self.ok = r > 0
+        if not self.ok:
+            return
+        world = validator.world
+        self.wall = geo.to_shapely(world.wall.points).buffer(-r, quad_segs=2)
+        shapely.prepare(self.wall)
+        grown = [geo.to_shapely(b.points).buffer(r, quad_segs=1) for b in world.blocks]
+        self.tree = shapely.STRtree(grown) if grown else None
+
+    def maybe_free(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """False where the motion A[i] -> B[i] is certainly not free."""
+        import shapely
+
+        lines = shapely.linestrings(np.stack([A[:, :2], B[:, :2]], axis=1))
+        ok = shapely.covers(self.wall, lines)
+        if self.tree is not None:
+            ok[self.tree.query(lines, predicate="intersects")[0]] = False
+        return ok
+
+
+def disc_filter(validator) -> DiscFilter | None:
+    """The validator's ``DiscFilter`` (made once per validator; None for a footprint without an
+    inscribed disc or a validator of another kind)."""
+    try:
+        f = _FILTERS.get(validator)
+        if f is None:
+            f = _FILTERS[validator] = DiscFilter(validator)
+    except (TypeError, AttributeError):  # not weak-referenceable, or no world/robot
+        return None
+    return f if f.ok else None
+
+
 def free_motions(validator, A, B, stop=None) -> np.ndarray:
     """``validator.motions_free(A, B)`` in batches, looking at ``stop`` between them: once it is
     set, the motions not yet checked count as not free (every caller then keeps what it has), so
     a large batch never runs far past a deadline.  The batch size adapts to the cost of a check
-    (``CHUNK_SECONDS`` each); which motions are free does not depend on it."""
+    (``CHUNK_SECONDS`` each); which motions are free does not depend on it.  Motions longer than
+    ``FILTER_MIN_LENGTH`` footprint radii go to the inscribed disc's ``DiscFilter`` first (the same
+    answers: it only rejects what the exact check rejects)."""
     A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
+    if len(A) > FAST_FILTER_BATCH:
+        L = np.hypot(B[:, 0] - A[:, 0], B[:, 1] - A[:, 1])
+        long_ = np.flatnonzero(L > FILTER_MIN_LENGTH * float(getattr(validator, "radius", np.inf)))
+        f = disc_filter(validator) if len(long_) else None
+        if f is not None:
+            maybe = np.ones(len(A), dtype=bool)
+            maybe[long_] = f.maybe_free(A[long_], B[long_])
+            out = np.zeros(len(A), dtype=bool)
+            k = np.flatnonzero(maybe)
+            if len(k):
+                out[k] = _exact(validator, A[k], B[k], stop)
+            return out
+    return _exact(validator, A, B, stop)
+
+
+#: batches of at most this many motions go straight to the exact check (a query costs more)
+FAST_FILTER_BATCH = 2
+
+
+def _exact(validator, A, B, stop) -> np.ndarray:
     if stop is None or len(A) <= CHUNK:
         return validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
     out = np.zeros(len(A), dtype=bool)
@@ -275,23 +354,33 @@ def corners(world, offset: float) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 2))
 
 
-def _dijkstra(W: np.ndarray, s: int, t: int):
-    """Shortest path s -> t over the dense weight matrix ``W`` (inf: no edge), or None."""
+def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
+    """Shortest path s -> t over the dense weight matrix ``W`` (inf: no edge), or None.  With the
+    nodes' positions ``xy`` (every weight at least the straight distance): A* towards t, which
+    settles only the nodes inside the ellipse of the answer's length (the same answer)."""
+    import heapq
+
     n = len(W)
+    h = np.hypot(*(xy - xy[t]).T) if xy is not None else np.zeros(n)
     dist = np.full(n, np.inf)
     dist[s] = 0.0
     prev = np.full(n, -1)
     done = np.zeros(n, dtype=bool)
-    for _ in range(n):
-        d = np.where(done, np.inf, dist)
-        u = int(np.argmin(d))
-        if not np.isfinite(d[u]) or u == t:
+    heap = [(float(h[s]), s)]
+    while heap:
+        _, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        if u == t:
             break
         done[u] = True
         alt = dist[u] + W[u]
-        better = (alt < dist) & ~done
-        dist[better] = alt[better]
-        prev[better] = u
+        better = np.flatnonzero((alt < dist) & ~done)
+        if len(better):
+            dist[better] = alt[better]
+            prev[better] = u
+            for j, f in zip(better.tolist(), (alt[better] + h[better]).tolist()):
+                heapq.heappush(heap, (f, j))
     if not np.isfinite(dist[t]):
         return None
     path = [t]
@@ -307,8 +396,7 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     lazy shortest paths -- a shortest path, one batched exact check of its unchecked motions,
     the failing ones removed, again -- until one passes or ``rounds`` are done (then ``P``).
     Motions whose reference point leaves the inscribed disc's free space are never candidates
-    (they cannot be free; only the blocks within 2 ``width`` + the footprint's radius of ``P``
-    count here).  The path's own motions count as free (``P``'s motions must be), so
+    (they cannot be free: ``DiscFilter``).  The path's own motions count as free (``P``'s motions must be), so
     the result is never longer than ``P``."""
     import shapely
 
@@ -331,22 +419,16 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
         return P
     N = np.vstack([P, Cq])
     n = len(N)
-    # the inscribed disc's free space, as far as the blocks near the path go (the prefilter stays
-    # cheap in a large world; the exact check sees every block)
-    corridor = shapely.LineString(P[:, :2]).buffer(2 * width + validator.radius, quad_segs=2)
-    wall, grown = disc_space(world, inscribed_radius(getattr(validator, "shape", validator.robot.shape)))
-    grown = [g for g in grown if g.intersects(corridor)]
-    free = wall
-    if grown:
-        free = free.difference(shapely.union_all(grown))
-    shapely.prepare(free)
+    # the inscribed disc's filter (``DiscFilter``): motions it rejects cannot be free
+    filt = disc_filter(validator)
     ii, jj = np.triu_indices(n, 1)
-    ok = np.zeros(len(ii), dtype=bool)
+    ok = np.ones(len(ii), dtype=bool)
     for s in range(0, len(ii), 20000):  # chunks, so that the deadline is polled
         if stop.is_set():
             return P
         sl = slice(s, s + 20000)
-        ok[sl] = shapely.covers(free, shapely.linestrings(np.stack([N[ii[sl], :2], N[jj[sl], :2]], axis=1)))
+        if filt is not None:
+            ok[sl] = filt.maybe_free(N[ii[sl]], N[jj[sl]])
     W = np.full((n, n), np.inf)
     d = np.hypot(*(N[ii[ok], :2] - N[jj[ok], :2]).T)
     W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d
@@ -357,7 +439,7 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     for _ in range(rounds):
         if stop.is_set():
             break
-        path = _dijkstra(W, 0, m - 1)
+        path = _dijkstra(W, 0, m - 1, N[:, :2])
         if path is None:
             break
         e = np.array(list(zip(path[:-1], path[1:])))
@@ -373,6 +455,10 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     return P
 
 
+#: the rounds end when one shortens the path by less than this share of its length
+ROUND_GAIN = 1e-3
+
+
 def _rounds(best, validator, stop, rounds, sweeps, reach, spacing):
     """densify, slide, shortcut until the length stops falling (or ``rounds`` are done)."""
     for _ in range(rounds):
@@ -383,7 +469,10 @@ def _rounds(best, validator, stop, rounds, sweeps, reach, spacing):
             if path_length(Q) <= path_length(best) and len(Q) < len(best):
                 best = Q
             break
+        gained = path_length(best) - path_length(Q)
         best = Q
+        if gained < ROUND_GAIN * path_length(Q):
+            break  # another round would gain less still
     return best
 
 
