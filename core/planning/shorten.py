@@ -325,6 +325,9 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
 VIS_CORNERS, VIS_WIDTH, VIS_OFFSET = 300, 2.0, 1.02
 #: the lazy search's rounds (one shortest path and one batched exact check of its unchecked motions each)
 VIS_ROUNDS = 400
+#: the lazy search gives up once its shortest path (which only grows as failing motions go) is
+#: not this share shorter than the path it started from
+VIS_GAIN = 2e-3
 #: visibility searches (each followed by rounds of densify, slide, shortcut)
 SEARCHES = 1
 
@@ -389,8 +392,8 @@ def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
     return path[::-1]
 
 
-def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, width: float = VIS_WIDTH,
-               max_corners: int = VIS_CORNERS, offset: float = VIS_OFFSET) -> np.ndarray:
+def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, width: float | None = None,
+               max_corners: int | None = None, offset: float | None = None) -> np.ndarray:
     """A local visibility search: the shortest path over the path's configurations and the
     obstacles' corners near it (each with the heading of the nearest path configuration), by
     lazy shortest paths -- a shortest path, one batched exact check of its unchecked motions,
@@ -400,6 +403,10 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     the result is never longer than ``P``."""
     import shapely
 
+    rounds = VIS_ROUNDS if rounds is None else rounds
+    width = VIS_WIDTH if width is None else width
+    max_corners = VIS_CORNERS if max_corners is None else max_corners
+    offset = VIS_OFFSET if offset is None else offset
     P = np.asarray(P, dtype=float)
     m = len(P)
     if m < 3 or stop.is_set():
@@ -436,12 +443,15 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     a = np.arange(m - 1)
     W[a, a + 1] = W[a + 1, a] = np.hypot(*(P[1:, :2] - P[:-1, :2]).T)
     known[a, a + 1] = known[a + 1, a] = True
+    length = path_length(P)
     for _ in range(rounds):
         if stop.is_set():
             break
         path = _dijkstra(W, 0, m - 1, N[:, :2])
         if path is None:
             break
+        if path_length(N[path]) >= (1.0 - VIS_GAIN) * length:
+            break  # the lazy shortest path only gets longer: nothing found can gain VIS_GAIN
         e = np.array(list(zip(path[:-1], path[1:])))
         unk = e[~known[e[:, 0], e[:, 1]]]
         if len(unk) == 0:
@@ -478,7 +488,7 @@ def _rounds(best, validator, stop, rounds, sweeps, reach, spacing):
 
 def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach: int = 24,
                  spacing: float | None = None, turn: bool = True, search: bool = True,
-                 searches: int = SEARCHES) -> np.ndarray:
+                 searches: int | None = None) -> np.ndarray:
     """The shortened copy of the (N, 3) omnidirectional path ``P`` (never longer; with ``turn``
     never turning more)."""
     P = np.asarray(P, dtype=float)
@@ -492,7 +502,7 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
         T = unturn(unturn_spans(densify(P, spacing, validator, stop), validator, reach, stop), validator, sweeps, stop)
         if turning(T) < turning(P) - 1e-9:
             best = T
-    searches = searches if search else 0
+    searches = (SEARCHES if searches is None else searches) if search else 0
     for k in range(searches + 1):
         if k and not stop.is_set():  # the search, then the rounds pull its path taut
             V = visibility(densify(best, spacing, validator, stop), validator, stop)
