@@ -56,6 +56,8 @@ CHUNK, CHUNK_SECONDS = 32, 0.01
 FILTER_MIN_LENGTH = 1.0
 #: the disc filter's obstacles are taken this much (metres) smaller than exactly
 FILTER_SLACK = 1e-7
+#: ``DiscFilter.clear`` keeps this much (metres) more than the footprint's radius and the rotation tolerance
+CLEAR_SLACK = 1e-6
 
 _FILTERS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
@@ -84,6 +86,34 @@ class DiscFilter:
         shapely.prepare(self.wall)
         grown = [geo.to_shapely(b.points).buffer(r, quad_segs=1) for b in world.blocks]
         self.tree = shapely.STRtree(grown) if grown else None
+        # the other way round: a motion whose reference point's segment keeps ``margin`` from
+        # every block and from the wall's boundary (inside it) sweeps only the capsule of the
+        # footprint's radius about the segment, which the exact check -- conservative by at most
+        # its rotation tolerance -- passes (``clear``)
+        tol = float(getattr(getattr(validator, "_motion", None), "rotation_tolerance", np.inf))
+        self.margin = float(validator.radius) + tol + CLEAR_SLACK
+        self.wall_poly = geo.to_shapely(world.wall.points)
+        self.wall_ring = self.wall_poly.boundary
+        shapely.prepare(self.wall_poly)
+        shapely.prepare(self.wall_ring)
+        self.blocks = shapely.STRtree([geo.to_shapely(b.points) for b in world.blocks]) if world.blocks else None
+
+    def clear(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """True where the motion A[i] -> B[i] is certainly free (far from everything)."""
+        import shapely
+
+        if not np.isfinite(self.margin):
+            return np.zeros(len(A), dtype=bool)
+        moving = (A[:, 0] != B[:, 0]) | (A[:, 1] != B[:, 1])
+        geoms = shapely.points(A[:, :2])
+        if moving.any():
+            geoms[moving] = shapely.linestrings(np.stack([A[moving, :2], B[moving, :2]], axis=1))
+        ok = shapely.contains_properly(self.wall_poly, geoms) & ~shapely.dwithin(self.wall_ring, geoms, self.margin)
+        if self.blocks is not None:
+            k = np.flatnonzero(ok)
+            if len(k):
+                ok[k[self.blocks.query(geoms[k], predicate="dwithin", distance=self.margin)[0]]] = False
+        return ok
 
     def maybe_free(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
         """False where the motion A[i] -> B[i] is certainly not free."""
@@ -116,23 +146,19 @@ def free_motions(validator, A, B, stop=None) -> np.ndarray:
     ``FILTER_MIN_LENGTH`` footprint radii go to the inscribed disc's ``DiscFilter`` first (the same
     answers: it only rejects what the exact check rejects)."""
     A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
-    if len(A) > FAST_FILTER_BATCH:
-        L = np.hypot(B[:, 0] - A[:, 0], B[:, 1] - A[:, 1])
-        long_ = np.flatnonzero(L > FILTER_MIN_LENGTH * float(getattr(validator, "radius", np.inf)))
-        f = disc_filter(validator) if len(long_) else None
-        if f is not None:
-            maybe = np.ones(len(A), dtype=bool)
-            maybe[long_] = f.maybe_free(A[long_], B[long_])
-            out = np.zeros(len(A), dtype=bool)
-            k = np.flatnonzero(maybe)
-            if len(k):
-                out[k] = _exact(validator, A[k], B[k], stop)
-            return out
-    return _exact(validator, A, B, stop)
-
-
-#: batches of at most this many motions go straight to the exact check (a query costs more)
-FAST_FILTER_BATCH = 2
+    f = disc_filter(validator) if len(A) else None
+    if f is None:
+        return _exact(validator, A, B, stop)
+    out = f.clear(A, B)  # certainly free
+    L = np.hypot(B[:, 0] - A[:, 0], B[:, 1] - A[:, 1])
+    ask = ~out
+    long_ = np.flatnonzero(ask & (L > FILTER_MIN_LENGTH * float(validator.radius)))
+    if len(long_):
+        ask[long_] = f.maybe_free(A[long_], B[long_])  # certainly not free where False
+    k = np.flatnonzero(ask)
+    if len(k):
+        out[k] = _exact(validator, A[k], B[k], stop)
+    return out
 
 
 def _exact(validator, A, B, stop) -> np.ndarray:
