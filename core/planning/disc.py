@@ -153,6 +153,8 @@ ROUTE_MAX_VERTICES = 250
 #: ``disc_route``'s edge test takes the obstacles this much (metres) smaller than the free space
 #: whose vertices it joins (less than the 1e-6 m the route keeps beyond the circumscribed disc)
 ROUTE_SLACK = 1e-7
+#: ``disc_route`` tests only the edges tangent at both ends (False: every edge; the same routes)
+TANGENT_ONLY = True
 
 
 def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES, stop=None):
@@ -233,8 +235,8 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
 
     def edges(i: int, js: np.ndarray) -> np.ndarray:
         """Which of the segments from vertex i to the (inner) vertices js are free (and tangent)."""
-        ok = tangent(js, P[i])
-        if i >= 2:
+        ok = tangent(js, P[i]) if TANGENT_ONLY else np.ones(len(js), dtype=bool)
+        if i >= 2 and TANGENT_ONLY:
             ok &= tangent(np.full(len(js), i), P[js])
         out = np.zeros(len(js), dtype=bool)
         k = np.flatnonzero(ok)

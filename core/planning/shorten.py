@@ -42,7 +42,7 @@ from canopen import clock
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 #: sliding ends when a sweep shortens the path by less than this share of its length
-SLIDE_GAIN = 1e-4
+SLIDE_GAIN = 1e-3
 #: the most configurations densifying may give a path (``shorten_path``'s spacing grows to keep it)
 MAX_DENSE = 600
 

@@ -178,3 +178,73 @@ def test_corners_lie_outside_blocks_at_the_offset():
         assert np.allclose(shapely.distance(poly, shapely.points(C)), 0.3)
         V = np.asarray(poly.exterior.coords)[:-1]
         assert np.allclose(np.min(np.hypot(*(C[:, None] - V[None]).transpose(2, 0, 1)), axis=1), 0.3)
+
+
+@pytest.mark.parametrize("family,seed", [("clutter", 0), ("forest100", 1), ("office", 2), ("maze", 3),
+                                         ("nonconvex", 4), ("door", 5), ("warehouse", 6)])
+def test_disc_filter_only_decides_what_the_exact_check_decides(family, seed):
+    """``DiscFilter``: ``clear`` motions pass the exact check, motions ``maybe_free`` rejects fail
+    it -- on random motions (long and short, turning and in place) in generated worlds, and each
+    decides a real share of them; ``free_motions`` gives exactly the exact check's answers."""
+    from core.planning.shorten import disc_filter, free_motions
+    from core.planning.space import problem_validator
+
+    project = make(family, seed)
+    v = problem_validator(PlanningProblem.from_project(project, seed=seed))
+    f = disc_filter(v)
+    rng = np.random.default_rng(100 + seed)
+    x0, y0, x1, y1 = v._motion.wall_box
+    n = 1500
+    A = np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n), rng.uniform(-3, 3, n)])
+    B = A + np.column_stack([rng.normal(0, 1.5, n), rng.normal(0, 1.5, n), rng.normal(0, 1, n)])
+    B[:200, :2] = A[:200, :2]  # turning in place
+    exact = v.motions_free(A, B)
+    clear, maybe = f.clear(A, B), f.maybe_free(A, B)
+    assert not (clear & ~exact).any()
+    assert not (~maybe & exact).any()
+    assert clear.sum() > 0.3 * exact.sum() and (~maybe).sum() > 0.3 * (~exact).sum()
+    assert (free_motions(v, A, B) == exact).all()
+    assert (free_motions(v, A, B, Stop()) == exact).all()
+
+
+def test_a_star_finds_dijkstras_shortest_path():
+    """The lazy search's A* (straight-line heuristic) returns a path as short as plain Dijkstra's
+    on random geometric graphs (and None when t is cut off)."""
+    from core.planning.shorten import _dijkstra
+
+    rng = np.random.default_rng(5)
+    for trial in range(30):
+        n = 60
+        xy = rng.uniform(0, 10, (n, 2))
+        D = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+        W = np.where(rng.uniform(size=(n, n)) < 0.15, D * rng.uniform(1.0, 1.5, (n, n)), np.inf)
+        W = np.minimum(W, W.T)
+        np.fill_diagonal(W, np.inf)
+        plain = _dijkstra(W, 0, n - 1)
+        fast = _dijkstra(W, 0, n - 1, xy)
+        if plain is None:
+            assert fast is None
+            continue
+        cost = lambda p: sum(W[a, b] for a, b in zip(p[:-1], p[1:]))  # noqa: E731
+        assert fast[0] == 0 and fast[-1] == n - 1 and cost(fast) == pytest.approx(cost(plain))
+    W = np.full((3, 3), np.inf)
+    assert _dijkstra(W, 0, 2, np.zeros((3, 2))) is None
+
+
+@pytest.mark.parametrize("family,seed", [("forest100", 0), ("clutter", 1), ("nonconvex", 2), ("warehouse", 3)])
+def test_disc_route_reduced_graph_is_valid_and_as_short_as_the_full_graph(family, seed, monkeypatch):
+    """``disc_route`` tests only the edges tangent at both corners: its route passes the exact
+    check and is as short as the route over every visible edge (the tangent test off)."""
+    import core.planning.disc as disc
+    from core.planning.space import problem_validator
+
+    project = make(family, seed)
+    v = problem_validator(PlanningProblem.from_project(project, seed=seed))
+    r = project.robot
+    s, g = (r.start.x, r.start.y, r.start.theta), (r.goal.x, r.goal.y, r.goal.theta)
+    R = disc.disc_route(v, s, g)
+    assert R is not None and v.path_valid(R)
+    assert tuple(R[0]) == s and tuple(R[-1]) == g
+    monkeypatch.setattr(disc, "TANGENT_ONLY", False)
+    full = disc.disc_route(v, s, g)
+    assert path_length(R) == pytest.approx(path_length(full), rel=1e-9)
