@@ -386,30 +386,27 @@ def corners(world, offset: float) -> np.ndarray:
 def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
     """Shortest path s -> t over the dense weight matrix ``W`` (inf: no edge), or None.  With the
     nodes' positions ``xy`` (every weight at least the straight distance): A* towards t, which
-    settles only the nodes inside the ellipse of the answer's length (the same answer)."""
-    import heapq
-
+    settles only the nodes inside the ellipse of the answer's length (the same answer).  Each
+    step is one vectorised pass over a row (a dense graph: cheaper than a heap)."""
     n = len(W)
     h = np.hypot(*(xy - xy[t]).T) if xy is not None else np.zeros(n)
     dist = np.full(n, np.inf)
     dist[s] = 0.0
+    f = np.full(n, np.inf)  # dist + h of the open nodes (inf: settled or not reached)
+    f[s] = h[s]
     prev = np.full(n, -1)
     done = np.zeros(n, dtype=bool)
-    heap = [(float(h[s]), s)]
-    while heap:
-        _, u = heapq.heappop(heap)
-        if done[u]:
-            continue
-        if u == t:
+    for _ in range(n):
+        u = int(np.argmin(f))
+        if not np.isfinite(f[u]) or u == t:
             break
         done[u] = True
+        f[u] = np.inf
         alt = dist[u] + W[u]
-        better = np.flatnonzero((alt < dist) & ~done)
-        if len(better):
-            dist[better] = alt[better]
-            prev[better] = u
-            for j, f in zip(better.tolist(), (alt[better] + h[better]).tolist()):
-                heapq.heappush(heap, (f, j))
+        better = (alt < dist) & ~done
+        dist[better] = alt[better]
+        prev[better] = u
+        f[better] = alt[better] + h[better]
     if not np.isfinite(dist[t]):
         return None
     path = [t]
@@ -425,7 +422,8 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     lazy shortest paths -- a shortest path, one batched exact check of its unchecked motions,
     the failing ones removed, again -- until one passes or ``rounds`` are done (then ``P``).
     Motions whose reference point leaves the inscribed disc's free space are never candidates
-    (they cannot be free: ``DiscFilter``).  The path's own motions count as free (``P``'s motions must be), so
+    (they cannot be free; only the blocks within 2 ``width`` + the footprint's radius of ``P``
+    count here).  The path's own motions count as free (``P``'s motions must be), so
     the result is never longer than ``P``."""
     import shapely
 
@@ -452,16 +450,23 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
         return P
     N = np.vstack([P, Cq])
     n = len(N)
-    # the inscribed disc's filter (``DiscFilter``): motions it rejects cannot be free
-    filt = disc_filter(validator)
+    # the inscribed disc's free space, as far as the blocks near the path go (the prefilter stays
+    # cheap in a large world; the exact check sees every block).  One prepared polygon's
+    # ``covers`` costs less per long segment than ``DiscFilter``'s STRtree query among many blocks
+    corridor = shapely.LineString(P[:, :2]).buffer(2 * width + validator.radius, quad_segs=2)
+    wall, grown = disc_space(world, inscribed_radius(getattr(validator, "shape", validator.robot.shape)))
+    grown = [g for g in grown if g.intersects(corridor)]
+    free = wall
+    if grown:
+        free = free.difference(shapely.union_all(grown))
+    shapely.prepare(free)
     ii, jj = np.triu_indices(n, 1)
-    ok = np.ones(len(ii), dtype=bool)
+    ok = np.zeros(len(ii), dtype=bool)
     for s in range(0, len(ii), 20000):  # chunks, so that the deadline is polled
         if stop.is_set():
             return P
         sl = slice(s, s + 20000)
-        if filt is not None:
-            ok[sl] = filt.maybe_free(N[ii[sl]], N[jj[sl]])
+        ok[sl] = shapely.covers(free, shapely.linestrings(np.stack([N[ii[sl], :2], N[jj[sl], :2]], axis=1)))
     W = np.full((n, n), np.inf)
     d = np.hypot(*(N[ii[ok], :2] - N[jj[ok], :2]).T)
     W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d

@@ -172,8 +172,8 @@ def test_the_deadline_cut_is_reported_and_same_budget_same_path(fake_clock):
 def test_cli_reports_the_cut(tmp_path, capsys, fake_clock):
     project = make("clutter", 2)
     location = _save(project, tmp_path, "clutter")
-    # on the fake clock the search takes 36 readings and the optimisation 409: 0.3 s cuts it
-    code = main(["plan", location, "--max-iterations", "100000", "--timeout", "0.3", "--json"])
+    # on the fake clock the search takes about 38 readings and the optimisation 256: 0.15 s cuts it
+    code = main(["plan", location, "--max-iterations", "100000", "--timeout", "0.15", "--json"])
     out = json.loads(capsys.readouterr()[0])
     assert code == 0 and out["found"] and out["cut_by_deadline"] is True and out["verified"] is True
     assert MotionValidator(project.world, project.robot).path_valid(_as_printed(out["path"]))
