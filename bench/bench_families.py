@@ -276,7 +276,9 @@ def write_doc(results) -> None:
         ofb = o.get("final_over_bound") if o else None
         cut = sum(bool(r.get("cut_by_deadline")) for r in data["rows"]["ours"])
         whole = f"{ms(u.get('total_median_s', float('nan')))} / {ms(u.get('total_p90_s', float('nan')))}"
-        if o:
+        if o and o["success"] == 0:  # no ratio against a time limit
+            L.append(f"| {fam} | – (OMPL solved none in {results['timeout_s']:g} s) | – | {whole} | {fbs} · – | {cut} |")
+        elif o:
             L.append(f"| {fam} | {ratio(u['median_s'], o['median_s'])} ({ratio(u['p90_s'], o['p90_s'])}) "
                      f"| {ratio(u['total_median_s'], o['total_median_s'])} ({ratio(u['total_p90_s'], o['total_p90_s'])}) "
                      f"| {whole} | {fbs} · {ofb['median']:.2f} | {cut} |" if ofb else

@@ -350,7 +350,7 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
 #: ``VIS_WIDTH`` metres of it, ``VIS_OFFSET`` x the footprint's radius outside the corner
 VIS_CORNERS, VIS_WIDTH, VIS_OFFSET = 300, 2.0, 1.02
 #: the lazy search's rounds (one shortest path and one batched exact check of its unchecked motions each)
-VIS_ROUNDS = 400
+VIS_ROUNDS = 100
 #: the lazy search gives up once its shortest path (which only grows as failing motions go) is
 #: not this share shorter than the path it started from
 VIS_GAIN = 2e-3
