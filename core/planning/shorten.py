@@ -126,6 +126,18 @@ class DiscFilter:
         return ok
 
 
+_MEMO: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _memo(validator) -> dict:
+    """A dict for what SHORTEN derives from the validator's world alone (a fresh one for a
+    validator that cannot be weakly referenced)."""
+    try:
+        return _MEMO.setdefault(validator, {})
+    except TypeError:
+        return {}
+
+
 def disc_filter(validator) -> DiscFilter | None:
     """The validator's ``DiscFilter`` (made once per validator; None for a footprint without an
     inscribed disc or a validator of another kind)."""
@@ -358,11 +370,13 @@ VIS_GAIN = 2e-3
 SEARCHES = 1
 
 
-def corners(world, offset: float) -> np.ndarray:
-    """Points ``offset`` outside every convex corner of every block and inside every reflex corner
-    of the wall (along the corner's bisector): where a taut path bends."""
+def corners(world, offset: float, blocks=None) -> np.ndarray:
+    """Points ``offset`` outside every convex corner of every block (or of the blocks indexed by
+    ``blocks``) and inside every reflex corner of the wall (along the corner's bisector): where a
+    taut path bends."""
     out = []
-    for pts, sign in [(b.points, 1.0) for b in world.blocks] + [(world.wall.points, -1.0)]:
+    chosen = world.blocks if blocks is None else [world.blocks[i] for i in blocks]
+    for pts, sign in [(b.points, 1.0) for b in chosen] + [(world.wall.points, -1.0)]:
         V = np.asarray(pts, dtype=float)
         if len(V) > 1 and np.allclose(V[0], V[-1]):
             V = V[:-1]
@@ -436,7 +450,16 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     if m < 3 or stop.is_set():
         return P
     world = validator.world
-    C = corners(world, offset * validator.radius)
+    memo = _memo(validator)
+    # the corners of the blocks within ``width`` (+ the offset) of the path only: the others are
+    # dropped below anyway, and making them cost more than the search on forests
+    near = None
+    if world.blocks:
+        if "blocks" not in memo:
+            memo["blocks"] = shapely.STRtree([shapely.Polygon(b.points) for b in world.blocks])
+        near = np.sort(memo["blocks"].query(shapely.LineString(P[:, :2]), predicate="dwithin",
+                                            distance=width + offset * validator.radius + 1e-9))
+    C = corners(world, offset * validator.radius, near)
     if len(C):
         dist = shapely.distance(shapely.LineString(P[:, :2]), shapely.points(C))
         order = np.argsort(dist, kind="stable")
@@ -454,7 +477,9 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     # cheap in a large world; the exact check sees every block).  One prepared polygon's
     # ``covers`` costs less per long segment than ``DiscFilter``'s STRtree query among many blocks
     corridor = shapely.LineString(P[:, :2]).buffer(2 * width + validator.radius, quad_segs=2)
-    wall, grown = disc_space(world, inscribed_radius(getattr(validator, "shape", validator.robot.shape)))
+    if "disc_space" not in memo:
+        memo["disc_space"] = disc_space(world, inscribed_radius(getattr(validator, "shape", validator.robot.shape)))
+    wall, grown = memo["disc_space"]
     grown = [g for g in grown if g.intersects(corridor)]
     free = wall
     if grown:

@@ -193,7 +193,8 @@ def test_disc_filter_only_decides_what_the_exact_check_decides(family, seed):
     v = problem_validator(PlanningProblem.from_project(project, seed=seed))
     f = disc_filter(v)
     rng = np.random.default_rng(100 + seed)
-    x0, y0, x1, y1 = v._motion.wall_box
+    W = np.asarray(project.world.wall.points, dtype=float)
+    (x0, y0), (x1, y1) = W.min(0), W.max(0)
     n = 1500
     A = np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n), rng.uniform(-3, 3, n)])
     B = A + np.column_stack([rng.normal(0, 1.5, n), rng.normal(0, 1.5, n), rng.normal(0, 1, n)])
