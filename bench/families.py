@@ -190,7 +190,7 @@ def nonconvex(seed: int, n: int = 14) -> Project:
 def forest_differential(seed: int) -> Project:
     p = forest(100, seed)
     p.name = "forest100-differential"
-    p.robot.kinematics = Kinematics("differential", math.radians(45))
+    p.robot.kinematics = Kinematics("differential", math.radians(45), turn_in_place=False)  # turn-limited: the thesis variant
     return p
 
 
@@ -447,7 +447,7 @@ FAMILIES = {
     "thin-walls": thin_walls,
     "maze": maze,
     "nonconvex": nonconvex,
-    "door-differential": lambda s: door(s, Kinematics("differential", math.radians(60))),
+    "door-differential": lambda s: door(s, Kinematics("differential", math.radians(60), turn_in_place=False)),
     "forest100-differential": forest_differential,
     **NEW_FAMILIES,
 }

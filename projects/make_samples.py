@@ -103,7 +103,7 @@ def main(out: Path = HERE) -> None:
     p.description = "Room with an L-shaped block; forward motion and turns of at most 30 degrees"
     p.world.blocks.append(Block(name="L", height=0.5,
                                 points=[(6.2, 5.6), (7.4, 5.6), (7.4, 6.0), (6.6, 6.0), (6.6, 7.2), (6.2, 7.2)]))
-    p.robot.kinematics = Kinematics(type="differential", max_turn=math.radians(30))
+    p.robot.kinematics = Kinematics(type="differential", max_turn=math.radians(30), turn_in_place=False)
     p.robot.drives = diff_drives()
     p.robot.limits = Limits()
     p.robot.goal = Pose(9, 4, math.radians(90))

@@ -230,21 +230,26 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    from core import planning
-    from core.planning import PlanningProblem, plan
-    from core.planning.paths import path_length
-    from core.cli.check import load_or_report
-
     # only the mrs command itself counts its start-up; called in-process (tests, other tools,
     # "python -m pytest") the clock starts now
     standalone = getattr(args, "standalone", False)
     started = clock.perf_counter() - (_process_age() if standalone else 0.0)
     hard = standalone and HARD_EXIT
+    if hard:
+        # the guard thread gets the interpreter within 1 ms of asking (default 5 ms), wherever
+        # the main thread is (imports, set-up, a long pure-Python loop)
+        sys.setswitchinterval(0.001)
+    # the guard first: the imports below and reading the project count against --timeout too
     guard = _Guard(args, started + args.timeout - GUARD_RESERVE if hard else None)
     base = {"found": False, "stop_reason": "timeout", "planner": args.planner, "seed": args.seed, "iterations": 0,
             "tree_size": 0, "plan_time_s": 0.0, "optimize_time_s": 0.0, "raw_configurations": 0,
             "configurations": 0, "length_m": None, "path": None, "cut_by_deadline": True}
     guard.offer(base, None, 1)
+
+    from core import planning
+    from core.planning import PlanningProblem, plan
+    from core.planning.paths import path_length
+    from core.cli.check import load_or_report
     project = load_or_report(args.project)
     if project is None:
         guard.finish()
@@ -256,6 +261,10 @@ def _run(args) -> int:
     problem = PlanningProblem.from_project(project, seed=args.seed, step=args.step, goal_bias=args.goal_bias,
                                            max_iterations=args.max_iterations, timeout=budget,
                                            clearance=args.clearance, options={"prove": True})
+    from core.motion.validator import take
+
+    # the world reading the project prepared (to check the start and the goal), prepared once
+    problem.validator = take(problem.world, problem.robot, problem.clearance_m())
     progress = _TerminalProgress(sys.stderr) if sys.stderr.isatty() else None
     try:
         result = plan(problem, args.planner, progress=progress, report_interval=0.2)

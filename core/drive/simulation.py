@@ -5,7 +5,8 @@ defines the motion between configurations:
 
 - omnidirectional: x, y and theta change together, linearly, theta the shorter way round;
 - differential: turn in place to the segment's heading, drive straight, and at the end turn in
-  place to the goal's heading.
+  place to the goal's heading; two configurations at the same position: a turn in place to the
+  second's theta.
 """
 from __future__ import annotations
 
@@ -41,6 +42,11 @@ def motion_segments(path: Path, kinematics: str) -> list[tuple[Pose, Pose, int]]
                 out.append((Pose(a.x, a.y, heading), Pose(a.x, a.y, h), i))
             out.append((Pose(a.x, a.y, h), Pose(b.x, b.y, h), i))
             heading = h
+        elif i < len(c) - 2:
+            # zero translation: a turn in place to the next configuration's theta (the validator's rule)
+            if abs(angle_diff(heading, b.theta)) > 1e-12:
+                out.append((Pose(a.x, a.y, heading), Pose(a.x, a.y, b.theta), i))
+            heading = b.theta
         if i == len(c) - 2 and abs(angle_diff(heading, b.theta)) > 1e-12:
             out.append((Pose(b.x, b.y, heading), Pose(b.x, b.y, b.theta), i))
     return out

@@ -36,7 +36,8 @@ import numpy as _np
 import shapely
 
 from core.world import angles as _angles, geometry as geo
-from core.motion.pieces import DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, convex_pieces
+from core.motion.pieces import (DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, convex_pieces, simplified,
+                                simplify_tolerance)
 from core.world.model import Pose, Robot, World
 from canopen import clock
 
@@ -116,14 +117,20 @@ class MotionChecker:
         obs: list[list[tuple[float, float]]] = []
         strict: list[bool] = []
         owner: list[int] = []  # the block of each piece (-1: outside a non-convex wall)
+        tol = simplify_tolerance(robot.shape)  # huge polygons are simplified, on the safe side
         for i, b in enumerate(world.blocks):
             in_time()
-            for p in convex_pieces(b.points):
+            big = simplified(b.points, tol, grow=True)
+            for p in convex_pieces(b.points if big is None else list(big.exterior.coords)[:-1]):
                 obs.append(p)
                 strict.append(True)
                 owner.append(i)
         in_time()
         wall_pts = [(float(x), float(y)) for x, y in world.wall.points]
+        big = simplified(wall_pts, tol, grow=False)
+        if big is not None:
+            wall_pts = [(float(x), float(y)) for x, y in list(big.exterior.coords)[:-1]]
+        in_time()
         wa = _np.asarray(wall_pts)
         self.wall_box = (wa[:, 0].min(), wa[:, 1].min(), wa[:, 0].max(), wa[:, 1].max())
         self.wall_convex = geo.is_convex(wall_pts)

@@ -19,6 +19,13 @@ DEFAULT_ROTATION_TOLERANCE = 0.005
 #: the same area
 MAX_PIECE_VERTICES = 16
 
+#: a block or a non-convex wall of more vertices than this is simplified before it is decomposed
+#: (``simplified``): decomposing 150 000 vertices took half a minute and gigabytes
+SIMPLIFY_ABOVE = 5000
+#: the simplification's tolerance: this share of the robot's smaller bounding-box side, at most
+#: ``SIMPLIFY_MAX`` metres (far below anything the robot could pass through)
+SIMPLIFY_SHARE, SIMPLIFY_MAX = 0.01, 0.002
+
 _PIECES_CACHE: dict[tuple, list[list[tuple[float, float]]]] = {}
 
 
@@ -41,3 +48,37 @@ def convex_pieces(points) -> list[list[tuple[float, float]]]:
             _PIECES_CACHE.clear()
         _PIECES_CACHE[key] = rel
     return [[(x + x0, y + y0) for x, y in piece] for piece in rel]
+
+
+def simplify_tolerance(robot_shape) -> float:
+    """The tolerance (metres) huge polygons are simplified within, for a robot of this shape."""
+    xs = [float(x) for x, _ in robot_shape]
+    ys = [float(y) for _, y in robot_shape]
+    side = min(max(xs) - min(xs), max(ys) - min(ys))
+    return max(1e-6, min(SIMPLIFY_MAX, SIMPLIFY_SHARE * side))
+
+
+def simplified(points, tolerance: float, *, grow: bool):
+    """A huge simple polygon (more than ``SIMPLIFY_ABOVE`` vertices) replaced by one of few
+    vertices that is on the safe side: ``grow`` (a block) -- it covers the original; else (the
+    wall) -- the original covers it.  Douglas-Peucker within ``tolerance`` (GEOS, topology kept),
+    then offset by ``tolerance`` outwards or inwards (mitred corners: few new vertices), and the
+    containment is checked (GEOS) rather than trusted.  The polygon (shapely) when that worked;
+    None to keep the original (small enough, or the check failed)."""
+    import numpy as np
+    import shapely
+
+    if len(points) <= SIMPLIFY_ABOVE:
+        return None
+    poly = shapely.polygons(np.asarray(points, dtype=float).reshape(-1, 2))  # vectorised: no per-vertex Python
+    if not poly.is_valid:
+        return None
+    s = shapely.simplify(poly, tolerance, preserve_topology=True)
+    g = s.buffer(tolerance if grow else -tolerance, join_style="mitre", mitre_limit=2.0)
+    if g.is_empty or g.geom_type != "Polygon":
+        return None
+    if grow:
+        g = shapely.Polygon(g.exterior)  # a hole would only be part of the block again
+    if shapely.get_num_coordinates(g) >= len(points) or not (g.covers(poly) if grow else poly.covers(g)):
+        return None
+    return g

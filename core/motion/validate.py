@@ -5,6 +5,7 @@ import math
 
 from core.world import geometry as geo
 from core.motion.collision import ConfigurationChecker
+from core.motion.validator import keep
 from core.world.model import Project
 from core.world.issues import ProjectIssue
 from core.world.text import quote
@@ -40,6 +41,7 @@ def validate(project: Project) -> list[ProjectIssue]:
         return issues
 
     checker = ConfigurationChecker(project.world, robot)  # the pose rule the planners use
+    keep(checker.validator)  # a plan on the project just read reuses its prepared world
     who = "the robot" if not robot.clearance > 0 else f"the robot (with its clearance of {robot.clearance:g} m)"
     for tag in ("start", "goal"):
         pose = getattr(robot, tag)

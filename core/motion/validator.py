@@ -6,8 +6,11 @@ last_valid)`` like a MotionValidator), with the robot's kinematics
 (``docs/spec/project-format.md``, "valid path"):
 
 * ``omnidirectional``: x, y and theta change together, linearly, theta the shorter way round;
-* ``differential``: turn in place to the segment's heading, then drive straight; each such turn is
-  at most ``max-turn``; the final turn in place to the goal's theta is exempt from the limit.
+* ``differential``: turn in place to the segment's heading, then drive straight; a motion between
+  two configurations at the same position is a turn in place to the second's theta.  With the
+  thesis's variant (``turn-in-place="false"``) each such turn is at most ``max-turn``, the final
+  turn in place to the goal's theta exempt; by default (``Kinematics.turn_limit`` None) turns are
+  unlimited.
 
 The checks themselves are exact and continuous (``core.motion.checker.MotionChecker``: exact for
 translations, provably conservative for rotations).  A path check is one linear pass: the
@@ -75,6 +78,16 @@ def differential_motions(arr: np.ndarray, max_turn: float | None, *, owners: boo
             B.append((x1, y1, h))
             own.append(i)
             heading = h
+        elif i < len(a) - 2:
+            # a motion of zero translation: the turn in place to the next configuration's theta
+            turn = wrap(float(a[i + 1, 2]) - heading)
+            if max_turn is not None and abs(turn) > max_turn + TURN_EPS and first_bad is None:
+                first_bad = i
+            if turn != 0.0:
+                A.append((x0, y0, heading))
+                B.append((x0, y0, heading + turn))
+                own.append(i)
+            heading = float(a[i + 1, 2])
     # the final turn to the goal's theta (exempt from the limit)
     x, y, th = a[-1]
     turn = wrap(th - heading)
@@ -137,7 +150,7 @@ class MotionValidator:
         checked = robot if self.shape is robot.shape else _with_shape(robot, self.shape)
         self._motion = MotionChecker(world, checked, rotation_tolerance=rotation_tolerance, deadline=deadline)
         self.differential = robot.kinematics.type == DIFFERENTIAL
-        mt = robot.kinematics.max_turn
+        mt = robot.kinematics.turn_limit
         self.max_turn = None if mt is None else float(mt)
         #: the footprint's largest vertex radius (metres)
         self.radius = self._motion.radius
@@ -293,6 +306,27 @@ class MotionValidator:
     def path_valid(self, path) -> bool:
         """Is every motion of ``path`` free and (differential) every non-final turn within max-turn?"""
         return self.check_path(path).ok
+
+
+#: the validator the last project check made (``keep``), for ``take``
+_KEPT: list = []
+
+
+def keep(validator: "MotionValidator") -> None:
+    """Keep the validator a project check (``core.motion.validate``) made, so that whoever
+    plans on the project just read (``mrs plan``) prepares the world once, not twice."""
+    _KEPT[:] = [validator]
+
+
+def take(world: World, robot: Robot, clearance: float) -> "MotionValidator | None":
+    """The kept validator when it was made for exactly these objects and this clearance (it is
+    handed out once; a world edited since would be another check's business), else None."""
+    kept = _KEPT[:]
+    _KEPT.clear()
+    for v in kept:
+        if v.world is world and v.robot is robot and v.clearance == clearance:
+            return v
+    return None
 
 
 def clearance_shape(shape, clearance: float):

@@ -61,7 +61,7 @@ class _Remover:
     def __init__(self, problem: PlanningProblem, validator):
         self.validator = validator
         self.diff = problem.robot.kinematics.type == DIFFERENTIAL
-        mt = problem.robot.kinematics.max_turn
+        mt = problem.robot.kinematics.turn_limit
         self.max_turn = math.pi if mt is None else mt
         self.tests = 0
         #: no new segment shorter than this (metres; the merge runs set ``MIN_SEGMENT``, the thesis's run 0)

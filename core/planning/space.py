@@ -168,7 +168,7 @@ class DiffSpace:
 
     def __init__(self, problem: PlanningProblem, validator: MotionValidator):
         self.validator = validator
-        mt = problem.robot.kinematics.max_turn
+        mt = problem.robot.kinematics.turn_limit
         self.max_turn = math.pi if mt is None else float(mt)
         # metres of distance one radian of turn beyond max-turn costs in the nearest-vertex search
         self.turn_penalty = float(problem.options.get("turn_penalty", 1.0))

@@ -36,6 +36,11 @@ def to_shapely(points: Sequence[Point]) -> ShapelyPolygon:
     """A shapely polygon from a list of points (no validity repair)."""
     from shapely.geometry import Polygon as ShapelyPolygon
 
+    if len(points) > 1000:  # vectorised (a 150 000-vertex wall: 0.02 s instead of 0.3 s)
+        import numpy as np
+        import shapely
+
+        return shapely.polygons(np.asarray(points, dtype=float).reshape(-1, 2))
     return ShapelyPolygon([(float(x), float(y)) for x, y in points])
 
 

@@ -124,14 +124,25 @@ class World(Extras):
 
 @dataclass
 class Kinematics(Extras):
-    """``omnidirectional`` or ``differential`` (forward motion and turns of at most ``max_turn``)."""
+    """``omnidirectional`` or ``differential`` (forward motion and turns in place).
+
+    A differential drive turns on the spot by any angle (``turn_in_place``, the default):
+    ``max_turn`` then limits nothing a planner must keep.  ``turn_in_place=False`` is the
+    thesis's variant: every turn but the final one at the goal is at most ``max_turn``."""
 
     type: str = OMNIDIRECTIONAL
     max_turn: float | None = None  # radians; None = unlimited
+    turn_in_place: bool = True  # differential only: turns unlimited (False: the thesis's max-turn)
 
     @property
     def is_differential(self) -> bool:
         return self.type == DIFFERENTIAL
+
+    @property
+    def turn_limit(self) -> float | None:
+        """The largest turn a (non-final) motion may make, radians; None: unlimited.  The one
+        place that decides whether ``max_turn`` applies (only with ``turn_in_place`` off)."""
+        return None if self.turn_in_place else self.max_turn
 
 
 @dataclass

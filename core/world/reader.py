@@ -257,8 +257,12 @@ def _read_robot(doc: _Doc, root: Element) -> Robot:
             doc.issue(kin, f"kinematics: type={ktype!r} is not one of {', '.join(KINEMATICS)}")
             ktype = "omnidirectional"
         mt = doc.num(kin, "max-turn", None, positive=True)
-        robot.kinematics = Kinematics(type=ktype, max_turn=math.radians(mt) if mt is not None else None)
-        _apply(robot.kinematics, _extras(kin, {"type", "max-turn"}))
+        raw = kin.get("turn-in-place", "true").strip()
+        if raw not in ("true", "false"):
+            doc.issue(kin, f"kinematics: turn-in-place={raw!r} must be true or false")
+        robot.kinematics = Kinematics(type=ktype, max_turn=math.radians(mt) if mt is not None else None,
+                                      turn_in_place=raw != "false")
+        _apply(robot.kinematics, _extras(kin, {"type", "max-turn", "turn-in-place"}))
     drives = doc.single(root, "drives")
     if drives is not None:
         robot.drives_extras = _extras(drives, (), {"drive"})

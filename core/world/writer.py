@@ -89,6 +89,8 @@ def robot_xml(robot: Robot) -> Element:
     kin = SubElement(root, "kinematics", {"type": robot.kinematics.type})
     if robot.kinematics.max_turn is not None:
         kin.set("max-turn", _deg(robot.kinematics.max_turn))
+    if not robot.kinematics.turn_in_place:
+        kin.set("turn-in-place", "false")
     _put_extras(kin, robot.kinematics)
     if robot.drives or robot.drives_extras.extra_attrs or robot.drives_extras.extra_children:
         drives = SubElement(root, "drives")

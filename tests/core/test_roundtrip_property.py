@@ -32,7 +32,8 @@ def projects(draw):
     pose = st.builds(Pose, coord, coord, angle)
     kin = draw(st.sampled_from(["omnidirectional", "differential"]))
     robot = Robot(name=draw(name), shape=draw(polygons()), start=draw(pose), goal=draw(pose),
-                  kinematics=Kinematics(type=kin, max_turn=draw(st.none() | st.floats(0.01, math.pi))))
+                  kinematics=Kinematics(type=kin, max_turn=draw(st.none() | st.floats(0.01, math.pi)),
+                                     turn_in_place=draw(st.booleans())))
     path = draw(st.none() | st.builds(Path, st.lists(pose, min_size=2, max_size=20), seed=st.none() | st.integers(0, 2**31)))
     return Project(name=draw(name), world=World(wall=wall, blocks=blocks), robot=robot, path=path)
 

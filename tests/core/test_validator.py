@@ -49,7 +49,7 @@ def test_is_valid_and_check_motion_with_last_valid():
 
 
 def test_differential_motion_turns_first_and_respects_max_turn():
-    robot = Robot(shape=geo.rectangle(0.6, 0.4), kinematics=Kinematics("differential", math.radians(30)))
+    robot = Robot(shape=geo.rectangle(0.6, 0.4), kinematics=Kinematics("differential", math.radians(30), turn_in_place=False))
     v = MotionValidator(corridor(20), robot)
     assert v.check_motion((2, 1, 0), (5, 1.5, 0))[0]  # a turn of 9.5 degrees, then the drive
     ok, last = v.check_motion((2, 1, 0), (2, 1.5, 0))  # sideways: a 90 degree turn
@@ -102,7 +102,7 @@ def test_path_ends_are_checked_with_one_tolerance():
 
 
 def test_differential_path_reports_the_turn_that_breaks_max_turn():
-    robot = Robot(shape=geo.rectangle(0.6, 0.4), kinematics=Kinematics("differential", math.radians(30)))
+    robot = Robot(shape=geo.rectangle(0.6, 0.4), kinematics=Kinematics("differential", math.radians(30), turn_in_place=False))
     v = MotionValidator(corridor(20), robot)
     path = [(1, 1, 0), (3, 1, 0), (5, 1, 0), (5, 1.5, 0), (7, 1.5, 0)]  # a 90 degree turn at #2
     check = v.check_path(path)
