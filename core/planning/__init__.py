@@ -49,7 +49,8 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     """RRPC as the studio and ``mrs`` run it: the thesis's passes, plus for a turn-limited
     (differential) robot the turn-aware extension (``TURN_AWARE``: merge runs, then FEWEST), which
     is never worse and on every differential sample removes more (``bench/bench_rrpc.py``,
-    ``docs/planning.md``); then, for an
+    ``docs/planning.md``), and for a differential robot that turns in place FEWEST alone
+    (``FEWEST_ONLY``); then, for an
     omnidirectional robot and unless ``shorten`` is False, SHORTEN (``core.planning.shorten``),
     which pulls the path taut -- starting from the circumscribed disc's shortest route
     (``core.planning.disc.disc_route``) instead when that is valid and shorter (``route=False``:
@@ -63,7 +64,10 @@ def optimise(problem: PlanningProblem, path, e_max: int = 50, seed: int | None =
     from core.planning.paths import to_path
 
     diff = problem.robot.kinematics.is_differential
-    extra = TURN_AWARE if diff else {}
+    # turn-limited (the thesis's max-turn): the turn-aware extension; a differential drive that
+    # turns in place: the thesis's passes and FEWEST (the merges' heading samples buy nothing
+    # without a limit and cost 20x: office-differential, 6 seeds, same median length)
+    extra = (TURN_AWARE if problem.robot.kinematics.turn_limit is not None else FEWEST_ONLY) if diff else {}
     out = rrpc(problem, path, e_max=e_max, seed=seed, abort=abort, deadline=deadline, **extra)
     out.rrpc_count, out.rrpc_length = out.count, out.length
     if shorten and not diff:

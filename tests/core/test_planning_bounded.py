@@ -236,3 +236,79 @@ def test_the_proof_is_an_option_of_the_api():
     assert proved.stop_reason == "unsolvable" and proved.message.startswith("no path (proved: ")
     plain = plan(PlanningProblem.from_project(p, seed=1, timeout=1e9, max_iterations=2000))
     assert plain.stop_reason == "max-iterations" and plain.iterations == 2000 and plain.message == ""
+
+
+# --------------------------------------------------------------------------- huge polygons
+
+def _wavy(n, r, cx, cy, seed, bumps=5, amp=0.1, noise=3e-4):
+    """A finely digitised wavy ring of ``n`` vertices (radius r, ``bumps`` long waves, sub-mm noise)."""
+    rng = np.random.default_rng(seed)
+    a = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    rad = r * (1 + amp * np.sin(bumps * a + rng.uniform(0, 6))) + noise * rng.standard_normal(n)
+    return [(float(cx + q * math.cos(t)), float(cy + q * math.sin(t))) for q, t in zip(rad, a)]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_huge_polygons_are_simplified_on_the_safe_side(seed):
+    """A 20 000-vertex wall and a 12 000-vertex block (generated, seeded): the checker works on a
+    few hundred pieces, and its pose rule is conservative against shapely on the original polygons
+    (never free where they collide) and agrees with it wherever the footprint is clear of every
+    boundary by more than the tolerance."""
+    from core.motion.checker import ShapelyPoseReference
+    from core.motion.pieces import SIMPLIFY_ABOVE, simplified, simplify_tolerance
+    from core.world.model import Block, Kinematics, Pose, Robot, Wall, World
+
+    wall = _wavy(20_000, 10.0, 12, 12, seed)
+    blob = _wavy(12_000, 2.0, 12 + seed * 0.3, 12, seed + 100, bumps=7, amp=0.3)
+    assert len(wall) > SIMPLIFY_ABOVE and len(blob) > SIMPLIFY_ABOVE
+    world = World(wall=Wall(name="w", points=wall), blocks=[Block(name="blob", points=blob)])
+    robot = Robot(name="r", shape=geo.rectangle(0.6, 0.4), kinematics=Kinematics())
+    tol = simplify_tolerance(robot.shape)
+    assert 0 < tol <= 0.002
+    grown, shrunk = simplified(blob, tol, grow=True), simplified(wall, tol, grow=False)
+    assert grown is not None and shrunk is not None
+    assert grown.covers(geo.to_shapely(blob)) and geo.to_shapely(wall).covers(shrunk)
+    assert shapely.hausdorff_distance(grown, geo.to_shapely(blob)) < 3 * tol
+    v = MotionValidator(world, robot)
+    assert v._motion.n_obstacles < 2000  # instead of ~15 000 triangles' pieces
+    ref = ShapelyPoseReference(world, robot)
+    boundaries = shapely.union(geo.to_shapely(wall).exterior, geo.to_shapely(blob).exterior)
+    rng = np.random.default_rng(seed)
+    Q = np.column_stack([rng.uniform(1, 23, 1500), rng.uniform(1, 23, 1500), rng.uniform(-math.pi, math.pi, 1500)])
+    free = v.poses_valid(Q)
+    clear_far = 0
+    for q, f in zip(Q, free):
+        truth = ref.is_free(Pose(*q))
+        assert truth or not f, q  # conservative: never free where the original collides
+        if geo.to_shapely(robot.footprint_at(Pose(*q))).distance(boundaries) > 2 * tol:
+            clear_far += 1
+            assert f == truth, q
+    assert clear_far > 1000
+
+
+def test_small_polygons_are_not_simplified():
+    from core.motion.pieces import simplified
+
+    star = [(math.cos(a) * (1 + 0.5 * (i % 2)), math.sin(a) * (1 + 0.5 * (i % 2)))
+            for i, a in enumerate(np.linspace(0, 2 * math.pi, 2000, endpoint=False))]
+    assert simplified(star, 0.002, grow=True) is None
+
+
+def test_mrs_plan_prepares_the_world_once(tmp_path, capsys, monkeypatch):
+    """Reading the project checks the start and the goal on a prepared world; the plan reuses it
+    (a 2 000-vertex star took its set-up twice)."""
+    from core.motion import checker
+
+    made = []
+    real = checker.MotionChecker.__init__
+
+    def counting(self, *a, **kw):
+        made.append(1)
+        real(self, *a, **kw)
+
+    monkeypatch.setattr(checker.MotionChecker, "__init__", counting)
+    location = _save(make("forest100", 1), tmp_path, "forest")
+    made.clear()  # (making the family checks its start and goal)
+    code, out, err = _mrs_json(capsys, location, "--seed", "1")
+    assert code == 0 and out["found"] and out["verified"] is True, err
+    assert len(made) == 1

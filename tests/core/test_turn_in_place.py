@@ -147,3 +147,16 @@ def test_plan_export_and_simulate_a_turn_in_place_end_to_end(tmp_path, capsys):
                  "--time-scale", "40"]) == 0
     capsys.readouterr()
     assert main(["script", "run", str(script), "--simulate-drives", "1,2", "-q"]) == 0
+
+
+def test_optimise_runs_fewest_for_a_robot_that_turns_in_place_and_turn_aware_for_the_thesis_variant():
+    from core.planning import FEWEST_ONLY, TURN_AWARE, rrpc
+
+    for turn_in_place, extra in ((True, FEWEST_ONLY), (False, TURN_AWARE)):
+        project = make("door-differential", 1)
+        project.robot.kinematics.turn_in_place = turn_in_place
+        pr = PlanningProblem.from_project(project, seed=1, timeout=1e9, max_iterations=100_000)
+        raw = plan(pr).path
+        ours = optimise(pr, raw, seed=1)
+        assert ours.path.configurations == rrpc(pr, raw, seed=1, **extra).path.configurations
+        assert pr.validator.path_valid(ours.path)
