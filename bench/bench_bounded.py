@@ -141,6 +141,9 @@ def main(argv=None) -> int:
     ap.add_argument("--load", type=int, default=2, help="busy processes meanwhile (default 2)")
     ap.add_argument("--cases", nargs="*", default=["start-up", *CASES])
     args = ap.parse_args(argv)
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # a kill still ends the busy processes (finally)
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.load)]
     results = {}
     try:

@@ -151,6 +151,7 @@ class _Guard:
         self.done = False
         self.output = None  # (dict, path or None, exit code)
         self.timer = None
+        self.claim = _Claim()  # the supervisor's pipe (``_supervise``), when there is one
         if when is not None:
             self.timer = threading.Timer(max(0.0, when - clock.perf_counter()), self._fire)
             self.timer.daemon = True
@@ -176,10 +177,77 @@ class _Guard:
                 return
             self.done = True
             out, path, code = self.output
+        self.claim.claim()
         code = _emit(self.args, out, path, code)
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+
+
+#: seconds before ``--timeout`` at which the supervisor (``_supervise``) ends a worker whose guard
+#: did not get to run (the main thread holding the interpreter in a long C call)
+SUPERVISOR_RESERVE = 0.008
+
+
+class _Claim:
+    """The worker's side of the supervisor's pipe: ``claim()`` before printing the output, so
+    that the supervisor, at the deadline, lets it finish instead of printing its own."""
+
+    def __init__(self, fd: int | None = None):
+        self.fd = fd
+
+    def claim(self) -> None:
+        if self.fd is not None:
+            try:
+                os.write(self.fd, b"x")
+            except OSError:
+                pass
+            self.fd = None
+
+
+def _supervise(args, when: float, base: dict):
+    """Run as the ``mrs`` command on a system with ``fork``: the process the caller waits for
+    becomes a small supervisor (forked before numpy, shapely and the planners are imported) and
+    the work goes on in its child.  Nothing the child does can hold the supervisor back: should
+    the child's guard thread not print by ``when`` (the interpreter held through a long C call --
+    loading an extension, a GEOS or numpy call on huge input), the supervisor stops it, prints
+    ``base`` (no path, ``"cut_by_deadline": true``), ends it and exits 1; otherwise it exits with
+    the child's code once the child ends.  Returns the worker's ``_Claim`` (in the child), or
+    None (no fork: the guard thread alone)."""
+    if not hasattr(os, "fork"):
+        return None
+    import select
+    import signal
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the worker
+        os.close(r)
+        return _Claim(w)
+    os.close(w)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C: the worker stops (and says so), we pass its code on
+    claimed = False
+    while not claimed:
+        left = when - clock.perf_counter()
+        if left <= 0:
+            break
+        ready, _, _ = select.select([r], [], [], min(left, 3600.0))
+        if ready:
+            claimed = True  # a byte (the worker prints) or the end of the pipe (the worker ended)
+    if not claimed:
+        os.kill(pid, signal.SIGSTOP)
+        claimed = bool(select.select([r], [], [], 0)[0])  # it claimed just now: let it finish
+        os.kill(pid, signal.SIGCONT if claimed else signal.SIGKILL)
+    _, status = os.waitpid(pid, 0)
+    if claimed:
+        code = os.waitstatus_to_exitcode(status)
+        os._exit(code if code >= 0 else 1)
+    code = _emit(args, dict(base, cut_by_deadline=True), None, 1)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _emit(args, out: dict, path, code: int) -> int:
@@ -235,21 +303,33 @@ def _run(args) -> int:
     standalone = getattr(args, "standalone", False)
     started = clock.perf_counter() - (_process_age() if standalone else 0.0)
     hard = standalone and HARD_EXIT
-    if hard:
-        # the guard thread gets the interpreter within 1 ms of asking (default 5 ms), wherever
-        # the main thread is (imports, set-up, a long pure-Python loop)
-        sys.setswitchinterval(0.001)
-    # the guard first: the imports below and reading the project count against --timeout too
-    guard = _Guard(args, started + args.timeout - GUARD_RESERVE if hard else None)
     base = {"found": False, "stop_reason": "timeout", "planner": args.planner, "seed": args.seed, "iterations": 0,
             "tree_size": 0, "plan_time_s": 0.0, "optimize_time_s": 0.0, "raw_configurations": 0,
             "configurations": 0, "length_m": None, "path": None, "cut_by_deadline": True}
+    claim = None
+    if hard:
+        # first of all the supervisor process, then the guard thread: the imports below and
+        # reading the project count against --timeout too
+        claim = _supervise(args, started + args.timeout - SUPERVISOR_RESERVE, base)
+        # the guard thread gets the interpreter within 1 ms of asking (default 5 ms), wherever
+        # the main thread is (imports, set-up, a long pure-Python loop)
+        sys.setswitchinterval(0.001)
+    guard = _Guard(args, started + args.timeout - GUARD_RESERVE if hard else None)
+    if claim is not None:
+        guard.claim = claim
     guard.offer(base, None, 1)
+    try:
+        return _work(args, guard, started, hard)
+    finally:
+        guard.claim.claim()  # whatever is printed from here on (an error's JSON too): ours
 
+
+def _work(args, guard, started: float, hard: bool) -> int:
     from core import planning
     from core.planning import PlanningProblem, plan
     from core.planning.paths import path_length
     from core.cli.check import load_or_report
+
     project = load_or_report(args.project)
     if project is None:
         guard.finish()
@@ -332,6 +412,7 @@ def _run(args) -> int:
     final_out = with_path(final, cut, verified) if final is not None else out
     if not guard.finish():  # the guard printed and is ending the process
         clock.sleep(3600)
+    guard.claim.claim()
     code = _emit(args, final_out, final, 0 if result.found else 1)
     if hard:  # the mrs command: done now (the interpreter's tear-down would overrun --timeout)
         sys.stdout.flush()

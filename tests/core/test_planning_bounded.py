@@ -312,3 +312,30 @@ def test_mrs_plan_prepares_the_world_once(tmp_path, capsys, monkeypatch):
     code, out, err = _mrs_json(capsys, location, "--seed", "1")
     assert code == 0 and out["found"] and out["verified"] is True, err
     assert len(made) == 1
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="the supervisor needs fork")
+def test_the_supervisor_ends_a_command_whose_interpreter_is_held(tmp_path):
+    """Run as the mrs command, the work goes on in a child of the process the caller waits for:
+    when the child holds the interpreter (here a C call through ``ctypes.PyDLL``, which keeps the
+    GIL: the guard thread cannot run), the supervisor still prints one JSON object and exits 1
+    at --timeout.  The 30 s call never returns before that (no clock bound: it is killed)."""
+    import subprocess
+
+    script = tmp_path / "stuck.py"
+    script.write_text(
+        "import ctypes, sys\n"
+        "import core.cli.plan as P\n"
+        "def stuck(args, guard, started, hard):\n"
+        "    ctypes.PyDLL(None).sleep(30)\n"
+        "    print('AWAKE')\n"
+        "    return 0\n"
+        "P._work = stuck\n"
+        "sys.argv = ['mrs', 'plan', 'no-such-project', '--json', '--timeout', '1']\n"
+        "from core.cli import main\n"
+        "sys.exit(main())\n")
+    r = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=600,
+                       env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 1, r.stderr
+    out = json.loads(r.stdout)  # exactly one object
+    assert out["found"] is False and out["cut_by_deadline"] is True and "AWAKE" not in r.stdout
