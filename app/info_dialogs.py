@@ -109,7 +109,9 @@ def project_info(project: Project, location: str | None = None) -> list[Node]:
     robot.add("Start", _pose(r.start))
     robot.add("Goal", _pose(r.goal))
     kin = r.kinematics.type
-    if r.kinematics.max_turn is not None:
+    if r.kinematics.is_differential and r.kinematics.turn_in_place:
+        kin += ", turns in place"
+    elif r.kinematics.max_turn is not None:
         kin += f", max turn {math.degrees(r.kinematics.max_turn):g}\u00b0"
     robot.add("Kinematics", kin)
     robot.add("Height", f"{r.height:g} m")

@@ -5,7 +5,9 @@ Run: ``.venv/bin/python bench/bench_bounded.py [--runs 5] [--load 2] [--cases st
 Every run is the real command in a process of its own, under ``/usr/bin/time -v``:
 ``mrs plan PROJECT --json --seed S --timeout T``.  Measured per case: the wall clock of the
 whole command (interpreter start-up included -- ``mrs plan`` counts it against ``--timeout``),
-its overrun past ``--timeout`` (p50 / p95 / max over the runs), the maximum resident set size,
+its overrun past ``--timeout`` (p50 / p95 / max over the runs), the maximum resident set size
+(the larger of ``/usr/bin/time``'s and the peak ``VmHWM`` of the process tree polled every 5 ms
+from /proc: the work runs in a child that the supervising process does not wait for),
 whether a path came and whether the output was one JSON object.  ``--load N`` keeps N busy
 processes running meanwhile (default 2: both cores of the machine busy), so the figures are the
 loaded ones.  Seeds are the run numbers: no case is tuned to one.
@@ -116,19 +118,44 @@ def run_once(location: str, seed: int, timeout: float) -> dict:
     cmd = ["/usr/bin/time", "-v", *MRS, "plan", location, "--json", "--seed", str(seed), "--timeout", str(timeout)]
     env = _env()
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=str(ROOT))
-    wall = time.perf_counter() - t0
-    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr)
-    row = {"wall_s": wall, "overrun_s": wall - timeout, "rss_mb": int(m.group(1)) / 1024 if m else None,
-           "code": p.returncode}
+    with tempfile.TemporaryFile("w+") as fo, tempfile.TemporaryFile("w+") as fe:
+        p = subprocess.Popen(cmd, stdout=fo, stderr=fe, text=True, env=env, cwd=str(ROOT))
+        hwm = 0  # the worker is not waited for by the supervisor: /usr/bin/time does not see its memory
+        while p.poll() is None:
+            hwm = max(hwm, _tree_hwm_kb(p.pid))
+            time.sleep(0.005)
+        wall = time.perf_counter() - t0
+        fo.seek(0)
+        fe.seek(0)
+        stdout, stderr = fo.read(), fe.read()
+    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", stderr)
+    row = {"wall_s": wall, "overrun_s": wall - timeout, "rss_mb": max(hwm, int(m.group(1)) if m else 0) / 1024,
+           "time_rss_mb": int(m.group(1)) / 1024 if m else None, "code": p.returncode}
     try:
-        out = json.loads(p.stdout)
+        out = json.loads(stdout)
         row.update(found=bool(out.get("found")), cut=bool(out.get("cut_by_deadline")), json=True,
                    stop=out.get("stop_reason"), verified=out.get("verified"))
     except ValueError:
         row.update(found=False, json=False)
-    row["traceback"] = "Traceback" in p.stderr
+    row["traceback"] = "Traceback" in stderr
     return row
+
+
+def _tree_hwm_kb(pid: int) -> int:
+    """The largest peak resident set (VmHWM, kB) among ``pid`` and its descendants (Linux /proc)."""
+    best, todo = 0, [pid]
+    while todo:
+        q = todo.pop()
+        try:
+            with open(f"/proc/{q}/status") as f:
+                for line in f:
+                    if line.startswith("VmHWM:"):
+                        best = max(best, int(line.split()[1]))
+            with open(f"/proc/{q}/task/{q}/children") as f:
+                todo.extend(int(c) for c in f.read().split())
+        except (OSError, ValueError):
+            pass
+    return best
 
 
 def pct(xs, q):

@@ -114,6 +114,7 @@ def describe(project: Project) -> dict:
                     "height": b.height} for b in w.blocks],
         "robot": {"name": r.name, "vertices": len(r.shape), "kinematics": r.kinematics.type,
                   "max_turn_deg": None if r.kinematics.max_turn is None else round(math.degrees(r.kinematics.max_turn), 9),
+                  "turn_in_place": r.kinematics.is_differential and r.kinematics.turn_in_place,
                   "drives": [d.node for d in r.drives], "model": r.model},
         "start": pose(r.start),
         "goal": pose(r.goal),
@@ -150,7 +151,8 @@ def run_info(args) -> int:
         f"\n          {clean(b['name'])}: {b['vertices']} vertices, {m2(b['area_m2'])}, height {b['height']:g} m"
         for b in info["blocks"]))
     rb = info["robot"]
-    kin = rb["kinematics"] + (f" (max turn {rb['max_turn_deg']:g}°)" if rb["max_turn_deg"] else "")
+    kin = rb["kinematics"] + (" (turns in place)" if rb.get("turn_in_place") else
+                              f" (max turn {rb['max_turn_deg']:g}°)" if rb["max_turn_deg"] else "")
     print(f"Robot     {clean(rb['name'])}: {rb['vertices']}-vertex footprint, {kin}"
           + (f", drives {rb['drives']}" if rb["drives"] else ""))
     for tag in ("start", "goal"):

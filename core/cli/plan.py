@@ -178,10 +178,7 @@ class _Guard:
             self.done = True
             out, path, code = self.output
         self.claim.claim()
-        code = _emit(self.args, out, path, code)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+        self.claim.exit(_emit(self.args, out, path, code))
 
 
 #: seconds before ``--timeout`` at which the supervisor (``_supervise``) ends a worker whose guard
@@ -195,14 +192,34 @@ class _Claim:
 
     def __init__(self, fd: int | None = None):
         self.fd = fd
+        self.claimed = False
 
     def claim(self) -> None:
-        if self.fd is not None:
+        if self.fd is not None and not self.claimed:
+            self.claimed = True
             try:
                 os.write(self.fd, b"x")
             except OSError:
                 pass
-            self.fd = None
+
+    def exit(self, code: int) -> None:
+        """End the worker: output flushed and closed, the exit code to the supervisor, which
+        exits with it at once -- the kernel frees a large process's memory before it closes its
+        files (a 150 000-vertex world: ~90 ms), so neither the caller nor the supervisor waits for that."""
+        self.claim()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        if self.fd is not None:
+            for fd in (1, 2):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+            try:
+                os.write(self.fd, bytes([code & 0xFF]))
+            except OSError:
+                pass
+        os._exit(code)
 
 
 def _supervise(args, when: float, base: dict):
@@ -240,9 +257,16 @@ def _supervise(args, when: float, base: dict):
         os.kill(pid, signal.SIGSTOP)
         claimed = bool(select.select([r], [], [], 0)[0])  # it claimed just now: let it finish
         os.kill(pid, signal.SIGCONT if claimed else signal.SIGKILL)
-    _, status = os.waitpid(pid, 0)
     if claimed:
-        code = os.waitstatus_to_exitcode(status)
+        data = b""
+        while len(data) < 2:  # "x" (it prints), then its exit code; or the end (it exited otherwise)
+            chunk = os.read(r, 2 - len(data))
+            if not chunk:
+                break
+            data += chunk
+        if len(data) == 2:
+            os._exit(data[1])
+        code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
         os._exit(code if code >= 0 else 1)
     code = _emit(args, dict(base, cut_by_deadline=True), None, 1)
     sys.stdout.flush()
@@ -415,7 +439,5 @@ def _work(args, guard, started: float, hard: bool) -> int:
     guard.claim.claim()
     code = _emit(args, final_out, final, 0 if result.found else 1)
     if hard:  # the mrs command: done now (the interpreter's tear-down would overrun --timeout)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+        guard.claim.exit(code)
     return code
