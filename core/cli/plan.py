@@ -354,6 +354,9 @@ def _work(args, guard, started: float, hard: bool) -> int:
     from core.planning.paths import path_length
     from core.cli.check import load_or_report
 
+    from core.motion.validator import keep_next, take
+
+    keep_next()  # the check of the project keeps its prepared world for the plan (``take`` below)
     project = load_or_report(args.project)
     if project is None:
         guard.finish()
@@ -365,8 +368,6 @@ def _work(args, guard, started: float, hard: bool) -> int:
     problem = PlanningProblem.from_project(project, seed=args.seed, step=args.step, goal_bias=args.goal_bias,
                                            max_iterations=args.max_iterations, timeout=budget,
                                            clearance=args.clearance, options={"prove": True})
-    from core.motion.validator import take
-
     # the world reading the project prepared (to check the start and the goal), prepared once
     problem.validator = take(problem.world, problem.robot, problem.clearance_m())
     progress = _TerminalProgress(sys.stderr) if sys.stderr.isatty() else None

@@ -308,14 +308,22 @@ class MotionValidator:
         return self.check_path(path).ok
 
 
-#: the validator the last project check made (``keep``), for ``take``
+#: the validator the next project check makes, once ``keep_next`` asked for it (for ``take``)
 _KEPT: list = []
+_KEEPING: list = [False]
+
+
+def keep_next() -> None:
+    """The next project check (``core.motion.validate``) keeps the validator it makes, so that
+    whoever plans on the project just read (``mrs plan``) prepares the world once, not twice
+    (nobody else asks: the studio holds no second copy of a large world)."""
+    _KEEPING[0] = True
 
 
 def keep(validator: "MotionValidator") -> None:
-    """Keep the validator a project check (``core.motion.validate``) made, so that whoever
-    plans on the project just read (``mrs plan``) prepares the world once, not twice."""
-    _KEPT[:] = [validator]
+    if _KEEPING[0]:
+        _KEPT[:] = [validator]
+        _KEEPING[0] = False
 
 
 def take(world: World, robot: Robot, clearance: float) -> "MotionValidator | None":
@@ -323,6 +331,7 @@ def take(world: World, robot: Robot, clearance: float) -> "MotionValidator | Non
     handed out once; a world edited since would be another check's business), else None."""
     kept = _KEPT[:]
     _KEPT.clear()
+    _KEEPING[0] = False
     for v in kept:
         if v.world is world and v.robot is robot and v.clearance == clearance:
             return v
