@@ -58,6 +58,7 @@ def one_run(project, seed: int, cfg: DriveConfig, bound) -> dict:
     proof = next((e.data.get("proof") for e in r.events if e.kind == "no-path"), None)
     return {"seed": seed, "reached": r.reached, "stop_reason": r.stop_reason, "message": r.message,
             "proof": proof, "replans": r.replans, "replan_times_s": r.replan_times_s,
+            "replan_cpu_s": r.replan_cpu_s, "replan_map_cpu_s": r.replan_map_cpu_s, "replan_kinds": r.replan_kinds,
             "distance_m": r.distance_m, "bound_m": bound,
             "ratio": r.distance_m / bound if (bound and r.reached) else None,
             "collisions": collisions(project, r.trajectory), "sim_time_s": r.sim_time_s, "wall_s": wall,
@@ -67,6 +68,8 @@ def one_run(project, seed: int, cfg: DriveConfig, bound) -> dict:
 
 def summarise(rows: list[dict], solvable: bool) -> dict:
     times = [t for row in rows for t in row["replan_times_s"]]
+    cpu = [t for row in rows for t in row.get("replan_cpu_s", [])]
+    kinds = [k for row in rows for k in row.get("replan_kinds", [])]
     ratios = [row["ratio"] for row in rows if row["ratio"] is not None]
     slack = [row["stop_slack_min_m"] for row in rows if row["stop_slack_min_m"] is not None]
     ok = sum(row["reached"] for row in rows) if solvable else \
@@ -80,6 +83,8 @@ def summarise(rows: list[dict], solvable: bool) -> dict:
         "replans_median": statistics.median(r["replans"] for r in rows),
         "replans_max": max(r["replans"] for r in rows),
         "replan_p50_s": pct(times, 50), "replan_p95_s": pct(times, 95), "replan_max_s": max(times) if times else None,
+        "replan_cpu_p50_s": pct(cpu, 50), "replan_cpu_p95_s": pct(cpu, 95), "replan_cpu_max_s": max(cpu) if cpu else None,
+        "replan_kinds": {k: kinds.count(k) for k in sorted(set(kinds))},
         "ratio_median": pct(ratios, 50), "ratio_p90": pct(ratios, 90),
         "stop_slack_min_m": min(slack) if slack else None,
         "sim_time_median_s": statistics.median(r["sim_time_s"] for r in rows),
@@ -125,6 +130,24 @@ def overall(out: dict) -> dict:
                                     default=None)}
 
 
+def _worlds() -> dict:
+    worlds = {}
+    for name in drive_families.FAMILIES:
+        worlds[name] = (lambda s, n=name: drive_families.make(n, s), drive_families.solvable(name))
+    for name, solvable in SAMPLES.items():
+        worlds[name] = (lambda s, n=name: read_project(ROOT / "projects" / f"{n}.mrp"), solvable)
+    return worlds
+
+
+def _job(job: tuple[str, int]) -> tuple[str, dict]:
+    """One run (a process of the pool, or this one): the family's world for the seed, its bound, the drive."""
+    name, seed = job
+    build, solvable = _worlds()[name]
+    project = build(seed)
+    bound = disc_shortest_path(project) if solvable else None
+    return name, one_run(project, seed, DriveConfig(), bound)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
@@ -132,6 +155,7 @@ def main() -> None:
     ap.add_argument("--families", default=None, help="comma-separated (default: every family and the samples)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--draw", action="store_true")
+    ap.add_argument("--jobs", type=int, default=1, help="runs in this many processes at once (2 on 2 cores)")
     ap.add_argument("--merge", nargs="+", default=None, metavar="JSON",
                     help="print the table of earlier --json outputs together (no runs)")
     args = ap.parse_args()
@@ -151,33 +175,37 @@ def main() -> None:
         if args.json:
             Path(args.json).write_text(json.dumps(out, indent=1))
         return
-    cfg = DriveConfig()
-    worlds = {}
-    for name in drive_families.FAMILIES:
-        worlds[name] = (lambda s, n=name: drive_families.make(n, s), drive_families.solvable(name))
-    for name, solvable in SAMPLES.items():
-        worlds[name] = (lambda s, n=name: read_project(ROOT / "projects" / f"{n}.mrp"), solvable)
-    chosen = args.families.split(",") if args.families else list(worlds)
+    chosen = args.families.split(",") if args.families else list(_worlds())
+    jobs = [(name, seed) for name in chosen for seed in range(args.first_seed, args.first_seed + args.seeds)]
     out: dict = {}
+    done: dict[str, list[dict]] = {name: [] for name in chosen}
     t_all = time.perf_counter()
-    for name in chosen:
-        build, solvable = worlds[name]
-        rows = []
-        for seed in range(args.first_seed, args.first_seed + args.seeds):
-            project = build(seed)
-            bound = disc_shortest_path(project) if solvable else None
-            row = one_run(project, seed, cfg, bound)
-            rows.append(row)
-            if args.json:               # after every run: a long benchmark keeps what it measured
-                partial = dict(out, **{name: {"summary": summarise(rows, solvable), "runs": rows}})
-                Path(args.json).write_text(json.dumps(partial, indent=1))
-            print(f"  {name} seed {seed}: {row['stop_reason']} ({row['message'][:110]}), {row['replans']} re-plans, "
-                  f"{row['distance_m']:.2f} m" + (f" = {row['ratio']:.2f}x bound" if row["ratio"] else "") +
-                  f", collisions {row['collisions']}, wall {row['wall_s']:.1f} s", flush=True)
-            if args.draw and seed == args.first_seed and name in SAMPLES:
-                from bench_drive_draw import draw
-                draw(project, run_drive(project, seed=seed, config=cfg), ROOT / "docs" / "img" / f"drive-{name}.png")
-        out[name] = {"summary": summarise(rows, solvable), "runs": rows}
+    if args.jobs > 1:
+        import multiprocessing as mp
+        pool = mp.get_context("spawn").Pool(args.jobs)
+        results = pool.imap_unordered(_job, jobs)
+    else:
+        pool, results = None, map(_job, jobs)
+    for name, row in results:
+        done[name].append(row)
+        rows = sorted(done[name], key=lambda r: r["seed"])
+        out[name] = {"summary": summarise(rows, _worlds()[name][1]), "runs": rows}
+        if args.json:                   # after every run: a long benchmark keeps what it measured
+            Path(args.json).write_text(json.dumps(out, indent=1))
+        print(f"  {name} seed {row['seed']}: {row['stop_reason']} ({row['message'][:110]}), {row['replans']} re-plans "
+              f"{row['replan_kinds']}, {row['distance_m']:.2f} m" + (f" = {row['ratio']:.2f}x bound" if row["ratio"] else "") +
+              f", collisions {row['collisions']}, wall {row['wall_s']:.1f} s", flush=True)
+    if pool is not None:
+        pool.close()
+        pool.join()
+    out = {name: out[name] for name in chosen if name in out}
+    if args.draw:
+        from bench_drive_draw import draw
+        for name in SAMPLES:
+            if name in chosen:
+                project = _worlds()[name][0](args.first_seed)
+                draw(project, run_drive(project, seed=args.first_seed, config=DriveConfig()),
+                     ROOT / "docs" / "img" / f"drive-{name}.png")
     out["_overall"] = overall(out)
     out["_overall"]["wall_total_s"] = time.perf_counter() - t_all
     print(table(out))

@@ -78,6 +78,9 @@ class DriveResult:
     scans: int = 0
     frames_sent: int = 0
     frames_received: int = 0
+    replan_cpu_s: list[float] = field(default_factory=list)     # CPU time of each re-plan (planning thread)
+    replan_map_cpu_s: list[float] = field(default_factory=list)  # ... of which rebuilding maps
+    replan_kinds: list[str] = field(default_factory=list)       # which stage answered (route, rrt, bare, ...)
 
     def as_json(self) -> dict:
         return {
@@ -88,6 +91,8 @@ class DriveResult:
             "replans": self.replans,
             "escapes": self.escapes,
             "replan_times_s": [round(t, 6) for t in self.replan_times_s],
+            "replan_cpu_s": [round(t, 6) for t in self.replan_cpu_s],
+            "replan_kinds": list(self.replan_kinds),
             "distance_m": round(self.distance_m, 6),
             "sim_time_s": round(self.sim_time_s, 4),
             "drives_stopped": self.drives_stopped,

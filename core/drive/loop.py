@@ -53,7 +53,7 @@ from core.drive.config import (STOP_ABORTED, STOP_NO_PATH, STOP_NOT_FOUND, STOP_
 from core.drive.drives import (DriveError, DriveTrajectory, counts_per_metre, forward_kinematics, plan_drives,
                                pose_from_counts)
 from core.drive.maps import free_space_disconnected, inscribed_radius, planning_world
-from core.drive.replan import ESCAPE_SPEED, Maps, Replanner
+from core.drive.replan import ESCAPE_SPEED, Maps, Replanner, cpu_time
 from core.drive.seen_map import SeenMap
 from core.drive.sensing import SegmentWorld
 from core.motion.validator import MotionValidator
@@ -131,6 +131,9 @@ class _Loop:
         self.trajectory = [Pose(self.pose.x, self.pose.y, self.pose.theta)]
         self.paths: list[Path] = []
         self.replan_times: list[float] = []
+        self.replan_cpu: list[float] = []
+        self.replan_map_cpu: list[float] = []
+        self.replan_kinds: list[str] = []
         self.scans = 0
         self.escapes = 0
         self.proof: dict | None = None
@@ -266,7 +269,14 @@ class _Loop:
                            events=list(self.events), seen_polygons=self.seen.polygons(), paths=list(self.paths),
                            drives_stopped=stopped, final_pose=self.pose, scans=self.scans,
                            frames_sent=frames[0], frames_received=frames[1], proof=self.proof,
-                           escapes=self.escapes)
+                           escapes=self.escapes, replan_cpu_s=list(self.replan_cpu),
+                           replan_map_cpu_s=list(self.replan_map_cpu), replan_kinds=list(self.replan_kinds))
+
+    def _timed(self, wall: float, cpu: float, map_cpu: float, kind: str) -> None:
+        self.replan_times.append(wall)
+        self.replan_cpu.append(cpu)
+        self.replan_map_cpu.append(map_cpu)
+        self.replan_kinds.append(kind)
 
     def _safe_stop(self, why: str) -> None:
         try:
@@ -302,16 +312,17 @@ class _Loop:
                 self.event(STOP_REPLAN_LIMIT, msg)
                 return STOP_REPLAN_LIMIT, msg
             attempt = len(self.replan_times) + self.escapes + (0 if first else 1)
-            t0 = clock.perf_counter()
+            t0, c0, m0 = clock.perf_counter(), cpu_time(), self.maps.build_cpu_s
             out = self.replanner.plan(self.pose, attempt, self.deadline)
             elapsed = clock.perf_counter() - t0
+            cpu, map_cpu = cpu_time() - c0, self.maps.build_cpu_s - m0
             self.check_abort()
             if out.path is None:
                 over = self.over_time()
                 if over == STOP_TIMEOUT:
                     return self._timed_out(over)
                 if not first:
-                    self.replan_times.append(elapsed)
+                    self._timed(elapsed, cpu, map_cpu, "none")
                 if out.proof is not None:
                     self.proof = out.proof
                     msg = f"no path: {out.reason}"
@@ -332,11 +343,12 @@ class _Loop:
                            + (" at reduced speed" if out.slow else ""), plan_time_s=round(elapsed, 6),
                            planner=out.kind)
             else:
-                self.replan_times.append(elapsed)
+                self._timed(elapsed, cpu, map_cpu, out.kind)
                 self.event("replan", f"re-planned ({out.kind}) in {elapsed * 1000:.0f} ms: "
                                      f"{len(path)} configurations, {path.length():.2f} m ({why})"
                            + (" at reduced speed" if out.slow else ""),
-                           replan_time_s=round(elapsed, 6), planner=out.kind)
+                           replan_time_s=round(elapsed, 6), cpu_s=round(cpu, 6), map_cpu_s=round(map_cpu, 6),
+                           planner=out.kind)
             if not first:
                 self.drives.resume()
                 self.event("resume", "drives re-enabled, going on")

@@ -30,6 +30,7 @@ nothing without a proof ends the run with ``not-found`` (not "no path").
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,9 @@ ESCAPE_SPEED = 0.5
 #: escape candidates: distances (metres) x directions
 ESCAPE_STEPS = (0.03, 0.06, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7)
 ESCAPE_DIRECTIONS = 24
+#: the planning thread's CPU time (a seam: the benchmark reports it beside the wall clock, the honest
+#: proxy for a quiet machine when the machine is loaded)
+cpu_time = time.thread_time
 
 
 class Maps:
@@ -64,6 +68,7 @@ class Maps:
         self.margins = {"plan": cfg.margin, "keep": keep, "bare": cfg.max_deviation, "escape": 0.0, "proof": 0.0}
         self.noise = 3.0 * sd
         self._cache: dict[str, tuple[int, World, MotionValidator]] = {}
+        self.build_cpu_s = 0.0      # CPU time spent rebuilding maps (the benchmark's figure)
 
     #: where the current escape starts (``get("escape")`` leaves out the hits at the robot there)
     escape_from: Pose | None = None
@@ -72,11 +77,13 @@ class Maps:
         key = (len(self.seen.fine), self.escape_from) if kind == "escape" else len(self.seen)
         hit = self._cache.get(kind)
         if hit is None or hit[0] != key:
+            c0 = cpu_time()
             m = self.margins[kind]
             seen = self._escape_cells() if kind == "escape" else self.seen.polygons_at(m + self.noise)
             world = planning_world(self.known, seen, m)
             hit = (key, world, MotionValidator(world, self.robot))
             self._cache[kind] = hit
+            self.build_cpu_s += cpu_time() - c0
         return hit[1], hit[2]
 
 
