@@ -28,8 +28,7 @@ import numpy as np
 
 from core.world import geometry as geo
 from core.world.model import Block, Drive, Kinematics, Limits, Pose, Project, Robot, Wall, World
-
-ROBOT_SHAPE = geo.rectangle(0.6, 0.4)
+from families import ROBOT_SHAPE, maze_openings  # noqa: F401  (bench/families.py: the shared generators)
 
 
 def omni_drives() -> list[Drive]:
@@ -112,21 +111,7 @@ def sliver(seed: int) -> Project:
 
 def maze(seed: int, cols: int = 5, rows: int = 3, cell: float = 2.0) -> Project:
     rng = np.random.default_rng([15, seed])
-    seen = np.zeros((cols, rows), bool)
-    open_e = set()
-    stack = [(0, 0)]
-    seen[0, 0] = True
-    while stack:
-        i, j = stack[-1]
-        nb = [(i + di, j + dj) for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
-              if 0 <= i + di < cols and 0 <= j + dj < rows and not seen[i + di, j + dj]]
-        if not nb:
-            stack.pop()
-            continue
-        ni, nj = nb[int(rng.integers(len(nb)))]
-        seen[ni, nj] = True
-        open_e.add((min(i, ni), j, "E") if ni != i else (i, min(j, nj), "N"))
-        stack.append((ni, nj))
+    open_e = maze_openings(rng, cols, rows)
     # a few more openings: mazes with loops, so the hidden walls force detours, not dead ends only
     for _ in range(3):
         i, j = int(rng.integers(cols - 1)), int(rng.integers(rows))

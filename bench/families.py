@@ -117,11 +117,12 @@ def thin_walls(seed: int) -> Project:
                     (w - 1.0, rng.uniform(1, h - 1), math.pi))
 
 
-def maze(seed: int, cols: int = 5, rows: int = 4, cell: float = 2.0) -> Project:
-    """A random depth-first maze of 5 cm walls; start in one corner cell, goal in the opposite."""
-    rng = np.random.default_rng([404, seed])
+def maze_openings(rng, cols: int, rows: int) -> set[tuple[int, int, str]]:
+    """The walls a random depth-first maze of ``cols`` x ``rows`` cells removes: (i, j, 'E') opens
+    cell (i, j) to (i + 1, j), (i, j, 'N') to (i, j + 1).  One generator for the planners' and the
+    drive loop's mazes (``bench/drive_families.py``)."""
     seen = np.zeros((cols, rows), bool)
-    open_e = set()  # (i, j, 'E'/'N') removed walls
+    open_e = set()
     stack = [(0, 0)]
     seen[0, 0] = True
     while stack:
@@ -133,11 +134,15 @@ def maze(seed: int, cols: int = 5, rows: int = 4, cell: float = 2.0) -> Project:
             continue
         ni, nj = nb[int(rng.integers(len(nb)))]
         seen[ni, nj] = True
-        if ni != i:
-            open_e.add((min(i, ni), j, "E"))
-        else:
-            open_e.add((i, min(j, nj), "N"))
+        open_e.add((min(i, ni), j, "E") if ni != i else (i, min(j, nj), "N"))
         stack.append((ni, nj))
+    return open_e
+
+
+def maze(seed: int, cols: int = 5, rows: int = 4, cell: float = 2.0) -> Project:
+    """A random depth-first maze of 5 cm walls; start in one corner cell, goal in the opposite."""
+    rng = np.random.default_rng([404, seed])
+    open_e = maze_openings(rng, cols, rows)
     t = 0.05
     blocks = []
     for i in range(cols):

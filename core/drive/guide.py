@@ -18,21 +18,25 @@ circumscribed disc) is ``None`` and the caller falls back to the sampling planne
 """
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
 import shapely
 
+from core.planning.visibility import lazy_astar, reflex_vertices
 from core.world import geometry as geo
 from core.world.model import Path, Pose, World
 
-__all__ = ["disc_route", "route_path", "SLACK"]
+__all__ = ["disc_route", "route_path", "RouteMemory", "SLACK"]
 
 #: extra growth of the obstacles and shrink of the wall (metres): covers shapely's chords
 SLACK = 0.01
-#: at most this many graph vertices (a map with more is left to the sampling planners)
+#: at most this many graph vertices (a map with more is left to the sampling planners): with the
+#: reflex corners only, the families' maps have 50-700, and a re-plan's visibility tests stay
+#: below about 0.1 s of CPU at 4000 x the expanded vertices
 MAX_VERTICES = 4000
+#: at most this many vertices expanded by one search (the bound of a re-plan's work)
+MAX_EXPANSIONS = 2000
 
 
 def _free_space(world: World, radius: float):
@@ -41,29 +45,87 @@ def _free_space(world: World, radius: float):
     return wall.difference(shapely.union_all(grown)) if grown else wall
 
 
+def _keys(P: np.ndarray) -> list[tuple[float, float]]:
+    return [tuple(k) for k in np.round(P, 7).tolist()]
+
+
+class RouteMemory:
+    """The visibility graph of the earlier maps, kept up to date from one re-plan to the next.
+
+    The map only gains obstacles (seen cells are only added), so a segment between two corners that
+    was in the disc's free space on an earlier map is in it now exactly when it does not meet what
+    the free space lost since (``old.difference(new)``, a few cells' worth): such an edge is
+    re-checked against that small piece only; an edge that was blocked stays blocked (the free
+    space only shrinks; where the seen map's simplification moves a boundary by < 1 cm outwards, a
+    blocked edge may be missed, never a blocked one taken).  Corners are keyed by their
+    coordinates, so the corners of the obstacles the new cells do not touch keep what is known
+    about them; new corners (around new cells) get their edges computed.  The route found is
+    checked exactly on the current map all the same (``route_path``)."""
+
+    def __init__(self):
+        self.radius: float | None = None
+        self.free = None                      # the free space of the last map
+        self.version = 0
+        self.lost: list = []                  # lost[v]: what the free space lost from version v to v + 1
+        self.edges: dict[tuple, tuple[int, dict]] = {}   # corner -> (version, {corner: sees})
+        self.reused = 0                       # edge answers taken from the memory (the benchmark's figure)
+        self.computed = 0                     # edge answers computed
+
+    def update(self, free, radius: float) -> None:
+        """Make ``free`` (the disc's free space on the current map) the current version."""
+        if self.free is not None and radius == self.radius:
+            if self.free.equals_exact(free, 0.0):
+                return
+            self.lost.append(self.free.difference(free))
+            self.version += 1
+        else:                                  # the first map, or another disc: nothing to reuse
+            self.edges.clear()
+            self.lost, self.version = [], 0
+        self.free, self.radius = free, radius
+
+    def entry(self, key: tuple) -> dict:
+        """What the corner ``key`` is known to see, its visible edges re-checked against what the
+        free space lost since they were found."""
+        version, seen = self.edges.get(key, (self.version, None))
+        if seen is None:
+            seen = {}
+        elif version < self.version and seen:
+            lost = shapely.union_all(self.lost[version:self.version])
+            visible = [k for k, v in seen.items() if v]
+            if visible and not lost.is_empty:
+                shapely.prepare(lost)
+                lines = shapely.linestrings(np.stack([np.repeat(np.asarray(key)[None], len(visible), 0),
+                                                      np.asarray(visible)], axis=1))
+                for j in np.flatnonzero(shapely.intersects(lost, lines)).tolist():
+                    seen[visible[j]] = False
+        self.edges[key] = (self.version, seen)
+        return seen
+
+
 def disc_route(world: World, start, goal, radius: float, *, start_edges=None, goal_edges=None,
-               max_expansions: int = 20_000) -> list[tuple[float, float]] | None:
+               max_expansions: int = MAX_EXPANSIONS, memory: RouteMemory | None = None,
+               stop=None) -> list[tuple[float, float]] | None:
     """The shortest polyline from ``start`` to ``goal`` (x, y) for a disc of ``radius`` on
     ``world`` (wall and blocks), or None.  ``start_edges(points) -> bool array`` and
     ``goal_edges(points) -> bool array`` decide the edges leaving the start and reaching the goal
-    (default: the disc's free space, like every other edge)."""
+    (default: the disc's free space, like every other edge).  ``memory``: the visibility found on
+    the earlier maps of the same run, reused and kept up to date (``RouteMemory``)."""
     free = _free_space(world, radius + SLACK)
     if free.is_empty:
         return None
-    pts = [tuple(start[:2]), tuple(goal[:2])]
-    for poly in shapely.get_parts(free):
-        for ring in [poly.exterior, *poly.interiors]:
-            pts.extend(list(ring.coords)[:-1])
-    if len(pts) > MAX_VERTICES:
+    corners = reflex_vertices(free)
+    if len(corners) + 2 > MAX_VERTICES:
         return None
-    P = np.asarray(pts, dtype=float)
+    P = np.vstack([np.asarray([start[:2], goal[:2]], dtype=float), corners])
     shapely.prepare(free)
+    if memory is not None:
+        memory.update(free, radius + SLACK)
+    keys = _keys(P)
 
     def covered(i: int, js: np.ndarray) -> np.ndarray:
         lines = shapely.linestrings(np.stack([np.repeat(P[i][None], len(js), 0), P[js]], axis=1))
         return shapely.covers(free, lines)
 
-    n = len(P)
     # the exact checks only where the start's / goal's own disc touches something (else every
     # heading is free there, and the disc's free space decides like for every other edge)
     if start_edges is not None and free.covers(shapely.Point(P[0])):
@@ -71,46 +133,46 @@ def disc_route(world: World, start, goal, radius: float, *, start_edges=None, go
     to_goal = None
     if goal_edges is not None and not free.covers(shapely.Point(P[1])):
         to_goal = goal_edges(P)                  # one batch for every vertex
-    h = np.hypot(*(P - P[1]).T)
-    dist = np.full(n, np.inf)
-    prev = np.full(n, -1)
-    dist[0] = 0.0
-    closed = np.zeros(n, dtype=bool)
-    heap = [(h[0], 0)]
-    expansions = 0
-    while heap and expansions < max_expansions:
-        _, i = heapq.heappop(heap)
-        if closed[i]:
-            continue
-        if i == 1:
-            out = [1]
-            while out[-1] != 0:
-                out.append(int(prev[out[-1]]))
-            return [(float(P[k, 0]), float(P[k, 1])) for k in reversed(out)]
-        closed[i] = True
-        expansions += 1
-        js = np.flatnonzero(~closed)
+
+    def edges(i: int, js: np.ndarray) -> np.ndarray:
         if i == 0:
-            ok = start_edges(P[js]) if start_edges is not None else covered(0, js)
-        else:
+            return start_edges(P[js]) if start_edges is not None else covered(0, js)
+        if memory is None:
             ok = covered(i, js)
-            if to_goal is not None and not closed[1]:
-                g = np.flatnonzero(js == 1)
-                if len(g) and not ok[g[0]]:
-                    ok[g[0]] = bool(to_goal[i])
-        js = js[ok]
-        nd = dist[i] + np.hypot(*(P[js] - P[i]).T)
-        better = nd < dist[js]
-        for j, d in zip(js[better].tolist(), nd[better].tolist()):
-            dist[j] = d
-            prev[j] = i
-            heapq.heappush(heap, (d + h[j], j))
-    return None
+        else:                                    # corners: what is known, the rest computed
+            seen = memory.entry(keys[i])
+            ok = np.zeros(len(js), dtype=bool)
+            todo = []
+            for k, j in enumerate(js.tolist()):
+                v = seen.get(keys[j]) if j >= 2 else None
+                if v is None:
+                    todo.append(k)
+                else:
+                    ok[k] = v
+            memory.reused += len(js) - len(todo)
+            memory.computed += len(todo)
+            if todo:
+                todo = np.asarray(todo)
+                got = covered(i, js[todo])
+                ok[todo] = got
+                for j, v in zip(js[todo].tolist(), got.tolist()):
+                    if j >= 2:
+                        seen[keys[j]] = v
+        if to_goal is not None:
+            g = np.flatnonzero(js == 1)
+            if len(g) and not ok[g[0]]:
+                ok[g[0]] = bool(to_goal[i])
+        return ok
+
+    seq = lazy_astar(P, edges, stop=stop, max_expansions=max_expansions)
+    return None if seq is None else [(float(P[k, 0]), float(P[k, 1])) for k in seq]
 
 
-def route_path(world: World, validator, start: Pose, goal: Pose, *, radius: float | None = None) -> Path | None:
+def route_path(world: World, validator, start: Pose, goal: Pose, *, radius: float | None = None,
+               memory: RouteMemory | None = None, stop=None) -> Path | None:
     """A robot path along the disc route on ``world`` (``validator`` = its exact checker), or
-    None.  ``radius`` defaults to the footprint's circumscribed radius (``validator.radius``)."""
+    None.  ``radius`` defaults to the footprint's circumscribed radius (``validator.radius``);
+    ``memory`` keeps the visibility graph from one call to the next (``RouteMemory``)."""
     R = validator.radius if radius is None else radius
     s, g = start.as_tuple(), goal.as_tuple()
     diff = validator.differential
@@ -143,7 +205,7 @@ def route_path(world: World, validator, start: Pose, goal: Pose, *, radius: floa
         return batch([((x, y, math.atan2(g[1] - y, g[0] - x) if diff else g[2]), g, True)
                       for x, y in points.tolist()])
 
-    route = disc_route(world, s, g, R, start_edges=start_edges, goal_edges=goal_edges)
+    route = disc_route(world, s, g, R, start_edges=start_edges, goal_edges=goal_edges, memory=memory, stop=stop)
     if route is None:
         return None
     poses: list[Pose] = [Pose(*s)]

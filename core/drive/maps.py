@@ -40,18 +40,8 @@ def inscribed_radius(robot: Robot) -> float:
 
 
 def free_space_disconnected(world: World, robot: Robot, a: Pose, b: Pose) -> bool:
-    """True when no path can join ``a`` and ``b`` (proved with the inscribed disk, see module doc)."""
-    r = inscribed_radius(robot) * 0.999
-    if r <= 0:
-        return False
-    space = geo.to_shapely(world.wall.points).buffer(-r)
-    obstacles = [geo.to_shapely(blk.points) for blk in world.blocks]
-    if obstacles:
-        space = space.difference(shapely.union_all(obstacles).buffer(r))
-    pa, pb = shapely.Point(a.x, a.y), shapely.Point(b.x, b.y)
-    parts = list(shapely.get_parts(space))
-    ia = next((i for i, g in enumerate(parts) if g.distance(pa) <= 1e-9), None)
-    ib = next((i for i, g in enumerate(parts) if g.distance(pb) <= 1e-9), None)
-    # a point outside every part cannot be a free configuration's reference point at all
-    return ia is None or ib is None or ia != ib
+    """True when no path can join ``a`` and ``b``: ``core.planning.disc.prove_unsolvable`` (the
+    inscribed disc's free space does not join them; one rule, the planners')."""
+    from core.planning.disc import prove_unsolvable
 
+    return prove_unsolvable(world, robot.shape, a, b) is not None

@@ -37,7 +37,7 @@ import numpy as np
 import shapely
 
 from core.drive.config import DriveConfig
-from core.drive.guide import route_path
+from core.drive.guide import RouteMemory, route_path
 from core.drive.maps import inscribed_radius, planning_world
 from core.drive.seen_map import SeenMap
 from core.motion.validator import MotionValidator
@@ -145,6 +145,7 @@ class PlanOutcome:
 class Replanner:
     def __init__(self, maps: Maps, robot: Robot, cfg: DriveConfig, seed: int, abort):
         self.maps, self.robot, self.cfg, self.seed, self.abort = maps, robot, cfg, seed, abort
+        self.memory = RouteMemory()       # the route's visibility graph, kept from one re-plan to the next
 
     # -------------------------------------------------------------- escape
     def escape(self, pose: Pose) -> Path | None:
@@ -199,7 +200,7 @@ class Replanner:
                 return self._sampled("bare", start, attempt, deadline, slow=True)
             return PlanOutcome(None, reason=f"the goal lies within the safety margin ({self.cfg.margin:g} m) of "
                                             "the wall, a block or what the robot has seen")
-        path = route_path(plan_world, plan_v, start, goal)
+        path = route_path(plan_world, plan_v, start, goal, memory=self.memory, stop=self.abort)
         if path is not None:
             return PlanOutcome(path, kind="route")
         out = self._sampled("plan", start, attempt, deadline)

@@ -126,26 +126,10 @@ def disc_shortest_path(project, shape=None) -> float | None:
 
     # A* (the straight distance to the goal is admissible), each vertex's edges found when it is
     # expanded: only vertices inside the ellipse of the bound's length are ever expanded
-    h = np.hypot(*(P - P[1]).T)
-    dist = np.full(n, np.inf)
-    dist[0] = 0.0
-    closed = np.zeros(n, dtype=bool)
-    heap = [(h[0], 0)]
-    while heap:
-        f, i = heapq.heappop(heap)
-        if closed[i]:
-            continue
-        if i == 1:
-            return float(dist[1])
-        closed[i] = True
-        js = np.flatnonzero(~closed)
-        js = js[visible(i, js)]
-        nd = dist[i] + np.hypot(*(P[js] - P[i]).T)
-        better = nd < dist[js]
-        for j, d in zip(js[better].tolist(), nd[better].tolist()):
-            dist[j] = d
-            heapq.heappush(heap, (d + h[j], j))
-    return None
+    from core.planning.visibility import lazy_astar
+
+    seq = lazy_astar(P, visible)
+    return None if seq is None else float(np.hypot(*np.diff(P[seq], axis=0).T).sum())
 
 
 #: ``disc_route``: no route on free spaces with more boundary vertices than this
