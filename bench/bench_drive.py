@@ -5,17 +5,21 @@ Per run: reached (or, for an unsolvable family, "no path" with the drives stoppe
 (motions between consecutive driven poses that are not free in the REAL world under the exact
 continuous check), driven distance / the hindsight lower bound (the shortest path of the
 robot's inscribed disc in the real world, ``bench/lower_bound.py``: no valid path is shorter),
-re-plans, re-plan time p50 / p95 / max (wall clock of each re-plan), the worst stop decision
+re-plans, re-plan time p50 / p95 / max (wall clock of each re-plan, and the CPU time of the planning
+thread: under load the honest proxy for a quiet machine), which stage answered each re-plan (route,
+rrt, bare, escape; none = ended the run), the worst stop decision
 (obstacle distance - braking distance, >= 0 means the look-ahead covered the braking), the no-path
 proof, simulated and wall time.  Prints a markdown table (``docs/sensing.md``) and writes JSON.
 
-Run: ``PYTHONPATH=. .venv/bin/python bench/bench_drive.py [--seeds 10] [--families a,b] [--json bench/results/drive.json]``
+Run: ``PYTHONPATH=. .venv/bin/python bench/bench_drive.py [--seeds 10] [--jobs 2] [--families a,b] [--json bench/results/drive.json]``
+(``--jobs 2``: two runs at once in two processes, one per core; each run is single-threaded).
 (``--draw`` also draws docs/img/drive-<sample>.png, Qt offscreen).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -97,9 +101,10 @@ def _ms(v):
 
 
 def table(out: dict) -> str:
-    lines = ["| family | ok | collisions | re-plans median / max | re-plan p50 / p95 / max [ms] | distance / bound "
-             "median / p90 | worst stop slack | stop reasons (proof) | simulated / wall median |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| family | ok | collisions | re-plans median / max | re-plan wall p50 / p95 / max [ms] | re-plan CPU "
+             "p50 / p95 / max [ms] | answered by | distance / bound median / p90 | worst stop slack | stop reasons (proof) "
+             "| simulated / wall median |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, entry in out.items():
         if name.startswith("_"):
             continue
@@ -108,8 +113,11 @@ def table(out: dict) -> str:
         ratio = "–" if s["ratio_median"] is None else f"{s['ratio_median']:.2f} / {s['ratio_p90']:.2f}"
         slack = "–" if s["stop_slack_min_m"] is None else f"{s['stop_slack_min_m']:+.2f} m"
         reasons = ", ".join(s["stop_reasons"]) + (f" ({', '.join(s['proofs'])})" if s["proofs"] else "")
+        kinds = ", ".join(f"{k} {v}" for k, v in s.get("replan_kinds", {}).items()) or "–"
         lines.append(f"| {name} | {ok} | {s['collisions']} | {s['replans_median']:g} / {s['replans_max']} | "
-                     f"{_ms(s['replan_p50_s'])} / {_ms(s['replan_p95_s'])} / {_ms(s['replan_max_s'])} | {ratio} | "
+                     f"{_ms(s['replan_p50_s'])} / {_ms(s['replan_p95_s'])} / {_ms(s['replan_max_s'])} | "
+                     f"{_ms(s.get('replan_cpu_p50_s'))} / {_ms(s.get('replan_cpu_p95_s'))} / "
+                     f"{_ms(s.get('replan_cpu_max_s'))} | {kinds} | {ratio} | "
                      f"{slack} | {reasons} | {s['sim_time_median_s']:.0f} s / {s['wall_median_s']:.1f} s |")
     return "\n".join(lines)
 
@@ -118,13 +126,19 @@ def overall(out: dict) -> dict:
     rows = [(r, e["summary"]["solvable"]) for n, e in out.items() if not n.startswith("_") for r in e["runs"]]
     solv = [r for r, s in rows if s]
     times = [t for r, _ in rows for t in r["replan_times_s"]]
+    cpu = [t for r, _ in rows for t in r.get("replan_cpu_s", [])]
+    kinds = [k for r, _ in rows for k in r.get("replan_kinds", [])]
     ratios = [r["ratio"] for r in solv if r["ratio"] is not None]
     return {"solvable_runs": len(solv), "reached": sum(r["reached"] for r in solv),
             "unsolvable_runs": len(rows) - len(solv),
             "no_path_clean": sum(r["stop_reason"] == "no-path" and r["drives_stopped"] for r, s in rows if not s),
             "collisions": sum(r["collisions"] for r, _ in rows),
             "replans_median": statistics.median(r["replans"] for r, _ in rows) if rows else None,
-            "replan_p95_s": pct(times, 95), "replan_max_s": max(times) if times else None,
+            "replans_max": max((r["replans"] for r, _ in rows), default=None),
+            "replan_p50_s": pct(times, 50), "replan_p95_s": pct(times, 95), "replan_max_s": max(times) if times else None,
+            "replan_cpu_p50_s": pct(cpu, 50), "replan_cpu_p95_s": pct(cpu, 95),
+            "replan_cpu_max_s": max(cpu) if cpu else None,
+            "replan_kinds": {k: kinds.count(k) for k in sorted(set(kinds))},
             "ratio_median": pct(ratios, 50), "ratio_p90": pct(ratios, 90),
             "stop_slack_min_m": min((r["stop_slack_min_m"] for r, _ in rows if r["stop_slack_min_m"] is not None),
                                     default=None)}
@@ -180,6 +194,7 @@ def main() -> None:
     out: dict = {}
     done: dict[str, list[dict]] = {name: [] for name in chosen}
     t_all = time.perf_counter()
+    load0 = list(os.getloadavg())
     if args.jobs > 1:
         import multiprocessing as mp
         pool = mp.get_context("spawn").Pool(args.jobs)
@@ -208,6 +223,7 @@ def main() -> None:
                      ROOT / "docs" / "img" / f"drive-{name}.png")
     out["_overall"] = overall(out)
     out["_overall"]["wall_total_s"] = time.perf_counter() - t_all
+    out["_overall"]["load_average"] = {"start": load0, "end": list(os.getloadavg()), "jobs": args.jobs}
     print(table(out))
     print(json.dumps(out["_overall"]))
     if args.json:

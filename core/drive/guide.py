@@ -1,13 +1,24 @@
 """The drive loop's route: the shortest path of a disc on the current map (a visibility graph,
-searched lazily by A*), turned into a robot path and checked exactly.
+searched lazily by A*, kept from one re-plan to the next), turned into a robot path and checked
+exactly.
 
 Why a disc first: the loop re-plans on a map that changes a few cells at a time.  A sampling
 planner draws a new tree every time and may pick another way round an obstacle at each re-plan
 (thrashing).  The shortest path of a disc on the map as known (unseen space free: the optimistic
 map) is deterministic, changes only where the map changed, and is found in milliseconds: the
-graph's vertices are the corners of the obstacles grown by the disc's radius, an edge is kept
-when the segment stays in the disc's free space (one vectorised shapely ``covers`` per expanded
-vertex), and A* (straight distance to the goal) expands only what lies towards the goal.
+graph's vertices are the *reflex* corners of the disc's free space (the corners of the grown
+obstacles that stick into it -- a shortest path bends nowhere else: about half the corners), an
+edge is kept when the segment stays in the disc's free space (one vectorised shapely ``covers``
+per expanded vertex), and A* (``core.planning.visibility.lazy_astar``, straight distance to the
+goal) expands only what lies towards the goal.
+
+**Repair, reusing what is known** (``RouteMemory``, one per run): the seen map only gains cells,
+so an edge found free on an earlier map is free now unless it meets what the free space lost
+since (a few cells' worth); each corner's edges are kept, those re-checked against that loss only
+when the corner is expanded again, and only the edges of new corners (around new cells) and of
+the robot's own pose are computed.  The answer is the one a search from scratch gives (pinned by
+``tests/core/test_drive_repair.py``).  Each search is bounded: at most ``MAX_VERTICES`` corners and
+``MAX_EXPANSIONS`` expansions, and it stops on the run's abort / deadline.
 
 With the disc of the footprint's *circumscribed* radius (plus 1 cm for shapely's chords), every
 heading is free anywhere on the route's inner segments, so the robot may rotate there; only the
@@ -57,7 +68,7 @@ class RouteMemory:
     the free space lost since (``old.difference(new)``, a few cells' worth): such an edge is
     re-checked against that small piece only; an edge that was blocked stays blocked (the free
     space only shrinks; where the seen map's simplification moves a boundary by < 1 cm outwards, a
-    blocked edge may be missed, never a blocked one taken).  Corners are keyed by their
+    free edge may be taken for blocked there, never a blocked one for free).  Corners are keyed by their
     coordinates, so the corners of the obstacles the new cells do not touch keep what is known
     about them; new corners (around new cells) get their edges computed.  The route found is
     checked exactly on the current map all the same (``route_path``)."""
@@ -67,7 +78,10 @@ class RouteMemory:
         self.free = None                      # the free space of the last map
         self.version = 0
         self.lost: list = []                  # lost[v]: what the free space lost from version v to v + 1
-        self.edges: dict[tuple, tuple[int, dict]] = {}   # corner -> (version, {corner: sees})
+        self.ids: dict[tuple, int] = {}       # corner (rounded coordinates) -> a number for the whole run
+        self.points: list[tuple] = []         # ... and back
+        # corner number -> (version, the numbers of the corners whose edge is known (sorted), sees them)
+        self.edges: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.reused = 0                       # edge answers taken from the memory (the benchmark's figure)
         self.computed = 0                     # edge answers computed
 
@@ -83,44 +97,66 @@ class RouteMemory:
             self.lost, self.version = [], 0
         self.free, self.radius = free, radius
 
-    def entry(self, key: tuple) -> dict:
-        """What the corner ``key`` is known to see, its visible edges re-checked against what the
-        free space lost since they were found."""
-        version, seen = self.edges.get(key, (self.version, None))
-        if seen is None:
-            seen = {}
-        elif version < self.version and seen:
+    def number(self, points: np.ndarray) -> np.ndarray:
+        """The run-long numbers of the corners ``points`` (new corners get new numbers)."""
+        out = np.empty(len(points), dtype=np.int64)
+        for k, key in enumerate(_keys(points)):
+            i = self.ids.get(key)
+            if i is None:
+                i = self.ids[key] = len(self.points)
+                self.points.append(key)
+            out[k] = i
+        return out
+
+    def known(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """The corners corner ``i`` has a known edge to (sorted numbers) and whether it sees them,
+        its visible edges re-checked against what the free space lost since they were found."""
+        version, ids, sees = self.edges.get(i, (self.version, np.zeros(0, np.int64), np.zeros(0, bool)))
+        if version < self.version and sees.any():
             lost = shapely.union_all(self.lost[version:self.version])
-            visible = [k for k, v in seen.items() if v]
-            if visible and not lost.is_empty:
+            if not lost.is_empty:
                 shapely.prepare(lost)
-                lines = shapely.linestrings(np.stack([np.repeat(np.asarray(key)[None], len(visible), 0),
-                                                      np.asarray(visible)], axis=1))
-                for j in np.flatnonzero(shapely.intersects(lost, lines)).tolist():
-                    seen[visible[j]] = False
-        self.edges[key] = (self.version, seen)
-        return seen
+                vis = np.flatnonzero(sees)
+                ends = np.asarray([self.points[j] for j in ids[vis].tolist()], dtype=float)
+                lines = shapely.linestrings(np.stack([np.repeat(np.asarray(self.points[i])[None], len(vis), 0),
+                                                      ends], axis=1))
+                sees = sees.copy()
+                sees[vis[shapely.intersects(lost, lines)]] = False
+        self.edges[i] = (self.version, ids, sees)
+        return ids, sees
+
+    def learn(self, i: int, ids: np.ndarray, sees: np.ndarray) -> None:
+        """Add what corner ``i`` was just found to see (``ids`` not known before)."""
+        old_ids, old_sees = self.known(i)
+        all_ids = np.concatenate([old_ids, ids])
+        order = np.argsort(all_ids, kind="stable")
+        self.edges[i] = (self.version, all_ids[order], np.concatenate([old_sees, sees])[order])
 
 
 def disc_route(world: World, start, goal, radius: float, *, start_edges=None, goal_edges=None,
                max_expansions: int = MAX_EXPANSIONS, memory: RouteMemory | None = None,
-               stop=None) -> list[tuple[float, float]] | None:
+               stop=None, corners: str = "reflex") -> list[tuple[float, float]] | None:
     """The shortest polyline from ``start`` to ``goal`` (x, y) for a disc of ``radius`` on
     ``world`` (wall and blocks), or None.  ``start_edges(points) -> bool array`` and
     ``goal_edges(points) -> bool array`` decide the edges leaving the start and reaching the goal
     (default: the disc's free space, like every other edge).  ``memory``: the visibility found on
-    the earlier maps of the same run, reused and kept up to date (``RouteMemory``)."""
+    the earlier maps of the same run, reused and kept up to date (``RouteMemory``).  ``corners``:
+    "reflex" (the only ones a shortest path bends at) or "all" (the benchmark's comparison)."""
     free = _free_space(world, radius + SLACK)
     if free.is_empty:
         return None
-    corners = reflex_vertices(free)
+    if corners == "all":
+        corners = np.asarray([c for poly in shapely.get_parts(free) for ring in [poly.exterior, *poly.interiors]
+                              for c in list(ring.coords)[:-1]], dtype=float).reshape(-1, 2)
+    else:
+        corners = reflex_vertices(free)
     if len(corners) + 2 > MAX_VERTICES:
         return None
     P = np.vstack([np.asarray([start[:2], goal[:2]], dtype=float), corners])
     shapely.prepare(free)
     if memory is not None:
         memory.update(free, radius + SLACK)
-    keys = _keys(P)
+        num = memory.number(P)
 
     def covered(i: int, js: np.ndarray) -> np.ndarray:
         lines = shapely.linestrings(np.stack([np.repeat(P[i][None], len(js), 0), P[js]], axis=1))
@@ -140,24 +176,21 @@ def disc_route(world: World, start, goal, radius: float, *, start_edges=None, go
         if memory is None:
             ok = covered(i, js)
         else:                                    # corners: what is known, the rest computed
-            seen = memory.entry(keys[i])
+            ids, sees = memory.known(int(num[i]))
             ok = np.zeros(len(js), dtype=bool)
-            todo = []
-            for k, j in enumerate(js.tolist()):
-                v = seen.get(keys[j]) if j >= 2 else None
-                if v is None:
-                    todo.append(k)
-                else:
-                    ok[k] = v
-            memory.reused += len(js) - len(todo)
+            inner = js >= 2
+            pos = np.searchsorted(ids, num[js]) if len(ids) else np.zeros(len(js), dtype=np.int64)
+            hit = inner & (pos < len(ids))
+            hit[hit] = ids[pos[hit]] == num[js[hit]]
+            ok[hit] = sees[pos[hit]]
+            todo = np.flatnonzero(~hit)
+            memory.reused += int(hit.sum())
             memory.computed += len(todo)
-            if todo:
-                todo = np.asarray(todo)
+            if len(todo):
                 got = covered(i, js[todo])
                 ok[todo] = got
-                for j, v in zip(js[todo].tolist(), got.tolist()):
-                    if j >= 2:
-                        seen[keys[j]] = v
+                new = js[todo] >= 2
+                memory.learn(int(num[i]), num[js[todo][new]], got[new])
         if to_goal is not None:
             g = np.flatnonzero(js == 1)
             if len(g) and not ok[g[0]]:
@@ -169,7 +202,7 @@ def disc_route(world: World, start, goal, radius: float, *, start_edges=None, go
 
 
 def route_path(world: World, validator, start: Pose, goal: Pose, *, radius: float | None = None,
-               memory: RouteMemory | None = None, stop=None) -> Path | None:
+               memory: RouteMemory | None = None, stop=None, corners: str = "reflex") -> Path | None:
     """A robot path along the disc route on ``world`` (``validator`` = its exact checker), or
     None.  ``radius`` defaults to the footprint's circumscribed radius (``validator.radius``);
     ``memory`` keeps the visibility graph from one call to the next (``RouteMemory``)."""
@@ -205,7 +238,8 @@ def route_path(world: World, validator, start: Pose, goal: Pose, *, radius: floa
         return batch([((x, y, math.atan2(g[1] - y, g[0] - x) if diff else g[2]), g, True)
                       for x, y in points.tolist()])
 
-    route = disc_route(world, s, g, R, start_edges=start_edges, goal_edges=goal_edges, memory=memory, stop=stop)
+    route = disc_route(world, s, g, R, start_edges=start_edges, goal_edges=goal_edges, memory=memory, stop=stop,
+                       corners=corners)
     if route is None:
         return None
     poses: list[Pose] = [Pose(*s)]

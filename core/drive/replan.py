@@ -15,7 +15,9 @@ Maps (each: the known map + the seen cells, rebuilt only when a cell was added):
   on the plan map -- is driven at reduced speed, then planning goes on with the margin.
 
 A plan from the current pose tries in order: the **route** (``core.drive.guide``: the shortest
-path of the circumscribed disc on the plan map, deterministic, milliseconds), the sampling
+path of the circumscribed disc on the plan map, deterministic, milliseconds; its visibility graph
+can be kept from one re-plan to the next, ``RouteMemory``, measured and not used: see
+``Replanner.__init__``), the sampling
 planner (RRT-Connect + RRPC, bounded by iterations and by the run's deadline) on the plan map,
 then the same on the bare map (driven at reduced speed).
 
@@ -145,7 +147,11 @@ class PlanOutcome:
 class Replanner:
     def __init__(self, maps: Maps, robot: Robot, cfg: DriveConfig, seed: int, abort):
         self.maps, self.robot, self.cfg, self.seed, self.abort = maps, robot, cfg, seed, abort
-        self.memory = RouteMemory()       # the route's visibility graph, kept from one re-plan to the next
+        # the route's visibility graph kept from one re-plan to the next (``RouteMemory``): exact,
+        # but on the drive families it reuses only 9-14 % of the edge answers and its bookkeeping
+        # costs more than that saves (bench/bench_route_repair.py: CPU 0.53x of the old route with
+        # it, 0.49x without), so the loop searches a new graph at each re-plan (``None``)
+        self.memory: RouteMemory | None = None
 
     # -------------------------------------------------------------- escape
     def escape(self, pose: Pose) -> Path | None:

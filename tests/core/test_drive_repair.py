@@ -22,6 +22,7 @@ import shapely  # noqa: E402
 
 import drive_families  # noqa: E402
 from core.drive.loop import DriveConfig, run_drive  # noqa: E402
+from core.drive.guide import RouteMemory  # noqa: E402
 from core.drive.replan import Maps, Replanner  # noqa: E402
 from core.drive.seen_map import SeenMap  # noqa: E402
 from core.world import geometry as geo  # noqa: E402
@@ -30,13 +31,16 @@ from core.world.model import Path, Pose  # noqa: E402
 CFG = DriveConfig(max_time=120.0, max_replans=20, max_iterations=3000)
 
 
-def setup(project, cfg=CFG, seed=1):
+def setup(project, cfg=CFG, seed=1, memory=False):
     known = project.world.known_world()
     sd = cfg.sensor.noise_sd
     seen = SeenMap(known, cell=cfg.cell, tolerance=SeenMap.tolerance_for(sd),
                    inflation=SeenMap.inflation_for(sd, cfg.margin))
     maps = Maps(known, seen, project.robot, cfg)
-    return seen, maps, Replanner(maps, project.robot, cfg, seed, abort=None)
+    rp = Replanner(maps, project.robot, cfg, seed, abort=None)
+    if memory:
+        rp.memory = RouteMemory()
+    return seen, maps, rp
 
 
 def along(path: Path, fraction: float) -> Pose:
@@ -63,7 +67,7 @@ CASES = [("pillars", s) for s in (1, 2, 3)] + [("maze", s) for s in (1, 2)] + [(
 @pytest.mark.parametrize("family,seed", CASES, ids=[f"{f}-{s}" for f, s in CASES])
 def test_a_blocked_path_is_repaired_from_the_current_pose_reusing_the_graph(family, seed):
     project = drive_families.make(family, seed)
-    seen, maps, rp = setup(project, seed=seed)
+    seen, maps, rp = setup(project, seed=seed, memory=True)
     first = rp.plan(project.robot.start, 0, None)
     assert first.path is not None and first.kind == "route"
     path = first.path
@@ -82,7 +86,7 @@ def test_a_blocked_path_is_repaired_from_the_current_pose_reusing_the_graph(fami
         assert plan_v.path_valid(out.path)                                   # exactly free on the new map
         obstacle = shapely.Polygon(geo.rectangle(0.3, 0.3, (block.x, block.y)))
         assert all(not obstacle.intersects(geo.to_shapely(project.robot.footprint_at(p))) for p in c)
-        # ... the answer of a search from scratch on the same map
+        # ... the answer of a search from scratch on the same map (what the loop does)
         _, _, fresh = setup(project, seed=seed)
         fresh.maps = maps
         again = fresh.plan(here, k + 1, None)
@@ -95,7 +99,7 @@ def test_the_memory_forgets_edges_the_new_cells_cut():
     """An edge seen on the empty map that the new cells cross is not taken from the memory: the
     route after the change goes round the new block (same as from scratch)."""
     project = drive_families.make("pillars", 4)
-    seen, maps, rp = setup(project, seed=4)
+    seen, maps, rp = setup(project, seed=4, memory=True)
     rp.plan(project.robot.start, 0, None)
     rng = np.random.default_rng(4)
     for k in range(3):                        # three changes, each re-planned from a new pose
