@@ -1,6 +1,5 @@
 """The drive loop's route: the shortest path of a disc on the current map (a visibility graph,
-searched lazily by A*, kept from one re-plan to the next), turned into a robot path and checked
-exactly.
+searched lazily by A*), turned into a robot path and checked exactly.
 
 Why a disc first: the loop re-plans on a map that changes a few cells at a time.  A sampling
 planner draws a new tree every time and may pick another way round an obstacle at each re-plan
@@ -12,13 +11,15 @@ edge is kept when the segment stays in the disc's free space (one vectorised sha
 per expanded vertex), and A* (``core.planning.visibility.lazy_astar``, straight distance to the
 goal) expands only what lies towards the goal.
 
-**Repair, reusing what is known** (``RouteMemory``, one per run): the seen map only gains cells,
-so an edge found free on an earlier map is free now unless it meets what the free space lost
-since (a few cells' worth); each corner's edges are kept, those re-checked against that loss only
-when the corner is expanded again, and only the edges of new corners (around new cells) and of
-the robot's own pose are computed.  The answer is the one a search from scratch gives (pinned by
-``tests/core/test_drive_repair.py``).  Each search is bounded: at most ``MAX_VERTICES`` corners and
-``MAX_EXPANSIONS`` expansions, and it stops on the run's abort / deadline.
+**The graph kept from one search to the next** (``RouteMemory``, optional): the seen map only
+gains cells, so an edge found free on an earlier map is free now unless it meets what the free
+space lost since (a few cells' worth); each corner's edges are kept, re-checked against that loss
+only when the corner is expanded again, and only the edges of new corners (around new cells) and
+of the robot's own pose are computed.  The answer is the one a search from scratch gives (pinned
+by ``tests/core/test_drive_repair.py``).  On the drive families it reuses 9-14 % of the edge answers
+and costs more than it saves (``bench/bench_route_repair.py``), so the loop does not use it.  Each
+search is bounded: at most ``MAX_VERTICES`` corners and ``MAX_EXPANSIONS`` expansions, and it
+stops on the run's abort / deadline.
 
 With the disc of the footprint's *circumscribed* radius (plus 1 cm for shapely's chords), every
 heading is free anywhere on the route's inner segments, so the robot may rotate there; only the
