@@ -201,37 +201,9 @@ def run_run(args) -> int:
 
 def _path_for(project, args):
     """The path to export: --path, the project's, or one planned now (None + message)."""
-    from core.world.project import ProjectError, path_from_xml
+    from core.session.path_source import path_to_export
 
-    if args.path:
-        from core.world.project import MAX_XML_BYTES
-        from core.world.storage import PathRefused, read_input
-
-        try:  # a regular file of at most the reader's XML limit: never /dev/zero or a FIFO
-            return path_from_xml(read_input(args.path, MAX_XML_BYTES, "path file"), clean(args.path)), None
-        except PathRefused as e:
-            return None, _at(args.path, None, f"--path: {e}")
-        except OSError as e:
-            return None, _at(args.path, None, f"cannot read: {e.strerror or e}")
-        except ProjectError as e:
-            return None, "\n".join(clean(i) for i in e.issues)
-    if project.path is not None and len(project.path.configurations) >= 2:
-        return project.path, None
-    from core.planning import DEFAULT_PLANNER, PlanningProblem, optimise, plan
-
-    problem = PlanningProblem.from_project(project, seed=args.seed)
-    try:
-        result = plan(problem, DEFAULT_PLANNER)
-    except Exception as e:  # a planner bug must not become a traceback here
-        return None, _at(args.project, None, f"the project has no path and planning failed: {e}")
-    if not result.found:
-        return None, _at(args.project, None, f"the project has no path and planning found none ({result.stop_reason})")
-    path = result.path
-    try:
-        path = optimise(problem, path, seed=args.seed).path
-    except Exception:  # a bug in the optimisation: the planner's valid path is still a path
-        pass
-    return path, None
+    return path_to_export(project, path_file=args.path, seed=args.seed, project_name=args.project)
 
 
 def _export_options(args) -> str | None:

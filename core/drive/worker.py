@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from canopen import clock
+from core.session.processes import spawn_context, start_without_main
 from core.world.model import Path, Project
 
 __all__ = ["DriveProcess", "DriveThread", "Snapshot", "SNAPSHOT_PERIOD"]
@@ -114,21 +115,6 @@ def _child(project: Project, seed: int, speed: float, flags, out) -> None:  # ru
         out.put(("error", "".join(traceback.format_exception_only(type(e), e)).strip()))
 
 
-def _start_without_main(proc) -> None:
-    """Start a ``spawn`` child without re-running the parent's ``__main__`` script in it (the
-    child needs only this module; see ``core.session.plan_jobs.PlannerProcess``)."""
-    import sys
-    import types
-
-    main = sys.modules.get("__main__")
-    sys.modules["__main__"] = types.ModuleType("__main__")
-    try:
-        proc.start()
-    finally:
-        if main is not None:
-            sys.modules["__main__"] = main
-
-
 # ============================================================================== the parent
 class _Base:
     def __init__(self, project: Project, seed: int, speed: float):
@@ -167,9 +153,7 @@ class DriveProcess(_Base):
 
     def __init__(self, project: Project, seed: int, speed: float):
         super().__init__(project, seed, speed)
-        import multiprocessing as mp
-
-        self._ctx = mp.get_context("spawn")      # never fork a process that runs Qt
+        self._ctx = spawn_context()              # never fork a process that runs Qt
         self._flags = self._ctx.Array("b", [0, 1], lock=False)   # cancel, running
         self._out = self._ctx.Queue()
         self._proc = self._ctx.Process(target=_child, args=(project, self.seed, self.speed, self._flags, self._out),
@@ -177,7 +161,7 @@ class DriveProcess(_Base):
         self._reader = threading.Thread(target=self._read, name="drive-with-sensing-reader", daemon=True)
 
     def start(self) -> None:
-        _start_without_main(self._proc)
+        start_without_main(self._proc)
         self._reader.start()
 
     def pause(self) -> None:

@@ -257,13 +257,12 @@ def run_job(client: RobotClient, job: dict, *, on_event: Callable[[dict], None] 
 def path_job(project, *, seed: int = 1, path_file: str | None = None, job_id: str | None = None) -> dict:
     """The ``job`` fields for ``project``'s planned path (planned first, as ``mrs export-script``
     does, when the project has none).  LinkError("invalid") when there is no path to send."""
-    import types
     import uuid
 
-    from core.cli.script import _path_for
+    from core.session.path_source import path_to_export
 
-    path, problem = _path_for(project, types.SimpleNamespace(path=path_file, seed=seed, project=project.source or
-                                                             project.name))
+    path, problem = path_to_export(project, path_file=path_file, seed=seed,
+                                   project_name=project.source or project.name)
     if path is None:
         raise LinkError("invalid", problem)
     return {"id": job_id or uuid.uuid4().hex[:12], "kind": "path", "name": project.name,

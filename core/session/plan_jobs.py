@@ -199,22 +199,12 @@ class PlannerProcess:
         self._requests.put((0, "ping", None))  # starts the queue's feeder thread now, not at the first click
 
     def _start_without_main(self) -> None:
-        """Start the child without re-running the parent's ``__main__`` script in it.
+        """Start the child without re-running the parent's ``__main__`` script in it (the
+        worker needs only ``core.session.plan_jobs`` and ``core.planning``; the one rule:
+        ``core.session.processes.start_without_main``)."""
+        from core.session.processes import start_without_main
 
-        ``spawn`` normally imports the parent's main module in the child (the reason for the
-        ``if __name__ == "__main__"`` rule); the worker needs only ``core.session.plan_jobs`` and
-        ``core.planning``, so an unguarded script that opens the window must not run twice.
-        """
-        import sys
-        import types
-
-        main = sys.modules.get("__main__")
-        sys.modules["__main__"] = types.ModuleType("__main__")
-        try:
-            self._proc.start()
-        finally:
-            if main is not None:
-                sys.modules["__main__"] = main
+        start_without_main(self._proc)
 
     @property
     def alive(self) -> bool:

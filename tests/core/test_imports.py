@@ -146,3 +146,11 @@ def test_canopen_never_imports_core_or_app():
     bad = {m: sorted(i for i in deps if i.split(".")[0] in ("core", *QT))
            for m, deps in _graph().items() if m.startswith("canopen")}
     assert {m: d for m, d in bad.items() if d} == {}
+
+
+def test_core_never_imports_the_cli():
+    """The ``mrs`` command (core.cli) sits on top of core: nothing else in core imports it (the
+    robot link's path jobs take their path from core.session.path_source, as the CLI does)."""
+    bad = {m: sorted(i for i in deps if i == "core.cli" or i.startswith("core.cli."))
+           for m, deps in _graph().items() if m.startswith("core") and not (m == "core.cli" or m.startswith("core.cli."))}
+    assert {m: d for m, d in bad.items() if d} == {}
