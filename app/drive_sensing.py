@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtCore import QRectF, Qt, QTimer, Signal
 from PySide6.QtGui import QBrush, QColor, QPen
 from PySide6.QtWidgets import (QComboBox, QGraphicsPathItem, QHBoxLayout, QLabel, QMainWindow, QPlainTextEdit,
                                QPushButton, QSpinBox, QSplitter, QVBoxLayout, QWidget)
@@ -33,6 +33,54 @@ SPEEDS = (("1x (real time)", 1.0), ("2x", 2.0), ("5x", 5.0), ("10x", 10.0), ("as
 
 #: the worker the window runs (``core.drive.worker``: a child process; ``DriveThread`` for comparison)
 DriveWorker = DriveProcess
+
+
+class PointsItem(pg.GraphicsObject):
+    """Points drawn as dots of a few pixels (the last scan's hits): one ``drawPoints`` of a
+    polygon filled straight from the numpy array.  A ``pg.ScatterPlotItem`` rebuilt its spots on
+    every frame of a drive (~2 ms per frame on the GUI thread, bench/bench_drive_gui.py)."""
+
+    def __init__(self, color: str, size: float = 3.0):
+        super().__init__()
+        self._pen = QPen(QColor(color))
+        self._pen.setWidthF(size)
+        self._pen.setCosmetic(True)
+        self._pen.setCapStyle(Qt.PenCapStyle.RoundCap)
+        self._poly = pg.functions.create_qpolygonf(0)
+        self._rect = QRectF()
+        self.data = np.zeros((0, 2))
+
+    def setData(self, x, y) -> None:  # noqa: N802 - the pyqtgraph items' name
+        xy = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)]) if len(x) else np.zeros((0, 2))
+        self.prepareGeometryChange()
+        self.data = xy
+        self._poly = pg.functions.create_qpolygonf(len(xy))
+        if len(xy):
+            pg.functions.ndarray_from_qpolygonf(self._poly)[:] = xy
+            x0, y0 = xy.min(axis=0)
+            x1, y1 = xy.max(axis=0)
+            self._rect = QRectF(x0, y0, max(x1 - x0, 1e-9), max(y1 - y0, 1e-9))
+        else:
+            self._rect = QRectF()
+        self.informViewBoundsChanged()
+        self.update()
+
+    def boundingRect(self) -> QRectF:  # noqa: N802 - Qt override
+        if self._rect.isNull():
+            return QRectF()
+        px = self.pixelLength(pg.Point(1, 0)) or 0.0     # room for the dots' radius
+        pad = self._pen.widthF() * (px or 0.0)
+        return self._rect.adjusted(-pad, -pad, pad, pad)
+
+    def dataBounds(self, ax, frac=1.0, orthoRange=None):  # noqa: N802 - pyqtgraph's auto-range
+        if not len(self.data):
+            return None, None
+        return float(self.data[:, ax].min()), float(self.data[:, ax].max())
+
+    def paint(self, p, *args) -> None:
+        if len(self.data):
+            p.setPen(self._pen)
+            p.drawPoints(self._poly)
 
 
 class DriveSensingWindow(QMainWindow):
@@ -102,7 +150,7 @@ class DriveSensingWindow(QMainWindow):
         # overlays
         self.unknown_items: list = []
         self.seen_items: list = []
-        self.hits_item = pg.ScatterPlotItem(size=3, pen=None, brush=pg.mkBrush("#1f5fbf"))
+        self.hits_item = PointsItem("#1f5fbf", 3.0)
         self.hits_item.setZValue(4)
         self.plot.addItem(self.hits_item)
         self.trajectory_item = pg.PlotCurveItem(pen=pg.mkPen("#d02020", width=2))

@@ -27,10 +27,13 @@ from canopen import clock
 from core.session.processes import spawn_context, start_without_main
 from core.world.model import Path, Project
 
-__all__ = ["DriveProcess", "DriveThread", "Snapshot", "SNAPSHOT_PERIOD"]
+__all__ = ["DriveProcess", "DriveThread", "Snapshot", "SNAPSHOT_PERIOD", "TRAJECTORY_STEP"]
 
 #: the child sends a snapshot at most this often (seconds of wall-clock time)
 SNAPSHOT_PERIOD = 0.03
+#: the driven trajectory as the window draws it: points at least 1 cm apart (a drive streams a
+#: pose per control period, thousands a run; the picture needs no more than this)
+TRAJECTORY_STEP = 0.01
 
 
 @dataclass
@@ -72,7 +75,8 @@ class _Pacer:
 
 
 # ============================================================================== the child
-def _child(project: Project, seed: int, speed: float, flags, out) -> None:  # runs in the child process
+def _child(project: Project, seed: int, speed: float, flags, out,
+           trajectory_step: float = 0.0) -> None:  # runs in the child process
     import os
 
     try:  # the GUI must win the CPU when both want it
@@ -85,14 +89,18 @@ def _child(project: Project, seed: int, speed: float, flags, out) -> None:  # ru
     running = lambda: flags[1] != 0            # noqa: E731
     pacer = _Pacer(cancelled, running, speed)
     pacer.on_pause = lambda p: out.put(("paused", p))
-    state = {"sent": 0.0, "seen": None, "path": None, "traj": []}
+    state = {"sent": 0.0, "seen": None, "path": None, "traj": [], "last": None}
+    step2 = float(trajectory_step) ** 2
 
     def observe(kind: str, data: dict) -> None:
         if kind != "scan":
             out.put(("event", data["event"]))
             return
         pose = data["pose"]
-        state["traj"].append((pose.x, pose.y))
+        last = state["last"]
+        if last is None or (pose.x - last[0]) ** 2 + (pose.y - last[1]) ** 2 >= step2:
+            state["traj"].append((pose.x, pose.y))
+            state["last"] = (pose.x, pose.y)
         now = clock.monotonic()
         if now - state["sent"] >= SNAPSHOT_PERIOD:
             state["sent"] = now
@@ -127,7 +135,10 @@ class _Base:
         self._lock = threading.Lock()
         self._events: list = []
         self._snapshot = Snapshot()
-        self._traj: list[tuple[float, float]] = []
+        # the driven trajectory: a buffer that doubles when full (no copy of the whole
+        # trajectory per message); a snapshot holds a view of its first rows
+        self._traj = np.empty((1024, 2))
+        self._traj_n = 0
 
     def take(self) -> tuple[Snapshot, list]:
         with self._lock:
@@ -135,13 +146,21 @@ class _Base:
             return self._snapshot, events
 
     def _scan(self, t, pose, hits, seen, path, traj) -> None:
-        self._traj.extend(traj)
+        if len(traj):
+            add = np.asarray(traj, dtype=float).reshape(-1, 2)
+            n = self._traj_n + len(add)
+            if n > len(self._traj):     # a new buffer: views held by older snapshots stay valid
+                grown = np.empty((max(n, 2 * len(self._traj)), 2))
+                grown[:self._traj_n] = self._traj[:self._traj_n]
+                self._traj = grown
+            self._traj[self._traj_n:n] = add
+            self._traj_n = n
         with self._lock:
             old = self._snapshot
             self._snapshot = Snapshot(time=t, pose=pose, hits=np.asarray(hits).reshape(-1, 2),
                                       seen=old.seen if seen is None else seen,
                                       path=old.path if path is None else path,
-                                      trajectory=np.asarray(self._traj), seq=old.seq + 1)
+                                      trajectory=self._traj[:self._traj_n], seq=old.seq + 1)
 
     def _event(self, ev) -> None:
         with self._lock:
@@ -149,14 +168,16 @@ class _Base:
 
 
 class DriveProcess(_Base):
-    """``run_drive`` in a spawned child process (module doc)."""
+    """``run_drive`` in a spawned child process (module doc).  ``trajectory_step``: the driven
+    trajectory is streamed as points at least this far apart [m] (0: every pose)."""
 
-    def __init__(self, project: Project, seed: int, speed: float):
+    def __init__(self, project: Project, seed: int, speed: float, *, trajectory_step: float = TRAJECTORY_STEP):
         super().__init__(project, seed, speed)
         self._ctx = spawn_context()              # never fork a process that runs Qt
         self._flags = self._ctx.Array("b", [0, 1], lock=False)   # cancel, running
         self._out = self._ctx.Queue()
-        self._proc = self._ctx.Process(target=_child, args=(project, self.seed, self.speed, self._flags, self._out),
+        self._proc = self._ctx.Process(target=_child, args=(project, self.seed, self.speed, self._flags, self._out,
+                                                                    float(trajectory_step)),
                                        name="drive-with-sensing", daemon=True)
         self._reader = threading.Thread(target=self._read, name="drive-with-sensing-reader", daemon=True)
 

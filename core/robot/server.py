@@ -242,6 +242,10 @@ class RobotServer:
 
         self._lock = threading.RLock()
         self._stop_lock = threading.Lock()
+        #: held while a telemetry frame is made and queued: frames go out in the order they were
+        #: made (a frame the telemetry thread made before a stop, then preempted, must never
+        #: arrive after the last frame close() sends)
+        self._telemetry_lock = threading.Lock()
         self._closing = threading.Event()
         self.drives = {n: DriveState(n) for n in self.nodes}
         self.conns: set[_Conn] = set()
@@ -333,11 +337,14 @@ class RobotServer:
             return
         if self.can is not None and self.can.is_open:
             self.emergency_stop(reason)
-            # the watchers see the drives stand before the link closes (bounded: 3 s)
-            deadline = clock.monotonic() + 3.0
+            # the watchers see the drives stand before the link closes (bounded: 10 s, a quick
+            # stop takes a fraction of that; on a loaded machine the drives' frames come late)
+            deadline = clock.monotonic() + 10.0
             while clock.monotonic() < deadline and not self._all_standing():
                 clock.sleep(0.01)
-            self.broadcast(self.telemetry())
+            with self._telemetry_lock:      # the last frame: no older one can follow it
+                self.broadcast(self.telemetry())
+                self._closing.set()
         self._closing.set()
         job = self.job
         if job is not None and job.thread is not None:
@@ -544,8 +551,9 @@ class RobotServer:
                 next_t = clock.monotonic()
             if self._closing.wait(max(0.0, delay)):
                 break
-            if self.conns:
-                self.broadcast(self.telemetry(), droppable=True)
+            with self._telemetry_lock:
+                if self.conns and not self._closing.is_set():
+                    self.broadcast(self.telemetry(), droppable=True)
 
     def telemetry(self) -> str:
         now = clock.monotonic()

@@ -75,3 +75,48 @@ def test_closing_the_window_aborts_a_run(qtbot):
     w.close()
     qtbot.waitUntil(lambda: not worker.is_alive(), timeout=60_000)
     assert worker.result.stop_reason == "aborted" and worker.result.drives_stopped
+
+
+def test_the_picture_gets_the_streamed_trajectory_thinned_and_the_hits_as_sent(qtbot):
+    """The child streams the driven trajectory as points >= TRAJECTORY_STEP apart (a pose per
+    control period would be thousands of points to draw every frame), each of them a pose the
+    robot drove through; the hits drawn are the last snapshot's."""
+    import numpy as np
+
+    from core.drive.worker import TRAJECTORY_STEP
+
+    w = window(qtbot, "corridor-detour")
+    w.speed_box.setCurrentIndex(FASTEST)
+    seen = []
+    original = w._poll
+
+    def poll():
+        original()
+        worker = w.worker
+        if worker is not None:
+            snap, _ = worker.take()
+            if snap.pose is not None and snap.seq == w._shown_seq:
+                seen.append((snap.trajectory.copy(), snap.hits.copy(), w.hits_item.data.copy()))
+
+    w.timer.timeout.disconnect()
+    w.timer.timeout.connect(poll)
+    with qtbot.waitSignal(w.finished, timeout=120_000) as blocker:
+        click(qtbot, w.start_button)
+    result = blocker.args[0]
+    assert result is not None and result.stop_reason == "reached"
+    assert seen, "no frame was drawn during the run"
+    traj, hits, drawn = seen[-1]
+    assert len(traj) >= 10
+    steps = np.hypot(*np.diff(traj, axis=0).T)
+    assert steps.min() >= TRAJECTORY_STEP - 1e-12
+    driven = np.array([(p.x, p.y) for p in result.trajectory])
+    # every streamed point is one of the driven poses (the trajectory's 1 cm rows are finer
+    # than the stream only in where they are sampled: within one row's length)
+    nearest = np.min(np.hypot(driven[:, None, 0] - traj[None, :, 0], driven[:, None, 1] - traj[None, :, 1]), axis=0)
+    assert nearest.max() <= 0.011
+    assert len(traj) < len(driven) * 2
+    assert np.array_equal(drawn, hits)
+    # the dots item draws them: its bounds are the hits' bounds
+    if len(hits):
+        r = w.hits_item.boundingRect()
+        assert r.left() <= hits[:, 0].min() and r.right() >= hits[:, 0].max()

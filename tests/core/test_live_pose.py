@@ -33,7 +33,9 @@ def bus():
     nodes = [d.node for d in r.drives]
     channel = f"live-pose-{next(_channels)}"
     drives = SimulatedRobot(nodes, interface="virtual", channel=channel).start()
-    server = CanOpenServer()
+    # the drives answer every transfer: a time-out of tens of seconds (docs/testing.md), the
+    # default 1 s ran out on a loaded machine while a drive's answer was on its way
+    server = CanOpenServer(sdo_timeout=60.0)
     yield project, nodes, channel, drives, server
     server.close()
     drives.stop()
