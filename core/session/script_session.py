@@ -199,6 +199,10 @@ class ScriptSession:
         def work():
             try:
                 outcome = self._execute(parser, single_command, prelude, cancel)
+                # the sampler's last reading (the drives' positions at the end) is taken here,
+                # before "finished": the GUI thread's end_live() then only collects it.  Stopped
+                # from the GUI thread with a short join, a loaded machine lost that reading
+                self.stop_live(timeout=60.0)
                 self.outcome = outcome
                 self._emit("finished", outcome)
             finally:
@@ -319,10 +323,11 @@ class ScriptSession:
     def live_active(self) -> bool:
         return self._sampler is not None
 
-    def stop_live(self) -> None:
-        """Stop sampling (the samples taken stay for :meth:`poll_live`)."""
+    def stop_live(self, timeout: float = 2.0) -> None:
+        """Stop sampling (the samples taken stay for :meth:`poll_live`); waits up to ``timeout``
+        seconds for the sampler's last reading."""
         if self._sampler is not None:
-            self._sampler.stop()
+            self._sampler.stop(timeout)
 
     def poll_live(self) -> int:
         """Turn every sample taken since the last call into a pose (``live-pose`` events, from

@@ -1,0 +1,123 @@
+"""The studio's event loop during a Command editor run with the live robot: how late a 10 ms
+QTimer fires while the main window's Command editor runs a script generated from the planned path
+on the simulated robot (or on drives on a virtual CAN bus, ``--target bus``), with the live pose
+in the 3D view, the telemetry dock and the bus monitor, as a user sees it.
+
+Lateness of a tick = (time between two timeouts) - 10 ms; reported p50 / p99 / max per run and
+the median over the runs, with the load average.  The run (the CANopen server, the simulated
+drives, the script runner, the live-pose sampler) is still in the GUI's process: this is the
+figure a worker process for the run (issue 22, deliverable 5) has to beat, side by side.
+
+Run (an X server for the 3D view: ``xvfb-run -a -s "-screen 0 1366x768x24"``):
+``QT_QPA_PLATFORM=xcb PYTHONPATH=. .venv/bin/python bench/bench_command_editor.py [--runs 2]
+[--target simulated|bus] [--time-scale 3] [--json bench/results/command_editor_gui.json]``
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def one(app, target: str, time_scale: float) -> dict:
+    from PySide6.QtCore import QEventLoop, QSettings, QTimer
+
+    from app import messages
+    from app.main_window import MainWindow
+    from core.session.engine import MobileRobotEngine
+    from core.world.model import Path as RobotPath
+    from core.world.model import Pose
+
+    messages.question = lambda *a, **k: messages.QMessageBox.StandardButton.Discard
+    engine = MobileRobotEngine()
+    engine.open(ROOT / "projects" / "room.mrp")
+    r = engine.robot
+    engine.set_path(RobotPath([r.start, Pose(2.0, 1.2, 0.2), Pose(3.0, 1.4, 0.4)]))
+    tmp = tempfile.mkdtemp(prefix="bench-ce-")
+    w = MainWindow(engine, QSettings(os.path.join(tmp, "s.ini"), QSettings.Format.IniFormat), auto_rotate=False)
+    w.ask_discard = lambda: "discard"
+    w.resize(1366, 768)
+    w.show()
+    ed = w.open_tool("command_editor")
+    bus_robot = None
+    if target == "bus":
+        from canopen.devices import SimulatedRobot
+
+        channel = f"bench-ce-{os.getpid()}-{time.monotonic_ns()}"
+        bus_robot = SimulatedRobot([d.node for d in r.drives], interface="virtual", channel=channel).start()
+        ed.set_target("bus", interface="virtual", channel=channel)
+    assert ed.generate_from_path(time_scale=time_scale, margin_ms=500)
+    for _ in range(20):
+        app.processEvents()
+    gaps: list[float] = []
+    last = [None]
+    poses = [0]
+
+    def tick():
+        now = time.perf_counter()
+        if last[0] is not None:
+            gaps.append(now - last[0])
+        last[0] = now
+
+    timer = QTimer()
+    timer.setInterval(10)
+    timer.timeout.connect(tick)
+    ed.livePose.connect(lambda p, d: poses.__setitem__(0, poses[0] + 1))
+    done = []
+    loop = QEventLoop()
+    ed.runFinished.connect(lambda o: (done.append(o), loop.quit()))
+    t0 = time.perf_counter()
+    assert ed.run(target)
+    timer.start()
+    loop.exec()
+    timer.stop()
+    wall = time.perf_counter() - t0
+    outcome = done[0]
+    ed.shutdown()
+    if bus_robot is not None:
+        bus_robot.stop()
+    w.close()
+    app.processEvents()
+    late = np.maximum(np.asarray(gaps) - 0.010, 0.0)
+    return {"mode": "thread-in-gui-process", "target": target, "status": outcome.status, "wall_s": wall,
+            "live_poses": poses[0], "ticks": len(gaps),
+            "late_p50_ms": float(np.percentile(late, 50) * 1000), "late_p99_ms": float(np.percentile(late, 99) * 1000),
+            "late_max_ms": float(late.max() * 1000)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=2)
+    ap.add_argument("--target", choices=("simulated", "bus"), default="simulated")
+    ap.add_argument("--time-scale", type=float, default=3.0, help="the generated script's time scale")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance() or QApplication([])
+    from app.qt_workarounds import collect_in_main_thread
+
+    collect_in_main_thread()
+    rows = []
+    for _ in range(args.runs):
+        row = one(app, args.target, args.time_scale)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    summary = {k: float(np.median([r[k] for r in rows])) for k in ("late_p50_ms", "late_p99_ms", "late_max_ms")}
+    summary["load_average"] = os.getloadavg()
+    print(json.dumps(summary, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"runs": rows, "summary": summary}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
