@@ -4,7 +4,10 @@ on the simulated robot (or on drives on a virtual CAN bus, ``--target bus``), wi
 in the 3D view, the telemetry dock and the bus monitor, as a user sees it.
 
 Lateness of a tick = (time between two timeouts) - 10 ms; reported p50 / p99 / max per run and
-the median over the runs, with the load average.  The run (the CANopen server, the simulated
+the median over the runs, with the load average, and the GUI process's own CPU time (all its
+threads) per wall-clock second: with the run in the process, the simulated drives' threads
+(``sim-node-*``, ``sim-robot-clock``), the script runner and the live-pose sampler take the GIL
+beside the GUI thread (py-spy, ``--threads``: together more samples than the GUI thread's Python).  The run (the CANopen server, the simulated
 drives, the script runner, the live-pose sampler) is still in the GUI's process: this is the
 figure a worker process for the run (issue 22, deliverable 5) has to beat, side by side.
 
@@ -75,12 +78,13 @@ def one(app, target: str, time_scale: float) -> dict:
     done = []
     loop = QEventLoop()
     ed.runFinished.connect(lambda o: (done.append(o), loop.quit()))
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     assert ed.run(target)
     timer.start()
     loop.exec()
     timer.stop()
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0      # the GUI process's CPU time, all its threads (the run's included)
     outcome = done[0]
     ed.shutdown()
     if bus_robot is not None:
@@ -91,7 +95,7 @@ def one(app, target: str, time_scale: float) -> dict:
     return {"mode": "thread-in-gui-process", "target": target, "status": outcome.status, "wall_s": wall,
             "live_poses": poses[0], "ticks": len(gaps),
             "late_p50_ms": float(np.percentile(late, 50) * 1000), "late_p99_ms": float(np.percentile(late, 99) * 1000),
-            "late_max_ms": float(late.max() * 1000)}
+            "late_max_ms": float(late.max() * 1000), "gui_cpu_s": cpu, "gui_cpu_share": cpu / wall}
 
 
 def main() -> None:
@@ -112,7 +116,8 @@ def main() -> None:
         row = one(app, args.target, args.time_scale)
         rows.append(row)
         print(json.dumps(row), flush=True)
-    summary = {k: float(np.median([r[k] for r in rows])) for k in ("late_p50_ms", "late_p99_ms", "late_max_ms")}
+    summary = {k: float(np.median([r[k] for r in rows]))
+               for k in ("late_p50_ms", "late_p99_ms", "late_max_ms", "gui_cpu_s", "gui_cpu_share")}
     summary["load_average"] = os.getloadavg()
     print(json.dumps(summary, indent=1))
     if args.json:

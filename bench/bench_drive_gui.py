@@ -8,7 +8,9 @@ window runs a drive, side by side in one run (interleaved), on the same project,
   growing buffer, the hits one ``drawPoints``, ``app.drive_sensing.PointsItem``).
 
 Lateness of a tick = (time between two timeouts) - 10 ms.  Reported: p50 / p99 / max per mode, the
-GUI thread's paint time per frame, and the ratios against ``process``.  The machine is shared: the
+GUI thread's paint time per frame (wall and CPU), the GUI process's own CPU time (all its
+threads; less sensitive to the machine's load than the lateness), and the ratios against
+``process``.  The machine is shared: the
 ratios are what counts.
 
 Run: ``QT_QPA_PLATFORM=offscreen PYTHONPATH=. .venv/bin/python bench/bench_drive_gui.py [--runs 2]
@@ -83,10 +85,13 @@ def one(app, project: str, seed: int, speed: float, mode: str) -> dict:
     view = w.plot
     original = type(view).paintEvent
 
+    paint_cpu: list[float] = []
+
     def timed_paint(ev, _view=view):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         original(_view, ev)
         paints.append(time.perf_counter() - t)
+        paint_cpu.append(time.thread_time() - c)
 
     view.paintEvent = timed_paint
     w.resize(1366, 768)
@@ -108,12 +113,13 @@ def one(app, project: str, seed: int, speed: float, mode: str) -> dict:
     done = []
     loop = QEventLoop()
     w.finished.connect(lambda r: (done.append(r), loop.quit()))
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     w.start()
     timer.start()
     loop.exec()                    # the studio's own event loop, until the drive ends
     timer.stop()
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0          # the GUI process's own CPU time (all its threads)
     r = done[0]
     w.close()
     app.processEvents()
@@ -123,7 +129,9 @@ def one(app, project: str, seed: int, speed: float, mode: str) -> dict:
             "sim_time_s": getattr(r, "sim_time_s", None), "wall_s": wall, "ticks": len(gaps),
             "late_p50_ms": float(np.percentile(late, 50) * 1000), "late_p99_ms": float(np.percentile(late, 99) * 1000),
             "late_max_ms": float(late.max() * 1000), "frames": len(paints),
-            "paint_p50_ms": float(np.percentile(paint, 50)), "paint_p99_ms": float(np.percentile(paint, 99))}
+            "paint_p50_ms": float(np.percentile(paint, 50)), "paint_p99_ms": float(np.percentile(paint, 99)),
+            "paint_cpu_p50_ms": float(np.percentile(np.asarray(paint_cpu or [0.0]) * 1000, 50)),
+            "gui_cpu_s": cpu, "gui_cpu_per_sim_s_ms": 1000 * cpu / max(getattr(r, "sim_time_s", 0) or 0, 1e-9)}
 
 
 def main() -> None:
@@ -144,7 +152,8 @@ def main() -> None:
 
     collect_in_main_thread()      # as the studio does (app.main)
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
-    keys = ("late_p50_ms", "late_p99_ms", "late_max_ms", "paint_p50_ms", "paint_p99_ms")
+    keys = ("late_p50_ms", "late_p99_ms", "late_max_ms", "paint_p50_ms", "paint_p99_ms", "paint_cpu_p50_ms",
+            "gui_cpu_s", "gui_cpu_per_sim_s_ms")
     rows = []
     for _ in range(args.runs):
         for mode in modes:        # interleaved
