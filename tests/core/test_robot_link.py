@@ -421,6 +421,47 @@ def test_sigterm_of_the_server_stops_the_drives(tmp_path, wait_until):
             proc.wait()
 
 
+def test_no_telemetry_frame_made_before_the_close_arrives_after_its_last_one(room, wait_until):
+    """close() sends a last telemetry frame once the drives stand; a frame the telemetry thread
+    made before (and was preempted before sending, as on a loaded machine) must not arrive after
+    it: the watchers' last frame is the one that shows the drives stopped."""
+    import threading
+
+    s = _serve(room, telemetry_period=0.02)
+    seqs = []
+    w = RobotClient(s.url, TOKEN, "watcher",
+                    on_message=lambda m: seqs.append(m["seq"]) if m["type"] == "telemetry" else None)
+    w.connect()
+    try:
+        assert wait_until(lambda: len(seqs) >= 3, WAIT)
+        make, send = s.telemetry, s.broadcast
+        held, release, stale_sent = threading.Event(), threading.Event(), threading.Event()
+
+        def telemetry():
+            frame = make()
+            if threading.current_thread().name == "robot-telemetry" and not held.is_set():
+                held.set()
+                release.wait(5.0)      # made, not yet sent (the lock now holds close() back meanwhile)
+            return frame
+
+        def broadcast(text, droppable=False):
+            send(text, droppable)
+            if droppable and held.is_set():
+                stale_sent.set()
+            elif not droppable and '"type":"telemetry"' in text:   # close()'s last frame
+                release.set()
+                stale_sent.wait(WAIT)  # the held frame goes out now, if it still can
+
+        s.telemetry, s.broadcast = telemetry, broadcast
+        assert held.wait(WAIT)
+        s.close()
+        assert wait_until(lambda: w.closed.is_set(), WAIT)
+        assert len(seqs) >= 4 and seqs == sorted(seqs), seqs[-5:]
+    finally:
+        w.close()
+        s.close()
+
+
 def test_the_sensing_loop_as_a_job_streams_scans(wait_until):
     from core.robot.client import drive_job
 
