@@ -12,7 +12,8 @@ The child sends at most one snapshot per ``SNAPSHOT_PERIOD`` of wall-clock time 
 pose and scan hits, the seen polygons when they changed, the current path when it changed), every
 event, and at the end the ``DriveResult``.  Pause, abort and the speed factor live in shared
 values the child reads at every scan: pausing holds the simulated clock, abort quick-stops the
-drives (``run_drive``'s ``cancel``).  A reader thread in the parent moves the messages into the
+drives (``run_drive``'s ``cancel``); so does the studio's end (the child's parent changes when
+the studio dies, however it died), and the child then ends.  A reader thread in the parent moves the messages into the
 snapshot under a lock; the GUI only ever calls :meth:`take`.
 """
 from __future__ import annotations
@@ -85,7 +86,10 @@ def _child(project: Project, seed: int, speed: float, flags, out,
         pass
     from core.drive.loop import DriveSetupError, run_drive
 
-    cancelled = lambda: flags[0] != 0          # noqa: E731
+    parent = os.getppid()
+    # the studio asked, or it is gone (killed, crashed): the loop's cancel quick-stops the
+    # drives and the child ends; it never drives on for nobody
+    cancelled = lambda: flags[0] != 0 or os.getppid() != parent   # noqa: E731
     running = lambda: flags[1] != 0            # noqa: E731
     pacer = _Pacer(cancelled, running, speed)
     pacer.on_pause = lambda p: out.put(("paused", p))
@@ -116,6 +120,9 @@ def _child(project: Project, seed: int, speed: float, flags, out,
 
     try:
         result = run_drive(project, seed=seed, cancel=cancelled, observer=observe)
+        if os.getppid() != parent:    # nobody reads the pipe: exit without waiting to flush it
+            out.cancel_join_thread()
+            return
         out.put(("result", result))
     except DriveSetupError as e:
         out.put(("error", str(e)))
