@@ -181,9 +181,9 @@ class PlannerProcess:
     """
 
     def __init__(self) -> None:
-        import multiprocessing as mp
+        from core.session.processes import spawn_context
 
-        self._ctx = mp.get_context("spawn")  # never fork a process that runs Qt
+        self._ctx = spawn_context()  # never fork a process that runs Qt
         self._requests = self._ctx.Queue()
         self._responses = self._ctx.Queue()
         self._aborted_up_to = self._ctx.Value("q", 0)
