@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def one(app, target: str, time_scale: float) -> dict:
+def one(app, target: str, time_scale: float, view3d: bool = True) -> dict:
     from PySide6.QtCore import QEventLoop, QSettings, QTimer
 
     from app import messages
@@ -51,6 +51,8 @@ def one(app, target: str, time_scale: float) -> dict:
     w.resize(1366, 768)
     w.show()
     ed = w.open_tool("command_editor")
+    if not view3d:         # the 3D view hidden: what the run alone costs the event loop
+        w.view.hide()
     bus_robot = None
     if target == "bus":
         from canopen.devices import SimulatedRobot
@@ -92,7 +94,7 @@ def one(app, target: str, time_scale: float) -> dict:
     w.close()
     app.processEvents()
     late = np.maximum(np.asarray(gaps) - 0.010, 0.0)
-    return {"mode": "thread-in-gui-process", "target": target, "status": outcome.status, "wall_s": wall,
+    return {"mode": "thread-in-gui-process", "view3d": view3d, "target": target, "status": outcome.status, "wall_s": wall,
             "live_poses": poses[0], "ticks": len(gaps),
             "late_p50_ms": float(np.percentile(late, 50) * 1000), "late_p99_ms": float(np.percentile(late, 99) * 1000),
             "late_max_ms": float(late.max() * 1000), "gui_cpu_s": cpu, "gui_cpu_share": cpu / wall}
@@ -103,6 +105,8 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--target", choices=("simulated", "bus"), default="simulated")
     ap.add_argument("--time-scale", type=float, default=3.0, help="the generated script's time scale")
+    ap.add_argument("--without-3d", action="store_true",
+                    help="also runs with the 3D view hidden, interleaved (software GL under Xvfb is slow)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     from PySide6.QtWidgets import QApplication
@@ -112,12 +116,18 @@ def main() -> None:
 
     collect_in_main_thread()
     rows = []
+    views = (True, False) if args.without_3d else (True,)
     for _ in range(args.runs):
-        row = one(app, args.target, args.time_scale)
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    summary = {k: float(np.median([r[k] for r in rows]))
-               for k in ("late_p50_ms", "late_p99_ms", "late_max_ms", "gui_cpu_s", "gui_cpu_share")}
+        for view3d in views:        # interleaved
+            row = one(app, args.target, args.time_scale, view3d)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    summary = {}
+    for view3d in views:
+        mine = [r for r in rows if r["view3d"] == view3d]
+        summary["with 3D view" if view3d else "3D view hidden"] = {
+            k: float(np.median([r[k] for r in mine]))
+            for k in ("late_p50_ms", "late_p99_ms", "late_max_ms", "gui_cpu_s", "gui_cpu_share")}
     summary["load_average"] = os.getloadavg()
     print(json.dumps(summary, indent=1))
     if args.json:
