@@ -16,7 +16,7 @@ gains cells, so an edge found free on an earlier map is free now unless it meets
 space lost since (a few cells' worth); each corner's edges are kept, re-checked against that loss
 only when the corner is expanded again, and only the edges of new corners (around new cells) and
 of the robot's own pose are computed.  The answer is the one a search from scratch gives (pinned
-by ``tests/core/test_drive_repair.py``).  On the drive families it reuses 9-14 % of the edge answers
+by ``tests/core/test_drive_repair.py``).  On the drive families it reuses 0-12 % of the edge answers
 and costs more than it saves (``bench/bench_route_repair.py``), so the loop does not use it.  Each
 search is bounded: at most ``MAX_VERTICES`` corners and ``MAX_EXPANSIONS`` expansions, and it
 stops on the run's abort / deadline.

@@ -148,9 +148,9 @@ class Replanner:
     def __init__(self, maps: Maps, robot: Robot, cfg: DriveConfig, seed: int, abort):
         self.maps, self.robot, self.cfg, self.seed, self.abort = maps, robot, cfg, seed, abort
         # the route's visibility graph kept from one re-plan to the next (``RouteMemory``): exact,
-        # but on the drive families it reuses only 9-14 % of the edge answers and its bookkeeping
-        # costs more than that saves (bench/bench_route_repair.py: CPU 0.53x of the old route with
-        # it, 0.49x without), so the loop searches a new graph at each re-plan (``None``)
+        # but on the drive families it reuses only 0-12 % of the edge answers and its bookkeeping
+        # costs more than that saves (bench/bench_route_repair.py: CPU 0.60x of the old route with
+        # it, 0.48x without), so the loop searches a new graph at each re-plan (``None``)
         self.memory: RouteMemory | None = None
 
     # -------------------------------------------------------------- escape
