@@ -15,7 +15,9 @@ Maps (each: the known map + the seen cells, rebuilt only when a cell was added):
   on the plan map -- is driven at reduced speed, then planning goes on with the margin.
 
 A plan from the current pose tries in order: the **route** (``core.drive.guide``: the shortest
-path of the circumscribed disc on the plan map, deterministic, milliseconds), the sampling
+path of the circumscribed disc on the plan map, deterministic, milliseconds; its visibility graph
+can be kept from one re-plan to the next, ``RouteMemory``, measured and not used: see
+``Replanner.__init__``), the sampling
 planner (RRT-Connect + RRPC, bounded by iterations and by the run's deadline) on the plan map,
 then the same on the bare map (driven at reduced speed).
 
@@ -30,13 +32,14 @@ nothing without a proof ends the run with ``not-found`` (not "no path").
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
 from core.drive.config import DriveConfig
-from core.drive.guide import route_path
+from core.drive.guide import RouteMemory, route_path
 from core.drive.maps import inscribed_radius, planning_world
 from core.drive.seen_map import SeenMap
 from core.motion.validator import MotionValidator
@@ -52,6 +55,9 @@ ESCAPE_SPEED = 0.5
 #: escape candidates: distances (metres) x directions
 ESCAPE_STEPS = (0.03, 0.06, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.7)
 ESCAPE_DIRECTIONS = 24
+#: the planning thread's CPU time (a seam: the benchmark reports it beside the wall clock, the honest
+#: proxy for a quiet machine when the machine is loaded)
+cpu_time = time.thread_time
 
 
 class Maps:
@@ -64,6 +70,7 @@ class Maps:
         self.margins = {"plan": cfg.margin, "keep": keep, "bare": cfg.max_deviation, "escape": 0.0, "proof": 0.0}
         self.noise = 3.0 * sd
         self._cache: dict[str, tuple[int, World, MotionValidator]] = {}
+        self.build_cpu_s = 0.0      # CPU time spent rebuilding maps (the benchmark's figure)
 
     #: where the current escape starts (``get("escape")`` leaves out the hits at the robot there)
     escape_from: Pose | None = None
@@ -72,11 +79,13 @@ class Maps:
         key = (len(self.seen.fine), self.escape_from) if kind == "escape" else len(self.seen)
         hit = self._cache.get(kind)
         if hit is None or hit[0] != key:
+            c0 = cpu_time()
             m = self.margins[kind]
             seen = self._escape_cells() if kind == "escape" else self.seen.polygons_at(m + self.noise)
             world = planning_world(self.known, seen, m)
             hit = (key, world, MotionValidator(world, self.robot))
             self._cache[kind] = hit
+            self.build_cpu_s += cpu_time() - c0
         return hit[1], hit[2]
 
 
@@ -138,6 +147,11 @@ class PlanOutcome:
 class Replanner:
     def __init__(self, maps: Maps, robot: Robot, cfg: DriveConfig, seed: int, abort):
         self.maps, self.robot, self.cfg, self.seed, self.abort = maps, robot, cfg, seed, abort
+        # the route's visibility graph kept from one re-plan to the next (``RouteMemory``): exact,
+        # but on the drive families it reuses only 9-14 % of the edge answers and its bookkeeping
+        # costs more than that saves (bench/bench_route_repair.py: CPU 0.53x of the old route with
+        # it, 0.49x without), so the loop searches a new graph at each re-plan (``None``)
+        self.memory: RouteMemory | None = None
 
     # -------------------------------------------------------------- escape
     def escape(self, pose: Pose) -> Path | None:
@@ -192,7 +206,7 @@ class Replanner:
                 return self._sampled("bare", start, attempt, deadline, slow=True)
             return PlanOutcome(None, reason=f"the goal lies within the safety margin ({self.cfg.margin:g} m) of "
                                             "the wall, a block or what the robot has seen")
-        path = route_path(plan_world, plan_v, start, goal)
+        path = route_path(plan_world, plan_v, start, goal, memory=self.memory, stop=self.abort)
         if path is not None:
             return PlanOutcome(path, kind="route")
         out = self._sampled("plan", start, attempt, deadline)

@@ -12,7 +12,8 @@ The child sends at most one snapshot per ``SNAPSHOT_PERIOD`` of wall-clock time 
 pose and scan hits, the seen polygons when they changed, the current path when it changed), every
 event, and at the end the ``DriveResult``.  Pause, abort and the speed factor live in shared
 values the child reads at every scan: pausing holds the simulated clock, abort quick-stops the
-drives (``run_drive``'s ``cancel``).  A reader thread in the parent moves the messages into the
+drives (``run_drive``'s ``cancel``); so does the studio's end (the child's parent changes when
+the studio dies, however it died), and the child then ends.  A reader thread in the parent moves the messages into the
 snapshot under a lock; the GUI only ever calls :meth:`take`.
 """
 from __future__ import annotations
@@ -24,12 +25,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from canopen import clock
+from core.session.processes import spawn_context, start_without_main
 from core.world.model import Path, Project
 
-__all__ = ["DriveProcess", "DriveThread", "Snapshot", "SNAPSHOT_PERIOD"]
+__all__ = ["DriveProcess", "DriveThread", "Snapshot", "SNAPSHOT_PERIOD", "TRAJECTORY_STEP"]
 
 #: the child sends a snapshot at most this often (seconds of wall-clock time)
 SNAPSHOT_PERIOD = 0.03
+#: the driven trajectory as the window draws it: points at least 1 cm apart (a drive streams a
+#: pose per control period, thousands a run; the picture needs no more than this)
+TRAJECTORY_STEP = 0.01
 
 
 @dataclass
@@ -71,7 +76,8 @@ class _Pacer:
 
 
 # ============================================================================== the child
-def _child(project: Project, seed: int, speed: float, flags, out) -> None:  # runs in the child process
+def _child(project: Project, seed: int, speed: float, flags, out,
+           trajectory_step: float = 0.0) -> None:  # runs in the child process
     import os
 
     try:  # the GUI must win the CPU when both want it
@@ -80,18 +86,25 @@ def _child(project: Project, seed: int, speed: float, flags, out) -> None:  # ru
         pass
     from core.drive.loop import DriveSetupError, run_drive
 
-    cancelled = lambda: flags[0] != 0          # noqa: E731
+    parent = os.getppid()
+    # the studio asked, or it is gone (killed, crashed): the loop's cancel quick-stops the
+    # drives and the child ends; it never drives on for nobody
+    cancelled = lambda: flags[0] != 0 or os.getppid() != parent   # noqa: E731
     running = lambda: flags[1] != 0            # noqa: E731
     pacer = _Pacer(cancelled, running, speed)
     pacer.on_pause = lambda p: out.put(("paused", p))
-    state = {"sent": 0.0, "seen": None, "path": None, "traj": []}
+    state = {"sent": 0.0, "seen": None, "path": None, "traj": [], "last": None}
+    step2 = float(trajectory_step) ** 2
 
     def observe(kind: str, data: dict) -> None:
         if kind != "scan":
             out.put(("event", data["event"]))
             return
         pose = data["pose"]
-        state["traj"].append((pose.x, pose.y))
+        last = state["last"]
+        if last is None or (pose.x - last[0]) ** 2 + (pose.y - last[1]) ** 2 >= step2:
+            state["traj"].append((pose.x, pose.y))
+            state["last"] = (pose.x, pose.y)
         now = clock.monotonic()
         if now - state["sent"] >= SNAPSHOT_PERIOD:
             state["sent"] = now
@@ -107,26 +120,14 @@ def _child(project: Project, seed: int, speed: float, flags, out) -> None:  # ru
 
     try:
         result = run_drive(project, seed=seed, cancel=cancelled, observer=observe)
+        if os.getppid() != parent:    # nobody reads the pipe: exit without waiting to flush it
+            out.cancel_join_thread()
+            return
         out.put(("result", result))
     except DriveSetupError as e:
         out.put(("error", str(e)))
     except BaseException as e:  # noqa: BLE001 - shown in the log, never a crash of the studio
         out.put(("error", "".join(traceback.format_exception_only(type(e), e)).strip()))
-
-
-def _start_without_main(proc) -> None:
-    """Start a ``spawn`` child without re-running the parent's ``__main__`` script in it (the
-    child needs only this module; see ``core.session.plan_jobs.PlannerProcess``)."""
-    import sys
-    import types
-
-    main = sys.modules.get("__main__")
-    sys.modules["__main__"] = types.ModuleType("__main__")
-    try:
-        proc.start()
-    finally:
-        if main is not None:
-            sys.modules["__main__"] = main
 
 
 # ============================================================================== the parent
@@ -141,7 +142,10 @@ class _Base:
         self._lock = threading.Lock()
         self._events: list = []
         self._snapshot = Snapshot()
-        self._traj: list[tuple[float, float]] = []
+        # the driven trajectory: a buffer that doubles when full (no copy of the whole
+        # trajectory per message); a snapshot holds a view of its first rows
+        self._traj = np.empty((1024, 2))
+        self._traj_n = 0
 
     def take(self) -> tuple[Snapshot, list]:
         with self._lock:
@@ -149,13 +153,21 @@ class _Base:
             return self._snapshot, events
 
     def _scan(self, t, pose, hits, seen, path, traj) -> None:
-        self._traj.extend(traj)
+        if len(traj):
+            add = np.asarray(traj, dtype=float).reshape(-1, 2)
+            n = self._traj_n + len(add)
+            if n > len(self._traj):     # a new buffer: views held by older snapshots stay valid
+                grown = np.empty((max(n, 2 * len(self._traj)), 2))
+                grown[:self._traj_n] = self._traj[:self._traj_n]
+                self._traj = grown
+            self._traj[self._traj_n:n] = add
+            self._traj_n = n
         with self._lock:
             old = self._snapshot
             self._snapshot = Snapshot(time=t, pose=pose, hits=np.asarray(hits).reshape(-1, 2),
                                       seen=old.seen if seen is None else seen,
                                       path=old.path if path is None else path,
-                                      trajectory=np.asarray(self._traj), seq=old.seq + 1)
+                                      trajectory=self._traj[:self._traj_n], seq=old.seq + 1)
 
     def _event(self, ev) -> None:
         with self._lock:
@@ -163,21 +175,21 @@ class _Base:
 
 
 class DriveProcess(_Base):
-    """``run_drive`` in a spawned child process (module doc)."""
+    """``run_drive`` in a spawned child process (module doc).  ``trajectory_step``: the driven
+    trajectory is streamed as points at least this far apart [m] (0: every pose)."""
 
-    def __init__(self, project: Project, seed: int, speed: float):
+    def __init__(self, project: Project, seed: int, speed: float, *, trajectory_step: float = TRAJECTORY_STEP):
         super().__init__(project, seed, speed)
-        import multiprocessing as mp
-
-        self._ctx = mp.get_context("spawn")      # never fork a process that runs Qt
+        self._ctx = spawn_context()              # never fork a process that runs Qt
         self._flags = self._ctx.Array("b", [0, 1], lock=False)   # cancel, running
         self._out = self._ctx.Queue()
-        self._proc = self._ctx.Process(target=_child, args=(project, self.seed, self.speed, self._flags, self._out),
+        self._proc = self._ctx.Process(target=_child, args=(project, self.seed, self.speed, self._flags, self._out,
+                                                                    float(trajectory_step)),
                                        name="drive-with-sensing", daemon=True)
         self._reader = threading.Thread(target=self._read, name="drive-with-sensing-reader", daemon=True)
 
     def start(self) -> None:
-        _start_without_main(self._proc)
+        start_without_main(self._proc)
         self._reader.start()
 
     def pause(self) -> None:

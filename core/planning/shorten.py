@@ -31,6 +31,7 @@ rotate-translate shortcuts between the path's (cut and sideways-moved) configura
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -41,7 +42,7 @@ from canopen import clock
 
 FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 #: sliding ends when a sweep shortens the path by less than this share of its length
-SLIDE_GAIN = 1e-4
+SLIDE_GAIN = 1e-3
 #: the most configurations densifying may give a path (``shorten_path``'s spacing grows to keep it)
 MAX_DENSE = 600
 
@@ -51,12 +52,128 @@ MAX_DENSE = 600
 CHUNK, CHUNK_SECONDS = 32, 0.01
 
 
+#: ``free_motions`` asks the inscribed disc first about motions longer than this many footprint radii
+FILTER_MIN_LENGTH = 1.0
+#: the disc filter's obstacles are taken this much (metres) smaller than exactly
+FILTER_SLACK = 1e-7
+#: ``DiscFilter.clear`` keeps this much (metres) more than the footprint's radius and the rotation tolerance
+CLEAR_SLACK = 1e-6
+
+_FILTERS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+class DiscFilter:
+    """Which motions cannot be free, cheaply: the inscribed disc (``inscribed_radius`` of the
+    checked footprint, clearance included) is inside the footprint at every heading, so a motion
+    whose reference point's segment leaves the wall shrunk by that radius or meets a block grown
+    by it is not free.  shapely's arcs are chords (the grown blocks a little smaller, the shrunk
+    wall a little larger than exactly) and the radius is taken ``FILTER_SLACK`` smaller: the
+    filter only ever rejects motions the exact check rejects, so it changes no answer, only the
+    cost (one STRtree query of prepared polygons per batch instead of exact checks of long
+    motions across obstacles)."""
+
+    def __init__(self, validator):
+        import shapely
+
+        from core.world import geometry as geo
+
+        r = inscribed_radius(getattr(validator, "shape", validator.robot.shape)) * (1 - 1e-9) - FILTER_SLACK
+        self.ok = r > 0
+        if not self.ok:
+            return
+        world = validator.world
+        self.wall = geo.to_shapely(world.wall.points).buffer(-r, quad_segs=2)
+        shapely.prepare(self.wall)
+        grown = [geo.to_shapely(b.points).buffer(r, quad_segs=1) for b in world.blocks]
+        self.tree = shapely.STRtree(grown) if grown else None
+        # the other way round: a motion whose reference point's segment keeps ``margin`` from
+        # every block and from the wall's boundary (inside it) sweeps only the capsule of the
+        # footprint's radius about the segment, which the exact check -- conservative by at most
+        # its rotation tolerance -- passes (``clear``)
+        tol = float(getattr(getattr(validator, "_motion", None), "rotation_tolerance", np.inf))
+        self.margin = float(validator.radius) + tol + CLEAR_SLACK
+        self.wall_poly = geo.to_shapely(world.wall.points)
+        self.wall_ring = self.wall_poly.boundary
+        shapely.prepare(self.wall_poly)
+        shapely.prepare(self.wall_ring)
+        self.blocks = shapely.STRtree([geo.to_shapely(b.points) for b in world.blocks]) if world.blocks else None
+
+    def clear(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """True where the motion A[i] -> B[i] is certainly free (far from everything)."""
+        import shapely
+
+        if not np.isfinite(self.margin):
+            return np.zeros(len(A), dtype=bool)
+        moving = (A[:, 0] != B[:, 0]) | (A[:, 1] != B[:, 1])
+        geoms = shapely.points(A[:, :2])
+        if moving.any():
+            geoms[moving] = shapely.linestrings(np.stack([A[moving, :2], B[moving, :2]], axis=1))
+        ok = shapely.contains_properly(self.wall_poly, geoms) & ~shapely.dwithin(self.wall_ring, geoms, self.margin)
+        if self.blocks is not None:
+            k = np.flatnonzero(ok)
+            if len(k):
+                ok[k[self.blocks.query(geoms[k], predicate="dwithin", distance=self.margin)[0]]] = False
+        return ok
+
+    def maybe_free(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """False where the motion A[i] -> B[i] is certainly not free."""
+        import shapely
+
+        lines = shapely.linestrings(np.stack([A[:, :2], B[:, :2]], axis=1))
+        ok = shapely.covers(self.wall, lines)
+        if self.tree is not None:
+            ok[self.tree.query(lines, predicate="intersects")[0]] = False
+        return ok
+
+
+_MEMO: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _memo(validator) -> dict:
+    """A dict for what SHORTEN derives from the validator's world alone (a fresh one for a
+    validator that cannot be weakly referenced)."""
+    try:
+        return _MEMO.setdefault(validator, {})
+    except TypeError:
+        return {}
+
+
+def disc_filter(validator) -> DiscFilter | None:
+    """The validator's ``DiscFilter`` (made once per validator; None for a footprint without an
+    inscribed disc or a validator of another kind)."""
+    try:
+        f = _FILTERS.get(validator)
+        if f is None:
+            f = _FILTERS[validator] = DiscFilter(validator)
+    except (TypeError, AttributeError):  # not weak-referenceable, or no world/robot
+        return None
+    return f if f.ok else None
+
+
 def free_motions(validator, A, B, stop=None) -> np.ndarray:
     """``validator.motions_free(A, B)`` in batches, looking at ``stop`` between them: once it is
     set, the motions not yet checked count as not free (every caller then keeps what it has), so
     a large batch never runs far past a deadline.  The batch size adapts to the cost of a check
-    (``CHUNK_SECONDS`` each); which motions are free does not depend on it."""
+    (``CHUNK_SECONDS`` each); which motions are free does not depend on it.  Motions longer than
+    ``FILTER_MIN_LENGTH`` footprint radii go to the inscribed disc's ``DiscFilter`` first (the same
+    answers: it only rejects what the exact check rejects)."""
     A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
+    f = disc_filter(validator) if len(A) else None
+    if f is None:
+        return _exact(validator, A, B, stop)
+    out = f.clear(A, B)  # certainly free
+    L = np.hypot(B[:, 0] - A[:, 0], B[:, 1] - A[:, 1])
+    ask = ~out
+    long_ = np.flatnonzero(ask & (L > FILTER_MIN_LENGTH * float(validator.radius)))
+    if len(long_):
+        ask[long_] = f.maybe_free(A[long_], B[long_])  # certainly not free where False
+    k = np.flatnonzero(ask)
+    if len(k):
+        out[k] = _exact(validator, A[k], B[k], stop)
+    return out
+
+
+def _exact(validator, A, B, stop) -> np.ndarray:
     if stop is None or len(A) <= CHUNK:
         return validator.motions_free(A, B) if len(A) else np.zeros(0, dtype=bool)
     out = np.zeros(len(A), dtype=bool)
@@ -245,16 +362,21 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
 #: ``VIS_WIDTH`` metres of it, ``VIS_OFFSET`` x the footprint's radius outside the corner
 VIS_CORNERS, VIS_WIDTH, VIS_OFFSET = 300, 2.0, 1.02
 #: the lazy search's rounds (one shortest path and one batched exact check of its unchecked motions each)
-VIS_ROUNDS = 400
+VIS_ROUNDS = 100
+#: the lazy search gives up once its shortest path (which only grows as failing motions go) is
+#: not this share shorter than the path it started from
+VIS_GAIN = 2e-3
 #: visibility searches (each followed by rounds of densify, slide, shortcut)
 SEARCHES = 1
 
 
-def corners(world, offset: float) -> np.ndarray:
-    """Points ``offset`` outside every convex corner of every block and inside every reflex corner
-    of the wall (along the corner's bisector): where a taut path bends."""
+def corners(world, offset: float, blocks=None) -> np.ndarray:
+    """Points ``offset`` outside every convex corner of every block (or of the blocks indexed by
+    ``blocks``) and inside every reflex corner of the wall (along the corner's bisector): where a
+    taut path bends."""
     out = []
-    for pts, sign in [(b.points, 1.0) for b in world.blocks] + [(world.wall.points, -1.0)]:
+    chosen = world.blocks if blocks is None else [world.blocks[i] for i in blocks]
+    for pts, sign in [(b.points, 1.0) for b in chosen] + [(world.wall.points, -1.0)]:
         V = np.asarray(pts, dtype=float)
         if len(V) > 1 and np.allclose(V[0], V[-1]):
             V = V[:-1]
@@ -275,23 +397,30 @@ def corners(world, offset: float) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 2))
 
 
-def _dijkstra(W: np.ndarray, s: int, t: int):
-    """Shortest path s -> t over the dense weight matrix ``W`` (inf: no edge), or None."""
+def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
+    """Shortest path s -> t over the dense weight matrix ``W`` (inf: no edge), or None.  With the
+    nodes' positions ``xy`` (every weight at least the straight distance): A* towards t, which
+    settles only the nodes inside the ellipse of the answer's length (the same answer).  Each
+    step is one vectorised pass over a row (a dense graph: cheaper than a heap)."""
     n = len(W)
+    h = np.hypot(*(xy - xy[t]).T) if xy is not None else np.zeros(n)
     dist = np.full(n, np.inf)
     dist[s] = 0.0
+    f = np.full(n, np.inf)  # dist + h of the open nodes (inf: settled or not reached)
+    f[s] = h[s]
     prev = np.full(n, -1)
     done = np.zeros(n, dtype=bool)
     for _ in range(n):
-        d = np.where(done, np.inf, dist)
-        u = int(np.argmin(d))
-        if not np.isfinite(d[u]) or u == t:
+        u = int(np.argmin(f))
+        if not np.isfinite(f[u]) or u == t:
             break
         done[u] = True
+        f[u] = np.inf
         alt = dist[u] + W[u]
         better = (alt < dist) & ~done
         dist[better] = alt[better]
         prev[better] = u
+        f[better] = alt[better] + h[better]
     if not np.isfinite(dist[t]):
         return None
     path = [t]
@@ -300,8 +429,8 @@ def _dijkstra(W: np.ndarray, s: int, t: int):
     return path[::-1]
 
 
-def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, width: float = VIS_WIDTH,
-               max_corners: int = VIS_CORNERS, offset: float = VIS_OFFSET) -> np.ndarray:
+def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, width: float | None = None,
+               max_corners: int | None = None, offset: float | None = None) -> np.ndarray:
     """A local visibility search: the shortest path over the path's configurations and the
     obstacles' corners near it (each with the heading of the nearest path configuration), by
     lazy shortest paths -- a shortest path, one batched exact check of its unchecked motions,
@@ -312,12 +441,25 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     the result is never longer than ``P``."""
     import shapely
 
+    rounds = VIS_ROUNDS if rounds is None else rounds
+    width = VIS_WIDTH if width is None else width
+    max_corners = VIS_CORNERS if max_corners is None else max_corners
+    offset = VIS_OFFSET if offset is None else offset
     P = np.asarray(P, dtype=float)
     m = len(P)
     if m < 3 or stop.is_set():
         return P
     world = validator.world
-    C = corners(world, offset * validator.radius)
+    memo = _memo(validator)
+    # the corners of the blocks within ``width`` (+ the offset) of the path only: the others are
+    # dropped below anyway, and making them cost more than the search on forests
+    near = None
+    if world.blocks:
+        if "blocks" not in memo:
+            memo["blocks"] = shapely.STRtree([shapely.Polygon(b.points) for b in world.blocks])
+        near = np.sort(memo["blocks"].query(shapely.LineString(P[:, :2]), predicate="dwithin",
+                                            distance=width + offset * validator.radius + 1e-9))
+    C = corners(world, offset * validator.radius, near)
     if len(C):
         dist = shapely.distance(shapely.LineString(P[:, :2]), shapely.points(C))
         order = np.argsort(dist, kind="stable")
@@ -332,9 +474,12 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     N = np.vstack([P, Cq])
     n = len(N)
     # the inscribed disc's free space, as far as the blocks near the path go (the prefilter stays
-    # cheap in a large world; the exact check sees every block)
+    # cheap in a large world; the exact check sees every block).  One prepared polygon's
+    # ``covers`` costs less per long segment than ``DiscFilter``'s STRtree query among many blocks
     corridor = shapely.LineString(P[:, :2]).buffer(2 * width + validator.radius, quad_segs=2)
-    wall, grown = disc_space(world, inscribed_radius(getattr(validator, "shape", validator.robot.shape)))
+    if "disc_space" not in memo:
+        memo["disc_space"] = disc_space(world, inscribed_radius(getattr(validator, "shape", validator.robot.shape)))
+    wall, grown = memo["disc_space"]
     grown = [g for g in grown if g.intersects(corridor)]
     free = wall
     if grown:
@@ -354,12 +499,15 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     a = np.arange(m - 1)
     W[a, a + 1] = W[a + 1, a] = np.hypot(*(P[1:, :2] - P[:-1, :2]).T)
     known[a, a + 1] = known[a + 1, a] = True
+    length = path_length(P)
     for _ in range(rounds):
         if stop.is_set():
             break
-        path = _dijkstra(W, 0, m - 1)
+        path = _dijkstra(W, 0, m - 1, N[:, :2])
         if path is None:
             break
+        if path_length(N[path]) >= (1.0 - VIS_GAIN) * length:
+            break  # the lazy shortest path only gets longer: nothing found can gain VIS_GAIN
         e = np.array(list(zip(path[:-1], path[1:])))
         unk = e[~known[e[:, 0], e[:, 1]]]
         if len(unk) == 0:
@@ -373,6 +521,10 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int = VIS_ROUNDS, widt
     return P
 
 
+#: the rounds end when one shortens the path by less than this share of its length
+ROUND_GAIN = 1e-3
+
+
 def _rounds(best, validator, stop, rounds, sweeps, reach, spacing):
     """densify, slide, shortcut until the length stops falling (or ``rounds`` are done)."""
     for _ in range(rounds):
@@ -383,13 +535,16 @@ def _rounds(best, validator, stop, rounds, sweeps, reach, spacing):
             if path_length(Q) <= path_length(best) and len(Q) < len(best):
                 best = Q
             break
+        gained = path_length(best) - path_length(Q)
         best = Q
+        if gained < ROUND_GAIN * path_length(Q):
+            break  # another round would gain less still
     return best
 
 
 def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach: int = 24,
                  spacing: float | None = None, turn: bool = True, search: bool = True,
-                 searches: int = SEARCHES) -> np.ndarray:
+                 searches: int | None = None) -> np.ndarray:
     """The shortened copy of the (N, 3) omnidirectional path ``P`` (never longer; with ``turn``
     never turning more)."""
     P = np.asarray(P, dtype=float)
@@ -403,7 +558,7 @@ def shorten_path(P, validator, stop, *, rounds: int = 6, sweeps: int = 40, reach
         T = unturn(unturn_spans(densify(P, spacing, validator, stop), validator, reach, stop), validator, sweeps, stop)
         if turning(T) < turning(P) - 1e-9:
             best = T
-    searches = searches if search else 0
+    searches = (SEARCHES if searches is None else searches) if search else 0
     for k in range(searches + 1):
         if k and not stop.is_set():  # the search, then the rounds pull its path taut
             V = visibility(densify(best, spacing, validator, stop), validator, stop)
