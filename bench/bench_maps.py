@@ -2,6 +2,7 @@
 maps, ours against OMPL RRTConnect as in ``bench/bench_families.py``; the 3D view on them.
 
     .venv/bin/python bench/bench_maps.py [--seeds 5] [--sizes 256 512 1024 2048 4096] [--quick]
+        [--commands 2048 4096 8000 [--before REV] [--before-up-to 2048]] [--round-trip SEEDS]
     QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1366x768x24" .venv/bin/python bench/bench_maps.py --view
 
 Import (one process, side by side): the real maps of ``tests/data/maps`` and generated SLAM-like
@@ -10,6 +11,12 @@ Per map: our import (contourpy's marching squares + shapely's simplification wit
 its vertex count, the measured simplification error and the area kept, and the other well-kept way
 to trace a raster -- a shapely union of one box per blocked cell (``--no-union`` skips it; it is
 only run up to ``--union-up-to`` cells a side, 1024 by default) -- as a time ratio.
+
+``--commands``: the whole ``mrs import`` in fresh processes on the real maps and generated maps of
+these sides, time and peak memory, alternately with the code of ``--before`` (a git revision,
+checked out to a temporary folder) on maps up to ``--before-up-to`` cells a side.
+``--round-trip``: export then import SEEDS seeded worlds at 2, 5, 10 and 20 cm, the Hausdorff
+distances both ways in cells.
 
 Planning: each imported real map and generated map up to 512 x 512, start and goal as ``mrs
 import`` picks them; ours as ``mrs plan`` runs (default planner, then RRPC) and OMPL RRTConnect
