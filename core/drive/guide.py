@@ -30,6 +30,7 @@ circumscribed disc) is ``None`` and the caller falls back to the sampling planne
 """
 from __future__ import annotations
 
+import heapq
 import math
 
 import numpy as np
@@ -39,7 +40,7 @@ from core.planning.visibility import lazy_astar, reflex_vertices
 from core.world import geometry as geo
 from core.world.model import Path, Pose, World
 
-__all__ = ["disc_route", "route_path", "RouteMemory", "SLACK"]
+__all__ = ["disc_route", "route_path", "narrow_route_path", "RouteMemory", "SLACK"]
 
 #: extra growth of the obstacles and shrink of the wall (metres): covers shapely's chords
 SLACK = 0.01
@@ -49,6 +50,8 @@ SLACK = 0.01
 MAX_VERTICES = 4000
 #: at most this many vertices expanded by one search (the bound of a re-plan's work)
 MAX_EXPANSIONS = 2000
+#: the narrowest disc ``narrow_route_path`` tries: the inscribed disc + this (metres)
+NARROW_CLEARANCE = 0.02
 
 
 def _free_space(world: World, radius: float):
@@ -258,3 +261,156 @@ def route_path(world: World, validator, start: Pose, goal: Pose, *, radius: floa
     poses.append(Pose(*g))
     path = Path(poses)
     return path if validator.path_valid(path) else None
+
+
+
+def narrow_route_path(world: World, validator, start: Pose, goal: Pose, inscribed: float, *,
+                      stop=None) -> Path | None:
+    """A robot path along the route of the footprint's *inscribed* disc on ``world``, checked
+    exactly (``validator``), or None: the fallback where the circumscribed disc's route is closed
+    but the footprint may fit (a passage narrower than its diagonal, wider than its width).
+
+    The inscribed disc is inside the footprint wherever it stands, so its route is a necessary
+    condition only, and the robot cannot turn where only that disc is free.  An omnidirectional
+    robot translates along the route with a heading from a few candidates (the start's, the
+    goal's, each segment's two directions) and turns in place only at a route corner where the
+    exact checker finds the turn free: a search over (corner, heading) on the exact checks of
+    every segment x heading (one batch) and of the turns between headings that both fit there.
+    A differential robot faces along each segment and turns at each corner.  The path is checked
+    exactly once more, whole; None when nothing fits (the caller falls back to the sampling
+    planners).  Two discs are tried (``narrow_radii``): deterministic, each a bounded disc search
+    and two batches of exact checks (about 20 ms of CPU on the enclosed family)."""
+    s = start.as_tuple()
+
+    def start_edges(points: np.ndarray) -> np.ndarray:
+        # where the start's own disc touches something: straight out at the start's heading
+        # (omnidirectional), exactly checked; a differential robot leaves by the disc's free space
+        return validator.motions_free(np.repeat(np.asarray([s], dtype=float), len(points), 0),
+                                      np.column_stack([points, np.full(len(points), s[2])]))
+
+    for radius in narrow_radii(inscribed, validator.radius):
+        route = disc_route(world, s, goal.as_tuple(), radius - SLACK, stop=stop,
+                           start_edges=None if validator.differential else start_edges)
+        if route is None or len(route) < 2:
+            continue
+        path = _headings(validator, route, start.as_tuple(), goal.as_tuple())
+        if path is not None and validator.path_valid(path):
+            return path
+    return None
+
+
+def narrow_radii(inscribed: float, circumscribed: float) -> tuple[float, ...]:
+    """The discs ``narrow_route_path`` tries, widest first: half-way between the inscribed and
+    the circumscribed disc, then the inscribed disc + ``NARROW_CLEARANCE`` (a route of the bare
+    inscribed disc touches the obstacles with the footprint's sides: nothing exact passes there)."""
+    return tuple(r for r in (0.5 * (inscribed + circumscribed), inscribed + NARROW_CLEARANCE) if r < circumscribed)
+
+
+def _headings(validator, route, s, g) -> Path | None:
+    """The robot path along ``route`` (points): a differential robot faces along each segment; an
+    omnidirectional one takes the fewest turns (``_omni_headings``)."""
+    if not validator.differential:
+        return _omni_headings(validator, route, s, g)
+    poses = [Pose(*s)]
+    prev = route[0]
+    for x, y in route[1:-1]:
+        poses.append(Pose(x, y, math.atan2(y - prev[1], x - prev[0])))
+        prev = (x, y)
+    poses.append(Pose(*g))
+    return Path(poses)
+
+
+def _omni_headings(validator, route, s, g) -> Path | None:
+    """The fewest turns along ``route`` (points) with the robot translating at fixed headings
+    (``narrow_route_path``), or None."""
+    seg = [math.atan2(y1 - y0, x1 - x0) for (x0, y0), (x1, y1) in zip(route[:-1], route[1:])]
+    H = []
+    for h in [s[2], g[2], *(x + q * math.pi / 2 for x in seg for q in range(4))]:
+        h = float(geo.wrap_angle(h))
+        if all(abs(geo.angle_diff(h, o)) > 1e-6 for o in H):
+            H.append(h)
+    n, m = len(route), len(H)
+    # translations: segment k at heading j
+    A = np.asarray([(route[k][0], route[k][1], H[j]) for k in range(n - 1) for j in range(m)], dtype=float)
+    B = np.asarray([(route[k + 1][0], route[k + 1][1], H[j]) for k in range(n - 1) for j in range(m)], dtype=float)
+    # ... and each segment turning on the way (an omnidirectional motion turns while it
+    # translates) from a heading of the segment before (the start's) to one of the segment after
+    # (the goal's): where a turn in place at a corner is not free
+
+    def near(k: int) -> set[int]:
+        if k < 0:
+            return {idx(s[2])}
+        if k >= n - 1:
+            return {idx(g[2])}
+        return {idx(seg[k] + q * math.pi / 2) for q in range(4)}
+
+    def idx(h: float) -> int:
+        return min(range(m), key=lambda q: abs(geo.angle_diff(H[q], h)))
+
+    slides = [(k, a, b) for k in range(n - 1) for a in sorted(near(k - 1) | near(k))
+              for b in sorted(near(k) | near(k + 1)) if a != b]
+    if slides:
+        SA = np.asarray([(route[k][0], route[k][1], H[a]) for k, a, _ in slides], dtype=float)
+        SB = np.asarray([(route[k + 1][0], route[k + 1][1], H[a] + geo.angle_diff(H[a], H[b]))
+                         for k, a, b in slides], dtype=float)
+        slides = [t for t, f in zip(slides, validator.motions_free(SA, SB).tolist()) if f]
+    move = validator.motions_free(A, B).reshape(n - 1, m)
+    # turns at corner k (0 = the start, n - 1 = the goal) between headings j -> i, where the
+    # heading at k is reachable (k = 0: the start's) and leaves along segment k (k = n-1: the goal's)
+    start_h = [j for j in range(m) if abs(geo.angle_diff(H[j], s[2])) < 1e-9]
+    goal_h = [j for j in range(m) if abs(geo.angle_diff(H[j], g[2])) < 1e-9]
+    turns = []
+    for k in range(n):
+        arrive = set(start_h) if k == 0 else {j for j in near(k - 1) | near(k) if move[k - 1, j]}
+        leave = set(goal_h) if k == n - 1 else {j for j in near(k - 1) | near(k) if move[k, j]}
+        turns.extend((k, a, b) for a in sorted(arrive) for b in sorted(leave) if a != b)
+    ok_turn = set()
+    if turns:
+        TA = np.asarray([(route[k][0], route[k][1], H[a]) for k, a, _ in turns], dtype=float)
+        TB = np.asarray([(route[k][0], route[k][1], H[a] + geo.angle_diff(H[a], H[b])) for k, a, b in turns],
+                        dtype=float)
+        ok_turn = {t for t, f in zip(turns, validator.motions_free(TA, TB).tolist()) if f}
+    # the fewest turns: Dijkstra over (corner, heading), "S" / "G" the start's and goal's poses
+    out: dict = {"S": []}
+    for j in start_h:
+        out["S"].append(((0, j), 0))
+    for j in range(m):
+        for k in range(n - 1):
+            if move[k, j]:
+                out.setdefault((k, j), []).append(((k + 1, j), 0))
+    for k, a, b in slides:
+        out.setdefault((k, a), []).append(((k + 1, b), 1))
+    for j in goal_h:
+        out.setdefault((n - 1, j), []).append(("G", 0))
+    for k, a, b in ok_turn:
+        out.setdefault((k, a), []).append(((k, b), 1))
+    cost, prev, heap, seen = {"S": 0}, {}, [(0, 0, "S")], 0
+    while heap:
+        c, _, u = heapq.heappop(heap)
+        if u == "G" or c > cost.get(u, math.inf):
+            if u == "G":
+                break
+            continue
+        for w, dc in out.get(u, []):
+            if c + dc < cost.get(w, math.inf):
+                cost[w], prev[w] = c + dc, u
+                seen += 1
+                heapq.heappush(heap, (c + dc, seen, w))
+    if "G" not in prev:
+        return None
+    trail, u = [], prev["G"]
+    while u != "S":
+        trail.append(u)
+        u = prev[u]
+    poses, heading = [Pose(*s)], s[2]
+    for k, j in reversed(trail):
+        h = heading + geo.angle_diff(heading, H[j])
+        if k == 0 and abs(h - heading) < 1e-12:
+            continue                              # the start itself
+        poses.append(Pose(route[k][0], route[k][1], h))
+        heading = h
+    if (poses[-1].x, poses[-1].y) == (g[0], g[1]) and abs(geo.angle_diff(poses[-1].theta, g[2])) < 1e-9:
+        poses[-1] = Pose(*g)
+    else:
+        poses.append(Pose(*g))
+    return Path(poses)

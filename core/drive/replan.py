@@ -39,7 +39,7 @@ import numpy as np
 import shapely
 
 from core.drive.config import DriveConfig
-from core.drive.guide import RouteMemory, route_path
+from core.drive.guide import RouteMemory, narrow_route_path, route_path
 from core.drive.maps import inscribed_radius, planning_world
 from core.drive.seen_map import SeenMap
 from core.motion.validator import MotionValidator
@@ -209,6 +209,11 @@ class Replanner:
         path = route_path(plan_world, plan_v, start, goal, memory=self.memory, stop=self.abort)
         if path is not None:
             return PlanOutcome(path, kind="route")
+        # the circumscribed disc's route is closed: the inscribed disc's, exactly checked (a
+        # passage the footprint fits through lengthwise, narrower than its diagonal)
+        path = narrow_route_path(plan_world, plan_v, start, goal, inscribed_radius(self.robot), stop=self.abort)
+        if path is not None:
+            return PlanOutcome(path, kind="narrow")
         out = self._sampled("plan", start, attempt, deadline)
         if out.path is None and not _past(deadline):
             bare = self._sampled("bare", start, attempt, deadline, slow=True)
