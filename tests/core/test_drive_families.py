@@ -128,3 +128,45 @@ def test_the_timeout_bounds_the_initial_plan(fake_clock):
     r = run_drive(p, seed=1, config=DriveConfig(timeout=5.0, max_iterations=10 ** 9))
     assert r.stop_reason == "timeout" and r.drives_stopped, r.message
     assert "plan" not in [e.kind for e in r.events] and len(r.trajectory) == 1
+
+
+def test_a_passage_narrower_than_the_diagonal_is_taken_by_the_narrow_route_without_sampling():
+    """Enclosed seed 5: the unseen part of the enclosure's wall leaves a way in that the robot fits
+    through lengthwise but its circumscribed disc does not; the route of a narrower disc with
+    exactly checked headings answers (it used to be three RRT-Connect searches of 0.3-1 s of CPU),
+    and the run still ends with the proof."""
+    p = drive_families.make("enclosed", 5)
+    r = run_drive(p, seed=5, config=CFG)
+    assert r.stop_reason == "no-path" and r.proof is not None and r.proof["proof"] == PROOF_DISC, r.message
+    assert "narrow" in r.replan_kinds and "rrt" not in r.replan_kinds and "bare" not in r.replan_kinds
+    assert r.drives_stopped and real_collisions(p, r.trajectory) == 0
+
+
+@pytest.mark.parametrize("gap,theta", [(0.5, math.pi / 2), (0.5, 0.0), (0.47, 1.0)])
+def test_the_narrow_route_turns_the_footprint_lengthwise_where_only_that_fits(gap, theta):
+    from core.drive.guide import narrow_route_path, route_path
+    from core.drive.maps import inscribed_radius
+    from core.motion.validator import MotionValidator
+
+    p = _narrow(gap)
+    start, goal = Pose(1.0, 2.0, theta), Pose(7.0, 2.0, theta)
+    v = MotionValidator(p.world, p.robot)
+    assert route_path(p.world, v, start, goal) is None              # the circumscribed disc is stuck
+    path = narrow_route_path(p.world, v, start, goal, inscribed_radius(p.robot))
+    assert path is not None and v.path_valid(path)
+    c = path.configurations
+    assert c[0].as_tuple() == start.as_tuple() and c[-1].as_tuple() == goal.as_tuple()
+    # the motion through the gap (x 2..6) translates lengthwise (heading 0 or pi at both ends)
+    through = [(a, b) for a, b in zip(c[:-1], c[1:]) if a.x <= 2.0 and b.x >= 6.0]
+    assert len(through) == 1
+    assert all(abs(math.sin(q.theta)) < 1e-9 for q in through[0])
+
+
+def test_the_narrow_route_says_none_where_the_footprint_does_not_fit_either():
+    from core.drive.guide import narrow_route_path
+    from core.drive.maps import inscribed_radius
+    from core.motion.validator import MotionValidator
+
+    p = _narrow(0.41)                                              # the 0.4 m wide robot + 2 cm does not pass
+    v = MotionValidator(p.world, p.robot)
+    assert narrow_route_path(p.world, v, p.robot.start, p.robot.goal, inscribed_radius(p.robot)) is None
