@@ -26,7 +26,9 @@ heading is free anywhere on the route's inner segments, so the robot may rotate 
 motions that leave the start and reach the goal (whose discs may touch something) are checked
 as the robot's own motions with the exact motion checker (``core.motion.validator``).  The path
 returned is checked exactly once more, whole; a route that fails (a passage narrower than the
-circumscribed disc) is ``None`` and the caller falls back to the sampling planners.
+circumscribed disc) is ``None`` and the caller tries the **narrow route** (``narrow_route_path``:
+a narrower disc, the footprint's headings chosen on exact checks, lengthwise through the passage),
+then the sampling planners.
 """
 from __future__ import annotations
 

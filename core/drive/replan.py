@@ -17,9 +17,16 @@ Maps (each: the known map + the seen cells, rebuilt only when a cell was added):
 A plan from the current pose tries in order: the **route** (``core.drive.guide``: the shortest
 path of the circumscribed disc on the plan map, deterministic, milliseconds; its visibility graph
 can be kept from one re-plan to the next, ``RouteMemory``, measured and not used: see
-``Replanner.__init__``), the sampling
+``Replanner.__init__``), the **narrow route** where the circumscribed disc does not pass
+(``core.drive.guide.narrow_route_path``: the route of a disc between the inscribed and the
+circumscribed one, the footprint's headings chosen on exact checks -- lengthwise through a
+passage narrower than its diagonal; deterministic, tens of milliseconds), the sampling
 planner (RRT-Connect + RRPC, bounded by iterations and by the run's deadline) on the plan map,
 then the same on the bare map (driven at reduced speed).
+
+The proof is tried first, at every re-plan, and answers as soon as the optimistic map closes:
+while the seen map still leaves a way open that the inscribed disc passes (an unseen part of an
+enclosure's wall) there is nothing to prove, and a path there is planned like any other.
 
 "No path" is said only when it is **proved**, on the *optimistic* map (known blocks as they are,
 the seen cells grown by 3 noise sd, every unseen place free) for the bare footprint: the robot's
@@ -138,7 +145,7 @@ def no_path_proof(maps: "Maps", robot: Robot, a: Pose, b: Pose) -> dict | None:
 @dataclass
 class PlanOutcome:
     path: Path | None
-    kind: str = ""            # route, rrt, bare, escape
+    kind: str = ""            # route, narrow, rrt, bare, escape
     reason: str = ""          # why there is no path (when path is None)
     proof: dict | None = None
     slow: bool = False        # drive at ESCAPE_SPEED
