@@ -346,3 +346,54 @@ def test_no_free_place_is_a_warning_not_a_crash():
     project = make_project(imp)
     assert imp.warnings and "--start" in imp.warnings[0]
     assert pick_start_goal(imp.world, project.robot) is None
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_lone_cells_and_pairs_are_the_groups_scipy_labels(seed):
+    """The default speck area (3) counts groups of one and two cells in numpy; they are exactly
+    the groups scipy's labelling finds (four-connected blocked, eight-connected free, none on the
+    edge a hole), on random grids of every density."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        h, w = (int(v) for v in rng.integers(3, 50, 2))
+        z = np.ones((h + 2, w + 2))
+        z[1:-1, 1:-1] = rng.random((h, w)) < rng.choice([0.1, 0.3, 0.5, 0.7, 0.9])
+        for area in (1.0, 2.0, 3.0):
+            fast = z.copy()
+            counts = grid._clean(fast, area, False)
+            ref = z.copy()
+            lab, n = ndimage.label(ref > 0.5)
+            small = np.bincount(lab.ravel(), minlength=n + 1) < area
+            small[0] = small[lab[0, 0]] = False
+            ref[small[lab]] = 0.0
+            dropped = int(small.sum())
+            edge = np.zeros(ref.shape, dtype=bool)
+            edge[1, :] = edge[-2, :] = edge[:, 1] = edge[:, -2] = True
+            lab, n = ndimage.label(ref < 0.5, structure=np.ones((3, 3), dtype=bool))
+            small = np.bincount(lab.ravel(), minlength=n + 1) < area
+            small[0] = False
+            small[np.unique(lab[edge])] = False
+            ref[small[lab]] = 1.0
+            assert counts == (dropped, int(small.sum()))
+            assert np.array_equal(fast, ref)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_imported_grids_build_the_exact_checks(tmp_path, seed):
+    """Every imported block, cut around holes and at the map's edge, decomposes into the convex
+    pieces the exact checks use (a ring passing within 1e-15 m of itself once failed there), and
+    the project checks clean with a start and goal chosen free."""
+    from core.motion.pieces import convex_pieces
+    from core.motion.validate import validate
+
+    rng = np.random.default_rng(100 + seed)
+    h, w = int(rng.integers(150, 300)), int(rng.integers(150, 300))
+    cells = random_grid(rng, h, w, blobs=int(rng.integers(4, 16)), noise=0.01)
+    imp = import_map(write_map(tmp_path, cells, resolution=0.05))
+    for b in imp.world.blocks:
+        assert convex_pieces(b.points)
+    project = make_project(imp)
+    problems = validate(project)
+    assert not [p for p in problems if "start" in str(p) or "goal" in str(p)], problems
