@@ -349,13 +349,16 @@ class RobotServer:
         job = self.job
         if job is not None and job.thread is not None:
             job.thread.join(timeout=5.0)
+        # every connection sends what is queued (the last telemetry above) and closes first: the
+        # websocket server's shutdown closes the connections at once, and on a loaded machine the
+        # frames still in their queues were lost
+        for c in list(self.conns):
+            c.finish(1001, "server shutting down")
         if self._ws is not None:
             try:
                 self._ws.shutdown()
             except Exception:
                 pass
-        for c in list(self.conns):
-            c.finish(1001, "server shutting down")
         for t in self._threads:
             t.join(timeout=2.0)
         if self.can is not None:

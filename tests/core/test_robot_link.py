@@ -456,7 +456,7 @@ def test_no_telemetry_frame_made_before_the_close_arrives_after_its_last_one(roo
         assert held.wait(WAIT)
         s.close()
         assert wait_until(lambda: w.closed.is_set(), WAIT)
-        assert len(seqs) >= 4 and seqs == sorted(seqs), seqs[-5:]
+        assert len(seqs) >= 4 and seqs == sorted(seqs), (seqs[-5:], w.close_reason, s.telemetry_seq, stale_sent.is_set())
     finally:
         w.close()
         s.close()
