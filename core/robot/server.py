@@ -175,14 +175,14 @@ class _Conn:
                 self.closed.set()
                 break
 
-    def finish(self, code: int = 1000, reason: str = "") -> None:
-        """Send what is queued (bounded: 1 s), then close."""
+    def finish(self, code: int = 1000, reason: str = "", timeout: float = 1.0) -> None:
+        """Send what is queued (bounded: ``timeout`` seconds), then close."""
         try:
-            self.out.put(None, timeout=1.0)
+            self.out.put(None, timeout=timeout)
         except queue.Full:
             pass
         if self.thread.is_alive():
-            self.thread.join(timeout=1.0)
+            self.thread.join(timeout=timeout)
         self.close(code, reason)
 
     def close(self, code: int = 1000, reason: str = "") -> None:
@@ -352,8 +352,8 @@ class RobotServer:
         # every connection sends what is queued (the last telemetry above) and closes first: the
         # websocket server's shutdown closes the connections at once, and on a loaded machine the
         # frames still in their queues were lost
-        for c in list(self.conns):
-            c.finish(1001, "server shutting down")
+        for c in list(self.conns):   # (5 s each: a loaded machine's send threads run late)
+            c.finish(1001, "server shutting down", timeout=5.0)
         if self._ws is not None:
             try:
                 self._ws.shutdown()
