@@ -200,14 +200,16 @@ class RobotServer:
     ``simulate``: node ids of simulated CiA 402 drives to start on a private virtual channel
     (``interface`` must then be ``virtual``).  ``time_scale`` (simulation only) runs a path's
     motions K times faster.  ``keepalive_timeout``: no message from the controller for that
-    long stops the drives.
+    long stops the drives.  ``sdo_timeout``: how long an SDO answer (the set-up of the drives,
+    status reads) may take before it counts as lost.
     """
 
     def __init__(self, project: Project, *, interface: str = "virtual", channel: str | None = None,
                  simulate: list[int] | None = None, host: str = "127.0.0.1", port: int = 0,
                  token: bytes, ssl_context=None, time_scale: float = 1.0,
                  keepalive_timeout: float = P.KEEPALIVE_TIMEOUT_S, heartbeat_timeout: float = HEARTBEAT_TIMEOUT_S,
-                 telemetry_period: float = P.TELEMETRY_PERIOD_S, auth_timeout: float = P.AUTH_TIMEOUT_S):
+                 telemetry_period: float = P.TELEMETRY_PERIOD_S, auth_timeout: float = P.AUTH_TIMEOUT_S,
+                 sdo_timeout: float = 0.5):
         from core.drive.drives import DriveError, check_robot
 
         try:
@@ -239,6 +241,7 @@ class RobotServer:
         self.heartbeat_timeout = heartbeat_timeout
         self.telemetry_period = telemetry_period
         self.auth_timeout = auth_timeout
+        self.sdo_timeout = sdo_timeout
 
         self._lock = threading.RLock()
         self._stop_lock = threading.Lock()
@@ -277,7 +280,7 @@ class RobotServer:
                 from canopen.devices import SimulatedRobot
 
                 self.sim = SimulatedRobot(self.simulate, interface="virtual", channel=self.channel).start()
-            self.can = CanOpenServer(sdo_timeout=0.5, timeout=0.5)
+            self.can = CanOpenServer(sdo_timeout=self.sdo_timeout, timeout=self.sdo_timeout)
             try:
                 self.can.open(self.interface, self.channel)
             except CanOpenError as e:

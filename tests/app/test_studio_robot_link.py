@@ -28,7 +28,7 @@ pytestmark = pytest.mark.gl
 @pytest.fixture
 def control_unit():
     s = RobotServer(read_project(ROOM), simulate=[1, 2, 3], token=TOKEN, time_scale=10.0,
-                    keepalive_timeout=30.0, heartbeat_timeout=30.0).start()
+                    keepalive_timeout=30.0, heartbeat_timeout=30.0, sdo_timeout=30.0).start()
     yield s
     s.close()
 

@@ -38,6 +38,7 @@ def _serve(project, **kw) -> RobotServer:
     kw.setdefault("keepalive_timeout", SLOW)
     kw.setdefault("heartbeat_timeout", SLOW)
     kw.setdefault("time_scale", 20.0)
+    kw.setdefault("sdo_timeout", SLOW)     # the simulated drives answer: late only under load
     nodes = [d.node for d in project.robot.drives]
     return RobotServer(project, simulate=nodes, token=TOKEN, **kw).start()
 
