@@ -88,7 +88,7 @@ class _DiffOps:
         dy = nodes[:, 1] - q[1]
         d = np.sqrt(dx * dx + dy * dy)
         turn = np.abs(wrap(nodes[:, 2] - np.arctan2(dy, dx)))
-        excess = np.maximum(0.0, turn - self.max_turn)
+        excess = np.maximum(0.0, turn - getattr(self.space, "soft_turn", self.max_turn))
         excess[0] = 0.0  # the goal takes any heading
         return int(np.argmin(d + self.pen * excess))
 

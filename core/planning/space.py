@@ -170,8 +170,12 @@ class DiffSpace:
         self.validator = validator
         mt = problem.robot.kinematics.turn_limit
         self.max_turn = math.pi if mt is None else float(mt)
-        # metres of distance one radian of turn beyond max-turn costs in the nearest-vertex search
+        # metres of distance one radian of turn beyond max-turn costs in the nearest-vertex search;
+        # a robot that turns in place is still steered by its max-turn there (vertices facing the
+        # sample first), though any turn is allowed (option "soft_turn", radians)
         self.turn_penalty = float(problem.options.get("turn_penalty", 1.0))
+        nominal = problem.robot.kinematics.max_turn
+        self.soft_turn = float(problem.options.get("soft_turn", self.max_turn if nominal is None else min(self.max_turn, nominal)))
         # metres one radian of any turn costs (prefers vertices already facing the sample)
         self.turn_weight = float(problem.options.get("turn_weight", 0.0))
         self.goal = np.array([problem.goal.x, problem.goal.y, problem.goal.theta])
@@ -181,7 +185,7 @@ class DiffSpace:
         dy = q[1] - nodes[:, 1]
         d = np.sqrt(dx * dx + dy * dy)
         turn = np.abs(wrap(np.arctan2(dy, dx) - nodes[:, 2]))
-        return (d + self.turn_weight * turn + self.turn_penalty * np.maximum(0.0, turn - self.max_turn)) ** 2
+        return (d + self.turn_weight * turn + self.turn_penalty * np.maximum(0.0, turn - self.soft_turn)) ** 2
 
     def distance(self, a, b) -> float:
         return math.hypot(b[0] - a[0], b[1] - a[1])
