@@ -20,7 +20,7 @@ from core.motion.validator import MotionValidator, differential_motions
 from core.planning import PlanningProblem, optimise, plan
 from core.planning.disc import disc_shortest_path
 from core.world import geometry as geo
-from core.world.model import Block, Kinematics, Path, Pose, Project, Robot, Wall, World
+from core.world.model import Kinematics, Path, Pose, Project, Robot, Wall, World
 from core.world.project import ProjectError, read_project, save_project
 
 ROOT = FsPath(__file__).resolve().parents[2]
