@@ -38,6 +38,7 @@ def _serve(project, **kw) -> RobotServer:
     kw.setdefault("keepalive_timeout", SLOW)
     kw.setdefault("heartbeat_timeout", SLOW)
     kw.setdefault("time_scale", 20.0)
+    kw.setdefault("sdo_timeout", SLOW)     # the simulated drives answer: late only under load
     nodes = [d.node for d in project.robot.drives]
     return RobotServer(project, simulate=nodes, token=TOKEN, **kw).start()
 
@@ -456,7 +457,7 @@ def test_no_telemetry_frame_made_before_the_close_arrives_after_its_last_one(roo
         assert held.wait(WAIT)
         s.close()
         assert wait_until(lambda: w.closed.is_set(), WAIT)
-        assert len(seqs) >= 4 and seqs == sorted(seqs), seqs[-5:]
+        assert len(seqs) >= 4 and seqs == sorted(seqs), (seqs[-5:], w.close_reason, s.telemetry_seq, stale_sent.is_set())
     finally:
         w.close()
         s.close()
