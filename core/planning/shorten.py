@@ -429,6 +429,20 @@ def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
     return path[::-1]
 
 
+def _sees(free, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """The visibility search's prefilter: True where the segment A[i] -> B[i] stays in the
+    interior of the (prepared) disc free space ``free``.  ``contains_properly``, not ``covers``:
+    GEOS's prepared ``covers`` falls back to a full relate of the whole polygon for many
+    segments, ``contains_properly`` never (4-5x less on blocks1500).  The two differ only for a
+    segment that touches ``free``'s boundary without leaving it (grazing a grown block or the
+    shrunk wall exactly), which the exact check rejects too (the blocks' chords are within the
+    disc's radius of the block: a disc there overlaps it) or which happens on a set of measure
+    zero; ``tests/core/test_shorten.py`` pins it against ``covers`` and the exact check."""
+    import shapely
+
+    return shapely.contains_properly(free, shapely.linestrings(np.stack([A, B], axis=1)))
+
+
 def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, width: float | None = None,
                max_corners: int | None = None, offset: float | None = None) -> np.ndarray:
     """A local visibility search: the shortest path over the path's configurations and the
@@ -491,7 +505,7 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
         if stop.is_set():
             return P
         sl = slice(s, s + 20000)
-        ok[sl] = shapely.covers(free, shapely.linestrings(np.stack([N[ii[sl], :2], N[jj[sl], :2]], axis=1)))
+        ok[sl] = _sees(free, N[ii[sl], :2], N[jj[sl], :2])
     W = np.full((n, n), np.inf)
     d = np.hypot(*(N[ii[ok], :2] - N[jj[ok], :2]).T)
     W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d
