@@ -208,6 +208,43 @@ def test_disc_filter_only_decides_what_the_exact_check_decides(family, seed):
     assert (free_motions(v, A, B, Stop()) == exact).all()
 
 
+@pytest.mark.parametrize("family,seed", [("clutter", 0), ("forest100", 1), ("office", 2), ("maze", 3),
+                                         ("nonconvex", 4), ("spiral", 5), ("warehouse", 6), ("forest400", 7)])
+def test_visibility_prefilter_agrees_with_covers_and_the_exact_check(family, seed):
+    """The visibility search's prefilter (``_sees``: prepared ``contains_properly`` of the disc's
+    free space) gives ``covers``'s answers (what it replaced: the same graph, so the same paths)
+    on segments between valid poses and the obstacles' corners in generated worlds, and never
+    rejects a motion the exact check passes; it rejects a real share."""
+    import shapely
+
+    from core.planning.disc import disc_free_space, inscribed_radius
+    from core.planning.shorten import VIS_OFFSET, _sees, corners
+    from core.planning.space import problem_validator
+
+    project = make(family, seed)
+    v = problem_validator(PlanningProblem.from_project(project, seed=seed))
+    free = disc_free_space(project.world, inscribed_radius(getattr(v, "shape", v.robot.shape)))
+    shapely.prepare(free)
+    rng = np.random.default_rng(200 + seed)
+    W = np.asarray(project.world.wall.points, dtype=float)
+    (x0, y0), (x1, y1) = W.min(0), W.max(0)
+    poses = np.column_stack([rng.uniform(x0, x1, 3000), rng.uniform(y0, y1, 3000), rng.uniform(-3, 3, 3000)])
+    C = corners(project.world, VIS_OFFSET * v.radius)
+    C = np.column_stack([C, rng.uniform(-3, 3, len(C))])
+    nodes = np.vstack([poses, C])
+    nodes = nodes[v.poses_valid(nodes)]
+    n = 2000
+    i, j = rng.integers(0, len(nodes), n), rng.integers(0, len(nodes), n)
+    A, B = nodes[i], nodes[j].copy()
+    B[:, 2] = A[:, 2]  # pure translations, as the search's motions between nodes of one heading
+    sees = _sees(free, A[:, :2], B[:, :2])
+    covers = shapely.covers(free, shapely.linestrings(np.stack([A[:, :2], B[:, :2]], axis=1)))
+    assert (sees == covers).all()
+    exact = v.motions_free(A, B)
+    assert not (exact & ~sees).any()
+    assert (~sees).sum() > 0.3 * n and sees.sum() >= exact.sum() > 0
+
+
 def test_a_star_finds_dijkstras_shortest_path():
     """The lazy search's A* (straight-line heuristic) returns a path as short as plain Dijkstra's
     on random geometric graphs (and None when t is cut off)."""
