@@ -84,8 +84,9 @@ class DiscFilter:
         world = validator.world
         self.wall = geo.to_shapely(world.wall.points).buffer(-r, quad_segs=2)
         shapely.prepare(self.wall)
-        grown = [geo.to_shapely(b.points).buffer(r, quad_segs=1) for b in world.blocks]
-        self.tree = shapely.STRtree(grown) if grown else None
+        polys = _block_polygons(validator)
+        grown = shapely.buffer(polys, r, quad_segs=1)  # one vectorised call (the same polygons)
+        self.tree = shapely.STRtree(grown) if len(grown) else None
         # the other way round: a motion whose reference point's segment keeps ``margin`` from
         # every block and from the wall's boundary (inside it) sweeps only the capsule of the
         # footprint's radius about the segment, which the exact check -- conservative by at most
@@ -96,7 +97,7 @@ class DiscFilter:
         self.wall_ring = self.wall_poly.boundary
         shapely.prepare(self.wall_poly)
         shapely.prepare(self.wall_ring)
-        self.blocks = shapely.STRtree([geo.to_shapely(b.points) for b in world.blocks]) if world.blocks else None
+        self.blocks = _block_tree(validator)
 
     def clear(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
         """True where the motion A[i] -> B[i] is certainly free (far from everything)."""
@@ -136,6 +137,28 @@ def _memo(validator) -> dict:
         return _MEMO.setdefault(validator, {})
     except TypeError:
         return {}
+
+
+def _block_polygons(validator) -> np.ndarray:
+    """The world's blocks as shapely polygons (an object array, ``world.blocks``' order), made
+    once per validator for the disc filter and the visibility search."""
+    memo = _memo(validator)
+    if "polygons" not in memo:
+        from core.world import geometry as geo
+
+        memo["polygons"] = np.array([geo.to_shapely(b.points) for b in validator.world.blocks] + [None])[:-1]
+    return memo["polygons"]
+
+
+def _block_tree(validator):
+    """An STRtree of ``_block_polygons`` (None without blocks), made once per validator."""
+    import shapely
+
+    memo = _memo(validator)
+    if "blocks" not in memo:
+        polys = _block_polygons(validator)
+        memo["blocks"] = shapely.STRtree(polys) if len(polys) else None
+    return memo["blocks"]
 
 
 def disc_filter(validator) -> DiscFilter | None:
@@ -469,10 +492,8 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     # dropped below anyway, and making them cost more than the search on forests
     near = None
     if world.blocks:
-        if "blocks" not in memo:
-            memo["blocks"] = shapely.STRtree([shapely.Polygon(b.points) for b in world.blocks])
-        near = np.sort(memo["blocks"].query(shapely.LineString(P[:, :2]), predicate="dwithin",
-                                            distance=width + offset * validator.radius + 1e-9))
+        near = np.sort(_block_tree(validator).query(shapely.LineString(P[:, :2]), predicate="dwithin",
+                                                    distance=width + offset * validator.radius + 1e-9))
     C = corners(world, offset * validator.radius, near)
     if len(C):
         dist = shapely.distance(shapely.LineString(P[:, :2]), shapely.points(C))
