@@ -175,14 +175,14 @@ class _Conn:
                 self.closed.set()
                 break
 
-    def finish(self, code: int = 1000, reason: str = "") -> None:
-        """Send what is queued (bounded: 1 s), then close."""
+    def finish(self, code: int = 1000, reason: str = "", timeout: float = 1.0) -> None:
+        """Send what is queued (bounded: ``timeout`` seconds), then close."""
         try:
-            self.out.put(None, timeout=1.0)
+            self.out.put(None, timeout=timeout)
         except queue.Full:
             pass
         if self.thread.is_alive():
-            self.thread.join(timeout=1.0)
+            self.thread.join(timeout=timeout)
         self.close(code, reason)
 
     def close(self, code: int = 1000, reason: str = "") -> None:
@@ -200,14 +200,16 @@ class RobotServer:
     ``simulate``: node ids of simulated CiA 402 drives to start on a private virtual channel
     (``interface`` must then be ``virtual``).  ``time_scale`` (simulation only) runs a path's
     motions K times faster.  ``keepalive_timeout``: no message from the controller for that
-    long stops the drives.
+    long stops the drives.  ``sdo_timeout``: how long an SDO answer (the set-up of the drives,
+    status reads) may take before it counts as lost.
     """
 
     def __init__(self, project: Project, *, interface: str = "virtual", channel: str | None = None,
                  simulate: list[int] | None = None, host: str = "127.0.0.1", port: int = 0,
                  token: bytes, ssl_context=None, time_scale: float = 1.0,
                  keepalive_timeout: float = P.KEEPALIVE_TIMEOUT_S, heartbeat_timeout: float = HEARTBEAT_TIMEOUT_S,
-                 telemetry_period: float = P.TELEMETRY_PERIOD_S, auth_timeout: float = P.AUTH_TIMEOUT_S):
+                 telemetry_period: float = P.TELEMETRY_PERIOD_S, auth_timeout: float = P.AUTH_TIMEOUT_S,
+                 sdo_timeout: float = 0.5):
         from core.drive.drives import DriveError, check_robot
 
         try:
@@ -239,6 +241,7 @@ class RobotServer:
         self.heartbeat_timeout = heartbeat_timeout
         self.telemetry_period = telemetry_period
         self.auth_timeout = auth_timeout
+        self.sdo_timeout = sdo_timeout
 
         self._lock = threading.RLock()
         self._stop_lock = threading.Lock()
@@ -277,7 +280,7 @@ class RobotServer:
                 from canopen.devices import SimulatedRobot
 
                 self.sim = SimulatedRobot(self.simulate, interface="virtual", channel=self.channel).start()
-            self.can = CanOpenServer(sdo_timeout=0.5, timeout=0.5)
+            self.can = CanOpenServer(sdo_timeout=self.sdo_timeout, timeout=self.sdo_timeout)
             try:
                 self.can.open(self.interface, self.channel)
             except CanOpenError as e:
@@ -349,13 +352,16 @@ class RobotServer:
         job = self.job
         if job is not None and job.thread is not None:
             job.thread.join(timeout=5.0)
+        # every connection sends what is queued (the last telemetry above) and closes first: the
+        # websocket server's shutdown closes the connections at once, and on a loaded machine the
+        # frames still in their queues were lost
+        for c in list(self.conns):   # (5 s each: a loaded machine's send threads run late)
+            c.finish(1001, "server shutting down", timeout=5.0)
         if self._ws is not None:
             try:
                 self._ws.shutdown()
             except Exception:
                 pass
-        for c in list(self.conns):
-            c.finish(1001, "server shutting down")
         for t in self._threads:
             t.join(timeout=2.0)
         if self.can is not None:
