@@ -2,8 +2,8 @@
 
 A footprint, a block or the outside of a non-convex wall is split into convex polygons
 (``convex_pieces``) whose union it is; the motion checks (``core.motion.checker``) and through
-them the pose rule (``core.motion.collision``) test piece against piece.  numpy-free (the
-decomposition imports shapely when a polygon is not convex).
+them the pose rule (``core.motion.collision``) test piece against piece.  numpy, shapely and
+mapbox-earcut are imported only when a polygon is not convex.
 """
 from __future__ import annotations
 
@@ -31,23 +31,84 @@ _PIECES_CACHE: dict[tuple, list[list[tuple[float, float]]]] = {}
 
 def convex_pieces(points) -> list[list[tuple[float, float]]]:
     """A simple polygon as a list of convex polygons whose union it is (the polygon itself when
-    convex; otherwise ``geometry.convex_decomposition``: its constrained Delaunay triangles
-    merged a la Hertel-Mehlhorn, O(n log n)); no piece has more than ``MAX_PIECE_VERTICES``
-    vertices (a larger one is split into a fan).  The decomposition of a shape is cached by its vertices
+    convex; otherwise its triangles -- ``triangles`` -- merged a la Hertel-Mehlhorn,
+    ``geometry.merge_triangles``); no piece has more than ``MAX_PIECE_VERTICES`` vertices (a
+    larger one is split into a fan).  The decomposition of a shape is cached by its vertices
     relative to the first one, so many copies of one shape (a world of identical blocks) are
-    decomposed once."""
+    decomposed once; the decomposition itself is always made on the polygon as given (relative
+    coordinates are rounded: a valid ring that passes within 1e-15 m of itself could become
+    invalid, and GEOS then fails with "Unable to find a convex corner")."""
     pts = [(float(x), float(y)) for x, y in points]
     if geo.is_convex(pts):
         return geo.split_convex(pts, MAX_PIECE_VERTICES)
     x0, y0 = pts[0]
     key = tuple((x - x0, y - y0) for x, y in pts)
     rel = _PIECES_CACHE.get(key)
-    if rel is None:
-        rel = geo.convex_decomposition(geo.to_shapely(list(key)), MAX_PIECE_VERTICES)
-        if len(_PIECES_CACHE) > 4096:
-            _PIECES_CACHE.clear()
-        _PIECES_CACHE[key] = rel
-    return [[(x + x0, y + y0) for x, y in piece] for piece in rel]
+    if rel is not None:
+        return [[(x + x0, y + y0) for x, y in piece] for piece in rel]
+    pieces = _decompose(pts)
+    if len(_PIECES_CACHE) > 4096:
+        _PIECES_CACHE.clear()
+    _PIECES_CACHE[key] = [[(x - x0, y - y0) for x, y in piece] for piece in pieces]
+    return pieces
+
+
+def _decompose(pts: list[tuple[float, float]]) -> list[list[tuple[float, float]]]:
+    tris = triangles(pts)
+    if tris is None:  # the ear cutting's answer did not prove itself: GEOS's constrained Delaunay
+        return geo.convex_decomposition(geo.to_shapely(pts), MAX_PIECE_VERTICES)
+    xy, idx = tris
+    return geo.merge_triangles(xy, idx, MAX_PIECE_VERTICES)
+
+
+def triangles(pts):
+    """A simple polygon's triangulation by ear cutting (mapbox-earcut, C++: ten times faster than
+    GEOS's constrained Delaunay triangulation on traced map blocks), as (vertices, counter-clockwise
+    index triples), or None when the answer does not prove to be a triangulation of the polygon:
+    n - 2 triangles, all of one orientation and positive area (slivers kept), every ring edge used once in its direction and every
+    other edge once in each direction, and the areas summing to the polygon's."""
+    import numpy as np
+    import mapbox_earcut
+
+    a = np.asarray(pts, dtype=float).reshape(-1, 2)
+    n = len(a)
+    if n < 3 or not np.isfinite(a).all():
+        return None
+    x, y = a[:, 0], a[:, 1]
+    area2 = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    if area2 < 0:
+        a = a[::-1].copy()
+        area2 = -area2
+    if not area2 > 0:
+        return None
+    try:
+        t = np.asarray(mapbox_earcut.triangulate_float64(a, np.array([n], dtype=np.uint32)), dtype=np.int64)
+    except Exception:  # noqa: BLE001 -- any failure of the library: the GEOS path decides
+        return None
+    if len(t) != 3 * (n - 2):
+        return None
+    t = t.reshape(-1, 3)
+    p = a[t]
+    cross = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+             - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
+    if cross.sum() < 0:  # one orientation for all (a sliver of the other is no triangulation)
+        t, cross = t[:, ::-1].copy(), -cross
+    if not (cross > 0).all() or abs(float(cross.sum()) - area2) > 1e-9 * area2:
+        return None
+    u = t.reshape(-1)
+    v = np.roll(t, -1, axis=1).reshape(-1)
+    he = u * n + v
+    if len(np.unique(he)) != len(he):
+        return None
+    ring = np.arange(n) * n + (np.arange(n) + 1) % n
+    on_ring = np.isin(he, ring)
+    if on_ring.sum() != n:
+        return None
+    inner = he[~on_ring]
+    twins = v[~on_ring] * n + u[~on_ring]
+    if not np.isin(twins, inner).all():
+        return None
+    return a.tolist(), t.tolist()
 
 
 def simplify_tolerance(robot_shape) -> float:

@@ -318,11 +318,17 @@ def convex_decomposition(poly, max_vertices: int | None = None) -> list[Points]:
     # vertices by exact coordinates (the triangulation adds none)
     flat = tris.reshape(-1, 2)
     uniq, inv = np.unique(flat, axis=0, return_inverse=True)
-    inv = inv.reshape(-1, 3)
-    xy = uniq.tolist()
+    return merge_triangles(uniq.tolist(), inv.reshape(-1, 3).tolist(), max_vertices)
+
+
+def merge_triangles(xy, tris, max_vertices: int | None = None) -> list[Points]:
+    """Hertel and Mehlhorn's merge of a triangulation: ``xy`` the vertices ([x, y] lists),
+    ``tris`` counter-clockwise triangles as vertex-index triples (a shared edge is found by its
+    two indices); the convex pieces (see :func:`convex_decomposition`)."""
+    inv = tris
     # half-edges: edge k of triangle t goes from inv[t, k] to inv[t, (k + 1) % 3]
     n_he = 3 * len(inv)
-    origin = inv.reshape(-1).tolist()
+    origin = [v for t in inv for v in t]
     nxt = [(h - h % 3) + (h % 3 + 1) % 3 for h in range(n_he)]
     prv = [(h - h % 3) + (h % 3 + 2) % 3 for h in range(n_he)]
     dest = [origin[g] for g in nxt]  # fixed: merging relinks faces, never moves an edge
