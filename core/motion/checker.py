@@ -29,7 +29,9 @@ axis-aligned bounding-box broad phase (an STRtree for many obstacle pieces).
 """
 from __future__ import annotations
 
+import hashlib
 import math as _math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as _np
@@ -45,6 +47,29 @@ from canopen import clock
 BROAD_PHASE_MIN = 24
 #: batches of at most this many motions go through the one-motion path (early exits)
 FAST_BATCH = 8
+
+
+#: the prepared tables of this many geometries are kept (``MotionChecker``'s ``cache``): the
+#: studio, ``mrs plan`` (check, then plan) and the benchmarks build checkers for one world many times
+PREPARED_KEEP = 4
+_PREPARED: "OrderedDict[bytes, dict]" = OrderedDict()
+
+
+def clear_prepared() -> None:
+    """Forget every prepared geometry (``MotionChecker``'s cache)."""
+    _PREPARED.clear()
+
+
+def _geometry_key(world: World, robot: Robot, rotation_tolerance: float, fast_path: bool) -> bytes:
+    """A digest of everything the prepared tables depend on: the wall's and every block's
+    coordinates (in order), the robot's footprint, the tolerance and the path."""
+    h = hashlib.blake2b(digest_size=20)
+    h.update(repr((rotation_tolerance, bool(fast_path), len(world.blocks))).encode())
+    for pts in (robot.shape, world.wall.points, *(b.points for b in world.blocks)):
+        a = _np.asarray(pts, dtype=float)
+        h.update(len(a).to_bytes(8, "little"))
+        h.update(a.tobytes())
+    return h.digest()
 
 
 class SetupTimeout(Exception):
@@ -98,7 +123,24 @@ class MotionChecker:
     """
 
     def __init__(self, world: World, robot: Robot, *, rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
-                 fast_path: bool = True, deadline: float | None = None):
+                 fast_path: bool = True, deadline: float | None = None, cache: bool = True):
+        """``cache`` (default): the tables are shared with the last checkers made for the same
+        geometry in this process (``_PREPARED``, keyed on the wall's, the blocks' and the robot's
+        coordinates themselves, so an edited world is never answered from the cache)."""
+        key = _geometry_key(world, robot, float(rotation_tolerance), fast_path) if cache else None
+        done = _PREPARED.get(key) if key is not None else None
+        if done is not None:
+            _PREPARED.move_to_end(key)
+            self.__dict__.update(done)
+            self.world, self.robot, self.checks = world, robot, 0
+            return
+        self._prepare(world, robot, rotation_tolerance, fast_path, deadline)
+        if key is not None:
+            _PREPARED[key] = {k: v for k, v in self.__dict__.items() if k not in ("world", "robot", "checks")}
+            while len(_PREPARED) > PREPARED_KEEP:
+                _PREPARED.popitem(last=False)
+
+    def _prepare(self, world, robot, rotation_tolerance, fast_path, deadline):
         def in_time():  # set-up (the convex decomposition) is bounded by the caller's deadline too
             if deadline is not None and clock.perf_counter() >= deadline:
                 raise SetupTimeout("the time limit ran out while preparing the world")
@@ -422,18 +464,20 @@ class _FastPath:
         self.tree = mc.obs_tree
         self.circles = []  # per piece: (centre x, centre y, radius) of a circle around it
         if mc.n_obstacles:
-            # whole arrays to Python floats at once (``tolist``), not number by number
-            all_verts, all_axes = mc.obs.tolist(), mc.obs_axes.tolist()
-            all_lo, all_hi, all_box = mc.obs_self_min.tolist(), mc.obs_self_max.tolist(), mc.obs_box.tolist()
-            for b in range(mc.n_obstacles):
-                verts = [(x, y) for x, y in all_verts[b]]
-                axes = [(ax, ay, lo, hi) for (ax, ay), lo, hi in zip(all_axes[b], all_lo[b], all_hi[b])]
-                x0, y0, x1, y1 = all_box[b]
-                ccx, ccy = (x0 + x1) / 2, (y0 + y1) / 2
-                self.circles.append((ccx, ccy, max(_math.hypot(x - ccx, y - ccy) for x, y in verts) + 1e-9))
-                aligned = all(abs(ax * ay) < 1e-15 for ax, ay, _, _ in axes)
-                # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
-                self.obstacles.append((x0, y0, x1, y1, verts, [] if aligned else axes, bool(mc.obs_strict[b])))
+            # the tables in bulk: numpy over all pieces, then whole arrays to Python lists at once
+            # (``tolist``), not number by number (set-up is part of every plan's time)
+            box = mc.obs_box
+            cc = _np.stack([(box[:, 0] + box[:, 2]) / 2, (box[:, 1] + box[:, 3]) / 2], axis=1)  # (B, 2)
+            # padding repeats a vertex: it changes no maximum
+            rad = _np.sqrt(((mc.obs - cc[:, None, :]) ** 2).sum(-1)).max(-1) + 1e-9
+            self.circles = _np.column_stack([cc, rad]).tolist()
+            # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
+            aligned = (_np.abs(mc.obs_axes[..., 0] * mc.obs_axes[..., 1]) < 1e-15).all(-1).tolist()
+            all_axes = _np.concatenate([mc.obs_axes, mc.obs_self_min[..., None], mc.obs_self_max[..., None]],
+                                       axis=-1).tolist()  # (B, M, 4): ax, ay, lo, hi
+            all_verts, all_box, strict = mc.obs.tolist(), box.tolist(), mc.obs_strict.tolist()
+            self.obstacles = [(*all_box[b], all_verts[b], [] if aligned[b] else all_axes[b], strict[b])
+                              for b in range(mc.n_obstacles)]
 
     def pose_contacts(self, x: float, y: float, th: float) -> PoseContacts:
         """``motion_free(x, y, th, x, y, th)`` taken apart: the wall (and the pieces outside a

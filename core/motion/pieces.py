@@ -71,8 +71,13 @@ def triangles(pts):
     import mapbox_earcut
 
     a = np.asarray(pts, dtype=float).reshape(-1, 2)
+    if len(a) < 3 or not np.isfinite(a).all():
+        return None
+    e = np.roll(a, -1, axis=0) - a
+    turn = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
+    a = a[np.roll(turn != 0.0, 1)]  # a vertex exactly on its neighbours' line: the region is the same without it
     n = len(a)
-    if n < 3 or not np.isfinite(a).all():
+    if n < 3:
         return None
     x, y = a[:, 0], a[:, 1]
     area2 = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
