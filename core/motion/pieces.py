@@ -65,8 +65,9 @@ def triangles(pts):
     """A simple polygon's triangulation by ear cutting (mapbox-earcut, C++: ten times faster than
     GEOS's constrained Delaunay triangulation on traced map blocks), as (vertices, counter-clockwise
     index triples), or None when the answer does not prove to be a triangulation of the polygon:
-    n - 2 triangles, all of one orientation and positive area (slivers kept), every ring edge used once in its direction and every
-    other edge once in each direction, and the areas summing to the polygon's."""
+    n - 2 triangles, all of one orientation and of positive area (slivers kept), every ring edge
+    used once in its direction and every other edge once in each direction, and the areas summing
+    to the polygon's (to the rounding).  Together these make the triangles tile the polygon."""
     import numpy as np
     import mapbox_earcut
 
@@ -79,8 +80,11 @@ def triangles(pts):
     n = len(a)
     if n < 3:
         return None
-    x, y = a[:, 0], a[:, 1]
+    c = a - a.mean(axis=0)  # the shoelace about the centre: no cancellation far from the origin
+    x, y = c[:, 0], c[:, 1]
     area2 = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    # the rounding of both sums: n products of coordinates of the polygon's extent
+    slack = 1e-9 * abs(area2) + 64.0 * n * 2.2e-16 * float(np.abs(c).max()) ** 2
     if area2 < 0:
         a = a[::-1].copy()
         area2 = -area2
@@ -98,7 +102,7 @@ def triangles(pts):
              - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
     if cross.sum() < 0:  # one orientation for all (a sliver of the other is no triangulation)
         t, cross = t[:, ::-1].copy(), -cross
-    if not (cross > 0).all() or abs(float(cross.sum()) - area2) > 1e-9 * area2:
+    if not (cross > 0).all() or abs(float(cross.sum()) - area2) > slack:
         return None
     u = t.reshape(-1)
     v = np.roll(t, -1, axis=1).reshape(-1)
