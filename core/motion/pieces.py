@@ -106,16 +106,14 @@ def triangles(pts):
         return None
     u = t.reshape(-1)
     v = np.roll(t, -1, axis=1).reshape(-1)
-    he = u * n + v
-    if len(np.unique(he)) != len(he):
+    he = np.sort(u * n + v)
+    if (he[1:] == he[:-1]).any():  # a half-edge twice
         return None
-    ring = np.arange(n) * n + (np.arange(n) + 1) % n
-    on_ring = np.isin(he, ring)
-    if on_ring.sum() != n:
+    on_ring = v == (u + 1) % n
+    if on_ring.sum() != n:  # with no half-edge twice: every ring edge once, in its direction
         return None
-    inner = he[~on_ring]
-    twins = v[~on_ring] * n + u[~on_ring]
-    if not np.isin(twins, inner).all():
+    inner = u[~on_ring] * n + v[~on_ring]
+    if not np.array_equal(np.sort(inner), np.sort(v[~on_ring] * n + u[~on_ring])):  # each diagonal both ways
         return None
     return a.tolist(), t.tolist()
 

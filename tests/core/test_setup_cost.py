@@ -75,6 +75,29 @@ def test_a_bad_triangulation_is_refused():
     assert pc.triangles([(0, 0), (1, 0), (2, 0)]) is None
 
 
+def test_a_wrong_ear_cutting_answer_is_caught_and_geos_decides(monkeypatch):
+    """Each part of the proof fails on its own kind of wrong answer, and convex_pieces still
+    covers the polygon exactly (through GEOS)."""
+    import mapbox_earcut
+
+    pts = star(random.Random(5), 40, 3.0, -2.0, 1.5)
+    real = mapbox_earcut.triangulate_float64
+    good = np.asarray(real(np.asarray(pts), np.array([len(pts)], dtype=np.uint32))).reshape(-1, 3)
+    wrongs = {
+        "a triangle missing": good[1:].reshape(-1),
+        "a triangle twice": np.concatenate([good[1:], good[1:2]]).reshape(-1),
+        "one flipped": np.concatenate([good[:1, ::-1], good[1:]]).reshape(-1),
+        "a fan from a reflex vertex": np.array([[0, i, i + 1] for i in range(1, len(pts) - 1)]).reshape(-1),
+    }
+    for what, tris in wrongs.items():
+        monkeypatch.setattr(mapbox_earcut, "triangulate_float64", lambda a, r, tris=tris: tris.astype(np.uint32))
+        assert pc.triangles(pts) is None, what
+        pc._PIECES_CACHE.clear()
+        assert_covers_exactly(pts, convex_pieces(pts))
+    monkeypatch.setattr(mapbox_earcut, "triangulate_float64", real)
+    assert pc.triangles(pts) is not None
+
+
 def random_world(seed: int) -> tuple[World, Robot]:
     rng = random.Random(seed)
     nrng = np.random.default_rng(seed)
