@@ -37,7 +37,8 @@ def convex_pieces(points) -> list[list[tuple[float, float]]]:
     relative to the first one, so many copies of one shape (a world of identical blocks) are
     decomposed once; the decomposition itself is always made on the polygon as given (relative
     coordinates are rounded: a valid ring that passes within 1e-15 m of itself could become
-    invalid, and GEOS then fails with "Unable to find a convex corner")."""
+    invalid, and GEOS then fails with "Unable to find a convex corner"); a copy elsewhere gets
+    the pieces moved, exact to the rounding (~1e-13 m, far below ``MOTION_EPS``)."""
     pts = [(float(x), float(y)) for x, y in points]
     if geo.is_convex(pts):
         return geo.split_convex(pts, MAX_PIECE_VERTICES)
