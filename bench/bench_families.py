@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import numpy as np  # noqa: E402
 
 from core.planning import DEFAULT_PLANNER, PlanningProblem, optimise, path_length, plan  # noqa: E402
+from core.motion.checker import clear_prepared  # noqa: E402
 from core.motion.validator import MotionValidator  # noqa: E402
 from families import FAMILIES, make  # noqa: E402
 from lower_bound import disc_shortest_path  # noqa: E402
@@ -73,6 +74,9 @@ def run_ompl(ompl, project, seed, timeout, validator):
 
 def run_ours(project, seed, timeout, validator, planner=None, kw=None, options=None, stages=False):
     pr = PlanningProblem.from_project(project, seed=seed, timeout=timeout, **(kw or {}), options=dict(options or {}))
+    # set-up included, from cold: the harness's own validator (built for checking) must not hand the
+    # plan its prepared geometry through the process's cache (core.motion.checker._PREPARED)
+    clear_prepared()
     t0 = time.perf_counter()
     r = plan(pr, planner or DEFAULT_PLANNER)
     dt = time.perf_counter() - t0  # set-up included
