@@ -84,8 +84,9 @@ class DiscFilter:
         world = validator.world
         self.wall = geo.to_shapely(world.wall.points).buffer(-r, quad_segs=2)
         shapely.prepare(self.wall)
-        grown = [geo.to_shapely(b.points).buffer(r, quad_segs=1) for b in world.blocks]
-        self.tree = shapely.STRtree(grown) if grown else None
+        polys = _block_polygons(validator)
+        grown = shapely.buffer(polys, r, quad_segs=1)  # one vectorised call (the same polygons)
+        self.tree = shapely.STRtree(grown) if len(grown) else None
         # the other way round: a motion whose reference point's segment keeps ``margin`` from
         # every block and from the wall's boundary (inside it) sweeps only the capsule of the
         # footprint's radius about the segment, which the exact check -- conservative by at most
@@ -96,7 +97,7 @@ class DiscFilter:
         self.wall_ring = self.wall_poly.boundary
         shapely.prepare(self.wall_poly)
         shapely.prepare(self.wall_ring)
-        self.blocks = shapely.STRtree([geo.to_shapely(b.points) for b in world.blocks]) if world.blocks else None
+        self.blocks = _block_tree(validator)
 
     def clear(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
         """True where the motion A[i] -> B[i] is certainly free (far from everything)."""
@@ -136,6 +137,28 @@ def _memo(validator) -> dict:
         return _MEMO.setdefault(validator, {})
     except TypeError:
         return {}
+
+
+def _block_polygons(validator) -> np.ndarray:
+    """The world's blocks as shapely polygons (an object array, ``world.blocks``' order), made
+    once per validator for the disc filter and the visibility search."""
+    memo = _memo(validator)
+    if "polygons" not in memo:
+        from core.world import geometry as geo
+
+        memo["polygons"] = np.array([geo.to_shapely(b.points) for b in validator.world.blocks] + [None])[:-1]
+    return memo["polygons"]
+
+
+def _block_tree(validator):
+    """An STRtree of ``_block_polygons`` (None without blocks), made once per validator."""
+    import shapely
+
+    memo = _memo(validator)
+    if "blocks" not in memo:
+        polys = _block_polygons(validator)
+        memo["blocks"] = shapely.STRtree(polys) if len(polys) else None
+    return memo["blocks"]
 
 
 def disc_filter(validator) -> DiscFilter | None:
@@ -429,6 +452,20 @@ def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
     return path[::-1]
 
 
+def _sees(free, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """The visibility search's prefilter: True where the segment A[i] -> B[i] stays in the
+    interior of the (prepared) disc free space ``free``.  ``contains_properly``, not ``covers``:
+    GEOS's prepared ``covers`` falls back to a full relate of the whole polygon for many
+    segments, ``contains_properly`` never (4-5x less on blocks1500).  The two differ only for a
+    segment that touches ``free``'s boundary without leaving it (grazing a grown block or the
+    shrunk wall exactly), which the exact check rejects too (the blocks' chords are within the
+    disc's radius of the block: a disc there overlaps it) or which happens on a set of measure
+    zero; ``tests/core/test_shorten.py`` pins it against ``covers`` and the exact check."""
+    import shapely
+
+    return shapely.contains_properly(free, shapely.linestrings(np.stack([A, B], axis=1)))
+
+
 def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, width: float | None = None,
                max_corners: int | None = None, offset: float | None = None) -> np.ndarray:
     """A local visibility search: the shortest path over the path's configurations and the
@@ -455,10 +492,8 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     # dropped below anyway, and making them cost more than the search on forests
     near = None
     if world.blocks:
-        if "blocks" not in memo:
-            memo["blocks"] = shapely.STRtree([shapely.Polygon(b.points) for b in world.blocks])
-        near = np.sort(memo["blocks"].query(shapely.LineString(P[:, :2]), predicate="dwithin",
-                                            distance=width + offset * validator.radius + 1e-9))
+        near = np.sort(_block_tree(validator).query(shapely.LineString(P[:, :2]), predicate="dwithin",
+                                                    distance=width + offset * validator.radius + 1e-9))
     C = corners(world, offset * validator.radius, near)
     if len(C):
         dist = shapely.distance(shapely.LineString(P[:, :2]), shapely.points(C))
@@ -491,7 +526,7 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
         if stop.is_set():
             return P
         sl = slice(s, s + 20000)
-        ok[sl] = shapely.covers(free, shapely.linestrings(np.stack([N[ii[sl], :2], N[jj[sl], :2]], axis=1)))
+        ok[sl] = _sees(free, N[ii[sl], :2], N[jj[sl], :2])
     W = np.full((n, n), np.inf)
     d = np.hypot(*(N[ii[ok], :2] - N[jj[ok], :2]).T)
     W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d
