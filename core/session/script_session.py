@@ -89,10 +89,12 @@ class ScriptSession:
     ``robot`` (a ``core.world.model.Robot``) and ``path`` (its planned ``Path``, or None) give
     the live pose and the odometry; without a robot with drives there is neither.
     ``on_event(kind, data)``: see the module docstring.  ``live_period_ms``: how often the
-    drives' positions are sampled during a run."""
+    drives' positions are sampled during a run.  ``drives_in_child``: simulated drives run in a
+    child process (:class:`core.session.drives_process.DrivesProcess`, the studio) and are
+    reached over loopback, else in threads of this process (``mrs script``)."""
 
     def __init__(self, robot=None, path=None, *, on_event: Callable[[str, object], None] | None = None,
-                 live_period_ms: int = 25, channel_prefix: str = "mrs-script"):
+                 live_period_ms: int = 25, channel_prefix: str = "mrs-script", drives_in_child: bool = False):
         self.robot = robot
         self.path = path
         self.on_event = on_event
@@ -101,6 +103,9 @@ class ScriptSession:
         self.server = None              # canopen.CanOpenServer, created on first use
         self.simulated_robot = None     # canopen.devices.SimulatedRobot while simulated drives are used
         self.sim_channel: str | None = None
+        #: the simulated drives in a child process (core.session.drives_process), not in this one
+        self.drives_in_child = bool(drives_in_child)
+        self.sim_bus: tuple[str, str] | None = None     # (interface, channel) of the simulated drives
         self.sim_nodes: tuple[int, ...] = ()
         self.sim_speed: float = 1.0
         self._thread: threading.Thread | None = None
@@ -143,26 +148,46 @@ class ScriptSession:
         nodes = tuple(int(n) for n in nodes)
         if self.simulated_robot is not None and (self.sim_nodes != nodes or self.sim_speed != speed):
             self.stop_simulation()
+        if self.simulated_robot is not None and not self._simulation_alive():
+            self.stop_simulation()                      # its process died: a fresh one
         if self.simulated_robot is None:
-            from canopen.devices import SimulatedRobot
+            if self.drives_in_child:
+                from .drives_process import DrivesProcess
 
-            self.sim_channel = f"{self.channel_prefix}-{os.getpid()}-{next(_channels)}"
-            self.simulated_robot = SimulatedRobot(nodes, interface="virtual", channel=self.sim_channel,
-                                                  speed=speed).start()
+                self.simulated_robot = DrivesProcess(nodes, speed).start()
+                self.sim_bus = self.simulated_robot.bus
+                self.sim_channel = self.sim_bus[1]
+            else:
+                from canopen.devices import SimulatedRobot
+
+                self.sim_channel = f"{self.channel_prefix}-{os.getpid()}-{next(_channels)}"
+                self.simulated_robot = SimulatedRobot(nodes, interface="virtual", channel=self.sim_channel,
+                                                      speed=speed).start()
+                self.sim_bus = ("virtual", self.sim_channel)
             self.sim_nodes, self.sim_speed = nodes, speed
         return self.sim_channel
 
+    def _simulation_alive(self) -> bool:
+        alive = getattr(self.simulated_robot, "is_alive", None)
+        return alive is None or alive()
+
     def stop_simulation(self) -> None:
         if self.simulated_robot is not None:
-            self.simulated_robot.stop()
-            self.simulated_robot = None
+            robot, self.simulated_robot = self.simulated_robot, None
+            if self.drives_in_child and self.on_bus(self.sim_bus):
+                self.server.close()          # its bus (a connection to the child) goes with the drives
+            robot.stop()
+            self.sim_bus = None
+
+    def on_bus(self, bus) -> bool:
+        server = self.server
+        if bus is None or server is None or not server.is_open:
+            return False
+        return server.interface == bus[0] and bus[1] in str(server.channel)
 
     def on_simulated_bus(self) -> bool:
         """Is the server open on the simulated robot's virtual bus?"""
-        server = self.server
-        if server is None or not server.is_open or self.simulated_robot is None or self.sim_channel is None:
-            return False
-        return server.interface == "virtual" and self.sim_channel in str(server.channel)
+        return self.simulated_robot is not None and self.on_bus(self.sim_bus)
 
     def parser(self, *, simulated_nodes=None, redirect_open: tuple[str, object] | None = None,
                bitrate: int | None = None, stop_drives: bool = True, drive_speed: float = 1.0):
@@ -173,8 +198,8 @@ class ScriptSession:
 
         server = self.open_server()
         if simulated_nodes is not None:
-            channel = self.simulate(simulated_nodes, drive_speed)
-            return CommandParser(server, redirect_open=("virtual", channel), stop_drives=stop_drives)
+            self.simulate(simulated_nodes, drive_speed)
+            return CommandParser(server, redirect_open=self.sim_bus, stop_drives=stop_drives)
         self.stop_simulation()
         return CommandParser(server, redirect_open=redirect_open, bitrate=bitrate, stop_drives=stop_drives)
 
@@ -303,7 +328,7 @@ class ScriptSession:
         from core.drive.live_pose import BusPositions, PositionSampler
 
         redirect = getattr(parser, "redirect_open", None)
-        if self.simulated_robot is not None and redirect == ("virtual", self.sim_channel):
+        if self.simulated_robot is not None and redirect == self.sim_bus:
             if not set(nodes) <= set(self.sim_nodes):
                 return
             robot = self.simulated_robot

@@ -70,13 +70,14 @@ def bus_drives(project):
     robot.stop()
 
 
-@pytest.mark.parametrize("target", ["simulated", "bus"])
+@pytest.mark.parametrize("target", ["simulated", "child", "bus"])
 def test_a_generated_script_runs_with_live_pose_and_odometry(project, target, request, wait_until):
+    """``child``: the simulated drives in a child process (the studio's way), reached over loopback."""
     rec = Recorder()
-    session = ScriptSession(project.robot, project.path, on_event=rec)
+    session = ScriptSession(project.robot, project.path, on_event=rec, drives_in_child=target == "child")
     nodes = [d.node for d in project.robot.drives]
     try:
-        if target == "simulated":
+        if target in ("simulated", "child"):
             parser = session.parser(simulated_nodes=nodes)
             drives = session.simulated_robot
         else:
@@ -99,7 +100,7 @@ def test_a_generated_script_runs_with_live_pose_and_odometry(project, target, re
         assert len(session.live_track) >= 10
         assert session.live_track[0].as_tuple() == pytest.approx(project.robot.start.as_tuple())
         # where the drives stand (on a bus: interpolated between the last frames' instants)
-        assert session.live_counts == pytest.approx(drives.positions(nodes), abs=0 if target == "simulated" else 50)
+        assert session.live_counts == pytest.approx(drives.positions(nodes), abs=50 if target == "bus" else 0)
         for p, dev in poses:
             assert dev == pytest.approx(distance_to_path(project.path, p.x, p.y))
         assert session.live_deviation_max == pytest.approx(max(d for _, d in poses))
