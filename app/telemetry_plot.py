@@ -80,8 +80,9 @@ class TelemetryPlot(QWidget):
         self._build(self._nodes[:1])
         if robot is not None:                   # a thread, 10 ms apart: smooth curves whatever the GUI does
             nodes_now = list(self._nodes)
-            self._sampler = TelemetrySampler(lambda: {n: robot[n].telemetry() for n in nodes_now},
-                                             self.telemetry, 0.01).start()
+            batch = getattr(robot, "telemetries", None)   # drives in a child process: one request
+            read = (lambda: batch(nodes_now)) if batch else (lambda: {n: robot[n].telemetry() for n in nodes_now})
+            self._sampler = TelemetrySampler(read, self.telemetry, 0.01).start()
         self.refresh()
 
     def stop(self) -> None:

@@ -10,7 +10,8 @@ COLUMNS = ("Node", "NMT", "CiA 402 state", "Mode", "Position", "Velocity", "Stat
 
 class DrivesPanel(QWidget):
     def __init__(self, robot_source, parent: QWidget | None = None, interval_ms: int = 200):
-        """``robot_source()`` returns the SimulatedRobot (or None when none is running)."""
+        """``robot_source()`` returns the SimulatedRobot, or the DrivesProcess of drives in a
+        child process (or None when none is running)."""
         super().__init__(parent)
         self._source = robot_source
         self.table = QTableWidget(0, len(COLUMNS))
@@ -33,14 +34,14 @@ class DrivesPanel(QWidget):
         robot = self._source()
         if robot is None:
             return []
-        from canopen.devices.drive import MODE_NAMES
+        from core.session.drives_process import DrivesGone, drive_rows
 
-        out = []
-        for d in robot:
-            nmt = d.nmt_state.label if d.nmt_state is not None else "off"
-            out.append((d.node_id, nmt, d.state, MODE_NAMES.get(d.mode, str(d.mode)), d.position,
-                        round(d.velocity), f"0x{d.statusword:04X}"))
-        return out
+        if hasattr(robot, "rows"):        # drives in a child process: one request for the table
+            try:
+                return robot.rows()
+            except DrivesGone:
+                return []
+        return drive_rows(robot)
 
     def refresh(self) -> None:
         if not self.isVisible():

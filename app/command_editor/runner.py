@@ -19,7 +19,8 @@ class ScriptRunner(QObject):
 
     def __init__(self, parent: QObject | None = None, session: ScriptSession | None = None):
         super().__init__(parent)
-        self.session = session or ScriptSession(channel_prefix="command-editor")
+        # the simulated drives in a child process: their threads never compete with the GUI's
+        self.session = session or ScriptSession(channel_prefix="command-editor", drives_in_child=True)
         self.session.on_event = self._on_event
 
     def _on_event(self, kind: str, data) -> None:
