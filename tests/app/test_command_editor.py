@@ -474,3 +474,28 @@ def test_an_odometry_error_is_shown(qtbot, window, engine, monkeypatch):
     assert window.odometry is None
     assert any("could not be computed: ValueError: bad counts" in line for line in window.log_lines)
     assert "bad counts" in window.statusBar().currentMessage()
+
+
+def test_the_simulated_drives_run_in_a_child_and_the_panel_shows_their_states(qtbot, window):
+    """The simulated drives are not threads of the studio: they run in a child process (the
+    *Simulated drives* panel shows the states read from it), which ends with the window."""
+    import os
+    import threading
+
+    window.set_text("Open virtual:robot\nDriveEnable 1 60000\nDriveMode 1 pp 60000\n"
+                    "DriveMove 1 400 velocity 4000 acceleration 40000 timeout 60000\n")
+    with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
+        assert window.run("simulated")
+    assert blocker.args[0].status == "completed", blocker.args[0].message
+    robot = window.simulated_robot
+    assert robot.pid != os.getpid() and robot.is_alive()
+    assert not any(t.name.startswith(("sim-", "simulated")) for t in threading.enumerate())
+    window.drives_dock.show()
+    window.drives_panel.refresh()
+    table = window.drives_panel.table
+    assert table.rowCount() == len(robot)
+    row = [table.item(0, c).text() for c in range(table.columnCount())]
+    assert row[0] == "1" and row[2] == OPERATION_ENABLED and row[3] == "profile position" and row[4] == "400"
+    window.close()
+    qtbot.waitUntil(lambda: not robot.is_alive(), timeout=T)
+    assert window.simulated_robot is None

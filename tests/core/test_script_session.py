@@ -3,6 +3,7 @@ the odometry and the quick stop on every failure, on simulated drives and on a b
 from __future__ import annotations
 
 import itertools
+import os
 import math
 import sys
 from pathlib import Path
@@ -211,3 +212,89 @@ def test_a_second_start_while_running_is_refused_and_a_single_command_runs(wait_
         assert session.on_simulated_bus()
     finally:
         session.close()
+
+
+# ------------------------------------------------------------------ the drives in a child process
+def _gone(pid: int) -> bool:
+    """The process has ended (a zombie nobody reaped has ended too)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except FileNotFoundError:
+        return True
+
+
+def test_drives_in_a_child_quick_stop_after_a_failing_step_and_end_with_the_session(wait_until):
+    """The studio's way: the drives run in another process (not a thread of this one), the
+    quick stop after a failing step reaches them over the bus, close ends their process."""
+    import os
+    import threading
+
+    rec = Recorder()
+    session = ScriptSession(on_event=rec, drives_in_child=True)
+    threads = threading.active_count()
+    try:
+        parser = compiled(session.parser(simulated_nodes=[1, 2]),
+                          "Open virtual:robot\nDriveEnable 1\nDriveVelocity 1 5000\nSdoRead 1 0x1000 0 u32 expect 0\n")
+        robot = session.simulated_robot
+        assert robot.pid != os.getpid() and session.sim_bus[0] == "remote"
+        assert threading.active_count() == threads       # no drive or clock thread here
+        drive = robot[1]
+        session.start(parser, live=False)
+        outcome = run_to_end(session, rec, wait_until)
+        assert outcome.status == "failed" and outcome.line == 4 and "expect" in outcome.message
+        assert outcome.stopped == [1] and outcome.stop_failures == []
+        assert wait_until(lambda: drive.velocity == 0, timeout=T)
+        assert (drive.controlword & 0x06) == 0x02      # the quick stop command, seen in the child
+        assert [r[0] for r in robot.rows()] == [1, 2] and robot.rows()[0][2] == drive.state
+        pid = robot.pid
+    finally:
+        session.close()
+    assert session.simulated_robot is None
+    assert wait_until(lambda: _gone(pid), timeout=T)
+
+
+def test_a_dead_drives_child_is_reported_and_replaced(wait_until):
+    from core.session.drives_process import DrivesGone
+
+    session = ScriptSession(drives_in_child=True)
+    try:
+        session.parser(simulated_nodes=[1])
+        robot = session.simulated_robot
+        robot._proc.kill()
+        assert wait_until(lambda: not robot.is_alive(), timeout=T)
+        with pytest.raises(DrivesGone):
+            robot[1].position
+        # the next run gets fresh drives and runs on them
+        rec = Recorder()
+        session.on_event = rec
+        parser = compiled(session.parser(simulated_nodes=[1]), "Open virtual:robot\nSdoRead 1 0x1000 0 u32\n")
+        assert session.simulated_robot is not robot and session.simulated_robot.is_alive()
+        session.start(parser, live=False)
+        outcome = run_to_end(session, rec, wait_until)
+        assert outcome.status == "completed", outcome.message
+    finally:
+        session.close()
+
+
+@pytest.mark.parametrize("how", ["killed", "pipe closed"])
+def test_the_drives_child_ends_when_its_parent_is_gone(how, wait_until, tmp_path):
+    """The studio killed (SIGKILL: no clean-up of its own) or its end of the pipe gone: the
+    drives' process stops the drives and ends -- it never runs on for nobody."""
+    import subprocess
+
+    code = ("import os, signal, sys\n"
+            "from core.session.drives_process import DrivesProcess\n"
+            "d = DrivesProcess([1, 2]).start()\n"
+            "print(d.pid, flush=True)\n"
+            + ("os.kill(os.getpid(), signal.SIGKILL)\n" if how == "killed" else
+               "d._conn.close()\nd._proc.join(120)\nprint('ended' if not d._proc.is_alive() else 'alive', flush=True)\n"))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=600)
+    lines = proc.stdout.split()
+    assert lines and lines[0].isdigit(), proc.stderr
+    pid = int(lines[0])
+    assert wait_until(lambda: _gone(pid), timeout=T)
+    if how == "pipe closed":
+        assert lines[1:] == ["ended"], proc.stderr
