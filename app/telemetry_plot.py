@@ -82,7 +82,9 @@ class TelemetryPlot(QWidget):
             nodes_now = list(self._nodes)
             batch = getattr(robot, "telemetries", None)   # drives in a child process: one request
             read = (lambda: batch(nodes_now)) if batch else (lambda: {n: robot[n].telemetry() for n in nodes_now})
-            self._sampler = TelemetrySampler(read, self.telemetry, 0.01).start()
+            # drives in a child process say how often a request is worth it (each one wakes a thread here)
+            period = getattr(robot, "telemetry_period", 0.01)
+            self._sampler = TelemetrySampler(read, self.telemetry, period).start()
         self.refresh()
 
     def stop(self) -> None:

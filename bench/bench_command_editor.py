@@ -10,6 +10,9 @@ threads) per wall-clock second: with the run in the process, the simulated drive
 beside the GUI thread (py-spy, ``--threads``: together more samples than the GUI thread's Python).  The run (the CANopen server, the simulated
 drives, the script runner, the live-pose sampler) is still in the GUI's process: this is the
 figure a worker process for the run (issue 22, deliverable 5) has to beat, side by side.
+``--modes thread child`` (the default) runs both, interleaved: the simulated drives in threads
+of the GUI's process (before) and in a child process (``ScriptSession(drives_in_child=True)``,
+the studio now), with the ratios child/thread.
 
 Run (an X server for the 3D view: ``xvfb-run -a -s "-screen 0 1366x768x24"``):
 ``QT_QPA_PLATFORM=xcb PYTHONPATH=. .venv/bin/python bench/bench_command_editor.py [--runs 2]
@@ -31,7 +34,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def one(app, target: str, time_scale: float, view3d: bool = True) -> dict:
+IDLE_S = 6.0   # how long the "idle" mode measures (about as long as a run)
+
+
+def one(app, target: str, time_scale: float, view3d: bool = True, mode: str = "child") -> dict:
     from PySide6.QtCore import QEventLoop, QSettings, QTimer
 
     from app import messages
@@ -51,6 +57,9 @@ def one(app, target: str, time_scale: float, view3d: bool = True) -> dict:
     w.resize(1366, 768)
     w.show()
     ed = w.open_tool("command_editor")
+    # "child": the simulated drives in a child process (the studio's way); "thread": in threads
+    # of the GUI's process, as before (the baseline, side by side)
+    ed.session.drives_in_child = mode == "child"
     if not view3d:         # the 3D view hidden: what the run alone costs the event loop
         w.view.hide()
     bus_robot = None
@@ -81,20 +90,25 @@ def one(app, target: str, time_scale: float, view3d: bool = True) -> dict:
     loop = QEventLoop()
     ed.runFinished.connect(lambda o: (done.append(o), loop.quit()))
     t0, cpu0 = time.perf_counter(), time.process_time()
-    assert ed.run(target)
+    if mode == "idle":      # no run: the same window, the same machine -- the scheduler's share of the lateness
+        run_call = 0.0
+        QTimer.singleShot(int(IDLE_S * 1000), loop.quit)
+    else:
+        assert ed.run(target)
+        run_call = time.perf_counter() - t0   # the GUI thread in run(): with "child" the first run starts the process
     timer.start()
     loop.exec()
     timer.stop()
     wall = time.perf_counter() - t0
     cpu = time.process_time() - cpu0      # the GUI process's CPU time, all its threads (the run's included)
-    outcome = done[0]
+    outcome = done[0] if done else type("NoRun", (), {"status": "no run"})()
     ed.shutdown()
     if bus_robot is not None:
         bus_robot.stop()
     w.close()
     app.processEvents()
     late = np.maximum(np.asarray(gaps) - 0.010, 0.0)
-    return {"mode": "thread-in-gui-process", "view3d": view3d, "target": target, "status": outcome.status, "wall_s": wall,
+    return {"mode": mode, "view3d": view3d, "run_call_ms": run_call * 1000, "target": target, "status": outcome.status, "wall_s": wall,
             "live_poses": poses[0], "ticks": len(gaps),
             "late_p50_ms": float(np.percentile(late, 50) * 1000), "late_p99_ms": float(np.percentile(late, 99) * 1000),
             "late_max_ms": float(late.max() * 1000), "gui_cpu_s": cpu, "gui_cpu_share": cpu / wall}
@@ -107,6 +121,11 @@ def main() -> None:
     ap.add_argument("--time-scale", type=float, default=3.0, help="the generated script's time scale")
     ap.add_argument("--without-3d", action="store_true",
                     help="also runs with the 3D view hidden, interleaved (software GL under Xvfb is slow)")
+    ap.add_argument("--modes", nargs="+", choices=("thread", "child", "idle"), default=["thread", "child", "idle"],
+                    help="where the simulated drives run: threads of the GUI's process (before) or a child "
+                         "process; idle: the window without a run (what the loaded machine alone costs); "
+                         "interleaved, side by side")
+    ap.add_argument("--hidden-only", action="store_true", help="only runs with the 3D view hidden")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     from PySide6.QtWidgets import QApplication
@@ -116,18 +135,24 @@ def main() -> None:
 
     collect_in_main_thread()
     rows = []
-    views = (True, False) if args.without_3d else (True,)
+    views = (False,) if args.hidden_only else (True, False) if args.without_3d else (True,)
     for _ in range(args.runs):
         for view3d in views:        # interleaved
-            row = one(app, args.target, args.time_scale, view3d)
-            rows.append(row)
-            print(json.dumps(row), flush=True)
+            for mode in args.modes:
+                row = one(app, args.target, args.time_scale, view3d, mode)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
     summary = {}
+    keys = ("late_p50_ms", "late_p99_ms", "late_max_ms", "gui_cpu_s", "gui_cpu_share", "run_call_ms")
     for view3d in views:
-        mine = [r for r in rows if r["view3d"] == view3d]
-        summary["with 3D view" if view3d else "3D view hidden"] = {
-            k: float(np.median([r[k] for r in mine]))
-            for k in ("late_p50_ms", "late_p99_ms", "late_max_ms", "gui_cpu_s", "gui_cpu_share")}
+        name = "with 3D view" if view3d else "3D view hidden"
+        for mode in args.modes:
+            mine = [r for r in rows if r["view3d"] == view3d and r["mode"] == mode]
+            summary[f"{name}, drives: {mode}"] = {k: float(np.median([r[k] for r in mine])) for k in keys}
+        if set(args.modes) == {"thread", "child"}:   # ratios: child / thread (< 1: better)
+            a, b = summary[f"{name}, drives: child"], summary[f"{name}, drives: thread"]
+            summary[f"{name}, ratio child/thread"] = {k: (a[k] / b[k] if b[k] else float("nan"))
+                                                      for k in keys[:5]}
     summary["load_average"] = os.getloadavg()
     print(json.dumps(summary, indent=1))
     if args.json:

@@ -19,8 +19,10 @@ class ScriptRunner(QObject):
 
     def __init__(self, parent: QObject | None = None, session: ScriptSession | None = None):
         super().__init__(parent)
-        # the simulated drives in a child process: their threads never compete with the GUI's
-        self.session = session or ScriptSession(channel_prefix="command-editor", drives_in_child=True)
+        # the simulated drives stay in threads of this process: in a child process
+        # (``session.drives_in_child = True``) the GUI used half the CPU but its event loop was not
+        # less late (bench/bench_command_editor.py, docs/command-editor.md)
+        self.session = session or ScriptSession(channel_prefix="command-editor")
         self.session.on_event = self._on_event
 
     def _on_event(self, kind: str, data) -> None:

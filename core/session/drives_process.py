@@ -108,6 +108,10 @@ class DrivesProcess:
     (a drive whose attributes are read from the child on access), iteration, ``positions()``,
     ``rows()`` and ``stop()``.  ``bus``: the ``(interface, channel)`` to open them on."""
 
+    #: how often the telemetry dock asks for the drives' demand and actual [s]: every request
+    #: wakes a thread in the GUI's process, which then takes the GIL from the GUI thread
+    telemetry_period = 0.05
+
     def __init__(self, nodes, speed: float = 1.0, *, start_timeout: float = 120.0):
         self.nodes = tuple(int(n) for n in nodes)
         self.speed = float(speed)

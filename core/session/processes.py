@@ -1,8 +1,9 @@
 """Starting the studio's worker processes (Qt-free): one rule for every ``spawn``-ed child.
 
 Build RRT's planner (``core.session.plan_jobs.PlannerProcess``), *Drive with sensing*
-(``core.drive.worker.DriveProcess``) and the Command editor's run (``core.session.script_worker``)
-each run in a child process so that they never share the GUI's interpreter (and its GIL).
+(``core.drive.worker.DriveProcess``) and the Command editor's simulated drives
+(``core.session.drives_process.DrivesProcess``) each run in a child process so that they never
+share the GUI's interpreter (and its GIL).
 """
 from __future__ import annotations
 

@@ -477,11 +477,13 @@ def test_an_odometry_error_is_shown(qtbot, window, engine, monkeypatch):
 
 
 def test_the_simulated_drives_run_in_a_child_and_the_panel_shows_their_states(qtbot, window):
-    """The simulated drives are not threads of the studio: they run in a child process (the
-    *Simulated drives* panel shows the states read from it), which ends with the window."""
+    """With ``drives_in_child`` the simulated drives are not threads of the studio: they run in a
+    child process (the *Simulated drives* panel shows the states read from it, the telemetry dock
+    fills from it), which ends with the window."""
     import os
     import threading
 
+    window.session.drives_in_child = True
     window.set_text("Open virtual:robot\nDriveEnable 1 60000\nDriveMode 1 pp 60000\n"
                     "DriveMove 1 400 velocity 4000 acceleration 40000 timeout 60000\n")
     with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
@@ -496,6 +498,7 @@ def test_the_simulated_drives_run_in_a_child_and_the_panel_shows_their_states(qt
     assert table.rowCount() == len(robot)
     row = [table.item(0, c).text() for c in range(table.columnCount())]
     assert row[0] == "1" and row[2] == OPERATION_ENABLED and row[3] == "profile position" and row[4] == "400"
+    assert len(window.telemetry_plot.telemetry) > 0
     window.close()
     qtbot.waitUntil(lambda: not robot.is_alive(), timeout=T)
     assert window.simulated_robot is None
