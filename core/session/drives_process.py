@@ -54,22 +54,22 @@ def _child(conn, nodes, speed) -> None:  # runs in the child process
     try:
         robot = SimulatedRobot(tuple(nodes), interface="virtual", channel=channel, speed=speed).start()
         front = _RemoteFront("127.0.0.1", 0, "virtual", channel).start()
-        conn.send(("ready", front.url))
+        conn.send((None, "ready", front.url))
         while os.getppid() == parent:
             if not conn.poll(PARENT_CHECK):
                 continue
-            msg = conn.recv()
+            seq, *msg = conn.recv()
             if msg[0] == "stop":
                 break
             try:
-                conn.send(("ok", _answer(robot, msg)))
+                conn.send((seq, "ok", _answer(robot, msg)))
             except Exception as e:  # noqa: BLE001 - the parent's request failed, not the drives
-                conn.send(("error", f"{type(e).__name__}: {e}"))
+                conn.send((seq, "error", f"{type(e).__name__}: {e}"))
     except (EOFError, OSError, KeyboardInterrupt):
         pass                       # the parent is gone (or ended us): stop the drives
     except BaseException as e:  # noqa: BLE001 - say why, then stop the drives
         try:
-            conn.send(("failed", f"{type(e).__name__}: {e}"))
+            conn.send((None, "failed", f"{type(e).__name__}: {e}"))
         except Exception:  # noqa: BLE001
             pass
     finally:
@@ -120,6 +120,7 @@ class DrivesProcess:
         self._proc = None
         self._conn = None
         self._lock = threading.Lock()
+        self._seq = 0
 
     @property
     def bus(self) -> tuple[str, str]:
@@ -150,7 +151,7 @@ class DrivesProcess:
                 self.stop()
                 raise DrivesGone("the simulated drives' process did not start")
         try:
-            kind, value = mine.recv()
+            _, kind, value = mine.recv()
         except (EOFError, OSError):
             kind, value = "failed", "it ended"
         if kind != "ready":
@@ -160,17 +161,28 @@ class DrivesProcess:
         return self
 
     def _ask(self, *msg, timeout: float = 30.0):
-        with self._lock:
+        """One request, its answer within ``timeout`` seconds (else :class:`DrivesGone`; a late
+        answer is dropped by the next request: every request has its number)."""
+        if not self._lock.acquire(timeout=timeout):
+            raise DrivesGone("the simulated drives' process does not answer")
+        try:
             conn = self._conn
             if conn is None or not self.is_alive():
                 raise DrivesGone("the simulated drives' process has ended")
+            self._seq += 1
+            seq = self._seq
             try:
-                conn.send(msg)
-                if not conn.poll(timeout):
-                    raise DrivesGone("the simulated drives' process does not answer")
-                kind, value = conn.recv()
+                conn.send((seq, *msg))
+                while True:
+                    if not conn.poll(timeout):
+                        raise DrivesGone("the simulated drives' process does not answer")
+                    got, kind, value = conn.recv()
+                    if got == seq or got is None:
+                        break           # (an older request's late answer is dropped)
             except (EOFError, OSError):
                 raise DrivesGone("the simulated drives' process has ended") from None
+        finally:
+            self._lock.release()
         if kind == "ok":
             return value
         if kind == "error":
@@ -182,12 +194,16 @@ class DrivesProcess:
         proc, conn = self._proc, self._conn
         if proc is None:
             return
-        with self._lock:
+        got = self._lock.acquire(timeout=timeout)
+        try:
             if conn is not None:
                 try:
-                    conn.send(("stop",))
+                    conn.send((0, "stop"))
                 except (OSError, ValueError):
                     pass
+        finally:
+            if got:
+                self._lock.release()
         proc.join(timeout)
         if proc.is_alive():
             proc.kill()
@@ -201,8 +217,9 @@ class DrivesProcess:
     def positions(self, node_ids=None) -> list[int]:
         return self._ask("positions", list(self.nodes if node_ids is None else node_ids))
 
-    def rows(self) -> list[tuple]:
-        return self._ask("rows")
+    def rows(self, timeout: float = 1.0) -> list[tuple]:
+        """The panel's rows (asked from the GUI thread: never waits long)."""
+        return self._ask("rows", timeout=timeout)
 
     def telemetries(self, node_ids) -> dict:
         return self._ask("telemetry", list(node_ids))

@@ -247,6 +247,14 @@ def test_drives_in_a_child_quick_stop_after_a_failing_step_and_end_with_the_sess
         assert wait_until(lambda: drive.velocity == 0, timeout=T)
         assert (drive.controlword & 0x06) == 0x02      # the quick stop command, seen in the child
         assert [r[0] for r in robot.rows()] == [1, 2] and robot.rows()[0][2] == drive.state
+        # an answer that came too late is not taken for the next request's
+        from core.session.drives_process import DrivesGone
+
+        try:
+            robot._ask("rows", timeout=0.0)
+        except DrivesGone:
+            pass
+        assert robot.positions([1, 2]) == [drive.position, robot[2].position]
         pid = robot.pid
     finally:
         session.close()
