@@ -297,7 +297,8 @@ class CommandEditor(QMainWindow):
 
     @property
     def simulated_robot(self):
-        """The canopen.devices.SimulatedRobot while "simulated robot" is used, else None."""
+        """The canopen.devices.SimulatedRobot (a core.session.drives_process.DrivesProcess with
+        ``session.drives_in_child``) while "simulated robot" is used, else None."""
         return self.session.simulated_robot
 
     @property

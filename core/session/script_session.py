@@ -90,8 +90,9 @@ class ScriptSession:
     the live pose and the odometry; without a robot with drives there is neither.
     ``on_event(kind, data)``: see the module docstring.  ``live_period_ms``: how often the
     drives' positions are sampled during a run.  ``drives_in_child``: simulated drives run in a
-    child process (:class:`core.session.drives_process.DrivesProcess`, the studio) and are
-    reached over loopback, else in threads of this process (``mrs script``)."""
+    child process (:class:`core.session.drives_process.DrivesProcess`; the Command editor's
+    ``session.drives_in_child``, off by default, docs/command-editor.md) and are reached over
+    loopback, else in threads of this process."""
 
     def __init__(self, robot=None, path=None, *, on_event: Callable[[str, object], None] | None = None,
                  live_period_ms: int = 25, channel_prefix: str = "mrs-script", drives_in_child: bool = False):
@@ -101,7 +102,7 @@ class ScriptSession:
         self.live_period_ms = int(live_period_ms)
         self.channel_prefix = channel_prefix
         self.server = None              # canopen.CanOpenServer, created on first use
-        self.simulated_robot = None     # canopen.devices.SimulatedRobot while simulated drives are used
+        self.simulated_robot = None     # canopen.devices.SimulatedRobot (or a DrivesProcess) while simulated drives are used
         self.sim_channel: str | None = None
         #: the simulated drives in a child process (core.session.drives_process), not in this one
         self.drives_in_child = bool(drives_in_child)
@@ -149,7 +150,7 @@ class ScriptSession:
         if self.simulated_robot is not None and (self.sim_nodes != nodes or self.sim_speed != speed):
             self.stop_simulation()
         if self.simulated_robot is not None and not self._simulation_alive():
-            self.stop_simulation()                      # its process died: a fresh one
+            self.stop_simulation()                      # its process died (or the option changed): a fresh one
         if self.simulated_robot is None:
             if self.drives_in_child:
                 from .drives_process import DrivesProcess
@@ -168,7 +169,10 @@ class ScriptSession:
         return self.sim_channel
 
     def _simulation_alive(self) -> bool:
+        """The simulated robot is still usable: where ``drives_in_child`` wants it, its process alive."""
         alive = getattr(self.simulated_robot, "is_alive", None)
+        if (alive is not None) != self.drives_in_child:
+            return False
         return alive is None or alive()
 
     def stop_simulation(self) -> None:
@@ -180,6 +184,7 @@ class ScriptSession:
             self.sim_bus = None
 
     def on_bus(self, bus) -> bool:
+        """Is the server open on ``bus`` (``(interface, channel)``)?"""
         server = self.server
         if bus is None or server is None or not server.is_open:
             return False
