@@ -178,7 +178,7 @@ class ScriptSession:
     def stop_simulation(self) -> None:
         if self.simulated_robot is not None:
             robot, self.simulated_robot = self.simulated_robot, None
-            if self.drives_in_child and self.on_bus(self.sim_bus):
+            if hasattr(robot, "is_alive") and self.on_bus(self.sim_bus):   # a DrivesProcess
                 self.server.close()          # its bus (a connection to the child) goes with the drives
             robot.stop()
             self.sim_bus = None

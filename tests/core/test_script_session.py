@@ -281,12 +281,13 @@ def test_a_dead_drives_child_is_reported_and_replaced(wait_until):
         session.start(parser, live=False)
         outcome = run_to_end(session, rec, wait_until)
         assert outcome.status == "completed", outcome.message
-        # the option turned off: the drives come back into this process, the child ends
+        # the option turned off: the drives come back into this process, the child ends (the bus
+        # to it closed first: a bus left open to a dead child could not be shut down)
         child = session.simulated_robot
         session.drives_in_child = False
         session.parser(simulated_nodes=[1])
         assert isinstance(session.simulated_robot, SimulatedRobot) and session.sim_bus[0] == "virtual"
-        assert not child.is_alive()
+        assert not child.is_alive() and not session.server.is_open
     finally:
         session.close()
 
