@@ -80,8 +80,11 @@ class TelemetryPlot(QWidget):
         self._build(self._nodes[:1])
         if robot is not None:                   # a thread, 10 ms apart: smooth curves whatever the GUI does
             nodes_now = list(self._nodes)
-            self._sampler = TelemetrySampler(lambda: {n: robot[n].telemetry() for n in nodes_now},
-                                             self.telemetry, 0.01).start()
+            batch = getattr(robot, "telemetries", None)   # drives in a child process: one request
+            read = (lambda: batch(nodes_now)) if batch else (lambda: {n: robot[n].telemetry() for n in nodes_now})
+            # drives in a child process say how often a request is worth it (each one wakes a thread here)
+            period = getattr(robot, "telemetry_period", 0.01)
+            self._sampler = TelemetrySampler(read, self.telemetry, period).start()
         self.refresh()
 
     def stop(self) -> None:

@@ -19,6 +19,9 @@ class ScriptRunner(QObject):
 
     def __init__(self, parent: QObject | None = None, session: ScriptSession | None = None):
         super().__init__(parent)
+        # the simulated drives stay in threads of this process: in a child process
+        # (``session.drives_in_child = True``) the GUI used half the CPU but its event loop was not
+        # less late (bench/bench_command_editor.py, docs/command-editor.md)
         self.session = session or ScriptSession(channel_prefix="command-editor")
         self.session.on_event = self._on_event
 
