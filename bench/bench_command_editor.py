@@ -130,8 +130,10 @@ def main() -> None:
     args = ap.parse_args()
     from PySide6.QtWidgets import QApplication
 
+    from app.qt_workarounds import collect_in_main_thread, share_gl_contexts
+
+    share_gl_contexts()  # as the studio does: each run's window has its own GL context (shaders are shared)
     app = QApplication.instance() or QApplication([])
-    from app.qt_workarounds import collect_in_main_thread
 
     collect_in_main_thread()
     rows = []
