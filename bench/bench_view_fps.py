@@ -56,6 +56,8 @@ def scenes(which):
         out.append(("tb3_sandbox (real)", lambda: make_project(import_map(ROOT / "tests/data/maps/tb3_sandbox/tb3_sandbox.yaml"))))
     if "big" in which:
         out.append(("20 000 blocks", lambda: world_project(20000)))
+    if "huge" in which:  # not in the default set: the 45 000-block case
+        out.append(("45 000 blocks", lambda: world_project(45000)))
     return out
 
 
@@ -64,7 +66,7 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=40, help="frames per round and drawing")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--orbit-s", type=float, default=6.0, help="seconds of auto-rotation for the lateness")
-    ap.add_argument("--scenes", default="room,slam,tb3,big")
+    ap.add_argument("--scenes", default="room,slam,tb3,big", help="of room, slam, tb3, big, huge (45 000 blocks)")
     ap.add_argument("--size", default="1100x650", help="the view's size in pixels")
     args = ap.parse_args(argv)
     width, height = (int(v) for v in args.size.split("x"))
