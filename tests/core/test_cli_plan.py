@@ -179,7 +179,9 @@ def test_progress_on_a_terminal(unprovable):
             os.close(slave)
         os.close(master)
     err = b"".join(chunks).decode()
-    assert r.returncode == 1 and json.loads(r.stdout)["found"] is False  # stdout stays clean JSON
+    out = json.loads(r.stdout)  # stdout stays clean JSON
+    # (seen once under load: an {"error": ...} object here -- say what it was if it comes again)
+    assert r.returncode == 1 and out.get("found") is False, (r.returncode, out, err[-2000:])
     assert "planning:" in err and "iterations" in err and "tree" in err
 
 
