@@ -544,9 +544,16 @@ def write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
             if guard is not None and not _flock_waiting(guard, fcntl.LOCK_EX if fcntl is not None else 0):
                 raise PathRefused("cannot save: the folder is being read and does not become free; nothing "
                                   "was written, save again", location)
+            # rename() silently replaces an empty folder at its destination: neither name may hold
+            # anything we did not make (another process's folder planted there meanwhile)
             if exists:
+                if os.path.lexists(old):
+                    raise PathRefused(f"{old.name} appeared beside the project; nothing was written", old)
                 os.rename(location, old)
                 _fsync_dir(location.parent)
+            if os.path.lexists(location):
+                raise PathRefused("something else appeared at the project's name while saving; "
+                                  "nothing was written", location)
             os.rename(new, location)
             swapped = True
         finally:

@@ -659,3 +659,31 @@ def test_save_lock_still_keeps_two_savers_apart(tmp_path):
     with save_lock(target):
         assert (tmp_path / ".p.mrp.lock").read_text() == str(os.getpid())
     assert not (tmp_path / ".p.mrp.lock").exists()
+
+
+def test_a_folder_planted_at_the_swap_names_is_never_replaced(tmp_path, monkeypatch):
+    """rename() replaces an empty folder at its destination without a word: a folder another
+    process planted at the old-folder name (or at the project's name) during a save is kept, the
+    save refused and the project left as it was."""
+    import core.world.storage as storage
+
+    target = tmp_path / "p"
+    save_project(new_project(), target, folder=True)
+    before = sorted(p.name for p in target.iterdir())
+    real_mkdtemp = storage.tempfile.mkdtemp
+    planted = []
+
+    def mkdtemp_and_plant(*a, **kw):
+        new = real_mkdtemp(*a, **kw)
+        old = Path(new).with_name(Path(new).name.replace(".mrs-new-", ".mrs-old-", 1))
+        old.mkdir()
+        planted.append(old)
+        return new
+
+    monkeypatch.setattr(storage.tempfile, "mkdtemp", mkdtemp_and_plant)
+    with pytest.raises(ProjectError) as e:
+        save_project(new_project(), target, folder=True)
+    assert "appeared beside the project" in str(e.value)
+    assert planted and planted[0].is_dir()
+    assert sorted(p.name for p in target.iterdir()) == before
+    read_project(target)
