@@ -140,6 +140,7 @@ class _Base:
         self.result = None
         self.error: str | None = None
         self._lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)   # a new snapshot or event, or the end
         self._events: list = []
         self._snapshot = Snapshot()
         # the driven trajectory: a buffer that doubles when full (no copy of the whole
@@ -151,6 +152,19 @@ class _Base:
         with self._lock:
             events, self._events = self._events, []
             return self._snapshot, events
+
+    def wait_for_snapshot(self, predicate, timeout: float) -> bool:
+        """Block until ``predicate(snapshot)`` holds or the drive has ended (True), or ``timeout``
+        seconds passed (False)."""
+        with self._changed:
+            return self._changed.wait_for(lambda: predicate(self._snapshot) or self._ended, timeout)
+
+    _ended = False
+
+    def _end(self) -> None:
+        with self._changed:
+            self._ended = True
+            self._changed.notify_all()
 
     def _scan(self, t, pose, hits, seen, path, traj) -> None:
         if len(traj):
@@ -168,10 +182,12 @@ class _Base:
                                       seen=old.seen if seen is None else seen,
                                       path=old.path if path is None else path,
                                       trajectory=self._traj[:self._traj_n], seq=old.seq + 1)
+            self._changed.notify_all()
 
     def _event(self, ev) -> None:
         with self._lock:
             self._events.append(ev)
+            self._changed.notify_all()
 
 
 class DriveProcess(_Base):
@@ -244,6 +260,7 @@ class DriveProcess(_Base):
                     self.error = data
                     return
         finally:
+            self._end()
             self._proc.join(5.0)
             if self._proc.is_alive():
                 self._proc.terminate()

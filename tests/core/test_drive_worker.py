@@ -18,8 +18,7 @@ from core.world.project import read_project
 
 w = DriveProcess(read_project(os.path.join(sys.argv[1], "projects", "corridor-detour.mrp")), 1, 0.5)
 w.start()
-while w.take()[0].pose is None and w.is_alive():     # the drive is under way
-    import time; time.sleep(0.05)
+w.wait_for_snapshot(lambda snap: snap.pose is not None, 600)   # the drive is under way
 print(w._proc.pid, flush=True)
 os.kill(os.getpid(), signal.SIGKILL)
 """
