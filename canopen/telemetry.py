@@ -20,8 +20,9 @@ import math
 import os
 import threading
 
-from . import clock
+from . import clock, files
 from .errors import CanOpenError
+from .script_lexer import quote
 
 #: the CSV's columns
 FIELDS = ("time_s", "node", "demand_position", "actual_position", "demand_velocity", "actual_velocity",
@@ -114,18 +115,16 @@ class DriveTelemetry:
         return buf.getvalue()
 
     def write_csv(self, path) -> str:
-        """Write the CSV to ``path`` (a new file, or one the user chose to replace); a device,
-        FIFO or directory is refused (CanOpenError with the reason)."""
+        """Write the CSV to ``path`` (a new file, or one the user chose to replace) by the one
+        output rule (``canopen.files``): atomically (a failure leaves the old file), a symbolic
+        link's target written (the link stays), a device, FIFO, socket or folder refused.  Any
+        refusal or failure is a CanOpenError naming the path; returns the path written."""
         path = os.fspath(path)
-        real = os.path.realpath(path)
-        if os.path.exists(real) and not os.path.isfile(real):
-            raise CanOpenError(f"{path}: not a regular file; telemetry is not written there")
         try:
-            with open(real, "w", newline="", encoding="utf-8") as f:
-                f.write(self.csv_text())
+            real = files.atomic_write(path, self.csv_text().encode("utf-8"), what="telemetry file")
         except OSError as exc:
-            raise CanOpenError(f"cannot write telemetry to {path}: {exc.strerror or exc}") from None
-        return real
+            raise CanOpenError(f"cannot write telemetry to {quote(path, 200)}: {exc.strerror or exc}") from None
+        return str(real)
 
 
 class TelemetrySampler:

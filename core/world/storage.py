@@ -17,13 +17,17 @@ Every temporary beside a target NAME is called ``.NAME.PID.mrs-KIND.tmp`` (KIND 
 a file, ``new-XXXXXXXX`` / ``old-XXXXXXXX`` for the two folders of a folder swap); a new folder
 also holds the marker file ``.mrs-save`` from its first moment until the swap is complete.
 Nothing else is ever removed.
+
+The input and output rules, atomic writes and the naming of our temporaries themselves live in
+``canopen.files`` (standard library only: the EDS and trace readers and the telemetry writer of
+``canopen`` use them, and ``canopen`` never imports ``core``); this module names the path in
+their refusals (:class:`PathRefused`, text cleaned) and adds the project's recovery.
 """
 from __future__ import annotations
 
 import errno
 import io
 import os
-import re
 import shutil
 import stat
 import tempfile
@@ -37,13 +41,14 @@ except ImportError:  # pragma: no cover - not POSIX (Windows): saves are not loc
     fcntl = None
 
 from canopen import clock
+from canopen import files as _files
 from canopen.files import FileRefused, kind as _kind, open_regular, read_bounded, read_regular  # noqa: F401  (the input rule; sources.py takes these from here)
+from canopen.files import is_own_file as _is_file, pid_alive as _pid_alive, set_mode as _set_mode
 from core.world.issues import ProjectError
 from core.world.text import clean
 
 #: the marker file a new project folder holds until its save is complete
 MARKER = ".mrs-save"
-_TEMP = re.compile(r"(\d+)\.mrs-((?:new-|old-)?[A-Za-z0-9_]{8})\.tmp")
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 _NONBLOCK = getattr(os, "O_NONBLOCK", 0)
 _CLOEXEC = getattr(os, "O_CLOEXEC", 0)
@@ -84,18 +89,10 @@ def check_output(path: str | os.PathLike, what: str = "file") -> FsPath:
     empty, when it exists and is not a regular file (a device, a FIFO, a socket, a folder), or
     when its folder does not exist.  The one rule for every output path (``--out``, ``--csv``,
     ``--log``, the studio's exports, project saves)."""
-    if not os.fspath(path) or not os.fspath(path).strip():
-        raise PathRefused(f"no {what} named (an empty name)")
-    real = FsPath(os.path.realpath(path))
-    try:
-        st = os.stat(real)
-    except FileNotFoundError:
-        if not os.path.isdir(real.parent):
-            raise PathRefused(f"the folder {clean(real.parent)} does not exist", path) from None
-        return real
-    if not stat.S_ISREG(st.st_mode):
-        raise PathRefused(f"{_kind(st.st_mode)}; refused (a {what} is written only to a regular file)", path)
-    return real
+    try:  # the rule itself is canopen.files.check_output (the telemetry writer uses it too)
+        return _files.check_output(path, what, show=clean)
+    except FileRefused as e:
+        raise PathRefused(e.strerror, path if os.fspath(path).strip() else None) from None
 
 
 # ------------------------------------------------------------------ the save lock
@@ -212,41 +209,26 @@ def _remove_stale_lock(target: FsPath) -> None:
 
 # ------------------------------------------------------------------ temporaries and recovery
 
-def _temp_prefix(target: FsPath) -> str:
-    return f".{target.name}.{os.getpid()}.mrs-"
-
-
-def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OSError, OverflowError):
-        return True  # somebody else's live process
-    return True
+_temp_prefix = _files.temp_prefix
 
 
 def _temporaries(target: FsPath, *, stale: bool = True) -> list[tuple[FsPath, str]]:
     """Our temporaries beside ``target`` (only names of our pattern; with ``stale``, only those
-    whose saving process is gone), with their KIND."""
-    prefix = "." + target.name + "."
-    out = []
+    whose saving process is gone), with their KIND (``canopen.files.temporaries``)."""
+    return [(p, k) for p, k, _pid in _files.temporaries(target, stale=stale)]
+
+
+def remove_temporaries_of(location: str | os.PathLike, pid: int) -> list[FsPath]:
+    """Remove the temporary files of ours that the ended process ``pid`` left beside the output
+    ``location`` (a writer killed inside :func:`atomic_write`; ``mrs plan``'s supervisor calls
+    this once its worker is gone, before reaping it, so that the pid cannot have been reused).
+    Only names ``.NAME.PID.mrs-XXXXXXXX.tmp`` with that pid, only regular files with one link;
+    nothing else, and never the folders of a folder save.  Returns what was removed."""
     try:
-        names = os.listdir(target.parent)
-    except OSError:
+        target = FsPath(os.path.realpath(location))
+    except (OSError, ValueError):
         return []
-    for n in names:
-        if not n.startswith(prefix):
-            continue
-        m = _TEMP.fullmatch(n[len(prefix):])
-        if m is None:
-            continue  # not a name we make: never touched
-        if stale and _pid_alive(int(m.group(1))):
-            continue
-        out.append((target.parent / n, m.group(2)))
-    return out
+    return _files.remove_temporary_files(target, pid=pid) if target.name else []
 
 
 def _is_dir(path: FsPath) -> bool:
@@ -254,14 +236,6 @@ def _is_dir(path: FsPath) -> bool:
         return stat.S_ISDIR(os.lstat(path).st_mode)
     except OSError:
         return False
-
-
-def _is_file(path: FsPath) -> bool:
-    try:
-        st = os.lstat(path)
-    except OSError:
-        return False
-    return stat.S_ISREG(st.st_mode) and st.st_nlink == 1
 
 
 def _has_marker(folder: FsPath) -> bool:
@@ -572,39 +546,16 @@ def write_folder(location: FsPath, entries: dict[str, bytes]) -> None:
         raise
 
 
-def _set_mode(fd: int, target: FsPath) -> None:
-    """Give the temporary file the mode the target has (or a new file would get): mkstemp's 0600
-    would otherwise make every saved project private to its owner."""
-    try:
-        mode = os.stat(target).st_mode & 0o7777
-    except FileNotFoundError:
-        umask = os.umask(0)
-        os.umask(umask)
-        mode = 0o666 & ~umask
-    if hasattr(os, "fchmod"):
-        os.fchmod(fd, mode)
-
-
 def atomic_write(target: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``target`` so that a crash leaves either the old or the new file.  The
     output rule of :func:`check_output` applies: a symbolic link's target is written (the link
     stays); a device, FIFO, socket or folder is refused with :class:`PathRefused` (an
-    ``OSError``)."""
-    target = check_output(target)
-    recover(target)
-    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(target), suffix=".tmp", dir=target.parent)
+    ``OSError``).  The write itself is ``canopen.files.atomic_write``; here it runs the
+    project's recovery first (:func:`recover`) and names the path in a refusal."""
     try:
-        _set_mode(fd, target)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        check_output(target)  # it may have become something else meanwhile
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        _files.atomic_write(target, data, show=clean, before=recover)
+    except FileRefused as e:
+        raise PathRefused(e.strerror, target if os.fspath(target).strip() else None) from None
 
 
 # names of the first split, kept for callers inside core.world
