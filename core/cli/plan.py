@@ -229,8 +229,10 @@ def _supervise(args, when: float, base: dict):
     the child's guard thread not print by ``when`` (the interpreter held through a long C call --
     loading an extension, a GEOS or numpy call on huge input), the supervisor stops it, prints
     ``base`` (no path, ``"cut_by_deadline": true``), ends it and exits 1; otherwise it exits with
-    the child's code once the child ends.  Returns the worker's ``_Claim`` (in the child), or
-    None (no fork: the guard thread alone)."""
+    the child's code once the child ends.  A worker that ended without handing its exit code over
+    (killed there, or by anyone else) may have been inside ``atomic_write`` of ``--out``: once it
+    has ended, its temporary there is removed (``_remove_worker_temporary``).  Returns the
+    worker's ``_Claim`` (in the child), or None (no fork: the guard thread alone)."""
     if not hasattr(os, "fork"):
         return None
     import select
@@ -266,12 +268,31 @@ def _supervise(args, when: float, base: dict):
             data += chunk
         if len(data) == 2:
             os._exit(data[1])
+        _remove_worker_temporary(args, pid)  # it ended otherwise: killed, maybe while writing --out
         code = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
         os._exit(code if code >= 0 else 1)
     code = _emit(args, dict(base, cut_by_deadline=True), None, 1)
     sys.stdout.flush()
     sys.stderr.flush()
+    _remove_worker_temporary(args, pid)  # after the output: only --out waits for the worker's end
     os._exit(code)
+
+
+def _remove_worker_temporary(args, pid: int) -> None:
+    """The supervisor's clean-up after a worker that did not end by itself: with ``--out``, wait
+    until the worker ``pid`` has ended (without reaping it, so that its pid cannot be reused
+    meanwhile) and remove the temporary file of ours that it left beside ``--out`` when it was
+    killed inside ``atomic_write`` (``core.world.storage.remove_temporaries_of``: only names of
+    our pattern with that pid, only regular files with one link)."""
+    if not getattr(args, "out", None) or not hasattr(os, "waitid"):
+        return  # (without waitid the pid could be reused before we look: nothing is removed)
+    try:
+        os.waitid(os.P_PID, pid, os.WEXITED | os.WNOWAIT)
+        from core.world.storage import remove_temporaries_of
+
+        remove_temporaries_of(args.out, pid)
+    except Exception:  # noqa: BLE001 - a clean-up: never in the way of the exit code
+        pass
 
 
 def _emit(args, out: dict, path, code: int) -> int:
