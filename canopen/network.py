@@ -99,6 +99,27 @@ class _Receiver(can.Listener):
         self.stop_event.set()
 
 
+def shutdown_bus(bus) -> str | None:
+    """Shut down a bus we opened; never raises: the failure's text, or None.  When the driver's
+    ``shutdown()`` raises, the bus is still marked shut down by python-can's own
+    ``can.BusABC.shutdown`` (it sets ``_is_shutdown`` and stops the periodic tasks; it returns at
+    once when the driver got that far), so that ``BusABC.__del__`` does not try again when the
+    object is collected -- a "was not properly shut down" warning and the driver's failure once
+    more as an "Exception ignored in __del__" at exit.  The one rule for every owner of a bus
+    (``canopen.devices.bus.shutdown_bus`` uses it)."""
+    if bus is None:
+        return None
+    try:
+        bus.shutdown()
+        return None
+    except Exception as exc:  # driver specific: OSError, CanOperationError, ...
+        detail = str(exc) or type(exc).__name__
+        if isinstance(bus, can.BusABC):
+            with contextlib.suppress(Exception):
+                can.BusABC.shutdown(bus)
+        return detail
+
+
 class _Reader:
     """What the Notifier reads from when a bus-like object lacks BusABC's ``fileno`` (a test
     double or a third-party driver that only has ``recv``/``send``)."""
@@ -182,8 +203,7 @@ class Network:
             notifier = can.Notifier(reader, [_Receiver(self, self._stop)], timeout=self.RECV_TIMEOUT)
         except Exception as exc:   # ValueError: the bus has an active Notifier of someone else
             if owns:
-                with contextlib.suppress(Exception):
-                    bus.shutdown()
+                shutdown_bus(bus)
             raise BusError(f"cannot receive from the CAN bus: {exc}") from None
         self.bus, self.owns_bus, self._notifier = bus, owns, notifier
 
@@ -203,10 +223,9 @@ class Network:
                 for w in self.waiters:
                     w.queue.put(CLOSED)
             if self.owns_bus:
-                try:
-                    bus.shutdown()
-                except Exception as exc:  # pragma: no cover - driver specific
-                    log.warning("shutting down the CAN bus failed: %s", exc)
+                failure = shutdown_bus(bus)
+                if failure is not None:
+                    log.warning("shutting down the CAN bus failed: %s", failure)
 
     def require_bus(self) -> can.BusABC:
         bus = self.bus

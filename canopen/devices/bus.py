@@ -6,6 +6,7 @@ from __future__ import annotations
 import can
 
 from ..errors import BusError
+from ..network import shutdown_bus as _shutdown
 
 
 def open_bus(who: str, interface: str, channel, **kwargs) -> can.BusABC:
@@ -17,10 +18,6 @@ def open_bus(who: str, interface: str, channel, **kwargs) -> can.BusABC:
 
 
 def shutdown_bus(bus: can.BusABC | None) -> None:
-    """Shut ``bus`` down; a device closing never fails on it."""
-    if bus is None:
-        return
-    try:
-        bus.shutdown()
-    except Exception:  # pragma: no cover
-        pass
+    """Shut ``bus`` down; a device closing never fails on it (``canopen.network.shutdown_bus``:
+    a failed shutdown still marks the bus shut down, so python-can does not retry at exit)."""
+    _shutdown(bus)
