@@ -314,6 +314,21 @@ class DriveSensingWindow(QMainWindow):
         super().closeEvent(ev)
 
 
+def save_screenshot(widget, path) -> str | None:
+    """Save a picture of ``widget`` to ``path`` by the one rule for pictures
+    (:func:`app.image_file.save_image`: regular files only, a link's target written, atomically);
+    None when it was written, else the message (path cleaned)."""
+    from core.world.text import clean
+
+    from .image_file import save_image
+
+    try:
+        save_image(widget.grab(), path)
+    except OSError as e:
+        return f"cannot write the screenshot {clean(path)}: {clean(e.strerror or e)}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m app.drive_sensing PROJECT [--seed N] [--screenshot FILE.png]``: the window alone;
     with ``--screenshot`` it runs as fast as possible, saves a 1366x768 picture at the end and quits."""
@@ -325,8 +340,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m app.drive_sensing")
     ap.add_argument("project")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--screenshot", default=None)
+    ap.add_argument("--screenshot", default=None, metavar="FILE.png")
     args = ap.parse_args(argv)
+    if args.screenshot is not None:
+        from core.world.storage import PathRefused, check_output
+        from core.world.text import clean
+
+        try:  # the one output rule, before a run whose picture could not be written
+            check_output(args.screenshot, "picture")
+        except PathRefused as e:
+            print(f"{ap.prog}: --screenshot {clean(args.screenshot)}: {e}", file=sys.stderr)
+            return 2
     app = QApplication.instance() or QApplication(sys.argv[:1])
     from .qt_workarounds import collect_in_main_thread
 
@@ -339,8 +363,14 @@ def main(argv: list[str] | None = None) -> int:
         w.resize(1366, 768)
         w.speed_box.setCurrentIndex(len(SPEEDS) - 1)
 
+        def save_and_quit():
+            problem = save_screenshot(w, args.screenshot)
+            if problem:
+                print(f"{ap.prog}: {problem}", file=sys.stderr)
+            app.exit(2 if problem else 0)
+
         def shot(_result):
-            QTimer.singleShot(300, lambda: (w.grab().save(args.screenshot), app.quit()))
+            QTimer.singleShot(300, save_and_quit)
 
         w.finished.connect(shot)
         QTimer.singleShot(200, w.start)

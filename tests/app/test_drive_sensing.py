@@ -120,3 +120,33 @@ def test_the_picture_gets_the_streamed_trajectory_thinned_and_the_hits_as_sent(q
     if len(hits):
         r = w.hits_item.boundingRect()
         assert r.left() <= hits[:, 0].min() and r.right() >= hits[:, 0].max()
+
+
+def test_the_screenshot_goes_through_the_one_picture_rule(qtbot, tmp_path):
+    """``--screenshot`` writes by app.image_file.save_image: a link's target is written (the link
+    stays), a device, FIFO or folder is refused with a message, and a refused path is refused
+    before the run starts (exit 2), never written into."""
+    from app.drive_sensing import main, save_screenshot
+
+    w = window(qtbot, "corridor-detour")
+    real = tmp_path / "real.png"
+    real.write_bytes(b"old")
+    link = tmp_path / "shot.png"
+    link.symlink_to(real)
+    assert save_screenshot(w, link) is None
+    assert link.is_symlink() and real.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    fifo = tmp_path / "pipe.png"
+    os.mkfifo(fifo)
+    for path, what in ((fifo, "a FIFO"), ("/dev/null", "a device"), (tmp_path, "a folder")):
+        problem = save_screenshot(w, path)  # a FIFO opened by QImage.save would block here
+        assert problem is not None and str(path) in problem and what in problem
+    sample = os.path.join(ROOT, "projects", "corridor-detour.mrp")
+    for path, what in (("/dev/null", "a device"), (str(tmp_path / "missing" / "s.png"), "does not exist")):
+        import contextlib
+        import io
+
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            assert main([sample, "--screenshot", path]) == 2
+        assert "--screenshot" in err.getvalue() and what in err.getvalue()
+    assert sorted(os.listdir(tmp_path)) == ["pipe.png", "real.png", "shot.png"]
