@@ -7,7 +7,8 @@ window runs a drive, side by side in one run (interleaved), on the same project,
 - ``process``: what the window uses now (``DriveProcess``: trajectory points >= 1 cm apart in a
   growing buffer, the hits one ``drawPoints``, ``app.drive_sensing.PointsItem``).
 
-Lateness of a tick = (time between two timeouts) - 10 ms.  Reported: p50 / p99 / max per mode, the
+Lateness of a tick = (time since the previous timeout) - 10 ms (``bench/_lateness.py``, the one probe
+of the GUI benchmarks).  Reported: p50 / p99 / max per mode, the
 GUI thread's paint time per frame (wall and CPU), the GUI process's own CPU time (all its
 threads; less sensitive to the machine's load than the lateness), and the ratios against
 ``process``.  The machine is shared: the
@@ -30,6 +31,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from _lateness import Lateness  # noqa: E402
 
 
 def _window_class(mode: str):
@@ -73,7 +77,7 @@ def _window_class(mode: str):
 
 
 def one(app, project: str, seed: int, speed: float, mode: str) -> dict:
-    from PySide6.QtCore import QEventLoop, QTimer
+    from PySide6.QtCore import QEventLoop
 
     from app.drive_sensing import SPEEDS
     from core.session.engine import MobileRobotEngine
@@ -98,37 +102,23 @@ def one(app, project: str, seed: int, speed: float, mode: str) -> dict:
     w.show()
     w.seed_box.setValue(seed)
     w.speed_box.setCurrentIndex([v for _, v in SPEEDS].index(speed))
-    gaps: list[float] = []
-    last = [None]
-
-    def tick():
-        now = time.perf_counter()
-        if last[0] is not None:
-            gaps.append(now - last[0])
-        last[0] = now
-
-    timer = QTimer()
-    timer.setInterval(10)
-    timer.timeout.connect(tick)
+    probe = Lateness(10)
     done = []
     loop = QEventLoop()
     w.finished.connect(lambda r: (done.append(r), loop.quit()))
     t0, cpu0 = time.perf_counter(), time.process_time()
     w.start()
-    timer.start()
+    probe.start()
     loop.exec()                    # the studio's own event loop, until the drive ends
-    timer.stop()
+    probe.stop()
     wall = time.perf_counter() - t0
     cpu = time.process_time() - cpu0          # the GUI process's own CPU time (all its threads)
     r = done[0]
     w.close()
     app.processEvents()
-    late = np.maximum(np.asarray(gaps) - 0.010, 0.0)
     paint = np.asarray(paints or [0.0]) * 1000
     return {"mode": mode, "stop_reason": getattr(r, "stop_reason", None),
-            "sim_time_s": getattr(r, "sim_time_s", None), "wall_s": wall, "ticks": len(gaps),
-            "late_p50_ms": float(np.percentile(late, 50) * 1000), "late_p99_ms": float(np.percentile(late, 99) * 1000),
-            "late_max_ms": float(late.max() * 1000), "frames": len(paints),
+            "sim_time_s": getattr(r, "sim_time_s", None), "wall_s": wall, **probe.summary(), "frames": len(paints),
             "paint_p50_ms": float(np.percentile(paint, 50)), "paint_p99_ms": float(np.percentile(paint, 99)),
             "paint_cpu_p50_ms": float(np.percentile(np.asarray(paint_cpu or [0.0]) * 1000, 50)),
             "gui_cpu_s": cpu, "gui_cpu_per_sim_s_ms": 1000 * cpu / max(getattr(r, "sim_time_s", 0) or 0, 1e-9)}
