@@ -28,6 +28,9 @@ DEFAULTS = {"seed": 0, "step": None, "goal_bias": 0.1, "max_iterations": None, "
             "clearance": None}
 #: seconds before ``--timeout`` at which the guard prints what the command has and ends it
 GUARD_RESERVE = 0.03
+#: the guard thread's longest wait: a thread's wait overflows past ~9e9 s, and --timeout may be
+#: larger (1e12: a traceback of the guard thread); beyond it the supervisor alone keeps the time
+GUARD_LONGEST = 1e9
 #: run as the mrs command: arm the guard and end the process at once after the output (a test
 #: that calls ``main()`` as the command would, in its own process, turns this off)
 HARD_EXIT = True
@@ -152,10 +155,14 @@ class _Guard:
         self.output = None  # (dict, path or None, exit code)
         self.timer = None
         self.claim = _Claim()  # the supervisor's pipe (``_supervise``), when there is one
-        if when is not None:
-            self.timer = threading.Timer(max(0.0, when - clock.perf_counter()), self._fire)
+        wait = None if when is None else max(0.0, when - clock.perf_counter())
+        if wait is not None and wait <= GUARD_LONGEST:  # (a longer --timeout: the supervisor alone)
+            self.timer = threading.Timer(wait, self._fire)
             self.timer.daemon = True
-            self.timer.start()
+            try:
+                self.timer.start()
+            except RuntimeError:  # "can't start new thread" (a loaded machine): the supervisor alone
+                self.timer = None
 
     def offer(self, out: dict, path, code: int) -> None:
         with self.lock:
@@ -240,8 +247,16 @@ def _supervise(args, when: float, base: dict):
 
     sys.stdout.flush()
     sys.stderr.flush()
-    r, w = os.pipe()
-    pid = os.fork()
+    try:
+        r, w = os.pipe()
+    except OSError:
+        return None
+    try:
+        pid = os.fork()
+    except OSError:  # no process to spare (EAGAIN, ENOMEM on a loaded machine): the guard thread alone
+        os.close(r)
+        os.close(w)
+        return None
     if pid == 0:  # the worker
         os.close(r)
         return _Claim(w)

@@ -158,29 +158,40 @@ def test_subprocess_stdout_is_clean_json_and_no_progress_without_a_terminal():
 
 
 def test_progress_on_a_terminal(unprovable):
+    """Progress on a terminal (a pty as stderr), clean JSON on stdout.  The pty is read while the
+    command runs: a pty holds about 20 kB, so on a loaded machine (a slow search, five lines a
+    second) an unread pty would block the command's progress writes."""
+    import threading
+
     master, slave = pty.openpty()
+    chunks = []
+
+    def drain():
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # EIO: every slave end is closed (the command has ended)
+                return
+            if not data:
+                return
+            chunks.append(data)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
     try:
         r = subprocess.run([sys.executable, "-m", "core.cli", "plan", unprovable, *NO_LIMIT, "--max-iterations",
                             "3000", "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True,
                            timeout=600)
-        os.close(slave)
-        slave = None
-        chunks = []
-        while True:
-            try:
-                data = os.read(master, 4096)
-            except OSError:
-                break
-            if not data:
-                break
-            chunks.append(data)
     finally:
-        if slave is not None:
-            os.close(slave)
+        os.close(slave)
+        reader.join(timeout=60)
         os.close(master)
-    err = b"".join(chunks).decode()
+    err = b"".join(chunks).decode(errors="replace")
     out = json.loads(r.stdout)  # stdout stays clean JSON
-    # (seen once under load: an {"error": ...} object here -- say what it was if it comes again)
+    # (seen once under load: an {"error": ...} object; not reproduced.  What load can do that gives
+    # exactly that -- exit 1 and an error object -- is a failing fork() of the supervisor or start
+    # of the guard thread (EAGAIN), which was an internal error and now falls back:
+    # tests/core/test_cli_plan_supervisor.py::test_no_process_or_thread_to_spare_is_not_an_error)
     assert r.returncode == 1 and out.get("found") is False, (r.returncode, out, err[-2000:])
     assert "planning:" in err and "iterations" in err and "tree" in err
 

@@ -139,3 +139,41 @@ def test_remove_temporaries_of_removes_only_that_pids_files(tmp_path):
     link.symlink_to(tmp_path / "p.xml")  # --out through a link: the temporary is beside its target
     ours.write_text("x")
     assert remove_temporaries_of(link, pid) == [ours]
+
+
+_NO_FORK = """
+import errno, os, sys, threading
+def no_fork():
+    raise BlockingIOError(errno.EAGAIN, "Resource temporarily unavailable")
+os.fork = no_fork          # a machine at its process limit
+if sys.argv[1] == "no-thread":
+    def no_thread(self):
+        raise RuntimeError("can't start new thread")
+    threading.Timer.start = no_thread
+sys.argv = ["mrs"] + sys.argv[2:]
+from core.cli import main
+sys.exit(main())
+"""
+
+
+@pytest.mark.parametrize("also", ["", "no-thread"])
+def test_no_process_or_thread_to_spare_is_not_an_error(also):
+    """When fork fails (EAGAIN / ENOMEM on a loaded machine) the command plans without a
+    supervisor (the guard thread alone), and without a guard thread when none can start either:
+    the plan's own JSON, not an internal error."""
+    r = subprocess.run([sys.executable, "-c", _NO_FORK, also or "-", "plan", ROOM, "--timeout", "1e9", "--seed", "1",
+                        "--max-iterations", "100000", "--json"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=600, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    out = json.loads(r.stdout)
+    assert r.returncode == 0 and out["found"] is True and "error" not in out, (r.returncode, out, r.stderr[-2000:])
+
+
+@pytest.mark.parametrize("timeout", ["1e12", "1e300"])
+def test_a_huge_timeout_is_no_traceback(timeout):
+    """A --timeout beyond what a thread can wait (~9e9 s) used to kill the guard thread with an
+    OverflowError traceback on stderr; the supervisor alone keeps such a time."""
+    r = subprocess.run([sys.executable, "-m", "core.cli", "plan", ROOM, "--timeout", timeout, "--seed", "1",
+                        "--max-iterations", "100000", "--json"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=600, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 0 and json.loads(r.stdout)["found"] is True
+    assert "Traceback" not in r.stderr and "Exception" not in r.stderr, r.stderr[-2000:]
