@@ -23,7 +23,7 @@ import os
 import re
 import stat
 import tempfile
-import time
+import threading
 from pathlib import Path as FsPath
 
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
@@ -224,8 +224,9 @@ def _pause_for_tests(tmp: str) -> None:
     with open(where + ".part", "w", encoding="ascii") as f:
         f.write(f"{os.getpid()} {tmp}")
     os.replace(where + ".part", where)
+    pause = threading.Event()  # real time: a test's pause, not a time the code measures
     while os.path.lexists(where):
-        time.sleep(0.01)  # real time: a test pause, not a time the code measures
+        pause.wait(0.01)
 
 
 def atomic_write(target: str | os.PathLike, data: bytes, *, what: str = "file", show=repr, before=None) -> FsPath:
