@@ -41,7 +41,7 @@ except ImportError:  # pragma: no cover - not POSIX (Windows): saves are not loc
     fcntl = None
 
 from canopen import clock
-from canopen import files as _files
+import canopen.files as _files
 from canopen.files import FileRefused, kind as _kind, open_regular, read_bounded, read_regular  # noqa: F401  (the input rule; sources.py takes these from here)
 from canopen.files import is_own_file as _is_file, pid_alive as _pid_alive, set_mode as _set_mode
 from core.world.issues import ProjectError
