@@ -438,7 +438,10 @@ def dump_eds(od: ObjectDictionary, file_name: str = "device.eds", *, dcf_node_id
 
 
 def save_eds(od: ObjectDictionary, path, **kwargs) -> None:
+    """Write ``od`` as an EDS file (Latin-1, CR LF) by the one output rule (``canopen.files``:
+    atomically, a link's target written, a device, FIFO or folder refused with ``FileRefused``)."""
+    from .files import atomic_write
+
     path = os.fspath(path)
     text = dump_eds(od, os.path.basename(path), **kwargs)
-    with open(path, "w", encoding="latin-1", newline="\r\n") as fh:
-        fh.write(text)
+    atomic_write(path, text.replace("\n", "\r\n").encode("latin-1"), what="EDS file")

@@ -50,3 +50,25 @@ def test_a_real_eds_still_reads(tmp_path):
     root = Path(__file__).resolve().parents[1] / "data" / "eds"
     eds = sorted(root.glob("*.eds"))[0]
     assert len(load_eds(eds)) > 0
+
+
+def test_save_eds_goes_through_the_output_rule(fifo, tmp_path):
+    """The EDS writer, like the telemetry CSV: a FIFO, a device or a folder is refused without
+    being opened, a link's target is written, and what is written reads back the same."""
+    from pathlib import Path
+
+    from canopen.eds import dump_eds, save_eds
+
+    root = Path(__file__).resolve().parents[1] / "data" / "eds"
+    od = load_eds(sorted(root.glob("*.eds"))[0])
+    for path, what in (("/dev/null", "a device"), (tmp_path, "a folder"), (fifo, "a FIFO")):
+        with pytest.raises(FileRefused, match=what):
+            save_eds(od, path)  # (a FIFO opened for writing would block: it is never opened)
+    real = tmp_path / "real.eds"
+    link = tmp_path / "drive.eds"
+    link.symlink_to(real)
+    save_eds(od, link)
+    assert link.is_symlink() and b"\r\n" in real.read_bytes()
+    again = load_eds(real)
+    assert sorted(again.objects) == sorted(od.objects)
+    assert dump_eds(again, "real.eds") == dump_eds(load_eds(link), "real.eds")
