@@ -437,6 +437,46 @@ def motion_free_reference(world: World, robot: Robot, a, b, *, samples_per_radia
     return True
 
 
+def _distinct_axes(axes: list) -> list:
+    """The axes (ux, uy, ...) without those parallel to an earlier one: an axis and its opposite
+    separate alike (the gap is symmetric), and leaving an axis out can only make the separating
+    test fail more often (safe), so a rectangle's four edge normals are two tests."""
+    out = []
+    for a in axes:
+        ux, uy = a[0], a[1]
+        if all(abs(ux * b[1] - uy * b[0]) > 1e-12 for b in out):
+            out.append(a)
+    return out
+
+
+def _hull_axes(points: list) -> list:
+    """Unit normals of the edges of the convex hull of ``points`` (Andrew's monotone chain; two
+    or more points).  Parallel edges give one axis (``_distinct_axes``)."""
+    pts = sorted(set(points))
+    if len(pts) < 2:
+        return [(1.0, 0.0)]
+
+    def half(seq):
+        h = []
+        for p in seq:
+            while len(h) >= 2 and ((h[-1][0] - h[-2][0]) * (p[1] - h[-2][1])
+                                   - (h[-1][1] - h[-2][1]) * (p[0] - h[-2][0])) <= 0.0:
+                h.pop()
+            h.append(p)
+        return h
+    ring = half(pts)[:-1] + half(reversed(pts))[:-1]
+    out = []
+    for i in range(len(ring)):
+        (x0, y0), (x1, y1) = ring[i], ring[(i + 1) % len(ring)]
+        ex, ey = x1 - x0, y1 - y0
+        n = _math.hypot(ex, ey)
+        if n > 1e-15:
+            ux, uy = -ey / n, ex / n
+            if all(abs(ux * b[1] - uy * b[0]) > 1e-12 for b in out):
+                out.append((ux, uy))
+    return out or [(1.0, 0.0)]
+
+
 class _FastPath:
     """The same checks as ``MotionChecker._sub_collides`` for one motion at a time, in plain
     Python with early exits (faster than numpy for one motion against a few obstacles)."""
@@ -454,7 +494,7 @@ class _FastPath:
                 n = _math.hypot(ex, ey)
                 if n > 1e-15:
                     normals.append((-ey / n, ex / n))
-            self.pieces.append((pts, normals, float(r)))
+            self.pieces.append((pts, _distinct_axes(normals), float(r)))
         self.wall_convex = mc.wall_convex
         self.wall_box = tuple(float(v) for v in mc.wall_box)
         self.halfplanes = ([(float(n[0]), float(n[1]), float(c)) for n, c in zip(mc.wall_normals, mc.wall_offsets)]
@@ -476,7 +516,7 @@ class _FastPath:
             all_axes = _np.concatenate([mc.obs_axes, mc.obs_self_min[..., None], mc.obs_self_max[..., None]],
                                        axis=-1).tolist()  # (B, M, 4): ax, ay, lo, hi
             all_verts, all_box, strict = mc.obs.tolist(), box.tolist(), mc.obs_strict.tolist()
-            self.obstacles = [(*all_box[b], all_verts[b], [] if aligned[b] else all_axes[b], strict[b])
+            self.obstacles = [(*all_box[b], all_verts[b], [] if aligned[b] else _distinct_axes(all_axes[b]), strict[b])
                               for b in range(mc.n_obstacles)]
 
     def pose_contacts(self, x: float, y: float, th: float) -> PoseContacts:
@@ -507,31 +547,31 @@ class _FastPath:
         R = self.radius
         cx0, cx1 = min(ax, bx) - R, max(ax, bx) + R
         cy0, cy1 = min(ay, by) - R, max(ay, by) + R
+        obstacles = self.obstacles
         if self.tree is None:
-            relevant = [o for o in self.obstacles if not (cx1 < o[0] or o[2] < cx0 or cy1 < o[1] or o[3] < cy0)]
+            hits = [i for i, o in enumerate(obstacles) if not (cx1 < o[0] or o[2] < cx0 or cy1 < o[1] or o[3] < cy0)]
         else:
-            obstacles = self.obstacles
             hits = self.tree.query(_box(cx0, cy0, cx1, cy1)).tolist()
-            L2 = dx * dx + dy * dy
-            if L2 > 4.0 * R * R and len(hits) > 2:
-                # a long motion: keep the pieces whose bounding circle comes within R of the
-                # reference point's segment (the capsule; its box is much larger when diagonal)
-                circles = self.circles
-                near = []
-                for i in hits:
-                    ox, oy, orad = circles[i]
-                    t = ((ox - ax) * dx + (oy - ay) * dy) / L2
-                    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-                    ex, ey = ax + t * dx - ox, ay + t * dy - oy
-                    lim = R + orad
-                    d2 = ex * ex + ey * ey
-                    if d2 <= lim * lim:
-                        near.append((d2 - orad * orad, i))
-                # the pieces nearest the segment first: a colliding motion exits sooner
-                near.sort()
-                relevant = [obstacles[i] for _, i in near]
-            else:
-                relevant = [obstacles[i] for i in hits]
+        L2 = dx * dx + dy * dy
+        if L2 > 4.0 * R * R and len(hits) > 2:
+            # a long motion: keep the pieces whose bounding circle comes within R of the
+            # reference point's segment (the capsule; its box is much larger when diagonal)
+            circles = self.circles
+            near = []
+            for i in hits:
+                ox, oy, orad = circles[i]
+                t = ((ox - ax) * dx + (oy - ay) * dy) / L2
+                t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+                ex, ey = ax + t * dx - ox, ay + t * dy - oy
+                lim = R + orad
+                d2 = ex * ex + ey * ey
+                if d2 <= lim * lim:
+                    near.append((d2 - orad * orad, i))
+            # the pieces nearest the segment first: a colliding motion exits sooner
+            near.sort()
+            relevant = [obstacles[i] for _, i in near]
+        else:
+            relevant = [obstacles[i] for i in hits]
         wx0, wy0, wx1, wy1 = self.wall_box
         check_wall = True
         if self.wall_convex:
@@ -558,6 +598,8 @@ class _FastPath:
 
     def _sub_free(self, x0, y0, th0, x1, y1, th1, sub, ddx, ddy, relevant, check_wall) -> bool:
         """One sub-motion (rotation ``sub``, translation (ddx, ddy)) against the relevant obstacles."""
+        if sub == 0.0 and not check_wall:
+            return self._translation_free(x0, y0, th0, ddx, ddy, relevant)
         cos, sin, hypot = _math.cos, _math.sin, _math.hypot
         eps = MOTION_EPS
         wx0, wy0, wx1, wy1 = self.wall_box
@@ -610,19 +652,15 @@ class _FastPath:
                 if separated:
                     continue
                 if hull_axes is None:
-                    hull_axes = []
-                    for nx, ny in normals:
-                        hull_axes.append((c0 * nx - s0 * ny, s0 * nx + c0 * ny))
                     if sub != 0.0:
-                        for nx, ny in normals:
-                            hull_axes.append((c1 * nx - s1 * ny, s1 * nx + c1 * ny))
-                        bridges = [(q[0] - p[0], q[1] - p[1]) for p in V0 for q in V1]
+                        # a turning sub-motion: the edge normals of the hull of both end pieces
+                        # (the exact set; the end pieces' edges and every bridge hold them all)
+                        hull_axes = _hull_axes(H)
                     else:
-                        bridges = [(ddx, ddy)]
-                    for ex, ey in bridges:
-                        n = hypot(ex, ey)
+                        hull_axes = [(c0 * nx - s0 * ny, s0 * nx + c0 * ny) for nx, ny in normals]
+                        n = hypot(ddx, ddy)
                         if n > 1e-15:
-                            hull_axes.append((-ey / n, ex / n))
+                            hull_axes.append((-ddy / n, ddx / n))
                 for ux, uy in hull_axes:
                     hmin = hmax = ux * H[0][0] + uy * H[0][1]
                     for x, y in H:
@@ -646,3 +684,88 @@ class _FastPath:
                     return False
         return True
 
+    def _translation_free(self, x0, y0, th0, ddx, ddy, relevant) -> bool:
+        """``_sub_free`` of a translation by (ddx, ddy) at heading th0 (or a pose: (0, 0)), the wall
+        not in question: the swept hull of a convex piece is the piece's Minkowski sum with the
+        segment, so its projection on an axis u is the piece's, stretched by u . d on one side,
+        and its axes are the piece's normals and the segment's normal.  The same tests as
+        ``_sub_free``, on half the points."""
+        eps = MOTION_EPS
+        c0, s0 = _math.cos(th0), _math.sin(th0)
+        dlen = _math.hypot(ddx, ddy)
+        bx, by = (-ddy / dlen, ddx / dlen) if dlen > 1e-15 else (0.0, 0.0)
+        for pts, normals, r in self.pieces:
+            V = [(x0 + c0 * px - s0 * py, y0 + s0 * px + c0 * py) for px, py in pts]
+            xs = [p[0] for p in V]
+            ys = [p[1] for p in V]
+            hx0, hx1, hy0, hy1 = min(xs), max(xs), min(ys), max(ys)
+            if ddx < 0.0:
+                hx0 += ddx
+            else:
+                hx1 += ddx
+            if ddy < 0.0:
+                hy0 += ddy
+            else:
+                hy1 += ddy
+            hull_axes = None
+            for ox0, oy0, ox1, oy1, verts, oaxes, strict in relevant:
+                if hx1 < ox0 or ox1 < hx0 or hy1 < oy0 or oy1 < hy0:
+                    continue
+                need = eps if strict else -eps
+                if not oaxes:  # axis-aligned: the box test
+                    if strict:
+                        if ox0 - hx1 > eps or hx0 - ox1 > eps or oy0 - hy1 > eps or hy0 - oy1 > eps:
+                            continue
+                    elif ox0 - hx1 >= -eps or hx0 - ox1 >= -eps or oy0 - hy1 >= -eps or hy0 - oy1 >= -eps:
+                        continue
+                separated = False
+                for ux, uy, lo, hi in oaxes:
+                    pmin = pmax = ux * V[0][0] + uy * V[0][1]
+                    for x, y in V:
+                        v = ux * x + uy * y
+                        if v < pmin:
+                            pmin = v
+                        elif v > pmax:
+                            pmax = v
+                    sd = ux * ddx + uy * ddy
+                    if sd < 0.0:
+                        pmin += sd
+                    else:
+                        pmax += sd
+                    g = max(lo - pmax, pmin - hi)
+                    if (g > need) if strict else (g >= need):
+                        separated = True
+                        break
+                if separated:
+                    continue
+                if hull_axes is None:
+                    hull_axes = [(c0 * nx - s0 * ny, s0 * nx + c0 * ny) for nx, ny in normals]
+                    if dlen > 1e-15:
+                        hull_axes.append((bx, by))
+                for ux, uy in hull_axes:
+                    hmin = hmax = ux * V[0][0] + uy * V[0][1]
+                    for x, y in V:
+                        v = ux * x + uy * y
+                        if v < hmin:
+                            hmin = v
+                        elif v > hmax:
+                            hmax = v
+                    sd = ux * ddx + uy * ddy
+                    if sd < 0.0:
+                        hmin += sd
+                    else:
+                        hmax += sd
+                    omin = omax = ux * verts[0][0] + uy * verts[0][1]
+                    for x, y in verts:
+                        v = ux * x + uy * y
+                        if v < omin:
+                            omin = v
+                        elif v > omax:
+                            omax = v
+                    g = max(omin - hmax, hmin - omax)
+                    if (g > need) if strict else (g >= need):
+                        separated = True
+                        break
+                if not separated:
+                    return False
+        return True

@@ -141,7 +141,7 @@ ROUTE_SLACK = 1e-7
 TANGENT_ONLY = True
 
 
-def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES, stop=None):
+def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES, stop=None, hulls: bool = True):
     """A route for an omnidirectional robot around the right side of every obstacle: the shortest
     path of the footprint's *circumscribed* disc (radius: the farthest vertex, ``validator.radius``)
     through a visibility graph of its free space, mitred (the grown blocks contain, the shrunk wall
@@ -149,7 +149,9 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
     heading.  The motions from the start and into the goal keep the start's and the goal's heading
     and are checked exactly; on the way between, the heading turns evenly with the distance.
     Returns the (N, 3) path, or None (no route, too many vertices, ``stop`` set).  The caller
-    checks the route exactly before it uses it (the offsets are polygons, the check is the rule)."""
+    checks the route exactly before it uses it (the offsets are polygons, the check is the rule).
+    ``hulls`` (default): around each block's convex hull; False: around the block itself (a
+    non-convex block such as a spiral wall, whose hull would close the way; more vertices)."""
     import shapely
 
     from core.world import geometry as geo
@@ -164,7 +166,8 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
     # vertices for the visibility tests (a taut path bends at hull corners anyway, unless two
     # hulls close a gap the blocks leave: then the route goes round, and SHORTEN's input is
     # RRPC's path)
-    hulls = [geo.to_shapely(b.points).convex_hull for b in world.blocks]
+    polys = [geo.to_shapely(b.points) for b in world.blocks]
+    hulls = [b.convex_hull for b in polys] if hulls else polys
     grow = R * (1 + 1e-6) + 1.01 * tol + 1e-6
     grown = [h.buffer(grow, join_style="mitre") for h in hulls]
     free = wall.difference(shapely.union_all(grown)) if grown else wall
@@ -208,13 +211,19 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
     # route exactly, so the slack never makes a path unsafe)
     wall_t = geo.to_shapely(world.wall.points).buffer(-R - 1.01 * tol + ROUTE_SLACK, join_style="mitre")
     shapely.prepare(wall_t)
-    tree = (shapely.STRtree([h.buffer(grow - ROUTE_SLACK, join_style="mitre") for h in hulls])
-            if hulls else None)
+    # the grown obstacles prepared (GEOS's prepared intersects), their boxes in an STRtree: the
+    # box candidates first, then the exact predicate on the prepared geometry
+    slim = np.array([h.buffer(grow - ROUTE_SLACK, join_style="mitre") for h in hulls], dtype=object)
+    shapely.prepare(slim)
+    tree = shapely.STRtree(slim) if len(slim) else None
 
     def clear(lines) -> np.ndarray:
         ok = shapely.covers(wall_t, lines)
         if tree is not None and len(lines):
-            ok[tree.query(lines, predicate="intersects")[0]] = False
+            li, oi = tree.query(lines)
+            if len(li):
+                hit = shapely.intersects(slim[oi], lines[li])
+                ok[li[hit]] = False
         return ok
 
     def edges(i: int, js: np.ndarray) -> np.ndarray:

@@ -35,6 +35,14 @@ ROTATE_PROBABILITY = 0.3
 #: and when those steps are blocked, with probability ALIGN the aligned step: a turn in place to
 #: the heading of travel, then the drive at it (``_OmniOps.extend``; figures in docs/planning.md)
 ALIGN = 1.0
+#: after this many iterations without a path (option ``route_after``; None: never), an
+#: omnidirectional search tries once the circumscribed disc's shortest route around the blocks
+#: themselves (``core.planning.disc.disc_route(hulls=False)``), checked exactly: a corridor or a
+#: spiral that would take the trees thousands of iterations is then a few milliseconds
+ROUTE_AFTER = 40
+#: no route on worlds with more block vertices than this (its offsets and visibility tests would
+#: cost more than the search they could save)
+ROUTE_MAX_BLOCK_VERTICES = 400
 
 
 class _OmniOps:
@@ -177,8 +185,16 @@ class RRTConnect:
             return failure
         if problem.options.get("direct", True) and junction(0, 0):
             link = (0, 0)
+        route_at = problem.options.get("route_after", ROUTE_AFTER)
+        if diff or route_at is None or route_at < 0 or not _route_worth_it(problem.world):
+            route_at = -1
+        route = None  # the route's path, when it was found and passed the exact check
         k = 0  # the tree that extends this iteration
         while link is None:
+            if run.iterations == route_at:
+                route = _try_route(space.validator, start, goal, run)
+                if route is not None:
+                    break
             reason = run.stop_reason()
             if reason is not None:
                 break
@@ -209,9 +225,12 @@ class RRTConnect:
                         break
             k = 1 - k
         run.finish()
-        found = link is not None
+        found = link is not None or route is not None
         path = None
-        if found:
+        if route is not None:
+            route[0], route[-1] = start, goal
+            path = to_path(route, problem.robot, self.name, problem.seed)
+        elif found:
             a = trees[0].branch(link[0])
             b = trees[1].branch(link[1])[::-1]
             if link[0] == 0 and link[1] == 0:
@@ -227,3 +246,20 @@ class RRTConnect:
         return PlanResult(found=found, stop_reason=STOP_FOUND if found else (reason or "max-iterations"),
                           path=path, iterations=run.iterations, tree_size=len(trees[0]) + len(trees[1]),
                           plan_time=run.elapsed(), planner=self.name, seed=problem.seed, message=run.message, edges=edges)
+
+
+def _route_worth_it(world) -> bool:
+    return sum(len(b.points) for b in world.blocks) <= ROUTE_MAX_BLOCK_VERTICES
+
+
+def _try_route(validator, start, goal, run):
+    """The circumscribed disc's route around the blocks themselves, when it passes the exact
+    check of the whole path; else None (also when the run's deadline or abort flag cut it)."""
+    from core.planning.base import Stop
+    from core.planning.disc import disc_route
+
+    stop = Stop(run.abort, None if run.deadline == math.inf else run.deadline)
+    R = disc_route(validator, start, goal, stop=stop, hulls=False)
+    if R is None or stop.is_set() or not validator.path_valid(R):
+        return None
+    return R

@@ -82,7 +82,8 @@ def test_direct_connection_when_the_straight_motion_is_free():
 @pytest.mark.parametrize("planner", ["rrt", "rrt-connect", "rrt-star"])
 def test_same_seed_same_path(planner):
     project = load("room")
-    kw = dict(step=1.5, options={"refine": 0.2})
+    # route_after None: the random search itself (rrt-connect's route is the same for every seed)
+    kw = dict(step=1.5, options={"refine": 0.2, "route_after": None})
     a = plan(problem(project, seed=5, **kw), planner).path.as_array()
     b = plan(problem(project, seed=5, **kw), planner).path.as_array()
     c = plan(problem(project, seed=6, **kw), planner).path.as_array()
