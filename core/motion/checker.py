@@ -513,11 +513,17 @@ class _FastPath:
             self.circles = _np.column_stack([cc, rad]).tolist()
             # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
             aligned = (_np.abs(mc.obs_axes[..., 0] * mc.obs_axes[..., 1]) < 1e-15).all(-1).tolist()
-            all_axes = _np.concatenate([mc.obs_axes, mc.obs_self_min[..., None], mc.obs_self_max[..., None]],
-                                       axis=-1).tolist()  # (B, M, 4): ax, ay, lo, hi
+            # (B, M, 4): ax, ay, lo, hi; an axis parallel to an earlier one of its piece is left
+            # out (``_distinct_axes``: a padded piece's repeated vertices, a rectangle's opposite sides)
+            ax = mc.obs_axes
+            cross = _np.abs(ax[:, :, None, 0] * ax[:, None, :, 1] - ax[:, :, None, 1] * ax[:, None, :, 0])
+            M = ax.shape[1]
+            keep = ~((cross <= 1e-12) & _np.tri(M, M, -1, dtype=bool)[None]).any(-1)  # (B, M)
+            flat = _np.concatenate([ax, mc.obs_self_min[..., None], mc.obs_self_max[..., None]], axis=-1)[keep].tolist()
+            ends = _np.cumsum(keep.sum(1)).tolist()
             all_verts, all_box, strict = mc.obs.tolist(), box.tolist(), mc.obs_strict.tolist()
-            self.obstacles = [(*all_box[b], all_verts[b], [] if aligned[b] else _distinct_axes(all_axes[b]), strict[b])
-                              for b in range(mc.n_obstacles)]
+            self.obstacles = [(*all_box[b], all_verts[b], [] if aligned[b] else flat[ends[b - 1] if b else 0: ends[b]],
+                               strict[b]) for b in range(mc.n_obstacles)]
 
     def pose_contacts(self, x: float, y: float, th: float) -> PoseContacts:
         """``motion_free(x, y, th, x, y, th)`` taken apart: the wall (and the pieces outside a

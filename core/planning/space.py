@@ -18,6 +18,9 @@ from core.world.angles import wrap
 from core.planning.paths import TURN_EPS
 
 
+_TAU = 2.0 * math.pi
+
+
 class Sampler:
     """RAND_CONF with the thesis's modifications: uniform over the wall's bounding box, the goal
     with probability ``goal_bias``, and Gaussian samples around a region (option
@@ -73,20 +76,32 @@ class OmniSpace:
     def distances(self, nodes: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Squared weighted distances from every node (N, 3) to q."""
         d = nodes - q
-        dt = wrap(d[:, 2])
+        # the turn the shorter way round, |wrap(d)| = min(|d| mod 2 pi, 2 pi - that): the same
+        # magnitude without wrap's sign and half-open range (the nearest-vertex search's cost)
+        dt = np.abs(d[:, 2]) % _TAU
+        dt = np.minimum(dt, _TAU - dt)
         return d[:, 0] ** 2 + d[:, 1] ** 2 + (self.w * dt) ** 2
 
     def distance(self, a: np.ndarray, b: np.ndarray) -> float:
-        dt = wrap(b[2] - a[2])
+        dt = wrap(float(b[2]) - float(a[2]))
         return math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (self.w * dt) ** 2)
 
     def delta(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """b - a in the weighted space (theta the shorter way round, scaled by w)."""
-        return np.array([b[0] - a[0], b[1] - a[1], self.w * wrap(b[2] - a[2])])
+        return np.array([b[0] - a[0], b[1] - a[1], self.w * wrap(float(b[2]) - float(a[2]))])
 
     def steer(self, a: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
         """NEW_CONF: ``step`` from a towards target (the random vector, bent towards the goal by
         ``bend``)."""
+        if self.bend == 0.0:  # in floats (every planner's inner loop)
+            ax, ay, at = float(a[0]), float(a[1]), float(a[2])
+            w = self.w
+            dx, dy, dt = float(target[0]) - ax, float(target[1]) - ay, w * wrap(float(target[2]) - at)
+            n = math.sqrt(dx * dx + dy * dy + dt * dt)
+            if n > step:
+                f = step / n
+                dx, dy, dt = dx * f, dy * f, dt * f
+            return np.array([ax + dx, ay + dy, wrap(at + dt / w)])
         d = self.delta(a, target)
         n = math.sqrt(d @ d)
         if self.bend > 0.0:
@@ -105,8 +120,8 @@ class OmniSpace:
         """NEW_CONF restricted to a translation (theta of a kept): the thesis's NEW_CONF may apply
         a transformation condition; this one lets the tree slide through passages that only a
         constant heading fits."""
-        t = np.array([target[0], target[1], a[2]])
-        return self.steer(a, t, step) if self.bend == 0.0 else self._steer_plain(a, t, step)
+        t = (target[0], target[1], a[2])
+        return self.steer(a, t, step) if self.bend == 0.0 else self._steer_plain(a, np.array(t), step)
 
     def _steer_plain(self, a, target, step):
         d = self.delta(a, target)
@@ -118,7 +133,8 @@ class OmniSpace:
         target, the same step as a pure translation, then both again at half the step ..."""
         s = step
         # a translation only where it both differs from the full step and moves at all
-        rotates = abs(wrap(target[2] - a[2])) > 1e-9 and math.hypot(target[0] - a[0], target[1] - a[1]) > 1e-12
+        rotates = (abs(wrap(float(target[2]) - float(a[2]))) > 1e-9
+                   and math.hypot(target[0] - a[0], target[1] - a[1]) > 1e-12)
         # translation first; the step towards the sample's theta as well only with probability
         # ``rotate_probability`` (one check per iteration most of the time)
         also_rotate = self.rng is None or self.rng.random() < self.rotate_probability
@@ -144,7 +160,7 @@ class OmniSpace:
         whichever is nearer): the footprint's x axis along the way it goes, which is what a
         long robot needs in a door."""
         h = math.atan2(target[1] - a[1], target[0] - a[0])
-        if abs(wrap(h - a[2])) > math.pi / 2:
+        if abs(wrap(h - float(a[2]))) > math.pi / 2:
             h = wrap(h + math.pi)
         return np.array([a[0], a[1], h])
 
