@@ -35,11 +35,15 @@ ROTATE_PROBABILITY = 0.3
 #: and when those steps are blocked, with probability ALIGN the aligned step: a turn in place to
 #: the heading of travel, then the drive at it (``_OmniOps.extend``; figures in docs/planning.md)
 ALIGN = 1.0
-#: after this many iterations without a path (option ``route_after``; None: never), an
+#: after this many iterations without a path (option ``route_after``; None: never), or after
+#: V**2 / ROUTE_VERTEX_SCALE on a world of V block vertices (the route costs more there), an
 #: omnidirectional search tries once the circumscribed disc's shortest route around the blocks
 #: themselves (``core.planning.disc.disc_route(hulls=False)``), checked exactly: a corridor or a
-#: spiral that would take the trees thousands of iterations is then a few milliseconds
+#: spiral that would take the trees thousands of iterations is then a few milliseconds.  The
+#: search pays for the route only when it has itself cost about as much (a forest of 25 blocks
+#: is mostly solved sooner)
 ROUTE_AFTER = 40
+ROUTE_VERTEX_SCALE = 100
 #: no route on worlds with more block vertices than this (its offsets and visibility tests would
 #: cost more than the search they could save)
 ROUTE_MAX_BLOCK_VERTICES = 400
@@ -185,9 +189,7 @@ class RRTConnect:
             return failure
         if problem.options.get("direct", True) and junction(0, 0):
             link = (0, 0)
-        route_at = problem.options.get("route_after", ROUTE_AFTER)
-        if diff or route_at is None or route_at < 0 or not _route_worth_it(problem.world):
-            route_at = -1
+        route_at = _route_at(problem, diff)
         route = None  # the route's path, when it was found and passed the exact check
         k = 0  # the tree that extends this iteration
         while link is None:
@@ -248,8 +250,17 @@ class RRTConnect:
                           plan_time=run.elapsed(), planner=self.name, seed=problem.seed, message=run.message, edges=edges)
 
 
-def _route_worth_it(world) -> bool:
-    return sum(len(b.points) for b in world.blocks) <= ROUTE_MAX_BLOCK_VERTICES
+def _route_at(problem, diff: bool) -> int:
+    """The iteration at which the search tries the disc's route (-1: never)."""
+    if diff:
+        return -1
+    V = sum(len(b.points) for b in problem.world.blocks)
+    if "route_after" in problem.options:
+        at = problem.options["route_after"]
+        return -1 if at is None or at < 0 else int(at)
+    if V > ROUTE_MAX_BLOCK_VERTICES:
+        return -1
+    return max(ROUTE_AFTER, V * V // ROUTE_VERTEX_SCALE)
 
 
 def _try_route(validator, start, goal, run):
