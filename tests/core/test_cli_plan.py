@@ -71,7 +71,8 @@ def test_json_contract(capsys):
                         "clearance_m", "cut_by_deadline", "verified"}
     assert out["cut_by_deadline"] is False and out["verified"] is True and out["clearance_m"] == 0.0
     assert out["found"] is True and out["stop_reason"] == "found" and out["planner"] == DEFAULT_PLANNER and out["seed"] == 7
-    assert out["configurations"] == len(out["path"]) < out["raw_configurations"]
+    # (the search may end by the disc's route, already taut: then the optimisation keeps its count)
+    assert out["configurations"] == len(out["path"]) <= out["raw_configurations"]
     assert out["path"][0] == [1.0, 1.0, 0.0] and out["path"][-1] == [9.0, 7.0, 90.0]  # degrees
     length = sum(math.dist(a[:2], b[:2]) for a, b in zip(out["path"], out["path"][1:]))
     assert out["length_m"] == pytest.approx(length, rel=1e-12)  # every digit printed
