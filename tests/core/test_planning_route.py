@@ -111,3 +111,15 @@ def test_fast_path_agrees_with_the_numpy_path_on_generated_worlds(family):
         assert 0 < one.sum() < n  # both kinds occur
         poses = np.array([fast.pose_free(a) for a in A])
         assert (poses == slow.poses_free(A)).all()
+
+
+def test_the_route_keeps_the_clearance():
+    """With a clearance the route is the grown footprint's: every motion keeps it (the exact check
+    of the clearance's validator), and the plain footprint's check passes too."""
+    project = make("spiral", 2)
+    pr = PlanningProblem.from_project(project, seed=2, timeout=600.0, max_iterations=200_000, clearance=0.1)
+    r = plan(pr)
+    assert r.found
+    grown = MotionValidator(project.world, project.robot, clearance=0.1)
+    assert grown.check_path(r.path, start=project.robot.start, goal=project.robot.goal).ok
+    assert MotionValidator(project.world, project.robot).path_valid(r.path)
