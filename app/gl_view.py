@@ -6,13 +6,15 @@ of ``app/view3d.py`` (which builds the scene from the model) by concern.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
 import pyqtgraph.opengl as gl
 from OpenGL import GL
+from pyqtgraph.opengl import shaders
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QColor, QFont, QFontMetrics, QImage, QMatrix4x4, QPainter
+from PySide6.QtGui import QColor, QFont, QFontMetrics, QImage, QMatrix4x4, QPainter, QVector3D
 
 from core.world.model import Pose
 
@@ -46,6 +48,110 @@ def mesh_item(mesh: scene.Mesh, *, visible: bool = True, translucent: bool = Fal
     )
     item.setVisible(visible)
     return item
+
+
+#: pyqtgraph's plain colour shader with the colour not interpolated (``flat``): each triangle is drawn in
+#: its last vertex's colour, so that faces can share vertices (:class:`app.scene.FlatMesh`).  GLSL 1.30
+#: (OpenGL 3.0, every Mesa since 2012); where it does not compile, :class:`FlatMeshItem` draws the
+#: same triangles the old way
+FLAT_SHADER = shaders.ShaderProgram("mrs-flat-colour", [
+    shaders.VertexShader("""#version 130
+        uniform mat4 u_mvp;
+        in vec4 a_position;
+        in vec4 a_color;
+        flat out vec4 v_color;
+        void main() {
+            v_color = a_color;
+            gl_Position = u_mvp * a_position;
+        }
+    """),
+    shaders.FragmentShader("""#version 130
+        flat in vec4 v_color;
+        void main() {
+            gl_FragColor = v_color;
+        }
+    """),
+])
+
+
+class FlatMeshItem(gl.GLMeshItem):
+    """A :class:`app.scene.FlatMesh` drawn with :data:`FLAT_SHADER`: its vertices shared between faces,
+    uploaded once (indices and uint8 colours).  When the mesh is ordered by :func:`app.scene.by_facing`,
+    each frame draws only the face groups that can face the camera (:func:`app.scene.front_runs`),
+    one ``glDrawElements`` per run.  ``flat`` is the mesh; ``last_runs`` the runs of the last frame;
+    ``fell_back`` says the shader could not be compiled: the faces are then drawn three vertices each,
+    all of them, by pyqtgraph's own ``paint``."""
+
+    def __init__(self, flat: scene.FlatMesh, *, cull: bool = False):
+        self.flat = flat
+        self.fell_back = False
+        self.last_runs: list[tuple[int, int]] = []
+        super().__init__(vertexes=flat.vertices, faces=flat.faces, vertexColors=flat.colors, smooth=True,
+                         computeNormals=False, drawEdges=False, edgeColor=EDGE_COLOR, shader=FLAT_SHADER,
+                         glOptions=OPAQUE_CULLED if cull else OPAQUE)
+        self._cull = cull
+
+    def eye(self) -> np.ndarray:
+        """The camera's position in the item's coordinates."""
+        inv, ok = self.modelViewMatrix().inverted()
+        p = inv.map(QVector3D(0.0, 0.0, 0.0)) if ok else QVector3D(0.0, 0.0, 1e9)
+        return np.array([p.x(), p.y(), p.z()])
+
+    def runs(self) -> list[tuple[int, int]]:
+        """The (first face, face count) runs to draw now: all when the faces are not culled (the
+        wireframe draws them), else those :func:`app.scene.front_runs` keeps."""
+        if not self._cull or self.opts.get("drawEdges"):
+            return [(0, self.flat.face_count)] if self.flat.face_count else []
+        return scene.front_runs(self.flat, self.eye())
+
+    def paint(self):
+        if not self.fell_back:
+            try:
+                ok = FLAT_SHADER.program() != -1
+            except Exception:
+                ok = False
+            if not ok:
+                self.fall_back()
+        if self.fell_back or self.opts.get("drawEdges"):
+            super().paint()
+            return
+        self.setupGLState()
+        if (dirty_bits := self.parseMeshData()):
+            self.upload_vertex_buffers(dirty_bits)
+        if not self.opts["drawFaces"] or self.vertexes is None or self.faces is None:
+            return
+        mvp = np.array(self.mvpMatrix().data(), dtype=np.float32)
+        program = FLAT_SHADER.program()
+        enabled = []
+        for name, vbo, size, kind, norm in (("a_position", self.m_vbo_position, 3, GL.GL_FLOAT, False),
+                                            ("a_color", self.m_vbo_color, 4, GL.GL_UNSIGNED_BYTE, True)):
+            loc = GL.glGetAttribLocation(program, name)
+            if loc == -1:
+                continue
+            vbo.bind()
+            GL.glVertexAttribPointer(loc, size, kind, norm, 0, None)
+            vbo.release()
+            GL.glEnableVertexAttribArray(loc)
+            enabled.append(loc)
+        self.last_runs = self.runs()
+        try:
+            with FLAT_SHADER:
+                GL.glUniformMatrix4fv(GL.glGetUniformLocation(program, "u_mvp"), 1, False, mvp)
+                self.m_ibo_faces.bind()
+                for first, count in self.last_runs:
+                    GL.glDrawElements(GL.GL_TRIANGLES, 3 * count, GL.GL_UNSIGNED_INT, ctypes.c_void_p(12 * first))
+                self.m_ibo_faces.release()
+        finally:
+            for loc in enabled:
+                GL.glDisableVertexAttribArray(loc)
+
+    def fall_back(self) -> None:
+        """Draw the faces with a colour each and pyqtgraph's own shader (no ``flat`` varyings)."""
+        self.fell_back = True
+        m = self.flat.expanded()
+        self.setShader(None)
+        self.setMeshData(vertexes=m.vertices.astype(np.float32), faces=m.faces.astype(np.int32),
+                         faceColors=m.colors.astype(np.float32), smooth=False)
 
 
 def floor_pos(xy, z: float) -> np.ndarray:

@@ -320,6 +320,8 @@ class WorldMeshes:
     problems: list[str]
     #: which block edges ``outline`` holds: "all", "top" (no vertical edges) or "none" (over the budget)
     outline_kind: str = "all"
+    #: the merged blocks as one shared-vertex :class:`FlatMesh` (when ``merge`` and ``flat``; else None)
+    flat: "FlatMesh | None" = None
 
 
 #: at most this many line vertices of block outlines are drawn: llvmpipe draws lines slowly (about
@@ -329,12 +331,14 @@ OUTLINE_BUDGET = 40_000
 
 
 def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, merge: bool = False,
-                 progress=None, cancelled=None, outline_budget: int | None = OUTLINE_BUDGET) -> WorldMeshes:
+                 progress=None, cancelled=None, outline_budget: int | None = OUTLINE_BUDGET,
+                 flat: bool = False) -> WorldMeshes:
     """The meshes of ``world`` (plain numpy and shapely: safe in a worker thread).
 
     ``block_rgbas[i]`` is block i's colour; ``floor_rgba`` None leaves the floor out (it is
     textured); ``progress(done, total)`` is called now and then and ``cancelled()`` asked as
-    often (True raises :class:`BuildCancelled`)."""
+    often (True raises :class:`BuildCancelled`).  With ``merge`` and ``flat`` the merged blocks come as
+    one :class:`FlatMesh` (``flat``; ``merged`` is then None), else as one :class:`Mesh` (``merged``)."""
     problems: list[str] = []
     n = len(world.blocks)
     total = n + 3
@@ -364,13 +368,16 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
             problems.append(f'wall "{wall.name}": cannot be drawn: {e}')
     tick(2)
     meshes: list[Mesh] = []
+    flats: list[FlatMesh] = []
     chunk = max(step, 500)
     for start in range(0, n, chunk):  # vectorised in chunks: a check for Cancel between them
         part = world.blocks[start:start + chunk]
-        meshes.extend(prisms([b.points for b in part], [b.height for b in part],
-                             block_rgbas[start:start + chunk], names=[b.name for b in part], problems=problems))
+        args = ([b.points for b in part], [b.height for b in part], block_rgbas[start:start + chunk])
+        meshes.extend(prisms(*args, names=[b.name for b in part], problems=problems,
+                             flat_out=flats if merge and flat else None))
         tick(3 + start + len(part))
-    merged = merge_meshes(meshes) if merge else None
+    merged = merge_meshes(meshes) if merge and not flat else None
+    flat_mesh = by_facing(merge_flat(flats)) if merge and flat else None
     edged = [(s.points, s.height) for s in world.blocks if len(s.points) >= 2]
     corners = sum(len(p) for p, _ in edged)
     if outline_budget is None or 4 * corners <= outline_budget:
@@ -380,17 +387,19 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
     else:
         kind, segs = "none", np.zeros((0, 3))
     tick(total)
-    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems, kind)
+    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems, kind, flat_mesh)
 
 
 merge_meshes = merge
 
 
 def prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence, *, names=None,
-           problems: list[str] | None = None) -> list[Mesh]:
+           problems: list[str] | None = None, flat_out: list | None = None) -> list[Mesh]:
     """Many polygons extruded at once, as :func:`solid` makes them one by one (roof, then the
     sides with outward normals, shaded): one vectorised pass of shapely's triangulation and numpy
-    for all the valid polygons, :func:`solid` for the rest (self-intersecting ones, repaired)."""
+    for all the valid polygons, :func:`solid` for the rest (self-intersecting ones, repaired).
+    With ``flat_out`` (a list) the same prisms merged into one :class:`FlatMesh` are appended to it
+    (see :func:`flat_prisms`), from the same triangulation."""
     n = len(polygons)
     out: list[Mesh | None] = [None] * n
     empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int), np.zeros((0, 4)))
@@ -430,6 +439,9 @@ def prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence
             tc[flip] = tc[flip][:, ::-1]
             keep = np.abs(cross) > 1e-15
             tc, tidx = tc[keep], tidx[keep]
+            if flat_out is not None:
+                base_ok = np.asarray([rgbas[i] for i in use[ok]], dtype=float).reshape(-1, 4)
+                flat_out.append(_flat_valid_prisms(g, h, base_ok, roofs=(tc, tidx)))
             roof = np.concatenate([tc, h[tidx][:, None, None].repeat(3, axis=1)], axis=2)
             # sides: a quad (two triangles) per edge of every ring
             rings, ridx = shapely.get_rings(g, return_index=True)
@@ -458,4 +470,235 @@ def prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence
             for j, i in enumerate(use[ok]):
                 f0, f1 = bounds[j], bounds[j + 1]
                 out[i] = Mesh(v[3 * f0:3 * f1], np.arange(3 * (f1 - f0)).reshape(-1, 3), col[f0:f1])
+        if flat_out is not None:  # the repaired ones
+            flat_out.extend(flat_from_mesh(out[use[k]]) for k in np.nonzero(~valid)[0] if out[use[k]] is not None)
     return [m if m is not None else empty for m in out]
+
+
+# --------------------------------------------------------------------------- shared-vertex (flat) meshes
+
+@dataclass
+class FlatMesh:
+    """Triangles that share their vertices, drawn with flat colours: each face takes the colour of
+    its LAST vertex (OpenGL's default provoking-vertex convention, a ``flat`` varying in the
+    shader).  ``vertices`` (N,3) float32, ``faces`` (M,3) uint32, ``colors`` (N,4) uint8 per vertex.
+
+    A prism of an n-gon needs 2n vertices this way (its bottom ring carries the sides' colours,
+    its top ring the roof's) against 9n - 6 for one colour per face (three vertices per triangle):
+    llvmpipe runs the vertex stage once per vertex in the GUI thread, so this is most of a frame
+    of a big world (``bench/bench_view_fps.py``)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray
+    #: when ordered by :func:`by_facing`: the faces in groups that can be left out together when
+    #: they all face away from the camera (:func:`front_runs`); None = one group, always drawn
+    groups: "list[FaceGroup] | None" = None
+
+    @property
+    def face_count(self) -> int:
+        return int(len(self.faces))
+
+    def face_colors(self) -> np.ndarray:
+        """The colour each face is drawn in, (M,4) floats in 0..1."""
+        if not len(self.faces):
+            return np.zeros((0, 4))
+        return self.colors[self.faces[:, 2]].astype(float) / 255.0
+
+    def expanded(self) -> Mesh:
+        """The same triangles as a :class:`Mesh` with one colour per face (three vertices each)."""
+        v = self.vertices.astype(float)[self.faces].reshape(-1, 3)
+        return Mesh(v, np.arange(len(v)).reshape(-1, 3), self.face_colors())
+
+
+def _rgba8(rgba: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(np.asarray(rgba, dtype=float) * 255.0), 0, 255).astype(np.uint8)
+
+
+def flat_from_mesh(mesh: Mesh) -> FlatMesh:
+    """A :class:`Mesh` as a :class:`FlatMesh` (its vertices kept, each face's colour on its three)."""
+    if not mesh.face_count:
+        return FlatMesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), np.zeros((0, 4), np.uint8))
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    col = np.zeros((len(mesh.vertices), 4), dtype=np.uint8)
+    c8 = _rgba8(mesh.colors)
+    # a vertex shared by faces of different colours (not made here, but a mesh may) is split
+    verts, faces, cols = [np.asarray(mesh.vertices, dtype=np.float32)], f.copy(), col
+    owner = np.full(len(mesh.vertices), -1, dtype=np.int64)
+    last = f[:, 2]
+    owner[last] = np.arange(len(f))  # the last face to claim a vertex keeps it ...
+    clash = (owner[last] != np.arange(len(f))) & np.any(c8[owner[last]] != c8, axis=1)
+    ok = ~clash
+    cols[last[ok]] = c8[ok]
+    if clash.any():  # ... the others get a copy of their last vertex in their own colour
+        k = np.nonzero(clash)[0]
+        extra = np.asarray(mesh.vertices, dtype=np.float32)[last[k]]
+        faces[k, 2] = len(mesh.vertices) + np.arange(len(k))
+        verts.append(extra)
+        cols = np.concatenate([cols, c8[k]])
+    return FlatMesh(np.concatenate(verts), faces.astype(np.uint32), cols)
+
+
+def merge_flat(meshes: Iterable[FlatMesh]) -> FlatMesh:
+    meshes = [m for m in meshes if m.face_count]
+    if not meshes:
+        return FlatMesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), np.zeros((0, 4), np.uint8))
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return FlatMesh(np.concatenate([m.vertices for m in meshes]),
+                    np.concatenate([m.faces.astype(np.int64) + o for m, o in zip(meshes, offsets)]).astype(np.uint32),
+                    np.concatenate([m.colors for m in meshes]))
+
+
+def _shade_k(normals: np.ndarray) -> np.ndarray:
+    return AMBIENT + (1.0 - AMBIENT) * np.abs(normals @ LIGHT)
+
+
+def flat_prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence, *, names=None,
+                problems: list[str] | None = None) -> FlatMesh:
+    """The prisms :func:`prisms` makes (the same triangles, windings and colours), merged into one
+    :class:`FlatMesh` whose faces share their vertices: per ring, the bottom vertices B and the top
+    vertices T; side i is the triangles (B[i+1], T[i+1], B[i]) and (T[i+1], T[i], B[i]) (both end
+    in B[i], which carries the side's colour) and every roof triangle ends in a T vertex (which
+    carries the roof's).  Polygons the vectorised way cannot take (invalid, repaired by
+    :func:`solid`) come as :func:`flat_from_mesh` of their prism."""
+    out: list[FlatMesh] = []
+    prisms(polygons, heights, rgbas, names=names, problems=problems, flat_out=out)
+    return merge_flat(out)
+
+
+def _flat_valid_prisms(g: np.ndarray, h: np.ndarray, base: np.ndarray, *, roofs) -> FlatMesh:
+    """:func:`flat_prisms` of valid, oriented shapely polygons ``g`` of heights ``h`` and colours ``base``;
+    ``roofs`` = (triangles (K,3,2) counter-clockwise, the polygon of each) as :func:`prisms` made them."""
+    rings, ridx = shapely.get_rings(g, return_index=True)
+    rc, cidx = shapely.get_coordinates(rings, return_index=True)
+    closing = np.r_[cidx[1:] != cidx[:-1], True]  # each ring's last coordinate repeats its first
+    rv, rid = rc[~closing], cidx[~closing]
+    nv = len(rv)
+    ring_len = np.bincount(rid, minlength=len(rings))
+    ring_start = np.r_[0, np.cumsum(ring_len)[:-1]]
+    k = np.arange(nv)
+    pos = k - ring_start[rid]
+    nxt = ring_start[rid] + (pos + 1) % ring_len[rid]
+    poly = ridx[rid]  # each ring vertex's polygon
+    z = h[poly]
+    verts = np.empty((2 * nv, 3))
+    verts[:nv, :2], verts[:nv, 2] = rv, 0.0      # B
+    verts[nv:, :2], verts[nv:, 2] = rv, z        # T
+    B, T = k, nv + k
+    sides = np.empty((2 * nv, 3), dtype=np.int64)
+    sides[0::2] = np.c_[B[nxt], T[nxt], B]
+    sides[1::2] = np.c_[T[nxt], T, B]
+    cols = np.empty((2 * nv, 4))
+    # side i's colour (on B[i]) from the normal of its face, as shade() gives it
+    tri = verts[sides[0::2]]
+    cols[:nv, :3] = np.clip(base[poly, :3] * _shade_k(face_normals(tri.reshape(-1, 3), np.arange(3 * nv).reshape(-1, 3)))[:, None], 0.0, 1.0)
+    cols[:nv, 3] = base[poly, 3]
+    roof_k = AMBIENT + (1.0 - AMBIENT) * abs(LIGHT[2])
+    cols[nv:, :3] = np.clip(base[poly, :3] * roof_k, 0.0, 1.0)
+    cols[nv:, 3] = base[poly, 3]
+    # the roofs' corners found among the polygon's ring vertices (the triangulation adds no points)
+    tc, tidx = roofs
+    corners = tc.reshape(-1, 2)
+    corner_poly = np.repeat(tidx, 3)
+    keys = np.concatenate([np.c_[poly.astype(float), rv], np.c_[corner_poly.astype(float), corners]])
+    _, inv = np.unique(keys, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    where = np.full(inv.max() + 1 if len(inv) else 0, -1, dtype=np.int64)
+    where[inv[:nv]] = k
+    roof_v = where[inv[nv:]]
+    missing = roof_v < 0
+    if missing.any():  # not expected; drawn right anyway: extra roof-coloured vertices
+        m = np.nonzero(missing)[0]
+        extra = np.c_[corners[m], h[corner_poly[m]]]
+        extra_cols = np.c_[np.clip(base[corner_poly[m], :3] * roof_k, 0.0, 1.0), base[corner_poly[m], 3]]
+        roof_v[m] = 2 * nv + np.arange(len(m))
+        verts = np.concatenate([verts, extra])
+        cols = np.concatenate([cols, extra_cols])
+        roof_v[~missing] += nv
+    else:
+        roof_v = roof_v + nv
+    roof = roof_v.reshape(-1, 3)
+    faces = np.concatenate([roof, sides])
+    return FlatMesh(verts.astype(np.float32), faces.astype(np.uint32), _rgba8(cols))
+
+
+# --------------------------------------------------------------------------- faces facing away, left out
+
+@dataclass
+class FaceGroup:
+    """Faces ``start:end`` of a :class:`FlatMesh` ordered by :func:`by_facing`.  ``arc`` None: drawn
+    always (roofs, anything not vertical).  Else vertical faces whose normals' azimuths lie in
+    ``arc`` = (a0, a1) radians (a1 - a0 < pi) and whose vertices lie in ``box`` = (x0, y0, x1, y1)."""
+
+    start: int
+    end: int
+    arc: tuple[float, float] | None = None
+    box: tuple[float, float, float, float] | None = None
+
+
+#: how many azimuth sectors :func:`by_facing` sorts the vertical faces into
+FACING_SECTORS = 16
+
+
+def by_facing(mesh: FlatMesh, sectors: int = FACING_SECTORS) -> FlatMesh:
+    """``mesh`` with its faces reordered: first those that are drawn always (not vertical), then the
+    vertical ones (the prisms' sides, about three quarters of a world's triangles) by the azimuth of
+    their normal in ``sectors`` groups.  From outside a group's box, a camera sees none of its faces
+    when every one faces away: :func:`front_runs` leaves such groups out of a frame (the GPU would
+    cull them, but llvmpipe runs their vertex stage and setup on the GUI thread first)."""
+    f = mesh.faces.astype(np.int64)
+    if not len(f):
+        return FlatMesh(mesh.vertices, mesh.faces, mesh.colors, [FaceGroup(0, 0)])
+    v = mesh.vertices.astype(float)
+    n = face_normals(v, f)
+    vertical = (np.abs(n[:, 2]) < 1e-9) & (np.abs(n[:, :2]).sum(axis=1) > 0.5)
+    az = np.arctan2(n[:, 1], n[:, 0])
+    width = 2 * math.pi / sectors
+    sector = np.where(vertical, np.clip(((az + math.pi) // width).astype(np.int64), 0, sectors - 1), -1)
+    order = np.argsort(sector, kind="stable")
+    f, sector, az = f[order], sector[order], az[order]
+    bounds = np.searchsorted(sector, np.arange(-1, sectors + 1))
+    groups = [FaceGroup(0, int(bounds[1]))]
+    xy = v[f][:, :, :2]  # (M,3,2)
+    for s_ in range(sectors):
+        a, b = int(bounds[s_ + 1]), int(bounds[s_ + 2])
+        if a == b:
+            continue
+        p = xy[a:b].reshape(-1, 2)
+        groups.append(FaceGroup(a, b, (float(az[a:b].min()), float(az[a:b].max())),
+                                (float(p[:, 0].min()), float(p[:, 1].min()), float(p[:, 0].max()), float(p[:, 1].max()))))
+    return FlatMesh(mesh.vertices, f.astype(np.uint32), mesh.colors, groups)
+
+
+def group_faces_away(group: FaceGroup, eye) -> bool:
+    """Does every face of ``group`` face away from a camera at ``eye`` (x, y, z)?  A vertical face
+    with normal n through a point p faces the camera when (eye - p) . n > 0; over the group's box
+    that is largest at a corner, and over its arc of normals (narrower than pi) at an end: so all
+    face away when it is negative (with a margin) at the 4 corners times the 2 ends."""
+    if group.arc is None or group.box is None:
+        return False
+    x0, y0, x1, y1 = group.box
+    ex, ey = float(eye[0]), float(eye[1])
+    for a in group.arc:
+        nx, ny = math.cos(a), math.sin(a)
+        for cx, cy in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
+            dx, dy = ex - cx, ey - cy
+            if dx * nx + dy * ny >= -1e-6 * (abs(dx) + abs(dy) + 1.0):
+                return False
+    return True
+
+
+def front_runs(mesh: FlatMesh, eye) -> list[tuple[int, int]]:
+    """The (first face, face count) runs of ``mesh`` to draw for a camera at ``eye``: every group but
+    those :func:`group_faces_away` (neighbouring groups joined into one run)."""
+    if not mesh.groups:
+        return [(0, mesh.face_count)] if mesh.face_count else []
+    runs: list[list[int]] = []
+    for g in mesh.groups:
+        if g.end <= g.start or group_faces_away(g, eye):
+            continue
+        if runs and runs[-1][1] == g.start:
+            runs[-1][1] = g.end
+        else:
+            runs.append([g.start, g.end])
+    return [(a, b - a) for a, b in runs]

@@ -43,7 +43,7 @@ from . import messages, scene
 from .scene_build import BuildProgress, SceneBuild
 from .view3d_camera import CameraMixin
 from .view3d_live import LiveMixin
-from .gl_view import GLView, LabelsItem, floor_line as _floor_line, image_to_array, mesh_item as _mesh_item
+from .gl_view import FlatMeshItem, GLView, LabelsItem, floor_line as _floor_line, image_to_array, mesh_item as _mesh_item
 
 FLOOR_DEFAULT = (0.85, 0.85, 0.82, 1.0)
 WALL_DEFAULT = (0.72, 0.69, 0.63, 1.0)
@@ -216,7 +216,8 @@ class View3D(CameraMixin, LiveMixin, QWidget):
                     block_rgbas=[self._block_color(b) for b in world.blocks],
                     floor_rgba=None if textured else self._color("floor", None, FLOOR_DEFAULT),
                     merge=len(world.blocks) > self.merge_threshold,
-                    outline_budget=None if self.legacy_draw else scene.OUTLINE_BUDGET)
+                    outline_budget=None if self.legacy_draw else scene.OUTLINE_BUDGET,
+                    flat=not self.legacy_draw)
         self._build_markers()
         self._build_robot()
         self.update_path()
@@ -284,11 +285,12 @@ class View3D(CameraMixin, LiveMixin, QWidget):
         if m.wall is not None:
             self.wall_item = _mesh_item(m.wall, cull=cull)
             self.gl.addItem(self.wall_item)
-        if m.merged is not None:
+        if m.merged is not None or m.flat is not None:
             # the per-block items stay addressable but are made only when asked for (hidden):
             # tens of thousands of GL items would cost seconds here and every frame
             self.block_items = _LazyBlockItems(world.blocks, m.blocks)
-            self.merged_blocks_item = _mesh_item(m.merged, cull=cull)
+            self.merged_blocks_item = (FlatMeshItem(m.flat, cull=cull) if m.flat is not None
+                                       else _mesh_item(m.merged, cull=cull))
             self.gl.addItem(self.merged_blocks_item)
         else:
             for b, mesh in zip(world.blocks, m.blocks):
