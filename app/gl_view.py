@@ -76,9 +76,9 @@ FLAT_SHADER = shaders.ShaderProgram("mrs-flat-colour", [
 
 class FlatMeshItem(gl.GLMeshItem):
     """A :class:`app.scene.FlatMesh` drawn with :data:`FLAT_SHADER`: its vertices shared between faces,
-    uploaded once (indices and uint8 colours).  When the mesh is ordered by :func:`app.scene.by_facing`,
-    each frame draws only the face groups that can face the camera (:func:`app.scene.front_runs`),
-    one ``glDrawElements`` per run.  ``flat`` is the mesh; ``last_runs`` the runs of the last frame;
+    uploaded once (indices and uint8 colours).  When the mesh is tiled (:func:`app.scene.tiled_blocks`),
+    each frame draws the tiles in view, those far enough simplified (:func:`app.scene.tile_runs`),
+    one ``glDrawElements`` per run of neighbouring tiles.  ``flat`` is the mesh; ``last_runs`` the runs of the last frame;
     ``fell_back`` says the shader could not be compiled: the faces are then drawn three vertices each,
     all of them, by pyqtgraph's own ``paint``."""
 
@@ -90,6 +90,21 @@ class FlatMeshItem(gl.GLMeshItem):
                          computeNormals=False, drawEdges=False, edgeColor=EDGE_COLOR, shader=FLAT_SHADER,
                          glOptions=OPAQUE_CULLED if cull else OPAQUE)
         self._cull = cull
+        #: draw tiles whose simplification is below half a pixel simplified (False: always in full)
+        self.lod = True
+
+    def parseMeshData(self):
+        dirty = super().parseMeshData()
+        if self.opts["drawEdges"] and self.flat.tiles and self.edges is not None:
+            # the wireframe: the edges of the full tiles only (not of their simplified copies)
+            f = self.flat.faces.astype(np.int64)
+            keep = np.zeros(len(f), dtype=bool)
+            for t in self.flat.tiles:
+                keep[t.full[0]:t.full[0] + t.full[1]] = True
+            f = f[keep]
+            e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+            self.edges = np.unique(e, axis=0).astype(np.uint32)
+        return dirty
 
     def eye(self) -> np.ndarray:
         """The camera's position in the item's coordinates."""
@@ -98,11 +113,18 @@ class FlatMeshItem(gl.GLMeshItem):
         return np.array([p.x(), p.y(), p.z()])
 
     def runs(self) -> list[tuple[int, int]]:
-        """The (first face, face count) runs to draw now: all when the faces are not culled (the
-        wireframe draws them), else those :func:`app.scene.front_runs` keeps."""
-        if not self._cull or self.opts.get("drawEdges"):
+        """The (first face, face count) runs to draw now (:func:`app.scene.tile_runs`): the tiles in
+        view, each in full or, where that moves nothing by more than half a pixel, simplified."""
+        view = self.view()
+        if view is None or not self.flat.tiles:
             return [(0, self.flat.face_count)] if self.flat.face_count else []
-        return scene.front_runs(self.flat, self.eye())
+        w = max(1.0, view.width() * view.devicePixelRatioF())
+        h = max(1.0, view.height() * view.devicePixelRatioF())
+        tan = math.tan(math.radians(view.opts["fov"]) / 2)
+        f_px = (w / 2) / tan
+        cos2 = 1.0 / (1.0 + tan * tan * (1.0 + (h / w) ** 2))
+        mvp = np.array(self.mvpMatrix().data(), dtype=float).reshape(4, 4).T  # column-major data
+        return scene.tile_runs(self.flat, self.eye(), mvp, f_px, cos2, lod=self.lod)
 
     def paint(self):
         if not self.fell_back:

@@ -368,16 +368,18 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
             problems.append(f'wall "{wall.name}": cannot be drawn: {e}')
     tick(2)
     meshes: list[Mesh] = []
-    flats: list[FlatMesh] = []
     chunk = max(step, 500)
-    for start in range(0, n, chunk):  # vectorised in chunks: a check for Cancel between them
-        part = world.blocks[start:start + chunk]
-        args = ([b.points for b in part], [b.height for b in part], block_rgbas[start:start + chunk])
-        meshes.extend(prisms(*args, names=[b.name for b in part], problems=problems,
-                             flat_out=flats if merge and flat else None))
-        tick(3 + start + len(part))
+    flat_mesh = None
+    if merge and flat:  # vectorised in chunks per tile: a check for Cancel between them
+        meshes, flat_mesh = tiled_blocks(world.blocks, block_rgbas, problems=problems,
+                                         tick=lambda done: tick(3 + done), chunk=chunk)
+    else:
+        for start in range(0, n, chunk):  # vectorised in chunks: a check for Cancel between them
+            part = world.blocks[start:start + chunk]
+            meshes.extend(prisms([b.points for b in part], [b.height for b in part], block_rgbas[start:start + chunk],
+                                 names=[b.name for b in part], problems=problems))
+            tick(3 + start + len(part))
     merged = merge_meshes(meshes) if merge and not flat else None
-    flat_mesh = by_facing(merge_flat(flats)) if merge and flat else None
     edged = [(s.points, s.height) for s in world.blocks if len(s.points) >= 2]
     corners = sum(len(p) for p, _ in edged)
     if outline_budget is None or 4 * corners <= outline_budget:
@@ -491,9 +493,9 @@ class FlatMesh:
     vertices: np.ndarray
     faces: np.ndarray
     colors: np.ndarray
-    #: when ordered by :func:`by_facing`: the faces in groups that can be left out together when
-    #: they all face away from the camera (:func:`front_runs`); None = one group, always drawn
-    groups: "list[FaceGroup] | None" = None
+    #: the blocks in tiles, each drawn in full or simplified (:func:`tiled_blocks`, :func:`tile_runs`);
+    #: None: all faces drawn always
+    tiles: "list[Tile] | None" = None
 
     @property
     def face_count(self) -> int:
@@ -622,83 +624,151 @@ def _flat_valid_prisms(g: np.ndarray, h: np.ndarray, base: np.ndarray, *, roofs)
     return FlatMesh(verts.astype(np.float32), faces.astype(np.uint32), _rgba8(cols))
 
 
-# --------------------------------------------------------------------------- faces facing away, left out
+# --------------------------------------------------------------------------- tiles and their level of detail
 
 @dataclass
-class FaceGroup:
-    """Faces ``start:end`` of a :class:`FlatMesh` ordered by :func:`by_facing`.  ``arc`` None: drawn
-    always (roofs, anything not vertical).  Else vertical faces whose normals' azimuths lie in
-    ``arc`` = (a0, a1) radians (a1 - a0 < pi) and whose vertices lie in ``box`` = (x0, y0, x1, y1)."""
+class Tile:
+    """A square of the world's blocks in a tiled :class:`FlatMesh`: ``box`` (x0, y0, z0, x1, y1, z1)
+    holds all their vertices; ``full`` = (first face, count) draws them as they are, ``simple`` (or
+    None when none of them simplifies) draws them with the small ones' outlines simplified, no
+    vertex moved by more than ``tolerance`` (world units)."""
 
-    start: int
-    end: int
-    arc: tuple[float, float] | None = None
-    box: tuple[float, float, float, float] | None = None
-
-
-#: how many azimuth sectors :func:`by_facing` sorts the vertical faces into
-FACING_SECTORS = 16
+    box: tuple[float, float, float, float, float, float]
+    full: tuple[int, int]
+    simple: tuple[int, int] | None
+    tolerance: float
 
 
-def by_facing(mesh: FlatMesh, sectors: int = FACING_SECTORS) -> FlatMesh:
-    """``mesh`` with its faces reordered: first those that are drawn always (not vertical), then the
-    vertical ones (the prisms' sides, about three quarters of a world's triangles) by the azimuth of
-    their normal in ``sectors`` groups.  From outside a group's box, a camera sees none of its faces
-    when every one faces away: :func:`front_runs` leaves such groups out of a frame (the GPU would
-    cull them, but llvmpipe runs their vertex stage and setup on the GUI thread first)."""
-    f = mesh.faces.astype(np.int64)
-    if not len(f):
-        return FlatMesh(mesh.vertices, mesh.faces, mesh.colors, [FaceGroup(0, 0)])
-    v = mesh.vertices.astype(float)
-    n = face_normals(v, f)
-    vertical = (np.abs(n[:, 2]) < 1e-9) & (np.abs(n[:, :2]).sum(axis=1) > 0.5)
-    az = np.arctan2(n[:, 1], n[:, 0])
-    width = 2 * math.pi / sectors
-    sector = np.where(vertical, np.clip(((az + math.pi) // width).astype(np.int64), 0, sectors - 1), -1)
-    order = np.argsort(sector, kind="stable")
-    f, sector, az = f[order], sector[order], az[order]
-    bounds = np.searchsorted(sector, np.arange(-1, sectors + 1))
-    groups = [FaceGroup(0, int(bounds[1]))]
-    xy = v[f][:, :, :2]  # (M,3,2)
-    for s_ in range(sectors):
-        a, b = int(bounds[s_ + 1]), int(bounds[s_ + 2])
-        if a == b:
+#: a tile is drawn simplified only where no simplified outline moves by more than this many pixels
+LOD_PIXELS = 0.5
+#: a block's outline is simplified (Douglas-Peucker) within this fraction of its equivalent radius
+#: sqrt(area / pi): an octagon becomes a square, an L keeps its notch
+LOD_TOLERANCE = 0.35
+#: about this many blocks a tile (at most 8 x 8 tiles)
+TILE_BLOCKS = 600
+
+
+def simplified_outlines(polygons: Sequence[Points]) -> list[tuple[list[tuple[float, float]], float] | None]:
+    """Per polygon: (its outline simplified within ``LOD_TOLERANCE`` of its size, the tolerance), or
+    None when that removes no vertex or gives no valid polygon."""
+    out: list = [None] * len(polygons)
+    idx = [i for i, p in enumerate(polygons) if len(p) > 4]
+    if not idx:
+        return out
+    geoms = np.array([ShapelyPolygon(polygons[i]) if len(polygons[i]) >= 3 else ShapelyPolygon() for i in idx])
+    ok = shapely.is_valid(geoms) & (shapely.area(geoms) > 0)
+    tol = LOD_TOLERANCE * np.sqrt(np.where(ok, shapely.area(geoms), 0.0) / math.pi)
+    simple = shapely.simplify(geoms, tol, preserve_topology=True)
+    for k, i in enumerate(idx):
+        g = simple[k]
+        if not ok[k] or not isinstance(g, ShapelyPolygon) or g.is_empty or g.area <= 0 or not g.is_valid or g.interiors:
             continue
-        p = xy[a:b].reshape(-1, 2)
-        groups.append(FaceGroup(a, b, (float(az[a:b].min()), float(az[a:b].max())),
-                                (float(p[:, 0].min()), float(p[:, 1].min()), float(p[:, 0].max()), float(p[:, 1].max()))))
-    return FlatMesh(mesh.vertices, f.astype(np.uint32), mesh.colors, groups)
+        c = [(float(x), float(y)) for x, y in np.asarray(g.exterior.coords)[:-1]]
+        if 3 <= len(c) < len(polygons[i]):
+            out[i] = (c, float(tol[k]))
+    return out
 
 
-def group_faces_away(group: FaceGroup, eye) -> bool:
-    """Does every face of ``group`` face away from a camera at ``eye`` (x, y, z)?  A vertical face
-    with normal n through a point p faces the camera when (eye - p) . n > 0; over the group's box
-    that is largest at a corner, and over its arc of normals (narrower than pi) at an end: so all
-    face away when it is negative (with a margin) at the 4 corners times the 2 ends."""
-    if group.arc is None or group.box is None:
-        return False
-    x0, y0, x1, y1 = group.box
-    ex, ey = float(eye[0]), float(eye[1])
-    for a in group.arc:
-        nx, ny = math.cos(a), math.sin(a)
-        for cx, cy in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
-            dx, dy = ex - cx, ey - cy
-            if dx * nx + dy * ny >= -1e-6 * (abs(dx) + abs(dy) + 1.0):
-                return False
-    return True
+def tile_of(centres: np.ndarray, n_tiles: int) -> tuple[np.ndarray, int]:
+    """The tile index of each (x, y) centre on a square grid over their extent (side tiles)."""
+    side = max(1, min(8, int(round(math.sqrt(max(1, n_tiles))))))
+    if not len(centres):
+        return np.zeros(0, dtype=np.int64), side
+    lo, hi = centres.min(axis=0), centres.max(axis=0)
+    span = np.maximum(hi - lo, 1e-9)
+    ij = np.clip(((centres - lo) / span * side).astype(np.int64), 0, side - 1)
+    return ij[:, 1] * side + ij[:, 0], side
 
 
-def front_runs(mesh: FlatMesh, eye) -> list[tuple[int, int]]:
-    """The (first face, face count) runs of ``mesh`` to draw for a camera at ``eye``: every group but
-    those :func:`group_faces_away` (neighbouring groups joined into one run)."""
-    if not mesh.groups:
+def tile_runs(mesh: FlatMesh, eye, mvp: np.ndarray, f_px: float, cos2: float, *, lod: bool = True) -> list[tuple[int, int]]:
+    """The (first face, count) runs of a tiled ``mesh`` to draw for a camera at ``eye`` with the
+    model-view-projection ``mvp`` (4x4, row-major, column vectors), ``f_px`` pixels per unit of
+    x / depth and ``cos2`` the smallest cos^2 of a ray's angle to the view axis: tiles outside the
+    view are left out; a tile is drawn simplified when its tolerance, seen from its nearest point,
+    is at most ``LOD_PIXELS`` (a length L at distance D is at most L f_px / (D cos^2) pixels)."""
+    if not mesh.tiles:
         return [(0, mesh.face_count)] if mesh.face_count else []
+    eye = np.asarray(eye, dtype=float)
     runs: list[list[int]] = []
-    for g in mesh.groups:
-        if g.end <= g.start or group_faces_away(g, eye):
+    for t in mesh.tiles:
+        x0, y0, z0, x1, y1, z1 = t.box
+        corners = np.array([[x, y, z, 1.0] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)])
+        c = corners @ mvp.T
+        w = c[:, 3]
+        if (np.all(c[:, 0] > w) or np.all(c[:, 0] < -w) or np.all(c[:, 1] > w) or np.all(c[:, 1] < -w)
+                or np.all(c[:, 2] > w) or np.all(w <= 0)):
+            continue  # wholly outside one plane of the view
+        run = t.full
+        if lod and t.simple is not None:
+            nearest = np.clip(eye, [x0, y0, z0], [x1, y1, z1])
+            d = float(np.linalg.norm(eye - nearest))
+            if d > 0 and t.tolerance * f_px / (d * cos2) <= LOD_PIXELS:
+                run = t.simple
+        first, count = run
+        if count <= 0:
             continue
-        if runs and runs[-1][1] == g.start:
-            runs[-1][1] = g.end
+        if runs and runs[-1][1] == first:
+            runs[-1][1] = first + count
         else:
-            runs.append([g.start, g.end])
+            runs.append([first, first + count])
     return [(a, b - a) for a, b in runs]
+
+
+def tiled_blocks(blocks, rgbas: Sequence, *, problems: list[str] | None = None, tick=None,
+                 chunk: int = 500) -> tuple[list[Mesh], FlatMesh]:
+    """The per-block meshes (as :func:`prisms`) and one tiled :class:`FlatMesh` of ``blocks``: per tile
+    the blocks that simplify (C), the others (N) and the simplified ones (S), laid out C N S so that
+    the full tile is the run C+N and the simplified one N+S, each on its own vertices.
+    ``tick(done)`` is called after each chunk (it may raise :class:`BuildCancelled`)."""
+    n = len(blocks)
+    meshes: list[Mesh | None] = [None] * n
+    simple = simplified_outlines([b.points for b in blocks])
+    centres = np.array([np.mean(np.asarray(b.points, dtype=float).reshape(-1, 2), axis=0) if len(b.points)
+                        else (0.0, 0.0) for b in blocks]).reshape(-1, 2)
+    centres[~np.isfinite(centres).all(axis=1)] = 0.0
+    tile, side = tile_of(centres, max(1, n // TILE_BLOCKS))
+    parts: list[FlatMesh] = []
+    tiles: list[Tile] = []
+    face0 = 0
+    done = 0
+
+    def run(ids: list[int], outlines=None) -> FlatMesh:
+        nonlocal done
+        flats: list[FlatMesh] = []
+        for s in range(0, len(ids), chunk):
+            part = ids[s:s + chunk]
+            pts = [blocks[i].points for i in part] if outlines is None else [outlines[i] for i in part]
+            got = prisms(pts, [blocks[i].height for i in part], [rgbas[i] for i in part],
+                         names=[blocks[i].name for i in part], problems=problems if outlines is None else None,
+                         flat_out=flats)
+            if outlines is None:
+                for i, m in zip(part, got):
+                    meshes[i] = m
+                done += len(part)
+            if tick is not None:
+                tick(done)
+        return merge_flat(flats)
+
+    for t in range(side * side):
+        ids = np.nonzero(tile == t)[0].tolist()
+        if not ids:
+            continue
+        c_ids = [i for i in ids if simple[i] is not None]
+        n_ids = [i for i in ids if simple[i] is None]
+        C, N = run(c_ids), run(n_ids)
+        S = run(c_ids, {i: simple[i][0] for i in c_ids}) if c_ids else None
+        pieces = [C, N] + ([S] if S is not None else [])
+        allv = np.concatenate([m.vertices for m in pieces if len(m.vertices)] or [np.zeros((0, 3), np.float32)])
+        if not len(allv):
+            continue
+        lo, hi = allv.min(axis=0), allv.max(axis=0)
+        nc, nn, ns = C.face_count, N.face_count, (S.face_count if S is not None else 0)
+        tiles.append(Tile((float(lo[0]), float(lo[1]), float(min(lo[2], 0.0)), float(hi[0]), float(hi[1]), float(hi[2])),
+                          (face0, nc + nn), (face0 + nc, nn + ns) if S is not None else None,
+                          max((simple[i][1] for i in c_ids), default=0.0)))
+        parts.extend(pieces)
+        face0 += nc + nn + ns
+    empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int), np.zeros((0, 4)))
+    flat = merge_flat(parts)
+    flat.tiles = tiles
+    return [m if m is not None else empty for m in meshes], flat

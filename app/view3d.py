@@ -101,13 +101,17 @@ class View3D(CameraMixin, LiveMixin, QWidget):
 
     def __init__(self, engine: MobileRobotEngine | None = None, parent: QWidget | None = None, *,
                  merge_threshold: int = 40, auto_rotate: bool = True, sync_vertices: int = 6000,
-                 legacy_draw: bool = False):
+                 legacy_draw: bool = False, flat_blocks: bool = True):
         super().__init__(parent)
         self.engine = engine or MobileRobotEngine()
         self.merge_threshold = merge_threshold
         #: draw as before the frame-rate work (kept for ``bench/bench_view_fps.py``'s side-by-side run):
         #: a GLTextItem per label, every outline edge, no back-face culling
         self.legacy_draw = legacy_draw
+        #: merged blocks as one shared-vertex mesh whose faces facing away are left out of a frame
+        #: (``app.scene.FlatMesh``, ``app.gl_view.FlatMeshItem``); False: one colour per face, three
+        #: vertices each, all drawn (the drawing before, kept for the side-by-side benchmark)
+        self.flat_blocks = flat_blocks and not legacy_draw
         #: worlds of at most this many vertices are built at once; bigger ones off the GUI thread
         self.sync_vertices = sync_vertices
         self._build: SceneBuild | None = None
@@ -217,7 +221,7 @@ class View3D(CameraMixin, LiveMixin, QWidget):
                     floor_rgba=None if textured else self._color("floor", None, FLOOR_DEFAULT),
                     merge=len(world.blocks) > self.merge_threshold,
                     outline_budget=None if self.legacy_draw else scene.OUTLINE_BUDGET,
-                    flat=not self.legacy_draw)
+                    flat=self.flat_blocks)
         self._build_markers()
         self._build_robot()
         self.update_path()

@@ -51,7 +51,8 @@ def test_a_big_world_builds_in_a_worker_thread_and_gives_the_same_scene(qtbot):
     # the same meshes as built at once, block by block
     expect = scene.world_meshes(p.world, wall_rgba=(1, 1, 1, 1), block_rgbas=[v._block_color(b) for b in p.world.blocks],
                                 merge=True)
-    assert len(v.merged_blocks_item.opts["meshdata"].faces()) == len(expect.merged.faces)
+    flat = v.merged_blocks_item.flat  # the shared-vertex mesh: its full tiles are the same triangles
+    assert sum(t.full[1] for t in flat.tiles) == len(expect.merged.faces)
     assert len(v.block_items) == len(p.world.blocks)
     for i in (0, 7, len(p.world.blocks) - 1):
         item = v.block_items[i]

@@ -9,6 +9,7 @@ import random
 
 import numpy as np
 import pytest
+import shapely
 from PySide6.QtGui import QVector3D
 
 from app import scene
@@ -72,38 +73,145 @@ def test_flat_mesh_colours_are_the_blocks_own():
     np.testing.assert_allclose(flat.face_colors(), expect, atol=0.5 / 255 + 1e-6)
 
 
-def test_faces_left_out_all_face_away_from_the_camera():
-    """For cameras all around and above the world (and inside it), every face of a group that
-    ``front_runs`` leaves out faces away from the camera; and something is left out from outside."""
-    p = random_world(60, 11)
-    pts, hs, cols = blocks_of(p)
-    mesh = scene.by_facing(scene.flat_prisms(pts, hs, cols))
-    v = mesh.vertices.astype(float)
-    f = mesh.faces.astype(np.int64)
-    n = scene.face_normals(v, f)
-    rnd = random.Random(5)
-    left_out_some = 0
-    for _ in range(300):
-        az, el = rnd.uniform(-math.pi, math.pi), rnd.uniform(-0.2, 1.55)
-        d = rnd.choice([0.5, 5.0, 40.0, 400.0])
-        eye = np.array([20 + d * math.cos(az) * math.cos(el), 20 + d * math.sin(az) * math.cos(el), d * math.sin(el)])
-        drawn = np.zeros(len(f), dtype=bool)
-        for first, count in scene.front_runs(mesh, eye):
+def tiled(p, cols=None):
+    pts, hs, c = blocks_of(p)
+    cols = cols or c
+    meshes, flat = scene.tiled_blocks(p.world.blocks, cols)
+    return pts, hs, cols, meshes, flat
+
+
+def test_the_full_tiles_are_the_blocks_once_and_the_per_block_meshes_are_kept():
+    p = random_world(900, 12)  # 1 or more tiles of 600 blocks; octagons, stars, L shapes
+    p.world.blocks[7].points = [(0, 0), (2, 2), (2, 0), (0, 2)]  # repaired the slow way
+    pts, hs, cols, meshes, flat = tiled(p)
+    assert len(flat.tiles) >= 1 and any(t.simple for t in flat.tiles)
+    ref = scene.prisms(pts, hs, cols)
+    for a_, b_ in zip(meshes, ref):
+        np.testing.assert_array_equal(a_.vertices, b_.vertices)
+    keep = np.zeros(flat.face_count, dtype=bool)
+    for t in flat.tiles:
+        assert not keep[t.full[0]:t.full[0] + t.full[1]].any()  # the tiles do not overlap
+        keep[t.full[0]:t.full[0] + t.full[1]] = True
+    old = scene.merge(ref)
+    sub = scene.FlatMesh(flat.vertices, flat.faces[keep], flat.colors)
+    e = sub.expanded()
+    a, ca = canonical(old.vertices, old.faces, old.colors)
+    b, cb = canonical(e.vertices, e.faces, e.colors)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(ca, cb, atol=0.5 / 255 + 1e-9)
+
+
+def _camera(rnd, centre, size):
+    """A random camera looking at the world (eye, mvp, f_px, cos2) as GLViewWidget makes it."""
+    from PySide6.QtGui import QMatrix4x4
+
+    az, el = rnd.uniform(0, 360), rnd.uniform(5, 89)
+    dist = size * rnd.choice([0.05, 0.3, 1.0, 1.6, 3.0, 6.0, 10.0])
+    fov, w, h = 60.0, 1100, 650
+    c = QVector3D(centre[0] + rnd.uniform(-0.3, 0.3) * size, centre[1] + rnd.uniform(-0.3, 0.3) * size, 0)
+    eye = c + QVector3D(dist * math.cos(math.radians(el)) * math.cos(math.radians(az)),
+                        dist * math.cos(math.radians(el)) * math.sin(math.radians(az)), dist * math.sin(math.radians(el)))
+    view = QMatrix4x4()
+    view.lookAt(eye, c, QVector3D(0, 0, 1))
+    proj = QMatrix4x4()
+    near = dist * 0.001
+    r = near * math.tan(math.radians(fov) / 2)
+    proj.frustum(-r, r, -r * h / w, r * h / w, near, dist * 1000)
+    mvp = np.array((proj * view).data(), dtype=float).reshape(4, 4).T
+    tan = math.tan(math.radians(fov) / 2)
+    return (np.array([eye.x(), eye.y(), eye.z()]), mvp, (w / 2) / tan, 1 / (1 + tan * tan * (1 + (h / w) ** 2)), (w, h))
+
+
+def _pixels(mvp, pts3, size):
+    q = np.c_[pts3, np.ones(len(pts3))] @ mvp.T
+    return q[:, :2] / q[:, 3:4] * (np.array(size) / 2), q
+
+
+def test_simplified_tiles_move_nothing_by_more_than_half_a_pixel_and_tiles_out_of_view_are_left_out(monkeypatch):
+    """For cameras near and far: where a tile is drawn simplified, every corner of each simplified
+    block lands within half a pixel of the simplified outline on the screen; a tile left out has no
+    vertex in the view; and both happen (near cameras draw in full, far ones simplified)."""
+    monkeypatch.setattr(scene, "TILE_BLOCKS", 100)  # 4 x 4 tiles
+    p = random_world(1600, 13)
+    pts, hs, cols, meshes, flat = tiled(p)
+    assert len(flat.tiles) == 16
+    simple = scene.simplified_outlines(pts)
+    centres = np.array([np.mean(np.asarray(q, float), axis=0) for q in pts])
+    tile, side = scene.tile_of(centres, max(1, len(pts) // scene.TILE_BLOCKS))
+    size = float(np.ptp(np.asarray(p.world.wall.points, float), axis=0).max())
+    rnd = random.Random(3)
+    seen = {"simple": 0, "full": 0, "out": 0}
+    for _ in range(60):
+        eye, mvp, f_px, cos2, wh = _camera(rnd, centres.mean(axis=0), size)
+        runs = scene.tile_runs(flat, eye, mvp, f_px, cos2)
+        drawn = np.zeros(flat.face_count, dtype=bool)
+        for first, count in runs:
             drawn[first:first + count] = True
-        facing = np.einsum("ij,ij->i", eye[None, :] - v[f[:, 0]], n) > 1e-9
-        assert not (facing & ~drawn).any(), "a face that faces the camera was left out"
-        left_out_some += int((~drawn).any())
-    assert left_out_some > 100
-    assert sum(g.end - g.start for g in mesh.groups) == len(f)
+        for t in flat.tiles:
+            f0, n0 = t.full
+            full = drawn[f0:f0 + n0].all()
+            simp = t.simple is not None and drawn[t.simple[0]:t.simple[0] + t.simple[1]].all()
+            if simp and not full:
+                seen["simple"] += 1
+                # the blocks of this tile: those whose faces lie in its box
+                x0, y0, z0, x1, y1, z1 = t.box
+                for i in np.nonzero((centres[:, 0] >= x0) & (centres[:, 0] <= x1) & (centres[:, 1] >= y0)
+                                    & (centres[:, 1] <= y1))[0]:
+                    if simple[i] is None:
+                        continue
+                    outline = shapely.LinearRing(simple[i][0])
+                    for (x, y) in pts[i]:
+                        near = outline.interpolate(outline.project(shapely.Point(x, y)))
+                        for z in (0.0, hs[i]):
+                            a, qa = _pixels(mvp, np.array([[x, y, z], [near.x, near.y, z]]), wh)
+                            if (qa[:, 3] > 0).all():
+                                assert np.linalg.norm(a[0] - a[1]) <= scene.LOD_PIXELS + 1e-6
+            elif full:
+                seen["full"] += 1
+            else:
+                seen["out"] += 1
+                v = flat.vertices[flat.faces[f0:f0 + n0].astype(np.int64).ravel()].astype(float)
+                _, q = _pixels(mvp, v, wh)
+                w = q[:, 3]
+                inside = (w > 0) & (np.abs(q[:, 0]) <= w) & (np.abs(q[:, 1]) <= w) & (np.abs(q[:, 2]) <= w)
+                assert not inside.any(), "a tile in view was left out"
+    assert min(seen.values()) > 0, seen
 
 
-def _picture(qtbot, item, eye_az):
+def dense_world(n: int, seed: int):
+    """``n`` blocks packed 1 m apart (octagons, boxes, L shapes, triangles): the huge worlds' kind."""
+    from core.world import geometry as geo
+    from core.world.model import Block, new_project
+
+    rnd = random.Random(seed)
+    p = new_project(f"dense{seed}")
+    side = int(math.ceil(math.sqrt(n)))
+    p.world.wall.points = geo.rectangle(side + 1.0, side + 1.0, ((side + 1) / 2, (side + 1) / 2))
+    blocks = []
+    for i in range(n):
+        cx, cy, s = 1.0 + i % side, 1.0 + i // side, 0.35
+        k = i % 4
+        if k == 0:
+            pts = geo.regular_polygon(8, s, (cx, cy))
+        elif k == 1:
+            pts = geo.rectangle(1.6 * s, s, (cx, cy))
+        elif k == 2:
+            pts = [(cx - s, cy - s), (cx + s, cy - s), (cx + s, cy - s / 3), (cx - s / 3, cy - s / 3),
+                   (cx - s / 3, cy + s), (cx - s, cy + s)]
+        else:
+            pts = geo.regular_polygon(3, s, (cx, cy), rnd.uniform(0, 6.28))
+        blocks.append(Block(name=f"b{i}", points=pts, height=rnd.uniform(0.2, 1.0)))
+    p.world.blocks = blocks
+    return p
+
+
+def _picture(qtbot, item, eye_az, distance, centre):
     g = GLView()
     qtbot.addWidget(g)
     g.resize(400, 300)
     g.setBackgroundColor((38, 42, 50))
-    g.opts["center"] = QVector3D(14, 14, 0)
-    g.setCameraPosition(distance=34, elevation=35, azimuth=eye_az)
+    g.opts["center"] = QVector3D(centre, centre, 0)
+    g.setCameraPosition(distance=distance, elevation=35, azimuth=eye_az)
     g.addItem(item)
     g.show()
     qtbot.waitExposed(g)
@@ -113,24 +221,29 @@ def _picture(qtbot, item, eye_az):
     return image_to_array(img)[:, :, :3].astype(int)
 
 
-@pytest.mark.parametrize("az", [15, 130, 250])
-def test_flat_item_draws_the_same_picture_as_the_per_face_item(qtbot, az):
-    p = random_world(36, 3)
+@pytest.mark.parametrize("az,distance,lod", [(15, 34, False), (130, 34, False), (250, 34, False), (40, 150, True)])
+def test_flat_item_draws_the_same_picture_as_the_per_face_item(qtbot, az, distance, lod):
+    """Near, in full: the same pixels; far (the blocks a few pixels wide), partly simplified: all
+    but a few edge pixels the same."""
+    p = random_world(36, 3) if not lod else dense_world(2500, 3)
     pts, hs, cols = blocks_of(p)
     cols = [(*c[:3], 1.0) for c in cols]
     old = mesh_item(scene.merge(scene.prisms(pts, hs, cols)), cull=True)
-    new = FlatMeshItem(scene.by_facing(scene.flat_prisms(pts, hs, cols)), cull=True)
-    a = _picture(qtbot, old, az)
-    b = _picture(qtbot, new, az)
+    new = FlatMeshItem(scene.tiled_blocks(p.world.blocks, cols)[1], cull=True)
+    centre = 14 if not lod else 25
+    a = _picture(qtbot, old, az, distance, centre)
+    b = _picture(qtbot, new, az, distance, centre)
     assert not new.fell_back
-    assert 0 < sum(c for _, c in new.last_runs) < new.flat.face_count  # some sides left out
+    full = sum(t.full[1] for t in new.flat.tiles)
+    drawn = sum(c for _, c in new.last_runs)
+    assert (drawn < full) == lod  # simplified only far away
     background = (np.abs(a - np.array([38, 42, 50])).max(axis=2) == 0)
-    assert (~background).mean() > 0.05  # the blocks are in the picture
+    assert (~background).mean() > 0.04  # the blocks are in the picture
     diff = np.abs(a - b).max(axis=2)
-    # the same pixels, colours within rounding (uint8 against float); at most a few edge pixels
-    # where the two rasterise a shared edge differently
-    assert (diff > 3).mean() < 0.002, f"{(diff > 3).sum()} pixels differ"
+    # the same pixels, colours within rounding (uint8 against float); near: at most a few edge pixels
+    # where the two rasterise a shared edge differently; far: the simplified outlines' edge pixels
+    assert (diff > 3).mean() < (0.002 if not lod else 0.03), f"{(diff > 3).sum()} pixels differ"
     if __import__("os").environ.get("MRS_SAVE_PICTURES"):
         from PIL import Image
 
-        Image.fromarray(np.concatenate([a, b], axis=1).astype(np.uint8)).save(f"/tmp/hv/flat_{az}.png")
+        Image.fromarray(np.concatenate([a, b], axis=1).astype(np.uint8)).save(f"/tmp/hv/flat_{az}_{distance}.png")
