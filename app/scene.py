@@ -320,7 +320,7 @@ class WorldMeshes:
     problems: list[str]
     #: which block edges ``outline`` holds: "all", "top" (no vertical edges) or "none" (over the budget)
     outline_kind: str = "all"
-    #: the merged blocks as one shared-vertex :class:`FlatMesh` (when ``merge`` and ``flat``; else None)
+    #: the merged blocks as one tiled, shared-vertex :class:`FlatMesh` (``merge`` and ``flat_blocks``; else None)
     flat: "FlatMesh | None" = None
 
 
@@ -332,13 +332,13 @@ OUTLINE_BUDGET = 40_000
 
 def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, merge: bool = False,
                  progress=None, cancelled=None, outline_budget: int | None = OUTLINE_BUDGET,
-                 flat: bool = False) -> WorldMeshes:
+                 flat_blocks: bool = False) -> WorldMeshes:
     """The meshes of ``world`` (plain numpy and shapely: safe in a worker thread).
 
     ``block_rgbas[i]`` is block i's colour; ``floor_rgba`` None leaves the floor out (it is
     textured); ``progress(done, total)`` is called now and then and ``cancelled()`` asked as
-    often (True raises :class:`BuildCancelled`).  With ``merge`` and ``flat`` the merged blocks come as
-    one :class:`FlatMesh` (``flat``; ``merged`` is then None), else as one :class:`Mesh` (``merged``)."""
+    often (True raises :class:`BuildCancelled`).  With ``merge`` and ``flat_blocks`` the merged blocks come as
+    one tiled :class:`FlatMesh` (``flat``; ``merged`` is then None), else as one :class:`Mesh` (``merged``)."""
     problems: list[str] = []
     n = len(world.blocks)
     total = n + 3
@@ -370,7 +370,7 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
     meshes: list[Mesh] = []
     chunk = max(step, 500)
     flat_mesh = None
-    if merge and flat:  # vectorised in chunks per tile: a check for Cancel between them
+    if merge and flat_blocks:  # vectorised in chunks per tile: a check for Cancel between them
         meshes, flat_mesh = tiled_blocks(world.blocks, block_rgbas, problems=problems,
                                          tick=lambda done: tick(3 + done), chunk=chunk)
     else:
@@ -379,7 +379,7 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
             meshes.extend(prisms([b.points for b in part], [b.height for b in part], block_rgbas[start:start + chunk],
                                  names=[b.name for b in part], problems=problems))
             tick(3 + start + len(part))
-    merged = merge_meshes(meshes) if merge and not flat else None
+    merged = merge_meshes(meshes) if merge and not flat_blocks else None
     edged = [(s.points, s.height) for s in world.blocks if len(s.points) >= 2]
     corners = sum(len(p) for p, _ in edged)
     if outline_budget is None or 4 * corners <= outline_budget:

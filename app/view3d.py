@@ -221,7 +221,7 @@ class View3D(CameraMixin, LiveMixin, QWidget):
                     floor_rgba=None if textured else self._color("floor", None, FLOOR_DEFAULT),
                     merge=len(world.blocks) > self.merge_threshold,
                     outline_budget=None if self.legacy_draw else scene.OUTLINE_BUDGET,
-                    flat=self.flat_blocks)
+                    flat_blocks=self.flat_blocks)
         self._build_markers()
         self._build_robot()
         self.update_path()
