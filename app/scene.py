@@ -648,20 +648,36 @@ LOD_TOLERANCE = 0.35
 TILE_BLOCKS = 600
 
 
-def simplified_outlines(polygons: Sequence[Points]) -> list[tuple[list[tuple[float, float]], float] | None]:
-    """Per polygon: (its outline simplified within ``LOD_TOLERANCE`` of its size, the tolerance), or
-    None when that removes no vertex or gives no valid polygon."""
+def outline_tolerances(polygons: Sequence[Points]) -> np.ndarray:
+    """``LOD_TOLERANCE`` times each polygon's equivalent radius sqrt(area / pi) (0 for a broken one)."""
+    if not len(polygons):
+        return np.zeros(0)
+    lens = np.array([len(p) for p in polygons])
+    out = np.zeros(len(polygons))
+    use = np.nonzero(lens >= 3)[0]
+    if len(use):
+        coords = np.concatenate([np.asarray(polygons[i], dtype=float).reshape(-1, 2) for i in use])
+        if np.isfinite(coords).all():
+            area = np.abs(shapely.area(shapely.polygons(shapely.linearrings(coords, indices=np.repeat(np.arange(len(use)), lens[use])))))
+            out[use] = LOD_TOLERANCE * np.sqrt(area / math.pi)
+    return out
+
+
+def simplified_outlines(polygons: Sequence[Points], tolerances=None) -> list[tuple[list[tuple[float, float]], float] | None]:
+    """Per polygon: (its outline simplified within its tolerance, the tolerance), or None when that
+    removes no vertex or gives no valid polygon.  ``tolerances`` default to :func:`outline_tolerances`."""
     out: list = [None] * len(polygons)
     idx = [i for i, p in enumerate(polygons) if len(p) > 4]
     if not idx:
         return out
+    all_tol = outline_tolerances(polygons) if tolerances is None else np.asarray(tolerances, dtype=float)
     geoms = np.array([ShapelyPolygon(polygons[i]) if len(polygons[i]) >= 3 else ShapelyPolygon() for i in idx])
     ok = shapely.is_valid(geoms) & (shapely.area(geoms) > 0)
-    tol = LOD_TOLERANCE * np.sqrt(np.where(ok, shapely.area(geoms), 0.0) / math.pi)
+    tol = np.where(ok, all_tol[idx], 0.0)
     simple = shapely.simplify(geoms, tol, preserve_topology=True)
     for k, i in enumerate(idx):
         g = simple[k]
-        if not ok[k] or not isinstance(g, ShapelyPolygon) or g.is_empty or g.area <= 0 or not g.is_valid or g.interiors:
+        if not ok[k] or tol[k] <= 0 or not isinstance(g, ShapelyPolygon) or g.is_empty or g.area <= 0 or not g.is_valid or g.interiors:
             continue
         c = [(float(x), float(y)) for x, y in np.asarray(g.exterior.coords)[:-1]]
         if 3 <= len(c) < len(polygons[i]):
@@ -722,11 +738,17 @@ def tiled_blocks(blocks, rgbas: Sequence, *, problems: list[str] | None = None, 
     ``tick(done)`` is called after each chunk (it may raise :class:`BuildCancelled`)."""
     n = len(blocks)
     meshes: list[Mesh | None] = [None] * n
-    simple = simplified_outlines([b.points for b in blocks])
     centres = np.array([np.mean(np.asarray(b.points, dtype=float).reshape(-1, 2), axis=0) if len(b.points)
                         else (0.0, 0.0) for b in blocks]).reshape(-1, 2)
     centres[~np.isfinite(centres).all(axis=1)] = 0.0
     tile, side = tile_of(centres, max(1, n // TILE_BLOCKS))
+    # a tile's big blocks are simplified no further than its typical one: the tile's tolerance (which
+    # decides when it is drawn simplified) is then that of its typical block, not of its biggest
+    tol = outline_tolerances([b.points for b in blocks])
+    for t in np.unique(tile):
+        mine = tile == t
+        tol[mine] = np.minimum(tol[mine], float(np.median(tol[mine])))
+    simple = simplified_outlines([b.points for b in blocks], tol)
     parts: list[FlatMesh] = []
     tiles: list[Tile] = []
     face0 = 0

@@ -83,9 +83,10 @@ def main(argv=None) -> int:
     app = QApplication.instance() or QApplication([sys.argv[0]])
     results = {"frames": args.frames, "rounds": args.rounds, "size": args.size, "scenes": {}}
 
-    def make(project, legacy):
+    def make(project, kind):
+        legacy = kind == "old"
         v = View3D(MobileRobotEngine(project.copy()), auto_rotate=False, legacy_draw=legacy,
-                   **({"merge_threshold": 150} if legacy else {}))
+                   flat_blocks=kind == "new", **({"merge_threshold": 150} if legacy else {}))
         v.resize(width, height)
         v.show()
         end = time.monotonic() + 900
@@ -100,45 +101,54 @@ def main(argv=None) -> int:
         v.gl.frameSwapped.connect(swapped)
         return v
 
-    def frames(v, n):
+    def frames(v, n, cpu=None):
         out = []
         for _ in range(n):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.thread_time()
             target = v.swaps + 1
             v.gl.orbit(1.0, 0)
             v.gl.update()
             while v.swaps < target:
                 app.processEvents()
             out.append(1000 * (time.perf_counter() - t))
+            if cpu is not None:
+                cpu.append(1000 * (time.thread_time() - c))
         return out
 
     renderer = None
     for name, load in scenes(args.scenes.split(",")):
         project = load()
-        views = {"old": make(project, True), "new": make(project, False)}
+        kinds = ("old", "prev", "new")
+        views = {k: make(project, k) for k in kinds}
         if renderer is None:
             renderer = views["new"].gl_info().get("OpenGL renderer", "?")
-        ms = {"old": [], "new": []}
+        ms = {k: [] for k in kinds}
+        cpu = {k: [] for k in kinds}
         for k in views:
             frames(views[k], 3)  # warm-up
         for r in range(args.rounds):
-            for k in (("old", "new") if r % 2 == 0 else ("new", "old")):
+            for k in (kinds if r % 2 == 0 else kinds[::-1]):
                 views[k].raise_()
-                ms[k].extend(frames(views[k], args.frames))
+                ms[k].extend(frames(views[k], args.frames, cpu[k]))
         row = {"vertices": project.world.vertex_count(), "blocks": len(project.world.blocks)}
         for k in ms:
             row[k] = {"fps": 1000 * len(ms[k]) / sum(ms[k]), "p50_ms": statistics.median(ms[k]),
-                      "p95_ms": pct(ms[k], 0.95), "items": len(views[k].gl.items),
-                      "outline": views[k].outline_kind}
+                      "p95_ms": pct(ms[k], 0.95), "gui_cpu_p50_ms": statistics.median(cpu[k]),
+                      "items": len(views[k].gl.items), "outline": views[k].outline_kind}
         row["fps_ratio_new_old"] = row["new"]["fps"] / row["old"]["fps"]
+        row["fps_ratio_new_prev"] = row["new"]["fps"] / row["prev"]["fps"]
+        row["p95_ratio_new_prev"] = row["new"]["p95_ms"] / row["prev"]["p95_ms"]
+        row["gui_cpu_ratio_new_prev"] = row["new"]["gui_cpu_p50_ms"] / row["prev"]["gui_cpu_p50_ms"]
         results["scenes"][name] = row
         print(f"{name:22s} {row['vertices']:7d} vertices {row['blocks']:6d} blocks | "
               + " | ".join(f"{k}: {row[k]['fps']:5.1f} fps p50 {row[k]['p50_ms']:6.1f} ms p95 {row[k]['p95_ms']:6.1f} ms"
-                           f" ({row[k]['items']} items, edges {row[k]['outline']})" for k in ("old", "new"))
-              + f" | new/old fps {row['fps_ratio_new_old']:.2f}x", flush=True)
-        if name == "20 000 blocks":
-            results["orbit_lateness"] = {}
-            for k in ("old", "new", "old", "new")[: 2 * max(1, min(2, args.rounds))]:
+                           f" GUI CPU {row[k]['gui_cpu_p50_ms']:5.1f} ms" for k in kinds)
+              + f" | new/old fps {row['fps_ratio_new_old']:.2f}x, new/prev fps {row['fps_ratio_new_prev']:.2f}x"
+              f" p95 {row['p95_ratio_new_prev']:.2f}x GUI CPU {row['gui_cpu_ratio_new_prev']:.2f}x", flush=True)
+        if name in ("20 000 blocks", "45 000 blocks"):
+            lateness = results.setdefault("orbit_lateness", {}).setdefault(name, {})
+            order = kinds + kinds[::-1]
+            for k in order[: len(kinds) * max(1, min(2, args.rounds))]:
                 v = views[k]
                 v.raise_()
                 late = []
@@ -161,16 +171,16 @@ def main(argv=None) -> int:
                     app.processEvents()
                 v.set_auto_rotate(False)
                 timer.stop()
-                prev = results["orbit_lateness"].get(k, {"late": [], "frames": 0, "s": 0.0})
+                prev = lateness.get(k, {"late": [], "frames": 0, "s": 0.0})
                 prev["late"] += late[1:]
                 prev["frames"] += v.swaps - shown0
                 prev["s"] += args.orbit_s
-                results["orbit_lateness"][k] = prev
-            for k, d in results["orbit_lateness"].items():
+                lateness[k] = prev
+            for k, d in lateness.items():
                 lat = d.pop("late")
                 d.update({"p50_ms": pct(lat, 0.5), "p95_ms": pct(lat, 0.95), "max_ms": max(lat) if lat else None,
                           "fps": d["frames"] / d["s"]})
-                print(f"  orbit (auto-rotate) on 20 000 blocks, {k}: 10 ms timer late p50 {d['p50_ms']} ms, "
+                print(f"  orbit (auto-rotate) on {name}, {k}: 10 ms timer late p50 {d['p50_ms']} ms, "
                       f"p95 {d['p95_ms']} ms, max {d['max_ms']} ms; {d['fps']:.1f} frames/s", flush=True)
         for v in views.values():
             v.close()
