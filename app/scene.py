@@ -699,12 +699,11 @@ def tile_of(centres: np.ndarray, n_tiles: int) -> tuple[np.ndarray, int]:
 def tile_runs(mesh: FlatMesh, eye, mvp: np.ndarray, f_px: float, cos2: float, *, lod: bool = True) -> list[tuple[int, int]]:
     """The (first face, count) runs of a tiled ``mesh`` to draw for a camera at ``eye`` with the
     model-view-projection ``mvp`` (4x4, row-major, column vectors), ``f_px`` pixels per unit of
-    x / depth and ``cos2`` the smallest cos^2 of a ray's angle to the view axis: tiles outside the
-    view are left out; a tile is drawn simplified when its tolerance, seen from its nearest point,
-    is at most ``LOD_PIXELS`` (a length L at distance D is at most L f_px / (D cos^2) pixels)."""
+    x / depth and ``cos2`` the smallest cos^2 of a ray's angle to the view axis (in view): tiles
+    outside the view are left out; a tile is drawn simplified when its tolerance, at the tile's least
+    depth, is at most ``LOD_PIXELS`` on the screen."""
     if not mesh.tiles:
         return [(0, mesh.face_count)] if mesh.face_count else []
-    eye = np.asarray(eye, dtype=float)
     runs: list[list[int]] = []
     for t in mesh.tiles:
         x0, y0, z0, x1, y1, z1 = t.box
@@ -715,11 +714,12 @@ def tile_runs(mesh: FlatMesh, eye, mvp: np.ndarray, f_px: float, cos2: float, *,
                 or np.all(c[:, 2] > w) or np.all(w <= 0)):
             continue  # wholly outside one plane of the view
         run = t.full
-        if lod and t.simple is not None:
-            nearest = np.clip(eye, [x0, y0, z0], [x1, y1, z1])
-            d = float(np.linalg.norm(eye - nearest))
-            if d > 0 and t.tolerance * f_px / (d * cos2) <= LOD_PIXELS:
-                run = t.simple
+        # a displacement L at depth z, at an angle theta off the view axis, moves on the screen by at
+        # most f_px L / (z cos theta); the depth over the tile is least at a corner (``w``) and a point
+        # in view is at most as far off the axis as the view's corner (cos^2 theta >= ``cos2``)
+        depth = float(w.min())
+        if lod and t.simple is not None and depth > 0 and t.tolerance * f_px / (depth * math.sqrt(cos2)) <= LOD_PIXELS:
+            run = t.simple
         first, count = run
         if count <= 0:
             continue
@@ -730,6 +730,22 @@ def tile_runs(mesh: FlatMesh, eye, mvp: np.ndarray, f_px: float, cos2: float, *,
     return [(a, b - a) for a, b in runs]
 
 
+def block_tiles(polygons: Sequence[Points]) -> tuple[np.ndarray, int, np.ndarray]:
+    """The tile of each polygon (by its centre, about ``TILE_BLOCKS`` a tile), the grid's side, and
+    each polygon's simplification tolerance: :func:`outline_tolerances`, but a tile's big blocks are
+    simplified no further than its median one (the tile's tolerance, which decides when it is drawn
+    simplified, is then that of its typical block, not of its biggest)."""
+    centres = np.array([np.mean(np.asarray(p, dtype=float).reshape(-1, 2), axis=0) if len(p) else (0.0, 0.0)
+                        for p in polygons]).reshape(-1, 2)
+    centres[~np.isfinite(centres).all(axis=1)] = 0.0
+    tile, side = tile_of(centres, max(1, len(polygons) // TILE_BLOCKS))
+    tol = outline_tolerances(polygons)
+    for t in np.unique(tile):
+        mine = tile == t
+        tol[mine] = np.minimum(tol[mine], float(np.median(tol[mine])))
+    return tile, side, tol
+
+
 def tiled_blocks(blocks, rgbas: Sequence, *, problems: list[str] | None = None, tick=None,
                  chunk: int = 500) -> tuple[list[Mesh], FlatMesh]:
     """The per-block meshes (as :func:`prisms`) and one tiled :class:`FlatMesh` of ``blocks``: per tile
@@ -738,16 +754,7 @@ def tiled_blocks(blocks, rgbas: Sequence, *, problems: list[str] | None = None, 
     ``tick(done)`` is called after each chunk (it may raise :class:`BuildCancelled`)."""
     n = len(blocks)
     meshes: list[Mesh | None] = [None] * n
-    centres = np.array([np.mean(np.asarray(b.points, dtype=float).reshape(-1, 2), axis=0) if len(b.points)
-                        else (0.0, 0.0) for b in blocks]).reshape(-1, 2)
-    centres[~np.isfinite(centres).all(axis=1)] = 0.0
-    tile, side = tile_of(centres, max(1, n // TILE_BLOCKS))
-    # a tile's big blocks are simplified no further than its typical one: the tile's tolerance (which
-    # decides when it is drawn simplified) is then that of its typical block, not of its biggest
-    tol = outline_tolerances([b.points for b in blocks])
-    for t in np.unique(tile):
-        mine = tile == t
-        tol[mine] = np.minimum(tol[mine], float(np.median(tol[mine])))
+    tile, side, tol = block_tiles([b.points for b in blocks])
     simple = simplified_outlines([b.points for b in blocks], tol)
     parts: list[FlatMesh] = []
     tiles: list[Tile] = []

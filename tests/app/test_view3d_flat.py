@@ -135,9 +135,9 @@ def test_simplified_tiles_move_nothing_by_more_than_half_a_pixel_and_tiles_out_o
     p = random_world(1600, 13)
     pts, hs, cols, meshes, flat = tiled(p)
     assert len(flat.tiles) == 16
-    simple = scene.simplified_outlines(pts)
+    tile, side, tol = scene.block_tiles(pts)
+    simple = scene.simplified_outlines(pts, tol)  # the outlines the tiles were made of
     centres = np.array([np.mean(np.asarray(q, float), axis=0) for q in pts])
-    tile, side = scene.tile_of(centres, max(1, len(pts) // scene.TILE_BLOCKS))
     size = float(np.ptp(np.asarray(p.world.wall.points, float), axis=0).max())
     rnd = random.Random(3)
     seen = {"simple": 0, "full": 0, "out": 0}
