@@ -12,7 +12,13 @@ frames are timed in alternating rounds (old, new, old, new ...) so that both see
 A frame = ``orbit(1 degree)`` + ``update()`` until ``frameSwapped``.  Reported: frames/s, ms per
 frame p50 and p95, and new/old ratios.
 
-Then the GUI thread while orbiting the 20 000-block world with the studio's own auto-rotation (its
+Three drawings: ``old`` (``legacy_draw``), ``prev`` (the drawing before the 45 000-block work,
+``View3D(flat_blocks=False)``) and ``new``; beside the wall time per frame, the GUI thread's CPU time
+per frame (``time.thread_time``: less swayed by the load; run with ``LP_NUM_THREADS=0`` and it is all
+of llvmpipe's work).  For merged worlds also the pause when a finished build goes on screen
+(``View3D._install`` + the first frame).
+
+Then the GUI thread while orbiting the 20 000- and 45 000-block worlds with the studio's own auto-rotation (its
 40 ms timer): the lateness of a 10 ms timer (how much later than 10 ms each tick came), p50 / p95 /
 max, for both drawings.  Results: bench/results/view_fps.json.
 """
@@ -36,6 +42,32 @@ os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
 def pct(values, q):
     v = sorted(values)
     return v[min(len(v) - 1, int(q * len(v)))] if v else float("nan")
+
+
+def install_pause(app, v, project):
+    """What the GUI thread does when a build off the thread has finished: ``View3D._install`` of the
+    finished meshes (the same ones again) and the first frame with them (which uploads them)."""
+    from app import scene
+
+    m = scene.world_meshes(project.world, wall_rgba=(0.72, 0.69, 0.63, 1.0),
+                           block_rgbas=[v._block_color(b) for b in project.world.blocks], floor_rgba=(0.85, 0.85, 0.82, 1.0),
+                           merge=True, outline_budget=None if v.legacy_draw else scene.OUTLINE_BUDGET,
+                           flat_blocks=v.flat_blocks)
+    keep = list(v.gl.items)
+    for it in keep:
+        v.gl.removeItem(it)
+    t, c = time.perf_counter(), time.thread_time()
+    v._install(m)
+    target = v.swaps + 1
+    v.gl.update()
+    while v.swaps < target:
+        app.processEvents()
+    out = {"install_first_frame_ms": 1000 * (time.perf_counter() - t), "install_first_frame_cpu_ms": 1000 * (time.thread_time() - c)}
+    for it in list(v.gl.items):
+        v.gl.removeItem(it)
+    for it in keep:
+        v.gl.addItem(it)
+    return out
 
 
 def scenes(which):
@@ -135,6 +167,9 @@ def main(argv=None) -> int:
             row[k] = {"fps": 1000 * len(ms[k]) / sum(ms[k]), "p50_ms": statistics.median(ms[k]),
                       "p95_ms": pct(ms[k], 0.95), "gui_cpu_p50_ms": statistics.median(cpu[k]),
                       "items": len(views[k].gl.items), "outline": views[k].outline_kind}
+        if len(project.world.blocks) > 40:  # merged: the pause when a finished build is put on screen
+            for k in kinds:
+                row[k].update(install_pause(app, views[k], project))
         row["fps_ratio_new_old"] = row["new"]["fps"] / row["old"]["fps"]
         row["fps_ratio_new_prev"] = row["new"]["fps"] / row["prev"]["fps"]
         row["p95_ratio_new_prev"] = row["new"]["p95_ms"] / row["prev"]["p95_ms"]
@@ -145,6 +180,10 @@ def main(argv=None) -> int:
                            f" GUI CPU {row[k]['gui_cpu_p50_ms']:5.1f} ms" for k in kinds)
               + f" | new/old fps {row['fps_ratio_new_old']:.2f}x, new/prev fps {row['fps_ratio_new_prev']:.2f}x"
               f" p95 {row['p95_ratio_new_prev']:.2f}x GUI CPU {row['gui_cpu_ratio_new_prev']:.2f}x", flush=True)
+        if "install_first_frame_ms" in row["new"]:
+            print("  install + first frame (GUI thread): " + " | ".join(
+                f"{k}: {row[k]['install_first_frame_ms']:.0f} ms (CPU {row[k]['install_first_frame_cpu_ms']:.0f} ms)"
+                for k in kinds), flush=True)
         if name in ("20 000 blocks", "45 000 blocks"):
             lateness = results.setdefault("orbit_lateness", {}).setdefault(name, {})
             order = kinds + kinds[::-1]
