@@ -487,8 +487,8 @@ class FlatMesh:
 
     A prism of an n-gon needs 2n vertices this way (its bottom ring carries the sides' colours,
     its top ring the roof's) against 9n - 6 for one colour per face (three vertices per triangle):
-    llvmpipe runs the vertex stage once per vertex in the GUI thread, so this is most of a frame
-    of a big world (``bench/bench_view_fps.py``)."""
+    a quarter of the vertices to shade (llvmpipe does it in the GUI thread), upload and keep
+    (``docs/studio.md``, *The 45 000-block world*)."""
 
     vertices: np.ndarray
     faces: np.ndarray
