@@ -170,7 +170,13 @@ class FlatMeshItem(gl.GLMeshItem):
     def fall_back(self) -> None:
         """Draw the faces with a colour each and pyqtgraph's own shader (no ``flat`` varyings)."""
         self.fell_back = True
-        m = self.flat.expanded()
+        flat = self.flat
+        if flat.tiles:  # the full tiles only (not their simplified copies)
+            keep = np.zeros(flat.face_count, dtype=bool)
+            for t in flat.tiles:
+                keep[t.full[0]:t.full[0] + t.full[1]] = True
+            flat = scene.FlatMesh(flat.vertices, flat.faces[keep], flat.colors)
+        m = flat.expanded()
         self.setShader(None)
         self.setMeshData(vertexes=m.vertices.astype(np.float32), faces=m.faces.astype(np.int32),
                          faceColors=m.colors.astype(np.float32), smooth=False)

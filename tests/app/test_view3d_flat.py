@@ -247,3 +247,23 @@ def test_flat_item_draws_the_same_picture_as_the_per_face_item(qtbot, az, distan
         from PIL import Image
 
         Image.fromarray(np.concatenate([a, b], axis=1).astype(np.uint8)).save(f"/tmp/hv/flat_{az}_{distance}.png")
+
+
+def test_without_the_flat_shader_the_item_draws_the_same_triangles_the_old_way(qtbot):
+    """Where GLSL 1.30 does not compile, ``FlatMeshItem`` falls back to a colour per face (pyqtgraph's
+    own shader): the picture is still the per-face item's."""
+    p = random_world(36, 5)
+    pts, hs, cols = blocks_of(p)
+    cols = [(*c[:3], 1.0) for c in cols]
+    old = mesh_item(scene.merge(scene.prisms(pts, hs, cols)), cull=True)
+    new = FlatMeshItem(scene.tiled_blocks(p.world.blocks, cols)[1], cull=True)
+    new.fall_back()
+    assert new.fell_back and new.opts["shader"] is None
+    full = sum(t.full[1] for t in new.flat.tiles)
+    assert full < new.flat.face_count  # there are simplified copies, and they are not drawn
+    assert len(new.opts["meshdata"].faces()) == full
+    a = _picture(qtbot, old, 60, 34, 14)
+    b = _picture(qtbot, new, 60, 34, 14)
+    diff = np.abs(a - b).max(axis=2)
+    assert (np.abs(a - np.array([38, 42, 50])).max(axis=2) > 0).mean() > 0.04
+    assert (diff > 3).mean() < 0.002, f"{(diff > 3).sum()} pixels differ"
