@@ -320,6 +320,8 @@ class WorldMeshes:
     problems: list[str]
     #: which block edges ``outline`` holds: "all", "top" (no vertical edges) or "none" (over the budget)
     outline_kind: str = "all"
+    #: the merged blocks as one tiled, shared-vertex :class:`FlatMesh` (``merge`` and ``flat_blocks``; else None)
+    flat: "FlatMesh | None" = None
 
 
 #: at most this many line vertices of block outlines are drawn: llvmpipe draws lines slowly (about
@@ -329,12 +331,14 @@ OUTLINE_BUDGET = 40_000
 
 
 def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, merge: bool = False,
-                 progress=None, cancelled=None, outline_budget: int | None = OUTLINE_BUDGET) -> WorldMeshes:
+                 progress=None, cancelled=None, outline_budget: int | None = OUTLINE_BUDGET,
+                 flat_blocks: bool = False) -> WorldMeshes:
     """The meshes of ``world`` (plain numpy and shapely: safe in a worker thread).
 
     ``block_rgbas[i]`` is block i's colour; ``floor_rgba`` None leaves the floor out (it is
     textured); ``progress(done, total)`` is called now and then and ``cancelled()`` asked as
-    often (True raises :class:`BuildCancelled`)."""
+    often (True raises :class:`BuildCancelled`).  With ``merge`` and ``flat_blocks`` the merged blocks come as
+    one tiled :class:`FlatMesh` (``flat``; ``merged`` is then None), else as one :class:`Mesh` (``merged``)."""
     problems: list[str] = []
     n = len(world.blocks)
     total = n + 3
@@ -365,12 +369,17 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
     tick(2)
     meshes: list[Mesh] = []
     chunk = max(step, 500)
-    for start in range(0, n, chunk):  # vectorised in chunks: a check for Cancel between them
-        part = world.blocks[start:start + chunk]
-        meshes.extend(prisms([b.points for b in part], [b.height for b in part],
-                             block_rgbas[start:start + chunk], names=[b.name for b in part], problems=problems))
-        tick(3 + start + len(part))
-    merged = merge_meshes(meshes) if merge else None
+    flat_mesh = None
+    if merge and flat_blocks:  # vectorised in chunks per tile: a check for Cancel between them
+        meshes, flat_mesh = tiled_blocks(world.blocks, block_rgbas, problems=problems,
+                                         tick=lambda done: tick(3 + done), chunk=chunk)
+    else:
+        for start in range(0, n, chunk):  # vectorised in chunks: a check for Cancel between them
+            part = world.blocks[start:start + chunk]
+            meshes.extend(prisms([b.points for b in part], [b.height for b in part], block_rgbas[start:start + chunk],
+                                 names=[b.name for b in part], problems=problems))
+            tick(3 + start + len(part))
+    merged = merge_meshes(meshes) if merge and not flat_blocks else None
     edged = [(s.points, s.height) for s in world.blocks if len(s.points) >= 2]
     corners = sum(len(p) for p, _ in edged)
     if outline_budget is None or 4 * corners <= outline_budget:
@@ -380,17 +389,19 @@ def world_meshes(world, *, wall_rgba, block_rgbas: Sequence, floor_rgba=None, me
     else:
         kind, segs = "none", np.zeros((0, 3))
     tick(total)
-    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems, kind)
+    return WorldMeshes(floor_mesh, wall_mesh, meshes, merged, segs, problems, kind, flat_mesh)
 
 
 merge_meshes = merge
 
 
 def prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence, *, names=None,
-           problems: list[str] | None = None) -> list[Mesh]:
+           problems: list[str] | None = None, flat_out: list | None = None) -> list[Mesh]:
     """Many polygons extruded at once, as :func:`solid` makes them one by one (roof, then the
     sides with outward normals, shaded): one vectorised pass of shapely's triangulation and numpy
-    for all the valid polygons, :func:`solid` for the rest (self-intersecting ones, repaired)."""
+    for all the valid polygons, :func:`solid` for the rest (self-intersecting ones, repaired).
+    With ``flat_out`` (a list) the same prisms merged into one :class:`FlatMesh` are appended to it
+    (see :func:`flat_prisms`), from the same triangulation."""
     n = len(polygons)
     out: list[Mesh | None] = [None] * n
     empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int), np.zeros((0, 4)))
@@ -430,6 +441,9 @@ def prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence
             tc[flip] = tc[flip][:, ::-1]
             keep = np.abs(cross) > 1e-15
             tc, tidx = tc[keep], tidx[keep]
+            if flat_out is not None:
+                base_ok = np.asarray([rgbas[i] for i in use[ok]], dtype=float).reshape(-1, 4)
+                flat_out.append(_flat_valid_prisms(g, h, base_ok, roofs=(tc, tidx)))
             roof = np.concatenate([tc, h[tidx][:, None, None].repeat(3, axis=1)], axis=2)
             # sides: a quad (two triangles) per edge of every ring
             rings, ridx = shapely.get_rings(g, return_index=True)
@@ -458,4 +472,332 @@ def prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence
             for j, i in enumerate(use[ok]):
                 f0, f1 = bounds[j], bounds[j + 1]
                 out[i] = Mesh(v[3 * f0:3 * f1], np.arange(3 * (f1 - f0)).reshape(-1, 3), col[f0:f1])
+        if flat_out is not None:  # the repaired ones
+            flat_out.extend(flat_from_mesh(out[use[k]]) for k in np.nonzero(~valid)[0] if out[use[k]] is not None)
     return [m if m is not None else empty for m in out]
+
+
+# --------------------------------------------------------------------------- shared-vertex (flat) meshes
+
+@dataclass
+class FlatMesh:
+    """Triangles that share their vertices, drawn with flat colours: each face takes the colour of
+    its LAST vertex (OpenGL's default provoking-vertex convention, a ``flat`` varying in the
+    shader).  ``vertices`` (N,3) float32, ``faces`` (M,3) uint32, ``colors`` (N,4) uint8 per vertex.
+
+    A prism of an n-gon needs 2n vertices this way (its bottom ring carries the sides' colours,
+    its top ring the roof's) against 9n - 6 for one colour per face (three vertices per triangle):
+    a quarter of the vertices to shade (llvmpipe does it in the GUI thread), upload and keep
+    (``docs/studio.md``, *The 45 000-block world*)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray
+    #: the blocks in tiles, each drawn in full or simplified (:func:`tiled_blocks`, :func:`tile_runs`);
+    #: None: all faces drawn always
+    tiles: "list[Tile] | None" = None
+
+    @property
+    def face_count(self) -> int:
+        return int(len(self.faces))
+
+    def face_colors(self) -> np.ndarray:
+        """The colour each face is drawn in, (M,4) floats in 0..1."""
+        if not len(self.faces):
+            return np.zeros((0, 4))
+        return self.colors[self.faces[:, 2]].astype(float) / 255.0
+
+    def expanded(self) -> Mesh:
+        """The same triangles as a :class:`Mesh` with one colour per face (three vertices each)."""
+        v = self.vertices.astype(float)[self.faces].reshape(-1, 3)
+        return Mesh(v, np.arange(len(v)).reshape(-1, 3), self.face_colors())
+
+
+def _rgba8(rgba: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(np.asarray(rgba, dtype=float) * 255.0), 0, 255).astype(np.uint8)
+
+
+def flat_from_mesh(mesh: Mesh) -> FlatMesh:
+    """A :class:`Mesh` as a :class:`FlatMesh` (its vertices kept, each face's colour on its three)."""
+    if not mesh.face_count:
+        return FlatMesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), np.zeros((0, 4), np.uint8))
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    col = np.zeros((len(mesh.vertices), 4), dtype=np.uint8)
+    c8 = _rgba8(mesh.colors)
+    # a vertex shared by faces of different colours (not made here, but a mesh may) is split
+    verts, faces, cols = [np.asarray(mesh.vertices, dtype=np.float32)], f.copy(), col
+    owner = np.full(len(mesh.vertices), -1, dtype=np.int64)
+    last = f[:, 2]
+    owner[last] = np.arange(len(f))  # the last face to claim a vertex keeps it ...
+    clash = (owner[last] != np.arange(len(f))) & np.any(c8[owner[last]] != c8, axis=1)
+    ok = ~clash
+    cols[last[ok]] = c8[ok]
+    if clash.any():  # ... the others get a copy of their last vertex in their own colour
+        k = np.nonzero(clash)[0]
+        extra = np.asarray(mesh.vertices, dtype=np.float32)[last[k]]
+        faces[k, 2] = len(mesh.vertices) + np.arange(len(k))
+        verts.append(extra)
+        cols = np.concatenate([cols, c8[k]])
+    return FlatMesh(np.concatenate(verts), faces.astype(np.uint32), cols)
+
+
+def merge_flat(meshes: Iterable[FlatMesh]) -> FlatMesh:
+    meshes = [m for m in meshes if m.face_count]
+    if not meshes:
+        return FlatMesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), np.zeros((0, 4), np.uint8))
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    return FlatMesh(np.concatenate([m.vertices for m in meshes]),
+                    np.concatenate([m.faces.astype(np.int64) + o for m, o in zip(meshes, offsets)]).astype(np.uint32),
+                    np.concatenate([m.colors for m in meshes]))
+
+
+def _shade_k(normals: np.ndarray) -> np.ndarray:
+    return AMBIENT + (1.0 - AMBIENT) * np.abs(normals @ LIGHT)
+
+
+def flat_prisms(polygons: Sequence[Points], heights: Sequence[float], rgbas: Sequence, *, names=None,
+                problems: list[str] | None = None) -> FlatMesh:
+    """The prisms :func:`prisms` makes (the same triangles, windings and colours), merged into one
+    :class:`FlatMesh` whose faces share their vertices: per ring, the bottom vertices B and the top
+    vertices T; side i is the triangles (B[i+1], T[i+1], B[i]) and (T[i+1], T[i], B[i]) (both end
+    in B[i], which carries the side's colour) and every roof triangle ends in a T vertex (which
+    carries the roof's).  Polygons the vectorised way cannot take (invalid, repaired by
+    :func:`solid`) come as :func:`flat_from_mesh` of their prism."""
+    out: list[FlatMesh] = []
+    prisms(polygons, heights, rgbas, names=names, problems=problems, flat_out=out)
+    return merge_flat(out)
+
+
+def _flat_valid_prisms(g: np.ndarray, h: np.ndarray, base: np.ndarray, *, roofs) -> FlatMesh:
+    """:func:`flat_prisms` of valid, oriented shapely polygons ``g`` of heights ``h`` and colours ``base``;
+    ``roofs`` = (triangles (K,3,2) counter-clockwise, the polygon of each) as :func:`prisms` made them."""
+    rings, ridx = shapely.get_rings(g, return_index=True)
+    rc, cidx = shapely.get_coordinates(rings, return_index=True)
+    closing = np.r_[cidx[1:] != cidx[:-1], True]  # each ring's last coordinate repeats its first
+    rv, rid = rc[~closing], cidx[~closing]
+    nv = len(rv)
+    ring_len = np.bincount(rid, minlength=len(rings))
+    ring_start = np.r_[0, np.cumsum(ring_len)[:-1]]
+    k = np.arange(nv)
+    pos = k - ring_start[rid]
+    nxt = ring_start[rid] + (pos + 1) % ring_len[rid]
+    poly = ridx[rid]  # each ring vertex's polygon
+    z = h[poly]
+    verts = np.empty((2 * nv, 3))
+    verts[:nv, :2], verts[:nv, 2] = rv, 0.0      # B
+    verts[nv:, :2], verts[nv:, 2] = rv, z        # T
+    B, T = k, nv + k
+    sides = np.empty((2 * nv, 3), dtype=np.int64)
+    sides[0::2] = np.c_[B[nxt], T[nxt], B]
+    sides[1::2] = np.c_[T[nxt], T, B]
+    cols = np.empty((2 * nv, 4))
+    # side i's colour (on B[i]) from the normal of its face, as shade() gives it
+    tri = verts[sides[0::2]]
+    cols[:nv, :3] = np.clip(base[poly, :3] * _shade_k(face_normals(tri.reshape(-1, 3), np.arange(3 * nv).reshape(-1, 3)))[:, None], 0.0, 1.0)
+    cols[:nv, 3] = base[poly, 3]
+    roof_k = AMBIENT + (1.0 - AMBIENT) * abs(LIGHT[2])
+    cols[nv:, :3] = np.clip(base[poly, :3] * roof_k, 0.0, 1.0)
+    cols[nv:, 3] = base[poly, 3]
+    # the roofs' corners found among the polygon's ring vertices (the triangulation adds no points)
+    tc, tidx = roofs
+    corners = tc.reshape(-1, 2)
+    corner_poly = np.repeat(tidx, 3)
+    keys = np.concatenate([np.c_[poly.astype(float), rv], np.c_[corner_poly.astype(float), corners]])
+    _, inv = np.unique(keys, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    where = np.full(inv.max() + 1 if len(inv) else 0, -1, dtype=np.int64)
+    where[inv[:nv]] = k
+    roof_v = where[inv[nv:]]
+    missing = roof_v < 0
+    if missing.any():  # not expected; drawn right anyway: extra roof-coloured vertices
+        m = np.nonzero(missing)[0]
+        extra = np.c_[corners[m], h[corner_poly[m]]]
+        extra_cols = np.c_[np.clip(base[corner_poly[m], :3] * roof_k, 0.0, 1.0), base[corner_poly[m], 3]]
+        roof_v[m] = 2 * nv + np.arange(len(m))
+        verts = np.concatenate([verts, extra])
+        cols = np.concatenate([cols, extra_cols])
+        roof_v[~missing] += nv
+    else:
+        roof_v = roof_v + nv
+    roof = roof_v.reshape(-1, 3)
+    faces = np.concatenate([roof, sides])
+    return FlatMesh(verts.astype(np.float32), faces.astype(np.uint32), _rgba8(cols))
+
+
+# --------------------------------------------------------------------------- tiles and their level of detail
+
+@dataclass
+class Tile:
+    """A square of the world's blocks in a tiled :class:`FlatMesh`: ``box`` (x0, y0, z0, x1, y1, z1)
+    holds all their vertices; ``full`` = (first face, count) draws them as they are, ``simple`` (or
+    None when none of them simplifies) draws them with the small ones' outlines simplified, no
+    vertex moved by more than ``tolerance`` (world units)."""
+
+    box: tuple[float, float, float, float, float, float]
+    full: tuple[int, int]
+    simple: tuple[int, int] | None
+    tolerance: float
+
+
+#: a tile is drawn simplified only where no simplified outline moves by more than this many pixels
+LOD_PIXELS = 0.5
+#: a block's outline is simplified (Douglas-Peucker) within this fraction of its equivalent radius
+#: sqrt(area / pi): an octagon becomes a square, an L keeps its notch
+LOD_TOLERANCE = 0.35
+#: about this many blocks a tile (at most 8 x 8 tiles)
+TILE_BLOCKS = 600
+
+
+def outline_tolerances(polygons: Sequence[Points]) -> np.ndarray:
+    """``LOD_TOLERANCE`` times each polygon's equivalent radius sqrt(area / pi) (0 for a broken one)."""
+    if not len(polygons):
+        return np.zeros(0)
+    lens = np.array([len(p) for p in polygons])
+    out = np.zeros(len(polygons))
+    use = np.nonzero(lens >= 3)[0]
+    if len(use):
+        coords = np.concatenate([np.asarray(polygons[i], dtype=float).reshape(-1, 2) for i in use])
+        if np.isfinite(coords).all():
+            area = np.abs(shapely.area(shapely.polygons(shapely.linearrings(coords, indices=np.repeat(np.arange(len(use)), lens[use])))))
+            out[use] = LOD_TOLERANCE * np.sqrt(area / math.pi)
+    return out
+
+
+def simplified_outlines(polygons: Sequence[Points], tolerances=None) -> list[tuple[list[tuple[float, float]], float] | None]:
+    """Per polygon: (its outline simplified within its tolerance, the tolerance), or None when that
+    removes no vertex or gives no valid polygon.  ``tolerances`` default to :func:`outline_tolerances`."""
+    out: list = [None] * len(polygons)
+    idx = [i for i, p in enumerate(polygons) if len(p) > 4]
+    if not idx:
+        return out
+    all_tol = outline_tolerances(polygons) if tolerances is None else np.asarray(tolerances, dtype=float)
+    geoms = np.array([ShapelyPolygon(polygons[i]) if len(polygons[i]) >= 3 else ShapelyPolygon() for i in idx])
+    ok = shapely.is_valid(geoms) & (shapely.area(geoms) > 0)
+    tol = np.where(ok, all_tol[idx], 0.0)
+    simple = shapely.simplify(geoms, tol, preserve_topology=True)
+    for k, i in enumerate(idx):
+        g = simple[k]
+        if not ok[k] or tol[k] <= 0 or not isinstance(g, ShapelyPolygon) or g.is_empty or g.area <= 0 or not g.is_valid or g.interiors:
+            continue
+        c = [(float(x), float(y)) for x, y in np.asarray(g.exterior.coords)[:-1]]
+        if 3 <= len(c) < len(polygons[i]):
+            out[i] = (c, float(tol[k]))
+    return out
+
+
+def tile_of(centres: np.ndarray, n_tiles: int) -> tuple[np.ndarray, int]:
+    """The tile index of each (x, y) centre on a square grid over their extent (side tiles)."""
+    side = max(1, min(8, int(round(math.sqrt(max(1, n_tiles))))))
+    if not len(centres):
+        return np.zeros(0, dtype=np.int64), side
+    lo, hi = centres.min(axis=0), centres.max(axis=0)
+    span = np.maximum(hi - lo, 1e-9)
+    ij = np.clip(((centres - lo) / span * side).astype(np.int64), 0, side - 1)
+    return ij[:, 1] * side + ij[:, 0], side
+
+
+def tile_runs(mesh: FlatMesh, eye, mvp: np.ndarray, f_px: float, cos2: float, *, lod: bool = True) -> list[tuple[int, int]]:
+    """The (first face, count) runs of a tiled ``mesh`` to draw for a camera at ``eye`` with the
+    model-view-projection ``mvp`` (4x4, row-major, column vectors), ``f_px`` pixels per unit of
+    x / depth and ``cos2`` the smallest cos^2 of a ray's angle to the view axis (in view): tiles
+    outside the view are left out; a tile is drawn simplified when its tolerance, at the tile's least
+    depth, is at most ``LOD_PIXELS`` on the screen."""
+    if not mesh.tiles:
+        return [(0, mesh.face_count)] if mesh.face_count else []
+    runs: list[list[int]] = []
+    for t in mesh.tiles:
+        x0, y0, z0, x1, y1, z1 = t.box
+        corners = np.array([[x, y, z, 1.0] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)])
+        c = corners @ mvp.T
+        w = c[:, 3]
+        if (np.all(c[:, 0] > w) or np.all(c[:, 0] < -w) or np.all(c[:, 1] > w) or np.all(c[:, 1] < -w)
+                or np.all(c[:, 2] > w) or np.all(w <= 0)):
+            continue  # wholly outside one plane of the view
+        run = t.full
+        # a displacement L at depth z, at an angle theta off the view axis, moves on the screen by at
+        # most f_px L / (z cos theta); the depth over the tile is least at a corner (``w``) and a point
+        # in view is at most as far off the axis as the view's corner (cos^2 theta >= ``cos2``)
+        depth = float(w.min())
+        if lod and t.simple is not None and depth > 0 and t.tolerance * f_px / (depth * math.sqrt(cos2)) <= LOD_PIXELS:
+            run = t.simple
+        first, count = run
+        if count <= 0:
+            continue
+        if runs and runs[-1][1] == first:
+            runs[-1][1] = first + count
+        else:
+            runs.append([first, first + count])
+    return [(a, b - a) for a, b in runs]
+
+
+def block_tiles(polygons: Sequence[Points]) -> tuple[np.ndarray, int, np.ndarray]:
+    """The tile of each polygon (by its centre, about ``TILE_BLOCKS`` a tile), the grid's side, and
+    each polygon's simplification tolerance: :func:`outline_tolerances`, but a tile's big blocks are
+    simplified no further than its median one (the tile's tolerance, which decides when it is drawn
+    simplified, is then that of its typical block, not of its biggest)."""
+    centres = np.array([np.mean(np.asarray(p, dtype=float).reshape(-1, 2), axis=0) if len(p) else (0.0, 0.0)
+                        for p in polygons]).reshape(-1, 2)
+    centres[~np.isfinite(centres).all(axis=1)] = 0.0
+    tile, side = tile_of(centres, max(1, len(polygons) // TILE_BLOCKS))
+    tol = outline_tolerances(polygons)
+    for t in np.unique(tile):
+        mine = tile == t
+        tol[mine] = np.minimum(tol[mine], float(np.median(tol[mine])))
+    return tile, side, tol
+
+
+def tiled_blocks(blocks, rgbas: Sequence, *, problems: list[str] | None = None, tick=None,
+                 chunk: int = 500) -> tuple[list[Mesh], FlatMesh]:
+    """The per-block meshes (as :func:`prisms`) and one tiled :class:`FlatMesh` of ``blocks``: per tile
+    the blocks that simplify (C), the others (N) and the simplified ones (S), laid out C N S so that
+    the full tile is the run C+N and the simplified one N+S, each on its own vertices.
+    ``tick(done)`` is called after each chunk (it may raise :class:`BuildCancelled`)."""
+    n = len(blocks)
+    meshes: list[Mesh | None] = [None] * n
+    tile, side, tol = block_tiles([b.points for b in blocks])
+    simple = simplified_outlines([b.points for b in blocks], tol)
+    parts: list[FlatMesh] = []
+    tiles: list[Tile] = []
+    face0 = 0
+    done = 0
+
+    def run(ids: list[int], outlines=None) -> FlatMesh:
+        nonlocal done
+        flats: list[FlatMesh] = []
+        for s in range(0, len(ids), chunk):
+            part = ids[s:s + chunk]
+            pts = [blocks[i].points for i in part] if outlines is None else [outlines[i] for i in part]
+            got = prisms(pts, [blocks[i].height for i in part], [rgbas[i] for i in part],
+                         names=[blocks[i].name for i in part], problems=problems if outlines is None else None,
+                         flat_out=flats)
+            if outlines is None:
+                for i, m in zip(part, got):
+                    meshes[i] = m
+                done += len(part)
+            if tick is not None:
+                tick(done)
+        return merge_flat(flats)
+
+    for t in range(side * side):
+        ids = np.nonzero(tile == t)[0].tolist()
+        if not ids:
+            continue
+        c_ids = [i for i in ids if simple[i] is not None]
+        n_ids = [i for i in ids if simple[i] is None]
+        C, N = run(c_ids), run(n_ids)
+        S = run(c_ids, {i: simple[i][0] for i in c_ids}) if c_ids else None
+        pieces = [C, N] + ([S] if S is not None else [])
+        allv = np.concatenate([m.vertices for m in pieces if len(m.vertices)] or [np.zeros((0, 3), np.float32)])
+        if not len(allv):
+            continue
+        lo, hi = allv.min(axis=0), allv.max(axis=0)
+        nc, nn, ns = C.face_count, N.face_count, (S.face_count if S is not None else 0)
+        tiles.append(Tile((float(lo[0]), float(lo[1]), float(min(lo[2], 0.0)), float(hi[0]), float(hi[1]), float(hi[2])),
+                          (face0, nc + nn), (face0 + nc, nn + ns) if S is not None else None,
+                          max((simple[i][1] for i in c_ids), default=0.0)))
+        parts.extend(pieces)
+        face0 += nc + nn + ns
+    empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int), np.zeros((0, 4)))
+    flat = merge_flat(parts)
+    flat.tiles = tiles
+    return [m if m is not None else empty for m in meshes], flat
