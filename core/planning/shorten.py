@@ -452,7 +452,7 @@ def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
     return path[::-1]
 
 
-def _sees(free, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+def _sees(free, A: np.ndarray, B: np.ndarray, corridor=None, filt=None) -> np.ndarray:
     """The visibility search's prefilter: True where the segment A[i] -> B[i] stays in the
     interior of the (prepared) disc free space ``free``.  ``contains_properly``, not ``covers``:
     GEOS's prepared ``covers`` falls back to a full relate of the whole polygon for many
@@ -463,7 +463,23 @@ def _sees(free, A: np.ndarray, B: np.ndarray) -> np.ndarray:
     zero; ``tests/core/test_shorten.py`` pins it against ``covers`` and the exact check."""
     import shapely
 
-    return shapely.contains_properly(free, shapely.linestrings(np.stack([A, B], axis=1)))
+    lines = shapely.linestrings(np.stack([A, B], axis=1))
+    ok = shapely.contains_properly(free, lines)
+    if corridor is not None:
+        # ``free`` knows only the blocks near the path (inside ``corridor``): a segment that leaves
+        # the corridor is asked about every block (``DiscFilter.maybe_free``), else it passed blocks
+        # ``free`` never saw -- on blocks1500 the lazy search spent its 100 rounds failing such
+        # long chords under the exact check and found nothing
+        k = np.flatnonzero(ok)
+        if len(k):
+            out = k[~shapely.contains_properly(corridor, lines[k])]
+            if len(out):
+                if filt is None:
+                    ok[out] = False
+                else:
+                    ok[out] = filt.maybe_free(np.column_stack([A[out], np.zeros(len(out))]),
+                                              np.column_stack([B[out], np.zeros(len(out))]))
+    return ok
 
 
 def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, width: float | None = None,
@@ -520,13 +536,15 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     if grown:
         free = free.difference(shapely.union_all(grown))
     shapely.prepare(free)
+    shapely.prepare(corridor)
+    filt = disc_filter(validator)
     ii, jj = np.triu_indices(n, 1)
     ok = np.zeros(len(ii), dtype=bool)
     for s in range(0, len(ii), 20000):  # chunks, so that the deadline is polled
         if stop.is_set():
             return P
         sl = slice(s, s + 20000)
-        ok[sl] = _sees(free, N[ii[sl], :2], N[jj[sl], :2])
+        ok[sl] = _sees(free, N[ii[sl], :2], N[jj[sl], :2], corridor, filt)
     W = np.full((n, n), np.inf)
     d = np.hypot(*(N[ii[ok], :2] - N[jj[ok], :2]).T)
     W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d
