@@ -5,7 +5,8 @@
 Run: ``.venv/bin/python bench/bench_shorten.py [--seeds 5] [--families forest25 clutter ...] [--base main]``
 
 Per family and seed: one raw path (the default planner, the seed), then both optimisations on it,
-interleaved (the base first on even seeds).  Printed per family: the median optimisation time of
+interleaved (the base first on even seeds), ``--repeat`` times each (the fastest run counts: the
+machine is shared).  Printed per family: the median optimisation time of
 each, the ratio of the medians (new / base) and of SHORTEN alone, the final length / the lower
 bound (median, p90, worst) of each, and on how many seeds the paths are the same.  Every path is
 checked with the exact check.
@@ -80,6 +81,7 @@ def main(argv=None) -> int:
     ap.add_argument("--families", nargs="*")
     ap.add_argument("--base", default="main")
     ap.add_argument("--timeout", type=float, default=20.0)
+    ap.add_argument("--repeat", type=int, default=2, help="runs per side and seed, interleaved (the fastest counts)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     base = load_base(args.base)
@@ -87,7 +89,7 @@ def main(argv=None) -> int:
     out = {}
     t_all = time.perf_counter()
     print(f"{'family':<12} {'opt base':>9} {'opt new':>9} {'ratio':>6} {'SH ratio':>8}  "
-          f"{'base /bound med p90 max':>24}  {'new /bound med p90 max':>24}  same  invalid", flush=True)
+          f"{'base /bound med p90 max':>24}  {'new /bound med p90 max':>24}  {'len base':>9} {'len new':>9}  same  invalid", flush=True)
     for fam in fams:
         rows = []
         for seed in range(args.seeds):
@@ -102,10 +104,13 @@ def main(argv=None) -> int:
             if seed % 2:
                 sides.reverse()
             row = {"seed": seed, "bound": bound}
-            for name, mod in sides:
-                dt, st, P = run(mod, pr, r.path, seed)
-                row[name] = {"time": dt, "shorten": st, "length": path_length(P), "valid": bool(checker.path_valid(P)),
-                             "path": P}
+            for _ in range(args.repeat):
+                for name, mod in sides:
+                    dt, st, P = run(mod, pr, r.path, seed)
+                    if name in row:  # the fastest of the repeats (the same path every time)
+                        dt, st = min(dt, row[name]["time"]), min(st, row[name]["shorten"])
+                    row[name] = {"time": dt, "shorten": st, "length": path_length(P),
+                                 "valid": bool(checker.path_valid(P)), "path": P}
             row["same"] = (row["base"]["path"].shape == row["new"]["path"].shape
                            and bool(np.allclose(row["base"]["path"], row["new"]["path"], atol=1e-9)))
             rows.append(row)
@@ -125,9 +130,11 @@ def main(argv=None) -> int:
         inv = sum(not r[s]["valid"] for r in rows for s in ("base", "new"))
         print(f"{fam:<12} {b * 1000:8.0f}ms {n * 1000:8.0f}ms {n / b:6.2f} {sn / sb if sb else float('nan'):8.2f}  "
               f"{qb[0]:8.3f}{qb[1]:8.3f}{qb[2]:8.3f}  {qn[0]:8.3f}{qn[1]:8.3f}{qn[2]:8.3f}  "
+              f"{med('base', 'length'):8.2f}m {med('new', 'length'):8.2f}m  "
               f"{sum(r['same'] for r in rows)}/{len(rows)}  {inv}", flush=True)
         out[fam] = {"base_opt_s": b, "new_opt_s": n, "base_shorten_s": sb, "new_shorten_s": sn,
-                    "base_over_bound": qb, "new_over_bound": qn, "same": sum(r["same"] for r in rows),
+                    "base_over_bound": qb, "new_over_bound": qn,
+                    "base_length": med("base", "length"), "new_length": med("new", "length"), "same": sum(r["same"] for r in rows),
                     "runs": len(rows), "invalid": inv,
                     "rows": [{"seed": r["seed"], "bound": r["bound"],
                               **{s: {k: v for k, v in r[s].items() if k != "path"} for s in ("base", "new")}}

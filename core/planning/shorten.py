@@ -420,30 +420,19 @@ def corners(world, offset: float, blocks=None) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 2))
 
 
-def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
-    """Shortest path s -> t over the dense weight matrix ``W`` (inf: no edge), or None.  With the
-    nodes' positions ``xy`` (every weight at least the straight distance): A* towards t, which
-    settles only the nodes inside the ellipse of the answer's length (the same answer).  Each
-    step is one vectorised pass over a row (a dense graph: cheaper than a heap)."""
+def _shortest(W: np.ndarray, s: int, t: int, limit: float = np.inf):
+    """Shortest path s -> t over the dense weight matrix ``W`` (symmetric, inf: no edge), or None
+    -- also when it is longer than ``limit`` (the nodes beyond it are never settled).  scipy's
+    compiled Dijkstra on the finite edges: the lazy search runs up to ``VIS_ROUNDS`` of these,
+    and the numpy A* it replaced (one vectorised pass over a row per settled node) cost a third of
+    the search on blocks1500 (the same lengths: ``tests/core/test_shorten.py``)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
     n = len(W)
-    h = np.hypot(*(xy - xy[t]).T) if xy is not None else np.zeros(n)
-    dist = np.full(n, np.inf)
-    dist[s] = 0.0
-    f = np.full(n, np.inf)  # dist + h of the open nodes (inf: settled or not reached)
-    f[s] = h[s]
-    prev = np.full(n, -1)
-    done = np.zeros(n, dtype=bool)
-    for _ in range(n):
-        u = int(np.argmin(f))
-        if not np.isfinite(f[u]) or u == t:
-            break
-        done[u] = True
-        f[u] = np.inf
-        alt = dist[u] + W[u]
-        better = (alt < dist) & ~done
-        dist[better] = alt[better]
-        prev[better] = u
-        f[better] = alt[better] + h[better]
+    i, j = np.nonzero(np.isfinite(np.triu(W, 1)))
+    g = csr_matrix((np.maximum(W[i, j], 1e-300), (i, j)), shape=(n, n))
+    dist, prev = dijkstra(g, directed=False, indices=s, return_predecessors=True, limit=limit)
     if not np.isfinite(dist[t]):
         return None
     path = [t]
@@ -556,11 +545,10 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     for _ in range(rounds):
         if stop.is_set():
             break
-        path = _dijkstra(W, 0, m - 1, N[:, :2])
-        if path is None:
+        # the lazy shortest path only gets longer: once none is VIS_GAIN shorter, nothing can gain
+        path = _shortest(W, 0, m - 1, (1.0 - VIS_GAIN) * length)
+        if path is None or path_length(N[path]) >= (1.0 - VIS_GAIN) * length:
             break
-        if path_length(N[path]) >= (1.0 - VIS_GAIN) * length:
-            break  # the lazy shortest path only gets longer: nothing found can gain VIS_GAIN
         e = np.array(list(zip(path[:-1], path[1:])))
         unk = e[~known[e[:, 0], e[:, 1]]]
         if len(unk) == 0:

@@ -245,28 +245,49 @@ def test_visibility_prefilter_agrees_with_covers_and_the_exact_check(family, see
     assert (~sees).sum() > 0.3 * n and sees.sum() >= exact.sum() > 0
 
 
-def test_a_star_finds_dijkstras_shortest_path():
-    """The lazy search's A* (straight-line heuristic) returns a path as short as plain Dijkstra's
-    on random geometric graphs (and None when t is cut off)."""
-    from core.planning.shorten import _dijkstra
+def _plain_dijkstra(W, s, t):
+    """The reference: textbook Dijkstra over a dense matrix (inf: no edge); the cost or inf."""
+    n = len(W)
+    dist = np.full(n, np.inf)
+    dist[s] = 0.0
+    done = np.zeros(n, dtype=bool)
+    for _ in range(n):
+        u = int(np.argmin(np.where(done, np.inf, dist)))
+        if done[u] or not np.isfinite(dist[u]):
+            break
+        done[u] = True
+        dist = np.minimum(dist, np.where(done, dist, dist[u] + W[u]))
+    return dist[t]
+
+
+def test_lazy_search_shortest_path_is_dijkstras():
+    """The lazy search's shortest path (``_shortest``, scipy's Dijkstra on the finite edges) is
+    as short as textbook Dijkstra's on random geometric graphs; None when t is cut off or when
+    the path is longer than the limit (and found when the limit is just above it)."""
+    from core.planning.shorten import _shortest
 
     rng = np.random.default_rng(5)
-    for trial in range(30):
+    found = 0
+    for trial in range(40):
         n = 60
         xy = rng.uniform(0, 10, (n, 2))
         D = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
         W = np.where(rng.uniform(size=(n, n)) < 0.15, D * rng.uniform(1.0, 1.5, (n, n)), np.inf)
         W = np.minimum(W, W.T)
         np.fill_diagonal(W, np.inf)
-        plain = _dijkstra(W, 0, n - 1)
-        fast = _dijkstra(W, 0, n - 1, xy)
-        if plain is None:
-            assert fast is None
+        best = _plain_dijkstra(W, 0, n - 1)
+        got = _shortest(W, 0, n - 1)
+        if not np.isfinite(best):
+            assert got is None
             continue
+        found += 1
         cost = lambda p: sum(W[a, b] for a, b in zip(p[:-1], p[1:]))  # noqa: E731
-        assert fast[0] == 0 and fast[-1] == n - 1 and cost(fast) == pytest.approx(cost(plain))
+        assert got[0] == 0 and got[-1] == n - 1 and cost(got) == pytest.approx(best)
+        assert _shortest(W, 0, n - 1, limit=best * (1 - 1e-9)) is None
+        assert cost(_shortest(W, 0, n - 1, limit=best * (1 + 1e-9))) == pytest.approx(best)
+    assert found > 10
     W = np.full((3, 3), np.inf)
-    assert _dijkstra(W, 0, 2, np.zeros((3, 2))) is None
+    assert _shortest(W, 0, 2) is None
 
 
 @pytest.mark.parametrize("family,seed", [("forest100", 0), ("clutter", 1), ("nonconvex", 2), ("warehouse", 3)])
