@@ -420,25 +420,50 @@ def corners(world, offset: float, blocks=None) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 2))
 
 
-def _shortest(W: np.ndarray, s: int, t: int, limit: float = np.inf):
-    """Shortest path s -> t over the dense weight matrix ``W`` (symmetric, inf: no edge), or None
-    -- also when it is longer than ``limit`` (the nodes beyond it are never settled).  scipy's
-    compiled Dijkstra on the finite edges: the lazy search runs up to ``VIS_ROUNDS`` of these,
-    and the numpy A* it replaced (one vectorised pass over a row per settled node) cost a third of
-    the search on blocks1500 (the same lengths: ``tests/core/test_shorten.py``)."""
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import dijkstra
+class _Graph:
+    """The lazy search's graph: the finite entries of a symmetric dense weight matrix ``W`` (inf:
+    no edge) as one sparse matrix, made once; ``remove`` makes edges infinite in place, and
+    ``shortest`` is scipy's compiled Dijkstra.  The lazy search runs up to ``VIS_ROUNDS`` shortest
+    paths, and the numpy A* it replaced (one vectorised pass over a row per settled node) cost a
+    third of the search on blocks1500 (the same lengths: ``tests/core/test_shorten.py``)."""
 
-    n = len(W)
-    i, j = np.nonzero(np.isfinite(np.triu(W, 1)))
-    g = csr_matrix((np.maximum(W[i, j], 1e-300), (i, j)), shape=(n, n))
-    dist, prev = dijkstra(g, directed=False, indices=s, return_predecessors=True, limit=limit)
-    if not np.isfinite(dist[t]):
-        return None
-    path = [t]
-    while path[-1] != s:
-        path.append(int(prev[path[-1]]))
-    return path[::-1]
+    #: a removed edge's weight (a path through one counts as none; finite, so the sparse matrix's
+    #: structure and ``pos`` stay)
+    REMOVED = 1e250
+
+    def __init__(self, W: np.ndarray):
+        from scipy.sparse import csr_matrix
+
+        n = len(W)
+        i, j = np.nonzero(np.triu(np.isfinite(W), 1))
+        self.g = csr_matrix((np.maximum(W[i, j], 1e-300), (i, j)), shape=(n, n))
+        self.g.sort_indices()
+        rows = np.repeat(np.arange(n), np.diff(self.g.indptr))
+        self.pos = np.full((n, n), -1, dtype=np.int64)
+        self.pos[rows, self.g.indices] = np.arange(self.g.nnz)
+
+    def remove(self, a: np.ndarray, b: np.ndarray) -> None:
+        p = self.pos[np.minimum(a, b), np.maximum(a, b)]
+        self.g.data[p[p >= 0]] = self.REMOVED
+
+    def shortest(self, s: int, t: int, limit: float = np.inf):
+        """The shortest path s -> t (node indices), or None -- also when it is longer than
+        ``limit`` (nodes beyond it are never settled)."""
+        from scipy.sparse.csgraph import dijkstra
+
+        limit = min(limit, self.REMOVED)
+        dist, prev = dijkstra(self.g, directed=False, indices=s, return_predecessors=True, limit=limit)
+        if not dist[t] < limit:
+            return None
+        path = [t]
+        while path[-1] != s:
+            path.append(int(prev[path[-1]]))
+        return path[::-1]
+
+
+def _shortest(W: np.ndarray, s: int, t: int, limit: float = np.inf):
+    """``_Graph(W).shortest(s, t, limit)``."""
+    return _Graph(W).shortest(s, t, limit)
 
 
 def _sees(free, A: np.ndarray, B: np.ndarray, corridor=None, filt=None) -> np.ndarray:
@@ -542,11 +567,12 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     W[a, a + 1] = W[a + 1, a] = np.hypot(*(P[1:, :2] - P[:-1, :2]).T)
     known[a, a + 1] = known[a + 1, a] = True
     length = path_length(P)
+    graph = _Graph(W) if rounds > 0 else None
     for _ in range(rounds):
         if stop.is_set():
             break
         # the lazy shortest path only gets longer: once none is VIS_GAIN shorter, nothing can gain
-        path = _shortest(W, 0, m - 1, (1.0 - VIS_GAIN) * length)
+        path = graph.shortest(0, m - 1, (1.0 - VIS_GAIN) * length)
         if path is None or path_length(N[path]) >= (1.0 - VIS_GAIN) * length:
             break
         e = np.array(list(zip(path[:-1], path[1:])))
@@ -558,7 +584,7 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
             break
         known[unk[:, 0], unk[:, 1]] = known[unk[:, 1], unk[:, 0]] = True
         bad = unk[~free_]
-        W[bad[:, 0], bad[:, 1]] = W[bad[:, 1], bad[:, 0]] = np.inf
+        graph.remove(bad[:, 0], bad[:, 1])
     return P
 
 

@@ -264,7 +264,7 @@ def test_lazy_search_shortest_path_is_dijkstras():
     """The lazy search's shortest path (``_shortest``, scipy's Dijkstra on the finite edges) is
     as short as textbook Dijkstra's on random geometric graphs; None when t is cut off or when
     the path is longer than the limit (and found when the limit is just above it)."""
-    from core.planning.shorten import _shortest
+    from core.planning.shorten import _Graph, _shortest
 
     rng = np.random.default_rng(5)
     found = 0
@@ -285,6 +285,16 @@ def test_lazy_search_shortest_path_is_dijkstras():
         assert got[0] == 0 and got[-1] == n - 1 and cost(got) == pytest.approx(best)
         assert _shortest(W, 0, n - 1, limit=best * (1 - 1e-9)) is None
         assert cost(_shortest(W, 0, n - 1, limit=best * (1 + 1e-9))) == pytest.approx(best)
+        # the lazy search removes the edges of its path that failed: as if they were never there
+        g = _Graph(W)
+        a, b = np.array(got[:-1]), np.array(got[1:])
+        g.remove(b[::2], a[::2])  # either order
+        W2 = W.copy()
+        W2[a[::2], b[::2]] = W2[b[::2], a[::2]] = np.inf
+        best2, got2 = _plain_dijkstra(W2, 0, n - 1), g.shortest(0, n - 1)
+        assert (got2 is None) == (not np.isfinite(best2))
+        if got2 is not None:
+            assert cost(got2) == pytest.approx(best2) and best2 >= best
     assert found > 10
     W = np.full((3, 3), np.inf)
     assert _shortest(W, 0, 2) is None
