@@ -123,8 +123,36 @@ class DiscFilter:
         lines = shapely.linestrings(np.stack([A[:, :2], B[:, :2]], axis=1))
         ok = shapely.covers(self.wall, lines)
         if self.tree is not None:
-            ok[self.tree.query(lines, predicate="intersects")[0]] = False
+            k = np.flatnonzero(ok)
+            if len(k):
+                # long segments in pieces of at most ``PIECE`` metres: a segment meets a block iff
+                # one of its pieces does, and a piece's box holds a few blocks where a long
+                # diagonal's holds hundreds (blocks1500: 0.4 ms a segment in one piece)
+                owner, pieces = _pieces(A[k, :2], B[k, :2], PIECE)
+                ok[k[np.unique(owner[self.tree.query(pieces, predicate="intersects")[0]])]] = False
         return ok
+
+
+#: ``DiscFilter.maybe_free`` asks the blocks about segments in pieces of at most this many metres
+PIECE = 2.0
+
+
+def _pieces(A: np.ndarray, B: np.ndarray, piece: float):
+    """The segments A[i] -> B[i] (points (k, 2)) cut into equal pieces of at most ``piece``:
+    (the index of each piece's segment, the pieces as shapely lines).  Consecutive pieces share
+    their end point exactly, so together they cover the segment."""
+    import shapely
+
+    L = np.hypot(*(B - A).T)
+    m = np.maximum(1, np.ceil(L / piece)).astype(np.int64)
+    owner = np.repeat(np.arange(len(A)), m)
+    first = np.cumsum(m) - m
+    t0 = (np.arange(len(owner)) - first[owner]) / m[owner]
+    t1 = (np.arange(len(owner)) - first[owner] + 1) / m[owner]
+    d = (B - A)[owner]
+    P0 = A[owner] + t0[:, None] * d
+    P1 = np.where((t1 >= 1.0)[:, None], B[owner], A[owner] + t1[:, None] * d)
+    return owner, shapely.linestrings(np.stack([P0, P1], axis=1))
 
 
 _MEMO: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
@@ -553,6 +581,14 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     shapely.prepare(corridor)
     filt = disc_filter(validator)
     ii, jj = np.triu_indices(n, 1)
+    d = np.hypot(*(N[ii, :2] - N[jj, :2]).T)
+    # only an edge on some path shorter than the search's limit can matter: the start's and the
+    # goal's straight distances bound every path through it from below (the ellipse of the limit)
+    length = path_length(P)
+    limit = (1.0 - VIS_GAIN) * length
+    ds, dt = np.hypot(*(N[:, :2] - P[0, :2]).T), np.hypot(*(N[:, :2] - P[-1, :2]).T)
+    reach = np.flatnonzero(d + np.minimum(ds[ii] + dt[jj], ds[jj] + dt[ii]) < limit)
+    ii, jj, d = ii[reach], jj[reach], d[reach]
     ok = np.zeros(len(ii), dtype=bool)
     for s in range(0, len(ii), 20000):  # chunks, so that the deadline is polled
         if stop.is_set():
@@ -560,20 +596,18 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
         sl = slice(s, s + 20000)
         ok[sl] = _sees(free, N[ii[sl], :2], N[jj[sl], :2], corridor, filt)
     W = np.full((n, n), np.inf)
-    d = np.hypot(*(N[ii[ok], :2] - N[jj[ok], :2]).T)
-    W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d
+    W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d[ok]
     known = np.zeros((n, n), dtype=bool)
     a = np.arange(m - 1)
     W[a, a + 1] = W[a + 1, a] = np.hypot(*(P[1:, :2] - P[:-1, :2]).T)
     known[a, a + 1] = known[a + 1, a] = True
-    length = path_length(P)
     graph = _Graph(W) if rounds > 0 else None
     for _ in range(rounds):
         if stop.is_set():
             break
         # the lazy shortest path only gets longer: once none is VIS_GAIN shorter, nothing can gain
-        path = graph.shortest(0, m - 1, (1.0 - VIS_GAIN) * length)
-        if path is None or path_length(N[path]) >= (1.0 - VIS_GAIN) * length:
+        path = graph.shortest(0, m - 1, limit)
+        if path is None or path_length(N[path]) >= limit:
             break
         e = np.array(list(zip(path[:-1], path[1:])))
         unk = e[~known[e[:, 0], e[:, 1]]]
