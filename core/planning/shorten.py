@@ -54,6 +54,10 @@ CHUNK, CHUNK_SECONDS = 32, 0.01
 
 #: ``free_motions`` asks the inscribed disc first about motions longer than this many footprint radii
 FILTER_MIN_LENGTH = 1.0
+#: ``free_motions`` checks batches of at most this many motions exactly, without the disc filter:
+#: the filter's shapely calls cost a fixed ~0.3 ms a batch, the exact check ~0.05-0.09 ms a motion
+#: (SHORTEN's sweeps make thousands of such small batches; the same answers either way)
+FILTER_MIN_BATCH = 4
 #: the disc filter's obstacles are taken this much (metres) smaller than exactly
 FILTER_SLACK = 1e-7
 #: ``DiscFilter.clear`` keeps this much (metres) more than the footprint's radius and the rotation tolerance
@@ -112,6 +116,12 @@ class DiscFilter:
         ok = shapely.contains_properly(self.wall_poly, geoms) & ~shapely.dwithin(self.wall_ring, geoms, self.margin)
         if self.blocks is not None:
             k = np.flatnonzero(ok)
+            long_ = k[np.hypot(B[k, 0] - A[k, 0], B[k, 1] - A[k, 1]) > PIECE]
+            if len(long_):  # in pieces, as ``maybe_free`` asks (the same answers, fewer candidates)
+                owner, pieces = _pieces(A[long_, :2], B[long_, :2], PIECE)
+                hit = owner[self.blocks.query(pieces, predicate="dwithin", distance=self.margin)[0]]
+                ok[long_[hit]] = False
+                k = np.setdiff1d(k, long_, assume_unique=True)
             if len(k):
                 ok[k[self.blocks.query(geoms[k], predicate="dwithin", distance=self.margin)[0]]] = False
         return ok
@@ -209,7 +219,7 @@ def free_motions(validator, A, B, stop=None) -> np.ndarray:
     ``FILTER_MIN_LENGTH`` footprint radii go to the inscribed disc's ``DiscFilter`` first (the same
     answers: it only rejects what the exact check rejects)."""
     A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
-    f = disc_filter(validator) if len(A) else None
+    f = disc_filter(validator) if len(A) > FILTER_MIN_BATCH else None
     if f is None:
         return _exact(validator, A, B, stop)
     out = f.clear(A, B)  # certainly free

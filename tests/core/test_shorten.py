@@ -245,6 +245,96 @@ def test_visibility_prefilter_agrees_with_covers_and_the_exact_check(family, see
     assert (~sees).sum() > 0.3 * n and sees.sum() >= exact.sum() > 0
 
 
+@pytest.mark.parametrize("family,seed", [("blocks1500", 2), ("forest800", 3), ("clutter", 4), ("warehouse", 5)])
+def test_visibility_prefilter_in_a_corridor_asks_every_block_beyond_it(family, seed):
+    """The search's free space knows only the blocks near the path (a corridor): a segment that
+    leaves the corridor is asked about every block (``DiscFilter.maybe_free``).  On random
+    segments between valid poses of generated worlds -- long ones crossing the corridor included --
+    the prefilter never rejects a motion the exact check passes, and rejects segments that leave
+    the corridor through blocks it never saw (which the corridor alone passed)."""
+    import shapely
+
+    from core.planning.disc import disc_space, inscribed_radius
+    from core.planning.shorten import _sees, disc_filter
+    from core.planning.space import problem_validator
+
+    project = make(family, seed)
+    pr = PlanningProblem.from_project(project, seed=seed, timeout=600, max_iterations=100_000)
+    v = problem_validator(pr)
+    P = plan(pr).path.as_array()
+    corridor = shapely.LineString(P[:, :2]).buffer(2.0, quad_segs=2)
+    wall, grown = disc_space(project.world, inscribed_radius(getattr(v, "shape", v.robot.shape)))
+    near = [g for g in grown if g.intersects(corridor)]
+    free = wall.difference(shapely.union_all(near)) if near else wall
+    shapely.prepare(free)
+    shapely.prepare(corridor)
+    rng = np.random.default_rng(300 + seed)
+    W = np.asarray(project.world.wall.points, dtype=float)
+    (x0, y0), (x1, y1) = W.min(0), W.max(0)
+    # nodes near the path (as the search's) and anywhere
+    k = rng.integers(0, len(P) - 1, 3000)
+    t = rng.uniform(0, 1, (3000, 1))
+    near_pts = P[k, :2] + t * (P[k + 1, :2] - P[k, :2]) + rng.normal(0, 0.7, (3000, 2))
+    anywhere = np.column_stack([rng.uniform(x0, x1, 1000), rng.uniform(y0, y1, 1000)])
+    nodes = np.vstack([near_pts, anywhere])
+    nodes = np.column_stack([nodes, rng.uniform(-3, 3, len(nodes))])
+    nodes = nodes[v.poses_valid(nodes)]
+    n = 3000
+    i, j = rng.integers(0, len(nodes), n), rng.integers(0, len(nodes), n)
+    A, B = nodes[i], nodes[j].copy()
+    B[:, 2] = A[:, 2]
+    alone = _sees(free, A[:, :2], B[:, :2])
+    sees = _sees(free, A[:, :2], B[:, :2], corridor, disc_filter(v))
+    exact = v.motions_free(A, B)
+    assert not (exact & ~sees).any()
+    assert not (sees & ~alone).any()  # only ever rejects more
+    if family in ("blocks1500", "forest800"):
+        assert (alone & ~sees).sum() > 20  # segments through blocks beyond the corridor
+
+
+def test_segment_pieces_cover_the_segment_end_to_end():
+    """``_pieces``: every segment cut into equal pieces of at most the given length, in order,
+    each ending exactly where the next starts, the first at A and the last at B."""
+    import shapely
+
+    from core.planning.shorten import _pieces
+
+    rng = np.random.default_rng(11)
+    A = rng.uniform(-50, 50, (200, 2))
+    B = A + rng.normal(0, 10, (200, 2)) * rng.uniform(0, 1, (200, 1)) ** 3
+    B[:10] = A[:10]  # points
+    owner, lines = _pieces(A, B, 2.0)
+    C = shapely.get_coordinates(lines).reshape(-1, 2, 2)
+    assert (np.diff(owner) >= 0).all() and set(owner) == set(range(200))
+    L = np.hypot(*(C[:, 1] - C[:, 0]).T)
+    assert (L <= 2.0 + 1e-9).all()
+    for k in range(200):
+        c = C[owner == k]
+        assert (c[0, 0] == A[k]).all() and (c[-1, 1] == B[k]).all()
+        assert (c[1:, 0] == c[:-1, 1]).all()
+        assert L[owner == k].sum() == pytest.approx(math.hypot(*(B[k] - A[k])), abs=1e-9)
+
+
+def test_visibility_search_finds_the_shorter_way_through_1500_blocks():
+    """blocks1500 seed 0: the lazy search used to spend its 100 rounds on long chords through
+    blocks beyond its corridor (each failing the exact check) and returned the path unchanged
+    (186 m median on 5 seeds); asking every block about those, it finds a way >= 5 % shorter,
+    valid under the exact check."""
+    from core.planning.shorten import visibility
+
+    project = make("blocks1500", 0)
+    pr = PlanningProblem.from_project(project, seed=0, timeout=600, max_iterations=100_000)
+    P = rrpc(pr, plan(pr).path, seed=0).path.as_array()
+    v = pr.validator
+    before = shorten_path(P, v, Stop(), search=False)
+    from core.planning.shorten import densify
+
+    out = visibility(densify(before, 2 * v.radius, v), v, Stop())
+    r = project.robot
+    assert path_length(out) <= 0.95 * path_length(before)
+    assert v.check_path(out, start=r.start, goal=r.goal).ok
+
+
 def _plain_dijkstra(W, s, t):
     """The reference: textbook Dijkstra over a dense matrix (inf: no edge); the cost or inf."""
     n = len(W)
