@@ -136,15 +136,17 @@ class DiscFilter:
             k = np.flatnonzero(ok)
             if len(k):
                 # long segments in pieces of at most ``PIECE`` metres: a segment meets a block iff
-                # one of its pieces does, and a piece's box holds a few blocks where a long
-                # diagonal's holds hundreds (blocks1500: 0.4 ms a segment in one piece)
+                # one of its pieces does, and a piece's box holds fewer blocks than a long
+                # diagonal's (blocks1500: 0.4 ms a segment in one piece)
                 owner, pieces = _pieces(A[k, :2], B[k, :2], PIECE)
                 ok[k[np.unique(owner[self.tree.query(pieces, predicate="intersects")[0]])]] = False
         return ok
 
 
-#: ``DiscFilter.maybe_free`` asks the blocks about segments in pieces of at most this many metres
-PIECE = 2.0
+#: ``DiscFilter`` asks the blocks' trees about segments in pieces of at most this many metres (a
+#: long diagonal's box holds hundreds of blocks; random 50 m segments among 1 500 blocks: 2.3x
+#: faster in pieces of 20 m; shorter pieces cost more than they save on SHORTEN's own batches)
+PIECE = 20.0
 
 
 def _pieces(A: np.ndarray, B: np.ndarray, piece: float):
