@@ -399,7 +399,8 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
         if stop.is_set():
             break
         cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(P[i:min(n, i + reach + 1), :2], axis=0).T))])
-        best = None
+        # the candidate spans i..j, farthest first (those that could turn less than now)
+        spans = []
         for j in range(min(n - 1, i + reach), i + 1, -1):
             seg = P[i:j + 1]
             if turning(seg) <= abs(wrap(P[j, 2] - P[i, 2])) + 1e-9:
@@ -409,9 +410,20 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
             Q = seg.copy()
             Q[:, 2] = wrap(P[i, 2] + f * wrap(P[j, 2] - P[i, 2]))
             Q[-1, 2] = P[j, 2]
-            if free_motions(validator, Q[:-1], Q[1:], stop).all():
-                best = (j, Q)
-                break
+            spans.append((j, Q))
+        # the farthest span whose motions are all free: checked in groups of 1, 2, 4, ... spans,
+        # each group in one batch (the same answer as one span at a time, in fewer calls)
+        best, s, g = None, 0, 1
+        while best is None and s < len(spans) and not stop.is_set():
+            group = spans[s:s + g]
+            ok = free_motions(validator, np.concatenate([Q[:-1] for _, Q in group]),
+                              np.concatenate([Q[1:] for _, Q in group]), stop)
+            ends = np.cumsum([len(Q) - 1 for _, Q in group])
+            for (j, Q), e in zip(group, ends):
+                if ok[e - (len(Q) - 1):e].all():
+                    best = (j, Q)
+                    break
+            s, g = s + g, 2 * g
         if best is None:
             i += 1
             continue

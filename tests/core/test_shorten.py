@@ -407,3 +407,57 @@ def test_disc_route_reduced_graph_is_valid_and_as_short_as_the_full_graph(family
     monkeypatch.setattr(disc, "TANGENT_ONLY", False)
     full = disc.disc_route(v, s, g)
     assert path_length(R) == pytest.approx(path_length(full), rel=1e-9)
+
+
+def _unturn_spans_one_at_a_time(P, validator, reach):
+    """The reference: from each i, the farthest span i..j (within ``reach``) tried one at a time."""
+    from core.planning.shorten import free_motions, turning
+    from core.world.angles import wrap
+
+    P = P.copy()
+    n, i = len(P), 0
+    while i < n - 2:
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(P[i:min(n, i + reach + 1), :2], axis=0).T))])
+        best = None
+        for j in range(min(n - 1, i + reach), i + 1, -1):
+            seg = P[i:j + 1]
+            if turning(seg) <= abs(wrap(P[j, 2] - P[i, 2])) + 1e-9:
+                continue
+            L = cum[j - i]
+            f = cum[: j - i + 1] / L if L > 1e-12 else np.linspace(0.0, 1.0, j - i + 1)
+            Q = seg.copy()
+            Q[:, 2] = wrap(P[i, 2] + f * wrap(P[j, 2] - P[i, 2]))
+            Q[-1, 2] = P[j, 2]
+            if free_motions(validator, Q[:-1], Q[1:]).all():
+                best = (j, Q)
+                break
+        if best is None:
+            i += 1
+            continue
+        j, Q = best
+        P[i + 1:j, 2] = Q[1:-1, 2]
+        i = j
+    return P
+
+
+@pytest.mark.parametrize("family,seed", [("forest100", 1), ("thin-walls", 2), ("maze", 0)])
+def test_unturn_spans_in_groups_is_the_one_at_a_time_answer(family, seed):
+    """``unturn_spans`` checks the candidate spans in growing groups per batch: the same headings
+    as trying them one at a time, farthest first, on densified RRPC paths with random headings."""
+    from core.planning.shorten import densify, unturn_spans
+
+    project = make(family, seed)
+    pr = PlanningProblem.from_project(project, seed=seed, timeout=600, max_iterations=100_000)
+    P = rrpc(pr, plan(pr).path, seed=seed).path.as_array()
+    v = pr.validator
+    P = densify(P, 2 * v.radius, v)
+    rng = np.random.default_rng(seed)
+    jitter = P.copy()
+    jitter[1:-1, 2] += rng.normal(0, 0.3, len(P) - 2)
+    jitter = jitter[v.poses_valid(jitter)]
+    changed = 0
+    for Q in (P, jitter):
+        ref = _unturn_spans_one_at_a_time(Q, v, 24)
+        assert np.array_equal(unturn_spans(Q, v, 24, Stop()), ref)
+        changed += not np.array_equal(ref, Q)
+    assert changed  # the jittered headings at least get spans
