@@ -134,12 +134,16 @@ class DiscFilter:
         ok = shapely.covers(self.wall, lines)
         if self.tree is not None:
             k = np.flatnonzero(ok)
-            if len(k):
+            long_ = k[np.hypot(B[k, 0] - A[k, 0], B[k, 1] - A[k, 1]) > PIECE]
+            if len(long_):
                 # long segments in pieces of at most ``PIECE`` metres: a segment meets a block iff
                 # one of its pieces does, and a piece's box holds fewer blocks than a long
                 # diagonal's (blocks1500: 0.4 ms a segment in one piece)
-                owner, pieces = _pieces(A[k, :2], B[k, :2], PIECE)
-                ok[k[np.unique(owner[self.tree.query(pieces, predicate="intersects")[0]])]] = False
+                owner, pieces = _pieces(A[long_, :2], B[long_, :2], PIECE)
+                ok[long_[owner[self.tree.query(pieces, predicate="intersects")[0]]]] = False
+                k = np.setdiff1d(k, long_, assume_unique=True)
+            if len(k):
+                ok[k[self.tree.query(lines[k], predicate="intersects")[0]]] = False
         return ok
 
 
