@@ -530,12 +530,15 @@ def _sees(free, A: np.ndarray, B: np.ndarray, corridor=None, filt=None) -> np.nd
     segment that touches ``free``'s boundary without leaving it (grazing a grown block or the
     shrunk wall exactly), which the exact check rejects too (the blocks' chords are within the
     disc's radius of the block: a disc there overlaps it) or which happens on a set of measure
-    zero; ``tests/core/test_shorten.py`` pins it against ``covers`` and the exact check."""
+    zero; ``tests/core/test_shorten.py`` pins it against ``covers`` and the exact check.  With the
+    ``corridor`` whose blocks ``free`` holds and the validator's ``DiscFilter`` ``filt``, a segment
+    leaving the corridor is also asked about every block (it only ever rejects more, and never a
+    free motion)."""
     import shapely
 
     lines = shapely.linestrings(np.stack([A, B], axis=1))
     ok = shapely.contains_properly(free, lines)
-    if corridor is not None:
+    if corridor is not None and filt is not None:
         # ``free`` knows only the blocks near the path (inside ``corridor``): a segment that leaves
         # the corridor is asked about every block (``DiscFilter.maybe_free``), else it passed blocks
         # ``free`` never saw -- on blocks1500 the lazy search spent its 100 rounds failing such
@@ -544,11 +547,8 @@ def _sees(free, A: np.ndarray, B: np.ndarray, corridor=None, filt=None) -> np.nd
         if len(k):
             out = k[~shapely.contains_properly(corridor, lines[k])]
             if len(out):
-                if filt is None:
-                    ok[out] = False
-                else:
-                    ok[out] = filt.maybe_free(np.column_stack([A[out], np.zeros(len(out))]),
-                                              np.column_stack([B[out], np.zeros(len(out))]))
+                ok[out] = filt.maybe_free(np.column_stack([A[out], np.zeros(len(out))]),
+                                          np.column_stack([B[out], np.zeros(len(out))]))
     return ok
 
 
@@ -559,8 +559,9 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     lazy shortest paths -- a shortest path, one batched exact check of its unchecked motions,
     the failing ones removed, again -- until one passes or ``rounds`` are done (then ``P``).
     Motions whose reference point leaves the inscribed disc's free space are never candidates
-    (they cannot be free; only the blocks within 2 ``width`` + the footprint's radius of ``P``
-    count here).  The path's own motions count as free (``P``'s motions must be), so
+    (they cannot be free; the free space is made of the blocks within 2 ``width`` + the
+    footprint's radius of ``P``, and a motion leaving that corridor is asked about every block by
+    the ``DiscFilter``).  The path's own motions count as free (``P``'s motions must be), so
     the result is never longer than ``P``."""
     import shapely
 
