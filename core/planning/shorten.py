@@ -619,10 +619,10 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     reach = np.flatnonzero(d + np.minimum(ds[ii] + dt[jj], ds[jj] + dt[ii]) < limit)
     ii, jj, d = ii[reach], jj[reach], d[reach]
     ok = np.zeros(len(ii), dtype=bool)
-    for s in range(0, len(ii), 20000):  # chunks, so that the deadline is polled
+    for s in range(0, len(ii), 5000):  # chunks of ~50 ms at most, so that the deadline is polled
         if stop.is_set():
             return P
-        sl = slice(s, s + 20000)
+        sl = slice(s, s + 5000)
         ok[sl] = _sees(free, N[ii[sl], :2], N[jj[sl], :2], corridor, filt)
     W = np.full((n, n), np.inf)
     W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d[ok]
