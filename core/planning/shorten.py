@@ -478,7 +478,8 @@ def corners(world, offset: float, blocks=None) -> np.ndarray:
 
 class _Graph:
     """The lazy search's graph: the finite entries of a symmetric dense weight matrix ``W`` (inf:
-    no edge) as one sparse matrix, made once; ``remove`` makes edges infinite in place, and
+    no edge) as one sparse matrix, made once; ``remove`` takes edges out in place (a weight of
+    ``REMOVED``, which no path under any limit can use), and
     ``shortest`` is scipy's compiled Dijkstra.  The lazy search runs up to ``VIS_ROUNDS`` shortest
     paths, and the numpy A* it replaced (one vectorised pass over a row per settled node) cost a
     third of the search on blocks1500 (the same lengths: ``tests/core/test_shorten.py``)."""
