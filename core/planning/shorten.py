@@ -54,6 +54,10 @@ CHUNK, CHUNK_SECONDS = 32, 0.01
 
 #: ``free_motions`` asks the inscribed disc first about motions longer than this many footprint radii
 FILTER_MIN_LENGTH = 1.0
+#: ``free_motions`` checks batches of at most this many motions exactly, without the disc filter:
+#: the filter's shapely calls cost a fixed ~0.3 ms a batch, the exact check ~0.05-0.09 ms a motion
+#: (SHORTEN's sweeps make thousands of such small batches; the same answers either way)
+FILTER_MIN_BATCH = 4
 #: the disc filter's obstacles are taken this much (metres) smaller than exactly
 FILTER_SLACK = 1e-7
 #: ``DiscFilter.clear`` keeps this much (metres) more than the footprint's radius and the rotation tolerance
@@ -112,6 +116,12 @@ class DiscFilter:
         ok = shapely.contains_properly(self.wall_poly, geoms) & ~shapely.dwithin(self.wall_ring, geoms, self.margin)
         if self.blocks is not None:
             k = np.flatnonzero(ok)
+            long_ = k[np.hypot(B[k, 0] - A[k, 0], B[k, 1] - A[k, 1]) > PIECE]
+            if len(long_):  # in pieces, as ``maybe_free`` asks (the same answers, fewer candidates)
+                owner, pieces = _pieces(A[long_, :2], B[long_, :2], PIECE)
+                hit = owner[self.blocks.query(pieces, predicate="dwithin", distance=self.margin)[0]]
+                ok[long_[hit]] = False
+                k = np.setdiff1d(k, long_, assume_unique=True)
             if len(k):
                 ok[k[self.blocks.query(geoms[k], predicate="dwithin", distance=self.margin)[0]]] = False
         return ok
@@ -123,8 +133,42 @@ class DiscFilter:
         lines = shapely.linestrings(np.stack([A[:, :2], B[:, :2]], axis=1))
         ok = shapely.covers(self.wall, lines)
         if self.tree is not None:
-            ok[self.tree.query(lines, predicate="intersects")[0]] = False
+            k = np.flatnonzero(ok)
+            long_ = k[np.hypot(B[k, 0] - A[k, 0], B[k, 1] - A[k, 1]) > PIECE]
+            if len(long_):
+                # long segments in pieces of at most ``PIECE`` metres: a segment meets a block iff
+                # one of its pieces does, and a piece's box holds fewer blocks than a long
+                # diagonal's (blocks1500: 0.4 ms a segment in one piece)
+                owner, pieces = _pieces(A[long_, :2], B[long_, :2], PIECE)
+                ok[long_[owner[self.tree.query(pieces, predicate="intersects")[0]]]] = False
+                k = np.setdiff1d(k, long_, assume_unique=True)
+            if len(k):
+                ok[k[self.tree.query(lines[k], predicate="intersects")[0]]] = False
         return ok
+
+
+#: ``DiscFilter`` asks the blocks' trees about segments in pieces of at most this many metres (a
+#: long diagonal's box holds hundreds of blocks; random 50 m segments among 1 500 blocks: 2.3x
+#: faster in pieces of 20 m; shorter pieces cost more than they save on SHORTEN's own batches)
+PIECE = 20.0
+
+
+def _pieces(A: np.ndarray, B: np.ndarray, piece: float):
+    """The segments A[i] -> B[i] (points (k, 2)) cut into equal pieces of at most ``piece``:
+    (the index of each piece's segment, the pieces as shapely lines).  Consecutive pieces share
+    their end point exactly, so together they cover the segment."""
+    import shapely
+
+    L = np.hypot(*(B - A).T)
+    m = np.maximum(1, np.ceil(L / piece)).astype(np.int64)
+    owner = np.repeat(np.arange(len(A)), m)
+    first = np.cumsum(m) - m
+    t0 = (np.arange(len(owner)) - first[owner]) / m[owner]
+    t1 = (np.arange(len(owner)) - first[owner] + 1) / m[owner]
+    d = (B - A)[owner]
+    P0 = A[owner] + t0[:, None] * d
+    P1 = np.where((t1 >= 1.0)[:, None], B[owner], A[owner] + t1[:, None] * d)
+    return owner, shapely.linestrings(np.stack([P0, P1], axis=1))
 
 
 _MEMO: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
@@ -181,7 +225,7 @@ def free_motions(validator, A, B, stop=None) -> np.ndarray:
     ``FILTER_MIN_LENGTH`` footprint radii go to the inscribed disc's ``DiscFilter`` first (the same
     answers: it only rejects what the exact check rejects)."""
     A, B = np.asarray(A, dtype=float).reshape(-1, 3), np.asarray(B, dtype=float).reshape(-1, 3)
-    f = disc_filter(validator) if len(A) else None
+    f = disc_filter(validator) if len(A) > FILTER_MIN_BATCH else None
     if f is None:
         return _exact(validator, A, B, stop)
     out = f.clear(A, B)  # certainly free
@@ -359,7 +403,8 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
         if stop.is_set():
             break
         cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(P[i:min(n, i + reach + 1), :2], axis=0).T))])
-        best = None
+        # the candidate spans i..j, farthest first (those that could turn less than now)
+        spans = []
         for j in range(min(n - 1, i + reach), i + 1, -1):
             seg = P[i:j + 1]
             if turning(seg) <= abs(wrap(P[j, 2] - P[i, 2])) + 1e-9:
@@ -369,9 +414,20 @@ def unturn_spans(P: np.ndarray, validator, reach: int, stop) -> np.ndarray:
             Q = seg.copy()
             Q[:, 2] = wrap(P[i, 2] + f * wrap(P[j, 2] - P[i, 2]))
             Q[-1, 2] = P[j, 2]
-            if free_motions(validator, Q[:-1], Q[1:], stop).all():
-                best = (j, Q)
-                break
+            spans.append((j, Q))
+        # the farthest span whose motions are all free: checked in groups of 1, 2, 4, ... spans,
+        # each group in one batch (the same answer as one span at a time, in fewer calls)
+        best, s, g = None, 0, 1
+        while best is None and s < len(spans) and not stop.is_set():
+            group = spans[s:s + g]
+            ok = free_motions(validator, np.concatenate([Q[:-1] for _, Q in group]),
+                              np.concatenate([Q[1:] for _, Q in group]), stop)
+            ends = np.cumsum([len(Q) - 1 for _, Q in group])
+            for (j, Q), e in zip(group, ends):
+                if ok[e - (len(Q) - 1):e].all():
+                    best = (j, Q)
+                    break
+            s, g = s + g, 2 * g
         if best is None:
             i += 1
             continue
@@ -420,39 +476,54 @@ def corners(world, offset: float, blocks=None) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 2))
 
 
-def _dijkstra(W: np.ndarray, s: int, t: int, xy: np.ndarray | None = None):
-    """Shortest path s -> t over the dense weight matrix ``W`` (inf: no edge), or None.  With the
-    nodes' positions ``xy`` (every weight at least the straight distance): A* towards t, which
-    settles only the nodes inside the ellipse of the answer's length (the same answer).  Each
-    step is one vectorised pass over a row (a dense graph: cheaper than a heap)."""
-    n = len(W)
-    h = np.hypot(*(xy - xy[t]).T) if xy is not None else np.zeros(n)
-    dist = np.full(n, np.inf)
-    dist[s] = 0.0
-    f = np.full(n, np.inf)  # dist + h of the open nodes (inf: settled or not reached)
-    f[s] = h[s]
-    prev = np.full(n, -1)
-    done = np.zeros(n, dtype=bool)
-    for _ in range(n):
-        u = int(np.argmin(f))
-        if not np.isfinite(f[u]) or u == t:
-            break
-        done[u] = True
-        f[u] = np.inf
-        alt = dist[u] + W[u]
-        better = (alt < dist) & ~done
-        dist[better] = alt[better]
-        prev[better] = u
-        f[better] = alt[better] + h[better]
-    if not np.isfinite(dist[t]):
-        return None
-    path = [t]
-    while path[-1] != s:
-        path.append(int(prev[path[-1]]))
-    return path[::-1]
+class _Graph:
+    """The lazy search's graph: the finite entries of a symmetric dense weight matrix ``W`` (inf:
+    no edge) as one sparse matrix, made once; ``remove`` takes edges out in place (a weight of
+    ``REMOVED``, which no path under any limit can use), and
+    ``shortest`` is scipy's compiled Dijkstra.  The lazy search runs up to ``VIS_ROUNDS`` shortest
+    paths, and the numpy A* it replaced (one vectorised pass over a row per settled node) cost a
+    third of the search on blocks1500 (the same lengths: ``tests/core/test_shorten.py``)."""
+
+    #: a removed edge's weight (a path through one counts as none; finite, so the sparse matrix's
+    #: structure and ``pos`` stay)
+    REMOVED = 1e250
+
+    def __init__(self, W: np.ndarray):
+        from scipy.sparse import csr_matrix
+
+        n = len(W)
+        i, j = np.nonzero(np.triu(np.isfinite(W), 1))
+        self.g = csr_matrix((np.maximum(W[i, j], 1e-300), (i, j)), shape=(n, n))
+        self.g.sort_indices()
+        rows = np.repeat(np.arange(n), np.diff(self.g.indptr))
+        self.pos = np.full((n, n), -1, dtype=np.int64)
+        self.pos[rows, self.g.indices] = np.arange(self.g.nnz)
+
+    def remove(self, a: np.ndarray, b: np.ndarray) -> None:
+        p = self.pos[np.minimum(a, b), np.maximum(a, b)]
+        self.g.data[p[p >= 0]] = self.REMOVED
+
+    def shortest(self, s: int, t: int, limit: float = np.inf):
+        """The shortest path s -> t (node indices), or None -- also when it is longer than
+        ``limit`` (nodes beyond it are never settled)."""
+        from scipy.sparse.csgraph import dijkstra
+
+        limit = min(limit, self.REMOVED)
+        dist, prev = dijkstra(self.g, directed=False, indices=s, return_predecessors=True, limit=limit)
+        if not dist[t] < limit:
+            return None
+        path = [t]
+        while path[-1] != s:
+            path.append(int(prev[path[-1]]))
+        return path[::-1]
 
 
-def _sees(free, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+def _shortest(W: np.ndarray, s: int, t: int, limit: float = np.inf):
+    """``_Graph(W).shortest(s, t, limit)``."""
+    return _Graph(W).shortest(s, t, limit)
+
+
+def _sees(free, A: np.ndarray, B: np.ndarray, corridor=None, filt=None) -> np.ndarray:
     """The visibility search's prefilter: True where the segment A[i] -> B[i] stays in the
     interior of the (prepared) disc free space ``free``.  ``contains_properly``, not ``covers``:
     GEOS's prepared ``covers`` falls back to a full relate of the whole polygon for many
@@ -460,10 +531,26 @@ def _sees(free, A: np.ndarray, B: np.ndarray) -> np.ndarray:
     segment that touches ``free``'s boundary without leaving it (grazing a grown block or the
     shrunk wall exactly), which the exact check rejects too (the blocks' chords are within the
     disc's radius of the block: a disc there overlaps it) or which happens on a set of measure
-    zero; ``tests/core/test_shorten.py`` pins it against ``covers`` and the exact check."""
+    zero; ``tests/core/test_shorten.py`` pins it against ``covers`` and the exact check.  With the
+    ``corridor`` whose blocks ``free`` holds and the validator's ``DiscFilter`` ``filt``, a segment
+    leaving the corridor is also asked about every block (it only ever rejects more, and never a
+    free motion)."""
     import shapely
 
-    return shapely.contains_properly(free, shapely.linestrings(np.stack([A, B], axis=1)))
+    lines = shapely.linestrings(np.stack([A, B], axis=1))
+    ok = shapely.contains_properly(free, lines)
+    if corridor is not None and filt is not None:
+        # ``free`` knows only the blocks near the path (inside ``corridor``): a segment that leaves
+        # the corridor is asked about every block (``DiscFilter.maybe_free``), else it passed blocks
+        # ``free`` never saw -- on blocks1500 the lazy search spent its 100 rounds failing such
+        # long chords under the exact check and found nothing
+        k = np.flatnonzero(ok)
+        if len(k):
+            out = k[~shapely.contains_properly(corridor, lines[k])]
+            if len(out):
+                ok[out] = filt.maybe_free(np.column_stack([A[out], np.zeros(len(out))]),
+                                          np.column_stack([B[out], np.zeros(len(out))]))
+    return ok
 
 
 def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, width: float | None = None,
@@ -473,8 +560,9 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     lazy shortest paths -- a shortest path, one batched exact check of its unchecked motions,
     the failing ones removed, again -- until one passes or ``rounds`` are done (then ``P``).
     Motions whose reference point leaves the inscribed disc's free space are never candidates
-    (they cannot be free; only the blocks within 2 ``width`` + the footprint's radius of ``P``
-    count here).  The path's own motions count as free (``P``'s motions must be), so
+    (they cannot be free; the free space is made of the blocks within 2 ``width`` + the
+    footprint's radius of ``P``, and a motion leaving that corridor is asked about every block by
+    the ``DiscFilter``).  The path's own motions count as free (``P``'s motions must be), so
     the result is never longer than ``P``."""
     import shapely
 
@@ -520,29 +608,37 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
     if grown:
         free = free.difference(shapely.union_all(grown))
     shapely.prepare(free)
+    shapely.prepare(corridor)
+    filt = disc_filter(validator)
     ii, jj = np.triu_indices(n, 1)
+    d = np.hypot(*(N[ii, :2] - N[jj, :2]).T)
+    # only an edge on some path shorter than the search's limit can matter: the start's and the
+    # goal's straight distances bound every path through it from below (the ellipse of the limit)
+    length = path_length(P)
+    limit = (1.0 - VIS_GAIN) * length
+    ds, dt = np.hypot(*(N[:, :2] - P[0, :2]).T), np.hypot(*(N[:, :2] - P[-1, :2]).T)
+    reach = np.flatnonzero(d + np.minimum(ds[ii] + dt[jj], ds[jj] + dt[ii]) < limit)
+    ii, jj, d = ii[reach], jj[reach], d[reach]
     ok = np.zeros(len(ii), dtype=bool)
-    for s in range(0, len(ii), 20000):  # chunks, so that the deadline is polled
+    for s in range(0, len(ii), 5000):  # chunks of ~50 ms at most, so that the deadline is polled
         if stop.is_set():
             return P
-        sl = slice(s, s + 20000)
-        ok[sl] = _sees(free, N[ii[sl], :2], N[jj[sl], :2])
+        sl = slice(s, s + 5000)
+        ok[sl] = _sees(free, N[ii[sl], :2], N[jj[sl], :2], corridor, filt)
     W = np.full((n, n), np.inf)
-    d = np.hypot(*(N[ii[ok], :2] - N[jj[ok], :2]).T)
-    W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d
+    W[ii[ok], jj[ok]] = W[jj[ok], ii[ok]] = d[ok]
     known = np.zeros((n, n), dtype=bool)
     a = np.arange(m - 1)
     W[a, a + 1] = W[a + 1, a] = np.hypot(*(P[1:, :2] - P[:-1, :2]).T)
     known[a, a + 1] = known[a + 1, a] = True
-    length = path_length(P)
+    graph = _Graph(W) if rounds > 0 else None
     for _ in range(rounds):
         if stop.is_set():
             break
-        path = _dijkstra(W, 0, m - 1, N[:, :2])
-        if path is None:
+        # the lazy shortest path only gets longer: once none is VIS_GAIN shorter, nothing can gain
+        path = graph.shortest(0, m - 1, limit)
+        if path is None or path_length(N[path]) >= limit:
             break
-        if path_length(N[path]) >= (1.0 - VIS_GAIN) * length:
-            break  # the lazy shortest path only gets longer: nothing found can gain VIS_GAIN
         e = np.array(list(zip(path[:-1], path[1:])))
         unk = e[~known[e[:, 0], e[:, 1]]]
         if len(unk) == 0:
@@ -552,7 +648,7 @@ def visibility(P: np.ndarray, validator, stop, *, rounds: int | None = None, wid
             break
         known[unk[:, 0], unk[:, 1]] = known[unk[:, 1], unk[:, 0]] = True
         bad = unk[~free_]
-        W[bad[:, 0], bad[:, 1]] = W[bad[:, 1], bad[:, 0]] = np.inf
+        graph.remove(bad[:, 0], bad[:, 1])
     return P
 
 

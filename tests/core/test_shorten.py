@@ -245,28 +245,149 @@ def test_visibility_prefilter_agrees_with_covers_and_the_exact_check(family, see
     assert (~sees).sum() > 0.3 * n and sees.sum() >= exact.sum() > 0
 
 
-def test_a_star_finds_dijkstras_shortest_path():
-    """The lazy search's A* (straight-line heuristic) returns a path as short as plain Dijkstra's
-    on random geometric graphs (and None when t is cut off)."""
-    from core.planning.shorten import _dijkstra
+@pytest.mark.parametrize("family,seed", [("blocks1500", 2), ("forest800", 3), ("clutter", 4), ("warehouse", 5)])
+def test_visibility_prefilter_in_a_corridor_asks_every_block_beyond_it(family, seed):
+    """The search's free space knows only the blocks near the path (a corridor): a segment that
+    leaves the corridor is asked about every block (``DiscFilter.maybe_free``).  On random
+    segments between valid poses of generated worlds -- long ones crossing the corridor included --
+    the prefilter never rejects a motion the exact check passes, and rejects segments that leave
+    the corridor through blocks it never saw (which the corridor alone passed)."""
+    import shapely
+
+    from core.planning.disc import disc_space, inscribed_radius
+    from core.planning.shorten import _sees, disc_filter
+    from core.planning.space import problem_validator
+
+    project = make(family, seed)
+    pr = PlanningProblem.from_project(project, seed=seed, timeout=600, max_iterations=100_000)
+    v = problem_validator(pr)
+    P = plan(pr).path.as_array()
+    corridor = shapely.LineString(P[:, :2]).buffer(2.0, quad_segs=2)
+    wall, grown = disc_space(project.world, inscribed_radius(getattr(v, "shape", v.robot.shape)))
+    near = [g for g in grown if g.intersects(corridor)]
+    free = wall.difference(shapely.union_all(near)) if near else wall
+    shapely.prepare(free)
+    shapely.prepare(corridor)
+    rng = np.random.default_rng(300 + seed)
+    W = np.asarray(project.world.wall.points, dtype=float)
+    (x0, y0), (x1, y1) = W.min(0), W.max(0)
+    # nodes near the path (as the search's) and anywhere
+    k = rng.integers(0, len(P) - 1, 3000)
+    t = rng.uniform(0, 1, (3000, 1))
+    near_pts = P[k, :2] + t * (P[k + 1, :2] - P[k, :2]) + rng.normal(0, 0.7, (3000, 2))
+    anywhere = np.column_stack([rng.uniform(x0, x1, 1000), rng.uniform(y0, y1, 1000)])
+    nodes = np.vstack([near_pts, anywhere])
+    nodes = np.column_stack([nodes, rng.uniform(-3, 3, len(nodes))])
+    nodes = nodes[v.poses_valid(nodes)]
+    n = 3000
+    i, j = rng.integers(0, len(nodes), n), rng.integers(0, len(nodes), n)
+    A, B = nodes[i], nodes[j].copy()
+    B[:, 2] = A[:, 2]
+    alone = _sees(free, A[:, :2], B[:, :2])
+    sees = _sees(free, A[:, :2], B[:, :2], corridor, disc_filter(v))
+    exact = v.motions_free(A, B)
+    assert not (exact & ~sees).any()
+    assert not (sees & ~alone).any()  # only ever rejects more
+    if family in ("blocks1500", "forest800"):
+        assert (alone & ~sees).sum() > 20  # segments through blocks beyond the corridor
+
+
+def test_segment_pieces_cover_the_segment_end_to_end():
+    """``_pieces``: every segment cut into equal pieces of at most the given length, in order,
+    each ending exactly where the next starts, the first at A and the last at B."""
+    import shapely
+
+    from core.planning.shorten import _pieces
+
+    rng = np.random.default_rng(11)
+    A = rng.uniform(-50, 50, (200, 2))
+    B = A + rng.normal(0, 10, (200, 2)) * rng.uniform(0, 1, (200, 1)) ** 3
+    B[:10] = A[:10]  # points
+    owner, lines = _pieces(A, B, 2.0)
+    C = shapely.get_coordinates(lines).reshape(-1, 2, 2)
+    assert (np.diff(owner) >= 0).all() and set(owner) == set(range(200))
+    L = np.hypot(*(C[:, 1] - C[:, 0]).T)
+    assert (L <= 2.0 + 1e-9).all()
+    for k in range(200):
+        c = C[owner == k]
+        assert (c[0, 0] == A[k]).all() and (c[-1, 1] == B[k]).all()
+        assert (c[1:, 0] == c[:-1, 1]).all()
+        assert L[owner == k].sum() == pytest.approx(math.hypot(*(B[k] - A[k])), abs=1e-9)
+
+
+def test_visibility_search_finds_the_shorter_way_through_1500_blocks():
+    """blocks1500 seed 0: the lazy search used to spend its 100 rounds on long chords through
+    blocks beyond its corridor (each failing the exact check) and returned the path unchanged
+    (186 m median on 5 seeds); asking every block about those, it finds a way >= 5 % shorter,
+    valid under the exact check."""
+    from core.planning.shorten import visibility
+
+    project = make("blocks1500", 0)
+    pr = PlanningProblem.from_project(project, seed=0, timeout=600, max_iterations=100_000)
+    P = rrpc(pr, plan(pr).path, seed=0).path.as_array()
+    v = pr.validator
+    before = shorten_path(P, v, Stop(), search=False)
+    from core.planning.shorten import densify
+
+    out = visibility(densify(before, 2 * v.radius, v), v, Stop())
+    r = project.robot
+    assert path_length(out) <= 0.95 * path_length(before)
+    assert v.check_path(out, start=r.start, goal=r.goal).ok
+
+
+def _plain_dijkstra(W, s, t):
+    """The reference: textbook Dijkstra over a dense matrix (inf: no edge); the cost or inf."""
+    n = len(W)
+    dist = np.full(n, np.inf)
+    dist[s] = 0.0
+    done = np.zeros(n, dtype=bool)
+    for _ in range(n):
+        u = int(np.argmin(np.where(done, np.inf, dist)))
+        if done[u] or not np.isfinite(dist[u]):
+            break
+        done[u] = True
+        dist = np.minimum(dist, np.where(done, dist, dist[u] + W[u]))
+    return dist[t]
+
+
+def test_lazy_search_shortest_path_is_dijkstras():
+    """The lazy search's shortest path (``_shortest``, scipy's Dijkstra on the finite edges) is
+    as short as textbook Dijkstra's on random geometric graphs; None when t is cut off or when
+    the path is longer than the limit (and found when the limit is just above it)."""
+    from core.planning.shorten import _Graph, _shortest
 
     rng = np.random.default_rng(5)
-    for trial in range(30):
+    found = 0
+    for trial in range(40):
         n = 60
         xy = rng.uniform(0, 10, (n, 2))
         D = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
         W = np.where(rng.uniform(size=(n, n)) < 0.15, D * rng.uniform(1.0, 1.5, (n, n)), np.inf)
         W = np.minimum(W, W.T)
         np.fill_diagonal(W, np.inf)
-        plain = _dijkstra(W, 0, n - 1)
-        fast = _dijkstra(W, 0, n - 1, xy)
-        if plain is None:
-            assert fast is None
+        best = _plain_dijkstra(W, 0, n - 1)
+        got = _shortest(W, 0, n - 1)
+        if not np.isfinite(best):
+            assert got is None
             continue
+        found += 1
         cost = lambda p: sum(W[a, b] for a, b in zip(p[:-1], p[1:]))  # noqa: E731
-        assert fast[0] == 0 and fast[-1] == n - 1 and cost(fast) == pytest.approx(cost(plain))
+        assert got[0] == 0 and got[-1] == n - 1 and cost(got) == pytest.approx(best)
+        assert _shortest(W, 0, n - 1, limit=best * (1 - 1e-9)) is None
+        assert cost(_shortest(W, 0, n - 1, limit=best * (1 + 1e-9))) == pytest.approx(best)
+        # the lazy search removes the edges of its path that failed: as if they were never there
+        g = _Graph(W)
+        a, b = np.array(got[:-1]), np.array(got[1:])
+        g.remove(b[::2], a[::2])  # either order
+        W2 = W.copy()
+        W2[a[::2], b[::2]] = W2[b[::2], a[::2]] = np.inf
+        best2, got2 = _plain_dijkstra(W2, 0, n - 1), g.shortest(0, n - 1)
+        assert (got2 is None) == (not np.isfinite(best2))
+        if got2 is not None:
+            assert cost(got2) == pytest.approx(best2) and best2 >= best
+    assert found > 10
     W = np.full((3, 3), np.inf)
-    assert _dijkstra(W, 0, 2, np.zeros((3, 2))) is None
+    assert _shortest(W, 0, 2) is None
 
 
 @pytest.mark.parametrize("family,seed", [("forest100", 0), ("clutter", 1), ("nonconvex", 2), ("warehouse", 3)])
@@ -286,3 +407,57 @@ def test_disc_route_reduced_graph_is_valid_and_as_short_as_the_full_graph(family
     monkeypatch.setattr(disc, "TANGENT_ONLY", False)
     full = disc.disc_route(v, s, g)
     assert path_length(R) == pytest.approx(path_length(full), rel=1e-9)
+
+
+def _unturn_spans_one_at_a_time(P, validator, reach):
+    """The reference: from each i, the farthest span i..j (within ``reach``) tried one at a time."""
+    from core.planning.shorten import free_motions, turning
+    from core.world.angles import wrap
+
+    P = P.copy()
+    n, i = len(P), 0
+    while i < n - 2:
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(P[i:min(n, i + reach + 1), :2], axis=0).T))])
+        best = None
+        for j in range(min(n - 1, i + reach), i + 1, -1):
+            seg = P[i:j + 1]
+            if turning(seg) <= abs(wrap(P[j, 2] - P[i, 2])) + 1e-9:
+                continue
+            L = cum[j - i]
+            f = cum[: j - i + 1] / L if L > 1e-12 else np.linspace(0.0, 1.0, j - i + 1)
+            Q = seg.copy()
+            Q[:, 2] = wrap(P[i, 2] + f * wrap(P[j, 2] - P[i, 2]))
+            Q[-1, 2] = P[j, 2]
+            if free_motions(validator, Q[:-1], Q[1:]).all():
+                best = (j, Q)
+                break
+        if best is None:
+            i += 1
+            continue
+        j, Q = best
+        P[i + 1:j, 2] = Q[1:-1, 2]
+        i = j
+    return P
+
+
+@pytest.mark.parametrize("family,seed", [("forest100", 1), ("thin-walls", 2), ("maze", 0)])
+def test_unturn_spans_in_groups_is_the_one_at_a_time_answer(family, seed):
+    """``unturn_spans`` checks the candidate spans in growing groups per batch: the same headings
+    as trying them one at a time, farthest first, on densified RRPC paths with random headings."""
+    from core.planning.shorten import densify, unturn_spans
+
+    project = make(family, seed)
+    pr = PlanningProblem.from_project(project, seed=seed, timeout=600, max_iterations=100_000)
+    P = rrpc(pr, plan(pr).path, seed=seed).path.as_array()
+    v = pr.validator
+    P = densify(P, 2 * v.radius, v)
+    rng = np.random.default_rng(seed)
+    jitter = P.copy()
+    jitter[1:-1, 2] += rng.normal(0, 0.3, len(P) - 2)
+    jitter = jitter[v.poses_valid(jitter)]
+    changed = 0
+    for Q in (P, jitter):
+        ref = _unturn_spans_one_at_a_time(Q, v, 24)
+        assert np.array_equal(unturn_spans(Q, v, 24, Stop()), ref)
+        changed += not np.array_equal(ref, Q)
+    assert changed  # the jittered headings at least get spans
