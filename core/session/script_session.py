@@ -327,15 +327,14 @@ class ScriptSession:
         self.live_track = []
         self.live_counts = None
         self.live_deviation = float("nan")
-        nodes = self.drive_nodes()
-        if not nodes or not any(c.moves_axis for c in parser.commands):
+        redirect = getattr(parser, "redirect_open", None)
+        simulated = self.simulated_robot is not None and redirect == self.sim_bus
+        nodes = live_nodes_for(self.drive_nodes(), parser.commands, self.sim_nodes if simulated else None)
+        if not nodes:
             return
         from core.drive.live_pose import BusPositions, PositionSampler
 
-        redirect = getattr(parser, "redirect_open", None)
-        if self.simulated_robot is not None and redirect == self.sim_bus:
-            if not set(nodes) <= set(self.sim_nodes):
-                return
+        if simulated:
             robot = self.simulated_robot
             self._sampler = PositionSampler(lambda: robot.positions(nodes), self.live_period_ms)
         else:
@@ -471,7 +470,20 @@ class ScriptSession:
         outcome.final_error = math.hypot(p.x - g.x, p.y - g.y)
 
 
-__all__ = ["RunOutcome", "ScriptFileError", "ScriptSession", "read_script"]
+__all__ = ["RunOutcome", "ScriptFileError", "ScriptSession", "live_nodes_for", "read_script"]
+
+
+def live_nodes_for(nodes, commands, simulated_nodes=None) -> list[int]:
+    """The drives whose live pose a run samples (none: no live pose): the robot's drive
+    ``nodes`` when the compiled ``commands`` set a drive moving (``Command.moves_axis``) and,
+    on simulated drives (``simulated_nodes``), all of them are simulated.  One rule for the
+    run in this process and in the worker (``core.session.script_worker``)."""
+    nodes = list(nodes)
+    if not nodes or not any(c.moves_axis for c in commands):
+        return []
+    if simulated_nodes is not None and not set(nodes) <= set(simulated_nodes):
+        return []
+    return nodes
 
 
 def _interrupt_on_signals():
