@@ -56,7 +56,10 @@ class CommandEditor(QMainWindow):
     #: script ran (for the studio to show beside the planned path)
     odometryReady = Signal(object)
 
-    def __init__(self, engine: MobileRobotEngine | None = None, parent: QWidget | None = None):
+    def __init__(self, engine: MobileRobotEngine | None = None, parent: QWidget | None = None, *,
+                 run_mode: str | None = None):
+        """``run_mode``: where the runs go (``app.command_editor.runner.MODES``): ``worker``
+        (the default: the whole run in a worker process), ``thread`` (in this process)."""
         super().__init__(parent)
         self.engine = engine or MobileRobotEngine()
         self.setObjectName("CommandEditor")
@@ -69,9 +72,10 @@ class CommandEditor(QMainWindow):
         self.failed_line: int | None = None
         self.odometry = None            # the robot's pose from the drives after a generated script ran
         #: the run and what it needs (server, simulated robot, live pose, odometry): core.session.script_session
-        self.runner = ScriptRunner(self)
-        self.session = self.runner.session
-        self.runner.step.connect(self._on_step)
+        self.runner = ScriptRunner(self, mode=run_mode)
+        self.runner.steps.connect(self._on_steps)
+        self.runner.telemetry.connect(self._on_telemetry)
+        self._telemetry_streamed = False    # the worker samples the simulated drives' telemetry
         self.runner.finished.connect(self._on_finished)
         self.runner.liveStarted.connect(self.liveStarted)
         self.runner.livePose.connect(self._on_live_pose)
@@ -289,6 +293,20 @@ class CommandEditor(QMainWindow):
     def is_running(self) -> bool:
         return self.runner.is_running()
 
+    @property
+    def session(self):
+        """The runs' session: a core.session.script_worker.ScriptWorker (the run in a worker
+        process) or, with ``run_mode="thread"``, a core.session.script_session.ScriptSession."""
+        return self.runner.session
+
+    def set_run_mode(self, mode: str) -> None:
+        """Where the next runs go (``worker``, ``thread``, ``child``: see app.command_editor.runner)."""
+        if self.is_running():
+            raise RuntimeError("a script is running")
+        if self.session.server is not None:
+            self.monitor.detach()
+        self.runner.set_mode(mode)
+
     # the session's parts, for the studio and the tests
     @property
     def server(self):
@@ -322,9 +340,9 @@ class CommandEditor(QMainWindow):
 
     def open_server(self):
         """The runs' server (created and shown in the bus monitor on the first call)."""
-        if self.session.server is None:
-            self.monitor.attach(self.session.open_server())
-        return self.session.server
+        server = self.session.open_server()
+        self.monitor.attach(server)         # (once: attach ignores the same server again)
+        return server
 
     def sim_nodes(self) -> tuple[int, ...]:
         nodes = tuple(d.node for d in self.engine.robot.drives)
@@ -379,8 +397,10 @@ class CommandEditor(QMainWindow):
         self.session.robot, self.session.path = self.engine.robot, self.engine.path
         self.runner.start(parser)
         if self.session.live_active():
-            self.telemetry_plot.start(self.session.live_nodes,
-                                      self.simulated_robot if target == TARGET_SIMULATED else None)
+            # in the worker the simulated drives' demand and actual are sampled there and streamed
+            self._telemetry_streamed = self.runner.in_worker and target == TARGET_SIMULATED
+            robot = self.simulated_robot if target == TARGET_SIMULATED and not self.runner.in_worker else None
+            self.telemetry_plot.start(self.session.live_nodes, robot)
             self._pose_timer.start()
             self._poll_live()
         self.update_actions()
@@ -390,7 +410,7 @@ class CommandEditor(QMainWindow):
     # -- the robot's pose from the drives' positions, live (ScriptSession samples them)
     def _poll_live(self) -> None:
         self.session.poll_live()
-        if self.session.live_counts is not None:    # a bus: the live feed's actual positions
+        if self.session.live_counts is not None and not self._telemetry_streamed:  # a bus: the live feed's actual positions
             self.telemetry_plot.add_counts(self.session.live_counts)
         self.telemetry_plot.refresh()
 
@@ -429,22 +449,39 @@ class CommandEditor(QMainWindow):
             self.runner.stop()
             self.show_status("Stopping…")
 
-    def _on_step(self, ev) -> None:
-        if ev.kind == "start":
-            self.editor.set_running_line(ev.line)
-            self.status_label.setText(f"line {ev.line} ({ev.index + 1}/{ev.count})")
-        elif ev.kind == "ok":
-            self._log(f"line {ev.line:>4}  {ev.text}  ✓ {ev.message}")
-        elif ev.kind == "error":
-            self._log(f"line {ev.line:>4}  {ev.text}  ✗ {ev.message}")
-        elif ev.kind == "quick-stop":
-            self._log(f"— {ev.message}")
+    def _on_steps(self, events) -> None:
+        """Step events, in order (a batch from the worker's stream): one log update and one
+        running-line move per batch, not per step."""
+        lines, start = [], None
+        for ev in events:
+            if ev.kind == "start":
+                start = ev
+            elif ev.kind == "ok":
+                lines.append(f"line {ev.line:>4}  {ev.text}  ✓ {ev.message}")
+            elif ev.kind == "error":
+                lines.append(f"line {ev.line:>4}  {ev.text}  ✗ {ev.message}")
+            elif ev.kind == "quick-stop":
+                lines.append(f"— {ev.message}")
+        if start is not None:
+            self.editor.set_running_line(start.line)
+            self.status_label.setText(f"line {start.line} ({start.index + 1}/{start.count})")
+        if lines:
+            self._log("\n".join(lines), lines)
+
+    def _on_telemetry(self, samples) -> None:
+        """The simulated drives' demand and actual, sampled in the worker."""
+        if not self._telemetry_streamed:
+            return
+        add = self.telemetry_plot.telemetry.add
+        for t, n, dp, ap, dv, av in samples:
+            add(t, n, demand_position=dp, actual_position=ap, demand_velocity=dv, actual_velocity=av)
 
     def _on_finished(self, outcome: RunOutcome) -> None:
         self.last_outcome = outcome
         if self._pose_timer.isActive():
             self._pose_timer.stop()
         self.session.end_live()
+        self._telemetry_streamed = False
         self.telemetry_plot.stop()
         self.telemetry_plot.refresh()
         self.editor.set_running_line(None)
@@ -543,8 +580,9 @@ class CommandEditor(QMainWindow):
         return True
 
     # ------------------------------------------------------------------ messages
-    def _log(self, line: str) -> None:
-        self.log_lines.append(line)
+    def _log(self, line: str, lines: list[str] | None = None) -> None:
+        """Append ``line`` to the log (``lines``: the lines it joins, for ``log_lines``)."""
+        self.log_lines.extend(lines if lines is not None else [line])
         self.log_view.appendPlainText(line)
 
     def show_status(self, text: str, error: bool = False) -> None:
@@ -589,7 +627,7 @@ class CommandEditor(QMainWindow):
         self.monitor.stop_recording()
         if self.server is not None:
             self.monitor.detach()
-        self.session.close()
+        self.runner.close()
 
     def closeEvent(self, event) -> None:  # noqa: N802
         if not self.confirm_discard():

@@ -142,7 +142,6 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
     def run(spec) -> None:
         try:
             session.robot, session.path = spec["robot"], spec["path"]
-            session.drives_in_child = bool(spec.get("drives_in_child"))
             parser = session.parser(simulated_nodes=spec["simulated_nodes"], redirect_open=spec["redirect_open"],
                                     bitrate=spec["bitrate"], stop_drives=spec["stop_drives"],
                                     drive_speed=spec["drive_speed"])
@@ -160,9 +159,8 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
                 from canopen.telemetry import TelemetrySampler
 
                 nodes = list(session.live_nodes)
-                batch_read = getattr(robot, "telemetries", None)
-                read = (lambda: batch_read(nodes)) if batch_read else (lambda: {n: robot[n].telemetry() for n in nodes})
-                state["sampler"] = TelemetrySampler(read, sink, getattr(robot, "telemetry_period", 0.01)).start()
+                read = lambda: {n: robot[n].telemetry() for n in nodes}  # noqa: E731
+                state["sampler"] = TelemetrySampler(read, sink, 0.01).start()
         except Exception as e:  # noqa: BLE001 - never lose a run without a word
             state["running"] = False
             events.append(("finished", RunOutcome("failed", None, f"cannot start: {type(e).__name__}: {e}",
@@ -174,12 +172,6 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
         robot = session.simulated_robot
         if robot is None:
             raise LookupError("no simulated drives")
-        if hasattr(robot, "_ask"):              # drives in a grandchild (drives_in_child)
-            kind = msg[0]
-            if kind == "get":
-                return getattr(robot[msg[1]], msg[2])
-            if kind == "call":
-                return getattr(robot[msg[1]], msg[2])(*msg[3])
         return _answer(robot, msg)
 
     try:
@@ -203,7 +195,6 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
                     except Exception as e:  # noqa: BLE001 - the request failed, not the run
                         conn.send(("answer", seq, "error", f"{type(e).__name__}: {e}"))
                 elif kind == "simulate":
-                    session.drives_in_child = bool(msg[3])
                     session.simulate(msg[1], msg[2])
                 elif kind == "stop-simulation":
                     session.stop_simulation()
@@ -239,8 +230,6 @@ def _drain(events) -> list:
 def _rows(robot) -> list[tuple]:
     from .drives_process import drive_rows
 
-    if hasattr(robot, "rows"):          # drives in a grandchild
-        return robot.rows()
     return drive_rows(robot)
 
 
@@ -341,6 +330,7 @@ class ScriptWorker:
         self.on_event = on_event
         self.live_period_ms = int(live_period_ms)
         self.channel_prefix = channel_prefix
+        #: (kept for ScriptSession's callers: the simulated drives are in the worker process already)
         self.drives_in_child = bool(drives_in_child)
         self.start_timeout = float(start_timeout)
         self.server: WorkerServer | None = None
@@ -583,7 +573,7 @@ class ScriptWorker:
     def simulate(self, nodes, speed: float = 1.0) -> None:
         """Simulated drives in the child (as ``ScriptSession.simulate``; a run's parser does it too)."""
         self.open_server()
-        self._send("simulate", tuple(int(n) for n in nodes), float(speed), self.drives_in_child)
+        self._send("simulate", tuple(int(n) for n in nodes), float(speed))
 
     def stop_simulation(self) -> None:
         if self._conn is not None:
@@ -627,8 +617,7 @@ class ScriptWorker:
         spec = {"robot": self.robot, "path": self.path, "simulated_nodes": parser.simulated_nodes,
                 "redirect_open": parser.redirect_open, "bitrate": parser.bitrate,
                 "stop_drives": parser.stop_drives, "drive_speed": parser.drive_speed, "source": parser.source,
-                "single_command": single_command, "prelude": list(prelude), "live": live,
-                "drives_in_child": self.drives_in_child}
+                "single_command": single_command, "prelude": list(prelude), "live": live}
         self._running = True
         try:
             self._send("run", spec)

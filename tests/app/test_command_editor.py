@@ -195,12 +195,16 @@ def test_run_refuses_compile_errors(qtbot, window):
 
 
 def test_run_on_chosen_bus(qtbot, window):
-    """Bus target: every Open goes to the chosen interface/channel (a virtual bus here, on which
+    """Bus target: every Open goes to the chosen interface/channel, opened in the run's worker
+    process (a virtual bus of this process reached over python-can-remote on loopback, on which
     the window's own simulated drives are not listening, so only raw traffic is checked)."""
+    from canopen.devices.__main__ import _RemoteFront
+
     channel = "command-editor-bus-test"
     sniff = can.Bus(interface="virtual", channel=channel)
+    front = _RemoteFront("127.0.0.1", 0, "virtual", channel).start()
     try:
-        window.set_target("bus", "virtual", channel, 250_000)
+        window.set_target("bus", "remote", front.url, 250_000)
         assert window.interface_combo.isEnabled()
         window.set_text("Open socketcan:can0\nSend 0x123 1 2 3\n")
         with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
@@ -211,6 +215,7 @@ def test_run_on_chosen_bus(qtbot, window):
         assert got is not None and got.arbitration_id == 0x123 and bytes(got.data) == b"\x01\x02\x03"
         assert any("instead of socketcan:can0" in line for line in window.log_lines)
     finally:
+        front.close()
         sniff.shutdown()
 
 
@@ -464,6 +469,7 @@ def test_an_odometry_error_is_shown(qtbot, window, engine, monkeypatch):
     def broken(*a, **k):
         raise ValueError("bad counts")
 
+    window.set_run_mode("thread")       # the patch is in this process: so must the run be
     monkeypatch.setattr(drives, "odometry", broken)
     r = engine.robot
     engine.set_path(Path([r.start, Pose(1.2, 1.1, 0.1)]))
@@ -476,14 +482,17 @@ def test_an_odometry_error_is_shown(qtbot, window, engine, monkeypatch):
     assert "bad counts" in window.statusBar().currentMessage()
 
 
-def test_the_simulated_drives_run_in_a_child_and_the_panel_shows_their_states(qtbot, window):
-    """With ``drives_in_child`` the simulated drives are not threads of the studio: they run in a
-    child process (the *Simulated drives* panel shows the states read from it, the telemetry dock
-    fills from it), which ends with the window."""
+@pytest.mark.parametrize("mode", ["worker", "child"])
+def test_the_simulated_drives_run_in_a_child_and_the_panel_shows_their_states(qtbot, window, mode):
+    """In the worker (the default: the whole run) or with ``run_mode="child"`` (the simulated
+    drives alone) the simulated drives are not threads of the studio: they run in a child process
+    (the *Simulated drives* panel shows the states read from it, the telemetry dock fills from
+    it), which ends with the window."""
     import os
     import threading
 
-    window.session.drives_in_child = True
+    window.set_run_mode(mode)
+    assert window.runner.in_worker == (mode == "worker")
     window.set_text("Open virtual:robot\nDriveEnable 1 60000\nDriveMode 1 pp 60000\n"
                     "DriveMove 1 400 velocity 4000 acceleration 40000 timeout 60000\n")
     with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
