@@ -511,3 +511,31 @@ def test_the_simulated_drives_run_in_a_child_and_the_panel_shows_their_states(qt
     window.close()
     qtbot.waitUntil(lambda: not robot.is_alive(), timeout=T)
     assert window.simulated_robot is None
+
+
+def test_the_run_is_in_a_worker_and_a_killed_worker_fails_the_run_then_the_next_works(qtbot, window):
+    """The default: the whole run in a worker process (no thread of it in the studio's); the
+    worker killed mid-run fails the run with a message, and the next run gets a fresh worker."""
+    import os
+    import signal
+    import threading
+
+    assert window.runner.in_worker
+    before = {t.ident for t in threading.enumerate()}
+    window.set_text("Open virtual:robot\nDriveEnable 1 60000\nDriveVelocity 1 2000\nSleep 600000\n")
+    assert window.run("simulated")
+    qtbot.waitUntil(lambda: window.editor.running_line() == 4, timeout=T)
+    assert {t.ident for t in threading.enumerate()} <= before
+    pid = window.session.pid
+    assert pid != os.getpid()
+    with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
+        os.kill(pid, signal.SIGKILL)
+    outcome = blocker.args[0]
+    assert outcome.status == "failed" and "worker process ended (killed by signal 9)" in outcome.message
+    assert "worker process ended" in window.statusBar().currentMessage()
+    assert not window.is_running() and window.act_run.isEnabled() and not window.editor.isReadOnly()
+    window.set_text(GOOD)
+    with qtbot.waitSignal(window.runFinished, timeout=T) as blocker:
+        assert window.run("simulated")
+    assert blocker.args[0].status == "completed", blocker.args[0].message
+    assert window.session.pid != pid

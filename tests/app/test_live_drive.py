@@ -48,16 +48,21 @@ def studio(qtbot, tmp_path, monkeypatch):
 
 @pytest.fixture
 def bus_drives(studio):
-    """The robot's drives as remote nodes on a virtual CAN channel of their own: the studio
-    sees a bus (the Command editor's "Bus" target), not its internal simulated robot."""
+    """The robot's drives as remote nodes on a virtual CAN channel of their own, reached over
+    python-can-remote on loopback (the run's worker process opens the bus: a virtual channel of
+    this process is not seen there): the studio sees a bus (the Command editor's "Bus" target),
+    not its internal simulated robot."""
     from canopen.devices import SimulatedRobot
+    from canopen.devices.__main__ import _RemoteFront
 
     _, ed, engine = studio
     channel = f"live-bus-{id(ed)}"
     robot = SimulatedRobot([d.node for d in engine.robot.drives], interface="virtual", channel=channel).start()
-    ed.set_target("bus", interface="virtual", channel=channel)
+    front = _RemoteFront("127.0.0.1", 0, "virtual", channel).start()
+    ed.set_target("bus", interface="remote", channel=front.url)
     yield robot
     ed.shutdown()
+    front.close()
     robot.stop()
 
 
