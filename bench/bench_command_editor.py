@@ -7,16 +7,19 @@ Lateness of a tick = (time between two timeouts) - 10 ms; reported p50 / p99 / m
 the median over the runs, with the load average, and the GUI process's own CPU time (all its
 threads) per wall-clock second: with the run in the process, the simulated drives' threads
 (``sim-node-*``, ``sim-robot-clock``), the script runner and the live-pose sampler take the GIL
-beside the GUI thread (py-spy, ``--threads``: together more samples than the GUI thread's Python).  The run (the CANopen server, the simulated
-drives, the script runner, the live-pose sampler) is still in the GUI's process: this is the
-figure a worker process for the run (issue 22, deliverable 5) has to beat, side by side.
-``--modes thread child`` (the default) runs both, interleaved: the simulated drives in threads
-of the GUI's process (before) and in a child process (``ScriptSession(drives_in_child=True)``,
-the studio now), with the ratios child/thread.
+beside the GUI thread (py-spy, ``--threads``: together more samples than the GUI thread's Python).
+``--modes`` (interleaved, side by side; default ``thread worker idle``): ``thread`` the whole run in
+threads of the GUI's process (before), ``child`` the same with the simulated drives alone in a
+child process (``run_mode="child"``), ``worker`` the whole run -- server, drives, runner,
+live pose, telemetry -- in one worker process (``core.session.script_worker``, the studio's
+default), ``idle`` the window without a run; with ratios worker/thread (and child/thread).
+``--target bus``: the drives in the benchmark's process behind python-can-remote on loopback
+(a bus the worker can open too).
 
 Run (an X server for the 3D view: ``xvfb-run -a -s "-screen 0 1366x768x24"``):
 ``QT_QPA_PLATFORM=xcb PYTHONPATH=. .venv/bin/python bench/bench_command_editor.py [--runs 2]
-[--target simulated|bus] [--time-scale 3] [--json bench/results/command_editor_gui.json]``
+[--target simulated|bus] [--time-scale 3] [--without-3d] [--modes thread worker idle]
+[--json bench/results/command_editor_worker.json]``
 """
 from __future__ import annotations
 
@@ -37,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 IDLE_S = 6.0   # how long the "idle" mode measures (about as long as a run)
 
 
-def one(app, target: str, time_scale: float, view3d: bool = True, mode: str = "child") -> dict:
+def one(app, target: str, time_scale: float, view3d: bool = True, mode: str = "worker") -> dict:
     from PySide6.QtCore import QEventLoop, QSettings, QTimer
 
     from app import messages
@@ -57,18 +60,20 @@ def one(app, target: str, time_scale: float, view3d: bool = True, mode: str = "c
     w.resize(1366, 768)
     w.show()
     ed = w.open_tool("command_editor")
-    # "child": the simulated drives in a child process (the studio's way); "thread": in threads
-    # of the GUI's process, as before (the baseline, side by side)
-    ed.session.drives_in_child = mode == "child"
+    # "worker": the whole run in a worker process (the studio's way); "thread": in threads of the
+    # GUI's process, as before (the baseline, side by side); "child": the simulated drives alone in a child
+    ed.set_run_mode("thread" if mode == "idle" else mode)
     if not view3d:         # the 3D view hidden: what the run alone costs the event loop
         w.view.hide()
-    bus_robot = None
+    bus_robot = front = None
     if target == "bus":
         from canopen.devices import SimulatedRobot
+        from canopen.devices.__main__ import _RemoteFront
 
         channel = f"bench-ce-{os.getpid()}-{time.monotonic_ns()}"
         bus_robot = SimulatedRobot([d.node for d in r.drives], interface="virtual", channel=channel).start()
-        ed.set_target("bus", interface="virtual", channel=channel)
+        front = _RemoteFront("127.0.0.1", 0, "virtual", channel).start()
+        ed.set_target("bus", interface="remote", channel=front.url)
     assert ed.generate_from_path(time_scale=time_scale, margin_ms=500)
     for _ in range(20):
         app.processEvents()
@@ -103,6 +108,8 @@ def one(app, target: str, time_scale: float, view3d: bool = True, mode: str = "c
     cpu = time.process_time() - cpu0      # the GUI process's CPU time, all its threads (the run's included)
     outcome = done[0] if done else type("NoRun", (), {"status": "no run"})()
     ed.shutdown()
+    if front is not None:
+        front.close()
     if bus_robot is not None:
         bus_robot.stop()
     w.close()
@@ -121,9 +128,11 @@ def main() -> None:
     ap.add_argument("--time-scale", type=float, default=3.0, help="the generated script's time scale")
     ap.add_argument("--without-3d", action="store_true",
                     help="also runs with the 3D view hidden, interleaved (software GL under Xvfb is slow)")
-    ap.add_argument("--modes", nargs="+", choices=("thread", "child", "idle"), default=["thread", "child", "idle"],
-                    help="where the simulated drives run: threads of the GUI's process (before) or a child "
-                         "process; idle: the window without a run (what the loaded machine alone costs); "
+    ap.add_argument("--modes", nargs="+", choices=("thread", "child", "worker", "idle"),
+                    default=["thread", "worker", "idle"],
+                    help="where the run goes: threads of the GUI's process (before), the simulated drives "
+                         "alone in a child, the whole run in a worker process (the studio's default); "
+                         "idle: the window without a run (what the loaded machine alone costs); "
                          "interleaved, side by side")
     ap.add_argument("--hidden-only", action="store_true", help="only runs with the 3D view hidden")
     ap.add_argument("--json", default=None)
@@ -150,11 +159,12 @@ def main() -> None:
         name = "with 3D view" if view3d else "3D view hidden"
         for mode in args.modes:
             mine = [r for r in rows if r["view3d"] == view3d and r["mode"] == mode]
-            summary[f"{name}, drives: {mode}"] = {k: float(np.median([r[k] for r in mine])) for k in keys}
-        if set(args.modes) == {"thread", "child"}:   # ratios: child / thread (< 1: better)
-            a, b = summary[f"{name}, drives: child"], summary[f"{name}, drives: thread"]
-            summary[f"{name}, ratio child/thread"] = {k: (a[k] / b[k] if b[k] else float("nan"))
-                                                      for k in keys[:5]}
+            summary[f"{name}, run: {mode}"] = {k: float(np.median([r[k] for r in mine])) for k in keys}
+        for other in ("worker", "child"):     # ratios: other / thread (< 1: better)
+            if other in args.modes and "thread" in args.modes:
+                a, b = summary[f"{name}, run: {other}"], summary[f"{name}, run: thread"]
+                summary[f"{name}, ratio {other}/thread"] = {k: (a[k] / b[k] if b[k] else float("nan"))
+                                                            for k in keys[:5]}
     summary["load_average"] = os.getloadavg()
     print(json.dumps(summary, indent=1))
     if args.json:
