@@ -18,7 +18,9 @@ class DrivesPanel(QWidget):
         self.table.setHorizontalHeaderLabels(COLUMNS)
         self.table.verticalHeader().hide()
         self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
-        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        # sized to the contents when the rows change, not on every new value: ResizeToContents
+        # measured every cell again on each setText (the panel's main cost during a run)
+        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Interactive)
         self.table.horizontalHeader().setStretchLastSection(True)
         self.note = QLabel("No simulated robot yet: run a script on “Simulated robot”.")
         lay = QVBoxLayout(self)
@@ -47,6 +49,13 @@ class DrivesPanel(QWidget):
         if not self.isVisible():
             return
         rows = self.rows()
+        if rows == getattr(self, "_shown", None):
+            return
+        widths = [max((len(str(row[c])) for row in rows), default=0) for c in range(len(COLUMNS))]
+        known = getattr(self, "_widths", [0] * len(COLUMNS))
+        resize = len(rows) != self.table.rowCount() or any(a > b for a, b in zip(widths, known))  # a longer text
+        self._widths = [max(a, b) for a, b in zip(widths, known)]
+        self._shown = rows
         self.note.setVisible(not rows)
         self.table.setRowCount(len(rows))
         for r, row in enumerate(rows):
@@ -57,3 +66,5 @@ class DrivesPanel(QWidget):
                     self.table.setItem(r, c, item)
                 if item.text() != str(value):
                     item.setText(str(value))
+        if resize:
+            self.table.resizeColumnsToContents()

@@ -48,14 +48,16 @@ def _child(conn, nodes, speed) -> None:  # runs in the child process
     from canopen.devices import SimulatedRobot
     from canopen.devices.__main__ import _RemoteFront
 
-    parent = os.getppid()
+    from .processes import parent_watch
+
+    parent_alive = parent_watch()
     channel = f"mrs-drives-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     robot = front = None
     try:
         robot = SimulatedRobot(tuple(nodes), interface="virtual", channel=channel, speed=speed).start()
         front = _RemoteFront("127.0.0.1", 0, "virtual", channel).start()
         conn.send((None, "ready", front.url))
-        while os.getppid() == parent:
+        while parent_alive():
             if not conn.poll(PARENT_CHECK):
                 continue
             seq, *msg = conn.recv()

@@ -1,16 +1,18 @@
 """Starting the studio's worker processes (Qt-free): one rule for every ``spawn``-ed child.
 
 Build RRT's planner (``core.session.plan_jobs.PlannerProcess``), *Drive with sensing*
-(``core.drive.worker.DriveProcess``) and the Command editor's simulated drives
+(``core.drive.worker.DriveProcess``), the Command editor's run (``core.session.script_worker.
+ScriptWorker``, the whole ScriptSession) and its simulated drives alone
 (``core.session.drives_process.DrivesProcess``) each run in a child process so that they never
-share the GUI's interpreter (and its GIL).
+share the GUI's interpreter (and its GIL).  A child that drives hardware watches its parent
+(:func:`parent_watch`) and stops when the studio is gone, however it died.
 """
 from __future__ import annotations
 
 import sys
 import types
 
-__all__ = ["spawn_context", "start_without_main"]
+__all__ = ["parent_watch", "spawn_context", "start_without_main"]
 
 
 def spawn_context():
@@ -34,3 +36,13 @@ def start_without_main(proc) -> None:
     finally:
         if main is not None:
             sys.modules["__main__"] = main
+
+
+def parent_watch():
+    """In a child: a function that tells whether the parent that started it is still there
+    (its parent process id unchanged: a child whose parent died, even by SIGKILL, is adopted
+    by another process).  Called every fraction of a second by the child's loop."""
+    import os
+
+    parent = os.getppid()
+    return lambda: os.getppid() == parent

@@ -67,7 +67,9 @@ class _TelemetrySink:
 def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in the child process
     from .script_session import RunOutcome, ScriptSession
 
-    parent = os.getppid()
+    from .processes import parent_watch
+
+    parent_alive = parent_watch()
     events: collections.deque = collections.deque()     # (kind, data) in their order, from any thread
     frames: collections.deque = collections.deque(maxlen=50_000)
     sink = _TelemetrySink()
@@ -177,7 +179,7 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
     try:
         conn.send(("ready", os.getpid()))
         next_flush = time.monotonic()
-        while os.getppid() == parent:
+        while parent_alive():
             wait = max(0.0, min(next_flush - time.monotonic(), PARENT_CHECK))
             if conn.poll(wait):
                 msg = conn.recv()
