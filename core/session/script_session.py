@@ -91,8 +91,9 @@ class ScriptSession:
     ``on_event(kind, data)``: see the module docstring.  ``live_period_ms``: how often the
     drives' positions are sampled during a run.  ``drives_in_child``: simulated drives run in a
     child process (:class:`core.session.drives_process.DrivesProcess`; the Command editor's
-    ``session.drives_in_child``, off by default, docs/command-editor.md) and are reached over
-    loopback, else in threads of this process."""
+    ``run_mode="child"``, docs/command-editor.md) and are reached over loopback, else in threads
+    of this process.  The studio runs a whole ScriptSession in a worker process instead
+    (:class:`core.session.script_worker.ScriptWorker`, its default)."""
 
     def __init__(self, robot=None, path=None, *, on_event: Callable[[str, object], None] | None = None,
                  live_period_ms: int = 25, channel_prefix: str = "mrs-script", drives_in_child: bool = False):
