@@ -15,8 +15,9 @@ from core.session.script_worker import ScriptWorker
 #: ``child`` (in threads, the simulated drives alone in a child process)
 MODES = ("worker", "thread", "child")
 DEFAULT_MODE = "worker"
-#: how often the GUI thread reads the worker's stream [ms]
-PUMP_MS = 20
+#: how often the GUI thread reads the worker's stream [ms]: every live pose arrives (sampled
+#: every 25 ms in the worker), two or three a turn, so the 3D view repaints once for them
+PUMP_MS = 50
 
 
 class ScriptRunner(QObject):

@@ -30,7 +30,7 @@ from .monitor import BusMonitor
 from . import actions, files
 from .actions import TARGET_BUS, TARGET_SCRIPT, TARGET_SIMULATED
 from .files import NEW_SCRIPT
-from .runner import RunOutcome, ScriptRunner
+from .runner import PUMP_MS, RunOutcome, ScriptRunner
 from ..telemetry_plot import TelemetryPlot
 
 LIVE_POSE_MS = 25   # the live pose is sampled 40 times a second (the issue asks for at least 20)
@@ -401,6 +401,8 @@ class CommandEditor(QMainWindow):
             self._telemetry_streamed = self.runner.in_worker and target == TARGET_SIMULATED
             robot = self.simulated_robot if target == TARGET_SIMULATED and not self.runner.in_worker else None
             self.telemetry_plot.start(self.session.live_nodes, robot)
+            # in the worker the poses are computed there: the GUI reads them as its stream comes
+            self._pose_timer.setInterval(PUMP_MS if self.runner.in_worker else LIVE_POSE_MS)
             self._pose_timer.start()
             self._poll_live()
         self.update_actions()
@@ -409,7 +411,8 @@ class CommandEditor(QMainWindow):
 
     # -- the robot's pose from the drives' positions, live (ScriptSession samples them)
     def _poll_live(self) -> None:
-        self.session.poll_live()
+        if not self.runner.in_worker:       # (the worker's poses come with its stream: runner's timer)
+            self.session.poll_live()
         if self.session.live_counts is not None and not self._telemetry_streamed:  # a bus: the live feed's actual positions
             self.telemetry_plot.add_counts(self.session.live_counts)
         self.telemetry_plot.refresh()

@@ -32,7 +32,7 @@ from .drives_process import DrivesGone, _RemoteDrive
 __all__ = ["ScriptWorker", "WorkerGone", "FLUSH_S", "PARENT_CHECK"]
 
 #: how often the child sends what happened (one message: events, frames, telemetry, rows) [s]
-FLUSH_S = 0.03
+FLUSH_S = 0.05
 #: how often it looks whether the studio is still there [s]
 PARENT_CHECK = 0.25
 #: how often the child sends the simulated drives' panel rows [s]
