@@ -208,3 +208,25 @@ def test_the_child_stops_the_drives_on_a_bus_and_ends_when_the_studio_is_killed(
                     studio.wait()
         finally:
             front.close()
+
+
+def test_simulate_on_and_off_and_a_drive_read_in_the_child(wait_until):
+    """Commands to the child between runs: simulated drives on (their rows stream in), a drive's
+    attribute read from the child, off again (and the proxy says so)."""
+    worker = ScriptWorker()
+    try:
+        worker.simulate([4, 5], speed=0.5)
+        assert wait_until(lambda: (worker.pump(), worker.simulated_robot is not None
+                                   and len(worker.simulated_robot.rows()) == 2)[1], timeout=T)
+        robot = worker.simulated_robot
+        assert [r[0] for r in robot.rows()] == [4, 5] and len(robot) == 2
+        assert robot[4].node_id == 4 and robot[5].position == 0
+        with pytest.raises(KeyError):
+            robot[1]
+        with pytest.raises(AttributeError):
+            robot[4].no_such_attribute
+        worker.stop_simulation()
+        assert wait_until(lambda: (worker.pump(), worker.simulated_robot is None)[1], timeout=T)
+        assert not robot.is_alive()
+    finally:
+        worker.close()
