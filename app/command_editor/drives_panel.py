@@ -20,8 +20,9 @@ class DrivesPanel(QWidget):
         self.table.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         # sized to the contents when the rows change, not on every new value: ResizeToContents
         # measured every cell again on each setText (the panel's main cost during a run)
-        self.table.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Interactive)
-        self.table.horizontalHeader().setStretchLastSection(True)
+        header = self.table.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeMode.Interactive)
+        header.setStretchLastSection(True)
         self.note = QLabel("No simulated robot yet: run a script on “Simulated robot”.")
         lay = QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
@@ -67,4 +68,5 @@ class DrivesPanel(QWidget):
                 if item.text() != str(value):
                     item.setText(str(value))
         if resize:
-            self.table.resizeColumnsToContents()
+            for c in range(len(COLUMNS) - 1):     # (the last one stretches)
+                self.table.resizeColumnToContents(c)

@@ -36,7 +36,7 @@ FLUSH_S = 0.05
 #: how often it looks whether the studio is still there [s]
 PARENT_CHECK = 0.25
 #: how often the child sends the simulated drives' panel rows [s]
-ROWS_S = 0.2
+ROWS_S = 0.1
 #: at most this many bus frames per message (a busy bus cannot flood the studio)
 MAX_FRAMES = 5000
 
