@@ -676,7 +676,18 @@ class ScriptWorker:
             self._send("close")
         except WorkerGone:
             pass
-        proc.join(wait)
+        # keep reading (and dropping) what it still sends: a child blocked on a full pipe would
+        # not see "close", nor quick-stop its drives, before it is killed
+        end = time.monotonic() + wait
+        conn = self._conn
+        while proc.is_alive() and time.monotonic() < end:
+            try:
+                if conn is not None and conn.poll(0.05):
+                    conn.recv()
+                elif conn is None:
+                    proc.join(0.05)
+            except (EOFError, OSError):
+                conn = None
         if proc.is_alive():
             proc.kill()
             proc.join(wait)
