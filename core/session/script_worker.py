@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import collections
 import os
+import queue
 import threading
 import time
 from typing import Callable
@@ -39,6 +40,8 @@ PARENT_CHECK = 0.25
 ROWS_S = 0.1
 #: at most this many bus frames per message (a busy bus cannot flood the studio)
 MAX_FRAMES = 5000
+#: messages waiting for the parent to read them before the child stops adding more (they wait)
+MAX_QUEUED = 40
 
 
 class WorkerGone(DrivesGone):
@@ -70,6 +73,25 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
     from .processes import parent_watch
 
     parent_alive = parent_watch()
+    # everything goes out through one sender thread: the loop below keeps reading the parent's
+    # requests (Stop, close) whatever the parent does with the stream -- a loop blocked on a full
+    # pipe while the parent blocks sending it a large script would be a deadlock
+    outbox: queue.Queue = queue.Queue()
+    broken = threading.Event()
+
+    def sender():
+        while True:
+            msg = outbox.get()
+            if msg is None:
+                return
+            try:
+                conn.send(msg)
+            except Exception:  # noqa: BLE001 - the pipe is broken: the studio is gone
+                broken.set()
+                return
+
+    threading.Thread(target=sender, name="script-worker-send", daemon=True).start()
+    send = outbox.put
     events: collections.deque = collections.deque()     # (kind, data) in their order, from any thread
     frames: collections.deque = collections.deque(maxlen=50_000)
     sink = _TelemetrySink()
@@ -139,7 +161,7 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
             state["last_state"] = st
             batch["state"] = st
         if batch or force:
-            conn.send(("batch", batch))
+            send(("batch", batch))
 
     def run(spec) -> None:
         try:
@@ -177,9 +199,9 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
         return _answer(robot, msg)
 
     try:
-        conn.send(("ready", os.getpid()))
+        send(("ready", os.getpid()))
         next_flush = time.monotonic()
-        while parent_alive():
+        while parent_alive() and not broken.is_set():
             wait = max(0.0, min(next_flush - time.monotonic(), PARENT_CHECK))
             if conn.poll(wait):
                 msg = conn.recv()
@@ -193,9 +215,9 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
                 elif kind == "ask":
                     seq, req = msg[1], msg[2]
                     try:
-                        conn.send(("answer", seq, "ok", answer(req)))
+                        send(("answer", seq, "ok", answer(req)))
                     except Exception as e:  # noqa: BLE001 - the request failed, not the run
-                        conn.send(("answer", seq, "error", f"{type(e).__name__}: {e}"))
+                        send(("answer", seq, "error", f"{type(e).__name__}: {e}"))
                 elif kind == "simulate":
                     session.simulate(msg[1], msg[2])
                 elif kind == "stop-simulation":
@@ -207,19 +229,18 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
                     flush(force=True)
                     continue
             if time.monotonic() >= next_flush:
-                flush()
+                if outbox.qsize() < MAX_QUEUED:     # else the parent is behind: one batch later
+                    flush()
                 next_flush = time.monotonic() + FLUSH_S
     except (EOFError, OSError, KeyboardInterrupt, BrokenPipeError):
         pass                        # the studio is gone (or ended us): stop the drives
     except BaseException as e:  # noqa: BLE001 - say why, then stop the drives
-        try:
-            conn.send(("failed", f"{type(e).__name__}: {e}"))
-        except Exception:  # noqa: BLE001
-            pass
+        send(("failed", f"{type(e).__name__}: {e}"))
     finally:
         # a run still going is cancelled: the runner quick-stops the drives it set moving
         stop_telemetry()
         session.close(wait=10.0)
+        send(None)
 
 
 def _drain(events) -> list:
