@@ -70,8 +70,17 @@ class _TelemetrySink:
 def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in the child process
     from .script_session import RunOutcome, ScriptSession
 
+    import signal
+
     from .processes import parent_watch
 
+    def interrupted(signum, frame):
+        raise KeyboardInterrupt
+
+    # SIGTERM (multiprocessing ends daemon children so when the studio exits; kill) and SIGINT
+    # (Ctrl+C in the studio's terminal): the drives are stopped below, not abandoned
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, interrupted)
     parent_alive = parent_watch()
     # everything goes out through one sender thread: the loop below keeps reading the parent's
     # requests (Stop, close) whatever the parent does with the stream -- a loop blocked on a full
@@ -238,6 +247,8 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
         send(("failed", f"{type(e).__name__}: {e}"))
     finally:
         # a run still going is cancelled: the runner quick-stops the drives it set moving
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, signal.SIG_IGN)     # (a second signal must not cut that short)
         stop_telemetry()
         session.close(wait=10.0)
         send(None)

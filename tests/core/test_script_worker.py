@@ -230,3 +230,26 @@ def test_simulate_on_and_off_and_a_drive_read_in_the_child(wait_until):
         assert not robot.is_alive()
     finally:
         worker.close()
+
+
+def test_sigterm_to_the_child_quick_stops_the_drive_on_a_bus(wait_until):
+    """SIGTERM (what multiprocessing sends daemon children when the studio exits, or a kill):
+    the worker quick-stops the drive it set moving on the bus before it ends."""
+    from canopen.devices.__main__ import _RemoteFront
+
+    channel = f"worker-term-{os.getpid()}-{next(_channels)}"
+    rec = Recorder()
+    with SimulatedRobot((1,), "virtual", channel) as drives:
+        front = _RemoteFront("127.0.0.1", 0, "virtual", channel).start()
+        worker = ScriptWorker(on_event=rec)
+        try:
+            worker.start(spec(worker, MOVING, redirect_open=("remote", front.url)))
+            drive = drives[1]
+            assert wait_until(lambda: (worker.pump(), drive.velocity > 0)[1], timeout=T)
+            os.kill(worker.pid, signal.SIGTERM)
+            assert wait_until(lambda: drive.state == QUICK_STOP_ACTIVE and drive.velocity == 0, timeout=T)
+            assert worker.wait(T)
+            assert worker.outcome.status in ("cancelled", "failed")
+        finally:
+            worker.close()
+            front.close()
