@@ -15,7 +15,7 @@ demand and actual, and the server's state.  Nothing reads the pipe but :meth:`Sc
 
 Requests (``stop``, a drive's attribute, ``close`` ...) go the other way.  The child quick-stops
 the drives it set moving (the runner's ``stop_drives``) on Stop, on a failing step, on
-``close``, when the pipe breaks and when the studio is gone however it died (its ``getppid``
+``close``, on SIGTERM and SIGINT, when the pipe breaks and when the studio is gone however it died (its ``getppid``
 changes, checked every ``PARENT_CHECK`` seconds, as ``core.drive.worker`` does).  A child that
 dies makes the run fail with a clear message; the next run starts a fresh child.
 """
