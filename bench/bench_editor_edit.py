@@ -1,5 +1,7 @@
 """The World editor's GUI thread after an edit of a big imported map: the pose rule (start / goal
-free?) built on the GUI thread, as before, against built off it (``app/world_editor/pose_rule.py``),
+free?) as the whole world's rule built by a worker thread (``old``: the previous round's way, which
+still paused the window while the thread held the GIL) against the same rule made of the blocks near
+the poses only (``new``: ``app/world_editor/pose_rule.py``, ``core.motion.validator.near_validator``),
 side by side in one run (needs a display: run under xvfb-run).
 
     QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1366x768x24" .venv/bin/python bench/bench_editor_edit.py [--edits 6] [--size 1024]
@@ -52,7 +54,7 @@ def main(argv=None) -> int:
     for mode in ("old", "new"):
         ed = WorldEditor(MobileRobotEngine(project.copy()))
         if mode == "old":
-            ed.pose_rule.sync_vertices = 10 ** 12  # every world checked on the GUI thread, as before
+            ed.pose_rule.whole_world = True  # the last round's way: the whole world's rule, built by a thread
         ed.resize(1366, 768)
         ed.show()
         QTest.qWaitForWindowExposed(ed)

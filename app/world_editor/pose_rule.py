@@ -1,57 +1,152 @@
-"""The World editor's pose rule (is the start / goal free?) built off the GUI thread for big worlds.
+"""The World editor's pose rule (is the start / goal free?) after an edit, without pausing the window.
 
-The rule is :func:`core.session.editor_document.pose_checker` (a ``ConfigurationChecker`` over the
-MotionValidator: the one "is this pose free" rule).  Preparing it takes about 1 s on a 1 500-block
-imported map; the editor used to do that on the GUI thread after every edit.  Now a world of more
-than ``sync_vertices`` vertices gets its checker from a worker thread, built on a snapshot of the
-world and the robot taken when the edit happened (a copy of every polygon's point list: the
-editor's later edits cannot change what the thread reads).  Until it is ready the editor shows the
-poses as being checked; an edit made meanwhile starts a newer build and the older result is dropped.
-Small worlds are checked at once, as before.
+The rule is the MotionValidator's (``core.motion.validator``: the one "is this pose free" rule).
+Building it for a whole 1 850-block imported map takes 0.1-0.6 s of work that holds the GIL (the
+checker's tables), and the editor used to do that after every edit: on the GUI thread first, then
+on a worker thread, which still paused the window for up to 300 ms (the GIL).  Only the blocks
+within the footprint's reach of a pose can change its answer, so the editor now asks
+:func:`core.motion.validator.near_validator` -- the same validator made of the wall and the few
+blocks near the pose -- for the start and the goal (and any pose a drag previews):
+:class:`LocalPoseChecker`.  The blocks' bounding boxes are kept between edits (an edit assigns a
+new point list: only that block's box is made again), so an edit costs the boxes' test and a
+validator of a handful of blocks: milliseconds, on the GUI thread.
+
+Only when the local world itself is big (more than ``sync_vertices`` vertices near a pose: a huge
+wall, a huge block) is it built by a worker thread on a snapshot taken at the edit; until then
+the poses show as being checked, and a newer edit drops an older result.  ``whole_world`` brings
+back the previous way (the whole world's rule, built off the GUI thread for big worlds), for the
+benchmark's side-by-side run (``bench/bench_editor_edit.py``).
 """
 from __future__ import annotations
 
 import copy
 import queue
 import threading
+from collections import OrderedDict
 
+import numpy as np
 from PySide6.QtCore import QObject, Signal
 
+from core.motion.checker import PoseContacts
+from core.motion.validator import near_blocks, near_validator
 from core.session.editor_document import pose_checker
+from core.world import geometry as geo
+from core.world.model import Pose
 
-#: worlds of at most this many vertices get their checker at once (milliseconds)
+#: a local world (or, with ``whole_world``, a world) of at most this many vertices is checked at once
 SYNC_VERTICES = 3000
 
 #: ``PoseRule.checker()`` while a build runs: the poses are being checked
 PENDING = object()
 
+#: local validators kept per checker (the start, the goal and a few drag previews)
+KEEP_POSES = 8
+
+
+def _pose_key(pose) -> tuple[float, float, float]:
+    if isinstance(pose, Pose):
+        return (float(pose.x), float(pose.y), float(pose.theta))
+    return (float(pose[0]), float(pose[1]), float(pose[2]))
+
+
+class LocalPoseChecker:
+    """``ConfigurationChecker``'s questions (``contacts``, ``inside_wall``, ``colliding_blocks``,
+    ``is_free``, ``footprint``) for one world and robot, each pose answered by
+    ``near_validator`` for that pose: the full validator's answer, block indices into
+    ``world.blocks``.  The validators of the last ``KEEP_POSES`` poses are kept."""
+
+    def __init__(self, world, robot, boxes: np.ndarray):
+        self.world = world
+        self.robot = robot
+        self.boxes = boxes
+        self._local: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()  # a worker prepares, the GUI thread asks afterwards
+        self.built = 0  # local validators made (the tests look)
+        self.largest = 0  # the most blocks one of them held
+
+    def _near(self, key):
+        return near_blocks(self.robot, [key], self.boxes)
+
+    def size(self, pose) -> int:
+        """The vertices of the local world at ``pose`` (the wall, the blocks near it, the footprint)."""
+        blocks = self.world.blocks
+        return (len(self.world.wall.points) + len(self.robot.shape)
+                + sum(len(blocks[i].points) for i in self._near(_pose_key(pose))))
+
+    def ready_for(self, pose) -> bool:
+        """Is the validator at ``pose`` already made?"""
+        with self._lock:
+            return _pose_key(pose) in self._local
+
+    def validator(self, pose):
+        """(validator, world indices of its blocks) at ``pose``, made on first use."""
+        key = _pose_key(pose)
+        with self._lock:
+            got = self._local.get(key)
+            if got is not None:
+                self._local.move_to_end(key)
+                return got
+        got = near_validator(self.world, self.robot, [key], boxes=self.boxes)
+        with self._lock:
+            self.built += 1
+            self.largest = max(self.largest, len(got[1]))
+            self._local[key] = got
+            while len(self._local) > KEEP_POSES:
+                self._local.popitem(last=False)
+        return got
+
+    def prepare(self, poses) -> None:
+        for p in poses:
+            self.validator(p)
+
+    def contacts(self, pose) -> PoseContacts:
+        v, index = self.validator(pose)
+        c = v.pose_contacts(pose)
+        return PoseContacts(c.inside_wall, tuple(index[i] for i in c.blocks))
+
+    def inside_wall(self, pose) -> bool:
+        return self.contacts(pose).inside_wall
+
+    def colliding_blocks(self, pose) -> list[int]:
+        return list(self.contacts(pose).blocks)
+
+    def is_free(self, pose) -> bool:
+        return self.validator(pose)[0].is_valid(pose)
+
+    def footprint(self, pose):
+        return geo.to_shapely(self.robot.footprint_at(pose))
+
 
 class _Snapshot:
-    """What ``pose_checker`` reads of an editor document: the world and the robot as they are at
-    the edit.  The block list is copied (insertions and removals change it in place); the blocks
-    and their point lists are shared: every edit assigns a new list (``EditorDocument.set_points``),
-    and an edit made while the thread reads makes its result stale anyway (a newer version)."""
+    """What the rule reads of an editor document: the world and the robot as they are at the
+    edit.  The block list is copied (insertions and removals change it in place); the blocks and
+    their point lists are shared: every edit assigns a new list (``EditorDocument.set_points``),
+    and an edit made while a worker reads makes its result stale anyway (a newer version)."""
 
     def __init__(self, doc):
         self.world = copy.copy(doc.world)
         self.world.blocks = list(doc.world.blocks)
+        self.world.wall = copy.copy(doc.world.wall)
         self.robot = copy.copy(doc.robot)
 
 
 class PoseRule(QObject):
-    """The checker of ``doc`` (rebuilt after :meth:`invalidate`); ``ready`` is emitted in the GUI
-    thread when a build off it has finished (and was not replaced meanwhile)."""
+    """The pose rule of ``doc`` (made again after :meth:`invalidate`); ``ready`` is emitted in the
+    GUI thread when a build off it has finished (and was not replaced meanwhile)."""
 
     ready = Signal()
     _done = Signal(int, object)
 
-    def __init__(self, doc_of, parent=None, *, sync_vertices: int = SYNC_VERTICES):
+    def __init__(self, doc_of, parent=None, *, sync_vertices: int = SYNC_VERTICES, whole_world: bool = False):
         super().__init__(parent)
         self._doc_of = doc_of  # a callable: the editor's current document
         self.sync_vertices = sync_vertices
+        #: the previous way: the whole world's rule (``pose_checker``), off the GUI thread when big
+        self.whole_world = whole_world
         self._checker = None
         self._version = 0
         self._pending = False
+        self._boxes: dict[int, tuple[object, tuple]] = {}  # id(block) -> (its point list, its box)
         self.builds_off_thread = 0  # how many builds ran in a worker (the tests look)
         self.thread_ids: list[int] = []
         self._jobs: queue.Queue = queue.Queue()
@@ -60,6 +155,25 @@ class PoseRule(QObject):
         self._worker: threading.Thread | None = None
         self._done.connect(self._finished)
 
+    # ------------------------------------------------------------------ the blocks' boxes
+    def boxes(self, blocks) -> np.ndarray:
+        """The blocks' bounding boxes ((N, 4)); a block's box is made again only when its point
+        list was replaced (every edit assigns a new one)."""
+        old, new = self._boxes, {}
+        out = np.empty((len(blocks), 4))
+        for i, b in enumerate(blocks):
+            pts = b.points
+            got = old.get(id(b))
+            if got is None or got[0] is not pts:
+                a = np.asarray(pts, dtype=float).reshape(-1, 2)
+                got = (pts, (a[:, 0].min(), a[:, 1].min(), a[:, 0].max(), a[:, 1].max()) if len(a) else
+                       (np.inf, np.inf, -np.inf, -np.inf))
+            new[id(b)] = got
+            out[i] = got[1]
+        self._boxes = new
+        return out
+
+    # ------------------------------------------------------------------ building
     def _small(self, doc) -> bool:
         blocks = doc.world.blocks
         if len(blocks) > self.sync_vertices // 3:  # at least 3 vertices a block: surely big
@@ -67,16 +181,33 @@ class PoseRule(QObject):
         return doc.world.vertex_count() + len(doc.robot.shape) <= self.sync_vertices
 
     def invalidate(self) -> None:
-        """The world or the robot changed: the checker must be made again."""
+        """The world, the robot or a pose changed: the rule must be made again."""
         self._version += 1
         self._checker = None
         doc = self._doc_of()
-        if self._small(doc):
-            self._pending = False
+        if self.whole_world:
+            if self._small(doc):
+                self._pending = False
+                return
+            self._start(self._version, _Snapshot(doc))
             return
+        snap = _Snapshot(doc)
+        try:
+            checker = LocalPoseChecker(snap.world, snap.robot, self.boxes(snap.world.blocks))
+            poses = [snap.robot.start, snap.robot.goal]
+            big = max(checker.size(p) for p in poses) > self.sync_vertices
+        except Exception:  # an invalid polygon or pose: the poses cannot be checked
+            checker, big = None, False
+        if not big:
+            self._pending = False
+            self._checker = checker  # the validators are made when the poses are asked
+            return
+        self._start(self._version, (checker, poses))
+
+    def _start(self, version, job) -> None:
         self._pending = True
         self._idle.clear()
-        self._jobs.put((self._version, _Snapshot(doc)))  # never waits: one worker takes the newest
+        self._jobs.put((version, job))  # never waits: one worker takes the newest
         self.builds_off_thread += 1
         if self._worker is None or not self._worker.is_alive():
             self._worker = threading.Thread(target=self._work, name="pose-rule", daemon=True)
@@ -86,15 +217,22 @@ class PoseRule(QObject):
         self.thread_ids.append(threading.get_ident())
         while True:
             try:
-                version, snap = self._jobs.get(timeout=30.0)
+                version, job = self._jobs.get(timeout=30.0)
             except queue.Empty:
                 return  # idle: the next edit starts a new worker
             while True:  # only the newest edit matters
                 try:
-                    version, snap = self._jobs.get_nowait()
+                    version, job = self._jobs.get_nowait()
                 except queue.Empty:
                     break
-            checker = pose_checker(snap)  # None when a polygon cannot be checked
+            if isinstance(job, _Snapshot):
+                checker = pose_checker(job)  # None when a polygon cannot be checked
+            else:
+                checker, poses = job
+                try:
+                    checker.prepare(poses)
+                except Exception:  # an invalid polygon near a pose: asked again, it says so
+                    pass
             if self._jobs.empty():
                 self._idle.set()
             try:
@@ -109,8 +247,9 @@ class PoseRule(QObject):
         self._pending = False
         self.ready.emit()
 
+    # ------------------------------------------------------------------ asking
     def pending(self) -> bool:
-        """Is the checker being built off the GUI thread?"""
+        """Is the rule being built off the GUI thread?"""
         return self._pending
 
     def checker(self):
@@ -118,8 +257,28 @@ class PoseRule(QObject):
         if self._pending:
             return PENDING
         if self._checker is None:
-            self._checker = pose_checker(self._doc_of())
+            if self.whole_world:
+                self._checker = pose_checker(self._doc_of())
+            else:
+                doc = self._doc_of()
+                try:
+                    self._checker = LocalPoseChecker(doc.world, doc.robot, self.boxes(doc.world.blocks))
+                except Exception:
+                    return None
         return self._checker
+
+    def answers_at_once(self, pose) -> bool:
+        """Can ``pose`` (e.g. a drag's preview) be answered on the GUI thread without a pause: the
+        rule is not being built and its local world there is small (or already made)?"""
+        if self._pending:
+            return False
+        c = self.checker()
+        if not isinstance(c, LocalPoseChecker):
+            return True
+        try:
+            return c.ready_for(pose) or c.size(pose) <= self.sync_vertices
+        except Exception:
+            return True  # it says "cannot be checked" at once
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait until the worker has answered the newest edit (its answer may still be queued for

@@ -453,6 +453,7 @@ class WorldEditor(QMainWindow):
                 self._update_validity()
         elif kind == "pose":
             self.world_scene.set_pose(target, doc.pose(target))
+            self.pose_rule.invalidate()  # the rule is local to the poses
             self._update_validity()
             self._update_scene_rect(target)
         elif kind == "blocks":
@@ -492,10 +493,10 @@ class WorldEditor(QMainWindow):
         return self.pose_rule.pending()
 
     def _pose_ok(self, pose: Pose) -> bool:
-        return self.pose_checking() or not self.pose_problems(pose)
+        return not self.pose_rule.answers_at_once(pose) or not self.pose_problems(pose)
 
     def pose_problems(self, pose: Pose) -> list[str]:
-        if self.pose_checking():
+        if not self.pose_rule.answers_at_once(pose):
             return ["being checked\u2026"]
         return pose_problems(self.doc, self.pose_rule.checker(), pose)
 

@@ -366,3 +366,63 @@ def _same(q, pose) -> bool:
     p = _as_tuple(pose)
     return (abs(q[0] - p[0]) <= END_TOLERANCE and abs(q[1] - p[1]) <= END_TOLERANCE
             and abs(wrap(q[2] - p[2])) <= END_TOLERANCE)
+
+
+#: beyond the footprint's reach (its largest vertex radius, with the clearance and the rotation
+#: margin), blocks this much farther away are still taken into ``near_validator`` (metres): the
+#: simplification of a huge block grows it by at most ``core.motion.pieces.SIMPLIFY_MAX`` (2 mm)
+NEAR_SLACK = 0.01
+
+
+def footprint_reach(robot: Robot, *, clearance: float | None = None,
+                    rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE) -> float:
+    """How far from a pose's position anything the pose check looks at can be (metres): no
+    obstacle piece whose box stays farther than this from (x, y) ever changes the answer."""
+    c = float(getattr(robot, "clearance", 0.0) if clearance is None else clearance)
+    shape = np.asarray(clearance_shape(robot.shape, c), dtype=float).reshape(-1, 2)
+    return float(np.hypot(shape[:, 0], shape[:, 1]).max()) + float(rotation_tolerance) + NEAR_SLACK
+
+
+def block_boxes(world: World) -> np.ndarray:
+    """The blocks' bounding boxes as an (N, 4) array of (x0, y0, x1, y1)."""
+    out = np.empty((len(world.blocks), 4))
+    for i, b in enumerate(world.blocks):
+        a = np.asarray(b.points, dtype=float).reshape(-1, 2)
+        out[i] = (a[:, 0].min(), a[:, 1].min(), a[:, 0].max(), a[:, 1].max())
+    return out
+
+
+def near_blocks(robot: Robot, poses, boxes: np.ndarray, *, clearance: float | None = None,
+                rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE) -> list[int]:
+    """The indices of the blocks (by their (N, 4) ``boxes``, ``block_boxes``) within
+    ``footprint_reach`` of one of ``poses``: the only ones a pose check there looks at."""
+    P = np.array([_as_tuple(p) for p in poses], dtype=float).reshape(-1, 3)
+    box = np.asarray(boxes, dtype=float).reshape(-1, 4)
+    near = np.zeros(len(box), dtype=bool)
+    if len(box) and len(P):
+        r = footprint_reach(robot, clearance=clearance, rotation_tolerance=rotation_tolerance)
+        for x, y, _ in P:
+            near |= ~((box[:, 2] < x - r) | (box[:, 0] > x + r) | (box[:, 3] < y - r) | (box[:, 1] > y + r))
+    return np.flatnonzero(near).tolist()
+
+
+def near_validator(world: World, robot: Robot, poses, *, boxes: np.ndarray | None = None,
+                   rotation_tolerance: float = DEFAULT_ROTATION_TOLERANCE,
+                   clearance: float | None = None) -> tuple["MotionValidator", list[int]]:
+    """A validator that answers ``is_valid`` / ``pose_contacts`` at ``poses`` (x, y, theta rows or
+    ``Pose``) exactly as ``MotionValidator(world, robot)`` does, made of the wall and only the
+    blocks ``near_blocks`` finds: every check is per convex piece of one block (a block is
+    decomposed on its own), and the broad phase already leaves out every piece out of reach, so
+    the other blocks never change an answer there.  Its set-up costs what the nearby blocks cost,
+    not the whole world (the World editor asks it after every edit of a big map).  Returned with
+    the world indices of its blocks: its ``pose_contacts(q).blocks`` index that list.  ``boxes``:
+    ``block_boxes(world)``, when the caller keeps them between edits."""
+    import copy
+
+    box = block_boxes(world) if boxes is None else np.asarray(boxes, dtype=float).reshape(-1, 4)
+    if len(box) != len(world.blocks):
+        raise ValueError(f"{len(box)} boxes for {len(world.blocks)} blocks")
+    index = near_blocks(robot, poses, box, clearance=clearance, rotation_tolerance=rotation_tolerance)
+    local = copy.copy(world)
+    local.blocks = [world.blocks[i] for i in index]
+    return MotionValidator(local, robot, rotation_tolerance=rotation_tolerance, clearance=clearance), index
