@@ -180,8 +180,11 @@ class PoseRule(QObject):
             return False
         return doc.world.vertex_count() + len(doc.robot.shape) <= self.sync_vertices
 
-    def invalidate(self) -> None:
-        """The world, the robot or a pose changed: the rule must be made again."""
+    def invalidate(self, *, poses_only: bool = False) -> None:
+        """The world, the robot or (``poses_only``) only the start or the goal changed: the rule
+        must be made again (the whole world's rule, ``whole_world``, answers every pose as it is)."""
+        if poses_only and self.whole_world:
+            return
         self._version += 1
         self._checker = None
         doc = self._doc_of()
@@ -233,12 +236,13 @@ class PoseRule(QObject):
                     checker.prepare(poses)
                 except Exception:  # an invalid polygon near a pose: asked again, it says so
                     pass
+            try:
+                self._done.emit(version, checker)  # posted to the GUI thread before ``wait`` returns
+            except RuntimeError:  # the editor was closed meanwhile
+                self._idle.set()
+                return
             if self._jobs.empty():
                 self._idle.set()
-            try:
-                self._done.emit(version, checker)
-            except RuntimeError:  # the editor was closed meanwhile
-                return
 
     def _finished(self, version: int, checker) -> None:
         if version != self._version:

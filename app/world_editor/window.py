@@ -453,7 +453,7 @@ class WorldEditor(QMainWindow):
                 self._update_validity()
         elif kind == "pose":
             self.world_scene.set_pose(target, doc.pose(target))
-            self.pose_rule.invalidate()  # the rule is local to the poses
+            self.pose_rule.invalidate(poses_only=True)  # the rule is local to the poses
             self._update_validity()
             self._update_scene_rect(target)
         elif kind == "blocks":

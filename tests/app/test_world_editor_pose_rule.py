@@ -1,14 +1,19 @@
-"""The World editor's pose rule on big worlds: built off the GUI thread after an edit, the answer the
-same as the rule built at once, an older build's answer never shown after a newer edit."""
+"""The World editor's pose rule on big worlds: after an edit the whole world's rule is never built
+(on no thread: it held the GIL and paused the window), the answer is the MotionValidator's of the
+blocks near the poses -- the same as the whole world's rule built at once -- and where even that
+local world is big (a huge wall) it is built off the GUI thread, an older build's answer never
+shown after a newer edit."""
 from __future__ import annotations
 
+import math
 import random
 import threading
 
 import pytest
 
-from app.world_editor.document import AddBlockEdit, PointsEdit
-from app.world_editor.pose_rule import SYNC_VERTICES
+from app.world_editor.document import AddBlockEdit, PointsEdit, PoseEdit
+from app.world_editor.pose_rule import SYNC_VERTICES, LocalPoseChecker
+from core.motion import validator as vmod
 from core.session.editor_document import pose_checker, pose_problems
 from core.session.engine import MobileRobotEngine
 from core.world import geometry as geo
@@ -28,22 +33,96 @@ def big_world(seed: int, n: int = 700):
     return p
 
 
+def huge_wall_world(seed: int):
+    """A hall whose wall alone has more vertices than the editor checks at once (a ring of 1 800
+    teeth), a few blocks: even the rule local to a pose is big."""
+    rnd = random.Random(seed)
+    p = new_project(f"wall{seed}")
+    p.world.wall.points = geo.star(1800, 60.0, 59.5, (60, 60))
+    p.world.blocks = [Block(name=f"b{i}", points=geo.rectangle(1.0, 1.0, (rnd.uniform(40, 80), rnd.uniform(40, 80))))
+                      for i in range(20)]
+    p.robot.start, p.robot.goal = Pose(30.0, 60.0, 0.0), Pose(90.0, 60.0, 0.0)
+    assert len(p.world.wall.points) > SYNC_VERTICES
+    return p
+
+
 def answers(doc):
-    c = pose_checker(doc)  # the rule built at once, the reference
+    c = pose_checker(doc)  # the whole world's rule built at once, the reference
     return [pose_problems(doc, c, doc.pose(w)) for w in ("start", "goal")]
 
 
+@pytest.fixture
+def validators_made(monkeypatch):
+    """(blocks, thread) of every MotionValidator made from now on."""
+    made = []
+    init = vmod.MotionValidator.__init__
+
+    def spy(self, world, robot, **kw):
+        made.append((len(world.blocks), threading.get_ident()))
+        init(self, world, robot, **kw)
+
+    monkeypatch.setattr(vmod.MotionValidator, "__init__", spy)
+    return made
+
+
 @pytest.mark.parametrize("seed", [1, 2])
-def test_edit_builds_the_rule_off_the_gui_thread(qtbot, open_world_editor, seed):
+def test_an_edit_of_a_big_world_never_builds_the_whole_worlds_rule(qtbot, open_world_editor, validators_made, seed):
     ed = open_world_editor(MobileRobotEngine(big_world(seed)))
+    n = len(ed.doc.world.blocks)
+    # put a block right on the start, move a block elsewhere: the start's answer changes to "collides"
+    s = ed.doc.robot.start
+    ed.push(AddBlockEdit(ed.doc, Block(name="onstart", points=geo.rectangle(1.0, 1.0, (s.x, s.y))), "add"))
+    far = ed.doc.world.blocks[n // 2]
+    ed.push(PointsEdit(ed.doc, far, list(far.points), [(x + 0.05, y) for x, y in far.points], "move"))
+    assert not ed.pose_checking()  # answered at once ...
+    got = [ed.pose_problems(ed.doc.pose(w)) for w in ("start", "goal")]
+    assert validators_made and max(b for b, _ in validators_made) < 30  # ... by validators of a few blocks
+    assert ed.pose_rule.builds_off_thread == 0
+    assert got == answers(ed.doc)  # the whole world's answer
+    assert any('"onstart"' in p for p in got[0])
+    assert "onstart" in ed.panel.pose_state.text()
+    assert ed.markers["start"].ok is False
+
+
+def test_a_pose_moved_onto_a_block_is_checked_where_it_lands(qtbot, open_world_editor):
+    ed = open_world_editor(MobileRobotEngine(big_world(4)))
+    target = ed.doc.world.blocks[123]
+    cx, cy = geo.centroid(target.points)  # a star's centre: inside it
+    before = ed.doc.robot.goal
+    ed.push(PoseEdit(ed.doc, "goal", before, Pose(cx, cy, 0.4), "move goal"))
+    got = ed.pose_problems(ed.doc.robot.goal)
+    assert got == answers(ed.doc)[1] and f'"{target.name}"' in got[0]
+    assert ed.markers["goal"].ok is False
+    ed.stack.undo()
+    assert ed.pose_problems(ed.doc.robot.goal) == answers(ed.doc)[1]
+
+
+def test_random_poses_answer_as_the_whole_world(qtbot, open_world_editor):
+    """The editor's checker (what scripts and the tests ask) at random poses: the whole world's."""
+    ed = open_world_editor(MobileRobotEngine(big_world(5)))
+    local = ed.checker()
+    assert isinstance(local, LocalPoseChecker)
+    full = pose_checker(ed.doc)
+    rnd = random.Random(5)
+    hits = 0
+    for _ in range(150):
+        p = Pose(rnd.uniform(-1, 121), rnd.uniform(-1, 121), rnd.uniform(-math.pi, math.pi))
+        assert pose_problems(ed.doc, local, p) == pose_problems(ed.doc, full, p), p
+        assert local.is_free(p) == full.is_free(p)
+        hits += bool(full.colliding_blocks(p))
+    assert 5 < hits < 145
+
+
+def test_a_huge_local_world_is_built_off_the_gui_thread(qtbot, open_world_editor):
+    ed = open_world_editor(MobileRobotEngine(huge_wall_world(1)))
     qtbot.waitUntil(lambda: not ed.pose_checking(), timeout=120_000)
     before = ed.pose_rule.builds_off_thread
-    # put a block right on the start: the answer must change to "collides"
     s = ed.doc.robot.start
     ed.push(AddBlockEdit(ed.doc, Block(name="onstart", points=geo.rectangle(1.0, 1.0, (s.x, s.y))), "add"))
     assert ed.pose_checking()  # the GUI thread did not build it
     text, bad = ed.pose_problems_text()
     assert "Checking" in text and not bad
+    assert ed._pose_ok(Pose(50.0, 50.0, 0.0))  # a drag's preview meanwhile: no verdict, not red
     qtbot.waitUntil(lambda: not ed.pose_checking(), timeout=120_000)
     assert ed.pose_rule.builds_off_thread == before + 1
     assert threading.main_thread().ident not in ed.pose_rule.thread_ids
@@ -55,7 +134,7 @@ def test_edit_builds_the_rule_off_the_gui_thread(qtbot, open_world_editor, seed)
 
 
 def test_newer_edit_wins_over_an_older_build(qtbot, open_world_editor):
-    ed = open_world_editor(MobileRobotEngine(big_world(3)))
+    ed = open_world_editor(MobileRobotEngine(huge_wall_world(3)))
     qtbot.waitUntil(lambda: not ed.pose_checking(), timeout=120_000)
     s = ed.doc.robot.start
     blocker = Block(name="blocker", points=geo.rectangle(1.0, 1.0, (s.x, s.y)))
