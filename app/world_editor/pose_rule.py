@@ -3,19 +3,20 @@
 The rule is the MotionValidator's (``core.motion.validator``: the one "is this pose free" rule).
 Building it for a whole 1 850-block imported map takes 0.1-0.6 s of work that holds the GIL (the
 checker's tables), and the editor used to do that after every edit: on the GUI thread first, then
-on a worker thread, which still paused the window for up to 300 ms (the GIL).  Only the blocks
-within the footprint's reach of a pose can change its answer, so the editor now asks
-:func:`core.motion.validator.near_validator` -- the same validator made of the wall and the few
-blocks near the pose -- for the start and the goal (and any pose a drag previews):
-:class:`LocalPoseChecker`.  The blocks' bounding boxes are kept between edits (an edit assigns a
-new point list: only that block's box is made again), so an edit costs the boxes' test and a
-validator of a handful of blocks: milliseconds, on the GUI thread.
+on a worker thread, which still paused the window for up to 300-500 ms (the GIL).  Only the blocks
+within the footprint's reach of a pose can change its answer (``core.motion.validator.near_blocks``;
+``near_validator`` is that local validator in one piece), so the editor asks, for the start and the
+goal (and any pose a drag previews), the wall's validator and the validators of the few blocks
+near the pose: :class:`LocalPoseChecker`.  The blocks' bounding boxes and those validators are kept
+between edits (an edit assigns a new point list: only that block's box and validator are made
+again), so an edit costs the boxes' test and at most the edited block's set-up: milliseconds, on
+the GUI thread.
 
-Only when the local world itself is big (more than ``sync_vertices`` vertices near a pose: a huge
-wall, a huge block) is it built by a worker thread on a snapshot taken at the edit; until then
-the poses show as being checked, and a newer edit drops an older result.  ``whole_world`` brings
-back the previous way (the whole world's rule, built off the GUI thread for big worlds), for the
-benchmark's side-by-side run (``bench/bench_editor_edit.py``).
+Only when what is still to be made is big (more than ``sync_vertices`` vertices near a pose: a huge
+wall, a huge block just edited) is it made by a worker thread on a snapshot taken at the edit;
+until then the poses show as being checked, and a newer edit drops an older result.
+``whole_world`` brings back the previous way (the whole world's rule, built off the GUI thread for
+big worlds), for the benchmark's side-by-side run (``bench/bench_editor_edit.py``).
 """
 from __future__ import annotations
 
@@ -28,10 +29,10 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from core.motion.checker import PoseContacts
-from core.motion.validator import near_blocks, near_validator
+from core.motion.validator import MotionValidator, footprint_reach, near_blocks
 from core.session.editor_document import pose_checker
 from core.world import geometry as geo
-from core.world.model import Pose
+from core.world.model import Pose, Wall, World
 
 #: a local world (or, with ``whole_world``, a world) of at most this many vertices is checked at once
 SYNC_VERTICES = 3000
@@ -39,8 +40,8 @@ SYNC_VERTICES = 3000
 #: ``PoseRule.checker()`` while a build runs: the poses are being checked
 PENDING = object()
 
-#: local validators kept per checker (the start, the goal and a few drag previews)
-KEEP_POSES = 8
+#: validators kept between edits (the wall's, and one per block near a pose asked)
+KEEP_VALIDATORS = 512
 
 
 def _pose_key(pose) -> tuple[float, float, float]:
@@ -49,69 +50,112 @@ def _pose_key(pose) -> tuple[float, float, float]:
     return (float(pose[0]), float(pose[1]), float(pose[2]))
 
 
+class ValidatorCache:
+    """``MotionValidator`` s kept between edits, each keyed on the point list it was made of (an
+    edit assigns a new list, so an edited block or wall is never answered from here) and the
+    footprint and clearance: the wall's alone, and one per block (with a plain box for a wall)."""
+
+    def __init__(self, keep: int = KEEP_VALIDATORS):
+        self.keep = keep
+        self._d: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()  # a worker fills it, the GUI thread reads
+        self.made = 0  # validators made (the tests and the benchmark look)
+
+    @staticmethod
+    def _key(kind, points, robot):
+        return (kind, id(points), tuple(map(tuple, robot.shape)), float(getattr(robot, "clearance", 0.0)))
+
+    def has(self, kind, points, robot) -> bool:
+        with self._lock:
+            got = self._d.get(self._key(kind, points, robot))
+        return got is not None and got[0] is points
+
+    def get(self, kind, points, robot, make):
+        key = self._key(kind, points, robot)
+        with self._lock:
+            got = self._d.get(key)
+            if got is not None and got[0] is points:  # the list is held: its id is not reused
+                self._d.move_to_end(key)
+                return got[1]
+        v = make()
+        with self._lock:
+            self.made += 1
+            self._d[key] = (points, v)
+            while len(self._d) > self.keep:
+                self._d.popitem(last=False)
+        return v
+
+
 class LocalPoseChecker:
     """``ConfigurationChecker``'s questions (``contacts``, ``inside_wall``, ``colliding_blocks``,
-    ``is_free``, ``footprint``) for one world and robot, each pose answered by
-    ``near_validator`` for that pose: the full validator's answer, block indices into
-    ``world.blocks``.  The validators of the last ``KEEP_POSES`` poses are kept."""
+    ``is_free``, ``footprint``) for one world and robot, answered at each pose by the
+    MotionValidator's arithmetic on the wall and the blocks near the pose only
+    (``core.motion.validator.near_blocks``): inside the wall is the wall's validator's answer, the
+    blocks hit are those whose own validator finds a contact (a block's pieces are made and
+    checked on their own, and whether the footprint touches one never depends on the wall or the
+    other blocks), free is "inside and no block" (``PoseContacts.free``).  The validators come
+    from a :class:`ValidatorCache` shared between edits: an edit makes only the edited block's
+    again.  Block indices are into ``world.blocks``; the answer is the whole world's validator's
+    (``tests/app/test_world_editor_pose_rule.py``, ``tests/core/test_near_validator.py``)."""
 
-    def __init__(self, world, robot, boxes: np.ndarray):
+    def __init__(self, world, robot, boxes: np.ndarray, cache: ValidatorCache | None = None):
         self.world = world
         self.robot = robot
         self.boxes = boxes
-        self._local: OrderedDict = OrderedDict()
-        self._lock = threading.Lock()  # a worker prepares, the GUI thread asks afterwards
-        self.built = 0  # local validators made (the tests look)
-        self.largest = 0  # the most blocks one of them held
+        self.cache = cache if cache is not None else ValidatorCache()
+        self._reach = footprint_reach(robot)
 
-    def _near(self, key):
-        return near_blocks(self.robot, [key], self.boxes)
+    def _near(self, pose) -> list[int]:
+        return near_blocks(self.robot, [_pose_key(pose)], self.boxes)
 
     def size(self, pose) -> int:
-        """The vertices of the local world at ``pose`` (the wall, the blocks near it, the footprint)."""
-        blocks = self.world.blocks
-        return (len(self.world.wall.points) + len(self.robot.shape)
-                + sum(len(blocks[i].points) for i in self._near(_pose_key(pose))))
+        """The vertices the answer at ``pose`` still has to be prepared for (the wall and the
+        blocks near it whose validators are not kept yet)."""
+        blocks, cache, robot = self.world.blocks, self.cache, self.robot
+        n = 0 if cache.has("wall", self.world.wall.points, robot) else len(self.world.wall.points)
+        return n + sum(len(blocks[i].points) for i in self._near(pose) if not cache.has("block", blocks[i].points, robot))
 
     def ready_for(self, pose) -> bool:
-        """Is the validator at ``pose`` already made?"""
-        with self._lock:
-            return _pose_key(pose) in self._local
+        """Is everything the answer at ``pose`` needs already made?"""
+        return self.size(pose) == 0
 
-    def validator(self, pose):
-        """(validator, world indices of its blocks) at ``pose``, made on first use."""
-        key = _pose_key(pose)
-        with self._lock:
-            got = self._local.get(key)
-            if got is not None:
-                self._local.move_to_end(key)
-                return got
-        got = near_validator(self.world, self.robot, [key], boxes=self.boxes)
-        with self._lock:
-            self.built += 1
-            self.largest = max(self.largest, len(got[1]))
-            self._local[key] = got
-            while len(self._local) > KEEP_POSES:
-                self._local.popitem(last=False)
-        return got
+    def _wall(self) -> MotionValidator:
+        wall = self.world.wall
+        return self.cache.get("wall", wall.points, self.robot,
+                              lambda: MotionValidator(World(wall=wall, blocks=[]), self.robot))
+
+    def _block(self, i: int) -> MotionValidator:
+        b = self.world.blocks[i]
+        x0, y0, x1, y1 = (float(v) for v in self.boxes[i])
+        m = self._reach + 1.0  # a plain wall around the block: it plays no part in a block's contacts
+
+        def make():
+            box = Wall(points=[(x0 - m, y0 - m), (x1 + m, y0 - m), (x1 + m, y1 + m), (x0 - m, y1 + m)])
+            return MotionValidator(World(wall=box, blocks=[b]), self.robot)
+
+        return self.cache.get("block", b.points, self.robot, make)
 
     def prepare(self, poses) -> None:
+        """Make (or find kept) every validator the answers at ``poses`` need."""
+        self._wall()
         for p in poses:
-            self.validator(p)
+            for i in self._near(p):
+                self._block(i)
 
     def contacts(self, pose) -> PoseContacts:
-        v, index = self.validator(pose)
-        c = v.pose_contacts(pose)
-        return PoseContacts(c.inside_wall, tuple(index[i] for i in c.blocks))
+        q = _pose_key(pose)
+        inside = self._wall().pose_contacts(q).inside_wall
+        hits = tuple(i for i in self._near(q) if self._block(i).pose_contacts(q).blocks)
+        return PoseContacts(inside, hits)
 
     def inside_wall(self, pose) -> bool:
-        return self.contacts(pose).inside_wall
+        return self._wall().pose_contacts(_pose_key(pose)).inside_wall
 
     def colliding_blocks(self, pose) -> list[int]:
         return list(self.contacts(pose).blocks)
 
     def is_free(self, pose) -> bool:
-        return self.validator(pose)[0].is_valid(pose)
+        return self.contacts(pose).free
 
     def footprint(self, pose):
         return geo.to_shapely(self.robot.footprint_at(pose))
@@ -147,6 +191,8 @@ class PoseRule(QObject):
         self._version = 0
         self._pending = False
         self._boxes: dict[int, tuple[object, tuple]] = {}  # id(block) -> (its point list, its box)
+        #: the validators kept between edits (the wall's, the blocks' near the poses)
+        self.validators = ValidatorCache()
         self.builds_off_thread = 0  # how many builds ran in a worker (the tests look)
         self.thread_ids: list[int] = []
         self._jobs: queue.Queue = queue.Queue()
@@ -159,19 +205,18 @@ class PoseRule(QObject):
     def boxes(self, blocks) -> np.ndarray:
         """The blocks' bounding boxes ((N, 4)); a block's box is made again only when its point
         list was replaced (every edit assigns a new one)."""
-        old, new = self._boxes, {}
-        out = np.empty((len(blocks), 4))
-        for i, b in enumerate(blocks):
+        old, new, rows = self._boxes, {}, []
+        for b in blocks:
             pts = b.points
             got = old.get(id(b))
             if got is None or got[0] is not pts:
                 a = np.asarray(pts, dtype=float).reshape(-1, 2)
-                got = (pts, (a[:, 0].min(), a[:, 1].min(), a[:, 0].max(), a[:, 1].max()) if len(a) else
-                       (np.inf, np.inf, -np.inf, -np.inf))
-            new[id(b)] = got
-            out[i] = got[1]
+                got = (pts, (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 0].max()), float(a[:, 1].max()))
+                       if len(a) else (np.inf, np.inf, -np.inf, -np.inf))
+            new[id(b)] = got  # the point list is held here: a recycled id never matches it
+            rows.append(got[1])
         self._boxes = new
-        return out
+        return np.array(rows, dtype=float).reshape(-1, 4)
 
     # ------------------------------------------------------------------ building
     def _small(self, doc) -> bool:
@@ -196,7 +241,7 @@ class PoseRule(QObject):
             return
         snap = _Snapshot(doc)
         try:
-            checker = LocalPoseChecker(snap.world, snap.robot, self.boxes(snap.world.blocks))
+            checker = LocalPoseChecker(snap.world, snap.robot, self.boxes(snap.world.blocks), self.validators)
             poses = [snap.robot.start, snap.robot.goal]
             big = max(checker.size(p) for p in poses) > self.sync_vertices
         except Exception:  # an invalid polygon or pose: the poses cannot be checked
@@ -266,7 +311,7 @@ class PoseRule(QObject):
             else:
                 doc = self._doc_of()
                 try:
-                    self._checker = LocalPoseChecker(doc.world, doc.robot, self.boxes(doc.world.blocks))
+                    self._checker = LocalPoseChecker(doc.world, doc.robot, self.boxes(doc.world.blocks), self.validators)
                 except Exception:
                     return None
         return self._checker
@@ -280,7 +325,7 @@ class PoseRule(QObject):
         if not isinstance(c, LocalPoseChecker):
             return True
         try:
-            return c.ready_for(pose) or c.size(pose) <= self.sync_vertices
+            return c.size(pose) <= self.sync_vertices
         except Exception:
             return True  # it says "cannot be checked" at once
 

@@ -14,6 +14,8 @@ import pytest
 from app.world_editor.document import AddBlockEdit, PointsEdit, PoseEdit
 from app.world_editor.pose_rule import SYNC_VERTICES, LocalPoseChecker
 from core.motion import validator as vmod
+from core.motion.pieces import DEFAULT_ROTATION_TOLERANCE
+from core.motion.validator import footprint_reach
 from core.session.editor_document import pose_checker, pose_problems
 from core.session.engine import MobileRobotEngine
 from core.world import geometry as geo
@@ -113,13 +115,21 @@ def test_random_poses_answer_as_the_whole_world(qtbot, open_world_editor):
     assert 5 < hits < 145
 
 
+def _shift_wall(ed, dx: float):
+    wall = ed.doc.world.wall
+    ed.push(PointsEdit(ed.doc, wall, list(wall.points), [(x + dx, y) for x, y in wall.points], "move wall"))
+
+
 def test_a_huge_local_world_is_built_off_the_gui_thread(qtbot, open_world_editor):
     ed = open_world_editor(MobileRobotEngine(huge_wall_world(1)))
     qtbot.waitUntil(lambda: not ed.pose_checking(), timeout=120_000)
     before = ed.pose_rule.builds_off_thread
     s = ed.doc.robot.start
     ed.push(AddBlockEdit(ed.doc, Block(name="onstart", points=geo.rectangle(1.0, 1.0, (s.x, s.y))), "add"))
-    assert ed.pose_checking()  # the GUI thread did not build it
+    assert not ed.pose_checking()  # the huge wall's validator is kept: a block edit is answered at once
+    assert any('"onstart"' in p for p in ed.pose_problems(s))
+    _shift_wall(ed, 0.01)  # the wall's validator must be made again: off the GUI thread
+    assert ed.pose_checking()
     text, bad = ed.pose_problems_text()
     assert "Checking" in text and not bad
     assert ed._pose_ok(Pose(50.0, 50.0, 0.0))  # a drag's preview meanwhile: no verdict, not red
@@ -138,7 +148,9 @@ def test_newer_edit_wins_over_an_older_build(qtbot, open_world_editor):
     qtbot.waitUntil(lambda: not ed.pose_checking(), timeout=120_000)
     s = ed.doc.robot.start
     blocker = Block(name="blocker", points=geo.rectangle(1.0, 1.0, (s.x, s.y)))
-    ed.push(AddBlockEdit(ed.doc, blocker, "add"))        # build 1: the start collides
+    ed.push(AddBlockEdit(ed.doc, blocker, "add"))
+    _shift_wall(ed, 0.01)  # build 1: the start collides
+    assert ed.pose_checking()
     ed.push(PointsEdit(ed.doc, blocker, list(blocker.points),
                        [(x + 20.0, y + 20.0) for x, y in blocker.points], "move"))  # build 2: free again
     qtbot.waitUntil(lambda: not ed.pose_checking(), timeout=120_000)
@@ -146,6 +158,28 @@ def test_newer_edit_wins_over_an_older_build(qtbot, open_world_editor):
     qtbot.wait(50)  # any late result of build 1 delivered
     assert not ed.pose_checking()
     assert ed.pose_problems(ed.doc.robot.start) == answers(ed.doc)[0] == []
+
+
+def test_an_edit_makes_only_the_edited_blocks_validator_again(qtbot, open_world_editor):
+    """The validators of the blocks near the poses are kept between edits: moving a block far
+    from both poses makes none, moving one near the start makes that one (and the start's answer
+    follows it)."""
+    ed = open_world_editor(MobileRobotEngine(big_world(6)))
+    ed.pose_problems_text()
+    cache = ed.pose_rule.validators
+    made = cache.made
+    far = ed.doc.world.blocks[350]
+    ed.push(PointsEdit(ed.doc, far, list(far.points), [(x + 0.05, y) for x, y in far.points], "move"))
+    ed.pose_problems_text()
+    assert cache.made == made
+    s = ed.doc.robot.start
+    R = footprint_reach(ed.doc.robot) - DEFAULT_ROTATION_TOLERANCE - vmod.NEAR_SLACK  # the footprint's radius
+    near = Block(name="near", points=geo.rectangle(0.4, 0.4, (s.x + R + 0.205, s.y)))  # within reach, not touching
+    ed.push(AddBlockEdit(ed.doc, near, "add"))
+    assert cache.made == made + 1 and ed.pose_problems(s) == answers(ed.doc)[0] == []
+    ed.push(PointsEdit(ed.doc, near, list(near.points), [(x - R - 0.205, y) for x, y in near.points], "move"))
+    assert cache.made == made + 2
+    assert ed.pose_problems(s) == answers(ed.doc)[0] and '"near"' in ed.pose_problems(s)[0]
 
 
 def test_small_world_is_checked_at_once(qtbot, open_world_editor):
@@ -156,3 +190,37 @@ def test_small_world_is_checked_at_once(qtbot, open_world_editor):
     ed.push(AddBlockEdit(ed.doc, Block(name="x", points=geo.rectangle(1, 1, (2, 2))), "add"))
     assert not ed.pose_checking()
     assert ed.pose_problems(ed.doc.robot.start) == answers(ed.doc)[0] != []
+
+
+def _generated():
+    """The generated worlds and poses of ``tests/core/test_near_validator.py`` (crowded halls,
+    L-shaped walls, huge simplified blocks, clearances, non-convex footprints, near-edge poses)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "core" / "test_near_validator.py"
+    spec = importlib.util.spec_from_file_location("near_validator_cases", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_editors_local_checker_is_the_whole_validator_on_generated_worlds():
+    from app.world_editor.pose_rule import ValidatorCache
+    from core.motion.validator import MotionValidator, block_boxes
+    from core.world.model import Robot
+
+    gen = _generated()
+    cache = ValidatorCache()  # shared, as between edits: entries of one world never answer another's
+    seen = free = 0
+    for seed, rng, world, robot in gen._cases(16):
+        full = MotionValidator(world, robot)
+        local = LocalPoseChecker(world, robot, block_boxes(world), cache)
+        for pose in gen._poses(world, Robot(shape=full.shape), rng, 40):
+            q = pose.as_tuple()
+            want = full.pose_contacts(q)
+            assert local.contacts(q) == want, (seed, q)
+            assert local.is_free(q) == full.is_valid(q) == want.free, (seed, q)
+            assert local.inside_wall(q) == want.inside_wall and local.colliding_blocks(q) == list(want.blocks)
+            seen, free = seen + 1, free + want.free
+    assert seen == 16 * 40 and 0.1 * seen < free < 0.9 * seen
