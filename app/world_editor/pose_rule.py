@@ -230,9 +230,22 @@ class PoseRule(QObject):
         must be made again (the whole world's rule, ``whole_world``, answers every pose as it is)."""
         if poses_only and self.whole_world:
             return
+        kept = self._checker if poses_only and not self._pending else None
         self._version += 1
         self._checker = None
         doc = self._doc_of()
+        if isinstance(kept, LocalPoseChecker):  # the same world and footprint: only the poses asked differ
+            poses = [doc.robot.start, doc.robot.goal]
+            try:
+                big = max(kept.size(p) for p in poses) > self.sync_vertices
+            except Exception:
+                big = False
+            if not big:
+                self._pending = False
+                self._checker = kept
+                return
+            self._start(self._version, (kept, poses))
+            return
         if self.whole_world:
             if self._small(doc):
                 self._pending = False
