@@ -8,8 +8,8 @@ side by side in one run (needs a display: run under xvfb-run).
 
 The world: a SLAM-like map of ``--size`` cells a side (``bench_maps.slam_grid``, seed 1) imported as
 ``mrs import`` does (about 1 500 blocks at 1024, 1 852 at 1500).  Per edit (alternating old / new), in
-turn: a block moved by 5 cm, a block added on the start, the goal moved by 10 cm, the last edit undone
-(``KINDS``), through the editor's undo stack; then the event loop runs until the poses are checked again;
+turn: a block moved by 5 cm, a block added on the start, the goal moved by 10 cm, the last edit undone,
+the biggest block moved by 1 mm (``KINDS``), through the editor's undo stack; then the event loop runs until the poses are checked again;
 a 10 ms timer measures how late its ticks come (the GUI's longest pause).  Reported: the longest
 pause per edit (p50 / max over the edits, and the max per kind) and the time until the markers show
 the answer.
@@ -32,8 +32,9 @@ sys.path.insert(0, str(ROOT / "bench"))
 os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
 
 
-#: the edits, in turn: a block moved, a block added on the start, the goal moved, the last edit undone
-KINDS = ("move", "add", "pose", "undo")
+#: the edits, in turn: a block moved, a block added on the start, the goal moved, the last edit undone,
+#: the map's biggest block (its traced border: thousands of vertices, near a pose) moved
+KINDS = ("move", "add", "pose", "undo", "big")
 
 
 def main(argv=None) -> int:
@@ -112,6 +113,9 @@ def main(argv=None) -> int:
             elif kind == "pose":  # the goal moved by 10 cm
                 g = ed.doc.robot.goal
                 ed.push(PoseEdit(ed.doc, "goal", g, Pose(g.x + 0.1, g.y, g.theta), "move goal"))
+            elif kind == "big":  # the biggest block moved by 1 mm
+                big = max(ed.doc.world.blocks, key=lambda b: len(b.points))
+                ed.push(PointsEdit(ed.doc, big, list(big.points), [(x + 0.001, y) for x, y in big.points], "move"))
             else:  # undo the last edit
                 ed.stack.undo()
             # the editor's own follow-up: the panel asks the poses' state (the old way builds here)

@@ -12,8 +12,8 @@ between edits (an edit assigns a new point list: only that block's box and valid
 again), so an edit costs the boxes' test and at most the edited block's set-up: milliseconds, on
 the GUI thread.
 
-Only when what is still to be made is big (more than ``sync_vertices`` vertices near a pose: a huge
-wall, a huge block just edited) is it made by a worker thread on a snapshot taken at the edit;
+Only when what is still to be made is big (more than ``local_sync_vertices`` vertices near the
+poses: a huge wall, a huge block just edited) is it made by a worker thread on a snapshot taken at the edit;
 until then the poses show as being checked, and a newer edit drops an older result.
 ``whole_world`` brings back the previous way (the whole world's rule, built off the GUI thread for
 big worlds), for the benchmark's side-by-side run (``bench/bench_editor_edit.py``).
@@ -34,8 +34,12 @@ from core.session.editor_document import pose_checker
 from core.world import geometry as geo
 from core.world.model import Pose, Wall, World
 
-#: a local world (or, with ``whole_world``, a world) of at most this many vertices is checked at once
+#: with ``whole_world``, a world of at most this many vertices is checked at once
 SYNC_VERTICES = 3000
+#: at most this many vertices still to prepare near the poses (the wall's, the blocks' not kept) are
+#: prepared at once, on the GUI thread (~25 us a vertex: a 2 400-vertex traced map border near the
+#: goal took 75 ms); more go to the worker thread
+LOCAL_SYNC_VERTICES = 1000
 
 #: ``PoseRule.checker()`` while a build runs: the poses are being checked
 PENDING = object()
@@ -108,12 +112,13 @@ class LocalPoseChecker:
     def _near(self, pose) -> list[int]:
         return near_blocks(self.robot, [_pose_key(pose)], self.boxes)
 
-    def size(self, pose) -> int:
-        """The vertices the answer at ``pose`` still has to be prepared for (the wall and the
-        blocks near it whose validators are not kept yet)."""
+    def size(self, *poses) -> int:
+        """The vertices the answers at ``poses`` still have to be prepared for (the wall and the
+        blocks near them whose validators are not kept yet)."""
         blocks, cache, robot = self.world.blocks, self.cache, self.robot
         n = 0 if cache.has("wall", self.world.wall.points, robot) else len(self.world.wall.points)
-        return n + sum(len(blocks[i].points) for i in self._near(pose) if not cache.has("block", blocks[i].points, robot))
+        near = sorted({i for p in poses for i in self._near(p)})
+        return n + sum(len(blocks[i].points) for i in near if not cache.has("block", blocks[i].points, robot))
 
     def ready_for(self, pose) -> bool:
         """Is everything the answer at ``pose`` needs already made?"""
@@ -181,10 +186,12 @@ class PoseRule(QObject):
     ready = Signal()
     _done = Signal(int, object)
 
-    def __init__(self, doc_of, parent=None, *, sync_vertices: int = SYNC_VERTICES, whole_world: bool = False):
+    def __init__(self, doc_of, parent=None, *, sync_vertices: int = SYNC_VERTICES,
+                 local_sync_vertices: int = LOCAL_SYNC_VERTICES, whole_world: bool = False):
         super().__init__(parent)
         self._doc_of = doc_of  # a callable: the editor's current document
         self.sync_vertices = sync_vertices
+        self.local_sync_vertices = local_sync_vertices
         #: the previous way: the whole world's rule (``pose_checker``), off the GUI thread when big
         self.whole_world = whole_world
         self._checker = None
@@ -237,7 +244,7 @@ class PoseRule(QObject):
         if isinstance(kept, LocalPoseChecker):  # the same world and footprint: only the poses asked differ
             poses = [doc.robot.start, doc.robot.goal]
             try:
-                big = max(kept.size(p) for p in poses) > self.sync_vertices
+                big = kept.size(*poses) > self.local_sync_vertices
             except Exception:
                 big = False
             if not big:
@@ -256,7 +263,7 @@ class PoseRule(QObject):
         try:
             checker = LocalPoseChecker(snap.world, snap.robot, self.boxes(snap.world.blocks), self.validators)
             poses = [snap.robot.start, snap.robot.goal]
-            big = max(checker.size(p) for p in poses) > self.sync_vertices
+            big = checker.size(*poses) > self.local_sync_vertices
         except Exception:  # an invalid polygon or pose: the poses cannot be checked
             checker, big = None, False
         if not big:
@@ -338,7 +345,7 @@ class PoseRule(QObject):
         if not isinstance(c, LocalPoseChecker):
             return True
         try:
-            return c.size(pose) <= self.sync_vertices
+            return c.size(pose) <= self.local_sync_vertices
         except Exception:
             return True  # it says "cannot be checked" at once
 
