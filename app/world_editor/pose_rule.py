@@ -36,10 +36,10 @@ from core.world.model import Pose, Wall, World
 
 #: at most this many vertices still to prepare near the poses (the wall's, the blocks' not kept; with
 #: ``whole_world``: the world's) are prepared at once, on the GUI thread; more go to the worker thread.
-#: Not lower: a worker thread makes the window's pauses *longer* while it runs (every virtual call
-#: of a Python-made graphics item -- 1 850 blocks repainted -- waits for the GIL, up to the 5 ms
-#: switch interval each), so preparing a 2 400-vertex traced map border near the goal (25-75 ms)
-#: paused the window 120-250 ms from a thread, 30-50 ms on the GUI thread
+#: Not lower: a worker thread does not shorten the window's pauses for such work (every virtual call
+#: of a Python-made graphics item -- 1 850 blocks repainted -- needs the GIL the worker holds):
+#: moving a 2 409-vertex traced map border, prepared by a thread or here, paused the window p50 85
+#: vs 80 ms (8 edits each, alternating, load ~12), and here the answer is there at once
 SYNC_VERTICES = 3000
 
 #: ``PoseRule.checker()`` while a build runs: the poses are being checked
