@@ -237,11 +237,16 @@ class WorldEditor(QMainWindow):
     def _rebuild_list(self) -> None:
         self.objects.blockSignals(True)
         self.objects.clear()
-        wall = self.doc.world.wall  # the rows of ``list_targets``, made in one pass (thousands of blocks)
-        self.objects.addItems(["Wall" + (f" ({wall.name})" if wall.name else ""), "Robot shape", "Start", "Goal",
-                               *(b.name or f"(block {i + 1})" for i, b in enumerate(self.doc.world.blocks))])
+        self.objects.addItems([self._list_text(t, i - 4) for i, t in enumerate(list_targets(self.doc))])
         self.objects.blockSignals(False)
         self._sync_list()
+
+    def _list_text(self, target, block_index: int) -> str:
+        if target is self.doc.world.wall:
+            return "Wall" + (f" ({target.name})" if target.name else "")
+        if target in (ROBOT, START, GOAL):
+            return {ROBOT: "Robot shape", START: "Start", GOAL: "Goal"}[target]
+        return target.name or f"(block {block_index + 1})"
 
     def row_of(self, target) -> int:
         """``target``'s row in the objects list (-1: none)."""
