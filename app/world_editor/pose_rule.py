@@ -121,10 +121,6 @@ class LocalPoseChecker:
         near = sorted({i for p in poses for i in self._near(p)})
         return n + sum(len(blocks[i].points) for i in near if not cache.has("block", blocks[i].points, robot))
 
-    def ready_for(self, pose) -> bool:
-        """Is everything the answer at ``pose`` needs already made?"""
-        return self.size(pose) == 0
-
     def _wall(self) -> MotionValidator:
         wall = self.world.wall
         return self.cache.get("wall", wall.points, self.robot,
