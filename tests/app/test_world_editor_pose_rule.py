@@ -10,6 +10,7 @@ import random
 import threading
 
 import pytest
+from PySide6.QtCore import QCoreApplication
 
 from app.world_editor.document import AddBlockEdit, PointsEdit, PoseEdit
 from app.world_editor.pose_rule import SYNC_VERTICES, LocalPoseChecker
@@ -154,8 +155,8 @@ def test_newer_edit_wins_over_an_older_build(qtbot, open_world_editor):
     ed.push(PointsEdit(ed.doc, blocker, list(blocker.points),
                        [(x + 20.0, y + 20.0) for x, y in blocker.points], "move"))  # build 2: free again
     qtbot.waitUntil(lambda: not ed.pose_checking(), timeout=120_000)
-    ed.pose_rule.wait(60)
-    qtbot.wait(50)  # any late result of build 1 delivered
+    assert ed.pose_rule.wait(60)  # the worker is idle: every result it made is posted ...
+    QCoreApplication.sendPostedEvents(ed.pose_rule)  # ... and now delivered (a late build 1 too)
     assert not ed.pose_checking()
     assert ed.pose_problems(ed.doc.robot.start) == answers(ed.doc)[0] == []
 
