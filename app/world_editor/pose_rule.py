@@ -12,8 +12,8 @@ between edits (an edit assigns a new point list: only that block's box and valid
 again), so an edit costs the boxes' test and at most the edited block's set-up: milliseconds, on
 the GUI thread.
 
-Only when what is still to be made is big (more than ``sync_vertices`` vertices near the
-poses: a huge wall, a huge block just edited) is it made by a worker thread on a snapshot taken at the edit;
+Only when what is still to be made is big (more than ``local_sync_vertices`` vertices near
+the poses: a huge wall, a huge block just edited) is it made by a worker thread on a snapshot taken at the edit;
 until then the poses show as being checked, and a newer edit drops an older result.
 ``whole_world`` brings back the previous way (the whole world's rule, built off the GUI thread for
 big worlds), for the benchmark's side-by-side run (``bench/bench_editor_edit.py``).
@@ -34,13 +34,14 @@ from core.session.editor_document import pose_checker
 from core.world import geometry as geo
 from core.world.model import Pose, Wall, World
 
-#: at most this many vertices still to prepare near the poses (the wall's, the blocks' not kept; with
-#: ``whole_world``: the world's) are prepared at once, on the GUI thread; more go to the worker thread.
-#: Not lower: a worker thread does not shorten the window's pauses for such work (every virtual call
-#: of a Python-made graphics item -- 1 850 blocks repainted -- needs the GIL the worker holds):
-#: moving a 2 409-vertex traced map border, prepared by a thread or here, paused the window p50 85
-#: vs 80 ms (8 edits each, alternating, load ~12), and here the answer is there at once
+#: with ``whole_world``: a world of at most this many vertices is checked at once, on the GUI thread
 SYNC_VERTICES = 3000
+#: at most this many vertices still to prepare near the poses (the wall's, the blocks' not kept) are
+#: prepared at once, on the GUI thread; more go to the worker thread.  Moving the 1 852-block map's
+#: 2 409-vertex traced border (8 edits each, alternating): prepared by the thread, the window's
+#: longest pause p50 18 ms (max 73), on the GUI thread 51 ms (max 124), load ~3; at load ~12 no
+#: better either way (the repaint's calls into Python-made items wait for the GIL the worker holds)
+LOCAL_SYNC_VERTICES = 1000
 
 #: ``PoseRule.checker()`` while a build runs: the poses are being checked
 PENDING = object()
@@ -184,10 +185,11 @@ class PoseRule(QObject):
     _done = Signal(int, object)
 
     def __init__(self, doc_of, parent=None, *, sync_vertices: int = SYNC_VERTICES,
-                 whole_world: bool = False):
+                 local_sync_vertices: int = LOCAL_SYNC_VERTICES, whole_world: bool = False):
         super().__init__(parent)
         self._doc_of = doc_of  # a callable: the editor's current document
         self.sync_vertices = sync_vertices
+        self.local_sync_vertices = local_sync_vertices
         #: the previous way: the whole world's rule (``pose_checker``), off the GUI thread when big
         self.whole_world = whole_world
         self._checker = None
@@ -240,7 +242,7 @@ class PoseRule(QObject):
         if isinstance(kept, LocalPoseChecker):  # the same world and footprint: only the poses asked differ
             poses = [doc.robot.start, doc.robot.goal]
             try:
-                big = kept.size(*poses) > self.sync_vertices
+                big = kept.size(*poses) > self.local_sync_vertices
             except Exception:
                 big = False
             if not big:
@@ -259,7 +261,7 @@ class PoseRule(QObject):
         try:
             checker = LocalPoseChecker(snap.world, snap.robot, self.boxes(snap.world.blocks), self.validators)
             poses = [snap.robot.start, snap.robot.goal]
-            big = checker.size(*poses) > self.sync_vertices
+            big = checker.size(*poses) > self.local_sync_vertices
         except Exception:  # an invalid polygon or pose: the poses cannot be checked
             checker, big = None, False
         if not big:
@@ -341,7 +343,7 @@ class PoseRule(QObject):
         if not isinstance(c, LocalPoseChecker):
             return True
         try:
-            return c.size(pose) <= self.sync_vertices
+            return c.size(pose) <= self.local_sync_vertices
         except Exception:
             return True  # it says "cannot be checked" at once
 
