@@ -354,7 +354,7 @@ def main(argv: list[str] | None = None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     from .qt_workarounds import collect_in_main_thread
 
-    collect_in_main_thread()
+    collect_in_main_thread().freeze()  # the start-up's objects out of every full collection
     engine = MobileRobotEngine()
     engine.open(args.project)
     w = DriveSensingWindow(engine)

@@ -68,7 +68,7 @@ def apply() -> None:
 
 
 class MainThreadGC:
-    """Python's cyclic garbage collector, run only in the GUI thread.
+    """Python's cyclic garbage collector, run only in the GUI thread, and never for long.
 
     Automatic collection runs in whichever thread happens to allocate: a worker thread (a map
     import, a script run, the live-pose sampler) then destroys the Qt objects of unreachable
@@ -78,31 +78,70 @@ class MainThreadGC:
     collected in the map-import thread).  So automatic collection is turned off and a timer
     in the GUI thread collects each generation when its count passes the interpreter's own
     threshold.  Reference counting still frees everything outside cycles at once.
+
+    A full (generation 2) collection walks every tracked object: in the studio with a project
+    open that is 120 000 objects (PySide6, pyqtgraph, numpy, the model) and 190-400 ms on
+    the GUI thread (measured at load 5) -- a freeze.  CPython's own collector skips a full
+    collection unless the long-lived objects grew by a quarter, which this timer cannot see.
+    Two rules take its place: :meth:`freeze` (the studio calls it once its window is up)
+    moves what lives at start-up out of the collector's way (``gc.freeze``: never collected,
+    never walked), and a full collection runs at most ``1 / full_share`` times its own last
+    duration after the previous one (a generation-1 collection in between), so full
+    collections take at most ``full_share`` of the GUI thread's time.
     """
 
-    def __init__(self, interval_ms: int = 100):
+    def __init__(self, interval_ms: int = 100, *, full_share: float = 0.02, clock=None):
+        import time
+
         from PySide6.QtCore import QTimer
 
         self.threshold = gc.get_threshold()
         self.was_enabled = gc.isenabled()
+        self.full_share = float(full_share)
+        self.clock = clock or time.perf_counter
+        self.full_not_before = float("-inf")  # no full collection before this clock reading
+        self.frozen = False
         gc.disable()
         self.timer = QTimer()
         self.timer.setInterval(interval_ms)
         self.timer.timeout.connect(self.collect)
         self.timer.start()
 
-    def collect(self) -> int:
-        """Collect the generations whose counts passed their thresholds (in this thread)."""
+    def due(self, now: float | None = None) -> int | None:
+        """The generation a collection at clock reading ``now`` would take (None: nothing due)."""
         c0, c1, c2 = gc.get_count()
         t0, t1, t2 = self.threshold
         if c0 <= t0:
-            return 0
+            return None
         gen = 2 if c2 > t2 else 1 if c1 > t1 else 0
-        return gc.collect(gen)
+        if gen == 2 and (self.clock() if now is None else now) < self.full_not_before:
+            gen = 1  # the last full collection was recent for its cost
+        return gen
+
+    def collect(self) -> int:
+        """Collect the generation that is due (in this thread); returns the objects freed."""
+        t = self.clock()
+        gen = self.due(t)
+        if gen is None:
+            return 0
+        n = gc.collect(gen)
+        if gen == 2:
+            now = self.clock()
+            self.full_not_before = now + (now - t) / max(self.full_share, 1e-9)
+        return n
+
+    def freeze(self) -> None:
+        """Collect everything once, then keep what is alive now out of every later collection
+        (the start-up's modules, classes and windows: they live as long as the studio)."""
+        gc.collect()
+        gc.freeze()
+        self.frozen = True
 
     def stop(self) -> None:
         """Stop the timer, collect once here and give collection back to the interpreter."""
         self.timer.stop()
+        gc.unfreeze()  # (a studio made in a test froze its start-up: the next test starts clean)
+        self.frozen = False
         gc.collect()
         if self.was_enabled:
             gc.enable()

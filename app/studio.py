@@ -70,13 +70,14 @@ def create(argv: list[str]) -> tuple[QApplication, MainWindow]:
     app.setOrganizationName(ORGANIZATION)
     app.setApplicationName(APPLICATION)
     app.setWindowIcon(application_icon())
-    collect_in_main_thread()   # Qt objects of dead cycles are never destroyed in a worker thread
+    gc_guard = collect_in_main_thread()   # Qt objects of dead cycles are never destroyed in a worker thread
     splash = intro() if not args.no_intro else None
     engine = MobileRobotEngine()
     win = MainWindow(engine, auto_rotate=not args.no_rotate)
     win.show()
     if splash is not None:
         splash.finish(win)
+    gc_guard.freeze()   # what lives now lives as long as the studio: no full collection walks it
     if args.project:
         win.open_project(args.project, confirm=False)
     return app, win  # type: ignore[return-value]
