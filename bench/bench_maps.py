@@ -18,7 +18,7 @@ checked out to a temporary folder) on maps up to ``--before-up-to`` cells a side
 ``--round-trip``: export then import SEEDS seeded worlds at 2, 5, 10 and 20 cm, the Hausdorff
 distances both ways in cells.
 
-Planning: each imported real map and generated map up to 512 x 512, start and goal as ``mrs
+Planning: each imported real map and generated map up to ``--plan-up-to`` (1024) cells a side, start and goal as ``mrs
 import`` picks them; ours as ``mrs plan`` runs (default planner, then RRPC) and OMPL RRTConnect
 (+ simplifyMax), ``--seeds`` seeds each, 10 s limit, every path checked with our exact check.
 
@@ -399,6 +399,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-union", action="store_true", help="skip the shapely union of boxes")
     ap.add_argument("--union-up-to", type=int, default=1024, metavar="N", help="the union only on maps up to N x N")
     ap.add_argument("--no-plan", action="store_true")
+    ap.add_argument("--plan-up-to", type=int, default=1024, metavar="N", help="planning on generated maps up to N x N")
     ap.add_argument("--commands", type=int, nargs="*", default=None, metavar="N",
                     help="also run mrs import end to end on generated maps of these sides (e.g. 2048 4096 8000)")
     ap.add_argument("--before", default="e42fbda", metavar="REV", help="the code to compare with (git revision; '' for none)")
@@ -423,7 +424,7 @@ def main(argv=None) -> int:
     if args.round_trip:
         results["round_trip"] = bench_round_trip(args.round_trip)
     if not args.no_plan:
-        results["planning"] = bench_planning(real + [g for g in generated if int(g[0].split("x")[-1]) <= 512],
+        results["planning"] = bench_planning(real + [g for g in generated if int(g[0].split("x")[-1]) <= args.plan_up_to],
                                              args.seeds, args.timeout)
     if args.view:
         results["view"] = bench_view([m for m in real if m[0] in ("turtlebot3_world", "tb3_sandbox")]

@@ -32,14 +32,15 @@ from __future__ import annotations
 import hashlib
 import math as _math
 from collections import OrderedDict
+from itertools import chain as _chain
 from dataclasses import dataclass
 
 import numpy as _np
 import shapely
 
 from core.world import angles as _angles, geometry as geo
-from core.motion.pieces import (DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, convex_pieces, simplified,
-                                simplify_tolerance)
+from core.motion.pieces import (DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, SIMPLIFY_ABOVE, convex_pieces,
+                                nonconvex_pieces, simplified, simplify_tolerance)
 from core.world.model import Pose, Robot, World
 from canopen import clock
 
@@ -79,13 +80,72 @@ class SetupTimeout(Exception):
 def _pad(polys: list[list[tuple[float, float]]]) -> _np.ndarray:
     """Polygons as an (N, K, 2) array, shorter ones padded by repeating their last vertex (a
     repeated vertex changes no projection)."""
-    k = max(len(p) for p in polys)
-    out = _np.empty((len(polys), k, 2))
-    for i, p in enumerate(polys):
-        a = _np.asarray(p, dtype=float)
-        out[i, : len(a)] = a
-        out[i, len(a):] = a[-1]
-    return out
+    flat, counts = _flatten(polys)
+    return _pad_flat(flat, counts)
+
+
+def _flatten(polys) -> tuple[_np.ndarray, _np.ndarray]:
+    """Polygons as one (sum n, 2) array of their vertices and the (N,) vertex counts."""
+    counts = _np.fromiter(map(len, polys), dtype=_np.int64, count=len(polys))
+    flat = _np.array(list(_chain.from_iterable(polys)), dtype=float).reshape(-1, 2)
+    return flat, counts
+
+
+def _pad_flat(flat: _np.ndarray, counts: _np.ndarray) -> _np.ndarray:
+    """``_pad`` of polygons given as their vertices one after another (``_flatten``): in bulk."""
+    first = _np.cumsum(counts) - counts
+    k = int(counts.max())
+    j = _np.minimum(_np.arange(k)[None, :], (counts - 1)[:, None])  # (N, K): the last vertex repeats
+    return flat[first[:, None] + j]
+
+
+def _convex_rings(flat: _np.ndarray, counts: _np.ndarray) -> _np.ndarray:
+    """``geometry.is_convex`` of each ring given as its vertices one after another (``_flatten``),
+    in bulk and by the same arithmetic: every turn of more than ``EPS`` has one sign."""
+    n = len(counts)
+    if n == 0:
+        return _np.zeros(0, dtype=bool)
+    first = _np.cumsum(counts) - counts
+    ring = _np.repeat(_np.arange(n), counts)
+    i = _np.arange(len(flat)) - first[ring]
+    c = counts[ring]
+    p0 = flat
+    p1 = flat[first[ring] + (i + 1) % c]
+    p2 = flat[first[ring] + (i + 2) % c]
+    cross = (p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p1[:, 1]) - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p1[:, 0])
+    pos = _np.bincount(ring, weights=cross > geo.EPS, minlength=n)
+    neg = _np.bincount(ring, weights=cross < -geo.EPS, minlength=n)
+    return (pos == 0) | (neg == 0)
+
+
+def _self_projections(flat: _np.ndarray, counts: _np.ndarray, m: int) -> tuple[_np.ndarray, _np.ndarray]:
+    """Each padded piece's projection onto each of its own axes (``_unit_normals`` of the edges of
+    ``_pad_flat(flat, counts)`` padded to ``m``), min and max, (B, m) each: in bulk over the
+    pieces' own vertices and edges (sum of k * k products, not B * m * m).  A padding row is a
+    zero edge, the axis (1, 0): its projection is the piece's x; the last row is the closing edge."""
+    b = len(counts)
+    first = _np.cumsum(counts) - counts
+    ring = _np.repeat(_np.arange(b), counts)  # (E,) the piece of each vertex / edge
+    local = _np.arange(len(flat)) - first[ring]
+    nxt = first[ring] + (local + 1) % counts[ring]
+    axes = _unit_normals(flat[nxt] - flat)  # (E, 2): edge j of a piece, from vertex j to j + 1
+    # every (edge, vertex) pair of one piece
+    rep = counts[ring]
+    e = _np.repeat(_np.arange(len(flat)), rep)
+    pair_first = _np.cumsum(rep) - rep
+    v = first[ring][e] + (_np.arange(len(e)) - pair_first[e])
+    proj = axes[e, 0] * flat[v, 0] + axes[e, 1] * flat[v, 1]
+    lo = _np.minimum.reduceat(proj, pair_first) if len(proj) else _np.zeros(0)
+    hi = _np.maximum.reduceat(proj, pair_first) if len(proj) else _np.zeros(0)
+    # the rows of the padded layout: edges 0..k-2 in place, the closing edge last, x between
+    xmin = _np.minimum.reduceat(flat[:, 0], first) if b else _np.zeros(0)
+    xmax = _np.maximum.reduceat(flat[:, 0], first) if b else _np.zeros(0)
+    out_lo = _np.repeat(xmin[:, None], m, axis=1)
+    out_hi = _np.repeat(xmax[:, None], m, axis=1)
+    row = _np.where(local == counts[ring] - 1, m - 1, local)
+    out_lo[ring, row] = lo
+    out_hi[ring, row] = hi
+    return out_lo, out_hi
 
 
 def _unit_normals(edges: _np.ndarray) -> _np.ndarray:
@@ -156,17 +216,30 @@ class MotionChecker:
         # largest rotation per sub-motion so that r * dtheta^2 / 8 <= tolerance
         self.max_dtheta = min(_math.pi / 4, _math.sqrt(8.0 * self.rotation_tolerance / max(self.radius, 1e-12)))
         # --- obstacles: blocks (strict) and, for a non-convex wall, the pieces outside it (touching allowed)
-        obs: list[list[tuple[float, float]]] = []
-        strict: list[bool] = []
-        owner: list[int] = []  # the block of each piece (-1: outside a non-convex wall)
+        # in bulk: every block's vertices in one array, the convex ones (most of a traced map's)
+        # are their own piece with no per-vertex Python; the others are decomposed (``convex_pieces``)
+        obs: list[list[tuple[float, float]]] = []  # the pieces outside a non-convex wall
         tol = simplify_tolerance(robot.shape)  # huge polygons are simplified, on the safe side
-        for i, b in enumerate(world.blocks):
+        in_time()
+        blocks = world.blocks
+        bflat, bcounts = _flatten([b.points for b in blocks])
+        bfirst = (_np.cumsum(bcounts) - bcounts).tolist()
+        convex = _convex_rings(bflat, bcounts)
+        as_is = convex & (bcounts <= MAX_PIECE_VERTICES) & (bcounts >= 3)
+        whole = _np.flatnonzero(as_is)  # blocks that are one convex piece as they are
+        parts, part_counts, part_owner = [bflat[_np.repeat(as_is, bcounts)]], [bcounts[whole]], [whole]
+        for i in _np.flatnonzero(~as_is).tolist():
             in_time()
-            big = simplified(b.points, tol, grow=True)
-            for p in convex_pieces(b.points if big is None else list(big.exterior.coords)[:-1]):
-                obs.append(p)
-                strict.append(True)
-                owner.append(i)
+            ring = bflat[bfirst[i]:bfirst[i] + int(bcounts[i])]
+            big = simplified(ring, tol, grow=True) if len(ring) > SIMPLIFY_ABOVE else None
+            if big is None and not convex[i]:
+                f, c = nonconvex_pieces(ring)
+            else:  # a convex block of many vertices (a fan), or a huge one simplified
+                ps = convex_pieces(ring.tolist() if big is None else list(big.exterior.coords)[:-1])
+                f, c = _flatten(ps)
+            parts.append(f)
+            part_counts.append(c)
+            part_owner.append(_np.full(len(c), i))
         in_time()
         wall_pts = [(float(x), float(y)) for x, y in world.wall.points]
         big = simplified(wall_pts, tol, grow=False)
@@ -192,26 +265,29 @@ class MotionChecker:
             outside = shapely.box(x0 - margin, y0 - margin, x1 + margin, y1 + margin).difference(
                 geo.to_shapely(wall_pts))
             for part in shapely.get_parts(outside):
-                for p in geo.convex_decomposition(part, MAX_PIECE_VERTICES):
-                    obs.append(p)
-                    strict.append(False)
-                    owner.append(-1)
-        self.n_obstacles = len(obs)
-        self.obs_owner = owner
+                obs.extend(geo.convex_decomposition(part, MAX_PIECE_VERTICES))
+        # the pieces: the blocks' (``strict``: touching is a collision), then those outside the wall
+        oflat, ocounts = _flatten(obs)
+        flat = _np.concatenate([*parts, oflat])
+        counts = _np.concatenate([*part_counts, ocounts])
+        owner_a = _np.concatenate([*part_owner, _np.full(len(ocounts), -1)]).astype(_np.int64)
+        owner = owner_a.tolist()
+        strict = owner_a >= 0
+        self.n_obstacles = len(counts)
+        self.obs_owner = owner  # the block of each piece (-1: outside a non-convex wall)
+        self.obs_counts = counts  # (B,): the vertices of each piece (``obs`` pads them)
         self.obs_tree = None
-        if obs:
-            self.obs = _pad(obs)  # (B, M, 2)
+        if len(counts):
+            self.obs = _pad_flat(flat, counts)  # (B, M, 2)
             self.obs_axes = _unit_normals(_np.roll(self.obs, -1, axis=1) - self.obs)  # (B, M, 2)
-            proj = _np.einsum("bmj,bkj->bmk", self.obs_axes, self.obs)
-            self.obs_self_min = proj.min(-1)  # (B, M)
-            self.obs_self_max = proj.max(-1)
+            self.obs_self_min, self.obs_self_max = _self_projections(flat, counts, self.obs.shape[1])  # (B, M)
             self.obs_strict = _np.asarray(strict, dtype=bool)
             self.obs_box = _np.stack([self.obs[..., 0].min(1), self.obs[..., 1].min(1),
                                       self.obs[..., 0].max(1), self.obs[..., 1].max(1)], axis=1)
             # the broad phase of both paths: an STRtree over the pieces' boxes, queried with the box a
             # motion (or a batch of sub-motion hulls) sweeps, so a check's cost does not grow with
             # the world (a few pieces: a plain loop is cheaper than a query)
-            self.obs_tree = shapely.STRtree(shapely.box(*self.obs_box.T)) if len(obs) > BROAD_PHASE_MIN else None
+            self.obs_tree = shapely.STRtree(shapely.box(*self.obs_box.T)) if self.n_obstacles > BROAD_PHASE_MIN else None
         else:
             self.obs_tree = None
         self.checks = 0  # motions checked (statistics)
@@ -437,6 +513,41 @@ def motion_free_reference(world: World, robot: Robot, a, b, *, samples_per_radia
     return True
 
 
+class _Rows(dict):
+    """The fast path's table of obstacle pieces, piece index -> (x0, y0, x1, y1, vertices, axes,
+    strict), each row made from the numpy tables on first use (a dict: looking a made row up
+    costs what a list's index does).  Only indexing is meant (the STRtree gives the indices).
+
+    A row holds the piece's own vertices (not ``obs``'s padding: a repeated vertex changes no
+    projection) and its own edges' axes (``lo``, ``hi``: the piece's projection), the padding's
+    zero edges -- each the axis (1, 0) -- once; an axis-aligned piece has no axes (its SAT test is
+    the box test).  The same tests as the padded tables, so the same answers."""
+
+    __slots__ = ("_obs", "_axes", "_box", "_strict", "_counts", "_aligned", "_k")
+
+    def __init__(self, mc: "MotionChecker"):
+        super().__init__()
+        self._obs, self._box, self._strict, self._counts = mc.obs, mc.obs_box, mc.obs_strict, mc.obs_counts
+        # (B, M, 4): ax, ay, lo, hi
+        self._axes = _np.concatenate([mc.obs_axes, mc.obs_self_min[..., None], mc.obs_self_max[..., None]], axis=-1)
+        # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
+        self._aligned = (_np.abs(mc.obs_axes[..., 0] * mc.obs_axes[..., 1]) < 1e-15).all(-1)
+        self._k = mc.obs.shape[1]
+
+    def __missing__(self, b: int):
+        k, m = int(self._counts[b]), self._k
+        if self._aligned[b]:
+            axes = []
+        elif k >= m:
+            axes = self._axes[b].tolist()
+        else:  # the real edges, one zero edge of the padding, the closing edge
+            a = self._axes[b]
+            axes = a[:k].tolist() + a[m - 1:].tolist()
+        row = (*self._box[b].tolist(), self._obs[b, :k].tolist(), axes, bool(self._strict[b]))
+        self[b] = row
+        return row
+
+
 class _FastPath:
     """The same checks as ``MotionChecker._sub_collides`` for one motion at a time, in plain
     Python with early exits (faster than numpy for one motion against a few obstacles)."""
@@ -464,20 +575,17 @@ class _FastPath:
         self.tree = mc.obs_tree
         self.circles = []  # per piece: (centre x, centre y, radius) of a circle around it
         if mc.n_obstacles:
-            # the tables in bulk: numpy over all pieces, then whole arrays to Python lists at once
-            # (``tolist``), not number by number (set-up is part of every plan's time)
+            # the tables in bulk: numpy over all pieces; a piece's row of Python numbers (what the
+            # checks loop over) is made when a check first meets the piece (``_Rows``): set-up is
+            # part of every plan's time, and a search meets few of a big map's pieces
             box = mc.obs_box
             cc = _np.stack([(box[:, 0] + box[:, 2]) / 2, (box[:, 1] + box[:, 3]) / 2], axis=1)  # (B, 2)
             # padding repeats a vertex: it changes no maximum
             rad = _np.sqrt(((mc.obs - cc[:, None, :]) ** 2).sum(-1)).max(-1) + 1e-9
             self.circles = _np.column_stack([cc, rad]).tolist()
-            # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
-            aligned = (_np.abs(mc.obs_axes[..., 0] * mc.obs_axes[..., 1]) < 1e-15).all(-1).tolist()
-            all_axes = _np.concatenate([mc.obs_axes, mc.obs_self_min[..., None], mc.obs_self_max[..., None]],
-                                       axis=-1).tolist()  # (B, M, 4): ax, ay, lo, hi
-            all_verts, all_box, strict = mc.obs.tolist(), box.tolist(), mc.obs_strict.tolist()
-            self.obstacles = [(*all_box[b], all_verts[b], [] if aligned[b] else all_axes[b], strict[b])
-                              for b in range(mc.n_obstacles)]
+            rows = _Rows(mc)
+            # without the STRtree the checks go through every piece (a few): all rows now, a list
+            self.obstacles = rows if self.tree is not None else [rows[b] for b in range(mc.n_obstacles)]
 
     def pose_contacts(self, x: float, y: float, th: float) -> PoseContacts:
         """``motion_free(x, y, th, x, y, th)`` taken apart: the wall (and the pieces outside a

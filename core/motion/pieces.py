@@ -26,7 +26,9 @@ SIMPLIFY_ABOVE = 5000
 #: ``SIMPLIFY_MAX`` metres (far below anything the robot could pass through)
 SIMPLIFY_SHARE, SIMPLIFY_MAX = 0.01, 0.002
 
-_PIECES_CACHE: dict[tuple, list[list[tuple[float, float]]]] = {}
+#: decompositions by shape: the vertices relative to the first one (bytes) -> the pieces relative
+#: to it, as one array of their vertices one after another and the vertex count of each
+_PIECES_CACHE: dict[bytes, tuple] = {}
 
 
 def convex_pieces(points) -> list[list[tuple[float, float]]]:
@@ -42,16 +44,33 @@ def convex_pieces(points) -> list[list[tuple[float, float]]]:
     pts = [(float(x), float(y)) for x, y in points]
     if geo.is_convex(pts):
         return geo.split_convex(pts, MAX_PIECE_VERTICES)
-    x0, y0 = pts[0]
-    key = tuple((x - x0, y - y0) for x, y in pts)
-    rel = _PIECES_CACHE.get(key)
-    if rel is not None:
-        return [[(x + x0, y + y0) for x, y in piece] for piece in rel]
-    pieces = _decompose(pts)
+    flat, counts = nonconvex_pieces(pts)
+    out, i = [], 0
+    xy = [tuple(v) for v in flat.tolist()]
+    for k in counts.tolist():
+        out.append(xy[i:i + k])
+        i += k
+    return out
+
+
+def nonconvex_pieces(points):
+    """``convex_pieces`` of a polygon known not to be convex, as numpy: the pieces' vertices one
+    after another ((n, 2) float array) and each piece's vertex count ((P,) int array)."""
+    import numpy as np
+
+    a = np.asarray(points, dtype=float).reshape(-1, 2)
+    rel = a - a[0]
+    key = rel.tobytes()
+    hit = _PIECES_CACHE.get(key)
+    if hit is not None:
+        return hit[0] + a[0], hit[1]
+    pieces = _decompose([(float(x), float(y)) for x, y in a.tolist()])
+    counts = np.fromiter(map(len, pieces), dtype=np.int64, count=len(pieces))
+    flat = np.array([v for p in pieces for v in p], dtype=float).reshape(-1, 2)
     if len(_PIECES_CACHE) > 4096:
         _PIECES_CACHE.clear()
-    _PIECES_CACHE[key] = [[(x - x0, y - y0) for x, y in piece] for piece in pieces]
-    return pieces
+    _PIECES_CACHE[key] = (flat - a[0], counts)
+    return flat, counts
 
 
 def _decompose(pts: list[tuple[float, float]]) -> list[list[tuple[float, float]]]:
