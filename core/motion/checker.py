@@ -40,7 +40,7 @@ import shapely
 
 from core.world import angles as _angles, geometry as geo
 from core.motion.pieces import (DEFAULT_ROTATION_TOLERANCE, MAX_PIECE_VERTICES, MOTION_EPS, SIMPLIFY_ABOVE, convex_pieces,
-                                nonconvex_pieces, simplified, simplify_tolerance)
+                                nonconvex_pieces_many, simplified, simplify_tolerance)
 from core.world.model import Pose, Robot, World
 from canopen import clock
 
@@ -228,15 +228,21 @@ class MotionChecker:
         as_is = convex & (bcounts <= MAX_PIECE_VERTICES) & (bcounts >= 3)
         whole = _np.flatnonzero(as_is)  # blocks that are one convex piece as they are
         parts, part_counts, part_owner = [bflat[_np.repeat(as_is, bcounts)]], [bcounts[whole]], [whole]
+        plain, plain_rings = [], []  # the non-convex blocks decomposed as they are: in bulk
         for i in _np.flatnonzero(~as_is).tolist():
             in_time()
             ring = bflat[bfirst[i]:bfirst[i] + int(bcounts[i])]
             big = simplified(ring, tol, grow=True) if len(ring) > SIMPLIFY_ABOVE else None
             if big is None and not convex[i]:
-                f, c = nonconvex_pieces(ring)
-            else:  # a convex block of many vertices (a fan), or a huge one simplified
-                ps = convex_pieces(ring.tolist() if big is None else list(big.exterior.coords)[:-1])
-                f, c = _flatten(ps)
+                plain.append(i)
+                plain_rings.append(ring)
+                continue
+            # a convex block of many vertices (a fan), or a huge one simplified
+            f, c = _flatten(convex_pieces(ring.tolist() if big is None else list(big.exterior.coords)[:-1]))
+            parts.append(f)
+            part_counts.append(c)
+            part_owner.append(_np.full(len(c), i))
+        for i, (f, c) in zip(plain, nonconvex_pieces_many(plain_rings, in_time)):
             parts.append(f)
             part_counts.append(c)
             part_owner.append(_np.full(len(c), i))

@@ -325,51 +325,112 @@ def merge_triangles(xy, tris, max_vertices: int | None = None) -> list[Points]:
     """Hertel and Mehlhorn's merge of a triangulation: ``xy`` the vertices ([x, y] lists),
     ``tris`` counter-clockwise triangles as vertex-index triples (a shared edge is found by its
     two indices); the convex pieces (see :func:`convex_decomposition`)."""
-    inv = tris
-    # half-edges: edge k of triangle t goes from inv[t, k] to inv[t, (k + 1) % 3]
-    n_he = 3 * len(inv)
-    origin = [v for t in inv for v in t]
-    nxt = [(h - h % 3) + (h % 3 + 1) % 3 for h in range(n_he)]
-    prv = [(h - h % 3) + (h % 3 + 2) % 3 for h in range(n_he)]
-    dest = [origin[g] for g in nxt]  # fixed: merging relinks faces, never moves an edge
-    alive = [True] * n_he
-    twin = {(origin[h], dest[h]): h for h in range(n_he)}
+    import numpy as np
 
-    def convex_at(a_in: int, v: int, b_out: int) -> bool:
-        (x0, y0), (x1, y1), (x2, y2) = xy[a_in], xy[v], xy[b_out]
-        return (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1) >= 0.0
-
-    for h in range(n_he):
-        if not alive[h]:
-            continue
-        t = twin.get((dest[h], origin[h]))
-        if t is None or not alive[t] or t < h:
-            continue  # a boundary edge, or the diagonal was seen from its other side
-        a, b = origin[h], origin[t]
-        # merged face: ... prv[h] -> a -> nxt[t] ...  and  ... prv[t] -> b -> nxt[h] ...
-        if not (convex_at(origin[prv[h]], a, origin[nxt[nxt[t]]])
-                and convex_at(origin[prv[t]], b, origin[nxt[nxt[h]]])):
-            continue
-        ph, nh, pt, nt = prv[h], nxt[h], prv[t], nxt[t]
-        nxt[ph], prv[nt] = nt, ph
-        nxt[pt], prv[nh] = nh, pt
-        alive[h] = alive[t] = False
+    a = np.asarray(xy, dtype=float).reshape(-1, 2)
+    idx, counts = merge_triangles_flat(a, np.asarray(tris, dtype=np.int64).reshape(-1, 3))
+    pts = [(float(x), float(y)) for x, y in a[idx].tolist()]
     pieces: list[Points] = []
-    seen = [False] * n_he
-    for h in range(n_he):
-        if not alive[h] or seen[h]:
-            continue
-        ring = []
-        g = h
-        while not seen[g]:
-            seen[g] = True
-            ring.append(g)
-            g = nxt[g]
-        pts = [(float(xy[origin[g]][0]), float(xy[origin[g]][1])) for g in ring]
-        pieces.append(_drop_collinear(pts))
+    i = 0
+    for k in counts.tolist():
+        pieces.append(pts[i:i + k])
+        i += k
     if max_vertices is not None:
         pieces = [q for p in pieces for q in split_convex(p, max_vertices)]
     return pieces
+
+
+def merge_triangles_flat(xy, tris):
+    """:func:`merge_triangles` in bulk, of any number of polygons' triangulations at once (their
+    vertices numbered apart): ``xy`` an (N, 2) float array, ``tris`` a (T, 3) int array; the
+    pieces as the vertex indices of each one after another and each piece's vertex count (no
+    split into ``max_vertices``; vertices exactly on their neighbours' line dropped).
+
+    The half-edges and their twins come from numpy (a sort); the merge itself is sequential --
+    whether a diagonal can go depends on the diagonals removed before it -- a plain loop over
+    the diagonals alone, in the order of the half-edges, so the pieces are the very ones the
+    merge of each polygon on its own gives."""
+    import numpy as np
+
+    inv = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+    n_he = 3 * len(inv)
+    if n_he == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    nv = len(xy)
+    # half-edges: edge k of triangle t goes from inv[t, k] to inv[t, (k + 1) % 3]
+    org_a = inv.reshape(-1)
+    h_a = np.arange(n_he)
+    nxt_a = h_a - h_a % 3 + (h_a % 3 + 1) % 3
+    prv_a = h_a - h_a % 3 + (h_a % 3 + 2) % 3
+    dst_a = org_a[nxt_a]  # fixed: merging relinks faces, never moves an edge
+    key = org_a * nv + dst_a
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    rev = dst_a * nv + org_a
+    pos = np.minimum(np.searchsorted(sk, rev), n_he - 1)
+    twin = np.where(sk[pos] == rev, order[pos], -1)
+    diag = np.flatnonzero(twin > h_a)  # each interior diagonal once, from its smaller half-edge
+    org, nxt, prv = org_a.tolist(), nxt_a.tolist(), prv_a.tolist()
+    xs, ys = xy[:, 0].tolist(), xy[:, 1].tolist()
+    alive = np.ones(n_he, dtype=bool)
+    dead = []
+    for h, t in zip(diag.tolist(), twin[diag].tolist()):
+        # merged face: ... prv[h] -> a -> nxt[t] ...  and  ... prv[t] -> b -> nxt[h] ...
+        ph, nh, pt, nt = prv[h], nxt[h], prv[t], nxt[t]
+        a, b = org[h], org[t]
+        p0, p2 = org[ph], org[nxt[nt]]
+        x0, y0, x1, y1, x2, y2 = xs[p0], ys[p0], xs[a], ys[a], xs[p2], ys[p2]
+        if not (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1) >= 0.0:
+            continue
+        p0, p2 = org[pt], org[nxt[nh]]
+        x0, y0, x1, y1, x2, y2 = xs[p0], ys[p0], xs[b], ys[b], xs[p2], ys[p2]
+        if not (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1) >= 0.0:
+            continue
+        nxt[ph], prv[nt] = nt, ph
+        nxt[pt], prv[nh] = nh, pt
+        dead.append(h)
+        dead.append(t)
+    alive[dead] = False
+    # the faces: from each one's smallest half-edge along ``nxt``
+    seen = (~alive).tolist()
+    ring: list[int] = []
+    counts: list[int] = []
+    for h in np.flatnonzero(alive).tolist():
+        if seen[h]:
+            continue
+        g, k = h, 0
+        while not seen[g]:
+            seen[g] = True
+            ring.append(org[g])
+            g = nxt[g]
+            k += 1
+        counts.append(k)
+    idx = np.asarray(ring, dtype=np.int64)
+    cnt = np.asarray(counts, dtype=np.int64)
+    return _drop_collinear_flat(xy, idx, cnt)
+
+
+def _drop_collinear_flat(xy, idx, counts):
+    """:func:`_drop_collinear` of many convex rings (vertex indices ``idx`` one ring after
+    another, ``counts`` each), by the same arithmetic."""
+    import numpy as np
+
+    if len(counts) == 0:
+        return idx, counts
+    first = np.cumsum(counts) - counts
+    ring = np.repeat(np.arange(len(counts)), counts)
+    local = np.arange(len(idx)) - first[ring]
+    c = counts[ring]
+    p0 = xy[idx[first[ring] + (local - 1) % c]]
+    p1 = xy[idx]
+    p2 = xy[idx[first[ring] + (local + 1) % c]]
+    cross = (p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p1[:, 1]) - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p1[:, 0])
+    keep = cross != 0.0
+    kept = np.bincount(ring, weights=keep, minlength=len(counts))
+    whole = (counts <= 3) | (kept < 3)  # such a ring stays as it is
+    keep |= whole[ring]
+    return idx[keep], np.bincount(ring[keep], minlength=len(counts)).astype(np.int64)
 
 
 def split_convex(points: Sequence[Point], max_vertices: int) -> list[Points]:

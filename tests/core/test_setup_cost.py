@@ -133,6 +133,7 @@ def test_the_new_decomposition_answers_as_the_geos_one(name, world, robot, monke
     new = MotionValidator(world, robot)
     with monkeypatch.context() as m:
         m.setattr(pc, "triangles", lambda pts: None)  # the decomposition as before: GEOS only
+        m.setattr(pc, "triangles_many", lambda rings, tick=None: [None] * len(rings))
         pc._PIECES_CACHE.clear()
         old = MotionChecker(world, robot, cache=False)
     pc._PIECES_CACHE.clear()
