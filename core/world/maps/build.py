@@ -14,8 +14,6 @@ from core.world.maps.files import MapError
 from core.world.model import Block, Pose, Project, Robot, Wall, World
 
 
-#: the blocks' coordinates are snapped to this grid (metres)
-GRID = 1e-6
 #: the default speck area (cells): lone cells and pairs, a scan's salt noise (docs/maps.md)
 SPECK_AREA = 3.0
 
@@ -77,14 +75,10 @@ def world_from_polygons(wall_poly, polygons, *, block_height: float, wall_height
             cut.extend(split_holes(poly))
         else:
             pieces.append(poly)
-    if cut:
-        # the cut pieces snapped to a micrometre: cutting through a hole's vertices can leave a
-        # ring passing within 1e-15 m of itself, valid but not once moved (the exact checks
-        # decompose every block relative to its first vertex); snapping nodes it into clean polygons
-        snapped = shapely.get_parts(shapely.set_precision(np.array(cut, dtype=object), GRID))
-        snapped = snapped[shapely.get_type_id(snapped) == shapely.GeometryType.POLYGON]
-        for p in snapped:  # snapping can close a passage into a hole
-            pieces.extend(split_holes(p) if p.interiors else [p])
+    # the cut pieces as GEOS cut them, not snapped to a grid: a ring that passes within 1e-15 m of
+    # itself (cutting through a hole's vertices) is valid as given, and the exact checks decompose
+    # every block as given (core.motion.pieces); snapping moved the outlines by up to a micrometre
+    pieces.extend(cut)
     if not pieces:
         return World(wall=wall, blocks=[])
     arr = shapely.orient_polygons(shapely.simplify(np.array(pieces, dtype=object), 0.0))

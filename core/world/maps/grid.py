@@ -145,8 +145,8 @@ def trace(blocked: np.ndarray, resolution: float, *, simplify: float = SIMPLIFY,
         out.simplification_error = float(np.max(errs)) if len(errs) else 0.0
         polys = simple
     _check(cancelled)
-    if is_frame.any():  # cut back to the map's edge, snapped to a micrometre (clean rings)
-        polys[is_frame] = shapely.set_precision(shapely.intersection(polys[is_frame], extent), 1e-6)
+    if is_frame.any():  # cut back to the map's edge
+        polys[is_frame] = shapely.intersection(polys[is_frame], extent)
     polys = polys[~shapely.is_empty(polys)]
     bad = ~shapely.is_valid(polys)
     if bad.any():
