@@ -61,15 +61,19 @@ def clear_prepared() -> None:
     _PREPARED.clear()
 
 
-def _geometry_key(world: World, robot: Robot, rotation_tolerance: float, fast_path: bool) -> bytes:
+def _geometry_key(world: World, robot: Robot, rotation_tolerance: float, fast_path: bool, blocks) -> bytes:
     """A digest of everything the prepared tables depend on: the wall's and every block's
-    coordinates (in order), the robot's footprint, the tolerance and the path."""
+    coordinates (in order; ``blocks`` is ``_flatten`` of the blocks' points), the robot's
+    footprint, the tolerance and the path."""
     h = hashlib.blake2b(digest_size=20)
     h.update(repr((rotation_tolerance, bool(fast_path), len(world.blocks))).encode())
-    for pts in (robot.shape, world.wall.points, *(b.points for b in world.blocks)):
+    for pts in (robot.shape, world.wall.points):
         a = _np.asarray(pts, dtype=float)
         h.update(len(a).to_bytes(8, "little"))
         h.update(a.tobytes())
+    flat, counts = blocks
+    h.update(counts.tobytes())
+    h.update(flat.tobytes())
     return h.digest()
 
 
@@ -187,20 +191,21 @@ class MotionChecker:
         """``cache`` (default): the tables are shared with the last checkers made for the same
         geometry in this process (``_PREPARED``, keyed on the wall's, the blocks' and the robot's
         coordinates themselves, so an edited world is never answered from the cache)."""
-        key = _geometry_key(world, robot, float(rotation_tolerance), fast_path) if cache else None
+        blocks = _flatten([b.points for b in world.blocks])  # every block's vertices in one array
+        key = _geometry_key(world, robot, float(rotation_tolerance), fast_path, blocks) if cache else None
         done = _PREPARED.get(key) if key is not None else None
         if done is not None:
             _PREPARED.move_to_end(key)
             self.__dict__.update(done)
             self.world, self.robot, self.checks = world, robot, 0
             return
-        self._prepare(world, robot, rotation_tolerance, fast_path, deadline)
+        self._prepare(world, robot, rotation_tolerance, fast_path, deadline, blocks)
         if key is not None:
             _PREPARED[key] = {k: v for k, v in self.__dict__.items() if k not in ("world", "robot", "checks")}
             while len(_PREPARED) > PREPARED_KEEP:
                 _PREPARED.popitem(last=False)
 
-    def _prepare(self, world, robot, rotation_tolerance, fast_path, deadline):
+    def _prepare(self, world, robot, rotation_tolerance, fast_path, deadline, blocks):
         def in_time():  # set-up (the convex decomposition) is bounded by the caller's deadline too
             if deadline is not None and clock.perf_counter() >= deadline:
                 raise SetupTimeout("the time limit ran out while preparing the world")
@@ -221,13 +226,12 @@ class MotionChecker:
         obs: list[list[tuple[float, float]]] = []  # the pieces outside a non-convex wall
         tol = simplify_tolerance(robot.shape)  # huge polygons are simplified, on the safe side
         in_time()
-        blocks = world.blocks
-        bflat, bcounts = _flatten([b.points for b in blocks])
+        bflat, bcounts = blocks
         bfirst = (_np.cumsum(bcounts) - bcounts).tolist()
         convex = _convex_rings(bflat, bcounts)
         as_is = convex & (bcounts <= MAX_PIECE_VERTICES) & (bcounts >= 3)
         whole = _np.flatnonzero(as_is)  # blocks that are one convex piece as they are
-        parts, part_counts, part_owner = [bflat[_np.repeat(as_is, bcounts)]], [bcounts[whole]], [whole]
+        parts, part_counts, part_owner = [bflat[_np.repeat(as_is, bcounts)]], [bcounts[whole]], whole.tolist()
         plain, plain_rings = [], []  # the non-convex blocks decomposed as they are: in bulk
         for i in _np.flatnonzero(~as_is).tolist():
             in_time()
@@ -241,11 +245,11 @@ class MotionChecker:
             f, c = _flatten(convex_pieces(ring.tolist() if big is None else list(big.exterior.coords)[:-1]))
             parts.append(f)
             part_counts.append(c)
-            part_owner.append(_np.full(len(c), i))
+            part_owner.extend([i] * len(c))
         for i, (f, c) in zip(plain, nonconvex_pieces_many(plain_rings, in_time)):
             parts.append(f)
             part_counts.append(c)
-            part_owner.append(_np.full(len(c), i))
+            part_owner.extend([i] * len(c))
         in_time()
         wall_pts = [(float(x), float(y)) for x, y in world.wall.points]
         big = simplified(wall_pts, tol, grow=False)
@@ -276,8 +280,8 @@ class MotionChecker:
         oflat, ocounts = _flatten(obs)
         flat = _np.concatenate([*parts, oflat])
         counts = _np.concatenate([*part_counts, ocounts])
-        owner_a = _np.concatenate([*part_owner, _np.full(len(ocounts), -1)]).astype(_np.int64)
-        owner = owner_a.tolist()
+        owner = part_owner + [-1] * len(ocounts)
+        owner_a = _np.asarray(owner, dtype=_np.int64)
         strict = owner_a >= 0
         self.n_obstacles = len(counts)
         self.obs_owner = owner  # the block of each piece (-1: outside a non-convex wall)
