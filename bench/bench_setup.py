@@ -3,8 +3,10 @@
 Per world (generated SLAM-like maps imported by ``mrs import``, and ``bench/families.py``
 clutter / nonconvex / blocks1500 / forest100): the time to build ``MotionValidator(world, robot)``
 from nothing (every cache cleared; the median of ``--repeats``) and, for the code that has it, a
-second build served from the prepared-geometry cache; and ``mrs plan --json``'s ``plan_time_s``
-(a fresh process, set-up included) on the imported maps.  Each measurement runs the two trees
+second build served from the prepared-geometry cache; ``mrs plan --json``'s ``plan_time_s``
+(a fresh process; its check builds the checker first) on the imported maps; and the search from
+cold as ``bench/bench_families.py`` times it (after the check the prepared cache is cleared, so
+the set-up is part of the search's time) on every world.  Each measurement runs the two trees
 alternately in fresh processes, so both see the same load; the figures to read are the ratios.
 
     .venv/bin/python bench/bench_setup.py --before /path/to/old/tree [--seeds 3]
@@ -41,6 +43,23 @@ for _ in range(reps):
 t = time.perf_counter(); v = MotionValidator(p.world, p.robot); again = time.perf_counter() - t
 print(json.dumps({"build_s": statistics.median(ts), "again_s": again, "pieces": v._motion.n_obstacles,
                   "blocks": len(p.world.blocks)}))
+"""
+
+
+COLD_PLAN = r"""
+import json, sys, time
+sys.path.insert(0, 'bench')
+from core.world.project import load_project
+from core.motion.validator import MotionValidator
+import core.motion.checker as ck
+from core.planning import DEFAULT_PLANNER, PlanningProblem, plan
+src, seed = sys.argv[1], int(sys.argv[2])
+p = load_project(src) if src.endswith('.mrp') else __import__('families').FAMILIES[src](1)
+MotionValidator(p.world, p.robot)  # as `mrs plan` checks the project first
+ck.clear_prepared()  # then cold, as bench_families times it: the set-up is part of the search
+pr = PlanningProblem.from_project(p, seed=seed, timeout=10.0)
+t = time.perf_counter(); r = plan(pr, DEFAULT_PLANNER); dt = time.perf_counter() - t
+print(json.dumps({"plan_s": dt, "found": bool(r.found)}))
 """
 
 
@@ -99,6 +118,19 @@ def main(argv=None) -> int:
                 if "plan_time_s" in j:
                     times[k].append(float(j["plan_time_s"]))
         out["plan"][name] = times
+        if times["before"] and times["after"]:
+            b, a = statistics.median(times["before"]), statistics.median(times["after"])
+            print(f"{name:<12} before {b * 1e3:8.1f} ms  after {a * 1e3:8.1f} ms  ratio {a / b:.2f}", flush=True)
+    print(f"\nthe search from cold (set-up included, the prepared cache cleared after the check; median of {args.seeds} seeds)")
+    out["cold_plan"] = {}
+    for name, src in worlds:
+        times = {"before": [], "after": []}
+        for seed in range(args.seeds):
+            for k, t in (trees.items() if seed % 2 == 0 else reversed(list(trees.items()))):
+                j = run(t, ["-c", COLD_PLAN, src, str(seed)])
+                if j.get("found"):
+                    times[k].append(float(j["plan_s"]))
+        out["cold_plan"][name] = times
         if times["before"] and times["after"]:
             b, a = statistics.median(times["before"]), statistics.median(times["after"])
             print(f"{name:<12} before {b * 1e3:8.1f} ms  after {a * 1e3:8.1f} ms  ratio {a / b:.2f}", flush=True)
