@@ -122,11 +122,12 @@ def _convex_rings(flat: _np.ndarray, counts: _np.ndarray) -> _np.ndarray:
     return (pos == 0) | (neg == 0)
 
 
-def _self_projections(flat: _np.ndarray, counts: _np.ndarray, m: int) -> tuple[_np.ndarray, _np.ndarray]:
-    """Each padded piece's projection onto each of its own axes (``_unit_normals`` of the edges of
-    ``_pad_flat(flat, counts)`` padded to ``m``), min and max, (B, m) each: in bulk over the
-    pieces' own vertices and edges (sum of k * k products, not B * m * m).  A padding row is a
-    zero edge, the axis (1, 0): its projection is the piece's x; the last row is the closing edge."""
+def _self_projections(flat: _np.ndarray, counts: _np.ndarray, m: int):
+    """The padded pieces' axes (``_unit_normals`` of the edges of ``_pad_flat(flat, counts)``
+    padded to ``m``, (B, m, 2)) and each piece's projection onto each of them, min and max ((B, m)
+    each): in bulk over the pieces' own vertices and edges (sum of k * k products, not B * m * m).
+    A padding row is a zero edge, the axis (1, 0): its projection is the piece's x; the last row
+    is the closing edge."""
     b = len(counts)
     first = _np.cumsum(counts) - counts
     ring = _np.repeat(_np.arange(b), counts)  # (E,) the piece of each vertex / edge
@@ -149,7 +150,10 @@ def _self_projections(flat: _np.ndarray, counts: _np.ndarray, m: int) -> tuple[_
     row = _np.where(local == counts[ring] - 1, m - 1, local)
     out_lo[ring, row] = lo
     out_hi[ring, row] = hi
-    return out_lo, out_hi
+    out_axes = _np.zeros((b, m, 2))
+    out_axes[..., 0] = 1.0  # a zero edge's axis (``_unit_normals``)
+    out_axes[ring, row] = axes
+    return out_axes, out_lo, out_hi
 
 
 def _unit_normals(edges: _np.ndarray) -> _np.ndarray:
@@ -289,8 +293,8 @@ class MotionChecker:
         self.obs_tree = None
         if len(counts):
             self.obs = _pad_flat(flat, counts)  # (B, M, 2)
-            self.obs_axes = _unit_normals(_np.roll(self.obs, -1, axis=1) - self.obs)  # (B, M, 2)
-            self.obs_self_min, self.obs_self_max = _self_projections(flat, counts, self.obs.shape[1])  # (B, M)
+            # (B, M, 2) and (B, M): the same as _unit_normals(roll(obs, -1, axis=1) - obs) and its einsum
+            self.obs_axes, self.obs_self_min, self.obs_self_max = _self_projections(flat, counts, self.obs.shape[1])
             self.obs_strict = _np.asarray(strict, dtype=bool)
             self.obs_box = _np.stack([self.obs[..., 0].min(1), self.obs[..., 1].min(1),
                                       self.obs[..., 0].max(1), self.obs[..., 1].max(1)], axis=1)
@@ -533,13 +537,12 @@ class _Rows(dict):
     zero edges -- each the axis (1, 0) -- once; an axis-aligned piece has no axes (its SAT test is
     the box test).  The same tests as the padded tables, so the same answers."""
 
-    __slots__ = ("_obs", "_axes", "_box", "_strict", "_counts", "_aligned", "_k")
+    __slots__ = ("_obs", "_axes", "_lo", "_hi", "_box", "_strict", "_counts", "_aligned", "_k")
 
     def __init__(self, mc: "MotionChecker"):
         super().__init__()
         self._obs, self._box, self._strict, self._counts = mc.obs, mc.obs_box, mc.obs_strict, mc.obs_counts
-        # (B, M, 4): ax, ay, lo, hi
-        self._axes = _np.concatenate([mc.obs_axes, mc.obs_self_min[..., None], mc.obs_self_max[..., None]], axis=-1)
+        self._axes, self._lo, self._hi = mc.obs_axes, mc.obs_self_min, mc.obs_self_max
         # an axis-aligned obstacle's own axes are x and y: its SAT test is the box test
         self._aligned = (_np.abs(mc.obs_axes[..., 0] * mc.obs_axes[..., 1]) < 1e-15).all(-1)
         self._k = mc.obs.shape[1]
@@ -548,11 +551,11 @@ class _Rows(dict):
         k, m = int(self._counts[b]), self._k
         if self._aligned[b]:
             axes = []
-        elif k >= m:
-            axes = self._axes[b].tolist()
-        else:  # the real edges, one zero edge of the padding, the closing edge
-            a = self._axes[b]
-            axes = a[:k].tolist() + a[m - 1:].tolist()
+        else:  # ax, ay, lo, hi: the real edges, one zero edge of the padding, the closing edge
+            axes = [(ax, ay, lo, hi) for (ax, ay), lo, hi in zip(self._axes[b].tolist(), self._lo[b].tolist(),
+                                                                  self._hi[b].tolist())]
+            if k < m:
+                axes = axes[:k] + axes[m - 1:]
         row = (*self._box[b].tolist(), self._obs[b, :k].tolist(), axes, bool(self._strict[b]))
         self[b] = row
         return row

@@ -343,6 +343,7 @@ def test_the_bulk_set_up_answers_as_the_reference(name, world, robot, monkeypatc
     assert new.n_obstacles == old.n_obstacles > 0
     key = lambda mc: sorted((mc.obs_owner[b], mc.obs[b].tobytes()) for b in range(mc.n_obstacles))  # noqa: E731
     assert key(new) == key(old)
+    assert np.array_equal(ck._unit_normals(np.roll(new.obs, -1, axis=1) - new.obs), new.obs_axes)
     lo, hi = padded_reference(new)
     assert np.array_equal(lo, new.obs_self_min) and np.array_equal(hi, new.obs_self_max)
     rng = np.random.default_rng(11)
