@@ -68,23 +68,33 @@ def nonconvex_pieces_many(rings, tick=None):
     arrs = [np.asarray(r, dtype=float).reshape(-1, 2) for r in rings]
     out: list = [None] * len(arrs)
     keys = []
-    todo = []
+    todo = []  # the first polygon of each shape not in the cache
+    again = []  # copies of those shapes later in this call
+    seen: set = set()
     for i, a in enumerate(arrs):
         key = (a - a[0]).tobytes()
         keys.append(key)
         hit = _PIECES_CACHE.get(key)
         if hit is not None:
             out[i] = (hit[0] + a[0], hit[1])
+        elif key in seen:
+            again.append(i)
         else:
+            seen.add(key)
             todo.append(i)
     if todo:
         made = _decompose_many([arrs[i] for i in todo], tick)
         if len(_PIECES_CACHE) + len(todo) > 4096:
             _PIECES_CACHE.clear()
+        shapes = {}
         for i, (flat, counts) in zip(todo, made):
             a = arrs[i]
             out[i] = (flat, counts)
-            _PIECES_CACHE[keys[i]] = (flat - a[0], counts)
+            shapes[keys[i]] = (flat - a[0], counts)
+        _PIECES_CACHE.update(shapes)
+        for i in again:
+            rel, counts = shapes[keys[i]]
+            out[i] = (rel + arrs[i][0], counts)
     return out
 
 

@@ -216,6 +216,19 @@ def test_a_batch_with_refused_ear_cuttings_decomposes_each_polygon_as_alone(monk
             assert pieces == reference_merge(t[0].tolist(), t[1].tolist(), MAX_PIECE_VERTICES)
 
 
+def test_copies_of_one_shape_in_one_call_are_decomposed_once(monkeypatch):
+    rings = polygons(6)[:3]
+    copies = [[(x + dx, y) for x, y in r] for r in rings for dx in (0.0, 0.0, 0.0)]  # exact copies
+    made = []
+    real = pc._decompose_many
+    monkeypatch.setattr(pc, "_decompose_many", lambda arrs, tick=None: made.append(len(arrs)) or real(arrs, tick))
+    pc._PIECES_CACHE.clear()
+    out = pc.nonconvex_pieces_many(copies)
+    assert made == [3]
+    for pts, (flat, counts) in zip(copies, out):
+        assert_tiles(pts, pieces_of(flat, counts))
+
+
 def test_the_cache_serves_a_shape_again_and_a_moved_copy_tiles_its_polygon():
     rings = polygons(5)[:6]
     pc._PIECES_CACHE.clear()
