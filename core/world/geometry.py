@@ -412,8 +412,9 @@ def merge_triangles_flat(xy, tris):
 
 
 def _drop_collinear_flat(xy, idx, counts):
-    """:func:`_drop_collinear` of many convex rings (vertex indices ``idx`` one ring after
-    another, ``counts`` each), by the same arithmetic."""
+    """Many convex rings (vertex indices ``idx`` one ring after another, ``counts`` each) without
+    the vertices that lie exactly on the line of their neighbours (a ring of three vertices, or
+    one that would keep fewer than three, stays as it is)."""
     import numpy as np
 
     if len(counts) == 0:
@@ -447,16 +448,3 @@ def split_convex(points: Sequence[Point], max_vertices: int) -> list[Points]:
         out.append([pts[0], *pts[i:j + 1]])
         i = j
     return out
-
-
-def _drop_collinear(pts: Points) -> Points:
-    """A convex ring without the vertices that lie exactly on the line of their neighbours."""
-    if len(pts) <= 3:
-        return pts
-    out = []
-    n = len(pts)
-    for i in range(n):
-        (x0, y0), (x1, y1), (x2, y2) = pts[i - 1], pts[i], pts[(i + 1) % n]
-        if (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1) != 0.0:
-            out.append(pts[i])
-    return out if len(out) >= 3 else pts
