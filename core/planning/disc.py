@@ -141,6 +141,20 @@ ROUTE_SLACK = 1e-7
 TANGENT_ONLY = True
 
 
+def _isolated_holes(wall, grown) -> int:
+    """How many of the convex ``grown`` obstacles meet no other and lie inside ``wall``: each is a
+    hole of the free space with at least 3 corners where a shortest path may bend, so
+    ``disc_route``'s vertex count is at least 3 times this (a lower bound found without the
+    union, 0.2 s on 1 500 blocks, only to give up)."""
+    import shapely
+
+    if len(grown) * 3 + 2 <= ROUTE_MAX_VERTICES // 4:
+        return 0  # few obstacles: the union is cheap, no bound needed
+    a, _ = shapely.STRtree(grown).query(grown, predicate="intersects")
+    alone = np.flatnonzero(np.bincount(a, minlength=len(grown)) == 1)  # meets only itself
+    return int(shapely.contains_properly(wall, grown[alone]).sum()) if len(alone) else 0
+
+
 def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES, stop=None, hulls: bool = True):
     """A route for an omnidirectional robot around the right side of every obstacle: the shortest
     path of the footprint's *circumscribed* disc (radius: the farthest vertex, ``validator.radius``)
@@ -166,11 +180,13 @@ def disc_route(validator, start, goal, *, max_vertices: int = ROUTE_MAX_VERTICES
     # vertices for the visibility tests (a taut path bends at hull corners anyway, unless two
     # hulls close a gap the blocks leave: then the route goes round, and SHORTEN's input is
     # RRPC's path)
-    polys = [geo.to_shapely(b.points) for b in world.blocks]
-    hulls = [b.convex_hull for b in polys] if hulls else polys
+    polys = np.array([geo.to_shapely(b.points) for b in world.blocks], dtype=object)
+    hulls = shapely.convex_hull(polys) if hulls and len(polys) else polys
     grow = R * (1 + 1e-6) + 1.01 * tol + 1e-6
-    grown = [h.buffer(grow, join_style="mitre") for h in hulls]
-    free = wall.difference(shapely.union_all(grown)) if grown else wall
+    grown = shapely.buffer(hulls, grow, join_style="mitre") if len(hulls) else hulls
+    if 2 + 3 * _isolated_holes(wall, grown) > max_vertices:
+        return None  # as below, without the union: the free space has too many corners
+    free = wall.difference(shapely.union_all(grown)) if len(grown) else wall
     if free.is_empty:
         return None
     s, g = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)

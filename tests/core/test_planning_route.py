@@ -123,3 +123,41 @@ def test_the_route_keeps_the_clearance():
     grown = MotionValidator(project.world, project.robot, clearance=0.1)
     assert grown.check_path(r.path, start=project.robot.start, goal=project.robot.goal).ok
     assert MotionValidator(project.world, project.robot).path_valid(r.path)
+
+
+@pytest.mark.parametrize("family,seed", [("blocks1500", 0), ("forest800", 1), ("forest400", 2), ("forest100", 3),
+                                         ("clutter", 4), ("warehouse", 5)])
+def test_the_route_gives_up_early_only_where_the_free_space_has_too_many_corners(family, seed, monkeypatch):
+    """``disc_route`` skips the union when the isolated grown obstacles alone give more corners
+    than it takes: the bound never exceeds the corners the union gives, and the route (or None)
+    is the one the union gives."""
+    import shapely
+
+    project = make(family, seed)
+    v = MotionValidator(project.world, project.robot)
+    s, g = np.array(project.robot.start.as_tuple()), np.array(project.robot.goal.as_tuple())
+    seen = {}
+    real = disc_mod._isolated_holes
+
+    def spy(wall, grown):
+        seen["bound"] = 2 + 3 * real(wall, grown)
+        free = wall.difference(shapely.union_all(grown))
+        from shapely.geometry.polygon import orient
+        corners = 2
+        for poly in shapely.get_parts(free):
+            poly = orient(poly, 1.0)
+            for ring in [poly.exterior, *poly.interiors]:
+                V = np.asarray(ring.coords)[:-1]
+                e1, e2 = V - np.roll(V, 1, 0), np.roll(V, -1, 0) - V
+                corners += int((e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < 0).sum())
+        seen["corners"] = corners
+        return real(wall, grown)
+
+    monkeypatch.setattr(disc_mod, "_isolated_holes", spy)
+    early = disc_mod.disc_route(v, s, g)
+    assert seen["bound"] <= seen["corners"]
+    monkeypatch.setattr(disc_mod, "_isolated_holes", lambda wall, grown: 0)  # never early
+    full = disc_mod.disc_route(v, s, g)
+    assert (early is None and full is None) or np.array_equal(early, full)
+    if family == "blocks1500":
+        assert seen["bound"] > disc_mod.ROUTE_MAX_VERTICES  # the early exit is taken there
