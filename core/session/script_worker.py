@@ -25,7 +25,7 @@ import collections
 import os
 import queue
 import threading
-import time
+from canopen import clock
 from typing import Callable
 
 from .drives_process import DrivesGone, _RemoteDrive
@@ -157,7 +157,7 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
         samples = sink.take()
         if samples:
             batch["telemetry"] = samples
-        now = time.monotonic()
+        now = clock.monotonic()
         robot = session.simulated_robot
         if robot is not None and (now - state["rows_at"] >= ROWS_S or finished or force):
             state["rows_at"] = now
@@ -209,9 +209,9 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
 
     try:
         send(("ready", os.getpid()))
-        next_flush = time.monotonic()
+        next_flush = clock.monotonic()
         while parent_alive() and not broken.is_set():
-            wait = max(0.0, min(next_flush - time.monotonic(), PARENT_CHECK))
+            wait = max(0.0, min(next_flush - clock.monotonic(), PARENT_CHECK))
             if conn.poll(wait):
                 msg = conn.recv()
                 kind = msg[0]
@@ -237,10 +237,10 @@ def _child(conn, channel_prefix: str, live_period_ms: int) -> None:  # runs in t
                 elif kind == "flush":
                     flush(force=True)
                     continue
-            if time.monotonic() >= next_flush:
+            if clock.monotonic() >= next_flush:
                 if outbox.qsize() < MAX_QUEUED:     # else the parent is behind: one batch later
                     flush()
-                next_flush = time.monotonic() + FLUSH_S
+                next_flush = clock.monotonic() + FLUSH_S
     except (EOFError, OSError, KeyboardInterrupt, BrokenPipeError):
         pass                        # the studio is gone (or ended us): stop the drives
     except BaseException as e:  # noqa: BLE001 - say why, then stop the drives
@@ -413,7 +413,7 @@ class ScriptWorker:
         start_without_main(proc)
         theirs.close()
         self._proc, self._conn, self._ready = proc, mine, False
-        self._started_at = time.monotonic()
+        self._started_at = clock.monotonic()
         self._state = {}
         self.server = self.server or WorkerServer()
 
@@ -574,9 +574,9 @@ class ScriptWorker:
         self._seq += 1
         seq = self._seq
         self._send("ask", seq, msg)
-        end = time.monotonic() + timeout
+        end = clock.monotonic() + timeout
         while True:
-            left = end - time.monotonic()
+            left = end - clock.monotonic()
             if left <= 0:
                 raise WorkerGone("the run's worker process does not answer")
             got = self._recv(min(left, 0.5))
@@ -668,9 +668,9 @@ class ScriptWorker:
 
     def wait(self, timeout: float | None = None) -> bool:
         """Pump until the run has finished (True) or ``timeout`` s have passed (False)."""
-        end = None if timeout is None else time.monotonic() + timeout
+        end = None if timeout is None else clock.monotonic() + timeout
         while self._running:
-            left = None if end is None else end - time.monotonic()
+            left = None if end is None else end - clock.monotonic()
             if left is not None and left <= 0:
                 return False
             try:
@@ -710,9 +710,9 @@ class ScriptWorker:
             pass
         # keep reading (and dropping) what it still sends: a child blocked on a full pipe would
         # not see "close", nor quick-stop its drives, before it is killed
-        end = time.monotonic() + wait
+        end = clock.monotonic() + wait
         conn = self._conn
-        while proc.is_alive() and time.monotonic() < end:
+        while proc.is_alive() and clock.monotonic() < end:
             try:
                 if conn is not None and conn.poll(0.05):
                     conn.recv()
