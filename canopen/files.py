@@ -221,9 +221,21 @@ def _pause_for_tests(tmp: str) -> None:
     where = os.environ.get(PAUSE_ENV)
     if not where:
         return
-    with open(where + ".part", "w", encoding="ascii") as f:
-        f.write(f"{os.getpid()} {tmp}")
-    os.replace(where + ".part", where)
+    # the mark appears whole (made aside, then linked) and never replaces a file: both names
+    # are made with O_EXCL, so an existing file there (not the test's) is left and no pause made
+    part = where + ".part"
+    try:
+        fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    except OSError:
+        return
+    try:
+        with os.fdopen(fd, "w", encoding="ascii") as f:
+            f.write(f"{os.getpid()} {tmp}")
+        os.link(part, where)
+    except OSError:
+        return
+    finally:
+        os.unlink(part)
     pause = threading.Event()  # real time: a test's pause, not a time the code measures
     while os.path.lexists(where):
         pause.wait(0.01)

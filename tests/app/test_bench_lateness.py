@@ -39,18 +39,18 @@ def test_summarise_is_the_percentiles_of_the_lateness_in_ms(seed):
 
 
 def test_a_held_gui_thread_shows_as_lateness_and_stop_stops(qtbot):
-    """Hold the GUI thread 100 ms (a busy wait, measured on the probe's own clock): the tick after
-    it is at least 90 ms late whatever the load (a held loop cannot fire earlier).  The worst
-    tick's context is kept; after stop() no tick comes."""
+    """A tick that holds the GUI thread 100 ms (on the probe's injected clock, which the hold moves
+    on: no busy wait, no real time) makes the next tick at least 90 ms late whatever the load
+    (a real delay only adds to it).  The worst tick's context is kept; after stop() no tick comes."""
     marks = []
+    held = [0.0]
     probe = None
-    probe = lateness.Lateness(10, context=lambda: len(probe.late))  # the index of the tick
+    probe = lateness.Lateness(10, context=lambda: len(probe.late),  # the index of the tick
+                              clock=lambda: time.perf_counter() + held[0])
 
     def hold():
         marks.append(len(probe.late))
-        t = time.perf_counter()
-        while time.perf_counter() - t < 0.1:
-            pass
+        held[0] += 0.1
 
     probe.start()
     QTimer.singleShot(30, hold)
