@@ -105,7 +105,29 @@ _CALLS = frozenset({"telemetry", "describe"})
 
 
 # ============================================================================== the parent
-class DrivesProcess:
+class RemoteNodes:
+    """Drives in a child, used like a SimulatedRobot: ``robot[n]`` (a drive whose attributes are
+    read from the child on access), iteration, ``len``, ``positions()``.  The class using it has
+    ``nodes`` and ``_ask(*msg, timeout=...)`` (``DrivesProcess``, ``script_worker.WorkerDrives``)."""
+
+    nodes: tuple[int, ...]
+
+    def positions(self, node_ids=None) -> list[int]:
+        return self._ask("positions", list(self.nodes if node_ids is None else node_ids))
+
+    def __getitem__(self, node_id: int) -> "_RemoteDrive":
+        if node_id not in self.nodes:
+            raise KeyError(node_id)
+        return _RemoteDrive(self, int(node_id))
+
+    def __iter__(self):
+        return (_RemoteDrive(self, n) for n in self.nodes)
+
+    def __len__(self) -> int:
+        return len(self.nodes)
+
+
+class DrivesProcess(RemoteNodes):
     """Simulated drives ``nodes`` in a child process, used like a SimulatedRobot: ``robot[n]``
     (a drive whose attributes are read from the child on access), iteration, ``positions()``,
     ``rows()`` and ``stop()``.  ``bus``: the ``(interface, channel)`` to open them on."""
@@ -216,8 +238,6 @@ class DrivesProcess:
             self._conn = None
 
     # -------------------------------------------------------------- as a SimulatedRobot
-    def positions(self, node_ids=None) -> list[int]:
-        return self._ask("positions", list(self.nodes if node_ids is None else node_ids))
 
     def rows(self, timeout: float = 1.0) -> list[tuple]:
         """The panel's rows (asked from the GUI thread: never waits long)."""
@@ -225,17 +245,6 @@ class DrivesProcess:
 
     def telemetries(self, node_ids) -> dict:
         return self._ask("telemetry", list(node_ids))
-
-    def __getitem__(self, node_id: int) -> "_RemoteDrive":
-        if node_id not in self.nodes:
-            raise KeyError(node_id)
-        return _RemoteDrive(self, int(node_id))
-
-    def __iter__(self):
-        return (_RemoteDrive(self, n) for n in self.nodes)
-
-    def __len__(self) -> int:
-        return len(self.nodes)
 
 
 class _RemoteDrive:

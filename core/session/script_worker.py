@@ -28,7 +28,7 @@ import threading
 from canopen import clock
 from typing import Callable
 
-from .drives_process import DrivesGone, _RemoteDrive
+from .drives_process import DrivesGone, RemoteNodes
 
 __all__ = ["ScriptWorker", "WorkerGone", "FLUSH_S", "PARENT_CHECK"]
 
@@ -312,7 +312,7 @@ class WorkerServer:
         """Nothing here: the child's bus is closed by the child (``ScriptWorker.close``)."""
 
 
-class WorkerDrives:
+class WorkerDrives(RemoteNodes):
     """The simulated drives in the worker, used like a SimulatedRobot: ``robot[n]`` (attributes
     read from the child on access), iteration, ``rows()`` (the panel's rows the child last sent:
     no request), ``pid``, ``is_alive()``."""
@@ -334,19 +334,6 @@ class WorkerDrives:
     def rows(self, timeout: float = 1.0) -> list[tuple]:
         return list(self.row_cache)
 
-    def positions(self, node_ids=None) -> list[int]:
-        return self._ask("positions", list(self.nodes if node_ids is None else node_ids))
-
-    def __getitem__(self, node_id: int) -> _RemoteDrive:
-        if node_id not in self.nodes:
-            raise KeyError(node_id)
-        return _RemoteDrive(self, int(node_id))
-
-    def __iter__(self):
-        return (_RemoteDrive(self, n) for n in self.nodes)
-
-    def __len__(self) -> int:
-        return len(self.nodes)
 
 
 class ScriptWorker:
