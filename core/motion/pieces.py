@@ -144,16 +144,6 @@ def _decompose_many(arrs, tick=None):
     return out
 
 
-def _decompose(pts: list[tuple[float, float]]) -> list[list[tuple[float, float]]]:
-    flat, counts = _decompose_many([pts])[0]
-    out, i = [], 0
-    xy = [tuple(v) for v in flat.tolist()]
-    for k in counts.tolist():
-        out.append(xy[i:i + k])
-        i += k
-    return out
-
-
 def triangles(pts):
     """A simple polygon's triangulation by ear cutting (mapbox-earcut, C++: ten times faster than
     GEOS's constrained Delaunay triangulation on traced map blocks), as (vertices, counter-clockwise
