@@ -10,8 +10,8 @@ the thread is held the timer cannot fire.
     row.update(probe.summary())   # ticks, late_p50_ms, late_p95_ms, late_p99_ms, late_max_ms
 
 ``context`` (optional) is called at each tick that is the latest so far; its value is kept as
-``worst_context`` (what was going on at the worst tick).  Used by ``bench_drive_gui.py``; the
-other benches with a timer of their own (``bench_command_editor.py``, ``bench_editor_edit.py``,
+``worst_context`` (what was going on at the worst tick).  Used by ``bench_drive_gui.py`` and
+``bench_command_editor.py``; the other benches with a timer of their own (``bench_editor_edit.py``,
 ``bench_view_fps.py``, ``bench_build_rrt.py``'s ``LatencyProbe``) should switch to it.
 """
 from __future__ import annotations

@@ -35,6 +35,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from _lateness import Lateness  # noqa: E402  (the one lateness probe of the GUI benches)
 
 
 IDLE_S = 6.0   # how long the "idle" mode measures (about as long as a run)
@@ -77,19 +80,8 @@ def one(app, target: str, time_scale: float, view3d: bool = True, mode: str = "w
     assert ed.generate_from_path(time_scale=time_scale, margin_ms=500)
     for _ in range(20):
         app.processEvents()
-    gaps: list[float] = []
-    last = [None]
     poses = [0]
-
-    def tick():
-        now = time.perf_counter()
-        if last[0] is not None:
-            gaps.append(now - last[0])
-        last[0] = now
-
-    timer = QTimer()
-    timer.setInterval(10)
-    timer.timeout.connect(tick)
+    probe = Lateness(10)
     ed.livePose.connect(lambda p, d: poses.__setitem__(0, poses[0] + 1))
     done = []
     loop = QEventLoop()
@@ -101,9 +93,9 @@ def one(app, target: str, time_scale: float, view3d: bool = True, mode: str = "w
     else:
         assert ed.run(target)
         run_call = time.perf_counter() - t0   # the GUI thread in run(): with "child" the first run starts the process
-    timer.start()
+    probe.start()
     loop.exec()
-    timer.stop()
+    probe.stop()
     wall = time.perf_counter() - t0
     cpu = time.process_time() - cpu0      # the GUI process's CPU time, all its threads (the run's included)
     outcome = done[0] if done else type("NoRun", (), {"status": "no run"})()
@@ -114,11 +106,8 @@ def one(app, target: str, time_scale: float, view3d: bool = True, mode: str = "w
         bus_robot.stop()
     w.close()
     app.processEvents()
-    late = np.maximum(np.asarray(gaps) - 0.010, 0.0)
     return {"mode": mode, "view3d": view3d, "run_call_ms": run_call * 1000, "target": target, "status": outcome.status, "wall_s": wall,
-            "live_poses": poses[0], "ticks": len(gaps),
-            "late_p50_ms": float(np.percentile(late, 50) * 1000), "late_p99_ms": float(np.percentile(late, 99) * 1000),
-            "late_max_ms": float(late.max() * 1000), "gui_cpu_s": cpu, "gui_cpu_share": cpu / wall}
+            "live_poses": poses[0], **probe.summary(), "gui_cpu_s": cpu, "gui_cpu_share": cpu / wall}
 
 
 def main() -> None:
